@@ -1,0 +1,5 @@
+"""subsume: a small subsumption-architecture framework for robots."""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"

@@ -1,0 +1,1 @@
+"""Backends: where sensor readings come from and motor powers go."""

@@ -1,0 +1,96 @@
+"""A scripted backend for tests: sensor values are functions of time, motors are logged.
+
+>>> from subsume.signals import Signal, SignalBus
+>>> bus = SignalBus(); _ = bus.add(Signal("light", (0.0,), period_s=0.1))
+>>> fake = FakeBackend({"light": lambda t: (t,)})
+>>> fake.attach(bus)
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any, ClassVar
+
+from subsume.backends.base import Backend, BackendEvent
+from subsume.signals import Signal, SignalBus
+
+__all__ = ["FakeBackend"]
+
+Script = Callable[[float], Any]
+
+
+class FakeBackend(Backend):
+    """Publishes each sensor signal at its own rate with values from a script.
+
+    ``script`` maps a signal name to a function of time; signals without a script keep
+    publishing their initial value. ``events`` maps times to events to report.
+    Every :meth:`set_motors` call is logged in :attr:`motor_log` as ``(time, left, right)``.
+    """
+
+    kind: ClassVar[str] = "fake"
+    virtual_time: ClassVar[bool] = True
+
+    def __init__(
+        self,
+        script: Mapping[str, Script] | None = None,
+        *,
+        sensors: Iterable[str] | None = None,
+        events: Iterable[BackendEvent] = (),
+    ) -> None:
+        super().__init__()
+        self.script = dict(script or {})
+        self._names = None if sensors is None else list(sensors)
+        self._signals: list[Signal[Any]] = []
+        self._counts: list[int] = []
+        self._next: list[float] = []
+        self._t0 = 0.0
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._pending_events = sorted(events, key=lambda e: e.time_s)
+        self._events: list[BackendEvent] = []
+        self.motor_log: list[tuple[float, float, float]] = []
+        self.opened = False
+        self.closed = False
+
+    def attach(self, bus: SignalBus) -> None:
+        super().attach(bus)
+        names = self._names if self._names is not None else [n for n in bus if n != "motor"]
+        self._signals = [bus[n] for n in names if math.isfinite(bus[n].period_s)]
+
+    async def open(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        self._t0 = self._loop.time()
+        self._counts = [0] * len(self._signals)
+        self._next = [self._t0] * len(self._signals)
+        self.opened = True
+        self.advance_to(self._t0)
+
+    def next_event_time(self) -> float:
+        if not self.opened or self.closed:
+            return math.inf
+        return min(self._next, default=math.inf)
+
+    def advance_to(self, t: float) -> None:
+        for i, sig in enumerate(self._signals):
+            if self._next[i] <= t + 1e-12:
+                fn = self.script.get(sig.name)
+                sig.publish(fn(t) if fn is not None else sig.value, t)
+                self._counts[i] += 1
+                self._next[i] = self._t0 + self._counts[i] * sig.period_s
+        while self._pending_events and self._pending_events[0].time_s <= t:
+            self._events.append(self._pending_events.pop(0))
+
+    def set_motors(self, left: float, right: float) -> None:
+        now = self._loop.time() if self._loop is not None else 0.0
+        self.last_motors = (left, right)
+        self.motor_log.append((now, left, right))
+
+    async def close(self) -> None:
+        if not self.closed:
+            self.stop_motors()
+            self.closed = True
+
+    def drain_events(self) -> list[BackendEvent]:
+        out, self._events = self._events, []
+        return out

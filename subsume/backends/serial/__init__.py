@@ -1,0 +1,1 @@
+"""The serial hardware backend (optional extra ``serial``)."""

@@ -1,0 +1,1 @@
+"""The pymunk simulator backend."""

@@ -1,0 +1,182 @@
+"""The :class:`Behaviour` base class: one layer of a subsumption stack.
+
+A behaviour implements one coroutine, :meth:`Behaviour.run`. The runtime starts it as its
+own asyncio task, and it runs for the whole episode whether or not it is in control
+(suppressed layers keep running; only their output is gated). It expresses what it wants
+with :meth:`Behaviour.propose` and stops wanting it with :meth:`Behaviour.release`.
+
+>>> class Cruise(Behaviour):
+...     async def run(self) -> None:
+...         self.propose("forward")
+"""
+
+from __future__ import annotations
+
+import enum
+import hashlib
+import math
+import random
+from collections.abc import Callable, Iterator, Mapping
+from typing import Any, ClassVar
+
+from pydantic import BaseModel
+
+from subsume.config.base import StrictModel
+from subsume.errors import SubsumeError
+from subsume.signals import Signal
+
+__all__ = ["Behaviour", "BehaviourState", "CommandError", "Inputs", "NoParams", "derive_rng"]
+
+Command = str | tuple[float, float]
+
+
+class NoParams(StrictModel):
+    """Params of a behaviour type that takes none."""
+
+
+class BehaviourState(enum.Enum):
+    """Where a behaviour is in its life."""
+
+    #: Built, its task not started yet.
+    IDLE = "idle"
+    #: Its task is running (whether it is proposing or not).
+    RUNNING = "running"
+    #: Its coroutine returned; it no longer takes part in arbitration.
+    DONE = "done"
+    #: It raised or proposed a malformed command; it left arbitration, the others go on.
+    FAILED = "failed"
+
+
+class CommandError(SubsumeError):
+    """A behaviour proposed something motor control cannot execute."""
+
+
+class Inputs(Mapping[str, Signal[Any]]):
+    """The signals bound to a behaviour's input slots, by slot name (also as attributes)."""
+
+    def __init__(self, signals: Mapping[str, Signal[Any]]) -> None:
+        self._signals = dict(signals)
+
+    def __getattr__(self, slot: str) -> Signal[Any]:
+        try:
+            return self._signals[slot]
+        except KeyError:
+            raise AttributeError(f"no input bound to slot '{slot}'") from None
+
+    def __getitem__(self, slot: str) -> Signal[Any]:
+        return self._signals[slot]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._signals)
+
+    def __len__(self) -> int:
+        return len(self._signals)
+
+
+def derive_rng(seed: int, name: str) -> random.Random:
+    """A generator that depends only on the run seed and a stable name."""
+    digest = hashlib.sha256(f"{seed}:{name}".encode()).digest()
+    return random.Random(int.from_bytes(digest[:8], "little"))
+
+
+class Behaviour:
+    """Base of every behaviour type.
+
+    Subclasses set ``Params`` (a pydantic model of their parameters), ``INPUTS`` (the input
+    slots they need bound) and implement :meth:`run`. Hooks :meth:`setup` and
+    :meth:`teardown` run before and after it.
+    """
+
+    #: The pydantic model of this type's ``params``.
+    Params: ClassVar[type[BaseModel]] = NoParams
+    #: Input slots that must be bound in the robot file.
+    INPUTS: ClassVar[tuple[str, ...]] = ()
+    #: Input slots that may be bound.
+    OPTIONAL_INPUTS: ClassVar[tuple[str, ...]] = ()
+    #: Names of ``Params`` fields that hold move names (a name, or a list/dict of names);
+    #: the configuration checks each against the robot's moves.
+    MOVE_FIELDS: ClassVar[tuple[str, ...]] = ()
+    #: True for types that want control all the time (a random walk): the linter warns when
+    #: such a layer sits above others, since nothing below it could ever win.
+    ALWAYS_ACTIVE: ClassVar[bool] = False
+
+    def __init__(
+        self,
+        name: str,
+        params: BaseModel,
+        inputs: Inputs,
+        rng: random.Random,
+        moves: Mapping[str, tuple[float, float]],
+        priority: int = 0,
+    ) -> None:
+        self.name = name
+        self.params = params
+        self.inputs = inputs
+        self.rng = rng
+        self.priority = priority
+        self.state = BehaviourState.IDLE
+        #: The current proposal (a move name or powers), or None when not asking for control.
+        self.proposal: Command | None = None
+        #: The (left, right) powers of the current proposal.
+        self.powers: tuple[float, float] = (0.0, 0.0)
+        #: Why the behaviour failed, when it did.
+        self.failure: str | None = None
+        self._moves = moves
+        self._emit: Callable[[str, dict[str, Any]], None] | None = None
+
+    async def run(self) -> None:
+        """The behaviour itself: read inputs, propose, sleep, release — for the whole run."""
+        raise NotImplementedError
+
+    def setup(self) -> None:
+        """Called once before :meth:`run` starts."""
+
+    def teardown(self) -> None:
+        """Called once after :meth:`run` ends, however it ends."""
+
+    def propose(self, command: Command) -> None:
+        """Ask for control with a named move (``"forward"``) or ``(left, right)`` powers.
+
+        The proposal stands until the next :meth:`propose` or :meth:`release`.
+        """
+        if isinstance(command, str):
+            powers = self._moves.get(command)
+            if powers is None:
+                known = ", ".join(sorted(self._moves))
+                raise CommandError(
+                    f"behaviour '{self.name}' proposed unknown move '{command}' (moves: {known})"
+                )
+        else:
+            powers = _check_powers(self.name, command)
+        self.proposal = command
+        self.powers = powers
+
+    def release(self) -> None:
+        """Stop asking for control; the next layer down may take over."""
+        self.proposal = None
+
+    def emit(self, kind: str, **data: Any) -> None:
+        """Record an event in the run (``self.emit("stuck", repeat=True)``)."""
+        if self._emit is not None:
+            self._emit(kind, {"behaviour": self.name, **data})
+
+    @property
+    def active(self) -> bool:
+        """True while the behaviour has a proposal standing."""
+        return self.proposal is not None
+
+
+def _check_powers(name: str, command: object) -> tuple[float, float]:
+    ok = (
+        isinstance(command, tuple)
+        and len(command) == 2
+        and all(isinstance(p, int | float) and not isinstance(p, bool) for p in command)
+    )
+    if ok:
+        left, right = float(command[0]), float(command[1])  # type: ignore[index]
+        if math.isfinite(left) and math.isfinite(right) and -1 <= left <= 1 and -1 <= right <= 1:
+            return (left, right)
+    raise CommandError(
+        f"behaviour '{name}' proposed {command!r}: a command is a move name or "
+        "(left, right) powers within [-1, 1]"
+    )

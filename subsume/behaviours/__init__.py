@@ -1,0 +1,10 @@
+"""The reusable behaviour library; importing it registers every built-in type."""
+
+from __future__ import annotations
+
+from subsume.behaviours.light_seek import LightSeek
+from subsume.behaviours.proximity_avoid import ProximityAvoid
+from subsume.behaviours.random_walk import RandomWalk
+from subsume.behaviours.slip_recovery import SlipRecovery
+
+__all__ = ["LightSeek", "ProximityAvoid", "RandomWalk", "SlipRecovery"]

@@ -1,0 +1,310 @@
+"""The ``subsume`` command line.
+
+Exit status: 0 done, 2 bad config or usage, 1 runtime failure. User mistakes get a clear
+message and never a Python traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import logging
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+from subsume import __version__
+from subsume.errors import SubsumeError
+
+__all__ = ["main"]
+
+DEFAULT_ARENA = Path("sims/arena.yaml")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0 <= value <= 1:
+        raise argparse.ArgumentTypeError(f"must be within [0, 1], got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="subsume", description=__doc__.splitlines()[0] if __doc__ else None)
+    parser.add_argument("--version", action="version", version=f"subsume {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log more")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("check", help="validate robot and arena files")
+    p.add_argument("files", nargs="+", type=Path)
+    p.add_argument("--strict", action="store_true", help="treat lint warnings as errors")
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("schema", help="print the JSON Schema of robot (or arena) files")
+    p.add_argument("--arena", action="store_true", help="the schema of arena files instead")
+    p.set_defaults(func=cmd_schema)
+
+    p = sub.add_parser("run", help="run a robot (simulated by default)")
+    p.add_argument("config", type=Path, help="robot file")
+    p.add_argument("--backend", choices=("sim", "serial", "fake"), help="override the file's")
+    p.add_argument("--arena", type=Path, help="arena file (sim backend)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=_positive, default=None, help="seconds (default 300)")
+    p.add_argument("--realtime", action="store_true", help="pace the simulation to the clock")
+    p.add_argument("--trace", type=Path, help="write a JSON Lines trace here")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--port", help="serial port (serial backend)")
+    p.add_argument("--baud", type=int, help="serial baud rate (serial backend)")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("emulate", help="emulated robot4 firmware on a pseudo-terminal")
+    p.add_argument("--config", type=Path, default=Path("robots/robot4.yaml"))
+    p.add_argument("--arena", type=Path)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--corrupt-rate", type=_probability, default=0.0)
+    p.add_argument("--drop-rate", type=_probability, default=0.0)
+    p.add_argument("--freeze-after", type=_positive, default=None)
+    p.add_argument("--unplug-after", type=_positive, default=None)
+    p.set_defaults(func=cmd_emulate)
+    return parser
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from subsume.config.files import file_kind, validate_arena, validate_robot
+    from subsume.config.loader import read_document
+    from subsume.errors import ConfigError
+
+    status = 0
+    for path in args.files:
+        try:
+            doc = read_document(path)
+            kind = file_kind(doc)
+            if kind == "robot":
+                print(f"{path}: ok: {_robot_summary(validate_robot(doc))}")
+            else:
+                print(f"{path}: ok: {_arena_summary(validate_arena(doc))}")
+        except ConfigError as exc:
+            print(str(exc), file=sys.stderr)
+            status = 2
+    return status
+
+
+def _robot_summary(cfg: Any) -> str:
+    layers = sorted(cfg.behaviours, key=lambda b: b.priority, reverse=True)
+    stack = " > ".join(f"{b.name}({b.priority})" for b in layers)
+    sensors = ", ".join(
+        f"{n}x{getattr(s, 'count', 1)}" if getattr(s, "count", 1) > 1 else n
+        for n, s in cfg.sensors.items()
+    )
+    return (
+        f"robot '{cfg.robot}': {len(layers)} behaviours: {stack}; sensors: {sensors or 'none'};"
+        f" {len(cfg.motor.moves)} moves at {cfg.motor.rate_hz:g} Hz; backend {cfg.backend.type}"
+    )
+
+
+def _arena_summary(arena: Any) -> str:
+    w, h = arena.size_m
+    return (
+        f"arena '{arena.name}': {w:g} m x {h:g} m, {len(arena.lamps)} lamps,"
+        f" {len(arena.buckets)} buckets, {len(arena.rocks)} rocks"
+    )
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    if args.arena:
+        from subsume.config.arena import ArenaConfig
+
+        schema = ArenaConfig.model_json_schema()
+    else:
+        from subsume.config.robot import RobotConfig
+
+        schema = RobotConfig.model_json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    print(json.dumps(schema, indent=2, sort_keys=True))
+    return 0
+
+
+def _install_signal_handlers(loop: asyncio.AbstractEventLoop, stop: Callable[[str], None]) -> None:
+    for sig, name in ((signal.SIGINT, "sigint"), (signal.SIGTERM, "sigterm")):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, stop, name)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from subsume.config.files import load_robot, resolve_relative
+
+    config = load_robot(args.config)
+    backend_type = args.backend or config.backend.type
+    duration = args.duration if args.duration is not None else 300.0
+    from subsume.trace import TraceWriter
+
+    trace = TraceWriter(args.trace) if args.trace else None
+    if backend_type == "sim":
+        from subsume.backends.sim.backend import SimBackend
+        from subsume.config.files import load_arena
+
+        if args.arena is not None:
+            arena_path = args.arena
+        elif config.backend.type == "sim" and config.backend.arena:
+            arena_path = resolve_relative(args.config, config.backend.arena)
+        else:
+            arena_path = DEFAULT_ARENA
+        arena = load_arena(arena_path)
+        physics_dt = config.backend.physics_dt_s if config.backend.type == "sim" else 0.01
+        backend: Any = SimBackend(config, arena, seed=args.seed, physics_dt_s=physics_dt)
+        header = {"arena_file": str(arena_path)}
+    elif backend_type == "fake":
+        from subsume.backends.fake import FakeBackend
+
+        backend, header = FakeBackend(), {}
+    else:
+        from subsume.backends.serial.backend import SerialBackend
+
+        backend = SerialBackend.from_config(config, port=args.port, baud=args.baud)
+        header = {"port": backend.port}
+
+    from subsume.runtime import Runtime
+
+    runtime = Runtime(config, backend, seed=args.seed, trace=trace, header=header)
+    result = _run_runtime(runtime, duration, realtime=args.realtime or backend_type == "serial")
+    out = result.to_json()
+    if args.json:
+        print(json.dumps(out, sort_keys=True))
+    else:
+        print(_human_summary(out))
+    return 1 if result.stopped_by == "error" else 0
+
+
+def _run_runtime(runtime: Any, duration: float, *, realtime: bool) -> Any:
+    from subsume.vtime import VirtualTimeLoop
+
+    if runtime.backend.virtual_time:
+        loop: asyncio.AbstractEventLoop = VirtualTimeLoop(pace=1.0 if realtime else None)
+    else:
+        loop = asyncio.new_event_loop()
+    asyncio.set_event_loop(loop)
+    progress = _Progress(duration) if sys.stderr.isatty() else None
+    if progress is not None:
+        runtime.on_iteration = progress.update
+    try:
+        _install_signal_handlers(loop, runtime.request_stop)
+        return loop.run_until_complete(runtime.run(duration))
+    finally:
+        if progress is not None:
+            progress.close()
+        asyncio.set_event_loop(None)
+        loop.close()
+
+
+class _Progress:
+    """A one-line progress indication on a terminal's stderr, a few times a second."""
+
+    def __init__(self, duration: float) -> None:
+        self.duration = duration
+        self._last = 0.0
+
+    def update(self, runtime: Any, state: Any) -> None:
+        now = time.monotonic()
+        if now - self._last < 0.25:
+            return
+        self._last = now
+        t = runtime._now()
+        frac = min(t / self.duration, 1.0) if self.duration else 0.0
+        bar = "#" * int(frac * 30)
+        sys.stderr.write(f"\r[{bar:<30}] {t:7.1f}/{self.duration:g} s  {state.winner or '-':<18}")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        sys.stderr.write("\r" + " " * 72 + "\r")
+        sys.stderr.flush()
+
+
+def _human_summary(out: dict[str, Any]) -> str:
+    share = ", ".join(
+        f"{k} {v * 100:.1f}%"
+        for k, v in sorted(out["control_share"].items(), key=lambda kv: -kv[1])
+    )
+    speed = out["sim_time_s"] / out["wall_time_s"] if out["wall_time_s"] > 0 else float("inf")
+    lines = [
+        f"seed {out['seed']}: {out['sim_time_s']:.1f} s simulated in {out['wall_time_s']:.2f} s"
+        f" wall ({speed:.0f}x real time), stopped by {out['stopped_by']}",
+        f"bulbs reached: {out['bulbs_reached']}   bucket contacts: {out['bucket_contacts']}"
+        f"   stuck events: {out['stuck_events']}",
+        f"control share: {share}",
+    ]
+    if out.get("failures"):
+        lines.append(
+            "failed behaviours: " + "; ".join(f"{k}: {v}" for k, v in out["failures"].items())
+        )
+    if out.get("link"):
+        lines.append("link: " + ", ".join(f"{k} {v}" for k, v in out["link"].items()))
+    if out.get("trace"):
+        lines.append(f"trace: {out['trace']} (sha256 {out['trace_sha256'][:16]}…)")
+    return "\n".join(lines)
+
+
+def cmd_emulate(args: argparse.Namespace) -> int:
+    from subsume.backends.serial.emulator import main as emulate_main
+
+    return emulate_main(args)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="subsume: %(levelname)s: %(message)s",
+    )
+    try:
+        code: int = args.func(args)
+    except SubsumeError as exc:
+        print(f"subsume: {exc}" if not _is_located(exc) else str(exc), file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("subsume: interrupted", file=sys.stderr)
+        return 130
+    except ImportError as exc:
+        missing = getattr(exc, "name", None) or str(exc)
+        print(
+            f"subsume: this needs an optional dependency that is not installed ({missing});"
+            " install the matching extra, e.g. pip install 'subsume-robotics[serial,plot]'",
+            file=sys.stderr,
+        )
+        return 2
+    except BrokenPipeError:
+        return 1
+    return code
+
+
+def _is_located(exc: SubsumeError) -> bool:
+    from subsume.errors import ConfigError
+
+    return isinstance(exc, ConfigError)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,53 @@
+"""Loading robot and arena files, with every problem reported as FILE:LINE:COL."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from subsume.config.loader import Document, read_document, validate_document
+from subsume.config.robot import RobotConfig
+from subsume.errors import ConfigError
+
+__all__ = ["file_kind", "load_arena", "load_robot"]
+
+
+def load_robot(path: str | Path) -> RobotConfig:
+    """Load and fully check a robot file: fields, references, behaviour types and params."""
+    return validate_robot(read_document(path))
+
+
+def validate_robot(doc: Document) -> RobotConfig:
+    from subsume.stack import stack_problems  # the registry imports behaviours: keep it lazy
+
+    return validate_document(doc, RobotConfig, stack_problems)
+
+
+def load_arena(path: str | Path) -> Any:
+    """Load and check an arena file (returns an :class:`~subsume.config.arena.ArenaConfig`)."""
+    return validate_arena(read_document(path))
+
+
+def validate_arena(doc: Document) -> Any:
+    from subsume.config.arena import ArenaConfig
+
+    return validate_document(doc, ArenaConfig)
+
+
+def file_kind(doc: Document) -> str:
+    """``"robot"`` or ``"arena"``, judged by the top-level keys."""
+    data = doc.data
+    if isinstance(data, dict):
+        if "robot" in data or "behaviours" in data:
+            return "robot"
+        if "lamps" in data or "size_m" in data:
+            return "arena"
+    raise ConfigError(
+        [doc.problem((), "neither a robot file (no 'robot' key) nor an arena file (no 'lamps')")]
+    )
+
+
+def resolve_relative(base_file: str | Path, ref: str) -> Path:
+    """A path named inside a file, taken relative to that file's folder."""
+    p = Path(ref)
+    return p if p.is_absolute() else Path(base_file).parent / p

@@ -1,0 +1,77 @@
+"""Motor control: turns the arbitration winner into (left, right) powers.
+
+Named moves map to powers per robot; duty rules gate the motors while a given behaviour
+wins (robot4 switches them off on every third iteration while goal seeking dominates).
+Motor control publishes its own output as the ``motor`` signal, so a behaviour can bind to
+"are the powered wheels driving", as the seed's slip recovery reads its global variable.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from subsume.behaviour import Behaviour
+from subsume.config.robot import MotorConfig
+
+__all__ = ["MotorControl", "MotorState"]
+
+STOP = (0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class MotorState:
+    """What motor control sent in one iteration (the value of the ``motor`` signal)."""
+
+    #: Control iteration number, from 1.
+    iteration: int
+    left: float
+    right: float
+    #: The move name, ``"powers"`` for a raw (left, right) proposal, ``"stop"`` for none.
+    move: str
+    #: The behaviour in control, or None when nobody proposed.
+    winner: str | None
+    #: True when a duty rule switched the motors off this iteration.
+    gated: bool
+    #: True when the powered wheels are being driven forward (a duty-gated iteration of a
+    #: forward move still counts: the wheels are driving, only pulsed).
+    driving: bool
+    #: Since when the wheels have been driving forward without a break (``inf`` if not).
+    driving_since: float = math.inf
+
+
+class MotorControl:
+    """Maps the winner's proposal to powers, applying duty rules."""
+
+    def __init__(self, config: MotorConfig) -> None:
+        self.moves: dict[str, tuple[float, float]] = {"stop": STOP, **config.moves}
+        self._off_every = {rule.behaviour: rule.off_every for rule in config.duty}
+        self._owner: Behaviour | None = None
+        self._streak = 0
+        self._driving_since = math.inf
+        self.iteration = 0
+
+    def command(self, winner: Behaviour | None, now: float = 0.0) -> MotorState:
+        """The motor output of one control iteration at time ``now`` for ``winner``."""
+        self.iteration += 1
+        if winner is None:
+            self._owner, self._streak = None, 0
+            self._driving_since = math.inf
+            return MotorState(self.iteration, 0.0, 0.0, "stop", None, False, False)
+        if winner is self._owner:
+            self._streak += 1
+        else:
+            self._owner, self._streak = winner, 1
+        left, right = winner.powers
+        proposal = winner.proposal
+        move = proposal if isinstance(proposal, str) else "powers"
+        driving = left > 0.0 and right > 0.0
+        if not driving:
+            self._driving_since = math.inf
+        elif self._driving_since == math.inf:
+            self._driving_since = now
+        since = self._driving_since
+        n = self._off_every.get(winner.name)
+        if n is not None and self._streak % n == 0:
+            return MotorState(self.iteration, 0.0, 0.0, move, winner.name, True, driving, since)
+        return MotorState(self.iteration, left, right, move, winner.name, False, driving, since)

@@ -1,0 +1,373 @@
+"""The runtime: builds everything from a robot file and runs the control loop.
+
+Each control iteration: pick the winner from the current proposals, apply duty rules,
+send the powers, publish the ``motor`` signal, record the iteration. The motors are
+stopped on every way out of :meth:`Runtime.run`: normal end, exception, cancellation.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from subsume import __version__
+from subsume.arbiter import PriorityArbiter
+from subsume.backends.base import Backend, BackendEvent
+from subsume.behaviour import Behaviour, BehaviourState
+from subsume.config.robot import (
+    LightSensorConfig,
+    RangefinderConfig,
+    RobotConfig,
+    SensorConfig,
+    WheelEncoderConfig,
+)
+from subsume.motor import MotorControl, MotorState
+from subsume.signals import Signal, SignalBus
+from subsume.stack import build_stack
+from subsume.trace import TRACE_FORMAT, TraceWriter
+from subsume.vtime import VirtualTimeLoop
+
+__all__ = ["RunResult", "Runtime", "make_bus"]
+
+log = logging.getLogger("subsume")
+
+
+def initial_value(cfg: SensorConfig) -> Any:
+    """The value a sensor signal holds before its first reading."""
+    if isinstance(cfg, LightSensorConfig):
+        return (0.0,) * cfg.count
+    if isinstance(cfg, RangefinderConfig):
+        return (cfg.calibration.max_m,) * cfg.count
+    if isinstance(cfg, WheelEncoderConfig):
+        return 0
+    raise TypeError(f"unknown sensor config {cfg!r}")
+
+
+def make_bus(config: RobotConfig) -> SignalBus:
+    """A bus with one signal per declared sensor, plus the ``motor`` actuator signal."""
+    bus = SignalBus()
+    for name, cfg in config.sensors.items():
+        bus.add(
+            Signal(
+                name,
+                initial_value(cfg),
+                period_s=1.0 / cfg.rate_hz,
+                stale_after_periods=cfg.stale_after_periods,
+            )
+        )
+    bus.add(
+        Signal(
+            "motor",
+            MotorState(0, 0.0, 0.0, "stop", None, False, False),
+            period_s=1.0 / config.motor.rate_hz,
+        )
+    )
+    return bus
+
+
+@dataclass
+class RunResult:
+    """What a run did, for summaries, ``--json`` output and tests."""
+
+    seed: int
+    sim_time_s: float
+    wall_time_s: float
+    iterations: int
+    wins: dict[str, int]
+    events: list[BackendEvent]
+    failures: dict[str, str]
+    stopped_by: str
+    backend: dict[str, Any] = field(default_factory=dict)
+    trace: str | None = None
+    trace_sha256: str | None = None
+
+    @property
+    def control_share(self) -> dict[str, float]:
+        """Fraction of control iterations each behaviour won (``none``: nobody proposed)."""
+        n = max(self.iterations, 1)
+        return {name: count / n for name, count in self.wins.items()}
+
+    def count(self, kind: str) -> int:
+        return sum(1 for e in self.events if e.kind == kind)
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "seed": self.seed,
+            "sim_time_s": round(self.sim_time_s, 6),
+            "wall_time_s": round(self.wall_time_s, 6),
+            "iterations": self.iterations,
+            "bulbs_reached": self.backend.get("bulbs_reached", self.count("bulb_reached")),
+            "bucket_contacts": self.backend.get("bucket_contacts", self.count("bucket_contact")),
+            "stuck_events": self.count("stuck"),
+            "control_share": {k: round(v, 6) for k, v in self.control_share.items()},
+            "failures": self.failures,
+            "stopped_by": self.stopped_by,
+            "trace": self.trace,
+            "trace_sha256": self.trace_sha256,
+        }
+        extra = {k: v for k, v in self.backend.items() if k not in out}
+        out.update(extra)
+        return out
+
+
+class Runtime:
+    """Runs one robot on one backend for a duration, or until stopped.
+
+    >>> from subsume.backends.fake import FakeBackend
+    >>> from subsume.vtime import run_virtual
+    >>> rt = Runtime(config, FakeBackend(), seed=1)  # doctest: +SKIP
+    >>> result = run_virtual(rt.run(10.0))  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        config: RobotConfig,
+        backend: Backend,
+        *,
+        seed: int = 0,
+        trace: TraceWriter | None = None,
+        header: dict[str, Any] | None = None,
+        on_iteration: Callable[[Runtime, MotorState], None] | None = None,
+    ) -> None:
+        self.config = config
+        self.backend = backend
+        self.seed = seed
+        self.trace = trace
+        self._header_extra = header or {}
+        self.on_iteration = on_iteration
+        self.bus = make_bus(config)
+        backend.attach(self.bus)
+        self.behaviours = build_stack(config, self.bus, seed)
+        self.arbiter = PriorityArbiter(self.behaviours)
+        self.motor = MotorControl(config.motor)
+        self.events: list[BackendEvent] = []
+        self.wins: dict[str, int] = {b.name: 0 for b in self.behaviours}
+        self.wins["none"] = 0
+        self._stop = asyncio.Event()
+        self._stop_reason = "duration"
+        self._loop: asyncio.AbstractEventLoop | None = None
+        for b in self.behaviours:
+            b._emit = self._behaviour_event
+
+    def request_stop(self, reason: str = "stopped") -> None:
+        """End the run at the next opportunity (e.g. on SIGINT); motors stop as usual."""
+        self._stop_reason = reason
+        self._stop.set()
+
+    def _now(self) -> float:
+        return self._loop.time() if self._loop is not None else 0.0
+
+    def _behaviour_event(self, kind: str, data: dict[str, Any]) -> None:
+        self._record_event(BackendEvent(self._now(), kind, data))
+
+    def _record_event(self, event: BackendEvent) -> None:
+        self.events.append(event)
+        if self.trace is not None:
+            self.trace.write({"type": "event", "t": event.time_s, "kind": event.kind, **event.data})
+
+    async def run(self, duration_s: float | None = None) -> RunResult:
+        """Run for ``duration_s`` seconds of the loop's clock (None: until stopped)."""
+        loop = asyncio.get_running_loop()
+        self._loop = loop
+        if self.backend.virtual_time:
+            if not isinstance(loop, VirtualTimeLoop):
+                raise RuntimeError(f"the {self.backend.kind} backend needs a VirtualTimeLoop")
+            loop.set_stepper(self.backend)  # type: ignore[arg-type]
+        self.bus.bind(loop)
+        wall0 = time.perf_counter()
+        t0 = loop.time()
+        self._write_header()
+        tasks: list[asyncio.Task[None]] = []
+        control: asyncio.Task[None] | None = None
+        stopper: asyncio.Task[bool] | None = None
+        try:
+            await self.backend.open()
+            for b in self.behaviours:
+                tasks.append(loop.create_task(self._supervise(b), name=f"behaviour:{b.name}"))
+            control = loop.create_task(self._control(t0, duration_s), name="control")
+            stopper = loop.create_task(self._stop.wait(), name="stop")
+            await asyncio.wait({control, stopper}, return_when=asyncio.FIRST_COMPLETED)
+            if control.done():
+                control.result()  # re-raise a control failure
+        except asyncio.CancelledError:
+            self._stop_reason = "cancelled"
+            raise
+        except BaseException:
+            self._stop_reason = "error"
+            raise
+        finally:
+            self._shutdown(loop, control, stopper)
+            await self._finish(tasks)
+            try:
+                await self.backend.close()
+            finally:
+                if isinstance(loop, VirtualTimeLoop):
+                    loop.set_stepper(None)
+                result = self._result(loop.time() - t0, time.perf_counter() - wall0)
+                self._write_end(result)
+        return result
+
+    def _shutdown(
+        self,
+        loop: asyncio.AbstractEventLoop,
+        control: asyncio.Task[None] | None,
+        stopper: asyncio.Task[bool] | None,
+    ) -> None:
+        for t in (control, stopper):
+            if t is not None and not t.done():
+                t.cancel()
+        try:
+            self.backend.stop_motors()
+        except Exception:  # stopping must never hide the original error
+            log.exception("stopping the motors failed")
+        state = MotorState(self.motor.iteration, 0.0, 0.0, "stop", None, False, False)
+        self.bus["motor"].publish(state, loop.time())
+
+    async def _finish(self, tasks: list[asyncio.Task[None]]) -> None:
+        for t in tasks:
+            t.cancel()
+        if tasks:
+            await asyncio.gather(*tasks, return_exceptions=True)
+        for ev in self.backend.drain_events():
+            self._record_event(ev)
+
+    async def _supervise(self, b: Behaviour) -> None:
+        b.state = BehaviourState.RUNNING
+        try:
+            b.setup()
+            await b.run()
+            b.state = BehaviourState.DONE
+        except asyncio.CancelledError:
+            raise
+        except Exception as exc:
+            b.state = BehaviourState.FAILED
+            b.failure = f"{type(exc).__name__}: {exc}"
+            log.error("behaviour '%s' failed: %s", b.name, b.failure)
+            self._behaviour_event("behaviour_failed", {"behaviour": b.name, "error": b.failure})
+        finally:
+            b.release()
+            if b.state is not BehaviourState.RUNNING:
+                self.arbiter.remove(b)
+            try:
+                b.teardown()
+            except Exception as exc:
+                log.error("behaviour '%s' teardown failed: %s", b.name, exc)
+
+    async def _control(self, t0: float, duration_s: float | None) -> None:
+        loop = asyncio.get_running_loop()
+        period = 1.0 / self.config.motor.rate_hz
+        late_s = period * self.config.motor.late_after_periods
+        last = math.inf if duration_s is None else round(duration_s / period)
+        winner_of = self.arbiter.winner
+        command = self.motor.command
+        set_motors = self.backend.set_motors
+        publish = self.bus["motor"].publish
+        wins = self.wins
+        trace = self.trace
+        drain = self.backend.drain_events
+        hook = self.on_iteration
+        k = 0
+        while k < last:
+            k += 1
+            due = t0 + k * period
+            delay = due - loop.time()
+            if delay > 0:
+                await asyncio.sleep(delay)
+            now = loop.time()
+            if now - due > late_s:
+                self._record_event(
+                    BackendEvent(now, "late_iteration", {"iteration": k, "late_s": now - due})
+                )
+            winner = winner_of()
+            state = command(winner, now)
+            set_motors(state.left, state.right)
+            publish(state, now)
+            wins[state.winner or "none"] += 1
+            events = drain()
+            if events:
+                for ev in events:
+                    self._record_event(ev)
+            if trace is not None:
+                self._trace_iteration(now, state)
+            if hook is not None:
+                hook(self, state)
+
+    def _trace_iteration(self, now: float, state: MotorState) -> None:
+        assert self.trace is not None
+        pose = self.backend.pose()
+        self.trace.write(
+            {
+                "type": "it",
+                "k": state.iteration,
+                "t": now,
+                "pose": list(pose) if pose is not None else None,
+                "sensors": {n: self.bus[n].value for n in self.config.sensors if n in self.bus},
+                "proposals": {
+                    b.name: (None if b.proposal is None else b.proposal) for b in self.behaviours
+                },
+                "winner": state.winner,
+                "move": state.move,
+                "motor": [state.left, state.right],
+                "gated": state.gated,
+            }
+        )
+
+    def _write_header(self) -> None:
+        if self.trace is None:
+            return
+        import numpy
+        import pydantic
+        import pymunk
+
+        self.trace.write(
+            {
+                "type": "header",
+                "format": TRACE_FORMAT,
+                "seed": self.seed,
+                "robot": self.config.robot,
+                "config": self.config.model_dump(mode="json"),
+                "behaviours": [
+                    {"name": b.name, "priority": b.priority, "type": type(b).__name__}
+                    for b in self.arbiter.layers
+                ],
+                "control_period_s": 1.0 / self.config.motor.rate_hz,
+                "backend": self.backend.header(),
+                "versions": {
+                    "subsume": __version__,
+                    "pymunk": pymunk.version,
+                    "numpy": numpy.__version__,
+                    "pydantic": pydantic.VERSION,
+                },
+                **self._header_extra,
+            }
+        )
+
+    def _result(self, sim_s: float, wall_s: float) -> RunResult:
+        failures = {b.name: b.failure or "" for b in self.behaviours if b.failure}
+        return RunResult(
+            seed=self.seed,
+            sim_time_s=sim_s,
+            wall_time_s=wall_s,
+            iterations=self.motor.iteration,
+            wins=dict(self.wins),
+            events=list(self.events),
+            failures=failures,
+            stopped_by=self._stop_reason,
+            backend=self.backend.summary(),
+        )
+
+    def _write_end(self, result: RunResult) -> None:
+        if self.trace is None:
+            return
+        summary = result.to_json()
+        for volatile in ("wall_time_s", "trace", "trace_sha256"):
+            summary.pop(volatile, None)
+        self.trace.write({"type": "end", **summary})
+        self.trace.close()
+        result.trace = str(self.trace.path)
+        result.trace_sha256 = self.trace.sha256()

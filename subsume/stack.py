@@ -1,0 +1,102 @@
+"""Building a behaviour stack from a robot file, and checking that it can be built."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from pydantic import ValidationError
+
+from subsume.behaviour import Behaviour, Inputs, derive_rng
+from subsume.config.robot import RobotConfig
+from subsume.errors import BehaviourError, ConfigError
+from subsume.registry import resolve
+from subsume.signals import SignalBus
+
+__all__ = ["build_stack", "stack_problems"]
+
+Loc = tuple[str | int, ...]
+
+
+def _moves_in(value: Any) -> list[tuple[Loc, str]]:
+    if isinstance(value, str):
+        return [((), value)]
+    if isinstance(value, list | tuple):
+        return [((i,), v) for i, v in enumerate(value) if isinstance(v, str)]
+    if isinstance(value, Mapping):
+        return [((k,), v) for k, v in value.items() if isinstance(v, str)]
+    return []
+
+
+def stack_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
+    """Every problem that would stop the stack from being built, with its field path.
+
+    Resolves each behaviour type, validates its params against the type's model, checks
+    that its required input slots are bound (and no unknown slot is), and that every move
+    its params name is one of the robot's moves.
+    """
+    problems: list[tuple[Loc, str]] = list(config.reference_problems())
+    moves = {"stop", *config.motor.moves}
+    for i, bc in enumerate(config.behaviours):
+        here: Loc = ("behaviours", i)
+        try:
+            cls = resolve(bc.type)
+        except BehaviourError as exc:
+            problems.append(((*here, "type"), str(exc)))
+            continue
+        try:
+            params = cls.Params.model_validate(bc.params)
+        except ValidationError as exc:
+            for err in exc.errors(include_url=False):
+                msg = str(err["msg"]).removeprefix("Value error, ")
+                if err["type"] == "extra_forbidden":
+                    msg = f"unknown param for behaviour type '{bc.type}'"
+                elif err["type"] == "missing":
+                    msg = "required param is missing"
+                problems.append(((*here, "params", *err["loc"]), msg))
+            continue
+        slots = set(cls.INPUTS) | set(cls.OPTIONAL_INPUTS)
+        for slot in cls.INPUTS:
+            if slot not in bc.inputs:
+                problems.append(
+                    ((*here, "inputs"), f"behaviour type '{bc.type}' needs input '{slot}' bound")
+                )
+        for slot in bc.inputs:
+            if slot not in slots:
+                allowed = ", ".join(sorted(slots)) or "none"
+                problems.append(
+                    (
+                        (*here, "inputs", slot),
+                        f"behaviour type '{bc.type}' has no input slot '{slot}' (slots: {allowed})",
+                    )
+                )
+        for field in cls.MOVE_FIELDS:
+            for sub, move in _moves_in(getattr(params, field, None)):
+                if move not in moves:
+                    known = ", ".join(sorted(moves))
+                    problems.append(
+                        (
+                            (*here, "params", field, *sub),
+                            f"no move named '{move}' in motor.moves (moves: {known})",
+                        )
+                    )
+    return problems
+
+
+def build_stack(config: RobotConfig, bus: SignalBus, seed: int) -> list[Behaviour]:
+    """Instantiate every enabled behaviour with its params, inputs and seeded RNG."""
+    problems = stack_problems(config)
+    if problems:
+        raise ConfigError([f"{'.'.join(str(p) for p in loc)}: {msg}" for loc, msg in problems])
+    moves = {"stop": (0.0, 0.0), **config.motor.moves}
+    stack: list[Behaviour] = []
+    for bc in config.behaviours:
+        if not bc.enabled:
+            continue
+        cls = resolve(bc.type)
+        params = cls.Params.model_validate(bc.params)
+        inputs = Inputs({slot: bus[sig] for slot, sig in bc.inputs.items()})
+        stack.append(
+            cls(bc.name, params, inputs, derive_rng(seed, bc.name), moves, priority=bc.priority)
+        )
+    return stack

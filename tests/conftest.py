@@ -1,0 +1,106 @@
+"""Shared fixtures: small robot configs and scripted behaviours for runtime tests."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import pytest
+from pydantic import Field
+
+from subsume.backends.fake import FakeBackend
+from subsume.behaviour import Behaviour
+from subsume.config.base import StrictModel
+from subsume.config.robot import RobotConfig
+from subsume.registry import register
+from subsume.runtime import RunResult, Runtime
+from subsume.vtime import run_virtual
+
+REPO = Path(__file__).resolve().parent.parent
+MOVES = {
+    "forward": (0.8, 0.8),
+    "arc_left": (0.35, 0.8),
+    "arc_right": (0.8, 0.35),
+    "spin_left": (-0.6, 0.6),
+    "spin_right": (0.6, -0.6),
+    "back_arc_left": (0.0, -0.8),
+}
+
+
+class ScriptedParams(StrictModel):
+    #: (time, move or None): from that time on, propose the move (None: release).
+    script: list[tuple[float, str | None]] = Field(default_factory=list)
+    fail_at: float | None = None
+
+
+@register("t_scripted")
+class Scripted(Behaviour):
+    """Follows a timetable of proposals and counts how often it wakes (every 0.1 s)."""
+
+    Params = ScriptedParams
+
+    async def run(self) -> None:
+        p: ScriptedParams = self.params  # type: ignore[assignment]
+        loop = asyncio.get_running_loop()
+        self.wakeups = 0
+        plan = sorted(p.script, key=lambda e: e[0])
+        while True:
+            now = loop.time()
+            if p.fail_at is not None and now >= p.fail_at - 1e-9:
+                raise RuntimeError("scripted failure")
+            current = [m for t, m in plan if t <= now + 1e-9]
+            if current:
+                if current[-1] is None:
+                    self.release()
+                else:
+                    self.propose(current[-1])
+            self.wakeups += 1
+            await asyncio.sleep(0.1)
+
+
+def make_config(
+    behaviours: list[dict[str, Any]],
+    *,
+    duty: list[dict[str, Any]] | None = None,
+    sensors: Mapping[str, Any] | None = None,
+    rate_hz: float = 20.0,
+) -> RobotConfig:
+    data = {
+        "robot": "testbot",
+        "sensors": dict(
+            sensors
+            if sensors is not None
+            else {
+                "light": {"kind": "light", "count": 4},
+                "range": {"kind": "rangefinder", "count": 2},
+                "encoder": {"kind": "wheel_encoder"},
+            }
+        ),
+        "motor": {"rate_hz": rate_hz, "moves": MOVES, "duty": duty or []},
+        "behaviours": behaviours,
+        "backend": {"type": "fake"},
+    }
+    cfg = RobotConfig.model_validate(data)
+    assert cfg.reference_problems() == []
+    return cfg
+
+
+def run_fake(
+    config: RobotConfig,
+    duration: float,
+    *,
+    script: Mapping[str, Callable[[float], Any]] | None = None,
+    seed: int = 0,
+    **kwargs: Any,
+) -> tuple[RunResult, FakeBackend, Runtime]:
+    backend = FakeBackend(script)
+    runtime = Runtime(config, backend, seed=seed, **kwargs)
+    result = run_virtual(runtime.run(duration))
+    return result, backend, runtime
+
+
+@pytest.fixture
+def repo() -> Path:
+    return REPO
