@@ -26,6 +26,9 @@ test: $(VENV)/.installed-dev
 	$(BIN)/mypy
 	$(BIN)/pytest
 
+firmware:
+	$(MAKE) -C firmware
+
 bench: $(VENV)/.installed-dev
 	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done
 

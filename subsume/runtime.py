@@ -271,6 +271,7 @@ class Runtime:
         trace = self.trace
         drain = self.backend.drain_events
         hook = self.on_iteration
+        finished = self.backend.finished
         k = 0
         while k < last:
             k += 1
@@ -296,6 +297,9 @@ class Runtime:
                 self._trace_iteration(now, state)
             if hook is not None:
                 hook(self, state)
+            if finished():
+                self._stop_reason = "finished"
+                return
 
     def _trace_iteration(self, now: float, state: MotorState) -> None:
         assert self.trace is not None

@@ -39,6 +39,10 @@ class DeadlockError(RuntimeError):
     """Every task waits on something that can never happen in virtual time."""
 
 
+class StepperError(RuntimeError):
+    """A stepper did not move its own schedule forward, which would stall virtual time."""
+
+
 class _VirtualSelector(selectors.BaseSelector):
     """A selector that polls real file descriptors without blocking and advances time."""
 
@@ -120,6 +124,11 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         self._now = target
         if self._stepper is not None:
             self._stepper.advance_to(target)
+            if self._stepper.next_event_time() <= target:
+                raise StepperError(
+                    f"{type(self._stepper).__name__}.advance_to({target}) left its next event"
+                    " due at or before that time; a stepper must move its schedule forward"
+                )
         return []
 
 

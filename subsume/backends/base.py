@@ -63,6 +63,10 @@ class Backend(abc.ABC):
     async def close(self) -> None:
         """Stop the motors and release everything; safe to call twice."""
 
+    def finished(self) -> bool:
+        """True when the world says the episode is over (e.g. enough bulbs reached)."""
+        return False
+
     def drain_events(self) -> list[BackendEvent]:
         """Events since the last call."""
         return []

@@ -1,0 +1,158 @@
+"""The simulated backend: the pymunk world behind the :class:`~subsume.backends.base.Backend`
+interface, stepped inline as virtual time advances.
+
+Sensor models produce raw readings as the hardware would (ADC counts, encoder ticks); the
+same per-sensor calibration as on the serial backend turns them into the units behaviours
+use, so a stack runs unchanged on both.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+from subsume.backends.base import Backend, BackendEvent
+from subsume.backends.sim.world import World
+from subsume.calibration import calibrate_all
+from subsume.config.arena import ArenaConfig
+from subsume.config.robot import RobotConfig, WheelEncoderConfig
+from subsume.signals import Signal, SignalBus
+
+__all__ = ["SimBackend"]
+
+
+class _Channel:
+    """One sensor: how to read it, calibrate it, and when it is next due."""
+
+    __slots__ = ("convert", "count", "due", "name", "period_s", "signal")
+
+    def __init__(
+        self, signal: Signal[Any], period_s: float, convert: Callable[[tuple[int, ...]], Any]
+    ) -> None:
+        self.name = signal.name
+        self.signal = signal
+        self.period_s = period_s
+        self.convert = convert
+        self.count = 0
+        self.due = 0.0
+
+
+class SimBackend(Backend):
+    """robot4 (or any robot file) in a simulated arena, in virtual time."""
+
+    kind: ClassVar[str] = "sim"
+    virtual_time: ClassVar[bool] = True
+
+    def __init__(
+        self,
+        config: RobotConfig,
+        arena: ArenaConfig,
+        *,
+        seed: int = 0,
+        physics_dt_s: float = 0.01,
+    ) -> None:
+        super().__init__()
+        self.config = config
+        self.arena = arena
+        self.seed = seed
+        self.physics_dt_s = physics_dt_s
+        self.world: World | None = None
+        self._channels: list[_Channel] = []
+        self._t0 = 0.0
+        self._open = False
+        self._snapshot: dict[str, Any] | None = None
+
+    def attach(self, bus: SignalBus) -> None:
+        super().attach(bus)
+        self._channels = []
+        for name, cfg in self.config.sensors.items():
+            if isinstance(cfg, WheelEncoderConfig):
+                convert: Callable[[tuple[int, ...]], Any] = _first
+            else:
+                convert = _calibrator(cfg.calibration)
+            self._channels.append(_Channel(bus[name], 1.0 / cfg.rate_hz, convert))
+
+    def _build_world(self) -> World:
+        return World(
+            self.arena,
+            self.config.body,
+            self.config.sensors,
+            seed=self.seed,
+            physics_dt_s=self.physics_dt_s,
+        )
+
+    async def open(self) -> None:
+        self.world = self._build_world()
+        self._snapshot = self.world.snapshot()
+        self._t0 = asyncio.get_running_loop().time()
+        for ch in self._channels:
+            ch.count = 0
+            ch.due = self._t0
+        self._open = True
+        self.advance_to(self._t0)
+
+    def next_event_time(self) -> float:
+        if not self._open:
+            return math.inf
+        return min((ch.due for ch in self._channels), default=math.inf)
+
+    def advance_to(self, t: float) -> None:
+        world = self.world
+        if world is None or not self._open:
+            return
+        world.step_until(t - self._t0)
+        read = world.read_raw
+        for ch in self._channels:
+            if ch.due <= t + 1e-9:
+                ch.signal.publish(ch.convert(read(ch.name)), t)
+                ch.count += 1
+                ch.due = self._t0 + ch.count * ch.period_s
+
+    def set_motors(self, left: float, right: float) -> None:
+        self.last_motors = (left, right)
+        if self.world is not None:
+            self.world.set_wheels(left, right)
+
+    async def close(self) -> None:
+        self.stop_motors()
+        self._open = False
+
+    def finished(self) -> bool:
+        return self.world is not None and self.world.done
+
+    def drain_events(self) -> list[BackendEvent]:
+        if self.world is None:
+            return []
+        t0 = self._t0
+        return [BackendEvent(t0 + e.time_s, e.kind, e.data) for e in self.world.drain_events()]
+
+    def pose(self) -> tuple[float, float, float] | None:
+        return self.world.pose if self.world is not None else None
+
+    def summary(self) -> dict[str, Any]:
+        if self.world is None:
+            return {}
+        return {
+            "bulbs_reached": self.world.bulbs_reached,
+            "bucket_contacts": self.world.bucket_contacts,
+            "lit_lamp": self.world.lit_lamp,
+            "distance_m": round(self.world.travel_m, 4),
+            "arena": self.arena.name,
+        }
+
+    def header(self) -> dict[str, Any]:
+        snapshot = self._snapshot or self._build_world().snapshot()
+        return {"type": self.kind, "physics_dt_s": self.physics_dt_s, "arena": snapshot}
+
+
+def _first(raw: tuple[int, ...]) -> int:
+    return raw[0]
+
+
+def _calibrator(cfg: Any) -> Callable[[tuple[int, ...]], tuple[float, ...]]:
+    def convert(raw: tuple[int, ...]) -> tuple[float, ...]:
+        return calibrate_all(cfg, raw)
+
+    return convert
