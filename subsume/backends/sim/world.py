@@ -1,0 +1,686 @@
+"""The simulated arena: pymunk physics for a differential-drive robot, lamps and obstacles.
+
+The robot is driven the way pymunk's ``examples/tank.py`` drives its tank: a kinematic control
+body pulls the robot's body through a pivot joint and a gear joint whose forces are limited to
+what the motors can push. The robot's velocity is never set directly, so against a rock the
+body stalls while the wheels are still commanded, which is the slip the encoder must see, and
+it cannot tunnel through walls.
+
+>>> from subsume.config.arena import ArenaConfig, Lamp
+>>> from subsume.config.robot import BodyConfig
+>>> world = World(ArenaConfig(name="demo", lamps=[Lamp(position_m=(2.5, 2.5))]), BodyConfig(),
+...               {}, seed=1)
+>>> world.set_wheels(1.0, 1.0)
+>>> world.step_until(2.0)
+>>> round(world.pose[0], 1)
+0.8
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import pymunk
+
+try:
+    from pymunk._chipmunk_cffi import lib as _lib
+except ImportError:  # pragma: no cover - a pymunk without it gets the public API
+    _lib = None
+
+from subsume.backends.sim.sensors import (
+    BULB_SIZE_M2,
+    LAMP_GAIN_M2,
+    LIGHT_SENSOR_HEIGHT_M,
+    BodyState,
+    LampGeometry,
+    LightSensorModel,
+    RangefinderModel,
+    RayCaster,
+    WheelEncoderModel,
+)
+from subsume.config.arena import ArenaConfig, Obstacle, Rock
+from subsume.config.robot import (
+    BodyConfig,
+    LightSensorConfig,
+    RangefinderConfig,
+    WheelEncoderConfig,
+    clamp_power,
+)
+
+EventKind = Literal[
+    "bulb_reached", "bucket_contact", "wall_contact", "rock_contact", "lamp_contact"
+]
+SensorConfigs = Mapping[str, LightSensorConfig | RangefinderConfig | WheelEncoderConfig]
+
+#: Walls are boxes this thick outside the arena: far thicker than one step's travel.
+WALL_THICKNESS_M = 0.5
+#: Overlap chipmunk tolerates between touching shapes; its default (0.1) is meant for pixels.
+COLLISION_SLOP_M = 0.0005
+#: How far the robot must get from an obstacle before touching it again counts as a new touch.
+CONTACT_RELEASE_M = 0.02
+#: The robot's own shape category; every other category is one obstacle height.
+_ROBOT_CATEGORY = 1
+_MAX_HEIGHT_CLASSES = 31
+
+_COLLISION_ROBOT = 1
+_COLLISION_BUCKET = 2
+_COLLISION_WALL = 3
+_COLLISION_ROCK = 4
+_COLLISION_LAMP = 5
+
+
+def _position_of(body: pymunk.Body) -> pymunk.Vec2d:
+    return body.position
+
+
+def _angle_of(body: pymunk.Body) -> float:
+    return body.angle
+
+
+def _set_velocity_of(body: pymunk.Body, velocity: tuple[float, float]) -> None:
+    body.velocity = velocity
+
+
+def _gap_to_face(nx: float, ny: float, c: float) -> Callable[[float, float], float]:
+    return lambda x, y: nx * x + ny * y + c
+
+
+def _gap_to_shape(shape: pymunk.Shape) -> Callable[[float, float], float]:
+    return lambda x, y: shape.point_query((x, y)).distance
+
+
+@dataclass(frozen=True, slots=True)
+class WorldEvent:
+    """Something that happened in the arena, at simulated time ``time_s``."""
+
+    time_s: float
+    kind: EventKind
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+def derive_rng(seed: int, name: str) -> np.random.Generator:
+    """An independent generator for ``name``: the same seed and name give the same stream."""
+    return np.random.default_rng([seed & 0xFFFF_FFFF_FFFF_FFFF, zlib.crc32(name.encode())])
+
+
+class LampSchedule:
+    """Which lamp lights after the lit one is reached.
+
+    ``sequential`` takes the next index; ``random`` any other lamp; ``nearest`` and
+    ``farthest`` measure from the lamp just reached and choose among the lamps not yet lit in
+    this round, so that every lamp gets its turn before one repeats. The lamp just reached is
+    never chosen again unless it is the only one.
+    """
+
+    def __init__(
+        self,
+        policy: Literal["sequential", "random", "nearest", "farthest"],
+        positions_m: Sequence[tuple[float, float]],
+        first: int,
+        rng: np.random.Generator,
+    ) -> None:
+        self._policy = policy
+        self._positions = list(positions_m)
+        self._rng = rng
+        self._lit_this_round = {first}
+
+    def after(self, current: int) -> int:
+        count = len(self._positions)
+        if count == 1:
+            return current
+        if self._policy == "sequential":
+            return (current + 1) % count
+        others = [i for i in range(count) if i != current]
+        if self._policy == "random":
+            return others[int(self._rng.integers(len(others)))]
+        fresh = [i for i in others if i not in self._lit_this_round]
+        if not fresh:
+            self._lit_this_round = {current}
+            fresh = others
+        cx, cy = self._positions[current]
+
+        def distance(i: int) -> float:
+            x, y = self._positions[i]
+            return math.hypot(x - cx, y - cy)
+
+        pick = min if self._policy == "nearest" else max
+        chosen = pick(fresh, key=distance)
+        self._lit_this_round.add(chosen)
+        return chosen
+
+
+class World:
+    """The arena, the robot's body and its sensors, stepped one physics step at a time."""
+
+    def __init__(
+        self,
+        arena: ArenaConfig,
+        body: BodyConfig,
+        sensors: SensorConfigs,
+        seed: int,
+        physics_dt_s: float = 0.01,
+    ) -> None:
+        if not physics_dt_s > 0:
+            raise ValueError(f"physics_dt_s must be positive, not {physics_dt_s}")
+        self.arena = arena
+        self.body_config = body
+        self._dt = physics_dt_s
+        self._steps = 0
+        self._events: list[WorldEvent] = []
+        self.bulbs_reached = 0
+        self.bucket_contacts = 0
+
+        start_heading = math.radians(arena.start.heading_deg)
+        self._lamp_xy, self._bucket_xy, self._rock_xy, start_heading = self._place(
+            derive_rng(seed, "arena"), start_heading
+        )
+        self._check_start_is_clear()
+
+        self._space = space = pymunk.Space()
+        space.gravity = (0.0, 0.0)
+        space.collision_slop = COLLISION_SLOP_M
+
+        heights = sorted(
+            {arena.wall_height_m}
+            | {lamp.base_height_m for lamp in arena.lamps}
+            | {b.height_m for b in arena.buckets}
+            | {r.height_m for r in arena.rocks}
+        )
+        if len(heights) > _MAX_HEIGHT_CLASSES:
+            raise ValueError(
+                f"the arena has {len(heights)} different obstacle heights; the simulator"
+                f" tells at most {_MAX_HEIGHT_CLASSES} apart, so round some of them"
+            )
+        self._height_bits = {h: 1 << (i + 1) for i, h in enumerate(heights)}
+        self._shape_index: dict[pymunk.Shape, int] = {}
+        # Distance from a point to each obstacle's surface; pymunk's point_query builds a
+        # result object and costs ten times as much as these for circles and walls.
+        self._gap_to: dict[pymunk.Shape, Callable[[float, float], float]] = {}
+        self._wall_names: dict[pymunk.Shape, str] = {}
+        self._add_walls()
+        self._lamp_bases = [
+            self._add_circle(xy, lamp.base_radius_m, lamp.base_height_m, i, _COLLISION_LAMP)
+            for i, (lamp, xy) in enumerate(zip(arena.lamps, self._lamp_xy, strict=True))
+        ]
+        for i, (bucket, xy) in enumerate(zip(arena.buckets, self._bucket_xy, strict=True)):
+            self._add_circle(xy, bucket.radius_m, bucket.height_m, i, _COLLISION_BUCKET)
+        for i, (rock, xy) in enumerate(zip(arena.rocks, self._rock_xy, strict=True)):
+            self._add_rock(rock, xy, i)
+
+        self._body = self._add_robot(body, start_heading)
+        self._bind_body_accessors()
+        self._touching: set[pymunk.Shape] = set()
+        self._add_contact_handlers()
+
+        self._state = BodyState(arena.start.x_m, arena.start.y_m, start_heading)
+        self._state.lit_lamp = arena.first_lamp
+        self._reach2 = arena.reach_radius_m**2
+        # A lamp counts only when the robot enters its radius, not while it stays inside.
+        self._armed = not self._inside(arena.first_lamp)
+        self._schedule = LampSchedule(
+            arena.next_lamp, self._lamp_xy, arena.first_lamp, derive_rng(seed, "world")
+        )
+
+        self._v = 0.0
+        self._control_vx = 0.0
+        self._control_vy = 0.0
+        self._max_speed = body.max_speed_m_s
+        self._wheel_base = body.wheel_base_m
+        self._readers = self._build_sensors(sensors, seed)
+
+    # Time and control -----------------------------------------------------------------------
+
+    @property
+    def physics_dt_s(self) -> float:
+        return self._dt
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time: steps times the step, so it never drifts by summing."""
+        return self._steps * self._dt
+
+    def set_wheels(self, left: float, right: float) -> None:
+        """Command the motor powers, each clamped to [-1, 1]; NaN means 0."""
+        left = clamp_power(left)
+        right = clamp_power(right)
+        self._v = 0.5 * (left + right) * self._max_speed
+        self._control.angular_velocity = (right - left) / self._wheel_base * self._max_speed
+
+    def step(self) -> None:
+        """Advance one physics step, then record bulbs reached; contacts record themselves.
+
+        A contact is one event (and, for a bucket, one count) per touch: from the moment the
+        robot meets an obstacle until it has been ``CONTACT_RELEASE_M`` clear of it.
+        """
+        s = self._state
+        vx = self._v * s.cos_h
+        vy = self._v * s.sin_h
+        # Along the heading as it is now, so a body knocked round drives on its new heading.
+        # Setting costs more than the comparison, and driving straight repeats the same value.
+        if vx != self._control_vx or vy != self._control_vy:
+            self._set_velocity(self._control_handle, (vx, vy))
+            self._control_vx = vx
+            self._control_vy = vy
+        self._steps += 1
+        self._space.step(self._dt)
+
+        position = self._get_position(self._body_handle)
+        x = position.x
+        y = position.y
+        heading = self._get_angle(self._body_handle)
+        ch = math.cos(heading)
+        sh = math.sin(heading)
+        # The passive wheel rolls along the heading halfway through the step: the bisector of
+        # the old and new heading vectors points there.
+        mx = s.cos_h + ch
+        my = s.sin_h + sh
+        norm = math.sqrt(mx * mx + my * my)
+        if norm > 1e-9:
+            s.travel_m += ((x - s.x_m) * mx + (y - s.y_m) * my) / norm
+        s.x_m = x
+        s.y_m = y
+        s.heading_rad = heading
+        s.cos_h = ch
+        s.sin_h = sh
+        if self._touching:
+            self._release_touches(x, y)
+
+        lit = s.lit_lamp
+        if lit is not None:
+            lx, ly = self._lamp_xy[lit]
+            dx = lx - x
+            dy = ly - y
+            if dx * dx + dy * dy <= self._reach2:
+                if self._armed:
+                    self._reach(lit)
+            elif not self._armed:
+                self._armed = True
+
+    def step_until(self, t_s: float) -> None:
+        """Step while a whole step still fits before ``t_s`` (to half a step)."""
+        half = 0.5 * self._dt
+        step = self.step
+        while self._steps * self._dt + half <= t_s:
+            step()
+
+    # Observations ---------------------------------------------------------------------------
+
+    def read_raw(self, sensor_name: str) -> tuple[int, ...]:
+        """The raw readings the hardware would send: ADC counts, or ``(tick_count,)``."""
+        try:
+            reader = self._readers[sensor_name]
+        except KeyError:
+            known = ", ".join(sorted(self._readers)) or "none"
+            raise KeyError(f"no sensor named '{sensor_name}' (sensors: {known})") from None
+        return reader()
+
+    def sensor_model(
+        self, sensor_name: str
+    ) -> LightSensorModel | RangefinderModel | WheelEncoderModel:
+        """The model behind a sensor, for its noise-free values (``intensities``, ``distances``)."""
+        return self._models[sensor_name]
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        """``(x_m, y_m, heading_rad)``, the heading in [-pi, pi]."""
+        s = self._state
+        return (s.x_m, s.y_m, math.remainder(s.heading_rad, math.tau))
+
+    @property
+    def velocity(self) -> tuple[float, float]:
+        """The body's actual ``(forward_m_s, angular_rad_s)``."""
+        vx, vy = self._body.velocity
+        s = self._state
+        return (vx * s.cos_h + vy * s.sin_h, self._body.angular_velocity)
+
+    @property
+    def travel_m(self) -> float:
+        """Signed distance the body has really moved along its heading."""
+        return self._state.travel_m
+
+    @property
+    def lit_lamp(self) -> int | None:
+        return self._state.lit_lamp
+
+    @property
+    def done(self) -> bool:
+        """Whether the arena's ``end_after_bulbs`` has been met."""
+        goal = self.arena.end_after_bulbs
+        return goal is not None and self.bulbs_reached >= goal
+
+    def drain_events(self) -> list[WorldEvent]:
+        """The events since the previous drain, oldest first."""
+        events = self._events
+        self._events = []
+        return events
+
+    def snapshot(self) -> dict[str, Any]:
+        """The arena as placed for this seed, in plain JSON-ready types, for plots and traces."""
+        arena = self.arena
+        width, height = arena.size_m
+        corners = [(0.0, 0.0), (width, 0.0), (width, height), (0.0, height)]
+        rocks: list[dict[str, Any]] = []
+        for rock, (x, y) in zip(arena.rocks, self._rock_xy, strict=True):
+            item: dict[str, Any] = {"shape": rock.shape, "position_m": [x, y]}
+            if rock.size_m is None:
+                item["radius_m"] = rock.radius_m
+            else:
+                item["size_m"] = list(rock.size_m)
+                item["angle_deg"] = rock.angle_deg
+            item["height_m"] = rock.height_m
+            rocks.append(item)
+        return {
+            "name": arena.name,
+            "size_m": [width, height],
+            "ambient": arena.ambient,
+            "reach_radius_m": arena.reach_radius_m,
+            "walls": [
+                {
+                    "from_m": list(corners[i]),
+                    "to_m": list(corners[(i + 1) % 4]),
+                    "height_m": arena.wall_height_m,
+                }
+                for i in range(4)
+            ],
+            "lamps": [
+                {
+                    "position_m": [x, y],
+                    "base_radius_m": lamp.base_radius_m,
+                    "height_m": lamp.height_m,
+                    "power": lamp.power,
+                }
+                for lamp, (x, y) in zip(arena.lamps, self._lamp_xy, strict=True)
+            ],
+            "buckets": [
+                {"position_m": [x, y], "radius_m": b.radius_m, "height_m": b.height_m}
+                for b, (x, y) in zip(arena.buckets, self._bucket_xy, strict=True)
+            ],
+            "rocks": rocks,
+            "start": {
+                "x_m": arena.start.x_m,
+                "y_m": arena.start.y_m,
+                "heading_rad": self._start_heading,
+            },
+            "lit_lamp": self._state.lit_lamp,
+        }
+
+    # Building -------------------------------------------------------------------------------
+
+    def _place(
+        self, rng: np.random.Generator, heading: float
+    ) -> tuple[
+        list[tuple[float, float]], list[tuple[float, float]], list[tuple[float, float]], float
+    ]:
+        arena = self.arena
+        jitter = arena.randomise.positions_m
+        width, height = arena.size_m
+        sx, sy = arena.start.x_m, arena.start.y_m
+        clearance = self.body_config.radius_m + 0.02
+
+        def place(x: float, y: float, footprint: float) -> tuple[float, float]:
+            if jitter == 0.0:
+                return (x, y)
+            # Always draw two numbers, so one item's fallback never shifts the next one's.
+            dx, dy = rng.uniform(-jitter, jitter, 2).tolist()
+            nx = min(max(x + dx, footprint), width - footprint)
+            ny = min(max(y + dy, footprint), height - footprint)
+            if math.hypot(nx - sx, ny - sy) < footprint + clearance:
+                return (x, y)
+            return (nx, ny)
+
+        lamps = [place(*lamp.position_m, lamp.base_radius_m) for lamp in arena.lamps]
+        buckets = [place(*b.position_m, b.footprint_radius_m()) for b in arena.buckets]
+        rocks = [place(*r.position_m, r.footprint_radius_m()) for r in arena.rocks]
+        if arena.randomise.start_heading:
+            heading = float(rng.uniform(0.0, math.tau))
+        self._start_heading = heading
+        return lamps, buckets, rocks, heading
+
+    def _check_start_is_clear(self) -> None:
+        arena = self.arena
+        radius = self.body_config.radius_m
+        sx, sy = arena.start.x_m, arena.start.y_m
+        width, height = arena.size_m
+        if not (radius <= sx <= width - radius and radius <= sy <= height - radius):
+            raise ValueError(
+                f"the start ({sx:g}, {sy:g}) is closer to a wall than the robot's radius"
+                f" ({radius:g} m)"
+            )
+        solid: list[tuple[str, int, tuple[float, float], Obstacle | None, float]] = [
+            *(
+                ("lamp", i, xy, None, lamp.base_radius_m)
+                for i, (lamp, xy) in enumerate(zip(arena.lamps, self._lamp_xy, strict=True))
+            ),
+            *(
+                ("bucket", i, xy, b, b.footprint_radius_m())
+                for i, (b, xy) in enumerate(zip(arena.buckets, self._bucket_xy, strict=True))
+            ),
+            *(
+                ("rock", i, xy, r, r.footprint_radius_m())
+                for i, (r, xy) in enumerate(zip(arena.rocks, self._rock_xy, strict=True))
+            ),
+        ]
+        for kind, i, (x, y), _, footprint in solid:
+            if math.hypot(x - sx, y - sy) < radius + footprint:
+                raise ValueError(
+                    f"the start ({sx:g}, {sy:g}) overlaps {kind} {i} at ({x:g}, {y:g})"
+                )
+
+    def _obstacle_filter(self, height_m: float) -> pymunk.ShapeFilter:
+        return pymunk.ShapeFilter(categories=self._height_bits[height_m])
+
+    def _tall_filter(self, min_height_m: float) -> pymunk.ShapeFilter | None:
+        """A query filter that hits only obstacles at least ``min_height_m`` tall."""
+        mask = 0
+        for h, bit in self._height_bits.items():
+            if h >= min_height_m:
+                mask |= bit
+        return pymunk.ShapeFilter(mask=mask) if mask else None
+
+    def _add_walls(self) -> None:
+        width, height = self.arena.size_m
+        t = WALL_THICKNESS_M
+        # Each wall's box, and its inner face as (nx, ny, c): the gap is nx * x + ny * y + c.
+        walls = {
+            "south": ((-t, -t, width + t, 0.0), (0.0, 1.0, 0.0)),
+            "north": ((-t, height, width + t, height + t), (0.0, -1.0, height)),
+            "west": ((-t, -t, 0.0, height + t), (1.0, 0.0, 0.0)),
+            "east": ((width, -t, width + t, height + t), (-1.0, 0.0, width)),
+        }
+        static = self._space.static_body
+        for name, ((left, bottom, right, top), face) in walls.items():
+            shape = pymunk.Poly.create_box_bb(static, pymunk.BB(left, bottom, right, top))
+            self._finish_static(shape, self.arena.wall_height_m, _COLLISION_WALL)
+            self._wall_names[shape] = name
+            self._gap_to[shape] = _gap_to_face(*face)
+
+    def _add_circle(
+        self,
+        xy: tuple[float, float],
+        radius_m: float,
+        height_m: float,
+        index: int,
+        collision_type: int,
+    ) -> pymunk.Shape:
+        shape = pymunk.Circle(self._space.static_body, radius_m, xy)
+        self._finish_static(shape, height_m, collision_type)
+        self._shape_index[shape] = index
+        cx, cy = xy
+        self._gap_to[shape] = lambda x, y: math.hypot(x - cx, y - cy) - radius_m
+        return shape
+
+    def _add_rock(self, rock: Rock, xy: tuple[float, float], index: int) -> None:
+        if rock.size_m is None:
+            self._add_circle(xy, rock.radius_m, rock.height_m, index, _COLLISION_ROCK)
+            return
+        length, width = rock.size_m
+        transform = pymunk.Transform.translation(*xy).rotated(math.radians(rock.angle_deg))
+        half_l, half_w = 0.5 * length, 0.5 * width
+        corners = [(-half_l, -half_w), (half_l, -half_w), (half_l, half_w), (-half_l, half_w)]
+        shape = pymunk.Poly(self._space.static_body, corners, transform)
+        self._finish_static(shape, rock.height_m, _COLLISION_ROCK)
+        self._shape_index[shape] = index
+        self._gap_to[shape] = _gap_to_shape(shape)
+
+    def _finish_static(self, shape: pymunk.Shape, height_m: float, collision_type: int) -> None:
+        # Friction multiplies in chipmunk: with 1.0 here the robot's own friction decides.
+        shape.friction = 1.0
+        shape.elasticity = 0.0
+        shape.collision_type = collision_type
+        shape.filter = self._obstacle_filter(height_m)
+        self._space.add(shape)
+
+    def _add_robot(self, cfg: BodyConfig, heading: float) -> pymunk.Body:
+        space = self._space
+        moment = pymunk.moment_for_circle(cfg.mass_kg, 0.0, cfg.radius_m)
+        body = pymunk.Body(cfg.mass_kg, moment)
+        body.position = (self.arena.start.x_m, self.arena.start.y_m)
+        body.angle = heading
+        shape = pymunk.Circle(body, cfg.radius_m)
+        shape.friction = cfg.friction
+        shape.elasticity = 0.0
+        shape.collision_type = _COLLISION_ROBOT
+        shape.filter = pymunk.ShapeFilter(categories=_ROBOT_CATEGORY)
+        self._robot_shape = shape
+
+        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        control.position = body.position
+        control.angle = heading
+        self._control = control
+        # No position correction (max_bias 0): the joints only match velocities, up to the
+        # force and torque the drive has, like wheels with limited traction.
+        pivot = pymunk.PivotJoint(control, body, (0.0, 0.0), (0.0, 0.0))
+        pivot.max_bias = 0.0
+        pivot.max_force = cfg.max_force_n
+        gear = pymunk.GearJoint(control, body, 0.0, 1.0)
+        gear.max_bias = 0.0
+        # Each wheel pushes at most half the force, half a wheel base from the centre.
+        gear.max_force = cfg.max_force_n * 0.5 * cfg.wheel_base_m
+        space.add(body, shape, control, pivot, gear)
+        return body
+
+    def _bind_body_accessors(self) -> None:
+        # pymunk's Body properties wrap one C call each in an assert and a new Vec2d; calling
+        # the C functions pymunk itself calls saves about 1 us of a 3 us step. Without pymunk's
+        # cffi module the public properties do the same job.
+        body_handle = getattr(self._body, "_body", None)
+        control_handle = getattr(self._control, "_body", None)
+        if _lib is not None and body_handle is not None and control_handle is not None:
+            self._body_handle: Any = body_handle
+            self._control_handle: Any = control_handle
+            self._get_position: Callable[[Any], Any] = _lib.cpBodyGetPosition
+            self._get_angle: Callable[[Any], float] = _lib.cpBodyGetAngle
+            self._set_velocity: Callable[[Any, tuple[float, float]], None] = _lib.cpBodySetVelocity
+        else:  # pragma: no cover - only without pymunk's cffi module
+            self._body_handle = self._body
+            self._control_handle = self._control
+            self._get_position = _position_of
+            self._get_angle = _angle_of
+            self._set_velocity = _set_velocity_of
+
+    def _add_contact_handlers(self) -> None:
+        space = self._space
+        space.on_collision(_COLLISION_ROBOT, _COLLISION_BUCKET, begin=self._on_bucket)
+        space.on_collision(_COLLISION_ROBOT, _COLLISION_WALL, begin=self._on_wall)
+        space.on_collision(_COLLISION_ROBOT, _COLLISION_ROCK, begin=self._on_rock)
+        space.on_collision(_COLLISION_ROBOT, _COLLISION_LAMP, begin=self._on_lamp)
+
+    def _touch(self, arbiter: pymunk.Arbiter) -> pymunk.Shape | None:
+        """The obstacle in a beginning contact, or None if it is the same touch as before.
+
+        Chipmunk ends and begins a contact again when a body sliding along a curved surface
+        lifts off it for a step. A touch is new only once the robot has been at least
+        ``CONTACT_RELEASE_M`` clear of that obstacle since the previous one.
+        """
+        a, b = arbiter.shapes
+        other = b if a is self._robot_shape else a
+        if other in self._touching:
+            return None
+        self._touching.add(other)
+        return other
+
+    def _release_touches(self, x: float, y: float) -> None:
+        clear = self.body_config.radius_m + CONTACT_RELEASE_M
+        gap_to = self._gap_to
+        for shape in [s for s in self._touching if gap_to[s](x, y) > clear]:
+            self._touching.discard(shape)
+
+    def _on_bucket(self, arbiter: pymunk.Arbiter, _space: pymunk.Space, _data: Any) -> None:
+        other = self._touch(arbiter)
+        if other is not None:
+            self.bucket_contacts += 1
+            index = self._shape_index[other]
+            self._record("bucket_contact", {"bucket": index, "count": self.bucket_contacts})
+
+    def _on_wall(self, arbiter: pymunk.Arbiter, _space: pymunk.Space, _data: Any) -> None:
+        other = self._touch(arbiter)
+        if other is not None:
+            self._record("wall_contact", {"wall": self._wall_names[other]})
+
+    def _on_rock(self, arbiter: pymunk.Arbiter, _space: pymunk.Space, _data: Any) -> None:
+        other = self._touch(arbiter)
+        if other is not None:
+            self._record("rock_contact", {"rock": self._shape_index[other]})
+
+    def _on_lamp(self, arbiter: pymunk.Arbiter, _space: pymunk.Space, _data: Any) -> None:
+        other = self._touch(arbiter)
+        if other is not None:
+            self._record("lamp_contact", {"lamp": self._shape_index[other]})
+
+    def _record(self, kind: EventKind, data: dict[str, Any]) -> None:
+        self._events.append(WorldEvent(self.time_s, kind, data))
+
+    def _build_sensors(
+        self, sensors: SensorConfigs, seed: int
+    ) -> dict[str, Callable[[], tuple[int, ...]]]:
+        arena = self.arena
+        rays = RayCaster(self._space)
+        lamps = []
+        for i, (lamp, (x, y)) in enumerate(zip(arena.lamps, self._lamp_xy, strict=True)):
+            rise = lamp.height_m - LIGHT_SENSOR_HEIGHT_M
+            lamps.append(
+                LampGeometry(
+                    x_m=x,
+                    y_m=y,
+                    gain_m2=lamp.power * LAMP_GAIN_M2,
+                    d0_m2=rise * rise + BULB_SIZE_M2,
+                    # Only buckets and other shapes taller than the bulb cast a shadow.
+                    shadow_filter=self._tall_filter(lamp.height_m) if arena.shadows else None,
+                    base=rays.handle(self._lamp_bases[i]),
+                )
+            )
+        radius = self.body_config.radius_m
+        self._models: dict[str, LightSensorModel | RangefinderModel | WheelEncoderModel] = {}
+        for name, cfg in sensors.items():
+            rng = derive_rng(seed, f"sensor:{name}")
+            model: LightSensorModel | RangefinderModel | WheelEncoderModel
+            if isinstance(cfg, LightSensorConfig):
+                model = LightSensorModel(cfg, radius, lamps, arena.ambient, self._state, rays, rng)
+            elif isinstance(cfg, RangefinderConfig):
+                shape_filter = self._tall_filter(cfg.mount_height_m) or pymunk.ShapeFilter(mask=0)
+                model = RangefinderModel(cfg, radius, shape_filter, self._state, rays, rng)
+            else:
+                model = WheelEncoderModel(cfg, self._state)
+            self._models[name] = model
+        return {name: model.read for name, model in self._models.items()}
+
+    # Lamps ----------------------------------------------------------------------------------
+
+    def _inside(self, lamp: int) -> bool:
+        lx, ly = self._lamp_xy[lamp]
+        s = self._state
+        return (lx - s.x_m) ** 2 + (ly - s.y_m) ** 2 <= self._reach2
+
+    def _reach(self, lamp: int) -> None:
+        self.bulbs_reached += 1
+        nxt = self._schedule.after(lamp)
+        self._state.lit_lamp = nxt
+        self._armed = not self._inside(nxt)
+        self._record(
+            "bulb_reached", {"lamp": lamp, "next": nxt, "bulbs_reached": self.bulbs_reached}
+        )

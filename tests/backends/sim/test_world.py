@@ -1,0 +1,317 @@
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from subsume.backends.sim.world import LampSchedule, SensorConfigs, World, derive_rng
+from subsume.config.arena import ArenaConfig, Bucket, Lamp, Pose, Rock
+from subsume.config.robot import (
+    BodyConfig,
+    LightSensorConfig,
+    RangefinderConfig,
+    WheelEncoderConfig,
+)
+
+SIMS = Path(__file__).resolve().parents[3] / "sims"
+BODY = BodyConfig()
+ENCODER = WheelEncoderConfig(kind="wheel_encoder")
+ROBOT4_SENSORS: dict[str, LightSensorConfig | RangefinderConfig | WheelEncoderConfig] = {
+    "light": LightSensorConfig(kind="light"),
+    "range": RangefinderConfig(kind="rangefinder"),
+    "encoder": ENCODER,
+}
+
+
+def arena(**fields: Any) -> ArenaConfig:
+    """A bare 3 m arena with one lamp in the far corner, overridden by ``fields``."""
+    base: dict[str, Any] = {
+        "name": "test",
+        "size_m": (3.0, 3.0),
+        "lamps": [Lamp(position_m=(2.7, 2.7))],
+        "start": Pose(x_m=0.5, y_m=1.5, heading_deg=0.0),
+    }
+    base.update(fields)
+    return ArenaConfig(**base)
+
+
+def world(cfg: ArenaConfig, seed: int = 1, sensors: SensorConfigs | None = None) -> World:
+    return World(cfg, BODY, {"encoder": ENCODER} if sensors is None else sensors, seed=seed)
+
+
+def ticks(w: World) -> int:
+    return w.read_raw("encoder")[0]
+
+
+def test_driving_forward_in_the_open_reaches_max_speed_and_the_encoder_matches_the_distance() -> (
+    None
+):
+    w = world(arena(size_m=(6.0, 6.0), start=Pose(x_m=0.5, y_m=3.0, heading_deg=0.0)))
+    w.set_wheels(1.0, 1.0)
+    w.step_until(10.0)
+    x, y, heading = w.pose
+    travelled = math.hypot(x - 0.5, y - 3.0)
+    assert w.velocity[0] == pytest.approx(BODY.max_speed_m_s, rel=0.01)
+    assert travelled == pytest.approx(10.0 * BODY.max_speed_m_s, rel=0.02)
+    assert ticks(w) / ENCODER.ticks_per_m == pytest.approx(travelled, rel=0.01)
+    assert abs(heading) < 1e-6
+
+
+def test_driving_backwards_counts_the_encoder_down() -> None:
+    w = world(arena(start=Pose(x_m=2.0, y_m=1.5, heading_deg=0.0)))
+    w.set_wheels(-1.0, -1.0)
+    w.step_until(4.0)
+    assert w.pose[0] < 1.05
+    assert ticks(w) / ENCODER.ticks_per_m == pytest.approx(w.pose[0] - 2.0, rel=0.02)
+
+
+def test_pushing_against_a_rock_stalls_the_body_and_the_encoder_stops_counting() -> None:
+    w = world(arena(rocks=[Rock(position_m=(1.5, 1.5), radius_m=0.1)]))
+    w.set_wheels(1.0, 1.0)
+    w.step_until(5.0)
+    stalled_at = ticks(w)
+    x_stalled = w.pose[0]
+    w.step_until(10.0)
+    assert w.pose[0] == pytest.approx(1.5 - 0.1 - BODY.radius_m, abs=0.005)
+    assert abs(w.pose[0] - x_stalled) < 0.002
+    assert abs(ticks(w) - stalled_at) <= 1
+    assert abs(w.velocity[0]) < 0.01
+    assert [e.kind for e in w.drain_events()] == ["rock_contact"]
+
+
+def test_spinning_in_place_keeps_the_position_and_the_encoder_near_zero() -> None:
+    w = world(arena(start=Pose(x_m=1.5, y_m=1.5, heading_deg=0.0)))
+    w.set_wheels(-1.0, 1.0)
+    w.step_until(10.0)
+    x, y, _ = w.pose
+    assert math.hypot(x - 1.5, y - 1.5) < 0.005
+    assert abs(ticks(w)) <= 1
+    expected_rate = 2.0 * BODY.max_speed_m_s / BODY.wheel_base_m
+    assert w.velocity[1] == pytest.approx(expected_rate, rel=0.01)
+
+
+@pytest.mark.parametrize("heading_deg", range(0, 360, 30))
+def test_the_robot_cannot_leave_the_arena_driving_full_speed_at_a_wall(heading_deg: int) -> None:
+    w = world(arena(start=Pose(x_m=1.5, y_m=1.5, heading_deg=heading_deg)))
+    r = BODY.radius_m
+    for left, right in [(1.0, 1.0), (1.0, 0.7), (0.6, 1.0), (1.0, 1.0)]:
+        w.set_wheels(left, right)
+        for _ in range(1500):
+            w.step()
+            x, y, _ = w.pose
+            assert r - 0.005 <= x <= 3.0 - r + 0.005
+            assert r - 0.005 <= y <= 3.0 - r + 0.005
+    assert any(e.kind == "wall_contact" for e in w.drain_events())
+
+
+def test_pressing_against_a_wall_is_one_wall_contact() -> None:
+    w = world(arena(start=Pose(x_m=2.0, y_m=1.5, heading_deg=0.0)))
+    w.set_wheels(1.0, 1.0)
+    w.step_until(20.0)
+    assert w.pose[0] == pytest.approx(3.0 - BODY.radius_m, abs=0.005)
+    assert [(e.kind, e.data) for e in w.drain_events()] == [("wall_contact", {"wall": "east"})]
+
+
+def test_each_new_touch_of_a_box_rock_is_one_event() -> None:
+    rock = Rock(position_m=(1.5, 1.5), shape="box", size_m=(0.2, 0.4), angle_deg=10.0)
+    w = world(arena(rocks=[rock]))
+    for t, power in [(6.0, 1.0), (8.0, -1.0), (14.0, 1.0)]:
+        w.set_wheels(power, power)
+        w.step_until(t)
+    assert [(e.kind, e.data) for e in w.drain_events()] == [("rock_contact", {"rock": 0})] * 2
+
+
+def test_a_bucket_contact_is_counted_once_per_touch() -> None:
+    w = world(arena(buckets=[Bucket(position_m=(1.5, 1.5))]))
+    w.set_wheels(1.0, 1.0)
+    w.step_until(8.0)
+    assert w.bucket_contacts == 1
+    w.set_wheels(-1.0, -1.0)
+    w.step_until(10.0)
+    assert w.bucket_contacts == 1
+    w.set_wheels(1.0, 1.0)
+    w.step_until(15.0)
+    assert w.bucket_contacts == 2
+    contacts = [e for e in w.drain_events() if e.kind == "bucket_contact"]
+    assert [e.data for e in contacts] == [{"bucket": 0, "count": 1}, {"bucket": 0, "count": 2}]
+    assert contacts[0].time_s == pytest.approx((1.5 - 0.15 - 0.12 - 0.5) / 0.25, abs=0.05)
+
+
+def test_sliding_round_a_bucket_is_one_touch() -> None:
+    # Chipmunk ends and restarts this contact as the robot slides round the bucket.
+    w = world(arena(buckets=[Bucket(position_m=(1.5, 1.5))], start=Pose(x_m=0.5, y_m=1.7)))
+    w.set_wheels(1.0, 1.0)
+    w.step_until(8.0)
+    assert w.bucket_contacts == 1
+    assert [e.kind for e in w.drain_events()].count("bucket_contact") == 1
+
+
+def test_reaching_the_lit_lamp_records_bulb_reached_and_lights_the_next() -> None:
+    lamps = [Lamp(position_m=(2.0, 1.5)), Lamp(position_m=(0.5, 2.6))]
+    w = world(arena(lamps=lamps))
+    assert w.lit_lamp == 0
+    w.set_wheels(1.0, 1.0)
+    w.step_until(8.0)
+    assert w.bulbs_reached == 1
+    assert w.lit_lamp == 1
+    [event] = [e for e in w.drain_events() if e.kind == "bulb_reached"]
+    assert event.data == {"lamp": 0, "next": 1, "bulbs_reached": 1}
+    # The robot's centre is within reach_radius_m when it crosses x = 2.0 - 0.25.
+    assert event.time_s == pytest.approx((2.0 - 0.25 - 0.5) / 0.25, abs=0.05)
+
+
+def test_an_unlit_lamp_is_not_reached() -> None:
+    lamps = [Lamp(position_m=(2.7, 2.7)), Lamp(position_m=(2.0, 1.5))]
+    w = world(arena(lamps=lamps))
+    w.set_wheels(1.0, 1.0)
+    w.step_until(8.0)
+    assert w.bulbs_reached == 0
+    assert w.lit_lamp == 0
+
+
+def test_a_single_lamp_counts_again_only_after_the_robot_has_left_it() -> None:
+    w = world(arena(lamps=[Lamp(position_m=(2.0, 1.5))], end_after_bulbs=2))
+    w.set_wheels(1.0, 1.0)
+    w.step_until(8.0)
+    assert (w.bulbs_reached, w.lit_lamp, w.done) == (1, 0, False)
+    w.set_wheels(-1.0, -1.0)
+    w.step_until(12.0)
+    w.set_wheels(1.0, 1.0)
+    w.step_until(20.0)
+    assert (w.bulbs_reached, w.done) == (2, True)
+
+
+def test_the_sequential_schedule_takes_the_next_index_and_wraps() -> None:
+    schedule = LampSchedule("sequential", [(0, 0), (1, 0), (2, 0)], 0, derive_rng(1, "world"))
+    assert [schedule.after(i) for i in (0, 1, 2)] == [1, 2, 0]
+
+
+def test_the_random_schedule_never_picks_the_lamp_just_reached() -> None:
+    positions = [(float(i), 0.0) for i in range(4)]
+    schedule = LampSchedule("random", positions, 0, derive_rng(1, "world"))
+    current, seen = 0, set()
+    for _ in range(200):
+        nxt = schedule.after(current)
+        assert nxt != current
+        seen.add(nxt)
+        current = nxt
+    assert seen == {0, 1, 2, 3}
+
+
+def test_the_nearest_schedule_visits_every_lamp_before_repeating() -> None:
+    positions = [(0.0, 0.0), (1.0, 0.0), (3.0, 0.0), (6.0, 0.0)]
+    schedule = LampSchedule("nearest", positions, 0, derive_rng(1, "world"))
+    order = [0]
+    for _ in range(6):
+        order.append(schedule.after(order[-1]))
+    assert order[:4] == [0, 1, 2, 3]
+    assert len(set(order[3:7])) == 4
+
+
+def test_the_farthest_schedule_jumps_to_the_farthest_unlit_lamp() -> None:
+    positions = [(0.0, 0.0), (1.0, 0.0), (3.0, 0.0), (6.0, 0.0)]
+    schedule = LampSchedule("farthest", positions, 0, derive_rng(1, "world"))
+    assert schedule.after(0) == 3
+    assert schedule.after(3) == 1
+    assert schedule.after(1) == 2
+
+
+def _run(w: World) -> list[tuple[Any, ...]]:
+    record: list[tuple[Any, ...]] = []
+    for i, (left, right) in enumerate([(1.0, 1.0), (1.0, -1.0), (0.4, 1.0), (1.0, 1.0)] * 5):
+        w.set_wheels(left, right)
+        w.step_until((i + 1) * 1.5)
+        record.append((w.pose, w.read_raw("light"), w.read_raw("range"), w.read_raw("encoder")))
+    return record
+
+
+def test_the_same_seed_gives_the_same_trajectory_and_readings_bit_for_bit() -> None:
+    cfg = ArenaConfig.model_validate(yaml.safe_load((SIMS / "arena.yaml").read_text()))
+    first = _run(World(cfg, BODY, ROBOT4_SENSORS, seed=7))
+    second = _run(World(cfg, BODY, ROBOT4_SENSORS, seed=7))
+    assert first == second
+
+
+def test_a_different_seed_gives_different_sensor_noise() -> None:
+    cfg = arena()
+    a = World(cfg, BODY, ROBOT4_SENSORS, seed=1)
+    b = World(cfg, BODY, ROBOT4_SENSORS, seed=2)
+    assert [a.read_raw("light") for _ in range(5)] != [b.read_raw("light") for _ in range(5)]
+    assert a.pose == b.pose
+
+
+def test_time_is_the_step_count_times_the_step() -> None:
+    w = world(arena())
+    for _ in range(1000):
+        w.step()
+    assert w.time_s == 1000 * 0.01
+    w.step_until(10.504)
+    assert w.time_s == 1050 * 0.01
+    w.step_until(10.505)
+    assert w.time_s == 1051 * 0.01
+
+
+def test_wheel_powers_are_clamped_and_nan_means_stop() -> None:
+    w = world(arena())
+    w.set_wheels(5.0, 5.0)
+    w.step_until(2.0)
+    assert w.velocity[0] == pytest.approx(BODY.max_speed_m_s, rel=0.01)
+    w.set_wheels(math.nan, math.nan)
+    w.step_until(3.0)
+    assert abs(w.velocity[0]) < 1e-6
+
+
+def test_randomised_positions_move_by_at_most_the_jitter_and_repeat_per_seed() -> None:
+    cfg = arena(
+        buckets=[Bucket(position_m=(1.5, 1.5))],
+        rocks=[Rock(position_m=(2.0, 0.6))],
+        randomise={"positions_m": 0.1, "start_heading": True},
+    )
+    snaps = [World(cfg, BODY, {}, seed=s).snapshot() for s in (1, 1, 2)]
+    assert snaps[0] == snaps[1]
+    assert snaps[0] != snaps[2]
+    for snap in snaps:
+        bx, by = snap["buckets"][0]["position_m"]
+        assert abs(bx - 1.5) <= 0.1 and abs(by - 1.5) <= 0.1
+    assert snaps[0]["start"]["heading_rad"] != snaps[2]["start"]["heading_rad"]
+
+
+def test_a_start_on_top_of_a_bucket_is_refused() -> None:
+    with pytest.raises(ValueError, match="overlaps bucket 0"):
+        world(arena(buckets=[Bucket(position_m=(0.6, 1.5))]))
+
+
+def test_the_snapshot_describes_the_arena_for_plots() -> None:
+    w = world(arena(buckets=[Bucket(position_m=(1.5, 1.5))], rocks=[Rock(position_m=(2, 1))]))
+    snap = w.snapshot()
+    assert snap["size_m"] == [3.0, 3.0]
+    assert len(snap["walls"]) == 4
+    assert snap["buckets"] == [{"position_m": [1.5, 1.5], "radius_m": 0.15, "height_m": 0.4}]
+    assert snap["rocks"][0]["shape"] == "round"
+    assert snap["lamps"][0]["position_m"] == [2.7, 2.7]
+    assert snap["lit_lamp"] == 0
+
+
+def test_reading_an_unknown_sensor_names_the_known_ones() -> None:
+    with pytest.raises(KeyError, match="encoder"):
+        world(arena()).read_raw("sonar")
+
+
+@pytest.mark.parametrize("name", ["arena.yaml", "cluttered.yaml", "open.yaml"])
+def test_every_arena_file_runs_with_robot4s_sensors(name: str) -> None:
+    cfg = ArenaConfig.model_validate(yaml.safe_load((SIMS / name).read_text()))
+    w = World(cfg, BODY, ROBOT4_SENSORS, seed=3)
+    w.set_wheels(0.8, 1.0)
+    w.step_until(5.0)
+    assert len(w.read_raw("light")) == 4
+    assert len(w.read_raw("range")) == 2
+
+
+def test_derived_generators_are_independent_per_name_and_repeat_per_seed() -> None:
+    a = derive_rng(5, "sensor:light").standard_normal(3)
+    assert np.array_equal(a, derive_rng(5, "sensor:light").standard_normal(3))
+    assert not np.array_equal(a, derive_rng(5, "sensor:range").standard_normal(3))
