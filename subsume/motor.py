@@ -9,7 +9,7 @@ Motor control publishes its own output as the ``motor`` signal, so a behaviour c
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from subsume.behaviour import Behaviour
 from subsume.config.robot import MotorConfig
@@ -19,8 +19,7 @@ __all__ = ["MotorControl", "MotorState"]
 STOP = (0.0, 0.0)
 
 
-@dataclass(frozen=True, slots=True)
-class MotorState:
+class MotorState(NamedTuple):
     """What motor control sent in one iteration (the value of the ``motor`` signal)."""
 
     #: Control iteration number, from 1.

@@ -261,17 +261,12 @@ class Runtime:
     async def _control(self, t0: float, duration_s: float | None) -> None:
         loop = asyncio.get_running_loop()
         period = 1.0 / self.config.motor.rate_hz
-        late_s = period * self.config.motor.late_after_periods
         last = math.inf if duration_s is None else round(duration_s / period)
-        winner_of = self.arbiter.winner
-        command = self.motor.command
-        set_motors = self.backend.set_motors
-        publish = self.bus["motor"].publish
-        wins = self.wins
-        trace = self.trace
-        drain = self.backend.drain_events
-        hook = self.on_iteration
-        finished = self.backend.finished
+        iterate = self._iteration_step()
+        if isinstance(loop, VirtualTimeLoop):
+            await self._control_virtual(loop, iterate, t0, period, last)
+            return
+        late_s = period * self.config.motor.late_after_periods
         k = 0
         while k < last:
             k += 1
@@ -284,22 +279,73 @@ class Runtime:
                 self._record_event(
                     BackendEvent(now, "late_iteration", {"iteration": k, "late_s": now - due})
                 )
-            winner = winner_of()
-            state = command(winner, now)
+            if iterate(now):
+                return
+
+    async def _control_virtual(
+        self,
+        loop: VirtualTimeLoop,
+        iterate: Callable[[float], bool],
+        t0: float,
+        period: float,
+        last: float,
+    ) -> None:
+        # In virtual time each iteration runs as the instant's last callback: after every
+        # behaviour has reacted to that instant's readings and timers, whatever their order.
+        done: asyncio.Future[None] = loop.create_future()
+        count = 0
+
+        def tick() -> None:
+            nonlocal count
+            count += 1
+            try:
+                stop = iterate(loop.time())
+            except BaseException as exc:
+                if not done.done():
+                    done.set_exception(exc)
+                return
+            if stop or count >= last:
+                if not done.done():
+                    done.set_result(None)
+            else:
+                loop.call_last_at(t0 + (count + 1) * period, tick)
+
+        loop.call_last_at(t0 + period, tick)
+        try:
+            await done
+        finally:
+            loop.cancel_last(tick)
+
+    def _iteration_step(self) -> Callable[[float], bool]:
+        """One control iteration at time ``now``; returns True when the run should end."""
+        winner_of = self.arbiter.winner
+        command = self.motor.command
+        set_motors = self.backend.set_motors
+        publish = self.bus["motor"].publish
+        wins = self.wins
+        drain = self.backend.drain_events
+        finished = self.backend.finished
+        record = self._record_event
+
+        def iterate(now: float) -> bool:
+            state = command(winner_of(), now)
             set_motors(state.left, state.right)
             publish(state, now)
             wins[state.winner or "none"] += 1
             events = drain()
             if events:
                 for ev in events:
-                    self._record_event(ev)
-            if trace is not None:
+                    record(ev)
+            if self.trace is not None:
                 self._trace_iteration(now, state)
-            if hook is not None:
-                hook(self, state)
+            if self.on_iteration is not None:
+                self.on_iteration(self, state)
             if finished():
                 self._stop_reason = "finished"
-                return
+                return True
+            return False
+
+        return iterate
 
     def _trace_iteration(self, now: float, state: MotorState) -> None:
         assert self.trace is not None

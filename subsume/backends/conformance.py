@@ -12,6 +12,7 @@ on an ordinary event loop in real time (so keep ``seconds`` short).
 from __future__ import annotations
 
 import asyncio
+import itertools
 import math
 from collections.abc import Awaitable, Callable
 from typing import Any
@@ -121,7 +122,7 @@ async def check_timestamps_increase(make: Factory, config: RobotConfig, seconds:
     seen = await _open_for(backend, config, seconds)
     for name, readings in seen.items():
         stamps = [s for s, _ in readings]
-        if any(b <= a for a, b in zip(stamps, stamps[1:], strict=False)):
+        if any(b <= a for a, b in itertools.pairwise(stamps)):
             raise _fail(backend, f"sensor '{name}' timestamps do not strictly increase")
 
 

@@ -19,6 +19,7 @@ from subsume.signals import Signal, SignalBus
 __all__ = ["FakeBackend"]
 
 Script = Callable[[float], Any]
+_NO_EVENTS: list[BackendEvent] = []
 
 
 class FakeBackend(Backend):
@@ -63,23 +64,28 @@ class FakeBackend(Backend):
         self._t0 = self._loop.time()
         self._counts = [0] * len(self._signals)
         self._next = [self._t0] * len(self._signals)
+        self._scripts = [self.script.get(sig.name) for sig in self._signals]
+        self._soonest = self._t0
         self.opened = True
         self.advance_to(self._t0)
 
     def next_event_time(self) -> float:
         if not self.opened or self.closed:
             return math.inf
-        return min(self._next, default=math.inf)
+        return self._soonest
 
     def advance_to(self, t: float) -> None:
+        nxt = self._next
         for i, sig in enumerate(self._signals):
-            if self._next[i] <= t + 1e-12:
-                fn = self.script.get(sig.name)
+            if nxt[i] <= t + 1e-12:
+                fn = self._scripts[i]
                 sig.publish(fn(t) if fn is not None else sig.value, t)
                 self._counts[i] += 1
-                self._next[i] = self._t0 + self._counts[i] * sig.period_s
-        while self._pending_events and self._pending_events[0].time_s <= t:
-            self._events.append(self._pending_events.pop(0))
+                nxt[i] = self._t0 + self._counts[i] * sig.period_s
+        self._soonest = min(nxt, default=math.inf)
+        if self._pending_events:
+            while self._pending_events and self._pending_events[0].time_s <= t:
+                self._events.append(self._pending_events.pop(0))
 
     def set_motors(self, left: float, right: float) -> None:
         now = self._loop.time() if self._loop is not None else 0.0
@@ -92,5 +98,7 @@ class FakeBackend(Backend):
             self.closed = True
 
     def drain_events(self) -> list[BackendEvent]:
+        if not self._events:
+            return _NO_EVENTS
         out, self._events = self._events, []
         return out

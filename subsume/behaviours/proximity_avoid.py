@@ -7,6 +7,9 @@ the robot spin in place, orienting it away from the obstacle.
 
 from __future__ import annotations
 
+import asyncio
+import math
+
 from pydantic import Field, model_validator
 
 from subsume.behaviour import Behaviour
@@ -24,6 +27,9 @@ class ProximityAvoidParams(StrictModel):
     )
     right_sensors: list[int] = Field(
         default_factory=lambda: [1], description="indices of the sensors on the right side"
+    )
+    turn_past_s: float = Field(
+        0.3, ge=0, description="keep spinning this long after the readings clear, seconds"
     )
     spin_left_move: str = "spin_left"
     spin_right_move: str = "spin_right"
@@ -43,18 +49,26 @@ class ProximityAvoid(Behaviour):
     INPUTS = ("range",)
     MOVE_FIELDS = ("spin_left_move", "spin_right_move")
 
+    def setup(self) -> None:
+        p: ProximityAvoidParams = self.params  # type: ignore[assignment]
+        self._left = tuple(p.left_sensors)
+        self._right = tuple(p.right_sensors)
+        self._threshold, self._clear = p.threshold_m, p.clear_m
+        self._away_from_left, self._away_from_right = p.spin_right_move, p.spin_left_move
+
     def decide(self, readings: tuple[float, ...]) -> str | None:
         """The spin for these readings, or None when nothing is near (with hysteresis)."""
-        p: ProximityAvoidParams = self.params  # type: ignore[assignment]
-        limit = p.clear_m if self.proposal is not None else p.threshold_m
-        left = min(readings[i] for i in p.left_sensors)
-        right = min(readings[i] for i in p.right_sensors)
+        turning = self.proposal
+        limit = self._clear if turning is not None else self._threshold
+        lo, ro = self._left, self._right
+        left = readings[lo[0]] if len(lo) == 1 else min([readings[i] for i in lo])
+        right = readings[ro[0]] if len(ro) == 1 else min([readings[i] for i in ro])
         if left >= limit and right >= limit:
             return None
-        if self.proposal is not None:
-            return self.proposal  # type: ignore[return-value]  # keep turning the same way
+        if turning is not None:
+            return turning  # type: ignore[return-value]  # keep turning the same way
         # Turn away from the nearer side.
-        return p.spin_right_move if left <= right else p.spin_left_move
+        return self._away_from_left if left <= right else self._away_from_right
 
     async def run(self) -> None:
         p: ProximityAvoidParams = self.params  # type: ignore[assignment]
@@ -63,10 +77,21 @@ class ProximityAvoid(Behaviour):
         bad = [i for i in (*p.left_sensors, *p.right_sensors) if not 0 <= i < count]
         if bad:
             raise ValueError(f"sensor index {bad[0]} is out of range for {count} rangefinders")
+        loop = asyncio.get_running_loop()
+        clear_since = math.inf
         while True:
             move = self.decide(await rng.next())
             if move is None:
-                if self.proposal is not None:
+                if self.proposal is None:
+                    continue
+                # The beams clear before the body does: turn a little further, so the
+                # robot's shoulders clear the bucket too.
+                now = loop.time()
+                clear_since = min(clear_since, now)
+                if now - clear_since >= p.turn_past_s - 1e-9:
                     self.release()
-            elif move != self.proposal:
-                self.propose(move)
+                    clear_since = math.inf
+            else:
+                clear_since = math.inf
+                if move != self.proposal:
+                    self.propose(move)

@@ -40,7 +40,7 @@ class _Lazy(FakeBackend):
 
     def advance_to(self, t: float) -> None:
         # Keeps its schedule moving (as a stepper must) but never publishes.
-        self._next = [t + 0.05 for _ in self._next]
+        self._soonest = t + 0.05
 
     def stop_motors(self) -> None:
         pass

@@ -228,4 +228,6 @@ def test_bucket_avoidance_keeps_turning_until_clear_then_gives_control_back() ->
     assert by_t[0.9].winner == "cruise"
     assert by_t[1.2].winner == "avoid" and by_t[1.2].move == "spin_right"
     assert by_t[1.8].winner == "avoid"
-    assert by_t[2.2].winner == "cruise"
+    # Clear at 2.0 s, it turns on for turn_past_s (default 0.3 s) so the body clears too.
+    assert by_t[2.2].winner == "avoid"
+    assert by_t[2.4].winner == "cruise"

@@ -22,6 +22,8 @@ from subsume.signals import Signal, SignalBus
 
 __all__ = ["SimBackend"]
 
+_NO_EVENTS: list[BackendEvent] = []
+
 
 class _Channel:
     """One sensor: how to read it, calibrate it, and when it is next due."""
@@ -62,6 +64,7 @@ class SimBackend(Backend):
         self._channels: list[_Channel] = []
         self._t0 = 0.0
         self._open = False
+        self._soonest = math.inf
         self._snapshot: dict[str, Any] | None = None
 
     def attach(self, bus: SignalBus) -> None:
@@ -90,13 +93,12 @@ class SimBackend(Backend):
         for ch in self._channels:
             ch.count = 0
             ch.due = self._t0
+        self._soonest = self._t0
         self._open = True
         self.advance_to(self._t0)
 
     def next_event_time(self) -> float:
-        if not self._open:
-            return math.inf
-        return min((ch.due for ch in self._channels), default=math.inf)
+        return self._soonest if self._open else math.inf
 
     def advance_to(self, t: float) -> None:
         world = self.world
@@ -104,11 +106,15 @@ class SimBackend(Backend):
             return
         world.step_until(t - self._t0)
         read = world.read_raw
+        soonest = math.inf
         for ch in self._channels:
             if ch.due <= t + 1e-9:
                 ch.signal.publish(ch.convert(read(ch.name)), t)
                 ch.count += 1
                 ch.due = self._t0 + ch.count * ch.period_s
+            if ch.due < soonest:
+                soonest = ch.due
+        self._soonest = soonest
 
     def set_motors(self, left: float, right: float) -> None:
         self.last_motors = (left, right)
@@ -123,8 +129,8 @@ class SimBackend(Backend):
         return self.world is not None and self.world.done
 
     def drain_events(self) -> list[BackendEvent]:
-        if self.world is None:
-            return []
+        if self.world is None or not self.world.has_events:
+            return _NO_EVENTS
         t0 = self._t0
         return [BackendEvent(t0 + e.time_s, e.kind, e.data) for e in self.world.drain_events()]
 

@@ -353,6 +353,11 @@ class World:
         goal = self.arena.end_after_bulbs
         return goal is not None and self.bulbs_reached >= goal
 
+    @property
+    def has_events(self) -> bool:
+        """Whether anything happened since the previous drain (cheap to ask every iteration)."""
+        return bool(self._events)
+
     def drain_events(self) -> list[WorldEvent]:
         """The events since the previous drain, oldest first."""
         events = self._events
