@@ -14,7 +14,8 @@ sensors:
   # Four light sensors on the front of the robot (+ angles are to the left).
   light: {kind: light, count: 4, angles_deg: [-50, -15, 15, 50], rate_hz: 20}
   # Two optical rangefinders mounted high on the front: they see buckets, not rocks.
-  range: {kind: rangefinder, count: 2, angles_deg: [20, -20], mount_height_m: 0.30, rate_hz: 20}
+  # Angled 30 degrees out, so that together they cover the body's width a little ahead.
+  range: {kind: rangefinder, count: 2, angles_deg: [30, -30], mount_height_m: 0.30, rate_hz: 20}
   # Encoder on the passive wheel: it turns only when the robot really moves.
   encoder: {kind: wheel_encoder, ticks_per_m: 400, rate_hz: 10}
 
@@ -38,7 +39,7 @@ behaviours:
     type: proximity_avoid
     priority: 40
     inputs: {range: range}
-    params: {threshold_m: 0.35, clear_m: 0.45, left_sensors: [0], right_sensors: [1]}
+    params: {threshold_m: 0.40, clear_m: 0.50, turn_past_s: 0.3, left_sensors: [0], right_sensors: [1]}
   - name: slip_recovery
     type: slip_recovery
     priority: 30
@@ -48,7 +49,8 @@ behaviours:
     type: light_seek
     priority: 20
     inputs: {light: light}
-    params: {ambient: 0.25, contrast: 0.04, moves: [arc_right, forward, forward, arc_left]}
+    # The default arena's ambient light reads 0.15: a reading above 0.18 is a bulb in view.
+    params: {ambient: 0.18, contrast: 0.02, moves: [arc_right, forward, forward, arc_left]}
   - name: random_walk
     type: random_walk
     priority: 10

@@ -17,6 +17,7 @@ import hashlib
 import math
 import random
 from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from pydantic import BaseModel
@@ -25,9 +26,43 @@ from subsume.config.base import StrictModel
 from subsume.errors import SubsumeError
 from subsume.signals import Signal
 
-__all__ = ["Behaviour", "BehaviourState", "CommandError", "Inputs", "NoParams", "derive_rng"]
+__all__ = [
+    "Behaviour",
+    "BehaviourState",
+    "CommandError",
+    "Inputs",
+    "NoParams",
+    "SignalInfo",
+    "derive_rng",
+    "expect_kind",
+]
 
 Command = str | tuple[float, float]
+#: Keys of a trace event record that event data may not overwrite.
+RESERVED_EVENT_KEYS = frozenset({"type", "t", "kind", "behaviour"})
+
+
+@dataclass(frozen=True)
+class SignalInfo:
+    """What a behaviour's input slot is bound to, for configuration checks."""
+
+    #: The signal's name in the robot file.
+    name: str
+    #: ``light``, ``rangefinder``, ``wheel_encoder``, ``motor`` or ``link``.
+    kind: str
+    #: Readings per value (sensor ``count``), 1 for scalar signals.
+    count: int = 1
+
+
+def expect_kind(
+    slot: str, inputs: Mapping[str, SignalInfo], *kinds: str
+) -> list[tuple[tuple[str | int, ...], str]]:
+    """A problem when the signal bound to ``slot`` is not of one of ``kinds``."""
+    info = inputs.get(slot)
+    if info is None or info.kind in kinds:
+        return []
+    want = " or ".join(kinds)
+    return [(("inputs", slot), f"'{info.name}' is a {info.kind} signal; this slot needs {want}")]
 
 
 class NoParams(StrictModel):
@@ -155,8 +190,23 @@ class Behaviour:
         """Stop asking for control; the next layer down may take over."""
         self.proposal = None
 
+    @classmethod
+    def check_inputs(
+        cls, params: BaseModel, inputs: Mapping[str, SignalInfo]
+    ) -> list[tuple[tuple[str | int, ...], str]]:
+        """Problems with how this type's inputs are bound, as ``(field path, message)``.
+
+        Called by ``subsume check`` and before a run with the kind and size of the signal
+        bound to each slot; paths are relative to the behaviour's entry (``("params",
+        "moves")``). Override to reject, say, a light input bound to a rangefinder.
+        """
+        return []
+
     def emit(self, kind: str, **data: Any) -> None:
         """Record an event in the run (``self.emit("stuck", repeat=True)``)."""
+        reserved = RESERVED_EVENT_KEYS.intersection(data)
+        if reserved:
+            raise ValueError(f"event data may not use the keys {sorted(reserved)}")
         if self._emit is not None:
             self._emit(kind, {"behaviour": self.name, **data})
 

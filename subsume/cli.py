@@ -24,6 +24,17 @@ from subsume.errors import SubsumeError
 __all__ = ["main"]
 
 DEFAULT_ARENA = Path("sims/arena.yaml")
+#: Optional dependencies by top-level module, and the extra that installs each.
+OPTIONAL_MODULES = {
+    "serial": "serial",
+    "serial_asyncio_fast": "serial",
+    "matplotlib": "plot",
+    "PIL": "plot",
+    "rich": "plot",
+    "dask": "cluster",
+    "distributed": "cluster",
+    "pyarrow": "cluster",
+}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -105,11 +116,25 @@ def cmd_check(args: argparse.Namespace) -> int:
             if kind == "robot":
                 print(f"{path}: ok: {_robot_summary(validate_robot(doc))}")
             else:
-                print(f"{path}: ok: {_arena_summary(validate_arena(doc))}")
+                arena = validate_arena(doc)
+                _check_arena_fits_default_body(doc, arena)
+                print(f"{path}: ok: {_arena_summary(arena)}")
         except ConfigError as exc:
             print(str(exc), file=sys.stderr)
             status = 2
     return status
+
+
+def _check_arena_fits_default_body(doc: Any, arena: Any) -> None:
+    """Build the arena's world once with a default body: catches a start inside a bucket."""
+    from subsume.backends.sim.world import World
+    from subsume.config.robot import BodyConfig
+    from subsume.errors import ConfigError
+
+    try:
+        World(arena, BodyConfig(), {}, seed=0)
+    except ValueError as exc:
+        raise ConfigError([doc.problem(("start",), str(exc))]) from None
 
 
 def _robot_summary(cfg: Any) -> str:
@@ -164,7 +189,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     trace = TraceWriter(args.trace) if args.trace else None
     if backend_type == "sim":
         from subsume.backends.sim.backend import SimBackend
-        from subsume.config.files import load_arena
+        from subsume.config.files import validate_arena
+        from subsume.config.loader import read_document
+        from subsume.errors import ConfigError
 
         if args.arena is not None:
             arena_path = args.arena
@@ -172,9 +199,16 @@ def cmd_run(args: argparse.Namespace) -> int:
             arena_path = resolve_relative(args.config, config.backend.arena)
         else:
             arena_path = DEFAULT_ARENA
-        arena = load_arena(arena_path)
+        arena_doc = read_document(arena_path)
+        arena = validate_arena(arena_doc)
         physics_dt = config.backend.physics_dt_s if config.backend.type == "sim" else 0.01
         backend: Any = SimBackend(config, arena, seed=args.seed, physics_dt_s=physics_dt)
+        try:
+            backend.check()
+        except ValueError as exc:
+            # The arena and this robot do not fit together (say, the start overlaps a bucket
+            # for this body's radius): point at the arena's start.
+            raise ConfigError([arena_doc.problem(("start",), str(exc))]) from None
         header = {"arena_file": str(arena_path)}
     elif backend_type == "fake":
         from subsume.backends.fake import FakeBackend
@@ -288,14 +322,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("subsume: interrupted", file=sys.stderr)
         return 130
     except ImportError as exc:
-        missing = getattr(exc, "name", None) or str(exc)
+        root = (exc.name or "").split(".")[0]
+        if root not in OPTIONAL_MODULES:
+            raise
         print(
-            f"subsume: this needs an optional dependency that is not installed ({missing});"
-            " install the matching extra, e.g. pip install 'subsume-robotics[serial,plot]'",
+            f"subsume: this needs the optional dependency '{root}', which is not installed;"
+            f" install it with: pip install 'subsume-robotics[{OPTIONAL_MODULES[root]}]'",
             file=sys.stderr,
         )
         return 2
     except BrokenPipeError:
+        return 1
+    except Exception as exc:
+        # A failure while running (not a user mistake): say what broke in one line; the
+        # traceback is for developers, with --verbose.
+        if args.verbose:
+            raise
+        print(f"subsume: run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
     return code
 

@@ -168,7 +168,7 @@ class Runtime:
     def _record_event(self, event: BackendEvent) -> None:
         self.events.append(event)
         if self.trace is not None:
-            self.trace.write({"type": "event", "t": event.time_s, "kind": event.kind, **event.data})
+            self.trace.write({**event.data, "type": "event", "t": event.time_s, "kind": event.kind})
 
     async def run(self, duration_s: float | None = None) -> RunResult:
         """Run for ``duration_s`` seconds of the loop's clock (None: until stopped)."""
@@ -262,6 +262,8 @@ class Runtime:
         loop = asyncio.get_running_loop()
         period = 1.0 / self.config.motor.rate_hz
         last = math.inf if duration_s is None else round(duration_s / period)
+        if last <= 0:
+            return
         iterate = self._iteration_step()
         if isinstance(loop, VirtualTimeLoop):
             await self._control_virtual(loop, iterate, t0, period, last)
@@ -394,7 +396,8 @@ class Runtime:
                     "pydantic": pydantic.VERSION,
                 },
                 **self._header_extra,
-            }
+            },
+            exact=True,
         )
 
     def _result(self, sim_s: float, wall_s: float) -> RunResult:

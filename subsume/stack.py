@@ -7,7 +7,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from subsume.behaviour import Behaviour, Inputs, derive_rng
+from subsume.behaviour import Behaviour, Inputs, SignalInfo, derive_rng
 from subsume.config.robot import RobotConfig
 from subsume.errors import BehaviourError, ConfigError
 from subsume.registry import resolve
@@ -26,6 +26,14 @@ def _moves_in(value: Any) -> list[tuple[Loc, str]]:
     if isinstance(value, Mapping):
         return [((k,), v) for k, v in value.items() if isinstance(v, str)]
     return []
+
+
+def signal_info(config: RobotConfig, name: str) -> SignalInfo:
+    """The kind and size of the signal called ``name`` in this robot."""
+    sensor = config.sensors.get(name)
+    if sensor is not None:
+        return SignalInfo(name, sensor.kind, getattr(sensor, "count", 1))
+    return SignalInfo(name, name)
 
 
 def stack_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
@@ -70,6 +78,9 @@ def stack_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
                         f"behaviour type '{bc.type}' has no input slot '{slot}' (slots: {allowed})",
                     )
                 )
+        infos = {slot: signal_info(config, sig) for slot, sig in bc.inputs.items()}
+        if not any(loc[:3] == (*here, "inputs") for loc, _ in problems):
+            problems.extend(((*here, *loc), msg) for loc, msg in cls.check_inputs(params, infos))
         for field in cls.MOVE_FIELDS:
             for sub, move in _moves_in(getattr(params, field, None)):
                 if move not in moves:

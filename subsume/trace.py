@@ -29,10 +29,11 @@ def _round(value: Any) -> Any:
 
 
 class TraceWriter:
-    """Writes a trace line by line; every line is flushed as a whole.
+    """Writes a trace line by line, each line whole (the file is flushed on close).
 
-    Lines are written compactly with sorted keys and floats rounded to 5 decimals, so the
-    same run gives the same bytes.
+    Lines are written compactly with sorted keys; floats in iteration and event records are
+    rounded to 5 decimals (the header is written exactly), so the same run gives the same
+    bytes.
     """
 
     def __init__(self, path: str | Path) -> None:
@@ -41,10 +42,12 @@ class TraceWriter:
         self._hash = hashlib.sha256()
         self.lines = 0
 
-    def write(self, record: dict[str, Any]) -> None:
+    def write(self, record: dict[str, Any], *, exact: bool = False) -> None:
+        """Append one record; ``exact`` keeps floats unrounded (for the header)."""
         if self._file is None:
             return
-        line = json.dumps(_round(record), separators=(",", ":"), sort_keys=True) + "\n"
+        data = record if exact else _round(record)
+        line = json.dumps(data, separators=(",", ":"), sort_keys=True) + "\n"
         self._file.write(line)
         self._hash.update(line.encode())
         self.lines += 1

@@ -8,9 +8,11 @@ arc, straight ahead, or a right arc). It stays active while the light is sensed.
 
 from __future__ import annotations
 
-from pydantic import Field
+from collections.abc import Mapping
 
-from subsume.behaviour import Behaviour
+from pydantic import BaseModel, Field
+
+from subsume.behaviour import Behaviour, SignalInfo, expect_kind
 from subsume.config.base import StrictModel
 from subsume.registry import register
 
@@ -36,6 +38,22 @@ class LightSeek(Behaviour):
     Params = LightSeekParams
     INPUTS = ("light",)
     MOVE_FIELDS = ("moves",)
+
+    @classmethod
+    def check_inputs(
+        cls, params: BaseModel, inputs: Mapping[str, SignalInfo]
+    ) -> list[tuple[tuple[str | int, ...], str]]:
+        problems = expect_kind("light", inputs, "light")
+        light = inputs.get("light")
+        moves = getattr(params, "moves", [])
+        if not problems and light is not None and len(moves) != light.count:
+            problems.append(
+                (
+                    ("params", "moves"),
+                    f"{len(moves)} moves for {light.count} light sensors: give one per sensor",
+                )
+            )
+        return problems
 
     def setup(self) -> None:
         p: LightSeekParams = self.params  # type: ignore[assignment]

@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import asyncio
 import math
+from collections.abc import Mapping
 
-from pydantic import Field, model_validator
+from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import Behaviour
+from subsume.behaviour import Behaviour, SignalInfo, expect_kind
 from subsume.config.base import StrictModel
 from subsume.registry import register
 
@@ -48,6 +49,25 @@ class ProximityAvoid(Behaviour):
     Params = ProximityAvoidParams
     INPUTS = ("range",)
     MOVE_FIELDS = ("spin_left_move", "spin_right_move")
+
+    @classmethod
+    def check_inputs(
+        cls, params: BaseModel, inputs: Mapping[str, SignalInfo]
+    ) -> list[tuple[tuple[str | int, ...], str]]:
+        problems = expect_kind("range", inputs, "rangefinder")
+        rng = inputs.get("range")
+        if problems or rng is None:
+            return problems
+        for field in ("left_sensors", "right_sensors"):
+            for j, index in enumerate(getattr(params, field, [])):
+                if not 0 <= index < rng.count:
+                    problems.append(
+                        (
+                            ("params", field, j),
+                            f"sensor index {index} is out of range for {rng.count} rangefinders",
+                        )
+                    )
+        return problems
 
     def setup(self) -> None:
         p: ProximityAvoidParams = self.params  # type: ignore[assignment]

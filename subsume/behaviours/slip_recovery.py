@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import asyncio
 import math
+from collections.abc import Mapping
 
-from pydantic import Field
+from pydantic import BaseModel, Field
 
-from subsume.behaviour import Behaviour
+from subsume.behaviour import Behaviour, SignalInfo, expect_kind
 from subsume.config.base import StrictModel
 from subsume.motor import MotorState
 from subsume.registry import register
@@ -41,6 +42,15 @@ class SlipRecovery(Behaviour):
     Params = SlipRecoveryParams
     INPUTS = ("encoder", "drive")
     MOVE_FIELDS = ("spin_move", "back_arc_move")
+
+    @classmethod
+    def check_inputs(
+        cls, params: BaseModel, inputs: Mapping[str, SignalInfo]
+    ) -> list[tuple[tuple[str | int, ...], str]]:
+        return [
+            *expect_kind("encoder", inputs, "wheel_encoder"),
+            *expect_kind("drive", inputs, "motor"),
+        ]
 
     async def run(self) -> None:
         p: SlipRecoveryParams = self.params  # type: ignore[assignment]

@@ -109,7 +109,7 @@ def test_an_unknown_behaviour_type_is_an_error(tmp_path: Path) -> None:
 
 
 def test_a_bad_behaviour_param_is_an_error(tmp_path: Path) -> None:
-    text = ROBOT4.replace("threshold_m: 0.35", "threshold_m: near")
+    text = ROBOT4.replace("threshold_m: 0.40", "threshold_m: near")
     path = write(tmp_path, text)
     assert_one_error(
         path, line_of(text, "threshold_m: near"), "behaviours.0.params.threshold_m", "number"
@@ -177,3 +177,49 @@ def test_schema_is_json_schema_of_robot_files(capsys: pytest.CaptureFixture[str]
     assert schema["title"] == "RobotConfig"
     assert "behaviours" in schema["properties"]
     assert schema["additionalProperties"] is False
+
+
+def test_binding_a_slot_to_the_wrong_kind_of_signal_is_an_error(tmp_path: Path) -> None:
+    text = ROBOT4.replace("inputs: {light: light}", "inputs: {light: range}")
+    path = write(tmp_path, text)
+    assert_one_error(
+        path,
+        line_of(text, "inputs: {light: range}"),
+        "behaviours.2.inputs.light",
+        "'range' is a rangefinder signal; this slot needs light",
+    )
+
+
+def test_goal_seeking_needs_one_move_per_light_sensor(tmp_path: Path) -> None:
+    text = ROBOT4.replace("forward, forward, arc_left]", "forward, arc_left]")
+    path = write(tmp_path, text)
+    assert_one_error(
+        path, line_of(text, "forward, arc_left]"), "behaviours.2.params.moves", "3 moves for 4"
+    )
+
+
+def test_bucket_avoidance_sensor_indices_must_exist(tmp_path: Path) -> None:
+    text = ROBOT4.replace("right_sensors: [1]", "right_sensors: [2]")
+    path = write(tmp_path, text)
+    assert_one_error(
+        path,
+        line_of(text, "right_sensors: [2]"),
+        "behaviours.0.params.right_sensors.0",
+        "sensor index 2 is out of range for 2 rangefinders",
+    )
+
+
+def test_an_arena_whose_start_overlaps_a_bucket_is_a_located_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    arena = (REPO / "sims" / "arena.yaml").read_text()
+    bad = arena.replace("start: {x_m: 1.5, y_m: 1.5", "start: {x_m: 1.35, y_m: 2.3")
+    path = tmp_path / "arena.yaml"
+    path.write_text(bad)
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    line = line_of(bad, "start:")
+    assert err == f"{path}:{line}:1: start: the start (1.35, 2.3) overlaps bucket 0 at (1.35, 2.35)"
+    robot = str(REPO / "robots" / "robot4.yaml")
+    assert main(["run", robot, "--arena", str(path), "--duration", "1"]) == 2
+    assert "overlaps bucket 0" in capsys.readouterr().err

@@ -210,3 +210,17 @@ def test_request_stop_ends_the_run_and_stops_the_motors() -> None:
     assert result.stopped_by == "sigint"
     assert result.iterations == 20
     assert backend.last_motors == (0.0, 0.0)
+
+
+def test_a_run_shorter_than_half_a_period_has_no_iterations() -> None:
+    cfg = make_config([scripted("walk", 10, [(0.0, "forward")])])
+    result, backend, _ = run_fake(cfg, 0.01)
+    assert result.iterations == 0
+    assert backend.last_motors == (0.0, 0.0)
+
+
+def test_event_data_cannot_overwrite_the_records_own_fields() -> None:
+    cfg = make_config([scripted("walk", 10, [(0.0, "forward")])])
+    _, _, runtime = run_fake(cfg, 0.1)
+    with pytest.raises(ValueError, match="may not use the keys"):
+        runtime.behaviours[0].emit("oops", t=3)

@@ -77,6 +77,13 @@ class SimBackend(Backend):
                 convert = _calibrator(cfg.calibration)
             self._channels.append(_Channel(bus[name], 1.0 / cfg.rate_hz, convert))
 
+    def check(self) -> None:
+        """Build the world once, so that a robot that does not fit the arena fails early.
+
+        Raises ValueError with a sentence (e.g. the start overlaps a bucket for this body).
+        """
+        self._snapshot = self._build_world().snapshot()
+
     def _build_world(self) -> World:
         return World(
             self.arena,

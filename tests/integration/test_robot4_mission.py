@@ -1,0 +1,104 @@
+"""robot4 does its assignment in the default arena: finds bulbs, never touches buckets."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import pytest
+from conftest import REPO
+
+from subsume.backends.sim.backend import SimBackend
+from subsume.cli import main
+from subsume.config.files import load_arena, load_robot
+from subsume.runtime import RunResult, Runtime
+from subsume.trace import TraceWriter, read_trace
+from subsume.vtime import run_virtual
+
+ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")
+ARENA = load_arena(REPO / "sims" / "arena.yaml")
+SEEDS = range(20)
+
+
+def episode(seed: int, duration: float = 300.0) -> RunResult:
+    runtime = Runtime(ROBOT4, SimBackend(ROBOT4, ARENA, seed=seed), seed=seed)
+    return run_virtual(runtime.run(duration))
+
+
+@pytest.fixture(scope="module")
+def episodes() -> list[RunResult]:
+    return [episode(seed) for seed in SEEDS]
+
+
+def test_robot4_reaches_a_bulb_in_at_least_90_percent_of_episodes(
+    episodes: list[RunResult],
+) -> None:
+    reached = [r.backend["bulbs_reached"] >= 1 for r in episodes]
+    assert sum(reached) / len(reached) >= 0.9, [r.backend for r in episodes]
+
+
+def test_robot4_touches_a_bucket_in_at_most_5_percent_of_episodes(
+    episodes: list[RunResult],
+) -> None:
+    touched = [r.backend["bucket_contacts"] > 0 for r in episodes]
+    assert sum(touched) / len(touched) <= 0.05, [r.backend for r in episodes]
+
+
+def test_every_layer_takes_control_at_some_point(episodes: list[RunResult]) -> None:
+    for name in ("bucket_avoidance", "slip_recovery", "goal_seeking", "random_walk"):
+        assert sum(r.wins[name] for r in episodes) > 0, name
+
+
+def run_traced(tmp_path: Path, seed: int, name: str) -> Path:
+    path = tmp_path / name
+    runtime = Runtime(
+        ROBOT4, SimBackend(ROBOT4, ARENA, seed=seed), seed=seed, trace=TraceWriter(path)
+    )
+    run_virtual(runtime.run(30.0))
+    return path
+
+
+def test_the_same_seed_gives_a_byte_identical_trace(tmp_path: Path) -> None:
+    a = run_traced(tmp_path, 4, "a.jsonl").read_bytes()
+    b = run_traced(tmp_path, 4, "b.jsonl").read_bytes()
+    assert a == b
+
+
+def test_different_seeds_give_different_traces(tmp_path: Path) -> None:
+    a = run_traced(tmp_path, 4, "a.jsonl").read_bytes()
+    b = run_traced(tmp_path, 5, "b.jsonl").read_bytes()
+    assert a != b
+
+
+def test_the_trace_has_a_header_one_line_per_iteration_and_an_end(tmp_path: Path) -> None:
+    header, records = read_trace(run_traced(tmp_path, 2, "t.jsonl"))
+    assert header["seed"] == 2
+    assert header["robot"] == "robot4"
+    assert header["backend"]["arena"]["lamps"]
+    its = [r for r in records if r["type"] == "it"]
+    assert len(its) == 30 * 20
+    assert [r["k"] for r in its] == list(range(1, 601))
+    first = its[0]
+    assert set(first) >= {"t", "pose", "sensors", "proposals", "winner", "motor"}
+    assert set(first["proposals"]) == {b.name for b in ROBOT4.behaviours}
+    assert len(first["sensors"]["light"]) == 4
+    assert records[-1]["type"] == "end"
+    assert records[-1]["iterations"] == 600
+
+
+def test_run_json_reports_the_summary_and_the_trace_digest(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    trace = tmp_path / "run.jsonl"
+    robot = str(REPO / "robots" / "robot4.yaml")
+    code = main(["run", robot, "--seed", "1", "--duration", "20", "--trace", str(trace), "--json"])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("seed", "sim_time_s", "wall_time_s", "bulbs_reached", "bucket_contacts"):
+        assert key in out
+    assert out["stuck_events"] >= 0
+    assert out["sim_time_s"] == pytest.approx(20.0)
+    assert abs(sum(out["control_share"].values()) - 1.0) < 1e-6
+    assert out["trace"] == str(trace)
+    assert out["trace_sha256"] == hashlib.sha256(trace.read_bytes()).hexdigest()
