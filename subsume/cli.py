@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import importlib
 import json
 import logging
 import signal
@@ -24,6 +25,9 @@ from subsume.errors import SubsumeError
 __all__ = ["main"]
 
 DEFAULT_ARENA = Path("sims/arena.yaml")
+#: Commands that live in their own modules; each module has ``add_parsers(subparsers)``
+#: and must import its heavy dependencies (matplotlib, dask) only inside the command.
+COMMAND_MODULES: tuple[str, ...] = ()
 #: Optional dependencies by top-level module, and the extra that installs each.
 OPTIONAL_MODULES = {
     "serial": "serial",
@@ -100,6 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--freeze-after", type=_positive, default=None)
     p.add_argument("--unplug-after", type=_positive, default=None)
     p.set_defaults(func=cmd_emulate)
+
+    for module_name in COMMAND_MODULES:
+        importlib.import_module(module_name).add_parsers(sub)
     return parser
 
 
