@@ -1,0 +1,439 @@
+"""A faulty behaviour fails alone: logged by name, marked in the trace, the rest go on.
+
+Raising, hanging without an await, and proposing malformed commands are each tried against
+a healthy low layer that always proposes ``forward``. Hangs are CPU loops on the wall clock
+(``perf_counter``), bounded so that a broken watchdog fails the test instead of hanging it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any, ClassVar
+
+import pytest
+from conftest import MOVES, make_config
+
+from subsume.backends.fake import FakeBackend
+from subsume.behaviour import Behaviour, BehaviourState
+from subsume.config.base import StrictModel
+from subsume.config.robot import RobotConfig
+from subsume.registry import register
+from subsume.runtime import RunResult, Runtime
+from subsume.trace import TraceWriter, read_trace
+from subsume.vtime import VirtualTimeLoop, run_virtual
+from subsume.watchdog import BehaviourHang, Watchdog
+
+#: A hang that the watchdog fails to stop ends by itself after this long (wall clock).
+HANG_BOUND_S = 20.0
+
+
+def _spin_until(deadline: float) -> None:
+    """Hold the CPU (and the event loop) until ``deadline`` on the wall clock."""
+    while time.perf_counter() < deadline:
+        pass
+
+
+class FaultParams(StrictModel):
+    #: Virtual (or real) seconds after the start at which the fault happens.
+    at_s: float = 1.0
+    #: For hangs: hang inside setup() instead of run().
+    in_setup: bool = False
+    #: For malformed proposals: a key of MALFORMED.
+    case: str = "unknown_move"
+    #: For blocks: how long to hold the loop, wall-clock seconds.
+    block_s: float = 0.3
+    #: For hangs: how many BehaviourHang exceptions to swallow before giving in.
+    swallow: int = 0
+
+
+class _Fault(Behaviour):
+    Params = FaultParams
+
+    @property
+    def p(self) -> FaultParams:
+        return self.params  # type: ignore[return-value]
+
+    async def idle(self) -> None:
+        while True:
+            await asyncio.sleep(0.1)
+
+
+@register("t_fault_setup_raises")
+class SetupRaises(_Fault):
+    def setup(self) -> None:
+        raise RuntimeError("broken in setup")
+
+    async def run(self) -> None:
+        self.propose("spin_left")
+        await self.idle()
+
+
+@register("t_fault_raises_at_start")
+class RaisesAtStart(_Fault):
+    async def run(self) -> None:
+        self.propose("spin_left")
+        raise ValueError("broken at start")
+
+
+@register("t_fault_raises_later")
+class RaisesLater(_Fault):
+    async def run(self) -> None:
+        self.propose("spin_left")
+        await asyncio.sleep(self.p.at_s)
+        raise KeyError("broken later")
+
+
+@register("t_fault_hangs")
+class Hangs(_Fault):
+    """Proposes a spin, then holds the loop in a CPU loop that never awaits."""
+
+    def setup(self) -> None:
+        self.interrupted_after_s: list[float] = []
+        if self.p.in_setup:
+            self._hang()
+
+    def _hang(self) -> None:
+        start = time.perf_counter()
+        swallowed = 0
+        while True:
+            try:
+                _spin_until(start + HANG_BOUND_S)
+                return
+            except BehaviourHang:
+                self.interrupted_after_s.append(time.perf_counter() - start)
+                if swallowed >= self.p.swallow:
+                    raise
+                swallowed += 1
+
+    async def run(self) -> None:
+        self.propose("spin_left")
+        await asyncio.sleep(self.p.at_s)
+        self._hang()
+        await self.idle()
+
+
+@register("t_fault_blocks")
+class BlocksOnce(_Fault):
+    """Holds the loop once for ``block_s`` (a behaviour bug: a blocking call), then idles."""
+
+    async def run(self) -> None:
+        await asyncio.sleep(self.p.at_s)
+        _spin_until(time.perf_counter() + self.p.block_s)
+        await self.idle()
+
+
+#: Malformed commands, by case name: none of them may ever reach the motors.
+MALFORMED: dict[str, Any] = {
+    "unknown_move": "moonwalk",
+    "not_a_move": "full speed ahead",
+    "empty_move": "",
+    "nan_powers": (math.nan, 0.5),
+    "infinite_powers": (math.inf, -math.inf),
+    "out_of_range": (2, 0),
+    "negative_out_of_range": (0.5, -1.5),
+    "a_list": [0.5, 0.5],
+    "three_powers": (0.5, 0.5, 0.5),
+    "one_power": (0.5,),
+    "strings_as_powers": ("0.5", "0.5"),
+    "bools_as_powers": (True, False),
+    "none": None,
+    "a_number": 0.5,
+    "a_dict": {"left": 0.5, "right": 0.5},
+    "bytes": b"forward",
+}
+
+
+@register("t_fault_malformed")
+class ProposesMalformed(_Fault):
+    async def run(self) -> None:
+        self.propose("spin_left")
+        await asyncio.sleep(self.p.at_s)
+        self.propose(MALFORMED[self.p.case])
+        await self.idle()
+
+
+class RealTimeFake(FakeBackend):
+    """The fake backend on an ordinary loop and the wall clock."""
+
+    virtual_time: ClassVar[bool] = False
+
+
+def layer(name: str, type_name: str, priority: int, **params: Any) -> dict[str, Any]:
+    return {"name": name, "type": type_name, "priority": priority, "params": params}
+
+
+LOW = layer("low", "t_scripted", 10, script=[(0.0, "forward")])
+
+
+def stack(*faulty: dict[str, Any], late_after_periods: float | None = None) -> RobotConfig:
+    cfg = make_config([LOW, *faulty])
+    if late_after_periods is None:
+        return cfg
+    motor = cfg.motor.model_copy(update={"late_after_periods": late_after_periods})
+    return cfg.model_copy(update={"motor": motor})
+
+
+def powers_at(backend: FakeBackend, t: float) -> tuple[float, float]:
+    sent = [(lt, left, right) for lt, left, right in backend.motor_log if lt <= t + 1e-9]
+    return (sent[-1][1], sent[-1][2])
+
+
+def assert_never_out_of_range(backend: FakeBackend) -> None:
+    assert backend.motor_log
+    for _, left, right in backend.motor_log:
+        assert math.isfinite(left) and math.isfinite(right) and -1 <= left <= 1 and -1 <= right <= 1
+
+
+def run_traced(
+    cfg: RobotConfig, duration: float, tmp_path: Path, **kwargs: Any
+) -> tuple[RunResult, FakeBackend, Runtime, list[dict[str, Any]]]:
+    backend = FakeBackend()
+    runtime = Runtime(cfg, backend, trace=TraceWriter(tmp_path / "run.jsonl"), **kwargs)
+    result = run_virtual(runtime.run(duration))
+    _, records = read_trace(tmp_path / "run.jsonl")
+    assert records[-1]["type"] == "end"
+    return result, backend, runtime, records
+
+
+def run_real_time(cfg: RobotConfig, duration: float) -> tuple[RunResult, FakeBackend]:
+    backend = RealTimeFake()
+    runtime = Runtime(cfg, backend)
+    result = asyncio.run(runtime.run(duration))
+    return result, backend
+
+
+def failed_in_trace(records: list[dict[str, Any]]) -> dict[str, str]:
+    return {
+        r["behaviour"]: r["error"]
+        for r in records
+        if r["type"] == "event" and r["kind"] == "behaviour_failed"
+    }
+
+
+def behaviour(runtime: Runtime, name: str) -> Behaviour:
+    return next(b for b in runtime.behaviours if b.name == name)
+
+
+def assert_failed_alone(
+    name: str,
+    result: RunResult,
+    backend: FakeBackend,
+    runtime: Runtime,
+    records: list[dict[str, Any]],
+    caplog: pytest.LogCaptureFixture,
+    *,
+    after_s: float,
+) -> str:
+    """``name`` failed, and says so in the log and the trace; ``low`` drove on; powers sane."""
+    bad = behaviour(runtime, name)
+    assert bad.state is BehaviourState.FAILED
+    assert bad not in runtime.arbiter.layers
+    assert set(result.failures) == {name}
+    assert failed_in_trace(records) == result.failures
+    assert records[-1]["failures"] == result.failures
+    logged = [r.getMessage() for r in caplog.records if r.levelno == logging.ERROR]
+    assert f"behaviour '{name}' failed: {result.failures[name]}" in logged
+    assert behaviour(runtime, "low").state is BehaviourState.RUNNING
+    assert powers_at(backend, after_s) == MOVES["forward"]
+    assert result.stopped_by == "duration"
+    assert_never_out_of_range(backend)
+    return result.failures[name]
+
+
+@pytest.fixture(autouse=True)
+def _errors_logged(caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level(logging.WARNING, logger="subsume")
+
+
+# Raising ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("type_name", "message"),
+    [
+        ("t_fault_setup_raises", "RuntimeError: broken in setup"),
+        ("t_fault_raises_at_start", "ValueError: broken at start"),
+        ("t_fault_raises_later", "KeyError: 'broken later'"),
+    ],
+)
+def test_a_behaviour_that_raises_fails_alone_and_is_named_in_the_log_and_the_trace(
+    type_name: str, message: str, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("bad", type_name, 20, at_s=1.0))
+    result, backend, runtime, records = run_traced(cfg, 3.0, tmp_path)
+    error = assert_failed_alone("bad", result, backend, runtime, records, caplog, after_s=2.0)
+    assert error == message
+    assert result.iterations == 60
+
+
+def test_a_behaviour_that_raises_later_was_in_control_until_then(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("bad", "t_fault_raises_later", 20, at_s=1.0))
+    _, backend, _, records = run_traced(cfg, 3.0, tmp_path)
+    assert powers_at(backend, 0.95) == MOVES["spin_left"]
+    [failed] = [r for r in records if r["type"] == "event"]
+    assert failed["t"] == pytest.approx(1.0)
+
+
+# Hanging ------------------------------------------------------------------------------------
+
+
+@pytest.mark.timeout(30)
+def test_a_behaviour_that_hangs_is_failed_by_the_watchdog_after_one_wall_second(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("bad", "t_fault_hangs", 20, at_s=1.0))
+    result, backend, runtime, records = run_traced(cfg, 3.0, tmp_path)
+    error = assert_failed_alone("bad", result, backend, runtime, records, caplog, after_s=2.0)
+    assert error == "BehaviourHang: hung: no await for 1 s"
+    [interrupted] = behaviour(runtime, "bad").interrupted_after_s  # type: ignore[attr-defined]
+    assert 1.0 <= interrupted < 3.0
+    # Virtual time stood still while the loop was held: the hang is at the instant it began.
+    assert [r["t"] for r in records if r["type"] == "event"] == [pytest.approx(1.0)]
+    assert result.iterations == 60
+    assert result.wins["low"] == 41  # the iteration at 1.0 runs after the failure
+
+
+@pytest.mark.timeout(30)
+def test_a_behaviour_that_hangs_in_setup_is_failed_too(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("bad", "t_fault_hangs", 20, in_setup=True))
+    result, backend, runtime, records = run_traced(cfg, 2.0, tmp_path, hang_after_s=0.2)
+    error = assert_failed_alone("bad", result, backend, runtime, records, caplog, after_s=1.0)
+    assert error == "BehaviourHang: hung: no await for 0.2 s"
+    assert result.wins["low"] == result.iterations
+
+
+@pytest.mark.timeout(30)
+def test_a_behaviour_that_swallows_the_hang_is_interrupted_again(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("bad", "t_fault_hangs", 20, at_s=0.5, swallow=1))
+    result, backend, runtime, records = run_traced(cfg, 2.0, tmp_path, hang_after_s=0.2)
+    assert_failed_alone("bad", result, backend, runtime, records, caplog, after_s=1.0)
+    first, second = behaviour(runtime, "bad").interrupted_after_s  # type: ignore[attr-defined]
+    assert 0.2 <= first < second < HANG_BOUND_S / 2
+
+
+@pytest.mark.timeout(30)
+def test_a_loop_held_outside_any_behaviour_is_only_reported(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("walk", "t_scripted", 20, script=[(0.0, "spin_left")]))
+    blocked = []
+
+    def slow_hook(rt: Runtime, state: object) -> None:
+        if rt.motor.iteration == 10:
+            blocked.append(time.perf_counter())
+            _spin_until(time.perf_counter() + 0.5)
+
+    result, backend, _, records = run_traced(
+        cfg, 2.0, tmp_path, hang_after_s=0.2, on_iteration=slow_hook
+    )
+    assert blocked
+    assert result.failures == {}
+    warnings = [r for r in records if r["type"] == "event" and r["kind"] == "watchdog"]
+    assert warnings
+    assert all(w["task"] is None and w["stalled_s"] >= 0.2 for w in warnings)
+    assert any("watchdog: the event loop was held" in r.getMessage() for r in caplog.records)
+    assert result.iterations == 40
+    assert_never_out_of_range(backend)
+
+
+@pytest.mark.timeout(30)
+def test_a_hang_in_real_time_is_failed_and_the_late_iteration_reported(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    cfg = stack(layer("bad", "t_fault_hangs", 20, at_s=0.2))
+    wall = time.perf_counter()
+    result, backend = run_real_time(cfg, 1.5)
+    assert time.perf_counter() - wall < 5.0
+    assert set(result.failures) == {"bad"}
+    # Real time: the default is a few control periods (10 at 20 Hz: 0.5 s).
+    assert result.failures["bad"] == "BehaviourHang: hung: no await for 0.5 s"
+    assert result.count("behaviour_failed") == 1
+    late = [e.data["late_s"] for e in result.events if e.kind == "late_iteration"]
+    assert late and max(late) >= 0.4
+    assert powers_at(backend, math.inf) == (0.0, 0.0)  # the final stop
+    assert MOVES["forward"] in [(left, right) for _, left, right in backend.motor_log[-10:]]
+    assert_never_out_of_range(backend)
+
+
+@pytest.mark.timeout(30)
+def test_a_behaviour_that_blocks_in_real_time_gives_late_iterations_not_a_failure() -> None:
+    cfg = stack(layer("slow", "t_fault_blocks", 20, at_s=0.2, block_s=0.3), late_after_periods=2)
+    result, backend = run_real_time(cfg, 1.0)
+    assert result.failures == {}
+    late = [e for e in result.events if e.kind == "late_iteration"]
+    assert late
+    assert max(e.data["late_s"] for e in late) >= 0.2
+    assert result.count("watchdog") == 0
+    assert_never_out_of_range(backend)
+
+
+# Malformed commands -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("case", sorted(MALFORMED))
+def test_a_malformed_proposal_fails_the_behaviour_and_never_reaches_the_motors(
+    case: str, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("bad", "t_fault_malformed", 20, at_s=1.0, case=case))
+    result, backend, runtime, records = run_traced(cfg, 2.0, tmp_path)
+    error = assert_failed_alone("bad", result, backend, runtime, records, caplog, after_s=1.5)
+    assert error.startswith("CommandError: behaviour 'bad' proposed")
+    assert powers_at(backend, 0.95) == MOVES["spin_left"]
+    sent = {(left, right) for _, left, right in backend.motor_log}
+    assert sent <= {MOVES["spin_left"], MOVES["forward"], (0.0, 0.0)}
+
+
+# The watchdog itself ------------------------------------------------------------------------
+
+
+def test_the_previous_sigusr1_handler_is_back_after_a_run() -> None:
+    def mine(signum: int, frame: object) -> None:
+        pass
+
+    before = signal.signal(signal.SIGUSR1, mine)
+    try:
+        cfg = stack()
+        runtime = Runtime(cfg, FakeBackend())
+        armed = []
+        runtime.on_iteration = lambda rt, s: armed.append(rt.watchdog.armed)
+        run_virtual(runtime.run(1.0))
+        assert armed and all(armed)
+        assert not runtime.watchdog.armed
+        assert signal.getsignal(signal.SIGUSR1) is mine
+    finally:
+        signal.signal(signal.SIGUSR1, before)
+
+
+def test_off_the_main_thread_the_watchdog_stays_out_of_the_way() -> None:
+    outcome: list[object] = []
+
+    def run_in_thread() -> None:
+        try:
+            loop = VirtualTimeLoop()
+            try:
+                outcome.append(Watchdog().start(loop))
+            finally:
+                loop.close()
+            runtime = Runtime(stack(), FakeBackend())
+            outcome.append(run_virtual(runtime.run(1.0)).iterations)
+        except BaseException as exc:  # reported to the test below
+            outcome.append(exc)
+
+    before = signal.getsignal(signal.SIGUSR1)
+    thread = threading.Thread(target=run_in_thread)
+    thread.start()
+    thread.join(timeout=20)
+    assert outcome == [False, 20]
+    assert signal.getsignal(signal.SIGUSR1) is before
