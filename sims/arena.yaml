@@ -39,6 +39,8 @@ rocks:
   - {position_m: [2.72, 1.40], shape: box, size_m: [0.30, 0.12], angle_deg: 70}
   - {position_m: [0.25, 1.05], radius_m: 0.10}
   - {position_m: [1.70, 0.25], shape: box, size_m: [0.20, 0.14], angle_deg: 15}
+# No interior walls: the four outer walls are the only ones.
+walls: []
 # The robot starts in the middle of the ring of buckets, facing north.
 start: {x_m: 1.5, y_m: 1.5, heading_deg: 90}
 # The same arena every run; only the sensor noise and the behaviours' choices change with

@@ -39,6 +39,8 @@ rocks:
   - {position_m: [2.85, 2.8], radius_m: 0.08}
   - {position_m: [1.075, 0.873], radius_m: 0.06}
   - {position_m: [2.025, 1.967], radius_m: 0.06}
+# No interior walls: the four outer walls are the only ones.
+walls: []
 # Between the two left buckets of the bottom row, facing north.
 start: {x_m: 1.075, y_m: 0.25, heading_deg: 90}
 randomise: {positions_m: 0.0, start_heading: false}

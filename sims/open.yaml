@@ -23,6 +23,8 @@ buckets:
 rocks:
   - {position_m: [4.0, 4.2], radius_m: 0.10}
   - {position_m: [1.2, 3.0], shape: box, size_m: [0.40, 0.15], angle_deg: 45}
+# No interior walls: the four outer walls are the only ones.
+walls: []
 start: {x_m: 0.5, y_m: 0.5, heading_deg: 45}
 # Each seed moves every lamp, bucket and rock by up to 0.2 m and picks a start heading; the
 # obstacles are far enough apart that no shuffle closes a passage.

@@ -20,6 +20,7 @@ from subsume.arbiter import PriorityArbiter
 from subsume.backends.base import Backend, BackendEvent
 from subsume.behaviour import Behaviour, BehaviourState
 from subsume.config.robot import (
+    BumpSensorConfig,
     LightSensorConfig,
     RangefinderConfig,
     RobotConfig,
@@ -46,6 +47,8 @@ def initial_value(cfg: SensorConfig) -> Any:
     if isinstance(cfg, WheelEncoderConfig):
         return 0
     raise TypeError(f"unknown sensor config {cfg!r}")
+    if isinstance(cfg, BumpSensorConfig):
+        return (False, False)
 
 
 def make_bus(config: RobotConfig) -> SignalBus:

@@ -71,6 +71,21 @@ class Rock(Obstacle):
         return 0.5 * math.hypot(*self.size_m)
 
 
+class Wall(StrictModel):
+    """An interior wall: a straight segment, as thick and as tall as given."""
+
+    from_m: Point = Field(description="one end of the wall's centre line, metres")
+    to_m: Point = Field(description="the other end, metres")
+    height_m: float | None = Field(
+        default=None, gt=0, description="height; null: as tall as the outer walls"
+    )
+    thickness_m: float = Field(default=0.05, gt=0, description="thickness, metres")
+
+    def length_m(self) -> float:
+        """Length of the centre line."""
+        return math.dist(self.from_m, self.to_m)
+
+
 class Pose(StrictModel):
     """Where the robot starts."""
 
@@ -121,6 +136,9 @@ class ArenaConfig(StrictModel):
     )
     buckets: list[Bucket] = Field(default_factory=list)
     rocks: list[Rock] = Field(default_factory=list)
+    walls: list[Wall] = Field(
+        default_factory=list, description="interior walls, besides the four outer ones"
+    )
     start: Pose = Field(default_factory=Pose)
     randomise: Randomise = Field(default_factory=Randomise)
     end_after_bulbs: int | None = Field(
@@ -155,6 +173,17 @@ class ArenaConfig(StrictModel):
                     [x, y],
                     f"({x:g}, {y:g}) is outside the {width:g} m x {height:g} m arena",
                 )
+        for i, wall in enumerate(self.walls):
+            for end in ("from_m", "to_m"):
+                x, y = getattr(wall, end)
+                if not (0.0 <= x <= width and 0.0 <= y <= height):
+                    problem(
+                        ("walls", i, end),
+                        [x, y],
+                        f"({x:g}, {y:g}) is outside the {width:g} m x {height:g} m arena",
+                    )
+            if wall.length_m() == 0.0:
+                problem(("walls", i, "to_m"), list(wall.to_m), "a wall needs two different ends")
         if not (0.0 < self.start.x_m < width and 0.0 < self.start.y_m < height):
             problem(
                 ("start",),

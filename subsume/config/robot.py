@@ -123,8 +123,31 @@ class WheelEncoderConfig(_SensorBase):
     ticks_per_m: float = Field(400.0, gt=0, description="encoder ticks per metre of travel")
 
 
+class BumpSensorConfig(_SensorBase):
+    """A front bumper with two switches: ``(left, right)``, each true while pressed.
+
+    A touch within ``arc_deg`` of the heading closes the switch on its side; one within
+    ``both_within_deg`` of straight ahead pushes the whole bumper in and closes both.
+    """
+
+    kind: Literal["bump"]
+    rate_hz: float = Field(50.0, gt=0, le=1000, description="how often a reading is published")
+    arc_deg: float = Field(
+        180.0, gt=0, le=360, description="width of the bumper, centred on the heading, degrees"
+    )
+    both_within_deg: float = Field(
+        10.0, ge=0, description="a touch this close to straight ahead closes both switches"
+    )
+
+    @property
+    def count(self) -> int:
+        """Readings per value: the left and the right switch."""
+        return 2
+
+
 SensorConfig = Annotated[
-    LightSensorConfig | RangefinderConfig | WheelEncoderConfig, Field(discriminator="kind")
+    LightSensorConfig | RangefinderConfig | WheelEncoderConfig | BumpSensorConfig,
+    Field(discriminator="kind"),
 ]
 
 

@@ -17,7 +17,7 @@ from subsume.backends.base import Backend, BackendEvent
 from subsume.backends.sim.world import World
 from subsume.calibration import calibrate_all
 from subsume.config.arena import ArenaConfig
-from subsume.config.robot import RobotConfig, WheelEncoderConfig
+from subsume.config.robot import BumpSensorConfig, RobotConfig, WheelEncoderConfig
 from subsume.signals import Signal, SignalBus
 
 __all__ = ["SimBackend"]
@@ -73,6 +73,8 @@ class SimBackend(Backend):
         for name, cfg in self.config.sensors.items():
             if isinstance(cfg, WheelEncoderConfig):
                 convert: Callable[[tuple[int, ...]], Any] = _first
+            elif isinstance(cfg, BumpSensorConfig):
+                convert = _switches
             else:
                 convert = _calibrator(cfg.calibration)
             self._channels.append(_Channel(bus[name], 1.0 / cfg.rate_hz, convert))
@@ -162,6 +164,10 @@ class SimBackend(Backend):
 
 def _first(raw: tuple[int, ...]) -> int:
     return raw[0]
+
+
+def _switches(raw: tuple[int, ...]) -> tuple[bool, ...]:
+    return tuple(bool(r) for r in raw)
 
 
 def _calibrator(cfg: Any) -> Callable[[tuple[int, ...]], tuple[float, ...]]:

@@ -2,7 +2,7 @@
 
 Each model turns the body's pose (kept in a shared :class:`BodyState`) into the raw numbers
 the hardware sends: 10-bit ADC counts for the light sensors and rangefinders, a tick count for
-the passive-wheel encoder. Noise comes from a per-sensor seeded stream.
+the passive-wheel encoder, two switch states for a bumper. Noise comes from a per-sensor seeded stream.
 
 The hot paths use plain floats and ``math``: for four values, numpy's per-call overhead is
 larger than the arithmetic. Rays go through :class:`RayCaster`, which skips the result
@@ -20,6 +20,7 @@ import numpy as np
 import pymunk
 
 from subsume.config.robot import (
+    BumpSensorConfig,
     LightSensorConfig,
     RangefinderConfig,
     SharpIrCalibration,
@@ -353,3 +354,52 @@ class WheelEncoderModel:
 
     def read(self) -> tuple[int, ...]:
         return (math.floor(self._state.travel_m * self._ticks_per_m),)
+
+
+class BumpSensorModel:
+    """A front bumper's two switches, closed by the body's current pymunk contacts.
+
+    Each contact's direction from the centre (the collision normal, since the body is a disc)
+    is taken relative to the heading: within half of ``arc_deg`` to the left closes the left
+    switch, to the right the right one, within ``both_within_deg`` of straight ahead both. A
+    touch behind the bumper closes neither.
+    """
+
+    def __init__(
+        self, cfg: BumpSensorConfig, body: pymunk.Body, shape: pymunk.Shape, state: BodyState
+    ) -> None:
+        self._body = body
+        self._shape = shape
+        self._state = state
+        self._half_arc = math.radians(0.5 * cfg.arc_deg)
+        self._both = math.radians(cfg.both_within_deg)
+
+    def contact_angles(self) -> list[float]:
+        """Direction of each current contact, radians from the heading (+ = left)."""
+        angles: list[float] = []
+        heading = self._state.heading_rad
+
+        def visit(arbiter: pymunk.Arbiter) -> None:
+            if not arbiter.contact_point_set.points:
+                return
+            nx, ny = arbiter.normal
+            if arbiter.shapes[0] is not self._shape:
+                nx, ny = -nx, -ny
+            angles.append(math.remainder(math.atan2(ny, nx) - heading, math.tau))
+
+        self._body.each_arbiter(visit)
+        return angles
+
+    def read(self) -> tuple[int, ...]:
+        """``(left, right)``: 1 while that switch is pressed, else 0."""
+        left = right = 0
+        for angle in self.contact_angles():
+            if abs(angle) > self._half_arc:
+                continue
+            if abs(angle) <= self._both:
+                left = right = 1
+            elif angle > 0.0:
+                left = 1
+            else:
+                right = 1
+        return (left, right)

@@ -37,15 +37,17 @@ from subsume.backends.sim.sensors import (
     LAMP_GAIN_M2,
     LIGHT_SENSOR_HEIGHT_M,
     BodyState,
+    BumpSensorModel,
     LampGeometry,
     LightSensorModel,
     RangefinderModel,
     RayCaster,
     WheelEncoderModel,
 )
-from subsume.config.arena import ArenaConfig, Obstacle, Rock
+from subsume.config.arena import ArenaConfig, Obstacle, Rock, Wall
 from subsume.config.robot import (
     BodyConfig,
+    BumpSensorConfig,
     LightSensorConfig,
     RangefinderConfig,
     WheelEncoderConfig,
@@ -55,7 +57,10 @@ from subsume.config.robot import (
 EventKind = Literal[
     "bulb_reached", "bucket_contact", "wall_contact", "rock_contact", "lamp_contact"
 ]
-SensorConfigs = Mapping[str, LightSensorConfig | RangefinderConfig | WheelEncoderConfig]
+SensorConfigs = Mapping[
+    str, LightSensorConfig | RangefinderConfig | WheelEncoderConfig | BumpSensorConfig
+]
+SensorModel = LightSensorModel | RangefinderModel | WheelEncoderModel | BumpSensorModel
 
 #: Walls are boxes this thick outside the arena: far thicker than one step's travel.
 WALL_THICKNESS_M = 0.5
@@ -92,6 +97,21 @@ def _gap_to_face(nx: float, ny: float, c: float) -> Callable[[float, float], flo
 
 def _gap_to_shape(shape: pymunk.Shape) -> Callable[[float, float], float]:
     return lambda x, y: shape.point_query((x, y)).distance
+
+
+def _gap_to_segment(
+    a: tuple[float, float], b: tuple[float, float], half_thickness: float
+) -> Callable[[float, float], float]:
+    return lambda x, y: _segment_distance(a, b, x, y) - half_thickness
+
+
+def _segment_distance(a: tuple[float, float], b: tuple[float, float], x: float, y: float) -> float:
+    """Distance from ``(x, y)`` to the segment from ``a`` to ``b``."""
+    ax, ay = a
+    dx, dy = b[0] - ax, b[1] - ay
+    length2 = dx * dx + dy * dy
+    t = 0.0 if length2 == 0.0 else max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / length2))
+    return math.hypot(x - (ax + t * dx), y - (ay + t * dy))
 
 
 @dataclass(frozen=True, slots=True)
@@ -190,6 +210,7 @@ class World:
             | {lamp.base_height_m for lamp in arena.lamps}
             | {b.height_m for b in arena.buckets}
             | {r.height_m for r in arena.rocks}
+            | {self._wall_height(w) for w in arena.walls}
         )
         if len(heights) > _MAX_HEIGHT_CLASSES:
             raise ValueError(
@@ -311,7 +332,8 @@ class World:
     # Observations ---------------------------------------------------------------------------
 
     def read_raw(self, sensor_name: str) -> tuple[int, ...]:
-        """The raw readings the hardware would send: ADC counts, or ``(tick_count,)``."""
+        """The raw readings the hardware would send: ADC counts, ``(tick_count,)``, or
+        ``(left, right)`` switch states (0 or 1) for a bumper."""
         try:
             reader = self._readers[sensor_name]
         except KeyError:
@@ -319,9 +341,7 @@ class World:
             raise KeyError(f"no sensor named '{sensor_name}' (sensors: {known})") from None
         return reader()
 
-    def sensor_model(
-        self, sensor_name: str
-    ) -> LightSensorModel | RangefinderModel | WheelEncoderModel:
+    def sensor_model(self, sensor_name: str) -> SensorModel:
         """The model behind a sensor, for its noise-free values (``intensities``, ``distances``)."""
         return self._models[sensor_name]
 
@@ -385,12 +405,24 @@ class World:
             "ambient": arena.ambient,
             "reach_radius_m": arena.reach_radius_m,
             "walls": [
-                {
-                    "from_m": list(corners[i]),
-                    "to_m": list(corners[(i + 1) % 4]),
-                    "height_m": arena.wall_height_m,
-                }
-                for i in range(4)
+                *(
+                    {
+                        "from_m": list(corners[i]),
+                        "to_m": list(corners[(i + 1) % 4]),
+                        "height_m": arena.wall_height_m,
+                    }
+                    for i in range(4)
+                ),
+                # Interior walls carry their thickness; the outer ones stand outside the floor.
+                *(
+                    {
+                        "from_m": list(w.from_m),
+                        "to_m": list(w.to_m),
+                        "height_m": self._wall_height(w),
+                        "thickness_m": w.thickness_m,
+                    }
+                    for w in arena.walls
+                ),
             ],
             "lamps": [
                 {
@@ -475,6 +507,9 @@ class World:
                 raise ValueError(
                     f"the start ({sx:g}, {sy:g}) overlaps {kind} {i} at ({x:g}, {y:g})"
                 )
+        for i, wall in enumerate(arena.walls):
+            if _segment_distance(wall.from_m, wall.to_m, sx, sy) < radius + 0.5 * wall.thickness_m:
+                raise ValueError(f"the start ({sx:g}, {sy:g}) overlaps interior wall {i}")
 
     def _obstacle_filter(self, height_m: float) -> pymunk.ShapeFilter:
         return pymunk.ShapeFilter(categories=self._height_bits[height_m])
@@ -503,6 +538,15 @@ class World:
             self._finish_static(shape, self.arena.wall_height_m, _COLLISION_WALL)
             self._wall_names[shape] = name
             self._gap_to[shape] = _gap_to_face(*face)
+        for i, wall in enumerate(self.arena.walls):
+            half = 0.5 * wall.thickness_m
+            segment = pymunk.Segment(static, wall.from_m, wall.to_m, half)
+            self._finish_static(segment, self._wall_height(wall), _COLLISION_WALL)
+            self._wall_names[segment] = f"walls.{i}"
+            self._gap_to[segment] = _gap_to_segment(wall.from_m, wall.to_m, half)
+
+    def _wall_height(self, wall: Wall) -> float:
+        return wall.height_m if wall.height_m is not None else self.arena.wall_height_m
 
     def _add_circle(
         self,
@@ -660,15 +704,17 @@ class World:
                 )
             )
         radius = self.body_config.radius_m
-        self._models: dict[str, LightSensorModel | RangefinderModel | WheelEncoderModel] = {}
+        self._models: dict[str, SensorModel] = {}
         for name, cfg in sensors.items():
             rng = derive_rng(seed, f"sensor:{name}")
-            model: LightSensorModel | RangefinderModel | WheelEncoderModel
+            model: SensorModel
             if isinstance(cfg, LightSensorConfig):
                 model = LightSensorModel(cfg, radius, lamps, arena.ambient, self._state, rays, rng)
             elif isinstance(cfg, RangefinderConfig):
                 shape_filter = self._tall_filter(cfg.mount_height_m) or pymunk.ShapeFilter(mask=0)
                 model = RangefinderModel(cfg, radius, shape_filter, self._state, rays, rng)
+            elif isinstance(cfg, BumpSensorConfig):
+                model = BumpSensorModel(cfg, self._body, self._robot_shape, self._state)
             else:
                 model = WheelEncoderModel(cfg, self._state)
             self._models[name] = model
