@@ -46,9 +46,9 @@ def initial_value(cfg: SensorConfig) -> Any:
         return (cfg.calibration.max_m,) * cfg.count
     if isinstance(cfg, WheelEncoderConfig):
         return 0
-    raise TypeError(f"unknown sensor config {cfg!r}")
     if isinstance(cfg, BumpSensorConfig):
         return (False, False)
+    raise TypeError(f"unknown sensor config {cfg!r}")
 
 
 def make_bus(config: RobotConfig) -> SignalBus:
