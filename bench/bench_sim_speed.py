@@ -9,7 +9,7 @@ on the 100 Hz pymunk world (``World.step()`` every 0.01 s), two ways:
   advances and publishing each sensor at its own rate.
 * **flat**: one plain ``for`` loop over the physics steps of the same ``World`` (same arena,
   body, sensor models and seed), no asyncio: it reads each sensor at its configured rate with
-  ``World.read_raw`` + ``calibrate_all`` exactly as ``SimBackend`` does, and runs robot4's
+  ``World.read_raw`` + ``make_calibrator`` exactly as ``SimBackend`` does, and runs robot4's
   control law written out by hand: bucket avoidance (hysteresis, ``turn_past_s``), slip
   recovery (an encoder poll every ``poll_interval_s``, spin / back-arc timers, the recent
   window), light seeking (ambient, contrast, brightest sensor), random walk (its own seeded
@@ -50,7 +50,7 @@ from typing import Any
 from subsume.backends.sim.backend import SimBackend
 from subsume.backends.sim.world import World
 from subsume.behaviour import derive_rng
-from subsume.calibration import calibrate_all
+from subsume.calibration import make_calibrator
 from subsume.config.arena import ArenaConfig
 from subsume.config.files import load_arena, load_robot
 from subsume.config.robot import (
@@ -186,7 +186,8 @@ def run_flat(
     assert isinstance(light_cfg, LightSensorConfig)
     assert isinstance(range_cfg, RangefinderConfig)
     assert isinstance(encoder_cfg, WheelEncoderConfig)
-    light_cal, range_cal = light_cfg.calibration, range_cfg.calibration
+    light_cal = make_calibrator(light_cfg.calibration)
+    range_cal = make_calibrator(range_cfg.calibration)
     light_every = steps_per(1.0 / light_cfg.rate_hz, dt, f"sensor '{light_name}'")
     range_every = steps_per(1.0 / range_cfg.rate_hz, dt, f"sensor '{range_name}'")
     encoder_every = steps_per(1.0 / encoder_cfg.rate_hz, dt, f"sensor '{encoder_name}'")
@@ -219,8 +220,8 @@ def run_flat(
     walk_rng = derive_rng(seed, walk_name)  # the same stream the behaviour gets
 
     # t = 0: every sensor is read once, as SimBackend.open() publishes them all.
-    calibrate_all(light_cal, read(light_name))
-    calibrate_all(range_cal, read(range_name))
+    light_cal(read(light_name))
+    range_cal(read(range_name))
     ticks: int = read(encoder_name)[0]
 
     # bucket avoidance
@@ -250,7 +251,7 @@ def run_flat(
         step()
         now = n * dt
         if n % range_every == 0:
-            rng_m = calibrate_all(range_cal, read(range_name))
+            rng_m = range_cal(read(range_name))
             limit = clear if avoid is not None else threshold
             near_l = rng_m[left_i[0]] if len(left_i) == 1 else min([rng_m[i] for i in left_i])
             near_r = rng_m[right_i[0]] if len(right_i) == 1 else min([rng_m[i] for i in right_i])
@@ -264,7 +265,7 @@ def run_flat(
                 if avoid is None:  # turn away from the nearer side
                     avoid = away_from_left if near_l <= near_r else away_from_right
         if n % light_every == 0:
-            light = calibrate_all(light_cal, read(light_name))
+            light = light_cal(read(light_name))
             brightest = max(light)
             if brightest <= ambient or brightest - min(light) < contrast:
                 seek = None

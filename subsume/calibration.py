@@ -7,7 +7,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 from subsume.config.robot import LinearCalibration, SharpIrCalibration
 
@@ -35,3 +35,31 @@ def calibrate_all(
         scale, offset = cfg.scale, cfg.offset
         return tuple(raw * scale + offset for raw in raws)
     return tuple(calibrate(cfg, raw) for raw in raws)
+
+
+def make_calibrator(
+    cfg: LinearCalibration | SharpIrCalibration,
+) -> Callable[[tuple[int, ...]], tuple[float, ...]]:
+    """A function calibrating a whole reading, with the constants bound once (the hot path)."""
+    if isinstance(cfg, LinearCalibration):
+        scale, offset = cfg.scale, cfg.offset
+
+        def linear(raws: tuple[int, ...]) -> tuple[float, ...]:
+            return tuple([raw * scale + offset for raw in raws])
+
+        return linear
+    per_count, k, v0, b = cfg.volts_per_count, cfg.k_vm, cfg.v0_v, cfg.b_m
+    lo, hi = cfg.min_m, cfg.max_m
+
+    def sharp_ir(raws: tuple[int, ...]) -> tuple[float, ...]:
+        out = []
+        for raw in raws:
+            volts = raw * per_count
+            if volts <= v0:
+                out.append(hi)
+                continue
+            d = k / (volts - v0) - b
+            out.append(lo if d < lo else hi if d > hi else d)
+        return tuple(out)
+
+    return sharp_ir

@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 
 from subsume.backends.base import Backend, BackendEvent
 from subsume.backends.sim.world import World
-from subsume.calibration import calibrate_all
+from subsume.calibration import make_calibrator
 from subsume.config.arena import ArenaConfig
 from subsume.config.robot import BumpSensorConfig, RobotConfig, WheelEncoderConfig
 from subsume.signals import Signal, SignalBus
@@ -76,7 +76,7 @@ class SimBackend(Backend):
             elif isinstance(cfg, BumpSensorConfig):
                 convert = _switches
             else:
-                convert = _calibrator(cfg.calibration)
+                convert = make_calibrator(cfg.calibration)
             self._channels.append(_Channel(bus[name], 1.0 / cfg.rate_hz, convert))
 
     def check(self) -> None:
@@ -168,10 +168,3 @@ def _first(raw: tuple[int, ...]) -> int:
 
 def _switches(raw: tuple[int, ...]) -> tuple[bool, ...]:
     return tuple(bool(r) for r in raw)
-
-
-def _calibrator(cfg: Any) -> Callable[[tuple[int, ...]], tuple[float, ...]]:
-    def convert(raw: tuple[int, ...]) -> tuple[float, ...]:
-        return calibrate_all(cfg, raw)
-
-    return convert

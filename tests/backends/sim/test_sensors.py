@@ -269,3 +269,12 @@ def test_the_fast_ray_caster_agrees_with_pymunks_public_query() -> None:
             assert public_hit is not shapes[2]
             assert fast_hit == fast.handle(public_hit)
     assert hits > 20
+
+
+def test_the_bound_calibrator_agrees_with_calibrate_on_every_raw_count() -> None:
+    from subsume.calibration import calibrate, make_calibrator
+    from subsume.config.robot import LinearCalibration, SharpIrCalibration
+
+    for cfg in (LinearCalibration(), SharpIrCalibration()):
+        raws = tuple(range(1024))
+        assert make_calibrator(cfg)(raws) == tuple(calibrate(cfg, r) for r in raws)
