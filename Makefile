@@ -14,7 +14,7 @@ $(VENV)/.installed-base: pyproject.toml | $(BIN)/python
 	touch $@
 
 $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet -e '.[dev,serial,plot]'
+	$(BIN)/pip install --quiet -e '.[dev,serial,plot,cluster]'
 	touch $@ $(VENV)/.installed-base
 
 demo: $(VENV)/.installed-base
@@ -24,6 +24,7 @@ test: $(VENV)/.installed-dev
 	$(BIN)/ruff check subsume tests bench
 	$(BIN)/ruff format --check subsume tests bench
 	$(BIN)/mypy
+	sh scripts/install-browser.sh
 	$(BIN)/pytest
 
 firmware:
