@@ -1,0 +1,123 @@
+"""The ``plot``, ``animate`` and ``explain`` commands (see ``docs/observing.md``).
+
+Listed in :data:`subsume.cli.COMMAND_MODULES`. Matplotlib is imported only when a command
+runs, so ``subsume --help`` and the other commands never load it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_parsers", "cmd_animate", "cmd_explain", "cmd_plot"]
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
+    if not (value >= 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be >= 0 seconds, got {text}")
+    return value
+
+
+def add_parsers(subparsers: Any) -> None:
+    """Register ``plot``, ``animate`` and ``explain`` on the ``subsume`` command line."""
+    p = subparsers.add_parser(
+        "plot", help="draw a run from its trace: the path by behaviour, and a timeline"
+    )
+    p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
+    p.add_argument("-o", "--output", type=Path, help="image file (default: TRACE with .png)")
+    p.add_argument("--dpi", type=int, default=100, help="resolution (default 100)")
+    p.set_defaults(func=cmd_plot)
+
+    p = subparsers.add_parser("animate", help="animate a run from its trace (GIF, or MP4)")
+    p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
+    p.add_argument(
+        "-o", "--output", type=Path, help=".gif, or .mp4 with ffmpeg (default: TRACE with .gif)"
+    )
+    p.add_argument("--start", type=_seconds, default=None, help="from this time, seconds")
+    p.add_argument("--end", type=_seconds, default=None, help="to this time, seconds")
+    p.add_argument(
+        "--speed", type=_positive, default=10.0, help="run seconds per second (default 10)"
+    )
+    p.add_argument("--fps", type=_positive, default=10.0, help="frames per second (default 10)")
+    p.add_argument("--dpi", type=_positive, default=80.0, help="resolution (default 80)")
+    p.set_defaults(func=cmd_animate)
+
+    p = subparsers.add_parser(
+        "explain", help="who had control and why at an instant, or a summary of the run"
+    )
+    p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
+    p.add_argument("--at", type=_seconds, default=None, metavar="SECONDS", help="this instant")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead")
+    p.set_defaults(func=cmd_explain)
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from subsume.observe.plot import plot_trace
+
+    out = args.output or args.trace.with_suffix(".png")
+    data = plot_trace(args.trace, out, dpi=args.dpi)
+    print(f"{out}: {len(data.winners)} control iterations drawn")
+    return 0
+
+
+def cmd_animate(args: argparse.Namespace) -> int:
+    from subsume.observe.animate import TerminalProgress, animate_trace
+
+    out = args.output or args.trace.with_suffix(".gif")
+    if args.start is not None and args.end is not None and args.end <= args.start:
+        from subsume.errors import UsageError
+
+        raise UsageError(f"--end {args.end:g} must come after --start {args.start:g}")
+    progress = TerminalProgress(f"{out.name}:")
+    try:
+        info = animate_trace(
+            args.trace,
+            out,
+            start=args.start,
+            end=args.end,
+            speed=args.speed,
+            fps=args.fps,
+            dpi=args.dpi,
+            progress=progress,
+        )
+    finally:
+        progress.close()
+    print(
+        f"{out}: {info.frames} frames at {info.fps:g} fps, {info.start_s:g}-{info.end_s:g} s"
+        f" of the run at {info.speed:g}x"
+    )
+    return 0
+
+
+def cmd_explain(args: argparse.Namespace) -> int:
+    from subsume.observe.explain import explain_at, format_explanation, format_summary, summarize
+    from subsume.observe.trace_data import load_trace
+
+    data = load_trace(args.trace)
+    if args.at is not None:
+        explanation = explain_at(data, args.at)
+        text = format_explanation(explanation)
+        payload = explanation.to_json()
+    else:
+        summary = summarize(data)
+        text = format_summary(summary)
+        payload = summary.to_json()
+    print(json.dumps(payload, sort_keys=True) if args.json else text)
+    return 0

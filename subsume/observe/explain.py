@@ -1,0 +1,547 @@
+"""``subsume explain``: who had control, and why, from a trace; or a summary of the run.
+
+``explain_at(data, t)`` describes the control iteration in effect at time ``t``: every
+layer's proposal or silence in priority order, the winner, the inputs the winner reads
+(the sensor values at that iteration, the motor state), the duty rule and whether it gated
+the motors. ``summarize(data)`` gives the control share per behaviour, the hand-overs,
+the longest stretch of control per behaviour, and the events.
+
+Both return dataclasses (``to_json()`` for ``--json``) and have a ``format_*`` function for
+the text the command prints.
+
+>>> data = load_trace("/tmp/t.jsonl")  # doctest: +SKIP
+>>> print(format_explanation(explain_at(data, 41.85)))  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from subsume.errors import TraceError, UsageError
+from subsume.observe.trace_data import (
+    NONE,
+    BehaviourInfo,
+    Command,
+    TraceData,
+    TraceEvent,
+)
+
+__all__ = [
+    "Duty",
+    "Explanation",
+    "Input",
+    "Layer",
+    "Share",
+    "Summary",
+    "explain_at",
+    "format_explanation",
+    "format_summary",
+    "summarize",
+]
+
+#: Events listed by time in a summary.
+FIRST_EVENTS = 10
+
+
+# -- one instant -----------------------------------------------------------------------------
+
+
+@dataclass
+class Layer:
+    """One behaviour at one iteration."""
+
+    name: str
+    priority: int
+    type: str
+    #: ``proposing``, ``silent`` or ``failed``.
+    state: str
+    proposal: Command | None
+    #: ``winner``, ``suppressed`` (proposing below the winner), or ``""``.
+    role: str
+    #: Why it proposes or is silent, where its type is known (a sentence), else ``""``.
+    reason: str = ""
+    failure: str | None = None
+
+
+@dataclass
+class Input:
+    """A signal the winner reads, and its value at this iteration."""
+
+    slot: str
+    signal: str
+    kind: str
+    value: Any
+
+
+@dataclass
+class Duty:
+    """The winner's duty rule and what it did this iteration."""
+
+    behaviour: str
+    off_every: int
+    #: Iterations in a row the winner has won, this one included.
+    streak: int
+    gated: bool
+    #: Iteration number ``k`` of the next gated iteration if the winner keeps control.
+    next_gated_k: int
+
+
+@dataclass
+class Explanation:
+    """Who had control at one instant, and why (see :func:`explain_at`)."""
+
+    at_s: float
+    index: int
+    k: int
+    t: float
+    iterations: int
+    winner: str | None
+    move: str
+    motor: tuple[float, float]
+    gated: bool
+    layers: list[Layer]
+    inputs: list[Input]
+    #: The motor signal the behaviours read at this iteration: the previous iteration's.
+    previous_motor: dict[str, Any] | None
+    duty: Duty | None
+    sensors: dict[str, Any]
+    pose: tuple[float, float, float] | None
+    lit_lamp: int | None
+    #: The last event at or before ``t`` and the next one after it.
+    event_before: dict[str, Any] | None
+    event_after: dict[str, Any] | None
+    note: str = ""
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = _plain(dataclasses.asdict(self))
+        return out
+
+
+def _value(values: np.ndarray[Any, Any], i: int) -> Any:
+    row = values[i]
+    if values.ndim == 1:
+        v = float(row)
+        return int(v) if math.isfinite(v) and v.is_integer() else v
+    return [float(v) for v in row]
+
+
+def _event_json(e: TraceEvent | None) -> dict[str, Any] | None:
+    if e is None:
+        return None
+    return {"t": e.t, "kind": e.kind, **e.data}
+
+
+def _fmt(v: float, digits: int = 3) -> str:
+    return f"{v:.{digits}f}"
+
+
+def _reason(b: BehaviourInfo, proposal: Command | None, data: TraceData, i: int, t: float) -> str:
+    """A sentence on why ``b`` proposes or is silent, for the types robot4 uses."""
+    p = b.params
+    signal = b.inputs.get
+    if b.type == "ProximityAvoid" and signal("range") in data.sensors:
+        r = data.sensors[str(signal("range"))][i]
+        lefts = [int(j) for j in p.get("left_sensors", [0])]
+        rights = [int(j) for j in p.get("right_sensors", [1])]
+        left = min(float(r[j]) for j in lefts)
+        right = min(float(r[j]) for j in rights)
+        threshold = float(p.get("threshold_m", 0.35))
+        clear = float(p.get("clear_m", threshold))
+        seen = f"range left {_fmt(left)} m, right {_fmt(right)} m"
+        if proposal is None:
+            return f"{seen}: both at least threshold_m {threshold:g} m, nothing near"
+        if min(left, right) < threshold:
+            side = "left" if left <= right else "right"
+            return f"{seen}: {side} under threshold_m {threshold:g} m, spinning away"
+        if min(left, right) < clear:
+            return f"{seen}: turning until both clear clear_m {clear:g} m"
+        return f"{seen}: clear, turning a little past ({p.get('turn_past_s', 0):g} s)"
+    if b.type == "LightSeek" and signal("light") in data.sensors:
+        light = [float(v) for v in data.sensors[str(signal("light"))][i]]
+        ambient = float(p.get("ambient", 0.25))
+        contrast = float(p.get("contrast", 0.04))
+        j = int(np.argmax(light))
+        hi, lo = light[j], min(light)
+        seen = f"brightest light[{j}] {_fmt(hi)}, contrast {_fmt(hi - lo)}"
+        if hi <= ambient:
+            verdict = f"not above ambient {ambient:g}"
+        elif hi - lo < contrast:
+            verdict = f"contrast under {contrast:g}: only ambient light"
+        else:
+            moves = p.get("moves") or []
+            move = f" -> {moves[j]}" if j < len(moves) else ""
+            verdict = f"above ambient {ambient:g} with contrast >= {contrast:g}{move}"
+        return f"{seen}: {verdict}"
+    if b.type == "SlipRecovery":
+        stuck = [e for e in data.events if e.kind == "stuck" and e.data.get("behaviour") == b.name]
+        before = [e for e in stuck if e.t <= t + 1e-9]
+        enc = signal("encoder")
+        ticks = ""
+        if enc in data.sensors:
+            ticks = f"encoder {_value(data.sensors[str(enc)], i)} ticks; "
+        if not before:
+            return f"{ticks}not stuck so far (polls every {p.get('poll_interval_s', 0.5):g} s)"
+        last = before[-1]
+        how = "arcing back (stuck again soon after)" if last.data.get("repeat") else "spinning"
+        if proposal is not None:
+            return f"{ticks}stuck at {last.t:g} s ({last.data.get('ticks')} ticks): {how}"
+        return f"{ticks}last stuck at {last.t:g} s, recovered"
+    if b.type == "RandomWalk":
+        return "always proposes: the bottom layer wanders when nobody else wants control"
+    return ""
+
+
+def explain_at(data: TraceData, at_s: float) -> Explanation:
+    """Who had control at ``at_s`` seconds, and why.
+
+    Raises :class:`~subsume.errors.UsageError` for a time outside the run and
+    :class:`~subsume.errors.TraceError` for a trace with no control iterations.
+    """
+    if not data.n:
+        raise TraceError(f"{data.path}: the trace has no control iterations, nothing to explain")
+    if not (math.isfinite(at_s) and 0 <= at_s < data.t_end + 1e-9):
+        raise UsageError(f"--at {at_s:g} s is outside the run (0 to {data.t_end:g} s)")
+    i = data.index_at(at_s)
+    t = float(data.t[i])
+    note = ""
+    if at_s < t - 1e-9:
+        note = f"{at_s:g} s is before the first control iteration; showing the first"
+    winner = data.winners[i]
+    failed = data.failed_by(t)
+    layers: list[Layer] = []
+    above = True
+    for b in data.behaviours:
+        proposal = data.proposals[b.name][i]
+        state = "failed" if b.name in failed else "silent" if proposal is None else "proposing"
+        role = ""
+        if b.name == winner:
+            role, above = "winner", False
+        elif proposal is not None and not above:
+            role = "suppressed"
+        reason = "" if state == "failed" else _reason(b, proposal, data, i, t)
+        layers.append(
+            Layer(b.name, b.priority, b.type, state, proposal, role, reason, failed.get(b.name))
+        )
+
+    inputs: list[Input] = []
+    previous: dict[str, Any] | None = None
+    if i > 0:
+        previous = {
+            "k": int(data.k[i - 1]),
+            "motor": [float(v) for v in data.motor[i - 1]],
+            "move": data.moves[i - 1],
+            "winner": data.winners[i - 1],
+            "gated": bool(data.gated[i - 1]),
+        }
+    if winner is not None:
+        info = data.behaviour(winner)
+        for slot, name in info.inputs.items():
+            if name in data.sensors:
+                value = _value(data.sensors[name], i)
+                inputs.append(Input(slot, name, data.sensor_kinds.get(name, "?"), value))
+            elif name == "motor":
+                inputs.append(Input(slot, name, "motor", previous))
+            else:
+                inputs.append(Input(slot, name, "?", None))
+
+    duty: Duty | None = None
+    rules = data.duty
+    if winner is not None and winner in rules:
+        n = rules[winner]
+        streak = data.streak(i)
+        gated = bool(data.gated[i])
+        to_next = n - streak % n if streak % n else n
+        duty = Duty(winner, n, streak, gated, int(data.k[i]) + (0 if gated else to_next))
+
+    before = [e for e in data.events if e.t <= t + 1e-9]
+    after = [e for e in data.events if e.t > t + 1e-9]
+    pose = None
+    if data.pose is not None and np.isfinite(data.pose[i]).all():
+        x, y, h = (float(v) for v in data.pose[i])
+        pose = (x, y, h)
+    lit = int(data.lit_lamp[i])
+    return Explanation(
+        at_s=at_s,
+        index=i,
+        k=int(data.k[i]),
+        t=t,
+        iterations=data.n,
+        winner=winner,
+        move=data.moves[i],
+        motor=(float(data.motor[i, 0]), float(data.motor[i, 1])),
+        gated=bool(data.gated[i]),
+        layers=layers,
+        inputs=inputs,
+        previous_motor=previous,
+        duty=duty,
+        sensors={name: _value(values, i) for name, values in data.sensors.items()},
+        pose=pose,
+        lit_lamp=None if lit < 0 else lit,
+        event_before=_event_json(before[-1] if before else None),
+        event_after=_event_json(after[0] if after else None),
+        note=note,
+    )
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, list):
+        return "[" + ", ".join(_show(v) for v in value) + "]"
+    if isinstance(value, float):
+        return f"{value:.3f}".rstrip("0").rstrip(".") if math.isfinite(value) else "-"
+    if isinstance(value, dict):
+        return ", ".join(f"{k} {_show(v)}" for k, v in value.items())
+    return str(value)
+
+
+def _command(c: Command | None) -> str:
+    if c is None:
+        return "-"
+    if isinstance(c, str):
+        return c
+    return f"[{c[0]:.2f}, {c[1]:.2f}]"
+
+
+def _event_line(e: dict[str, Any]) -> str:
+    rest = ", ".join(f"{k} {_show(v)}" for k, v in e.items() if k not in ("t", "kind"))
+    return f"{e['t']:.2f} s {e['kind']}" + (f" ({rest})" if rest else "")
+
+
+def format_explanation(e: Explanation) -> str:
+    """The text ``subsume explain --at`` prints."""
+    lines = [f"at {e.at_s:g} s: control iteration {e.k} of {e.iterations} (t = {e.t:g} s)"]
+    if e.note:
+        lines.append(f"  ({e.note})")
+    if e.winner is None:
+        lines.append("winner: nobody proposed; the motors stop")
+    else:
+        prio = next(layer.priority for layer in e.layers if layer.name == e.winner)
+        lines.append(
+            f"winner: {e.winner} (priority {prio}), move {e.move},"
+            f" motors [{e.motor[0]:.2f}, {e.motor[1]:.2f}]" + (" (gated: off)" if e.gated else "")
+        )
+    lines.append("")
+    lines.append("layers, highest priority first:")
+    width = max((len(layer.name) for layer in e.layers), default=4)
+    for layer in e.layers:
+        mark = ">" if layer.role == "winner" else " "
+        if layer.state == "failed":
+            what = f"FAILED ({layer.failure})"
+        elif layer.proposal is None:
+            what = "silent"
+        else:
+            what = f"proposes {_command(layer.proposal)}"
+            if layer.role == "winner":
+                what += ": WINS"
+            elif layer.role == "suppressed":
+                what += ": suppressed by a higher layer"
+        lines.append(f" {mark}{layer.priority:>4}  {layer.name:<{width}}  {what}")
+        if layer.reason:
+            lines.append(f"        {'':<{width}}  {layer.reason}")
+    if e.winner is not None:
+        lines.append("")
+        lines.append(f"inputs {e.winner} reads:")
+        if not e.inputs:
+            lines.append("  none")
+        for inp in e.inputs:
+            if inp.kind == "motor":
+                v = inp.value
+                shown = (
+                    "no iteration yet"
+                    if v is None
+                    else f"iteration {v['k']}: {v['winner'] or 'nobody'} {v['move']},"
+                    f" motors {_show(v['motor'])}" + (" (gated)" if v["gated"] else "")
+                )
+                lines.append(f"  {inp.slot} = {inp.signal} (motor state): {shown}")
+            else:
+                lines.append(f"  {inp.slot} = {inp.signal} ({inp.kind}): {_show(inp.value)}")
+    lines.append("")
+    if e.duty is not None:
+        d = e.duty
+        state = (
+            "so the motors are off this iteration"
+            if d.gated
+            else f"motors on; the next off is iteration {d.next_gated_k} if it keeps control"
+        )
+        lines.append(
+            f"duty: {d.behaviour} has its motors off every {d.off_every} iterations in a row;"
+            f" this is its {d.streak} in a row, {state}"
+        )
+    else:
+        lines.append(f"duty: no duty rule for {e.winner or 'nobody'}; motors as proposed")
+    lines.append("")
+    lines.append(
+        "sensors: " + "; ".join(f"{name} {_show(value)}" for name, value in e.sensors.items())
+    )
+    if e.pose is not None:
+        x, y, h = e.pose
+        lines.append(f"pose: x {x:.3f} m, y {y:.3f} m, heading {math.degrees(h):.0f} deg")
+    if e.lit_lamp is not None:
+        lines.append(f"lit lamp: {e.lit_lamp}")
+    if e.event_before is not None:
+        lines.append(f"last event: {_event_line(e.event_before)}")
+    if e.event_after is not None:
+        lines.append(f"next event: {_event_line(e.event_after)}")
+    return "\n".join(lines)
+
+
+# -- the whole run ---------------------------------------------------------------------------
+
+
+@dataclass
+class Share:
+    """One behaviour's control over the whole run (``name`` ``none``: nobody proposed)."""
+
+    name: str
+    priority: int | None
+    iterations: int
+    share: float
+    stretches: int
+    #: The longest stretch of control: seconds, and when it began and ended.
+    longest_s: float
+    longest_from_s: float | None
+    longest_to_s: float | None
+
+
+@dataclass
+class Summary:
+    """A run at a glance (see :func:`summarize`)."""
+
+    path: str
+    robot: str
+    seed: Any
+    backend: str
+    arena: str | None
+    duration_s: float
+    iterations: int
+    stopped_by: str | None
+    shares: list[Share]
+    handovers: int
+    #: The most frequent hand-overs: ``[from, to, count]`` (``none``: nobody).
+    handover_pairs: list[tuple[str, str, int]]
+    gated: int
+    event_counts: dict[str, int]
+    first_events: list[dict[str, Any]]
+    failures: dict[str, str]
+    bulbs_reached: int | None
+    complete: bool = True
+    #: The ``end`` record's control share, when it has one, for comparison.
+    end_share: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = _plain(dataclasses.asdict(self))
+        return out
+
+
+def summarize(data: TraceData, *, first_events: int = FIRST_EVENTS) -> Summary:
+    """Control share, hand-overs, longest stretches and events of the whole trace."""
+    wins = data.wins()
+    total = max(data.n, 1)
+    stretches = data.stretches()
+    shares: list[Share] = []
+    priorities: dict[str, int | None] = {b.name: b.priority for b in data.behaviours}
+    priorities[NONE] = None
+    for name in [*data.names, NONE]:
+        mine = [s for s in stretches if (s.winner or NONE) == name]
+        longest = max(mine, key=lambda s: s.duration_s, default=None)
+        if name == NONE and not mine:
+            continue
+        shares.append(
+            Share(
+                name=name,
+                priority=priorities[name],
+                iterations=wins[name],
+                share=wins[name] / total,
+                stretches=len(mine),
+                longest_s=0.0 if longest is None else longest.duration_s,
+                longest_from_s=None if longest is None else longest.t_start,
+                longest_to_s=None if longest is None else longest.t_end,
+            )
+        )
+    pairs = Counter(
+        ((a.winner or NONE), (b.winner or NONE)) for a, b in itertools.pairwise(stretches)
+    )
+    end = data.end or {}
+    arena = data.arena.name if data.arena is not None else None
+    return Summary(
+        path=str(data.path),
+        robot=str(data.header.get("robot", "?")),
+        seed=data.header.get("seed"),
+        backend=data.backend_type,
+        arena=arena,
+        duration_s=data.duration_s,
+        iterations=data.n,
+        stopped_by=end.get("stopped_by"),
+        shares=shares,
+        handovers=data.handovers(),
+        handover_pairs=[(a, b, c) for (a, b), c in pairs.most_common(5)],
+        gated=int(data.gated.sum()),
+        event_counts=data.event_counts(),
+        first_events=[_event_json(e) or {} for e in data.events[:first_events]],
+        failures={
+            str(e.data.get("behaviour")): str(e.data.get("error", ""))
+            for e in data.events_of("behaviour_failed")
+        },
+        bulbs_reached=end.get("bulbs_reached", len(data.events_of("bulb_reached")) or None),
+        complete=data.end is not None,
+        end_share={str(k): float(v) for k, v in (end.get("control_share") or {}).items()},
+    )
+
+
+def format_summary(s: Summary) -> str:
+    """The text ``subsume explain`` prints without ``--at``."""
+    where = f"{s.backend} backend" + (f", arena '{s.arena}'" if s.arena else "")
+    head = f"{s.path}: {s.robot}, seed {s.seed}, {where}: {s.duration_s:g} s, {s.iterations}"
+    head += " control iterations"
+    head += f", stopped by {s.stopped_by}" if s.stopped_by else " (cut off: no end record)"
+    lines = [head, "", "control share (iterations won), highest priority first:"]
+    width = max((len(sh.name) for sh in s.shares), default=4)
+    for sh in s.shares:
+        prio = "" if sh.priority is None else str(sh.priority)
+        longest = (
+            f"longest {sh.longest_s:.2f} s ({sh.longest_from_s:.2f}-{sh.longest_to_s:.2f} s)"
+            if sh.longest_from_s is not None and sh.longest_to_s is not None
+            else "never in control"
+        )
+        lines.append(
+            f"  {prio:>4}  {sh.name:<{width}}  {sh.share * 100:5.1f}%  {sh.iterations:>6} it"
+            f"  {sh.stretches:>4} stretches  {longest}"
+        )
+    lines.append("")
+    pairs = ", ".join(f"{a} -> {b} {c}" for a, b, c in s.handover_pairs)
+    lines.append(f"hand-overs: {s.handovers}" + (f" (most often: {pairs})" if pairs else ""))
+    if s.gated:
+        lines.append(f"duty-gated iterations (motors off): {s.gated}")
+    if s.bulbs_reached is not None:
+        lines.append(f"bulbs reached: {s.bulbs_reached}")
+    if s.failures:
+        lines.append("failed: " + "; ".join(f"{k}: {v}" for k, v in s.failures.items()))
+    lines.append("")
+    total = sum(s.event_counts.values())
+    if not total:
+        lines.append("events: none")
+    else:
+        counts = ", ".join(f"{k} {v}" for k, v in s.event_counts.items())
+        lines.append(f"events: {total} ({counts})")
+        shown = "first" if total > len(s.first_events) else "all"
+        lines.append(f"  {shown} {len(s.first_events)}:")
+        for e in s.first_events:
+            lines.append(f"  {_event_line(e)}")
+    return "\n".join(lines)
+
+
+def _plain(value: Any) -> Any:
+    """Tuples as lists, floats rounded to 6 places: JSON-ready."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, float):
+        return round(value, 6) if math.isfinite(value) else None
+    return value

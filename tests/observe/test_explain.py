@@ -1,0 +1,169 @@
+"""``subsume explain``: the winner at an instant and the run's summary agree with the trace."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import re
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest_data import SIM_ARGS, bad_traces, end_record, iterations, make_trace
+
+from subsume.cli import main
+from subsume.observe.explain import explain_at, summarize
+from subsume.observe.trace_data import load_trace
+
+
+@pytest.fixture(scope="module")
+def trace(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_trace(tmp_path_factory.mktemp("explain"), "sim", *SIM_ARGS)
+
+
+def _explain(capsys: pytest.CaptureFixture[str], *args: str) -> str:
+    assert main(["explain", *args]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    return captured.out
+
+
+def _first_of_each_winner(its: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One iteration in the middle of the first stretch of each winner, and a gated one."""
+    picked: dict[str | None, dict[str, Any]] = {}
+    start = 0
+    for i in range(1, len(its) + 1):
+        if i < len(its) and its[i]["winner"] == its[start]["winner"]:
+            continue
+        picked.setdefault(its[start]["winner"], its[(start + i - 1) // 2])
+        start = i
+    gated = next(r for r in its if r["gated"])
+    return [*picked.values(), gated]
+
+
+def test_explain_at_names_the_winner_of_the_trace_line(
+    trace: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    its = iterations(trace)
+    chosen = _first_of_each_winner(its)
+    assert len({r["winner"] for r in chosen}) == 4  # all four behaviours win at some point
+    for rec in chosen:
+        for at in (rec["t"], rec["t"] + 0.02):  # the instant, and between two iterations
+            out = _explain(capsys, str(trace), "--at", str(at))
+            assert f"control iteration {rec['k']} of {len(its)}" in out.splitlines()[0]
+            winner = re.search(r"^winner: (\S+) \(priority (\d+)\)", out, re.M)
+            assert winner is not None, out
+            assert winner.group(1) == rec["winner"]
+            assert f"move {rec['move']}," in out
+            left, right = rec["motor"]
+            assert f"motors [{left:.2f}, {right:.2f}]" in out
+            # Every layer is listed, in priority order, with its proposal or silence.
+            layers = re.findall(r"^ [ >]\s*(\d+)  (\S+)\s+(silent|proposes [^\s:]+)", out, re.M)
+            assert [int(p) for p, _, _ in layers] == sorted(
+                (int(p) for p, _, _ in layers), reverse=True
+            )
+            for _, name, what in layers:
+                proposal = rec["proposals"][name]
+                assert what == ("silent" if proposal is None else f"proposes {proposal}")
+            if rec["gated"]:
+                assert "so the motors are off this iteration" in out
+
+
+def test_explain_at_reports_inputs_and_duty(trace: Path) -> None:
+    data = load_trace(trace)
+    its = iterations(trace)
+    for rec in its[::37]:
+        e = explain_at(data, rec["t"])
+        assert (e.k, e.winner, e.gated) == (rec["k"], rec["winner"], rec["gated"])
+        assert e.sensors == rec["sensors"]
+        if e.winner == "goal_seeking":
+            assert [(i.slot, i.value) for i in e.inputs] == [("light", rec["sensors"]["light"])]
+            assert e.duty is not None
+            assert e.duty.gated == (e.duty.streak % 3 == 0)
+        if e.winner == "slip_recovery":
+            slots = {i.slot: i for i in e.inputs}
+            assert slots["encoder"].value == rec["sensors"]["encoder"]
+            assert slots["drive"].value["k"] == rec["k"] - 1
+
+
+def test_the_summary_matches_the_trace(trace: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    its = iterations(trace)
+    end = end_record(trace)
+    wins = Counter(r["winner"] or "none" for r in its)
+    summary = json.loads(_explain(capsys, str(trace), "--json"))
+    shares = {s["name"]: s for s in summary["shares"]}
+    for name, count in wins.items():
+        assert shares[name]["iterations"] == count
+        assert shares[name]["share"] == pytest.approx(count / len(its), abs=1e-6)
+        assert shares[name]["share"] == pytest.approx(end["control_share"][name], abs=1e-5)
+    changes = sum(1 for a, b in itertools.pairwise(its) if a["winner"] != b["winner"])
+    assert summary["handovers"] == changes
+    assert summary["gated"] == sum(r["gated"] for r in its)
+    events = [json.loads(line) for line in trace.read_text().splitlines()]
+    kinds = Counter(r["kind"] for r in events if r["type"] == "event")
+    assert summary["event_counts"] == dict(kinds)
+
+    text = _explain(capsys, str(trace))
+    for name, count in wins.items():
+        line = next(line for line in text.splitlines() if f"  {name}  " in line)
+        assert f"{count / len(its) * 100:5.1f}%" in line
+        assert f"{count:>6} it" in line
+    assert f"hand-overs: {changes}" in text
+    assert "events: 6 (" in text
+    assert "11.82 s bulb_reached" in text
+
+
+def test_longest_stretch(trace: Path) -> None:
+    its = iterations(trace)
+    best: dict[str, int] = {}
+    run = 1
+    for a, b in zip(its, [*its[1:], None], strict=False):
+        if b is not None and b["winner"] == a["winner"]:
+            run += 1
+            continue
+        best[a["winner"]] = max(best.get(a["winner"], 0), run)
+        run = 1
+    summary = summarize(load_trace(trace))
+    for share in summary.shares:
+        assert share.longest_s == pytest.approx(best[share.name] * 0.05)
+
+
+@pytest.mark.parametrize("at", ["31", "-1", "soon"])
+def test_a_time_outside_the_run_is_a_usage_error(
+    at: str, trace: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    try:
+        code = main(["explain", str(trace), "--at", at])
+    except SystemExit as exc:  # argparse rejects what is not a time at all
+        code = int(exc.code or 0)
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err, "an error message"
+    assert "--at" in err[-1]
+
+
+@pytest.mark.parametrize("kind", ["missing", "truncated", "not-a-trace"])
+def test_bad_input_is_one_line_and_exit_2(
+    kind: str, trace: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = bad_traces(tmp_path, trace)[kind]
+    for extra in ([], ["--at", "3"]):
+        assert main(["explain", str(bad), *extra]) == 2
+        captured = capsys.readouterr()
+        lines = captured.err.strip().splitlines()
+        assert len(lines) == 1, captured.err
+        assert lines[0].startswith("subsume: ")
+        assert str(bad) in lines[0]
+        assert captured.out == ""
+
+
+def test_a_fake_backend_trace_is_explained_without_pose(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    fake = make_trace(tmp_path, "fake", "--backend", "fake", "--duration", "2")
+    capsys.readouterr()
+    out = _explain(capsys, str(fake), "--at", "1")
+    assert "winner: " in out
+    assert "pose:" not in out
+    assert "fake backend" in _explain(capsys, str(fake))
