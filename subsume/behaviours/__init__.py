@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from subsume.behaviours.bump_escape import BumpEscape
 from subsume.behaviours.light_seek import LightSeek
 from subsume.behaviours.proximity_avoid import ProximityAvoid
 from subsume.behaviours.random_walk import RandomWalk
 from subsume.behaviours.slip_recovery import SlipRecovery
+from subsume.behaviours.wall_follow import WallFollow
 
-__all__ = ["LightSeek", "ProximityAvoid", "RandomWalk", "SlipRecovery"]
+__all__ = ["BumpEscape", "LightSeek", "ProximityAvoid", "RandomWalk", "SlipRecovery", "WallFollow"]
