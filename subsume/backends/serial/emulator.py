@@ -1,0 +1,518 @@
+"""Emulated robot4 firmware on a pseudo-terminal, for testing the serial backend without a board.
+
+:class:`Emulator` opens a pty pair with :func:`os.openpty`; the host opens the slave's path
+(:attr:`Emulator.port`, e.g. ``/dev/pts/3``) with pyserial exactly as it would open
+``/dev/ttyACM0``, and a background thread serves the master side, doing in real time what
+``firmware/robot4/robot4.ino``'s ``loop()`` does:
+
+* HELLO at boot and in answer to every HELLO request; CONFIG is applied and answered with ACK,
+  and the report cadence restarts at the ACK;
+* SENSORS every report period (20 ms until configured) read from a simulated
+  :class:`~subsume.backends.sim.world.World` stepped to the current instant: raw ADC counts
+  for the light sensors and rangefinders, the passive wheel's tick count, ``millis()``;
+* MOTOR frames drive the world's wheels with the firmware's PWM quantisation
+  (``round(|v| * 255 / 1000)`` of 255), and when no valid MOTOR frame came for the motor
+  timeout the wheels stop and the ``motors_stopped_by_timeout`` flag is set.
+
+Faults for tests: ``corrupt_rate`` (flip a random byte of an outgoing frame), ``drop_rate``
+(lose a whole outgoing frame; its ``seq`` is spent, as on a noisy line), ``freeze_after``
+(stop answering and sending, keep the port open: a hung board) and ``unplug_after`` (close the
+pty: the port vanishes, as when the USB cable is pulled).
+
+The emulator keeps the slave open itself, so the master never sees a hang-up between hosts:
+one emulator serves any number of connections one after another, like a board whose USB
+serial chip does not reset it.
+
+``subsume emulate`` runs one in the foreground and prints ``port: /dev/pts/N`` first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import errno
+import math
+import os
+import random
+import select
+import signal
+import sys
+import threading
+import time
+import tty
+from pathlib import Path
+from types import FrameType, TracebackType
+from typing import Any
+
+from subsume.backends.serial.link import SensorSlot, channel_layout
+from subsume.backends.serial.protocol import (
+    ADC_MAX,
+    CAP_ENCODER,
+    CAP_MOTOR_TIMEOUT,
+    DEFAULT_MOTOR_TIMEOUT_MS,
+    DEFAULT_REPORT_PERIOD_MS,
+    FLAG_CONFIGURED,
+    FLAG_MOTOR_ACTIVE,
+    FLAG_MOTOR_TIMEOUT,
+    LIGHT_COUNT,
+    MOTOR_SCALE,
+    RANGE_COUNT,
+    TYPE_CONFIG,
+    Ack,
+    Config,
+    FrameDecoder,
+    Hello,
+    HelloRequest,
+    Message,
+    Motor,
+    Sensors,
+    encode_frame,
+)
+from subsume.config.arena import ArenaConfig
+from subsume.config.robot import RobotConfig
+
+__all__ = ["DEFAULT_ARENA", "Emulator", "MotorRecord", "main"]
+
+DEFAULT_ARENA = Path("sims/arena.yaml")
+MIN_REPORT_PERIOD_MS = 5
+FIRMWARE_VERSION = (1, 0)
+CAPABILITIES = CAP_ENCODER | CAP_MOTOR_TIMEOUT
+_WAKE_STOP = b"s"
+_WAKE_RESET = b"r"
+#: Past a deadline by this much before acting, so ``millis()`` has surely reached it.
+_WAKE_SLACK_S = 0.0002
+
+MotorRecord = tuple[float, float, float]
+"""A received MOTOR frame: (``time.monotonic()`` seconds, left power, right power)."""
+
+
+def duty_power(value: int) -> float:
+    """The power a wire value really drives: clamped, then PWM duty ``round(|v| * 255 / 1000)``."""
+    value = max(-MOTOR_SCALE, min(MOTOR_SCALE, value))
+    duty = (abs(value) * 255 + MOTOR_SCALE // 2) // MOTOR_SCALE
+    return math.copysign(duty / 255.0, value) if value else 0.0
+
+
+class Emulator:
+    """robot4's firmware serving a pty in a background thread, in real time.
+
+    >>> with Emulator(config, arena) as emu:  # doctest: +SKIP
+    ...     run_host(port=emu.port)
+    ...     emu.motors()[-1]
+    (12.5, 0.0, 0.0)
+    """
+
+    def __init__(
+        self,
+        config: RobotConfig,
+        arena: ArenaConfig,
+        *,
+        seed: int = 0,
+        corrupt_rate: float = 0.0,
+        drop_rate: float = 0.0,
+        freeze_after: float | None = None,
+        unplug_after: float | None = None,
+        physics_dt_s: float = 0.01,
+        firmware: tuple[int, int] = FIRMWARE_VERSION,
+        capabilities: int = CAPABILITIES,
+    ) -> None:
+        for name, rate in (("corrupt_rate", corrupt_rate), ("drop_rate", drop_rate)):
+            if not 0.0 <= rate <= 1.0:
+                raise ValueError(f"{name} must be within [0, 1], not {rate}")
+        from subsume.backends.sim.world import World  # pymunk: only when emulating
+
+        self.config = config
+        self.arena = arena
+        self.corrupt_rate = corrupt_rate
+        self.drop_rate = drop_rate
+        self.freeze_after = freeze_after
+        self.unplug_after = unplug_after
+        self.firmware = firmware
+        self.capabilities = capabilities
+        self.world = World(arena, config.body, config.sensors, seed=seed, physics_dt_s=physics_dt_s)
+        #: Held while the thread steps or reads the world; hold it to read the world safely.
+        self.lock = threading.Lock()
+        self._slots: list[SensorSlot] = channel_layout(config)
+        self._faults = random.Random(seed)
+        self.decoder = FrameDecoder()
+        #: Every MOTOR frame received, frozen or not, as (monotonic time, left, right) powers.
+        self.received_motors: list[MotorRecord] = []
+        self.counters: dict[str, int] = dict.fromkeys(
+            (
+                "frames_sent",
+                "sensors_sent",
+                "hellos_sent",
+                "acks_sent",
+                "frames_dropped",
+                "frames_corrupted",
+                "tx_overflow",
+                "hello_requests",
+                "configs",
+                "motor_frames",
+                "motor_timeouts",
+            ),
+            0,
+        )
+        # Firmware state, named as in robot4.ino.
+        self.report_period_ms = DEFAULT_REPORT_PERIOD_MS
+        self.motor_timeout_ms = DEFAULT_MOTOR_TIMEOUT_MS
+        self.configured = False
+        self.motor_timed_out = False
+        self.motor_active = False
+        #: The wire values last applied to the motors.
+        self.motor = (0, 0)
+        #: ``millis()`` of the last valid MOTOR frame and of the last report, as in the firmware.
+        self.last_motor_ms = 0
+        self.last_report_ms = 0
+        #: ``millis()`` when the motor timeout last stopped the motors (None: never).
+        self.motor_timeout_at_ms: int | None = None
+        self._tx_seq = 0
+        self.resets = 0
+
+        self.frozen = threading.Event()
+        self.unplugged = threading.Event()
+        self.frozen_at: float | None = None
+        self.unplugged_at: float | None = None
+        self.started_at = 0.0
+        self.error: BaseException | None = None
+        self.port = ""
+        self._master = -1
+        self._slave = -1
+        self._wake_r = -1
+        self._wake_w = -1
+        self._thread: threading.Thread | None = None
+
+    # Lifecycle -------------------------------------------------------------------------------
+
+    def start(self) -> Emulator:
+        """Open the pty and start serving it; :attr:`port` is the path for the host."""
+        if self._thread is not None:
+            raise RuntimeError("the emulator is already started")
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        self._master, self._slave = master, slave
+        self.port = os.ttyname(slave)
+        self._wake_r, self._wake_w = os.pipe()
+        self.started_at = time.monotonic()
+        self._thread = threading.Thread(target=self._serve, name=f"emulator {self.port}")
+        self._thread.daemon = True
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """Stop serving and close the pty (the port vanishes); safe to call twice."""
+        thread = self._thread
+        if thread is not None and thread.is_alive():
+            with contextlib.suppress(OSError):
+                os.write(self._wake_w, _WAKE_STOP)
+            thread.join(timeout_s)
+        self._close_pty()
+        for fd in (self._wake_r, self._wake_w):
+            if fd >= 0:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self._wake_r = self._wake_w = -1
+
+    def __enter__(self) -> Emulator:
+        return self.start() if self._thread is None else self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.stop()
+
+    def reset(self) -> None:
+        """Reboot the emulated board (as its reset button would): CONFIG is forgotten, ``seq``
+        restarts at 0 and a boot HELLO goes out. The pty stays open."""
+        if self._wake_w >= 0:
+            os.write(self._wake_w, _WAKE_RESET)
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    # What tests look at ----------------------------------------------------------------------
+
+    def motors(self) -> list[MotorRecord]:
+        """A snapshot of :attr:`received_motors`."""
+        return list(self.received_motors)
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        with self.lock:
+            return self.world.pose
+
+    @property
+    def bulbs_reached(self) -> int:
+        with self.lock:
+            return self.world.bulbs_reached
+
+    def millis(self) -> int:
+        """The emulated board's ``millis()``: whole milliseconds since start."""
+        return int((time.monotonic() - self.started_at) * 1000.0)
+
+    def summary(self) -> dict[str, Any]:
+        rx = {f"rx_{k}": v for k, v in self.decoder.counters().items()}
+        return {**self.counters, **rx, "bulbs_reached": self.bulbs_reached}
+
+    # The firmware ----------------------------------------------------------------------------
+
+    def _serve(self) -> None:
+        try:
+            if self.freeze_after is not None and self.freeze_after <= 0:
+                # Frozen from power-on: not even the boot HELLO (a board without firmware).
+                self.frozen_at = time.monotonic()
+                self.frozen.set()
+            else:
+                self._boot()
+            while True:
+                deadline = self._next_deadline()
+                wait = None if deadline == math.inf else max(0.0, deadline - time.monotonic())
+                ready, _, _ = select.select([self._master, self._wake_r], [], [], wait)
+                if self._wake_r in ready:
+                    if _WAKE_STOP in os.read(self._wake_r, 64):
+                        return
+                    self._reboot()
+                if self._master in ready:
+                    self._receive()
+                self._loop_once()
+                if self.unplugged.is_set():
+                    return
+        except BaseException as exc:  # kept for the test or CLI that started us
+            self.error = exc
+            raise
+
+    def _boot(self) -> None:
+        # setup(): motors off, HELLO unprompted, both clocks start now.
+        self._send(self._hello())
+        now = self.millis()
+        self.last_motor_ms = now
+        self.last_report_ms = now
+
+    def _reboot(self) -> None:
+        self.resets += 1
+        self._set_motors(0, 0, self.millis())
+        self.report_period_ms = DEFAULT_REPORT_PERIOD_MS
+        self.motor_timeout_ms = DEFAULT_MOTOR_TIMEOUT_MS
+        self.configured = False
+        self.motor_timed_out = False
+        self._tx_seq = 0
+        self.decoder.reset()
+        self._boot()
+
+    def _next_deadline(self) -> float:
+        t0 = self.started_at
+        deadlines = [math.inf]
+        if self.unplug_after is not None:
+            deadlines.append(t0 + self.unplug_after)
+        if not self.frozen.is_set():
+            if self.freeze_after is not None:
+                deadlines.append(t0 + self.freeze_after)
+            deadlines.append(t0 + (self.last_report_ms + self.report_period_ms) / 1000.0)
+            if not self.motor_timed_out:
+                deadlines.append(t0 + (self.last_motor_ms + self.motor_timeout_ms) / 1000.0)
+        return min(deadlines) + _WAKE_SLACK_S
+
+    def _loop_once(self) -> None:
+        """The body of the firmware's ``loop()`` after reading: timeout check, then report."""
+        elapsed = time.monotonic() - self.started_at
+        if self.unplug_after is not None and elapsed >= self.unplug_after:
+            self._unplug()
+            return
+        if self.frozen.is_set():
+            return
+        if self.freeze_after is not None and elapsed >= self.freeze_after:
+            self.frozen_at = time.monotonic()
+            self.frozen.set()
+            return
+        now = self.millis()
+        if not self.motor_timed_out and now - self.last_motor_ms >= self.motor_timeout_ms:
+            self._set_motors(0, 0, now)
+            self.motor_timed_out = True
+            self.motor_timeout_at_ms = now
+            self.counters["motor_timeouts"] += 1
+        if now - self.last_report_ms >= self.report_period_ms:
+            # Keep the cadence, but after a long stall start afresh rather than send a burst.
+            self.last_report_ms += self.report_period_ms
+            if now - self.last_report_ms >= self.report_period_ms:
+                self.last_report_ms = now
+            self._send(self._sensors(now))
+
+    def _receive(self) -> None:
+        try:
+            data = os.read(self._master, 1024)
+        except BlockingIOError:
+            return
+        except OSError as exc:
+            if exc.errno == errno.EIO:  # no slave open: nothing to read
+                return
+            raise
+        for frame in self.decoder.feed(data):
+            msg = frame.message
+            if isinstance(msg, Motor):
+                self.received_motors.append((time.monotonic(), *msg.powers()))
+            if self.frozen.is_set():
+                continue  # a hung board answers nothing
+            self._handle(msg)
+
+    def _handle(self, msg: Message) -> None:
+        # Only what the firmware acts on; other valid frames it drops (length or type errors).
+        if isinstance(msg, HelloRequest):
+            self.counters["hello_requests"] += 1
+            self._send(self._hello())
+        elif isinstance(msg, Config):
+            self.counters["configs"] += 1
+            period = msg.report_period_ms
+            self.report_period_ms = max(period, MIN_REPORT_PERIOD_MS)
+            self.motor_timeout_ms = msg.motor_timeout_ms or DEFAULT_MOTOR_TIMEOUT_MS
+            self.configured = True
+            self._send(Ack(TYPE_CONFIG))
+            self.last_report_ms = self.millis()  # the new cadence starts at the ACK
+        elif isinstance(msg, Motor):
+            self.counters["motor_frames"] += 1
+            now = self.millis()
+            self._set_motors(msg.left, msg.right, now)
+            self.last_motor_ms = now
+            self.motor_timed_out = False
+
+    def _set_motors(self, left: int, right: int, now_ms: int) -> None:
+        with self.lock:
+            # The old command drove the wheels until now; the new one from here on.
+            self.world.step_until(now_ms / 1000.0)
+            self.world.set_wheels(duty_power(left), duty_power(right))
+        self.motor = (left, right)
+        self.motor_active = left != 0 or right != 0
+
+    def _hello(self) -> Hello:
+        major, minor = self.firmware
+        return Hello(major, minor, self.capabilities, LIGHT_COUNT, RANGE_COUNT)
+
+    def _sensors(self, now_ms: int) -> Sensors:
+        light = [0] * LIGHT_COUNT
+        ranges = [0] * RANGE_COUNT
+        encoder = 0
+        with self.lock:
+            world = self.world
+            world.step_until(now_ms / 1000.0)
+            for slot in self._slots:
+                raw = world.read_raw(slot.name)
+                if slot.kind == "encoder":
+                    encoder = raw[0]
+                    continue
+                target = light if slot.kind == "light" else ranges
+                for i in range(slot.count):
+                    target[slot.first + i] = min(max(int(raw[i]), 0), ADC_MAX)
+        flags = 0
+        if self.motor_timed_out:
+            flags |= FLAG_MOTOR_TIMEOUT
+        if self.configured:
+            flags |= FLAG_CONFIGURED
+        if self.motor_active:
+            flags |= FLAG_MOTOR_ACTIVE
+        encoder = (encoder + 0x80000000) % 0x100000000 - 0x80000000  # an int32_t wraps
+        return Sensors(
+            now_ms & 0xFFFFFFFF,
+            (light[0], light[1], light[2], light[3]),
+            (ranges[0], ranges[1]),
+            encoder,
+            flags,
+        )
+
+    def _send(self, msg: Message) -> None:
+        frame = bytearray(encode_frame(msg, self._tx_seq))
+        self._tx_seq = (self._tx_seq + 1) & 0xFF
+        counters = self.counters
+        counters["frames_sent"] += 1
+        if isinstance(msg, Sensors):
+            counters["sensors_sent"] += 1
+        elif isinstance(msg, Hello):
+            counters["hellos_sent"] += 1
+        elif isinstance(msg, Ack):
+            counters["acks_sent"] += 1
+        faults = self._faults
+        if self.drop_rate and faults.random() < self.drop_rate:
+            counters["frames_dropped"] += 1
+            return
+        if self.corrupt_rate and faults.random() < self.corrupt_rate:
+            frame[faults.randrange(len(frame))] ^= faults.randrange(1, 256)
+            counters["frames_corrupted"] += 1
+        view = memoryview(frame)
+        while view:
+            try:
+                n = os.write(self._master, view)
+            except BlockingIOError:
+                # Nobody is reading (no host, or a stalled one): the bytes are lost, as on a
+                # UART with nothing listening.
+                counters["tx_overflow"] += 1
+                return
+            view = view[n:]
+
+    def _unplug(self) -> None:
+        self.unplugged_at = time.monotonic()
+        self._close_pty()
+        self.unplugged.set()
+
+    def _close_pty(self) -> None:
+        for fd in (self._master, self._slave):
+            if fd >= 0:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self._master = self._slave = -1
+
+
+def main(args: argparse.Namespace) -> int:
+    """``subsume emulate``: serve one emulator until SIGINT or SIGTERM (or the unplug)."""
+    from subsume.config.files import load_arena, load_robot, resolve_relative
+
+    config_path = Path(getattr(args, "config", None) or "robots/robot4.yaml")
+    config = load_robot(config_path)
+    arena_path: Path | None = getattr(args, "arena", None)
+    if arena_path is None:
+        backend = config.backend
+        if backend.type == "sim" and backend.arena:
+            arena_path = resolve_relative(config_path, backend.arena)
+        else:
+            arena_path = DEFAULT_ARENA
+    arena = load_arena(arena_path)
+    emulator = Emulator(
+        config,
+        arena,
+        seed=getattr(args, "seed", 0) or 0,
+        corrupt_rate=getattr(args, "corrupt_rate", 0.0) or 0.0,
+        drop_rate=getattr(args, "drop_rate", 0.0) or 0.0,
+        freeze_after=getattr(args, "freeze_after", None),
+        unplug_after=getattr(args, "unplug_after", None),
+    )
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    previous = {n: signal.signal(n, on_signal) for n in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        emulator.start()
+        print(f"port: {emulator.port}", flush=True)
+        while not stop.is_set() and emulator.running:
+            stop.wait(0.2)
+    finally:
+        emulator.stop()
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    s = emulator.summary()
+    how = "unplugged" if emulator.unplugged.is_set() else "stopped"
+    print(
+        f"emulator {how}: sent {s['frames_sent']} frames ({s['sensors_sent']} SENSORS,"
+        f" {s['frames_dropped']} dropped, {s['frames_corrupted']} corrupted), received"
+        f" {s['rx_frames_ok']} good frames ({s['motor_frames']} MOTOR,"
+        f" {s['rx_crc_errors'] + s['rx_cobs_errors'] + s['rx_length_errors']} bad),"
+        f" motor timeouts {s['motor_timeouts']}, bulbs reached {s['bulbs_reached']}",
+        file=sys.stderr,
+    )
+    if emulator.error is not None:
+        print(f"subsume: emulator failed: {emulator.error}", file=sys.stderr)
+        return 1
+    return 0
