@@ -114,6 +114,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     from subsume.config.files import file_kind, validate_arena, validate_robot
     from subsume.config.loader import read_document
     from subsume.errors import ConfigError
+    from subsume.lint import lint
 
     status = 0
     for path in args.files:
@@ -121,7 +122,14 @@ def cmd_check(args: argparse.Namespace) -> int:
             doc = read_document(path)
             kind = file_kind(doc)
             if kind == "robot":
-                print(f"{path}: ok: {_robot_summary(validate_robot(doc))}")
+                robot = validate_robot(doc)
+                warnings = lint(robot, doc)
+                for warning in warnings:
+                    print(warning, file=sys.stderr)
+                if warnings and args.strict:
+                    status = 2  # --strict: a warning fails the check like an error
+                else:
+                    print(f"{path}: ok: {_robot_summary(robot)}")
             else:
                 arena = validate_arena(doc)
                 _check_arena_fits_default_body(doc, arena)

@@ -8,7 +8,8 @@ import pytest
 from pydantic import ValidationError
 
 from subsume.backends.sim.backend import SimBackend
-from subsume.backends.sim.world import World
+from subsume.backends.sim.sensors import BumpSensorModel, RangefinderModel
+from subsume.backends.sim.world import SensorConfigs, World
 from subsume.config.arena import ArenaConfig, Lamp, Pose, Rock, Wall
 from subsume.config.robot import BodyConfig, BumpSensorConfig, RangefinderConfig, RobotConfig
 from subsume.runtime import Runtime, make_bus
@@ -36,6 +37,12 @@ def arena(heading_deg: float = 0.0, **fields: Any) -> ArenaConfig:
 def drive(w: World, left: float, right: float, until_s: float) -> None:
     w.set_wheels(left, right)
     w.step_until(until_s)
+
+
+def distances(w: World, name: str = "range") -> list[float | None]:
+    model = w.sensor_model(name)
+    assert isinstance(model, RangefinderModel)
+    return model.distances()
 
 
 def bump_world(heading_deg: float = 0.0, **fields: Any) -> World:
@@ -72,20 +79,22 @@ def test_a_touch_to_one_side_of_the_heading_closes_that_sides_switch(
 def test_a_touch_behind_the_bumper_closes_nothing() -> None:
     w = bump_world(180.0, start=Pose(x_m=1.5 - 0.025 - R - 0.05, y_m=1.5, heading_deg=180.0))
     drive(w, -1.0, -1.0, 2.0)
-    assert w.sensor_model("bump").contact_angles()  # touching, with its back
+    model = w.sensor_model("bump")
+    assert isinstance(model, BumpSensorModel)
+    assert model.contact_angles()  # touching, with its back
     assert w.read_raw("bump") == (0, 0)
 
 
 def test_the_bumper_feels_a_low_rock_the_rangefinders_miss() -> None:
     rock = Rock(position_m=(1.0 + R + 0.3, 1.5), radius_m=0.08)
-    sensors = {
+    sensors: SensorConfigs = {
         "bump": BUMP,
         "range": RangefinderConfig(kind="rangefinder", count=1, angles_deg=[0.0], noise_std_v=0),
     }
     w = World(arena(walls=[], rocks=[rock]), BODY, sensors, seed=1)
     drive(w, 1.0, 1.0, 3.0)
     assert w.read_raw("bump") == (1, 1)
-    assert w.sensor_model("range").distances() == [None]  # type: ignore[union-attr]
+    assert distances(w) == [None]
 
 
 def test_a_rangefinder_sees_an_interior_wall_as_tall_as_its_mount() -> None:
@@ -96,9 +105,9 @@ def test_a_rangefinder_sees_an_interior_wall_as_tall_as_its_mount() -> None:
     low = World(
         arena(walls=[ACROSS.model_copy(update={"height_m": 0.10})]), BODY, {"range": sensor}, seed=1
     )
-    [distance] = tall.sensor_model("range").distances()  # type: ignore[union-attr]
+    [distance] = distances(tall)
     assert distance == pytest.approx(1.5 - 0.025 - 1.0 - R, abs=0.002)
-    assert low.sensor_model("range").distances() == [None]  # type: ignore[union-attr]
+    assert distances(low) == [None]
 
 
 def test_an_interior_wall_defaults_to_the_outer_walls_height() -> None:
