@@ -1,0 +1,155 @@
+"""Every example runs: its script as a user would run it, and its YAML through the checker.
+
+``examples/03_thirdparty_package`` must be installed for its robot to load by entry point.
+``make test`` installs it; when it is missing, the ``wiggle_package`` fixture installs it
+(editable, without dependencies) into the environment running the tests.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata
+import importlib.util
+import site
+import subprocess
+import sys
+import sysconfig
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from conftest import REPO
+
+from subsume.backends.sim.backend import SimBackend
+from subsume.cli import main
+from subsume.config.files import load_arena, load_robot
+from subsume.registry import ENTRY_POINT_GROUP, available, resolve
+from subsume.runtime import Runtime
+from subsume.vtime import run_virtual
+
+EXAMPLES = REPO / "examples"
+SPIRAL = EXAMPLES / "02_custom_behaviour"
+WIGGLE = EXAMPLES / "03_thirdparty_package"
+
+
+def run_script(script: Path, *args: str) -> str:
+    done = subprocess.run(
+        [sys.executable, str(script), *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+def _wiggle_entry_point() -> importlib.metadata.EntryPoint | None:
+    found = importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)
+    return next((ep for ep in found if ep.name == "wiggle"), None)
+
+
+@pytest.fixture(scope="session")
+def wiggle_package() -> Iterator[None]:
+    """subsume-wiggle, installed: its entry point visible and its module importable."""
+    if _wiggle_entry_point() is None or importlib.util.find_spec("subsume_wiggle") is None:
+        command = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps"]
+        # Without build isolation pip needs no network, but the build backend must be here.
+        if importlib.util.find_spec("hatchling") is not None:
+            command.append("--no-build-isolation")
+        done = subprocess.run(
+            [*command, "-e", str(WIGGLE)], capture_output=True, text=True, timeout=600
+        )
+        if done.returncode != 0:
+            pytest.fail(
+                f"could not install {WIGGLE} (make test installs it):\n{done.stderr}",
+                pytrace=False,
+            )
+        # This interpreter read its .pth files at start-up: read the new one too.
+        site.addsitedir(sysconfig.get_paths()["purelib"])
+        importlib.invalidate_caches()
+    assert _wiggle_entry_point() is not None
+    yield
+
+
+# 01 ---------------------------------------------------------------------------------------------
+
+
+def test_01_runs_robot4_with_the_runtime_api_and_prints_the_summary() -> None:
+    out = run_script(
+        EXAMPLES / "01_run_robot4" / "run_robot4.py", "--seed", "1", "--duration", "30"
+    )
+    assert out.startswith("robot4, seed 1: 30 s simulated\n")
+    assert "bulbs reached: " in out
+    for layer in ("bucket_avoidance", "slip_recovery", "goal_seeking", "random_walk"):
+        assert layer in out
+
+
+# 02 ---------------------------------------------------------------------------------------------
+
+
+def test_02_runs_a_behaviour_defined_in_the_script_by_its_import_path() -> None:
+    out = run_script(SPIRAL / "spiral.py", "--duration", "60")
+    assert "spiral (spiral:Spiral)" in out
+    assert "spirals restarted: " in out
+
+
+def test_02_robot_file_checks_clean_with_the_folder_on_the_import_path(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.syspath_prepend(str(SPIRAL))
+    assert main(["check", "--strict", str(SPIRAL / "spiral_robot.yaml")]) == 0
+    assert "2 behaviours: avoid(20) > spiral(10)" in capsys.readouterr().out
+    monkeypatch.delitem(sys.modules, "spiral", raising=False)
+
+
+# 03 ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.usefixtures("wiggle_package")
+def test_03_the_package_registers_wiggle_through_its_entry_point() -> None:
+    assert available()["wiggle"] == "subsume_wiggle:Wiggle"
+    by_name, by_path = resolve("wiggle"), resolve("subsume_wiggle:Wiggle")
+    assert by_name is by_path
+    assert by_name.__module__ == "subsume_wiggle"
+
+
+@pytest.mark.usefixtures("wiggle_package")
+@pytest.mark.parametrize("type_name", ["wiggle", "subsume_wiggle:Wiggle"])
+def test_03_robot_runs_with_the_third_party_type_by_short_name_and_by_path(
+    type_name: str,
+) -> None:
+    robot = load_robot(WIGGLE / "robot.yaml")
+    layers = [
+        b.model_copy(update={"type": type_name}) if b.name == "weave" else b
+        for b in robot.behaviours
+    ]
+    robot = robot.model_copy(update={"behaviours": layers})
+    arena = load_arena(REPO / "sims" / "arena.yaml")
+    runtime = Runtime(robot, SimBackend(robot, arena, seed=2), seed=2)
+    result = run_virtual(runtime.run(60.0))
+    assert type(runtime.behaviours[-1]).__qualname__ == "Wiggle"
+    assert result.wins["weave"] > 0.5 * result.iterations
+    assert result.failures == {}
+
+
+@pytest.mark.usefixtures("wiggle_package")
+def test_03_script_and_checker_load_the_robot_by_entry_point(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    out = run_script(WIGGLE / "run_wiggler.py", "--duration", "30")
+    assert out.startswith("behaviour type 'wiggle' comes from subsume_wiggle:Wiggle\n")
+    assert main(["check", "--strict", str(WIGGLE / "robot.yaml")]) == 0
+    assert "weave(10)" in capsys.readouterr().out
+
+
+def test_every_example_folder_is_numbered_and_has_a_readme_a_script_and_its_yaml() -> None:
+    folders = sorted(p for p in EXAMPLES.iterdir() if p.is_dir())
+    assert [p.name[:3] for p in folders] == [f"{i:02d}_" for i in range(1, len(folders) + 1)]
+    index = (EXAMPLES / "README.md").read_text(encoding="utf-8")
+    for folder in folders:
+        assert (folder / "README.md").is_file(), folder
+        assert list(folder.glob("*.py")), folder
+        assert folder.name in index, folder
+    yamls = [p for p in folders if list(p.glob("*.yaml"))]
+    assert yamls == folders[1:]  # 01 runs robots/robot4.yaml itself
