@@ -360,6 +360,10 @@ _KEEP = (
 )  # fmt: skip
 
 
+#: The palette index of "unchanged since the last frame" (transparent), never a colour.
+_CLEAR = 255
+
+
 def _palette(first: RGBA, keep: list[str], size: int = 128) -> Image.Image:
     """A palette image: the ``keep`` colours exactly, the rest adapted to the first frame."""
     from PIL import Image
@@ -374,14 +378,27 @@ def _palette(first: RGBA, keep: list[str], size: int = 128) -> Image.Image:
 
 
 def _write_gif(out: Path, frames: Iterator[RGBA], fps: float, keep: list[str]) -> None:
+    """Frames on one palette; after the first, unchanged pixels are transparent, so each
+    frame stores only what moved (and compresses to little)."""
     from PIL import Image
 
     first = next(frames)
     palette = _palette(first, keep)
-    images = [
-        Image.fromarray(rgba[:, :, :3]).quantize(palette=palette, dither=Image.Dither.NONE)
-        for rgba in itertools.chain([first], frames)
-    ]
+    images: list[Image.Image] = []
+    previous: npt.NDArray[np.uint8] | None = None
+    for rgba in itertools.chain([first], frames):
+        indexed = Image.fromarray(rgba[:, :, :3]).quantize(
+            palette=palette, dither=Image.Dither.NONE
+        )
+        pixels = np.asarray(indexed, dtype=np.uint8)
+        if previous is None:
+            images.append(indexed)
+        else:
+            delta = np.where(pixels == previous, np.uint8(_CLEAR), pixels)
+            image = Image.fromarray(delta, mode="P")
+            image.putpalette(palette.getpalette() or [])
+            images.append(image)
+        previous = pixels
     images[0].save(
         out,
         save_all=True,
@@ -389,6 +406,8 @@ def _write_gif(out: Path, frames: Iterator[RGBA], fps: float, keep: list[str]) -
         duration=max(20, round(1000 / fps)),
         loop=0,
         optimize=False,
+        disposal=1,
+        transparency=_CLEAR,
     )
 
 
@@ -446,7 +465,7 @@ def animate_data(
     t0 = 0.0 if start is None else float(start)
     t1 = data.duration_s if end is None else min(float(end), data.t_end)
     if not 0 <= t0 < data.t_end:
-        raise UsageError(f"--start {t0:g} s is outside the run (0 to {data.t_end:g} s)")
+        raise UsageError(f"--start {t0:g} s is outside the run (0 to {data.duration_s:g} s)")
     times = frame_times(t0, t1, speed, fps)
     indices = [data.index_at(t) for t in times]
     frame = _Frame(data, dpi)

@@ -25,6 +25,16 @@ def _positive(text: str) -> float:
     return value
 
 
+def _dpi(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if not 10 <= value <= 1000:
+        raise argparse.ArgumentTypeError(f"must be within 10 to 1000, got {text}")
+    return value
+
+
 def _seconds(text: str) -> float:
     try:
         value = float(text)
@@ -42,7 +52,7 @@ def add_parsers(subparsers: Any) -> None:
     )
     p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
     p.add_argument("-o", "--output", type=Path, help="image file (default: TRACE with .png)")
-    p.add_argument("--dpi", type=int, default=100, help="resolution (default 100)")
+    p.add_argument("--dpi", type=_dpi, default=100, help="resolution (default 100)")
     p.set_defaults(func=cmd_plot)
 
     p = subparsers.add_parser("animate", help="animate a run from its trace (GIF, or MP4)")
@@ -56,7 +66,7 @@ def add_parsers(subparsers: Any) -> None:
         "--speed", type=_positive, default=10.0, help="run seconds per second (default 10)"
     )
     p.add_argument("--fps", type=_positive, default=10.0, help="frames per second (default 10)")
-    p.add_argument("--dpi", type=_positive, default=80.0, help="resolution (default 80)")
+    p.add_argument("--dpi", type=_dpi, default=80, help="resolution (default 80)")
     p.set_defaults(func=cmd_animate)
 
     p = subparsers.add_parser(

@@ -192,7 +192,7 @@ def _reason(b: BehaviourInfo, proposal: Command | None, data: TraceData, i: int,
         how = "arcing back (stuck again soon after)" if last.data.get("repeat") else "spinning"
         if proposal is not None:
             return f"{ticks}stuck at {last.t:g} s ({last.data.get('ticks')} ticks): {how}"
-        return f"{ticks}last stuck at {last.t:g} s, recovered"
+        return f"{ticks}last stuck at {last.t:g} s; that recovery is over"
     if b.type == "RandomWalk":
         return "always proposes: the bottom layer wanders when nobody else wants control"
     return ""
@@ -207,7 +207,7 @@ def explain_at(data: TraceData, at_s: float) -> Explanation:
     if not data.n:
         raise TraceError(f"{data.path}: the trace has no control iterations, nothing to explain")
     if not (math.isfinite(at_s) and 0 <= at_s < data.t_end + 1e-9):
-        raise UsageError(f"--at {at_s:g} s is outside the run (0 to {data.t_end:g} s)")
+        raise UsageError(f"--at {at_s:g} s is outside the run (0 to {data.duration_s:g} s)")
     i = data.index_at(at_s)
     t = float(data.t[i])
     note = ""
@@ -308,6 +308,12 @@ def _command(c: Command | None) -> str:
     return f"[{c[0]:.2f}, {c[1]:.2f}]"
 
 
+def _ordinal(n: int) -> str:
+    if 10 <= n % 100 <= 20:
+        return f"{n}th"
+    return f"{n}{ {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th') }"
+
+
 def _event_line(e: dict[str, Any]) -> str:
     rest = ", ".join(f"{k} {_show(v)}" for k, v in e.items() if k not in ("t", "kind"))
     return f"{e['t']:.2f} s {e['kind']}" + (f" ({rest})" if rest else "")
@@ -326,6 +332,20 @@ def format_explanation(e: Explanation) -> str:
             f"winner: {e.winner} (priority {prio}), move {e.move},"
             f" motors [{e.motor[0]:.2f}, {e.motor[1]:.2f}]" + (" (gated: off)" if e.gated else "")
         )
+    above = [layer for layer in e.layers if layer.role == "winner"]
+    if above:
+        higher = [
+            f"{layer.name} ({layer.priority}) {layer.state}"
+            for layer in e.layers
+            if layer.priority > above[0].priority
+        ]
+        why = "the highest-priority layer proposing"
+        lines.append(
+            f"why: {e.winner} is {why}"
+            + (f"; above it: {', '.join(higher)}" if higher else "; it is the top layer")
+        )
+    elif e.winner is None:
+        lines.append("why: no layer was proposing")
     lines.append("")
     lines.append("layers, highest priority first:")
     width = max((len(layer.name) for layer in e.layers), default=4)
@@ -346,7 +366,7 @@ def format_explanation(e: Explanation) -> str:
             lines.append(f"        {'':<{width}}  {layer.reason}")
     if e.winner is not None:
         lines.append("")
-        lines.append(f"inputs {e.winner} reads:")
+        lines.append(f"inputs {e.winner} reads (their latest values at this iteration):")
         if not e.inputs:
             lines.append("  none")
         for inp in e.inputs:
@@ -369,9 +389,10 @@ def format_explanation(e: Explanation) -> str:
             if d.gated
             else f"motors on; the next off is iteration {d.next_gated_k} if it keeps control"
         )
+        nth = _ordinal(d.off_every)
         lines.append(
-            f"duty: {d.behaviour} has its motors off every {d.off_every} iterations in a row;"
-            f" this is its {d.streak} in a row, {state}"
+            f"duty: {d.behaviour} has off_every {d.off_every} (motors off on every {nth}"
+            f" iteration it wins in a row); it has won {d.streak} in a row, {state}"
         )
     else:
         lines.append(f"duty: no duty rule for {e.winner or 'nobody'}; motors as proposed")
@@ -514,8 +535,10 @@ def format_summary(s: Summary) -> str:
             f"  {sh.stretches:>4} stretches  {longest}"
         )
     lines.append("")
-    pairs = ", ".join(f"{a} -> {b} {c}" for a, b, c in s.handover_pairs)
-    lines.append(f"hand-overs: {s.handovers}" + (f" (most often: {pairs})" if pairs else ""))
+    lines.append(f"hand-overs: {s.handovers}")
+    if s.handover_pairs:
+        pairs = ", ".join(f"{a} -> {b} {c}" for a, b, c in s.handover_pairs)
+        lines.append(f"  most often: {pairs}")
     if s.gated:
         lines.append(f"duty-gated iterations (motors off): {s.gated}")
     if s.bulbs_reached is not None:
@@ -529,8 +552,8 @@ def format_summary(s: Summary) -> str:
     else:
         counts = ", ".join(f"{k} {v}" for k, v in s.event_counts.items())
         lines.append(f"events: {total} ({counts})")
-        shown = "first" if total > len(s.first_events) else "all"
-        lines.append(f"  {shown} {len(s.first_events)}:")
+        if total > len(s.first_events):
+            lines.append(f"  the first {len(s.first_events)}:")
         for e in s.first_events:
             lines.append(f"  {_event_line(e)}")
     return "\n".join(lines)

@@ -271,7 +271,8 @@ def render_live(snap: LiveSnapshot) -> RenderableType:
     parts: list[RenderableType] = [title, head, Text(""), layers, Text(""), sensors, motor]
     if snap.events:
         parts.append(Text(""))
-        parts.append(Text("events: " + "; ".join(snap.events), style="dim"))
+        parts.append(Text("recent events:", style="dim"))
+        parts.extend(Text(f"  {event}", style="dim") for event in snap.events)
     return Group(*parts)
 
 

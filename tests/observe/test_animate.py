@@ -6,6 +6,7 @@ import io
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest_data import SIM_ARGS, bad_traces, make_trace
 from PIL import Image
@@ -53,6 +54,31 @@ def test_frames_show_the_iteration_at_their_time(trace: Path, tmp_path: Path) ->
     assert info.times[1] == pytest.approx(10.2)
     assert info.indices == [data.index_at(t) for t in info.times]
     assert [data.t[i] for i in info.indices][:2] == pytest.approx([10.0, 10.2])
+
+
+def test_decoded_frames_look_like_fresh_renders(trace: Path, tmp_path: Path) -> None:
+    """Frames after the first store only changed pixels: decoded, they are whole again."""
+    from subsume.observe.animate import _Frame
+
+    out = tmp_path / "fidelity.gif"
+    info = animate_trace(trace, out, start=14.0, end=22.0, speed=2.0, fps=2.0)
+    frame = _Frame(load_trace(trace), 80.0)
+    with Image.open(out) as gif:
+        for j in (0, 3, info.frames - 1):
+            gif.seek(j)
+            decoded = np.asarray(gif.convert("RGB"), dtype=np.int16)
+            fresh = frame.render(info.indices[j], info.times[j], j, info.frames)
+            diff = np.abs(decoded - fresh[:, :, :3].astype(np.int16)).max(axis=2)
+            assert diff.mean() < 8  # palette rounding only
+            assert (diff > 80).mean() < 0.001
+
+
+def test_a_fake_backend_trace_animates_the_panel_alone(tmp_path: Path) -> None:
+    fake = make_trace(tmp_path, "fake", "--backend", "fake", "--duration", "2")
+    info = animate_trace(fake, tmp_path / "fake.gif", speed=1.0, fps=3.0)
+    assert info.frames == 6
+    with Image.open(tmp_path / "fake.gif") as gif:
+        assert gif.n_frames == 6
 
 
 def test_whole_run_by_default(trace: Path, tmp_path: Path) -> None:

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest_data import SIM_ARGS, bad_traces, end_record, iterations, make_trace
+from conftest_data import REPO, SIM_ARGS, bad_traces, end_record, iterations, make_trace
 
 from subsume.cli import main
 from subsume.observe.explain import explain_at, summarize
@@ -167,3 +167,23 @@ def test_a_fake_backend_trace_is_explained_without_pose(
     assert "winner: " in out
     assert "pose:" not in out
     assert "fake backend" in _explain(capsys, str(fake))
+
+
+def test_the_explain_excerpts_of_observing_md_are_what_it_prints(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Regenerate them with the commands their markers name when the simulation changes."""
+    page = (REPO / "docs" / "observing.md").read_text(encoding="utf-8")
+    blocks = re.findall(r"<!-- output: (subsume explain [^>]*?) -->\n```text\n(.*?)```", page, re.S)
+    assert len(blocks) == 3
+    trace = make_trace(tmp_path, "t", "--seed", "1", "--duration", "120")
+    capsys.readouterr()
+    for marker, shown in blocks:
+        part = marker.endswith("(two lines of it)")
+        args = marker.removesuffix(" (two lines of it)").split()[2:]
+        args = [str(trace) if a == "/tmp/t.jsonl" else a for a in args]
+        out = _explain(capsys, *args).replace(str(trace), "/tmp/t.jsonl")
+        if part:
+            assert all(line in out.splitlines() for line in shown.splitlines()), marker
+        else:
+            assert out == shown, marker
