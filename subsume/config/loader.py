@@ -5,6 +5,7 @@ Every problem is reported as ``FILE:LINE:COL: field.path: message``, one per lin
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -49,7 +50,7 @@ class Document:
     def problem(self, loc: Loc, message: str) -> str:
         line, col = self.where(loc)
         field = ".".join(str(p) for p in loc) or "<root>"
-        return f"{self.path}:{line}:{col}: {field}: {message}"
+        return _one_line(f"{self.path}:{line}:{col}: {field}: {message}")
 
 
 class _Loader(yaml.SafeLoader):
@@ -80,7 +81,17 @@ def _construct(
 
 def _fmt(name: str, node: yaml.Node, loc: Loc, message: str) -> str:
     field = ".".join(str(p) for p in loc) or "<root>"
-    return f"{name}:{node.start_mark.line + 1}:{node.start_mark.column + 1}: {field}: {message}"
+    line, col = node.start_mark.line + 1, node.start_mark.column + 1
+    return _one_line(f"{name}:{line}:{col}: {field}: {message}")
+
+
+#: Characters that split a line for Python's ``str.splitlines`` (and so for most tools).
+_LINE_BREAKS = re.compile("[\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029]")
+
+
+def _one_line(problem: str) -> str:
+    """A problem stays one line even when a key or value in it holds a line break."""
+    return _LINE_BREAKS.sub(lambda m: m.group().encode("unicode_escape").decode(), problem)
 
 
 def read_document(path: str | Path) -> Document:
@@ -95,9 +106,24 @@ def read_document(path: str | Path) -> Document:
     return parse_document(text, p)
 
 
+_YAML_BREAK = re.compile("\r\n|[\r\n\x85\u2028\u2029]")
+
+
+def _line_col(text: str, index: int) -> tuple[int, int]:
+    """1-based line and column of character ``index``, counting lines as YAML does."""
+    breaks = list(_YAML_BREAK.finditer(text, 0, index))
+    line_start = breaks[-1].end() if breaks else 0
+    return len(breaks) + 1, index - line_start + 1
+
+
 def parse_document(text: str, path: Path) -> Document:
     """Parse YAML ``text`` as if it came from ``path``."""
-    loader = _Loader(text)
+    try:
+        loader = _Loader(text)
+    except yaml.reader.ReaderError as exc:  # a character YAML does not allow (NUL, BEL)
+        line, col = _line_col(text, exc.position)
+        what = f"unacceptable character #x{exc.character:04x}: {exc.reason}"
+        raise ConfigError([f"{path}:{line}:{col}: <yaml>: {what}"]) from None
     loader.name = str(path)
     marks: dict[Loc, tuple[int, int]] = {}
     try:
@@ -107,9 +133,10 @@ def parse_document(text: str, path: Path) -> Document:
         mark = exc.problem_mark or exc.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (1, 1)
         what = exc.problem or exc.context or "invalid YAML"
-        raise ConfigError([f"{path}:{line}:{col}: <yaml>: {what}"]) from None
+        raise ConfigError([_one_line(f"{path}:{line}:{col}: <yaml>: {what}")]) from None
     except yaml.YAMLError as exc:
-        raise ConfigError([f"{path}:1:1: <yaml>: {exc}"]) from None
+        what = " ".join(str(exc).split())  # one line, whatever PyYAML wrote
+        raise ConfigError([f"{path}:1:1: <yaml>: {what}"]) from None
     finally:
         loader.dispose()
     return Document(path, data, marks)
