@@ -32,6 +32,7 @@ from subsume.signals import Signal, SignalBus
 from subsume.stack import build_stack
 from subsume.trace import TRACE_FORMAT, TraceWriter
 from subsume.vtime import VirtualTimeLoop
+from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, Watchdog, default_hang_after_s
 
 __all__ = ["RunResult", "Runtime", "make_bus"]
 
@@ -136,6 +137,7 @@ class Runtime:
         trace: TraceWriter | None = None,
         header: dict[str, Any] | None = None,
         on_iteration: Callable[[Runtime, MotorState], None] | None = None,
+        hang_after_s: float | None = None,
     ) -> None:
         self.config = config
         self.backend = backend
@@ -156,6 +158,14 @@ class Runtime:
         self._loop: asyncio.AbstractEventLoop | None = None
         for b in self.behaviours:
             b._emit = self._behaviour_event
+        if hang_after_s is None:
+            hang_after_s = default_hang_after_s(
+                config.motor.rate_hz,
+                config.motor.late_after_periods,
+                virtual=backend.virtual_time,
+            )
+        #: Fails a behaviour that holds the loop without awaiting (see subsume.watchdog).
+        self.watchdog = Watchdog(hang_after_s, on_stall=self._stalled)
 
     def request_stop(self, reason: str = "stopped") -> None:
         """End the run at the next opportunity (e.g. on SIGINT); motors stop as usual."""
@@ -167,6 +177,15 @@ class Runtime:
 
     def _behaviour_event(self, kind: str, data: dict[str, Any]) -> None:
         self._record_event(BackendEvent(self._now(), kind, data))
+
+    def _stalled(self, task: str | None, stalled_s: float) -> None:
+        log.warning(
+            "watchdog: the event loop was held for %.2f s by %s, not by a behaviour",
+            stalled_s,
+            task or "a callback",
+        )
+        now = self._now()
+        self._record_event(BackendEvent(now, "watchdog", {"task": task, "stalled_s": stalled_s}))
 
     def _record_event(self, event: BackendEvent) -> None:
         self.events.append(event)
@@ -191,9 +210,11 @@ class Runtime:
         try:
             await self.backend.open()
             for b in self.behaviours:
-                tasks.append(loop.create_task(self._supervise(b), name=f"behaviour:{b.name}"))
+                name = f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
+                tasks.append(loop.create_task(self._supervise(b), name=name))
             control = loop.create_task(self._control(t0, duration_s), name="control")
             stopper = loop.create_task(self._stop.wait(), name="stop")
+            self.watchdog.start(loop)
             await asyncio.wait({control, stopper}, return_when=asyncio.FIRST_COMPLETED)
             if control.done():
                 control.result()  # re-raise a control failure
@@ -205,7 +226,10 @@ class Runtime:
             raise
         finally:
             self._shutdown(loop, control, stopper)
-            await self._finish(tasks)
+            try:
+                await self._finish(tasks)  # still watched: a behaviour may hang on cancel
+            finally:
+                self.watchdog.stop()
             try:
                 await self.backend.close()
             finally:
@@ -331,8 +355,10 @@ class Runtime:
         drain = self.backend.drain_events
         finished = self.backend.finished
         record = self._record_event
+        watchdog = self.watchdog
 
         def iterate(now: float) -> bool:
+            watchdog.beats += 1
             state = command(winner_of(), now)
             set_motors(state.left, state.right)
             publish(state, now)
