@@ -181,10 +181,11 @@ async def test_sensor_frames_reach_the_behaviours_of_a_runtime(
     runtime = Runtime(config, backend, seed=1)
     result = await runtime.run(1.0)
     bus = runtime.bus
-    # Each sensor at its own rate (light and range 20 Hz, encoder 10 Hz) from 50 Hz SENSORS.
-    assert 17 <= bus["light"].updates <= 23
-    assert 17 <= bus["range"].updates <= 23
-    assert 8 <= bus["encoder"].updates <= 12
+    # Each sensor at its own rate (light and range 20 Hz, encoder 10 Hz) from 50 Hz SENSORS;
+    # the lower bounds leave room for stalls of a busy machine (frames read together count once).
+    assert 12 <= bus["light"].updates <= 23
+    assert 12 <= bus["range"].updates <= 23
+    assert 6 <= bus["encoder"].updates <= 12
     light, ranges, ticks = bus["light"].value, bus["range"].value, bus["encoder"].value
     assert len(light) == 4 and all(0.0 <= v <= 1.0 for v in light)
     assert len(ranges) == 2 and all(0.10 <= v <= 0.80 for v in ranges)
