@@ -2,7 +2,8 @@
 
 Each model turns the body's pose (kept in a shared :class:`BodyState`) into the raw numbers
 the hardware sends: 10-bit ADC counts for the light sensors and rangefinders, a tick count for
-the passive-wheel encoder, two switch states for a bumper. Noise comes from a per-sensor seeded stream.
+the passive-wheel encoder, two switch states for a bumper. Noise comes from a per-sensor seeded
+stream.
 
 The hot paths use plain floats and ``math``: for four values, numpy's per-call overhead is
 larger than the arithmetic. Rays go through :class:`RayCaster`, which skips the result
