@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 from conftest import REPO
@@ -19,6 +20,7 @@ from subsume.config.files import load_arena, load_robot
 from subsume.config.robot import RobotConfig
 from subsume.motor import MotorState
 from subsume.runtime import RunResult, Runtime
+from subsume.trace import TraceWriter
 from subsume.vtime import run_virtual
 
 ROBOT = load_robot(REPO / "robots" / "wallfollower.yaml")
@@ -141,3 +143,16 @@ def test_without_wall_following_the_same_robot_visits_fewer_rooms(
     rooms_with = sum(len(e.rooms) for e in episodes)
     rooms_without = sum(len(e.rooms) for e in without)
     assert rooms_without < rooms_with - len(SEEDS) / 2, (summary(episodes), summary(without))
+
+
+def test_the_same_seed_gives_a_byte_identical_wall_follower_trace(tmp_path: Path) -> None:
+    def traced(name: str) -> bytes:
+        path = tmp_path / name
+        backend = SimBackend(ROBOT, MAZE, seed=3)
+        runtime = Runtime(ROBOT, backend, seed=3, trace=TraceWriter(path))
+        run_virtual(runtime.run(30.0))
+        return path.read_bytes()
+
+    first = traced("a.jsonl")
+    assert first == traced("b.jsonl")
+    assert b'"bump":[false,false]' in first
