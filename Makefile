@@ -14,15 +14,15 @@ $(VENV)/.installed-base: pyproject.toml | $(BIN)/python
 	touch $@
 
 $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet -e '.[dev,serial,plot,cluster]'
+	$(BIN)/pip install --quiet -e '.[dev,serial,plot,cluster]' -e examples/03_thirdparty_package
 	touch $@ $(VENV)/.installed-base
 
 demo: $(VENV)/.installed-base
 	$(BIN)/subsume run robots/robot4.yaml
 
 test: $(VENV)/.installed-dev
-	$(BIN)/ruff check subsume tests bench
-	$(BIN)/ruff format --check subsume tests bench
+	$(BIN)/ruff check subsume tests bench examples
+	$(BIN)/ruff format --check subsume tests bench examples
 	$(BIN)/mypy
 	sh scripts/install-browser.sh
 	$(BIN)/pytest

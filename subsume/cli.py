@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from subsume import __version__
-from subsume.errors import SubsumeError
+from subsume.errors import SubsumeError, UsageError
 
 __all__ = ["main"]
 
@@ -91,6 +91,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--realtime", action="store_true", help="pace the simulation to the clock")
     p.add_argument("--trace", type=Path, help="write a JSON Lines trace here")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--live", action="store_true", help="live terminal view (with --realtime)")
+    p.add_argument(
+        "--plot", type=Path, metavar="FILE", help="after the run, draw it (needs --trace)"
+    )
     p.add_argument("--port", help="serial port (serial backend)")
     p.add_argument("--baud", type=int, help="serial baud rate (serial backend)")
     p.set_defaults(func=cmd_run)
@@ -196,6 +200,8 @@ def _install_signal_handlers(loop: asyncio.AbstractEventLoop, stop: Callable[[st
 def cmd_run(args: argparse.Namespace) -> int:
     from subsume.config.files import load_robot, resolve_relative
 
+    if args.plot is not None and not args.trace:
+        raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
     config = load_robot(args.config)
     backend_type = args.backend or config.backend.type
     duration = args.duration if args.duration is not None else 300.0
@@ -238,7 +244,26 @@ def cmd_run(args: argparse.Namespace) -> int:
     from subsume.runtime import Runtime
 
     runtime = Runtime(config, backend, seed=args.seed, trace=trace, header=header)
-    result = _run_runtime(runtime, duration, realtime=args.realtime or backend_type == "serial")
+    live = None
+    if args.live:
+        from subsume.observe.live import LiveView
+
+        live = LiveView(duration_s=duration)
+        runtime.on_iteration = live.update
+    try:
+        result = _run_runtime(
+            runtime,
+            duration,
+            realtime=args.realtime or backend_type == "serial",
+            progress=live is None,
+        )
+    finally:
+        if live is not None:
+            live.close()
+    if args.plot is not None:
+        from subsume.observe.plot import plot_trace
+
+        plot_trace(args.trace, args.plot)
     out = result.to_json()
     if args.json:
         print(json.dumps(out, sort_keys=True))
@@ -247,7 +272,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 1 if result.stopped_by == "error" else 0
 
 
-def _run_runtime(runtime: Any, duration: float, *, realtime: bool) -> Any:
+def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: bool = True) -> Any:
     from subsume.vtime import VirtualTimeLoop
 
     if runtime.backend.virtual_time:
@@ -255,15 +280,15 @@ def _run_runtime(runtime: Any, duration: float, *, realtime: bool) -> Any:
     else:
         loop = asyncio.new_event_loop()
     asyncio.set_event_loop(loop)
-    progress = _Progress(duration) if sys.stderr.isatty() else None
-    if progress is not None:
-        runtime.on_iteration = progress.update
+    bar = _Progress(duration) if progress and sys.stderr.isatty() else None
+    if bar is not None:
+        runtime.on_iteration = bar.update
     try:
         _install_signal_handlers(loop, runtime.request_stop)
         return loop.run_until_complete(runtime.run(duration))
     finally:
-        if progress is not None:
-            progress.close()
+        if bar is not None:
+            bar.close()
         asyncio.set_event_loop(None)
         loop.close()
 

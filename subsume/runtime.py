@@ -153,6 +153,7 @@ class Runtime:
         self.events: list[BackendEvent] = []
         self.wins: dict[str, int] = {b.name: 0 for b in self.behaviours}
         self.wins["none"] = 0
+        self._header_written = False
         self._stop = asyncio.Event()
         self._stop_reason = "duration"
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -203,12 +204,15 @@ class Runtime:
         self.bus.bind(loop)
         wall0 = time.perf_counter()
         t0 = loop.time()
-        self._write_header()
         tasks: list[asyncio.Task[None]] = []
         control: asyncio.Task[None] | None = None
         stopper: asyncio.Task[bool] | None = None
         try:
+            # Opened first: a serial handshake takes real time and tells the header the
+            # firmware version; the episode's clock starts once the robot is there.
             await self.backend.open()
+            t0 = loop.time()
+            self._write_header()
             for b in self.behaviours:
                 name = f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
                 tasks.append(loop.create_task(self._supervise(b), name=name))
@@ -399,8 +403,9 @@ class Runtime:
         )
 
     def _write_header(self) -> None:
-        if self.trace is None:
+        if self.trace is None or self._header_written:
             return
+        self._header_written = True
         import numpy
         import pydantic
         import pymunk
@@ -446,6 +451,7 @@ class Runtime:
     def _write_end(self, result: RunResult) -> None:
         if self.trace is None:
             return
+        self._write_header()  # a backend that failed to open still leaves a whole trace
         summary = result.to_json()
         for volatile in ("wall_time_s", "trace", "trace_sha256"):
             summary.pop(volatile, None)

@@ -102,3 +102,20 @@ def test_run_json_reports_the_summary_and_the_trace_digest(
     assert abs(sum(out["control_share"].values()) - 1.0) < 1e-6
     assert out["trace"] == str(trace)
     assert out["trace_sha256"] == hashlib.sha256(trace.read_bytes()).hexdigest()
+
+
+def test_run_plot_draws_the_run_from_its_trace(tmp_path: Path) -> None:
+    robot = str(REPO / "robots" / "robot4.yaml")
+    trace, png = tmp_path / "run.jsonl", tmp_path / "run.png"
+    assert main(["run", robot, "--duration", "5", "--trace", str(trace), "--plot", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_run_plot_without_a_trace_is_a_usage_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    robot = str(REPO / "robots" / "robot4.yaml")
+    assert main(["run", robot, "--duration", "1", "--plot", str(tmp_path / "x.png")]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "subsume: --plot needs --trace FILE: the plot is drawn from the trace"
+    )
