@@ -48,7 +48,8 @@ class SignalInfo:
 
     #: The signal's name in the robot file.
     name: str
-    #: ``light``, ``rangefinder``, ``wheel_encoder``, ``motor`` or ``link``.
+    #: A sensor kind (``light``, ``rangefinder``, ``wheel_encoder``, ``bump``), ``motor``
+    #: or ``link``.
     kind: str
     #: Readings per value (sensor ``count``), 1 for scalar signals.
     count: int = 1

@@ -167,7 +167,7 @@ class MotorConfig(StrictModel):
     )
     duty: list[DutyRule] = Field(default_factory=list)
     late_after_periods: float = Field(
-        5.0, gt=1, description="the watchdog reports an iteration this many periods late"
+        5.0, gt=1, description="in real time, an iteration this many periods late is reported"
     )
 
     @field_validator("moves")

@@ -281,7 +281,7 @@ class LiveView:
 
     Redraws at most ``refresh_hz`` times a second of wall time (``clock``), on ``console``
     (default: a console on stderr, so that ``--json`` output on stdout stays clean).
-    :meth:`close` draws the last state and stops the display.
+    :meth:`close` draws the last state (if a redraw was skipped) and stops the display.
     """
 
     def __init__(
@@ -302,6 +302,7 @@ class LiveView:
         self.renders = 0
         self._last = -math.inf
         self._latest: LiveSnapshot | None = None
+        self._pending: tuple[Runtime, MotorState] | None = None
         self._live: Live | None = None
         self._live_type = Live
 
@@ -309,8 +310,10 @@ class LiveView:
         """Called after every control iteration; redraws when the interval has passed."""
         now = self.clock()
         if now - self._last < self.interval_s - 1e-3:  # 1 ms of slack for a clock's jitter
+            self._pending = (runtime, state)
             return
         self._last = now
+        self._pending = None
         self._latest = snapshot(runtime, state, duration_s=self.duration_s)
         self._draw(self._latest)
 
@@ -331,7 +334,12 @@ class LiveView:
         self.renders += 1
 
     def close(self) -> None:
-        """Stop the display, leaving the last state on screen. Safe to call twice."""
+        """Draw the last state, stop the display and leave it on screen. Safe to call twice."""
+        if self._pending is not None:
+            runtime, state = self._pending
+            self._pending = None
+            self._latest = snapshot(runtime, state, duration_s=self.duration_s)
+            self._draw(self._latest)
         if self._live is not None:
             self._live.stop()
             self._live = None
