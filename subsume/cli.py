@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from subsume import __version__
+from subsume.argtypes import number
 from subsume.errors import SubsumeError, UsageError
 
 __all__ = ["main"]
@@ -47,24 +48,8 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
-def _probability(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0 <= value <= 1:
-        raise argparse.ArgumentTypeError(f"must be within [0, 1], got {text}")
-    return value
+_positive = number(float, gt=0)
+_probability = number(float, ge=0, le=1)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -91,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--realtime", action="store_true", help="pace the simulation to the clock")
     p.add_argument("--trace", type=Path, help="write a JSON Lines trace here")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument("--live", action="store_true", help="live terminal view (with --realtime)")
+    p.add_argument("--live", action="store_true", help="live terminal view (implies --realtime)")
     p.add_argument(
         "--plot", type=Path, metavar="FILE", help="after the run, draw it (needs --trace)"
     )
@@ -254,7 +239,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         result = _run_runtime(
             runtime,
             duration,
-            realtime=args.realtime or backend_type == "serial",
+            # A live view of a run a thousand times faster than real time shows nothing.
+            realtime=args.realtime or args.live or backend_type == "serial",
             progress=live is None,
         )
     finally:

@@ -8,41 +8,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 from typing import Any
 
+from subsume.argtypes import number
+
 __all__ = ["add_parsers", "cmd_animate", "cmd_explain", "cmd_plot"]
 
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
-def _dpi(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if not 10 <= value <= 1000:
-        raise argparse.ArgumentTypeError(f"must be within 10 to 1000, got {text}")
-    return value
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
-    if not (value >= 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be >= 0 seconds, got {text}")
-    return value
+_positive = number(float, gt=0)
+_dpi = number(int, ge=10, le=1000)
+_seconds = number(float, ge=0)
 
 
 def add_parsers(subparsers: Any) -> None:

@@ -25,6 +25,8 @@ from subsume.errors import TraceError, UsageError
 if TYPE_CHECKING:
     from subsume.observe.trace_data import TraceData
 
+from subsume.argtypes import number
+
 __all__ = [
     "DEFAULT_MAX_FRAMES",
     "VIEW_FORMAT",
@@ -269,16 +271,6 @@ def write_view(
     )
 
 
-def _frames(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"must be at least 2, got {text}")
-    return value
-
-
 def cmd_view(args: argparse.Namespace) -> int:
     output: Path = args.output if args.output is not None else args.trace.with_suffix(".html")
     if output.resolve() == args.trace.resolve():
@@ -311,7 +303,7 @@ def add_parsers(subparsers: Any) -> None:
     )
     p.add_argument(
         "--max-frames",
-        type=_frames,
+        type=number(int, ge=2),
         default=DEFAULT_MAX_FRAMES,
         help=f"keep at most this many iterations, evenly spaced (default {DEFAULT_MAX_FRAMES})",
     )
