@@ -141,7 +141,10 @@ class Watchdog:
         # Join before restoring: a SIGUSR1 the thread already sent is then delivered to our
         # handler, never to the default action (which would end the process).
         thread.join()
-        signal.signal(signal.SIGUSR1, self._previous)
+        # None: the previous handler was not installed from Python (faulthandler's, say),
+        # and cannot be put back from Python either.
+        previous = signal.SIG_DFL if self._previous is None else self._previous
+        signal.signal(signal.SIGUSR1, previous)
         self._previous = None
         self._loop = None
 

@@ -219,7 +219,7 @@ def truncate(text: str, draw: Draw) -> bytes:
 def invalid_yaml(text: str, draw: Draw) -> bytes:
     data = text.encode()
     at = draw(st.integers(0, len(data)))
-    fragment = draw(st.sampled_from(BAD_FRAGMENTS))
+    fragment: bytes = draw(st.sampled_from(BAD_FRAGMENTS))
     return data[:at] + fragment + data[at:]
 
 
