@@ -28,7 +28,11 @@ __all__ = ["main"]
 DEFAULT_ARENA = Path("sims/arena.yaml")
 #: Commands that live in their own modules; each module has ``add_parsers(subparsers)``
 #: and must import its heavy dependencies (matplotlib, dask) only inside the command.
-COMMAND_MODULES: tuple[str, ...] = ("subsume.observe.view", "subsume.observe.commands")
+COMMAND_MODULES: tuple[str, ...] = (
+    "subsume.observe.view",
+    "subsume.batch.commands",
+    "subsume.observe.commands",
+)
 #: Optional dependencies by top-level module, and the extra that installs each.
 OPTIONAL_MODULES = {
     "serial": "serial",

@@ -1,0 +1,414 @@
+"""``subsume batch``: many simulated episodes, over seeds, sweeps and arenas, in parallel.
+
+Everything is checked before the first episode runs: the robot file, every override, every
+combination of sweep values (validated exactly like the file) and every arena. Heavy or
+optional imports (the simulator, Dask, pyarrow) happen inside the command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib
+import json
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+from typing import TYPE_CHECKING, Any
+
+from subsume.argtypes import number
+from subsume.errors import ConfigError
+
+if TYPE_CHECKING:  # the command line imports this module for every command: keep it light
+    from subsume.batch.episodes import EpisodeResult, EpisodeSpec
+    from subsume.batch.executors import EpisodeExecutor
+    from subsume.batch.overrides import Override
+    from subsume.batch.summary import Combination, CombinationSummary
+
+__all__ = ["BatchPlan", "add_parsers", "build_plan", "cmd_batch", "run_batch"]
+
+DEFAULT_ARENA = Path("sims/arena.yaml")
+DEFAULT_DURATION_S = 300.0
+
+
+def add_parsers(subparsers: Any) -> None:
+    """Register ``subsume batch``."""
+    p = subparsers.add_parser(
+        "batch",
+        help="run many simulated episodes (seeds x sweeps x arenas) in parallel",
+        description=(
+            "Run episodes with seeds S..S+N-1 for every combination of sweep values and"
+            " arenas, on a local process pool or a Dask cluster, and summarise each"
+            " combination: success rate (at least one bulb) with a 95% Wilson interval,"
+            " median time to the first bulb, bucket-contact rate."
+        ),
+    )
+    p.add_argument("config", type=Path, help="robot file")
+    p.add_argument(
+        "--episodes",
+        type=number(int, ge=1),
+        required=True,
+        metavar="N",
+        help="episodes (seeds) per combination",
+    )
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="first seed (default 0)")
+    p.add_argument(
+        "--duration",
+        type=number(float, gt=0),
+        default=DEFAULT_DURATION_S,
+        metavar="SECONDS",
+        help=f"simulated seconds per episode (default {DEFAULT_DURATION_S:g})",
+    )
+    p.add_argument(
+        "--arena",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="PATH",
+        help="arena file; repeat to run every combination in each"
+        " (default: the robot file's, else sims/arena.yaml)",
+    )
+    p.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="FIELD.PATH=VALUE",
+        help="change a field of the robot file (behaviours by name:"
+        " behaviours.goal_seeking.params.ambient=0.2); the value is YAML",
+    )
+    p.add_argument(
+        "--sweep",
+        dest="sweeps",
+        action="append",
+        default=[],
+        metavar="FIELD.PATH=V1,V2,...",
+        help="run every value of a field; several sweeps run their product",
+    )
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers",
+        type=number(int, ge=1),
+        metavar="K",
+        help="local worker processes (default: the number of cores)",
+    )
+    where.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="a Dask scheduler (tcp://host:8786), or local:K for a local"
+        " Dask cluster of K workers (needs the 'cluster' extra)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        metavar="FILE",
+        help="per-episode results, .csv or .parquet (Parquet needs pyarrow)",
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=cmd_batch)
+
+
+@dataclass
+class BatchPlan:
+    """A checked batch: its combinations and one spec per (combination, seed)."""
+
+    config_path: Path
+    combinations: list[Combination]
+    specs: list[EpisodeSpec]
+    #: Behaviour names of every combination's stack (for the control-share columns).
+    behaviours: list[str]
+    seeds: range
+    duration_s: float
+
+
+def _arena_for(config_path: Path, cfg: Any) -> Path:
+    from subsume.config.files import resolve_relative
+
+    if cfg.backend.type == "sim" and cfg.backend.arena:
+        return resolve_relative(config_path, cfg.backend.arena)
+    return DEFAULT_ARENA
+
+
+def _label(path: Path) -> str:
+    return os.path.normpath(str(path))
+
+
+def build_plan(
+    config_path: Path,
+    *,
+    episodes: int,
+    seed: int = 0,
+    duration_s: float = DEFAULT_DURATION_S,
+    arenas: Sequence[Path] = (),
+    sets: Sequence[str] = (),
+    sweeps: Sequence[str] = (),
+) -> BatchPlan:
+    """Parse and check everything; raise :class:`ConfigError` or :class:`UsageError`."""
+    from subsume.backends.sim.backend import SimBackend
+    from subsume.batch.episodes import EpisodeSpec
+    from subsume.batch.overrides import apply_overrides, combinations, parse_set, parse_sweep
+    from subsume.batch.summary import Combination
+    from subsume.config.files import validate_arena, validate_robot
+    from subsume.config.loader import Document, read_document
+
+    set_overrides = [parse_set(s) for s in sets]
+    sweep_list = [parse_sweep(s) for s in sweeps]
+    doc = read_document(config_path)
+    validate_robot(doc)  # the file itself first: its own problems, without overrides
+
+    arena_docs: dict[Path, tuple[Document, Any]] = {}
+
+    def arena(path: Path) -> tuple[Document, Any]:
+        if path not in arena_docs:
+            adoc = read_document(path)
+            arena_docs[path] = (adoc, validate_arena(adoc))
+        return arena_docs[path]
+
+    problems: list[str] = []
+    combos: list[Combination] = []
+    configs: list[dict[str, Any]] = []
+    arena_data: list[dict[str, Any]] = []
+    behaviours: dict[str, None] = {}
+    for overrides in combinations(set_overrides, sweep_list):
+        try:
+            odoc = apply_overrides(doc, overrides)
+            cfg = validate_robot(odoc)
+        except ConfigError as exc:
+            problems.extend(p for p in exc.problems if p not in problems)
+            continue
+        behaviours.update((b.name, None) for b in cfg.behaviours if b.enabled)
+        for path in arenas or [_arena_for(config_path, cfg)]:
+            adoc, arena_cfg = arena(path)
+            try:
+                physics_dt = cfg.backend.physics_dt_s if cfg.backend.type == "sim" else 0.01
+                SimBackend(cfg, arena_cfg, physics_dt_s=physics_dt).check()
+            except ValueError as exc:
+                # The arena and this robot do not fit together (the start overlaps a bucket
+                # for this body's radius): point at the arena's start.
+                where = ", ".join(str(o) for o in overrides)
+                line = adoc.problem(("start",), str(exc))
+                problems.append(f"{where}: {line}" if where else line)
+                continue
+            combos.append(
+                Combination(
+                    id=len(combos),
+                    overrides=_as_dict(overrides),
+                    swept=_as_dict([o for o in overrides if o.option == "--sweep"]),
+                    arena=_label(path),
+                )
+            )
+            configs.append(odoc.data)
+            arena_data.append(adoc.data)
+    if problems:
+        raise ConfigError(problems)
+    seeds = range(seed, seed + episodes)
+    specs = [
+        EpisodeSpec(
+            combination=c.id,
+            seed=s,
+            config=configs[c.id],
+            arena=c.arena,
+            arena_data=arena_data[c.id],
+            duration_s=duration_s,
+            overrides=c.overrides,
+        )
+        for c in combos
+        for s in seeds
+    ]
+    return BatchPlan(config_path, combos, specs, list(behaviours), seeds, duration_s)
+
+
+def _as_dict(overrides: Sequence[Override]) -> dict[str, Any]:
+    return {o.path_text: o.value for o in overrides}
+
+
+# --- running ------------------------------------------------------------------------------
+
+
+class _Progress:
+    """``[#####     ] 37/120 episodes  12.3/s  ETA 7 s`` on a terminal's stderr."""
+
+    def __init__(self, total: int) -> None:
+        self.total = total
+        self.t0 = time.monotonic()
+        self._last = 0.0
+
+    def update(self, done: int, errors: int, *, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self._last < 0.1 and done < self.total:
+            return
+        self._last = now
+        frac = done / self.total if self.total else 1.0
+        rate = done / (now - self.t0) if now > self.t0 else 0.0
+        eta = f"ETA {(self.total - done) / rate:.0f} s" if rate > 0 and done < self.total else ""
+        bar = "#" * int(frac * 30)
+        err = f"  {errors} failed" if errors else ""
+        sys.stderr.write(
+            f"\r[{bar:<30}] {done}/{self.total} episodes  {rate:.1f}/s  {eta:<12}{err}"
+        )
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        sys.stderr.write("\r" + " " * 79 + "\r")
+        sys.stderr.flush()
+
+
+@contextlib.contextmanager
+def _stop_on_signals(stop: threading.Event) -> Iterator[None]:
+    """Ctrl-C and SIGTERM set ``stop`` (the batch winds up); a second Ctrl-C aborts."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        if stop.is_set() and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        stop.set()
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+@dataclass
+class BatchOutcome:
+    results: list[EpisodeResult]
+    summaries: list[CombinationSummary]
+    interrupted: bool
+    wall_time_s: float
+    executor: str
+
+
+def run_batch(
+    plan: BatchPlan,
+    executor: EpisodeExecutor,
+    *,
+    out: Path | None = None,
+    stop: threading.Event | None = None,
+    progress: bool = False,
+) -> BatchOutcome:
+    """Run every episode of ``plan`` on a started ``executor`` (inside its ``with``).
+
+    Results are written to ``out`` as they complete, then the file is rewritten in
+    (combination, seed) order; setting ``stop`` winds the batch up early with what is done.
+    """
+    from subsume.batch.summary import ResultWriter, columns, summarize
+
+    stop = stop if stop is not None else threading.Event()
+    writer = ResultWriter(out, columns(plan.behaviours)) if out is not None else None
+    results: list[EpisodeResult] = []
+    errors = 0
+    bar = _Progress(len(plan.specs)) if progress else None
+    wall0 = time.perf_counter()
+    try:
+        with writer if writer is not None else contextlib.nullcontext():
+            if bar is not None:
+                bar.update(0, 0, force=True)
+            for r in executor.run(plan.specs, stop):
+                results.append(r)
+                errors += r.error is not None
+                if writer is not None:
+                    writer.write(r)
+                if bar is not None:
+                    bar.update(len(results), errors)
+            results.sort(key=lambda r: r.key)
+            if writer is not None:
+                writer.finish(results)
+    finally:
+        if bar is not None:
+            bar.close()
+    return BatchOutcome(
+        results=results,
+        summaries=summarize(results, plan.combinations),
+        interrupted=len(results) < len(plan.specs),
+        wall_time_s=time.perf_counter() - wall0,
+        executor=executor.description,
+    )
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    from subsume.batch.executors import DaskExecutor, LocalPool, default_workers
+    from subsume.batch.summary import format_table, output_format
+
+    if args.out is not None and output_format(args.out) == "parquet":
+        importlib.import_module("pyarrow.parquet")  # say it is missing before anything runs
+    cluster = DaskExecutor(args.cluster) if args.cluster is not None else None
+    if cluster is not None:
+        importlib.import_module("distributed")
+    plan = build_plan(
+        args.config,
+        episodes=args.episodes,
+        seed=args.seed,
+        duration_s=args.duration,
+        arenas=args.arena,
+        sets=args.sets,
+        sweeps=args.sweeps,
+    )
+    workers = args.workers or min(default_workers(), len(plan.specs))
+    executor: DaskExecutor | LocalPool = cluster if cluster is not None else LocalPool(workers)
+    stop = threading.Event()
+    with _stop_on_signals(stop), executor:
+        outcome = run_batch(plan, executor, out=args.out, stop=stop, progress=sys.stderr.isatty())
+    done, total = len(outcome.results), len(plan.specs)
+    failed = [r for r in outcome.results if r.error is not None]
+    if args.json:
+        print(json.dumps(_summary_json(plan, outcome, args.out), sort_keys=False))
+    else:
+        print(_header(plan, outcome))
+        print(format_table(outcome.summaries))
+        rate = done / outcome.wall_time_s if outcome.wall_time_s > 0 else 0.0
+        saved = f"; results in {args.out}" if args.out is not None and done else ""
+        print(f"{done} episodes in {outcome.wall_time_s:.1f} s ({rate:.1f}/s){saved}")
+    if failed:
+        first = failed[0]
+        print(
+            f"subsume: {len(failed)} of {done} episodes failed (see the error column); first:"
+            f" combination {first.combination} seed {first.seed}: {first.error}",
+            file=sys.stderr,
+        )
+    if outcome.interrupted:
+        where = f"results so far in {args.out}" if args.out is not None else "no --out given"
+        print(f"interrupted: {done} of {total} episodes done; {where}", file=sys.stderr)
+        return 130
+    return 1 if failed and len(failed) == done else 0
+
+
+def _header(plan: BatchPlan, outcome: BatchOutcome) -> str:
+    s = plan.seeds
+    seeds = f"seed {s.start}" if len(s) == 1 else f"seeds {s.start}..{s.stop - 1}"
+    sets = {k: v for c in plan.combinations[:1] for k, v in c.overrides.items() if k not in c.swept}
+    from subsume.batch.overrides import format_value
+
+    fixed = "".join(f"; --set {k}={format_value(v)}" for k, v in sets.items())
+    return (
+        f"{plan.config_path}: {len(plan.combinations)} combination"
+        f"{'s' if len(plan.combinations) != 1 else ''} x {len(s)} episodes ({seeds}),"
+        f" {plan.duration_s:g} s each, on a {outcome.executor}{fixed}"
+    )
+
+
+def _summary_json(plan: BatchPlan, outcome: BatchOutcome, out: Path | None) -> dict[str, Any]:
+    done = len(outcome.results)
+    return {
+        "config": str(plan.config_path),
+        "episodes": len(plan.specs),
+        "done": done,
+        "failed": sum(1 for r in outcome.results if r.error is not None),
+        "interrupted": outcome.interrupted,
+        "seeds": [plan.seeds.start, plan.seeds.stop - 1],
+        "duration_s": plan.duration_s,
+        "executor": outcome.executor,
+        "wall_time_s": round(outcome.wall_time_s, 3),
+        "episodes_per_s": round(done / outcome.wall_time_s, 3) if outcome.wall_time_s else None,
+        "out": str(out) if out is not None else None,
+        "combinations": [s.to_json() for s in outcome.summaries],
+    }

@@ -1,0 +1,128 @@
+"""One episode of a batch: a pure function of (robot data, arena data, seed, duration).
+
+:func:`run_episode` runs in worker processes (a local process pool or Dask workers), so it
+and its argument and result are plain, picklable module-level objects. It never raises for
+a failure of the episode itself: the error is returned in :attr:`EpisodeResult.error`.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["EpisodeResult", "EpisodeSpec", "failed_result", "run_episode", "worker_init"]
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Everything an episode depends on, and where it belongs in the batch."""
+
+    #: Index of the combination (of sweep values and arena) this episode belongs to.
+    combination: int
+    seed: int
+    #: The robot file's data with the combination's overrides applied (already validated).
+    config: dict[str, Any]
+    #: The arena file as given on the command line (for the results) and its data.
+    arena: str
+    arena_data: dict[str, Any]
+    duration_s: float
+    #: The overrides of the combination as ``{field.path: value}``, for the results.
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class EpisodeResult:
+    """What one episode did; ``error`` is set (and the counts are zero) when it failed."""
+
+    combination: int
+    seed: int
+    arena: str
+    overrides: dict[str, Any]
+    bulbs_reached: int = 0
+    bucket_contacts: int = 0
+    stuck_events: int = 0
+    #: Virtual seconds from the start to the first bulb reached; None if none was.
+    first_bulb_s: float | None = None
+    sim_time_s: float = 0.0
+    #: Fraction of control iterations each behaviour won (``none``: nobody proposed).
+    control_share: dict[str, float] = field(default_factory=dict)
+    #: Behaviours that failed during the episode (the runtime isolates them), with why.
+    behaviour_failures: dict[str, str] = field(default_factory=dict)
+    wall_time_s: float = 0.0
+    error: str | None = None
+
+    @property
+    def key(self) -> tuple[int, int]:
+        return (self.combination, self.seed)
+
+
+def failed_result(spec: EpisodeSpec, error: str, wall_time_s: float = 0.0) -> EpisodeResult:
+    """The result of an episode that did not run to its end."""
+    return EpisodeResult(
+        combination=spec.combination,
+        seed=spec.seed,
+        arena=spec.arena,
+        overrides=dict(spec.overrides),
+        wall_time_s=wall_time_s,
+        error=error,
+    )
+
+
+def run_episode(spec: EpisodeSpec) -> EpisodeResult:
+    """Run one simulated episode in virtual time; errors are returned, not raised."""
+    wall0 = time.perf_counter()
+    try:
+        return _run(spec, wall0)
+    except Exception as exc:
+        message = f"{type(exc).__name__}: {exc}".replace("\n", " | ")
+        return failed_result(spec, message, time.perf_counter() - wall0)
+
+
+def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
+    from subsume.backends.sim.backend import SimBackend
+    from subsume.config.arena import ArenaConfig
+    from subsume.config.robot import RobotConfig
+    from subsume.runtime import Runtime
+    from subsume.vtime import run_virtual
+
+    config = RobotConfig.model_validate(spec.config)
+    arena = ArenaConfig.model_validate(spec.arena_data)
+    physics_dt = config.backend.physics_dt_s if config.backend.type == "sim" else 0.01
+    backend = SimBackend(config, arena, seed=spec.seed, physics_dt_s=physics_dt)
+    runtime = Runtime(config, backend, seed=spec.seed)
+    result = run_virtual(runtime.run(spec.duration_s))
+    out = result.to_json()
+    first = min(
+        (e.time_s for e in result.events if e.kind == "bulb_reached"),
+        default=math.inf,
+    )
+    return EpisodeResult(
+        combination=spec.combination,
+        seed=spec.seed,
+        arena=spec.arena,
+        overrides=dict(spec.overrides),
+        bulbs_reached=int(out["bulbs_reached"]),
+        bucket_contacts=int(out["bucket_contacts"]),
+        stuck_events=int(out["stuck_events"]),
+        first_bulb_s=None if math.isinf(first) else round(first, 6),
+        sim_time_s=round(result.sim_time_s, 6),
+        control_share=dict(out["control_share"]),
+        behaviour_failures=dict(result.failures),
+        wall_time_s=time.perf_counter() - wall0,
+    )
+
+
+def worker_init() -> None:
+    """Initializer of local pool workers: Ctrl-C is for the parent to handle.
+
+    A Ctrl-C at a terminal reaches every process in the foreground group; the parent stops
+    the batch and keeps what finished, so the workers must not die of it mid-episode.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Import the simulator once per worker, not inside the first episode's wall time.
+    import subsume.backends.sim.backend
+    import subsume.behaviours
+    import subsume.runtime  # noqa: F401

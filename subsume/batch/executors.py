@@ -1,0 +1,349 @@
+"""Where episodes run: a local process pool, or a Dask cluster.
+
+Both run :func:`~subsume.batch.episodes.run_episode` on each spec and yield results as
+they complete, in any order. A worker that dies mid-episode is reported for that episode
+(its ``error``), and the rest of the batch goes on. ``stop`` (an event set on Ctrl-C or
+SIGTERM) ends the iteration early; the episodes still running are abandoned.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import logging
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from collections import deque
+from collections.abc import Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from types import TracebackType
+from typing import Any, Protocol
+
+from subsume.batch.episodes import (
+    EpisodeResult,
+    EpisodeSpec,
+    failed_result,
+    run_episode,
+    worker_init,
+)
+from subsume.errors import UsageError
+
+__all__ = ["DaskExecutor", "EpisodeExecutor", "LocalPool", "default_workers", "make_executor"]
+
+#: How often a waiting executor looks at ``stop``, seconds.
+_POLL_S = 0.05
+
+
+class EpisodeExecutor(Protocol):
+    """Runs episodes somewhere; a context manager that starts and stops its workers."""
+
+    #: A short description for the summary: ``local pool, 2 workers``.
+    description: str
+
+    def __enter__(self) -> EpisodeExecutor: ...
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None: ...
+
+    def run(
+        self, specs: Sequence[EpisodeSpec], stop: threading.Event
+    ) -> Iterator[EpisodeResult]: ...
+
+
+def default_workers() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
+
+
+def _context() -> multiprocessing.context.BaseContext:
+    # Never fork: the parent may hold an asyncio loop, threads (Dask's, the pool's own
+    # manager) and locks. A forkserver is forked once, early, from a clean process and
+    # preloads the simulator, so that each worker starts in milliseconds.
+    methods = multiprocessing.get_all_start_methods()
+    if "forkserver" in methods:
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(
+            [
+                "subsume.batch.episodes",
+                "subsume.runtime",
+                "subsume.backends.sim.backend",
+                "subsume.behaviours",
+            ]
+        )
+        return ctx
+    return multiprocessing.get_context("spawn")  # pragma: no cover - Windows
+
+
+def _died(exitcode: int | None) -> str:
+    if exitcode is None:
+        return "the worker process died while running this episode"
+    if exitcode < 0:
+        return f"the worker process was killed by signal {-exitcode} while running this episode"
+    return f"the worker process exited with status {exitcode} while running this episode"
+
+
+class LocalPool:
+    """A ``concurrent.futures`` process pool of ``workers`` processes on this machine.
+
+    At most two episodes per worker are in flight, so when a worker dies (and the pool
+    breaks) only those are suspects: each is then run again alone in a fresh one-process
+    pool, and the one that kills its worker again is reported as failed.
+    """
+
+    def __init__(self, workers: int) -> None:
+        if workers < 1:
+            raise UsageError(f"--workers must be at least 1, got {workers}")
+        self.workers = workers
+        self.description = f"local pool, {workers} worker{'s' if workers != 1 else ''}"
+        self._ctx = _context()
+        self._pool: ProcessPoolExecutor | None = None
+        self._abandon = False
+
+    def _new_pool(self, workers: int) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(workers, mp_context=self._ctx, initializer=worker_init)
+
+    def __enter__(self) -> LocalPool:
+        self._pool = self._new_pool(self.workers)
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if self._pool is not None:
+            _close(self._pool, abandon=exc_type is not None or self._abandon)
+            self._pool = None
+
+    def run(self, specs: Sequence[EpisodeSpec], stop: threading.Event) -> Iterator[EpisodeResult]:
+        assert self._pool is not None, "use LocalPool as a context manager"
+        pending = deque(specs)
+        inflight: dict[Future[EpisodeResult], EpisodeSpec] = {}
+        limit = 2 * self.workers
+        while pending or inflight:
+            if stop.is_set():
+                self._abandon = True
+                return
+            while pending and len(inflight) < limit:
+                spec = pending.popleft()
+                inflight[self._pool.submit(run_episode, spec)] = spec
+            done, _ = wait(inflight, timeout=_POLL_S, return_when=FIRST_COMPLETED)
+            suspects: list[EpisodeSpec] = []
+            for fut in done:
+                spec = inflight.pop(fut)
+                try:
+                    yield fut.result()
+                except BrokenProcessPool:
+                    suspects.append(spec)
+                except Exception as exc:  # the result could not be returned (unpicklable)
+                    yield failed_result(spec, f"{type(exc).__name__}: {exc}")
+            if suspects:
+                # The pool is broken: every episode still in flight fails with it (except
+                # one that finished just before the break).
+                for fut, spec in inflight.items():
+                    if fut.done() and not fut.cancelled() and fut.exception() is None:
+                        yield fut.result()
+                    else:
+                        suspects.append(spec)
+                inflight.clear()
+                _close(self._pool, abandon=True)
+                self._pool = self._new_pool(self.workers)
+                yield from self._isolate(suspects, stop)
+
+    def _isolate(
+        self, suspects: list[EpisodeSpec], stop: threading.Event
+    ) -> Iterator[EpisodeResult]:
+        """Run each suspect alone in a fresh one-process pool, ``workers`` at a time."""
+        queue = deque(sorted(suspects, key=lambda s: (s.combination, s.seed)))
+        while queue:
+            batch = [queue.popleft() for _ in range(min(self.workers, len(queue)))]
+            pools = [self._new_pool(1) for _ in batch]
+            try:
+                futures = {
+                    pool.submit(run_episode, spec): (pool, spec)
+                    for pool, spec in zip(pools, batch, strict=True)
+                }
+                procs = {pool: list(getattr(pool, "_processes", {}).values()) for pool in pools}
+                remaining = set(futures)
+                while remaining:
+                    if stop.is_set():
+                        self._abandon = True
+                        return
+                    done, remaining = wait(remaining, timeout=_POLL_S, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        pool, spec = futures[fut]
+                        try:
+                            yield fut.result()
+                        except BrokenProcessPool:
+                            codes = [p.exitcode for p in procs[pool]]
+                            yield failed_result(spec, _died(codes[0] if codes else None))
+                        except Exception as exc:
+                            yield failed_result(spec, f"{type(exc).__name__}: {exc}")
+            finally:
+                for pool in pools:
+                    _close(pool, abandon=True)
+
+
+def _close(pool: ProcessPoolExecutor, *, abandon: bool) -> None:
+    """Shut a pool down; when abandoning, cancel what is queued and end its processes."""
+    if not abandon:
+        pool.shutdown(wait=True)
+        return
+    procs = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    for proc in procs:
+        with contextlib.suppress(Exception):
+            proc.join(timeout=2.0)
+    # Now that no process is left, the pool's manager thread can wind up.
+    with contextlib.suppress(Exception):
+        pool.shutdown(wait=True)
+
+
+def _distributed() -> Any:
+    """``distributed`` (Dask), imported on first use (the optional ``cluster`` extra)."""
+    return importlib.import_module("distributed")
+
+
+class DaskExecutor:
+    """A ``dask.distributed`` cluster: a scheduler's address, or ``local:K`` for a
+    ``LocalCluster`` of K single-threaded worker processes on this machine.
+
+    The workers need this package (and any behaviour module the robot file names by import
+    path) importable; the robot and arena data travel with each episode, so they need no files.
+    """
+
+    def __init__(self, address: str) -> None:
+        self.address = address
+        self.local_workers: int | None = None
+        if address.startswith("local:"):
+            count = address.removeprefix("local:")
+            if not count.isdigit() or int(count) < 1:
+                raise UsageError(f"--cluster {address}: expected local:K with K >= 1 workers")
+            self.local_workers = int(count)
+            self.description = f"Dask LocalCluster, {self.local_workers} workers"
+        elif "://" in address or ":" in address:
+            self.description = f"Dask cluster at {address}"
+        else:
+            raise UsageError(
+                f"--cluster {address}: expected a scheduler address (tcp://host:8786) or local:K"
+            )
+        self._client: Any = None
+        self._cluster: Any = None
+
+    def __enter__(self) -> DaskExecutor:
+        dd = _distributed()
+        if logging.getLogger().getEffectiveLevel() > logging.DEBUG:
+            # Dask logs every start and stop at INFO; say only what goes wrong (-v: all).
+            logging.getLogger("distributed").setLevel(logging.WARNING)
+
+        if self.local_workers is not None:
+            with _sigint_ignored():
+                self._cluster = dd.LocalCluster(
+                    n_workers=self.local_workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    # No dashboard, and its HTTP server (metrics) on a free local port:
+                    # the default, 8787, may be taken by another cluster.
+                    dashboard_address="127.0.0.1:0",
+                    scheduler_kwargs={"dashboard": False},
+                    silence_logs=logging.ERROR,
+                )
+            self._client = dd.Client(self._cluster)
+        else:
+            try:
+                self._client = dd.Client(self.address, timeout="10s")
+            except OSError as exc:
+                raise UsageError(
+                    f"--cluster {self.address}: cannot reach the scheduler ({exc})"
+                ) from None
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        with contextlib.suppress(Exception):
+            if self._client is not None:
+                self._client.close()
+        with contextlib.suppress(Exception):
+            if self._cluster is not None:
+                self._cluster.close()
+        self._client = self._cluster = None
+
+    @property
+    def client(self) -> Any:
+        """The ``distributed.Client`` (while inside the ``with``)."""
+        return self._client
+
+    def run(self, specs: Sequence[EpisodeSpec], stop: threading.Event) -> Iterator[EpisodeResult]:
+        client = self._client
+        assert client is not None, "use DaskExecutor as a context manager"
+        if not specs:
+            return
+        token = f"{os.getpid()}-{time.monotonic_ns()}"
+        # One task per episode, submitted in one message (submit() one by one costs a
+        # round of the client's loop each).
+        keys = [f"episode-{s.combination}-{s.seed}-{token}" for s in specs]
+        futures = client.map(run_episode, list(specs), key=keys, pure=False)
+        by_key = {f.key: spec for f, spec in zip(futures, specs, strict=True)}
+        ac = _distributed().as_completed(futures, with_results=True, raise_errors=False)
+        left = len(futures)
+        try:
+            while left:
+                if stop.is_set():
+                    return
+                batch = ac.next_batch(block=False)
+                if not batch:
+                    time.sleep(0.005)
+                    continue
+                for fut, value in batch:
+                    left -= 1
+                    spec = by_key[fut.key]
+                    if fut.status == "finished" and isinstance(value, EpisodeResult):
+                        yield value
+                    elif fut.status == "error":
+                        exc = value[1] if isinstance(value, tuple) and len(value) == 3 else value
+                        yield failed_result(spec, f"{type(exc).__name__}: {exc}")
+                    else:
+                        yield failed_result(spec, f"the episode's task ended as {fut.status}")
+        finally:
+            with contextlib.suppress(Exception):
+                client.cancel([f for f in futures if not f.done()])
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """Start processes with Ctrl-C ignored (an ignored signal stays ignored across exec):
+    the parent handles it and winds the batch up; workers must not die of it mid-episode."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def make_executor(workers: int | None, cluster: str | None) -> LocalPool | DaskExecutor:
+    """The executor the command line asks for (a local pool of all cores by default)."""
+    if cluster is not None:
+        return DaskExecutor(cluster)
+    return LocalPool(workers if workers is not None else default_workers())

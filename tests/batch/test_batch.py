@@ -1,0 +1,422 @@
+"""subsume batch: the same results on every executor, failures isolated per episode, sweeps,
+result files, statistics, and an interrupted batch that keeps what it finished."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest import REPO
+from pydantic import BaseModel, Field
+
+from subsume.batch.commands import build_plan, run_batch
+from subsume.batch.episodes import EpisodeResult, run_episode
+from subsume.batch.executors import DaskExecutor
+from subsume.batch.summary import (
+    Combination,
+    read_results,
+    summarize,
+    wilson_interval,
+    write_results,
+)
+from subsume.behaviour import Inputs, derive_rng
+from subsume.behaviours.random_walk import RandomWalk, RandomWalkParams
+from subsume.cli import main
+
+ROBOT4 = REPO / "robots" / "robot4.yaml"
+
+
+class CrashingWalkParams(RandomWalkParams):
+    #: Seeds at which building the behaviour fails (so the whole episode fails).
+    crash_seeds: list[int] = Field(default_factory=list)
+    #: Kill the worker process instead of raising.
+    die: bool = False
+
+
+class CrashingWalk(RandomWalk):
+    """random_walk, except that it cannot be built at the given seeds.
+
+    The constructor gets no seed, only the RNG derived from it: comparing that with the RNG
+    each crash seed would give keeps the episode a pure function of its inputs.
+    """
+
+    Params = CrashingWalkParams
+
+    def __init__(
+        self,
+        name: str,
+        params: BaseModel,
+        inputs: Inputs,
+        rng: Any,
+        moves: Mapping[str, tuple[float, float]],
+        priority: int = 0,
+    ) -> None:
+        super().__init__(name, params, inputs, rng, moves, priority)
+        assert isinstance(params, CrashingWalkParams)
+        for seed in params.crash_seeds:
+            if derive_rng(seed, name).getstate() == rng.getstate():
+                if params.die:
+                    os._exit(3)
+                raise RuntimeError(f"cannot build at seed {seed}")
+
+
+def crash_at(seed: int, *, die: bool = False) -> list[str]:
+    return [
+        "--set",
+        f"behaviours.random_walk.type={__name__}:CrashingWalk",
+        "--set",
+        f"behaviours.random_walk.params.crash_seeds=[{seed}]",
+        "--set",
+        f"behaviours.random_walk.params.die={'true' if die else 'false'}",
+    ]
+
+
+def without_wall_time(results: list[EpisodeResult]) -> list[EpisodeResult]:
+    return [dataclasses.replace(r, wall_time_s=0.0) for r in results]
+
+
+def batch(*args: str | Path | int | float) -> list[str]:
+    return ["batch", str(ROBOT4), *(str(a) for a in args)]
+
+
+@pytest.fixture(scope="module")
+def dask_cluster() -> Iterator[DaskExecutor]:
+    pytest.importorskip("distributed")
+    import dask
+
+    # A task whose worker dies fails at once (not after three more workers die of it).
+    with (
+        dask.config.set({"distributed.scheduler.allowed-failures": 0}),
+        DaskExecutor("local:2") as executor,
+    ):
+        yield executor
+
+
+def test_pool_and_dask_give_identical_per_episode_results(
+    tmp_path: Path, dask_cluster: DaskExecutor, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("pyarrow")
+    out = tmp_path / "pool.csv"
+    assert main(batch("--episodes", 4, "--duration", 20, "--workers", 2, "--out", out)) == 0
+    assert "4 episodes in" in capsys.readouterr().out
+    pool = read_results(out)
+
+    plan = build_plan(ROBOT4, episodes=4, duration_s=20.0)
+    dask_out = tmp_path / "dask.parquet"
+    outcome = run_batch(plan, dask_cluster, out=dask_out)
+    assert not outcome.interrupted
+    assert outcome.executor == "Dask LocalCluster, 2 workers"
+
+    assert [r.seed for r in pool] == [0, 1, 2, 3]
+    assert without_wall_time(pool) == without_wall_time(outcome.results)
+    assert without_wall_time(read_results(dask_out)) == without_wall_time(pool)
+    # ... and the same as the episode function run right here: it is a pure function.
+    assert without_wall_time([run_episode(plan.specs[2])]) == without_wall_time(pool[2:3])
+    for r in pool:
+        assert r.error is None
+        assert r.sim_time_s == pytest.approx(20.0)
+        assert sum(r.control_share.values()) == pytest.approx(1.0, abs=1e-5)
+        assert r.wall_time_s > 0
+    assert len({(r.stuck_events, r.first_bulb_s) for r in pool}) > 1  # seeds differ
+
+
+@pytest.mark.parametrize(
+    ("option", "expected"),
+    [
+        (
+            ["--set", "behaviours.goal_seeking.params.ambiant=0.3"],
+            r"^--set behaviours.goal_seeking.params.ambiant=0.3: .*robot4.yaml:53:\d+:"
+            r" behaviours.2.params.ambiant: unknown param for behaviour type 'light_seek'$",
+        ),
+        (
+            ["--set", "behaviours.goal_seeking.params.ambient=bright"],
+            r"^--set behaviours.goal_seeking.params.ambient=bright: .*robot4.yaml:53:\d+:"
+            r" behaviours.2.params.ambient: Input should be a valid number",
+        ),
+        (
+            ["--set", "behaviours.seeker.priority=5"],
+            r"^--set behaviours.seeker.priority=5: .*: behaviours: no behaviour named 'seeker'",
+        ),
+        (
+            ["--sweep", "motor.duty.0.off_every=2,one"],
+            r"^--sweep motor.duty.0.off_every=one: .*robot4.yaml:35:\d+:"
+            r" motor.duty.0.off_every: Input should be a valid integer",
+        ),
+        (["--set", "body.radius_m"], r"^subsume: --set body.radius_m: expected FIELD.PATH=VALUE$"),
+    ],
+)
+def test_a_bad_override_is_a_one_line_error_before_any_episode_runs(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    option: list[str],
+    expected: str,
+) -> None:
+    def no_episodes(*args: Any, **kwargs: Any) -> Any:
+        raise AssertionError("an episode ran")
+
+    monkeypatch.setattr("subsume.batch.commands.run_batch", no_episodes)
+    out = tmp_path / "out.csv"
+    assert main(batch("--episodes", 2, *option, "--out", out)) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert re.match(expected, err), err
+    assert not out.exists()
+
+
+def test_the_command_line_runs_on_a_local_dask_cluster(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("distributed")
+    common = ("--episodes", 2, "--duration", 5, "--json")
+    assert main(batch(*common, "--workers", 2, "--out", tmp_path / "a.csv")) == 0
+    pool = json.loads(capsys.readouterr().out)
+    assert main(batch(*common, "--cluster", "local:2", "--out", tmp_path / "b.csv")) == 0
+    cluster = json.loads(capsys.readouterr().out)
+    assert cluster["executor"] == "Dask LocalCluster, 2 workers"
+    assert cluster["combinations"] == pool["combinations"]
+    a, b = read_results(tmp_path / "a.csv"), read_results(tmp_path / "b.csv")
+    assert without_wall_time(a) == without_wall_time(b)
+
+
+@pytest.mark.parametrize(
+    ("module", "option"),
+    [("distributed", ["--cluster", "local:2"]), ("pyarrow", ["--out", "r.parquet"])],
+)
+def test_a_missing_optional_dependency_is_a_one_line_error(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    module: str,
+    option: list[str],
+) -> None:
+    monkeypatch.setitem(sys.modules, module, None)  # as if it were not installed
+    monkeypatch.chdir(tmp_path)
+    assert main(batch("--episodes", 1, *option)) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        f"subsume: this needs the optional dependency '{module}', which is not installed;"
+        " install it with: pip install 'subsume-robotics[cluster]'"
+    )
+    assert not (tmp_path / "r.parquet").exists()
+
+
+def test_an_episode_that_fails_is_reported_and_the_batch_completes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out.csv"
+    args = batch("--episodes", 3, "--duration", 10, "--workers", 2, *crash_at(1), "--out", out)
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert "1 of 3 episodes failed" in err
+    rows = read_results(out)
+    assert [r.seed for r in rows] == [0, 1, 2]
+    assert rows[1].error == "RuntimeError: cannot build at seed 1"
+    assert rows[1].bulbs_reached == 0
+    assert rows[0].error is None and rows[2].error is None
+    assert rows[0].sim_time_s == pytest.approx(10.0)
+
+
+def test_a_worker_process_that_dies_is_reported_for_its_episode(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out.csv"
+    args = batch("--episodes", 5, "--duration", 10, "--workers", 2, *crash_at(2, die=True))
+    assert main([*args, "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert (summary["done"], summary["failed"]) == (5, 1)
+    rows = read_results(out)
+    assert [r.seed for r in rows] == [0, 1, 2, 3, 4]
+    assert [r.seed for r in rows if r.error] == [2]
+    assert rows[2].error is not None and "exited with status 3" in rows[2].error
+
+
+def test_failures_on_dask_are_reported_per_episode(dask_cluster: DaskExecutor) -> None:
+    sets = crash_at(1)[1::2]
+    raising = run_batch(build_plan(ROBOT4, episodes=3, duration_s=5.0, sets=sets), dask_cluster)
+    assert [r.error for r in raising.results] == [
+        None,
+        "RuntimeError: cannot build at seed 1",
+        None,
+    ]
+
+    # A worker dying takes the tasks it holds with it; Dask retries those elsewhere (here
+    # allowed-failures is 0, so alone the culprit is sent, and fails at once).
+    sets = crash_at(0, die=True)[1::2]
+    dying = run_batch(build_plan(ROBOT4, episodes=1, duration_s=5.0, sets=sets), dask_cluster)
+    (died,) = dying.results
+    assert died.error is not None and "KilledWorker" in died.error
+    # The cluster replaced the worker and goes on.
+    after = run_batch(build_plan(ROBOT4, episodes=2, duration_s=5.0), dask_cluster)
+    assert [r.error for r in after.results] == [None, None]
+
+
+def test_sweeps_and_arenas_run_every_combination(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "sweep.csv"
+    args = batch(
+        "--episodes", 2, "--seed", 7, "--duration", 3, "--workers", 2,
+        "--sweep", "behaviours.goal_seeking.enabled=true,false",
+        "--sweep", "motor.duty.0.off_every=2,3",
+        "--arena", REPO / "sims" / "arena.yaml", "--arena", REPO / "sims" / "open.yaml",
+        "--out", out, "--json",
+    )  # fmt: skip
+    assert main(args) == 0
+    summary = json.loads(capsys.readouterr().out)
+    combos = summary["combinations"]
+    assert (summary["episodes"], summary["done"], len(combos)) == (16, 16, 8)
+    keys = [(c["swept"]["behaviours.goal_seeking.enabled"], c["swept"]["motor.duty.0.off_every"],
+             Path(c["arena"]).name) for c in combos]  # fmt: skip
+    assert keys == [
+        (True, 2, "arena.yaml"), (True, 2, "open.yaml"), (True, 3, "arena.yaml"),
+        (True, 3, "open.yaml"), (False, 2, "arena.yaml"), (False, 2, "open.yaml"),
+        (False, 3, "arena.yaml"), (False, 3, "open.yaml"),
+    ]  # fmt: skip
+    assert all(c["episodes"] == 2 for c in combos)
+    rows = read_results(out)
+    assert [(r.combination, r.seed) for r in rows] == [(c, s) for c in range(8) for s in (7, 8)]
+    # The overrides reach the episodes: a disabled layer never takes control.
+    for r in rows:
+        assert (
+            r.overrides["motor.duty.0.off_every"]
+            == combos[r.combination]["swept"]["motor.duty.0.off_every"]
+        )
+        enabled = r.overrides["behaviours.goal_seeking.enabled"]
+        assert ("goal_seeking" in r.control_share) is enabled
+    with out.open() as f:
+        header = next(csv.reader(f))
+    assert header[:4] == ["combination", "overrides", "seed", "arena"]
+    assert "share_goal_seeking" in header and header[-1] == "error"
+
+
+def test_the_summary_table(capsys: pytest.CaptureFixture[str]) -> None:
+    args = batch("--episodes", 2, "--duration", 3, "--workers", 1,
+                 "--sweep", "behaviours.goal_seeking.params.ambient=0.18,0.2")  # fmt: skip
+    assert main(args) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith(f"{ROBOT4}: 2 combinations x 2 episodes (seeds 0..1), 3 s each")
+    assert out[1].split()[:3] == ["#", "combination", "episodes"]
+    assert out[2].split()[:3] == ["0", "behaviours.goal_seeking.params.ambient=0.18", "2"]
+    assert out[3].split()[:3] == ["1", "behaviours.goal_seeking.params.ambient=0.2", "2"]
+    assert out[4].startswith("4 episodes in")
+
+
+def _results() -> list[EpisodeResult]:
+    return [
+        EpisodeResult(0, 3, "sims/arena.yaml", {"a.b": [25, -25], "c": "x"}, 2, 1, 4, 12.5, 60.0,
+                      {"seek": 0.75, "walk": 0.25, "none": 0.0}, {}, 0.125),
+        EpisodeResult(1, 4, "sims/open.yaml", {"a.b": 0.1}, 0, 0, 0, None, 60.0,
+                      {"walk": 1.0, "none": 0.0}, {"seek": "ValueError: x, y"}, 0.5),
+        EpisodeResult(1, 5, "sims/open.yaml", {"a.b": 0.1}, wall_time_s=0.01,
+                      error='RuntimeError: "quoted", with commas\tand tabs'),
+    ]  # fmt: skip
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_result_files_round_trip(tmp_path: Path, suffix: str) -> None:
+    if suffix == ".parquet":
+        pytest.importorskip("pyarrow")
+    path = tmp_path / f"results{suffix}"
+    write_results(path, _results(), _columns())
+    assert read_results(path) == _results()
+
+
+def _columns() -> list[str]:
+    from subsume.batch.summary import columns
+
+    return columns(["seek", "walk"])
+
+
+@pytest.mark.parametrize(
+    ("k", "n", "lo", "hi"),
+    [
+        (8, 10, 0.4902, 0.9433),
+        (0, 10, 0.0, 0.2775),
+        (10, 10, 0.7225, 1.0),
+        (50, 100, 0.4038, 0.5962),
+        (1, 1, 0.2065, 1.0),
+        (0, 0, 0.0, 1.0),
+    ],
+)
+def test_the_wilson_interval_on_known_values(k: int, n: int, lo: float, hi: float) -> None:
+    got = wilson_interval(k, n)
+    assert got == pytest.approx((lo, hi), abs=5e-5)
+
+
+def test_summary_statistics_leave_failed_episodes_out() -> None:
+    combo = Combination(0, {}, {}, "sims/arena.yaml")
+    rs = [
+        EpisodeResult(0, 0, "a", {}, bulbs_reached=1, first_bulb_s=10.0),
+        EpisodeResult(0, 1, "a", {}, bulbs_reached=3, first_bulb_s=30.0, bucket_contacts=2),
+        EpisodeResult(0, 2, "a", {}, bulbs_reached=0),
+        EpisodeResult(0, 3, "a", {}, bulbs_reached=2, first_bulb_s=20.0),
+        EpisodeResult(0, 4, "a", {}, error="RuntimeError: boom"),
+    ]
+    (s,) = summarize(rs, [combo])
+    assert (s.episodes, s.errors, s.successes) == (5, 1, 3)
+    assert s.success_rate == 0.75
+    assert s.success_ci95 == wilson_interval(3, 4)
+    assert s.median_first_bulb_s == 20.0
+    assert s.bucket_contact_rate == 0.25
+    assert s.mean_bulbs == 1.5
+    (empty,) = summarize([], [combo])
+    assert empty.success_rate is None and empty.median_first_bulb_s is None
+
+
+def _rows_in(path: Path) -> int:
+    try:
+        return max(0, len(path.read_text().splitlines()) - 1)
+    except FileNotFoundError:
+        return 0
+
+
+@pytest.mark.parametrize("how", ["sigterm", "ctrl-c"])
+def test_an_interrupted_batch_keeps_what_it_finished(tmp_path: Path, how: str) -> None:
+    out = tmp_path / "out.csv"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "subsume.cli", *batch("--episodes", 500, "--duration", 60,
+                                                      "--workers", 2, "--out", out)],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while _rows_in(out) < 3 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+        assert _rows_in(out) >= 3, proc.stderr.read() if proc.stderr else ""
+        if how == "sigterm":
+            proc.send_signal(signal.SIGTERM)
+        else:  # a Ctrl-C at a terminal reaches the whole process group, workers too
+            os.killpg(proc.pid, signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 130, stderr
+    m = re.search(
+        r"^interrupted: (\d+) of 500 episodes done; results so far in (.+)$", stderr, re.M
+    )
+    assert m, stderr
+    assert "Traceback" not in stderr
+    rows = read_results(out)
+    assert len(rows) == int(m.group(1)) >= 3
+    assert Path(m.group(2)) == out
+    assert [r.key for r in rows] == sorted(r.key for r in rows)
+    assert all(r.error is None for r in rows)
+    assert stdout.splitlines()[0].startswith(f"{ROBOT4}: 1 combination x 500 episodes")
