@@ -153,8 +153,7 @@ class Behaviour:
         self.state = BehaviourState.IDLE
         #: The current proposal (a move name or powers), or None when not asking for control.
         self.proposal: Command | None = None
-        #: The (left, right) powers of the current proposal.
-        self.powers: tuple[float, float] = (0.0, 0.0)
+        self._powers: tuple[float, float] = (0.0, 0.0)
         #: Why the behaviour failed, when it did.
         self.failure: str | None = None
         self._moves = moves
@@ -185,7 +184,7 @@ class Behaviour:
         else:
             powers = _check_powers(self.name, command)
         self.proposal = command
-        self.powers = powers
+        self._powers = powers
 
     def release(self) -> None:
         """Stop asking for control; the next layer down may take over."""
@@ -210,6 +209,11 @@ class Behaviour:
             raise ValueError(f"event data may not use the keys {sorted(reserved)}")
         if self._emit is not None:
             self._emit(kind, {"behaviour": self.name, **data})
+
+    @property
+    def powers(self) -> tuple[float, float]:
+        """The (left, right) powers of the current proposal, checked by :meth:`propose`."""
+        return self._powers
 
     @property
     def active(self) -> bool:

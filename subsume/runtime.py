@@ -11,6 +11,7 @@ import asyncio
 import logging
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -37,6 +38,11 @@ from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, Watchdog, default_hang_after
 __all__ = ["RunResult", "Runtime", "make_bus"]
 
 log = logging.getLogger("subsume")
+
+#: Events a run keeps in memory in full (the trace records every one).
+MAX_KEPT_EVENTS = 5000
+#: The latest events kept for live views.
+RECENT_EVENTS = 32
 
 
 def initial_value(cfg: SensorConfig) -> Any:
@@ -87,6 +93,10 @@ class RunResult:
     failures: dict[str, str]
     stopped_by: str
     backend: dict[str, Any] = field(default_factory=dict)
+    #: Every event kind and how often it happened; ``events`` keeps only the first
+    #: :data:`MAX_KEPT_EVENTS` (the trace has them all), so a long run's memory stays flat.
+    event_counts: dict[str, int] = field(default_factory=dict)
+    first_event_s: dict[str, float] = field(default_factory=dict)
     trace: str | None = None
     trace_sha256: str | None = None
 
@@ -97,7 +107,12 @@ class RunResult:
         return {name: count / n for name, count in self.wins.items()}
 
     def count(self, kind: str) -> int:
-        return sum(1 for e in self.events if e.kind == kind)
+        """How many events of ``kind`` the run had (all of them, not only those kept)."""
+        return self.event_counts.get(kind, 0)
+
+    def first(self, kind: str) -> float | None:
+        """When the first event of ``kind`` happened, or None."""
+        return self.first_event_s.get(kind)
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -150,7 +165,11 @@ class Runtime:
         self.behaviours = build_stack(config, self.bus, seed)
         self.arbiter = PriorityArbiter(self.behaviours)
         self.motor = MotorControl(config.motor)
+        #: The first MAX_KEPT_EVENTS events, the latest few, and a count of every kind.
         self.events: list[BackendEvent] = []
+        self.recent_events: deque[BackendEvent] = deque(maxlen=RECENT_EVENTS)
+        self.event_counts: dict[str, int] = {}
+        self.first_event_s: dict[str, float] = {}
         self.wins: dict[str, int] = {b.name: 0 for b in self.behaviours}
         self.wins["none"] = 0
         self._header_written = False
@@ -189,7 +208,14 @@ class Runtime:
         self._record_event(BackendEvent(now, "watchdog", {"task": task, "stalled_s": stalled_s}))
 
     def _record_event(self, event: BackendEvent) -> None:
-        self.events.append(event)
+        kind = event.kind
+        count = self.event_counts.get(kind, 0)
+        if count == 0:
+            self.first_event_s[kind] = event.time_s
+        self.event_counts[kind] = count + 1
+        if len(self.events) < MAX_KEPT_EVENTS:
+            self.events.append(event)
+        self.recent_events.append(event)
         if self.trace is not None:
             self.trace.write({**event.data, "type": "event", "t": event.time_s, "kind": event.kind})
 
@@ -443,6 +469,8 @@ class Runtime:
             iterations=self.motor.iteration,
             wins=dict(self.wins),
             events=list(self.events),
+            event_counts=dict(self.event_counts),
+            first_event_s=dict(self.first_event_s),
             failures=failures,
             stopped_by=self._stop_reason,
             backend=self.backend.summary(),

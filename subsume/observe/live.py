@@ -157,7 +157,7 @@ def snapshot(
     events = tuple(
         f"{e.time_s:.2f} s {e.kind}"
         + (" (" + ", ".join(f"{k} {v}" for k, v in e.data.items()) + ")" if e.data else "")
-        for e in runtime.events[-RECENT_EVENTS:]
+        for e in list(runtime.recent_events)[-RECENT_EVENTS:]
     )
     return LiveSnapshot(
         robot=runtime.config.robot,

@@ -7,10 +7,11 @@ import asyncio
 import pytest
 from conftest import MOVES, make_config, run_fake
 
+from subsume.backends.base import BackendEvent
 from subsume.backends.fake import FakeBackend
 from subsume.behaviour import BehaviourState
 from subsume.runtime import Runtime
-from subsume.vtime import VirtualTimeLoop
+from subsume.vtime import VirtualTimeLoop, run_virtual
 
 
 def scripted(name: str, priority: int, script: list[tuple[float, str | None]], **extra: object):
@@ -224,3 +225,23 @@ def test_event_data_cannot_overwrite_the_records_own_fields() -> None:
     _, _, runtime = run_fake(cfg, 0.1)
     with pytest.raises(ValueError, match="may not use the keys"):
         runtime.behaviours[0].emit("oops", t=3)
+
+
+def test_a_long_run_keeps_counts_of_every_event_but_only_the_first_in_memory() -> None:
+    from subsume.runtime import MAX_KEPT_EVENTS
+
+    cfg = make_config([scripted("walk", 10, [(0.0, "forward")])])
+    many = [BackendEvent(0.001 * i, "tick") for i in range(MAX_KEPT_EVENTS + 500)]
+    backend = FakeBackend(events=many)
+    result = run_virtual(Runtime(cfg, backend).run(10.0))
+    assert result.count("tick") == MAX_KEPT_EVENTS + 500
+    assert len(result.events) == MAX_KEPT_EVENTS
+    assert result.first("tick") == 0.0
+    assert result.first("never") is None
+
+
+def test_a_behaviour_cannot_assign_powers_around_the_checks_of_propose() -> None:
+    cfg = make_config([scripted("walk", 10, [(0.0, "forward")])])
+    _, _, runtime = run_fake(cfg, 0.1)
+    with pytest.raises(AttributeError):
+        runtime.behaviours[0].powers = (5.0, 5.0)  # type: ignore[misc]
