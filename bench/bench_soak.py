@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         end = json.loads(last_line(path) or b"{}")
         complete = (
             lines == writer.lines
-            and lines == 2 + result.iterations + len(result.events)
+            and lines == 2 + result.iterations + sum(result.event_counts.values())
             and end.get("type") == "end"
             and end.get("iterations") == result.iterations
         )
@@ -199,7 +199,9 @@ def main(argv: list[str] | None = None) -> int:
     keeps_up = complete and slowdown <= GOAL_HOUR_SLOWDOWN
     print()
     print(f"iterations: {result.iterations} ({result.sim_time_s / HOUR_S:g} simulated h)")
-    print(f"events: {len(result.events)}; bulbs reached: {result.backend.get('bulbs_reached')}")
+    events = sum(result.event_counts.values())
+    bulbs = result.backend.get("bulbs_reached")
+    print(f"events: {events} (first {len(result.events)} kept in memory); bulbs reached: {bulbs}")
     print(f"wall time: {wall_s:.1f} s ({result.sim_time_s / wall_s:.0f}x real time, traced)")
     print(f"rss at start: {rss_start / MIB:.1f} MiB")
     print("rss by simulated hour (MiB): " + ", ".join(f"{s.rss / MIB:.1f}" for s in samples))
@@ -228,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
         "hours": args.hours,
         "seed": args.seed,
         "iterations": result.iterations,
-        "events": len(result.events),
+        "events": sum(result.event_counts.values()),
         "wall_s": round(wall_s, 2),
         "rtf": round(result.sim_time_s / wall_s, 1),
         "rss_start_mib": round(rss_start / MIB, 2),
