@@ -1,18 +1,20 @@
 """Batch scaling: episodes per second on 1 and 2 local workers and on a 2-worker Dask cluster.
 
 The batch is robot4 (``robots/robot4.yaml``) in its default arena, ``--episodes`` seeds of
-``--duration`` simulated seconds each (default 16 x 60 s), run through the same code as
-``subsume batch`` (:func:`subsume.batch.commands.run_batch`) on:
+``--duration`` simulated seconds each (default 16 x 60 s), planned and run by the same code
+as ``subsume batch`` (:mod:`subsume.batch.commands`, :mod:`subsume.batch.executors`) on:
 
 * **pool-1**: a local process pool of 1 worker (``--workers 1``);
 * **pool-2**: a local process pool of 2 workers (``--workers 2``);
-* **dask-2**: a Dask ``LocalCluster`` of 2 single-threaded worker processes (``--cluster local:2``).
+* **dask-2**: a Dask ``LocalCluster`` of 2 single-threaded worker processes (``--cluster local:2``),
+  short episodes a few to a task as ``subsume batch`` sends them.
 
 Each executor runs alone: it is started and warmed up (one episode per worker) before the
 batch is timed, and stopped after, so the figures are the steady state (start-up times are
 printed apart) and an idle Dask cluster does not slow the pools. Everything is timed best of
 ``--repeats`` rounds, each round running every executor in turn. The single-episode cost is
-the mean wall time of the same episodes run one after another in this process.
+the smaller of two measures: the mean wall time of the same episodes run one after another
+in this process, and their mean wall time inside the one-worker pool's process.
 
 Goals: pool-2 >= 1.7x pool-1 in episodes per second; Dask's overhead per episode,
 ``(dask-2 wall per episode - pool-2 wall per episode) / mean single-episode cost``, < 10%.
@@ -84,21 +86,27 @@ def main(argv: list[str] | None = None) -> int:
     }
     startup: dict[str, float] = {}
     best: dict[str, float] = {}
-    cost = float("inf")
+    inline_cost = worker_cost = float("inf")
     same = True
     inline: list[EpisodeResult] = []
+    dask_chunk = 1
     run_episode(warm.specs[0])
     for _ in range(args.repeats):
         t0 = time.perf_counter()
         inline = sorted((run_episode(s) for s in plan.specs), key=lambda r: r.key)
-        cost = min(cost, (time.perf_counter() - t0) / len(plan.specs))
+        inline_cost = min(inline_cost, (time.perf_counter() - t0) / len(plan.specs))
         for name, factory in factories.items():
             t0 = time.perf_counter()
             with factory() as ex:
                 run_all(ex, warm)  # start every worker and run its first episode
                 startup[name] = min(startup.get(name, float("inf")), time.perf_counter() - t0)
+                if isinstance(ex, DaskExecutor):
+                    dask_chunk = ex.chunk_size(plan.specs)
                 wall, results = run_all(ex, plan)
             best[name] = min(best.get(name, float("inf")), wall)
+            if name == "pool-1":
+                in_worker = statistics.fmean(r.wall_time_s for r in results)
+                worker_cost = min(worker_cost, in_worker)
             same = same and comparable(results) == comparable(inline)
             if any(r.error for r in results):
                 print(f"{name}: failed episodes: {[r.error for r in results if r.error]}")
@@ -106,6 +114,9 @@ def main(argv: list[str] | None = None) -> int:
     load1 = os.getloadavg()
 
     n = len(plan.specs)
+    # The smaller (so the stricter) of the two measures of one episode's cost: here, one
+    # after another, and inside the one-worker pool's process (its own wall time).
+    cost = min(inline_cost, worker_cost)
     eps = {k: n / v for k, v in best.items()}
     per_ep = {k: v / n for k, v in best.items()}
     speedup = eps["pool-2"] / eps["pool-1"]
@@ -118,11 +129,15 @@ def main(argv: list[str] | None = None) -> int:
         f" Python {platform.python_version()}, {os.cpu_count()} CPUs,"
         f" load average {load0[0]:.2f} before, {load1[0]:.2f} after"
     )
-    print(f"  single-episode cost (in process, sequential): {cost * 1e3:8.1f} ms")
+    print(
+        f"  single-episode cost: {cost * 1e3:.1f} ms (in this process, sequential:"
+        f" {inline_cost * 1e3:.1f} ms; inside the pool-1 worker: {worker_cost * 1e3:.1f} ms)"
+    )
     for name in factories:
+        chunk = f", {dask_chunk} episodes a task" if name.startswith("dask") else ""
         print(
             f"  {name:<7} {eps[name]:7.2f} episodes/s   {per_ep[name] * 1e3:7.1f} ms wall/episode"
-            f"   (start-up and warm-up {startup[name]:.2f} s)"
+            f"   (start-up and warm-up {startup[name]:.2f} s{chunk})"
         )
     print(
         f"  speedup pool-2 / pool-1: {speedup:.2f}x (goal >= {GOAL_SPEEDUP}x):"
@@ -140,8 +155,11 @@ def main(argv: list[str] | None = None) -> int:
         "duration_s": args.duration,
         "repeats": args.repeats,
         "episode_cost_ms": round(cost * 1e3, 3),
+        "episode_cost_inline_ms": round(inline_cost * 1e3, 3),
+        "episode_cost_in_worker_ms": round(worker_cost * 1e3, 3),
         "episodes_per_s": {k: round(v, 3) for k, v in eps.items()},
         "startup_s": {k: round(v, 3) for k, v in startup.items()},
+        "dask_episodes_per_task": dask_chunk,
         "speedup_2_vs_1": round(speedup, 3),
         "speedup_goal": GOAL_SPEEDUP,
         "speedup_met": met_speedup,
@@ -154,7 +172,6 @@ def main(argv: list[str] | None = None) -> int:
         "loadavg_after": round(load1[0], 2),
         "python": platform.python_version(),
         "dask": version("dask"),
-        "median_episode_wall_ms": round(statistics.median(r.wall_time_s for r in inline) * 1e3, 3),
     }
     print(json.dumps(summary))
     ok = met_speedup and met_dask and same

@@ -13,7 +13,15 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["EpisodeResult", "EpisodeSpec", "failed_result", "run_episode", "worker_init"]
+__all__ = [
+    "EpisodeResult",
+    "EpisodeSpec",
+    "describe",
+    "failed_result",
+    "run_episode",
+    "run_episodes",
+    "worker_init",
+]
 
 
 @dataclass(frozen=True)
@@ -77,8 +85,18 @@ def run_episode(spec: EpisodeSpec) -> EpisodeResult:
     try:
         return _run(spec, wall0)
     except Exception as exc:
-        message = f"{type(exc).__name__}: {exc}".replace("\n", " | ")
-        return failed_result(spec, message, time.perf_counter() - wall0)
+        return failed_result(spec, describe(exc), time.perf_counter() - wall0)
+
+
+def describe(exc: BaseException) -> str:
+    """An exception as one line: ``RuntimeError: what happened``."""
+    text = " | ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def run_episodes(specs: list[EpisodeSpec]) -> list[EpisodeResult]:
+    """:func:`run_episode` on each spec in turn (a Dask task carries a few short episodes)."""
+    return [run_episode(spec) for spec in specs]
 
 
 def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:

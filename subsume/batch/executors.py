@@ -26,16 +26,30 @@ from typing import Any, Protocol
 from subsume.batch.episodes import (
     EpisodeResult,
     EpisodeSpec,
+    describe,
     failed_result,
     run_episode,
+    run_episodes,
     worker_init,
 )
 from subsume.errors import UsageError
 
-__all__ = ["DaskExecutor", "EpisodeExecutor", "LocalPool", "default_workers", "make_executor"]
+__all__ = [
+    "DaskExecutor",
+    "EpisodeExecutor",
+    "LocalPool",
+    "chunk_size",
+    "default_workers",
+    "make_executor",
+]
 
 #: How often a waiting executor looks at ``stop``, seconds.
 _POLL_S = 0.05
+#: Dask: at least this many tasks per worker thread, most episodes per task, and most
+#: simulated seconds per task (about a second of work for robot4).
+TASKS_PER_SLOT = 4
+MAX_CHUNK = 8
+CHUNK_SIM_S = 1200.0
 
 
 class EpisodeExecutor(Protocol):
@@ -144,11 +158,11 @@ class LocalPool:
             for fut in done:
                 spec = inflight.pop(fut)
                 try:
-                    yield fut.result()
+                    result = _outcome(fut, spec)
                 except BrokenProcessPool:
                     suspects.append(spec)
-                except Exception as exc:  # the result could not be returned (unpicklable)
-                    yield failed_result(spec, f"{type(exc).__name__}: {exc}")
+                    continue
+                yield result
             if suspects:
                 # The pool is broken: every episode still in flight fails with it (except
                 # one that finished just before the break).
@@ -185,15 +199,29 @@ class LocalPool:
                     for fut in done:
                         pool, spec = futures[fut]
                         try:
-                            yield fut.result()
+                            result = _outcome(fut, spec)
                         except BrokenProcessPool:
                             codes = [p.exitcode for p in procs[pool]]
-                            yield failed_result(spec, _died(codes[0] if codes else None))
-                        except Exception as exc:
-                            yield failed_result(spec, f"{type(exc).__name__}: {exc}")
+                            result = failed_result(spec, _died(codes[0] if codes else None))
+                        yield result
             finally:
                 for pool in pools:
                     _close(pool, abandon=True)
+
+
+def _outcome(fut: Future[EpisodeResult], spec: EpisodeSpec) -> EpisodeResult:
+    """A done future's result; whatever the worker raised becomes the episode's error.
+
+    Raises :class:`BrokenProcessPool` (a worker died) for the caller to handle.
+    """
+    try:
+        return fut.result()
+    except BrokenProcessPool:
+        raise
+    except BaseException as exc:  # the worker's own exception (SystemExit too), or no result
+        if isinstance(exc, KeyboardInterrupt):  # ours: a second Ctrl-C, while in here
+            raise
+        return failed_result(spec, describe(exc))
 
 
 def _close(pool: ProcessPoolExecutor, *, abandon: bool) -> None:
@@ -214,6 +242,22 @@ def _close(pool: ProcessPoolExecutor, *, abandon: bool) -> None:
         pool.shutdown(wait=True)
 
 
+def chunk_size(episodes: int, duration_s: float, slots: int) -> int:
+    """Episodes per Dask task.
+
+    A task costs a few milliseconds of scheduling, as much as a tenth of a short episode,
+    so short episodes travel a few to a task. There stay at least :data:`TASKS_PER_SLOT`
+    tasks per worker thread (``slots``) to balance the load, at most :data:`MAX_CHUNK`
+    episodes and :data:`CHUNK_SIM_S` simulated seconds a task.
+
+    >>> chunk_size(16, 60.0, 2), chunk_size(1000, 300.0, 2), chunk_size(50, 3600.0, 2)
+    (2, 4, 1)
+    """
+    by_count = episodes // (max(1, slots) * TASKS_PER_SLOT)
+    by_time = int(CHUNK_SIM_S // duration_s) if duration_s > 0 else MAX_CHUNK
+    return max(1, min(MAX_CHUNK, by_count, by_time))
+
+
 def _distributed() -> Any:
     """``distributed`` (Dask), imported on first use (the optional ``cluster`` extra)."""
     return importlib.import_module("distributed")
@@ -227,8 +271,10 @@ class DaskExecutor:
     path) importable; the robot and arena data travel with each episode, so they need no files.
     """
 
-    def __init__(self, address: str) -> None:
+    def __init__(self, address: str, *, chunk: int | None = None) -> None:
         self.address = address
+        #: Episodes per task (None: chosen per batch, see :meth:`chunk_size`).
+        self.chunk = chunk
         self.local_workers: int | None = None
         if address.startswith("local:"):
             count = address.removeprefix("local:")
@@ -292,19 +338,37 @@ class DaskExecutor:
         """The ``distributed.Client`` (while inside the ``with``)."""
         return self._client
 
+    def chunk_size(self, specs: Sequence[EpisodeSpec]) -> int:
+        """Episodes per task for this batch on this cluster (see :func:`chunk_size`)."""
+        if self.chunk is not None:
+            return max(1, self.chunk)
+        if not specs:
+            return 1
+        slots = int(sum(self._client.nthreads().values()))
+        return chunk_size(len(specs), max(s.duration_s for s in specs), slots)
+
     def run(self, specs: Sequence[EpisodeSpec], stop: threading.Event) -> Iterator[EpisodeResult]:
         client = self._client
         assert client is not None, "use DaskExecutor as a context manager"
         if not specs:
             return
+        size = self.chunk_size(specs)
         token = f"{os.getpid()}-{time.monotonic_ns()}"
-        # One task per episode, submitted in one message (submit() one by one costs a
-        # round of the client's loop each).
-        keys = [f"episode-{s.combination}-{s.seed}-{token}" for s in specs]
-        futures = client.map(run_episode, list(specs), key=keys, pure=False)
-        by_key = {f.key: spec for f, spec in zip(futures, specs, strict=True)}
-        ac = _distributed().as_completed(futures, with_results=True, raise_errors=False)
-        left = len(futures)
+        chunks = [list(specs[i : i + size]) for i in range(0, len(specs), size)]
+        ac = _distributed().as_completed(with_results=True, raise_errors=False)
+        by_key: dict[str, list[EpisodeSpec]] = {}
+        futures: list[Any] = []
+
+        def submit(groups: list[list[EpisodeSpec]]) -> None:
+            # One message for many tasks (submit() one by one costs a round trip each).
+            keys = [f"episodes-{g[0].combination}-{g[0].seed}-{len(g)}-{token}" for g in groups]
+            new = client.map(run_episodes, groups, key=keys, pure=False)
+            by_key.update(zip(keys, groups, strict=True))
+            futures.extend(new)
+            ac.update(new)
+
+        submit(chunks)
+        left = len(specs)
         try:
             while left:
                 if stop.is_set():
@@ -314,15 +378,24 @@ class DaskExecutor:
                     time.sleep(0.005)
                     continue
                 for fut, value in batch:
+                    group = by_key.pop(fut.key)
+                    if fut.status == "finished" and isinstance(value, list):
+                        left -= len(value)
+                        yield from value
+                        continue
+                    if len(group) > 1:
+                        # The task failed as a whole (its worker died, say): run each of its
+                        # episodes as a task of its own, so that only the culprit fails.
+                        submit([[spec] for spec in group])
+                        continue
                     left -= 1
-                    spec = by_key[fut.key]
-                    if fut.status == "finished" and isinstance(value, EpisodeResult):
-                        yield value
-                    elif fut.status == "error":
+                    if fut.status == "error":
                         exc = value[1] if isinstance(value, tuple) and len(value) == 3 else value
-                        yield failed_result(spec, f"{type(exc).__name__}: {exc}")
+                        yield failed_result(group[0], describe(exc))
                     else:
-                        yield failed_result(spec, f"the episode's task ended as {fut.status}")
+                        yield failed_result(
+                            group[0], f"the episode's task ended with status '{fut.status}'"
+                        )
         finally:
             with contextlib.suppress(Exception):
                 client.cancel([f for f in futures if not f.done()])

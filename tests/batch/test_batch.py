@@ -22,7 +22,7 @@ from pydantic import BaseModel, Field
 
 from subsume.batch.commands import build_plan, run_batch
 from subsume.batch.episodes import EpisodeResult, run_episode
-from subsume.batch.executors import DaskExecutor
+from subsume.batch.executors import DaskExecutor, chunk_size
 from subsume.batch.summary import (
     Combination,
     read_results,
@@ -93,13 +93,7 @@ def batch(*args: str | Path | int | float) -> list[str]:
 @pytest.fixture(scope="module")
 def dask_cluster() -> Iterator[DaskExecutor]:
     pytest.importorskip("distributed")
-    import dask
-
-    # A task whose worker dies fails at once (not after three more workers die of it).
-    with (
-        dask.config.set({"distributed.scheduler.allowed-failures": 0}),
-        DaskExecutor("local:2") as executor,
-    ):
+    with DaskExecutor("local:2") as executor:
         yield executor
 
 
@@ -251,15 +245,32 @@ def test_failures_on_dask_are_reported_per_episode(dask_cluster: DaskExecutor) -
         None,
     ]
 
-    # A worker dying takes the tasks it holds with it; Dask retries those elsewhere (here
-    # allowed-failures is 0, so alone the culprit is sent, and fails at once).
-    sets = crash_at(0, die=True)[1::2]
-    dying = run_batch(build_plan(ROBOT4, episodes=1, duration_s=5.0, sets=sets), dask_cluster)
-    (died,) = dying.results
-    assert died.error is not None and "KilledWorker" in died.error
+    # Two episodes in one task: the worker dies of the second, the task fails as a whole,
+    # and its episodes are sent again one a task. Dask retries a task whose worker died on
+    # up to three more workers (distributed.scheduler.allowed-failures), so the innocent
+    # episode survives sharing a worker with the culprit; the culprit fails.
+    sets = crash_at(1, die=True)[1::2]
+    dask_cluster.chunk = 2
+    try:
+        dying = run_batch(build_plan(ROBOT4, episodes=2, duration_s=5.0, sets=sets), dask_cluster)
+    finally:
+        dask_cluster.chunk = None
+    assert [r.seed for r in dying.results] == [0, 1]
+    assert dying.results[0].error is None
+    assert dying.results[1].error is not None and "KilledWorker" in dying.results[1].error
     # The cluster replaced the worker and goes on.
     after = run_batch(build_plan(ROBOT4, episodes=2, duration_s=5.0), dask_cluster)
     assert [r.error for r in after.results] == [None, None]
+
+
+def test_short_episodes_travel_a_few_to_a_dask_task() -> None:
+    # At least four tasks per worker thread, at most 8 episodes or 1200 s a task.
+    assert chunk_size(16, 60.0, slots=2) == 2
+    assert chunk_size(1000, 60.0, slots=2) == 8
+    assert chunk_size(1000, 300.0, slots=2) == 4
+    assert chunk_size(1000, 60.0, slots=64) == 3
+    assert chunk_size(7, 60.0, slots=2) == 1
+    assert chunk_size(50, 3600.0, slots=2) == 1
 
 
 def test_sweeps_and_arenas_run_every_combination(
