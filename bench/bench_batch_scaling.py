@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--episodes", type=int, default=16, help="episodes in the batch")
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds each")
-    ap.add_argument("--repeats", type=int, default=3, help="timed batches per executor")
+    ap.add_argument("--repeats", type=int, default=7, help="timed batches per executor")
     ap.add_argument("--strict", action="store_true", help="exit 1 when a goal is not met")
     args = ap.parse_args(argv)
 
