@@ -7,7 +7,6 @@ a failure of the episode itself: the error is returned in :attr:`EpisodeResult.e
 
 from __future__ import annotations
 
-import math
 import signal
 import time
 from dataclasses import dataclass, field
@@ -113,10 +112,7 @@ def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
     runtime = Runtime(config, backend, seed=spec.seed)
     result = run_virtual(runtime.run(spec.duration_s))
     out = result.to_json()
-    first = min(
-        (e.time_s for e in result.events if e.kind == "bulb_reached"),
-        default=math.inf,
-    )
+    first = result.first("bulb_reached")
     return EpisodeResult(
         combination=spec.combination,
         seed=spec.seed,
@@ -125,7 +121,7 @@ def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
         bulbs_reached=int(out["bulbs_reached"]),
         bucket_contacts=int(out["bucket_contacts"]),
         stuck_events=int(out["stuck_events"]),
-        first_bulb_s=None if math.isinf(first) else round(first, 6),
+        first_bulb_s=None if first is None else round(first, 6),
         sim_time_s=round(result.sim_time_s, 6),
         control_share=dict(out["control_share"]),
         behaviour_failures=dict(result.failures),
