@@ -3,6 +3,7 @@ result files, statistics, and an interrupted batch that keeps what it finished."
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import json
@@ -408,7 +409,9 @@ def test_an_interrupted_batch_keeps_what_it_finished(tmp_path: Path, how: str) -
     try:
         deadline = time.monotonic() + 60
         while _rows_in(out) < 3 and time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.05)
+            # Wait on the process itself (it must not end early) while rows come in.
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=0.05)
         assert _rows_in(out) >= 3, proc.stderr.read() if proc.stderr else ""
         if how == "sigterm":
             proc.send_signal(signal.SIGTERM)
