@@ -150,10 +150,18 @@ class LocalPool:
             if stop.is_set():
                 self._abandon = True
                 return
+            broken = False
             while pending and len(inflight) < limit:
                 spec = pending.popleft()
-                inflight[self._pool.submit(run_episode, spec)] = spec
-            done, _ = wait(inflight, timeout=_POLL_S, return_when=FIRST_COMPLETED)
+                try:
+                    inflight[self._pool.submit(run_episode, spec)] = spec
+                except BrokenProcessPool:
+                    # A worker died since the last wait: this episode never ran, so it
+                    # waits for the new pool; those in flight are the suspects.
+                    pending.appendleft(spec)
+                    broken = True
+                    break
+            done, _ = wait(inflight, timeout=0 if broken else _POLL_S, return_when=FIRST_COMPLETED)
             suspects: list[EpisodeSpec] = []
             for fut in done:
                 spec = inflight.pop(fut)
@@ -163,7 +171,7 @@ class LocalPool:
                     suspects.append(spec)
                     continue
                 yield result
-            if suspects:
+            if suspects or broken:
                 # The pool is broken: every episode still in flight fails with it (except
                 # one that finished just before the break).
                 for fut, spec in inflight.items():
