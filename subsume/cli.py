@@ -312,8 +312,10 @@ def _human_summary(out: dict[str, Any]) -> str:
         for k, v in sorted(out["control_share"].items(), key=lambda kv: -kv[1])
     )
     speed = out["sim_time_s"] / out["wall_time_s"] if out["wall_time_s"] > 0 else float("inf")
+    # A hardware run (it has a link) runs in real time: nothing was simulated.
+    ran = "on the robot" if "link" in out else "simulated"
     lines = [
-        f"seed {out['seed']}: {out['sim_time_s']:.1f} s simulated in {out['wall_time_s']:.2f} s"
+        f"seed {out['seed']}: {out['sim_time_s']:.1f} s {ran} in {out['wall_time_s']:.2f} s"
         f" wall ({speed:.0f}x real time), stopped by {out['stopped_by']}",
         f"bulbs reached: {out['bulbs_reached']}   bucket contacts: {out['bucket_contacts']}"
         f"   stuck events: {out['stuck_events']}",
