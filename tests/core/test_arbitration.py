@@ -51,7 +51,7 @@ def test_a_higher_layers_takeover_reaches_the_motors_within_one_iteration() -> N
     first_spin = next(
         t for t, left, right in backend.motor_log if (left, right) == MOVES["spin_left"]
     )
-    assert 1.0 - 1e-9 <= first_spin <= 1.0 + period + 1e-9
+    assert first_spin >= 1.0 - 1e-9 and first_spin <= 1.0 + period + 1e-9
     assert powers_at(backend, 0.95) == MOVES["forward"]
 
 
@@ -195,7 +195,7 @@ def test_motors_are_stopped_after_cancellation() -> None:
     assert moving[-1][1:] == MOVES["forward"]
     assert backend.motor_log[-1][1:] == (0.0, 0.0)
     assert backend.last_motors == (0.0, 0.0)
-    assert 1.9 < backend.motor_log[-1][0] <= 2.0 + 1e-9
+    assert backend.motor_log[-1][0] > 1.9 and backend.motor_log[-1][0] <= 2.0 + 1e-9
 
 
 def test_request_stop_ends_the_run_and_stops_the_motors() -> None:

@@ -294,7 +294,7 @@ def test_a_behaviour_that_hangs_is_failed_by_the_watchdog_after_one_wall_second(
     error = assert_failed_alone("bad", result, backend, runtime, records, caplog, after_s=2.0)
     assert error == "BehaviourHang: hung: no await for 1 s"
     [interrupted] = behaviour(runtime, "bad").interrupted_after_s  # type: ignore[attr-defined]
-    assert 1.0 <= interrupted < 3.0
+    assert interrupted >= 1.0 and interrupted < 3.0
     # Virtual time stood still while the loop was held: the hang is at the instant it began.
     assert [r["t"] for r in records if r["type"] == "event"] == [pytest.approx(1.0)]
     assert result.iterations == 60

@@ -259,7 +259,7 @@ def assert_well_reported(path: Path, data: bytes, code: int, out: str, err: str)
         assert line.startswith(f"{path}:"), line
         m = _LOCATED.match(line[len(f"{path}:") :])
         assert m, line
-        assert 1 <= int(m.group(1)) <= last_line, (
+        assert int(m.group(1)) >= 1 and int(m.group(1)) <= last_line, (
             f"line out of range (file has {last_line}): {line}"
         )
         assert int(m.group(2)) >= 1, line

@@ -153,7 +153,7 @@ def test_the_stop_on_a_signal_reaches_the_backends_motors(name: str) -> None:
     result, backend, _ = run_signalled(SIGNALS[name], hang=False)
     assert result.stopped_by == name
     # Virtual time runs on until the loop next polls for signals (each wall millisecond).
-    assert 1.0 <= result.sim_time_s < 10.0
+    assert result.sim_time_s >= 1.0 and result.sim_time_s < 10.0
     moving = [entry for entry in backend.motor_log if entry[1:] != (0.0, 0.0)]
     assert moving, "it drove before the signal"
     assert backend.motor_log[-1][1:] == (0.0, 0.0)
