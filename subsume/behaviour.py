@@ -16,7 +16,7 @@ import enum
 import hashlib
 import math
 import random
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -34,6 +34,7 @@ __all__ = [
     "NoParams",
     "SignalInfo",
     "derive_rng",
+    "expect_indices",
     "expect_kind",
 ]
 
@@ -64,6 +65,23 @@ def expect_kind(
         return []
     want = " or ".join(kinds)
     return [(("inputs", slot), f"'{info.name}' is a {info.kind} signal; this slot needs {want}")]
+
+
+def expect_indices(
+    slot: str,
+    inputs: Mapping[str, SignalInfo],
+    indices: Iterable[tuple[tuple[str | int, ...], int]],
+    noun: str,
+) -> list[tuple[tuple[str | int, ...], str]]:
+    """A problem for each ``(field path, index)`` that the signal bound to ``slot`` lacks."""
+    info = inputs.get(slot)
+    if info is None:
+        return []
+    return [
+        (loc, f"sensor index {index} is out of range for {info.count} {noun}")
+        for loc, index in indices
+        if not 0 <= index < info.count
+    ]
 
 
 class NoParams(StrictModel):

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 
 from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import Behaviour, SignalInfo, expect_kind
+from subsume.behaviour import Behaviour, SignalInfo, expect_indices, expect_kind
 from subsume.config.base import StrictModel
 from subsume.registry import register
 
@@ -55,19 +55,14 @@ class ProximityAvoid(Behaviour):
         cls, params: BaseModel, inputs: Mapping[str, SignalInfo]
     ) -> list[tuple[tuple[str | int, ...], str]]:
         problems = expect_kind("range", inputs, "rangefinder")
-        rng = inputs.get("range")
-        if problems or rng is None:
+        if problems:
             return problems
-        for field in ("left_sensors", "right_sensors"):
-            for j, index in enumerate(getattr(params, field, [])):
-                if not 0 <= index < rng.count:
-                    problems.append(
-                        (
-                            ("params", field, j),
-                            f"sensor index {index} is out of range for {rng.count} rangefinders",
-                        )
-                    )
-        return problems
+        indices = [
+            (("params", field, j), index)
+            for field in ("left_sensors", "right_sensors")
+            for j, index in enumerate(getattr(params, field, []))
+        ]
+        return expect_indices("range", inputs, indices, "rangefinders")
 
     def setup(self) -> None:
         p: ProximityAvoidParams = self.params  # type: ignore[assignment]

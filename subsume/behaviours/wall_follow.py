@@ -22,7 +22,7 @@ from typing import Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import Behaviour, SignalInfo, expect_kind
+from subsume.behaviour import Behaviour, SignalInfo, expect_indices, expect_kind
 from subsume.config.base import StrictModel
 from subsume.registry import register
 
@@ -79,19 +79,13 @@ class WallFollow(Behaviour):
         cls, params: BaseModel, inputs: Mapping[str, SignalInfo]
     ) -> list[tuple[tuple[str | int, ...], str]]:
         problems = expect_kind("range", inputs, "rangefinder")
-        rng = inputs.get("range")
-        if problems or rng is None:
+        if problems:
             return problems
-        for field in ("left_sensor", "front_sensor", "right_sensor"):
-            index = getattr(params, field, 0)
-            if index >= rng.count:
-                problems.append(
-                    (
-                        ("params", field),
-                        f"sensor index {index} is out of range for {rng.count} rangefinders",
-                    )
-                )
-        return problems
+        indices = [
+            (("params", field), getattr(params, field, 0))
+            for field in ("left_sensor", "front_sensor", "right_sensor")
+        ]
+        return expect_indices("range", inputs, indices, "rangefinders")
 
     def setup(self) -> None:
         p: WallFollowParams = self.params  # type: ignore[assignment]
