@@ -22,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import operator
 import time
 from collections.abc import Callable, Coroutine
 from typing import Any, ClassVar
@@ -48,7 +49,7 @@ from subsume.backends.serial.protocol import (
     Sensors,
     encode_frame,
 )
-from subsume.calibration import calibrate_all
+from subsume.calibration import make_calibrator
 from subsume.config.robot import (
     LightSensorConfig,
     RangefinderConfig,
@@ -201,9 +202,9 @@ class SerialBackend(Backend):
             cfg = self.config.sensors[slot.name]
             convert: Callable[..., Any]
             if isinstance(cfg, LightSensorConfig):
-                convert = _light_converter(cfg, slot)
+                convert = _converter(cfg, slot, "light")
             elif isinstance(cfg, RangefinderConfig):
-                convert = _range_converter(cfg, slot)
+                convert = _converter(cfg, slot, "range")
             else:
                 convert = self._encoder_value
             self._channels.append(_Channel(slot, bus[slot.name], 1.0 / cfg.rate_hz, convert))
@@ -642,21 +643,15 @@ class SerialBackend(Backend):
             restore()
 
 
-def _light_converter(cfg: LightSensorConfig, slot: SensorSlot) -> Callable[[Sensors], Any]:
-    cal = cfg.calibration
+def _converter(
+    cfg: LightSensorConfig | RangefinderConfig, slot: SensorSlot, field: str
+) -> Callable[[Sensors], Any]:
+    """Calibrated readings of this sensor's channels of a SENSORS frame's ``field``."""
+    calibrate = make_calibrator(cfg.calibration)
     lo, hi = slot.first, slot.first + slot.count
+    channels = operator.attrgetter(field)
 
     def convert(msg: Sensors) -> tuple[float, ...]:
-        return calibrate_all(cal, msg.light[lo:hi])
-
-    return convert
-
-
-def _range_converter(cfg: RangefinderConfig, slot: SensorSlot) -> Callable[[Sensors], Any]:
-    cal = cfg.calibration
-    lo, hi = slot.first, slot.first + slot.count
-
-    def convert(msg: Sensors) -> tuple[float, ...]:
-        return calibrate_all(cal, msg.range[lo:hi])
+        return calibrate(channels(msg)[lo:hi])
 
     return convert
