@@ -32,6 +32,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "subsume.observe.view",
     "subsume.batch.commands",
     "subsume.observe.commands",
+    "subsume.config.commands",
 )
 #: Optional dependencies by top-level module, and the extra that installs each.
 OPTIONAL_MODULES = {

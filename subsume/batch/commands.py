@@ -71,8 +71,9 @@ def add_parsers(subparsers: Any) -> None:
         action="append",
         default=[],
         metavar="PATH",
-        help="arena file; repeat to run every combination in each"
-        " (default: the robot file's, else sims/arena.yaml)",
+        help="arena file, or generated:N (episode k runs generated arena k mod N, seeds"
+        " 0..N-1) or generated:N@FIRST (seeds FIRST..); repeat to run every combination in"
+        " each (default: the robot file's, else sims/arena.yaml)",
     )
     p.add_argument(
         "--set",
@@ -163,17 +164,26 @@ def build_plan(
     validate_robot(doc)  # the file itself first: its own problems, without overrides
 
     arena_docs: dict[Path, tuple[Document, Any]] = {}
+    seeds = range(seed, seed + episodes)
 
     def arena(path: Path) -> tuple[Document, Any]:
         if path not in arena_docs:
-            adoc = read_document(path)
+            adoc = read_document(path) if generated_family(path) is None else _generated(path)
             arena_docs[path] = (adoc, validate_arena(adoc))
         return arena_docs[path]
+
+    def episode_arenas(path: Path) -> list[Path]:
+        """The arena of each seed: one file, or the family's arena k mod N for episode k."""
+        family = generated_family(path)
+        if family is None:
+            return [path] * len(seeds)
+        return [Path(f"generated:1@{family[k % len(family)]}") for k in range(len(seeds))]
 
     problems: list[str] = []
     combos: list[Combination] = []
     configs: list[dict[str, Any]] = []
-    arena_data: list[dict[str, Any]] = []
+    #: Per combination, per seed: the arena's label and data.
+    episode_data: list[list[tuple[str, dict[str, Any]]]] = []
     behaviours: dict[str, None] = {}
     for overrides in combinations(set_overrides, sweep_list):
         try:
@@ -184,17 +194,25 @@ def build_plan(
             continue
         behaviours.update((b.name, None) for b in cfg.behaviours if b.enabled)
         for path in arenas or [_arena_for(config_path, cfg)]:
-            adoc, arena_cfg = arena(path)
-            try:
-                physics_dt = cfg.backend.physics_dt_s if cfg.backend.type == "sim" else 0.01
-                SimBackend(cfg, arena_cfg, physics_dt_s=physics_dt).check()
-            except ValueError as exc:
-                # The arena and this robot do not fit together (the start overlaps a bucket
-                # for this body's radius): point at the arena's start.
-                where = ", ".join(str(o) for o in overrides)
-                line = adoc.problem(("start",), str(exc))
-                problems.append(f"{where}: {line}" if where else line)
+            per_seed = episode_arenas(path)
+            fitted: list[tuple[str, dict[str, Any]]] = []
+            for one in dict.fromkeys(per_seed):
+                adoc, arena_cfg = arena(one)
+                try:
+                    physics_dt = cfg.backend.physics_dt_s if cfg.backend.type == "sim" else 0.01
+                    SimBackend(cfg, arena_cfg, physics_dt_s=physics_dt).check()
+                except ValueError as exc:
+                    # The arena and this robot do not fit together (the start overlaps a
+                    # bucket for this body's radius): point at the arena's start.
+                    where = ", ".join(str(o) for o in overrides)
+                    line = adoc.problem(("start",), str(exc))
+                    problems.append(f"{where}: {line}" if where else line)
+                    continue
+                fitted.append((_label(one), adoc.data))
+            if len(fitted) < len(set(per_seed)):
                 continue
+            by_path = dict(zip(dict.fromkeys(per_seed), fitted, strict=True))
+            episode_data.append([by_path[one] for one in per_seed])
             combos.append(
                 Combination(
                     id=len(combos),
@@ -204,24 +222,42 @@ def build_plan(
                 )
             )
             configs.append(odoc.data)
-            arena_data.append(adoc.data)
     if problems:
         raise ConfigError(problems)
-    seeds = range(seed, seed + episodes)
     specs = [
         EpisodeSpec(
             combination=c.id,
             seed=s,
             config=configs[c.id],
-            arena=c.arena,
-            arena_data=arena_data[c.id],
+            arena=episode_data[c.id][k][0],
+            arena_data=episode_data[c.id][k][1],
             duration_s=duration_s,
             overrides=c.overrides,
         )
         for c in combos
-        for s in seeds
+        for k, s in enumerate(seeds)
     ]
     return BatchPlan(config_path, combos, specs, list(behaviours), seeds, duration_s)
+
+
+def generated_family(path: Path) -> list[int] | None:
+    """The arena seeds ``--arena generated:...`` names, or None for an arena file."""
+    text = str(path)
+    if not text.startswith("generated:"):
+        return None
+    from subsume.config.generate import family_seeds
+
+    return family_seeds(text.removeprefix("generated:"))
+
+
+def _generated(path: Path) -> Any:
+    """The document of one generated arena, ``generated:1@SEED``, as if read from a file."""
+    from subsume.config.generate import arena_yaml, generate_arena
+    from subsume.config.loader import parse_document
+
+    (seed,) = generated_family(path) or [0]
+    text = arena_yaml(generate_arena(seed), f"subsume arena generate --seed {seed}")
+    return parse_document(text, path)
 
 
 def _as_dict(overrides: Sequence[Override]) -> dict[str, Any]:
