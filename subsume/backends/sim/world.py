@@ -1,10 +1,19 @@
 """The simulated arena: pymunk physics for a differential-drive robot, lamps and obstacles.
 
-The robot is driven the way pymunk's ``examples/tank.py`` drives its tank: a kinematic control
-body pulls the robot's body through a pivot joint and a gear joint whose forces are limited to
-what the motors can push. The robot's velocity is never set directly, so against a rock the
-body stalls while the wheels are still commanded, which is the slip the encoder must see, and
-it cannot tunnel through walls.
+The robot is driven by its two wheels, each a DC motor through a wheel with limited
+traction. Every physics step each wheel pushes the body, at the wheel, with its motor's
+force: its share of ``max_force_n`` times the commanded power less the wheel's real speed
+over ``max_speed_m_s`` (a stalled motor pushes with the power's share of the stall force; a
+free one settles at the commanded speed; a moving one with the power off brakes). Its grip
+also stops the body sliding sideways, and push and grip together never exceed the wheel's
+share of ``max_force_n`` (a friction circle). The robot's velocity is never set directly,
+so against a rock the body stalls while the wheels are still commanded, which is the slip
+the encoder must see, and it cannot tunnel through walls. The force is recomputed from the
+body's real motion every step and is an external force, not a constraint: when the motors
+stop, or turn the robot instead, nothing keeps pushing into an obstacle. (A tank-style
+drive, a kinematic body pulling through force-limited joints, kept the solver's cached push
+against a wedge for ever, motors off or not: a robot wedged between a wall and a rock could
+not spin.)
 
 >>> from subsume.config.arena import ArenaConfig, Lamp
 >>> from subsume.config.robot import BodyConfig
@@ -87,8 +96,20 @@ def _angle_of(body: pymunk.Body) -> float:
     return body.angle
 
 
-def _set_velocity_of(body: pymunk.Body, velocity: tuple[float, float]) -> None:
-    body.velocity = velocity
+def _velocity_of(body: pymunk.Body) -> pymunk.Vec2d:
+    return body.velocity
+
+
+def _angular_velocity_of(body: pymunk.Body) -> float:
+    return body.angular_velocity
+
+
+def _set_force_of(body: pymunk.Body, force: tuple[float, float]) -> None:
+    body.force = force
+
+
+def _set_torque_of(body: pymunk.Body, torque: float) -> None:
+    body.torque = torque
 
 
 def _gap_to_face(nx: float, ny: float, c: float) -> Callable[[float, float], float]:
@@ -248,11 +269,13 @@ class World:
             arena.next_lamp, self._lamp_xy, arena.first_lamp, derive_rng(seed, "world")
         )
 
-        self._v = 0.0
-        self._control_vx = 0.0
-        self._control_vy = 0.0
-        self._max_speed = body.max_speed_m_s
-        self._wheel_base = body.wheel_base_m
+        # Commanded powers, and the constants of the wheel forces.
+        self._left = 0.0
+        self._right = 0.0
+        self._inv_max_speed = 1.0 / body.max_speed_m_s
+        self._half_base = 0.5 * body.wheel_base_m
+        self._wheel_force = 0.5 * body.max_force_n
+        self._half_mass_per_dt = 0.5 * body.mass_kg / physics_dt_s
         self._readers = self._build_sensors(sensors, seed)
 
     # Time and control -----------------------------------------------------------------------
@@ -268,10 +291,8 @@ class World:
 
     def set_wheels(self, left: float, right: float) -> None:
         """Command the motor powers, each clamped to [-1, 1]; NaN means 0."""
-        left = clamp_power(left)
-        right = clamp_power(right)
-        self._v = 0.5 * (left + right) * self._max_speed
-        self._control.angular_velocity = (right - left) / self._wheel_base * self._max_speed
+        self._left = clamp_power(left)
+        self._right = clamp_power(right)
 
     def step(self) -> None:
         """Advance one physics step, then record bulbs reached; contacts record themselves.
@@ -280,14 +301,7 @@ class World:
         robot meets an obstacle until it has been ``CONTACT_RELEASE_M`` clear of it.
         """
         s = self._state
-        vx = self._v * s.cos_h
-        vy = self._v * s.sin_h
-        # Along the heading as it is now, so a body knocked round drives on its new heading.
-        # Setting costs more than the comparison, and driving straight repeats the same value.
-        if vx != self._control_vx or vy != self._control_vy:
-            self._set_velocity(self._control_handle, (vx, vy))
-            self._control_vx = vx
-            self._control_vy = vy
+        self._drive(s.cos_h, s.sin_h)
         self._steps += 1
         self._space_step(self._dt)
 
@@ -322,6 +336,38 @@ class World:
                     self._reach(lit)
             elif not self._armed:
                 self._armed = True
+
+    def _drive(self, c: float, sn: float) -> None:
+        """Set this step's wheel forces from the body's real motion (heading ``(c, sn)``).
+
+        Chipmunk clears a body's force after every step, so nothing is left over.
+        """
+        handle = self._body_handle
+        vel = self._get_velocity(handle)
+        vx = vel.x
+        vy = vel.y
+        forward = vx * c + vy * sn
+        rim = self._get_angular_velocity(handle) * self._half_base
+        stall = self._wheel_force
+        scale = self._inv_max_speed
+        left = stall * (self._left - (forward - rim) * scale)
+        right = stall * (self._right - (forward + rim) * scale)
+        # Each wheel's grip stops its half of the sideways slide within the step...
+        side = self._half_mass_per_dt * (vx * sn - vy * c)
+        # ... and shares the wheel's traction with the push.
+        left_side = right_side = side
+        n = math.sqrt(left * left + side * side)
+        if n > stall:
+            left *= stall / n
+            left_side = side * stall / n
+        n = math.sqrt(right * right + side * side)
+        if n > stall:
+            right *= stall / n
+            right_side = side * stall / n
+        along = left + right
+        across = left_side + right_side
+        self._set_force(handle, (along * c - across * sn, along * sn + across * c))
+        self._set_torque(handle, (right - left) * self._half_base)
 
     def step_until(self, t_s: float) -> None:
         """Step while a whole step still fits before ``t_s`` (to half a step)."""
@@ -597,21 +643,7 @@ class World:
         shape.collision_type = _COLLISION_ROBOT
         shape.filter = pymunk.ShapeFilter(categories=_ROBOT_CATEGORY)
         self._robot_shape = shape
-
-        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        control.position = body.position
-        control.angle = heading
-        self._control = control
-        # No position correction (max_bias 0): the joints only match velocities, up to the
-        # force and torque the drive has, like wheels with limited traction.
-        pivot = pymunk.PivotJoint(control, body, (0.0, 0.0), (0.0, 0.0))
-        pivot.max_bias = 0.0
-        pivot.max_force = cfg.max_force_n
-        gear = pymunk.GearJoint(control, body, 0.0, 1.0)
-        gear.max_bias = 0.0
-        # Each wheel pushes at most half the force, half a wheel base from the centre.
-        gear.max_force = cfg.max_force_n * 0.5 * cfg.wheel_base_m
-        space.add(body, shape, control, pivot, gear)
+        space.add(body, shape)
         return body
 
     def _first_space_step(self, dt: float) -> None:
@@ -635,19 +667,22 @@ class World:
         # the C functions pymunk itself calls saves about 1 us of a 3 us step. Without pymunk's
         # cffi module the public properties do the same job.
         body_handle = getattr(self._body, "_body", None)
-        control_handle = getattr(self._control, "_body", None)
-        if _lib is not None and body_handle is not None and control_handle is not None:
+        if _lib is not None and body_handle is not None:
             self._body_handle: Any = body_handle
-            self._control_handle: Any = control_handle
             self._get_position: Callable[[Any], Any] = _lib.cpBodyGetPosition
             self._get_angle: Callable[[Any], float] = _lib.cpBodyGetAngle
-            self._set_velocity: Callable[[Any, tuple[float, float]], None] = _lib.cpBodySetVelocity
+            self._get_velocity: Callable[[Any], Any] = _lib.cpBodyGetVelocity
+            self._get_angular_velocity: Callable[[Any], float] = _lib.cpBodyGetAngularVelocity
+            self._set_force: Callable[[Any, tuple[float, float]], None] = _lib.cpBodySetForce
+            self._set_torque: Callable[[Any, float], None] = _lib.cpBodySetTorque
         else:  # pragma: no cover - only without pymunk's cffi module
             self._body_handle = self._body
-            self._control_handle = self._control
             self._get_position = _position_of
             self._get_angle = _angle_of
-            self._set_velocity = _set_velocity_of
+            self._get_velocity = _velocity_of
+            self._get_angular_velocity = _angular_velocity_of
+            self._set_force = _set_force_of
+            self._set_torque = _set_torque_of
 
     def _add_contact_handlers(self) -> None:
         space = self._space

@@ -70,9 +70,13 @@ def test_a_head_on_touch_closes_both_switches_while_it_lasts() -> None:
 def test_a_touch_to_one_side_of_the_heading_closes_that_sides_switch(
     heading_deg: float, switches: tuple[int, int]
 ) -> None:
-    # Heading 40 degrees left of the wall's normal: the wall is met on the right.
+    # Heading 40 degrees left of the wall's normal: the wall is met on the right. Read just
+    # after the touch: pushing on, the stalled wheels let the wall square the robot up.
     w = bump_world(heading_deg)
-    drive(w, 1.0, 1.0, 5.0)
+    w.set_wheels(1.0, 1.0)
+    while not w.has_events:
+        w.step()
+    drive(w, 1.0, 1.0, w.time_s + 0.5)
     assert w.read_raw("bump") == switches
 
 
@@ -163,5 +167,7 @@ def test_the_sim_backend_publishes_the_bumper_as_two_booleans() -> None:
     run_virtual(runtime.run(4.0))
     assert {value for _, value in seen} == {(False, False), (True, True)}
     first_press = next(t for t, value in seen if value == (True, True))
-    # The body's edge meets the wall's face after (1.5 - 0.025 - R - 1.0) m at 0.25 m/s.
-    assert first_press == pytest.approx((1.5 - 0.025 - R - 1.0) / BODY.max_speed_m_s, abs=0.1)
+    # The body's edge meets the wall's face after (1.5 - 0.025 - R - 1.0) m at 0.25 m/s,
+    # plus the motors' spin-up (about 0.03 s), the first control iteration and the bumper's
+    # report period (0.05 s each).
+    assert first_press == pytest.approx((1.5 - 0.025 - R - 1.0) / BODY.max_speed_m_s, abs=0.15)
