@@ -43,8 +43,18 @@ behaviours:
   - name: slip_recovery
     type: slip_recovery
     priority: 30
-    inputs: {encoder: encoder, drive: motor}
-    params: {poll_interval_s: 0.5, min_ticks: 4, spin_s: 1.0, back_arc_s: 1.5, recent_s: 6.0}
+    # The range input tells it on which side a bucket was last seen (see docs/robot4.md).
+    inputs: {encoder: encoder, drive: motor, range: range}
+    params:
+      poll_interval_s: 0.5
+      min_ticks: 4
+      spin_s: 1.0
+      back_arc_s: 1.5
+      recent_s: 6.0
+      # Away from an obstacle on the left: spin right, or arc back pivoting on the left wheel
+      # (its nose swings right); and the mirror image for one on the right.
+      spin_away: {left: spin_right, right: spin_left}
+      back_arc_away: {left: back_arc_left, right: back_arc_right}
   - name: goal_seeking
     type: light_seek
     priority: 20

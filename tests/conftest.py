@@ -26,6 +26,7 @@ MOVES = {
     "spin_left": (-0.6, 0.6),
     "spin_right": (0.6, -0.6),
     "back_arc_left": (0.0, -0.8),
+    "back_arc_right": (-0.8, 0.0),
 }
 
 

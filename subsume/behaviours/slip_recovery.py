@@ -5,6 +5,23 @@ wheel does not turn. At regular intervals the encoder is polled; if it moved les
 threshold while the wheels were driving, the behaviour becomes active. If the robot has
 not been stuck in recent history it spins in place for a fixed time; if it has, the last
 recovery was not enough and it arcs backwards away from the obstacle.
+
+"Away from the obstacle" needs a side. With ``spin_away`` and ``back_arc_away`` given, the
+side is judged from what the robot knows, in this order:
+
+1. the move it was making when it stalled: arcing left (right wheel faster), it drove
+   into something on its left; arcing right, on its right;
+2. the side on which its rangefinders (the optional ``range`` input) last saw something
+   nearer than ``seen_m``, within ``seen_within_s``;
+3. otherwise, the side it turned away from last time.
+
+A robot stuck again and again in the same place (each time within ``recent_s`` of the
+last recovery and ``same_place_m`` of travel) is in a cycle: from the second repeat on it
+takes the other side from last time, and after the back arc it spins away for
+``cycle_spin_s``, so that it leaves in a new direction rather than repeat the move that
+did not free it. (Spinning, not a longer back arc: a round body spinning in place sweeps
+nothing new, while a long blind back arc finds the buckets behind it.) The ``stuck`` event
+says which side was judged and how long the cycle is.
 """
 
 from __future__ import annotations
@@ -12,13 +29,17 @@ from __future__ import annotations
 import asyncio
 import math
 from collections.abc import Mapping
+from typing import Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import Behaviour, SignalInfo, expect_kind
+from subsume.behaviour import Behaviour, SignalInfo, expect_indices, expect_kind
 from subsume.config.base import StrictModel
 from subsume.motor import MotorState
 from subsume.registry import register
+
+Side = Literal["left", "right"]
+_OTHER: dict[Side, Side] = {"left": "right", "right": "left"}
 
 
 class SlipRecoveryParams(StrictModel):
@@ -33,6 +54,46 @@ class SlipRecoveryParams(StrictModel):
     recent_s: float = Field(
         6.0, gt=0, description="stuck again within this long after a recovery: arc backwards"
     )
+    spin_away: dict[Side, str] | None = Field(
+        None,
+        description="the spin away from an obstacle on each side ({left: spin_right, right:"
+        " spin_left}); without it every first recovery is spin_move",
+    )
+    back_arc_away: dict[Side, str] | None = Field(
+        None,
+        description="the back arc away from an obstacle on each side ({left: back_arc_left,"
+        " right: back_arc_right}); without it every repeated recovery is back_arc_move",
+    )
+    left_sensors: list[int] = Field(
+        default_factory=lambda: [0], description="range input: indices on the left side"
+    )
+    right_sensors: list[int] = Field(
+        default_factory=lambda: [1], description="range input: indices on the right side"
+    )
+    seen_m: float = Field(0.6, gt=0, description="a range reading nearer than this saw something")
+    seen_within_s: float = Field(
+        3.0, gt=0, description="a sighting older than this says nothing about the side"
+    )
+    same_place_m: float = Field(
+        0.3, ge=0, description="stuck again within this much travel: the same place"
+    )
+    ticks_per_m: float = Field(
+        400.0, gt=0, description="encoder ticks per metre (for same_place_m)"
+    )
+    cycle_spin_s: float = Field(
+        1.0,
+        ge=0,
+        description="in a cycle, spin away this long after the back arc (a round body"
+        " spinning in place sweeps nothing new), seconds",
+    )
+
+    @model_validator(mode="after")
+    def _both_sides(self) -> SlipRecoveryParams:
+        for name in ("spin_away", "back_arc_away"):
+            moves = getattr(self, name)
+            if moves is not None and set(moves) != {"left", "right"}:
+                raise ValueError(f"{name} needs a move for each side: {{left: ..., right: ...}}")
+        return self
 
 
 @register("slip_recovery")
@@ -41,26 +102,82 @@ class SlipRecovery(Behaviour):
 
     Params = SlipRecoveryParams
     INPUTS = ("encoder", "drive")
-    MOVE_FIELDS = ("spin_move", "back_arc_move")
+    OPTIONAL_INPUTS = ("range",)
+    MOVE_FIELDS = ("spin_move", "back_arc_move", "spin_away", "back_arc_away")
 
     @classmethod
     def check_inputs(
         cls, params: BaseModel, inputs: Mapping[str, SignalInfo]
     ) -> list[tuple[tuple[str | int, ...], str]]:
-        return [
+        problems = [
             *expect_kind("encoder", inputs, "wheel_encoder"),
             *expect_kind("drive", inputs, "motor"),
         ]
+        if "range" in inputs:
+            range_problems = expect_kind("range", inputs, "rangefinder")
+            if not range_problems:
+                indices = [
+                    (("params", field, j), index)
+                    for field in ("left_sensors", "right_sensors")
+                    for j, index in enumerate(getattr(params, field, []))
+                ]
+                range_problems = expect_indices("range", inputs, indices, "rangefinders")
+            problems.extend(range_problems)
+        return problems
+
+    def setup(self) -> None:
+        p: SlipRecoveryParams = self.params  # type: ignore[assignment]
+        self._p = p
+        #: The side of the last sighting and when it was, from the range input.
+        self._seen: tuple[Side, float] | None = None
+        #: The side the last recovery turned away from.
+        self._last_side: Side = "right" if p.spin_away is None else "left"
+
+    def stalled_side(self, state: MotorState) -> Side | None:
+        """The side the stalled move was turning to, or None for straight (or gated)."""
+        if state.right > state.left + 1e-9:
+            return "left"
+        if state.left > state.right + 1e-9:
+            return "right"
+        return None
+
+    def look(self, now: float) -> None:
+        """Remember on which side the rangefinders see something near."""
+        rng = self.inputs.get("range")
+        if rng is None or rng.is_stale(now):
+            return
+        readings = rng.value
+        p = self._p
+        left = min(readings[i] for i in p.left_sensors)
+        right = min(readings[i] for i in p.right_sensors)
+        if min(left, right) < p.seen_m:
+            self._seen = ("left" if left <= right else "right", now)
+
+    def side(self, state: MotorState, now: float, flip: bool) -> Side:
+        """Where the obstacle is: the stalled move, then a recent sighting, then last time.
+
+        With ``flip`` (a cycle: stuck yet again in the same place) the other side from last
+        time, since that one did not free it.
+        """
+        if flip:
+            return _OTHER[self._last_side]
+        side = self.stalled_side(state)
+        if side is None and self._seen is not None and now - self._seen[1] <= self._p.seen_within_s:
+            side = self._seen[0]
+        return side if side is not None else self._last_side
 
     async def run(self) -> None:
-        p: SlipRecoveryParams = self.params  # type: ignore[assignment]
+        p = self._p
         encoder, drive = self.inputs.encoder, self.inputs.drive
         loop = asyncio.get_running_loop()
         last_stuck = -math.inf
         last_ticks = encoder.value
+        stuck_at_ticks: int | None = None
+        cycle = 0
         while True:
             await asyncio.sleep(p.poll_interval_s)
             now = loop.time()
+            self.look(now)
             ticks = encoder.value
             moved = abs(ticks - last_ticks)
             last_ticks = ticks
@@ -71,13 +188,27 @@ class SlipRecovery(Behaviour):
             if moved >= p.min_ticks or not driving or encoder.is_stale(now):
                 continue
             repeat = now - last_stuck <= p.recent_s
-            self.emit("stuck", repeat=repeat, ticks=moved)
+            same_place = (
+                repeat
+                and stuck_at_ticks is not None
+                and abs(ticks - stuck_at_ticks) <= p.same_place_m * p.ticks_per_m
+            )
+            # Repeats in the same place in a row: from the second one on, a cycle.
+            cycle = cycle + 1 if same_place else 0
+            side = self.side(state, now, flip=cycle >= 2)
+            self.emit("stuck", repeat=repeat, ticks=moved, side=side, cycle=cycle)
+            spin = p.spin_move if p.spin_away is None else p.spin_away[side]
             if repeat:
-                self.propose(p.back_arc_move)
+                self.propose(p.back_arc_move if p.back_arc_away is None else p.back_arc_away[side])
                 await asyncio.sleep(p.back_arc_s)
+                if cycle >= 2 and p.cycle_spin_s > 0:
+                    self.propose(spin)
+                    await asyncio.sleep(p.cycle_spin_s)
             else:
-                self.propose(p.spin_move)
+                self.propose(spin)
                 await asyncio.sleep(p.spin_s)
+            self._last_side = side
             self.release()
             last_stuck = loop.time()
             last_ticks = encoder.value
+            stuck_at_ticks = last_ticks

@@ -8,6 +8,7 @@ from typing import Any
 import pytest
 from conftest import MOVES, make_config, run_fake
 
+from subsume.behaviours.slip_recovery import SlipRecoveryParams
 from subsume.motor import MotorState
 
 
@@ -161,6 +162,91 @@ def test_slip_recovery_arcs_backwards_when_stuck_again_soon_after() -> None:
     assert "back_arc_left" in slip_moves
     repeats = [e.data["repeat"] for e in result.events if e.kind == "stuck"]
     assert repeats[0] is False and repeats[1] is True
+
+
+AWAY = {
+    "spin_away": {"left": "spin_right", "right": "spin_left"},
+    "back_arc_away": {"left": "back_arc_left", "right": "back_arc_right"},
+}
+SLIP_AWAY = {
+    **SLIP,
+    "inputs": {"encoder": "encoder", "drive": "motor", "range": "range"},
+    "params": {**SLIP["params"], **AWAY},
+}
+
+
+def recoveries(move: str, duration: float = 8.0, **script: Any) -> list[tuple[str, int]]:
+    """The slip layer's moves (and how many iterations each) while ``move`` drives into
+    something that stops the encoder for good."""
+    cruise = layer("cruise", "t_scripted", 10, params={"script": [[0.0, move]]})
+    cfg = make_config([SLIP_AWAY, cruise])
+    states: list[MotorState] = []
+    run_fake(cfg, duration, script={"encoder": lambda t: 0, **script}, on_iteration=record(states))
+    runs: list[tuple[str, int]] = []
+    last = 0
+    for s in states:
+        if s.winner != "slip":
+            continue
+        if runs and runs[-1][0] == s.move and s.iteration == last + 1:
+            runs[-1] = (s.move, runs[-1][1] + 1)
+        else:
+            runs.append((s.move, 1))
+        last = s.iteration
+    return runs
+
+
+@pytest.mark.parametrize(
+    ("move", "spin", "back_arc"),
+    [("arc_left", "spin_right", "back_arc_left"), ("arc_right", "spin_left", "back_arc_right")],
+)
+def test_slip_recovery_turns_away_from_the_side_it_was_arcing_to(
+    move: str, spin: str, back_arc: str
+) -> None:
+    # Arcing left into something: the obstacle is on the left. The spin turns right, and the
+    # back arc pivots on the left wheel, so that the nose swings right, away from it.
+    runs = recoveries(move)
+    assert [m for m, _ in runs[:2]] == [spin, back_arc]
+    assert runs[0][1] == 20 and runs[1][1] == 30  # spin_s 1.0 s, back_arc_s 1.5 s
+
+
+@pytest.mark.parametrize(
+    ("ranges", "spin", "back_arc"),
+    [((0.3, 0.8), "spin_right", "back_arc_left"), ((0.8, 0.3), "spin_left", "back_arc_right")],
+)
+def test_driving_straight_it_turns_away_from_the_side_its_rangefinders_last_saw(
+    ranges: tuple[float, float], spin: str, back_arc: str
+) -> None:
+    # Something near on one side for the first second only, then nothing in range.
+    runs = recoveries("forward", range=lambda t: ranges if t < 1.0 else (0.8, 0.8))
+    assert [m for m, _ in runs[:2]] == [spin, back_arc]
+
+
+def test_stuck_again_and_again_in_one_place_it_changes_side_and_turns_further() -> None:
+    runs = recoveries("arc_left", duration=20.0)
+    moves = [m for m, _ in runs]
+    # Spin, back arc away from the left; then, the cycle going on, the other side each time,
+    # each back arc followed by a spin the same way.
+    assert moves[:6] == [
+        "spin_right",
+        "back_arc_left",
+        "back_arc_right",
+        "spin_left",
+        "back_arc_left",
+        "spin_right",
+    ]
+    assert all(n == 20 for m, n in runs[3:6:2])  # cycle_spin_s 1.0 s
+
+
+def test_slip_recovery_reports_the_side_and_the_cycle() -> None:
+    cruise = layer("cruise", "t_scripted", 10, params={"script": [[0.0, "arc_right"]]})
+    result, _, _ = run_fake(make_config([SLIP_AWAY, cruise]), 12.0, script={"encoder": lambda t: 0})
+    stuck = [(e.data["side"], e.data["cycle"]) for e in result.events if e.kind == "stuck"]
+    assert stuck[:4] == [("right", 0), ("right", 1), ("left", 2), ("right", 3)]
+
+
+def test_side_moves_need_both_sides() -> None:
+    with pytest.raises(ValueError, match="a move for each side"):
+        SlipRecoveryParams.model_validate({"back_arc_away": {"left": "back_arc_left"}})
 
 
 def test_slip_recovery_stays_quiet_while_the_passive_wheel_turns() -> None:
