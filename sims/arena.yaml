@@ -42,9 +42,15 @@ rocks:
 # No interior walls: the four outer walls are the only ones.
 walls: []
 # The robot starts in the middle of the ring of buckets, facing north.
+# No tape on this floor (line sensors read the bare floor).
+tape: []
+floor_reflectance: 0.8
 start: {x_m: 1.5, y_m: 1.5, heading_deg: 90}
 # The same arena every run; only the sensor noise and the behaviours' choices change with
 # the seed.
 randomise: {positions_m: 0.0, start_heading: false}
 # Runs end at their duration; set a number here to end once that many bulbs are reached.
+# What a run here scores: bulbs reached, bucket contacts, stuck and trapped
+# (subsume.missions.lamps).
+mission: {type: lamps, trapped_radius_m: 0.35, trapped_after_s: 60.0}
 end_after_bulbs: null

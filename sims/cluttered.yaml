@@ -42,6 +42,12 @@ rocks:
 # No interior walls: the four outer walls are the only ones.
 walls: []
 # Between the two left buckets of the bottom row, facing north.
+# No tape on this floor (line sensors read the bare floor).
+tape: []
+floor_reflectance: 0.8
 start: {x_m: 1.075, y_m: 0.25, heading_deg: 90}
 randomise: {positions_m: 0.0, start_heading: false}
+# What a run here scores: bulbs reached, bucket contacts, stuck and trapped
+# (subsume.missions.lamps).
+mission: {type: lamps, trapped_radius_m: 0.35, trapped_after_s: 60.0}
 end_after_bulbs: null

@@ -48,6 +48,21 @@ walls:
   - {from_m: [2.0, 1.5], to_m: [2.8, 1.5]}
   - {from_m: [3.4, 1.5], to_m: [4.0, 1.5]}
 # In the SW room; each seed starts at its own heading.
+# No tape on this floor (line sensors read the bare floor).
+tape: []
+floor_reflectance: 0.8
 start: {x_m: 0.5, y_m: 0.5, heading_deg: 45}
 randomise: {positions_m: 0.0, start_heading: true}
+# What a run here scores: the four rooms either side of the cross of walls, and the
+# share of the floor's 0.25 m cells entered (subsume.missions.explore).
+mission:
+  type: explore
+  rooms:
+    - {name: SW, from_m: [0.0, 0.0], to_m: [2.0, 1.5]}
+    - {name: SE, from_m: [2.0, 0.0], to_m: [4.0, 1.5]}
+    - {name: NW, from_m: [0.0, 1.5], to_m: [2.0, 3.0]}
+    - {name: NE, from_m: [2.0, 1.5], to_m: [4.0, 3.0]}
+  cell_m: 0.25
+  stall_radius_m: 0.15
+  stall_after_s: 10.0
 end_after_bulbs: null

@@ -25,8 +25,14 @@ rocks:
   - {position_m: [1.2, 3.0], shape: box, size_m: [0.40, 0.15], angle_deg: 45}
 # No interior walls: the four outer walls are the only ones.
 walls: []
+# No tape on this floor (line sensors read the bare floor).
+tape: []
+floor_reflectance: 0.8
 start: {x_m: 0.5, y_m: 0.5, heading_deg: 45}
 # Each seed moves every lamp, bucket and rock by up to 0.2 m and picks a start heading; the
 # obstacles are far enough apart that no shuffle closes a passage.
 randomise: {positions_m: 0.2, start_heading: true}
+# What a run here scores: bulbs reached, bucket contacts, stuck and trapped
+# (subsume.missions.lamps).
+mission: {type: lamps, trapped_radius_m: 0.35, trapped_after_s: 60.0}
 end_after_bulbs: null

@@ -1,5 +1,129 @@
-"""subsume: a small subsumption-architecture framework for robots."""
+"""subsume: a small subsumption-architecture framework for robots.
+
+What a script needs is here::
+
+    import subsume
+
+    @subsume.register("wiggle")
+    class Wiggle(subsume.Behaviour[subsume.NoParams]):
+        async def run(self) -> None: ...
+
+    result = subsume.run("robots/robot4.yaml", seed=1, duration_s=60)
+    print(result.metrics)
+
+Names are imported on first use, so ``import subsume`` (and the command line) stays fast.
+"""
 
 from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING, Any
+
 __version__ = "0.1.0"
+
+if TYPE_CHECKING:
+    from subsume.api import build_runtime, run
+    from subsume.backends.base import Backend, BackendConfig, BackendEvent, RunContext
+    from subsume.behaviour import Behaviour, Inputs, NoParams
+    from subsume.config.base import StrictModel
+    from subsume.config.files import load_arena, load_robot
+    from subsume.errors import (
+        BackendError,
+        BehaviourError,
+        ConfigError,
+        PluginError,
+        SubsumeError,
+        TraceError,
+        UsageError,
+    )
+    from subsume.missions.base import Metric, Mission, MissionConfig
+    from subsume.plugins import BACKENDS, BEHAVIOURS, MISSIONS, SENSOR_KINDS
+    from subsume.registry import register
+    from subsume.runtime import RunResult, Runtime
+    from subsume.sensors.base import Mount, SensorConfig, SensorView, WireFormat
+
+_WHERE = {
+    "run": "subsume.api",
+    "build_runtime": "subsume.api",
+    "Backend": "subsume.backends.base",
+    "BackendConfig": "subsume.backends.base",
+    "BackendEvent": "subsume.backends.base",
+    "RunContext": "subsume.backends.base",
+    "Behaviour": "subsume.behaviour",
+    "Inputs": "subsume.behaviour",
+    "NoParams": "subsume.behaviour",
+    "StrictModel": "subsume.config.base",
+    "load_robot": "subsume.config.files",
+    "load_arena": "subsume.config.files",
+    "SubsumeError": "subsume.errors",
+    "ConfigError": "subsume.errors",
+    "UsageError": "subsume.errors",
+    "BackendError": "subsume.errors",
+    "BehaviourError": "subsume.errors",
+    "PluginError": "subsume.errors",
+    "TraceError": "subsume.errors",
+    "Metric": "subsume.missions.base",
+    "Mission": "subsume.missions.base",
+    "MissionConfig": "subsume.missions.base",
+    "BACKENDS": "subsume.plugins",
+    "BEHAVIOURS": "subsume.plugins",
+    "MISSIONS": "subsume.plugins",
+    "SENSOR_KINDS": "subsume.plugins",
+    "register": "subsume.registry",
+    "RunResult": "subsume.runtime",
+    "Runtime": "subsume.runtime",
+    "Mount": "subsume.sensors.base",
+    "SensorConfig": "subsume.sensors.base",
+    "SensorView": "subsume.sensors.base",
+    "WireFormat": "subsume.sensors.base",
+}
+
+__all__ = [
+    "BACKENDS",
+    "BEHAVIOURS",
+    "MISSIONS",
+    "SENSOR_KINDS",
+    "Backend",
+    "BackendConfig",
+    "BackendError",
+    "BackendEvent",
+    "Behaviour",
+    "BehaviourError",
+    "ConfigError",
+    "Inputs",
+    "Metric",
+    "Mission",
+    "MissionConfig",
+    "Mount",
+    "NoParams",
+    "PluginError",
+    "RunContext",
+    "RunResult",
+    "Runtime",
+    "SensorConfig",
+    "SensorView",
+    "StrictModel",
+    "SubsumeError",
+    "TraceError",
+    "UsageError",
+    "WireFormat",
+    "__version__",
+    "build_runtime",
+    "load_arena",
+    "load_robot",
+    "register",
+    "run",
+]
+
+
+def __getattr__(name: str) -> Any:
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'subsume' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

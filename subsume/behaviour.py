@@ -18,9 +18,10 @@ import math
 import random
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Generic, get_args, get_origin
 
 from pydantic import BaseModel
+from typing_extensions import TypeVar
 
 from subsume.config.base import StrictModel
 from subsume.errors import SubsumeError
@@ -133,11 +134,15 @@ def derive_rng(seed: int, name: str) -> random.Random:
     return random.Random(int.from_bytes(digest[:8], "little"))
 
 
-class Behaviour:
-    """Base of every behaviour type.
+P = TypeVar("P", bound=BaseModel, default=BaseModel)
 
-    Subclasses set ``Params`` (a pydantic model of their parameters), ``INPUTS`` (the input
-    slots they need bound) and implement :meth:`run`. Hooks :meth:`setup` and
+
+class Behaviour(Generic[P]):
+    """Base of every behaviour type, generic over its params model.
+
+    Subclasses name their params model as the type argument (``Behaviour[SeekParams]``: then
+    ``self.params`` is a ``SeekParams``, and ``Params`` is set from it), say which input slots
+    they need bound (``INPUTS``) and implement :meth:`run`. Hooks :meth:`setup` and
     :meth:`teardown` run before and after it.
     """
 
@@ -154,10 +159,21 @@ class Behaviour:
     #: such a layer sits above others, since nothing below it could ever win.
     ALWAYS_ACTIVE: ClassVar[bool] = False
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "Params" in cls.__dict__:
+            return
+        for base in getattr(cls, "__orig_bases__", ()):
+            args = get_args(base)
+            if get_origin(base) is Behaviour and args and isinstance(args[0], type):
+                if issubclass(args[0], BaseModel):
+                    cls.Params = args[0]
+                break
+
     def __init__(
         self,
         name: str,
-        params: BaseModel,
+        params: P,
         inputs: Inputs,
         rng: random.Random,
         moves: Mapping[str, tuple[float, float]],

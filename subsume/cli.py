@@ -25,7 +25,6 @@ from subsume.errors import SubsumeError, UsageError
 
 __all__ = ["main"]
 
-DEFAULT_ARENA = Path("sims/arena.yaml")
 #: Commands that live in their own modules; each module has ``add_parsers(subparsers)``
 #: and must import its heavy dependencies (matplotlib, dask) only inside the command.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -73,7 +72,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run a robot (simulated by default)")
     p.add_argument("config", type=Path, help="robot file")
-    p.add_argument("--backend", choices=("sim", "serial", "fake"), help="override the file's")
+    p.add_argument(
+        "--backend",
+        metavar="NAME",
+        help="a registered backend (sim, serial, fake, ...) instead of the file's",
+    )
     p.add_argument("--arena", type=Path, help="arena file (sim backend)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--duration", type=_positive, default=None, help="seconds (default 300)")
@@ -187,52 +190,26 @@ def _install_signal_handlers(loop: asyncio.AbstractEventLoop, stop: Callable[[st
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from subsume.config.files import load_robot, resolve_relative
+    from subsume.api import build_runtime
+    from subsume.config.files import load_robot
 
     if args.plot is not None and not args.trace:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
     config = load_robot(args.config)
-    backend_type = args.backend or config.backend.type
     duration = args.duration if args.duration is not None else 300.0
     from subsume.trace import TraceWriter
 
     trace = TraceWriter(args.trace) if args.trace else None
-    if backend_type == "sim":
-        from subsume.backends.sim.backend import SimBackend
-        from subsume.config.files import validate_arena
-        from subsume.config.loader import read_document
-        from subsume.errors import ConfigError
+    options = {"arena": args.arena, "port": args.port, "baud": args.baud}
+    runtime = build_runtime(
+        config,
+        backend=args.backend,
+        seed=args.seed,
+        robot_file=args.config,
+        options=options,
+        trace=trace,
+    )
 
-        if args.arena is not None:
-            arena_path = args.arena
-        elif config.backend.type == "sim" and config.backend.arena:
-            arena_path = resolve_relative(args.config, config.backend.arena)
-        else:
-            arena_path = DEFAULT_ARENA
-        arena_doc = read_document(arena_path)
-        arena = validate_arena(arena_doc)
-        physics_dt = config.backend.physics_dt_s if config.backend.type == "sim" else 0.01
-        backend: Any = SimBackend(config, arena, seed=args.seed, physics_dt_s=physics_dt)
-        try:
-            backend.check()
-        except ValueError as exc:
-            # The arena and this robot do not fit together (say, the start overlaps a bucket
-            # for this body's radius): point at the arena's start.
-            raise ConfigError([arena_doc.problem(("start",), str(exc))]) from None
-        header = {"arena_file": str(arena_path)}
-    elif backend_type == "fake":
-        from subsume.backends.fake import FakeBackend
-
-        backend, header = FakeBackend(), {}
-    else:
-        from subsume.backends.serial.backend import SerialBackend
-
-        backend = SerialBackend.from_config(config, port=args.port, baud=args.baud)
-        header = {"port": backend.port}
-
-    from subsume.runtime import Runtime
-
-    runtime = Runtime(config, backend, seed=args.seed, trace=trace, header=header)
     live = None
     if args.live:
         from subsume.observe.live import LiveView
@@ -244,7 +221,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             runtime,
             duration,
             # A live view of a run a thousand times faster than real time shows nothing.
-            realtime=args.realtime or args.live or backend_type == "serial",
+            realtime=args.realtime or args.live or not runtime.backend.virtual_time,
             progress=live is None,
         )
     finally:
@@ -317,10 +294,10 @@ def _human_summary(out: dict[str, Any]) -> str:
     lines = [
         f"seed {out['seed']}: {out['sim_time_s']:.1f} s {ran} in {out['wall_time_s']:.2f} s"
         f" wall ({speed:.0f}x real time), stopped by {out['stopped_by']}",
-        f"bulbs reached: {out['bulbs_reached']}   bucket contacts: {out['bucket_contacts']}"
-        f"   stuck events: {out['stuck_events']}",
         f"control share: {share}",
     ]
+    if out.get("metrics"):
+        lines.insert(1, "mission: " + ", ".join(_metric(k, v) for k, v in out["metrics"].items()))
     if out.get("failures"):
         lines.append(
             "failed behaviours: " + "; ".join(f"{k}: {v}" for k, v in out["failures"].items())
@@ -330,6 +307,18 @@ def _human_summary(out: dict[str, Any]) -> str:
     if out.get("trace"):
         lines.append(f"trace: {out['trace']} (sha256 {out['trace_sha256'][:16]}…)")
     return "\n".join(lines)
+
+
+def _metric(name: str, value: Any) -> str:
+    if isinstance(value, bool):
+        shown = "yes" if value else "no"
+    elif value is None:
+        shown = "-"
+    elif isinstance(value, float):
+        shown = f"{value:.3g}"
+    else:
+        shown = str(value)
+    return f"{name.replace('_', ' ')} {shown}"
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:

@@ -35,7 +35,13 @@ class BackendError(SubsumeError):
     exit_code = 1
 
 
-class BehaviourError(SubsumeError):
+class PluginError(SubsumeError):
+    """A plug-in (behaviour type, sensor kind, backend, mission) could not be found or loaded."""
+
+    exit_code = 2
+
+
+class BehaviourError(PluginError):
     """A behaviour type could not be found or built."""
 
     exit_code = 2

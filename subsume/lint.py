@@ -31,7 +31,7 @@ from pydantic import ValidationError
 from subsume.behaviour import Behaviour
 from subsume.config.loader import Document
 from subsume.config.robot import ACTUATOR_SIGNALS, BehaviourConfig, RobotConfig
-from subsume.errors import BehaviourError
+from subsume.errors import PluginError
 from subsume.registry import resolve
 
 __all__ = ["SLOW_SIGNAL_FRACTION", "lint", "lint_problems"]
@@ -69,7 +69,7 @@ def _types(config: RobotConfig) -> dict[int, type[Behaviour]]:
     for i, bc in enumerate(config.behaviours):
         try:
             types[i] = resolve(bc.type)
-        except BehaviourError:
+        except PluginError:
             continue
     return types
 

@@ -18,16 +18,10 @@ from typing import Any
 
 from subsume import __version__
 from subsume.arbiter import PriorityArbiter
-from subsume.backends.base import Backend, BackendEvent
+from subsume.backends.base import Backend, BackendEvent, SteppedBackend
 from subsume.behaviour import Behaviour, BehaviourState
-from subsume.config.robot import (
-    BumpSensorConfig,
-    LightSensorConfig,
-    RangefinderConfig,
-    RobotConfig,
-    SensorConfig,
-    WheelEncoderConfig,
-)
+from subsume.config.robot import RobotConfig
+from subsume.missions.base import Mission
 from subsume.motor import MotorControl, MotorState
 from subsume.signals import Signal, SignalBus
 from subsume.stack import build_stack
@@ -45,19 +39,6 @@ MAX_KEPT_EVENTS = 5000
 RECENT_EVENTS = 32
 
 
-def initial_value(cfg: SensorConfig) -> Any:
-    """The value a sensor signal holds before its first reading."""
-    if isinstance(cfg, LightSensorConfig):
-        return (0.0,) * cfg.count
-    if isinstance(cfg, RangefinderConfig):
-        return (cfg.calibration.max_m,) * cfg.count
-    if isinstance(cfg, WheelEncoderConfig):
-        return 0
-    if isinstance(cfg, BumpSensorConfig):
-        return (False, False)
-    raise TypeError(f"unknown sensor config {cfg!r}")
-
-
 def make_bus(config: RobotConfig) -> SignalBus:
     """A bus with one signal per declared sensor, plus the ``motor`` actuator signal."""
     bus = SignalBus()
@@ -65,7 +46,7 @@ def make_bus(config: RobotConfig) -> SignalBus:
         bus.add(
             Signal(
                 name,
-                initial_value(cfg),
+                cfg.initial_value(),
                 period_s=1.0 / cfg.rate_hz,
                 stale_after_periods=cfg.stale_after_periods,
             )
@@ -93,6 +74,10 @@ class RunResult:
     failures: dict[str, str]
     stopped_by: str
     backend: dict[str, Any] = field(default_factory=dict)
+    #: What the mission scored (see :mod:`subsume.missions`), by metric name.
+    metrics: dict[str, Any] = field(default_factory=dict)
+    #: The mission's metric descriptions (name -> kind), for summaries.
+    metric_kinds: dict[str, str] = field(default_factory=dict)
     #: Every event kind and how often it happened; ``events`` keeps only the first
     #: :data:`MAX_KEPT_EVENTS` (the trace has them all), so a long run's memory stays flat.
     event_counts: dict[str, int] = field(default_factory=dict)
@@ -115,23 +100,47 @@ class RunResult:
         return self.first_event_s.get(kind)
 
     def to_json(self) -> dict[str, Any]:
+        """The result as one JSON object.
+
+        ``metrics`` holds the mission's figures; each is also a top-level key (unless the name
+        is one of the keys below), so scripts written for robot4's ``bulbs_reached``,
+        ``bucket_contacts`` and ``stuck_events`` keep working.
+        """
         out: dict[str, Any] = {
             "seed": self.seed,
             "sim_time_s": round(self.sim_time_s, 6),
             "wall_time_s": round(self.wall_time_s, 6),
             "iterations": self.iterations,
-            "bulbs_reached": self.backend.get("bulbs_reached", self.count("bulb_reached")),
-            "bucket_contacts": self.backend.get("bucket_contacts", self.count("bucket_contact")),
-            "stuck_events": self.count("stuck"),
+            "metrics": dict(self.metrics),
             "control_share": {k: round(v, 6) for k, v in self.control_share.items()},
             "failures": self.failures,
             "stopped_by": self.stopped_by,
             "trace": self.trace,
             "trace_sha256": self.trace_sha256,
         }
-        extra = {k: v for k, v in self.backend.items() if k not in out}
-        out.update(extra)
+        for source in (self.metrics, self.backend):
+            out.update({k: v for k, v in source.items() if k not in out})
         return out
+
+
+def _never() -> bool:
+    return False
+
+
+def _pose_scorer(
+    stepped: SteppedBackend | None, mission: Mission | None
+) -> Callable[[float], list[BackendEvent]] | None:
+    """The per-iteration call of a mission that scores where the robot went (simulation only)."""
+    if stepped is None or mission is None or not mission.needs_pose:
+        return None
+    pose_of = stepped.pose
+    on_iteration = mission.on_iteration
+
+    def score(now: float) -> list[BackendEvent]:
+        pose = pose_of()
+        return [] if pose is None else on_iteration(now, pose)
+
+    return score
 
 
 class Runtime:
@@ -153,9 +162,15 @@ class Runtime:
         header: dict[str, Any] | None = None,
         on_iteration: Callable[[Runtime, MotorState], None] | None = None,
         hang_after_s: float | None = None,
+        mission: Mission | None = None,
     ) -> None:
         self.config = config
         self.backend = backend
+        self.stepped = backend if isinstance(backend, SteppedBackend) else None
+        if mission is None and self.stepped is not None:
+            mission = self.stepped.mission()
+        #: What scores this run (the arena's mission in simulation), or None.
+        self.mission = mission
         self.seed = seed
         self.trace = trace
         self._header_extra = header or {}
@@ -216,6 +231,8 @@ class Runtime:
         if len(self.events) < MAX_KEPT_EVENTS:
             self.events.append(event)
         self.recent_events.append(event)
+        if self.mission is not None:
+            self.mission.on_event(event)
         if self.trace is not None:
             self.trace.write({**event.data, "type": "event", "t": event.time_s, "kind": event.kind})
 
@@ -226,7 +243,7 @@ class Runtime:
         if self.backend.virtual_time:
             if not isinstance(loop, VirtualTimeLoop):
                 raise RuntimeError(f"the {self.backend.kind} backend needs a VirtualTimeLoop")
-            loop.set_stepper(self.backend)  # type: ignore[arg-type]
+            loop.set_stepper(self.stepped)
         self.bus.bind(loop)
         wall0 = time.perf_counter()
         t0 = loop.time()
@@ -383,9 +400,13 @@ class Runtime:
         publish = self.bus["motor"].publish
         wins = self.wins
         drain = self.backend.drain_events
-        finished = self.backend.finished
         record = self._record_event
         watchdog = self.watchdog
+        stepped = self.stepped
+        mission = self.mission
+        world_done = stepped.finished if stepped is not None else _never
+        mission_done = mission.finished if mission is not None else _never
+        score_pose = _pose_scorer(stepped, mission)
 
         def iterate(now: float) -> bool:
             watchdog.beats += 1
@@ -399,9 +420,12 @@ class Runtime:
                     record(ev)
             if self.trace is not None:
                 self._trace_iteration(now, state)
+            if score_pose is not None:
+                for ev in score_pose(now):
+                    record(ev)
             if self.on_iteration is not None:
                 self.on_iteration(self, state)
-            if finished():
+            if world_done() or mission_done():
                 self._stop_reason = "finished"
                 return True
             return False
@@ -410,7 +434,7 @@ class Runtime:
 
     def _trace_iteration(self, now: float, state: MotorState) -> None:
         assert self.trace is not None
-        pose = self.backend.pose()
+        pose = self.stepped.pose() if self.stepped is not None else None
         self.trace.write(
             {
                 "type": "it",
@@ -474,6 +498,10 @@ class Runtime:
             failures=failures,
             stopped_by=self._stop_reason,
             backend=self.backend.summary(),
+            metrics=self.mission.metrics() if self.mission is not None else {},
+            metric_kinds={k: m.kind for k, m in self.mission.METRICS.items()}
+            if self.mission is not None
+            else {},
         )
 
     def _write_end(self, result: RunResult) -> None:

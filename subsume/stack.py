@@ -9,7 +9,7 @@ from pydantic import ValidationError
 
 from subsume.behaviour import Behaviour, Inputs, SignalInfo, derive_rng
 from subsume.config.robot import RobotConfig
-from subsume.errors import BehaviourError, ConfigError
+from subsume.errors import ConfigError, PluginError
 from subsume.registry import resolve
 from subsume.signals import SignalBus
 
@@ -49,7 +49,7 @@ def stack_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
         here: Loc = ("behaviours", i)
         try:
             cls = resolve(bc.type)
-        except BehaviourError as exc:
+        except PluginError as exc:
             problems.append(((*here, "type"), str(exc)))
             continue
         try:

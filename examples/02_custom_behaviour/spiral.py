@@ -14,18 +14,12 @@ from pathlib import Path
 
 from pydantic import Field, model_validator
 
-from subsume.backends.sim.backend import SimBackend
-from subsume.behaviour import Behaviour
-from subsume.config.base import StrictModel
-from subsume.config.files import load_arena, load_robot, resolve_relative
-from subsume.config.robot import SimBackendConfig
-from subsume.runtime import Runtime
-from subsume.vtime import run_virtual
+import subsume
 
 ROBOT_FILE = Path(__file__).resolve().parent / "spiral_robot.yaml"
 
 
-class SpiralParams(StrictModel):
+class SpiralParams(subsume.StrictModel):
     """Units in the names, defaults here: the robot file only says what differs."""
 
     outer_power: float = Field(0.8, gt=0, le=1, description="power of the outer wheel")
@@ -42,14 +36,13 @@ class SpiralParams(StrictModel):
         return self
 
 
-class Spiral(Behaviour):
+class Spiral(subsume.Behaviour[SpiralParams]):
     """Arcs left ever more widely, then starts a new spiral: it always wants control."""
 
-    Params = SpiralParams
     ALWAYS_ACTIVE = True
 
     async def run(self) -> None:
-        p: SpiralParams = self.params  # type: ignore[assignment]
+        p = self.params
         inner = p.inner_start
         while True:
             self.propose((inner, p.outer_power))
@@ -66,15 +59,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=120.0, help="simulated seconds")
     args = parser.parse_args(argv)
 
-    robot = load_robot(ROBOT_FILE)  # resolves spiral:Spiral, so this module is imported
-    assert isinstance(robot.backend, SimBackendConfig) and robot.backend.arena is not None
-    arena = load_arena(resolve_relative(ROBOT_FILE, robot.backend.arena))
-    runtime = Runtime(robot, SimBackend(robot, arena, seed=args.seed), seed=args.seed)
-    result = run_virtual(runtime.run(args.duration))
+    robot = subsume.load_robot(ROBOT_FILE)  # resolves spiral:Spiral, so this module is imported
+    result = subsume.run(ROBOT_FILE, seed=args.seed, duration_s=args.duration)
 
-    layers = ", ".join(
-        f"{b.name} ({type(b).__module__}:{type(b).__name__})" for b in runtime.behaviours
-    )
+    layers = ", ".join(f"{b.name} ({b.type})" for b in robot.behaviours)
     print(f"layers: {layers}")
     print(f"{result.sim_time_s:.0f} s simulated, {result.backend['distance_m']:.1f} m driven")
     print(f"spirals restarted: {result.count('spiral_restart')}")

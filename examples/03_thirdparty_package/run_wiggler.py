@@ -10,12 +10,7 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
-from subsume.backends.sim.backend import SimBackend
-from subsume.config.files import load_arena, load_robot, resolve_relative
-from subsume.config.robot import SimBackendConfig
-from subsume.registry import available
-from subsume.runtime import Runtime
-from subsume.vtime import run_virtual
+import subsume
 
 ROBOT_FILE = Path(__file__).resolve().parent / "robot.yaml"
 
@@ -26,15 +21,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=120.0, help="simulated seconds")
     args = parser.parse_args(argv)
 
-    print(f"behaviour type 'wiggle' comes from {available().get('wiggle', 'nowhere')}")
-    robot = load_robot(ROBOT_FILE)
-    assert isinstance(robot.backend, SimBackendConfig) and robot.backend.arena is not None
-    arena = load_arena(resolve_relative(ROBOT_FILE, robot.backend.arena))
-    runtime = Runtime(robot, SimBackend(robot, arena, seed=args.seed), seed=args.seed)
-    result = run_virtual(runtime.run(args.duration))
+    where = subsume.BEHAVIOURS.available().get("wiggle", "nowhere")
+    print(f"behaviour type 'wiggle' comes from {where}")
+    result = subsume.run(ROBOT_FILE, seed=args.seed, duration_s=args.duration)
 
     print(f"{result.sim_time_s:.0f} s simulated, {result.backend['distance_m']:.1f} m driven")
-    print(f"bucket contacts: {result.backend['bucket_contacts']}")
+    print(f"bucket contacts: {result.metrics['bucket_contacts']}")
     for name, share in sorted(result.control_share.items(), key=lambda kv: -kv[1]):
         print(f"  {name:<8} {share * 100:5.1f} % of control iterations")
     return 0

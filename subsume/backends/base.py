@@ -1,15 +1,66 @@
-"""The interface every backend implements: the sim world, the serial link, the fake."""
+"""The interface every backend implements: the sim world, the serial link, the fake.
+
+A backend is a plug-in: its robot-file model is a :class:`BackendConfig` subclass registered
+under its ``type`` (:data:`subsume.plugins.BACKENDS`, entry-point group
+``subsume.backends``), and :meth:`BackendConfig.create` builds the :class:`Backend` for a
+run. Backends that advance a world of their own in virtual time are stepped backends
+(:class:`SteppedBackend`).
+"""
 
 from __future__ import annotations
 
 import abc
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import TracebackType
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
+from subsume.config.base import StrictModel
 from subsume.signals import SignalBus
 
-__all__ = ["Backend", "BackendEvent"]
+if TYPE_CHECKING:
+    from subsume.config.robot import RobotConfig
+    from subsume.missions.base import Mission
+
+__all__ = ["Backend", "BackendConfig", "BackendEvent", "RunContext", "SteppedBackend"]
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """What a backend may need besides the robot file to be built for one run.
+
+    ``options`` holds the command line's backend options by name (``arena``, ``port``,
+    ``baud``), None where not given; a backend reads the ones it knows.
+    """
+
+    seed: int = 0
+    robot_file: Path | None = None
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def option(self, name: str) -> Any:
+        return self.options.get(name)
+
+
+class BackendConfig(StrictModel):
+    """Base of every backend's robot-file model (``backend: {type: ..., ...}``)."""
+
+    type: str
+
+    #: True when the backend advances a world of its own as virtual time moves.
+    virtual_time: ClassVar[bool] = False
+
+    def signals(self) -> tuple[str, ...]:
+        """Signals this backend adds to the bus (the serial link's state); bindable."""
+        return ()
+
+    def create(self, robot: RobotConfig, context: RunContext) -> Backend:
+        """The backend for one run of ``robot``.
+
+        Raises :class:`~subsume.errors.SubsumeError` subclasses for the user's mistakes (a
+        missing port, an arena that does not fit the robot).
+        """
+        raise NotImplementedError(f"backend '{self.type}' cannot be created")
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,20 +114,12 @@ class Backend(abc.ABC):
     async def close(self) -> None:
         """Stop the motors and release everything; safe to call twice."""
 
-    def finished(self) -> bool:
-        """True when the world says the episode is over (e.g. enough bulbs reached)."""
-        return False
-
     def drain_events(self) -> list[BackendEvent]:
         """Events since the last call."""
         return []
 
-    def pose(self) -> tuple[float, float, float] | None:
-        """The robot's true pose (x_m, y_m, heading_rad) where the backend knows it."""
-        return None
-
     def summary(self) -> dict[str, Any]:
-        """Figures for the end-of-run summary (world scores, link counters)."""
+        """Figures for the end-of-run summary (link counters, distance travelled)."""
         return {}
 
     def header(self) -> dict[str, Any]:
@@ -94,3 +137,34 @@ class Backend(abc.ABC):
         tb: TracebackType | None,
     ) -> None:
         await self.close()
+
+
+class SteppedBackend(Backend):
+    """A backend with a world of its own, stepped inline as virtual time advances.
+
+    Besides :class:`Backend` it implements ``next_event_time`` and ``advance_to`` (see
+    :class:`subsume.vtime.Stepper`), knows the robot's true pose, and may carry a mission that
+    scores the run.
+    """
+
+    virtual_time: ClassVar[bool] = True
+
+    @abc.abstractmethod
+    def next_event_time(self) -> float:
+        """The virtual time of the next reading due (``math.inf``: none)."""
+
+    @abc.abstractmethod
+    def advance_to(self, t: float) -> None:
+        """Advance the world to ``t`` and publish every reading due by then."""
+
+    def pose(self) -> tuple[float, float, float] | None:
+        """The robot's true pose (x_m, y_m, heading_rad)."""
+        return None
+
+    def finished(self) -> bool:
+        """True when the world says the episode is over."""
+        return False
+
+    def mission(self) -> Mission | None:
+        """What scores this run (from the arena), or None."""
+        return None

@@ -13,17 +13,11 @@ from __future__ import annotations
 
 import asyncio
 import itertools
-import math
 from collections.abc import Awaitable, Callable
 from typing import Any
 
 from subsume.backends.base import Backend
-from subsume.config.robot import (
-    LightSensorConfig,
-    RangefinderConfig,
-    RobotConfig,
-    WheelEncoderConfig,
-)
+from subsume.config.robot import RobotConfig
 from subsume.errors import SubsumeError
 from subsume.runtime import Runtime, make_bus
 from subsume.signals import Signal
@@ -97,23 +91,8 @@ async def check_readings_have_the_declared_shape(
     seen = await _open_for(backend, config, seconds)
     for name, cfg in config.sensors.items():
         for _, value in seen[name]:
-            if isinstance(cfg, WheelEncoderConfig):
-                ok = isinstance(value, int) and not isinstance(value, bool)
-                want = "an int tick count"
-            elif isinstance(cfg, LightSensorConfig | RangefinderConfig):
-                ok = (
-                    isinstance(value, tuple)
-                    and len(value) == cfg.count
-                    and all(isinstance(v, float) and math.isfinite(v) for v in value)
-                )
-                want = f"a tuple of {cfg.count} finite floats"
-                if ok and isinstance(cfg, RangefinderConfig):
-                    cal = cfg.calibration
-                    ok = all(cal.min_m - 1e-9 <= v <= cal.max_m + 1e-9 for v in value)
-                    want += f" within [{cal.min_m}, {cal.max_m}] m"
-            else:  # pragma: no cover - every sensor kind is handled above
-                continue
-            if not ok:
+            want = cfg.check_value(value)
+            if want is not None:
                 raise _fail(backend, f"sensor '{name}' published {value!r}, expected {want}")
 
 

@@ -11,18 +11,31 @@ from __future__ import annotations
 import asyncio
 import math
 from collections.abc import Callable, Iterable, Mapping
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
-from subsume.backends.base import Backend, BackendEvent
+from subsume.backends.base import Backend, BackendConfig, BackendEvent, RunContext, SteppedBackend
 from subsume.signals import Signal, SignalBus
 
-__all__ = ["FakeBackend"]
+if TYPE_CHECKING:
+    from subsume.config.robot import RobotConfig
+
+__all__ = ["FakeBackend", "FakeBackendConfig"]
 
 Script = Callable[[float], Any]
 _NO_EVENTS: list[BackendEvent] = []
 
 
-class FakeBackend(Backend):
+class FakeBackendConfig(BackendConfig):
+    """A scripted backend for tests: every sensor keeps its initial value."""
+
+    type: Literal["fake"] = "fake"
+    virtual_time: ClassVar[bool] = True
+
+    def create(self, robot: RobotConfig, context: RunContext) -> Backend:
+        return FakeBackend()
+
+
+class FakeBackend(SteppedBackend):
     """Publishes each sensor signal at its own rate with values from a script.
 
     ``script`` maps a signal name to a function of time; signals without a script keep

@@ -128,11 +128,10 @@ class BatchPlan:
 
 
 def _arena_for(config_path: Path, cfg: Any) -> Path:
-    from subsume.config.files import resolve_relative
+    from subsume.backends.base import RunContext
+    from subsume.backends.sim.config import sim_settings
 
-    if cfg.backend.type == "sim" and cfg.backend.arena:
-        return resolve_relative(config_path, cfg.backend.arena)
-    return DEFAULT_ARENA
+    return sim_settings(cfg).arena_path(RunContext(robot_file=config_path))
 
 
 def _label(path: Path) -> str:
@@ -151,6 +150,7 @@ def build_plan(
 ) -> BatchPlan:
     """Parse and check everything; raise :class:`ConfigError` or :class:`UsageError`."""
     from subsume.backends.sim.backend import SimBackend
+    from subsume.backends.sim.config import sim_settings
     from subsume.batch.episodes import EpisodeSpec
     from subsume.batch.overrides import apply_overrides, combinations, parse_set, parse_sweep
     from subsume.batch.summary import Combination
@@ -186,7 +186,7 @@ def build_plan(
         for path in arenas or [_arena_for(config_path, cfg)]:
             adoc, arena_cfg = arena(path)
             try:
-                physics_dt = cfg.backend.physics_dt_s if cfg.backend.type == "sim" else 0.01
+                physics_dt = sim_settings(cfg).physics_dt_s
                 SimBackend(cfg, arena_cfg, physics_dt_s=physics_dt).check()
             except ValueError as exc:
                 # The arena and this robot do not fit together (the start overlaps a bucket

@@ -100,6 +100,7 @@ def run_episodes(specs: list[EpisodeSpec]) -> list[EpisodeResult]:
 
 def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
     from subsume.backends.sim.backend import SimBackend
+    from subsume.backends.sim.config import sim_settings
     from subsume.config.arena import ArenaConfig
     from subsume.config.robot import RobotConfig
     from subsume.runtime import Runtime
@@ -107,7 +108,7 @@ def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
 
     config = RobotConfig.model_validate(spec.config)
     arena = ArenaConfig.model_validate(spec.arena_data)
-    physics_dt = config.backend.physics_dt_s if config.backend.type == "sim" else 0.01
+    physics_dt = sim_settings(config).physics_dt_s
     backend = SimBackend(config, arena, seed=spec.seed, physics_dt_s=physics_dt)
     runtime = Runtime(config, backend, seed=spec.seed)
     result = run_virtual(runtime.run(spec.duration_s))

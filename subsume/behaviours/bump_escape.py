@@ -42,7 +42,7 @@ class BumpEscapeParams(StrictModel):
 
 
 @register("bump_escape")
-class BumpEscape(Behaviour):
+class BumpEscape(Behaviour[BumpEscapeParams]):
     """The top layer of a bumper robot: it acts only on touch, and always finishes its escape."""
 
     Params = BumpEscapeParams
@@ -57,13 +57,13 @@ class BumpEscape(Behaviour):
 
     def turn_for(self, left: bool, right: bool) -> str:
         """The turn away from the pressed side (a random one when both are pressed)."""
-        p: BumpEscapeParams = self.params  # type: ignore[assignment]
+        p = self.params
         if left and right:
             return p.turn_left_move if self.rng.random() < 0.5 else p.turn_right_move
         return p.turn_right_move if left else p.turn_left_move
 
     async def run(self) -> None:
-        p: BumpEscapeParams = self.params  # type: ignore[assignment]
+        p = self.params
         bump = self.inputs.bump
         loop = asyncio.get_running_loop()
         last_escape = -math.inf

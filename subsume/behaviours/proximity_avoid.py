@@ -43,7 +43,7 @@ class ProximityAvoidParams(StrictModel):
 
 
 @register("proximity_avoid")
-class ProximityAvoid(Behaviour):
+class ProximityAvoid(Behaviour[ProximityAvoidParams]):
     """The top layer of robot4: it never lets the robot drive into a bucket."""
 
     Params = ProximityAvoidParams
@@ -65,7 +65,7 @@ class ProximityAvoid(Behaviour):
         return expect_indices("range", inputs, indices, "rangefinders")
 
     def setup(self) -> None:
-        p: ProximityAvoidParams = self.params  # type: ignore[assignment]
+        p = self.params
         self._left = tuple(p.left_sensors)
         self._right = tuple(p.right_sensors)
         self._threshold, self._clear = p.threshold_m, p.clear_m
@@ -86,7 +86,7 @@ class ProximityAvoid(Behaviour):
         return self._away_from_left if left <= right else self._away_from_right
 
     async def run(self) -> None:
-        p: ProximityAvoidParams = self.params  # type: ignore[assignment]
+        p = self.params
         rng = self.inputs.range
         count = len(rng.value)
         bad = [i for i in (*p.left_sensors, *p.right_sensors) if not 0 <= i < count]

@@ -39,7 +39,7 @@ class RandomWalkParams(StrictModel):
 
 
 @register("random_walk")
-class RandomWalk(Behaviour):
+class RandomWalk(Behaviour[RandomWalkParams]):
     """Always wants control: the bottom layer of a stack."""
 
     Params = RandomWalkParams
@@ -47,7 +47,7 @@ class RandomWalk(Behaviour):
     ALWAYS_ACTIVE = True
 
     async def run(self) -> None:
-        p: RandomWalkParams = self.params  # type: ignore[assignment]
+        p = self.params
         rng = self.rng
         while True:
             self.propose(p.forward_move)

@@ -68,7 +68,7 @@ class WallFollowParams(StrictModel):
 
 
 @register("wall_follow")
-class WallFollow(Behaviour):
+class WallFollow(Behaviour[WallFollowParams]):
     """Proposes raw powers while it has a wall; releases in open space."""
 
     Params = WallFollowParams
@@ -88,7 +88,7 @@ class WallFollow(Behaviour):
         return expect_indices("range", inputs, indices, "rangefinders")
 
     def setup(self) -> None:
-        p: WallFollowParams = self.params  # type: ignore[assignment]
+        p = self.params
         self.p = p
         #: The side of the wall being followed, or None.
         self.wall: Side | None = None

@@ -6,13 +6,15 @@ from +x. Units are in the field names; defaults live here and nowhere else.
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Annotated, Literal
 
-from pydantic import Field, ValidationError, model_validator
+from pydantic import BeforeValidator, Field, SerializeAsAny, ValidationError, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from subsume.config.base import StrictModel
+from subsume.config.base import StrictModel, plugin_model
+from subsume.missions.base import MissionConfig
 
 Point = tuple[float, float]
 Positive = Annotated[float, Field(gt=0)]
@@ -86,6 +88,27 @@ class Wall(StrictModel):
         return math.dist(self.from_m, self.to_m)
 
 
+class Tape(StrictModel):
+    """A strip of tape on the floor: a polyline through ``points_m``, for line sensors."""
+
+    points_m: list[Point] = Field(min_length=2, description="the centre line, metres")
+    width_m: float = Field(default=0.019, gt=0, le=1, description="width of the tape")
+    reflectance: float = Field(
+        default=0.1, ge=0, le=1, description="0 black to 1 white; the floor is lighter"
+    )
+    closed: bool = Field(default=False, description="the last point joins the first (a loop)")
+
+    @model_validator(mode="after")
+    def _close(self) -> Tape:
+        if self.closed and self.points_m[0] != self.points_m[-1]:
+            object.__setattr__(self, "points_m", [*self.points_m, self.points_m[0]])
+        return self
+
+    def length_m(self) -> float:
+        """Length of the centre line."""
+        return sum(math.dist(a, b) for a, b in itertools.pairwise(self.points_m))
+
+
 class Pose(StrictModel):
     """Where the robot starts."""
 
@@ -103,6 +126,17 @@ class Randomise(StrictModel):
         description="move every lamp, bucket and rock by up to this much in x and y",
     )
     start_heading: bool = Field(default=False, description="start at a random heading")
+
+
+MissionConfigField = Annotated[
+    SerializeAsAny[MissionConfig], BeforeValidator(plugin_model("MISSIONS", "type"))
+]
+
+
+def _default_mission() -> MissionConfig:
+    from subsume.missions.lamps import LampsMissionConfig
+
+    return LampsMissionConfig()
 
 
 class ArenaConfig(StrictModel):
@@ -139,8 +173,16 @@ class ArenaConfig(StrictModel):
     walls: list[Wall] = Field(
         default_factory=list, description="interior walls, besides the four outer ones"
     )
+    tape: list[Tape] = Field(default_factory=list, description="tape lines on the floor")
+    floor_reflectance: float = Field(
+        default=0.8, ge=0, le=1, description="reflectance of the bare floor, 0 black to 1 white"
+    )
     start: Pose = Field(default_factory=Pose)
     randomise: Randomise = Field(default_factory=Randomise)
+    mission: MissionConfigField = Field(
+        default_factory=_default_mission,
+        description="what a run in this arena scores (default: robot4's lamps mission)",
+    )
     end_after_bulbs: int | None = Field(
         default=None, ge=1, description="the episode may end once this many bulbs have been reached"
     )

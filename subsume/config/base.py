@@ -1,11 +1,57 @@
-"""The base every configuration model derives from: unknown keys are errors."""
+"""The base every configuration model derives from (unknown keys are errors), and the
+validator that turns a mapping into the plug-in model its type key names."""
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic_core import InitErrorDetails, PydanticCustomError
+
+from subsume.errors import PluginError
 
 
 class StrictModel(BaseModel):
     """A frozen pydantic model that forbids unknown keys."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def plugin_model(registry_name: str, key: str) -> Any:
+    """A before-validator that turns a mapping into the plug-in model its ``key`` names.
+
+    The union of sensor kinds (or backends) is open: it is whatever the registry knows when
+    the file is read, including kinds that ``plugins:`` modules registered. Problems inside
+    the plug-in's model keep their own field paths (and so their line numbers).
+    """
+
+    def resolve(value: Any) -> Any:
+        if not isinstance(value, dict):
+            return value
+        from subsume import plugins
+
+        registry = getattr(plugins, registry_name)
+        name = value.get(key)
+        if not isinstance(name, str):
+            raise _located(key, "missing" if name is None else "string_type", name, "")
+        try:
+            cls = registry.resolve(name)
+        except PluginError as exc:
+            raise _located(key, "plugin", name, str(exc)) from None
+        return cls.model_validate(value)
+
+    return resolve
+
+
+def _located(key: str, kind: str, value: Any, message: str) -> ValidationError:
+    if kind == "missing":
+        error: Any = InitErrorDetails(type="missing", loc=(key,), input=value)
+    elif kind == "string_type":
+        error = InitErrorDetails(type="string_type", loc=(key,), input=value)
+    else:
+        error = InitErrorDetails(
+            type=PydanticCustomError("plugin", "{message}", {"message": message}),
+            loc=(key,),
+            input=value,
+        )
+    return ValidationError.from_exception_data("plugin", [error])

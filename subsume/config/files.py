@@ -18,9 +18,32 @@ def load_robot(path: str | Path) -> RobotConfig:
 
 
 def validate_robot(doc: Document) -> RobotConfig:
-    from subsume.stack import stack_problems  # the registry imports behaviours: keep it lazy
+    """Check a robot file: its ``plugins:`` are imported first, so their types can be named."""
+    from subsume.stack import stack_problems
 
+    import_robot_plugins(doc)
     return validate_document(doc, RobotConfig, stack_problems)
+
+
+def import_robot_plugins(doc: Document) -> None:
+    """Import the modules the file's ``plugins:`` list names, each failure a located problem."""
+    from subsume.errors import PluginError
+    from subsume.plugins import import_plugins
+
+    data = doc.data
+    modules = data.get("plugins") if isinstance(data, dict) else None
+    if not isinstance(modules, list):
+        return  # absent, or wrong: the model reports it where it is
+    problems: list[str] = []
+    for i, name in enumerate(modules):
+        if not isinstance(name, str):
+            continue
+        try:
+            import_plugins([name], base_dir=doc.path.parent)
+        except PluginError as exc:
+            problems.append(doc.problem(("plugins", i), str(exc)))
+    if problems:
+        raise ConfigError(problems)
 
 
 def load_arena(path: str | Path) -> Any:

@@ -6,11 +6,13 @@ Units are in the field names (``rate_hz``, ``radius_m``); defaults live here and
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import BeforeValidator, Field, SerializeAsAny, field_validator
 
-from subsume.config.base import StrictModel
+from subsume.backends.base import BackendConfig
+from subsume.config.base import StrictModel, plugin_model
+from subsume.sensors.base import Mount, SensorConfig
 
 NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*$"
 Name = Annotated[str, Field(pattern=NAME_PATTERN, description="an identifier: letters, digits, _")]
@@ -18,8 +20,6 @@ Power = Annotated[float, Field(ge=-1.0, le=1.0)]
 
 #: Signals every robot has besides its sensors: the motor controller's own output.
 ACTUATOR_SIGNALS = ("motor",)
-#: Signals a backend may add (the serial link state); bindable when that backend is used.
-BACKEND_SIGNALS = {"serial": ("link",), "sim": (), "fake": ()}
 
 
 class BodyConfig(StrictModel):
@@ -33,121 +33,11 @@ class BodyConfig(StrictModel):
     friction: float = Field(0.7, ge=0, description="friction coefficient of the body shape")
 
 
-class LinearCalibration(StrictModel):
-    """``value = raw * scale + offset``: the default for light sensors (raw ADC counts)."""
-
-    kind: Literal["linear"] = "linear"
-    scale: float = Field(1.0 / 1023.0, description="units per raw count")
-    offset: float = Field(0.0, description="units at raw 0")
-
-
-class SharpIrCalibration(StrictModel):
-    """Sharp GP2D12-style inverse curve: ``distance_m = k_vm / (volts - v0_v) - b_m``.
-
-    Readings outside ``[min_m, max_m]`` are clamped; a voltage at or below ``v0_v`` reads
-    ``max_m`` (nothing in range).
-    """
-
-    kind: Literal["sharp_ir"] = "sharp_ir"
-    volts_per_count: float = Field(5.0 / 1023.0, gt=0, description="ADC volts per raw count")
-    k_vm: float = Field(0.2786, gt=0, description="curve constant, volt-metres")
-    v0_v: float = Field(0.1, description="voltage offset of the curve, volts")
-    b_m: float = Field(0.0042, description="distance offset of the curve, metres")
-    min_m: float = Field(0.10, gt=0, description="shortest distance reported, metres")
-    max_m: float = Field(0.80, gt=0, description="longest distance reported, metres")
-
-
-Calibration = Annotated[LinearCalibration | SharpIrCalibration, Field(discriminator="kind")]
-
-
-class _SensorBase(StrictModel):
-    rate_hz: float = Field(20.0, gt=0, le=1000, description="how often a reading is published")
-    stale_after_periods: int = Field(
-        3, ge=1, description="a signal with no update for this many periods is stale"
-    )
-
-
-class LightSensorConfig(_SensorBase):
-    """A row of photo sensors at the front, each with a directional response."""
-
-    kind: Literal["light"]
-    count: int = Field(4, ge=1, le=8)
-    angles_deg: list[float] = Field(
-        default_factory=lambda: [-50.0, -15.0, 15.0, 50.0],
-        description="where each sensor points, relative to the heading, degrees (+ = left)",
-    )
-    half_width_deg: float = Field(
-        60.0, gt=0, le=180, description="angle off-axis where the response falls to zero"
-    )
-    noise_std: float = Field(0.005, ge=0, description="noise, in calibrated units")
-    calibration: LinearCalibration = Field(default_factory=LinearCalibration)
-
-    @model_validator(mode="after")
-    def _angles_match_count(self) -> LightSensorConfig:
-        if len(self.angles_deg) != self.count:
-            raise ValueError(
-                f"angles_deg has {len(self.angles_deg)} entries but count is {self.count}"
-            )
-        return self
-
-
-class RangefinderConfig(_SensorBase):
-    """Sharp GP2D12-like infrared rangefinders mounted on the front."""
-
-    kind: Literal["rangefinder"]
-    count: int = Field(2, ge=1, le=8)
-    angles_deg: list[float] = Field(
-        default_factory=lambda: [20.0, -20.0],
-        description="where each sensor points, relative to the heading, degrees (+ = left)",
-    )
-    mount_height_m: float = Field(
-        0.30, gt=0, description="height of the sensors; only obstacles this tall are seen"
-    )
-    noise_std_v: float = Field(0.02, ge=0, description="output noise, volts")
-    calibration: SharpIrCalibration = Field(default_factory=SharpIrCalibration)
-
-    @model_validator(mode="after")
-    def _angles_match_count(self) -> RangefinderConfig:
-        if len(self.angles_deg) != self.count:
-            raise ValueError(
-                f"angles_deg has {len(self.angles_deg)} entries but count is {self.count}"
-            )
-        return self
-
-
-class WheelEncoderConfig(_SensorBase):
-    """A passive (unpowered) wheel with an encoder: counts ticks of the body's real travel."""
-
-    kind: Literal["wheel_encoder"]
-    rate_hz: float = Field(10.0, gt=0, le=1000, description="how often a reading is published")
-    ticks_per_m: float = Field(400.0, gt=0, description="encoder ticks per metre of travel")
-
-
-class BumpSensorConfig(_SensorBase):
-    """A front bumper with two switches: ``(left, right)``, each true while pressed.
-
-    A touch within ``arc_deg`` of the heading closes the switch on its side; one within
-    ``both_within_deg`` of straight ahead pushes the whole bumper in and closes both.
-    """
-
-    kind: Literal["bump"]
-    rate_hz: float = Field(50.0, gt=0, le=1000, description="how often a reading is published")
-    arc_deg: float = Field(
-        180.0, gt=0, le=360, description="width of the bumper, centred on the heading, degrees"
-    )
-    both_within_deg: float = Field(
-        10.0, ge=0, description="a touch this close to straight ahead closes both switches"
-    )
-
-    @property
-    def count(self) -> int:
-        """Readings per value: the left and the right switch."""
-        return 2
-
-
-SensorConfig = Annotated[
-    LightSensorConfig | RangefinderConfig | WheelEncoderConfig | BumpSensorConfig,
-    Field(discriminator="kind"),
+SensorConfigField = Annotated[
+    SerializeAsAny[SensorConfig], BeforeValidator(plugin_model("SENSOR_KINDS", "kind"))
+]
+BackendConfigField = Annotated[
+    SerializeAsAny[BackendConfig], BeforeValidator(plugin_model("BACKENDS", "type"))
 ]
 
 
@@ -195,38 +85,10 @@ class BehaviourConfig(StrictModel):
     enabled: bool = True
 
 
-class SimBackendConfig(StrictModel):
-    """Run against the pymunk simulator."""
+def _default_backend() -> BackendConfig:
+    from subsume.backends.sim.config import SimBackendConfig
 
-    type: Literal["sim"] = "sim"
-    arena: str | None = Field(None, description="arena file, relative to the robot file")
-    physics_dt_s: float = Field(0.01, gt=0, le=0.05, description="physics step, seconds")
-
-
-class SerialBackendConfig(StrictModel):
-    """Run against real hardware over a serial port."""
-
-    type: Literal["serial"] = "serial"
-    port: str | None = Field(None, description="serial device, e.g. /dev/ttyACM0")
-    baud: int = Field(115200, gt=0)
-    report_period_ms: int = Field(20, ge=5, le=1000, description="SENSORS period asked of firmware")
-    motor_timeout_ms: int = Field(250, ge=20, le=5000, description="firmware stops motors after")
-    stale_after_periods: int = Field(3, ge=1, description="link stale after this many missed")
-    hello_timeout_s: float = Field(2.0, gt=0, description="give up waiting for HELLO after")
-    reconnect_backoff_s: tuple[float, float] = Field(
-        (0.1, 2.0), description="first and longest wait between reconnection attempts"
-    )
-
-
-class FakeBackendConfig(StrictModel):
-    """A scripted backend for tests: sensor values come from a script."""
-
-    type: Literal["fake"] = "fake"
-
-
-BackendConfig = Annotated[
-    SimBackendConfig | SerialBackendConfig | FakeBackendConfig, Field(discriminator="type")
-]
+    return SimBackendConfig()
 
 
 class RobotConfig(StrictModel):
@@ -235,18 +97,22 @@ class RobotConfig(StrictModel):
     robot: Name = Field(description="the robot's name")
     description: str = ""
     body: BodyConfig = Field(default_factory=BodyConfig)
-    sensors: dict[Name, SensorConfig] = Field(default_factory=dict)
+    plugins: list[str] = Field(
+        default_factory=list,
+        description=(
+            "modules to import before the rest of the file is checked, so that the behaviour"
+            " types, sensor kinds, backends and missions they register can be named here;"
+            " a module is looked for beside the robot file first"
+        ),
+    )
+    sensors: dict[Name, SensorConfigField] = Field(default_factory=dict)
     motor: MotorConfig
     behaviours: list[BehaviourConfig] = Field(min_length=1)
-    backend: BackendConfig = Field(default_factory=SimBackendConfig)
+    backend: BackendConfigField = Field(default_factory=_default_backend)
 
     def signal_names(self) -> tuple[str, ...]:
         """Every signal a behaviour may bind to with this robot's backend."""
-        return (
-            *self.sensors,
-            *ACTUATOR_SIGNALS,
-            *BACKEND_SIGNALS.get(self.backend.type, ()),
-        )
+        return (*self.sensors, *ACTUATOR_SIGNALS, *self.backend.signals())
 
     def reference_problems(self) -> list[tuple[tuple[str | int, ...], str]]:
         """Cross-reference problems, each with the field path it belongs to.
@@ -255,7 +121,7 @@ class RobotConfig(StrictModel):
         its own line number when loaded from a file).
         """
         problems: list[tuple[tuple[str | int, ...], str]] = []
-        reserved = set(ACTUATOR_SIGNALS) | {s for v in BACKEND_SIGNALS.values() for s in v}
+        reserved = {*ACTUATOR_SIGNALS, *self.backend.signals()}
         for name in self.sensors:
             if name in reserved:
                 problems.append((("sensors", name), f"'{name}' is a reserved signal name"))
@@ -298,3 +164,36 @@ def clamp_power(value: float) -> float:
     if math.isnan(value):
         return 0.0
     return max(-1.0, min(1.0, value))
+
+
+def __getattr__(name: str) -> Any:
+    # The models of the built-in sensor kinds and backends moved to their plug-in modules;
+    # these names keep code written against the old layout working.
+    moved = {
+        "LightSensorConfig": "subsume.sensors.light",
+        "RangefinderConfig": "subsume.sensors.rangefinder",
+        "WheelEncoderConfig": "subsume.sensors.wheel_encoder",
+        "BumpSensorConfig": "subsume.sensors.bump",
+        "LinearCalibration": "subsume.sensors.calibration",
+        "SharpIrCalibration": "subsume.sensors.calibration",
+        "SimBackendConfig": "subsume.backends.sim.config",
+        "SerialBackendConfig": "subsume.backends.serial.config",
+        "FakeBackendConfig": "subsume.backends.fake",
+    }
+    if name in moved:
+        import importlib
+
+        return getattr(importlib.import_module(moved[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = [
+    "ACTUATOR_SIGNALS",
+    "BehaviourConfig",
+    "BodyConfig",
+    "DutyRule",
+    "MotorConfig",
+    "Mount",
+    "RobotConfig",
+    "clamp_power",
+]

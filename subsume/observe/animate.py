@@ -52,7 +52,9 @@ from subsume.observe.plot import (
     draw_arena,
     path_lines,
 )
+from subsume.observe.sensor_views import sensor_views
 from subsume.observe.trace_data import NONE, TraceData, load_trace
+from subsume.sensors.base import ElementPose
 
 __all__ = [
     "FORMATS",
@@ -170,7 +172,7 @@ class _Frame:
             self.moving += self.arena.artists()
         self.path: LineCollection | None = None
         self.body: Circle | None = None
-        self.beams: list[tuple[Line2D, str, int, float]] = []
+        self.beams: list[tuple[Line2D, str, int, ElementPose]] = []
         if data.pose is None:
             ax.set_axis_off()
             ax.text(
@@ -183,7 +185,7 @@ class _Frame:
                 fontsize=9,
             )
             return
-        for name, j, angle in self._range_angles():
+        for name, j, angle in self._beam_poses():
             (beam,) = ax.plot([], [], linewidth=0.9, zorder=4)
             self.beams.append((beam, name, j, angle))
         self.path = LineCollection(
@@ -208,19 +210,16 @@ class _Frame:
             ax.set_xlim(float(finite[:, 0].min()) - 0.3, float(finite[:, 0].max()) + 0.3)
             ax.set_ylim(float(finite[:, 1].min()) - 0.3, float(finite[:, 1].max()) + 0.3)
 
-    def _range_angles(self) -> list[tuple[str, int, float]]:
-        """(signal, index, angle_rad) of every rangefinder beam, from the robot file."""
-        sensors = self.data.header.get("config", {}).get("sensors", {})
-        out = []
-        for name, cfg in sensors.items():
-            if cfg.get("kind") == "rangefinder" and name in self.data.sensors:
-                for j, angle in enumerate(cfg.get("angles_deg", [])):
-                    out.append((name, j, math.radians(float(angle))))
-        self.range_max = {
-            name: float(cfg.get("calibration", {}).get("max_m", math.inf))
-            for name, cfg in sensors.items()
-            if cfg.get("kind") == "rangefinder"
-        }
+    def _beam_poses(self) -> list[tuple[str, int, ElementPose]]:
+        """(signal, index, pose on the body) of every beam a sensor's kind draws."""
+        views = sensor_views(self.data.header)
+        out: list[tuple[str, int, ElementPose]] = []
+        self.range_max: dict[str, float] = {}
+        for name, view in views.items():
+            if view.rays is None or name not in self.data.sensors:
+                continue
+            self.range_max[name] = max(view.rays, default=math.inf)
+            out.extend((name, j, pose) for j, pose in enumerate(view.poses))
         return out
 
     def _panel(self) -> None:
@@ -247,12 +246,13 @@ class _Frame:
         self.moving += [self.clock, self.counter, *self.rows]
 
         groups: list[tuple[str, int, float, float]] = []
-        sensors = data.header.get("config", {}).get("sensors", {})
+        views = sensor_views(data.header)
         for name, values in data.sensors.items():
             if values.ndim != 2:
                 continue
-            if data.sensor_kinds.get(name) == "rangefinder":
-                hi = float(sensors.get(name, {}).get("calibration", {}).get("max_m", 0.0))
+            bar = views[name].bar if name in views else None
+            if bar is not None and bar[1] > 0:
+                hi = float(bar[1])
             else:
                 finite = values[np.isfinite(values)]
                 hi = float(finite.max()) * 1.05 if finite.size else 1.0
@@ -326,13 +326,15 @@ class _Frame:
         self.body.set_center((x, y))
         self.body.set_edgecolor(colour)
         self.heading.set_data([x, x + r * math.cos(heading)], [y, y + r * math.sin(heading)])
-        for beam, name, j, angle in self.beams:
+        ch, sh = math.cos(heading), math.sin(heading)
+        for beam, name, j, pose in self.beams:
             reach = float(data.sensors[name][i, j])
             if not math.isfinite(reach):
                 beam.set_data([], [])
                 continue
-            a = heading + angle
-            sx, sy = x + r * math.cos(a), y + r * math.sin(a)
+            a = heading + pose.heading_rad
+            sx = x + ch * pose.x_m - sh * pose.y_m
+            sy = y + sh * pose.x_m + ch * pose.y_m
             beam.set_data([sx, sx + reach * math.cos(a)], [sy, sy + reach * math.sin(a)])
             near = reach < self.range_max.get(name, math.inf) - 1e-6
             beam.set_color("#e41a1c" if near else "#bbbbbb")

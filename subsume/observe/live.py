@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from subsume.behaviour import BehaviourState
-from subsume.config.robot import LightSensorConfig, RangefinderConfig
 from subsume.motor import MotorState
 
 if TYPE_CHECKING:
@@ -145,12 +144,8 @@ def snapshot(
         values = (
             tuple(float(v) for v in value) if isinstance(value, tuple | list) else (float(value),)
         )
-        if isinstance(cfg, RangefinderConfig):
-            low, high = 0.0, float(cfg.calibration.max_m)
-        elif isinstance(cfg, LightSensorConfig):
-            low, high = 0.0, 1.0
-        else:
-            low, high = 0.0, 0.0  # a counter: no bar
+        bar = cfg.view(runtime.config.body.radius_m).bar
+        low, high = bar if bar is not None else (0.0, 0.0)  # (0, 0): a number, no bar
         stale = signal.updates > 0 and signal.is_stale(now)
         sensors.append(SensorLine(name, cfg.kind, values, low, high, stale))
     link = str(bus["link"].value) if "link" in bus else None

@@ -110,21 +110,15 @@ class _Table:
 
 
 def _sensor_meta(trace: TraceData) -> dict[str, dict[str, Any]]:
-    """Kind, mounting angles and range of each sensor, from the robot configuration."""
-    config = trace.header.get("config")
-    sensors = config.get("sensors") if isinstance(config, dict) else None
-    sensors = sensors if isinstance(sensors, dict) else {}
+    """Kind and how to draw each sensor (bars, beams, marks), asked of its kind."""
+    from subsume.observe.sensor_views import sensor_views, view_meta
+
+    views = sensor_views(trace.header)
     out: dict[str, dict[str, Any]] = {}
     for name, kind in trace.sensor_kinds.items():
         meta: dict[str, Any] = {"kind": kind}
-        cfg = sensors.get(name)
-        if isinstance(cfg, dict):
-            angles = cfg.get("angles_deg")
-            if isinstance(angles, list):
-                meta["angles_deg"] = _rounded(angles, 2)
-            calibration = cfg.get("calibration")
-            if isinstance(calibration, dict) and isinstance(calibration.get("max_m"), int | float):
-                meta["max_m"] = calibration["max_m"]
+        if name in views:
+            meta.update(view_meta(views[name]))
         out[name] = meta
     return out
 

@@ -19,13 +19,17 @@ import pytest
 import yaml
 from pydantic import BaseModel, TypeAdapter
 
+from subsume.backends.base import BackendConfig
 from subsume.backends.sim.world import EventKind
 from subsume.cli import build_parser, main
 from subsume.config.arena import ArenaConfig
 from subsume.config.files import file_kind, validate_arena, validate_robot
 from subsume.config.loader import parse_document
 from subsume.config.robot import RobotConfig
+from subsume.missions.base import MissionConfig
+from subsume.plugins import BACKENDS, MISSIONS, SENSOR_KINDS
 from subsume.registry import available, resolve
+from subsume.sensors.base import SensorConfig
 
 REPO = Path(__file__).resolve().parents[2]
 DOCS = REPO / "docs"
@@ -227,6 +231,11 @@ def config_models() -> set[str]:
     """Every model reachable from a robot or arena file, and the built-in params models."""
     seen: set[type[BaseModel]] = set()
     todo: list[type[BaseModel]] = [RobotConfig, ArenaConfig]
+    # Sensor kinds, backends and missions are open unions: every built-in plug-in's model.
+    for registry in (SENSOR_KINDS, BACKENDS, MISSIONS):
+        for name, where in registry.available().items():
+            if where.startswith("subsume."):
+                todo.append(registry.resolve(name))
     while todo:
         model = todo.pop()
         if model in seen:
@@ -234,6 +243,8 @@ def config_models() -> set[str]:
         seen.add(model)
         for field in model.model_fields.values():
             todo.extend(_models_in(field.annotation))
+    # The plug-in bases are documented through their kinds' tables.
+    seen -= {SensorConfig, BackendConfig, MissionConfig}
     for name, where in available().items():
         if where.startswith("subsume.behaviours."):
             seen.add(resolve(name).Params)

@@ -34,14 +34,14 @@ def episodes() -> list[RunResult]:
 def test_robot4_reaches_a_bulb_in_at_least_90_percent_of_episodes(
     episodes: list[RunResult],
 ) -> None:
-    reached = [r.backend["bulbs_reached"] >= 1 for r in episodes]
+    reached = [r.metrics["bulbs_reached"] >= 1 for r in episodes]
     assert sum(reached) / len(reached) >= 0.9, [r.backend for r in episodes]
 
 
 def test_robot4_touches_a_bucket_in_at_most_5_percent_of_episodes(
     episodes: list[RunResult],
 ) -> None:
-    touched = [r.backend["bucket_contacts"] > 0 for r in episodes]
+    touched = [r.metrics["bucket_contacts"] > 0 for r in episodes]
     assert sum(touched) / len(touched) <= 0.05, [r.backend for r in episodes]
 
 

@@ -92,7 +92,7 @@ def episodes() -> list[Episode]:
 def summary(episodes: list[Episode]) -> list[str]:
     return [
         f"rooms {len(e.rooms)} cover {e.coverage:.2f} stalls {e.stalls}"
-        f" bucket {e.result.backend['bucket_contacts']} bumps {e.result.count('bump')}"
+        f" bucket {e.result.count('bucket_contact')} bumps {e.result.count('bump')}"
         for e in episodes
     ]
 
@@ -116,7 +116,7 @@ def test_the_wall_follower_never_stalls(episodes: list[Episode]) -> None:
 
 
 def test_the_wall_follower_keeps_off_the_tall_bucket(episodes: list[Episode]) -> None:
-    touched = [e for e in episodes if e.result.backend["bucket_contacts"] > 0]
+    touched = [e for e in episodes if e.result.count("bucket_contact") > 0]
     assert len(touched) <= 1, summary(episodes)
 
 

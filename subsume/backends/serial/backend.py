@@ -28,6 +28,7 @@ from collections.abc import Callable, Coroutine
 from typing import Any, ClassVar
 
 from subsume.backends.base import Backend, BackendEvent
+from subsume.backends.serial.config import SerialBackendConfig
 from subsume.backends.serial.link import (
     LinkProtocol,
     SensorSlot,
@@ -49,14 +50,9 @@ from subsume.backends.serial.protocol import (
     Sensors,
     encode_frame,
 )
-from subsume.calibration import make_calibrator
-from subsume.config.robot import (
-    LightSensorConfig,
-    RangefinderConfig,
-    RobotConfig,
-    SerialBackendConfig,
-)
+from subsume.config.robot import RobotConfig
 from subsume.errors import BackendError, UsageError
+from subsume.sensors.base import Converter
 from subsume.signals import Signal, SignalBus
 
 __all__ = ["LINK_DOWN", "LINK_STALE", "LINK_UP", "SerialBackend"]
@@ -181,11 +177,18 @@ class SerialBackend(Backend):
 
     @classmethod
     def from_config(
-        cls, config: RobotConfig, *, port: str | None, baud: int | None
+        cls,
+        config: RobotConfig,
+        *,
+        port: str | None,
+        baud: int | None,
+        settings: SerialBackendConfig | None = None,
     ) -> SerialBackend:
         """The backend for a robot file, the port and baud from the command line or the file."""
-        backend = config.backend
-        settings = backend if isinstance(backend, SerialBackendConfig) else SerialBackendConfig()
+        if settings is None:
+            backend = config.backend
+            settings = backend if isinstance(backend, SerialBackendConfig) else None
+        settings = settings or SerialBackendConfig()
         port = port or settings.port
         if not port:
             raise UsageError("no serial port given: use --port PATH")
@@ -200,13 +203,12 @@ class SerialBackend(Backend):
         self._channels = []
         for slot in self._slots:
             cfg = self.config.sensors[slot.name]
-            convert: Callable[..., Any]
-            if isinstance(cfg, LightSensorConfig):
-                convert = _converter(cfg, slot, "light")
-            elif isinstance(cfg, RangefinderConfig):
-                convert = _converter(cfg, slot, "range")
+            raw_to_value = cfg.converter(self.config.body)
+            convert: Callable[[Sensors], Any]
+            if slot.kind == "encoder":
+                convert = self._encoder_converter(raw_to_value)
             else:
-                convert = self._encoder_value
+                convert = _converter(raw_to_value, slot)
             self._channels.append(_Channel(slot, bus[slot.name], 1.0 / cfg.rate_hz, convert))
         if "link" in bus:
             self._link = bus["link"]
@@ -637,21 +639,25 @@ class SerialBackend(Backend):
         self._encoder_last = value
         return value
 
+    def _encoder_converter(self, raw_to_value: Converter) -> Callable[[Sensors], Any]:
+        # The count is rebased across device resets (see _on_sensors) before the kind sees it.
+        def convert(msg: Sensors) -> Any:
+            return raw_to_value((self._encoder_value(msg),))
+
+        return convert
+
     def _unquiet(self) -> None:
         restore, self._restore_handler = self._restore_handler, None
         if restore is not None:
             restore()
 
 
-def _converter(
-    cfg: LightSensorConfig | RangefinderConfig, slot: SensorSlot, field: str
-) -> Callable[[Sensors], Any]:
-    """Calibrated readings of this sensor's channels of a SENSORS frame's ``field``."""
-    calibrate = make_calibrator(cfg.calibration)
+def _converter(raw_to_value: Converter, slot: SensorSlot) -> Callable[[Sensors], Any]:
+    """This sensor's value from its channels of a SENSORS frame's ``slot.kind`` field."""
     lo, hi = slot.first, slot.first + slot.count
-    channels = operator.attrgetter(field)
+    channels = operator.attrgetter(slot.kind)
 
-    def convert(msg: Sensors) -> tuple[float, ...]:
-        return calibrate(channels(msg)[lo:hi])
+    def convert(msg: Sensors) -> Any:
+        return raw_to_value(channels(msg)[lo:hi])
 
     return convert

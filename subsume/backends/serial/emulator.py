@@ -466,17 +466,15 @@ class Emulator:
 
 def main(args: argparse.Namespace) -> int:
     """``subsume emulate``: serve one emulator until SIGINT or SIGTERM (or the unplug)."""
-    from subsume.config.files import load_arena, load_robot, resolve_relative
+    from subsume.backends.base import RunContext
+    from subsume.backends.sim.config import sim_settings
+    from subsume.config.files import load_arena, load_robot
 
     config_path = Path(getattr(args, "config", None) or "robots/robot4.yaml")
     config = load_robot(config_path)
     arena_path: Path | None = getattr(args, "arena", None)
     if arena_path is None:
-        backend = config.backend
-        if backend.type == "sim" and backend.arena:
-            arena_path = resolve_relative(config_path, backend.arena)
-        else:
-            arena_path = DEFAULT_ARENA
+        arena_path = sim_settings(config).arena_path(RunContext(robot_file=config_path))
     arena = load_arena(arena_path)
     emulator = Emulator(
         config,

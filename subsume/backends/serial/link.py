@@ -13,15 +13,10 @@ import errno
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal, Protocol
+from typing import Any, Literal, Protocol, cast
 
 from subsume.backends.serial.protocol import LIGHT_COUNT, RANGE_COUNT
-from subsume.config.robot import (
-    LightSensorConfig,
-    RangefinderConfig,
-    RobotConfig,
-    WheelEncoderConfig,
-)
+from subsume.config.robot import RobotConfig
 from subsume.errors import BackendError
 
 __all__ = [
@@ -59,18 +54,14 @@ def channel_layout(config: RobotConfig) -> list[SensorSlot]:
     used = {"light": 0, "range": 0, "encoder": 0}
     limits = {"light": LIGHT_COUNT, "range": RANGE_COUNT, "encoder": 1}
     for name, cfg in config.sensors.items():
-        kind: SlotKind
-        if isinstance(cfg, LightSensorConfig):
-            kind, count = "light", cfg.count
-        elif isinstance(cfg, RangefinderConfig):
-            kind, count = "range", cfg.count
-        elif isinstance(cfg, WheelEncoderConfig):
-            kind, count = "encoder", 1
-        else:
+        group = cfg.v1_group
+        if group not in limits:
             raise BackendError(
                 f"sensor '{name}' (kind {cfg.kind}) cannot be read over serial protocol v1,"
                 " which carries light, rangefinder and wheel encoder channels only"
             )
+        kind = cast(SlotKind, group)
+        count = cfg.elements()
         first = used[kind]
         if first + count > limits[kind]:
             raise BackendError(

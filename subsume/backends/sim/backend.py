@@ -13,11 +13,11 @@ import math
 from collections.abc import Callable
 from typing import Any, ClassVar
 
-from subsume.backends.base import Backend, BackendEvent
+from subsume.backends.base import BackendEvent, SteppedBackend
 from subsume.backends.sim.world import World
-from subsume.calibration import make_calibrator
 from subsume.config.arena import ArenaConfig
-from subsume.config.robot import BumpSensorConfig, RobotConfig, WheelEncoderConfig
+from subsume.config.robot import RobotConfig
+from subsume.missions.base import Mission
 from subsume.signals import Signal, SignalBus
 
 __all__ = ["SimBackend"]
@@ -41,7 +41,7 @@ class _Channel:
         self.due = 0.0
 
 
-class SimBackend(Backend):
+class SimBackend(SteppedBackend):
     """robot4 (or any robot file) in a simulated arena, in virtual time."""
 
     kind: ClassVar[str] = "sim"
@@ -66,17 +66,14 @@ class SimBackend(Backend):
         self._open = False
         self._soonest = math.inf
         self._snapshot: dict[str, Any] | None = None
+        #: The arena file's path, for the trace header (None when built from a model).
+        self.arena_file: str | None = None
 
     def attach(self, bus: SignalBus) -> None:
         super().attach(bus)
         self._channels = []
         for name, cfg in self.config.sensors.items():
-            if isinstance(cfg, WheelEncoderConfig):
-                convert: Callable[[tuple[int, ...]], Any] = _first
-            elif isinstance(cfg, BumpSensorConfig):
-                convert = _switches
-            else:
-                convert = make_calibrator(cfg.calibration)
+            convert = cfg.converter(self.config.body)
             self._channels.append(_Channel(bus[name], 1.0 / cfg.rate_hz, convert))
 
     def check(self) -> None:
@@ -135,7 +132,10 @@ class SimBackend(Backend):
         self._open = False
 
     def finished(self) -> bool:
-        return self.world is not None and self.world.done
+        return False
+
+    def mission(self) -> Mission | None:
+        return self.arena.mission.create(self.arena, self.config)
 
     def drain_events(self) -> list[BackendEvent]:
         if self.world is None or not self.world.has_events:
@@ -149,22 +149,11 @@ class SimBackend(Backend):
     def summary(self) -> dict[str, Any]:
         if self.world is None:
             return {}
-        return {
-            "bulbs_reached": self.world.bulbs_reached,
-            "bucket_contacts": self.world.bucket_contacts,
-            "lit_lamp": self.world.lit_lamp,
-            "distance_m": round(self.world.travel_m, 4),
-            "arena": self.arena.name,
-        }
+        return {"distance_m": round(self.world.travel_m, 4), "arena": self.arena.name}
 
     def header(self) -> dict[str, Any]:
         snapshot = self._snapshot or self._build_world().snapshot()
-        return {"type": self.kind, "physics_dt_s": self.physics_dt_s, "arena": snapshot}
-
-
-def _first(raw: tuple[int, ...]) -> int:
-    return raw[0]
-
-
-def _switches(raw: tuple[int, ...]) -> tuple[bool, ...]:
-    return tuple(bool(r) for r in raw)
+        out = {"type": self.kind, "physics_dt_s": self.physics_dt_s, "arena": snapshot}
+        if self.arena_file is not None:
+            out["arena_file"] = self.arena_file
+        return out

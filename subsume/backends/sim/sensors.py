@@ -1,9 +1,8 @@
-"""Models of robot4's sensors, reading the simulated world the way the real parts would.
+"""What the simulator's sensor models share: the body's state, lamps, noise, rays, ADC counts.
 
-Each model turns the body's pose (kept in a shared :class:`BodyState`) into the raw numbers
-the hardware sends: 10-bit ADC counts for the light sensors and rangefinders, a tick count for
-the passive-wheel encoder, two switch states for a bumper. Noise comes from a per-sensor seeded
-stream.
+Each sensor kind's model lives with its kind (``subsume/sensors/<kind>.py``) and turns the
+body's pose (kept in a shared :class:`BodyState`) into the raw numbers the hardware sends.
+Noise comes from a per-sensor seeded stream.
 
 The hot paths use plain floats and ``math``: for four values, numpy's per-call overhead is
 larger than the arithmetic. Rays go through :class:`RayCaster`, which skips the result
@@ -12,21 +11,14 @@ objects pymunk builds for every query.
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pymunk
-
-from subsume.config.robot import (
-    BumpSensorConfig,
-    LightSensorConfig,
-    RangefinderConfig,
-    SharpIrCalibration,
-    WheelEncoderConfig,
-)
 
 try:
     # pymunk's own cffi binding: the very C calls its wrappers make, minus the wrapper objects.
@@ -49,7 +41,17 @@ LAMP_GAIN_M2 = 0.11
 class BodyState:
     """The robot's pose and odometry after the latest physics step, shared with the sensors."""
 
-    __slots__ = ("cos_h", "heading_rad", "lit_lamp", "sin_h", "travel_m", "x_m", "y_m")
+    __slots__ = (
+        "cos_h",
+        "heading_rad",
+        "left_wheel_m",
+        "lit_lamp",
+        "right_wheel_m",
+        "sin_h",
+        "travel_m",
+        "x_m",
+        "y_m",
+    )
 
     def __init__(self, x_m: float, y_m: float, heading_rad: float) -> None:
         self.x_m = x_m
@@ -59,6 +61,10 @@ class BodyState:
         self.sin_h = math.sin(heading_rad)
         #: Signed distance the body has really moved along its heading (the passive wheel).
         self.travel_m = 0.0
+        #: How far each powered wheel's surface has turned: what wheel encoders count,
+        #: including the turning of a wheel that slips.
+        self.left_wheel_m = 0.0
+        self.right_wheel_m = 0.0
         self.lit_lamp: int | None = None
 
 
@@ -72,10 +78,8 @@ class LampGeometry:
     gain_m2: float
     #: Squared height of the bulb over the sensors, plus the bulb's size.
     d0_m2: float
-    #: Selects the shapes tall enough to shadow this bulb; None when there are none.
-    shadow_filter: pymunk.ShapeFilter | None
-    #: The lamp's own base, as a :meth:`RayCaster.handle`: the shadow ray may end in it.
-    base: object
+    #: Whether a point is in this bulb's shadow; None when nothing is tall enough to cast one.
+    shadowed: Callable[[float, float], bool] | None
 
 
 class NormalStream:
@@ -159,23 +163,7 @@ def directional_response(off_axis_rad: float, half_width_rad: float) -> float:
     return math.cos(off_axis_rad * (0.5 * math.pi / half_width_rad))
 
 
-def gp2d12_volts(distance_m: float | None, cal: SharpIrCalibration) -> float:
-    """Output voltage of a Sharp GP2D12-like rangefinder for an object at ``distance_m``.
-
-    From ``min_m`` to ``max_m`` this is the exact inverse of ``cal``'s curve. Nearer than
-    ``min_m`` the real part's output folds back towards 0 V, so a very close object reads
-    like a farther one; beyond ``max_m`` (or with nothing in view, ``None``) it stays at the
-    curve's value at ``max_m``.
-    """
-    if distance_m is None or distance_m >= cal.max_m:
-        return cal.k_vm / (cal.max_m + cal.b_m) + cal.v0_v
-    if distance_m >= cal.min_m:
-        return cal.k_vm / (distance_m + cal.b_m) + cal.v0_v
-    peak = cal.k_vm / (cal.min_m + cal.b_m) + cal.v0_v
-    return peak * max(distance_m, 0.0) / cal.min_m
-
-
-def _to_counts(
+def to_counts(
     values: list[float], noise: NormalStream, std: float, offset: float, gain: float
 ) -> tuple[int, ...]:
     """``round((value + noise - offset) * gain)`` for each value, clamped to the ADC's range.
@@ -194,213 +182,62 @@ def _to_counts(
     return tuple(counts)
 
 
-class LightSensorModel:
-    """A row of photo sensors at the front edge of the body, each pointing outward.
+#: Width of the soft edge of a tape line as a downward sensor's spot crosses it, metres.
+TAPE_EDGE_M = 0.004
 
-    Intensity is ambient plus, for the lit lamp, ``gain * lobe(off-axis) / (r² + d0²)``
-    (inverse-square over the horizontal distance ``r``). A bucket taller than the bulb on the
-    line from the body's centre to the lamp puts every sensor in its shadow: one ray per
-    reading rather than one per sensor, since a bucket's shadow edge is seldom narrower than
-    the body. The value gets Gaussian noise and goes through the inverse of the sensor's
-    linear calibration.
+
+class Floor:
+    """The floor's reflectance: ``floor`` everywhere, darker along each tape polyline.
+
+    A point within half a tape's width of its centre line reads the tape's reflectance; across
+    the edge the reading blends over :data:`TAPE_EDGE_M`, as a sensor's spot of light would.
     """
 
     def __init__(
-        self,
-        cfg: LightSensorConfig,
-        body_radius_m: float,
-        lamps: Sequence[LampGeometry],
-        ambient: float,
-        state: BodyState,
-        rays: RayCaster,
-        rng: np.random.Generator,
+        self, floor: float, tapes: list[tuple[list[tuple[float, float]], float, float]]
     ) -> None:
-        if cfg.calibration.scale == 0:
-            raise ValueError("a light sensor's calibration scale must not be 0")
-        self._axes = [
-            (math.cos(math.radians(a)), math.sin(math.radians(a))) for a in cfg.angles_deg
-        ]
-        self._radius = body_radius_m
-        self._lamps = tuple(lamps)
-        self._ambient = ambient
-        self._state = state
-        self._rays = rays
-        self._noise = NormalStream(rng)
-        self._noise_std = cfg.noise_std
-        self._half_width = math.radians(cfg.half_width_deg)
-        self._lobe = 0.5 * math.pi / self._half_width
-        self._offset = cfg.calibration.offset
-        self._inv_scale = 1.0 / cfg.calibration.scale
+        self._floor = floor
+        # (ax, ay, dx, dy, 1/len², half width, reflectance, bounding box) per segment.
+        self._segments: list[tuple[float, ...]] = []
+        for points, width, reflectance in tapes:
+            half = 0.5 * width
+            for (ax, ay), (bx, by) in itertools.pairwise(points):
+                dx, dy = bx - ax, by - ay
+                length2 = dx * dx + dy * dy
+                if length2 == 0.0:
+                    continue
+                pad = half + TAPE_EDGE_M
+                self._segments.append(
+                    (
+                        ax,
+                        ay,
+                        dx,
+                        dy,
+                        1.0 / length2,
+                        half,
+                        reflectance,
+                        min(ax, bx) - pad,
+                        max(ax, bx) + pad,
+                        min(ay, by) - pad,
+                        max(ay, by) + pad,
+                    )
+                )
 
-    def intensities(self) -> list[float]:
-        """Noise-free intensities, in calibrated units, one per sensor."""
-        s = self._state
-        lit = s.lit_lamp
-        ambient = self._ambient
-        if lit is None:
-            return [ambient] * len(self._axes)
-        lamp = self._lamps[lit]
-        x, y = s.x_m, s.y_m
-        lx, ly = lamp.x_m, lamp.y_m
-        if lamp.shadow_filter is not None:
-            _, hit = self._rays.first((x, y), (lx, ly), lamp.shadow_filter)
-            if hit is not None and hit != lamp.base:
-                return [ambient] * len(self._axes)
-        ch, sh = s.cos_h, s.sin_h
-        radius, half_width, lobe = self._radius, self._half_width, self._lobe
-        gain, d0 = lamp.gain_m2, lamp.d0_m2
-        acos, cos, sqrt = math.acos, math.cos, math.sqrt
-        out: list[float] = []
-        for ca, sa in self._axes:
-            ux = ch * ca - sh * sa
-            uy = sh * ca + ch * sa
-            dx = lx - (x + radius * ux)
-            dy = ly - (y + radius * uy)
-            r2 = dx * dx + dy * dy
-            if r2 > 0.0:
-                cos_off = (dx * ux + dy * uy) / sqrt(r2)
-                off = acos(-1.0 if cos_off < -1.0 else 1.0 if cos_off > 1.0 else cos_off)
-            else:
-                off = 0.0
-            if off < half_width:
-                out.append(ambient + gain * cos(off * lobe) / (r2 + d0))
-            else:
-                out.append(ambient)
-        return out
-
-    def read(self) -> tuple[int, ...]:
-        """Raw ADC counts, one per sensor."""
-        return _to_counts(
-            self.intensities(), self._noise, self._noise_std, self._offset, self._inv_scale
-        )
-
-
-class RangefinderModel:
-    """Sharp GP2D12-like infrared rangefinders at the front edge, seeing only tall shapes.
-
-    Each casts one ray along its axis, ``calibration.max_m`` long: the output is flat beyond
-    that anyway (see :func:`gp2d12_volts`).
-    """
-
-    def __init__(
-        self,
-        cfg: RangefinderConfig,
-        body_radius_m: float,
-        shape_filter: pymunk.ShapeFilter,
-        state: BodyState,
-        rays: RayCaster,
-        rng: np.random.Generator,
-    ) -> None:
-        cal = cfg.calibration
-        if cal.min_m >= cal.max_m:
-            raise ValueError("a rangefinder's calibration needs min_m below max_m")
-        self._axes = [
-            (math.cos(math.radians(a)), math.sin(math.radians(a))) for a in cfg.angles_deg
-        ]
-        self._radius = body_radius_m
-        self._filter = shape_filter
-        self._state = state
-        self._rays = rays
-        self._noise = NormalStream(rng)
-        self._noise_std = cfg.noise_std_v
-        self._cal = cal
-        self._range_m = cal.max_m
-        self._inv_vpc = 1.0 / cal.volts_per_count
-        # The curve's constants, unpacked once for the per-reading loop.
-        self._k, self._b, self._v0 = cal.k_vm, cal.b_m, cal.v0_v
-        self._floor_v = gp2d12_volts(None, cal)
-        self._peak_per_m = gp2d12_volts(cal.min_m, cal) / cal.min_m
-
-    def distances(self) -> list[float | None]:
-        """True distance from each sensor to the nearest tall shape on its axis, if in range."""
-        s = self._state
-        x, y, ch, sh = s.x_m, s.y_m, s.cos_h, s.sin_h
-        radius, reach = self._radius, self._range_m
-        first, shape_filter = self._rays.first, self._filter
-        out: list[float | None] = []
-        for ca, sa in self._axes:
-            ux = ch * ca - sh * sa
-            uy = sh * ca + ch * sa
-            sx = x + radius * ux
-            sy = y + radius * uy
-            alpha, hit = first((sx, sy), (sx + reach * ux, sy + reach * uy), shape_filter)
-            out.append(None if hit is None else alpha * reach)
-        return out
-
-    def volts(self) -> list[float]:
-        """Noise-free output voltages, one per sensor: :func:`gp2d12_volts` of the distances."""
-        k, b, v0, min_m = self._k, self._b, self._v0, self._cal.min_m
-        floor_v, peak_per_m = self._floor_v, self._peak_per_m
-        out: list[float] = []
-        for d in self.distances():
-            if d is None:
-                out.append(floor_v)
-            elif d >= min_m:
-                out.append(k / (d + b) + v0)
-            else:
-                out.append(peak_per_m * d)
-        return out
-
-    def read(self) -> tuple[int, ...]:
-        """Raw ADC counts, one per sensor."""
-        return _to_counts(self.volts(), self._noise, self._noise_std, 0.0, self._inv_vpc)
-
-
-class WheelEncoderModel:
-    """The passive wheel's encoder: ticks of the body's real travel, negative going back."""
-
-    def __init__(self, cfg: WheelEncoderConfig, state: BodyState) -> None:
-        self._ticks_per_m = cfg.ticks_per_m
-        self._state = state
-
-    def read(self) -> tuple[int, ...]:
-        return (math.floor(self._state.travel_m * self._ticks_per_m),)
-
-
-class BumpSensorModel:
-    """A front bumper's two switches, closed by the body's current pymunk contacts.
-
-    Each contact's direction from the centre (the collision normal, since the body is a disc)
-    is taken relative to the heading: within half of ``arc_deg`` to the left closes the left
-    switch, to the right the right one, within ``both_within_deg`` of straight ahead both. A
-    touch behind the bumper closes neither.
-    """
-
-    def __init__(
-        self, cfg: BumpSensorConfig, body: pymunk.Body, shape: pymunk.Shape, state: BodyState
-    ) -> None:
-        self._body = body
-        self._shape = shape
-        self._state = state
-        self._half_arc = math.radians(0.5 * cfg.arc_deg)
-        self._both = math.radians(cfg.both_within_deg)
-
-    def contact_angles(self) -> list[float]:
-        """Direction of each current contact, radians from the heading (+ = left)."""
-        angles: list[float] = []
-        heading = self._state.heading_rad
-
-        def visit(arbiter: pymunk.Arbiter) -> None:
-            if not arbiter.contact_point_set.points:
-                return
-            nx, ny = arbiter.normal
-            if arbiter.shapes[0] is not self._shape:
-                nx, ny = -nx, -ny
-            angles.append(math.remainder(math.atan2(ny, nx) - heading, math.tau))
-
-        self._body.each_arbiter(visit)
-        return angles
-
-    def read(self) -> tuple[int, ...]:
-        """``(left, right)``: 1 while that switch is pressed, else 0."""
-        left = right = 0
-        for angle in self.contact_angles():
-            if abs(angle) > self._half_arc:
+    def reflectance(self, x: float, y: float) -> float:
+        """Reflectance at ``(x, y)``, 0 (black) to 1 (white)."""
+        value = self._floor
+        for ax, ay, dx, dy, inv2, half, tape, x0, x1, y0, y1 in self._segments:
+            if x < x0 or x > x1 or y < y0 or y > y1:
                 continue
-            if abs(angle) <= self._both:
-                left = right = 1
-            elif angle > 0.0:
-                left = 1
-            else:
-                right = 1
-        return (left, right)
+            t = ((x - ax) * dx + (y - ay) * dy) * inv2
+            t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t
+            d = math.hypot(x - (ax + t * dx), y - (ay + t * dy))
+            cover = (half - d) / TAPE_EDGE_M + 0.5
+            if cover <= 0.0:
+                continue
+            if cover > 1.0:
+                cover = 1.0
+            shade = self._floor + (tape - self._floor) * cover
+            if shade < value:
+                value = shade
+        return value

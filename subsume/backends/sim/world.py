@@ -37,30 +37,19 @@ from subsume.backends.sim.sensors import (
     LAMP_GAIN_M2,
     LIGHT_SENSOR_HEIGHT_M,
     BodyState,
-    BumpSensorModel,
+    Floor,
     LampGeometry,
-    LightSensorModel,
-    RangefinderModel,
+    NormalStream,
     RayCaster,
-    WheelEncoderModel,
 )
 from subsume.config.arena import ArenaConfig, Obstacle, Rock, Wall
-from subsume.config.robot import (
-    BodyConfig,
-    BumpSensorConfig,
-    LightSensorConfig,
-    RangefinderConfig,
-    WheelEncoderConfig,
-    clamp_power,
-)
+from subsume.config.robot import BodyConfig, clamp_power
+from subsume.sensors.base import SensorConfig, SimSensor
 
 EventKind = Literal[
     "bulb_reached", "bucket_contact", "wall_contact", "rock_contact", "lamp_contact"
 ]
-SensorConfigs = Mapping[
-    str, LightSensorConfig | RangefinderConfig | WheelEncoderConfig | BumpSensorConfig
-]
-SensorModel = LightSensorModel | RangefinderModel | WheelEncoderModel | BumpSensorModel
+SensorConfigs = Mapping[str, SensorConfig]
 
 #: Walls are boxes this thick outside the arena: far thicker than one step's travel.
 WALL_THICKNESS_M = 0.5
@@ -121,6 +110,23 @@ class WorldEvent:
     time_s: float
     kind: EventKind
     data: dict[str, Any] = field(default_factory=dict)
+
+
+def _shadow_test(
+    rays: RayCaster,
+    lamp_xy: tuple[float, float],
+    shape_filter: pymunk.ShapeFilter,
+    base: pymunk.Shape,
+) -> Callable[[float, float], bool]:
+    """Whether the line from a point to the bulb meets a tall shape other than its own base."""
+    first = rays.first
+    own_base = rays.handle(base)
+
+    def shadowed(x: float, y: float) -> bool:
+        _, hit = first((x, y), lamp_xy, shape_filter)
+        return hit is not None and hit != own_base
+
+    return shadowed
 
 
 def derive_rng(seed: int, name: str) -> np.random.Generator:
@@ -249,10 +255,16 @@ class World:
         )
 
         self._v = 0.0
+        self._left_m_s = 0.0
+        self._right_m_s = 0.0
         self._control_vx = 0.0
         self._control_vy = 0.0
         self._max_speed = body.max_speed_m_s
         self._wheel_base = body.wheel_base_m
+        self._floor = Floor(
+            arena.floor_reflectance,
+            [(list(t.points_m), t.width_m, t.reflectance) for t in arena.tape],
+        )
         self._readers = self._build_sensors(sensors, seed)
 
     # Time and control -----------------------------------------------------------------------
@@ -270,6 +282,8 @@ class World:
         """Command the motor powers, each clamped to [-1, 1]; NaN means 0."""
         left = clamp_power(left)
         right = clamp_power(right)
+        self._left_m_s = left * self._max_speed
+        self._right_m_s = right * self._max_speed
         self._v = 0.5 * (left + right) * self._max_speed
         self._control.angular_velocity = (right - left) / self._wheel_base * self._max_speed
 
@@ -290,6 +304,8 @@ class World:
             self._control_vy = vy
         self._steps += 1
         self._space_step(self._dt)
+        s.left_wheel_m += self._left_m_s * self._dt
+        s.right_wheel_m += self._right_m_s * self._dt
 
         position = self._get_position(self._body_handle)
         x = position.x
@@ -342,7 +358,7 @@ class World:
             raise KeyError(f"no sensor named '{sensor_name}' (sensors: {known})") from None
         return reader()
 
-    def sensor_model(self, sensor_name: str) -> SensorModel:
+    def sensor_model(self, sensor_name: str) -> SimSensor:
         """The model behind a sensor, for its noise-free values (``intensities``, ``distances``)."""
         return self._models[sensor_name]
 
@@ -439,6 +455,10 @@ class World:
                 for b, (x, y) in zip(arena.buckets, self._bucket_xy, strict=True)
             ],
             "rocks": rocks,
+            "tape": [
+                {"points_m": [list(p) for p in t.points_m], "width_m": t.width_m}
+                for t in arena.tape
+            ],
             "start": {
                 "x_m": arena.start.x_m,
                 "y_m": arena.start.y_m,
@@ -705,37 +725,97 @@ class World:
         self, sensors: SensorConfigs, seed: int
     ) -> dict[str, Callable[[], tuple[int, ...]]]:
         arena = self.arena
-        rays = RayCaster(self._space)
+        self._seed = seed
+        self._rays = rays = RayCaster(self._space)
+        self._casters: dict[float, Callable[[float, float, float, float], float]] = {}
         lamps = []
         for i, (lamp, (x, y)) in enumerate(zip(arena.lamps, self._lamp_xy, strict=True)):
             rise = lamp.height_m - LIGHT_SENSOR_HEIGHT_M
+            # Only buckets and other shapes taller than the bulb cast a shadow.
+            shadow_filter = self._tall_filter(lamp.height_m) if arena.shadows else None
             lamps.append(
                 LampGeometry(
                     x_m=x,
                     y_m=y,
                     gain_m2=lamp.power * LAMP_GAIN_M2,
                     d0_m2=rise * rise + BULB_SIZE_M2,
-                    # Only buckets and other shapes taller than the bulb cast a shadow.
-                    shadow_filter=self._tall_filter(lamp.height_m) if arena.shadows else None,
-                    base=rays.handle(self._lamp_bases[i]),
+                    shadowed=None
+                    if shadow_filter is None
+                    else _shadow_test(rays, (x, y), shadow_filter, self._lamp_bases[i]),
                 )
             )
-        radius = self.body_config.radius_m
-        self._models: dict[str, SensorModel] = {}
-        for name, cfg in sensors.items():
-            rng = derive_rng(seed, f"sensor:{name}")
-            model: SensorModel
-            if isinstance(cfg, LightSensorConfig):
-                model = LightSensorModel(cfg, radius, lamps, arena.ambient, self._state, rays, rng)
-            elif isinstance(cfg, RangefinderConfig):
-                shape_filter = self._tall_filter(cfg.mount_height_m) or pymunk.ShapeFilter(mask=0)
-                model = RangefinderModel(cfg, radius, shape_filter, self._state, rays, rng)
-            elif isinstance(cfg, BumpSensorConfig):
-                model = BumpSensorModel(cfg, self._body, self._robot_shape, self._state)
-            else:
-                model = WheelEncoderModel(cfg, self._state)
-            self._models[name] = model
+        self._lamp_geometry = tuple(lamps)
+        self._models: dict[str, SimSensor] = {
+            name: cfg.sim_model(name, self) for name, cfg in sensors.items()
+        }
         return {name: model.read for name, model in self._models.items()}
+
+    # What sensor models read (the SimWorld protocol of subsume.sensors.base) ----------------
+
+    @property
+    def state(self) -> BodyState:
+        return self._state
+
+    @property
+    def body_radius_m(self) -> float:
+        return self.body_config.radius_m
+
+    @property
+    def ambient(self) -> float:
+        return self.arena.ambient
+
+    @property
+    def lamps(self) -> Sequence[LampGeometry]:
+        return self._lamp_geometry
+
+    def rng(self, name: str) -> np.random.Generator:
+        return derive_rng(self._seed, name)
+
+    def noise(self, name: str) -> NormalStream:
+        return NormalStream(self.rng(name))
+
+    def ray_caster(self, min_height_m: float) -> Callable[[float, float, float, float], float]:
+        cast = self._casters.get(min_height_m)
+        if cast is None:
+            shape_filter = self._tall_filter(min_height_m)
+            first = self._rays.first
+            if shape_filter is None:
+
+                def cast(x0: float, y0: float, x1: float, y1: float) -> float:
+                    return 1.0
+
+            else:
+
+                def cast(x0: float, y0: float, x1: float, y1: float) -> float:
+                    return first((x0, y0), (x1, y1), shape_filter)[0]
+
+            self._casters[min_height_m] = cast
+        return cast
+
+    def ray(
+        self, start: tuple[float, float], end: tuple[float, float], min_height_m: float
+    ) -> float | None:
+        alpha = self.ray_caster(min_height_m)(*start, *end)
+        return None if alpha >= 1.0 else alpha * math.dist(start, end)
+
+    def contact_angles(self) -> list[float]:
+        angles: list[float] = []
+        heading = self._state.heading_rad
+        robot = self._robot_shape
+
+        def visit(arbiter: pymunk.Arbiter) -> None:
+            if not arbiter.contact_point_set.points:
+                return
+            nx, ny = arbiter.normal
+            if arbiter.shapes[0] is not robot:
+                nx, ny = -nx, -ny
+            angles.append(math.remainder(math.atan2(ny, nx) - heading, math.tau))
+
+        self._body.each_arbiter(visit)
+        return angles
+
+    def floor_reflectance(self, x_m: float, y_m: float) -> float:
+        return self._floor.reflectance(x_m, y_m)
 
     # Lamps ----------------------------------------------------------------------------------
 

@@ -8,11 +8,12 @@ import pytest
 from pydantic import ValidationError
 
 from subsume.backends.sim.backend import SimBackend
-from subsume.backends.sim.sensors import BumpSensorModel, RangefinderModel
 from subsume.backends.sim.world import SensorConfigs, World
 from subsume.config.arena import ArenaConfig, Lamp, Pose, Rock, Wall
 from subsume.config.robot import BodyConfig, BumpSensorConfig, RangefinderConfig, RobotConfig
 from subsume.runtime import Runtime, make_bus
+from subsume.sensors.bump import BumpSensorModel
+from subsume.sensors.rangefinder import RangefinderModel
 from subsume.vtime import run_virtual
 
 BODY = BodyConfig()

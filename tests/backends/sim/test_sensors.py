@@ -10,23 +10,17 @@ import pytest
 from subsume.backends.sim.sensors import (
     BULB_SIZE_M2,
     LIGHT_SENSOR_HEIGHT_M,
-    LightSensorModel,
     NormalStream,
-    RangefinderModel,
     RayCaster,
     directional_response,
-    gp2d12_volts,
 )
 from subsume.backends.sim.world import World, derive_rng
 from subsume.calibration import calibrate, calibrate_all
 from subsume.config.arena import ArenaConfig, Bucket, Lamp, Pose, Rock
-from subsume.config.robot import (
-    BodyConfig,
-    LightSensorConfig,
-    LinearCalibration,
-    RangefinderConfig,
-    SharpIrCalibration,
-)
+from subsume.config.robot import BodyConfig
+from subsume.sensors.calibration import LinearCalibration, SharpIrCalibration
+from subsume.sensors.light import LightSensorConfig, LightSensorModel
+from subsume.sensors.rangefinder import RangefinderConfig, RangefinderModel, gp2d12_volts
 
 BODY = BodyConfig()
 R = BODY.radius_m

@@ -11,27 +11,25 @@ import asyncio
 
 from pydantic import Field
 
-from subsume.behaviour import Behaviour
-from subsume.config.base import StrictModel
+import subsume
 
 __all__ = ["Wiggle", "WiggleParams"]
 
 
-class WiggleParams(StrictModel):
+class WiggleParams(subsume.StrictModel):
     period_s: float = Field(1.5, gt=0, description="time on each arc before swapping, seconds")
     left_move: str = Field("arc_left", description="the move that weaves left")
     right_move: str = Field("arc_right", description="the move that weaves right")
 
 
-class Wiggle(Behaviour):
+class Wiggle(subsume.Behaviour[WiggleParams]):
     """Always wants control: alternates ``left_move`` and ``right_move`` every ``period_s``."""
 
-    Params = WiggleParams
     MOVE_FIELDS = ("left_move", "right_move")
     ALWAYS_ACTIVE = True
 
     async def run(self) -> None:
-        p: WiggleParams = self.params  # type: ignore[assignment]
+        p = self.params
         moves = [p.left_move, p.right_move]
         turn = self.rng.randrange(2)  # which way first: seeded, so runs repeat
         while True:

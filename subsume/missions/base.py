@@ -1,0 +1,151 @@
+"""What a mission is: a config model that builds the object scoring one run.
+
+A mission sees every event of the run (the world's contacts and bulbs, the behaviours' own
+events) and, where it asks for it, the robot's true pose at every control iteration; it may
+end the episode and it reports its figures as a flat mapping of named :class:`Metric` values,
+which ``RunResult.metrics``, ``--json``, the run summary and ``batch`` statistics carry
+without knowing what they mean.
+
+>>> m = NoMission()
+>>> m.metrics()
+{}
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar, Literal
+
+from subsume.config.base import StrictModel
+
+if TYPE_CHECKING:
+    from subsume.backends.base import BackendEvent
+    from subsume.config.arena import ArenaConfig
+    from subsume.config.robot import RobotConfig
+
+__all__ = [
+    "Metric",
+    "MetricValue",
+    "Mission",
+    "MissionConfig",
+    "NoMission",
+    "NoMissionConfig",
+    "StayDetector",
+]
+
+MetricKind = Literal["count", "bool", "seconds", "fraction", "number"]
+MetricValue = int | float | bool | None
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One figure a mission reports: its kind decides how a batch summarises it.
+
+    ``bool``: the share of episodes where it is true, with a Wilson interval; ``count``,
+    ``seconds``, ``fraction``, ``number``: mean and quantiles (None values are left out, and
+    their count is reported).
+    """
+
+    kind: MetricKind
+    description: str
+
+
+class Mission(abc.ABC):
+    """Scores one run. Subclasses set :attr:`METRICS` and fill in the hooks they need."""
+
+    #: Every metric this mission reports, by name, in the order to show them.
+    METRICS: ClassVar[Mapping[str, Metric]] = {}
+    #: Whether :meth:`on_iteration` needs the robot's true pose (only simulated runs have it).
+    needs_pose: ClassVar[bool] = False
+
+    def on_event(self, event: BackendEvent) -> None:
+        """Called for every event of the run, in order."""
+        return None
+
+    def on_iteration(self, now: float, pose: tuple[float, float, float]) -> list[BackendEvent]:
+        """Called after every control iteration with the true pose; returns new events."""
+        return []
+
+    def finished(self) -> bool:
+        """True when the episode may end (say, enough bulbs reached)."""
+        return False
+
+    @abc.abstractmethod
+    def metrics(self) -> dict[str, MetricValue]:
+        """The figures so far, by name (a key for every entry of :attr:`METRICS`)."""
+
+    def summary_line(self) -> str | None:
+        """One line for the human run summary; None: every metric as ``name value``."""
+        return None
+
+
+class MissionConfig(StrictModel):
+    """Base of every mission's arena-file model (``mission: {type: ..., ...}``)."""
+
+    type: str
+
+    @abc.abstractmethod
+    def create(self, arena: ArenaConfig, robot: RobotConfig) -> Mission:
+        """The mission object for one run of ``robot`` in ``arena``."""
+
+
+class NoMission(Mission):
+    """Scores nothing: a run reports only the framework's own figures."""
+
+    def metrics(self) -> dict[str, MetricValue]:
+        return {}
+
+
+class NoMissionConfig(MissionConfig):
+    """``mission: {type: none}``: nothing is scored."""
+
+    type: Literal["none"] = "none"
+
+    def create(self, arena: ArenaConfig, robot: RobotConfig) -> Mission:
+        return NoMission()
+
+
+class StayDetector:
+    """Finds the spans in which the robot stays within ``radius_m`` of one point for
+    ``after_s`` or more ("trapped", "stalled").
+
+    The point is where the span began; the robot leaving that disc starts a new span from
+    where it is. One event per span, when it reaches ``after_s``.
+    """
+
+    __slots__ = ("_after", "_anchor", "_fired", "_r2", "count")
+
+    def __init__(self, radius_m: float, after_s: float) -> None:
+        self._r2 = radius_m * radius_m
+        self._after = after_s
+        self._anchor: tuple[float, float, float] | None = None
+        self._fired = False
+        self.count = 0
+
+    def update(self, now: float, x: float, y: float) -> tuple[float, float, float] | None:
+        """Feed one position; returns ``(since_s, x, y)`` of a span that just reached the limit."""
+        anchor = self._anchor
+        if anchor is None:
+            self._anchor = (now, x, y)
+            return None
+        since, ax, ay = anchor
+        dx, dy = x - ax, y - ay
+        if dx * dx + dy * dy > self._r2:
+            self._anchor = (now, x, y)
+            self._fired = False
+            return None
+        if self._fired:
+            return None
+        if now - since >= self._after:
+            self._fired = True
+            self.count += 1
+            return anchor
+        return None
+
+
+def finite_or_none(value: float | None) -> float | None:
+    """A figure as JSON can carry it: None for a missing or non-finite value."""
+    return None if value is None or not math.isfinite(value) else value
