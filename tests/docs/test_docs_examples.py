@@ -13,7 +13,7 @@ import shlex
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, get_args
+from typing import Annotated, Any, get_args
 
 import pytest
 import yaml
@@ -214,7 +214,11 @@ def test_each_documented_default_is_the_models_default(dotted: str) -> None:
             assert field.is_required(), f"{dotted}.{name} is documented as required"
             continue
         assert not field.is_required(), f"{dotted}.{name} is required, not {row[2]}"
-        value = TypeAdapter(field.annotation).validate_python(stated[1])
+        # With the field's validators: a plug-in field (backend, mission) resolves its type.
+        annotation = (
+            Annotated[field.annotation, *field.metadata] if field.metadata else field.annotation
+        )
+        value = TypeAdapter(annotation).validate_python(stated[1])
         default = field.get_default(call_default_factory=True)
         assert value == default, f"{dotted}.{name}: documented {row[2]}, model has {default!r}"
 
