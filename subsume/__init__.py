@@ -24,7 +24,7 @@ __version__ = "0.1.0"
 if TYPE_CHECKING:
     from subsume.api import build_runtime, run
     from subsume.backends.base import Backend, BackendConfig, BackendEvent, RunContext
-    from subsume.behaviour import Behaviour, Inputs, NoParams
+    from subsume.behaviour import Behaviour, Inputs, NoParams, SignalInfo
     from subsume.config.base import StrictModel
     from subsume.config.files import load_arena, load_robot
     from subsume.errors import (
@@ -52,6 +52,7 @@ _WHERE = {
     "Behaviour": "subsume.behaviour",
     "Inputs": "subsume.behaviour",
     "NoParams": "subsume.behaviour",
+    "SignalInfo": "subsume.behaviour",
     "StrictModel": "subsume.config.base",
     "load_robot": "subsume.config.files",
     "load_arena": "subsume.config.files",
@@ -102,6 +103,7 @@ __all__ = [
     "Runtime",
     "SensorConfig",
     "SensorView",
+    "SignalInfo",
     "StrictModel",
     "SubsumeError",
     "TraceError",

@@ -20,9 +20,12 @@ from pathlib import Path
 import pytest
 from conftest import REPO
 
+import subsume
+from subsume.backends.conformance import check_backend
 from subsume.backends.sim.backend import SimBackend
 from subsume.cli import main
 from subsume.config.files import load_arena, load_robot
+from subsume.plugins import BACKENDS, SENSOR_KINDS
 from subsume.registry import ENTRY_POINT_GROUP, available, resolve
 from subsume.runtime import Runtime
 from subsume.vtime import run_virtual
@@ -30,6 +33,7 @@ from subsume.vtime import run_virtual
 EXAMPLES = REPO / "examples"
 SPIRAL = EXAMPLES / "02_custom_behaviour"
 WIGGLE = EXAMPLES / "03_thirdparty_package"
+BEACON = EXAMPLES / "04_sensor_plugin"
 
 
 def run_script(script: Path, *args: str) -> str:
@@ -44,31 +48,43 @@ def run_script(script: Path, *args: str) -> str:
     return done.stdout
 
 
-def _wiggle_entry_point() -> importlib.metadata.EntryPoint | None:
-    found = importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)
-    return next((ep for ep in found if ep.name == "wiggle"), None)
+def _entry_point(group: str, name: str) -> importlib.metadata.EntryPoint | None:
+    found = importlib.metadata.entry_points(group=group)
+    return next((ep for ep in found if ep.name == name), None)
 
 
-@pytest.fixture(scope="session")
-def wiggle_package() -> Iterator[None]:
-    """subsume-wiggle, installed: its entry point visible and its module importable."""
-    if _wiggle_entry_point() is None or importlib.util.find_spec("subsume_wiggle") is None:
+def _install(folder: Path, group: str, name: str, module: str) -> None:
+    """The example package in ``folder``, installed: its entry point and module visible."""
+    if _entry_point(group, name) is None or importlib.util.find_spec(module) is None:
         command = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps"]
         # Without build isolation pip needs no network, but the build backend must be here.
         if importlib.util.find_spec("hatchling") is not None:
             command.append("--no-build-isolation")
         done = subprocess.run(
-            [*command, "-e", str(WIGGLE)], capture_output=True, text=True, timeout=600
+            [*command, "-e", str(folder)], capture_output=True, text=True, timeout=600
         )
         if done.returncode != 0:
             pytest.fail(
-                f"could not install {WIGGLE} (make test installs it):\n{done.stderr}",
+                f"could not install {folder} (make test installs it):\n{done.stderr}",
                 pytrace=False,
             )
         # This interpreter read its .pth files at start-up: read the new one too.
         site.addsitedir(sysconfig.get_paths()["purelib"])
         importlib.invalidate_caches()
-    assert _wiggle_entry_point() is not None
+    assert _entry_point(group, name) is not None
+
+
+@pytest.fixture(scope="session")
+def wiggle_package() -> Iterator[None]:
+    """subsume-wiggle, installed: its entry point visible and its module importable."""
+    _install(WIGGLE, ENTRY_POINT_GROUP, "wiggle", "subsume_wiggle")
+    yield
+
+
+@pytest.fixture(scope="session")
+def beacon_package() -> Iterator[None]:
+    """subsume-beacon, installed: a sensor kind, a backend and a behaviour by entry point."""
+    _install(BEACON, "subsume.sensors", "beacon", "subsume_beacon")
     yield
 
 
@@ -141,6 +157,59 @@ def test_03_script_and_checker_load_the_robot_by_entry_point(
     assert out.startswith("behaviour type 'wiggle' comes from subsume_wiggle:Wiggle\n")
     assert main(["check", "--strict", str(WIGGLE / "robot.yaml")]) == 0
     assert "weave(10)" in capsys.readouterr().out
+
+
+# 04 ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.usefixtures("beacon_package")
+def test_04_the_package_adds_a_sensor_kind_and_a_backend_by_entry_point() -> None:
+    assert SENSOR_KINDS.available()["beacon"] == "subsume_beacon.beacon:BeaconConfig"
+    assert BACKENDS.available()["replay"] == "subsume_beacon.replay:ReplayBackendConfig"
+    kind = SENSOR_KINDS.resolve("beacon")
+    assert kind.__module__ == "subsume_beacon.beacon"
+    robot = load_robot(BEACON / "robot.yaml")
+    assert type(robot.sensors["beacon"]) is kind
+    assert robot.sensors["beacon"].wire().encoding == "i16"
+
+
+@pytest.mark.usefixtures("beacon_package")
+def test_04_the_beacon_robot_homes_on_the_lit_lamp_in_the_simulator() -> None:
+    result = subsume.run(BEACON / "robot.yaml", seed=1, duration_s=120.0)
+    assert result.failures == {}
+    assert result.wins["home"] > 0.2 * result.iterations
+    assert result.metrics["bulbs_reached"] >= 1
+
+
+@pytest.mark.usefixtures("beacon_package")
+def test_04_the_beacon_reading_passes_the_backend_conformance_suite() -> None:
+    robot = load_robot(BEACON / "robot.yaml")
+    arena = load_arena(REPO / "sims" / "arena.yaml")
+    check_backend(lambda: SimBackend(robot, arena, seed=3), robot, seconds=2.0)
+
+
+@pytest.mark.usefixtures("beacon_package")
+def test_04_the_replay_backend_feeds_the_recorded_readings_back(tmp_path: Path) -> None:
+    trace = tmp_path / "beacon.jsonl"
+    first = subsume.run(BEACON / "robot.yaml", seed=2, duration_s=30.0, trace=trace)
+    again = subsume.run(
+        BEACON / "robot.yaml", seed=2, duration_s=60.0, backend="replay", recording=trace
+    )
+    # Open loop, the same readings give the same decisions until the recording ends.
+    assert again.stopped_by == "finished"
+    assert again.iterations == first.iterations
+    assert again.wins == first.wins
+
+
+@pytest.mark.usefixtures("beacon_package")
+def test_04_script_and_checker_load_the_plug_ins_by_entry_point(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    out = run_script(BEACON / "run_beacon.py", "--duration", "30")
+    assert out.startswith("sensor kind 'beacon' comes from subsume_beacon.beacon:BeaconConfig\n")
+    assert "replayed: 600 iterations, stopped by finished" in out
+    assert main(["check", "--strict", str(BEACON / "robot.yaml")]) == 0
+    assert "home(20)" in capsys.readouterr().out
 
 
 def test_every_example_folder_is_numbered_and_has_a_readme_a_script_and_its_yaml() -> None:
