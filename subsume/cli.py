@@ -171,13 +171,13 @@ def _arena_summary(arena: Any) -> str:
 
 def cmd_schema(args: argparse.Namespace) -> int:
     if args.arena:
-        from subsume.config.arena import ArenaConfig
+        from subsume.config.arena import arena_schema
 
-        schema = ArenaConfig.model_json_schema()
+        schema = arena_schema()
     else:
-        from subsume.config.robot import RobotConfig
+        from subsume.config.robot import robot_schema
 
-        schema = RobotConfig.model_json_schema()
+        schema = robot_schema()
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     print(json.dumps(schema, indent=2, sort_keys=True))
     return 0

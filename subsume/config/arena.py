@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BeforeValidator, Field, SerializeAsAny, ValidationError, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
@@ -251,3 +251,17 @@ class ArenaConfig(StrictModel):
         if problems:
             raise ValidationError.from_exception_data(type(self).__name__, problems)
         return self
+
+
+def arena_schema() -> dict[str, Any]:
+    """The JSON Schema of arena files, with every mission known now."""
+    from pydantic import create_model
+
+    from subsume.config.base import closed_union
+
+    model = create_model(
+        "ArenaConfig",
+        __base__=ArenaConfig,
+        mission=(closed_union("MISSIONS", "type"), Field(default_factory=_default_mission)),
+    )
+    return model.model_json_schema()

@@ -55,3 +55,24 @@ def _located(key: str, kind: str, value: Any, message: str) -> ValidationError:
             input=value,
         )
     return ValidationError.from_exception_data("plugin", [error])
+
+
+def closed_union(registry_name: str, key: str) -> Any:
+    """A discriminated union of every type the registry knows now, for JSON Schema: editors
+    then complete each kind's own fields (validation itself stays open to later plug-ins)."""
+    from typing import Annotated, Union
+
+    from pydantic import Field
+
+    from subsume import plugins
+
+    registry = getattr(plugins, registry_name)
+    types = []
+    for name in sorted(registry.available()):
+        try:
+            types.append(registry.resolve(name))
+        except PluginError:  # a broken third-party entry point: left out of the schema
+            continue
+    if len(types) == 1:
+        return types[0]
+    return Annotated[Union[tuple(types)], Field(discriminator=key)]  # noqa: UP007

@@ -6,6 +6,7 @@ Units are in the field names (``rate_hz``, ``radius_m``); defaults live here and
 from __future__ import annotations
 
 import math
+import types
 from typing import Annotated, Any
 
 from pydantic import BeforeValidator, Field, SerializeAsAny, field_validator
@@ -197,3 +198,19 @@ __all__ = [
     "RobotConfig",
     "clamp_power",
 ]
+
+
+def robot_schema() -> dict[str, Any]:
+    """The JSON Schema of robot files, with every sensor kind and backend known now."""
+    from pydantic import create_model
+
+    from subsume.config.base import closed_union
+
+    sensors: Any = types.GenericAlias(dict, (Name, closed_union("SENSOR_KINDS", "kind")))
+    model = create_model(
+        "RobotConfig",
+        __base__=RobotConfig,
+        sensors=(sensors, Field(default_factory=dict)),
+        backend=(closed_union("BACKENDS", "type"), Field(default_factory=_default_backend)),
+    )
+    return model.model_json_schema()
