@@ -84,10 +84,8 @@ def test_an_unknown_sensor_kind_is_a_located_error(tmp_path: Path) -> None:
     with pytest.raises(ConfigError) as info:
         load_robot(path)
     [problem] = info.value.problems
-    line = (
-        ROBOT4.splitlines().index(next(l for l in ROBOT4.splitlines() if "kind: rangefinder" in l))
-        + 1
-    )
+    lines = ROBOT4.splitlines()
+    line = next(i for i, text in enumerate(lines, start=1) if "kind: rangefinder" in text)
     assert problem.startswith(f"{path}:{line}:")
     assert "sensors.range.kind: unknown sensor kind 'lidar'" in problem
 
