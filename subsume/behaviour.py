@@ -32,6 +32,7 @@ __all__ = [
     "BehaviourState",
     "CommandError",
     "Inputs",
+    "Moment",
     "NoParams",
     "SignalInfo",
     "derive_rng",
@@ -83,6 +84,21 @@ def expect_indices(
         for loc, index in indices
         if not 0 <= index < info.count
     ]
+
+
+@dataclass(frozen=True)
+class Moment:
+    """What :meth:`Behaviour.explain` is told about one control iteration of a recorded run."""
+
+    #: Seconds from the start of the run.
+    t: float
+    #: The behaviour's proposal at that iteration (a move name or powers), or None.
+    proposal: Command | None
+    #: Each bound input slot's value at that iteration (slots whose signal was not recorded,
+    #: such as ``motor``, are missing).
+    inputs: Mapping[str, Any]
+    #: The behaviour's own events up to then, oldest first, as ``(t, kind, data)``.
+    events: tuple[tuple[float, str, Mapping[str, Any]], ...] = ()
 
 
 class NoParams(StrictModel):
@@ -235,6 +251,13 @@ class Behaviour(Generic[P]):
         "moves")``). Override to reject, say, a light input bound to a rangefinder.
         """
         return []
+
+    @classmethod
+    def explain(cls, params: P, moment: Moment) -> str:
+        """One sentence on why a behaviour of this type with ``params`` proposes what it does
+        (or nothing) at ``moment``; ``subsume explain`` shows it beside the layer. Override to
+        say more than nothing; read thresholds from ``params``, never from defaults."""
+        return ""
 
     def emit(self, kind: str, **data: Any) -> None:
         """Record an event in the run (``self.emit("stuck", repeat=True)``)."""

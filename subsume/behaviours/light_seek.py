@@ -12,7 +12,7 @@ from collections.abc import Mapping
 
 from pydantic import BaseModel, Field
 
-from subsume.behaviour import Behaviour, SignalInfo, expect_kind
+from subsume.behaviour import Behaviour, Moment, SignalInfo, expect_kind
 from subsume.config.base import StrictModel
 from subsume.registry import register
 
@@ -84,3 +84,22 @@ class LightSeek(Behaviour):
                 self.release()
             elif move != self.proposal:
                 self.propose(move)
+
+    @classmethod
+    def explain(cls, params: BaseModel, moment: Moment) -> str:
+        assert isinstance(params, LightSeekParams)
+        light = moment.inputs.get("light")
+        if not isinstance(light, list | tuple) or not light:
+            return ""
+        values = [float(v) for v in light]
+        j = max(range(len(values)), key=values.__getitem__)
+        hi, lo = values[j], min(values)
+        seen = f"brightest light[{j}] {hi:.3f}, contrast {hi - lo:.3f}"
+        if hi <= params.ambient:
+            return f"{seen}: not above ambient {params.ambient:g}"
+        if hi - lo < params.contrast:
+            return f"{seen}: contrast under {params.contrast:g}: only ambient light"
+        move = f" -> {params.moves[j]}" if j < len(params.moves) else ""
+        return (
+            f"{seen}: above ambient {params.ambient:g} with contrast >= {params.contrast:g}{move}"
+        )

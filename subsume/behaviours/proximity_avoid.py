@@ -13,7 +13,7 @@ from collections.abc import Mapping
 
 from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import Behaviour, SignalInfo, expect_indices, expect_kind
+from subsume.behaviour import Behaviour, Moment, SignalInfo, expect_indices, expect_kind
 from subsume.config.base import StrictModel
 from subsume.registry import register
 
@@ -63,6 +63,24 @@ class ProximityAvoid(Behaviour[ProximityAvoidParams]):
             for j, index in enumerate(getattr(params, field, []))
         ]
         return expect_indices("range", inputs, indices, "rangefinders")
+
+    @classmethod
+    def explain(cls, params: ProximityAvoidParams, moment: Moment) -> str:
+        readings = moment.inputs.get("range")
+        if not isinstance(readings, list | tuple):
+            return ""
+        left = min(float(readings[j]) for j in params.left_sensors)
+        right = min(float(readings[j]) for j in params.right_sensors)
+        threshold, clear = params.threshold_m, params.clear_m
+        seen = f"range left {left:.3f} m, right {right:.3f} m"
+        if moment.proposal is None:
+            return f"{seen}: both at least threshold_m {threshold:g} m, nothing near"
+        if min(left, right) < threshold:
+            side = "left" if left <= right else "right"
+            return f"{seen}: {side} under threshold_m {threshold:g} m, spinning away"
+        if min(left, right) < clear:
+            return f"{seen}: turning until both clear clear_m {clear:g} m"
+        return f"{seen}: clear, turning a little past ({params.turn_past_s:g} s)"
 
     def setup(self) -> None:
         p = self.params

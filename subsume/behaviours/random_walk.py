@@ -10,7 +10,7 @@ import asyncio
 
 from pydantic import Field, model_validator
 
-from subsume.behaviour import Behaviour
+from subsume.behaviour import Behaviour, Moment
 from subsume.config.base import StrictModel
 from subsume.registry import register
 
@@ -45,6 +45,10 @@ class RandomWalk(Behaviour[RandomWalkParams]):
     Params = RandomWalkParams
     MOVE_FIELDS = ("forward_move", "spin_moves")
     ALWAYS_ACTIVE = True
+
+    @classmethod
+    def explain(cls, params: RandomWalkParams, moment: Moment) -> str:
+        return "always proposes: the bottom layer wanders when nobody else wants control"
 
     async def run(self) -> None:
         p = self.params

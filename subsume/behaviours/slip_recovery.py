@@ -15,7 +15,7 @@ from collections.abc import Mapping
 
 from pydantic import BaseModel, Field
 
-from subsume.behaviour import Behaviour, SignalInfo, expect_kind
+from subsume.behaviour import Behaviour, Moment, SignalInfo, expect_kind
 from subsume.config.base import StrictModel
 from subsume.motor import MotorState
 from subsume.registry import register
@@ -81,3 +81,17 @@ class SlipRecovery(Behaviour):
             self.release()
             last_stuck = loop.time()
             last_ticks = encoder.value
+
+    @classmethod
+    def explain(cls, params: BaseModel, moment: Moment) -> str:
+        assert isinstance(params, SlipRecoveryParams)
+        ticks = moment.inputs.get("encoder")
+        prefix = "" if ticks is None else f"encoder {ticks} ticks; "
+        stuck = [(t, data) for t, kind, data in moment.events if kind == "stuck"]
+        if not stuck:
+            return f"{prefix}not stuck so far (polls every {params.poll_interval_s:g} s)"
+        t, data = stuck[-1]
+        how = "arcing back (stuck again soon after)" if data.get("repeat") else "spinning"
+        if moment.proposal is not None:
+            return f"{prefix}stuck at {t:g} s ({data.get('ticks')} ticks): {how}"
+        return f"{prefix}last stuck at {t:g} s; that recovery is over"

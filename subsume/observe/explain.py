@@ -23,7 +23,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
+from subsume.behaviour import Behaviour, Moment
 from subsume.errors import TraceError, UsageError
 from subsume.observe.trace_data import (
     NONE,
@@ -143,59 +145,51 @@ def _fmt(v: float, digits: int = 3) -> str:
 
 
 def _reason(b: BehaviourInfo, proposal: Command | None, data: TraceData, i: int, t: float) -> str:
-    """A sentence on why ``b`` proposes or is silent, for the types robot4 uses."""
-    p = b.params
-    signal = b.inputs.get
-    if b.type == "ProximityAvoid" and signal("range") in data.sensors:
-        r = data.sensors[str(signal("range"))][i]
-        lefts = [int(j) for j in p.get("left_sensors", [0])]
-        rights = [int(j) for j in p.get("right_sensors", [1])]
-        left = min(float(r[j]) for j in lefts)
-        right = min(float(r[j]) for j in rights)
-        threshold = float(p.get("threshold_m", 0.35))
-        clear = float(p.get("clear_m", threshold))
-        seen = f"range left {_fmt(left)} m, right {_fmt(right)} m"
-        if proposal is None:
-            return f"{seen}: both at least threshold_m {threshold:g} m, nothing near"
-        if min(left, right) < threshold:
-            side = "left" if left <= right else "right"
-            return f"{seen}: {side} under threshold_m {threshold:g} m, spinning away"
-        if min(left, right) < clear:
-            return f"{seen}: turning until both clear clear_m {clear:g} m"
-        return f"{seen}: clear, turning a little past ({p.get('turn_past_s', 0):g} s)"
-    if b.type == "LightSeek" and signal("light") in data.sensors:
-        light = [float(v) for v in data.sensors[str(signal("light"))][i]]
-        ambient = float(p.get("ambient", 0.25))
-        contrast = float(p.get("contrast", 0.04))
-        j = int(np.argmax(light))
-        hi, lo = light[j], min(light)
-        seen = f"brightest light[{j}] {_fmt(hi)}, contrast {_fmt(hi - lo)}"
-        if hi <= ambient:
-            verdict = f"not above ambient {ambient:g}"
-        elif hi - lo < contrast:
-            verdict = f"contrast under {contrast:g}: only ambient light"
-        else:
-            moves = p.get("moves") or []
-            move = f" -> {moves[j]}" if j < len(moves) else ""
-            verdict = f"above ambient {ambient:g} with contrast >= {contrast:g}{move}"
-        return f"{seen}: {verdict}"
-    if b.type == "SlipRecovery":
-        stuck = [e for e in data.events if e.kind == "stuck" and e.data.get("behaviour") == b.name]
-        before = [e for e in stuck if e.t <= t + 1e-9]
-        enc = signal("encoder")
-        ticks = ""
-        if enc in data.sensors:
-            ticks = f"encoder {_value(data.sensors[str(enc)], i)} ticks; "
-        if not before:
-            return f"{ticks}not stuck so far (polls every {p.get('poll_interval_s', 0.5):g} s)"
-        last = before[-1]
-        how = "arcing back (stuck again soon after)" if last.data.get("repeat") else "spinning"
-        if proposal is not None:
-            return f"{ticks}stuck at {last.t:g} s ({last.data.get('ticks')} ticks): {how}"
-        return f"{ticks}last stuck at {last.t:g} s; that recovery is over"
-    if b.type == "RandomWalk":
-        return "always proposes: the bottom layer wanders when nobody else wants control"
-    return ""
+    """Why ``b`` proposes or is silent, in its type's own words (:meth:`Behaviour.explain`).
+
+    The type is looked up by the name the robot file gave it and its params validated again,
+    so the sentence uses the values the run used; a type that is not installed here says
+    nothing.
+    """
+    cls = _behaviour_type(data, b.name)
+    if cls is None:
+        return ""
+    try:
+        params = cls.Params.model_validate(b.params)
+    except ValidationError:
+        return ""
+    inputs = {
+        slot: _value(data.sensors[signal], i)
+        for slot, signal in b.inputs.items()
+        if signal in data.sensors
+    }
+    events = tuple(
+        (e.t, e.kind, e.data)
+        for e in data.events
+        if e.t <= t + 1e-9 and e.data.get("behaviour") == b.name
+    )
+    try:
+        return cls.explain(params, Moment(t, proposal, inputs, events))
+    except Exception:  # a type's explanation must never break explain
+        return ""
+
+
+def _behaviour_type(data: TraceData, name: str) -> type[Behaviour[Any]] | None:
+    from subsume.errors import PluginError
+    from subsume.registry import resolve
+
+    config = data.header.get("config")
+    layers = config.get("behaviours") if isinstance(config, dict) else None
+    for layer in layers if isinstance(layers, list) else []:
+        if isinstance(layer, dict) and layer.get("name") == name:
+            type_name = layer.get("type")
+            if not isinstance(type_name, str):
+                return None
+            try:
+                return resolve(type_name)
+            except PluginError:
+                return None
+    return None
 
 
 def explain_at(data: TraceData, at_s: float) -> Explanation:

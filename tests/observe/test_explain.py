@@ -187,3 +187,16 @@ def test_the_explain_excerpts_of_observing_md_are_what_it_prints(
             assert all(line in out.splitlines() for line in shown.splitlines()), marker
         else:
             assert out == shown, marker
+
+
+def test_each_behaviour_type_explains_itself_with_the_run_s_own_params() -> None:
+    from subsume.behaviour import Moment
+    from subsume.behaviours.proximity_avoid import ProximityAvoid, ProximityAvoidParams
+
+    params = ProximityAvoidParams(threshold_m=0.3, clear_m=0.45, turn_past_s=0.7)
+    turning = Moment(10.0, "spin_left", {"range": [0.4, 0.8]})
+    assert ProximityAvoid.explain(params, turning).endswith(
+        "turning until both clear clear_m 0.45 m"
+    )
+    past = Moment(10.0, "spin_left", {"range": [0.6, 0.8]})
+    assert ProximityAvoid.explain(params, past).endswith("turning a little past (0.7 s)")
