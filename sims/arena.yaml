@@ -6,6 +6,7 @@ name: seed
 description: >-
   Close to the 2003 robot's arena: four lamps near the corners, five buckets in a loose ring
   round the start, four rocks near the walls.
+plugins: []
 size_m: [3.0, 3.0]
 # Low walls: the rangefinders, mounted 0.30 m up, look over them, so the robot finds the
 # walls by bumping into them (slip recovery), as the seed's robot did.

@@ -5,6 +5,7 @@
 # counter-clockwise from east. Every key is a field of subsume.config.arena.ArenaConfig.
 name: cluttered
 description: Eight buckets, six rocks and four lamps in a 3 m square.
+plugins: []
 size_m: [3.0, 3.0]
 # Low walls, under the rangefinders.
 wall_height_m: 0.15

@@ -18,6 +18,7 @@
 #       0                   2                   4
 name: maze
 description: Four rooms joined by four doorways, one bucket and two rocks.
+plugins: []
 size_m: [4.0, 3.0]
 # Tall outer walls too: the rangefinders must see every wall to follow it.
 wall_height_m: 0.30

@@ -3,6 +3,7 @@
 # Coordinates in metres from the south-west corner; headings counter-clockwise from east.
 name: open
 description: A 6 m square with four lamps, three buckets and two rocks, shuffled per seed.
+plugins: []
 size_m: [6.0, 6.0]
 wall_height_m: 0.15
 ambient: 0.15

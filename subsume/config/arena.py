@@ -144,6 +144,10 @@ class ArenaConfig(StrictModel):
 
     name: str = Field(description="the arena's name")
     description: str = ""
+    plugins: list[str] = Field(
+        default_factory=list,
+        description="modules to import first, so that a mission they register can be named",
+    )
     size_m: tuple[Positive, Positive] = Field(
         default=(3.0, 3.0), description="(width, height); walls stand on all four edges"
     )

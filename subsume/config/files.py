@@ -21,11 +21,11 @@ def validate_robot(doc: Document) -> RobotConfig:
     """Check a robot file: its ``plugins:`` are imported first, so their types can be named."""
     from subsume.stack import stack_problems
 
-    import_robot_plugins(doc)
+    import_file_plugins(doc)
     return validate_document(doc, RobotConfig, stack_problems)
 
 
-def import_robot_plugins(doc: Document) -> None:
+def import_file_plugins(doc: Document) -> None:
     """Import the modules the file's ``plugins:`` list names, each failure a located problem."""
     from subsume.errors import PluginError
     from subsume.plugins import import_plugins
@@ -54,6 +54,7 @@ def load_arena(path: str | Path) -> Any:
 def validate_arena(doc: Document) -> Any:
     from subsume.config.arena import ArenaConfig
 
+    import_file_plugins(doc)
     return validate_document(doc, ArenaConfig)
 
 

@@ -56,8 +56,8 @@ class Block:
         return None
 
 
-def page_blocks() -> list[Block]:
-    lines = PAGE.read_text(encoding="utf-8").splitlines()
+def page_blocks(page: Path = PAGE) -> list[Block]:
+    lines = page.read_text(encoding="utf-8").splitlines()
     out: list[Block] = []
     i = 0
     while i < len(lines):
