@@ -25,7 +25,7 @@ BLOCKS = page_blocks(PAGE)
 
 def test_the_page_shows_a_sensor_kind_a_backend_and_a_mission() -> None:
     files = {b.file for b in BLOCKS if b.file}
-    assert {"ext/proximity.py", "ext/odometer.py", "ext/laggy.py", "ext/robot.yaml"} <= files
+    assert {"ext/prox_switch.py", "ext/odometer.py", "ext/laggy.py", "ext/robot.yaml"} <= files
 
 
 def test_extending_runs_from_top_to_bottom(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
