@@ -187,3 +187,21 @@ def test_the_schema_lists_every_known_sensor_kind(capsys: pytest.CaptureFixture[
             d.get("properties", {}).get("kind", {}).get("const") == kind
             for d in schema["$defs"].values()
         ), kind
+
+
+def test_the_readme_s_behaviour_snippet_works_from_a_user_s_own_file(tmp_path: Path) -> None:
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    snippet = readme.split("```python\n", 1)[1].split("```", 1)[0]
+    assert '@subsume.register("zigzag")' in snippet
+    (tmp_path / "zigzag.py").write_text(snippet)
+    robot = tmp_path / "zig.yaml"
+    robot.write_text(
+        "robot: zig\nplugins: [zigzag]\n"
+        "motor:\n  moves: {spin_left: [-0.5, 0.5]}\n"
+        "behaviours:\n  - {name: zig, type: zigzag, priority: 1}\n"
+        f"backend: {{type: sim, arena: {REPO / 'sims' / 'arena.yaml'}}}\n"
+    )
+    assert main(["check", str(robot)]) == 0
+    result = subsume.run(robot, duration_s=5.0)
+    assert result.failures == {}
+    assert 0 < result.wins["zig"] < result.iterations
