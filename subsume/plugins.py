@@ -170,6 +170,7 @@ def import_module(module_name: str) -> object:
         # A folder without __init__.py that happens to be on the path: Python imports it as
         # an empty namespace package, and every attribute looked up in it is then "missing".
         where = ", ".join(str(p) for p in module.__path__)
+        sys.modules.pop(module_name, None)  # so that the real module can be imported later
         raise PluginError(
             f"'{module_name}' was found only as a folder ({where}), not as a module: is the"
             " folder that holds the module on PYTHONPATH, or is the name a file's?"
