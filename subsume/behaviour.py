@@ -18,9 +18,10 @@ import math
 import random
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Generic, get_args, get_origin
 
 from pydantic import BaseModel
+from typing_extensions import TypeVar
 
 from subsume.config.base import StrictModel
 from subsume.errors import SubsumeError
@@ -31,6 +32,7 @@ __all__ = [
     "BehaviourState",
     "CommandError",
     "Inputs",
+    "Moment",
     "NoParams",
     "SignalInfo",
     "derive_rng",
@@ -84,6 +86,21 @@ def expect_indices(
     ]
 
 
+@dataclass(frozen=True)
+class Moment:
+    """What :meth:`Behaviour.explain` is told about one control iteration of a recorded run."""
+
+    #: Seconds from the start of the run.
+    t: float
+    #: The behaviour's proposal at that iteration (a move name or powers), or None.
+    proposal: Command | None
+    #: Each bound input slot's value at that iteration (slots whose signal was not recorded,
+    #: such as ``motor``, are missing).
+    inputs: Mapping[str, Any]
+    #: The behaviour's own events up to then, oldest first, as ``(t, kind, data)``.
+    events: tuple[tuple[float, str, Mapping[str, Any]], ...] = ()
+
+
 class NoParams(StrictModel):
     """Params of a behaviour type that takes none."""
 
@@ -133,11 +150,15 @@ def derive_rng(seed: int, name: str) -> random.Random:
     return random.Random(int.from_bytes(digest[:8], "little"))
 
 
-class Behaviour:
-    """Base of every behaviour type.
+P = TypeVar("P", bound=BaseModel, default=BaseModel)
 
-    Subclasses set ``Params`` (a pydantic model of their parameters), ``INPUTS`` (the input
-    slots they need bound) and implement :meth:`run`. Hooks :meth:`setup` and
+
+class Behaviour(Generic[P]):
+    """Base of every behaviour type, generic over its params model.
+
+    Subclasses name their params model as the type argument (``Behaviour[SeekParams]``: then
+    ``self.params`` is a ``SeekParams``, and ``Params`` is set from it), say which input slots
+    they need bound (``INPUTS``) and implement :meth:`run`. Hooks :meth:`setup` and
     :meth:`teardown` run before and after it.
     """
 
@@ -154,10 +175,21 @@ class Behaviour:
     #: such a layer sits above others, since nothing below it could ever win.
     ALWAYS_ACTIVE: ClassVar[bool] = False
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "Params" in cls.__dict__:
+            return
+        for base in getattr(cls, "__orig_bases__", ()):
+            args = get_args(base)
+            if get_origin(base) is Behaviour and args and isinstance(args[0], type):
+                if issubclass(args[0], BaseModel):
+                    cls.Params = args[0]
+                break
+
     def __init__(
         self,
         name: str,
-        params: BaseModel,
+        params: P,
         inputs: Inputs,
         rng: random.Random,
         moves: Mapping[str, tuple[float, float]],
@@ -219,6 +251,13 @@ class Behaviour:
         "moves")``). Override to reject, say, a light input bound to a rangefinder.
         """
         return []
+
+    @classmethod
+    def explain(cls, params: P, moment: Moment) -> str:
+        """One sentence on why a behaviour of this type with ``params`` proposes what it does
+        (or nothing) at ``moment``; ``subsume explain`` shows it beside the layer. Override to
+        say more than nothing; read thresholds from ``params``, never from defaults."""
+        return ""
 
     def emit(self, kind: str, **data: Any) -> None:
         """Record an event in the run (``self.emit("stuck", repeat=True)``)."""

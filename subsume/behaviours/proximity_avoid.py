@@ -13,7 +13,7 @@ from collections.abc import Mapping
 
 from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import Behaviour, SignalInfo, expect_indices, expect_kind
+from subsume.behaviour import Behaviour, Moment, SignalInfo, expect_indices, expect_kind
 from subsume.config.base import StrictModel
 from subsume.registry import register
 
@@ -43,7 +43,7 @@ class ProximityAvoidParams(StrictModel):
 
 
 @register("proximity_avoid")
-class ProximityAvoid(Behaviour):
+class ProximityAvoid(Behaviour[ProximityAvoidParams]):
     """The top layer of robot4: it never lets the robot drive into a bucket."""
 
     Params = ProximityAvoidParams
@@ -64,8 +64,26 @@ class ProximityAvoid(Behaviour):
         ]
         return expect_indices("range", inputs, indices, "rangefinders")
 
+    @classmethod
+    def explain(cls, params: ProximityAvoidParams, moment: Moment) -> str:
+        readings = moment.inputs.get("range")
+        if not isinstance(readings, list | tuple):
+            return ""
+        left = min(float(readings[j]) for j in params.left_sensors)
+        right = min(float(readings[j]) for j in params.right_sensors)
+        threshold, clear = params.threshold_m, params.clear_m
+        seen = f"range left {left:.3f} m, right {right:.3f} m"
+        if moment.proposal is None:
+            return f"{seen}: both at least threshold_m {threshold:g} m, nothing near"
+        if min(left, right) < threshold:
+            side = "left" if left <= right else "right"
+            return f"{seen}: {side} under threshold_m {threshold:g} m, spinning away"
+        if min(left, right) < clear:
+            return f"{seen}: turning until both clear clear_m {clear:g} m"
+        return f"{seen}: clear, turning a little past ({params.turn_past_s:g} s)"
+
     def setup(self) -> None:
-        p: ProximityAvoidParams = self.params  # type: ignore[assignment]
+        p = self.params
         self._left = tuple(p.left_sensors)
         self._right = tuple(p.right_sensors)
         self._threshold, self._clear = p.threshold_m, p.clear_m
@@ -86,7 +104,7 @@ class ProximityAvoid(Behaviour):
         return self._away_from_left if left <= right else self._away_from_right
 
     async def run(self) -> None:
-        p: ProximityAvoidParams = self.params  # type: ignore[assignment]
+        p = self.params
         rng = self.inputs.range
         count = len(rng.value)
         bad = [i for i in (*p.left_sensors, *p.right_sensors) if not 0 <= i < count]

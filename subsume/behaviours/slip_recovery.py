@@ -33,7 +33,7 @@ from typing import Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import Behaviour, SignalInfo, expect_indices, expect_kind
+from subsume.behaviour import Behaviour, Moment, SignalInfo, expect_indices, expect_kind
 from subsume.config.base import StrictModel
 from subsume.motor import MotorState
 from subsume.registry import register
@@ -212,3 +212,22 @@ class SlipRecovery(Behaviour):
             last_stuck = loop.time()
             last_ticks = encoder.value
             stuck_at_ticks = last_ticks
+
+    @classmethod
+    def explain(cls, params: BaseModel, moment: Moment) -> str:
+        assert isinstance(params, SlipRecoveryParams)
+        ticks = moment.inputs.get("encoder")
+        prefix = "" if ticks is None else f"encoder {ticks} ticks; "
+        stuck = [(t, data) for t, kind, data in moment.events if kind == "stuck"]
+        if not stuck:
+            return f"{prefix}not stuck so far (polls every {params.poll_interval_s:g} s)"
+        t, data = stuck[-1]
+        how = "arcing back (stuck again soon after)" if data.get("repeat") else "spinning"
+        side = data.get("side")
+        if side is not None:
+            how += f" away from an obstacle on the {side}"
+            if data.get("cycle", 0) >= 2:
+                how += f" (stuck {data['cycle']} times in a row here: a cycle, so the other side)"
+        if moment.proposal is not None:
+            return f"{prefix}stuck at {t:g} s ({data.get('ticks')} ticks): {how}"
+        return f"{prefix}last stuck at {t:g} s; that recovery is over"

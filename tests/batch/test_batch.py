@@ -131,12 +131,12 @@ def test_pool_and_dask_give_identical_per_episode_results(
     [
         (
             ["--set", "behaviours.goal_seeking.params.ambiant=0.3"],
-            r"^--set behaviours.goal_seeking.params.ambiant=0.3: .*robot4.yaml:53:\d+:"
+            r"^--set behaviours.goal_seeking.params.ambiant=0.3: .*robot4.yaml:63:\d+:"
             r" behaviours.2.params.ambiant: unknown param for behaviour type 'light_seek'$",
         ),
         (
             ["--set", "behaviours.goal_seeking.params.ambient=bright"],
-            r"^--set behaviours.goal_seeking.params.ambient=bright: .*robot4.yaml:53:\d+:"
+            r"^--set behaviours.goal_seeking.params.ambient=bright: .*robot4.yaml:63:\d+:"
             r" behaviours.2.params.ambient: Input should be a valid number",
         ),
         (

@@ -91,7 +91,12 @@ def test_embedded_data_matches_the_trace(traces: dict[str, Path], pages: dict[st
             assert (data["labels"][p] if p >= 0 else None) == rec["proposals"][name]
     assert data["arena"]["name"] == "seed" and len(data["arena"]["lamps"]) == 4
     reached = [e for e in data["events"] if e["kind"] == "bulb_reached"]
-    assert reached and reached[0]["t"] == pytest.approx(11.93)
+    in_trace = [
+        r["t"]
+        for r in map(json.loads, traces["sim"].read_text().splitlines())
+        if r.get("kind") == "bulb_reached"
+    ]
+    assert reached and [e["t"] for e in reached] == pytest.approx(in_trace)
     assert data["lit"][0] == 0 and data["lit"][-1] == reached[-1]["next"]
 
 
