@@ -5,7 +5,7 @@ body's pose (kept in a shared :class:`BodyState`) into the raw numbers the hardw
 Noise comes from a per-sensor seeded stream.
 
 The hot paths use plain floats and ``math``: for four values, numpy's per-call overhead is
-larger than the arithmetic. Rays go through :class:`RayCaster`, which skips the result
+larger than the arithmetic. Rays go through ``_chipmunk.RayCaster``, which skips the result
 objects pymunk builds for every query.
 """
 
@@ -15,17 +15,8 @@ import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
-import pymunk
-
-try:
-    # pymunk's own cffi binding: the very C calls its wrappers make, minus the wrapper objects.
-    from pymunk._chipmunk_cffi import ffi as _ffi
-    from pymunk._chipmunk_cffi import lib as _lib
-except ImportError:  # pragma: no cover - a pymunk without it gets the public API
-    _ffi = _lib = None
 
 #: Highest count of the 10-bit ADCs.
 ADC_MAX = 1023
@@ -112,48 +103,6 @@ class NormalStream:
             start, end = 0, count
         self._index = end
         return self._buffer[start:end]
-
-
-class RayCaster:
-    """The first shape a segment meets, like ``Space.segment_query_first`` but about four times
-    faster: pymunk builds a ``SegmentQueryInfo``, two ``Vec2d`` and looks the shape up on every
-    query; a sensor only needs how far along the hit is and, for shadows, which shape it was.
-
-    ``fast=False`` (or a pymunk without its cffi module) uses the public API instead.
-    """
-
-    def __init__(self, space: pymunk.Space, fast: bool = True) -> None:
-        self._space = space
-        cp_space = getattr(space, "_space", None)
-        self._fast = fast and _lib is not None and cp_space is not None
-        if self._fast:
-            assert _ffi is not None and _lib is not None
-            self._cp_space: Any = cp_space
-            self._cp_query: Any = _lib.cpSpaceSegmentQueryFirst
-            self._info: Any = _ffi.new("cpSegmentQueryInfo *")
-            self._null: Any = _ffi.NULL
-
-    def handle(self, shape: pymunk.Shape) -> object:
-        """What :meth:`first` returns for ``shape``, to compare hits against."""
-        return getattr(shape, "_shape", shape) if self._fast else shape
-
-    def first(
-        self,
-        start: tuple[float, float],
-        end: tuple[float, float],
-        shape_filter: pymunk.ShapeFilter,
-    ) -> tuple[float, object | None]:
-        """``(alpha, shape handle)`` of the first hit, alpha in [0, 1]; ``(1.0, None)`` if none."""
-        if self._fast:
-            info = self._info
-            hit = self._cp_query(self._cp_space, start, end, 0.0, shape_filter, info)
-            if hit == self._null:
-                return (1.0, None)
-            return (info.alpha, hit)
-        result = self._space.segment_query_first(start, end, 0.0, shape_filter)
-        if result is None:
-            return (1.0, None)
-        return (result.alpha, result.shape)
 
 
 def directional_response(off_axis_rad: float, half_width_rad: float) -> float:

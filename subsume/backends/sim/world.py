@@ -27,11 +27,7 @@ from typing import Any, Literal
 import numpy as np
 import pymunk
 
-try:
-    from pymunk._chipmunk_cffi import lib as _lib
-except ImportError:  # pragma: no cover - a pymunk without it gets the public API
-    _lib = None
-
+from subsume.backends.sim._chipmunk import BodyAccess, RayCaster, fast_space_step
 from subsume.backends.sim.sensors import (
     BULB_SIZE_M2,
     LAMP_GAIN_M2,
@@ -40,7 +36,6 @@ from subsume.backends.sim.sensors import (
     Floor,
     LampGeometry,
     NormalStream,
-    RayCaster,
 )
 from subsume.config.arena import ArenaConfig, Obstacle, Rock, Wall
 from subsume.config.robot import BodyConfig, clamp_power
@@ -66,18 +61,6 @@ _COLLISION_BUCKET = 2
 _COLLISION_WALL = 3
 _COLLISION_ROCK = 4
 _COLLISION_LAMP = 5
-
-
-def _position_of(body: pymunk.Body) -> pymunk.Vec2d:
-    return body.position
-
-
-def _angle_of(body: pymunk.Body) -> float:
-    return body.angle
-
-
-def _set_velocity_of(body: pymunk.Body, velocity: tuple[float, float]) -> None:
-    body.velocity = velocity
 
 
 def _gap_to_face(nx: float, ny: float, c: float) -> Callable[[float, float], float]:
@@ -636,38 +619,17 @@ class World:
 
     def _first_space_step(self, dt: float) -> None:
         # The first step goes through pymunk (it checks every body's mass once); later steps
-        # call chipmunk directly: pymunk's wrapper only adds queue handling for shapes added
-        # or removed inside callbacks, which this world never does. About 12% of a run.
+        # call chipmunk directly (see _chipmunk). About 12% of a run.
         self._space.step(dt)
-        if _lib is not None:
-            handle = self._space._space
-            step = _lib.cpSpaceStep
-
-            def fast(dt: float) -> None:
-                step(handle, dt)
-
-            self._space_step = fast
-        else:
-            self._space_step = self._space.step
+        self._space_step = fast_space_step(self._space)
 
     def _bind_body_accessors(self) -> None:
-        # pymunk's Body properties wrap one C call each in an assert and a new Vec2d; calling
-        # the C functions pymunk itself calls saves about 1 us of a 3 us step. Without pymunk's
-        # cffi module the public properties do the same job.
-        body_handle = getattr(self._body, "_body", None)
-        control_handle = getattr(self._control, "_body", None)
-        if _lib is not None and body_handle is not None and control_handle is not None:
-            self._body_handle: Any = body_handle
-            self._control_handle: Any = control_handle
-            self._get_position: Callable[[Any], Any] = _lib.cpBodyGetPosition
-            self._get_angle: Callable[[Any], float] = _lib.cpBodyGetAngle
-            self._set_velocity: Callable[[Any, tuple[float, float]], None] = _lib.cpBodySetVelocity
-        else:  # pragma: no cover - only without pymunk's cffi module
-            self._body_handle = self._body
-            self._control_handle = self._control
-            self._get_position = _position_of
-            self._get_angle = _angle_of
-            self._set_velocity = _set_velocity_of
+        body, control = BodyAccess(self._body), BodyAccess(self._control)
+        self._body_handle: Any = body.handle
+        self._control_handle: Any = control.handle
+        self._get_position: Callable[[Any], Any] = body.get_position
+        self._get_angle: Callable[[Any], float] = body.get_angle
+        self._set_velocity: Callable[[Any, tuple[float, float]], None] = control.set_velocity
 
     def _add_contact_handlers(self) -> None:
         space = self._space

@@ -7,11 +7,11 @@ from typing import Any
 import pymunk
 import pytest
 
+from subsume.backends.sim._chipmunk import RayCaster
 from subsume.backends.sim.sensors import (
     BULB_SIZE_M2,
     LIGHT_SENSOR_HEIGHT_M,
     NormalStream,
-    RayCaster,
     directional_response,
 )
 from subsume.backends.sim.world import World, derive_rng
