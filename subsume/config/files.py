@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from subsume.config.checks import stack_problems
 from subsume.config.loader import Document, read_document, validate_document
 from subsume.config.robot import RobotConfig
 from subsume.errors import ConfigError
@@ -19,8 +20,6 @@ def load_robot(path: str | Path) -> RobotConfig:
 
 def validate_robot(doc: Document) -> RobotConfig:
     """Check a robot file: its ``plugins:`` are imported first, so their types can be named."""
-    from subsume.stack import stack_problems
-
     import_file_plugins(doc)
     return validate_document(doc, RobotConfig, stack_problems)
 
