@@ -241,6 +241,8 @@ BEHAVIOURS: Registry[type[Behaviour]] = Registry(
         "proximity_avoid": "subsume.behaviours.proximity_avoid:ProximityAvoid",
         "bump_escape": "subsume.behaviours.bump_escape:BumpEscape",
         "wall_follow": "subsume.behaviours.wall_follow:WallFollow",
+        "line_follow": "subsume.behaviours.line_follow:LineFollow",
+        "obstacle_detour": "subsume.behaviours.obstacle_detour:ObstacleDetour",
     },
     _behaviour_type,
     "a subsume Behaviour subclass",
@@ -281,6 +283,7 @@ MISSIONS: Registry[type[MissionConfig]] = Registry(
     {
         "lamps": "subsume.missions.lamps:LampsMissionConfig",
         "explore": "subsume.missions.explore:ExploreMissionConfig",
+        "course": "subsume.missions.course:CourseMissionConfig",
         "none": "subsume.missions.base:NoMissionConfig",
     },
     _mission_type,

@@ -4,9 +4,20 @@ from __future__ import annotations
 
 from subsume.behaviours.bump_escape import BumpEscape
 from subsume.behaviours.light_seek import LightSeek
+from subsume.behaviours.line_follow import LineFollow
+from subsume.behaviours.obstacle_detour import ObstacleDetour
 from subsume.behaviours.proximity_avoid import ProximityAvoid
 from subsume.behaviours.random_walk import RandomWalk
 from subsume.behaviours.slip_recovery import SlipRecovery
 from subsume.behaviours.wall_follow import WallFollow
 
-__all__ = ["BumpEscape", "LightSeek", "ProximityAvoid", "RandomWalk", "SlipRecovery", "WallFollow"]
+__all__ = [
+    "BumpEscape",
+    "LightSeek",
+    "LineFollow",
+    "ObstacleDetour",
+    "ProximityAvoid",
+    "RandomWalk",
+    "SlipRecovery",
+    "WallFollow",
+]
