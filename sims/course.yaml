@@ -17,6 +17,7 @@
 #         0    0.5  1.4                     3.0  3.9  4.4
 name: course
 description: A closed taped loop with a bucket on the line and obstacles beside it.
+plugins: []
 size_m: [4.4, 3.4]
 wall_height_m: 0.15
 floor_reflectance: 0.8
