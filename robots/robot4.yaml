@@ -13,8 +13,10 @@ body:
 sensors:
   # Four light sensors on the front of the robot (+ angles are to the left).
   light: {kind: light, count: 4, angles_deg: [-50, -15, 15, 50], rate_hz: 20}
-  # Two optical rangefinders mounted high on the front: they see buckets, not rocks.
-  # Angled 30 degrees out, so that together they cover the body's width a little ahead.
+  # Two optical rangefinders mounted high on the front: they see buckets, not rocks. With no
+  # mount given, each sits on the front edge, looking out along its angle; 30 degrees out,
+  # so that together they cover the body's width a little ahead (narrower beams that see a
+  # bucket dead ahead at the threshold miss the ones beside the shoulders: docs/robot4.md).
   range: {kind: rangefinder, count: 2, angles_deg: [30, -30], mount_height_m: 0.30, rate_hz: 20}
   # Encoder on the passive wheel: it turns only when the robot really moves.
   encoder: {kind: wheel_encoder, ticks_per_m: 400, rate_hz: 10}
@@ -59,8 +61,9 @@ behaviours:
     type: light_seek
     priority: 20
     inputs: {light: light}
-    # The default arena's ambient light reads 0.15: a reading above 0.18 is a bulb in view.
-    params: {ambient: 0.18, contrast: 0.02, moves: [arc_right, forward, forward, arc_left]}
+    # Ambient light is estimated from the readings as the robot moves (docs/robot4.md, E):
+    # light 0.03 above it, with the sensors 0.02 apart, is a bulb in view, in any room.
+    params: {ambient: estimate, above_ambient: 0.03, contrast: 0.02, moves: [arc_right, forward, forward, arc_left]}
   - name: random_walk
     type: random_walk
     priority: 10

@@ -140,13 +140,14 @@ def test_pool_and_dask_give_identical_per_episode_results(
     [
         (
             ["--set", "behaviours.goal_seeking.params.ambiant=0.3"],
-            r"^--set behaviours.goal_seeking.params.ambiant=0.3: .*robot4.yaml:63:\d+:"
+            r"^--set behaviours.goal_seeking.params.ambiant=0.3: .*robot4.yaml:66:\d+:"
             r" behaviours.2.params.ambiant: unknown param for behaviour type 'light_seek'$",
         ),
         (
             ["--set", "behaviours.goal_seeking.params.ambient=bright"],
-            r"^--set behaviours.goal_seeking.params.ambient=bright: .*robot4.yaml:63:\d+:"
-            r" behaviours.2.params.ambient: Input should be a valid number",
+            r"^--set behaviours.goal_seeking.params.ambient=bright: .*robot4.yaml:66:\d+:"
+            r" behaviours.2.params.ambient: should be a number \(calibrated light units\) or"
+            r" 'estimate', not 'bright'$",
         ),
         (
             ["--set", "behaviours.seeker.priority=5"],
@@ -154,7 +155,7 @@ def test_pool_and_dask_give_identical_per_episode_results(
         ),
         (
             ["--sweep", "motor.duty.0.off_every=2,one"],
-            r"^--sweep motor.duty.0.off_every=one: .*robot4.yaml:35:\d+:"
+            r"^--sweep motor.duty.0.off_every=one: .*robot4.yaml:37:\d+:"
             r" motor.duty.0.off_every: Input should be a valid integer",
         ),
         (["--set", "body.radius_m"], r"^subsume: --set body.radius_m: expected FIELD.PATH=VALUE$"),

@@ -1,0 +1,42 @@
+"""robot4, one unchanged robot file, in rooms it was not tuned for: a few generated arenas.
+
+The full measure is ``bench/bench_robot4_arenas.py`` (50 tuning and 50 holdout arenas, with
+Wilson intervals, in docs/robot4.md); the suite runs a handful of holdout rooms, so that a
+change that breaks robot4 outside its own arena fails here.
+"""
+
+from __future__ import annotations
+
+import pytest
+from conftest import REPO
+
+from subsume.backends.sim.backend import SimBackend
+from subsume.config.files import load_robot
+from subsume.config.generate import HOLDOUT_FIRST_SEED, generate_arena
+from subsume.runtime import RunResult, Runtime
+from subsume.vtime import run_virtual
+
+ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")
+ROOMS = range(HOLDOUT_FIRST_SEED, HOLDOUT_FIRST_SEED + 6)
+
+
+@pytest.fixture(scope="module")
+def episodes() -> list[RunResult]:
+    out = []
+    for k, seed in enumerate(ROOMS):
+        arena = generate_arena(seed)
+        runtime = Runtime(ROBOT4, SimBackend(ROBOT4, arena, seed=k), seed=k)
+        out.append(run_virtual(runtime.run(300.0)))
+    return out
+
+
+def test_robot4_reaches_a_bulb_in_most_generated_rooms(episodes: list[RunResult]) -> None:
+    reached = [r.metrics["bulbs_reached"] >= 1 for r in episodes]
+    assert sum(reached) >= 5, [r.metrics for r in episodes]
+
+
+def test_robot4_is_not_trapped_and_keeps_off_the_buckets_in_generated_rooms(
+    episodes: list[RunResult],
+) -> None:
+    assert sum(r.metrics["trapped"] for r in episodes) <= 1, [r.metrics for r in episodes]
+    assert sum(r.metrics["bucket_contacts"] > 0 for r in episodes) <= 1
