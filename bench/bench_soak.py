@@ -200,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(f"iterations: {result.iterations} ({result.sim_time_s / HOUR_S:g} simulated h)")
     events = sum(result.event_counts.values())
-    bulbs = result.backend.get("bulbs_reached")
+    bulbs = result.metrics.get("bulbs_reached")  # robot4's lamps mission
     print(f"events: {events} (first {len(result.events)} kept in memory); bulbs reached: {bulbs}")
     print(f"wall time: {wall_s:.1f} s ({result.sim_time_s / wall_s:.0f}x real time, traced)")
     print(f"rss at start: {rss_start / MIB:.1f} MiB")

@@ -16,8 +16,8 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
@@ -30,6 +30,7 @@ if TYPE_CHECKING:  # the command line imports this module for every command: kee
     from subsume.batch.executors import EpisodeExecutor
     from subsume.batch.overrides import Override
     from subsume.batch.summary import Combination, CombinationSummary
+    from subsume.missions.base import Metric
 
 __all__ = ["BatchPlan", "add_parsers", "build_plan", "cmd_batch", "run_batch"]
 
@@ -45,8 +46,8 @@ def add_parsers(subparsers: Any) -> None:
         description=(
             "Run episodes with seeds S..S+N-1 for every combination of sweep values and"
             " arenas, on a local process pool or a Dask cluster, and summarise each"
-            " combination: success rate (at least one bulb) with a 95% Wilson interval,"
-            " median time to the first bulb, bucket-contact rate."
+            " combination over every metric the arena's mission declares: yes/no metrics"
+            " as a rate with a 95% Wilson interval, numbers as a mean and percentiles."
         ),
     )
     p.add_argument("config", type=Path, help="robot file")
@@ -125,6 +126,8 @@ class BatchPlan:
     behaviours: list[str]
     seeds: range
     duration_s: float
+    #: Every metric of every combination's mission, in order (for the metric columns).
+    metrics: dict[str, Metric] = field(default_factory=dict)
 
 
 def _arena_for(config_path: Path, cfg: Any) -> Path:
@@ -153,7 +156,7 @@ def build_plan(
     from subsume.backends.sim.config import sim_settings
     from subsume.batch.episodes import EpisodeSpec
     from subsume.batch.overrides import apply_overrides, combinations, parse_set, parse_sweep
-    from subsume.batch.summary import Combination
+    from subsume.batch.summary import Combination, Scoring
     from subsume.config.files import validate_arena, validate_robot
     from subsume.config.loader import Document, read_document
 
@@ -175,6 +178,7 @@ def build_plan(
     configs: list[dict[str, Any]] = []
     arena_data: list[dict[str, Any]] = []
     behaviours: dict[str, None] = {}
+    metrics: dict[str, Metric] = {}
     for overrides in combinations(set_overrides, sweep_list):
         try:
             odoc = apply_overrides(doc, overrides)
@@ -195,12 +199,18 @@ def build_plan(
                 line = adoc.problem(("start",), str(exc))
                 problems.append(f"{where}: {line}" if where else line)
                 continue
+            mission = arena_cfg.mission.create(arena_cfg, cfg)
+            problems.extend(
+                p for p in _metric_problems(adoc, mission.METRICS, metrics) if p not in problems
+            )
+            metrics.update((k, m) for k, m in mission.METRICS.items() if k not in metrics)
             combos.append(
                 Combination(
                     id=len(combos),
                     overrides=_as_dict(overrides),
                     swept=_as_dict([o for o in overrides if o.option == "--sweep"]),
                     arena=_label(path),
+                    scoring=Scoring.of(mission),
                 )
             )
             configs.append(odoc.data)
@@ -221,7 +231,35 @@ def build_plan(
         for c in combos
         for s in seeds
     ]
-    return BatchPlan(config_path, combos, specs, list(behaviours), seeds, duration_s)
+    return BatchPlan(config_path, combos, specs, list(behaviours), seeds, duration_s, metrics)
+
+
+def _metric_problems(
+    adoc: Any, declared: Mapping[str, Metric], seen: Mapping[str, Metric]
+) -> list[str]:
+    """Metrics that cannot each have a result column: a reserved name, or one name with two
+    kinds in two arenas' missions."""
+    from subsume.batch.summary import reserved_metric_name
+
+    out = []
+    for name, m in declared.items():
+        if reserved_metric_name(name):
+            out.append(
+                adoc.problem(
+                    ("mission",),
+                    f"metric '{name}' would clash with a result column of that name;"
+                    " rename it in the mission",
+                )
+            )
+        elif name in seen and seen[name].kind != m.kind:
+            out.append(
+                adoc.problem(
+                    ("mission",),
+                    f"metric '{name}' is a {m.kind} here but a {seen[name].kind} in another"
+                    " arena's mission; one batch needs one kind per name",
+                )
+            )
+    return out
 
 
 def _as_dict(overrides: Sequence[Override]) -> dict[str, Any]:
@@ -304,7 +342,8 @@ def run_batch(
     from subsume.batch.summary import ResultWriter, columns, summarize
 
     stop = stop if stop is not None else threading.Event()
-    writer = ResultWriter(out, columns(plan.behaviours)) if out is not None else None
+    kinds = {name: m.kind for name, m in plan.metrics.items()}
+    writer = ResultWriter(out, columns(plan.behaviours, kinds), kinds) if out is not None else None
     results: list[EpisodeResult] = []
     errors = 0
     bar = _Progress(len(plan.specs)) if progress else None
@@ -410,5 +449,8 @@ def _summary_json(plan: BatchPlan, outcome: BatchOutcome, out: Path | None) -> d
         "wall_time_s": round(outcome.wall_time_s, 3),
         "episodes_per_s": round(done / outcome.wall_time_s, 3) if outcome.wall_time_s else None,
         "out": str(out) if out is not None else None,
+        "metrics": {
+            name: {"kind": m.kind, "description": m.description} for name, m in plan.metrics.items()
+        },
         "combinations": [s.to_json() for s in outcome.summaries],
     }

@@ -10,7 +10,10 @@ from __future__ import annotations
 import signal
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from subsume.missions.base import MetricValue
 
 __all__ = [
     "EpisodeResult",
@@ -42,17 +45,16 @@ class EpisodeSpec:
 
 @dataclass
 class EpisodeResult:
-    """What one episode did; ``error`` is set (and the counts are zero) when it failed."""
+    """What one episode did; ``error`` is set (and ``metrics`` is empty) when it failed."""
 
     combination: int
     seed: int
     arena: str
     overrides: dict[str, Any]
-    bulbs_reached: int = 0
-    bucket_contacts: int = 0
-    stuck_events: int = 0
-    #: Virtual seconds from the start to the first bulb reached; None if none was.
-    first_bulb_s: float | None = None
+    #: What the arena's mission scored, by metric name (``RunResult.metrics``).
+    metrics: dict[str, MetricValue] = field(default_factory=dict)
+    #: Each metric's kind (``bool``, ``count``, ``seconds``, ``fraction``, ``number``).
+    metric_kinds: dict[str, str] = field(default_factory=dict)
     sim_time_s: float = 0.0
     #: Fraction of control iterations each behaviour won (``none``: nobody proposed).
     control_share: dict[str, float] = field(default_factory=dict)
@@ -113,16 +115,13 @@ def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
     runtime = Runtime(config, backend, seed=spec.seed)
     result = run_virtual(runtime.run(spec.duration_s))
     out = result.to_json()
-    first = result.first("bulb_reached")
     return EpisodeResult(
         combination=spec.combination,
         seed=spec.seed,
         arena=spec.arena,
         overrides=dict(spec.overrides),
-        bulbs_reached=int(out["bulbs_reached"]),
-        bucket_contacts=int(out["bucket_contacts"]),
-        stuck_events=int(out["stuck_events"]),
-        first_bulb_s=None if first is None else round(first, 6),
+        metrics=dict(result.metrics),
+        metric_kinds=dict(result.metric_kinds),
         sim_time_s=round(result.sim_time_s, 6),
         control_share=dict(out["control_share"]),
         behaviour_failures=dict(result.failures),

@@ -14,22 +14,30 @@ import math
 import os
 import statistics
 import tempfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from subsume.batch.episodes import EpisodeResult
 from subsume.batch.overrides import format_value
 from subsume.errors import UsageError
 
+if TYPE_CHECKING:
+    from subsume.missions.base import Mission
+
 __all__ = [
     "Combination",
     "CombinationSummary",
+    "MetricStats",
     "ResultWriter",
+    "Scoring",
     "columns",
+    "format_cell",
     "format_table",
+    "metric_kinds",
+    "metric_stats",
     "read_results",
     "result_row",
     "row_result",
@@ -65,6 +73,30 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
 
 
 @dataclass(frozen=True)
+class Scoring:
+    """What a combination's mission scores: its metrics' kinds, which one is success, aliases.
+
+    Taken from the mission class (:class:`subsume.missions.base.Mission`), so the batch knows
+    the metrics before the first episode runs (the result file's columns).
+    """
+
+    #: Every metric the mission declares, name -> kind, in the mission's order.
+    metrics: dict[str, str] = field(default_factory=dict)
+    #: The bool metric that counts as success (None: the mission has none).
+    success: str | None = None
+    #: Extra JSON keys, each one statistic of one metric: ``{key: (metric, statistic)}``.
+    aliases: dict[str, tuple[str, str]] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, mission: Mission) -> Scoring:
+        return cls(
+            metrics={name: m.kind for name, m in mission.METRICS.items()},
+            success=mission.SUCCESS,
+            aliases=dict(mission.SUMMARY_ALIASES),
+        )
+
+
+@dataclass(frozen=True)
 class Combination:
     """One combination of sweep values and arena: a group of episodes, one per seed."""
 
@@ -74,6 +106,8 @@ class Combination:
     #: Only the swept ones: what tells this combination from the others.
     swept: dict[str, Any]
     arena: str
+    #: What the arena's mission scores (empty: take the kinds from the results).
+    scoring: Scoring = field(default_factory=Scoring)
 
     def label(self, with_arena: bool = False) -> str:
         parts = [f"{k}={format_value(v)}" for k, v in self.swept.items()]
@@ -82,44 +116,103 @@ class Combination:
         return " ".join(parts) or "(as configured)"
 
 
+@dataclass(frozen=True)
+class MetricStats:
+    """One metric over a combination's episodes that did not fail.
+
+    ``n`` episodes had a value and ``none`` had None (a ``first_bulb_s`` where no bulb was
+    reached); the statistics are over the ``n``. A ``bool`` metric has ``true`` (how many
+    were true), ``rate`` and its 95% Wilson interval ``ci95``; any other kind has ``mean``
+    and the quantiles ``p10``, ``p50`` (the median), ``p90``. Each is None without values.
+
+    >>> metric_stats("count", [1, 2, None, 3]).to_json()
+    {'kind': 'count', 'n': 3, 'none': 1, 'mean': 2.0, 'p10': 1.2, 'p50': 2.0, 'p90': 2.8}
+    """
+
+    kind: str
+    n: int = 0
+    none: int = 0
+    true: int | None = None
+    rate: float | None = None
+    ci95: tuple[float, float] | None = None
+    mean: float | None = None
+    p10: float | None = None
+    p50: float | None = None
+    p90: float | None = None
+
+    def statistic(self, name: str) -> Any:
+        """One statistic by name, as :meth:`to_json` writes it."""
+        return self.to_json().get(name)
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"kind": self.kind, "n": self.n, "none": self.none}
+        if self.kind == "bool":
+            out.update(true=self.true, rate=_round(self.rate), ci95=_round_pair(self.ci95))
+        else:
+            out.update(
+                mean=_round(self.mean), p10=_round(self.p10), p50=_round(self.p50),
+                p90=_round(self.p90),
+            )  # fmt: skip
+        return out
+
+
+def metric_stats(kind: str, values: Iterable[Any]) -> MetricStats:
+    """The statistics of one metric's values (None values are counted, not used)."""
+    given = list(values)
+    present = [v for v in given if v is not None]
+    n, none = len(present), len(given) - len(present)
+    if kind == "bool":
+        true = sum(1 for v in present if v)
+        if not n:
+            return MetricStats(kind, n, none, true=0)
+        return MetricStats(kind, n, none, true=true, rate=true / n, ci95=wilson_interval(true, n))
+    if not n:
+        return MetricStats(kind, n, none)
+    xs = [float(v) for v in present]
+    # "inclusive": linear between the order statistics (numpy's default); p50 is the median.
+    q = statistics.quantiles(xs, n=10, method="inclusive") if n > 1 else [xs[0]] * 9
+    return MetricStats(kind, n, none, mean=statistics.fmean(xs), p10=q[0], p50=q[4], p90=q[8])
+
+
 @dataclass
 class CombinationSummary:
-    """Statistics of one combination's episodes (failed episodes are left out of the rates)."""
+    """Statistics of one combination's episodes (failed episodes are left out of them)."""
 
     combination: Combination
     episodes: int = 0
     errors: int = 0
-    successes: int = 0
-    success_rate: float | None = None
-    success_ci95: tuple[float, float] | None = None
-    median_first_bulb_s: float | None = None
-    bucket_contact_episodes: int = 0
-    bucket_contact_rate: float | None = None
-    bucket_contact_ci95: tuple[float, float] | None = None
-    mean_bulbs: float | None = None
-    mean_stuck_events: float | None = None
+    #: Every metric of the mission (and any other the results carry), in order.
+    metrics: dict[str, MetricStats] = field(default_factory=dict)
     mean_control_share: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def success(self) -> MetricStats | None:
+        """The statistics of the mission's success metric, if it declares one."""
+        name = self.combination.scoring.success
+        return None if name is None else self.metrics.get(name)
 
     def to_json(self) -> dict[str, Any]:
         c = self.combination
-        return {
+        success = self.success
+        out: dict[str, Any] = {
             "combination": c.id,
             "overrides": c.overrides,
             "swept": c.swept,
             "arena": c.arena,
             "episodes": self.episodes,
             "errors": self.errors,
-            "successes": self.successes,
-            "success_rate": _round(self.success_rate),
-            "success_ci95": _round_pair(self.success_ci95),
-            "median_first_bulb_s": _round(self.median_first_bulb_s),
-            "bucket_contact_episodes": self.bucket_contact_episodes,
-            "bucket_contact_rate": _round(self.bucket_contact_rate),
-            "bucket_contact_ci95": _round_pair(self.bucket_contact_ci95),
-            "mean_bulbs": _round(self.mean_bulbs),
-            "mean_stuck_events": _round(self.mean_stuck_events),
-            "mean_control_share": {k: round(v, 6) for k, v in self.mean_control_share.items()},
+            "success_metric": c.scoring.success,
+            "successes": None if success is None else success.true,
+            "success_rate": None if success is None else _round(success.rate),
+            "success_ci95": None if success is None else _round_pair(success.ci95),
+            "metrics": {name: m.to_json() for name, m in self.metrics.items()},
         }
+        for key, (metric, stat) in c.scoring.aliases.items():
+            if key not in out:
+                m = self.metrics.get(metric)
+                out[key] = None if m is None else m.statistic(stat)
+        out["mean_control_share"] = {k: round(v, 6) for k, v in self.mean_control_share.items()}
+        return out
 
 
 def _round(x: float | None) -> float | None:
@@ -141,19 +234,16 @@ def summarize(
     for c in combinations:
         rs = by_id[c.id]
         ok = [r for r in rs if r.error is None]
+        kinds = dict(c.scoring.metrics)
+        for r in ok:
+            for name, kind in r.metric_kinds.items():
+                kinds.setdefault(name, kind)
         s = CombinationSummary(c, episodes=len(rs), errors=len(rs) - len(ok))
+        s.metrics = {
+            name: metric_stats(kind, (r.metrics.get(name) for r in ok))
+            for name, kind in kinds.items()
+        }
         if ok:
-            n = len(ok)
-            s.successes = sum(1 for r in ok if r.bulbs_reached >= 1)
-            s.success_rate = s.successes / n
-            s.success_ci95 = wilson_interval(s.successes, n)
-            firsts = [r.first_bulb_s for r in ok if r.first_bulb_s is not None]
-            s.median_first_bulb_s = statistics.median(firsts) if firsts else None
-            s.bucket_contact_episodes = sum(1 for r in ok if r.bucket_contacts >= 1)
-            s.bucket_contact_rate = s.bucket_contact_episodes / n
-            s.bucket_contact_ci95 = wilson_interval(s.bucket_contact_episodes, n)
-            s.mean_bulbs = statistics.fmean(r.bulbs_reached for r in ok)
-            s.mean_stuck_events = statistics.fmean(r.stuck_events for r in ok)
             names = sorted({k for r in ok for k in r.control_share})
             s.mean_control_share = {
                 k: statistics.fmean(r.control_share.get(k, 0.0) for r in ok) for k in names
@@ -166,39 +256,47 @@ def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.0f}%"
 
 
+def format_cell(m: MetricStats | None) -> str:
+    """One metric of one combination as the table shows it.
+
+    ``bool``: the rate and its 95% interval, ``65% (43-82%)``; other kinds: the mean
+    (``3.20``, ``14.1 s``, ``41%`` for a fraction), with ``n=K`` when only K episodes had a
+    value. The quantiles are in the ``--json`` summary (the table stays narrow enough to read).
+
+    >>> format_cell(metric_stats("seconds", [10.0, 20.0, None]))
+    '15.0 s n=2'
+    """
+    if m is None or not m.n:
+        return "-"
+    if m.kind == "bool":
+        assert m.ci95 is not None
+        cell = f"{_pct(m.rate)} ({_pct(m.ci95[0]).rstrip('%')}-{_pct(m.ci95[1])})"
+    else:
+        assert m.mean is not None
+        if m.kind == "fraction":
+            cell = _pct(m.mean)
+        elif m.kind == "seconds":
+            cell = f"{m.mean:.1f} s"
+        else:
+            cell = f"{m.mean:.2f}"
+    return f"{cell} n={m.n}" if m.none else cell
+
+
 def format_table(summaries: Sequence[CombinationSummary]) -> str:
-    """The summaries as an aligned text table, one combination a line."""
+    """The summaries as an aligned text table: one combination a line, one metric a column."""
     arenas = {s.combination.arena for s in summaries}
     with_arena = len(arenas) > 1
-    header = [
-        "#",
-        "combination",
-        "episodes",
-        "success",
-        "95% CI",
-        "1st bulb (median)",
-        "bulbs (mean)",
-        "bucket contact",
-    ]
+    metrics = [*dict.fromkeys(name for s in summaries for name in s.metrics)]
+    header = ["#", "combination", "episodes", *metrics]
     if any(s.errors for s in summaries):
         header.append("errors")
     rows = [header]
     for s in summaries:
-        ci = (
-            "-"
-            if s.success_ci95 is None
-            else f"{_pct(s.success_ci95[0])}-{_pct(s.success_ci95[1])}"
-        )
-        first = "-" if s.median_first_bulb_s is None else f"{s.median_first_bulb_s:.1f} s"
         row = [
             str(s.combination.id),
             s.combination.label(with_arena),
             str(s.episodes),
-            _pct(s.success_rate),
-            ci,
-            first,
-            "-" if s.mean_bulbs is None else f"{s.mean_bulbs:.2f}",
-            _pct(s.bucket_contact_rate),
+            *(format_cell(s.metrics.get(name)) for name in metrics),
         ]
         if len(header) > len(row):
             row.append(str(s.errors))
@@ -217,48 +315,70 @@ def format_table(summaries: Sequence[CombinationSummary]) -> str:
 
 # --- result files -------------------------------------------------------------------------
 
-_FIXED_HEAD = [
-    "combination",
-    "overrides",
-    "seed",
-    "arena",
-    "bulbs_reached",
-    "bucket_contacts",
-    "stuck_events",
-    "first_bulb_s",
-    "sim_time_s",
-]
-_FIXED_TAIL = ["behaviour_failures", "wall_time_s", "error"]
-_INT = {"combination", "seed", "bulbs_reached", "bucket_contacts", "stuck_events"}
-_FLOAT = {"first_bulb_s", "sim_time_s", "wall_time_s"}
+_FIXED_HEAD = ["combination", "overrides", "seed", "arena"]
+_FIXED_TAIL = ["sim_time_s"]
+_FIXED_END = ["metric_kinds", "behaviour_failures", "wall_time_s", "error"]
+#: Column names a metric may not take (nor may it start with SHARE_PREFIX).
+RESERVED_COLUMNS = frozenset([*_FIXED_HEAD, *_FIXED_TAIL, *_FIXED_END])
+_INT = {"combination", "seed"}
+_FLOAT = {"sim_time_s", "wall_time_s"}
+_TEXT = {"overrides", "arena", "metric_kinds", "behaviour_failures"}
 
 
-def columns(behaviours: Sequence[str]) -> list[str]:
-    """The result columns for a batch whose stacks have these behaviour names."""
+def reserved_metric_name(name: str) -> bool:
+    """Whether a metric of this name would clash with a result file's own columns."""
+    return name in RESERVED_COLUMNS or name.startswith(SHARE_PREFIX)
+
+
+def columns(behaviours: Sequence[str], metrics: Iterable[str] = ()) -> list[str]:
+    """The result columns for a batch whose stacks have these behaviour names and whose
+    missions report these metrics (one plain-named column each)."""
     names = [*dict.fromkeys([*behaviours, "none"])]
-    return [*_FIXED_HEAD, *(SHARE_PREFIX + n for n in names), *_FIXED_TAIL]
+    clash = [m for m in metrics if reserved_metric_name(m)]
+    if clash:
+        raise ValueError(f"metric names clash with result columns: {', '.join(clash)}")
+    return [
+        *_FIXED_HEAD,
+        *dict.fromkeys(metrics),
+        *_FIXED_TAIL,
+        *(SHARE_PREFIX + n for n in names),
+        *_FIXED_END,
+    ]
 
 
 def result_row(r: EpisodeResult, cols: Sequence[str]) -> dict[str, Any]:
-    """A result as one row: ``overrides`` and ``behaviour_failures`` as JSON text."""
-    row: dict[str, Any] = {
-        "combination": r.combination,
-        "overrides": json.dumps(r.overrides, sort_keys=False, default=str),
-        "seed": r.seed,
-        "arena": r.arena,
-        "bulbs_reached": r.bulbs_reached,
-        "bucket_contacts": r.bucket_contacts,
-        "stuck_events": r.stuck_events,
-        "first_bulb_s": r.first_bulb_s,
-        "sim_time_s": r.sim_time_s,
-        "behaviour_failures": json.dumps(r.behaviour_failures) if r.behaviour_failures else "",
-        "wall_time_s": round(r.wall_time_s, 6),
-        "error": r.error,
-    }
+    """A result as one row: ``overrides``, ``metric_kinds`` and ``behaviour_failures`` as
+    JSON text, each metric in its own column (empty where this episode's mission has none)."""
+    row: dict[str, Any] = {c: None for c in cols}
+    row.update(
+        combination=r.combination,
+        overrides=json.dumps(r.overrides, sort_keys=False, default=str),
+        seed=r.seed,
+        arena=r.arena,
+        sim_time_s=r.sim_time_s,
+        metric_kinds=json.dumps(r.metric_kinds) if r.metric_kinds else "",
+        behaviour_failures=json.dumps(r.behaviour_failures) if r.behaviour_failures else "",
+        wall_time_s=round(r.wall_time_s, 6),
+        error=r.error,
+    )
     for c in cols:
         if c.startswith(SHARE_PREFIX):
             row[c] = r.control_share.get(c.removeprefix(SHARE_PREFIX))
+    for name, value in r.metrics.items():
+        if name in row:
+            row[name] = value
     return row
+
+
+def _metric_value(kind: str, value: Any) -> Any:
+    """A metric as read back: typed already (Parquet) or the text of a CSV cell."""
+    if value is None or not isinstance(value, str):
+        return value
+    if kind == "bool":
+        return value == "True"
+    if kind == "count":
+        return int(value)
+    return float(value)
 
 
 def row_result(row: dict[str, Any]) -> EpisodeResult:
@@ -269,15 +389,14 @@ def row_result(row: dict[str, Any]) -> EpisodeResult:
         if k.startswith(SHARE_PREFIX) and v is not None
     }
     failures = row.get("behaviour_failures") or ""
+    kinds: dict[str, str] = json.loads(row.get("metric_kinds") or "{}")
     return EpisodeResult(
         combination=int(row["combination"]),
         seed=int(row["seed"]),
         arena=str(row["arena"]),
         overrides=json.loads(row["overrides"] or "{}"),
-        bulbs_reached=int(row["bulbs_reached"]),
-        bucket_contacts=int(row["bucket_contacts"]),
-        stuck_events=int(row["stuck_events"]),
-        first_bulb_s=None if row["first_bulb_s"] is None else float(row["first_bulb_s"]),
+        metrics={name: _metric_value(kind, row.get(name)) for name, kind in kinds.items()},
+        metric_kinds=kinds,
         sim_time_s=float(row["sim_time_s"]),
         control_share=shares,
         behaviour_failures=json.loads(failures) if failures else {},
@@ -302,7 +421,7 @@ def _csv_value(v: Any) -> str:
 
 
 def _from_csv(col: str, text: str) -> Any:
-    if text == "" and col not in ("overrides", "arena", "behaviour_failures"):
+    if text == "" and col not in _TEXT:
         return None
     if col in _INT:
         return int(text)
@@ -316,21 +435,42 @@ def _pyarrow() -> tuple[Any, Any]:
     return importlib.import_module("pyarrow"), importlib.import_module("pyarrow.parquet")
 
 
-def _arrow_schema(cols: Sequence[str]) -> Any:
+def _arrow_schema(cols: Sequence[str], metrics: Mapping[str, str]) -> Any:
     pa, _ = _pyarrow()
+    by_kind = {"bool": pa.bool_(), "count": pa.int64()}
 
     def kind(c: str) -> Any:
         if c in _INT:
             return pa.int64()
         if c in _FLOAT or c.startswith(SHARE_PREFIX):
             return pa.float64()
+        if c in metrics:
+            return by_kind.get(metrics[c], pa.float64())
         return pa.string()
 
     return pa.schema([pa.field(c, kind(c)) for c in cols])
 
 
-def write_results(path: Path, results: Sequence[EpisodeResult], cols: Sequence[str]) -> None:
-    """Write ``results`` to ``path`` (CSV or Parquet by extension), atomically."""
+def metric_kinds(results: Iterable[EpisodeResult]) -> dict[str, str]:
+    """Every metric the results carry, name -> kind, in first-seen order."""
+    kinds: dict[str, str] = {}
+    for r in results:
+        for name, kind in r.metric_kinds.items():
+            kinds.setdefault(name, kind)
+    return kinds
+
+
+def write_results(
+    path: Path,
+    results: Sequence[EpisodeResult],
+    cols: Sequence[str],
+    metrics: Mapping[str, str] | None = None,
+) -> None:
+    """Write ``results`` to ``path`` (CSV or Parquet by extension), atomically.
+
+    ``metrics`` (name -> kind) types a Parquet file's metric columns; by default the kinds
+    the results carry.
+    """
     fmt = output_format(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
@@ -346,8 +486,9 @@ def write_results(path: Path, results: Sequence[EpisodeResult], cols: Sequence[s
         else:
             os.close(fd)
             pa, pq = _pyarrow()
+            kinds = metric_kinds(results) if metrics is None else metrics
             rows = [result_row(r, cols) for r in results]
-            table = pa.Table.from_pylist(rows, schema=_arrow_schema(cols))
+            table = pa.Table.from_pylist(rows, schema=_arrow_schema(cols, kinds))
             pq.write_table(table, tmp)
         os.replace(tmp, path)
     except BaseException:
@@ -376,9 +517,12 @@ class ResultWriter:
     closed: it is written whole by :meth:`finish` (also when the batch is interrupted).
     """
 
-    def __init__(self, path: Path, cols: Sequence[str]) -> None:
+    def __init__(
+        self, path: Path, cols: Sequence[str], metrics: Mapping[str, str] | None = None
+    ) -> None:
         self.path = path
         self.cols = list(cols)
+        self.metrics = None if metrics is None else dict(metrics)
         self.format = output_format(path)
         self._file: TextIO | None = None
         self._csv: Any = None
@@ -403,7 +547,7 @@ class ResultWriter:
     def finish(self, results: Sequence[EpisodeResult]) -> None:
         """Replace the file with ``results`` in (combination, seed) order."""
         self._close()
-        write_results(self.path, sorted(results, key=lambda r: r.key), self.cols)
+        write_results(self.path, sorted(results, key=lambda r: r.key), self.cols, self.metrics)
 
     def _close(self) -> None:
         if self._file is not None:

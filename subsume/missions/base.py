@@ -60,6 +60,13 @@ class Mission(abc.ABC):
     METRICS: ClassVar[Mapping[str, Metric]] = {}
     #: Whether :meth:`on_iteration` needs the robot's true pose (only simulated runs have it).
     needs_pose: ClassVar[bool] = False
+    #: The ``bool`` metric that says whether an episode succeeded, for ``batch`` summaries
+    #: (``successes``, ``success_rate``, ``success_ci95``); None: no such notion.
+    SUCCESS: ClassVar[str | None] = None
+    #: Extra keys of a ``batch --json`` combination, each a statistic of one metric:
+    #: ``{key: (metric, statistic)}`` (statistics: see :class:`subsume.batch.summary.MetricStats`).
+    #: For names that scripts relied on before metrics were generic.
+    SUMMARY_ALIASES: ClassVar[Mapping[str, tuple[str, str]]] = {}
 
     def on_event(self, event: BackendEvent) -> None:
         """Called for every event of the run, in order."""

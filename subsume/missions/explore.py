@@ -66,6 +66,7 @@ class ExploreMission(Mission):
         "collisions": Metric("count", "contacts with anything"),
     }
     needs_pose: ClassVar[bool] = True
+    SUCCESS: ClassVar[str | None] = "all_rooms"
 
     def __init__(self, config: ExploreMissionConfig, size_m: tuple[float, float]) -> None:
         self._rooms = config.rooms

@@ -47,6 +47,16 @@ class LampsMission(Mission):
         "trapped": Metric("bool", "trapped at least once"),
     }
     needs_pose: ClassVar[bool] = True
+    SUCCESS: ClassVar[str | None] = "reached_bulb"
+    #: ``batch --json`` keys from before metrics were generic (docs/batch.md).
+    SUMMARY_ALIASES: ClassVar[dict[str, tuple[str, str]]] = {
+        "median_first_bulb_s": ("first_bulb_s", "p50"),
+        "bucket_contact_episodes": ("touched_bucket", "true"),
+        "bucket_contact_rate": ("touched_bucket", "rate"),
+        "bucket_contact_ci95": ("touched_bucket", "ci95"),
+        "mean_bulbs": ("bulbs_reached", "mean"),
+        "mean_stuck_events": ("stuck_events", "mean"),
+    }
 
     def __init__(self, config: LampsMissionConfig, end_after_bulbs: int | None) -> None:
         self._end_after = end_after_bulbs

@@ -26,6 +26,8 @@ from subsume.batch.episodes import EpisodeResult, run_episode
 from subsume.batch.executors import DaskExecutor, chunk_size
 from subsume.batch.summary import (
     Combination,
+    Scoring,
+    format_table,
     read_results,
     summarize,
     wilson_interval,
@@ -34,8 +36,12 @@ from subsume.batch.summary import (
 from subsume.behaviour import Inputs, derive_rng
 from subsume.behaviours.random_walk import RandomWalk, RandomWalkParams
 from subsume.cli import main
+from subsume.missions.base import Metric
+from subsume.missions.explore import ExploreMission
+from subsume.missions.lamps import LampsMission, LampsMissionConfig
 
 ROBOT4 = REPO / "robots" / "robot4.yaml"
+WALLFOLLOWER = REPO / "robots" / "wallfollower.yaml"
 
 
 class CrashingWalkParams(RandomWalkParams):
@@ -123,7 +129,10 @@ def test_pool_and_dask_give_identical_per_episode_results(
         assert r.sim_time_s == pytest.approx(20.0)
         assert sum(r.control_share.values()) == pytest.approx(1.0, abs=1e-5)
         assert r.wall_time_s > 0
-    assert len({(r.stuck_events, r.first_bulb_s) for r in pool}) > 1  # seeds differ
+    # The mission's metrics travel with each result, with their kinds.
+    assert list(pool[0].metrics) == list(LampsMission.METRICS)
+    assert pool[0].metric_kinds["reached_bulb"] == "bool"
+    assert len({(r.metrics["stuck_events"], r.metrics["first_bulb_s"]) for r in pool}) > 1
 
 
 @pytest.mark.parametrize(
@@ -218,7 +227,8 @@ def test_an_episode_that_fails_is_reported_and_the_batch_completes(
     rows = read_results(out)
     assert [r.seed for r in rows] == [0, 1, 2]
     assert rows[1].error == "RuntimeError: cannot build at seed 1"
-    assert rows[1].bulbs_reached == 0
+    assert rows[1].metrics == {}
+    assert list(rows[0].metrics) == list(LampsMission.METRICS)
     assert rows[0].error is None and rows[2].error is None
     assert rows[0].sim_time_s == pytest.approx(10.0)
 
@@ -323,15 +333,89 @@ def test_the_summary_table(capsys: pytest.CaptureFixture[str]) -> None:
     assert out[2].split()[:3] == ["0", "behaviours.goal_seeking.params.ambient=0.18", "2"]
     assert out[3].split()[:3] == ["1", "behaviours.goal_seeking.params.ambient=0.2", "2"]
     assert out[4].startswith("4 episodes in")
+    assert out[1].split()[3:] == list(LampsMission.METRICS)
+
+
+def test_the_wall_follower_runs_in_a_batch_and_is_scored_by_its_mission(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "walls.csv"
+    args = ["batch", str(WALLFOLLOWER), "--episodes", "2", "--duration", "30", "--workers", "2"]
+    assert main([*args, "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert list(summary["metrics"]) == list(ExploreMission.METRICS)
+    (combo,) = summary["combinations"]
+    assert Path(combo["arena"]).name == "maze.yaml"
+    assert list(combo["metrics"]) == list(ExploreMission.METRICS)
+    assert combo["success_metric"] == "all_rooms"
+    assert combo["metrics"]["all_rooms"]["kind"] == "bool"
+    assert combo["metrics"]["coverage"]["n"] == 2
+    assert 0 < combo["metrics"]["coverage"]["mean"] < 1
+    assert "bucket_contact_rate" not in combo  # robot4's names belong to robot4's mission
+    rows = read_results(out)
+    assert [r.error for r in rows] == [None, None]
+    assert all(set(r.metrics) == set(ExploreMission.METRICS) for r in rows)
+    assert all(r.metrics["rooms_visited"] >= 1 for r in rows)  # it starts in a room
+    assert "follow_wall" in rows[0].control_share
+
+
+def test_arenas_with_different_missions_give_every_missions_metrics(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "mixed.csv"
+    sims = REPO / "sims"
+    args = batch("--episodes", 1, "--duration", 5, "--workers", 2, "--out", out, "--json",
+                 "--arena", sims / "arena.yaml", "--arena", sims / "maze.yaml")  # fmt: skip
+    assert main(args) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert list(summary["metrics"]) == [*LampsMission.METRICS, *ExploreMission.METRICS]
+    lamps, explore = summary["combinations"]
+    assert list(lamps["metrics"]) == list(LampsMission.METRICS)
+    assert lamps["success_metric"] == "reached_bulb" and "bucket_contact_rate" in lamps
+    assert list(explore["metrics"]) == list(ExploreMission.METRICS)
+    with out.open() as f:
+        header = next(csv.reader(f))
+    assert header[4 : 4 + len(summary["metrics"])] == list(summary["metrics"])
+    a, b = read_results(out)
+    assert (set(a.metrics), set(b.metrics)) == (
+        set(LampsMission.METRICS),
+        set(ExploreMission.METRICS),
+    )
+
+
+def test_a_metric_named_like_a_result_column_is_refused_before_any_episode_runs(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    metrics = {**LampsMission.METRICS, "seed": Metric("number", "clashes with the seed column")}
+    monkeypatch.setattr(LampsMission, "METRICS", metrics)
+    assert main(batch("--episodes", 1, "--duration", 1)) == 2
+    err = capsys.readouterr().err.strip()
+    assert re.match(r"^.*arena.yaml:\d+:\d+: mission: metric 'seed' would clash with a result"
+                    r" column of that name; rename it in the mission$", err), err  # fmt: skip
+
+
+LAMPS: dict[str, str] = {name: m.kind for name, m in LampsMission.METRICS.items()}
+EXPLORE: dict[str, str] = {name: m.kind for name, m in ExploreMission.METRICS.items()}
+
+
+def _lamps(bulbs: int, first: float | None = None, buckets: int = 0) -> dict[str, Any]:
+    return {"bulbs_reached": bulbs, "reached_bulb": bulbs > 0, "first_bulb_s": first,
+            "bucket_contacts": buckets, "touched_bucket": buckets > 0, "stuck_events": 1,
+            "trapped_events": 0, "trapped": False}  # fmt: skip
 
 
 def _results() -> list[EpisodeResult]:
+    explore = {"rooms_visited": 3, "all_rooms": False, "coverage": 0.4375, "stalls": 0,
+               "collisions": 2}  # fmt: skip
     return [
-        EpisodeResult(0, 3, "sims/arena.yaml", {"a.b": [25, -25], "c": "x"}, 2, 1, 4, 12.5, 60.0,
+        EpisodeResult(0, 3, "sims/arena.yaml", {"a.b": [25, -25], "c": "x"},
+                      _lamps(2, 12.5, 1), LAMPS, 60.0,
                       {"seek": 0.75, "walk": 0.25, "none": 0.0}, {}, 0.125),
-        EpisodeResult(1, 4, "sims/open.yaml", {"a.b": 0.1}, 0, 0, 0, None, 60.0,
+        EpisodeResult(1, 4, "sims/maze.yaml", {"a.b": 0.1}, explore, EXPLORE, 60.0,
                       {"walk": 1.0, "none": 0.0}, {"seek": "ValueError: x, y"}, 0.5),
-        EpisodeResult(1, 5, "sims/open.yaml", {"a.b": 0.1}, wall_time_s=0.01,
+        EpisodeResult(0, 4, "sims/arena.yaml", {"a.b": [25, -25], "c": "x"}, _lamps(0), LAMPS,
+                      60.0, {"seek": 0.0, "walk": 1.0, "none": 0.0}),
+        EpisodeResult(1, 5, "sims/maze.yaml", {"a.b": 0.1}, wall_time_s=0.01,
                       error='RuntimeError: "quoted", with commas\tand tabs'),
     ]  # fmt: skip
 
@@ -341,14 +425,41 @@ def test_result_files_round_trip(tmp_path: Path, suffix: str) -> None:
     if suffix == ".parquet":
         pytest.importorskip("pyarrow")
     path = tmp_path / f"results{suffix}"
+    write_results(path, _results(), _columns(), {**LAMPS, **EXPLORE})
+    back = read_results(path)
+    assert back == _results()
+    # Types survive too (True == 1 would hide a bool read back as an int).
+    assert type(back[0].metrics["reached_bulb"]) is bool
+    assert type(back[0].metrics["bulbs_reached"]) is int
+    assert back[2].metrics["first_bulb_s"] is None
+
+
+def test_each_metric_is_a_column_named_as_the_mission_names_it(tmp_path: Path) -> None:
+    path = tmp_path / "results.csv"
     write_results(path, _results(), _columns())
-    assert read_results(path) == _results()
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    assert [k for k in rows[0] if k in LAMPS or k in EXPLORE] == [*LAMPS, *EXPLORE]
+    assert (rows[0]["bulbs_reached"], rows[0]["touched_bucket"]) == ("2", "True")
+    # A metric its episode's mission does not have is empty.
+    assert (rows[0]["coverage"], rows[1]["coverage"], rows[1]["bulbs_reached"]) == (
+        "",
+        "0.4375",
+        "",
+    )
 
 
 def _columns() -> list[str]:
     from subsume.batch.summary import columns
 
-    return columns(["seek", "walk"])
+    return columns(["seek", "walk"], [*LAMPS, *EXPLORE])
+
+
+def test_a_metric_may_not_take_a_result_column_name() -> None:
+    from subsume.batch.summary import columns
+
+    with pytest.raises(ValueError, match="seed, share_x"):
+        columns(["seek"], ["coverage", "seed", "share_x"])
 
 
 @pytest.mark.parametrize(
@@ -368,23 +479,67 @@ def test_the_wilson_interval_on_known_values(k: int, n: int, lo: float, hi: floa
 
 
 def test_summary_statistics_leave_failed_episodes_out() -> None:
-    combo = Combination(0, {}, {}, "sims/arena.yaml")
+    combo = Combination(
+        0, {}, {}, "sims/arena.yaml", Scoring.of(LampsMission(LampsMissionConfig(), None))
+    )
     rs = [
-        EpisodeResult(0, 0, "a", {}, bulbs_reached=1, first_bulb_s=10.0),
-        EpisodeResult(0, 1, "a", {}, bulbs_reached=3, first_bulb_s=30.0, bucket_contacts=2),
-        EpisodeResult(0, 2, "a", {}, bulbs_reached=0),
-        EpisodeResult(0, 3, "a", {}, bulbs_reached=2, first_bulb_s=20.0),
+        EpisodeResult(0, 0, "a", {}, _lamps(1, 10.0), LAMPS),
+        EpisodeResult(0, 1, "a", {}, _lamps(3, 30.0, buckets=2), LAMPS),
+        EpisodeResult(0, 2, "a", {}, _lamps(0), LAMPS),
+        EpisodeResult(0, 3, "a", {}, _lamps(2, 20.0), LAMPS),
         EpisodeResult(0, 4, "a", {}, error="RuntimeError: boom"),
     ]
     (s,) = summarize(rs, [combo])
-    assert (s.episodes, s.errors, s.successes) == (5, 1, 3)
-    assert s.success_rate == 0.75
-    assert s.success_ci95 == wilson_interval(3, 4)
-    assert s.median_first_bulb_s == 20.0
-    assert s.bucket_contact_rate == 0.25
-    assert s.mean_bulbs == 1.5
+    assert (s.episodes, s.errors) == (5, 1)
+    assert list(s.metrics) == list(LAMPS)
+    reached = s.metrics["reached_bulb"]
+    assert (reached.n, reached.true, reached.rate) == (4, 3, 0.75)
+    assert reached.ci95 == wilson_interval(3, 4)
+    assert s.success is reached
+    bulbs = s.metrics["bulbs_reached"]
+    assert (bulbs.mean, bulbs.p10, bulbs.p50, bulbs.p90) == (1.5, 0.3, 1.5, 2.7)
+    first = s.metrics["first_bulb_s"]
+    assert (first.n, first.none, first.p50) == (3, 1, 20.0)
+    assert s.metrics["touched_bucket"].rate == 0.25
+    # robot4's keys from before metrics were generic, derived from the metrics above.
+    out = s.to_json()
+    assert (out["success_metric"], out["successes"], out["success_rate"]) == (
+        "reached_bulb",
+        3,
+        0.75,
+    )
+    assert out["median_first_bulb_s"] == 20.0
+    assert (out["bucket_contact_episodes"], out["bucket_contact_rate"]) == (1, 0.25)
+    assert out["bucket_contact_ci95"] == [round(x, 6) for x in wilson_interval(1, 4)]
+    assert (out["mean_bulbs"], out["mean_stuck_events"]) == (1.5, 1.0)
+    assert out["metrics"]["first_bulb_s"] == {"kind": "seconds", "n": 3, "none": 1, "mean": 20.0,
+                                              "p10": 12.0, "p50": 20.0, "p90": 28.0}  # fmt: skip
     (empty,) = summarize([], [combo])
-    assert empty.success_rate is None and empty.median_first_bulb_s is None
+    assert empty.success is not None and empty.success.rate is None
+    assert empty.metrics["first_bulb_s"].p50 is None
+    assert empty.to_json()["median_first_bulb_s"] is None
+
+
+def test_results_read_back_summarise_with_the_kinds_they_carry() -> None:
+    (s,) = summarize(_results()[1:2], [Combination(1, {}, {}, "sims/maze.yaml")])
+    assert list(s.metrics) == list(EXPLORE)
+    assert s.metrics["all_rooms"].rate == 0.0 and s.metrics["coverage"].mean == 0.4375
+    assert s.success is None and s.to_json()["success_rate"] is None
+
+
+def test_the_table_shows_every_metric_by_its_kind() -> None:
+    combo = Combination(0, {}, {}, "sims/arena.yaml")
+    rs = [
+        EpisodeResult(0, 0, "a", {}, {"ok": True, "n": 1, "t": 10.0, "f": 0.5}, KINDS),
+        EpisodeResult(0, 1, "a", {}, {"ok": False, "n": 3, "t": None, "f": 0.25}, KINDS),
+    ]
+    lines = format_table(summarize(rs, [combo])).splitlines()
+    assert lines[0].split() == ["#", "combination", "episodes", "ok", "n", "t", "f"]
+    cells = re.split(r"\s{2,}", lines[1].strip())
+    assert cells == ["0", "(as configured)", "2", "50% (9-91%)", "2.00", "10.0 s n=1", "38%"]
+
+
+KINDS: dict[str, str] = {"ok": "bool", "n": "count", "t": "seconds", "f": "fraction"}
 
 
 def _rows_in(path: Path) -> int:
