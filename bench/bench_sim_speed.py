@@ -150,8 +150,9 @@ def run_framework(
     world = backend.world
     return wall, Outcome(
         sim_s=result.sim_time_s,
-        bulbs_reached=world.bulbs_reached,
-        bucket_contacts=world.bucket_contacts,
+        # What robot4's mission (the arena's) scored: the same figures the flat loop counts.
+        bulbs_reached=int(result.metrics["bulbs_reached"]),
+        bucket_contacts=int(result.metrics["bucket_contacts"]),
         stuck=result.count("stuck"),
         wins={k: v for k, v in result.wins.items() if k != "none"},
         pose=world.pose,
@@ -338,8 +339,8 @@ def run_flat(
     wall = time.perf_counter() - t0
     return wall, Outcome(
         sim_s=world.time_s,
-        bulbs_reached=world.bulbs_reached,
-        bucket_contacts=world.bucket_contacts,
+        bulbs_reached=world.lamps_reached,
+        bucket_contacts=world.bucket_touches,
         stuck=stuck,
         wins=wins,
         pose=world.pose,

@@ -1,8 +1,8 @@
 """Running a robot from a script: build the backend a robot file names, run, get a result.
 
 >>> result = run("robots/robot4.yaml", seed=1, duration_s=5.0)  # doctest: +SKIP
->>> result.metrics["bulbs_reached"]  # doctest: +SKIP
-0
+>>> result.metrics["reached_bulb"]  # doctest: +SKIP
+False
 """
 
 from __future__ import annotations

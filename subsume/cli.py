@@ -310,15 +310,9 @@ def _human_summary(out: dict[str, Any]) -> str:
 
 
 def _metric(name: str, value: Any) -> str:
-    if isinstance(value, bool):
-        shown = "yes" if value else "no"
-    elif value is None:
-        shown = "-"
-    elif isinstance(value, float):
-        shown = f"{value:.3g}"
-    else:
-        shown = str(value)
-    return f"{name.replace('_', ' ')} {shown}"
+    from subsume.missions.base import format_metric
+
+    return format_metric(name, value)
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:

@@ -34,6 +34,7 @@ __all__ = [
     "NoMission",
     "NoMissionConfig",
     "StayDetector",
+    "format_metric",
 ]
 
 MetricKind = Literal["count", "bool", "seconds", "fraction", "number"]
@@ -151,6 +152,23 @@ class StayDetector:
             self.count += 1
             return anchor
         return None
+
+
+def format_metric(name: str, value: object) -> str:
+    """One metric as the human summaries show it: ``bulbs reached 3``, ``trapped no``.
+
+    >>> format_metric("coverage", 0.43751), format_metric("first_bulb_s", None)
+    ('coverage 0.438', 'first bulb s -')
+    """
+    if isinstance(value, bool):
+        shown = "yes" if value else "no"
+    elif value is None:
+        shown = "-"
+    elif isinstance(value, float):
+        shown = f"{value:.3g}"
+    else:
+        shown = str(value)
+    return f"{name.replace('_', ' ')} {shown}"
 
 
 def finite_or_none(value: float | None) -> float | None:

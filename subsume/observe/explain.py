@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from subsume.errors import TraceError, UsageError
+from subsume.missions.base import format_metric
 from subsume.observe.trace_data import (
     NONE,
     BehaviourInfo,
@@ -450,7 +451,8 @@ class Summary:
     event_counts: dict[str, int]
     first_events: list[dict[str, Any]]
     failures: dict[str, str]
-    bulbs_reached: int | None
+    #: What the mission scored, from the ``end`` record (empty: no mission, or cut off).
+    metrics: dict[str, Any]
     complete: bool = True
     #: The ``end`` record's control share, when it has one, for comparison.
     end_share: dict[str, float] = field(default_factory=dict)
@@ -509,7 +511,7 @@ def summarize(data: TraceData, *, first_events: int = FIRST_EVENTS) -> Summary:
             str(e.data.get("behaviour")): str(e.data.get("error", ""))
             for e in data.events_of("behaviour_failed")
         },
-        bulbs_reached=end.get("bulbs_reached", len(data.events_of("bulb_reached")) or None),
+        metrics=dict(end.get("metrics") or {}),
         complete=data.end is not None,
         end_share={str(k): float(v) for k, v in (end.get("control_share") or {}).items()},
     )
@@ -541,8 +543,8 @@ def format_summary(s: Summary) -> str:
         lines.append(f"  most often: {pairs}")
     if s.gated:
         lines.append(f"duty-gated iterations (motors off): {s.gated}")
-    if s.bulbs_reached is not None:
-        lines.append(f"bulbs reached: {s.bulbs_reached}")
+    if s.metrics:
+        lines.append("mission: " + ", ".join(format_metric(k, v) for k, v in s.metrics.items()))
     if s.failures:
         lines.append("failed: " + "; ".join(f"{k}: {v}" for k, v in s.failures.items()))
     lines.append("")

@@ -268,7 +268,7 @@ def _marker_points(data: TraceData) -> dict[str, list[tuple[float, float, str]]]
         x, y = float(data.pose[i, 0]), float(data.pose[i, 1])
         if math.isnan(x) or math.isnan(y):
             continue
-        label = str(e.data.get("bulbs_reached", "")) if kind == "bulb_reached" else ""
+        label = str(e.data.get("count", "")) if kind == "bulb_reached" else ""
         out[kind].append((x, y, label))
     return out
 
@@ -461,9 +461,9 @@ def plot_data(data: TraceData, out_path: str | Path, *, dpi: int = 100) -> PlotD
     if data.arena is not None:
         title += f", arena '{data.arena.name}'"
     title += f": {data.duration_s:g} s, {data.n} iterations"
-    if data.end is not None:
-        title += f", {data.end.get('bulbs_reached', 0)} bulbs"
-    else:
+    # What the mission scored is left to `subsume explain` (a trace keeps the metrics in
+    # name order, not the mission's, so there is no headline figure to pick here).
+    if data.end is None:
         title += " (cut off: no end record)"
     fig.suptitle(title, fontsize=11, y=0.975)
 

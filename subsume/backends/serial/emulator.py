@@ -247,9 +247,9 @@ class Emulator:
             return self.world.pose
 
     @property
-    def bulbs_reached(self) -> int:
+    def lamps_reached(self) -> int:
         with self.lock:
-            return self.world.bulbs_reached
+            return self.world.lamps_reached
 
     def millis(self) -> int:
         """The emulated board's ``millis()``: whole milliseconds since start."""
@@ -257,7 +257,7 @@ class Emulator:
 
     def summary(self) -> dict[str, Any]:
         rx = {f"rx_{k}": v for k, v in self.decoder.counters().items()}
-        return {**self.counters, **rx, "bulbs_reached": self.bulbs_reached}
+        return {**self.counters, **rx, "lamps_reached": self.lamps_reached}
 
     # The firmware ----------------------------------------------------------------------------
 
@@ -507,7 +507,7 @@ def main(args: argparse.Namespace) -> int:
         f" {s['frames_dropped']} dropped, {s['frames_corrupted']} corrupted), received"
         f" {s['rx_frames_ok']} good frames ({s['motor_frames']} MOTOR,"
         f" {s['rx_crc_errors'] + s['rx_cobs_errors'] + s['rx_length_errors']} bad),"
-        f" motor timeouts {s['motor_timeouts']}, bulbs reached {s['bulbs_reached']}",
+        f" motor timeouts {s['motor_timeouts']}, lamps reached {s['lamps_reached']}",
         file=sys.stderr,
     )
     if emulator.error is not None:

@@ -198,8 +198,10 @@ class World:
         self._dt = physics_dt_s
         self._steps = 0
         self._events: list[WorldEvent] = []
-        self.bulbs_reached = 0
-        self.bucket_contacts = 0
+        #: Lit lamps reached and bucket touches so far (what a mission scores them as is
+        #: the mission's business: see subsume.missions).
+        self.lamps_reached = 0
+        self.bucket_touches = 0
 
         start_heading = math.radians(arena.start.heading_deg)
         self._lamp_xy, self._bucket_xy, self._rock_xy, start_heading = self._place(
@@ -388,7 +390,7 @@ class World:
     def done(self) -> bool:
         """Whether the arena's ``end_after_bulbs`` has been met."""
         goal = self.arena.end_after_bulbs
-        return goal is not None and self.bulbs_reached >= goal
+        return goal is not None and self.lamps_reached >= goal
 
     @property
     def has_events(self) -> bool:
@@ -699,9 +701,9 @@ class World:
     def _on_bucket(self, arbiter: pymunk.Arbiter, _space: pymunk.Space, _data: Any) -> None:
         other = self._touch(arbiter)
         if other is not None:
-            self.bucket_contacts += 1
+            self.bucket_touches += 1
             index = self._shape_index[other]
-            self._record("bucket_contact", {"bucket": index, "count": self.bucket_contacts})
+            self._record("bucket_contact", {"bucket": index, "count": self.bucket_touches})
 
     def _on_wall(self, arbiter: pymunk.Arbiter, _space: pymunk.Space, _data: Any) -> None:
         other = self._touch(arbiter)
@@ -825,10 +827,8 @@ class World:
         return (lx - s.x_m) ** 2 + (ly - s.y_m) ** 2 <= self._reach2
 
     def _reach(self, lamp: int) -> None:
-        self.bulbs_reached += 1
+        self.lamps_reached += 1
         nxt = self._schedule.after(lamp)
         self._state.lit_lamp = nxt
         self._armed = not self._inside(nxt)
-        self._record(
-            "bulb_reached", {"lamp": lamp, "next": nxt, "bulbs_reached": self.bulbs_reached}
-        )
+        self._record("bulb_reached", {"lamp": lamp, "next": nxt, "count": self.lamps_reached})

@@ -129,13 +129,13 @@ def test_a_bucket_contact_is_counted_once_per_touch() -> None:
     w = world(arena(buckets=[Bucket(position_m=(1.5, 1.5))]))
     w.set_wheels(1.0, 1.0)
     w.step_until(8.0)
-    assert w.bucket_contacts == 1
+    assert w.bucket_touches == 1
     w.set_wheels(-1.0, -1.0)
     w.step_until(10.0)
-    assert w.bucket_contacts == 1
+    assert w.bucket_touches == 1
     w.set_wheels(1.0, 1.0)
     w.step_until(15.0)
-    assert w.bucket_contacts == 2
+    assert w.bucket_touches == 2
     contacts = [e for e in w.drain_events() if e.kind == "bucket_contact"]
     assert [e.data for e in contacts] == [{"bucket": 0, "count": 1}, {"bucket": 0, "count": 2}]
     assert contacts[0].time_s == pytest.approx((1.5 - 0.15 - 0.12 - 0.5) / 0.25, abs=0.05)
@@ -146,7 +146,7 @@ def test_sliding_round_a_bucket_is_one_touch() -> None:
     w = world(arena(buckets=[Bucket(position_m=(1.5, 1.5))], start=Pose(x_m=0.5, y_m=1.7)))
     w.set_wheels(1.0, 1.0)
     w.step_until(8.0)
-    assert w.bucket_contacts == 1
+    assert w.bucket_touches == 1
     assert [e.kind for e in w.drain_events()].count("bucket_contact") == 1
 
 
@@ -156,10 +156,10 @@ def test_reaching_the_lit_lamp_records_bulb_reached_and_lights_the_next() -> Non
     assert w.lit_lamp == 0
     w.set_wheels(1.0, 1.0)
     w.step_until(8.0)
-    assert w.bulbs_reached == 1
+    assert w.lamps_reached == 1
     assert w.lit_lamp == 1
     [event] = [e for e in w.drain_events() if e.kind == "bulb_reached"]
-    assert event.data == {"lamp": 0, "next": 1, "bulbs_reached": 1}
+    assert event.data == {"lamp": 0, "next": 1, "count": 1}
     # The robot's centre is within reach_radius_m when it crosses x = 2.0 - 0.25.
     assert event.time_s == pytest.approx((2.0 - 0.25 - 0.5) / 0.25, abs=0.05)
 
@@ -169,7 +169,7 @@ def test_an_unlit_lamp_is_not_reached() -> None:
     w = world(arena(lamps=lamps))
     w.set_wheels(1.0, 1.0)
     w.step_until(8.0)
-    assert w.bulbs_reached == 0
+    assert w.lamps_reached == 0
     assert w.lit_lamp == 0
 
 
@@ -177,12 +177,12 @@ def test_a_single_lamp_counts_again_only_after_the_robot_has_left_it() -> None:
     w = world(arena(lamps=[Lamp(position_m=(2.0, 1.5))], end_after_bulbs=2))
     w.set_wheels(1.0, 1.0)
     w.step_until(8.0)
-    assert (w.bulbs_reached, w.lit_lamp, w.done) == (1, 0, False)
+    assert (w.lamps_reached, w.lit_lamp, w.done) == (1, 0, False)
     w.set_wheels(-1.0, -1.0)
     w.step_until(12.0)
     w.set_wheels(1.0, 1.0)
     w.step_until(20.0)
-    assert (w.bulbs_reached, w.done) == (2, True)
+    assert (w.lamps_reached, w.done) == (2, True)
 
 
 def test_the_sequential_schedule_takes_the_next_index_and_wraps() -> None:
