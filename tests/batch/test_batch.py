@@ -135,17 +135,27 @@ def test_pool_and_dask_give_identical_per_episode_results(
     assert len({(r.metrics["stuck_events"], r.metrics["first_bulb_s"]) for r in pool}) > 1
 
 
+def _goal_seeking_params_line() -> int:
+    """The line of goal_seeking's params in robots/robot4.yaml, where its param errors point."""
+    lines = ROBOT4.read_text().splitlines()
+    start = next(n for n, text in enumerate(lines) if "name: goal_seeking" in text)
+    return next(n for n in range(start, len(lines)) if lines[n].strip().startswith("params:")) + 1
+
+
+GOAL_LINE = _goal_seeking_params_line()
+
+
 @pytest.mark.parametrize(
     ("option", "expected"),
     [
         (
             ["--set", "behaviours.goal_seeking.params.ambiant=0.3"],
-            r"^--set behaviours.goal_seeking.params.ambiant=0.3: .*robot4.yaml:53:\d+:"
+            r"^--set behaviours.goal_seeking.params.ambiant=0.3: .*robot4.yaml:{GOAL_LINE}:\d+:"
             r" behaviours.2.params.ambiant: unknown param for behaviour type 'light_seek'$",
         ),
         (
             ["--set", "behaviours.goal_seeking.params.ambient=bright"],
-            r"^--set behaviours.goal_seeking.params.ambient=bright: .*robot4.yaml:53:\d+:"
+            r"^--set behaviours.goal_seeking.params.ambient=bright: .*robot4.yaml:{GOAL_LINE}:\d+:"
             r" behaviours.2.params.ambient: Input should be a valid number",
         ),
         (
@@ -175,7 +185,7 @@ def test_a_bad_override_is_a_one_line_error_before_any_episode_runs(
     assert main(batch("--episodes", 2, *option, "--out", out)) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
-    assert re.match(expected, err), err
+    assert re.match(expected.replace("{GOAL_LINE}", str(GOAL_LINE)), err), err
     assert not out.exists()
 
 

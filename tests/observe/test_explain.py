@@ -110,8 +110,9 @@ def test_the_summary_matches_the_trace(trace: Path, capsys: pytest.CaptureFixtur
         assert f"{count / len(its) * 100:5.1f}%" in line
         assert f"{count:>6} it" in line
     assert f"hand-overs: {changes}" in text
-    assert "events: 6 (" in text
-    assert "11.82 s bulb_reached" in text
+    assert f"events: {sum(kinds.values())} (" in text
+    first_bulb = next(r for r in events if r.get("kind") == "bulb_reached")
+    assert f"{first_bulb['t']:.2f} s bulb_reached" in text
 
 
 def test_longest_stretch(trace: Path) -> None:
