@@ -5,6 +5,11 @@ When every task is waiting, the loop moves its clock to the next instant somethi
 stepper advance its world inline up to that instant. Behaviours only ever use
 ``asyncio.sleep`` and timeouts, so the same code runs here and on the ordinary loop.
 
+The loop is an ordinary ``asyncio.SelectorEventLoop`` built on two public extension points:
+its :meth:`~VirtualTimeLoop.time` is a number it sets itself, and the selector it is given
+(a :class:`selectors.BaseSelector`) does not sleep when asked to wait: it moves the clock
+(the approach of trio's ``MockClock`` with ``autojump_threshold=0`` and of ``looptime``).
+
 >>> loop = VirtualTimeLoop()
 >>> loop.run_until_complete(asyncio.sleep(3600.0))
 >>> loop.time()
@@ -17,17 +22,45 @@ from __future__ import annotations
 import asyncio
 import heapq
 import math
+import selectors
+import sys
 import time
-from collections.abc import Callable
-from typing import Any, Protocol
+import warnings
+from collections.abc import Callable, Mapping
+from contextvars import Context
+from typing import Any, Protocol, TypeVarTuple
 
-__all__ = ["DeadlockError", "Stepper", "StepperError", "VirtualTimeLoop", "run_virtual"]
+_Ts = TypeVarTuple("_Ts")
+
+__all__ = [
+    "TESTED_PYTHONS",
+    "DeadlockError",
+    "Stepper",
+    "StepperError",
+    "VirtualTimeLoop",
+    "run_virtual",
+]
 
 #: Real file descriptors (the signal wake-up pipe, subprocess pipes) are polled at most this
-#: often in wall time: a system call per pass would cost more than a control iteration.
+#: often in wall time while callbacks are ready: a system call per pass would cost more than
+#: a control iteration.
 _POLL_EVERY_S = 0.001
 #: How long to wait on real descriptors when nothing virtual is pending before giving up.
 _DEADLOCK_WAIT_S = 1.0
+
+#: The minor versions of CPython whose event loop this module was tested against. The clock
+#: relies on one behaviour of ``BaseEventLoop`` that the documentation does not promise (see
+#: :class:`_ClockSelector`); ``tests/core/test_vtime.py`` checks it and fails loudly on an
+#: interpreter where it differs.
+TESTED_PYTHONS = ((3, 11), (3, 12), (3, 13))
+
+if sys.version_info[:2] not in TESTED_PYTHONS:  # pragma: no cover - other interpreters
+    warnings.warn(
+        f"subsume's virtual clock was not tested on Python {sys.version_info[0]}."
+        f"{sys.version_info[1]}; run tests/core/test_vtime.py before trusting simulated runs",
+        RuntimeWarning,
+        stacklevel=2,
+    )
 
 
 class Stepper(Protocol):
@@ -50,19 +83,55 @@ class StepperError(RuntimeError):
     """A stepper did not move its own schedule forward, which would stall virtual time."""
 
 
+class _ClockSelector(selectors.BaseSelector):
+    """The loop's selector: real descriptors are delegated, waiting moves virtual time.
+
+    What it relies on (``BaseEventLoop._run_once`` on every tested Python): once per pass,
+    before moving due timers to the ready queue, the loop calls ``select(timeout)`` with
+    ``timeout == 0`` when a callback is ready, the loop is stopping or a timer is already
+    due, and otherwise with the delay until its earliest timer (None when it has none). So a
+    call with a positive or no timeout means the instant is *quiet*.
+    """
+
+    def __init__(self, clock: VirtualTimeLoop) -> None:
+        self._real = selectors.DefaultSelector()
+        self._clock = clock
+
+    def register(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
+        return self._real.register(fileobj, events, data)
+
+    def unregister(self, fileobj: Any) -> selectors.SelectorKey:
+        return self._real.unregister(fileobj)
+
+    def modify(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
+        return self._real.modify(fileobj, events, data)
+
+    def get_map(self) -> Mapping[Any, selectors.SelectorKey]:
+        return self._real.get_map()
+
+    def close(self) -> None:
+        self._real.close()
+
+    def poll(self, timeout: float) -> list[tuple[selectors.SelectorKey, int]]:
+        """Wait on the real descriptors for up to ``timeout`` wall seconds."""
+        return self._real.select(timeout)
+
+    def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
+        return self._clock._wait(timeout)
+
+
 class VirtualTimeLoop(asyncio.SelectorEventLoop):
     """An event loop on virtual time, optionally paced to the wall clock.
 
     ``pace``: None runs as fast as possible; ``1.0`` keeps virtual time in step with the wall
     clock (for watching a simulation); ``k`` runs k times faster than real time.
 
-    One pass of the loop (``_run_once``) runs the ready callbacks; when nothing is ready and
-    no timer is due at the current instant, the instant is *quiet*: the loop runs the
-    instant's :meth:`call_last_at` callbacks, and only then moves the clock on.
+    Each pass of the loop runs the ready callbacks; when nothing is ready and no timer is
+    due at the current instant, the instant is *quiet*: the loop runs the instant's
+    :meth:`call_last_at` callbacks, and only then moves the clock on.
     """
 
     def __init__(self, *, pace: float | None = None) -> None:
-        super().__init__()
         self._now = 0.0
         self._stepper: Stepper | None = None
         self._pace = pace
@@ -70,9 +139,42 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         self._polled = -math.inf
         self._last: list[tuple[float, int, Callable[[], None]]] = []
         self._last_seq = 0
+        #: Every timer handed out, by deadline: the loop's own queue is private, and the
+        #: jump goes to a timer's exact deadline, not to ``now + timeout`` (which rounding
+        #: can land a hair short of it).
+        self._timers: list[tuple[float, int, asyncio.TimerHandle]] = []
+        self._timer_seq = 0
+        #: Handles the running :meth:`call_last_at` callbacks made ready (see :meth:`_wait`).
+        self._made_ready: list[asyncio.Handle] = []
+        #: What the loop itself counts as "due now" (``BaseEventLoop`` uses the same).
+        self._resolution = time.get_clock_info("monotonic").resolution
+        self._clock_selector = _ClockSelector(self)
+        super().__init__(self._clock_selector)
 
     def time(self) -> float:
         return self._now
+
+    def call_at(
+        self,
+        when: float,
+        callback: Callable[[*_Ts], object],
+        *args: *_Ts,
+        context: Context | None = None,
+    ) -> asyncio.TimerHandle:
+        timer = super().call_at(when, callback, *args, context=context)
+        self._timer_seq += 1
+        heapq.heappush(self._timers, (timer.when(), self._timer_seq, timer))
+        return timer
+
+    def _call_soon_counted(
+        self,
+        callback: Callable[[*_Ts], object],
+        *args: *_Ts,
+        context: Context | None = None,
+    ) -> asyncio.Handle:
+        handle = super().call_soon(callback, *args, context=context)
+        self._made_ready.append(handle)
+        return handle
 
     def set_stepper(self, stepper: Stepper | None) -> None:
         """Let ``stepper`` advance its world inline whenever the clock moves."""
@@ -94,74 +196,60 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         self._last = [e for e in self._last if e[2] is not callback]
         heapq.heapify(self._last)
 
-    # The loop's own pass. asyncio's BaseEventLoop._run_once computes a select timeout from
-    # the wall clock; here time only moves when the instant is quiet, so the pass is ours.
-    def _run_once(self) -> None:
-        ready = self._ready  # type: ignore[attr-defined]
-        sched = self._scheduled  # type: ignore[attr-defined]
-        while sched and sched[0]._cancelled:
-            self._timer_cancelled_count -= 1  # type: ignore[attr-defined]
-            heapq.heappop(sched)._scheduled = False
-
+    def _wait(self, timeout: float | None) -> list[tuple[selectors.SelectorKey, int]]:
+        """The selector's ``select``: poll real I/O, and on a quiet instant move time on."""
         wall = time.monotonic()
         if wall - self._polled >= _POLL_EVERY_S:
             self._polled = wall
-            events = self._selector.select(0)  # type: ignore[attr-defined]
+            events = self._clock_selector.poll(0)
             if events:
-                self._process_events(events)  # type: ignore[attr-defined]
-
-        now = self._now
-        end = now + self._clock_resolution  # type: ignore[attr-defined]
-        if not ready and not self._stopping and not (sched and sched[0]._when < end):  # type: ignore[attr-defined]
-            last = self._last
-            if last and last[0][0] < end:
-                heapq.heappop(last)[2]()
-            else:
-                self._advance(sched, last)
-                end = self._now + self._clock_resolution  # type: ignore[attr-defined]
-
-        while sched and sched[0]._when < end:
-            handle = heapq.heappop(sched)
-            handle._scheduled = False
-            ready.append(handle)
-
-        for _ in range(len(ready)):
-            handle = ready.popleft()
-            if not handle._cancelled:
-                handle._run()
-        handle = None  # break the reference cycle an exception in a callback would leave
-        # The instant often goes quiet right here: run its last callbacks without another
-        # pass (a pass costs more than a control iteration's own work).
+                return events
+        end = self._now + self._resolution
+        if timeout is not None and timeout < self._resolution:
+            return []  # a callback is ready or a timer is due: the instant is not quiet
+        # Quiet: the loop has no timer due now, so every handle before ``end`` has run.
+        timers = self._timers
+        while timers and (timers[0][0] < end or timers[0][2].cancelled()):
+            heapq.heappop(timers)
         last = self._last
-        while (
-            last
-            and not ready
-            and last[0][0] < end
-            and not self._stopping  # type: ignore[attr-defined]
-            and not (sched and sched[0]._when < end)
-        ):
-            heapq.heappop(last)[2]()
+        if last and last[0][0] < end:
+            # While the instant's last callbacks run, ``call_soon`` counts what they make
+            # ready; when they make nothing ready and set no timer for now, the instant is
+            # still quiet and time moves on in this same pass (a pass of the loop costs
+            # more than a control iteration's own work). Counting only here, through an
+            # instance attribute, keeps every other ``call_soon`` at its ordinary cost.
+            made = self._made_ready
+            made.clear()
+            vars(self)["call_soon"] = self._call_soon_counted
+            try:
+                while last and last[0][0] < end:
+                    heapq.heappop(last)[2]()
+                    if made or (timers and timers[0][0] < end):
+                        return []
+            finally:
+                del vars(self)["call_soon"]
+        # (With no timer of ours left, asyncio's timeout covers one made without call_at.)
+        later = math.inf if timeout is None else self._now + timeout
+        return self._advance(timers[0][0] if timers else later)
 
-    def _advance(self, sched: list[Any], last: list[tuple[float, int, Any]]) -> None:
+    def _advance(self, target: float) -> list[tuple[selectors.SelectorKey, int]]:
         """Move the clock to the next instant anything is due and step the world to it."""
-        target = sched[0]._when if sched else math.inf
         stepper = self._stepper
         if stepper is not None:
             target = min(target, stepper.next_event_time())
+        last = self._last
         if last and last[0][0] < target:
             target = last[0][0]
         if math.isinf(target):
-            self._wait_for_real_io()
-            return
+            return self._wait_for_real_io()
         if self._pace is not None:
             # Wait on the real descriptors until the wall clock catches up with ``target``,
             # so a signal (Ctrl-C) or I/O still wakes the loop promptly.
             delay = self._wall0 + target / self._pace - time.monotonic()
             if delay > 0:
-                events = self._selector.select(delay)  # type: ignore[attr-defined]
+                events = self._clock_selector.poll(delay)
                 if events:
-                    self._process_events(events)  # type: ignore[attr-defined]
-                    return
+                    return events
         self._now = max(self._now, target)
         if stepper is not None:
             stepper.advance_to(target)
@@ -170,16 +258,14 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
                     f"{type(stepper).__name__}.advance_to({target}) left its next event"
                     " due at or before that time; a stepper must move its schedule forward"
                 )
+        return []
 
-    def _wait_for_real_io(self) -> None:
+    def _wait_for_real_io(self) -> list[tuple[selectors.SelectorKey, int]]:
         # Nothing is pending in virtual time; only real I/O (a signal, a pipe) can still
         # wake a task. Wait a little for it, then say what is wrong.
-        events = self._selector.select(_DEADLOCK_WAIT_S)  # type: ignore[attr-defined]
+        events = self._clock_selector.poll(_DEADLOCK_WAIT_S)
         if events:
-            self._process_events(events)  # type: ignore[attr-defined]
-            return
-        if self._ready:  # type: ignore[attr-defined]
-            return
+            return events
         raise DeadlockError(
             "virtual time cannot advance: every task waits and nothing is scheduled"
         )

@@ -1,0 +1,302 @@
+"""The virtual clock: when time jumps, what runs last in an instant, and what it relies on."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import selectors
+import sys
+import tomllib
+from typing import Any
+
+import pytest
+from conftest import REPO
+
+from subsume.vtime import (
+    TESTED_PYTHONS,
+    DeadlockError,
+    StepperError,
+    VirtualTimeLoop,
+    run_virtual,
+)
+
+
+class _Stepper:
+    """Publishes at a fixed period and records every instant it was advanced to."""
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self.k = 1
+        self.advanced: list[float] = []
+        self.seen_at: list[float] = []
+
+    def next_event_time(self) -> float:
+        return self.k * self.period_s
+
+    def advance_to(self, t: float) -> None:
+        self.advanced.append(t)
+        while self.k * self.period_s <= t + 1e-12:
+            self.k += 1
+
+
+def test_an_hour_of_sleep_moves_the_clock_by_exactly_an_hour() -> None:
+    async def main() -> float:
+        await asyncio.sleep(3600.0)
+        return asyncio.get_running_loop().time()
+
+    assert run_virtual(main()) == 3600.0
+
+
+def test_time_does_not_move_while_callbacks_are_ready() -> None:
+    seen: list[float] = []
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+
+        def chain(n: int) -> None:
+            seen.append(loop.time())
+            if n:
+                loop.call_soon(chain, n - 1)
+
+        loop.call_soon(chain, 50)
+        await asyncio.sleep(1.0)
+        seen.append(loop.time())
+
+    run_virtual(main())
+    assert seen[:51] == [0.0] * 51
+    assert seen[51] == 1.0
+
+
+def test_the_clock_lands_on_a_timers_own_deadline() -> None:
+    # 0.1 + 0.2 is not 0.3 in binary; the jump must reach the deadline itself, not
+    # now + (deadline - now), which rounding can leave a hair short of it.
+    fired: list[float] = []
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        await asyncio.sleep(0.1)
+        deadline = loop.time() + 0.2
+        loop.call_at(deadline, lambda: fired.append(loop.time()))
+        await asyncio.sleep(1.0)
+        assert fired == [deadline]
+
+    run_virtual(main())
+    assert len(fired) == 1
+
+
+def test_a_last_callback_runs_after_every_timer_and_wakeup_of_its_instant() -> None:
+    order: list[str] = []
+
+    async def sleeper(name: str, hops: int) -> None:
+        await asyncio.sleep(1.0)
+        for _ in range(hops):  # each hop is a fresh wakeup at the same instant
+            await asyncio.sleep(0)
+        order.append(name)
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        assert isinstance(loop, VirtualTimeLoop)
+        # Set first, due at the same instant as the sleepers: still runs after them.
+        loop.call_last_at(1.0, lambda: order.append(f"last@{loop.time()}"))
+        await asyncio.gather(sleeper("a", 3), sleeper("b", 0), sleeper("c", 7))
+        await asyncio.sleep(1.0)
+
+    run_virtual(main())
+    assert order == ["b", "a", "c", "last@1.0"]
+
+
+def test_a_last_callback_that_wakes_a_task_lets_it_run_before_time_moves() -> None:
+    seen: list[tuple[str, float]] = []
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        assert isinstance(loop, VirtualTimeLoop)
+        event = asyncio.Event()
+
+        async def waiter() -> None:
+            await event.wait()
+            seen.append(("woken", loop.time()))
+
+        task = loop.create_task(waiter())
+        loop.call_last_at(2.0, event.set)
+        loop.call_last_at(2.0, lambda: seen.append(("second last", loop.time())))
+        await asyncio.sleep(5.0)
+        await task
+
+    run_virtual(main())
+    assert seen == [("woken", 2.0), ("second last", 2.0)]
+
+
+def test_cancel_last_forgets_the_callback() -> None:
+    ran: list[float] = []
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        assert isinstance(loop, VirtualTimeLoop)
+
+        def cb() -> None:
+            ran.append(loop.time())
+
+        loop.call_last_at(1.0, cb)
+        loop.call_last_at(2.0, cb)
+        await asyncio.sleep(1.5)
+        loop.cancel_last(cb)
+        await asyncio.sleep(1.0)
+
+    run_virtual(main())
+    assert ran == [1.0]
+
+
+def test_the_stepper_is_advanced_inline_to_every_instant_time_jumps_to() -> None:
+    stepper = _Stepper(0.25)
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        assert isinstance(loop, VirtualTimeLoop)
+        loop.set_stepper(stepper)
+        await asyncio.sleep(0.6)
+        stepper.seen_at.append(loop.time())
+
+    run_virtual(main())
+    assert stepper.advanced == [0.25, 0.5, 0.6]
+    assert stepper.seen_at == [0.6]
+
+
+def test_a_stepper_that_does_not_move_its_schedule_is_an_error() -> None:
+    class Stuck(_Stepper):
+        def advance_to(self, t: float) -> None:
+            self.advanced.append(t)
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        assert isinstance(loop, VirtualTimeLoop)
+        loop.set_stepper(Stuck(0.5))
+        await asyncio.sleep(2.0)
+
+    with pytest.raises(StepperError, match="must move its schedule forward"):
+        run_virtual(main())
+
+
+def test_waiting_on_nothing_in_virtual_time_is_a_deadlock() -> None:
+    async def main() -> None:
+        await asyncio.get_running_loop().create_future()
+
+    with pytest.raises(DeadlockError, match="cannot advance"):
+        run_virtual(main())
+
+
+def test_a_timeout_fires_at_its_virtual_deadline() -> None:
+    async def main() -> float:
+        loop = asyncio.get_running_loop()
+        with pytest.raises(TimeoutError):
+            async with asyncio.timeout(2.5):
+                await loop.create_future()
+        return loop.time()
+
+    assert run_virtual(main()) == 2.5
+
+
+def test_two_runs_interleave_their_timers_identically() -> None:
+    def run() -> list[tuple[float, str]]:
+        log: list[tuple[float, str]] = []
+
+        async def ticker(name: str, period: float) -> None:
+            loop = asyncio.get_running_loop()
+            for _ in range(20):
+                await asyncio.sleep(period)
+                log.append((loop.time(), name))
+
+        async def main() -> None:
+            await asyncio.gather(ticker("a", 0.1), ticker("b", 0.15), ticker("c", 0.3))
+
+        run_virtual(main())
+        return log
+
+    assert run() == run()
+
+
+# --- what the clock relies on in asyncio (see subsume.vtime._ClockSelector) --------------
+
+
+class _RecordingSelector(selectors.DefaultSelector):  # type: ignore[misc,valid-type]
+    """A real selector that records each ``select`` timeout and stops the loop after one."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.timeouts: list[float | None] = []
+        self.loop: asyncio.AbstractEventLoop | None = None
+
+    def select(self, timeout: float | None = None) -> Any:
+        self.timeouts.append(timeout)
+        assert self.loop is not None
+        self.loop.stop()  # one pass only: never actually wait
+        return super().select(0)
+
+
+def _first_timeout(setup: Any) -> float | None:
+    sel = _RecordingSelector()
+    loop = asyncio.SelectorEventLoop(sel)
+    sel.loop = loop
+    try:
+        setup(loop)
+        sel.timeouts.clear()
+        loop.run_forever()
+        return sel.timeouts[0]
+    finally:
+        loop.close()
+
+
+def test_asyncio_calls_the_selector_as_the_virtual_clock_relies_on() -> None:
+    """Fails loudly on a Python whose event loop asks its selector differently.
+
+    The clock reads ``select(0)`` as "callbacks are ready or a timer is due" and a positive
+    or no timeout as "the instant is quiet; the next timer is ``timeout`` away (None: there
+    is none)", and it moves time inside ``select``, before the loop collects due timers.
+    """
+    noop = lambda: None  # noqa: E731
+    assert _first_timeout(lambda loop: loop.call_soon(noop)) == 0
+    assert _first_timeout(lambda loop: (loop.call_soon(noop), loop.call_later(30, noop))) == 0
+    assert _first_timeout(lambda loop: loop.call_at(loop.time() - 1.0, noop)) == 0
+    later = _first_timeout(lambda loop: loop.call_later(30.0, noop))
+    assert later is not None and 29.0 < later <= 30.0
+    assert _first_timeout(lambda loop: None) is None
+
+    # On the clock itself: it is asked to wait on quiet instants, and a timer that its
+    # jump makes due runs at exactly its deadline.
+    vloop = VirtualTimeLoop()
+    waits: list[float | None] = []
+    original = vloop._wait  # the clock's own method, not asyncio's
+
+    def spy(timeout: float | None) -> list[tuple[selectors.SelectorKey, int]]:
+        waits.append(timeout)
+        return original(timeout)
+
+    vloop._wait = spy  # type: ignore[method-assign]
+    fired: list[float] = []
+
+    async def main() -> None:
+        vloop.call_later(7.0, lambda: fired.append(vloop.time()))
+        await asyncio.sleep(10.0)
+
+    try:
+        vloop.run_until_complete(main())
+    finally:
+        vloop.close()
+    quiet = [t for t in waits if t is not None and t > 0]
+    assert len(quiet) == 2 and math.isclose(quiet[0], 7.0) and math.isclose(quiet[1], 3.0)
+    assert fired == [7.0]
+
+
+def test_this_python_is_one_the_clock_was_tested_on() -> None:
+    assert sys.version_info[:2] in TESTED_PYTHONS, (
+        f"Python {sys.version_info[0]}.{sys.version_info[1]} is not in subsume.vtime."
+        "TESTED_PYTHONS: check that the tests above pass, then add it there and widen"
+        " requires-python in pyproject.toml"
+    )
+
+
+def test_requires_python_matches_the_tested_range() -> None:
+    meta = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
+    low, high = TESTED_PYTHONS[0], TESTED_PYTHONS[-1]
+    want = f">={low[0]}.{low[1]},<{high[0]}.{high[1] + 1}"
+    assert meta["project"]["requires-python"] == want
