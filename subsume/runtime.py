@@ -173,6 +173,8 @@ class Runtime:
         self.wins: dict[str, int] = {b.name: 0 for b in self.behaviours}
         self.wins["none"] = 0
         self._header_written = False
+        #: The sensor signals an ``it`` record shows, looked up on the first traced iteration.
+        self._traced_signals: list[tuple[str, Signal[Any]]] | None = None
         self._stop = asyncio.Event()
         self._stop_reason = "duration"
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -410,22 +412,20 @@ class Runtime:
 
     def _trace_iteration(self, now: float, state: MotorState) -> None:
         assert self.trace is not None
-        pose = self.backend.pose()
-        self.trace.write(
-            {
-                "type": "it",
-                "k": state.iteration,
-                "t": now,
-                "pose": list(pose) if pose is not None else None,
-                "sensors": {n: self.bus[n].value for n in self.config.sensors if n in self.bus},
-                "proposals": {
-                    b.name: (None if b.proposal is None else b.proposal) for b in self.behaviours
-                },
-                "winner": state.winner,
-                "move": state.move,
-                "motor": [state.left, state.right],
-                "gated": state.gated,
-            }
+        signals = self._traced_signals
+        if signals is None:
+            bus = self.bus
+            signals = self._traced_signals = [(n, bus[n]) for n in self.config.sensors if n in bus]
+        self.trace.write_iteration(
+            state.iteration,
+            now,
+            self.backend.pose(),
+            signals,
+            self.behaviours,
+            state.winner,
+            state.move,
+            (state.left, state.right),
+            state.gated,
         )
 
     def _write_header(self) -> None:

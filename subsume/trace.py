@@ -8,8 +8,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Iterable
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Protocol
+
+import orjson
 
 from subsume.errors import TraceError
 
@@ -18,7 +21,55 @@ __all__ = ["TRACE_FORMAT", "TraceWriter", "read_trace"]
 TRACE_FORMAT = "subsume-trace/1"
 
 
+#: The stdlib encoder that defines a trace's bytes: ``json.dumps(..., separators=(",", ":"),
+#: sort_keys=True)``, built once (``dumps`` with such arguments builds one per call). The
+#: records are trees built here and in the runtime, never cyclic: no cycle check.
+_encode = json.JSONEncoder(separators=(",", ":"), sort_keys=True, check_circular=False).encode
+#: orjson writes an ``it`` record about 10x faster than the stdlib (float formatting is most
+#: of a traced iteration's cost); these make its output the stdlib's, byte for byte.
+_ORJSON_OPTIONS = orjson.OPT_SORT_KEYS
+#: Lines kept in memory before they go to the file (and the digest) in one write: one
+#: ``write`` and one ``sha256.update`` per batch instead of per line. About 30 KiB of robot4.
+_BATCH_LINES = 100
+
+
+def _encode_bytes(record: dict[str, Any]) -> bytes:
+    # ensure_ascii (the default) makes every line ASCII, so its UTF-8 is its ASCII.
+    return _encode(record).encode("ascii")
+
+
+def _encode_fast(record: dict[str, Any], nones: int) -> bytes:
+    """``_encode(record)`` through orjson, for a record of rounded floats with ``nones`` Nones.
+
+    Where the two differ: orjson writes a non-finite float as ``null`` (the stdlib as
+    ``Infinity``/``NaN``), non-ASCII and DEL unescaped (the stdlib escapes them), the
+    rounded floats k * 1e-5 (k in 1..9) as ``0.00003`` (the stdlib as ``3e-05``), and
+    refuses integers beyond 64 bits and float subclasses. So its line is used only when it
+    is printable ASCII without escapes, has exactly the ``null``s the record's Nones account
+    for, and no ``0.0000``; any other record (a few in a long robot4 run) goes through the
+    stdlib encoder.
+    """
+    try:
+        data = orjson.dumps(record, option=_ORJSON_OPTIONS)
+    except TypeError:
+        return _encode_bytes(record)
+    if (
+        not data.isascii()
+        or b"\\" in data
+        or b"\x7f" in data
+        or b"0.0000" in data
+        or data.count(b"null") != nones
+    ):
+        return _encode_bytes(record)
+    return data
+
+
 def _round(value: Any) -> Any:
+    cls = type(value)
+    if cls is float:
+        return round(value, 5)
+    if cls is str or cls is int or cls is bool or value is None:
+        return value
     if isinstance(value, float):
         return round(value, 5)
     if isinstance(value, tuple | list):
@@ -28,38 +79,134 @@ def _round(value: Any) -> Any:
     return value
 
 
+class HasValue(Protocol):
+    """What an ``it`` record reads of a sensor signal."""
+
+    @property
+    def value(self) -> Any: ...
+
+
+class HasProposal(Protocol):
+    """What an ``it`` record reads of a behaviour."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def proposal(self) -> Any: ...
+
+
 class TraceWriter:
     """Writes a trace line by line, each line whole (the file is flushed on close).
 
     Lines are written compactly with sorted keys; floats in iteration and event records are
     rounded to 5 decimals (the header is written exactly), so the same run gives the same
-    bytes.
+    bytes. Lines go to the file in batches; :meth:`close` and :meth:`sha256` write the rest.
     """
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self._file: IO[str] | None = self.path.open("w", encoding="utf-8", newline="\n")
+        self._file: IO[bytes] | None = self.path.open("wb")
         self._hash = hashlib.sha256()
+        self._pending: list[bytes] = []
+        self._motor_rounded: dict[tuple[float, float], list[float]] = {}
         self.lines = 0
 
     def write(self, record: dict[str, Any], *, exact: bool = False) -> None:
         """Append one record; ``exact`` keeps floats unrounded (for the header)."""
         if self._file is None:
             return
-        data = record if exact else _round(record)
-        line = json.dumps(data, separators=(",", ":"), sort_keys=True) + "\n"
-        self._file.write(line)
-        self._hash.update(line.encode())
+        self._append(_encode_bytes(record if exact else _round(record)))
+
+    def write_iteration(
+        self,
+        k: int,
+        t: float,
+        pose: tuple[float, ...] | None,
+        sensors: Iterable[tuple[str, HasValue]],
+        behaviours: Iterable[HasProposal],
+        winner: str | None,
+        move: str,
+        motor: tuple[float, float],
+        gated: bool,
+    ) -> None:
+        """Append one ``it`` record (see docs/trace.md); the same bytes as :meth:`write`.
+
+        ``sensors`` are ``(name, signal)`` pairs, and the record holds each signal's
+        ``value``; ``behaviours`` give their ``name`` and standing ``proposal``.
+        """
+        if self._file is None:
+            return
+        nones = (pose is None) + (winner is None)
+        values = {}
+        for n, sig in sensors:
+            v = sig.value
+            cls = type(v)
+            if cls is tuple:
+                v = [round(x, 5) if type(x) is float else _round(x) for x in v]
+            elif cls is float:
+                v = round(v, 5)
+            elif v is None:
+                nones += 1
+            elif cls is not int:
+                v = _round(v)
+            values[n] = v
+        props = {}
+        for b in behaviours:
+            v = b.proposal
+            if v is None:
+                nones += 1
+            elif type(v) is not str:
+                v = _round(v)
+            props[b.name] = v
+        record = {
+            "gated": gated,
+            "k": k,
+            "motor": self._motor(motor),
+            "move": move,
+            "pose": None if pose is None else [round(x, 5) for x in pose],
+            "proposals": props,
+            "sensors": values,
+            "t": round(t, 5),
+            "type": "it",
+            "winner": winner,
+        }
+        self._append(_encode_fast(record, nones))
+
+    def _motor(self, motor: tuple[float, float]) -> list[float]:
+        # A run sends a handful of distinct power pairs (its moves): round each pair once.
+        rounded = self._motor_rounded.get(motor)
+        if rounded is None:
+            rounded = self._motor_rounded[motor] = [round(motor[0], 5), round(motor[1], 5)]
+        return rounded
+
+    def _append(self, line: bytes) -> None:
+        pending = self._pending
+        pending.append(line)
         self.lines += 1
+        if len(pending) >= _BATCH_LINES:
+            self._flush_pending()
+
+    def _flush_pending(self) -> None:
+        if not self._pending:
+            return
+        self._pending.append(b"")
+        chunk = b"\n".join(self._pending)
+        self._pending.clear()
+        if self._file is not None:
+            self._file.write(chunk)
+        self._hash.update(chunk)
 
     def close(self) -> None:
         if self._file is not None:
+            self._flush_pending()
             self._file.flush()
             self._file.close()
             self._file = None
 
     def sha256(self) -> str:
         """Digest of everything written so far."""
+        self._flush_pending()
         return self._hash.hexdigest()
 
 

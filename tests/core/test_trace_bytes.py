@@ -6,6 +6,8 @@ import hashlib
 from pathlib import Path
 
 from conftest import REPO
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from subsume.backends.fake import FakeBackend
 from subsume.config.files import load_robot
@@ -51,3 +53,86 @@ def test_a_seeds_trace_is_byte_identical_to_the_recorded_one(tmp_path: Path) -> 
     assert sum(b'"kind":"stuck"' in line for line in lines) >= 2  # every layer had its turn
     body = hashlib.sha256(b"".join(lines[1:])).hexdigest()
     assert body == GOLDEN_BODY_SHA256
+
+
+# --- the fast iteration writer writes the stdlib's bytes, whatever the values ----------
+
+_floats = st.floats(allow_nan=True, allow_infinity=True) | st.sampled_from(
+    [1e-05, -3e-05, 9e-05, 1.5e-05, 0.0001, 1e16, 1.2345678901234567e16, -0.0, 2.5]
+)
+_scalars = (
+    _floats
+    | st.integers(min_value=-(2**70), max_value=2**70)
+    | st.booleans()
+    | st.none()
+    | st.text(max_size=6)
+    | st.sampled_from(["null", "0.00001", "a\\b", "\x7f", "é"])
+)
+_values = _scalars | st.tuples(_scalars, _scalars) | st.lists(_scalars, max_size=4)
+
+
+class _Sig:
+    def __init__(self, value: object) -> None:
+        self.value = value
+
+
+class _Beh:
+    def __init__(self, name: str, proposal: object) -> None:
+        self.name = name
+        self.proposal = proposal
+
+
+def _lines(path: Path) -> list[bytes]:
+    return path.read_bytes().splitlines()
+
+
+@settings(
+    max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    t=_floats,
+    pose=st.none() | st.tuples(_floats, _floats, _floats),
+    sensors=st.dictionaries(st.text(min_size=1, max_size=4), _values, max_size=3),
+    proposals=st.dictionaries(st.text(min_size=1, max_size=4), _values, max_size=3),
+    winner=st.none() | st.text(max_size=4),
+    motor=st.tuples(_floats, _floats),
+)
+def test_an_iteration_record_has_the_bytes_of_the_generic_writer(
+    tmp_path: Path,
+    t: float,
+    pose: tuple[float, float, float] | None,
+    sensors: dict[str, object],
+    proposals: dict[str, object],
+    winner: str | None,
+    motor: tuple[float, float],
+) -> None:
+    fast, generic = TraceWriter(tmp_path / "fast.jsonl"), TraceWriter(tmp_path / "gen.jsonl")
+    fast.write_iteration(
+        7,
+        t,
+        pose,
+        [(n, _Sig(v)) for n, v in sensors.items()],
+        [_Beh(n, v) for n, v in proposals.items()],
+        winner,
+        "forward",
+        motor,
+        False,
+    )
+    generic.write(
+        {
+            "type": "it",
+            "k": 7,
+            "t": t,
+            "pose": None if pose is None else list(pose),
+            "sensors": sensors,
+            "proposals": proposals,
+            "winner": winner,
+            "move": "forward",
+            "motor": list(motor),
+            "gated": False,
+        }
+    )
+    fast.close()
+    generic.close()
+    assert _lines(tmp_path / "fast.jsonl") == _lines(tmp_path / "gen.jsonl")
+    assert fast.sha256() == generic.sha256()
