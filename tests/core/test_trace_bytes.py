@@ -17,8 +17,8 @@ from subsume.trace import TraceWriter
 from subsume.vtime import run_virtual
 
 #: sha256 of every line after the header (the header names library versions) of the run
-#: below, as written before the clock was rebuilt on public extension points.
-GOLDEN_BODY_SHA256 = "3d1143071370bc612a835b1f888f0693e9d50d281dfb5980c84cd0974e3184dd"
+#: below, as the stdlib writer and the clock of before public extension points wrote it.
+GOLDEN_BODY_SHA256 = "eeaff6c55c1adc0bed94d5c168334bc3903b211e56b584936f92ae9a100cb4c9"
 
 
 def _light(t: float) -> tuple[float, ...]:
