@@ -24,6 +24,7 @@ Each is timed best of ``--repeats`` runs, interleaved, after a warm-up.
 from __future__ import annotations
 
 import argparse
+import asyncio
 import cProfile
 import gc
 import io
@@ -47,13 +48,13 @@ from subsume.behaviour import derive_rng
 from subsume.config.files import load_robot
 from subsume.config.robot import RobotConfig
 from subsume.runtime import RunResult, Runtime
-from subsume.vtime import run_virtual
+from subsume.vtime import VirtualTimeLoop, run_virtual
 
 REPO = Path(__file__).resolve().parent.parent
 ROBOT_FILE = REPO / "robots" / "robot4.yaml"
 
 GOAL_PY_TREES = 0.5  # subsume / py_trees must be at most this
-GOAL_FLAT = 5.0  # subsume / flat must be at most this
+GOAL_FLAT = 4.0  # subsume / flat must be at most this
 
 Powers = tuple[float, float]
 
@@ -561,6 +562,67 @@ def agreement(a: list[Powers], b: list[Powers]) -> float:
     return sum(1 for x, y in zip(a, b, strict=False) if x == y) / max(n, 1)
 
 
+class _FloorStepper:
+    """Each control instant, resolves one future per waiting task: the readings' wake-ups."""
+
+    def __init__(self, loop: VirtualTimeLoop, period_s: float, waiters: int) -> None:
+        self.loop, self.period_s = loop, period_s
+        self.k = 0
+        self.futures: list[asyncio.Future[None] | None] = [None] * waiters
+
+    def next_event_time(self) -> float:
+        return self.k * self.period_s
+
+    def advance_to(self, t: float) -> None:
+        self.k += 1
+        for i, fut in enumerate(self.futures):
+            if fut is not None:
+                self.futures[i] = None
+                fut.set_result(None)
+
+
+def run_floor(config: RobotConfig, iterations: int) -> float:
+    """The bare cost of an iteration with two behaviour tasks and no work, on the same loop.
+
+    robot4's stack wakes two tasks per iteration (goal seeking on the light, bucket
+    avoidance on the range readings); here a stepper wakes two tasks that do nothing but
+    await again, and the control iteration is an empty last callback. Any design that keeps
+    one asyncio task per behaviour pays this, plus the work itself (the flat loop).
+    """
+    period = 1.0 / config.motor.rate_hz
+    loop = VirtualTimeLoop()
+    stepper = _FloorStepper(loop, period, 2)
+    loop.set_stepper(stepper)
+
+    async def behaviour(i: int) -> None:
+        while True:
+            fut = stepper.futures[i] = loop.create_future()
+            await fut
+
+    done = loop.create_future()
+    count = 0
+
+    def tick() -> None:
+        nonlocal count
+        count += 1
+        if count >= iterations:
+            done.set_result(None)
+        else:
+            loop.call_last_at((count + 1) * period, tick)
+
+    tasks = [loop.create_task(behaviour(i)) for i in range(2)]
+    loop.call_last_at(period, tick)
+    gc.collect()
+    t0 = time.perf_counter()
+    loop.run_until_complete(done)
+    wall = time.perf_counter() - t0
+    for task in tasks:
+        task.cancel()
+    loop.run_until_complete(asyncio.gather(*tasks, return_exceptions=True))
+    loop.close()
+    return wall
+
+
 def coverage(runtime: Runtime) -> tuple[str, list[str]]:
     """A line on which branches the subsume run went through, and the ones it missed."""
     events = runtime.events
@@ -629,8 +691,15 @@ def main(argv: list[str] | None = None) -> int:
     run_py_trees(config, warm, seed)
     run_py_trees(config, warm, seed, tick_once=True)
     run_flat(config, warm, seed)
+    run_floor(config, warm)
 
-    times: dict[str, list[float]] = {"subsume": [], "py_trees": [], "tick_once": [], "flat": []}
+    times: dict[str, list[float]] = {
+        "subsume": [],
+        "py_trees": [],
+        "tick_once": [],
+        "flat": [],
+        "floor": [],
+    }
     runtime: Runtime | None = None
     ref: dict[str, list[Powers]] = {}
     for _ in range(repeats):
@@ -642,6 +711,7 @@ def main(argv: list[str] | None = None) -> int:
         times["tick_once"].append(wall)
         wall, ref["flat"] = run_flat(config, n, seed)
         times["flat"].append(wall)
+        times["floor"].append(run_floor(config, n))
     assert runtime is not None
 
     us = {k: min(v) / n * 1e6 for k, v in times.items()}
@@ -660,6 +730,7 @@ def main(argv: list[str] | None = None) -> int:
         ("py_trees", "py_trees (Selector, BehaviourTree.tick)"),
         ("tick_once", "py_trees (Selector, root.tick_once), info"),
         ("flat", "flat Python loop"),
+        ("floor", "floor: 2 tasks woken, no work, info"),
     ):
         runs = " ".join(f"{t / n * 1e6:.2f}" for t in times[key])
         print(f"  {label:<46} {us[key]:8.2f} us/iteration   (runs: {runs})")
@@ -676,6 +747,12 @@ def main(argv: list[str] | None = None) -> int:
         f"subsume/flat     = {ratio_flat:.3f}  (goal <= {GOAL_FLAT}): "
         f"{'met' if met_flat else 'NOT MET'}"
     )
+    floor = us["floor"] / us["flat"]
+    print(
+        f"floor/flat       = {floor:.3f}  (waking two tasks per iteration, no work);"
+        f" floor + flat = {floor + 1.0:.3f} x flat: the least a design with one task per"
+        " behaviour can cost"
+    )
     if args.profile:
         print()
         print(profile_subsume(config, n, seed, 30))
@@ -685,6 +762,8 @@ def main(argv: list[str] | None = None) -> int:
         "flat_us": round(us["flat"], 3),
         "ratio_py_trees": round(ratio_pt, 4),
         "ratio_flat": round(ratio_flat, 4),
+        "floor_us": round(us["floor"], 3),
+        "ratio_floor_flat": round(floor, 4),
     }
     print(json.dumps(summary))
     sys.stdout.flush()

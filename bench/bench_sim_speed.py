@@ -67,7 +67,7 @@ ROBOT_FILE = REPO / "robots" / "robot4.yaml"
 ARENA_FILE = REPO / "sims" / "arena.yaml"
 
 PHYSICS_DT_S = 0.01  # the 100 Hz physics step, SimBackend's default
-GOAL_RATIO = 0.5  # framework RTF / flat RTF must be at least this
+GOAL_RATIO = 0.7  # framework RTF / flat RTF must be at least this
 GOAL_RTF = 1000.0  # framework RTF must be at least this
 #: Two times closer than this are the same instant (the VirtualTimeLoop's clock resolution).
 INSTANT_S = 1e-9

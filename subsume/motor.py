@@ -17,6 +17,9 @@ from subsume.config.robot import MotorConfig
 __all__ = ["MotorControl", "MotorState"]
 
 STOP = (0.0, 0.0)
+#: A NamedTuple's generated ``__new__`` is a Python function; motor control builds its state
+#: with the tuple constructor itself (a tenth of a control iteration's own cost).
+_new = tuple.__new__
 
 
 class MotorState(NamedTuple):
@@ -52,11 +55,11 @@ class MotorControl:
 
     def command(self, winner: Behaviour | None, now: float = 0.0) -> MotorState:
         """The motor output of one control iteration at time ``now`` for ``winner``."""
-        self.iteration += 1
+        self.iteration = k = self.iteration + 1
         if winner is None:
             self._owner, self._streak = None, 0
             self._driving_since = math.inf
-            return MotorState(self.iteration, 0.0, 0.0, "stop", None, False, False)
+            return _new(MotorState, (k, 0.0, 0.0, "stop", None, False, False, math.inf))
         if winner is self._owner:
             self._streak += 1
         else:
@@ -66,11 +69,13 @@ class MotorControl:
         move = proposal if isinstance(proposal, str) else "powers"
         driving = left > 0.0 and right > 0.0
         if not driving:
-            self._driving_since = math.inf
-        elif self._driving_since == math.inf:
-            self._driving_since = now
-        since = self._driving_since
-        n = self._off_every.get(winner.name)
+            self._driving_since = since = math.inf
+        else:
+            since = self._driving_since
+            if since == math.inf:
+                self._driving_since = since = now
+        name = winner.name
+        n = self._off_every.get(name)
         if n is not None and self._streak % n == 0:
-            return MotorState(self.iteration, 0.0, 0.0, move, winner.name, True, driving, since)
-        return MotorState(self.iteration, left, right, move, winner.name, False, driving, since)
+            return _new(MotorState, (k, 0.0, 0.0, move, name, True, driving, since))
+        return _new(MotorState, (k, left, right, move, name, False, driving, since))

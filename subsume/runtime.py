@@ -409,6 +409,12 @@ class Runtime:
         world_done = stepped.finished if stepped is not None else _never
         mission_done = mission.finished if mission is not None else _never
         score_pose = _pose_scorer(stepped, mission)
+        # Only the checks that can say yes (not the base class's "never"): a call each.
+        done_checks = tuple(
+            f
+            for f in (world_done, mission_done)
+            if f is not _never and getattr(f, "__func__", None) is not SteppedBackend.finished
+        )
 
         def iterate(now: float) -> bool:
             watchdog.beats += 1
@@ -427,9 +433,10 @@ class Runtime:
                     record(ev)
             if self.on_iteration is not None:
                 self.on_iteration(self, state)
-            if world_done() or mission_done():
-                self._stop_reason = "finished"
-                return True
+            for done in done_checks:
+                if done():
+                    self._stop_reason = "finished"
+                    return True
             return False
 
         return iterate

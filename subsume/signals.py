@@ -14,6 +14,7 @@ from collections.abc import Iterator, Mapping
 from typing import Any, Generic, TypeVar
 
 T = TypeVar("T")
+_Future = asyncio.Future
 
 __all__ = ["Signal", "SignalBus"]
 
@@ -67,8 +68,9 @@ class Signal(Generic[T]):
         """A future for the next published value (shared by every waiter)."""
         waiter = self._next
         if waiter is None or waiter.done():
-            loop = self._clock or asyncio.get_running_loop()
-            waiter = self._next = loop.create_future()
+            # asyncio.Future itself, not loop.create_future(): one Python call less per
+            # reading awaited, and the loops subsume runs on make exactly this future.
+            waiter = self._next = _Future(loop=self._clock or asyncio.get_running_loop())
         return waiter
 
     def age(self, now: float) -> float:

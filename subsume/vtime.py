@@ -20,8 +20,10 @@ its :meth:`~VirtualTimeLoop.time` is a number it sets itself, and the selector i
 from __future__ import annotations
 
 import asyncio
+import functools
 import heapq
 import math
+import operator
 import selectors
 import sys
 import time
@@ -31,6 +33,7 @@ from contextvars import Context
 from typing import Any, Protocol, TypeVarTuple
 
 _Ts = TypeVarTuple("_Ts")
+_heappop = heapq.heappop
 
 __all__ = [
     "TESTED_PYTHONS",
@@ -146,10 +149,20 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         self._timer_seq = 0
         #: Handles the running :meth:`call_last_at` callbacks made ready (see :meth:`_wait`).
         self._made_ready: list[asyncio.Handle] = []
+        self._counting_call_soon = self._call_soon_counted
+        #: The instant the stepper was last advanced to (its guard is checked at the next jump).
+        self._stepped_to = -math.inf
         #: What the loop itself counts as "due now" (``BaseEventLoop`` uses the same).
         self._resolution = time.get_clock_info("monotonic").resolution
         self._clock_selector = _ClockSelector(self)
         super().__init__(self._clock_selector)
+        # Two calls the loop makes on every pass, given as C callables through instance
+        # attributes, so that neither costs a Python frame (together a twentieth of a control
+        # iteration): the selector's ``select`` is ``_wait`` itself, and ``time()`` reads
+        # ``_now``. Not for a subclass that defines its own ``time``.
+        vars(self._clock_selector)["select"] = self._wait
+        if type(self).time is VirtualTimeLoop.time:
+            vars(self)["time"] = functools.partial(operator.attrgetter("_now"), self)
 
     def time(self) -> float:
         return self._now
@@ -179,6 +192,7 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
     def set_stepper(self, stepper: Stepper | None) -> None:
         """Let ``stepper`` advance its world inline whenever the clock moves."""
         self._stepper = stepper
+        self._stepped_to = -math.inf
 
     def call_last_at(self, when: float, callback: Callable[[], None]) -> None:
         """Run ``callback`` at virtual time ``when``, after everything else due then.
@@ -210,7 +224,7 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         # Quiet: the loop has no timer due now, so every handle before ``end`` has run.
         timers = self._timers
         while timers and (timers[0][0] < end or timers[0][2].cancelled()):
-            heapq.heappop(timers)
+            _heappop(timers)
         last = self._last
         if last and last[0][0] < end:
             # While the instant's last callbacks run, ``call_soon`` counts what they make
@@ -220,14 +234,15 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
             # instance attribute, keeps every other ``call_soon`` at its ordinary cost.
             made = self._made_ready
             made.clear()
-            vars(self)["call_soon"] = self._call_soon_counted
+            attrs = self.__dict__
+            attrs["call_soon"] = self._counting_call_soon
             try:
                 while last and last[0][0] < end:
-                    heapq.heappop(last)[2]()
+                    _heappop(last)[2]()
                     if made or (timers and timers[0][0] < end):
                         return []
             finally:
-                del vars(self)["call_soon"]
+                del attrs["call_soon"]
         # (With no timer of ours left, asyncio's timeout covers one made without call_at.)
         later = math.inf if timeout is None else self._now + timeout
         return self._advance(timers[0][0] if timers else later)
@@ -236,7 +251,15 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         """Move the clock to the next instant anything is due and step the world to it."""
         stepper = self._stepper
         if stepper is not None:
-            target = min(target, stepper.next_event_time())
+            nxt = stepper.next_event_time()
+            if nxt <= self._stepped_to:
+                raise StepperError(
+                    f"{type(stepper).__name__}.advance_to({self._stepped_to}) left its next"
+                    " event due at or before that time; a stepper must move its schedule"
+                    " forward"
+                )
+            if nxt < target:
+                target = nxt
         last = self._last
         if last and last[0][0] < target:
             target = last[0][0]
@@ -250,14 +273,13 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
                 events = self._clock_selector.poll(delay)
                 if events:
                     return events
-        self._now = max(self._now, target)
+        if target > self._now:
+            self._now = target
         if stepper is not None:
+            # Its guard (the next event after ``target``) is checked at the next jump: the
+            # stepper is asked for its next event once per jump, not twice.
+            self._stepped_to = target
             stepper.advance_to(target)
-            if stepper.next_event_time() <= target:
-                raise StepperError(
-                    f"{type(stepper).__name__}.advance_to({target}) left its next event"
-                    " due at or before that time; a stepper must move its schedule forward"
-                )
         return []
 
     def _wait_for_real_io(self) -> list[tuple[selectors.SelectorKey, int]]:

@@ -88,14 +88,20 @@ class FakeBackend(SteppedBackend):
         return self._soonest
 
     def advance_to(self, t: float) -> None:
-        nxt = self._next
+        # Once per instant of a run: one pass over the signals, no min() over another list.
+        nxt, counts, scripts = self._next, self._counts, self._scripts
+        due = t + 1e-12
+        soonest = math.inf
         for i, sig in enumerate(self._signals):
-            if nxt[i] <= t + 1e-12:
-                fn = self._scripts[i]
+            at = nxt[i]
+            if at <= due:
+                fn = scripts[i]
                 sig.publish(fn(t) if fn is not None else sig.value, t)
-                self._counts[i] += 1
-                nxt[i] = self._t0 + self._counts[i] * sig.period_s
-        self._soonest = min(nxt, default=math.inf)
+                counts[i] = c = counts[i] + 1
+                nxt[i] = at = self._t0 + c * sig.period_s
+            if at < soonest:
+                soonest = at
+        self._soonest = soonest
         if self._pending_events:
             while self._pending_events and self._pending_events[0].time_s <= t:
                 self._events.append(self._pending_events.pop(0))

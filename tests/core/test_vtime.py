@@ -265,13 +265,14 @@ def test_asyncio_calls_the_selector_as_the_virtual_clock_relies_on() -> None:
     # jump makes due runs at exactly its deadline.
     vloop = VirtualTimeLoop()
     waits: list[float | None] = []
-    original = vloop._wait  # the clock's own method, not asyncio's
+    selector = vloop._clock_selector  # the clock's own selector, not asyncio's attribute
+    original = selector.select
 
-    def spy(timeout: float | None) -> list[tuple[selectors.SelectorKey, int]]:
+    def spy(timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
         waits.append(timeout)
         return original(timeout)
 
-    vloop._wait = spy  # type: ignore[method-assign]
+    selector.select = spy  # type: ignore[method-assign]
     fired: list[float] = []
 
     async def main() -> None:
