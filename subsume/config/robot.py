@@ -6,6 +6,7 @@ Units are in the field names (``rate_hz``, ``radius_m``); defaults live here and
 from __future__ import annotations
 
 import math
+import types
 from typing import Annotated, Any
 
 from pydantic import BeforeValidator, Field, SerializeAsAny, field_validator
@@ -30,6 +31,14 @@ class BodyConfig(StrictModel):
     mass_kg: float = Field(1.5, gt=0, description="mass of the body")
     max_speed_m_s: float = Field(0.25, gt=0, description="wheel surface speed at power 1.0")
     max_force_n: float = Field(12.0, gt=0, description="most force the drive can push with")
+    traction_n: float | None = Field(
+        None,
+        gt=0,
+        description=(
+            "most force the floor takes from the wheels before they slip; null: max_force_n"
+            " (the wheels stall with their motors rather than spin)"
+        ),
+    )
     friction: float = Field(0.7, ge=0, description="friction coefficient of the body shape")
 
 
@@ -197,3 +206,19 @@ __all__ = [
     "RobotConfig",
     "clamp_power",
 ]
+
+
+def robot_schema() -> dict[str, Any]:
+    """The JSON Schema of robot files, with every sensor kind and backend known now."""
+    from pydantic import create_model
+
+    from subsume.config.base import closed_union
+
+    sensors: Any = types.GenericAlias(dict, (Name, closed_union("SENSOR_KINDS", "kind")))
+    model = create_model(
+        "RobotConfig",
+        __base__=RobotConfig,
+        sensors=(sensors, Field(default_factory=dict)),
+        backend=(closed_union("BACKENDS", "type"), Field(default_factory=_default_backend)),
+    )
+    return model.model_json_schema()
