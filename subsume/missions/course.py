@@ -108,6 +108,7 @@ class CourseMission(Mission):
         "collided": Metric("bool", "touched anything at least once"),
     }
     needs_pose: ClassVar[bool] = True
+    SUCCESS: ClassVar[str | None] = "completed_lap"
 
     def __init__(self, config: CourseMissionConfig, path: Polyline) -> None:
         self._config = config
