@@ -389,7 +389,10 @@ def row_result(row: dict[str, Any]) -> EpisodeResult:
         if k.startswith(SHARE_PREFIX) and v is not None
     }
     failures = row.get("behaviour_failures") or ""
-    kinds: dict[str, str] = json.loads(row.get("metric_kinds") or "{}")
+    if "metric_kinds" in row:
+        kinds: dict[str, str] = json.loads(row["metric_kinds"] or "{}")
+    else:
+        kinds = _guessed_kinds(row)
     return EpisodeResult(
         combination=int(row["combination"]),
         seed=int(row["seed"]),
@@ -403,6 +406,23 @@ def row_result(row: dict[str, Any]) -> EpisodeResult:
         wall_time_s=float(row["wall_time_s"]),
         error=row["error"],
     )
+
+
+def _guessed_kinds(row: Mapping[str, Any]) -> dict[str, str]:
+    """The metrics of a row from a file written before ``metric_kinds`` was a column: every
+    other column, its kind guessed from its value (a float is a ``number``; an empty cell
+    says nothing, and the summary counts the episode as having none)."""
+    kinds: dict[str, str] = {}
+    for name, value in row.items():
+        if name in RESERVED_COLUMNS or name.startswith(SHARE_PREFIX) or value in (None, ""):
+            continue
+        if isinstance(value, bool) or value in ("True", "False"):
+            kinds[name] = "bool"
+        elif isinstance(value, int) or (isinstance(value, str) and value.lstrip("-").isdigit()):
+            kinds[name] = "count"
+        else:
+            kinds[name] = "number"
+    return kinds
 
 
 def output_format(path: Path) -> str:

@@ -459,6 +459,24 @@ def test_each_metric_is_a_column_named_as_the_mission_names_it(tmp_path: Path) -
     )
 
 
+def test_a_file_from_before_metric_kinds_reads_its_columns_as_metrics(tmp_path: Path) -> None:
+    path = tmp_path / "old.csv"
+    path.write_text(
+        "combination,overrides,seed,arena,bulbs_reached,bucket_contacts,stuck_events,"
+        "first_bulb_s,sim_time_s,share_seek,share_none,behaviour_failures,wall_time_s,error\n"
+        "0,{},0,sims/arena.yaml,2,0,3,11.84,60.0,1.0,0.0,,0.5,\n"
+        "0,{},1,sims/arena.yaml,0,1,5,,60.0,1.0,0.0,,0.5,\n"
+    )
+    a, b = read_results(path)
+    assert a.metrics == {"bulbs_reached": 2, "bucket_contacts": 0, "stuck_events": 3,
+                         "first_bulb_s": 11.84}  # fmt: skip
+    assert a.metric_kinds["first_bulb_s"] == "number" and b.metrics["bucket_contacts"] == 1
+    assert "first_bulb_s" not in b.metrics  # an empty cell: that episode had none
+    (s,) = summarize([a, b], [Combination(0, {}, {}, "sims/arena.yaml")])
+    assert (s.metrics["first_bulb_s"].n, s.metrics["first_bulb_s"].none) == (1, 1)
+    assert s.metrics["bulbs_reached"].mean == 1.0
+
+
 def _columns() -> list[str]:
     from subsume.batch.summary import columns
 
