@@ -79,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive, default=None, help="seconds (default 300)")
     p.add_argument("--realtime", action="store_true", help="pace the simulation to the clock")
     p.add_argument("--trace", type=Path, help="write a JSON Lines trace here")
+    p.add_argument(
+        "--force", action="store_true", help="let --trace replace a file that is not a trace"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--live", action="store_true", help="live terminal view (implies --realtime)")
     p.add_argument(
@@ -194,9 +197,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     config = load_robot(args.config)
     backend_type = args.backend or config.backend.type
     duration = args.duration if args.duration is not None else 300.0
-    from subsume.trace import TraceWriter
+    from subsume.trace import TraceWriter, check_trace_target
 
-    trace = TraceWriter(args.trace) if args.trace else None
+    if args.trace:
+        check_trace_target(args.trace, force=args.force)  # refused before any work is done
     if backend_type == "sim":
         from subsume.backends.sim.backend import SimBackend
         from subsume.config.files import validate_arena
@@ -232,7 +236,14 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from subsume.runtime import Runtime
 
-    runtime = Runtime(config, backend, seed=args.seed, trace=trace, header=header)
+    # Everything is checked: only now is the trace opened (beside its path, see TraceWriter).
+    trace = TraceWriter(args.trace, force=args.force) if args.trace else None
+    try:
+        runtime = Runtime(config, backend, seed=args.seed, trace=trace, header=header)
+    except BaseException:
+        if trace is not None:
+            trace.discard()
+        raise
     live = None
     if args.live:
         from subsume.observe.live import LiveView

@@ -239,6 +239,8 @@ class Runtime:
             await self.backend.open()
             t0 = loop.time()
             self._write_header()
+            if self.trace is not None:
+                self.trace.publish()  # recording has started: the trace takes its path now
             for b in self.behaviours:
                 name = f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
                 tasks.append(loop.create_task(self._supervise(b), name=name))
@@ -479,7 +481,11 @@ class Runtime:
     def _write_end(self, result: RunResult) -> None:
         if self.trace is None:
             return
-        self._write_header()  # a backend that failed to open still leaves a whole trace
+        if not self._header_written:
+            # The run never started (the backend did not open): a file already at the
+            # trace's path, say a good trace of an earlier run, is left as it was.
+            self.trace.discard()
+            return
         summary = result.to_json()
         for volatile in ("wall_time_s", "trace", "trace_sha256"):
             summary.pop(volatile, None)

@@ -6,14 +6,18 @@ control iteration), ``"event"``, and ``"end"`` (last line). See ``docs/trace.md`
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import os
+import secrets
+import stat
 from pathlib import Path
 from typing import IO, Any
 
 from subsume.errors import TraceError
 
-__all__ = ["TRACE_FORMAT", "TraceWriter", "read_trace"]
+__all__ = ["TRACE_FORMAT", "TraceWriter", "check_trace_target", "read_trace"]
 
 TRACE_FORMAT = "subsume-trace/1"
 
@@ -34,13 +38,39 @@ class TraceWriter:
     Lines are written compactly with sorted keys; floats in iteration and event records are
     rounded to 5 decimals (the header is written exactly), so the same run gives the same
     bytes.
+
+    The lines go to a temporary file beside ``path``; :meth:`publish` renames it into place
+    (the runtime does so once the run has started recording), so a run that never started
+    leaves ``path`` as it was. An existing ``path`` that is not a regular file, or that holds
+    something other than a trace, is refused with :class:`TraceError` unless ``force``.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, force: bool = False) -> None:
         self.path = Path(path)
-        self._file: IO[str] | None = self.path.open("w", encoding="utf-8", newline="\n")
+        check_trace_target(self.path, force=force)
+        self._tmp = self.path.with_name(f".{self.path.name}.{secrets.token_hex(4)}.tmp")
+        try:
+            # os.open with 0o666 gives the file the mode a plain open() would (umask applied).
+            fd = os.open(self._tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except OSError as exc:
+            raise TraceError(f"{self.path}: cannot write the trace here ({exc.strerror})") from None
+        self._file: IO[str] | None = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
         self._hash = hashlib.sha256()
+        self._published = False
         self.lines = 0
+
+    @property
+    def published(self) -> bool:
+        """True once the trace is at :attr:`path` (see :meth:`publish`)."""
+        return self._published
+
+    def publish(self) -> None:
+        """Move the trace into place at :attr:`path`; later lines go on to the same file."""
+        if self._published or self._file is None:
+            return
+        self._file.flush()
+        os.replace(self._tmp, self.path)
+        self._published = True
 
     def write(self, record: dict[str, Any], *, exact: bool = False) -> None:
         """Append one record; ``exact`` keeps floats unrounded (for the header)."""
@@ -53,14 +83,63 @@ class TraceWriter:
         self.lines += 1
 
     def close(self) -> None:
+        """Flush and close; a trace not yet published is published now."""
         if self._file is not None:
             self._file.flush()
+            self.publish()
             self._file.close()
             self._file = None
+
+    def discard(self) -> None:
+        """Close and remove a trace that was never published: :attr:`path` stays untouched."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+        if not self._published:
+            with contextlib.suppress(FileNotFoundError):
+                self._tmp.unlink()
 
     def sha256(self) -> str:
         """Digest of everything written so far."""
         return self._hash.hexdigest()
+
+
+#: The most of an existing file's first line read to tell whether it is a trace header.
+HEADER_PROBE_BYTES = 16 * 1024 * 1024
+
+
+def check_trace_target(path: Path, *, force: bool = False) -> None:
+    """Refuse to write a trace over a special file, or over a file that is not a trace.
+
+    An empty file or one whose first line is a subsume trace header may be replaced;
+    anything else needs ``force`` (``--force`` on the command line).
+    """
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise TraceError(f"{path}: cannot write the trace here ({exc.strerror})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise TraceError(f"{path}: not a regular file; give a file path for the trace")
+    if force or st.st_size == 0 or _starts_with_header(path):
+        return
+    raise TraceError(
+        f"{path}: exists and is not a subsume trace; refusing to overwrite it"
+        " (choose another path, or add --force)"
+    )
+
+
+def _starts_with_header(path: Path) -> bool:
+    try:
+        with path.open("rb") as f:
+            first = f.readline(HEADER_PROBE_BYTES)
+        rec = json.loads(first)
+    except (OSError, ValueError, RecursionError):
+        return False
+    return (
+        isinstance(rec, dict) and rec.get("type") == "header" and rec.get("format") == TRACE_FORMAT
+    )
 
 
 def read_trace(path: str | Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
