@@ -12,6 +12,7 @@ import contextlib
 import importlib
 import json
 import logging
+import os
 import signal
 import sys
 import time
@@ -286,7 +287,18 @@ def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: boo
         runtime.on_iteration = bar.update
     try:
         _install_signal_handlers(loop, runtime.request_stop)
-        return loop.run_until_complete(runtime.run(duration))
+        main = loop.create_task(runtime.run(duration), name="run")
+        try:
+            return loop.run_until_complete(main)
+        except BaseException:
+            # Something escaped the loop (a KeyboardInterrupt outside any behaviour, say)
+            # while the run was suspended: let it wind up, so the motors stop and the trace
+            # gets its end, before the error goes on.
+            if not main.done():
+                main.cancel()
+                with contextlib.suppress(BaseException):
+                    loop.run_until_complete(main)
+            raise
     finally:
         if bar is not None:
             bar.close()
@@ -356,6 +368,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.DEBUG if args.verbose else logging.WARNING,
         format="subsume: %(levelname)s: %(message)s",
     )
+    before = _abandoned()
+    code = _dispatch(args)
+    if _abandoned() > before:
+        # This run gave up on a task that ignored cancellation. A normal exit would collect
+        # it, and Python closes a coroutine by running its code again: one that catches
+        # everything would then never let the process end. Leave at once.
+        with contextlib.suppress(Exception):
+            sys.stdout.flush()
+            sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run the command; every error becomes its one line and exit status."""
     try:
         code: int = args.func(args)
     except SubsumeError as exc:
@@ -384,6 +411,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"subsume: run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
     return code
+
+
+def _abandoned() -> int:
+    vtime = sys.modules.get("subsume.vtime")  # not imported: no run, nothing abandoned
+    return 0 if vtime is None else int(vtime.abandoned())
 
 
 def _is_located(exc: SubsumeError) -> bool:

@@ -32,7 +32,7 @@ from subsume.motor import MotorControl, MotorState
 from subsume.signals import Signal, SignalBus
 from subsume.stack import build_stack
 from subsume.trace import TRACE_FORMAT, TraceWriter
-from subsume.vtime import VirtualTimeLoop
+from subsume.vtime import CANCEL_GRACE_S, VirtualTimeLoop, abandon, wait_bounded
 from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, Watchdog, default_hang_after_s
 
 __all__ = ["RunResult", "Runtime", "make_bus"]
@@ -132,6 +132,12 @@ class RunResult:
         extra = {k: v for k, v in self.backend.items() if k not in out}
         out.update(extra)
         return out
+
+
+def _describe(exc: BaseException) -> str:
+    """``Type: message`` (``Type`` alone when there is no message, as for ``sys.exit()``)."""
+    text = str(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 class Runtime:
@@ -290,8 +296,14 @@ class Runtime:
     async def _finish(self, tasks: list[asyncio.Task[None]]) -> None:
         for t in tasks:
             t.cancel()
-        if tasks:
-            await asyncio.gather(*tasks, return_exceptions=True)
+        pending = await wait_bounded(tasks, CANCEL_GRACE_S)
+        for task, b in zip(tasks, self.behaviours, strict=True):
+            if task in pending:
+                # It caught CancelledError and went on: waiting for it would hang the run
+                # (and the host) forever. The motors are already stopped; let it go.
+                abandon(task)
+                b.release()
+                self._failed(b, f"ignored cancellation: still running {CANCEL_GRACE_S:g} s later")
         for ev in self.backend.drain_events():
             self._record_event(ev)
 
@@ -301,21 +313,32 @@ class Runtime:
             b.setup()
             await b.run()
             b.state = BehaviourState.DONE
-        except asyncio.CancelledError:
-            raise
-        except Exception as exc:
-            b.state = BehaviourState.FAILED
-            b.failure = f"{type(exc).__name__}: {exc}"
-            log.error("behaviour '%s' failed: %s", b.name, b.failure)
-            self._behaviour_event("behaviour_failed", {"behaviour": b.name, "error": b.failure})
+        except asyncio.CancelledError as exc:
+            task = asyncio.current_task()
+            if task is None or task.cancelling():
+                raise  # the runtime is ending the run
+            self._failed(b, f"{_describe(exc)} (raised by the behaviour, not a stop)")
+        except KeyboardInterrupt:
+            # Ctrl-C landed inside this behaviour's code: a stop request, like SIGINT.
+            b.state = BehaviourState.DONE
+            self.request_stop("interrupted")
+        except BaseException as exc:  # SystemExit and GeneratorExit too: the host goes on
+            self._failed(b, _describe(exc))
         finally:
             b.release()
             if b.state is not BehaviourState.RUNNING:
                 self.arbiter.remove(b)
             try:
                 b.teardown()
-            except Exception as exc:
-                log.error("behaviour '%s' teardown failed: %s", b.name, exc)
+            except BaseException as exc:
+                log.error("behaviour '%s' teardown failed: %s", b.name, _describe(exc))
+
+    def _failed(self, b: Behaviour, failure: str) -> None:
+        """Mark ``b`` failed: logged, recorded as a ``behaviour_failed`` event."""
+        b.state = BehaviourState.FAILED
+        b.failure = failure
+        log.error("behaviour '%s' failed: %s", b.name, b.failure)
+        self._behaviour_event("behaviour_failed", {"behaviour": b.name, "error": b.failure})
 
     async def _control(self, t0: float, duration_s: float | None) -> None:
         loop = asyncio.get_running_loop()

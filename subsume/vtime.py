@@ -15,19 +15,35 @@ stepper advance its world inline up to that instant. Behaviours only ever use
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import heapq
 import math
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any, Protocol
 
-__all__ = ["DeadlockError", "Stepper", "StepperError", "VirtualTimeLoop", "run_virtual"]
+__all__ = [
+    "CANCEL_GRACE_S",
+    "DeadlockError",
+    "Stepper",
+    "StepperError",
+    "VirtualTimeLoop",
+    "abandon",
+    "abandoned",
+    "run_virtual",
+    "wait_bounded",
+]
 
 #: Real file descriptors (the signal wake-up pipe, subprocess pipes) are polled at most this
 #: often in wall time: a system call per pass would cost more than a control iteration.
 _POLL_EVERY_S = 0.001
 #: How long to wait on real descriptors when nothing virtual is pending before giving up.
 _DEADLOCK_WAIT_S = 1.0
+#: How long cancelled tasks get to finish, in wall seconds and in seconds of the loop's own
+#: clock (whichever runs out first), before a task that ignores cancellation is abandoned:
+#: a run must end within a second of its duration or a signal, whatever a behaviour does.
+CANCEL_GRACE_S = 0.5
 
 
 class Stepper(Protocol):
@@ -204,5 +220,61 @@ def _cancel_all(loop: asyncio.AbstractEventLoop) -> None:
     for t in tasks:
         t.cancel()
     if tasks:
-        loop.run_until_complete(asyncio.gather(*tasks, return_exceptions=True))
+        for t in loop.run_until_complete(wait_bounded(tasks, CANCEL_GRACE_S)):
+            abandon(t)
     loop.run_until_complete(loop.shutdown_asyncgens())
+
+
+async def wait_bounded(tasks: Iterable[asyncio.Future[Any]], timeout_s: float) -> set[Any]:
+    """Wait for ``tasks`` at most ``timeout_s`` on the wall clock *and* on the loop's clock.
+
+    Returns those still pending. The wall-clock bound holds on a :class:`VirtualTimeLoop`
+    too, even when a task keeps the loop busy so that virtual time never moves; the loop's
+    bound keeps a fast virtual run from simulating many seconds while it waits.
+    """
+    pending: set[Any] = {t for t in tasks if not t.done()}
+    if not pending:
+        return pending
+    loop = asyncio.get_running_loop()
+    expired: asyncio.Future[None] = loop.create_future()
+
+    def expire() -> None:
+        if not expired.done():
+            expired.set_result(None)
+
+    def from_thread() -> None:
+        with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
+            loop.call_soon_threadsafe(expire)
+
+    timer = threading.Timer(timeout_s, from_thread)
+    timer.daemon = True
+    timer.start()
+    handle = loop.call_later(timeout_s, expire)
+    try:
+        while pending and not expired.done():
+            await asyncio.wait({*pending, expired}, return_when=asyncio.FIRST_COMPLETED)
+            pending = {t for t in pending if not t.done()}
+    finally:
+        timer.cancel()
+        handle.cancel()
+    return pending
+
+
+#: Tasks given up on, kept alive: were one collected, Python would close its coroutine,
+#: which runs the task's code again (a behaviour that catches everything may then loop
+#: for ever). The command line leaves with ``os._exit`` when this is not empty.
+_abandoned: list[asyncio.Future[Any]] = []
+
+
+def abandon(task: asyncio.Future[Any]) -> None:
+    """Give up on a task that ignores cancellation: it stays pending and referenced, and
+    asyncio is told not to report it as "destroyed but pending" (the run has recorded it).
+    ``_log_destroy_pending`` is the flag asyncio itself keeps for this."""
+    _abandoned.append(task)
+    with contextlib.suppress(AttributeError):
+        task._log_destroy_pending = False  # type: ignore[attr-defined]
+
+
+def abandoned() -> int:
+    """How many tasks this process has given up on (see :func:`abandon`)."""
+    return len(_abandoned)

@@ -13,6 +13,7 @@ import math
 import signal
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -437,3 +438,143 @@ def test_off_the_main_thread_the_watchdog_stays_out_of_the_way() -> None:
     thread.join(timeout=20)
     assert outcome == [False, 20]
     assert signal.getsignal(signal.SIGUSR1) is before
+
+
+# Base exceptions ----------------------------------------------------------------------------
+
+
+class _Custom(BaseException):
+    """A BaseException of a behaviour's own."""
+
+
+#: What a behaviour may raise that is not an Exception, by case name.
+BASE_EXCEPTIONS: dict[str, Callable[[], BaseException]] = {
+    "sys_exit": lambda: SystemExit(),
+    "sys_exit_0": lambda: SystemExit(0),
+    "generator_exit": GeneratorExit,
+    "custom": lambda: _Custom("mine"),
+    "cancelled_by_itself": asyncio.CancelledError,
+}
+
+
+@register("t_fault_base_exception")
+class RaisesBase(_Fault):
+    async def run(self) -> None:
+        self.propose("spin_left")
+        await asyncio.sleep(self.p.at_s)
+        raise BASE_EXCEPTIONS[self.p.case]()
+
+
+@register("t_fault_base_exception_in_setup")
+class RaisesBaseInSetup(_Fault):
+    def setup(self) -> None:
+        raise SystemExit(3)
+
+    async def run(self) -> None:
+        self.propose("spin_left")
+        await self.idle()
+
+
+@pytest.mark.parametrize(
+    ("case", "message"),
+    [
+        ("sys_exit", "SystemExit"),
+        ("sys_exit_0", "SystemExit: 0"),
+        ("generator_exit", "GeneratorExit"),
+        ("custom", "_Custom: mine"),
+        ("cancelled_by_itself", "CancelledError (raised by the behaviour, not a stop)"),
+    ],
+)
+def test_a_base_exception_out_of_a_behaviour_fails_it_alone_and_the_run_ends_whole(
+    case: str, message: str, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("bad", "t_fault_base_exception", 20, at_s=1.0, case=case))
+    result, backend, runtime, records = run_traced(cfg, 3.0, tmp_path)
+    error = assert_failed_alone("bad", result, backend, runtime, records, caplog, after_s=2.0)
+    assert error == message
+    assert result.iterations == 60
+    assert backend.last_motors == (0.0, 0.0)
+    assert backend.closed
+
+
+def test_sys_exit_in_setup_fails_the_behaviour_too(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("bad", "t_fault_base_exception_in_setup", 20))
+    result, backend, runtime, records = run_traced(cfg, 1.0, tmp_path)
+    error = assert_failed_alone("bad", result, backend, runtime, records, caplog, after_s=0.5)
+    assert error == "SystemExit: 3"
+
+
+@register("t_fault_keyboard_interrupt")
+class RaisesKeyboardInterrupt(_Fault):
+    async def run(self) -> None:
+        self.propose("spin_left")
+        await asyncio.sleep(self.p.at_s)
+        raise KeyboardInterrupt
+
+
+def test_a_keyboard_interrupt_in_a_behaviour_is_a_stop_request(tmp_path: Path) -> None:
+    cfg = stack(layer("bad", "t_fault_keyboard_interrupt", 20, at_s=1.0))
+    result, backend, _, records = run_traced(cfg, 10.0, tmp_path)
+    assert result.stopped_by == "interrupted"
+    assert result.failures == {}
+    assert result.sim_time_s == pytest.approx(1.0, abs=0.06)
+    assert records[-1]["stopped_by"] == "interrupted"
+    assert backend.last_motors == (0.0, 0.0)
+    assert backend.closed
+
+
+# Ignoring cancellation -----------------------------------------------------------------------
+
+
+@register("t_fault_ignores_cancel")
+class IgnoresCancel(_Fault):
+    """Drives, and swallows every CancelledError: waiting for it to end would be forever."""
+
+    async def run(self) -> None:
+        self.propose("spin_left")
+        pause_s = 0.1
+        while True:
+            try:
+                await asyncio.sleep(pause_s)
+            except asyncio.CancelledError:
+                self.propose("spin_right")  # after the stop: must never reach the motors
+                if self.p.case == "busy":
+                    pause_s = 0.0  # from now on the loop is never idle: virtual time stands
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("case", ["sleeps", "busy"])
+def test_a_behaviour_that_ignores_cancellation_is_abandoned_and_the_run_ends(
+    case: str, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("deaf", "t_fault_ignores_cancel", 20, case=case))
+    t0 = time.perf_counter()
+    result, backend, runtime, records = run_traced(cfg, 2.0, tmp_path)
+    assert time.perf_counter() - t0 < 20.0  # before: never
+    assert result.stopped_by == "duration"
+    assert result.iterations == 40
+    error = "ignored cancellation: still running 0.5 s later"
+    assert result.failures == {"deaf": error}
+    assert failed_in_trace(records) == {"deaf": error}
+    assert records[-1]["type"] == "end"
+    assert behaviour(runtime, "deaf").state is BehaviourState.FAILED
+    assert backend.motor_log[-1][1:] == (0.0, 0.0)
+    assert backend.last_motors == (0.0, 0.0)
+    assert backend.closed
+    assert f"behaviour 'deaf' failed: {error}" in caplog.messages
+
+
+@pytest.mark.timeout(60)
+def test_a_behaviour_that_ignores_cancellation_does_not_hang_a_real_time_run() -> None:
+    cfg = stack(layer("deaf", "t_fault_ignores_cancel", 20))
+    backend = RealTimeFake()
+    runtime = Runtime(cfg, backend)
+    loop = asyncio.new_event_loop()
+    try:
+        result = loop.run_until_complete(runtime.run(0.3))
+    finally:
+        loop.close()
+    assert result.failures == {"deaf": "ignored cancellation: still running 0.5 s later"}
+    assert backend.last_motors == (0.0, 0.0)

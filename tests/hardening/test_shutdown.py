@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -170,3 +171,98 @@ def test_ctrl_c_while_a_behaviour_hangs_still_ends_the_run() -> None:
     assert result.failures == {"driver": "BehaviourHang: hung: no await for 0.3 s"}
     assert took < 0.3 + EXIT_WITHIN_S
     assert backend.last_motors == (0.0, 0.0)
+
+
+DEAF_MODULE = '''
+import asyncio
+
+from subsume.behaviour import Behaviour
+
+
+class Deaf(Behaviour):
+    """Never proposes; swallows every cancellation (and, if BUSY, spins on the loop after)."""
+
+    BUSY = False
+    EVERYTHING = False
+
+    async def run(self):
+        pause_s = 0.05
+        while True:
+            try:
+                await asyncio.sleep(pause_s)
+            except (BaseException if self.EVERYTHING else asyncio.CancelledError):
+                pause_s = 0.0 if self.BUSY else pause_s
+
+
+class DeafBusy(Deaf):
+    BUSY = True
+
+
+class DeafToEverything(Deaf):
+    EVERYTHING = True
+'''
+
+
+def deaf_robot(tmp_path: Path, kind: str) -> Path:
+    (tmp_path / "deafmod.py").write_text(DEAF_MODULE)
+    text = ROBOT4.read_text().replace("../sims/arena.yaml", str(REPO / "sims" / "arena.yaml"))
+    text = text.replace(
+        "behaviours:\n",
+        f"behaviours:\n  - {{name: deaf, type: 'deafmod:{kind}', priority: 5}}\n",
+        1,
+    )
+    robot = tmp_path / "deaf.yaml"
+    robot.write_text(text)
+    return robot
+
+
+def start_deaf_run(tmp_path: Path, kind: str, trace: Path, *extra: str) -> subprocess.Popen[str]:
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    robot = deaf_robot(tmp_path, kind)
+    return subprocess.Popen(
+        [sys.executable, "-m", "subsume.cli", "run", str(robot), "--trace", str(trace), *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+        env=env,
+    )
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize(
+    ("kind", "pace"),
+    [
+        ("Deaf", "--realtime"),
+        ("DeafBusy", "--realtime"),
+        ("Deaf", "fast"),
+        ("DeafToEverything", "fast"),
+    ],
+)
+def test_a_signal_ends_a_run_within_a_second_whatever_a_behaviour_does_on_cancel(
+    kind: str, pace: str, tmp_path: Path
+) -> None:
+    trace = tmp_path / "deaf.jsonl"
+    extra = ["--realtime", "--duration", "30"] if pace == "--realtime" else ["--duration", "1e5"]
+    proc = start_deaf_run(tmp_path, kind, trace, *extra)
+    wait_for_trace_lines(proc, trace, 3 if pace == "--realtime" else 200)
+    took, out, err = signal_and_time_exit(proc, signal.SIGTERM)
+    assert proc.returncode == 0, err
+    assert took < EXIT_WITHIN_S, f"exit took {took:.3f} s"
+    assert "stopped by sigterm" in out
+    assert "deaf: ignored cancellation" in out
+    end = assert_complete_trace(trace, "sigterm")
+    assert end["failures"] == {"deaf": "ignored cancellation: still running 0.5 s later"}
+    assert "Traceback" not in err
+
+
+@pytest.mark.timeout(60)
+def test_a_run_ends_soon_after_its_duration_whatever_a_behaviour_does_on_cancel(
+    tmp_path: Path,
+) -> None:
+    trace = tmp_path / "deaf.jsonl"
+    proc = start_deaf_run(tmp_path, "DeafBusy", trace, "--duration", "2")
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    end = assert_complete_trace(trace, "duration")
+    assert end["sim_time_s"] < 3.0
