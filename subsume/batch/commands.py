@@ -23,6 +23,7 @@ from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 from subsume.argtypes import number
+from subsume.batch.episodes import DEFAULT_EPISODE_TIMEOUT_S
 from subsume.errors import ConfigError
 
 if TYPE_CHECKING:  # the command line imports this module for every command: keep it light
@@ -110,6 +111,14 @@ def add_parsers(subparsers: Any) -> None:
         metavar="FILE",
         help="per-episode results, .csv or .parquet (Parquet needs pyarrow)",
     )
+    p.add_argument(
+        "--episode-timeout",
+        type=number(float, gt=0),
+        default=DEFAULT_EPISODE_TIMEOUT_S,
+        metavar="SECONDS",
+        help="wall-clock seconds an episode may take before it is stopped and counted as"
+        f" failed (default {DEFAULT_EPISODE_TIMEOUT_S:g})",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=cmd_batch)
 
@@ -148,6 +157,7 @@ def build_plan(
     arenas: Sequence[Path] = (),
     sets: Sequence[str] = (),
     sweeps: Sequence[str] = (),
+    episode_timeout_s: float | None = DEFAULT_EPISODE_TIMEOUT_S,
 ) -> BatchPlan:
     """Parse and check everything; raise :class:`ConfigError` or :class:`UsageError`."""
     from subsume.backends.sim.backend import SimBackend
@@ -217,6 +227,7 @@ def build_plan(
             arena_data=arena_data[c.id],
             duration_s=duration_s,
             overrides=c.overrides,
+            timeout_s=episode_timeout_s,
         )
         for c in combos
         for s in seeds
@@ -352,6 +363,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         arenas=args.arena,
         sets=args.sets,
         sweeps=args.sweeps,
+        episode_timeout_s=args.episode_timeout,
     )
     workers = args.workers or min(default_workers(), len(plan.specs))
     executor: DaskExecutor | LocalPool = cluster if cluster is not None else LocalPool(workers)

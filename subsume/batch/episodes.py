@@ -7,12 +7,15 @@ a failure of the episode itself: the error is returned in :attr:`EpisodeResult.e
 
 from __future__ import annotations
 
+import contextlib
 import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = [
+    "DEFAULT_EPISODE_TIMEOUT_S",
     "EpisodeResult",
     "EpisodeSpec",
     "describe",
@@ -21,6 +24,10 @@ __all__ = [
     "run_episodes",
     "worker_init",
 ]
+
+#: A robot4 episode of 300 simulated seconds takes about a second of wall time; one still
+#: running after five minutes is stuck (a behaviour that never lets go), not slow.
+DEFAULT_EPISODE_TIMEOUT_S = 300.0
 
 
 @dataclass(frozen=True)
@@ -38,6 +45,9 @@ class EpisodeSpec:
     duration_s: float
     #: The overrides of the combination as ``{field.path: value}``, for the results.
     overrides: dict[str, Any] = field(default_factory=dict)
+    #: Wall-clock seconds the episode may take before it is stopped and failed (None: no
+    #: limit); ``subsume batch --episode-timeout``.
+    timeout_s: float | None = DEFAULT_EPISODE_TIMEOUT_S
 
 
 @dataclass
@@ -110,7 +120,13 @@ def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
     physics_dt = config.backend.physics_dt_s if config.backend.type == "sim" else 0.01
     backend = SimBackend(config, arena, seed=spec.seed, physics_dt_s=physics_dt)
     runtime = Runtime(config, backend, seed=spec.seed)
-    result = run_virtual(runtime.run(spec.duration_s))
+    result = run_virtual(_limited(runtime, spec))
+    if result.stopped_by == TIMED_OUT:
+        return failed_result(
+            spec,
+            f"timed out: still running after {spec.timeout_s:g} s of wall time (--episode-timeout)",
+            time.perf_counter() - wall0,
+        )
     out = result.to_json()
     first = result.first("bulb_reached")
     return EpisodeResult(
@@ -127,6 +143,36 @@ def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
         behaviour_failures=dict(result.failures),
         wall_time_s=time.perf_counter() - wall0,
     )
+
+
+#: ``stopped_by`` of a run that :func:`_limited` stopped.
+TIMED_OUT = "episode_timeout"
+
+
+async def _limited(runtime: Any, spec: EpisodeSpec) -> Any:
+    """``runtime.run`` with a stop after ``spec.timeout_s`` of wall time.
+
+    A thread asks the loop to stop, so the limit holds in virtual time too (where the
+    loop's own timers are virtual). A loop held by a behaviour without awaiting is freed
+    by the watchdog first.
+    """
+    import asyncio  # here: the command line imports this module for every command
+
+    if spec.timeout_s is None:
+        return await runtime.run(spec.duration_s)
+    loop = asyncio.get_running_loop()
+
+    def expire() -> None:
+        with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
+            loop.call_soon_threadsafe(runtime.request_stop, TIMED_OUT)
+
+    timer = threading.Timer(spec.timeout_s, expire)
+    timer.daemon = True
+    timer.start()
+    try:
+        return await runtime.run(spec.duration_s)
+    finally:
+        timer.cancel()
 
 
 def worker_init() -> None:

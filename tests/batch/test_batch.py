@@ -3,6 +3,7 @@ result files, statistics, and an interrupted batch that keeps what it finished."
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import csv
 import dataclasses
@@ -81,6 +82,25 @@ def crash_at(seed: int, *, die: bool = False) -> list[str]:
         "--set",
         f"behaviours.random_walk.params.die={'true' if die else 'false'}",
     ]
+
+
+class SlowWalk(RandomWalk):
+    """random_walk that also holds the wall clock 20 ms every 50 virtual ms, and ignores
+    cancellation: an episode that takes far longer than its limit, then will not stop."""
+
+    async def run(self) -> None:
+        walk = asyncio.ensure_future(super().run())
+        while True:
+            try:
+                await asyncio.sleep(0.05)
+            except asyncio.CancelledError:
+                walk.cancel()
+                continue
+            time.sleep(0.02)
+
+
+SLOW = ["--set", f"behaviours.random_walk.type={__name__}:SlowWalk"]
+TIMED_OUT = "timed out: still running after 1 s of wall time (--episode-timeout)"
 
 
 def without_wall_time(results: list[EpisodeResult]) -> list[EpisodeResult]:
@@ -235,6 +255,37 @@ def test_a_worker_process_that_dies_is_reported_for_its_episode(
     assert [r.seed for r in rows] == [0, 1, 2, 3, 4]
     assert [r.seed for r in rows if r.error] == [2]
     assert rows[2].error is not None and "exited with status 3" in rows[2].error
+
+
+@pytest.mark.timeout(120)
+def test_an_episode_past_its_wall_clock_limit_is_stopped_and_failed_on_the_pool(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out.csv"
+    args = batch("--episodes", 2, "--duration", 1000, "--workers", 2, *SLOW)
+    # Every episode failed: the batch says so in its exit status.
+    assert main([*args, "--episode-timeout", "1", "--out", str(out), "--json"]) == 1
+    summary = json.loads(capsys.readouterr().out)
+    assert (summary["done"], summary["failed"]) == (2, 2)
+    rows = read_results(out)
+    assert [r.error for r in rows] == [TIMED_OUT, TIMED_OUT]
+    assert all(r.wall_time_s < 30.0 for r in rows)  # 1000 s simulated would take 400 s
+
+
+@pytest.mark.timeout(120)
+def test_an_episode_past_its_wall_clock_limit_is_stopped_and_failed_on_dask(
+    dask_cluster: DaskExecutor,
+) -> None:
+    plan = build_plan(ROBOT4, episodes=2, duration_s=1000.0, sets=SLOW[1::2], episode_timeout_s=1.0)
+    outcome = run_batch(plan, dask_cluster)
+    assert [r.error for r in outcome.results] == [TIMED_OUT, TIMED_OUT]
+
+
+def test_the_episode_timeout_must_be_positive(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(batch("--episodes", 1, "--episode-timeout", "0"))
+    assert exc.value.code == 2
+    assert "--episode-timeout" in capsys.readouterr().err
 
 
 def test_failures_on_dask_are_reported_per_episode(dask_cluster: DaskExecutor) -> None:
