@@ -146,6 +146,8 @@ def read_trace(path: str | Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Read a trace: its header and every following record; one-line errors if broken."""
     p = Path(path)
     try:
+        if not stat.S_ISREG(p.stat().st_mode):  # a FIFO would block, /dev/zero never end
+            raise TraceError(f"{p}: not a regular file, not a subsume trace")
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise TraceError(f"{p}: no such trace file") from None

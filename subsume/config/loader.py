@@ -6,6 +6,7 @@ Every problem is reported as ``FILE:LINE:COL: field.path: message``, one per lin
 from __future__ import annotations
 
 import re
+import stat
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -53,36 +54,119 @@ class Document:
         return _one_line(f"{self.path}:{line}:{col}: {field}: {message}")
 
 
+#: How deep mappings and lists may nest. Robot and arena files need a handful of levels;
+#: PyYAML composes recursively and hits Python's recursion limit at about 450.
+MAX_DEPTH = 64
+#: How many values a file may hold once every alias is expanded. A robot file holds a few
+#: hundred; 7 levels of 10 aliases in 380 bytes would expand to 10 million.
+MAX_EXPANDED_VALUES = 200_000
+_MAP_TAG = "tag:yaml.org,2002:map"
+_SEQ_TAG = "tag:yaml.org,2002:seq"
+
+
 class _Loader(yaml.SafeLoader):
-    """SafeLoader that records the start mark of every constructed node by path."""
+    """SafeLoader that bounds nesting, for the constructor below."""
+
+    _depth = 0
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                mark = self.peek_event().start_mark  # type: ignore[no-untyped-call]
+                what = f"nested more than {MAX_DEPTH} levels deep; flatten the file"
+                raise ConfigError([_at(self.name, mark, "<yaml>", what)])
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
 
 
-def _construct(
-    loader: _Loader, node: yaml.Node, loc: Loc, marks: dict[Loc, tuple[int, int]]
-) -> Any:
-    marks.setdefault(loc, (node.start_mark.line + 1, node.start_mark.column + 1))
-    if isinstance(node, yaml.MappingNode):
-        loader.flatten_mapping(node)
+class _Builder:
+    """Turns the node graph into data, once per node, recording where each path starts.
+
+    An alias is the same node as its anchor: it is built once and shared (as
+    ``yaml.safe_load`` does), so the work is linear in the file's size. Positions are
+    recorded the first time a node is reached; a path through an alias is located at the
+    alias's key. The expanded size (each alias counted as a copy) is capped.
+    """
+
+    def __init__(self, loader: _Loader) -> None:
+        self.loader = loader
+        self.marks: dict[Loc, tuple[int, int]] = {}
+        #: Each node built so far (by identity): its data and its expanded size in values.
+        self._built: dict[int, tuple[Any, int]] = {}
+
+    def build(self, node: yaml.Node, loc: Loc) -> Any:
+        return self._node(node, loc)[0]
+
+    def _node(self, node: yaml.Node, loc: Loc) -> tuple[Any, int]:
+        self.marks.setdefault(loc, (node.start_mark.line + 1, node.start_mark.column + 1))
+        done = self._built.get(id(node))
+        if done is not None:  # an alias: the same data again
+            return done
+        if isinstance(node, yaml.MappingNode):
+            out = self._mapping(node, loc)
+        elif isinstance(node, yaml.SequenceNode):
+            self._check_tag(node, _SEQ_TAG, loc)
+            items = [self._node(item, (*loc, i)) for i, item in enumerate(node.value)]
+            out = ([v for v, _ in items], 1 + sum(n for _, n in items))
+        else:
+            out = (self.loader.construct_object(node, deep=True), 1)
+        if out[1] > MAX_EXPANDED_VALUES:
+            what = (
+                f"aliases expand this to more than {MAX_EXPANDED_VALUES:,} values;"
+                " use fewer aliases"
+            )
+            raise ConfigError([self._problem(node, loc, what)])
+        self._built[id(node)] = out
+        return out
+
+    def _problem(self, node: yaml.Node, loc: Loc, message: str) -> str:
+        line, col = self.marks.get(loc, (node.start_mark.line + 1, node.start_mark.column + 1))
+        field = ".".join(str(p) for p in loc) or "<root>"
+        return _one_line(f"{self.loader.name}:{line}:{col}: {field}: {message}")
+
+    def _check_tag(self, node: yaml.Node, tag: str, loc: Loc) -> None:
+        if node.tag != tag:
+            what = f"the tag {node.tag} is not supported here; remove it"
+            raise ConfigError([_fmt(self.loader.name, node, loc, what)])
+
+    def _mapping(self, node: yaml.MappingNode, loc: Loc) -> tuple[Any, int]:
+        self._check_tag(node, _MAP_TAG, loc)
+        own = sum(1 for k, _ in node.value if k.tag != "tag:yaml.org,2002:merge")
+        self.loader.flatten_mapping(node)  # merged pairs (<<: *base) first, then its own
+        merged = len(node.value) - own
         result: dict[Any, Any] = {}
-        for key_node, value_node in node.value:
-            key = loader.construct_object(key_node, deep=True)
+        own_keys: set[Any] = set()
+        size = 1
+        for i, (key_node, value_node) in enumerate(node.value):
+            key = self.loader.construct_object(key_node, deep=True)
             if not isinstance(key, str | int | float | bool) and key is not None:
-                raise ConfigError([_fmt(loader.name, key_node, loc, "keys must be plain scalars")])
-            if key in result:
-                raise ConfigError([_fmt(loader.name, key_node, (*loc, str(key)), "duplicate key")])
+                what = "keys must be plain scalars"
+                raise ConfigError([_fmt(self.loader.name, key_node, loc, what)])
             child: Loc = (*loc, key if isinstance(key, int) else str(key))
-            marks[child] = (key_node.start_mark.line + 1, key_node.start_mark.column + 1)
-            result[key] = _construct(loader, value_node, child, marks)
-        return result
-    if isinstance(node, yaml.SequenceNode):
-        return [_construct(loader, item, (*loc, i), marks) for i, item in enumerate(node.value)]
-    return loader.construct_object(node, deep=True)
+            mark = (key_node.start_mark.line + 1, key_node.start_mark.column + 1)
+            if i < merged:
+                # A merged key: a later merge and the node's own keys override it.
+                self.marks.setdefault(child, mark)
+            else:
+                if key in own_keys:
+                    what = "duplicate key"
+                    raise ConfigError([_fmt(self.loader.name, key_node, (*loc, str(key)), what)])
+                own_keys.add(key)
+                self.marks[child] = mark
+            result[key], n = self._node(value_node, child)
+            size += n
+        return result, size
 
 
 def _fmt(name: str, node: yaml.Node, loc: Loc, message: str) -> str:
     field = ".".join(str(p) for p in loc) or "<root>"
-    line, col = node.start_mark.line + 1, node.start_mark.column + 1
-    return _one_line(f"{name}:{line}:{col}: {field}: {message}")
+    return _at(name, node.start_mark, field, message)
+
+
+def _at(name: str, mark: Any, field: str, message: str) -> str:
+    return _one_line(f"{name}:{mark.line + 1}:{mark.column + 1}: {field}: {message}")
 
 
 #: Characters that split a line for Python's ``str.splitlines`` (and so for most tools).
@@ -94,16 +178,33 @@ def _one_line(problem: str) -> str:
     return _LINE_BREAKS.sub(lambda m: m.group().encode("unicode_escape").decode(), problem)
 
 
+#: The largest robot or arena file read, in bytes. robot4's is 3 kB; a stack of 5000
+#: behaviours is about 0.5 MB.
+MAX_FILE_BYTES = 8 * 1024 * 1024
+
+
 def read_document(path: str | Path) -> Document:
-    """Parse a YAML file safely, keeping positions; raise :class:`ConfigError` on any problem."""
+    """Parse a YAML file safely, keeping positions; raise :class:`ConfigError` on any problem.
+
+    Only a regular file is read (a FIFO would block, ``/dev/zero`` never end), and at most
+    :data:`MAX_FILE_BYTES` of it.
+    """
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        if not stat.S_ISREG(p.stat().st_mode):
+            raise ConfigError([f"{p}:1:1: <root>: not a regular file; give the path of a file"])
+        with p.open("rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
+        if len(raw) > MAX_FILE_BYTES:
+            limit = f"{MAX_FILE_BYTES // (1024 * 1024)} MiB"
+            raise ConfigError([f"{p}:1:1: <root>: file is larger than {limit}; not a config file"])
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise ConfigError([f"{p}:1:1: <root>: file not found"]) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError([f"{p}:1:1: <root>: cannot read file ({exc})"]) from None
-    return parse_document(text, p)
+    # read_text's universal newlines, which YAML positions and messages were written for
+    return parse_document(text.replace("\r\n", "\n").replace("\r", "\n"), p)
 
 
 _YAML_BREAK = re.compile("\r\n|[\r\n\x85\u2028\u2029]")
@@ -125,10 +226,10 @@ def parse_document(text: str, path: Path) -> Document:
         what = f"unacceptable character #x{exc.character:04x}: {exc.reason}"
         raise ConfigError([f"{path}:{line}:{col}: <yaml>: {what}"]) from None
     loader.name = str(path)
-    marks: dict[Loc, tuple[int, int]] = {}
+    builder = _Builder(loader)
     try:
         node = loader.get_single_node()
-        data = _construct(loader, node, (), marks) if node is not None else None
+        data = builder.build(node, ()) if node is not None else None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (1, 1)
@@ -139,7 +240,7 @@ def parse_document(text: str, path: Path) -> Document:
         raise ConfigError([f"{path}:1:1: <yaml>: {what}"]) from None
     finally:
         loader.dispose()
-    return Document(path, data, marks)
+    return Document(path, data, builder.marks)
 
 
 def _message(err: Any) -> str:

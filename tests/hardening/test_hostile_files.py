@@ -1,0 +1,229 @@
+"""Hostile robot, arena and trace files: alias bombs, deep nesting, tags, special files.
+
+Each gets ``subsume check`` (or ``run``, ``explain``) exiting 2 with one located line, or
+loading as YAML says it should, and none of them blocks or takes the machine's memory.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from subsume.cli import main
+from subsume.config.files import load_robot
+from subsume.config.loader import MAX_DEPTH, MAX_EXPANDED_VALUES, MAX_FILE_BYTES
+
+REPO = Path(__file__).resolve().parents[2]
+ROBOT4 = REPO / "robots" / "robot4.yaml"
+LOCATED = re.compile(r"^(?P<file>[^:]+):(?P<line>\d+):(?P<col>\d+): (?P<field>\S+): (?P<msg>.+)$")
+
+
+def bomb(levels: int, fanout: int = 10) -> str:
+    """``levels`` lists, each of ``fanout`` aliases to the one before: fanout**levels values."""
+    lines = ["l0: &l0 [" + ", ".join(["x"] * fanout) + "]"]
+    for n in range(1, levels):
+        lines.append(f"l{n}: &l{n} [" + ", ".join([f"*l{n - 1}"] * fanout) + "]")
+    return "\n".join([*lines, "robot: bomb", ""])
+
+
+def check(path: Path, capsys: pytest.CaptureFixture[str]) -> tuple[int, list[str]]:
+    capsys.readouterr()
+    code = main(["check", str(path)])
+    return code, capsys.readouterr().err.splitlines()
+
+
+def one_located_line(err: list[str], path: Path) -> re.Match[str]:
+    assert len(err) == 1, err
+    m = LOCATED.match(err[0])
+    assert m is not None, err[0]
+    assert m["file"] == str(path)
+    return m
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("levels", [7, 12])
+def test_an_alias_bomb_is_refused_at_the_alias_that_expands_too_far(
+    levels: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # 12 levels would be 10**12 values: only a loader linear in the file's size gets here.
+    path = tmp_path / "bomb.yaml"
+    path.write_text(bomb(levels))
+    assert len(path.read_bytes()) < 1000
+    code, err = check(path, capsys)
+    assert code == 2
+    m = one_located_line(err, path)
+    assert m["msg"] == (
+        f"aliases expand this to more than {MAX_EXPANDED_VALUES:,} values; use fewer aliases"
+    )
+    # 10**6 > the cap: the sixth list (l5, line 6) is the first too big.
+    assert (m["line"], m["field"]) == ("6", "l5")
+
+
+def test_the_real_command_line_refuses_the_alias_bomb_quickly(tmp_path: Path) -> None:
+    path = tmp_path / "bomb.yaml"
+    path.write_text(bomb(7))
+    done = subprocess.run(
+        [sys.executable, "-m", "subsume.cli", "check", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=REPO,
+    )
+    assert done.returncode == 2
+    assert "aliases expand this" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_aliases_within_the_cap_load_as_shared_values(tmp_path: Path) -> None:
+    text = ROBOT4.read_text()
+    text = text.replace("rate_hz: 20}", "rate_hz: &rate 20}", 1)
+    text = text.replace("rate_hz: 10}", "rate_hz: *rate }")
+    path = tmp_path / "robot.yaml"
+    path.write_text(text)
+    assert load_robot(path).sensors["encoder"].rate_hz == 20
+
+
+@pytest.mark.parametrize("opening", ["[", "{a: ", "- "])
+def test_nesting_deeper_than_the_limit_is_one_located_line(
+    opening: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    depth = 1000
+    if opening == "- ":
+        text = "".join("  " * i + "-\n" for i in range(depth))
+    else:
+        closing = "]" if opening == "[" else "}"
+        text = "robot: x\nz: " + opening * depth + "1" + closing * depth + "\n"
+    path = tmp_path / "deep.yaml"
+    path.write_text(text)
+    code, err = check(path, capsys)
+    assert code == 2
+    m = one_located_line(err, path)
+    assert m["msg"] == f"nested more than {MAX_DEPTH} levels deep; flatten the file"
+
+
+def test_nesting_within_the_limit_is_judged_by_the_schema(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "deep.yaml"
+    path.write_text("robot: x\nz: " + "[" * 40 + "1" + "]" * 40 + "\n")
+    code, err = check(path, capsys)
+    assert code == 2
+    assert "nested" not in err[0]
+
+
+def test_merge_keys_are_supported_and_the_nodes_own_keys_win(tmp_path: Path) -> None:
+    text = ROBOT4.read_text().replace(
+        "    params: {forward_s: [1.0, 4.0], spin_s: [0.3, 1.5]}",
+        "    params:\n      <<: *walk\n      spin_s: [0.5, 1.0]",
+    )
+    anchor = "x_walk: &walk {forward_s: [1.0, 4.0], spin_s: [0.3, 1.5]}\n"
+    text = text.replace("description:", anchor + "description:")
+    path = tmp_path / "robot.yaml"
+    path.write_text(text)
+    from subsume.config.loader import read_document
+
+    doc = read_document(path)
+    walk = next(b for b in doc.data["behaviours"] if b["name"] == "random_walk")
+    assert walk["params"] == {"forward_s": [1.0, 4.0], "spin_s": [0.5, 1.0]}
+
+
+def test_a_key_repeated_in_one_mapping_is_still_a_duplicate_next_to_a_merge(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "dup.yaml"
+    path.write_text("base: &b {x: 1}\nrobot: r\nthing:\n  <<: *b\n  y: 1\n  y: 2\n")
+    code, err = check(path, capsys)
+    assert code == 2
+    m = one_located_line(err, path)
+    assert (m["line"], m["field"], m["msg"]) == ("6", "thing.y", "duplicate key")
+
+
+@pytest.mark.parametrize(
+    ("value", "tag"),
+    [
+        ("!custom {a: 1}", "!custom"),
+        ("!!set {a, b}", "tag:yaml.org,2002:set"),
+        ("!!omap [{a: 1}]", "tag:yaml.org,2002:omap"),
+        ("!list [1, 2]", "!list"),
+    ],
+)
+def test_a_tag_on_a_mapping_or_a_list_is_refused_where_it_stands(
+    value: str, tag: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "tagged.yaml"
+    path.write_text(f"robot: r\nsensors: {value}\n")
+    code, err = check(path, capsys)
+    assert code == 2
+    m = one_located_line(err, path)
+    assert (m["line"], m["col"], m["field"]) == ("2", "10", "sensors")
+    assert m["msg"] == f"the tag {tag} is not supported here; remove it"
+
+
+# Special files --------------------------------------------------------------------------
+
+
+@pytest.fixture
+def fifo(tmp_path: Path) -> Path:
+    path = tmp_path / "pipe.yaml"
+    os.mkfifo(path)
+    return path
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("command", ["check", "explain"])
+def test_dev_zero_is_refused(command: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([command, "/dev/zero"]) == 2
+    err = capsys.readouterr().err
+    assert "/dev/zero" in err and "not a regular file" in err
+
+
+@pytest.mark.timeout(30)
+def test_a_fifo_as_robot_file_is_refused_without_blocking(
+    fifo: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["check", str(fifo)]) == 2
+    assert capsys.readouterr().err == (
+        f"{fifo}:1:1: <root>: not a regular file; give the path of a file\n"
+    )
+    assert main(["run", str(fifo)]) == 2
+
+
+@pytest.mark.timeout(30)
+def test_a_fifo_or_a_device_as_arena_is_refused_without_blocking(
+    fifo: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    for arena in (str(fifo), "/dev/zero"):
+        assert main(["run", str(ROBOT4), "--duration", "0.1", "--arena", arena]) == 2
+        assert "not a regular file" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("command", ["explain", "plot"])
+def test_a_fifo_as_trace_is_refused_without_blocking(
+    command: str, fifo: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main([command, str(fifo)]) == 2
+    assert "not a regular file" in capsys.readouterr().err
+
+
+def test_a_config_file_larger_than_the_limit_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "huge.yaml"
+    with path.open("wb") as f:
+        f.write(b"robot: r\n")
+        f.write(b"#" * MAX_FILE_BYTES)
+    code, err = check(path, capsys)
+    assert code == 2
+    assert err == [f"{path}:1:1: <root>: file is larger than 8 MiB; not a config file"]
+
+
+def test_windows_line_ends_still_load(tmp_path: Path) -> None:
+    path = tmp_path / "crlf.yaml"
+    path.write_bytes(ROBOT4.read_bytes().replace(b"\n", b"\r\n"))
+    assert load_robot(path).robot == "robot4"
