@@ -15,6 +15,7 @@ stepper advance its world inline up to that instant. Behaviours only ever use
 from __future__ import annotations
 
 import asyncio
+import atexit
 import contextlib
 import heapq
 import math
@@ -264,6 +265,18 @@ async def wait_bounded(tasks: Iterable[asyncio.Future[Any]], timeout_s: float) -
 #: which runs the task's code again (a behaviour that catches everything may then loop
 #: for ever). The command line leaves with ``os._exit`` when this is not empty.
 _abandoned: list[asyncio.Future[Any]] = []
+
+
+@atexit.register
+def _close_abandoned() -> None:
+    # Close them while the interpreter is whole: collected during its shutdown instead,
+    # their cleanup code would run with the modules' globals already gone.
+    while _abandoned:
+        task = _abandoned.pop()
+        coro = task.get_coro() if isinstance(task, asyncio.Task) else None
+        if coro is not None:
+            with contextlib.suppress(BaseException):
+                coro.close()
 
 
 def abandon(task: asyncio.Future[Any]) -> None:
