@@ -53,6 +53,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 _positive = number(float, gt=0)
+#: Seconds; the bound is subsume.runtime.MAX_DURATION_S (not imported: it pulls the runtime in).
+_duration = number(float, gt=0, le=1e9)
 _probability = number(float, ge=0, le=1)
 
 
@@ -80,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--arena", type=Path, help="arena file (sim backend)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--duration", type=_positive, default=None, help="seconds (default 300)")
+    p.add_argument("--duration", type=_duration, default=None, help="seconds (default 300)")
     p.add_argument("--realtime", action="store_true", help="pace the simulation to the clock")
     p.add_argument("--trace", type=Path, help="write a JSON Lines trace here")
     p.add_argument(

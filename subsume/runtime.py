@@ -21,6 +21,7 @@ from subsume.arbiter import PriorityArbiter
 from subsume.backends.base import Backend, BackendEvent, SteppedBackend
 from subsume.behaviour import Behaviour, BehaviourState
 from subsume.config.robot import RobotConfig
+from subsume.errors import UsageError
 from subsume.missions.base import Mission
 from subsume.motor import MotorControl, MotorState
 from subsume.signals import Signal, SignalBus
@@ -29,10 +30,13 @@ from subsume.trace import TRACE_FORMAT, TraceWriter
 from subsume.vtime import CANCEL_GRACE_S, VirtualTimeLoop, abandon, wait_bounded
 from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, Watchdog, default_hang_after_s
 
-__all__ = ["RunResult", "Runtime", "make_bus"]
+__all__ = ["MAX_DURATION_S", "RunResult", "Runtime", "make_bus"]
 
 log = logging.getLogger("subsume")
 
+#: The longest run, seconds (about 32 years): beyond it an iteration count no longer fits
+#: a float's exact integers at any sane control rate.
+MAX_DURATION_S = 1e9
 #: Events a run keeps in memory in full (the trace records every one).
 MAX_KEPT_EVENTS = 5000
 #: The latest events kept for live views.
@@ -244,6 +248,12 @@ class Runtime:
 
     async def run(self, duration_s: float | None = None) -> RunResult:
         """Run for ``duration_s`` seconds of the loop's clock (None: until stopped)."""
+        if duration_s is not None and not 0 <= duration_s <= MAX_DURATION_S:
+            if self.trace is not None:
+                self.trace.discard()  # nothing ran: the trace's path stays as it was
+            raise UsageError(
+                f"a run's duration must be between 0 and {MAX_DURATION_S:g} s, not {duration_s}"
+            )
         loop = asyncio.get_running_loop()
         self._loop = loop
         if self.backend.virtual_time:

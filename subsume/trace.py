@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import math
 import os
 import secrets
 import stat
@@ -142,6 +143,10 @@ def _starts_with_header(path: Path) -> bool:
     )
 
 
+def _not_finite(name: str) -> Any:
+    raise ValueError(f"{name} is not a finite number")
+
+
 def read_trace(path: str | Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Read a trace: its header and every following record; one-line errors if broken."""
     p = Path(path)
@@ -159,13 +164,20 @@ def read_trace(path: str | Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     records: list[dict[str, Any]] = []
     for n, line in enumerate(lines, start=1):
         try:
-            rec = json.loads(line)
+            rec = json.loads(line, parse_constant=_not_finite)
         except json.JSONDecodeError:
             if n == len(lines) and not text.endswith("\n"):
                 raise TraceError(f"{p}:{n}: trace is truncated (last line incomplete)") from None
             raise TraceError(f"{p}:{n}: not a JSON line, not a subsume trace") from None
+        except ValueError:  # NaN or Infinity: the writer never writes them
+            raise TraceError(f"{p}:{n}: a number that is not finite, not a subsume trace") from None
+        except RecursionError:
+            raise TraceError(f"{p}:{n}: nested too deep, not a subsume trace") from None
         if not isinstance(rec, dict) or "type" not in rec:
             raise TraceError(f"{p}:{n}: not a subsume trace record")
+        t = rec.get("t", 0.0)
+        if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
+            raise TraceError(f"{p}:{n}: its time 't' is not a finite number ({t!r})")
         records.append(rec)
     header = records[0]
     if header.get("type") != "header" or header.get("format") != TRACE_FORMAT:

@@ -227,3 +227,115 @@ def test_windows_line_ends_still_load(tmp_path: Path) -> None:
     path = tmp_path / "crlf.yaml"
     path.write_bytes(ROBOT4.read_bytes().replace(b"\n", b"\r\n"))
     assert load_robot(path).robot == "robot4"
+
+
+# Other ways out of the exit-2 contract ------------------------------------------------------
+
+
+PLUGINS = {
+    "raises": "raise RuntimeError('broken plug-in')\n",
+    "syntax": "def (\n",
+    "exits": "import sys\nsys.exit(0)\n",
+}
+
+
+@pytest.mark.parametrize(
+    ("type_name", "message"),
+    [
+        (":", "':' is not an import path like pkg.module:Name"),
+        (".x:Y", "'.x:Y' is not an import path like pkg.module:Name"),
+        ("hostile_raises:X", "module 'hostile_raises' failed on import: RuntimeError: broken"),
+        ("hostile_syntax:X", "module 'hostile_syntax' failed on import: SyntaxError: invalid"),
+        ("hostile_exits:X", "module 'hostile_exits' called sys.exit(0) on import"),
+    ],
+)
+def test_a_bad_behaviour_type_or_plug_in_is_a_located_error(
+    type_name: str,
+    message: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    for name, source in PLUGINS.items():
+        (tmp_path / f"hostile_{name}.py").write_text(source)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    path = tmp_path / "robot.yaml"
+    path.write_text(ROBOT4.read_text().replace("type: random_walk", f"type: '{type_name}'"))
+    code, err = check(path, capsys)
+    assert code == 2
+    m = one_located_line(err, path)
+    assert m["field"] == "behaviours.3.type"
+    assert m["msg"].startswith(message)
+
+
+@pytest.mark.parametrize("duration", ["1e308", "1e10", "inf", "nan"])
+def test_an_absurd_duration_is_a_usage_error(
+    duration: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["run", str(ROBOT4), "--duration", duration])
+    assert exc.value.code == 2
+    assert "--duration" in capsys.readouterr().err
+
+
+def test_the_runtime_refuses_an_absurd_duration_from_python_too() -> None:
+    from subsume.errors import UsageError
+    from subsume.runtime import MAX_DURATION_S
+
+    with pytest.raises(UsageError, match="duration must be between"):
+        import subsume
+
+        subsume.run(ROBOT4, duration_s=MAX_DURATION_S * 10)
+
+
+@pytest.fixture(scope="module")
+def good_trace(tmp_path_factory: pytest.TempPathFactory) -> list[str]:
+    path = tmp_path_factory.mktemp("trace") / "good.jsonl"
+    assert main(["run", str(ROBOT4), "--duration", "1", "--trace", str(path)]) == 0
+    return path.read_text().splitlines()
+
+
+@pytest.mark.parametrize(
+    ("case", "message"),
+    [
+        ("t_nan", "a number that is not finite"),
+        ("t_infinity", "a number that is not finite"),
+        ("t_1e400", "its time 't' is not a finite number (inf)"),
+        ("t_string", "its time 't' is not a finite number ('0.1')"),
+        ("nested_100k", "nested too deep"),
+    ],
+)
+@pytest.mark.parametrize("command", ["explain", "plot", "view"])
+def test_a_hostile_trace_is_a_one_line_error_in_every_view(
+    case: str,
+    message: str,
+    command: str,
+    good_trace: list[str],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    lines = list(good_trace)
+    bad = {
+        "t_nan": '{"type":"event","t":NaN,"kind":"x"}',
+        "t_infinity": '{"type":"event","t":-Infinity,"kind":"x"}',
+        "t_1e400": '{"type":"event","t":1e400,"kind":"x"}',
+        "t_string": '{"type":"event","t":"0.1","kind":"x"}',
+        "nested_100k": '{"type":"event","t":0.1,"kind":"x","v":'
+        + "[" * 100_000
+        + "]" * 100_000
+        + "}",
+    }[case]
+    lines.insert(3, bad)
+    path = tmp_path / "bad.jsonl"
+    path.write_text("\n".join(lines) + "\n")
+    out = tmp_path / ("out.html" if command == "view" else "out.png")
+    assert (
+        main([command, str(path), "-o", str(out)] if command != "explain" else [command, str(path)])
+        == 2
+    )
+    assert (
+        capsys.readouterr().err
+        == f"subsume: {path}:4: {message}"
+        + ("" if "its time" in message else ", not a subsume trace")
+        + "\n"
+    )
