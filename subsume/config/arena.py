@@ -16,19 +16,31 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 from subsume.config.base import StrictModel, plugin_model
 from subsume.missions.base import MissionConfig
 
-Point = tuple[float, float]
-Positive = Annotated[float, Field(gt=0)]
+#: A length in an arena: positive and at most 100 m (an arena, not a county).
+Positive = Annotated[float, Field(gt=0, le=100)]
+#: A coordinate, metres: within 1 km of the origin.
+Coordinate = Annotated[float, Field(ge=-1000, le=1000)]
+Point = tuple[Coordinate, Coordinate]
 
 
 class Lamp(StrictModel):
     """A light bulb on a stand. Only the lit lamp shines; its base is a solid, low obstacle."""
 
     position_m: Point = Field(description="centre of the lamp, metres")
-    power: float = Field(default=1.0, gt=0, description="brightness relative to the reference bulb")
-    height_m: float = Field(default=0.25, gt=0, description="height of the bulb above the floor")
-    base_radius_m: float = Field(default=0.05, gt=0, description="radius of the solid base")
+    power: float = Field(
+        default=1.0, gt=0, le=1000, description="brightness relative to the reference bulb"
+    )
+    height_m: float = Field(
+        default=0.25, gt=0, le=100, description="height of the bulb above the floor"
+    )
+    base_radius_m: float = Field(
+        default=0.05, ge=0.001, le=10, description="radius of the solid base"
+    )
     base_height_m: float = Field(
-        default=0.05, gt=0, description="height of the base; low, so the rangefinders miss it"
+        default=0.05,
+        gt=0,
+        le=100,
+        description="height of the base; low, so the rangefinders miss it",
     )
 
 
@@ -36,8 +48,12 @@ class Obstacle(StrictModel):
     """Something solid and immovable on the floor."""
 
     position_m: Point = Field(description="centre of the obstacle, metres")
-    radius_m: float = Field(default=0.15, gt=0, description="radius of a round obstacle")
-    height_m: float = Field(default=0.40, gt=0, description="only rangefinders below this see it")
+    radius_m: float = Field(
+        default=0.15, ge=0.001, le=100, description="radius of a round obstacle"
+    )
+    height_m: float = Field(
+        default=0.40, gt=0, le=100, description="only rangefinders below this see it"
+    )
 
     def footprint_radius_m(self) -> float:
         """Radius of the smallest disc around the centre that holds the whole obstacle."""
@@ -52,12 +68,14 @@ class Rock(Obstacle):
     """A low obstacle the robot gets stuck on: round, or a box turned by ``angle_deg``."""
 
     shape: Literal["round", "box"] = "round"
-    radius_m: float = Field(default=0.08, gt=0, description="radius of a round rock")
+    radius_m: float = Field(default=0.08, ge=0.001, le=100, description="radius of a round rock")
     size_m: tuple[Positive, Positive] | None = Field(
         default=None, description="(length, width) of a box rock; only with shape: box"
     )
-    angle_deg: float = Field(default=0.0, description="rotation of a box rock, counter-clockwise")
-    height_m: float = Field(default=0.06, gt=0, description="low: under the rangefinders")
+    angle_deg: float = Field(
+        default=0.0, ge=-360, le=360, description="rotation of a box rock, counter-clockwise"
+    )
+    height_m: float = Field(default=0.06, gt=0, le=100, description="low: under the rangefinders")
 
     @model_validator(mode="after")
     def _size_matches_shape(self) -> Rock:
@@ -79,9 +97,9 @@ class Wall(StrictModel):
     from_m: Point = Field(description="one end of the wall's centre line, metres")
     to_m: Point = Field(description="the other end, metres")
     height_m: float | None = Field(
-        default=None, gt=0, description="height; null: as tall as the outer walls"
+        default=None, gt=0, le=100, description="height; null: as tall as the outer walls"
     )
-    thickness_m: float = Field(default=0.05, gt=0, description="thickness, metres")
+    thickness_m: float = Field(default=0.05, ge=0.001, le=10, description="thickness, metres")
 
     def length_m(self) -> float:
         """Length of the centre line."""
@@ -112,9 +130,11 @@ class Tape(StrictModel):
 class Pose(StrictModel):
     """Where the robot starts."""
 
-    x_m: float = 0.3
-    y_m: float = 0.3
-    heading_deg: float = Field(default=0.0, description="counter-clockwise from +x")
+    x_m: float = Field(default=0.3, ge=-1000, le=1000)
+    y_m: float = Field(default=0.3, ge=-1000, le=1000)
+    heading_deg: float = Field(
+        default=0.0, ge=-360, le=360, description="counter-clockwise from +x"
+    )
 
 
 class Randomise(StrictModel):
@@ -123,6 +143,7 @@ class Randomise(StrictModel):
     positions_m: float = Field(
         default=0.0,
         ge=0,
+        le=100,
         description="move every lamp, bucket and rock by up to this much in x and y",
     )
     start_heading: bool = Field(default=False, description="start at a random heading")
@@ -150,14 +171,17 @@ class ArenaConfig(StrictModel):
     wall_height_m: float = Field(
         default=0.15,
         gt=0,
+        le=100,
         description="low by default, so rangefinders mounted higher do not see walls",
     )
     ambient: float = Field(
-        default=0.15, ge=0, description="ambient light, in calibrated light units"
+        default=0.15, ge=0, le=1000, description="ambient light, in calibrated light units"
     )
     shadows: bool = Field(default=True, description="buckets taller than a bulb block its light")
     lamps: list[Lamp] = Field(min_length=1, description="the bulbs; one is lit at a time")
-    first_lamp: int = Field(default=0, ge=0, description="index of the lamp lit at the start")
+    first_lamp: int = Field(
+        default=0, ge=0, le=100_000, description="index of the lamp lit at the start"
+    )
     next_lamp: Literal["sequential", "random", "nearest", "farthest"] = Field(
         default="sequential",
         description=(
@@ -166,7 +190,10 @@ class ArenaConfig(StrictModel):
         ),
     )
     reach_radius_m: float = Field(
-        default=0.25, gt=0, description="the bulb is reached when the robot's centre is this close"
+        default=0.25,
+        gt=0,
+        le=100,
+        description="the bulb is reached when the robot's centre is this close",
     )
     buckets: list[Bucket] = Field(default_factory=list)
     rocks: list[Rock] = Field(default_factory=list)
@@ -184,7 +211,10 @@ class ArenaConfig(StrictModel):
         description="what a run in this arena scores (default: robot4's lamps mission)",
     )
     end_after_bulbs: int | None = Field(
-        default=None, ge=1, description="the episode may end once this many bulbs have been reached"
+        default=None,
+        ge=1,
+        le=1_000_000_000,
+        description="the episode may end once this many bulbs have been reached",
     )
 
     @model_validator(mode="after")

@@ -12,9 +12,13 @@ from subsume.errors import PluginError
 
 
 class StrictModel(BaseModel):
-    """A frozen pydantic model that forbids unknown keys."""
+    """A frozen pydantic model that forbids unknown keys and non-finite numbers.
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    No field of a robot or arena file means anything at infinity or NaN; let through,
+    they end a run deep in the physics (chipmunk aborts the process on an infinite mass).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 def plugin_model(registry_name: str, key: str) -> Any:

@@ -26,12 +26,18 @@ ACTUATOR_SIGNALS = ("motor",)
 class BodyConfig(StrictModel):
     """The robot's chassis: a disc with two powered wheels and a passive wheel."""
 
-    radius_m: float = Field(0.12, gt=0, description="radius of the round body, metres")
-    wheel_base_m: float = Field(0.20, gt=0, description="distance between the powered wheels")
-    mass_kg: float = Field(1.5, gt=0, description="mass of the body")
-    max_speed_m_s: float = Field(0.25, gt=0, description="wheel surface speed at power 1.0")
-    max_force_n: float = Field(12.0, gt=0, description="most force the drive can push with")
-    friction: float = Field(0.7, ge=0, description="friction coefficient of the body shape")
+    radius_m: float = Field(0.12, ge=0.005, le=5, description="radius of the round body, metres")
+    wheel_base_m: float = Field(
+        0.20, ge=0.005, le=10, description="distance between the powered wheels"
+    )
+    mass_kg: float = Field(1.5, ge=0.001, le=10_000, description="mass of the body")
+    max_speed_m_s: float = Field(
+        0.25, ge=0.001, le=100, description="wheel surface speed at power 1.0"
+    )
+    max_force_n: float = Field(
+        12.0, ge=0.001, le=100_000, description="most force the drive can push with"
+    )
+    friction: float = Field(0.7, ge=0, le=10, description="friction coefficient of the body shape")
 
 
 SensorConfigField = Annotated[
@@ -46,19 +52,24 @@ class DutyRule(StrictModel):
     """While ``behaviour`` wins, the motors are switched off on every ``off_every``-th iteration."""
 
     behaviour: Name
-    off_every: int = Field(ge=2, description="N: motors off on iterations N, 2N, 3N, ... of a win")
+    off_every: int = Field(
+        ge=2, le=1_000_000, description="N: motors off on iterations N, 2N, 3N, ... of a win"
+    )
 
 
 class MotorConfig(StrictModel):
     """Differential-drive motor control: named moves and duty rules."""
 
-    rate_hz: float = Field(20.0, gt=0, le=1000, description="control iterations per second")
+    rate_hz: float = Field(20.0, ge=0.1, le=1000, description="control iterations per second")
     moves: dict[Name, tuple[Power, Power]] = Field(
         description="move name -> (left, right) motor powers in [-1, 1]; 'stop' is implicit"
     )
     duty: list[DutyRule] = Field(default_factory=list)
     late_after_periods: float = Field(
-        5.0, gt=1, description="in real time, an iteration this many periods late is reported"
+        5.0,
+        gt=1,
+        le=1000,
+        description="in real time, an iteration this many periods late is reported",
     )
 
     @field_validator("moves")
@@ -78,7 +89,7 @@ class BehaviourConfig(StrictModel):
     type: str = Field(
         description="a registered short name (light_seek) or an import path (pkg.mod:Class)"
     )
-    priority: int = Field(description="higher wins; unique within the stack")
+    priority: int = Field(ge=-(10**9), le=10**9, description="higher wins; unique within the stack")
     inputs: dict[Name, Name] = Field(
         default_factory=dict, description="input slot of the behaviour -> signal name"
     )

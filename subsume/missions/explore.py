@@ -49,7 +49,8 @@ class ExploreMissionConfig(MissionConfig):
 
     type: Literal["explore"] = "explore"
     rooms: list[Room] = Field(default_factory=list, description="the rooms to visit")
-    cell_m: float = Field(0.25, gt=0, le=10, description="side of a floor cell for coverage")
+    # At least 5 cm: a 100 m arena is then 2000 x 2000 cells, not more.
+    cell_m: float = Field(0.25, ge=0.05, le=10, description="side of a floor cell for coverage")
     stall_radius_m: float = Field(0.15, gt=0, le=100, description="stalled: within this of...")
     stall_after_s: float = Field(10.0, gt=0, le=1e6, description="... one point for this long")
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, Protocol
 
 from pydantic import Field, model_validator
 
@@ -33,6 +33,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "Converter",
+    "Degrees",
     "ElementPose",
     "Mount",
     "SensorConfig",
@@ -44,6 +45,8 @@ __all__ = [
 
 #: Raw readings of one sensor (ADC counts, ticks, switch states) to the value behaviours see.
 Converter = Callable[[tuple[int, ...]], Any]
+#: An angle of a sensing element from the heading, degrees: a turn either way at most.
+Degrees = Annotated[float, Field(ge=-360, le=360)]
 WireEncoding = Literal["u8", "u16", "i16", "u32", "i32", "bits"]
 
 
@@ -169,7 +172,7 @@ class SensorConfig(StrictModel):
     """Base of every sensor kind's config model (see the module docstring)."""
 
     kind: str
-    rate_hz: float = Field(20.0, gt=0, le=1000, description="how often a reading is published")
+    rate_hz: float = Field(20.0, ge=0.01, le=1000, description="how often a reading is published")
     stale_after_periods: int = Field(
         3, ge=1, le=1000, description="a signal with no update for this many periods is stale"
     )

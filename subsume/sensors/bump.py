@@ -23,7 +23,7 @@ class BumpSensorConfig(SensorConfig):
     """
 
     kind: Literal["bump"]
-    rate_hz: float = Field(50.0, gt=0, le=1000, description="how often a reading is published")
+    rate_hz: float = Field(50.0, ge=0.01, le=1000, description="how often a reading is published")
     arc_deg: float = Field(
         180.0, gt=0, le=360, description="width of the bumper, centred on the heading, degrees"
     )

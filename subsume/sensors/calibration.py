@@ -20,8 +20,8 @@ class LinearCalibration(StrictModel):
     """``value = raw * scale + offset``: the default for light sensors (raw ADC counts)."""
 
     kind: Literal["linear"] = "linear"
-    scale: float = Field(1.0 / 1023.0, description="units per raw count")
-    offset: float = Field(0.0, description="units at raw 0")
+    scale: float = Field(1.0 / 1023.0, ge=-1e6, le=1e6, description="units per raw count")
+    offset: float = Field(0.0, ge=-1e6, le=1e6, description="units at raw 0")
 
     def converter(self) -> Callable[[tuple[int, ...]], tuple[float, ...]]:
         scale, offset = self.scale, self.offset
@@ -40,12 +40,14 @@ class SharpIrCalibration(StrictModel):
     """
 
     kind: Literal["sharp_ir"] = "sharp_ir"
-    volts_per_count: float = Field(5.0 / 1023.0, gt=0, description="ADC volts per raw count")
-    k_vm: float = Field(0.2786, gt=0, description="curve constant, volt-metres")
-    v0_v: float = Field(0.1, description="voltage offset of the curve, volts")
-    b_m: float = Field(0.0042, description="distance offset of the curve, metres")
-    min_m: float = Field(0.10, gt=0, description="shortest distance reported, metres")
-    max_m: float = Field(0.80, gt=0, description="longest distance reported, metres")
+    volts_per_count: float = Field(
+        5.0 / 1023.0, gt=0, le=100, description="ADC volts per raw count"
+    )
+    k_vm: float = Field(0.2786, gt=0, le=1000, description="curve constant, volt-metres")
+    v0_v: float = Field(0.1, ge=-100, le=100, description="voltage offset of the curve, volts")
+    b_m: float = Field(0.0042, ge=-100, le=100, description="distance offset of the curve, metres")
+    min_m: float = Field(0.10, ge=0.001, le=100, description="shortest distance reported, metres")
+    max_m: float = Field(0.80, gt=0, le=100, description="longest distance reported, metres")
 
     @model_validator(mode="after")
     def _range_is_ordered(self) -> SharpIrCalibration:

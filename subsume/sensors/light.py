@@ -18,6 +18,7 @@ from pydantic import Field, model_validator
 
 from subsume.sensors.base import (
     Converter,
+    Degrees,
     SensorConfig,
     SensorView,
     SimWorld,
@@ -38,7 +39,7 @@ class LightSensorConfig(SensorConfig):
 
     kind: Literal["light"]
     count: int = Field(4, ge=1, le=16)
-    angles_deg: list[float] = Field(
+    angles_deg: list[Degrees] = Field(
         default_factory=lambda: [-50.0, -15.0, 15.0, 50.0],
         description="where each sensor points, relative to the heading, degrees (+ = left)",
     )

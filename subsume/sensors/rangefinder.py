@@ -15,6 +15,7 @@ from pydantic import Field, model_validator
 
 from subsume.sensors.base import (
     Converter,
+    Degrees,
     SensorConfig,
     SensorView,
     SimWorld,
@@ -35,7 +36,7 @@ class RangefinderConfig(SensorConfig):
 
     kind: Literal["rangefinder"]
     count: int = Field(2, ge=1, le=16)
-    angles_deg: list[float] = Field(
+    angles_deg: list[Degrees] = Field(
         default_factory=lambda: [20.0, -20.0],
         description="where each sensor points, relative to the heading, degrees (+ = left)",
     )

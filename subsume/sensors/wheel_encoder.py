@@ -19,8 +19,10 @@ class WheelEncoderConfig(SensorConfig):
     """
 
     kind: Literal["wheel_encoder"]
-    rate_hz: float = Field(10.0, gt=0, le=1000, description="how often a reading is published")
-    ticks_per_m: float = Field(400.0, gt=0, le=1e6, description="encoder ticks per metre of travel")
+    rate_hz: float = Field(10.0, ge=0.01, le=1000, description="how often a reading is published")
+    ticks_per_m: float = Field(
+        400.0, ge=0.001, le=1e6, description="encoder ticks per metre of travel"
+    )
 
     v1_group: ClassVar[str | None] = "encoder"
 

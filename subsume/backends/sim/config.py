@@ -23,7 +23,7 @@ class SimBackendConfig(BackendConfig):
 
     type: Literal["sim"] = "sim"
     arena: str | None = Field(None, description="arena file, relative to the robot file")
-    physics_dt_s: float = Field(0.01, gt=0, le=0.05, description="physics step, seconds")
+    physics_dt_s: float = Field(0.01, ge=0.0001, le=0.05, description="physics step, seconds")
 
     virtual_time: ClassVar[bool] = True
 
