@@ -103,15 +103,21 @@ def run(
     if not isinstance(robot, RobotConfig):
         robot_file = Path(robot)
         robot = load_robot(robot_file)
-    runtime = build_runtime(
-        robot,
-        backend=backend,
-        seed=seed,
-        robot_file=robot_file,
-        options=options,
-        trace=TraceWriter(trace) if trace is not None else None,
-        on_iteration=on_iteration,
-    )
+    writer = TraceWriter(trace) if trace is not None else None
+    try:
+        runtime = build_runtime(
+            robot,
+            backend=backend,
+            seed=seed,
+            robot_file=robot_file,
+            options=options,
+            trace=writer,
+            on_iteration=on_iteration,
+        )
+    except BaseException:
+        if writer is not None:
+            writer.discard()  # the run never started: leave the trace's path as it was
+        raise
     if runtime.backend.virtual_time:
         loop: asyncio.AbstractEventLoop = VirtualTimeLoop(pace=1.0 if realtime else None)
     else:
