@@ -51,7 +51,7 @@ class SignalInfo:
 
     #: The signal's name in the robot file.
     name: str
-    #: A sensor kind (``light``, ``rangefinder``, ``wheel_encoder``, ``bump``), ``motor``
+    #: A sensor kind (``light``, ``rangefinder``, ``sonar``, ``line``, ...), ``motor``
     #: or ``link``.
     kind: str
     #: Readings per value (sensor ``count``), 1 for scalar signals.
