@@ -1,7 +1,7 @@
 """``subsume plot``: a picture of a run, from its trace.
 
-The arena (walls, buckets, rocks, lamps with the one lit at the start marked), the robot's
-path coloured by the behaviour in control, markers for bulbs reached, bucket contacts,
+The arena (tape, walls, buckets, rocks, lamps with the one lit at the start marked), the
+robot's path coloured by the behaviour in control, markers for bulbs reached, bucket contacts,
 other contacts and stuck events, and beneath it a timeline strip with the winner of every
 control iteration, one fixed colour per behaviour (:func:`subsume.observe.trace_data.
 behaviour_colours`).
@@ -55,6 +55,7 @@ _FORMATS = (".png", ".svg", ".pdf", ".jpg", ".jpeg")
 
 BUCKET_COLOUR = "#9ecae1"
 ROCK_COLOUR = "#a68a64"
+TAPE_COLOUR = "#555555"
 LAMP_COLOUR = "#d9d9d9"
 LIT_COLOUR = "#ffd700"
 
@@ -147,6 +148,10 @@ def draw_arena(ax: Axes, arena: Arena, *, lit_lamp: int | None = None) -> ArenaA
     lit = arena.lit_lamp if lit_lamp is None else lit_lamp
     width, height = arena.size_m
     ax.set_facecolor("#fbfbf7")
+    # Tape on the floor, under everything else; its width to scale would be a hairline.
+    for tape in arena.raw.get("tape", []):
+        xs, ys = zip(*tape["points_m"], strict=True)
+        ax.plot(xs, ys, color=TAPE_COLOUR, linewidth=2, zorder=1, gid="tape")
     for wall in arena.walls:
         ax.plot(
             [wall.from_m[0], wall.to_m[0]],
