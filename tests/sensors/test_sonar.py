@@ -9,6 +9,7 @@ import pytest
 from subsume.backends.sim.world import World
 from subsume.config.arena import ArenaConfig, Bucket, Lamp, Pose
 from subsume.config.robot import BodyConfig
+from subsume.sensors.base import Mount
 from subsume.sensors.sonar import SonarConfig, SonarModel
 
 BODY = BodyConfig()
@@ -93,3 +94,17 @@ def test_obstacles_lower_than_the_mount_give_no_echo() -> None:
 def test_max_m_beyond_the_16_bit_echo_time_is_refused() -> None:
     with pytest.raises(ValueError, match="16-bit echo time"):
         SonarConfig(kind="sonar", max_m=10.0, speed_of_sound_m_s=300.0)
+
+
+def test_each_transducer_listens_from_its_own_mount() -> None:
+    # One on the front edge, one at the centre, both looking ahead: the centre one hears the
+    # bucket a body radius further away.
+    mounts = [Mount(x_m=R, y_m=0.0), Mount(x_m=0.0, y_m=0.0)]
+    pair = SonarConfig(
+        kind="sonar", count=2, angles_deg=[0, 0], mount=mounts, max_m=1.5, noise_std_m=0.0
+    )
+    model = world_with_bucket_at(0.0, 1.0, pair).sensor_model("sonar")
+    assert isinstance(model, SonarModel)
+    front, centre = model.distances()
+    assert front is not None and centre is not None
+    assert centre - front == pytest.approx(R, abs=0.005)
