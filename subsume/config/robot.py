@@ -31,6 +31,14 @@ class BodyConfig(StrictModel):
     mass_kg: float = Field(1.5, gt=0, description="mass of the body")
     max_speed_m_s: float = Field(0.25, gt=0, description="wheel surface speed at power 1.0")
     max_force_n: float = Field(12.0, gt=0, description="most force the drive can push with")
+    traction_n: float | None = Field(
+        None,
+        gt=0,
+        description=(
+            "most force the floor takes from the wheels before they slip; null: max_force_n"
+            " (the wheels stall with their motors rather than spin)"
+        ),
+    )
     friction: float = Field(0.7, ge=0, description="friction coefficient of the body shape")
 
 

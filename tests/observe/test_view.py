@@ -33,7 +33,7 @@ def _run(tmp: Path, name: str, *extra: str) -> Path:
 
 @pytest.fixture(scope="module")
 def traces(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """Seed 1 for 30 s (the first bulb is reached at 11.93 s) and a fake-backend run."""
+    """Seed 1 for 30 s (a bulb is reached early on) and a fake-backend run."""
     tmp = tmp_path_factory.mktemp("view")
     return {
         "sim": _run(tmp, "sim", "--seed", "1", "--duration", "30"),
@@ -91,7 +91,8 @@ def test_embedded_data_matches_the_trace(traces: dict[str, Path], pages: dict[st
             assert (data["labels"][p] if p >= 0 else None) == rec["proposals"][name]
     assert data["arena"]["name"] == "seed" and len(data["arena"]["lamps"]) == 4
     reached = [e for e in data["events"] if e["kind"] == "bulb_reached"]
-    assert reached and reached[0]["t"] == pytest.approx(11.93)
+    recorded = [r for r in read_trace(traces["sim"])[1] if r.get("kind") == "bulb_reached"]
+    assert reached and [e["t"] for e in reached] == pytest.approx([r["t"] for r in recorded])
     assert data["lit"][0] == 0 and data["lit"][-1] == reached[-1]["next"]
 
 

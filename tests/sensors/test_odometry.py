@@ -16,10 +16,10 @@ EXACT = OdometryConfig(kind="odometry", wheel_scale_std=0.0)
 START = Pose(x_m=1.0, y_m=1.5, heading_deg=90.0)
 
 
-def world(cfg: OdometryConfig = EXACT, seed: int = 1) -> World:
+def world(cfg: OdometryConfig = EXACT, seed: int = 1, body: BodyConfig = BODY) -> World:
     # 3 m x 3 m: heading north from y = 1.5, the wall is 1.5 m ahead.
     arena = ArenaConfig(name="odo", lamps=[Lamp(position_m=(2.7, 0.3))], start=START)
-    return World(arena, BODY, {"odo": cfg}, seed=seed)
+    return World(arena, body, {"odo": cfg}, seed=seed)
 
 
 def true_relative(w: World) -> tuple[float, float]:
@@ -59,7 +59,9 @@ def test_on_the_open_floor_the_estimate_follows_the_true_pose() -> None:
 
 
 def test_the_error_grows_while_the_wheels_slip_against_a_wall() -> None:
-    w = world()
+    # A slippery floor: the motors push with 6 N a wheel, the floor takes 1.5 N; a wheel
+    # against the wall spins at (1 - 1.5 / 6) * 0.25 = 0.19 m/s while the body stays put.
+    w = world(body=BodyConfig(traction_n=3.0))
     convert = EXACT.converter(BODY)
     est: list[tuple[float, float, float]] = []
     w.set_wheels(1.0, 1.0)
@@ -70,8 +72,8 @@ def test_the_error_grows_while_the_wheels_slip_against_a_wall() -> None:
     drive(w, est, convert, 16.0, 12.0)
     longer = error_m(w, est[-1])
     assert free < 0.02
-    assert pushed > 1.0  # the wheels turned about 1.6 m more than the body moved
-    assert longer > pushed + 0.8
+    assert pushed > 0.8  # the wheels turned about 1.2 m more than the body moved
+    assert longer > pushed + 0.6
     # The estimate is straight ahead of the true pose: the wheels slip, they do not turn it.
     assert abs(est[-1][1]) < 0.05 and est[-1][0] > true_relative(w)[0]
 

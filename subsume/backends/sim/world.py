@@ -1,10 +1,19 @@
 """The simulated arena: pymunk physics for a differential-drive robot, lamps and obstacles.
 
-The robot is driven the way pymunk's ``examples/tank.py`` drives its tank: a kinematic control
-body pulls the robot's body through a pivot joint and a gear joint whose forces are limited to
-what the motors can push. The robot's velocity is never set directly, so against a rock the
-body stalls while the wheels are still commanded, which is the slip the encoder must see, and
-it cannot tunnel through walls.
+The robot is driven by its two wheels, each a DC motor through a wheel with limited
+traction. Every physics step each wheel pushes the body, at the wheel, with its motor's
+force: its share of ``max_force_n`` times the commanded power less the wheel's real speed
+over ``max_speed_m_s`` (a stalled motor pushes with the power's share of the stall force; a
+free one settles at the commanded speed; a moving one with the power off brakes). Its grip
+also stops the body sliding sideways, and push and grip together never exceed the wheel's
+share of ``max_force_n`` (a friction circle). The robot's velocity is never set directly,
+so against a rock the body stalls while the wheels are still commanded, which is the slip
+the encoder must see, and it cannot tunnel through walls. The force is recomputed from the
+body's real motion every step and is an external force, not a constraint: when the motors
+stop, or turn the robot instead, nothing keeps pushing into an obstacle. (A tank-style
+drive, a kinematic body pulling through force-limited joints, kept the solver's cached push
+against a wedge for ever, motors off or not: a robot wedged between a wall and a rock could
+not spin.)
 
 >>> from subsume.config.arena import ArenaConfig, Lamp
 >>> from subsume.config.robot import BodyConfig
@@ -237,17 +246,22 @@ class World:
             arena.next_lamp, self._lamp_xy, arena.first_lamp, derive_rng(seed, "world")
         )
 
-        self._v = 0.0
-        self._left_m_s = 0.0
-        self._right_m_s = 0.0
-        self._control_vx = 0.0
-        self._control_vy = 0.0
-        self._max_speed = body.max_speed_m_s
-        self._wheel_base = body.wheel_base_m
         self._floor = Floor(
             arena.floor_reflectance,
             [(list(t.points_m), t.width_m, t.reflectance) for t in arena.tape],
         )
+        # Commanded powers, and the constants of the wheel forces.
+        self._left = 0.0
+        self._right = 0.0
+        self._inv_max_speed = 1.0 / body.max_speed_m_s
+        self._half_base = 0.5 * body.wheel_base_m
+        self._wheel_force = 0.5 * body.max_force_n
+        traction = body.max_force_n if body.traction_n is None else body.traction_n
+        self._wheel_grip = 0.5 * traction
+        self._half_mass_per_dt = 0.5 * body.mass_kg / physics_dt_s
+        # Each wheel's own surface speed in the latest step: what wheel encoders count.
+        self._left_wheel_m_s = 0.0
+        self._right_wheel_m_s = 0.0
         self._readers = self._build_sensors(sensors, seed)
 
     # Time and control -----------------------------------------------------------------------
@@ -263,12 +277,8 @@ class World:
 
     def set_wheels(self, left: float, right: float) -> None:
         """Command the motor powers, each clamped to [-1, 1]; NaN means 0."""
-        left = clamp_power(left)
-        right = clamp_power(right)
-        self._left_m_s = left * self._max_speed
-        self._right_m_s = right * self._max_speed
-        self._v = 0.5 * (left + right) * self._max_speed
-        self._control.angular_velocity = (right - left) / self._wheel_base * self._max_speed
+        self._left = clamp_power(left)
+        self._right = clamp_power(right)
 
     def step(self) -> None:
         """Advance one physics step, then record bulbs reached; contacts record themselves.
@@ -277,18 +287,11 @@ class World:
         robot meets an obstacle until it has been ``CONTACT_RELEASE_M`` clear of it.
         """
         s = self._state
-        vx = self._v * s.cos_h
-        vy = self._v * s.sin_h
-        # Along the heading as it is now, so a body knocked round drives on its new heading.
-        # Setting costs more than the comparison, and driving straight repeats the same value.
-        if vx != self._control_vx or vy != self._control_vy:
-            self._set_velocity(self._control_handle, (vx, vy))
-            self._control_vx = vx
-            self._control_vy = vy
+        self._drive(s.cos_h, s.sin_h)
         self._steps += 1
         self._space_step(self._dt)
-        s.left_wheel_m += self._left_m_s * self._dt
-        s.right_wheel_m += self._right_m_s * self._dt
+        s.left_wheel_m += self._left_wheel_m_s * self._dt
+        s.right_wheel_m += self._right_wheel_m_s * self._dt
 
         position = self._get_position(self._body_handle)
         x = position.x
@@ -321,6 +324,44 @@ class World:
                     self._reach(lit)
             elif not self._armed:
                 self._armed = True
+
+    def _drive(self, c: float, sn: float) -> None:
+        """Set this step's wheel forces from the body's real motion (heading ``(c, sn)``).
+
+        Chipmunk clears a body's force after every step, so nothing is left over.
+        """
+        handle = self._body_handle
+        vel = self._get_velocity(handle)
+        vx = vel.x
+        vy = vel.y
+        forward = vx * c + vy * sn
+        rim = self._get_angular_velocity(handle) * self._half_base
+        stall = self._wheel_force
+        grip = self._wheel_grip
+        scale = self._inv_max_speed
+        left = stall * (self._left - (forward - rim) * scale)
+        right = stall * (self._right - (forward + rim) * scale)
+        # Each wheel's grip stops its half of the sideways slide within the step...
+        side = self._half_mass_per_dt * (vx * sn - vy * c)
+        # ... and shares the wheel's traction with the push.
+        left_side = right_side = side
+        n = math.sqrt(left * left + side * side)
+        if n > grip:
+            left *= grip / n
+            left_side = side * grip / n
+        n = math.sqrt(right * right + side * side)
+        if n > grip:
+            right *= grip / n
+            right_side = side * grip / n
+        # The motor's force at its wheel's speed is what reaches the ground: gripping, the wheel
+        # turns with the ground under it; slipping (the traction clipped the force), it spins
+        # up until its motor's force falls to what the ground takes.
+        self._left_wheel_m_s = (self._left - left / stall) / scale
+        self._right_wheel_m_s = (self._right - right / stall) / scale
+        along = left + right
+        across = left_side + right_side
+        self._set_force(handle, (along * c - across * sn, along * sn + across * c))
+        self._set_torque(handle, (right - left) * self._half_base)
 
     def step_until(self, t_s: float) -> None:
         """Step while a whole step still fits before ``t_s`` (to half a step)."""
@@ -600,21 +641,7 @@ class World:
         shape.collision_type = _COLLISION_ROBOT
         shape.filter = pymunk.ShapeFilter(categories=_ROBOT_CATEGORY)
         self._robot_shape = shape
-
-        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        control.position = body.position
-        control.angle = heading
-        self._control = control
-        # No position correction (max_bias 0): the joints only match velocities, up to the
-        # force and torque the drive has, like wheels with limited traction.
-        pivot = pymunk.PivotJoint(control, body, (0.0, 0.0), (0.0, 0.0))
-        pivot.max_bias = 0.0
-        pivot.max_force = cfg.max_force_n
-        gear = pymunk.GearJoint(control, body, 0.0, 1.0)
-        gear.max_bias = 0.0
-        # Each wheel pushes at most half the force, half a wheel base from the centre.
-        gear.max_force = cfg.max_force_n * 0.5 * cfg.wheel_base_m
-        space.add(body, shape, control, pivot, gear)
+        space.add(body, shape)
         return body
 
     def _first_space_step(self, dt: float) -> None:
@@ -624,12 +651,14 @@ class World:
         self._space_step = fast_space_step(self._space)
 
     def _bind_body_accessors(self) -> None:
-        body, control = BodyAccess(self._body), BodyAccess(self._control)
+        body = BodyAccess(self._body)
         self._body_handle: Any = body.handle
-        self._control_handle: Any = control.handle
         self._get_position: Callable[[Any], Any] = body.get_position
         self._get_angle: Callable[[Any], float] = body.get_angle
-        self._set_velocity: Callable[[Any, tuple[float, float]], None] = control.set_velocity
+        self._get_velocity: Callable[[Any], Any] = body.get_velocity
+        self._get_angular_velocity: Callable[[Any], float] = body.get_angular_velocity
+        self._set_force: Callable[[Any, tuple[float, float]], None] = body.set_force
+        self._set_torque: Callable[[Any, float], None] = body.set_torque
 
     def _add_contact_handlers(self) -> None:
         space = self._space
