@@ -32,6 +32,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "subsume.observe.view",
     "subsume.batch.commands",
     "subsume.observe.commands",
+    "subsume.observe.compare",
 )
 #: Optional dependencies by top-level module, and the extra that installs each.
 OPTIONAL_MODULES = {
@@ -219,7 +220,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             # The arena and this robot do not fit together (say, the start overlaps a bucket
             # for this body's radius): point at the arena's start.
             raise ConfigError([arena_doc.problem(("start",), str(exc))]) from None
-        header = {"arena_file": str(arena_path)}
+        header: dict[str, Any] = {"arena_file": str(arena_path)}
     elif backend_type == "fake":
         from subsume.backends.fake import FakeBackend
 
@@ -232,6 +233,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from subsume.runtime import Runtime
 
+    # What 'subsume whatif' needs to run this again: the files and the duration asked for.
+    header.update(robot_file=str(args.config), duration_s=duration)
     runtime = Runtime(config, backend, seed=args.seed, trace=trace, header=header)
     live = None
     if args.live:
@@ -272,7 +275,7 @@ def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: boo
     asyncio.set_event_loop(loop)
     bar = _Progress(duration) if progress and sys.stderr.isatty() else None
     if bar is not None:
-        runtime.on_iteration = bar.update
+        runtime.on_iteration = _chain(runtime.on_iteration, bar.update)
     try:
         _install_signal_handlers(loop, runtime.request_stop)
         return loop.run_until_complete(runtime.run(duration))
@@ -281,6 +284,18 @@ def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: boo
             bar.close()
         asyncio.set_event_loop(None)
         loop.close()
+
+
+def _chain(first: Callable[..., None] | None, then: Callable[..., None]) -> Callable[..., None]:
+    """One ``on_iteration`` hook that calls ``first`` (if any), then ``then``."""
+    if first is None:
+        return then
+
+    def both(runtime: Any, state: Any) -> None:
+        first(runtime, state)
+        then(runtime, state)
+
+    return both
 
 
 class _Progress:

@@ -31,7 +31,7 @@ from subsume.config.robot import (
 from subsume.motor import MotorControl, MotorState
 from subsume.signals import Signal, SignalBus
 from subsume.stack import build_stack
-from subsume.trace import TRACE_FORMAT, TraceWriter
+from subsume.trace import TRACE_FORMAT, TraceWriter, config_digest
 from subsume.vtime import VirtualTimeLoop
 from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, Watchdog, default_hang_after_s
 
@@ -436,13 +436,16 @@ class Runtime:
         import pydantic
         import pymunk
 
+        config = self.config.model_dump(mode="json")
         self.trace.write(
             {
                 "type": "header",
                 "format": TRACE_FORMAT,
                 "seed": self.seed,
                 "robot": self.config.robot,
-                "config": self.config.model_dump(mode="json"),
+                "config": config,
+                # Lets 'subsume whatif' tell whether the robot file still is what ran.
+                "config_sha256": config_digest(config),
                 "behaviours": [
                     {"name": b.name, "priority": b.priority, "type": type(b).__name__}
                     for b in self.arbiter.layers

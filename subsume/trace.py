@@ -13,9 +13,21 @@ from typing import IO, Any
 
 from subsume.errors import TraceError
 
-__all__ = ["TRACE_FORMAT", "TraceWriter", "read_trace"]
+__all__ = ["TRACE_FORMAT", "TraceWriter", "config_digest", "read_trace"]
 
 TRACE_FORMAT = "subsume-trace/1"
+
+
+def config_digest(config: dict[str, Any]) -> str:
+    """SHA-256 of a validated robot config as JSON (the header's ``config_sha256``).
+
+    Keys are sorted, so the digest names the configuration, not the order of the file:
+
+    >>> config_digest({"b": 1, "a": [0.5]}) == config_digest({"a": [0.5], "b": 1})
+    True
+    """
+    text = json.dumps(config, separators=(",", ":"), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _round(value: Any) -> Any:

@@ -1,0 +1,117 @@
+"""The ``diff`` and ``whatif`` commands (see ``docs/observing.md``).
+
+Listed in :data:`subsume.cli.COMMAND_MODULES`. Matplotlib is imported only when a
+command draws.
+
+``diff`` and ``whatif`` exit with 0 when the two runs are identical, 1 when they differ and
+2 on a bad trace or a run that cannot be reproduced, like ``diff(1)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from subsume.argtypes import number
+
+__all__ = ["add_parsers", "cmd_diff", "cmd_whatif"]
+
+_dpi = number(int, ge=10, le=1000)
+
+
+def add_parsers(subparsers: Any) -> None:
+    """Register ``diff`` and ``whatif`` on the ``subsume`` command line."""
+    p = subparsers.add_parser(
+        "diff",
+        help="compare two runs: the first divergence and what changed",
+        description="Compare two traces iteration by iteration: the first instant at which"
+        " the winners or the motor powers differ and what every layer proposed there, then"
+        " the change in control share, in the end record's numbers and in event counts."
+        " Exit status 0: identical, 1: they differ, 2: a bad trace.",
+    )
+    p.add_argument("a", type=Path, help="a trace written by 'subsume run --trace'")
+    p.add_argument("b", type=Path, help="the trace to compare it with")
+    _add_output(p)
+    p.set_defaults(func=cmd_diff)
+
+    p = subparsers.add_parser(
+        "whatif",
+        help="run a trace's robot, arena and seed again with fields changed, and diff",
+        description="Run the trace's robot file, arena file and seed again (simulated, in"
+        " virtual time) with each --set applied, then compare the two runs as 'subsume"
+        " diff' does. Without --set, the run is reproduced byte for byte. Exit status 0:"
+        " identical, 1: they differ, 2: a bad trace or a run that cannot be reproduced.",
+    )
+    p.add_argument("trace", type=Path, help="a trace of a simulated run")
+    p.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="FIELD.PATH=VALUE",
+        help="change a field of the robot file, as in 'batch --set'"
+        " (behaviours.goal_seeking.params.ambient=0.2); repeat for several",
+    )
+    p.add_argument(
+        "--trace",
+        dest="out_trace",
+        type=Path,
+        metavar="FILE",
+        help="keep the new run's trace here (default: a temporary file)",
+    )
+    _add_output(p)
+    p.set_defaults(func=cmd_whatif)
+
+
+def _add_output(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "-o", "--output", type=Path, help="also draw both runs' winners, one above the other"
+    )
+    p.add_argument("--dpi", type=_dpi, default=100, help="resolution of -o (default 100)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead")
+
+
+def _report(
+    a: Any, b: Any, args: argparse.Namespace, labels: tuple[str, str], b_name: str | None = None
+) -> int:
+    from subsume.observe.diff import diff_traces, format_diff, plot_diff
+
+    diff = diff_traces(a, b)
+    if b_name is not None:
+        diff.b = Path(b_name)
+    if args.output is not None:
+        plot_diff(a, b, diff, args.output, labels=labels, dpi=args.dpi)
+    if args.json:
+        print(json.dumps(diff.to_json(), sort_keys=True))
+    else:
+        print(format_diff(diff, labels=labels))
+        if args.output is not None:
+            print(f"\npicture: {args.output}")
+    return 0 if diff.identical else 1
+
+
+def cmd_diff(args: argparse.Namespace) -> int:
+    from subsume.observe.trace_data import load_trace
+
+    return _report(load_trace(args.a), load_trace(args.b), args, ("A", "B"))
+
+
+def cmd_whatif(args: argparse.Namespace) -> int:
+    from subsume.observe.trace_data import load_trace
+    from subsume.observe.whatif import whatif
+
+    original = load_trace(args.trace)
+    with tempfile.TemporaryDirectory(prefix="subsume-whatif-") as tmp:
+        out = args.out_trace or Path(tmp) / "whatif.jsonl"
+        rerun = whatif(original, args.sets, out)
+        labels = ("trace", "what if")
+        if not args.json:
+            change = "; ".join(f"--set {s}" for s in rerun.sets) or "no change"
+            print(f"what if: {change} ({rerun.duration_s:g} s, seed {original.header['seed']})")
+            if args.out_trace is not None:
+                print(f"its trace: {out}")
+        kept = None if args.out_trace else "a new run (not kept: --trace FILE keeps it)"
+        return _report(original, load_trace(out), args, labels, kept)

@@ -1,0 +1,129 @@
+"""``subsume whatif``: run a trace's robot, arena and seed again with some fields changed.
+
+A simulated run is a pure function of the robot file, the arena file and the seed (see
+``docs/trace.md``), so running them again gives the same trace, byte for byte, and running
+them with one field changed shows exactly what that field does. The trace's header names
+the files (``robot_file``, ``arena_file``), the duration asked for (``duration_s``) and the
+digest of the validated robot config (``config_sha256``); a run that cannot be reproduced
+(on hardware, or from files that changed since) is refused with a one-line reason.
+
+>>> change = "behaviours.bucket_avoidance.params.threshold_m=0.45"
+>>> rerun = whatif(load_trace("/tmp/t.jsonl"), [change], "/tmp/w.jsonl")  # doctest: +SKIP
+>>> rerun.path  # doctest: +SKIP
+PosixPath('/tmp/w.jsonl')
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from subsume.errors import SubsumeError
+from subsume.observe.trace_data import TraceData
+
+__all__ = ["NotReproducible", "Rerun", "whatif"]
+
+#: How a run that ended early (interrupted) is re-run: up to the instant it stopped.
+_INTERRUPTED = frozenset({"sigint", "sigterm", "stopped", "cancelled"})
+
+
+class NotReproducible(SubsumeError):
+    """The trace's run cannot be run again exactly (hardware, or changed files)."""
+
+    exit_code = 2
+
+
+@dataclass(frozen=True)
+class Rerun:
+    """The run made again: its trace and the changes it was made with."""
+
+    path: Path
+    #: The ``--set`` texts, as given.
+    sets: tuple[str, ...]
+    duration_s: float
+
+
+def _canonical(value: Any) -> Any:
+    """``value`` as it reads back from JSON: tuples become lists, keys strings."""
+    return json.loads(json.dumps(value, sort_keys=True))
+
+
+def whatif(trace: TraceData, sets: Sequence[str], out: str | Path) -> Rerun:
+    """Run ``trace``'s robot, arena and seed again with ``sets`` applied; trace it to ``out``.
+
+    ``sets`` use the grammar of ``batch --set`` (:mod:`subsume.batch.overrides`). Raises
+    :class:`NotReproducible` for a run that cannot be reproduced, and
+    :class:`~subsume.errors.ConfigError` for an override the robot file does not take.
+    """
+    from subsume.backends.sim.backend import SimBackend
+    from subsume.batch.overrides import apply_overrides, parse_set
+    from subsume.config.files import validate_arena, validate_robot
+    from subsume.config.loader import read_document
+    from subsume.runtime import Runtime
+    from subsume.trace import TraceWriter, config_digest
+    from subsume.vtime import run_virtual
+
+    overrides = [parse_set(s) for s in sets]  # a typo is reported before anything runs
+    header = trace.header
+    where = trace.path
+    if trace.backend_type != "sim":
+        what = "a run on the robot" if trace.backend_type == "serial" else "not simulated"
+        raise NotReproducible(
+            f"{where}: {what} ({trace.backend_type} backend): only simulated runs can be"
+            " run again; record one with 'subsume run ROBOT --trace FILE'"
+        )
+    robot_file, arena_file, digest = (
+        header.get("robot_file"),
+        header.get("arena_file"),
+        header.get("config_sha256"),
+    )
+    if not (robot_file and arena_file and digest):
+        raise NotReproducible(
+            f"{where}: the header does not name its robot file, arena file and config digest"
+            " (a trace from an older subsume, or not from 'subsume run'); run it again with"
+            " 'subsume run ROBOT --trace FILE'"
+        )
+    for kind, name in (("robot", robot_file), ("arena", arena_file)):
+        if not Path(name).is_file():
+            raise NotReproducible(
+                f"{where}: its {kind} file {name} is not there (paths are relative to where"
+                " 'subsume run' ran): run whatif from that folder"
+            )
+    doc = read_document(robot_file)
+    original = validate_robot(doc)
+    if config_digest(original.model_dump(mode="json")) != digest:
+        raise NotReproducible(
+            f"{where}: the robot file {robot_file} changed since this run (its config digest"
+            " differs from the trace's config_sha256); restore it, or record a new trace"
+        )
+    arena = validate_arena(read_document(arena_file))
+    seed = int(header.get("seed", 0))
+    physics_dt = header.get("backend", {}).get("physics_dt_s", 0.01)
+    placed = SimBackend(original, arena, seed=seed, physics_dt_s=physics_dt).header()["arena"]
+    if _canonical(placed) != _canonical(header["backend"]["arena"]):
+        raise NotReproducible(
+            f"{where}: the arena file {arena_file} changed since this run (the arena it places"
+            " for this seed is not the trace's); restore it, or record a new trace"
+        )
+
+    config = validate_robot(apply_overrides(doc, overrides)) if overrides else original
+    duration = float(header.get("duration_s") or trace.duration_s)
+    if trace.end is not None and trace.end.get("stopped_by") in _INTERRUPTED:
+        duration = trace.duration_s  # up to the instant the run was interrupted
+    physics_dt = config.backend.physics_dt_s if config.backend.type == "sim" else 0.01
+    backend = SimBackend(config, arena, seed=seed, physics_dt_s=physics_dt)
+    extra = {
+        "arena_file": arena_file,
+        "robot_file": robot_file,
+        "duration_s": header.get("duration_s", duration),
+    }
+    if overrides:
+        # Says how this run came about; a run with no change stays byte-identical.
+        extra["whatif"] = {"trace": str(where), "set": [str(o) for o in overrides]}
+    writer = TraceWriter(out)
+    runtime = Runtime(config, backend, seed=seed, trace=writer, header=extra)
+    run_virtual(runtime.run(duration))
+    return Rerun(Path(out), tuple(sets), duration)
