@@ -14,7 +14,7 @@ $(VENV)/.installed-base: pyproject.toml | $(BIN)/python
 	touch $@
 
 $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet -e '.[dev,serial,plot,cluster]' -e examples/03_thirdparty_package
+	$(BIN)/pip install --quiet -e '.[dev,serial,plot,cluster,rerun,mcap]' -e examples/03_thirdparty_package
 	touch $@ $(VENV)/.installed-base
 
 demo: $(VENV)/.installed-base

@@ -44,6 +44,8 @@ OPTIONAL_MODULES = {
     "dask": "cluster",
     "distributed": "cluster",
     "pyarrow": "cluster",
+    "rerun": "rerun",
+    "foxglove": "mcap",
 }
 
 
@@ -84,6 +86,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--live", action="store_true", help="live terminal view (implies --realtime)")
     p.add_argument(
         "--plot", type=Path, metavar="FILE", help="after the run, draw it (needs --trace)"
+    )
+    p.add_argument(
+        "--rerun",
+        nargs="+",
+        metavar="MODE",
+        help="stream the run to Rerun: 'spawn' a viewer, 'save FILE.rrd', or 'connect [ADDR]'"
+        " (needs the 'rerun' extra)",
     )
     p.add_argument("--port", help="serial port (serial backend)")
     p.add_argument("--baud", type=int, help="serial baud rate (serial backend)")
@@ -242,6 +251,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         live = LiveView(duration_s=duration)
         runtime.on_iteration = live.update
+    rerun = None
+    if args.rerun:
+        from subsume.observe.export_rerun import LiveRerun, open_recording
+
+        rerun = LiveRerun(open_recording(args.rerun, f"{config.robot}-seed{args.seed}"))
+        runtime.on_iteration = _chain(runtime.on_iteration, rerun.update)
     try:
         result = _run_runtime(
             runtime,
@@ -253,6 +268,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         if live is not None:
             live.close()
+        if rerun is not None:
+            rerun.close()
     if args.plot is not None:
         from subsume.observe.plot import plot_trace
 

@@ -1,7 +1,7 @@
-"""The ``diff`` and ``whatif`` commands (see ``docs/observing.md``).
+"""The ``diff``, ``whatif`` and ``export`` commands (see ``docs/observing.md``).
 
-Listed in :data:`subsume.cli.COMMAND_MODULES`. Matplotlib is imported only when a
-command draws.
+Listed in :data:`subsume.cli.COMMAND_MODULES`. Matplotlib, Rerun and the Foxglove SDK are
+imported only when a command that needs them runs.
 
 ``diff`` and ``whatif`` exit with 0 when the two runs are identical, 1 when they differ and
 2 on a bad trace or a run that cannot be reproduced, like ``diff(1)``.
@@ -16,14 +16,17 @@ from pathlib import Path
 from typing import Any
 
 from subsume.argtypes import number
+from subsume.errors import UsageError
 
-__all__ = ["add_parsers", "cmd_diff", "cmd_whatif"]
+__all__ = ["add_parsers", "cmd_diff", "cmd_export", "cmd_whatif"]
 
 _dpi = number(int, ge=10, le=1000)
+#: What ``export`` writes, by the output's suffix.
+EXPORTS = {".mcap": "MCAP for Foxglove", ".rrd": "a Rerun recording"}
 
 
 def add_parsers(subparsers: Any) -> None:
-    """Register ``diff`` and ``whatif`` on the ``subsume`` command line."""
+    """Register ``diff``, ``whatif`` and ``export`` on the ``subsume`` command line."""
     p = subparsers.add_parser(
         "diff",
         help="compare two runs: the first divergence and what changed",
@@ -64,6 +67,19 @@ def add_parsers(subparsers: Any) -> None:
     )
     _add_output(p)
     p.set_defaults(func=cmd_whatif)
+
+    p = subparsers.add_parser(
+        "export",
+        help="convert a trace for Foxglove (.mcap) or Rerun (.rrd)",
+        description="Write a trace as an MCAP file that Foxglove opens (needs the 'mcap'"
+        " extra) or as a Rerun recording (needs the 'rerun' extra), chosen by the suffix"
+        " of -o.",
+    )
+    p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
+    p.add_argument(
+        "-o", "--output", type=Path, required=True, help="run.mcap or run.rrd: what to write"
+    )
+    p.set_defaults(func=cmd_export)
 
 
 def _add_output(p: argparse.ArgumentParser) -> None:
@@ -115,3 +131,23 @@ def cmd_whatif(args: argparse.Namespace) -> int:
                 print(f"its trace: {out}")
         kept = None if args.out_trace else "a new run (not kept: --trace FILE keeps it)"
         return _report(original, load_trace(out), args, labels, kept)
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from subsume.observe.trace_data import load_trace
+
+    suffix = args.output.suffix.lower()
+    if suffix not in EXPORTS:
+        known = ", ".join(f"{k} ({v})" for k, v in EXPORTS.items())
+        raise UsageError(f"{args.output}: export writes {known}; name the output so")
+    data = load_trace(args.trace)
+    if suffix == ".mcap":
+        from subsume.observe.export_mcap import export_mcap
+
+        counts = export_mcap(data, args.output)
+    else:
+        from subsume.observe.export_rerun import export_rrd
+
+        counts = export_rrd(data, args.output)
+    print(f"{args.output}: {EXPORTS[suffix]}, {data.n} control iterations, {counts.events} events")
+    return 0

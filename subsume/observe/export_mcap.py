@@ -1,0 +1,346 @@
+"""``subsume export TRACE -o run.mcap``: a trace as an MCAP file that Foxglove opens as is.
+
+Written with the Foxglove SDK (the ``mcap`` extra), whose channels carry Foxglove's own
+well-known schemas, so the 3D, Log, Plot and Raw Messages panels need no plug-in:
+
+| topic | schema | what |
+|---|---|---|
+| ``/arena`` | ``foxglove.SceneUpdate`` | walls, lamps, buckets and rocks, once |
+| ``/robot`` | ``foxglove.SceneUpdate`` | the body, its heading and the sensor rays, per iteration |
+| ``/robot/pose`` | ``foxglove.PoseInFrame`` | the true pose in frame ``arena``, per iteration |
+| ``/tf`` | ``foxglove.FrameTransform`` | ``arena`` -> ``robot``, per iteration |
+| ``/log`` | ``foxglove.Log`` | takeovers with their reason, and every event |
+| ``/subsume/control`` | JSON | winner, its priority, move, powers, gating |
+| ``/subsume/proposals`` | JSON | every layer's proposal |
+| ``/subsume/sensors`` | JSON | every sensor's reading |
+| ``/subsume/events`` | JSON | every event with its fields |
+
+Message times are the trace's (simulated seconds, as nanoseconds).
+
+>>> export_mcap(load_trace("/tmp/t.jsonl"), "/tmp/t.mcap").iterations  # doctest: +SKIP
+2400
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from subsume.observe.scene import (
+    ExportCounts,
+    arena_solids,
+    ray_segment,
+    sensor_rays,
+    takeover_reason,
+)
+from subsume.observe.trace_data import TraceData
+
+if TYPE_CHECKING:
+    from foxglove.messages import Color, Pose, SceneEntity
+
+__all__ = ["export_mcap"]
+
+#: Event kinds logged as warnings and as errors in ``/log``.
+_WARNINGS = frozenset({"bucket_contact", "stuck", "link_stale", "link_down", "late_iteration"})
+_ERRORS = frozenset({"behaviour_failed", "watchdog"})
+_FRAME = "arena"
+
+
+def _ns(t: float) -> int:
+    return max(round(t * 1e9), 0)
+
+
+def _colour(hex_colour: str, alpha: float = 1.0) -> Color:
+    from foxglove.messages import Color
+
+    h = hex_colour.lstrip("#")
+    r, g, b = (int(h[i : i + 2], 16) / 255 for i in (0, 2, 4))
+    return Color(r=r, g=g, b=b, a=alpha)
+
+
+def _pose(x: float, y: float, z: float, yaw: float) -> Pose:
+    from foxglove.messages import Pose, Quaternion, Vector3
+
+    return Pose(
+        position=Vector3(x=x, y=y, z=z),
+        orientation=Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)),
+    )
+
+
+def _json_schema(name: str, description: str) -> Any:
+    import foxglove
+
+    schema = {"title": name, "description": description, "type": "object"}
+    return foxglove.Schema(name=name, encoding="jsonschema", data=json.dumps(schema).encode())
+
+
+def _arena_entities(data: TraceData, t_ns: int) -> list[SceneEntity]:
+    from foxglove.messages import (
+        CubePrimitive,
+        CylinderPrimitive,
+        LinePrimitive,
+        LinePrimitiveLineType,
+        Point3,
+        SceneEntity,
+        Timestamp,
+        Vector3,
+    )
+
+    if data.arena is None:
+        return []
+    walls, cylinders, boxes = arena_solids(data.arena)
+    stamp = Timestamp(t_ns // 10**9, t_ns % 10**9)
+    entities = [
+        SceneEntity(
+            timestamp=stamp,
+            frame_id=_FRAME,
+            id="walls",
+            lines=[
+                LinePrimitive(
+                    type=LinePrimitiveLineType.LineList,
+                    thickness=0.02,
+                    points=[
+                        Point3(x=p[0], y=p[1], z=w.height_m)
+                        for w in walls
+                        for p in (w.start, w.end)
+                    ],
+                    color=_colour("#555555"),
+                )
+            ],
+        )
+    ]
+    for c in cylinders:
+        entities.append(
+            SceneEntity(
+                timestamp=stamp,
+                frame_id=_FRAME,
+                id=c.name,
+                cylinders=[
+                    CylinderPrimitive(
+                        pose=_pose(c.centre[0], c.centre[1], c.height_m / 2, 0.0),
+                        size=Vector3(x=2 * c.radius_m, y=2 * c.radius_m, z=c.height_m),
+                        bottom_scale=1.0,
+                        top_scale=1.0,
+                        color=_colour(c.colour),
+                    )
+                ],
+            )
+        )
+    for b in boxes:
+        entities.append(
+            SceneEntity(
+                timestamp=stamp,
+                frame_id=_FRAME,
+                id=b.name,
+                cubes=[
+                    CubePrimitive(
+                        pose=_pose(b.centre[0], b.centre[1], b.height_m / 2, b.angle_rad),
+                        size=Vector3(x=b.size_m[0], y=b.size_m[1], z=b.height_m),
+                        color=_colour(b.colour),
+                    )
+                ],
+            )
+        )
+    return entities
+
+
+def export_mcap(data: TraceData, out_path: str | Path) -> ExportCounts:
+    """Write ``data`` to ``out_path`` as MCAP (overwriting it); return what was written."""
+    import foxglove
+    from foxglove.channels import (
+        FrameTransformChannel,
+        LogChannel,
+        PoseInFrameChannel,
+        SceneUpdateChannel,
+    )
+    from foxglove.messages import (
+        ArrowPrimitive,
+        Color,
+        CylinderPrimitive,
+        FrameTransform,
+        LinePrimitive,
+        LinePrimitiveLineType,
+        Log,
+        LogLevel,
+        Point3,
+        PoseInFrame,
+        Quaternion,
+        SceneEntity,
+        SceneUpdate,
+        Timestamp,
+        Vector3,
+    )
+
+    def stamp(t: float) -> Timestamp:
+        ns = _ns(t)
+        return Timestamp(ns // 10**9, ns % 10**9)
+
+    ctx = foxglove.Context()  # its own context: nothing else logging reaches this file
+    writer = foxglove.open_mcap(Path(out_path), allow_overwrite=True, context=ctx)
+    try:
+        arena_ch = SceneUpdateChannel("/arena", context=ctx)
+        robot_ch = SceneUpdateChannel("/robot", context=ctx)
+        pose_ch = PoseInFrameChannel("/robot/pose", context=ctx)
+        tf_ch = FrameTransformChannel("/tf", context=ctx)
+        log_ch = LogChannel("/log", context=ctx)
+        json_ch = {
+            topic: foxglove.Channel(
+                f"/subsume/{topic}",
+                schema=_json_schema(f"subsume.{topic}", what),
+                message_encoding="json",
+                context=ctx,
+            )
+            for topic, what in (
+                ("control", "the winner, its priority and move, the motor powers, gating"),
+                ("proposals", "every behaviour's standing proposal: a move, [l, r] or null"),
+                ("sensors", "every sensor signal's latest value"),
+                ("events", "an event of the run: its kind and fields"),
+            )
+        }
+        t0 = _ns(data.t_start)
+        arena = _arena_entities(data, t0)
+        if arena:
+            arena_ch.log(SceneUpdate(entities=arena), log_time=t0)
+
+        priorities = {b.name: b.priority for b in data.behaviours}
+        rays = sensor_rays((data.header.get("config") or {}).get("sensors") or {})
+        radius = data.body_radius_m or 0.1
+        body_colour = data.colours
+        events = list(data.events)
+        next_event = 0
+        takeovers = 0
+        grey = Color(r=0.6, g=0.6, b=0.6, a=1.0)
+        red = Color(r=0.9, g=0.1, b=0.1, a=1.0)
+        gold = Color(r=1.0, g=0.84, b=0.0, a=1.0)
+
+        def log_event(i_event: int) -> None:
+            e = events[i_event]
+            ns = _ns(e.t)
+            level = (
+                LogLevel.Error
+                if e.kind in _ERRORS
+                else LogLevel.Warning
+                if e.kind in _WARNINGS
+                else LogLevel.Info
+            )
+            text = f"{e.kind}: {e.describe()}" if e.data else e.kind
+            log_ch.log(
+                Log(timestamp=stamp(e.t), level=level, message=text, name="events"), log_time=ns
+            )
+            json_ch["events"].log({"t": e.t, "kind": e.kind, **e.data}, log_time=ns)
+
+        for i in range(data.n):
+            t = float(data.t[i])
+            ns = _ns(t)
+            while next_event < len(events) and events[next_event].index <= i:
+                log_event(next_event)
+                next_event += 1
+            winner = data.winners[i]
+            previous = data.winners[i - 1] if i else None
+            if i == 0 or winner != previous:
+                takeovers += i > 0
+                proposal = data.proposals[winner][i] if winner is not None else None
+                reason = takeover_reason(
+                    previous if i else None,
+                    winner,
+                    proposal
+                    if isinstance(proposal, str) or proposal is None
+                    else str(list(proposal)),
+                    priorities,
+                )
+                log_ch.log(
+                    Log(timestamp=stamp(t), level=LogLevel.Info, message=reason, name="control"),
+                    log_time=ns,
+                )
+            left, right = float(data.motor[i, 0]), float(data.motor[i, 1])
+            json_ch["control"].log(
+                {
+                    "k": int(data.k[i]),
+                    "winner": winner,
+                    "priority": priorities.get(winner, 0) if winner is not None else 0,
+                    "move": data.moves[i],
+                    "motor": {"left": left, "right": right},
+                    "gated": bool(data.gated[i]),
+                },
+                log_time=ns,
+            )
+            json_ch["proposals"].log(
+                {name: _plain(data.proposals[name][i]) for name in data.names}, log_time=ns
+            )
+            json_ch["sensors"].log(data.records[i].get("sensors") or {}, log_time=ns)
+            if data.pose is None or not math.isfinite(float(data.pose[i, 0])):
+                continue
+            x, y, heading = (float(v) for v in data.pose[i])
+            pose_ch.log(
+                PoseInFrame(timestamp=stamp(t), frame_id=_FRAME, pose=_pose(x, y, 0.0, heading)),
+                log_time=ns,
+            )
+            tf_ch.log(
+                FrameTransform(
+                    timestamp=stamp(t),
+                    parent_frame_id=_FRAME,
+                    child_frame_id="robot",
+                    translation=Vector3(x=x, y=y, z=0.0),
+                    rotation=Quaternion(
+                        x=0.0, y=0.0, z=math.sin(heading / 2), w=math.cos(heading / 2)
+                    ),
+                ),
+                log_time=ns,
+            )
+            lines = []
+            for ray in rays:
+                values = data.sensors.get(ray.signal)
+                if values is None:
+                    continue
+                reading = float(values[i, ray.index]) if values.ndim == 2 else float(values[i])
+                seg = ray_segment(ray, reading, radius)
+                if seg is None:
+                    continue
+                near = ray.kind == "range" and reading < ray.max_m - 1e-6
+                lines.append(
+                    LinePrimitive(
+                        type=LinePrimitiveLineType.LineStrip,
+                        pose=_pose(x, y, 0.0, heading),
+                        thickness=0.01,
+                        points=[Point3(x=p[0], y=p[1], z=p[2]) for p in seg],
+                        color=red if near else gold if ray.kind == "light" else grey,
+                    )
+                )
+            robot = SceneEntity(
+                timestamp=stamp(t),
+                frame_id=_FRAME,
+                id="robot",
+                cylinders=[
+                    CylinderPrimitive(
+                        pose=_pose(x, y, 0.05, heading),
+                        size=Vector3(x=2 * radius, y=2 * radius, z=0.1),
+                        bottom_scale=1.0,
+                        top_scale=1.0,
+                        color=_colour(body_colour[winner or "none"], 0.8),
+                    )
+                ],
+                arrows=[
+                    ArrowPrimitive(
+                        pose=_pose(x, y, 0.11, heading),
+                        shaft_length=radius,
+                        shaft_diameter=0.02,
+                        head_length=0.05,
+                        head_diameter=0.05,
+                        color=_colour("#000000"),
+                    )
+                ],
+                lines=lines,
+            )
+            robot_ch.log(SceneUpdate(entities=[robot]), log_time=ns)
+        while next_event < len(events):
+            log_event(next_event)
+            next_event += 1
+    finally:
+        writer.close()
+    return ExportCounts(iterations=data.n, events=len(events), takeovers=takeovers)
+
+
+def _plain(command: Any) -> Any:
+    return list(command) if isinstance(command, tuple) else command

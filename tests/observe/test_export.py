@@ -1,0 +1,275 @@
+"""``subsume export`` and ``run --rerun``: each file read back with its library's own reader.
+
+MCAP files are read with ``mcap.reader`` (protobuf messages decoded from the schemas the
+file carries, as Foxglove does); Rerun recordings with ``rerun.chunk.RrdReader``. Each is
+checked against the trace it came from: the arena, the pose series, the winner series and
+the event counts.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections import Counter, defaultdict
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest_data import ROBOT4, SIM_ARGS, make_trace
+
+from subsume.cli import main
+from subsume.observe.trace_data import TraceData, load_trace
+
+
+@pytest.fixture(scope="module")
+def trace(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_trace(tmp_path_factory.mktemp("export"), "sim", *SIM_ARGS)
+
+
+@pytest.fixture(scope="module")
+def data(trace: Path) -> TraceData:
+    loaded = load_trace(trace)
+    assert loaded.pose is not None and loaded.arena is not None and loaded.events
+    return loaded
+
+
+def _export(capsys: pytest.CaptureFixture[str], trace: Path, out: Path) -> str:
+    assert main(["export", str(trace), "-o", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    return captured.out
+
+
+def _heading(z: float, w: float) -> float:
+    return 2 * math.atan2(z, w)
+
+
+def _same_angle(a: float, b: float) -> bool:
+    return abs(math.sin(a) - math.sin(b)) < 1e-6 and abs(math.cos(a) - math.cos(b)) < 1e-6
+
+
+def arena_entities(data: TraceData) -> set[str]:
+    assert data.arena is not None
+    return {
+        "walls",
+        *(f"lamps/{j}" for j in range(len(data.arena.lamps))),
+        *(f"buckets/{j}" for j in range(len(data.arena.buckets))),
+        *(f"rocks/{j}" for j in range(len(data.arena.rocks))),
+    }
+
+
+# -- MCAP ------------------------------------------------------------------------------------
+
+
+def read_mcap(path: Path) -> tuple[dict[str, str], dict[str, list[tuple[int, Any]]]]:
+    """Schema name by topic, and every message by topic: (log time, decoded message)."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    messages: dict[str, list[tuple[int, Any]]] = defaultdict(list)
+    with path.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None
+        schemas = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+        for _, channel, message in reader.iter_messages():
+            if channel.message_encoding == "json":
+                messages[channel.topic].append((message.log_time, json.loads(message.data)))
+        f.seek(0)
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, channel, message, decoded in reader.iter_decoded_messages(
+            topics=[t for t, name in schemas.items() if name.startswith("foxglove.")]
+        ):
+            messages[channel.topic].append((message.log_time, decoded))
+    return schemas, messages
+
+
+def test_the_mcap_export_uses_foxglove_schemas_and_json_channels(
+    trace: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], data: TraceData
+) -> None:
+    out = tmp_path / "run.mcap"
+    said = _export(capsys, trace, out)
+    assert (
+        said
+        == f"{out}: MCAP for Foxglove, {data.n} control iterations, {len(data.events)} events\n"
+    )
+    schemas, _ = read_mcap(out)
+    assert schemas == {
+        "/arena": "foxglove.SceneUpdate",
+        "/robot": "foxglove.SceneUpdate",
+        "/robot/pose": "foxglove.PoseInFrame",
+        "/tf": "foxglove.FrameTransform",
+        "/log": "foxglove.Log",
+        "/subsume/control": "subsume.control",
+        "/subsume/proposals": "subsume.proposals",
+        "/subsume/sensors": "subsume.sensors",
+        "/subsume/events": "subsume.events",
+    }
+
+
+def test_the_mcap_export_holds_the_traces_arena_poses_winners_and_events(
+    trace: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], data: TraceData
+) -> None:
+    out = tmp_path / "run.mcap"
+    _export(capsys, trace, out)
+    _, messages = read_mcap(out)
+    assert data.arena is not None and data.pose is not None
+
+    [(_, scene)] = messages["/arena"]
+    entities = {e.id: e for e in scene.entities}
+    assert set(entities) == arena_entities(data)
+    for j, bucket in enumerate(data.arena.buckets):
+        [cylinder] = entities[f"buckets/{j}"].cylinders
+        p = cylinder.pose.position
+        assert (p.x, p.y) == pytest.approx(bucket.position_m)
+        assert cylinder.size.x == pytest.approx(2 * bucket.radius_m)
+        assert cylinder.size.z == pytest.approx(bucket.height_m)
+
+    poses = messages["/robot/pose"]
+    assert [t for t, _ in poses] == [round(float(t) * 1e9) for t in data.t]
+    for (_, msg), expected in zip(poses, data.pose, strict=True):
+        p, q = msg.pose.position, msg.pose.orientation
+        assert (p.x, p.y) == pytest.approx((expected[0], expected[1]), abs=1e-9)
+        assert _same_angle(_heading(q.z, q.w), float(expected[2]))
+
+    control = [m for _, m in messages["/subsume/control"]]
+    assert [m["winner"] for m in control] == data.winners
+    assert [[m["motor"]["left"], m["motor"]["right"]] for m in control] == data.motor.tolist()
+    assert [m for _, m in messages["/subsume/proposals"]] == [r["proposals"] for r in data.records]
+
+    events = [m for _, m in messages["/subsume/events"]]
+    assert Counter(e["kind"] for e in events) == data.event_counts()
+    logs = Counter(msg.name for _, msg in messages["/log"])
+    assert logs == {"events": len(data.events), "control": data.handovers() + 1}
+
+
+# -- Rerun -----------------------------------------------------------------------------------
+
+
+def read_rrd(path: Path) -> dict[str, list[dict[str, Any]]]:
+    """Every row by entity path, in ``iteration`` order (static rows first)."""
+    from rerun.chunk import RrdReader
+
+    rows: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for chunk in RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        names = [n for n in batch.schema.names if n not in ("log_time", "rerun.controls.RowId")]
+        columns = {n: batch.column(n).to_pylist() for n in names}
+        for i in range(chunk.num_rows):
+            rows[chunk.entity_path].append({n: columns[n][i] for n in names})
+    for entity in rows.values():
+        entity.sort(key=lambda r: (r.get("iteration") or 0, r.get("sim_time") or 0))
+    return rows
+
+
+def _seconds(value: Any) -> float:
+    return float(value.total_seconds())
+
+
+def check_recording(
+    rows: dict[str, list[dict[str, Any]]], data: TraceData, *, abs_m: float
+) -> None:
+    """The recording has the trace's arena, poses, winners and events."""
+    assert data.arena is not None and data.pose is not None
+    arena = {p.removeprefix("/world/arena/") for p in rows if p.startswith("/world/arena/")}
+    assert arena == arena_entities(data)
+    for j, bucket in enumerate(data.arena.buckets):
+        [row] = rows[f"/world/arena/buckets/{j}"]
+        [centre] = row["Cylinders3D:centers"]
+        assert centre[:2] == pytest.approx(bucket.position_m)
+        assert row["Cylinders3D:radii"] == pytest.approx([bucket.radius_m])
+
+    poses = rows["/world/robot"]
+    assert [r["iteration"] for r in poses] == data.k.tolist()
+    assert [_seconds(r["sim_time"]) for r in poses] == pytest.approx(data.t.tolist(), abs=1e-9)
+    for row, expected in zip(poses, data.pose, strict=True):
+        [translation] = row["Transform3D:translation"]
+        assert translation[:2] == pytest.approx(expected[:2].tolist(), abs=abs_m)
+
+    priorities = {b.name: b.priority for b in data.behaviours}
+    winners = [r["Scalars:scalars"][0] for r in rows["/control/winner"]]
+    assert winners == [priorities[w] if w else 0 for w in data.winners]
+    assert len(rows["/control/takeovers"]) == data.handovers() + 1
+
+    kinds = Counter(r["TextLog:text"][0].split(":")[0] for r in rows["/events"])
+    assert kinds == data.event_counts()
+
+
+def test_the_rrd_export_holds_the_traces_arena_poses_winners_and_events(
+    trace: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], data: TraceData
+) -> None:
+    out = tmp_path / "run.rrd"
+    said = _export(capsys, trace, out)
+    assert (
+        said
+        == f"{out}: a Rerun recording, {data.n} control iterations, {len(data.events)} events\n"
+    )
+    rows = read_rrd(out)
+    # The trace rounds poses to 5 decimals; Rerun stores 32-bit floats.
+    check_recording(rows, data, abs_m=1e-6)
+    motor = [
+        [r["Scalars:scalars"][0] for r in rows[f"/motor/{side}"]] for side in ("left", "right")
+    ]
+    assert [list(pair) for pair in zip(*motor, strict=True)] == data.motor.tolist()
+
+
+def test_run_rerun_save_streams_the_run_as_it_goes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    trace, rrd = tmp_path / "live.jsonl", tmp_path / "live.rrd"
+    args = ["run", str(ROBOT4), *SIM_ARGS, "--trace", str(trace), "--rerun", "save", str(rrd)]
+    assert main(args) == 0
+    capsys.readouterr()
+    # Live values are exact; the trace's are rounded to 5 decimals.
+    check_recording(read_rrd(rrd), load_trace(trace), abs_m=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("mode", "said"),
+    [
+        (["bogus"], "expected 'spawn', 'save FILE.rrd' or 'connect [ADDR]'"),
+        (["save"], "expected '--rerun save FILE.rrd'"),
+        (["spawn", "x"], "expected '--rerun spawn'"),
+    ],
+)
+def test_a_bad_rerun_mode_is_a_one_line_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], mode: list[str], said: str
+) -> None:
+    assert main(["run", str(ROBOT4), "--duration", "1", "--rerun", *mode]) == 2
+    err = capsys.readouterr().err
+    assert err == f"subsume: --rerun {' '.join(mode)}: {said}\n"
+
+
+def test_export_names_what_it_writes_for_an_unknown_suffix(
+    trace: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run.bag"
+    assert main(["export", str(trace), "-o", str(out)]) == 2
+    assert capsys.readouterr().err == (
+        f"subsume: {out}: export writes .mcap (MCAP for Foxglove), .rrd (a Rerun recording);"
+        " name the output so\n"
+    )
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("module", "suffix", "extra"), [("rerun", ".rrd", "rerun"), ("foxglove", ".mcap", "mcap")]
+)
+def test_a_missing_extra_is_a_one_line_hint(
+    trace: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    module: str,
+    suffix: str,
+    extra: str,
+) -> None:
+    monkeypatch.setitem(sys.modules, module, None)  # as if it were not installed
+    out = tmp_path / f"run{suffix}"
+    assert main(["export", str(trace), "-o", str(out)]) == 2
+    assert capsys.readouterr().err == (
+        f"subsume: this needs the optional dependency '{module}', which is not installed;"
+        f" install it with: pip install 'subsume-robotics[{extra}]'\n"
+    )
+    assert not out.exists()
