@@ -163,6 +163,11 @@ def read_rrd(path: Path) -> dict[str, list[dict[str, Any]]]:
     return rows
 
 
+def series(rows: list[dict[str, Any]]) -> list[list[float]]:
+    """The values of a Scalars entity, one list per iteration (static rows name the series)."""
+    return [r["Scalars:scalars"] for r in rows if "Scalars:scalars" in r]
+
+
 def _seconds(value: Any) -> float:
     return float(value.total_seconds())
 
@@ -188,7 +193,7 @@ def check_recording(
         assert translation[:2] == pytest.approx(expected[:2].tolist(), abs=abs_m)
 
     priorities = {b.name: b.priority for b in data.behaviours}
-    winners = [r["Scalars:scalars"][0] for r in rows["/control/winner"]]
+    winners = [value for [value] in series(rows["/control/winner"])]
     assert winners == [priorities[w] if w else 0 for w in data.winners]
     assert len(rows["/control/takeovers"]) == data.handovers() + 1
 
@@ -208,10 +213,8 @@ def test_the_rrd_export_holds_the_traces_arena_poses_winners_and_events(
     rows = read_rrd(out)
     # The trace rounds poses to 5 decimals; Rerun stores 32-bit floats.
     check_recording(rows, data, abs_m=1e-6)
-    motor = [
-        [r["Scalars:scalars"][0] for r in rows[f"/motor/{side}"]] for side in ("left", "right")
-    ]
-    assert [list(pair) for pair in zip(*motor, strict=True)] == data.motor.tolist()
+    assert series(rows["/motor/powers"]) == data.motor.tolist()
+    assert series(rows["/layers/proposing"]) == data.proposing.astype(float).tolist()
 
 
 def test_run_rerun_save_streams_the_run_as_it_goes(
