@@ -246,10 +246,17 @@ def _number(value: Any) -> float | None:
 
 
 def _numbers(record: dict[str, Any] | None, prefix: str = "") -> dict[str, float]:
-    """Every number in ``record``, nested mappings flattened with dotted keys."""
+    """Every number in ``record``, nested mappings flattened with dotted keys.
+
+    The ``end`` record repeats each of ``metrics`` at the top level (for scripts written
+    before missions): the copy is left out, the dotted name kept.
+    """
     out: dict[str, float] = {}
-    for key, value in (record or {}).items():
-        if not prefix and key in _NOT_METRICS:
+    record = record or {}
+    nested = record.get("metrics") if not prefix else None
+    repeated = set(nested) if isinstance(nested, dict) else set()
+    for key, value in record.items():
+        if not prefix and (key in _NOT_METRICS or key in repeated):
             continue
         name = f"{prefix}{key}"
         if isinstance(value, dict):

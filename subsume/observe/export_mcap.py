@@ -5,7 +5,7 @@ well-known schemas, so the 3D, Log, Plot and Raw Messages panels need no plug-in
 
 | topic | schema | what |
 |---|---|---|
-| ``/arena`` | ``foxglove.SceneUpdate`` | walls, lamps, buckets and rocks, once |
+| ``/arena`` | ``foxglove.SceneUpdate`` | walls, lamps, buckets, rocks and tape, once |
 | ``/robot`` | ``foxglove.SceneUpdate`` | the body, its heading and the sensor rays, per iteration |
 | ``/robot/pose`` | ``foxglove.PoseInFrame`` | the true pose in frame ``arena``, per iteration |
 | ``/tf`` | ``foxglove.FrameTransform`` | ``arena`` -> ``robot``, per iteration |
@@ -29,9 +29,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from subsume.observe.scene import (
+    TAPE_COLOUR,
     ExportCounts,
     arena_solids,
+    arena_tape,
     ray_segment,
+    sees,
     sensor_rays,
     takeover_reason,
 )
@@ -111,6 +114,22 @@ def _arena_entities(data: TraceData, t_ns: int) -> list[SceneEntity]:
             ],
         )
     ]
+    for tape in arena_tape(data.arena):
+        entities.append(
+            SceneEntity(
+                timestamp=stamp,
+                frame_id=_FRAME,
+                id=tape.name,
+                lines=[
+                    LinePrimitive(
+                        type=LinePrimitiveLineType.LineStrip,
+                        thickness=tape.width_m,
+                        points=[Point3(x=x, y=y, z=0.001) for x, y in tape.points_m],
+                        color=_colour(TAPE_COLOUR),
+                    )
+                ],
+            )
+        )
     for c in cylinders:
         entities.append(
             SceneEntity(
@@ -205,7 +224,7 @@ def export_mcap(data: TraceData, out_path: str | Path) -> ExportCounts:
             arena_ch.log(SceneUpdate(entities=arena), log_time=t0)
 
         priorities = {b.name: b.priority for b in data.behaviours}
-        rays = sensor_rays((data.header.get("config") or {}).get("sensors") or {})
+        rays = sensor_rays(data.header)
         radius = data.body_radius_m or 0.1
         body_colour = data.colours
         events = list(data.events)
@@ -295,17 +314,17 @@ def export_mcap(data: TraceData, out_path: str | Path) -> ExportCounts:
                 if values is None:
                     continue
                 reading = float(values[i, ray.index]) if values.ndim == 2 else float(values[i])
-                seg = ray_segment(ray, reading, radius)
+                seg = ray_segment(ray, reading)
                 if seg is None:
                     continue
-                near = ray.kind == "range" and reading < ray.max_m - 1e-6
+                near = sees(ray, reading)
                 lines.append(
                     LinePrimitive(
                         type=LinePrimitiveLineType.LineStrip,
                         pose=_pose(x, y, 0.0, heading),
                         thickness=0.01,
                         points=[Point3(x=p[0], y=p[1], z=p[2]) for p in seg],
-                        color=red if near else gold if ray.kind == "light" else grey,
+                        color=red if near else gold if ray.kind == "level" else grey,
                     )
                 )
             robot = SceneEntity(

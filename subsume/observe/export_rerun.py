@@ -6,7 +6,7 @@ The timelines are ``sim_time`` (the run's clock) and ``iteration``. Entities:
 
 | entity | archetype | what |
 |---|---|---|
-| ``world/arena/...`` | Cylinders3D, Boxes3D, LineStrips3D (static) | walls, lamps, buckets, rocks |
+| ``world/arena/...`` | Cylinders3D, Boxes3D, LineStrips3D (static) | the arena, with tape |
 | ``world/robot`` | Transform3D | the true pose |
 | ``world/robot/body``, ``.../heading`` | Cylinders3D, Arrows3D (static) | the body in its frame |
 | ``world/robot/sensors/NAME`` | LineStrips3D | every ray from its mount, as long as the reading |
@@ -34,9 +34,12 @@ from typing import TYPE_CHECKING, Any
 
 from subsume.errors import UsageError
 from subsume.observe.scene import (
+    TAPE_COLOUR,
     ExportCounts,
     arena_solids,
+    arena_tape,
     ray_segment,
+    sees,
     sensor_rays,
     takeover_reason,
 )
@@ -79,7 +82,7 @@ class RerunLog:
         layers = sorted(header.get("behaviours") or [], key=lambda b: -int(b["priority"]))
         self.priorities = {str(b["name"]): int(b["priority"]) for b in layers}
         self.colours = behaviour_colours(list(self.priorities))
-        self.rays = sensor_rays(config.get("sensors") or {})
+        self.rays = sensor_rays(header)
         self.radius = float((config.get("body") or {}).get("radius_m") or 0.1)
         backend = header.get("backend") or {}
         self.arena = Arena.from_header(backend["arena"]) if backend.get("arena") else None
@@ -111,6 +114,16 @@ class RerunLog:
                 ),
                 static=True,
             )
+            for tape in arena_tape(self.arena):
+                log(
+                    f"world/arena/{tape.name}",
+                    rr.LineStrips3D(
+                        [[(x, y, 0.001) for x, y in tape.points_m]],
+                        colors=[_rgb(TAPE_COLOUR)],
+                        radii=[tape.width_m / 2],
+                    ),
+                    static=True,
+                )
             for c in cylinders:
                 log(
                     f"world/arena/{c.name}",
@@ -234,14 +247,14 @@ class RerunLog:
                 value = value[ray.index] if ray.index < len(value) else None
             if not isinstance(value, int | float):
                 continue
-            seg = ray_segment(ray, float(value), self.radius)
+            seg = ray_segment(ray, float(value))
             if seg is None:
                 continue
-            near = ray.kind == "range" and value < ray.max_m - 1e-6
+            near = sees(ray, float(value))
             strips, colours = by_signal.setdefault(ray.signal, ([], []))
             strips.append(list(seg))
             colours.append(
-                (228, 26, 28) if near else (255, 215, 0) if ray.kind == "light" else (170, 170, 170)
+                (228, 26, 28) if near else (255, 215, 0) if ray.kind == "level" else (170, 170, 170)
             )
         for signal, (strips, colours) in by_signal.items():
             log(
@@ -388,7 +401,7 @@ class LiveRerun:
             self._runtime = runtime
         log = self.log
         self._log_new_events(runtime, log)
-        pose = runtime.backend.pose()
+        pose = runtime.stepped.pose() if runtime.stepped is not None else None
         log.log_iteration(
             state.iteration,
             runtime._now(),

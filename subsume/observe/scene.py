@@ -1,12 +1,15 @@
 """A run's scene for 3-D viewers (Rerun, Foxglove): the arena as solids, and sensor rays.
 
 Both exporters draw the same scene from this: the walls as segments with a height, lamps,
-buckets and round rocks as cylinders, box rocks as boxes, and each direction-finding sensor
-(rangefinders, light sensors) as a ray from the edge of the body along its angle, in the
-robot's frame (x forward, y left). Colours match ``subsume plot``.
+buckets and round rocks as cylinders, box rocks as boxes, tape on the floor, and every
+sensing element that its kind draws (see :mod:`subsume.observe.sensor_views`) as a ray from
+its mount on the body, in the robot's frame (x forward, y left). Colours match ``subsume
+plot``.
 
->>> rays = sensor_rays({"range": {"kind": "rangefinder", "count": 1, "angles_deg": [20]}})
->>> rays[0].signal, rays[0].index, round(rays[0].angle_rad, 3), rays[0].kind
+>>> header = {"config": {"body": {"radius_m": 0.1}, "sensors": {"range": {
+...     "kind": "rangefinder", "count": 1, "angles_deg": [20]}}}}
+>>> ray = sensor_rays(header)[0]
+>>> ray.signal, ray.index, round(ray.heading_rad, 3), ray.kind
 ('range', 0, 0.349, 'range')
 """
 
@@ -24,9 +27,12 @@ __all__ = [
     "ExportCounts",
     "Ray",
     "Solid",
+    "Tape",
     "WallSegment",
     "arena_solids",
+    "arena_tape",
     "ray_segment",
+    "sees",
     "sensor_rays",
     "takeover_reason",
 ]
@@ -37,8 +43,11 @@ ROCK_COLOUR = "#a68a64"
 LAMP_COLOUR = "#d9d9d9"
 LIT_COLOUR = "#ffd700"
 BOX_ROCK = "box"
-#: How long a light sensor's ray is drawn at full reading (1.0), metres.
-LIGHT_RAY_M = 0.3
+#: How long a level sensor's ray (a light sensor's) is drawn at its top reading, metres.
+LEVEL_RAY_M = 0.3
+#: The height of a sensor whose kind names none (``mount_height_m``), metres.
+DEFAULT_HEIGHT_M = 0.1
+TAPE_COLOUR = "#222222"
 
 
 @dataclass(frozen=True)
@@ -79,6 +88,27 @@ class Solid:
     angle_rad: float
     height_m: float
     colour: str
+
+
+@dataclass(frozen=True)
+class Tape:
+    """A strip of tape on the floor: a polyline ``width_m`` wide."""
+
+    name: str
+    points_m: tuple[tuple[float, float], ...]
+    width_m: float
+
+
+def arena_tape(arena: Arena) -> list[Tape]:
+    """The arena's tape lines (from the header's ``tape``, when it has any)."""
+    return [
+        Tape(
+            f"tape/{j}",
+            tuple((float(p[0]), float(p[1])) for p in t.get("points_m") or []),
+            float(t.get("width_m") or 0.02),
+        )
+        for j, t in enumerate(arena.raw.get("tape") or [])
+    ]
 
 
 def arena_solids(arena: Arena) -> tuple[list[WallSegment], list[Cylinder], list[Solid]]:
@@ -123,52 +153,64 @@ def arena_solids(arena: Arena) -> tuple[list[WallSegment], list[Cylinder], list[
 
 @dataclass(frozen=True)
 class Ray:
-    """One sensor's direction: ``signal[index]`` points ``angle_rad`` left of the heading."""
+    """One sensing element's beam: ``signal[index]``, from its pose on the body."""
 
     signal: str
     index: int
-    angle_rad: float
-    #: ``range``: the reading is a distance, metres; ``light``: a brightness in 0..1.
+    #: Where the element sits on the body and where it points (robot frame).
+    x_m: float
+    y_m: float
+    heading_rad: float
+    #: ``range``: the reading is the beam's length, metres (``max_m``: nothing seen);
+    #: ``level``: a reading within ``0 .. max_m`` drawn up to :data:`LEVEL_RAY_M` long.
     kind: str
+    max_m: float
     height_m: float
-    #: A rangefinder's out-of-range reading (nothing seen), metres.
-    max_m: float = math.inf
 
 
-def sensor_rays(sensors: dict[str, Any]) -> list[Ray]:
-    """Every ray of the sensors in ``config["sensors"]`` (as in a trace header)."""
+def sensor_rays(header: dict[str, Any]) -> list[Ray]:
+    """Every beam of the trace header's sensors, as their kinds draw them.
+
+    A kind's :class:`~subsume.sensors.base.SensorView` says where its elements sit and
+    whether they cast a beam as long as the reading (rangefinders) or show a level (light
+    sensors, drawn as a short ray in their direction); other kinds are not drawn.
+    """
+    from subsume.observe.sensor_views import sensor_views
+
+    sensors = (header.get("config") or {}).get("sensors") or {}
     out: list[Ray] = []
-    for name, cfg in sensors.items():
-        kind = cfg.get("kind")
-        if kind not in ("rangefinder", "light"):
-            continue
-        height = float(cfg.get("mount_height_m", 0.1))
-        max_m = float((cfg.get("calibration") or {}).get("max_m", math.inf))
-        for j, angle in enumerate(cfg.get("angles_deg") or []):
-            out.append(
-                Ray(
-                    name,
-                    j,
-                    math.radians(float(angle)),
-                    "range" if kind == "rangefinder" else "light",
-                    height,
-                    max_m if kind == "rangefinder" else math.inf,
-                )
-            )
+    for name, view in sensor_views(header).items():
+        cfg = sensors.get(name) or {}
+        height = float(cfg.get("mount_height_m") or DEFAULT_HEIGHT_M)
+        for j, pose in enumerate(view.poses):
+            if view.rays is not None:
+                kind, reach = "range", float(view.rays[j] if j < len(view.rays) else math.inf)
+            elif view.marker == "dot" and view.bar is not None:
+                kind, reach = "level", float(view.bar[1])
+            else:
+                continue
+            out.append(Ray(name, j, pose.x_m, pose.y_m, pose.heading_rad, kind, reach, height))
     return out
 
 
 def ray_segment(
-    ray: Ray, reading: float, body_radius_m: float
+    ray: Ray, reading: float
 ) -> tuple[tuple[float, float, float], tuple[float, float, float]] | None:
     """The ray's segment in the robot's frame for ``reading``; None when there is none."""
     if not math.isfinite(reading):
         return None
-    length = reading if ray.kind == "range" else max(reading, 0.0) * LIGHT_RAY_M
-    c, s = math.cos(ray.angle_rad), math.sin(ray.angle_rad)
-    x0, y0 = body_radius_m * c, body_radius_m * s
+    if ray.kind == "range":
+        length = reading
+    else:
+        length = min(max(reading / ray.max_m, 0.0), 1.0) * LEVEL_RAY_M if ray.max_m else 0.0
+    c, s = math.cos(ray.heading_rad), math.sin(ray.heading_rad)
     z = ray.height_m
-    return ((x0, y0, z), (x0 + length * c, y0 + length * s, z))
+    return ((ray.x_m, ray.y_m, z), (ray.x_m + length * c, ray.y_m + length * s, z))
+
+
+def sees(ray: Ray, reading: float) -> bool:
+    """Whether a range beam sees something (reads nearer than its reach)."""
+    return ray.kind == "range" and reading < ray.max_m - 1e-6
 
 
 def takeover_reason(

@@ -58,9 +58,9 @@ def whatif(trace: TraceData, sets: Sequence[str], out: str | Path) -> Rerun:
     :class:`NotReproducible` for a run that cannot be reproduced, and
     :class:`~subsume.errors.ConfigError` for an override the robot file does not take.
     """
-    from subsume.backends.sim.backend import SimBackend
+    from subsume.api import build_backend
     from subsume.batch.overrides import apply_overrides, parse_set
-    from subsume.config.files import validate_arena, validate_robot
+    from subsume.config.files import validate_robot
     from subsume.config.loader import read_document
     from subsume.runtime import Runtime
     from subsume.trace import TraceWriter, config_digest
@@ -99,11 +99,10 @@ def whatif(trace: TraceData, sets: Sequence[str], out: str | Path) -> Rerun:
             f"{where}: the robot file {robot_file} changed since this run (its config digest"
             " differs from the trace's config_sha256); restore it, or record a new trace"
         )
-    arena = validate_arena(read_document(arena_file))
     seed = int(header.get("seed", 0))
-    physics_dt = header.get("backend", {}).get("physics_dt_s", 0.01)
-    placed = SimBackend(original, arena, seed=seed, physics_dt_s=physics_dt).header()["arena"]
-    if _canonical(placed) != _canonical(header["backend"]["arena"]):
+    options = {"arena": arena_file}
+    placed = build_backend(original, backend="sim", seed=seed, options=options).header()
+    if _canonical(placed.get("arena")) != _canonical(header["backend"].get("arena")):
         raise NotReproducible(
             f"{where}: the arena file {arena_file} changed since this run (the arena it places"
             " for this seed is not the trace's); restore it, or record a new trace"
@@ -113,17 +112,11 @@ def whatif(trace: TraceData, sets: Sequence[str], out: str | Path) -> Rerun:
     duration = float(header.get("duration_s") or trace.duration_s)
     if trace.end is not None and trace.end.get("stopped_by") in _INTERRUPTED:
         duration = trace.duration_s  # up to the instant the run was interrupted
-    physics_dt = config.backend.physics_dt_s if config.backend.type == "sim" else 0.01
-    backend = SimBackend(config, arena, seed=seed, physics_dt_s=physics_dt)
-    extra = {
-        "arena_file": arena_file,
-        "robot_file": robot_file,
-        "duration_s": header.get("duration_s", duration),
-    }
+    backend = build_backend(config, backend="sim", seed=seed, options=options)
+    # The header 'subsume run' wrote, so that a run with no change is byte-identical.
+    extra: dict[str, Any] = {"arena_file": arena_file, "robot_file": robot_file}
     if overrides:
-        # Says how this run came about; a run with no change stays byte-identical.
         extra["whatif"] = {"trace": str(where), "set": [str(o) for o in overrides]}
-    writer = TraceWriter(out)
-    runtime = Runtime(config, backend, seed=seed, trace=writer, header=extra)
+    runtime = Runtime(config, backend, seed=seed, trace=TraceWriter(out), header=extra)
     run_virtual(runtime.run(duration))
     return Rerun(Path(out), tuple(sets), duration)

@@ -109,8 +109,18 @@ def test_the_diff_reports_control_share_metrics_and_event_counts_that_changed(
         if counts_a.get(kind, 0) != counts_b.get(kind, 0)
     }
     assert da.end is not None and db.end is not None
+    assert diff.metrics
     for c in diff.metrics:
-        assert (c.a, c.b) == (da.end.get(c.name), db.end.get(c.name))
+        assert (c.a, c.b) == (lookup(da.end, c.name), lookup(db.end, c.name))
+        assert c.a != c.b
+
+
+def lookup(record: dict[str, Any], dotted: str) -> Any:
+    """``record["metrics"]["x"]`` for ``"metrics.x"``."""
+    value: Any = record
+    for part in dotted.split("."):
+        value = value.get(part)
+    return value
 
 
 def test_every_number_of_the_end_record_is_compared_nested_ones_too(
