@@ -213,6 +213,24 @@ def test_whatif_refuses_a_run_whose_robot_file_changed_since(
     )
 
 
+def test_whatif_refuses_a_run_whose_arena_file_changed_since(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    arena = tmp_path / "arena.yaml"
+    text = (REPO / "sims" / "arena.yaml").read_text(encoding="utf-8")
+    arena.write_text(text, encoding="utf-8")
+    trace = run(robot_copy(tmp_path / "robot"), tmp_path / "t.jsonl", "--arena", str(arena))
+    assert "{position_m: [1.35, 2.35]}" in text
+    arena.write_text(text.replace("{position_m: [1.35, 2.35]}", "{position_m: [1.40, 2.35]}"))
+    capsys.readouterr()
+    code, out, err = _whatif(capsys, trace)
+    assert (code, out) == (2, "")
+    assert err == (
+        f"subsume: {trace}: the arena file {arena} changed since this run (the arena it places"
+        " for this seed is not the trace's); restore it, or record a new trace\n"
+    )
+
+
 @pytest.mark.parametrize(
     ("backend", "said"),
     [("serial", "a run on the robot (serial backend)"), ("fake", "not simulated (fake backend)")],

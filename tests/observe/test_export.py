@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
 import sys
 from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest_data import ROBOT4, SIM_ARGS, make_trace
+from conftest_data import REPO, ROBOT4, SIM_ARGS, make_trace
 
 from subsume.cli import main
 from subsume.observe.trace_data import TraceData, load_trace
@@ -149,13 +150,18 @@ def test_the_mcap_export_holds_the_traces_arena_poses_winners_and_events(
 
 def read_rrd(path: Path) -> dict[str, list[dict[str, Any]]]:
     """Every row by entity path, in ``iteration`` order (static rows first)."""
+    import pyarrow as pa
     from rerun.chunk import RrdReader
 
     rows: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for chunk in RrdReader(path).stream():
         batch = chunk.to_record_batch()
         names = [n for n in batch.schema.names if n not in ("log_time", "rerun.controls.RowId")]
-        columns = {n: batch.column(n).to_pylist() for n in names}
+        # Durations as integer nanoseconds: a real-time clock's are not whole microseconds.
+        columns = {
+            n: (c.cast("int64") if pa.types.is_duration(c.type) else c).to_pylist()
+            for n, c in ((n, batch.column(n)) for n in names)
+        }
         for i in range(chunk.num_rows):
             rows[chunk.entity_path].append({n: columns[n][i] for n in names})
     for entity in rows.values():
@@ -168,8 +174,8 @@ def series(rows: list[dict[str, Any]]) -> list[list[float]]:
     return [r["Scalars:scalars"] for r in rows if "Scalars:scalars" in r]
 
 
-def _seconds(value: Any) -> float:
-    return float(value.total_seconds())
+def _seconds(ns: int) -> float:
+    return ns / 1e9
 
 
 def check_recording(
@@ -276,3 +282,31 @@ def test_a_missing_extra_is_a_one_line_hint(
         f" install it with: pip install 'subsume-robotics[{extra}]'\n"
     )
     assert not out.exists()
+
+
+def test_run_rerun_streams_a_run_on_the_serial_backend(tmp_path: Path) -> None:
+    """On hardware (here the emulated firmware on a pty) there is no arena and no true pose;
+    the winners, the powers and the readings stream all the same."""
+    pytest.importorskip("serial_asyncio_fast")
+    from subsume.backends.serial.emulator import Emulator
+    from subsume.config.files import load_arena, load_robot
+
+    trace, rrd = tmp_path / "serial.jsonl", tmp_path / "serial.rrd"
+    robot, arena = load_robot(ROBOT4), load_arena(REPO / "sims" / "arena.yaml")
+    with Emulator(robot, arena, seed=7) as emu:
+        done = subprocess.run(
+            [sys.executable, "-m", "subsume.cli", "run", str(ROBOT4), "--backend", "serial",
+             "--port", emu.port, "--duration", "2", "--trace", str(trace),
+             "--rerun", "save", str(rrd)],
+            cwd=REPO, capture_output=True, text=True, timeout=60, check=False,
+        )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    data, rows = load_trace(trace), read_rrd(rrd)
+    assert data.n > 0 and data.pose is None
+    assert not any(p.startswith("/world/arena") for p in rows) and "/world/robot" not in rows
+    priorities = {b.name: b.priority for b in data.behaviours}
+    winners = [value for [value] in series(rows["/control/winner"])]
+    assert winners == [priorities[w] if w else 0 for w in data.winners]
+    powers = [x for pair in series(rows["/motor/powers"]) for x in pair]
+    assert powers == pytest.approx(data.motor.ravel().tolist(), abs=1e-5)
+    assert len(series(rows["/sensors/range"])) == data.n
