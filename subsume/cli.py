@@ -206,6 +206,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.plot is not None and not args.trace:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
     config = load_robot(args.config)
+    if args.rerun:
+        from subsume.observe.export_rerun import rerun_mode
+
+        rerun_mode(args.rerun)  # a mistake is reported before anything is opened
     duration = args.duration if args.duration is not None else 300.0
     from subsume.trace import TraceWriter
 
@@ -230,7 +234,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.rerun:
         from subsume.observe.export_rerun import LiveRerun, open_recording
 
-        rerun = LiveRerun(open_recording(args.rerun, f"{config.robot}-seed{args.seed}"))
+        rerun = LiveRerun(open_recording(args.rerun))
         runtime.on_iteration = _chain(runtime.on_iteration, rerun.update)
     try:
         result = _run_runtime(

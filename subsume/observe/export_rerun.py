@@ -27,6 +27,7 @@ Needs the ``rerun`` extra (``rerun-sdk``).
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -51,7 +52,7 @@ if TYPE_CHECKING:
     from subsume.motor import MotorState
     from subsume.runtime import Runtime
 
-__all__ = ["APPLICATION_ID", "LiveRerun", "RerunLog", "export_rrd", "open_recording"]
+__all__ = ["APPLICATION_ID", "LiveRerun", "RerunLog", "export_rrd", "open_recording", "rerun_mode"]
 
 APPLICATION_ID = "subsume"
 #: The trail is logged whole every this many iterations (and at the end): a growing line
@@ -308,9 +309,16 @@ def export_rrd(data: TraceData, out_path: str | Path) -> ExportCounts:
     """Write the trace ``data`` to ``out_path`` as a Rerun recording; return what was written."""
     import rerun as rr
 
-    # A recording id from the trace's own digest-free facts: the same trace, the same id.
-    recording_id = f"{data.header.get('robot', 'robot')}-seed{data.header.get('seed', 0)}"
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+    # The viewer merges recordings with the same id: the same trace gets the same id, and
+    # two runs to compare (a whatif) get two.
+    digest = hashlib.sha256()
+    with Path(data.path).open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    robot, seed = data.header.get("robot", "robot"), data.header.get("seed", 0)
+    rec = rr.RecordingStream(
+        APPLICATION_ID, recording_id=f"{robot}-seed{seed}-{digest.hexdigest()[:12]}"
+    )
     rec.save(Path(out_path))
     try:
         out = RerunLog(rec, data.header)
@@ -342,10 +350,8 @@ def export_rrd(data: TraceData, out_path: str | Path) -> ExportCounts:
         rec.disconnect()
 
 
-def open_recording(mode: Sequence[str], name: str) -> rr.RecordingStream:
-    """A recording stream for ``--rerun MODE [ARG]``: spawn, save FILE, connect [ADDR]."""
-    import rerun as rr
-
+def rerun_mode(mode: Sequence[str]) -> tuple[str, str | None]:
+    """Check ``--rerun MODE [ARG]``: ``(spawn, None)``, ``(save, FILE)``, ``(connect, ADDR)``."""
     if not mode or mode[0] not in MODES:
         raise UsageError(
             f"--rerun {' '.join(mode)}: expected 'spawn', 'save FILE.rrd' or 'connect [ADDR]'"
@@ -355,13 +361,26 @@ def open_recording(mode: Sequence[str], name: str) -> rr.RecordingStream:
     if (takes is False and rest) or (takes is True and len(rest) != 1) or len(rest) > 1:
         usage = {"spawn": "spawn", "save": "save FILE.rrd", "connect": "connect [ADDR]"}[kind]
         raise UsageError(f"--rerun {' '.join(mode)}: expected '--rerun {usage}'")
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=name)
+    return kind, rest[0] if rest else None
+
+
+def open_recording(mode: Sequence[str]) -> rr.RecordingStream:
+    """A recording stream for ``--rerun MODE [ARG]`` (see :func:`rerun_mode`).
+
+    Each run is a recording of its own (a random id), so that two runs streamed to one
+    viewer stay apart.
+    """
+    import rerun as rr
+
+    kind, arg = rerun_mode(mode)
+    rec = rr.RecordingStream(APPLICATION_ID)
     if kind == "spawn":
         rec.spawn()
     elif kind == "save":
-        rec.save(Path(rest[0]))
+        assert arg is not None
+        rec.save(Path(arg))
     else:
-        rec.connect_grpc(rest[0] if rest else None)
+        rec.connect_grpc(arg)
     return rec
 
 

@@ -245,9 +245,11 @@ def test_run_rerun_save_streams_the_run_as_it_goes(
 def test_a_bad_rerun_mode_is_a_one_line_error(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], mode: list[str], said: str
 ) -> None:
-    assert main(["run", str(ROBOT4), "--duration", "1", "--rerun", *mode]) == 2
+    trace = tmp_path / "t.jsonl"
+    assert main(["run", str(ROBOT4), "--trace", str(trace), "--rerun", *mode]) == 2
     err = capsys.readouterr().err
     assert err == f"subsume: --rerun {' '.join(mode)}: {said}\n"
+    assert not trace.exists()  # refused before the run began
 
 
 def test_export_names_what_it_writes_for_an_unknown_suffix(
