@@ -312,3 +312,14 @@ def test_run_rerun_streams_a_run_on_the_serial_backend(tmp_path: Path) -> None:
     powers = [x for pair in series(rows["/motor/powers"]) for x in pair]
     assert powers == pytest.approx(data.motor.ravel().tolist(), abs=1e-5)
     assert len(series(rows["/sensors/range"])) == data.n
+
+
+def test_tape_on_the_floor_is_part_of_the_scene() -> None:
+    from subsume.observe.scene import arena_tape
+    from subsume.observe.trace_data import Arena
+
+    arena = Arena.from_header(
+        {"size_m": [2, 2], "tape": [{"points_m": [[0.2, 0.2], [1.8, 0.2]], "width_m": 0.02}]}
+    )
+    [tape] = arena_tape(arena)
+    assert (tape.name, tape.points_m, tape.width_m) == ("tape/0", ((0.2, 0.2), (1.8, 0.2)), 0.02)
