@@ -29,6 +29,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from subsume.observe.scene import (
+    EVENT_ERRORS,
+    EVENT_WARNINGS,
     TAPE_COLOUR,
     ExportCounts,
     arena_solids,
@@ -45,9 +47,6 @@ if TYPE_CHECKING:
 
 __all__ = ["export_mcap"]
 
-#: Event kinds logged as warnings and as errors in ``/log``.
-_WARNINGS = frozenset({"bucket_contact", "stuck", "link_stale", "link_down", "late_iteration"})
-_ERRORS = frozenset({"behaviour_failed", "watchdog"})
 _FRAME = "arena"
 
 
@@ -239,9 +238,9 @@ def export_mcap(data: TraceData, out_path: str | Path) -> ExportCounts:
             ns = _ns(e.t)
             level = (
                 LogLevel.Error
-                if e.kind in _ERRORS
+                if e.kind in EVENT_ERRORS
                 else LogLevel.Warning
-                if e.kind in _WARNINGS
+                if e.kind in EVENT_WARNINGS
                 else LogLevel.Info
             )
             text = f"{e.kind}: {e.describe()}" if e.data else e.kind

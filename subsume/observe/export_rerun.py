@@ -35,6 +35,8 @@ from typing import TYPE_CHECKING, Any
 
 from subsume.errors import UsageError
 from subsume.observe.scene import (
+    EVENT_ERRORS,
+    EVENT_WARNINGS,
     TAPE_COLOUR,
     ExportCounts,
     arena_solids,
@@ -58,8 +60,6 @@ APPLICATION_ID = "subsume"
 #: The trail is logged whole every this many iterations (and at the end): a growing line
 #: logged every iteration would cost the square of the run's length.
 TRAIL_EVERY = 10
-_WARNINGS = frozenset({"bucket_contact", "stuck", "link_stale", "link_down", "late_iteration"})
-_ERRORS = frozenset({"behaviour_failed", "watchdog"})
 #: ``--rerun`` modes and whether each takes an argument.
 MODES = {"spawn": False, "save": True, "connect": None}
 
@@ -290,7 +290,7 @@ class RerunLog:
         import rerun as rr
 
         self.rec.set_time("sim_time", duration=t)
-        level = "ERROR" if kind in _ERRORS else "WARN" if kind in _WARNINGS else "INFO"
+        level = "ERROR" if kind in EVENT_ERRORS else "WARN" if kind in EVENT_WARNINGS else "INFO"
         fields = ", ".join(f"{k} {v}" for k, v in data.items())
         self.rec.log("events", rr.TextLog(f"{kind}: {fields}" if fields else kind, level=level))
         self.events += 1

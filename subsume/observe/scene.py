@@ -23,6 +23,8 @@ from subsume.observe.trace_data import Arena
 
 __all__ = [
     "BOX_ROCK",
+    "EVENT_ERRORS",
+    "EVENT_WARNINGS",
     "Cylinder",
     "ExportCounts",
     "Ray",
@@ -48,6 +50,9 @@ LEVEL_RAY_M = 0.3
 #: The height of a sensor whose kind names none (``mount_height_m``), metres.
 DEFAULT_HEIGHT_M = 0.1
 TAPE_COLOUR = "#222222"
+#: Event kinds the viewers' logs show as warnings, and as errors; the rest are info.
+EVENT_WARNINGS = frozenset({"bucket_contact", "stuck", "link_stale", "link_down", "late_iteration"})
+EVENT_ERRORS = frozenset({"behaviour_failed", "watchdog"})
 
 
 @dataclass(frozen=True)
