@@ -312,7 +312,12 @@ def export_mcap(data: TraceData, out_path: str | Path) -> ExportCounts:
                 values = data.sensors.get(ray.signal)
                 if values is None:
                     continue
-                reading = float(values[i, ray.index]) if values.ndim == 2 else float(values[i])
+                if values.ndim == 2:
+                    if ray.index >= values.shape[1]:
+                        continue  # fewer readings than the view has elements
+                    reading = float(values[i, ray.index])
+                else:
+                    reading = float(values[i])
                 seg = ray_segment(ray, reading)
                 if seg is None:
                     continue
