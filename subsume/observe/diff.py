@@ -26,6 +26,7 @@ from subsume.errors import TraceError, UsageError
 from subsume.observe.trace_data import NONE, Command, TraceData, behaviour_colours
 
 __all__ = [
+    "DiffPicture",
     "Divergence",
     "LayerAt",
     "RunAt",
@@ -405,6 +406,26 @@ def format_diff(diff: TraceDiff, *, labels: tuple[str, str] = ("A", "B")) -> str
 _FORMATS = (".png", ".svg", ".pdf", ".jpg", ".jpeg")
 
 
+@dataclass(frozen=True)
+class DiffPicture:
+    """What :func:`plot_diff` drew: where, in which colours, and the strips' boxes."""
+
+    out_path: Path
+    #: The colour of each behaviour of both stacks and of ``"none"`` (hex RGB).
+    colours: dict[str, str]
+    #: The time axis of both strips, seconds.
+    time_range: tuple[float, float]
+    #: Each strip's box in the image, pixels from the top left: ``(x0, y0, x1, y1)``.
+    a_px: tuple[float, float, float, float]
+    b_px: tuple[float, float, float, float]
+
+    def pixel(self, strip: str, t: float) -> tuple[int, int]:
+        """The pixel in the middle of strip ``"a"`` or ``"b"`` at time ``t``."""
+        x0, y0, x1, y1 = self.a_px if strip == "a" else self.b_px
+        t0, t1 = self.time_range
+        return (round(x0 + (t - t0) / (t1 - t0) * (x1 - x0)), round((y0 + y1) / 2))
+
+
 def plot_diff(
     a: TraceData,
     b: TraceData,
@@ -413,7 +434,7 @@ def plot_diff(
     *,
     labels: tuple[str, str] = ("A", "B"),
     dpi: int = 100,
-) -> Path:
+) -> DiffPicture:
     """Draw both runs' winners as two timelines, one above the other, to ``out_path``.
 
     Each strip has one column per control iteration in the colour of its winner (the
@@ -505,4 +526,10 @@ def plot_diff(
         bbox_to_anchor=(0.53, 0.0),
     )
     fig.savefig(out, dpi=dpi)
-    return out
+    height = round(fig.get_size_inches()[1] * dpi)
+
+    def box(ax: Any) -> tuple[float, float, float, float]:
+        e = ax.get_window_extent()
+        return (float(e.x0), float(height - e.y1), float(e.x1), float(height - e.y0))
+
+    return DiffPicture(out, colours, (t0, t1), box(axes[0]), box(axes[2]))

@@ -11,7 +11,7 @@ import pytest
 from conftest_data import REPO, ROBOT4, SIM_ARGS, bad_traces, iterations, make_trace
 
 from subsume.cli import main
-from subsume.observe.diff import diff_traces
+from subsume.observe.diff import diff_traces, plot_diff
 from subsume.observe.trace_data import load_trace
 
 THRESHOLD = "behaviours.bucket_avoidance.params.threshold_m"
@@ -161,6 +161,27 @@ def test_the_diff_picture_shows_both_timelines(
     assert code == 1 and f"picture: {png}" in out
     with Image.open(png) as image:
         assert image.size == (450, 130)
+
+    da, db = load_trace(traces["a"]), load_trace(traces["changed"])
+    picture = plot_diff(da, db, diff_traces(da, db), tmp_path / "big.png", dpi=200)
+    with Image.open(picture.out_path) as image:
+        rgb = image.convert("RGB")
+        # The middle of every stretch of at least half a second, in each strip, is painted
+        # in the colour of that stretch's winner.
+        for strip, data in (("a", da), ("b", db)):
+            checked = 0
+            for stretch in data.stretches():
+                if stretch.duration_s < 0.5:
+                    continue
+                x, y = picture.pixel(strip, (stretch.t_start + stretch.t_end) / 2)
+                colour = picture.colours[stretch.winner or "none"]
+                assert rgb.getpixel((x, y)) == _rgb(colour), (strip, stretch)
+                checked += 1
+            assert checked >= 3
+
+
+def _rgb(hex_colour: str) -> tuple[int, int, int]:
+    return (int(hex_colour[1:3], 16), int(hex_colour[3:5], 16), int(hex_colour[5:7], 16))
 
 
 # -- whatif ------------------------------------------------------------------------------------
