@@ -234,6 +234,18 @@ def test_run_rerun_save_streams_the_run_as_it_goes(
     check_recording(read_rrd(rrd), load_trace(trace), abs_m=1e-5)
 
 
+def test_run_rerun_streams_a_realtime_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    trace, rrd = tmp_path / "rt.jsonl", tmp_path / "rt.rrd"
+    args = ["run", str(ROBOT4), "--duration", "0.5", "--realtime", "--trace", str(trace)]
+    assert main([*args, "--rerun", "save", str(rrd)]) == 0
+    capsys.readouterr()
+    data, rows = load_trace(trace), read_rrd(rrd)
+    assert data.n == 10
+    assert [r["iteration"] for r in rows["/world/robot"]] == data.k.tolist()
+
+
 @pytest.mark.parametrize(
     ("mode", "said"),
     [
