@@ -190,6 +190,8 @@ class Runtime:
         self.wins: dict[str, int] = {b.name: 0 for b in self.behaviours}
         self.wins["none"] = 0
         self._header_written = False
+        #: The sensor signals an ``it`` record shows, looked up on the first traced iteration.
+        self._traced_signals: list[tuple[str, Signal[Any]]] | None = None
         self._stop = asyncio.Event()
         self._stop_reason = "duration"
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -410,6 +412,12 @@ class Runtime:
         world_done = stepped.finished if stepped is not None else _never
         mission_done = mission.finished if mission is not None else _never
         score_pose = _pose_scorer(stepped, mission)
+        # Only the checks that can say yes (not the base class's "never"): a call each.
+        done_checks = tuple(
+            f
+            for f in (world_done, mission_done)
+            if f is not _never and getattr(f, "__func__", None) is not SteppedBackend.finished
+        )
 
         def iterate(now: float) -> bool:
             watchdog.beats += 1
@@ -428,31 +436,30 @@ class Runtime:
                     record(ev)
             if self.on_iteration is not None:
                 self.on_iteration(self, state)
-            if world_done() or mission_done():
-                self._stop_reason = "finished"
-                return True
+            for done in done_checks:
+                if done():
+                    self._stop_reason = "finished"
+                    return True
             return False
 
         return iterate
 
     def _trace_iteration(self, now: float, state: MotorState) -> None:
         assert self.trace is not None
-        pose = self.stepped.pose() if self.stepped is not None else None
-        self.trace.write(
-            {
-                "type": "it",
-                "k": state.iteration,
-                "t": now,
-                "pose": list(pose) if pose is not None else None,
-                "sensors": {n: self.bus[n].value for n in self.config.sensors if n in self.bus},
-                "proposals": {
-                    b.name: (None if b.proposal is None else b.proposal) for b in self.behaviours
-                },
-                "winner": state.winner,
-                "move": state.move,
-                "motor": [state.left, state.right],
-                "gated": state.gated,
-            }
+        signals = self._traced_signals
+        if signals is None:
+            bus = self.bus
+            signals = self._traced_signals = [(n, bus[n]) for n in self.config.sensors if n in bus]
+        self.trace.write_iteration(
+            state.iteration,
+            now,
+            self.stepped.pose() if self.stepped is not None else None,
+            signals,
+            self.behaviours,
+            state.winner,
+            state.move,
+            (state.left, state.right),
+            state.gated,
         )
 
     def _write_header(self) -> None:

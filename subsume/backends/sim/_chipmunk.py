@@ -85,13 +85,22 @@ def fast_space_step(space: pymunk.Space) -> Callable[[float], None]:
 
 
 class BodyAccess:
-    """A body's position and angle, and its velocity to set, by chipmunk's own calls.
+    """A body's position, angle and velocities, and the force and torque to set on it, by
+    chipmunk's own calls.
 
     pymunk's ``Body`` properties wrap one C call each in an assert and a new ``Vec2d``;
     calling the C functions saves about 1 us of a 3 us physics step.
     """
 
-    __slots__ = ("get_angle", "get_position", "handle", "set_velocity")
+    __slots__ = (
+        "get_angle",
+        "get_angular_velocity",
+        "get_position",
+        "get_velocity",
+        "handle",
+        "set_force",
+        "set_torque",
+    )
 
     def __init__(self, body: pymunk.Body) -> None:
         handle = getattr(body, "_body", None)
@@ -99,21 +108,23 @@ class BodyAccess:
             self.handle: Any = handle
             self.get_position: Callable[[Any], Any] = _lib.cpBodyGetPosition
             self.get_angle: Callable[[Any], float] = _lib.cpBodyGetAngle
-            self.set_velocity: Callable[[Any, tuple[float, float]], None] = _lib.cpBodySetVelocity
+            self.get_velocity: Callable[[Any], Any] = _lib.cpBodyGetVelocity
+            self.get_angular_velocity: Callable[[Any], float] = _lib.cpBodyGetAngularVelocity
+            self.set_force: Callable[[Any, tuple[float, float]], None] = _lib.cpBodySetForce
+            self.set_torque: Callable[[Any, float], None] = _lib.cpBodySetTorque
         else:  # pragma: no cover - only without pymunk's cffi module
             self.handle = body
-            self.get_position = _position_of
-            self.get_angle = _angle_of
-            self.set_velocity = _set_velocity_of
+            self.get_position = _get("position")
+            self.get_angle = _get("angle")
+            self.get_velocity = _get("velocity")
+            self.get_angular_velocity = _get("angular_velocity")
+            self.set_force = _set("force")
+            self.set_torque = _set("torque")
 
 
-def _position_of(body: pymunk.Body) -> pymunk.Vec2d:
-    return body.position
+def _get(name: str) -> Callable[[Any], Any]:
+    return lambda body: getattr(body, name)
 
 
-def _angle_of(body: pymunk.Body) -> float:
-    return body.angle
-
-
-def _set_velocity_of(body: pymunk.Body, velocity: tuple[float, float]) -> None:
-    body.velocity = velocity
+def _set(name: str) -> Callable[[Any, Any], None]:
+    return lambda body, value: setattr(body, name, value)
