@@ -75,6 +75,8 @@ def build_runtime(
     port = getattr(backend, "port", None)
     if isinstance(port, str):
         header["port"] = port
+    if robot_file is not None:
+        header["robot_file"] = str(robot_file)  # for 'subsume whatif' to run it again
     return Runtime(robot, backend, seed=seed, trace=trace, header=header, on_iteration=on_iteration)
 
 

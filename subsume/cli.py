@@ -32,6 +32,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "subsume.observe.view",
     "subsume.batch.commands",
     "subsume.observe.commands",
+    "subsume.observe.compare",
     "subsume.config.commands",
 )
 #: Optional dependencies by top-level module, and the extra that installs each.
@@ -44,6 +45,8 @@ OPTIONAL_MODULES = {
     "dask": "cluster",
     "distributed": "cluster",
     "pyarrow": "cluster",
+    "rerun": "rerun",
+    "foxglove": "mcap",
 }
 
 
@@ -93,6 +96,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--live", action="store_true", help="live terminal view (implies --realtime)")
     p.add_argument(
         "--plot", type=Path, metavar="FILE", help="after the run, draw it (needs --trace)"
+    )
+    p.add_argument(
+        "--rerun",
+        nargs="+",
+        metavar="MODE",
+        help="stream the run to Rerun: 'spawn' a viewer, 'save FILE.rrd', or 'connect [ADDR]'"
+        " (needs the 'rerun' extra)",
     )
     p.add_argument("--port", help="serial port (serial backend)")
     p.add_argument("--baud", type=int, help="serial baud rate (serial backend)")
@@ -203,6 +213,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.plot is not None and not args.trace:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
     config = load_robot(args.config)
+    if args.rerun:
+        from subsume.observe.export_rerun import rerun_mode
+
+        rerun_mode(args.rerun)  # a mistake is reported before anything is opened
     duration = args.duration if args.duration is not None else 300.0
     from subsume.trace import TraceWriter
 
@@ -230,6 +244,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         live = LiveView(duration_s=duration)
         runtime.on_iteration = live.update
+    rerun = None
+    if args.rerun:
+        from subsume.observe.export_rerun import LiveRerun, open_recording
+
+        rerun = LiveRerun(open_recording(args.rerun))
+        runtime.on_iteration = _chain(runtime.on_iteration, rerun.update)
     try:
         result = _run_runtime(
             runtime,
@@ -241,6 +261,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         if live is not None:
             live.close()
+        if rerun is not None:
+            rerun.close()
     if args.plot is not None:
         from subsume.observe.plot import plot_trace
 
@@ -263,7 +285,7 @@ def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: boo
     asyncio.set_event_loop(loop)
     bar = _Progress(duration) if progress and sys.stderr.isatty() else None
     if bar is not None:
-        runtime.on_iteration = bar.update
+        runtime.on_iteration = _chain(runtime.on_iteration, bar.update)
     try:
         _install_signal_handlers(loop, runtime.request_stop)
         main = loop.create_task(runtime.run(duration), name="run")
@@ -283,6 +305,18 @@ def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: boo
             bar.close()
         asyncio.set_event_loop(None)
         loop.close()
+
+
+def _chain(first: Callable[..., None] | None, then: Callable[..., None]) -> Callable[..., None]:
+    """One ``on_iteration`` hook that calls ``first`` (if any), then ``then``."""
+    if first is None:
+        return then
+
+    def both(runtime: Any, state: Any) -> None:
+        first(runtime, state)
+        then(runtime, state)
+
+    return both
 
 
 class _Progress:

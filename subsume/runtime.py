@@ -26,7 +26,7 @@ from subsume.missions.base import Mission
 from subsume.motor import MotorControl, MotorState
 from subsume.signals import Signal, SignalBus
 from subsume.stack import build_stack
-from subsume.trace import TRACE_FORMAT, TraceWriter
+from subsume.trace import TRACE_FORMAT, TraceWriter, config_digest
 from subsume.vtime import CANCEL_GRACE_S, VirtualTimeLoop, abandon, wait_bounded
 from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, Watchdog, default_hang_after_s
 
@@ -184,6 +184,8 @@ class Runtime:
         self.seed = seed
         self.trace = trace
         self._header_extra = header or {}
+        #: The duration asked of :meth:`run` (None: until stopped), for the header.
+        self._duration_s: float | None = None
         self.on_iteration = on_iteration
         self.bus = make_bus(config)
         backend.attach(self.bus)
@@ -258,6 +260,7 @@ class Runtime:
             )
         loop = asyncio.get_running_loop()
         self._loop = loop
+        self._duration_s = duration_s
         if self.backend.virtual_time:
             if not isinstance(loop, VirtualTimeLoop):
                 raise RuntimeError(f"the {self.backend.kind} backend needs a VirtualTimeLoop")
@@ -505,13 +508,17 @@ class Runtime:
         import pydantic
         import pymunk
 
+        config = self.config.model_dump(mode="json")
         self.trace.write(
             {
                 "type": "header",
                 "format": TRACE_FORMAT,
                 "seed": self.seed,
                 "robot": self.config.robot,
-                "config": self.config.model_dump(mode="json"),
+                "config": config,
+                # Lets 'subsume whatif' tell whether the robot file still is what ran.
+                "config_sha256": config_digest(config),
+                "duration_s": self._duration_s,
                 "behaviours": [
                     {"name": b.name, "priority": b.priority, "type": type(b).__name__}
                     for b in self.arbiter.layers
