@@ -75,6 +75,8 @@ def build_runtime(
     port = getattr(backend, "port", None)
     if isinstance(port, str):
         header["port"] = port
+    if robot_file is not None:
+        header["robot_file"] = str(robot_file)  # for 'subsume whatif' to run it again
     return Runtime(robot, backend, seed=seed, trace=trace, header=header, on_iteration=on_iteration)
 
 
@@ -103,15 +105,21 @@ def run(
     if not isinstance(robot, RobotConfig):
         robot_file = Path(robot)
         robot = load_robot(robot_file)
-    runtime = build_runtime(
-        robot,
-        backend=backend,
-        seed=seed,
-        robot_file=robot_file,
-        options=options,
-        trace=TraceWriter(trace) if trace is not None else None,
-        on_iteration=on_iteration,
-    )
+    writer = TraceWriter(trace) if trace is not None else None
+    try:
+        runtime = build_runtime(
+            robot,
+            backend=backend,
+            seed=seed,
+            robot_file=robot_file,
+            options=options,
+            trace=writer,
+            on_iteration=on_iteration,
+        )
+    except BaseException:
+        if writer is not None:
+            writer.discard()  # the run never started: leave the trace's path as it was
+        raise
     if runtime.backend.virtual_time:
         loop: asyncio.AbstractEventLoop = VirtualTimeLoop(pace=1.0 if realtime else None)
     else:

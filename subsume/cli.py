@@ -12,6 +12,7 @@ import contextlib
 import importlib
 import json
 import logging
+import os
 import signal
 import sys
 import time
@@ -31,6 +32,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "subsume.observe.view",
     "subsume.batch.commands",
     "subsume.observe.commands",
+    "subsume.observe.compare",
     "subsume.config.commands",
 )
 #: Optional dependencies by top-level module, and the extra that installs each.
@@ -43,6 +45,8 @@ OPTIONAL_MODULES = {
     "dask": "cluster",
     "distributed": "cluster",
     "pyarrow": "cluster",
+    "rerun": "rerun",
+    "foxglove": "mcap",
 }
 
 
@@ -53,6 +57,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 _positive = number(float, gt=0)
+#: Seconds; the bound is subsume.runtime.MAX_DURATION_S (not imported: it pulls the runtime in).
+_duration = number(float, gt=0, le=1e9)
 _probability = number(float, ge=0, le=1)
 
 
@@ -80,13 +86,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--arena", type=Path, help="arena file (sim backend)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--duration", type=_positive, default=None, help="seconds (default 300)")
+    p.add_argument("--duration", type=_duration, default=None, help="seconds (default 300)")
     p.add_argument("--realtime", action="store_true", help="pace the simulation to the clock")
     p.add_argument("--trace", type=Path, help="write a JSON Lines trace here")
+    p.add_argument(
+        "--force", action="store_true", help="let --trace replace a file that is not a trace"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--live", action="store_true", help="live terminal view (implies --realtime)")
     p.add_argument(
         "--plot", type=Path, metavar="FILE", help="after the run, draw it (needs --trace)"
+    )
+    p.add_argument(
+        "--rerun",
+        nargs="+",
+        metavar="MODE",
+        help="stream the run to Rerun: 'spawn' a viewer, 'save FILE.rrd', or 'connect [ADDR]'"
+        " (needs the 'rerun' extra)",
     )
     p.add_argument("--port", help="serial port (serial backend)")
     p.add_argument("--baud", type=int, help="serial baud rate (serial backend)")
@@ -197,19 +213,30 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.plot is not None and not args.trace:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
     config = load_robot(args.config)
+    if args.rerun:
+        from subsume.observe.export_rerun import rerun_mode
+
+        rerun_mode(args.rerun)  # a mistake is reported before anything is opened
     duration = args.duration if args.duration is not None else 300.0
     from subsume.trace import TraceWriter
 
-    trace = TraceWriter(args.trace) if args.trace else None
+    # The writer refuses a path that is not a trace before any work is done, and writes
+    # beside it until the run starts recording (see TraceWriter).
+    trace = TraceWriter(args.trace, force=args.force) if args.trace else None
     options = {"arena": args.arena, "port": args.port, "baud": args.baud}
-    runtime = build_runtime(
-        config,
-        backend=args.backend,
-        seed=args.seed,
-        robot_file=args.config,
-        options=options,
-        trace=trace,
-    )
+    try:
+        runtime = build_runtime(
+            config,
+            backend=args.backend,
+            seed=args.seed,
+            robot_file=args.config,
+            options=options,
+            trace=trace,
+        )
+    except BaseException:
+        if trace is not None:
+            trace.discard()
+        raise
 
     live = None
     if args.live:
@@ -217,6 +244,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         live = LiveView(duration_s=duration)
         runtime.on_iteration = live.update
+    rerun = None
+    if args.rerun:
+        from subsume.observe.export_rerun import LiveRerun, open_recording
+
+        rerun = LiveRerun(open_recording(args.rerun))
+        runtime.on_iteration = _chain(runtime.on_iteration, rerun.update)
     try:
         result = _run_runtime(
             runtime,
@@ -228,6 +261,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         if live is not None:
             live.close()
+        if rerun is not None:
+            rerun.close()
     if args.plot is not None:
         from subsume.observe.plot import plot_trace
 
@@ -250,15 +285,38 @@ def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: boo
     asyncio.set_event_loop(loop)
     bar = _Progress(duration) if progress and sys.stderr.isatty() else None
     if bar is not None:
-        runtime.on_iteration = bar.update
+        runtime.on_iteration = _chain(runtime.on_iteration, bar.update)
     try:
         _install_signal_handlers(loop, runtime.request_stop)
-        return loop.run_until_complete(runtime.run(duration))
+        main = loop.create_task(runtime.run(duration), name="run")
+        try:
+            return loop.run_until_complete(main)
+        except BaseException:
+            # Something escaped the loop (a KeyboardInterrupt outside any behaviour, say)
+            # while the run was suspended: let it wind up, so the motors stop and the trace
+            # gets its end, before the error goes on.
+            if not main.done():
+                main.cancel()
+                with contextlib.suppress(BaseException):
+                    loop.run_until_complete(main)
+            raise
     finally:
         if bar is not None:
             bar.close()
         asyncio.set_event_loop(None)
         loop.close()
+
+
+def _chain(first: Callable[..., None] | None, then: Callable[..., None]) -> Callable[..., None]:
+    """One ``on_iteration`` hook that calls ``first`` (if any), then ``then``."""
+    if first is None:
+        return then
+
+    def both(runtime: Any, state: Any) -> None:
+        first(runtime, state)
+        then(runtime, state)
+
+    return both
 
 
 class _Progress:
@@ -329,6 +387,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.DEBUG if args.verbose else logging.WARNING,
         format="subsume: %(levelname)s: %(message)s",
     )
+    before = _abandoned()
+    code = _dispatch(args)
+    if _abandoned() > before:
+        # This run gave up on a task that ignored cancellation. A normal exit would collect
+        # it, and Python closes a coroutine by running its code again: one that catches
+        # everything would then never let the process end. Leave at once.
+        with contextlib.suppress(Exception):
+            sys.stdout.flush()
+            sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run the command; every error becomes its one line and exit status."""
     try:
         code: int = args.func(args)
     except SubsumeError as exc:
@@ -357,6 +430,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"subsume: run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
     return code
+
+
+def _abandoned() -> int:
+    vtime = sys.modules.get("subsume.vtime")  # not imported: no run, nothing abandoned
+    return 0 if vtime is None else int(vtime.abandoned())
 
 
 def _is_located(exc: SubsumeError) -> bool:

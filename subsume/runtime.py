@@ -21,18 +21,22 @@ from subsume.arbiter import PriorityArbiter
 from subsume.backends.base import Backend, BackendEvent, SteppedBackend
 from subsume.behaviour import Behaviour, BehaviourState
 from subsume.config.robot import RobotConfig
+from subsume.errors import UsageError
 from subsume.missions.base import Mission
 from subsume.motor import MotorControl, MotorState
 from subsume.signals import Signal, SignalBus
 from subsume.stack import build_stack
-from subsume.trace import TRACE_FORMAT, TraceWriter
-from subsume.vtime import VirtualTimeLoop
+from subsume.trace import TRACE_FORMAT, TraceWriter, config_digest
+from subsume.vtime import CANCEL_GRACE_S, VirtualTimeLoop, abandon, wait_bounded
 from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, Watchdog, default_hang_after_s
 
-__all__ = ["RunResult", "Runtime", "make_bus"]
+__all__ = ["MAX_DURATION_S", "RunResult", "Runtime", "make_bus"]
 
 log = logging.getLogger("subsume")
 
+#: The longest run, seconds (about 32 years): beyond it an iteration count no longer fits
+#: a float's exact integers at any sane control rate.
+MAX_DURATION_S = 1e9
 #: Events a run keeps in memory in full (the trace records every one).
 MAX_KEPT_EVENTS = 5000
 #: The latest events kept for live views.
@@ -123,6 +127,12 @@ class RunResult:
         return out
 
 
+def _describe(exc: BaseException) -> str:
+    """``Type: message`` (``Type`` alone when there is no message, as for ``sys.exit()``)."""
+    text = str(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
 def _never() -> bool:
     return False
 
@@ -174,6 +184,8 @@ class Runtime:
         self.seed = seed
         self.trace = trace
         self._header_extra = header or {}
+        #: The duration asked of :meth:`run` (None: until stopped), for the header.
+        self._duration_s: float | None = None
         self.on_iteration = on_iteration
         self.bus = make_bus(config)
         backend.attach(self.bus)
@@ -240,8 +252,15 @@ class Runtime:
 
     async def run(self, duration_s: float | None = None) -> RunResult:
         """Run for ``duration_s`` seconds of the loop's clock (None: until stopped)."""
+        if duration_s is not None and not 0 <= duration_s <= MAX_DURATION_S:
+            if self.trace is not None:
+                self.trace.discard()  # nothing ran: the trace's path stays as it was
+            raise UsageError(
+                f"a run's duration must be between 0 and {MAX_DURATION_S:g} s, not {duration_s}"
+            )
         loop = asyncio.get_running_loop()
         self._loop = loop
+        self._duration_s = duration_s
         if self.backend.virtual_time:
             if not isinstance(loop, VirtualTimeLoop):
                 raise RuntimeError(f"the {self.backend.kind} backend needs a VirtualTimeLoop")
@@ -258,6 +277,8 @@ class Runtime:
             await self.backend.open()
             t0 = loop.time()
             self._write_header()
+            if self.trace is not None:
+                self.trace.publish()  # recording has started: the trace takes its path now
             for b in self.behaviours:
                 name = f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
                 tasks.append(loop.create_task(self._supervise(b), name=name))
@@ -307,8 +328,15 @@ class Runtime:
     async def _finish(self, tasks: list[asyncio.Task[None]]) -> None:
         for t in tasks:
             t.cancel()
-        if tasks:
-            await asyncio.gather(*tasks, return_exceptions=True)
+        pending = await wait_bounded(tasks, CANCEL_GRACE_S)
+        # One task per behaviour, in order; none when the backend failed to open.
+        for task, b in zip(tasks, self.behaviours[: len(tasks)], strict=True):
+            if task in pending:
+                # It caught CancelledError and went on: waiting for it would hang the run
+                # (and the host) forever. The motors are already stopped; let it go.
+                abandon(task)
+                b.release()
+                self._failed(b, f"ignored cancellation: still running {CANCEL_GRACE_S:g} s later")
         for ev in self.backend.drain_events():
             self._record_event(ev)
 
@@ -318,21 +346,34 @@ class Runtime:
             b.setup()
             await b.run()
             b.state = BehaviourState.DONE
-        except asyncio.CancelledError:
-            raise
-        except Exception as exc:
-            b.state = BehaviourState.FAILED
-            b.failure = f"{type(exc).__name__}: {exc}"
-            log.error("behaviour '%s' failed: %s", b.name, b.failure)
-            self._behaviour_event("behaviour_failed", {"behaviour": b.name, "error": b.failure})
+        except asyncio.CancelledError as exc:
+            task = asyncio.current_task()
+            if task is None or task.cancelling():
+                raise  # the runtime is ending the run
+            self._failed(b, f"{_describe(exc)} (raised by the behaviour, not a stop)")
+        except KeyboardInterrupt:
+            # Ctrl-C landed inside this behaviour's code: a stop request, like SIGINT.
+            b.state = BehaviourState.DONE
+            self.request_stop("interrupted")
+        except BaseException as exc:  # SystemExit and GeneratorExit too: the host goes on
+            if b.state is not BehaviourState.RUNNING:
+                raise  # abandoned by _finish, and now closed: it failed already
+            self._failed(b, _describe(exc))
         finally:
             b.release()
             if b.state is not BehaviourState.RUNNING:
                 self.arbiter.remove(b)
             try:
                 b.teardown()
-            except Exception as exc:
-                log.error("behaviour '%s' teardown failed: %s", b.name, exc)
+            except BaseException as exc:
+                log.error("behaviour '%s' teardown failed: %s", b.name, _describe(exc))
+
+    def _failed(self, b: Behaviour, failure: str) -> None:
+        """Mark ``b`` failed: logged, recorded as a ``behaviour_failed`` event."""
+        b.state = BehaviourState.FAILED
+        b.failure = failure
+        log.error("behaviour '%s' failed: %s", b.name, b.failure)
+        self._behaviour_event("behaviour_failed", {"behaviour": b.name, "error": b.failure})
 
     async def _control(self, t0: float, duration_s: float | None) -> None:
         loop = asyncio.get_running_loop()
@@ -467,13 +508,17 @@ class Runtime:
         import pydantic
         import pymunk
 
+        config = self.config.model_dump(mode="json")
         self.trace.write(
             {
                 "type": "header",
                 "format": TRACE_FORMAT,
                 "seed": self.seed,
                 "robot": self.config.robot,
-                "config": self.config.model_dump(mode="json"),
+                "config": config,
+                # Lets 'subsume whatif' tell whether the robot file still is what ran.
+                "config_sha256": config_digest(config),
+                "duration_s": self._duration_s,
                 "behaviours": [
                     {"name": b.name, "priority": b.priority, "type": type(b).__name__}
                     for b in self.arbiter.layers
@@ -514,7 +559,11 @@ class Runtime:
     def _write_end(self, result: RunResult) -> None:
         if self.trace is None:
             return
-        self._write_header()  # a backend that failed to open still leaves a whole trace
+        if not self._header_written:
+            # The run never started (the backend did not open): a file already at the
+            # trace's path, say a good trace of an earlier run, is left as it was.
+            self.trace.discard()
+            return
         summary = result.to_json()
         for volatile in ("wall_time_s", "trace", "trace_sha256"):
             summary.pop(volatile, None)
