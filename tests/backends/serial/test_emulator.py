@@ -323,5 +323,5 @@ def test_subsume_emulate_prints_the_port_first_and_stops_on_sigterm() -> None:
             proc.kill()
             proc.communicate()
     assert proc.returncode == 0, err
-    assert "emulator stopped" in err and "bulbs reached" in err
+    assert "emulator stopped" in err and "lamps reached" in err
     assert "Traceback" not in err
