@@ -176,6 +176,9 @@ class Behaviour:
         self.failure: str | None = None
         self._moves = moves
         self._emit: Callable[[str, dict[str, Any]], None] | None = None
+        #: Told when the proposal changes; set by the runtime only for wired arbitration or
+        #: the ``on_change`` trigger, so a strict-priority robot pays one None test.
+        self._changed: Callable[[Behaviour], None] | None = None
 
     async def run(self) -> None:
         """The behaviour itself: read inputs, propose, sleep, release — for the whole run."""
@@ -201,11 +204,22 @@ class Behaviour:
                 )
         else:
             powers = _check_powers(self.name, command)
+        changed = self._changed
+        if changed is not None and command != self.proposal:
+            self.proposal = command
+            self._powers = powers
+            changed(self)
+            return
         self.proposal = command
         self._powers = powers
 
     def release(self) -> None:
         """Stop asking for control; the next layer down may take over."""
+        changed = self._changed
+        if changed is not None and self.proposal is not None:
+            self.proposal = None
+            changed(self)
+            return
         self.proposal = None
 
     @classmethod

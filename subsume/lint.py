@@ -8,7 +8,12 @@ A stack can be valid and still not do what its author meant. :func:`lint` warns 
 - a duty rule for a behaviour that never moves the robot (every move its params name stops
   the motors), or for a disabled one: the rule can change nothing;
 - an input bound to a signal published at under a quarter of the control rate, so that the
-  behaviour acts on the same stale reading for several iterations.
+  behaviour acts on the same stale reading for several iterations;
+- a wire that acts on nothing (one end disabled), or whose ``by`` always wants control, so
+  that the layer it suppresses or inhibits can never win; ``preempts`` with no committed
+  layer below it;
+- with a trace (``subsume check ROBOT --trace RUN``), chatter: the winner switching more than
+  :data:`CHATTER_SWITCHES_PER_S` times in a second, between layers without ``min_hold_s``.
 
 Each warning is ``FILE:LINE:COL: warning: field.path: message``, located like the errors of
 ``subsume check``.
@@ -34,11 +39,19 @@ from subsume.config.robot import ACTUATOR_SIGNALS, BehaviourConfig, RobotConfig
 from subsume.errors import BehaviourError
 from subsume.registry import resolve
 
-__all__ = ["SLOW_SIGNAL_FRACTION", "lint", "lint_problems"]
+__all__ = [
+    "CHATTER_SWITCHES_PER_S",
+    "SLOW_SIGNAL_FRACTION",
+    "chatter_problems",
+    "lint",
+    "lint_problems",
+]
 
 Loc = tuple[str | int, ...]
 #: An input whose signal is published at under this fraction of ``motor.rate_hz`` is slow.
 SLOW_SIGNAL_FRACTION = 0.25
+#: More winner switches than this within one second of a run is chatter.
+CHATTER_SWITCHES_PER_S = 4
 
 
 def lint(config: RobotConfig, doc: Document) -> list[str]:
@@ -54,6 +67,8 @@ def lint_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
         *_unread_sensors(config),
         *_slow_inputs(config),
         *_idle_duty_rules(config, types),
+        *_idle_wires(config, types),
+        *_idle_preempts(config),
     ]
 
 
@@ -83,9 +98,11 @@ def _unreachable_layers(
 ) -> list[tuple[Loc, str]]:
     problems: list[tuple[Loc, str]] = []
     enabled = _enabled(config)
+    # An inhibited layer falls silent while its inhibitor speaks: the layers below it win then.
+    inhibited = {w.spec.of for w in config.wires if w.kind == "inhibit"}
     for i, bc in enabled:
         cls = types.get(i)
-        if cls is None or not cls.ALWAYS_ACTIVE:
+        if cls is None or not cls.ALWAYS_ACTIVE or bc.name in inhibited:
             continue
         below = sorted(
             (other for _, other in enabled if other.priority < bc.priority),
@@ -191,4 +208,78 @@ def _idle_duty_rules(
                     " its motors off changes nothing",
                 )
             )
+    return problems
+
+
+def _idle_wires(config: RobotConfig, types: Mapping[int, type[Behaviour]]) -> list[tuple[Loc, str]]:
+    problems: list[tuple[Loc, str]] = []
+    index = {bc.name: i for i, bc in enumerate(config.behaviours)}
+    for j, wire in enumerate(config.wires):
+        kind, spec = wire.kind, wire.spec
+        here: Loc = ("wires", j, kind)
+        ends = [(end, index.get(getattr(spec, end))) for end in ("by", "of")]
+        disabled = [
+            (end, i) for end, i in ends if i is not None and not config.behaviours[i].enabled
+        ]
+        if disabled:
+            end, i = disabled[0]
+            name = config.behaviours[i].name
+            problems.append(((*here, end), f"'{name}' is disabled, so this wire never acts"))
+            continue
+        by = index.get(spec.by)
+        cls = None if by is None else types.get(by)
+        if by is not None and cls is not None and cls.ALWAYS_ACTIVE:
+            verb = "replaces" if kind == "suppress" else "blocks"
+            problems.append(
+                (
+                    (*here, "by"),
+                    f"'{spec.by}' ({config.behaviours[by].type}) always wants control, so it"
+                    f" {verb} '{spec.of}' for good and '{spec.of}' can never win",
+                )
+            )
+    return problems
+
+
+def _idle_preempts(config: RobotConfig) -> list[tuple[Loc, str]]:
+    problems: list[tuple[Loc, str]] = []
+    enabled = _enabled(config)
+    for i, bc in enabled:
+        if not bc.preempts:
+            continue
+        if not any(o.min_hold_s > 0 for _, o in enabled if o.priority < bc.priority):
+            problems.append(
+                (
+                    ("behaviours", i, "preempts"),
+                    f"no layer below '{bc.name}' has min_hold_s, so there is nothing to preempt",
+                )
+            )
+    return problems
+
+
+def chatter_problems(
+    config: RobotConfig, switches: int, pair: tuple[str, str], at_s: float
+) -> list[tuple[Loc, str]]:
+    """Warnings for a run whose winner switched ``switches`` times in the second from ``at_s``.
+
+    ``pair`` is the two layers that traded control most in that second; each of them
+    without ``min_hold_s`` gets the warning, at its entry.
+    """
+    if switches <= CHATTER_SWITCHES_PER_S:
+        return []
+    index = {bc.name: i for i, bc in enumerate(config.behaviours)}
+    a, b = pair
+    problems: list[tuple[Loc, str]] = []
+    for name in dict.fromkeys(pair):
+        i = index.get(name)
+        if i is None or config.behaviours[i].min_hold_s > 0:
+            continue
+        other = b if name == a else a
+        problems.append(
+            (
+                ("behaviours", i, "name"),
+                f"control chatters: the winner switched {switches} times in one second at"
+                f" {at_s:.2f} s, '{name}' <-> '{other}'; give '{name}' a min_hold_s"
+                " (see docs/arbitration.md)",
+            )
+        )
     return problems

@@ -34,6 +34,7 @@ from subsume.stack import build_stack
 from subsume.trace import TRACE_FORMAT, TraceWriter
 from subsume.vtime import VirtualTimeLoop
 from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, Watchdog, default_hang_after_s
+from subsume.wiring import WiredArbiter
 
 __all__ = ["RunResult", "Runtime", "make_bus"]
 
@@ -163,7 +164,23 @@ class Runtime:
         self.bus = make_bus(config)
         backend.attach(self.bus)
         self.behaviours = build_stack(config, self.bus, seed)
-        self.arbiter = PriorityArbiter(self.behaviours)
+        # Only a robot file with wires or commitment gets the wired arbiter: every other
+        # robot runs the plain priority pick, exactly as before they existed.
+        self.arbiter: PriorityArbiter | WiredArbiter
+        self._wired: WiredArbiter | None = None
+        if config.strict_priority:
+            self.arbiter = PriorityArbiter(self.behaviours)
+        else:
+            self.arbiter = self._wired = WiredArbiter(self.behaviours, config, self._now)
+        self._on_change = config.motor.trigger == "on_change"
+        #: The iteration an ``on_change`` takeover runs, while the control loop runs.
+        self._iterate_now: Callable[[float], bool] | None = None
+        self._extra_pending = False
+        self._deadline_at = math.inf
+        self._wake: Callable[[], None] | None = None
+        if self._wired is not None or self._on_change:
+            for b in self.behaviours:
+                b._changed = self._proposal_changed
         self.motor = MotorControl(config.motor)
         #: The first MAX_KEPT_EVENTS events, the latest few, and a count of every kind.
         self.events: list[BackendEvent] = []
@@ -197,6 +214,69 @@ class Runtime:
 
     def _behaviour_event(self, kind: str, data: dict[str, Any]) -> None:
         self._record_event(BackendEvent(self._now(), kind, data))
+
+    def _proposal_changed(self, b: Behaviour) -> None:
+        if self._wired is not None:
+            self._wired.changed(b)
+        if self._on_change and not self._extra_pending and self._iterate_now is not None:
+            loop = self._loop
+            assert loop is not None
+            self._extra_pending = True
+            # In virtual time the takeover runs as this instant's last callback, after every
+            # behaviour has reacted to it, as a periodic iteration would.
+            if isinstance(loop, VirtualTimeLoop):
+                loop.call_last_at(loop.time(), self._takeover)
+            else:
+                loop.call_soon(self._takeover)
+
+    def _takeover(self) -> None:
+        self._extra_pending = False
+        iterate = self._iterate_now
+        if iterate is not None and iterate(self._now()):
+            self._stop.set()  # the backend finished: end the run as a periodic one would
+
+    def _once_per_instant(self, iterate: Callable[[float], bool]) -> Callable[[float], bool]:
+        """``iterate``, skipped when an iteration already ran at this very instant."""
+        last_at = -math.inf
+        wired = self._wired
+
+        def once(now: float) -> bool:
+            nonlocal last_at
+            if now == last_at:
+                return False
+            last_at = now
+            stop = iterate(now)
+            if wired is not None and not stop:
+                self._wake_at(wired.next_deadline(now))
+            return stop
+
+        return once
+
+    def _wake_at(self, when: float) -> None:
+        """Run a takeover iteration at ``when``, when a wire's hold or a commitment ends."""
+        if not math.isfinite(when) or when == self._deadline_at:
+            return
+        self._deadline_at = when
+        loop = self._loop
+        assert loop is not None
+
+        def due() -> None:
+            if self._deadline_at == when:  # a later pick may have moved the deadline
+                self._deadline_at = math.inf
+                self._takeover()
+
+        self._cancel_wake()
+        if isinstance(loop, VirtualTimeLoop):
+            loop.call_last_at(when, due)
+            self._wake = lambda: loop.cancel_last(due)
+        else:
+            self._wake = loop.call_at(when, due).cancel
+
+    def _cancel_wake(self) -> None:
+        # A pending wake-up after the run would move virtual time past the run's end.
+        cancel, self._wake = self._wake, None
+        if cancel is not None:
+            cancel()
 
     def _stalled(self, task: str | None, stalled_s: float) -> None:
         log.warning(
@@ -322,6 +402,23 @@ class Runtime:
         if last <= 0:
             return
         iterate = self._iteration_step()
+        if self._on_change:
+            iterate = self._once_per_instant(iterate)
+            self._iterate_now = iterate
+        try:
+            await self._control_clocked(loop, iterate, t0, period, last)
+        finally:
+            self._iterate_now = None
+            self._cancel_wake()
+
+    async def _control_clocked(
+        self,
+        loop: asyncio.AbstractEventLoop,
+        iterate: Callable[[float], bool],
+        t0: float,
+        period: float,
+        last: float,
+    ) -> None:
         if isinstance(loop, VirtualTimeLoop):
             await self._control_virtual(loop, iterate, t0, period, last)
             return
@@ -425,6 +522,8 @@ class Runtime:
                 "move": state.move,
                 "motor": [state.left, state.right],
                 "gated": state.gated,
+                # Only wired arbitration says where the command entered and why it held.
+                **({} if self._wired is None else {"arb": self._wired.note}),
             }
         )
 

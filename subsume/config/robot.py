@@ -8,9 +8,16 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import (
+    Field,
+    SerializerFunctionWrapHandler,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from subsume.config.base import StrictModel
+from subsume.config.wiring import WireConfig, wire_problems
 
 NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*$"
 Name = Annotated[str, Field(pattern=NAME_PATTERN, description="an identifier: letters, digits, _")]
@@ -169,6 +176,15 @@ class MotorConfig(StrictModel):
     late_after_periods: float = Field(
         5.0, gt=1, description="in real time, an iteration this many periods late is reported"
     )
+    trigger: Literal["periodic", "on_change"] = Field(
+        "periodic",
+        description="periodic: the winner is applied at each iteration; on_change: also at"
+        " once, in the same instant, whenever a proposal changes",
+    )
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        return _without_defaults(self, handler(self), ("trigger",))
 
     @field_validator("moves")
     @classmethod
@@ -193,6 +209,17 @@ class BehaviourConfig(StrictModel):
     )
     params: dict[str, Any] = Field(default_factory=dict, description="the behaviour type's params")
     enabled: bool = True
+    min_hold_s: float = Field(
+        0.0, ge=0, description="once it wins, it keeps control at least this long, seconds"
+    )
+    cooldown_s: float = Field(
+        0.0, ge=0, description="after it loses control, it cannot win for this long, seconds"
+    )
+    preempts: bool = Field(False, description="may take control from a committed layer")
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        return _without_defaults(self, handler(self), COMMITMENT_FIELDS)
 
 
 class SimBackendConfig(StrictModel):
@@ -238,7 +265,21 @@ class RobotConfig(StrictModel):
     sensors: dict[Name, SensorConfig] = Field(default_factory=dict)
     motor: MotorConfig
     behaviours: list[BehaviourConfig] = Field(min_length=1)
+    wires: list[WireConfig] = Field(
+        default_factory=list, description="suppressor and inhibitor nodes between layers"
+    )
     backend: BackendConfig = Field(default_factory=SimBackendConfig)
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        return _without_defaults(self, handler(self), ("wires",))
+
+    @property
+    def strict_priority(self) -> bool:
+        """True when arbitration is the plain priority pick: no wires, no commitment."""
+        return not self.wires and not any(
+            b.min_hold_s or b.cooldown_s or b.preempts for b in self.behaviours
+        )
 
     def signal_names(self) -> tuple[str, ...]:
         """Every signal a behaviour may bind to with this robot's backend."""
@@ -290,7 +331,27 @@ class RobotConfig(StrictModel):
                 problems.append(
                     (("motor", "duty", j, "behaviour"), f"no behaviour named '{rule.behaviour}'")
                 )
+        problems.extend(wire_problems(self.wires, {b.name: b.priority for b in self.behaviours}))
         return problems
+
+
+#: Per-behaviour fields of committed arbitration (see docs/arbitration.md).
+COMMITMENT_FIELDS = ("min_hold_s", "cooldown_s", "preempts")
+
+
+def _without_defaults(model: StrictModel, dumped: Any, fields: tuple[str, ...]) -> dict[str, Any]:
+    """``dumped`` less those of ``fields`` that hold their default.
+
+    The arbitration fields came after traces and digests of robot files existed: leaving
+    them out at their defaults keeps every earlier robot's dump, and trace, byte for byte.
+    """
+    out = dict(dumped)
+    for name in fields:
+        if getattr(model, name) == type(model).model_fields[name].get_default(
+            call_default_factory=True
+        ):
+            out.pop(name, None)
+    return out
 
 
 def clamp_power(value: float) -> float:
