@@ -65,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("check", help="validate robot and arena files")
     p.add_argument("files", nargs="+", type=Path)
     p.add_argument("--strict", action="store_true", help="treat lint warnings as errors")
+    p.add_argument(
+        "--trace", type=Path, help="also lint a run of the robot: warn about chatter in it"
+    )
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("schema", help="print the JSON Schema of robot (or arena) files")
@@ -107,7 +110,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     from subsume.config.files import file_kind, validate_arena, validate_robot
     from subsume.config.loader import read_document
     from subsume.errors import ConfigError
-    from subsume.lint import lint
+    from subsume.lint import lint, lint_trace
 
     status = 0
     for path in args.files:
@@ -117,6 +120,8 @@ def cmd_check(args: argparse.Namespace) -> int:
             if kind == "robot":
                 robot = validate_robot(doc)
                 warnings = lint(robot, doc)
+                if args.trace is not None:
+                    warnings.extend(lint_trace(robot, doc, args.trace))
                 for warning in warnings:
                     print(warning, file=sys.stderr)
                 if warnings and args.strict:

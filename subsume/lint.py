@@ -29,6 +29,7 @@ Each warning is ``FILE:LINE:COL: warning: field.path: message``, located like th
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
@@ -45,6 +46,7 @@ __all__ = [
     "chatter_problems",
     "lint",
     "lint_problems",
+    "lint_trace",
 ]
 
 Loc = tuple[str | int, ...]
@@ -70,6 +72,18 @@ def lint_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
         *_idle_wires(config, types),
         *_idle_preempts(config),
     ]
+
+
+def lint_trace(config: RobotConfig, doc: Document, trace: str | Path) -> list[str]:
+    """Warnings that need a run of ``config``: chatter in the trace at ``trace``."""
+    from subsume.observe.explain import find_chatter  # numpy: only when a trace is linted
+    from subsume.observe.trace_data import load_trace
+
+    chatter = find_chatter(load_trace(trace))
+    if chatter is None:
+        return []
+    problems = chatter_problems(config, chatter.switches, chatter.pair, chatter.at_s)
+    return [_located(doc, loc, message) for loc, message in problems]
 
 
 def _located(doc: Document, loc: Loc, message: str) -> str:

@@ -34,6 +34,7 @@ from subsume.observe.trace_data import (
 )
 
 __all__ = [
+    "Chatter",
     "Duty",
     "Explanation",
     "Input",
@@ -41,6 +42,7 @@ __all__ = [
     "Share",
     "Summary",
     "explain_at",
+    "find_chatter",
     "format_explanation",
     "format_summary",
     "summarize",
@@ -454,10 +456,61 @@ class Summary:
     complete: bool = True
     #: The ``end`` record's control share, when it has one, for comparison.
     end_share: dict[str, float] = field(default_factory=dict)
+    #: Things worth a look (chatter), one sentence each, with the remedy.
+    notes: list[str] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = _plain(dataclasses.asdict(self))
         return out
+
+
+@dataclass(frozen=True)
+class Chatter:
+    """The second of a run in which the winner switched most often."""
+
+    #: Winner switches within that second.
+    switches: int
+    #: When the second begins (the time of its first switch).
+    at_s: float
+    #: The two layers that traded control most often in it (``none``: nobody).
+    pair: tuple[str, str]
+
+
+def find_chatter(data: TraceData, window_s: float = 1.0) -> Chatter | None:
+    """The ``window_s`` of the run with the most winner switches, or None without any."""
+    stretches = data.stretches()
+    switches = [
+        (b.t_start, (a.winner or NONE, b.winner or NONE)) for a, b in itertools.pairwise(stretches)
+    ]
+    best: tuple[int, int] | None = None  # (count, index of the window's first switch)
+    lo = 0
+    for hi, (t, _) in enumerate(switches):
+        while t - switches[lo][0] >= window_s - 1e-9:
+            lo += 1
+        if best is None or hi - lo + 1 > best[0]:
+            best = (hi - lo + 1, lo)
+    if best is None:
+        return None
+    count, first = best
+    pairs = Counter(tuple(sorted(pair)) for _, pair in switches[first : first + count]).most_common(
+        1
+    )
+    a, b = pairs[0][0]
+    return Chatter(count, switches[first][0], (a, b))
+
+
+def chatter_note(chatter: Chatter | None) -> str | None:
+    """A sentence about chatter above the linter's threshold, or None."""
+    from subsume.lint import CHATTER_SWITCHES_PER_S
+
+    if chatter is None or chatter.switches <= CHATTER_SWITCHES_PER_S:
+        return None
+    a, b = chatter.pair
+    return (
+        f"chatter: the winner switched {chatter.switches} times in one second from"
+        f" {chatter.at_s:.2f} s, mostly between '{a}' and '{b}'; a min_hold_s on one of them"
+        " keeps it in control (see docs/arbitration.md)"
+    )
 
 
 def summarize(data: TraceData, *, first_events: int = FIRST_EVENTS) -> Summary:
@@ -512,6 +565,7 @@ def summarize(data: TraceData, *, first_events: int = FIRST_EVENTS) -> Summary:
         bulbs_reached=end.get("bulbs_reached", len(data.events_of("bulb_reached")) or None),
         complete=data.end is not None,
         end_share={str(k): float(v) for k, v in (end.get("control_share") or {}).items()},
+        notes=[n for n in (chatter_note(find_chatter(data)),) if n is not None],
     )
 
 
@@ -545,6 +599,7 @@ def format_summary(s: Summary) -> str:
         lines.append(f"bulbs reached: {s.bulbs_reached}")
     if s.failures:
         lines.append("failed: " + "; ".join(f"{k}: {v}" for k, v in s.failures.items()))
+    lines.extend(f"note: {note}" for note in s.notes)
     lines.append("")
     total = sum(s.event_counts.values())
     if not total:
