@@ -155,6 +155,8 @@ class SerialBackend(Backend):
         self.hello: Hello | None = None
         self.instrument = instrument
         self.latencies_ns: list[int] = []
+        #: When instrumented: ``perf_counter_ns`` of the latest SENSORS frame's arrival.
+        self.last_arrival_ns = 0
         self._slots = channel_layout(config)
         self._channels: list[_Channel] = []
         self._link: Signal[str] | None = None
@@ -621,6 +623,7 @@ class SerialBackend(Backend):
             self._motor_since_sensors = False
         if arrival:
             self._arrival_ns = arrival
+            self.last_arrival_ns = arrival
 
     def _on_lost(self, conn: _Connection, exc: Exception | None) -> None:
         reason = "port closed" if exc is None else (str(exc) or type(exc).__name__)
