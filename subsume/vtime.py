@@ -91,7 +91,9 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     def cancel_last(self, callback: Callable[[], None]) -> None:
         """Forget every pending :meth:`call_last_at` of ``callback``."""
-        self._last = [e for e in self._last if e[2] is not callback]
+        # In place: a pass of the loop may hold this list while a callback cancels another;
+        # a new list there would leave the old one's entries to run a second time.
+        self._last[:] = [e for e in self._last if e[2] is not callback]
         heapq.heapify(self._last)
 
     # The loop's own pass. asyncio's BaseEventLoop._run_once computes a select timeout from

@@ -278,3 +278,48 @@ def test_wired_arbitration_without_wires_picks_as_strict_priority_does(tmp_path:
     assert isinstance(runtime.arbiter, WiredArbiter)
     assert traces[0] == traces[1]
     assert len({r["winner"] for r in traces[0]}) >= 3
+
+
+def test_cancelling_a_last_callback_from_another_runs_neither_twice() -> None:
+    import asyncio
+
+    from subsume.vtime import VirtualTimeLoop
+
+    loop = VirtualTimeLoop()
+    ran: list[str] = []
+
+    def second() -> None:
+        ran.append("second")
+
+    def third() -> None:
+        ran.append("third")
+
+    def first() -> None:
+        ran.append("first")
+        loop.cancel_last(second)
+
+    async def main() -> None:
+        for cb in (first, second, third):
+            loop.call_last_at(1.0, cb)
+        await asyncio.sleep(2.0)
+
+    try:
+        loop.run_until_complete(main())
+    finally:
+        loop.close()
+    assert ran == ["first", "third"]
+
+
+def test_an_on_change_run_with_holds_lasts_exactly_its_duration() -> None:
+    cfg = wired(
+        [
+            scripted("cruise", 20, [(0.0, "arc_left")]),
+            scripted(
+                "avoid", 5, [(round(0.3 * k, 1), "spin_left" if k % 2 else None) for k in range(30)]
+            ),
+        ],
+        [{"suppress": {"by": "avoid", "of": "cruise", "hold_s": 0.13}}],
+        trigger="on_change",
+    )
+    result, _, _ = run_fake(cfg, 9.0)
+    assert result.sim_time_s == pytest.approx(9.0)
