@@ -109,8 +109,10 @@ class WiredArbiter:
         self._outputs = {b.name: Output(b) for b in ordered}
         self._holder: Behaviour | None = None
         self._holder_since = -math.inf
+        self._inhibited: list[str] = []
         #: What the latest pick did, for the trace: the slot it entered at, whether the
-        #: command was a held one, whether commitment kept it; None when nobody won.
+        #: command was a held one, whether commitment kept it, and the layers inhibited;
+        #: None when nobody won.
         self.note: dict[str, Any] | None = None
 
     @property
@@ -163,9 +165,11 @@ class WiredArbiter:
     def _candidates(self, now: float) -> list[_Pick]:
         picks: list[_Pick] = []
         inhibitors, suppressors = self._inhibitors, self._suppressors
+        self._inhibited = []
         for slot in self._ordered:
             name = slot.name
             if name in inhibitors and any(self._speaking(n, now) for n in inhibitors[name]):
+                self._inhibited.append(name)
                 continue
             pick: _Pick | None = None
             for node in suppressors.get(name, ()):
@@ -209,7 +213,7 @@ class WiredArbiter:
                 self._cool_until[holder.name] = now + self._cooldown.get(holder.name, 0.0)
             self._holder, self._holder_since = source, now
         if pick is None:
-            self.note = None
+            self.note = None if not self._inhibited else {"inhibited": self._inhibited}
             return None
         src = pick.source
         out = self._outputs[src.name]
@@ -218,4 +222,6 @@ class WiredArbiter:
         else:
             out.carry(*self._last[src.name])
         self.note = {"at": pick.slot.name, "held": pick.held, "committed": committed}
+        if self._inhibited:
+            self.note["inhibited"] = self._inhibited
         return out

@@ -1,4 +1,4 @@
-"""The ``plot``, ``animate`` and ``explain`` commands (see ``docs/observing.md``).
+"""The ``plot``, ``animate``, ``explain`` and ``timeline`` commands (``docs/observing.md``).
 
 Listed in :data:`subsume.cli.COMMAND_MODULES`. Matplotlib is imported only when a command
 runs, so ``subsume --help`` and the other commands never load it.
@@ -13,7 +13,7 @@ from typing import Any
 
 from subsume.argtypes import number
 
-__all__ = ["add_parsers", "cmd_animate", "cmd_explain", "cmd_plot"]
+__all__ = ["add_parsers", "cmd_animate", "cmd_explain", "cmd_plot", "cmd_timeline"]
 
 _positive = number(float, gt=0)
 _dpi = number(int, ge=10, le=1000)
@@ -52,6 +52,16 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
     p.set_defaults(func=cmd_explain)
 
+    p = subparsers.add_parser(
+        "timeline", help="draw who proposed and who won, layer by layer (PNG or SVG)"
+    )
+    p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
+    p.add_argument("-o", "--output", type=Path, help=".png or .svg (default: TRACE with .png)")
+    p.add_argument("--start", type=_seconds, default=None, help="from this time, seconds")
+    p.add_argument("--end", type=_seconds, default=None, help="to this time, seconds")
+    p.add_argument("--dpi", type=_dpi, default=100, help="resolution (default 100)")
+    p.set_defaults(func=cmd_timeline)
+
 
 def cmd_plot(args: argparse.Namespace) -> int:
     from subsume.observe.plot import plot_trace
@@ -59,6 +69,15 @@ def cmd_plot(args: argparse.Namespace) -> int:
     out = args.output or args.trace.with_suffix(".png")
     data = plot_trace(args.trace, out, dpi=args.dpi)
     print(f"{out}: {len(data.winners)} control iterations drawn")
+    return 0
+
+
+def cmd_timeline(args: argparse.Namespace) -> int:
+    from subsume.observe.timeline import timeline_trace
+
+    out = args.output or args.trace.with_suffix(".png")
+    n = timeline_trace(args.trace, out, t_from=args.start, t_to=args.end, dpi=args.dpi)
+    print(f"{out}: {n} control iterations drawn")
     return 0
 
 

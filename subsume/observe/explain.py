@@ -120,6 +120,8 @@ class Explanation:
     event_before: dict[str, Any] | None
     event_after: dict[str, Any] | None
     note: str = ""
+    #: What wires and commitment did at this iteration (traces of wired arbitration only).
+    wiring: str = ""
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = _plain(dataclasses.asdict(self))
@@ -198,6 +200,25 @@ def _reason(b: BehaviourInfo, proposal: Command | None, data: TraceData, i: int,
     if b.type == "RandomWalk":
         return "always proposes: the bottom layer wanders when nobody else wants control"
     return ""
+
+
+def _wiring(arb: dict[str, Any] | None, winner: str | None) -> str:
+    """A sentence from an iteration's ``arb`` record: where the command entered, and why."""
+    if not arb:
+        return ""
+    parts: list[str] = []
+    at = arb.get("at")
+    if winner is not None and at is not None and at != winner:
+        how = "held by" if arb.get("held") else "through"
+        parts.append(f"{winner}'s command enters at {at}'s place, {how} its suppress wire")
+    elif arb.get("held"):
+        parts.append(f"{winner}'s command is held by a suppress wire")
+    if arb.get("committed"):
+        parts.append(f"{winner} keeps control by commitment (min_hold_s)")
+    inhibited = arb.get("inhibited") or []
+    if inhibited:
+        parts.append("inhibited by a wire: " + ", ".join(inhibited))
+    return "; ".join(parts)
 
 
 def explain_at(data: TraceData, at_s: float) -> Explanation:
@@ -288,6 +309,7 @@ def explain_at(data: TraceData, at_s: float) -> Explanation:
         lit_lamp=None if lit < 0 else lit,
         event_before=_event_json(before[-1] if before else None),
         event_after=_event_json(after[0] if after else None),
+        wiring=_wiring(data.records[i].get("arb"), winner),
         note=note,
     )
 
@@ -342,12 +364,16 @@ def format_explanation(e: Explanation) -> str:
             if layer.priority > above[0].priority
         ]
         why = "the highest-priority layer proposing"
+        if e.wiring:
+            why = f"in control by the wires ({e.wiring})"
         lines.append(
             f"why: {e.winner} is {why}"
             + (f"; above it: {', '.join(higher)}" if higher else "; it is the top layer")
         )
     elif e.winner is None:
         lines.append("why: no layer was proposing")
+        if e.wiring:
+            lines.append(f"wires: {e.wiring}")
     lines.append("")
     lines.append("layers, highest priority first:")
     width = max((len(layer.name) for layer in e.layers), default=4)
