@@ -88,6 +88,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--live", action="store_true", help="live terminal view (implies --realtime)")
     p.add_argument(
+        "--watch",
+        action="store_true",
+        help="reload the robot file when it changes (with --realtime, --live or hardware)",
+    )
+    p.add_argument(
         "--plot", type=Path, metavar="FILE", help="after the run, draw it (needs --trace)"
     )
     p.add_argument("--port", help="serial port (serial backend)")
@@ -201,6 +206,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.plot is not None and not args.trace:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
     config = load_robot(args.config)
+    hardware = (args.backend or config.backend.type) == "serial"
+    if args.watch and not (args.realtime or args.live or hardware):
+        raise UsageError(
+            "--watch follows edits while the robot runs: add --realtime (a simulation runs"
+            " faster than anyone can edit)"
+        )
     duration = args.duration if args.duration is not None else 300.0
     from subsume.trace import TraceWriter
 
@@ -214,6 +225,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         options=options,
         trace=trace,
     )
+    if args.watch:
+        runtime.follow(args.config)
 
     live = None
     if args.live:

@@ -14,6 +14,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from subsume import __version__
@@ -164,6 +165,7 @@ class Runtime:
         on_iteration: Callable[[Runtime, MotorState], None] | None = None,
         hang_after_s: float | None = None,
         mission: Mission | None = None,
+        watch: Path | None = None,
     ) -> None:
         self.config = config
         self.backend = backend
@@ -179,23 +181,22 @@ class Runtime:
         self.bus = make_bus(config)
         backend.attach(self.bus)
         self.behaviours = build_stack(config, self.bus, seed)
-        # Only a robot file with wires or commitment gets the wired arbiter: every other
-        # robot runs the plain priority pick, exactly as before they existed.
         self.arbiter: PriorityArbiter | WiredArbiter
         self._wired: WiredArbiter | None = None
-        if config.strict_priority:
-            self.arbiter = PriorityArbiter(self.behaviours)
-        else:
-            self.arbiter = self._wired = WiredArbiter(self.behaviours, config, self._now)
         self._on_change = config.motor.trigger == "on_change"
+        self._arbitrate()
         #: The iteration an ``on_change`` takeover runs, while the control loop runs.
         self._iterate_now: Callable[[float], bool] | None = None
         self._extra_pending = False
         self._deadline_at = math.inf
         self._wake: Callable[[], None] | None = None
-        if self._wired is not None or self._on_change:
-            for b in self.behaviours:
-                b._changed = self._proposal_changed
+        #: The robot file followed for hot reload (``--watch``), and a reload not yet applied.
+        self.watch = watch
+        #: The sha256 of the file as this run's config was read; the watcher starts from it.
+        self.watch_digest: str | None = None
+        self._staged: tuple[RobotConfig, str] | None = None
+        self._tasks: dict[str, asyncio.Task[None]] = {}
+        self._all_tasks: list[asyncio.Task[None]] = []
         self.motor = MotorControl(config.motor)
         #: The first MAX_KEPT_EVENTS events, the latest few, and a count of every kind.
         self.events: list[BackendEvent] = []
@@ -230,6 +231,144 @@ class Runtime:
     def _behaviour_event(self, kind: str, data: dict[str, Any]) -> None:
         self._record_event(BackendEvent(self._now(), kind, data))
 
+    def _arbitrate(self) -> None:
+        """The arbiter for ``self.config`` over ``self.behaviours``.
+
+        Only a robot file with wires or commitment gets the wired arbiter: every other robot
+        runs the plain priority pick, exactly as before they existed.
+        """
+        if self.config.strict_priority:
+            self.arbiter, self._wired = PriorityArbiter(self.behaviours), None
+        else:
+            self.arbiter = self._wired = WiredArbiter(self.behaviours, self.config, self._now)
+        hook = self._proposal_changed if self._wired is not None or self._on_change else None
+        for b in self.behaviours:
+            b._changed = hook
+
+    def follow(self, robot_file: Path) -> None:
+        """Reload ``robot_file`` whenever it changes (``--watch``); call before :meth:`run`.
+
+        The trace header records the file's sha256 as ``config_sha256``, so each ``reload``
+        event's digest can be told from the first.
+        """
+        from subsume.reload import config_digest
+
+        self.watch = Path(robot_file)
+        self.watch_digest = config_digest(self.watch.read_bytes())
+        self._header_extra["config_sha256"] = self.watch_digest
+
+    def request_reload(self, config: RobotConfig, digest: str) -> None:
+        """Stage a validated ``config``; the next control iteration applies it first.
+
+        Layers whose params changed restart their task with the new params (the same
+        object, its RNG going on); added layers start, removed ones stop. The arbitration
+        is rebuilt at once, so the motors never see a half-applied stack. ``digest`` (the
+        file's sha256) goes into the ``reload`` trace event.
+        """
+        self._staged = (config, digest)
+
+    def record_reload_failure(self, digest: str, error: str) -> None:
+        """A reload rejected (invalid file, or a change that needs a restart)."""
+        self._behaviour_event("reload_failed", {"digest": digest, "error": error})
+
+    def _reloading(self) -> Callable[[float], bool]:
+        """The control iteration, applying a staged reload at its start."""
+        inner = self._iteration_step()
+
+        def step(now: float) -> bool:
+            nonlocal inner
+            if self._staged is not None:
+                self._apply_reload(now)
+                inner = self._iteration_step()  # it holds the arbiter and motor control
+            return inner(now)
+
+        return step
+
+    def _apply_reload(self, now: float) -> None:
+        assert self._staged is not None and self._loop is not None
+        config, digest = self._staged
+        self._staged = None
+        old = {b.name: b for b in self.behaviours}
+        before = {bc.name: bc for bc in self.config.behaviours if bc.enabled}
+        built: dict[str, Behaviour] | None = None  # instances for the layers that are new
+        stack: list[Behaviour] = []
+        added: list[str] = []
+        restarted: list[str] = []
+        for bc in config.behaviours:
+            if not bc.enabled:
+                continue
+            b, prev = old.get(bc.name), before.get(bc.name)
+            if (
+                b is not None
+                and prev is not None
+                and (prev.type, prev.inputs)
+                == (
+                    bc.type,
+                    bc.inputs,
+                )
+            ):
+                b.priority = bc.priority
+                if prev.params != bc.params:
+                    # Its old command stands until the old task ends and the new one
+                    # proposes, both in this instant: the next iteration sees new params.
+                    self._stop_layer(b, release=False)
+                    b.params = type(b).Params.model_validate(bc.params)
+                    self._start_layer(b)
+                    restarted.append(b.name)
+                stack.append(b)
+                continue
+            if b is not None:  # another type or other inputs: a new layer of the same name
+                self._stop_layer(b)
+                del old[bc.name]
+            if built is None:
+                built = {n.name: n for n in build_stack(config, self.bus, self.seed)}
+            b = built[bc.name]
+            b._emit = self._behaviour_event
+            self._start_layer(b)
+            self.wins.setdefault(b.name, 0)
+            stack.append(b)
+            added.append(b.name)
+        kept = {b.name for b in stack}
+        removed = [name for name in old if name not in kept]
+        for name in removed:
+            self._stop_layer(old[name])
+        if config.motor.duty != self.config.motor.duty:
+            motor = MotorControl(config.motor)
+            motor.iteration = self.motor.iteration  # the count goes on; the duty streak restarts
+            self.motor = motor
+        self.config = config
+        self.behaviours = stack
+        self._arbitrate()
+        self._record_event(
+            BackendEvent(
+                now,
+                "reload",
+                {"digest": digest, "added": added, "removed": removed, "restarted": restarted},
+            )
+        )
+
+    def _start_layer(self, b: Behaviour) -> None:
+        assert self._loop is not None
+        previous = self._tasks.get(b.name)
+        task = self._loop.create_task(
+            self._supervise_after(previous, b), name=f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
+        )
+        self._tasks[b.name] = task
+        self._all_tasks.append(task)
+
+    def _stop_layer(self, b: Behaviour, *, release: bool = True) -> None:
+        task = self._tasks.get(b.name)
+        if task is not None:
+            task.cancel()
+        if release:
+            b.release()  # silent from this boundary on, not from whenever its task ends
+
+    async def _supervise_after(self, previous: asyncio.Task[None] | None, b: Behaviour) -> None:
+        # A restarted layer runs again once its old task has torn down: never two at once.
+        if previous is not None:
+            await asyncio.gather(previous, return_exceptions=True)
+        await self._supervise(b)
+
     def _proposal_changed(self, b: Behaviour) -> None:
         if self._wired is not None:
             self._wired.changed(b)
@@ -253,7 +392,6 @@ class Runtime:
     def _once_per_instant(self, iterate: Callable[[float], bool]) -> Callable[[float], bool]:
         """``iterate``, skipped when an iteration already ran at this very instant."""
         last_at = -math.inf
-        wired = self._wired
 
         def once(now: float) -> bool:
             nonlocal last_at
@@ -261,6 +399,7 @@ class Runtime:
                 return False
             last_at = now
             stop = iterate(now)
+            wired = self._wired  # a reload may add wires or take them away
             if wired is not None and not stop:
                 self._wake_at(wired.next_deadline(now))
             return stop
@@ -339,6 +478,12 @@ class Runtime:
             for b in self.behaviours:
                 name = f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
                 tasks.append(loop.create_task(self._supervise(b), name=name))
+                self._tasks[b.name] = tasks[-1]
+            self._all_tasks = tasks  # a reload adds the tasks of the layers it starts
+            if self.watch is not None:
+                from subsume.reload import watch_robot_file
+
+                tasks.append(loop.create_task(watch_robot_file(self, self.watch), name="watch"))
             control = loop.create_task(self._control(t0, duration_s), name="control")
             stopper = loop.create_task(self._stop.wait(), name="stop")
             self.watchdog.start(loop)
@@ -418,7 +563,7 @@ class Runtime:
         last = math.inf if duration_s is None else round(duration_s / period)
         if last <= 0:
             return
-        iterate = self._iteration_step()
+        iterate = self._iteration_step() if self.watch is None else self._reloading()
         if self._on_change:
             iterate = self._once_per_instant(iterate)
             self._iterate_now = iterate

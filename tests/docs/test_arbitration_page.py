@@ -49,7 +49,7 @@ def test_the_pages_commands_make_its_pictures_and_the_wired_robot_chatters_less(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     commands = _page_commands()
-    runs = [c for c in commands if c[0] == "run"]
+    runs = [c for c in commands if c[0] == "run" and "--watch" not in c]
     timelines = [c for c in commands if c[0] == "timeline"]
     assert len(runs) == 2 and len(timelines) == 3
     traces: dict[str, Path] = {}

@@ -1,0 +1,149 @@
+"""Hot reload in virtual time: params swapped at a boundary, layers added and removed, and
+an invalid file (or one that needs a restart) keeping the old stack."""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from conftest import MOVES, make_config
+
+from subsume.backends.fake import FakeBackend
+from subsume.cli import main
+from subsume.motor import MotorState
+from subsume.runtime import RunResult, Runtime
+from subsume.trace import TraceWriter, read_trace
+from subsume.vtime import run_virtual
+
+
+def layer(name: str, priority: int, move: str) -> dict[str, Any]:
+    return {
+        "name": name,
+        "type": "t_scripted",
+        "priority": priority,
+        "params": {"script": [[0.0, move]]},
+    }
+
+
+def robot_text(*layers: dict[str, Any], **top: Any) -> str:
+    data = make_config(list(layers)).model_dump(mode="json")
+    data.update(top)
+    return yaml.safe_dump(data, sort_keys=False)
+
+
+BASE = robot_text(layer("low", 10, "forward"), layer("high", 20, "spin_left"))
+
+
+def run_watched(
+    path: Path, edits: dict[int, str], duration: float = 4.0, trace: Path | None = None
+) -> tuple[RunResult, list[MotorState], Runtime]:
+    """Run ``path`` followed for reloads; at iteration k, write ``edits[k]`` to it."""
+    states: list[MotorState] = []
+
+    def on_iteration(rt: Runtime, state: MotorState) -> None:
+        states.append(state)
+        if state.iteration in edits:
+            path.write_text(edits[state.iteration])
+
+    from subsume.config.files import load_robot
+
+    writer = None if trace is None else TraceWriter(trace)
+    runtime = Runtime(load_robot(path), FakeBackend(), on_iteration=on_iteration, trace=writer)
+    runtime.follow(path)
+    result = run_virtual(runtime.run(duration))
+    return result, states, runtime
+
+
+def moves_by_time(states: list[MotorState]) -> Callable[[float], tuple[float, float]]:
+    def at(t: float) -> tuple[float, float]:
+        return next((s.left, s.right) for s in states if abs(s.iteration / 20 - t) < 1e-9)
+
+    return at
+
+
+def test_changed_params_are_swapped_in_place_at_an_iteration_boundary(tmp_path: Path) -> None:
+    path = tmp_path / "bot.yaml"
+    path.write_text(BASE)
+    edited = robot_text(layer("low", 10, "forward"), layer("high", 20, "spin_right"))
+    result, states, runtime = run_watched(path, {20: edited}, trace=tmp_path / "t.jsonl")
+    high = next(b for b in runtime.behaviours if b.name == "high")
+    header, records = read_trace(tmp_path / "t.jsonl")
+    assert header["config_sha256"] == hashlib.sha256(BASE.encode()).hexdigest()
+    [event] = [r for r in records if r.get("kind") == "reload"]
+    assert event["digest"] == hashlib.sha256(edited.encode()).hexdigest()
+    at = moves_by_time(states)
+    # Written at 1.0 s, seen by the watcher's poll at 1.5 s, applied by that iteration:
+    # it still drives the old command, the next one the new params.
+    assert at(1.5) == MOVES["spin_left"] and at(1.55) == MOVES["spin_right"]
+    [reload] = [e for e in result.events if e.kind == "reload"]
+    assert reload.time_s == pytest.approx(1.5)
+    assert reload.data == {
+        "digest": hashlib.sha256(edited.encode()).hexdigest(),
+        "added": [],
+        "removed": [],
+        "restarted": ["high"],
+    }
+    assert high.params.script == [(0.0, "spin_right")]  # type: ignore[attr-defined]
+    assert runtime.arbiter.layers[0] is high  # the same object, in place
+    assert result.sim_time_s == pytest.approx(4.0)
+
+
+def test_a_reload_adds_and_removes_layers(tmp_path: Path) -> None:
+    path = tmp_path / "bot.yaml"
+    path.write_text(BASE)
+    edited = robot_text(layer("low", 10, "forward"), layer("mid", 15, "arc_left"))
+    result, states, runtime = run_watched(path, {20: edited})
+    at = moves_by_time(states)
+    assert at(1.45) == MOVES["spin_left"]
+    assert at(1.5) == MOVES["forward"]  # the new stack; 'mid' starts after this boundary
+    assert at(1.55) == MOVES["arc_left"]
+    assert [b.name for b in runtime.arbiter.layers] == ["mid", "low"]
+    [reload] = [e for e in result.events if e.kind == "reload"]
+    assert (reload.data["added"], reload.data["removed"]) == (["mid"], ["high"])
+    assert result.wins["mid"] == round((4.0 - 1.5) * 20)
+
+
+def test_an_invalid_file_keeps_the_old_stack_and_prints_one_located_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "bot.yaml"
+    path.write_text(BASE)
+    broken = BASE.replace("type: t_scripted", "type: no_such_type", 1)
+    fixed = robot_text(layer("low", 10, "forward"), layer("high", 20, "arc_right"))
+    result, states, _ = run_watched(path, {10: broken, 40: fixed})
+    err = capsys.readouterr().err.splitlines()
+    [line] = [ln for ln in err if "reload" in ln]
+    assert line.startswith(f"subsume: reload: {path}:")
+    assert "behaviours.0.type" in line and line.endswith("; the old stack runs on")
+    at = moves_by_time(states)
+    assert at(1.5) == MOVES["spin_left"]  # still the old stack after the bad edit
+    assert at(2.55) == MOVES["arc_right"]  # and the next good edit is taken
+    kinds = [e.kind for e in result.events]
+    assert kinds == ["reload_failed", "reload"]
+
+
+def test_a_change_that_needs_a_restart_is_refused_where_it_is(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "bot.yaml"
+    path.write_text(BASE)
+    faster = BASE.replace("rate_hz: 20.0\n  moves", "rate_hz: 40.0\n  moves")
+    assert faster != BASE
+    result, _, runtime = run_watched(path, {10: faster}, duration=2.0)
+    [line] = [ln for ln in capsys.readouterr().err.splitlines() if "reload" in ln]
+    assert "motor.rate_hz: changing motor.rate_hz needs a restart of the run" in line
+    assert runtime.config.motor.rate_hz == 20.0
+    assert [e.kind for e in result.events] == ["reload_failed"]
+
+
+def test_watch_without_realtime_is_a_usage_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "bot.yaml"
+    path.write_text(BASE)
+    assert main(["run", str(path), "--watch", "--duration", "1"]) == 2
+    assert "--watch follows edits while the robot runs" in capsys.readouterr().err
