@@ -13,7 +13,7 @@ from typing import Any
 
 from subsume.argtypes import number
 
-__all__ = ["add_parsers", "cmd_animate", "cmd_explain", "cmd_plot", "cmd_timeline"]
+__all__ = ["add_parsers", "cmd_animate", "cmd_explain", "cmd_graph", "cmd_plot", "cmd_timeline"]
 
 _positive = number(float, gt=0)
 _dpi = number(int, ge=10, le=1000)
@@ -62,6 +62,14 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument("--dpi", type=_dpi, default=100, help="resolution (default 100)")
     p.set_defaults(func=cmd_timeline)
 
+    p = subparsers.add_parser(
+        "graph", help="draw a robot file's network: layers, wires, commitment (PNG or SVG)"
+    )
+    p.add_argument("config", type=Path, help="robot file")
+    p.add_argument("-o", "--output", type=Path, help=".png or .svg (default: ROBOT with .svg)")
+    p.add_argument("--dpi", type=_dpi, default=100, help="resolution of a PNG (default 100)")
+    p.set_defaults(func=cmd_graph)
+
 
 def cmd_plot(args: argparse.Namespace) -> int:
     from subsume.observe.plot import plot_trace
@@ -78,6 +86,17 @@ def cmd_timeline(args: argparse.Namespace) -> int:
     out = args.output or args.trace.with_suffix(".png")
     n = timeline_trace(args.trace, out, t_from=args.start, t_to=args.end, dpi=args.dpi)
     print(f"{out}: {n} control iterations drawn")
+    return 0
+
+
+def cmd_graph(args: argparse.Namespace) -> int:
+    from subsume.config.files import load_robot
+    from subsume.observe.graph import draw_network
+
+    config = load_robot(args.config)
+    out = args.output or args.config.with_suffix(".svg")
+    wires = draw_network(config, out, dpi=args.dpi)
+    print(f"{out}: {len(config.behaviours)} layers, {wires} wires drawn")
     return 0
 
 

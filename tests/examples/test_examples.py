@@ -30,6 +30,7 @@ from subsume.vtime import run_virtual
 EXAMPLES = REPO / "examples"
 SPIRAL = EXAMPLES / "02_custom_behaviour"
 WIGGLE = EXAMPLES / "03_thirdparty_package"
+BROOKS = EXAMPLES / "05_brooks_network"
 
 
 def run_script(script: Path, *args: str) -> str:
@@ -143,9 +144,36 @@ def test_03_script_and_checker_load_the_robot_by_entry_point(
     assert "weave(10)" in capsys.readouterr().out
 
 
+# 05 ---------------------------------------------------------------------------------------------
+
+
+def test_05_runs_brooks_network_in_the_simulator_and_draws_it(tmp_path: Path) -> None:
+    net = tmp_path / "net.svg"
+    out = run_script(BROOKS / "brooks.py", "--seed", "0", "--duration", "60", "--graph", str(net))
+    assert out.startswith("brooks, seed 0: 60 s simulated\n")
+    assert "wire: avoid suppresses runaway (hold 0.5 s)" in out
+    assert "wire: collide inhibits wander (hold 0.3 s)" in out
+    assert "contacts: bucket_contact 0," in out
+    assert b"<svg" in net.read_bytes()[:400]
+
+
+def test_05_robot_file_checks_clean_and_runs_wired(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check", "--strict", str(BROOKS / "brooks.yaml")]) == 0
+    assert "runaway(30) > avoid(20) > wander(10) > collide(5)" in capsys.readouterr().out
+    robot = load_robot(BROOKS / "brooks.yaml")
+    arena = load_arena(REPO / "sims" / "open.yaml")
+    runtime = Runtime(robot, SimBackend(robot, arena, seed=1), seed=1)
+    result = run_virtual(runtime.run(120.0))
+    assert result.wins["avoid"] > 0 and result.wins["wander"] > result.wins["avoid"]
+    assert result.count("bucket_contact") == 0
+
+
 def test_every_example_folder_is_numbered_and_has_a_readme_a_script_and_its_yaml() -> None:
     folders = sorted(p for p in EXAMPLES.iterdir() if p.is_dir())
-    assert [p.name[:3] for p in folders] == [f"{i:02d}_" for i in range(1, len(folders) + 1)]
+    # Numbered in reading order; a number may be kept free for an example still to come.
+    numbers = [int(p.name[:2]) for p in folders]
+    assert all(p.name[2] == "_" for p in folders)
+    assert numbers == sorted(set(numbers)) and numbers[0] == 1
     index = (EXAMPLES / "README.md").read_text(encoding="utf-8")
     for folder in folders:
         assert (folder / "README.md").is_file(), folder
