@@ -241,7 +241,7 @@ def test_on_change_runs_at_most_one_iteration_per_instant_and_is_deterministic()
 # -- strict priority is unchanged --------------------------------------------------------------
 
 
-@pytest.mark.parametrize("robot", ["robot4", "wallfollower"])
+@pytest.mark.parametrize("robot", sorted(p.stem for p in (REPO / "robots").glob("*.yaml")))
 def test_every_shipped_robot_runs_the_plain_priority_pick_and_dumps_as_before(robot: str) -> None:
     cfg = load_robot(REPO / "robots" / f"{robot}.yaml")
     assert cfg.strict_priority
