@@ -165,9 +165,14 @@ def _robot_summary(cfg: Any) -> str:
         f"{n}x{getattr(s, 'count', 1)}" if getattr(s, "count", 1) > 1 else n
         for n, s in cfg.sensors.items()
     )
+    # Wires and the trigger only when used, so a strict-priority robot's line stays as it was.
+    verbs = {"suppress": "suppresses", "inhibit": "inhibits"}
+    wires = "".join(f"; {w.spec.by} {verbs[w.kind]} {w.spec.of}" for w in cfg.wires)
+    trigger = "" if cfg.motor.trigger == "periodic" else f" ({cfg.motor.trigger})"
     return (
         f"robot '{cfg.robot}': {len(layers)} behaviours: {stack}; sensors: {sensors or 'none'};"
-        f" {len(cfg.motor.moves)} moves at {cfg.motor.rate_hz:g} Hz; backend {cfg.backend.type}"
+        f" {len(cfg.motor.moves)} moves at {cfg.motor.rate_hz:g} Hz{trigger};"
+        f" backend {cfg.backend.type}{wires}"
     )
 
 

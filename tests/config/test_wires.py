@@ -149,6 +149,16 @@ def test_check_reports_a_wire_error_with_exit_2(
     assert "Traceback" not in err
 
 
+def test_check_summarises_the_wires_of_a_valid_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "wired.yaml"
+    path.write_text(edit("  rate_hz: 20\n", "  rate_hz: 20\n  trigger: on_change\n"))
+    assert main(["check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert out.rstrip().endswith("at 20 Hz (on_change); backend fake; avoid suppresses wander")
+
+
 def test_the_schema_describes_wires_and_triggers(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["schema"]) == 0
     out = capsys.readouterr().out
