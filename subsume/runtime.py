@@ -554,14 +554,18 @@ class Runtime:
         for t in tasks:
             t.cancel()
         pending = await wait_bounded(tasks, CANCEL_GRACE_S)
-        # One task per behaviour, in order; none when the backend failed to open.
-        for task, b in zip(tasks, self.behaviours[: len(tasks)], strict=True):
+        by_task = {name: b for b in self.behaviours for name in (BEHAVIOUR_TASK_PREFIX + b.name,)}
+        for task in tasks:
             if task in pending:
                 # It caught CancelledError and went on: waiting for it would hang the run
                 # (and the host) forever. The motors are already stopped; let it go.
                 abandon(task)
-                b.release()
-                self._failed(b, f"ignored cancellation: still running {CANCEL_GRACE_S:g} s later")
+                b = by_task.get(task.get_name())
+                if b is not None:
+                    b.release()
+                    self._failed(
+                        b, f"ignored cancellation: still running {CANCEL_GRACE_S:g} s later"
+                    )
         for ev in self.backend.drain_events():
             self._record_event(ev)
 
