@@ -51,7 +51,7 @@ class SignalInfo:
 
     #: The signal's name in the robot file.
     name: str
-    #: A sensor kind (``light``, ``rangefinder``, ``wheel_encoder``, ``bump``), ``motor``
+    #: A sensor kind (``light``, ``rangefinder``, ``sonar``, ``line``, ...), ``motor``
     #: or ``link``.
     kind: str
     #: Readings per value (sensor ``count``), 1 for scalar signals.
@@ -208,6 +208,9 @@ class Behaviour(Generic[P]):
         self.failure: str | None = None
         self._moves = moves
         self._emit: Callable[[str, dict[str, Any]], None] | None = None
+        #: Told when the proposal changes; set by the runtime only for wired arbitration or
+        #: the ``on_change`` trigger, so a strict-priority robot pays one None test.
+        self._changed: Callable[[Behaviour[Any]], None] | None = None
 
     async def run(self) -> None:
         """The behaviour itself: read inputs, propose, sleep, release — for the whole run."""
@@ -233,11 +236,22 @@ class Behaviour(Generic[P]):
                 )
         else:
             powers = _check_powers(self.name, command)
+        changed = self._changed
+        if changed is not None and command != self.proposal:
+            self.proposal = command
+            self._powers = powers
+            changed(self)
+            return
         self.proposal = command
         self._powers = powers
 
     def release(self) -> None:
         """Stop asking for control; the next layer down may take over."""
+        changed = self._changed
+        if changed is not None and self.proposal is not None:
+            self.proposal = None
+            changed(self)
+            return
         self.proposal = None
 
     @classmethod

@@ -7,12 +7,20 @@ from __future__ import annotations
 
 import math
 import types
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
-from pydantic import BeforeValidator, Field, SerializeAsAny, field_validator
+from pydantic import (
+    BeforeValidator,
+    Field,
+    SerializeAsAny,
+    SerializerFunctionWrapHandler,
+    field_validator,
+    model_serializer,
+)
 
 from subsume.backends.base import BackendConfig
 from subsume.config.base import StrictModel, plugin_model
+from subsume.config.wiring import WireConfig, wire_problems
 from subsume.sensors.base import Mount, SensorConfig
 
 NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*$"
@@ -26,12 +34,27 @@ ACTUATOR_SIGNALS = ("motor",)
 class BodyConfig(StrictModel):
     """The robot's chassis: a disc with two powered wheels and a passive wheel."""
 
-    radius_m: float = Field(0.12, gt=0, description="radius of the round body, metres")
-    wheel_base_m: float = Field(0.20, gt=0, description="distance between the powered wheels")
-    mass_kg: float = Field(1.5, gt=0, description="mass of the body")
-    max_speed_m_s: float = Field(0.25, gt=0, description="wheel surface speed at power 1.0")
-    max_force_n: float = Field(12.0, gt=0, description="most force the drive can push with")
-    friction: float = Field(0.7, ge=0, description="friction coefficient of the body shape")
+    radius_m: float = Field(0.12, ge=0.005, le=5, description="radius of the round body, metres")
+    wheel_base_m: float = Field(
+        0.20, ge=0.005, le=10, description="distance between the powered wheels"
+    )
+    mass_kg: float = Field(1.5, ge=0.001, le=10_000, description="mass of the body")
+    max_speed_m_s: float = Field(
+        0.25, ge=0.001, le=100, description="wheel surface speed at power 1.0"
+    )
+    max_force_n: float = Field(
+        12.0, ge=0.001, le=100_000, description="most force the drive can push with"
+    )
+    traction_n: float | None = Field(
+        None,
+        ge=0.001,
+        le=100_000,
+        description=(
+            "most force the floor takes from the wheels before they slip; null: max_force_n"
+            " (the wheels stall with their motors rather than spin)"
+        ),
+    )
+    friction: float = Field(0.7, ge=0, le=10, description="friction coefficient of the body shape")
 
 
 SensorConfigField = Annotated[
@@ -46,20 +69,34 @@ class DutyRule(StrictModel):
     """While ``behaviour`` wins, the motors are switched off on every ``off_every``-th iteration."""
 
     behaviour: Name
-    off_every: int = Field(ge=2, description="N: motors off on iterations N, 2N, 3N, ... of a win")
+    off_every: int = Field(
+        ge=2, le=1_000_000, description="N: motors off on iterations N, 2N, 3N, ... of a win"
+    )
 
 
 class MotorConfig(StrictModel):
     """Differential-drive motor control: named moves and duty rules."""
 
-    rate_hz: float = Field(20.0, gt=0, le=1000, description="control iterations per second")
+    rate_hz: float = Field(20.0, ge=0.1, le=1000, description="control iterations per second")
     moves: dict[Name, tuple[Power, Power]] = Field(
         description="move name -> (left, right) motor powers in [-1, 1]; 'stop' is implicit"
     )
     duty: list[DutyRule] = Field(default_factory=list)
     late_after_periods: float = Field(
-        5.0, gt=1, description="in real time, an iteration this many periods late is reported"
+        5.0,
+        gt=1,
+        le=1000,
+        description="in real time, an iteration this many periods late is reported",
     )
+    trigger: Literal["periodic", "on_change"] = Field(
+        "periodic",
+        description="periodic: the winner is applied at each iteration; on_change: also at"
+        " once, in the same instant, whenever a proposal changes",
+    )
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        return _without_defaults(self, handler(self), ("trigger",))
 
     @field_validator("moves")
     @classmethod
@@ -78,12 +115,23 @@ class BehaviourConfig(StrictModel):
     type: str = Field(
         description="a registered short name (light_seek) or an import path (pkg.mod:Class)"
     )
-    priority: int = Field(description="higher wins; unique within the stack")
+    priority: int = Field(ge=-(10**9), le=10**9, description="higher wins; unique within the stack")
     inputs: dict[Name, Name] = Field(
         default_factory=dict, description="input slot of the behaviour -> signal name"
     )
     params: dict[str, Any] = Field(default_factory=dict, description="the behaviour type's params")
     enabled: bool = True
+    min_hold_s: float = Field(
+        0.0, ge=0, description="once it wins, it keeps control at least this long, seconds"
+    )
+    cooldown_s: float = Field(
+        0.0, ge=0, description="after it loses control, it cannot win for this long, seconds"
+    )
+    preempts: bool = Field(False, description="may take control from a committed layer")
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        return _without_defaults(self, handler(self), COMMITMENT_FIELDS)
 
 
 def _default_backend() -> BackendConfig:
@@ -109,7 +157,21 @@ class RobotConfig(StrictModel):
     sensors: dict[Name, SensorConfigField] = Field(default_factory=dict)
     motor: MotorConfig
     behaviours: list[BehaviourConfig] = Field(min_length=1)
+    wires: list[WireConfig] = Field(
+        default_factory=list, description="suppressor and inhibitor nodes between layers"
+    )
     backend: BackendConfigField = Field(default_factory=_default_backend)
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        return _without_defaults(self, handler(self), ("wires",))
+
+    @property
+    def strict_priority(self) -> bool:
+        """True when arbitration is the plain priority pick: no wires, no commitment."""
+        return not self.wires and not any(
+            b.min_hold_s or b.cooldown_s or b.preempts for b in self.behaviours
+        )
 
     def signal_names(self) -> tuple[str, ...]:
         """Every signal a behaviour may bind to with this robot's backend."""
@@ -157,7 +219,27 @@ class RobotConfig(StrictModel):
                 problems.append(
                     (("motor", "duty", j, "behaviour"), f"no behaviour named '{rule.behaviour}'")
                 )
+        problems.extend(wire_problems(self.wires, {b.name: b.priority for b in self.behaviours}))
         return problems
+
+
+#: Per-behaviour fields of committed arbitration (see docs/arbitration.md).
+COMMITMENT_FIELDS = ("min_hold_s", "cooldown_s", "preempts")
+
+
+def _without_defaults(model: StrictModel, dumped: Any, fields: tuple[str, ...]) -> dict[str, Any]:
+    """``dumped`` less those of ``fields`` that hold their default.
+
+    The arbitration fields came after traces and digests of robot files existed: leaving
+    them out at their defaults keeps every earlier robot's dump, and trace, byte for byte.
+    """
+    out = dict(dumped)
+    for name in fields:
+        if getattr(model, name) == type(model).model_fields[name].get_default(
+            call_default_factory=True
+        ):
+            out.pop(name, None)
+    return out
 
 
 def clamp_power(value: float) -> float:

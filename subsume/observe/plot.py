@@ -1,7 +1,7 @@
 """``subsume plot``: a picture of a run, from its trace.
 
-The arena (walls, buckets, rocks, lamps with the one lit at the start marked), the robot's
-path coloured by the behaviour in control, markers for bulbs reached, bucket contacts,
+The arena (tape, walls, buckets, rocks, lamps with the one lit at the start marked), the
+robot's path coloured by the behaviour in control, markers for bulbs reached, bucket contacts,
 other contacts and stuck events, and beneath it a timeline strip with the winner of every
 control iteration, one fixed colour per behaviour (:func:`subsume.observe.trace_data.
 behaviour_colours`).
@@ -55,6 +55,7 @@ _FORMATS = (".png", ".svg", ".pdf", ".jpg", ".jpeg")
 
 BUCKET_COLOUR = "#9ecae1"
 ROCK_COLOUR = "#a68a64"
+TAPE_COLOUR = "#555555"
 LAMP_COLOUR = "#d9d9d9"
 LIT_COLOUR = "#ffd700"
 
@@ -147,6 +148,10 @@ def draw_arena(ax: Axes, arena: Arena, *, lit_lamp: int | None = None) -> ArenaA
     lit = arena.lit_lamp if lit_lamp is None else lit_lamp
     width, height = arena.size_m
     ax.set_facecolor("#fbfbf7")
+    # Tape on the floor, under everything else; its width to scale would be a hairline.
+    for tape in arena.raw.get("tape", []):
+        xs, ys = zip(*tape["points_m"], strict=True)
+        ax.plot(xs, ys, color=TAPE_COLOUR, linewidth=2, zorder=1, gid="tape")
     for wall in arena.walls:
         ax.plot(
             [wall.from_m[0], wall.to_m[0]],
@@ -268,7 +273,7 @@ def _marker_points(data: TraceData) -> dict[str, list[tuple[float, float, str]]]
         x, y = float(data.pose[i, 0]), float(data.pose[i, 1])
         if math.isnan(x) or math.isnan(y):
             continue
-        label = str(e.data.get("bulbs_reached", "")) if kind == "bulb_reached" else ""
+        label = str(e.data.get("count", "")) if kind == "bulb_reached" else ""
         out[kind].append((x, y, label))
     return out
 
@@ -461,9 +466,9 @@ def plot_data(data: TraceData, out_path: str | Path, *, dpi: int = 100) -> PlotD
     if data.arena is not None:
         title += f", arena '{data.arena.name}'"
     title += f": {data.duration_s:g} s, {data.n} iterations"
-    if data.end is not None:
-        title += f", {data.end.get('bulbs_reached', 0)} bulbs"
-    else:
+    # What the mission scored is left to `subsume explain` (a trace keeps the metrics in
+    # name order, not the mission's, so there is no headline figure to pick here).
+    if data.end is None:
         title += " (cut off: no end record)"
     fig.suptitle(title, fontsize=11, y=0.975)
 

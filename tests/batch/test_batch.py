@@ -3,6 +3,7 @@ result files, statistics, and an interrupted batch that keeps what it finished."
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import csv
 import dataclasses
@@ -89,6 +90,25 @@ def crash_at(seed: int, *, die: bool = False) -> list[str]:
     ]
 
 
+class SlowWalk(RandomWalk):
+    """random_walk that also holds the wall clock 20 ms every 50 virtual ms, and ignores
+    cancellation: an episode that takes far longer than its limit, then will not stop."""
+
+    async def run(self) -> None:
+        walk = asyncio.ensure_future(super().run())
+        while True:
+            try:
+                await asyncio.sleep(0.05)
+            except asyncio.CancelledError:
+                walk.cancel()
+                continue
+            time.sleep(0.02)
+
+
+SLOW = ["--set", f"behaviours.random_walk.type={__name__}:SlowWalk"]
+TIMED_OUT = "timed out: still running after 1 s of wall time (--episode-timeout)"
+
+
 def without_wall_time(results: list[EpisodeResult]) -> list[EpisodeResult]:
     return [dataclasses.replace(r, wall_time_s=0.0) for r in results]
 
@@ -135,17 +155,27 @@ def test_pool_and_dask_give_identical_per_episode_results(
     assert len({(r.metrics["stuck_events"], r.metrics["first_bulb_s"]) for r in pool}) > 1
 
 
+def _goal_seeking_params_line() -> int:
+    """The line of goal_seeking's params in robots/robot4.yaml, where its param errors point."""
+    lines = ROBOT4.read_text().splitlines()
+    start = next(n for n, text in enumerate(lines) if "name: goal_seeking" in text)
+    return next(n for n in range(start, len(lines)) if lines[n].strip().startswith("params:")) + 1
+
+
+GOAL_LINE = _goal_seeking_params_line()
+
+
 @pytest.mark.parametrize(
     ("option", "expected"),
     [
         (
             ["--set", "behaviours.goal_seeking.params.ambiant=0.3"],
-            r"^--set behaviours.goal_seeking.params.ambiant=0.3: .*robot4.yaml:66:\d+:"
+            r"^--set behaviours.goal_seeking.params.ambiant=0.3: .*robot4.yaml:{GOAL_LINE}:\d+:"
             r" behaviours.2.params.ambiant: unknown param for behaviour type 'light_seek'$",
         ),
         (
             ["--set", "behaviours.goal_seeking.params.ambient=bright"],
-            r"^--set behaviours.goal_seeking.params.ambient=bright: .*robot4.yaml:66:\d+:"
+            r"^--set behaviours.goal_seeking.params.ambient=bright: .*robot4.yaml:{GOAL_LINE}:\d+:"
             r" behaviours.2.params.ambient: should be a number \(calibrated light units\) or"
             r" 'estimate', not 'bright'$",
         ),
@@ -176,7 +206,7 @@ def test_a_bad_override_is_a_one_line_error_before_any_episode_runs(
     assert main(batch("--episodes", 2, *option, "--out", out)) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
-    assert re.match(expected, err), err
+    assert re.match(expected.replace("{GOAL_LINE}", str(GOAL_LINE)), err), err
     assert not out.exists()
 
 
@@ -246,6 +276,37 @@ def test_a_worker_process_that_dies_is_reported_for_its_episode(
     assert [r.seed for r in rows] == [0, 1, 2, 3, 4]
     assert [r.seed for r in rows if r.error] == [2]
     assert rows[2].error is not None and "exited with status 3" in rows[2].error
+
+
+@pytest.mark.timeout(120)
+def test_an_episode_past_its_wall_clock_limit_is_stopped_and_failed_on_the_pool(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out.csv"
+    args = batch("--episodes", 2, "--duration", 1000, "--workers", 2, *SLOW)
+    # Every episode failed: the batch says so in its exit status.
+    assert main([*args, "--episode-timeout", "1", "--out", str(out), "--json"]) == 1
+    summary = json.loads(capsys.readouterr().out)
+    assert (summary["done"], summary["failed"]) == (2, 2)
+    rows = read_results(out)
+    assert [r.error for r in rows] == [TIMED_OUT, TIMED_OUT]
+    assert all(r.wall_time_s < 30.0 for r in rows)  # 1000 s simulated would take 400 s
+
+
+@pytest.mark.timeout(120)
+def test_an_episode_past_its_wall_clock_limit_is_stopped_and_failed_on_dask(
+    dask_cluster: DaskExecutor,
+) -> None:
+    plan = build_plan(ROBOT4, episodes=2, duration_s=1000.0, sets=SLOW[1::2], episode_timeout_s=1.0)
+    outcome = run_batch(plan, dask_cluster)
+    assert [r.error for r in outcome.results] == [TIMED_OUT, TIMED_OUT]
+
+
+def test_the_episode_timeout_must_be_positive(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(batch("--episodes", 1, "--episode-timeout", "0"))
+    assert exc.value.code == 2
+    assert "--episode-timeout" in capsys.readouterr().err
 
 
 def test_failures_on_dask_are_reported_per_episode(dask_cluster: DaskExecutor) -> None:
@@ -450,6 +511,24 @@ def test_each_metric_is_a_column_named_as_the_mission_names_it(tmp_path: Path) -
     )
 
 
+def test_a_file_from_before_metric_kinds_reads_its_columns_as_metrics(tmp_path: Path) -> None:
+    path = tmp_path / "old.csv"
+    path.write_text(
+        "combination,overrides,seed,arena,bulbs_reached,bucket_contacts,stuck_events,"
+        "first_bulb_s,sim_time_s,share_seek,share_none,behaviour_failures,wall_time_s,error\n"
+        "0,{},0,sims/arena.yaml,2,0,3,11.84,60.0,1.0,0.0,,0.5,\n"
+        "0,{},1,sims/arena.yaml,0,1,5,,60.0,1.0,0.0,,0.5,\n"
+    )
+    a, b = read_results(path)
+    assert a.metrics == {"bulbs_reached": 2, "bucket_contacts": 0, "stuck_events": 3,
+                         "first_bulb_s": 11.84}  # fmt: skip
+    assert a.metric_kinds["first_bulb_s"] == "number" and b.metrics["bucket_contacts"] == 1
+    assert "first_bulb_s" not in b.metrics  # an empty cell: that episode had none
+    (s,) = summarize([a, b], [Combination(0, {}, {}, "sims/arena.yaml")])
+    assert (s.metrics["first_bulb_s"].n, s.metrics["first_bulb_s"].none) == (1, 1)
+    assert s.metrics["bulbs_reached"].mean == 1.0
+
+
 def _columns() -> list[str]:
     from subsume.batch.summary import columns
 
@@ -537,8 +616,7 @@ def test_the_table_shows_every_metric_by_its_kind() -> None:
     lines = format_table(summarize(rs, [combo])).splitlines()
     assert lines[0].split() == ["#", "combination", "episodes", "ok", "n", "t", "f"]
     cells = re.split(r"\s{2,}", lines[1].strip())
-    assert cells == ["0", "(as configured)", "2", "50% (9-91%)", "2.00 (1.2-2.8)",
-                     "10.0 s (10.0-10.0) n=1", "38% (28-48%)"]  # fmt: skip
+    assert cells == ["0", "(as configured)", "2", "50% (9-91%)", "2.00", "10.0 s n=1", "38%"]
 
 
 KINDS: dict[str, str] = {"ok": "bool", "n": "count", "t": "seconds", "f": "fraction"}

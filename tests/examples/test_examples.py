@@ -34,6 +34,7 @@ EXAMPLES = REPO / "examples"
 SPIRAL = EXAMPLES / "02_custom_behaviour"
 WIGGLE = EXAMPLES / "03_thirdparty_package"
 BEACON = EXAMPLES / "04_sensor_plugin"
+BROOKS = EXAMPLES / "05_brooks_network"
 
 
 def run_script(script: Path, *args: str) -> str:
@@ -175,12 +176,11 @@ def test_04_the_package_adds_a_sensor_kind_and_a_backend_by_entry_point() -> Non
 
 @pytest.mark.usefixtures("beacon_package")
 def test_04_the_beacon_robot_homes_on_the_lit_lamp_in_the_simulator() -> None:
-    # A seed where the homer, which has no slip recovery, is not caught on a rock or in a
-    # corner on the way (1, 3 and 5 are, in the first 120 s).
-    result = subsume.run(BEACON / "robot.yaml", seed=2, duration_s=120.0)
-    assert result.failures == {}
-    assert result.wins["home"] > 0.2 * result.iterations
-    assert result.metrics["bulbs_reached"] >= 1
+    results = [subsume.run(BEACON / "robot.yaml", seed=s, duration_s=120.0) for s in range(4)]
+    assert all(r.failures == {} for r in results)
+    # The beacon layer steers a good part of the time, and it finds bulbs.
+    assert sum(r.wins["home"] for r in results) > 0.15 * sum(r.iterations for r in results)
+    assert sum(r.metrics["bulbs_reached"] for r in results) >= 2
 
 
 @pytest.mark.usefixtures("beacon_package")
@@ -212,6 +212,30 @@ def test_04_script_and_checker_load_the_plug_ins_by_entry_point(
     assert "replayed: 600 iterations, stopped by finished" in out
     assert main(["check", "--strict", str(BEACON / "robot.yaml")]) == 0
     assert "home(20)" in capsys.readouterr().out
+
+
+# 05 ---------------------------------------------------------------------------------------------
+
+
+def test_05_runs_brooks_network_in_the_simulator_and_draws_it(tmp_path: Path) -> None:
+    net = tmp_path / "net.svg"
+    out = run_script(BROOKS / "brooks.py", "--seed", "0", "--duration", "60", "--graph", str(net))
+    assert out.startswith("brooks, seed 0: 60 s simulated\n")
+    assert "wire: avoid suppresses runaway (hold 0.5 s)" in out
+    assert "wire: collide inhibits wander (hold 0.3 s)" in out
+    assert "contacts: bucket_contact 0," in out
+    assert b"<svg" in net.read_bytes()[:400]
+
+
+def test_05_robot_file_checks_clean_and_runs_wired(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check", "--strict", str(BROOKS / "brooks.yaml")]) == 0
+    assert "runaway(30) > avoid(20) > wander(10) > collide(5)" in capsys.readouterr().out
+    robot = load_robot(BROOKS / "brooks.yaml")
+    arena = load_arena(REPO / "sims" / "open.yaml")
+    runtime = Runtime(robot, SimBackend(robot, arena, seed=1), seed=1)
+    result = run_virtual(runtime.run(120.0))
+    assert result.wins["avoid"] > 0 and result.wins["wander"] > result.wins["avoid"]
+    assert result.count("bucket_contact") == 0
 
 
 def test_every_example_folder_is_numbered_and_has_a_readme_a_script_and_its_yaml() -> None:

@@ -111,8 +111,8 @@ def test_the_summary_matches_the_trace(trace: Path, capsys: pytest.CaptureFixtur
         assert f"{count:>6} it" in line
     assert f"hand-overs: {changes}" in text
     assert f"events: {sum(kinds.values())} (" in text
-    first_bulb = next(r["t"] for r in events if r.get("kind") == "bulb_reached")
-    assert f"{first_bulb:.2f} s bulb_reached" in text
+    first_bulb = next(r for r in events if r.get("kind") == "bulb_reached")
+    assert f"{first_bulb['t']:.2f} s bulb_reached" in text
 
 
 def test_longest_stretch(trace: Path) -> None:

@@ -85,7 +85,7 @@ def fast_space_step(space: pymunk.Space) -> Callable[[float], None]:
 
 
 class BodyAccess:
-    """A body's position, angle and velocities, and its velocity, force and torque to set, by
+    """A body's position, angle and velocities, and the force and torque to set on it, by
     chipmunk's own calls.
 
     pymunk's ``Body`` properties wrap one C call each in an assert and a new ``Vec2d``;
@@ -100,7 +100,6 @@ class BodyAccess:
         "handle",
         "set_force",
         "set_torque",
-        "set_velocity",
     )
 
     def __init__(self, body: pymunk.Body) -> None:
@@ -111,43 +110,21 @@ class BodyAccess:
             self.get_angle: Callable[[Any], float] = _lib.cpBodyGetAngle
             self.get_velocity: Callable[[Any], Any] = _lib.cpBodyGetVelocity
             self.get_angular_velocity: Callable[[Any], float] = _lib.cpBodyGetAngularVelocity
-            self.set_velocity: Callable[[Any, tuple[float, float]], None] = _lib.cpBodySetVelocity
             self.set_force: Callable[[Any, tuple[float, float]], None] = _lib.cpBodySetForce
             self.set_torque: Callable[[Any, float], None] = _lib.cpBodySetTorque
         else:  # pragma: no cover - only without pymunk's cffi module
             self.handle = body
-            self.get_position = _position_of
-            self.get_angle = _angle_of
-            self.get_velocity = _velocity_of
-            self.get_angular_velocity = _angular_velocity_of
-            self.set_velocity = _set_velocity_of
-            self.set_force = _set_force_of
-            self.set_torque = _set_torque_of
+            self.get_position = _get("position")
+            self.get_angle = _get("angle")
+            self.get_velocity = _get("velocity")
+            self.get_angular_velocity = _get("angular_velocity")
+            self.set_force = _set("force")
+            self.set_torque = _set("torque")
 
 
-def _position_of(body: pymunk.Body) -> pymunk.Vec2d:
-    return body.position
+def _get(name: str) -> Callable[[Any], Any]:
+    return lambda body: getattr(body, name)
 
 
-def _angle_of(body: pymunk.Body) -> float:
-    return body.angle
-
-
-def _set_velocity_of(body: pymunk.Body, velocity: tuple[float, float]) -> None:
-    body.velocity = velocity
-
-
-def _velocity_of(body: pymunk.Body) -> pymunk.Vec2d:
-    return body.velocity
-
-
-def _angular_velocity_of(body: pymunk.Body) -> float:
-    return body.angular_velocity
-
-
-def _set_force_of(body: pymunk.Body, force: tuple[float, float]) -> None:
-    body.force = force
-
-
-def _set_torque_of(body: pymunk.Body, torque: float) -> None:
-    body.torque = torque
+def _set(name: str) -> Callable[[Any, Any], None]:
+    return lambda body, value: setattr(body, name, value)

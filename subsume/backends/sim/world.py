@@ -190,8 +190,10 @@ class World:
         self._dt = physics_dt_s
         self._steps = 0
         self._events: list[WorldEvent] = []
-        self.bulbs_reached = 0
-        self.bucket_contacts = 0
+        #: Lit lamps reached and bucket touches so far (what a mission scores them as is
+        #: the mission's business: see subsume.missions).
+        self.lamps_reached = 0
+        self.bucket_touches = 0
 
         start_heading = math.radians(arena.start.heading_deg)
         self._lamp_xy, self._bucket_xy, self._rock_xy, start_heading = self._place(
@@ -246,20 +248,22 @@ class World:
             arena.next_lamp, self._lamp_xy, arena.first_lamp, derive_rng(seed, "world")
         )
 
-        # Commanded powers, and the constants of the wheel forces.
-        self._left = 0.0
-        self._right = 0.0
-        self._left_m_s = 0.0
-        self._right_m_s = 0.0
-        self._max_speed = body.max_speed_m_s
-        self._inv_max_speed = 1.0 / body.max_speed_m_s
-        self._half_base = 0.5 * body.wheel_base_m
-        self._wheel_force = 0.5 * body.max_force_n
-        self._half_mass_per_dt = 0.5 * body.mass_kg / physics_dt_s
         self._floor = Floor(
             arena.floor_reflectance,
             [(list(t.points_m), t.width_m, t.reflectance) for t in arena.tape],
         )
+        # Commanded powers, and the constants of the wheel forces.
+        self._left = 0.0
+        self._right = 0.0
+        self._inv_max_speed = 1.0 / body.max_speed_m_s
+        self._half_base = 0.5 * body.wheel_base_m
+        self._wheel_force = 0.5 * body.max_force_n
+        traction = body.max_force_n if body.traction_n is None else body.traction_n
+        self._wheel_grip = 0.5 * traction
+        self._half_mass_per_dt = 0.5 * body.mass_kg / physics_dt_s
+        # Each wheel's own surface speed in the latest step: what wheel encoders count.
+        self._left_wheel_m_s = 0.0
+        self._right_wheel_m_s = 0.0
         self._readers = self._build_sensors(sensors, seed)
 
     # Time and control -----------------------------------------------------------------------
@@ -275,10 +279,8 @@ class World:
 
     def set_wheels(self, left: float, right: float) -> None:
         """Command the motor powers, each clamped to [-1, 1]; NaN means 0."""
-        self._left = left = clamp_power(left)
-        self._right = right = clamp_power(right)
-        self._left_m_s = left * self._max_speed
-        self._right_m_s = right * self._max_speed
+        self._left = clamp_power(left)
+        self._right = clamp_power(right)
 
     def step(self) -> None:
         """Advance one physics step, then record bulbs reached; contacts record themselves.
@@ -290,8 +292,8 @@ class World:
         self._drive(s.cos_h, s.sin_h)
         self._steps += 1
         self._space_step(self._dt)
-        s.left_wheel_m += self._left_m_s * self._dt
-        s.right_wheel_m += self._right_m_s * self._dt
+        s.left_wheel_m += self._left_wheel_m_s * self._dt
+        s.right_wheel_m += self._right_wheel_m_s * self._dt
 
         position = self._get_position(self._body_handle)
         x = position.x
@@ -337,6 +339,7 @@ class World:
         forward = vx * c + vy * sn
         rim = self._get_angular_velocity(handle) * self._half_base
         stall = self._wheel_force
+        grip = self._wheel_grip
         scale = self._inv_max_speed
         left = stall * (self._left - (forward - rim) * scale)
         right = stall * (self._right - (forward + rim) * scale)
@@ -345,13 +348,18 @@ class World:
         # ... and shares the wheel's traction with the push.
         left_side = right_side = side
         n = math.sqrt(left * left + side * side)
-        if n > stall:
-            left *= stall / n
-            left_side = side * stall / n
+        if n > grip:
+            left *= grip / n
+            left_side = side * grip / n
         n = math.sqrt(right * right + side * side)
-        if n > stall:
-            right *= stall / n
-            right_side = side * stall / n
+        if n > grip:
+            right *= grip / n
+            right_side = side * grip / n
+        # The motor's force at its wheel's speed is what reaches the ground: gripping, the wheel
+        # turns with the ground under it; slipping (the traction clipped the force), it spins
+        # up until its motor's force falls to what the ground takes.
+        self._left_wheel_m_s = (self._left - left / stall) / scale
+        self._right_wheel_m_s = (self._right - right / stall) / scale
         along = left + right
         across = left_side + right_side
         self._set_force(handle, (along * c - across * sn, along * sn + across * c))
@@ -406,7 +414,7 @@ class World:
     def done(self) -> bool:
         """Whether the arena's ``end_after_bulbs`` has been met."""
         goal = self.arena.end_after_bulbs
-        return goal is not None and self.bulbs_reached >= goal
+        return goal is not None and self.lamps_reached >= goal
 
     @property
     def has_events(self) -> bool:
@@ -684,9 +692,9 @@ class World:
     def _on_bucket(self, arbiter: pymunk.Arbiter, _space: pymunk.Space, _data: Any) -> None:
         other = self._touch(arbiter)
         if other is not None:
-            self.bucket_contacts += 1
+            self.bucket_touches += 1
             index = self._shape_index[other]
-            self._record("bucket_contact", {"bucket": index, "count": self.bucket_contacts})
+            self._record("bucket_contact", {"bucket": index, "count": self.bucket_touches})
 
     def _on_wall(self, arbiter: pymunk.Arbiter, _space: pymunk.Space, _data: Any) -> None:
         other = self._touch(arbiter)
@@ -810,10 +818,8 @@ class World:
         return (lx - s.x_m) ** 2 + (ly - s.y_m) ** 2 <= self._reach2
 
     def _reach(self, lamp: int) -> None:
-        self.bulbs_reached += 1
+        self.lamps_reached += 1
         nxt = self._schedule.after(lamp)
         self._state.lit_lamp = nxt
         self._armed = not self._inside(nxt)
-        self._record(
-            "bulb_reached", {"lamp": lamp, "next": nxt, "bulbs_reached": self.bulbs_reached}
-        )
+        self._record("bulb_reached", {"lamp": lamp, "next": nxt, "count": self.lamps_reached})
