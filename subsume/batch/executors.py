@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import itertools
 import logging
 import multiprocessing
 import os
@@ -271,6 +272,11 @@ def _distributed() -> Any:
     return importlib.import_module("distributed")
 
 
+def _dask_config() -> Any:
+    """``dask.config`` (installed with ``distributed``)."""
+    return importlib.import_module("dask.config")
+
+
 class DaskExecutor:
     """A ``dask.distributed`` cluster: a scheduler's address, or ``local:K`` for a
     ``LocalCluster`` of K single-threaded worker processes on this machine.
@@ -298,14 +304,23 @@ class DaskExecutor:
             )
         self._client: Any = None
         self._cluster: Any = None
+        self._config: Any = None
 
     def __enter__(self) -> DaskExecutor:
         dd = _distributed()
         if logging.getLogger().getEffectiveLevel() > logging.DEBUG:
-            # Dask logs every start and stop at INFO; say only what goes wrong (-v: all).
-            logging.getLogger("distributed").setLevel(logging.WARNING)
+            # Dask logs every start and stop at INFO, and every worker death (which we
+            # report per episode) at WARNING and ERROR: say only what else goes wrong.
+            level = logging.CRITICAL if self.local_workers is not None else logging.WARNING
+            logging.getLogger("distributed").setLevel(level)
 
         if self.local_workers is not None:
+            # A LocalCluster forgets a worker whose nanny has not brought it back within
+            # ``lost-worker-timeout`` (15 s): on a busy machine, with workers dying one
+            # after another, that shrank the cluster to no workers, and the batch waited
+            # for ever. Here every worker is this cluster's own, restarted by its nanny.
+            self._config = _dask_config().set({"distributed.deploy.lost-worker-timeout": "1h"})
+            self._config.__enter__()
             with _sigint_ignored():
                 self._cluster = dd.LocalCluster(
                     n_workers=self.local_workers,
@@ -314,8 +329,11 @@ class DaskExecutor:
                     # No dashboard, and its HTTP server (metrics) on a free local port:
                     # the default, 8787, may be taken by another cluster.
                     dashboard_address="127.0.0.1:0",
-                    scheduler_kwargs={"dashboard": False},
-                    silence_logs=logging.ERROR,
+                    # A task whose worker dies fails at once (KilledWorker) instead of
+                    # being tried on three more workers, killing each: run() splits a
+                    # task of several episodes itself, to find the episode that did it.
+                    scheduler_kwargs={"dashboard": False, "allowed_failures": 0},
+                    silence_logs=logging.CRITICAL,
                 )
             self._client = dd.Client(self._cluster)
         else:
@@ -340,6 +358,9 @@ class DaskExecutor:
             if self._cluster is not None:
                 self._cluster.close()
         self._client = self._cluster = None
+        if self._config is not None:
+            self._config.__exit__(None, None, None)
+            self._config = None
 
     @property
     def client(self) -> Any:
@@ -362,51 +383,102 @@ class DaskExecutor:
             return
         size = self.chunk_size(specs)
         token = f"{os.getpid()}-{time.monotonic_ns()}"
+        attempt = itertools.count()
         chunks = [list(specs[i : i + size]) for i in range(0, len(specs), size)]
-        ac = _distributed().as_completed(with_results=True, raise_errors=False)
-        by_key: dict[str, list[EpisodeSpec]] = {}
-        futures: list[Any] = []
+        dd = _distributed()
+        ac = dd.as_completed(with_results=True, raise_errors=False)
+        # The tasks not yet delivered. A future is dropped as soon as its results are here:
+        # while the client holds one, the scheduler keeps its result on the worker, and
+        # recomputes it when that worker dies (on a worker killed again and again, that
+        # was most of the batch, over and over).
+        pending: dict[str, tuple[Any, list[EpisodeSpec]]] = {}
+        # Keys of the tasks running now. A worker is sent more than the task it runs, and
+        # when it dies the scheduler fails them all (KilledWorker): only the one running
+        # can have killed it. (A task that finished counts no more: its result may have
+        # been lost with the worker and its recomputation queued behind the culprit.) The
+        # scheduler relays each task's word before it reports the task's failure.
+        running: set[str] = set()
+        topic = f"subsume-tasks-{token}"
+
+        def on_event(event: tuple[float, tuple[str, str]]) -> None:
+            what, key = event[1]
+            (running.add if what == "started" else running.discard)(key)
+
+        client.subscribe_topic(topic, on_event)
 
         def submit(groups: list[list[EpisodeSpec]]) -> None:
             # One message for many tasks (submit() one by one costs a round trip each).
-            keys = [f"episodes-{g[0].combination}-{g[0].seed}-{len(g)}-{token}" for g in groups]
-            new = client.map(run_episodes, groups, key=keys, pure=False)
-            by_key.update(zip(keys, groups, strict=True))
-            futures.extend(new)
+            keys = [
+                f"episodes-{g[0].combination}-{g[0].seed}-{len(g)}-{token}-{next(attempt)}"
+                for g in groups
+            ]
+            new = client.map(_run_task, groups, [topic] * len(groups), keys, key=keys, pure=False)
+            pending.update(zip(keys, zip(new, groups, strict=True), strict=True))
             ac.update(new)
 
         submit(chunks)
-        left = len(specs)
         try:
-            while left:
+            while pending:
                 if stop.is_set():
                     return
                 batch = ac.next_batch(block=False)
                 if not batch:
-                    time.sleep(0.005)
+                    time.sleep(_POLL_S)
                     continue
                 for fut, value in batch:
-                    group = by_key.pop(fut.key)
-                    if fut.status == "finished" and isinstance(value, list):
-                        left -= len(value)
+                    key = fut.key
+                    _, group = pending.pop(key)
+                    status = fut.status
+                    fut.release()
+                    if status == "finished" and isinstance(value, list):
                         yield from value
-                        continue
-                    if len(group) > 1:
+                    elif _killed(status, value) and key not in running:
+                        # It only waited on a worker that another task killed: again.
+                        submit([group])
+                    elif len(group) > 1:
                         # The task failed as a whole (its worker died, say): run each of its
                         # episodes as a task of its own, so that only the culprit fails.
                         submit([[spec] for spec in group])
-                        continue
-                    left -= 1
-                    if fut.status == "error":
-                        exc = value[1] if isinstance(value, tuple) and len(value) == 3 else value
-                        yield failed_result(group[0], describe(exc))
                     else:
-                        yield failed_result(
-                            group[0], f"the episode's task ended with status '{fut.status}'"
-                        )
+                        yield failed_result(group[0], _task_error(status, value))
         finally:
             with contextlib.suppress(Exception):
-                client.cancel([f for f in futures if not f.done()])
+                client.cancel([fut for fut, _ in pending.values()])
+            with contextlib.suppress(Exception):
+                client.unsubscribe_topic(topic)
+
+
+def _run_task(specs: list[EpisodeSpec], topic: str, key: str) -> list[EpisodeResult]:
+    """A Dask task: its episodes, between two words to the client (see DaskExecutor.run).
+
+    Each word waits until the scheduler has it, so it cannot be lost with the worker.
+    """
+    client = _distributed().get_client()
+    client.log_event(topic, ("started", key))
+    results = run_episodes(specs)
+    client.log_event(topic, ("finished", key))
+    return results
+
+
+def _exception(value: Any) -> Any:
+    """The exception in what ``as_completed`` gives for a failed task."""
+    return value[1] if isinstance(value, tuple) and len(value) == 3 else value
+
+
+def _killed(status: str, value: Any) -> bool:
+    """Whether a task failed because a worker died while it was assigned to it."""
+    return status == "error" and type(_exception(value)).__name__ == "KilledWorker"
+
+
+def _task_error(status: str, value: Any) -> str:
+    """Why a one-episode Dask task gave no result, as the episode's ``error``."""
+    if status != "error":
+        return f"the episode's task ended with status '{status}'"
+    exc = _exception(value)
+    if _killed(status, value):
+        # Dask's own message is five sentences about the task key and a web page.
+        return "KilledWorker: the Dask worker process died while running this episode"
+    return describe(exc)
 
 
 @contextlib.contextmanager

@@ -43,6 +43,8 @@ class CrashingWalkParams(RandomWalkParams):
     crash_seeds: list[int] = Field(default_factory=list)
     #: Kill the worker process instead of raising.
     die: bool = False
+    #: A file to which each kill appends ``combination seed`` first (to count the kills).
+    death_log: str | None = None
 
 
 class CrashingWalk(RandomWalk):
@@ -68,6 +70,9 @@ class CrashingWalk(RandomWalk):
         for seed in params.crash_seeds:
             if derive_rng(seed, name).getstate() == rng.getstate():
                 if params.die:
+                    if params.death_log is not None:
+                        with open(params.death_log, "a") as log:
+                            log.write(f"{seed}\n")
                     os._exit(3)
                 raise RuntimeError(f"cannot build at seed {seed}")
 
@@ -237,7 +242,16 @@ def test_a_worker_process_that_dies_is_reported_for_its_episode(
     assert rows[2].error is not None and "exited with status 3" in rows[2].error
 
 
-def test_failures_on_dask_are_reported_per_episode(dask_cluster: DaskExecutor) -> None:
+def _deaths(log: Path) -> list[int]:
+    """The seeds at which a worker was killed, one per kill (see ``death_log``)."""
+    return [int(line) for line in log.read_text().split()] if log.exists() else []
+
+
+# Bounded well below the suite's 300 s: a worker dying over and over must not stall it.
+@pytest.mark.timeout(150)
+def test_failures_on_dask_are_reported_per_episode(
+    dask_cluster: DaskExecutor, tmp_path: Path
+) -> None:
     sets = crash_at(1)[1::2]
     raising = run_batch(build_plan(ROBOT4, episodes=3, duration_s=5.0, sets=sets), dask_cluster)
     assert [r.error for r in raising.results] == [
@@ -246,11 +260,11 @@ def test_failures_on_dask_are_reported_per_episode(dask_cluster: DaskExecutor) -
         None,
     ]
 
-    # Two episodes in one task: the worker dies of the second, the task fails as a whole,
-    # and its episodes are sent again one a task. Dask retries a task whose worker died on
-    # up to three more workers (distributed.scheduler.allowed-failures), so the innocent
-    # episode survives sharing a worker with the culprit; the culprit fails.
-    sets = crash_at(1, die=True)[1::2]
+    # Two episodes in one task: the worker dies of the second, the task fails as a whole
+    # at once (no retries on other workers, each of which it would kill), and its episodes
+    # are sent again one a task: the innocent episode survives, the culprit fails.
+    log = tmp_path / "deaths"
+    sets = [*crash_at(1, die=True)[1::2], f"behaviours.random_walk.params.death_log={log}"]
     dask_cluster.chunk = 2
     try:
         dying = run_batch(build_plan(ROBOT4, episodes=2, duration_s=5.0, sets=sets), dask_cluster)
@@ -258,10 +272,45 @@ def test_failures_on_dask_are_reported_per_episode(dask_cluster: DaskExecutor) -
         dask_cluster.chunk = None
     assert [r.seed for r in dying.results] == [0, 1]
     assert dying.results[0].error is None
-    assert dying.results[1].error is not None and "KilledWorker" in dying.results[1].error
+    assert dying.results[1].error == (
+        "KilledWorker: the Dask worker process died while running this episode"
+    )
+    # Once in its task of two, once alone.
+    assert _deaths(log) == [1, 1]
     # The cluster replaced the worker and goes on.
     after = run_batch(build_plan(ROBOT4, episodes=2, duration_s=5.0), dask_cluster)
     assert [r.error for r in after.results] == [None, None]
+
+
+@pytest.mark.timeout(150)
+def test_a_dask_sweep_whose_half_kills_its_workers_reports_each_episode(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # 16 episodes of 5 s on 2 workers go 2 a task; every episode of the second half kills
+    # its worker. Before, each task was tried on four workers, each a kill, and the
+    # lost results of finished tasks were computed again after every kill: on a busy
+    # machine the cluster ran out of workers and the batch never ended.
+    pytest.importorskip("distributed")
+    log = tmp_path / "deaths"
+    out = tmp_path / "out.csv"
+    every = ", ".join(str(s) for s in range(8))
+    args = batch(
+        "--episodes", 8, "--duration", 5, "--cluster", "local:2", "--json", "--out", out,
+        "--set", f"behaviours.random_walk.type={__name__}:CrashingWalk",
+        "--set", "behaviours.random_walk.params.die=true",
+        "--set", f"behaviours.random_walk.params.death_log={log}",
+        "--sweep", f"behaviours.random_walk.params.crash_seeds=[],[{every}]",
+    )  # fmt: skip
+    assert main(args) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert (summary["done"], summary["failed"], summary["interrupted"]) == (16, 8, False)
+    rows = read_results(out)
+    assert [r.error is None for r in rows] == [True] * 8 + [False] * 8
+    assert all("KilledWorker" in (r.error or "") for r in rows[8:])
+    # Each culprit killed a worker at most twice: in its task of two, then alone.
+    deaths = _deaths(log)
+    assert sorted(set(deaths)) == list(range(8))
+    assert len(deaths) <= 16
 
 
 def test_short_episodes_travel_a_few_to_a_dask_task() -> None:
