@@ -6,6 +6,7 @@ name: seed
 description: >-
   Close to the 2003 robot's arena: four lamps near the corners, five buckets in a loose ring
   round the start, four rocks near the walls.
+plugins: []
 size_m: [3.0, 3.0]
 # Low walls: the rangefinders, mounted 0.30 m up, look over them, so the robot finds the
 # walls by bumping into them (slip recovery), as the seed's robot did.
@@ -42,9 +43,15 @@ rocks:
 # No interior walls: the four outer walls are the only ones.
 walls: []
 # The robot starts in the middle of the ring of buckets, facing north.
+# No tape on this floor (line sensors read the bare floor).
+tape: []
+floor_reflectance: 0.8
 start: {x_m: 1.5, y_m: 1.5, heading_deg: 90}
 # The same arena every run; only the sensor noise and the behaviours' choices change with
 # the seed.
 randomise: {positions_m: 0.0, start_heading: false}
 # Runs end at their duration; set a number here to end once that many bulbs are reached.
+# What a run here scores: bulbs reached, bucket contacts, stuck and trapped
+# (subsume.missions.lamps).
+mission: {type: lamps, trapped_radius_m: 0.35, trapped_after_s: 60.0}
 end_after_bulbs: null

@@ -5,6 +5,7 @@
 # counter-clockwise from east. Every key is a field of subsume.config.arena.ArenaConfig.
 name: cluttered
 description: Eight buckets, six rocks and four lamps in a 3 m square.
+plugins: []
 size_m: [3.0, 3.0]
 # Low walls, under the rangefinders.
 wall_height_m: 0.15
@@ -42,6 +43,12 @@ rocks:
 # No interior walls: the four outer walls are the only ones.
 walls: []
 # Between the two left buckets of the bottom row, facing north.
+# No tape on this floor (line sensors read the bare floor).
+tape: []
+floor_reflectance: 0.8
 start: {x_m: 1.075, y_m: 0.25, heading_deg: 90}
 randomise: {positions_m: 0.0, start_heading: false}
+# What a run here scores: bulbs reached, bucket contacts, stuck and trapped
+# (subsume.missions.lamps).
+mission: {type: lamps, trapped_radius_m: 0.35, trapped_after_s: 60.0}
 end_after_bulbs: null

@@ -12,6 +12,7 @@ import contextlib
 import importlib
 import json
 import logging
+import os
 import signal
 import sys
 import time
@@ -25,13 +26,14 @@ from subsume.errors import SubsumeError, UsageError
 
 __all__ = ["main"]
 
-DEFAULT_ARENA = Path("sims/arena.yaml")
 #: Commands that live in their own modules; each module has ``add_parsers(subparsers)``
 #: and must import its heavy dependencies (matplotlib, dask) only inside the command.
 COMMAND_MODULES: tuple[str, ...] = (
     "subsume.observe.view",
     "subsume.batch.commands",
     "subsume.observe.commands",
+    "subsume.observe.compare",
+    "subsume.config.commands",
 )
 #: Optional dependencies by top-level module, and the extra that installs each.
 OPTIONAL_MODULES = {
@@ -43,6 +45,8 @@ OPTIONAL_MODULES = {
     "dask": "cluster",
     "distributed": "cluster",
     "pyarrow": "cluster",
+    "rerun": "rerun",
+    "foxglove": "mcap",
 }
 
 
@@ -53,6 +57,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 _positive = number(float, gt=0)
+#: Seconds; the bound is subsume.runtime.MAX_DURATION_S (not imported: it pulls the runtime in).
+_duration = number(float, gt=0, le=1e9)
 _probability = number(float, ge=0, le=1)
 
 
@@ -73,16 +79,30 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run a robot (simulated by default)")
     p.add_argument("config", type=Path, help="robot file")
-    p.add_argument("--backend", choices=("sim", "serial", "fake"), help="override the file's")
+    p.add_argument(
+        "--backend",
+        metavar="NAME",
+        help="a registered backend (sim, serial, fake, ...) instead of the file's",
+    )
     p.add_argument("--arena", type=Path, help="arena file (sim backend)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--duration", type=_positive, default=None, help="seconds (default 300)")
+    p.add_argument("--duration", type=_duration, default=None, help="seconds (default 300)")
     p.add_argument("--realtime", action="store_true", help="pace the simulation to the clock")
     p.add_argument("--trace", type=Path, help="write a JSON Lines trace here")
+    p.add_argument(
+        "--force", action="store_true", help="let --trace replace a file that is not a trace"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--live", action="store_true", help="live terminal view (implies --realtime)")
     p.add_argument(
         "--plot", type=Path, metavar="FILE", help="after the run, draw it (needs --trace)"
+    )
+    p.add_argument(
+        "--rerun",
+        nargs="+",
+        metavar="MODE",
+        help="stream the run to Rerun: 'spawn' a viewer, 'save FILE.rrd', or 'connect [ADDR]'"
+        " (needs the 'rerun' extra)",
     )
     p.add_argument("--port", help="serial port (serial backend)")
     p.add_argument("--baud", type=int, help="serial baud rate (serial backend)")
@@ -168,13 +188,13 @@ def _arena_summary(arena: Any) -> str:
 
 def cmd_schema(args: argparse.Namespace) -> int:
     if args.arena:
-        from subsume.config.arena import ArenaConfig
+        from subsume.config.arena import arena_schema
 
-        schema = ArenaConfig.model_json_schema()
+        schema = arena_schema()
     else:
-        from subsume.config.robot import RobotConfig
+        from subsume.config.robot import robot_schema
 
-        schema = RobotConfig.model_json_schema()
+        schema = robot_schema()
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     print(json.dumps(schema, indent=2, sort_keys=True))
     return 0
@@ -187,69 +207,62 @@ def _install_signal_handlers(loop: asyncio.AbstractEventLoop, stop: Callable[[st
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from subsume.config.files import load_robot, resolve_relative
+    from subsume.api import build_runtime
+    from subsume.config.files import load_robot
 
     if args.plot is not None and not args.trace:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
     config = load_robot(args.config)
-    backend_type = args.backend or config.backend.type
+    if args.rerun:
+        from subsume.observe.export_rerun import rerun_mode
+
+        rerun_mode(args.rerun)  # a mistake is reported before anything is opened
     duration = args.duration if args.duration is not None else 300.0
     from subsume.trace import TraceWriter
 
-    trace = TraceWriter(args.trace) if args.trace else None
-    if backend_type == "sim":
-        from subsume.backends.sim.backend import SimBackend
-        from subsume.config.files import validate_arena
-        from subsume.config.loader import read_document
-        from subsume.errors import ConfigError
+    # The writer refuses a path that is not a trace before any work is done, and writes
+    # beside it until the run starts recording (see TraceWriter).
+    trace = TraceWriter(args.trace, force=args.force) if args.trace else None
+    options = {"arena": args.arena, "port": args.port, "baud": args.baud}
+    try:
+        runtime = build_runtime(
+            config,
+            backend=args.backend,
+            seed=args.seed,
+            robot_file=args.config,
+            options=options,
+            trace=trace,
+        )
+    except BaseException:
+        if trace is not None:
+            trace.discard()
+        raise
 
-        if args.arena is not None:
-            arena_path = args.arena
-        elif config.backend.type == "sim" and config.backend.arena:
-            arena_path = resolve_relative(args.config, config.backend.arena)
-        else:
-            arena_path = DEFAULT_ARENA
-        arena_doc = read_document(arena_path)
-        arena = validate_arena(arena_doc)
-        physics_dt = config.backend.physics_dt_s if config.backend.type == "sim" else 0.01
-        backend: Any = SimBackend(config, arena, seed=args.seed, physics_dt_s=physics_dt)
-        try:
-            backend.check()
-        except ValueError as exc:
-            # The arena and this robot do not fit together (say, the start overlaps a bucket
-            # for this body's radius): point at the arena's start.
-            raise ConfigError([arena_doc.problem(("start",), str(exc))]) from None
-        header = {"arena_file": str(arena_path)}
-    elif backend_type == "fake":
-        from subsume.backends.fake import FakeBackend
-
-        backend, header = FakeBackend(), {}
-    else:
-        from subsume.backends.serial.backend import SerialBackend
-
-        backend = SerialBackend.from_config(config, port=args.port, baud=args.baud)
-        header = {"port": backend.port}
-
-    from subsume.runtime import Runtime
-
-    runtime = Runtime(config, backend, seed=args.seed, trace=trace, header=header)
     live = None
     if args.live:
         from subsume.observe.live import LiveView
 
         live = LiveView(duration_s=duration)
         runtime.on_iteration = live.update
+    rerun = None
+    if args.rerun:
+        from subsume.observe.export_rerun import LiveRerun, open_recording
+
+        rerun = LiveRerun(open_recording(args.rerun))
+        runtime.on_iteration = _chain(runtime.on_iteration, rerun.update)
     try:
         result = _run_runtime(
             runtime,
             duration,
             # A live view of a run a thousand times faster than real time shows nothing.
-            realtime=args.realtime or args.live or backend_type == "serial",
+            realtime=args.realtime or args.live or not runtime.backend.virtual_time,
             progress=live is None,
         )
     finally:
         if live is not None:
             live.close()
+        if rerun is not None:
+            rerun.close()
     if args.plot is not None:
         from subsume.observe.plot import plot_trace
 
@@ -272,15 +285,38 @@ def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: boo
     asyncio.set_event_loop(loop)
     bar = _Progress(duration) if progress and sys.stderr.isatty() else None
     if bar is not None:
-        runtime.on_iteration = bar.update
+        runtime.on_iteration = _chain(runtime.on_iteration, bar.update)
     try:
         _install_signal_handlers(loop, runtime.request_stop)
-        return loop.run_until_complete(runtime.run(duration))
+        main = loop.create_task(runtime.run(duration), name="run")
+        try:
+            return loop.run_until_complete(main)
+        except BaseException:
+            # Something escaped the loop (a KeyboardInterrupt outside any behaviour, say)
+            # while the run was suspended: let it wind up, so the motors stop and the trace
+            # gets its end, before the error goes on.
+            if not main.done():
+                main.cancel()
+                with contextlib.suppress(BaseException):
+                    loop.run_until_complete(main)
+            raise
     finally:
         if bar is not None:
             bar.close()
         asyncio.set_event_loop(None)
         loop.close()
+
+
+def _chain(first: Callable[..., None] | None, then: Callable[..., None]) -> Callable[..., None]:
+    """One ``on_iteration`` hook that calls ``first`` (if any), then ``then``."""
+    if first is None:
+        return then
+
+    def both(runtime: Any, state: Any) -> None:
+        first(runtime, state)
+        then(runtime, state)
+
+    return both
 
 
 class _Progress:
@@ -317,10 +353,10 @@ def _human_summary(out: dict[str, Any]) -> str:
     lines = [
         f"seed {out['seed']}: {out['sim_time_s']:.1f} s {ran} in {out['wall_time_s']:.2f} s"
         f" wall ({speed:.0f}x real time), stopped by {out['stopped_by']}",
-        f"bulbs reached: {out['bulbs_reached']}   bucket contacts: {out['bucket_contacts']}"
-        f"   stuck events: {out['stuck_events']}",
         f"control share: {share}",
     ]
+    if out.get("metrics"):
+        lines.insert(1, "mission: " + ", ".join(_metric(k, v) for k, v in out["metrics"].items()))
     if out.get("failures"):
         lines.append(
             "failed behaviours: " + "; ".join(f"{k}: {v}" for k, v in out["failures"].items())
@@ -330,6 +366,18 @@ def _human_summary(out: dict[str, Any]) -> str:
     if out.get("trace"):
         lines.append(f"trace: {out['trace']} (sha256 {out['trace_sha256'][:16]}…)")
     return "\n".join(lines)
+
+
+def _metric(name: str, value: Any) -> str:
+    if isinstance(value, bool):
+        shown = "yes" if value else "no"
+    elif value is None:
+        shown = "-"
+    elif isinstance(value, float):
+        shown = f"{value:.3g}"
+    else:
+        shown = str(value)
+    return f"{name.replace('_', ' ')} {shown}"
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:
@@ -345,6 +393,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.DEBUG if args.verbose else logging.WARNING,
         format="subsume: %(levelname)s: %(message)s",
     )
+    before = _abandoned()
+    code = _dispatch(args)
+    if _abandoned() > before:
+        # This run gave up on a task that ignored cancellation. A normal exit would collect
+        # it, and Python closes a coroutine by running its code again: one that catches
+        # everything would then never let the process end. Leave at once.
+        with contextlib.suppress(Exception):
+            sys.stdout.flush()
+            sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run the command; every error becomes its one line and exit status."""
     try:
         code: int = args.func(args)
     except SubsumeError as exc:
@@ -373,6 +436,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"subsume: run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
     return code
+
+
+def _abandoned() -> int:
+    vtime = sys.modules.get("subsume.vtime")  # not imported: no run, nothing abandoned
+    return 0 if vtime is None else int(vtime.abandoned())
 
 
 def _is_located(exc: SubsumeError) -> bool:

@@ -18,44 +18,29 @@ from typing import Any
 
 from subsume import __version__
 from subsume.arbiter import PriorityArbiter
-from subsume.backends.base import Backend, BackendEvent
+from subsume.backends.base import Backend, BackendEvent, SteppedBackend
 from subsume.behaviour import Behaviour, BehaviourState
-from subsume.config.robot import (
-    BumpSensorConfig,
-    LightSensorConfig,
-    RangefinderConfig,
-    RobotConfig,
-    SensorConfig,
-    WheelEncoderConfig,
-)
+from subsume.config.robot import RobotConfig
+from subsume.errors import UsageError
+from subsume.missions.base import Mission
 from subsume.motor import MotorControl, MotorState
 from subsume.signals import Signal, SignalBus
 from subsume.stack import build_stack
-from subsume.trace import TRACE_FORMAT, TraceWriter
-from subsume.vtime import VirtualTimeLoop
+from subsume.trace import TRACE_FORMAT, TraceWriter, config_digest
+from subsume.vtime import CANCEL_GRACE_S, VirtualTimeLoop, abandon, wait_bounded
 from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, Watchdog, default_hang_after_s
 
-__all__ = ["RunResult", "Runtime", "make_bus"]
+__all__ = ["MAX_DURATION_S", "RunResult", "Runtime", "make_bus"]
 
 log = logging.getLogger("subsume")
 
+#: The longest run, seconds (about 32 years): beyond it an iteration count no longer fits
+#: a float's exact integers at any sane control rate.
+MAX_DURATION_S = 1e9
 #: Events a run keeps in memory in full (the trace records every one).
 MAX_KEPT_EVENTS = 5000
 #: The latest events kept for live views.
 RECENT_EVENTS = 32
-
-
-def initial_value(cfg: SensorConfig) -> Any:
-    """The value a sensor signal holds before its first reading."""
-    if isinstance(cfg, LightSensorConfig):
-        return (0.0,) * cfg.count
-    if isinstance(cfg, RangefinderConfig):
-        return (cfg.calibration.max_m,) * cfg.count
-    if isinstance(cfg, WheelEncoderConfig):
-        return 0
-    if isinstance(cfg, BumpSensorConfig):
-        return (False, False)
-    raise TypeError(f"unknown sensor config {cfg!r}")
 
 
 def make_bus(config: RobotConfig) -> SignalBus:
@@ -65,7 +50,7 @@ def make_bus(config: RobotConfig) -> SignalBus:
         bus.add(
             Signal(
                 name,
-                initial_value(cfg),
+                cfg.initial_value(),
                 period_s=1.0 / cfg.rate_hz,
                 stale_after_periods=cfg.stale_after_periods,
             )
@@ -93,6 +78,10 @@ class RunResult:
     failures: dict[str, str]
     stopped_by: str
     backend: dict[str, Any] = field(default_factory=dict)
+    #: What the mission scored (see :mod:`subsume.missions`), by metric name.
+    metrics: dict[str, Any] = field(default_factory=dict)
+    #: The mission's metric descriptions (name -> kind), for summaries.
+    metric_kinds: dict[str, str] = field(default_factory=dict)
     #: Every event kind and how often it happened; ``events`` keeps only the first
     #: :data:`MAX_KEPT_EVENTS` (the trace has them all), so a long run's memory stays flat.
     event_counts: dict[str, int] = field(default_factory=dict)
@@ -115,23 +104,53 @@ class RunResult:
         return self.first_event_s.get(kind)
 
     def to_json(self) -> dict[str, Any]:
+        """The result as one JSON object.
+
+        ``metrics`` holds the mission's figures; each is also a top-level key (unless the name
+        is one of the keys below), so scripts written for robot4's ``bulbs_reached``,
+        ``bucket_contacts`` and ``stuck_events`` keep working.
+        """
         out: dict[str, Any] = {
             "seed": self.seed,
             "sim_time_s": round(self.sim_time_s, 6),
             "wall_time_s": round(self.wall_time_s, 6),
             "iterations": self.iterations,
-            "bulbs_reached": self.backend.get("bulbs_reached", self.count("bulb_reached")),
-            "bucket_contacts": self.backend.get("bucket_contacts", self.count("bucket_contact")),
-            "stuck_events": self.count("stuck"),
+            "metrics": dict(self.metrics),
             "control_share": {k: round(v, 6) for k, v in self.control_share.items()},
             "failures": self.failures,
             "stopped_by": self.stopped_by,
             "trace": self.trace,
             "trace_sha256": self.trace_sha256,
         }
-        extra = {k: v for k, v in self.backend.items() if k not in out}
-        out.update(extra)
+        for source in (self.metrics, self.backend):
+            out.update({k: v for k, v in source.items() if k not in out})
         return out
+
+
+def _describe(exc: BaseException) -> str:
+    """``Type: message`` (``Type`` alone when there is no message, as for ``sys.exit()``)."""
+    text = str(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _never() -> bool:
+    return False
+
+
+def _pose_scorer(
+    stepped: SteppedBackend | None, mission: Mission | None
+) -> Callable[[float], list[BackendEvent]] | None:
+    """The per-iteration call of a mission that scores where the robot went (simulation only)."""
+    if stepped is None or mission is None or not mission.needs_pose:
+        return None
+    pose_of = stepped.pose
+    on_iteration = mission.on_iteration
+
+    def score(now: float) -> list[BackendEvent]:
+        pose = pose_of()
+        return [] if pose is None else on_iteration(now, pose)
+
+    return score
 
 
 class Runtime:
@@ -153,12 +172,20 @@ class Runtime:
         header: dict[str, Any] | None = None,
         on_iteration: Callable[[Runtime, MotorState], None] | None = None,
         hang_after_s: float | None = None,
+        mission: Mission | None = None,
     ) -> None:
         self.config = config
         self.backend = backend
+        self.stepped = backend if isinstance(backend, SteppedBackend) else None
+        if mission is None and self.stepped is not None:
+            mission = self.stepped.mission()
+        #: What scores this run (the arena's mission in simulation), or None.
+        self.mission = mission
         self.seed = seed
         self.trace = trace
         self._header_extra = header or {}
+        #: The duration asked of :meth:`run` (None: until stopped), for the header.
+        self._duration_s: float | None = None
         self.on_iteration = on_iteration
         self.bus = make_bus(config)
         backend.attach(self.bus)
@@ -173,6 +200,8 @@ class Runtime:
         self.wins: dict[str, int] = {b.name: 0 for b in self.behaviours}
         self.wins["none"] = 0
         self._header_written = False
+        #: The sensor signals an ``it`` record shows, looked up on the first traced iteration.
+        self._traced_signals: list[tuple[str, Signal[Any]]] | None = None
         self._stop = asyncio.Event()
         self._stop_reason = "duration"
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -216,17 +245,26 @@ class Runtime:
         if len(self.events) < MAX_KEPT_EVENTS:
             self.events.append(event)
         self.recent_events.append(event)
+        if self.mission is not None:
+            self.mission.on_event(event)
         if self.trace is not None:
             self.trace.write({**event.data, "type": "event", "t": event.time_s, "kind": event.kind})
 
     async def run(self, duration_s: float | None = None) -> RunResult:
         """Run for ``duration_s`` seconds of the loop's clock (None: until stopped)."""
+        if duration_s is not None and not 0 <= duration_s <= MAX_DURATION_S:
+            if self.trace is not None:
+                self.trace.discard()  # nothing ran: the trace's path stays as it was
+            raise UsageError(
+                f"a run's duration must be between 0 and {MAX_DURATION_S:g} s, not {duration_s}"
+            )
         loop = asyncio.get_running_loop()
         self._loop = loop
+        self._duration_s = duration_s
         if self.backend.virtual_time:
             if not isinstance(loop, VirtualTimeLoop):
                 raise RuntimeError(f"the {self.backend.kind} backend needs a VirtualTimeLoop")
-            loop.set_stepper(self.backend)  # type: ignore[arg-type]
+            loop.set_stepper(self.stepped)
         self.bus.bind(loop)
         wall0 = time.perf_counter()
         t0 = loop.time()
@@ -239,6 +277,8 @@ class Runtime:
             await self.backend.open()
             t0 = loop.time()
             self._write_header()
+            if self.trace is not None:
+                self.trace.publish()  # recording has started: the trace takes its path now
             for b in self.behaviours:
                 name = f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
                 tasks.append(loop.create_task(self._supervise(b), name=name))
@@ -288,8 +328,15 @@ class Runtime:
     async def _finish(self, tasks: list[asyncio.Task[None]]) -> None:
         for t in tasks:
             t.cancel()
-        if tasks:
-            await asyncio.gather(*tasks, return_exceptions=True)
+        pending = await wait_bounded(tasks, CANCEL_GRACE_S)
+        # One task per behaviour, in order; none when the backend failed to open.
+        for task, b in zip(tasks, self.behaviours[: len(tasks)], strict=True):
+            if task in pending:
+                # It caught CancelledError and went on: waiting for it would hang the run
+                # (and the host) forever. The motors are already stopped; let it go.
+                abandon(task)
+                b.release()
+                self._failed(b, f"ignored cancellation: still running {CANCEL_GRACE_S:g} s later")
         for ev in self.backend.drain_events():
             self._record_event(ev)
 
@@ -299,21 +346,34 @@ class Runtime:
             b.setup()
             await b.run()
             b.state = BehaviourState.DONE
-        except asyncio.CancelledError:
-            raise
-        except Exception as exc:
-            b.state = BehaviourState.FAILED
-            b.failure = f"{type(exc).__name__}: {exc}"
-            log.error("behaviour '%s' failed: %s", b.name, b.failure)
-            self._behaviour_event("behaviour_failed", {"behaviour": b.name, "error": b.failure})
+        except asyncio.CancelledError as exc:
+            task = asyncio.current_task()
+            if task is None or task.cancelling():
+                raise  # the runtime is ending the run
+            self._failed(b, f"{_describe(exc)} (raised by the behaviour, not a stop)")
+        except KeyboardInterrupt:
+            # Ctrl-C landed inside this behaviour's code: a stop request, like SIGINT.
+            b.state = BehaviourState.DONE
+            self.request_stop("interrupted")
+        except BaseException as exc:  # SystemExit and GeneratorExit too: the host goes on
+            if b.state is not BehaviourState.RUNNING:
+                raise  # abandoned by _finish, and now closed: it failed already
+            self._failed(b, _describe(exc))
         finally:
             b.release()
             if b.state is not BehaviourState.RUNNING:
                 self.arbiter.remove(b)
             try:
                 b.teardown()
-            except Exception as exc:
-                log.error("behaviour '%s' teardown failed: %s", b.name, exc)
+            except BaseException as exc:
+                log.error("behaviour '%s' teardown failed: %s", b.name, _describe(exc))
+
+    def _failed(self, b: Behaviour, failure: str) -> None:
+        """Mark ``b`` failed: logged, recorded as a ``behaviour_failed`` event."""
+        b.state = BehaviourState.FAILED
+        b.failure = failure
+        log.error("behaviour '%s' failed: %s", b.name, b.failure)
+        self._behaviour_event("behaviour_failed", {"behaviour": b.name, "error": b.failure})
 
     async def _control(self, t0: float, duration_s: float | None) -> None:
         loop = asyncio.get_running_loop()
@@ -383,9 +443,19 @@ class Runtime:
         publish = self.bus["motor"].publish
         wins = self.wins
         drain = self.backend.drain_events
-        finished = self.backend.finished
         record = self._record_event
         watchdog = self.watchdog
+        stepped = self.stepped
+        mission = self.mission
+        world_done = stepped.finished if stepped is not None else _never
+        mission_done = mission.finished if mission is not None else _never
+        score_pose = _pose_scorer(stepped, mission)
+        # Only the checks that can say yes (not the base class's "never"): a call each.
+        done_checks = tuple(
+            f
+            for f in (world_done, mission_done)
+            if f is not _never and getattr(f, "__func__", None) is not SteppedBackend.finished
+        )
 
         def iterate(now: float) -> bool:
             watchdog.beats += 1
@@ -399,33 +469,35 @@ class Runtime:
                     record(ev)
             if self.trace is not None:
                 self._trace_iteration(now, state)
+            if score_pose is not None:
+                for ev in score_pose(now):
+                    record(ev)
             if self.on_iteration is not None:
                 self.on_iteration(self, state)
-            if finished():
-                self._stop_reason = "finished"
-                return True
+            for done in done_checks:
+                if done():
+                    self._stop_reason = "finished"
+                    return True
             return False
 
         return iterate
 
     def _trace_iteration(self, now: float, state: MotorState) -> None:
         assert self.trace is not None
-        pose = self.backend.pose()
-        self.trace.write(
-            {
-                "type": "it",
-                "k": state.iteration,
-                "t": now,
-                "pose": list(pose) if pose is not None else None,
-                "sensors": {n: self.bus[n].value for n in self.config.sensors if n in self.bus},
-                "proposals": {
-                    b.name: (None if b.proposal is None else b.proposal) for b in self.behaviours
-                },
-                "winner": state.winner,
-                "move": state.move,
-                "motor": [state.left, state.right],
-                "gated": state.gated,
-            }
+        signals = self._traced_signals
+        if signals is None:
+            bus = self.bus
+            signals = self._traced_signals = [(n, bus[n]) for n in self.config.sensors if n in bus]
+        self.trace.write_iteration(
+            state.iteration,
+            now,
+            self.stepped.pose() if self.stepped is not None else None,
+            signals,
+            self.behaviours,
+            state.winner,
+            state.move,
+            (state.left, state.right),
+            state.gated,
         )
 
     def _write_header(self) -> None:
@@ -436,13 +508,17 @@ class Runtime:
         import pydantic
         import pymunk
 
+        config = self.config.model_dump(mode="json")
         self.trace.write(
             {
                 "type": "header",
                 "format": TRACE_FORMAT,
                 "seed": self.seed,
                 "robot": self.config.robot,
-                "config": self.config.model_dump(mode="json"),
+                "config": config,
+                # Lets 'subsume whatif' tell whether the robot file still is what ran.
+                "config_sha256": config_digest(config),
+                "duration_s": self._duration_s,
                 "behaviours": [
                     {"name": b.name, "priority": b.priority, "type": type(b).__name__}
                     for b in self.arbiter.layers
@@ -474,12 +550,20 @@ class Runtime:
             failures=failures,
             stopped_by=self._stop_reason,
             backend=self.backend.summary(),
+            metrics=self.mission.metrics() if self.mission is not None else {},
+            metric_kinds={k: m.kind for k, m in self.mission.METRICS.items()}
+            if self.mission is not None
+            else {},
         )
 
     def _write_end(self, result: RunResult) -> None:
         if self.trace is None:
             return
-        self._write_header()  # a backend that failed to open still leaves a whole trace
+        if not self._header_written:
+            # The run never started (the backend did not open): a file already at the
+            # trace's path, say a good trace of an earlier run, is left as it was.
+            self.trace.discard()
+            return
         summary = result.to_json()
         for volatile in ("wall_time_s", "trace", "trace_sha256"):
             summary.pop(volatile, None)

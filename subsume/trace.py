@@ -6,19 +6,87 @@ control iteration), ``"event"``, and ``"end"`` (last line). See ``docs/trace.md`
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import math
+import os
+import secrets
+import stat
+from collections.abc import Iterable
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Protocol
+
+import orjson
 
 from subsume.errors import TraceError
 
-__all__ = ["TRACE_FORMAT", "TraceWriter", "read_trace"]
+__all__ = ["TRACE_FORMAT", "TraceWriter", "check_trace_target", "config_digest", "read_trace"]
 
 TRACE_FORMAT = "subsume-trace/1"
 
 
+#: The stdlib encoder that defines a trace's bytes: ``json.dumps(..., separators=(",", ":"),
+#: sort_keys=True)``, built once (``dumps`` with such arguments builds one per call). The
+#: records are trees built here and in the runtime, never cyclic: no cycle check.
+_encode = json.JSONEncoder(separators=(",", ":"), sort_keys=True, check_circular=False).encode
+#: orjson writes an ``it`` record about 10x faster than the stdlib (float formatting is most
+#: of a traced iteration's cost); these make its output the stdlib's, byte for byte.
+_ORJSON_OPTIONS = orjson.OPT_SORT_KEYS
+#: Lines kept in memory before they go to the file (and the digest) in one write: one
+#: ``write`` and one ``sha256.update`` per batch instead of per line. About 30 KiB of robot4.
+_BATCH_LINES = 100
+
+
+def _encode_bytes(record: dict[str, Any]) -> bytes:
+    # ensure_ascii (the default) makes every line ASCII, so its UTF-8 is its ASCII.
+    return _encode(record).encode("ascii")
+
+
+def _encode_fast(record: dict[str, Any], nones: int) -> bytes:
+    """``_encode(record)`` through orjson, for a record of rounded floats with ``nones`` Nones.
+
+    Where the two differ: orjson writes a non-finite float as ``null`` (the stdlib as
+    ``Infinity``/``NaN``), non-ASCII and DEL unescaped (the stdlib escapes them), the
+    rounded floats k * 1e-5 (k in 1..9) as ``0.00003`` (the stdlib as ``3e-05``), and
+    refuses integers beyond 64 bits and float subclasses. So its line is used only when it
+    is printable ASCII without escapes, has exactly the ``null``s the record's Nones account
+    for, and no ``0.0000``; any other record (a few in a long robot4 run) goes through the
+    stdlib encoder.
+    """
+    try:
+        data = orjson.dumps(record, option=_ORJSON_OPTIONS)
+    except TypeError:
+        return _encode_bytes(record)
+    if (
+        not data.isascii()
+        or b"\\" in data
+        or b"\x7f" in data
+        or b"0.0000" in data
+        or data.count(b"null") != nones
+    ):
+        return _encode_bytes(record)
+    return data
+
+
+def config_digest(config: dict[str, Any]) -> str:
+    """SHA-256 of a validated robot config as JSON (the header's ``config_sha256``).
+
+    Keys are sorted, so the digest names the configuration, not the order of the file:
+
+    >>> config_digest({"b": 1, "a": [0.5]}) == config_digest({"a": [0.5], "b": 1})
+    True
+    """
+    text = json.dumps(config, separators=(",", ":"), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def _round(value: Any) -> Any:
+    cls = type(value)
+    if cls is float:
+        return round(value, 5)
+    if cls is str or cls is int or cls is bool or value is None:
+        return value
     if isinstance(value, float):
         return round(value, 5)
     if isinstance(value, tuple | list):
@@ -28,45 +96,223 @@ def _round(value: Any) -> Any:
     return value
 
 
+class HasValue(Protocol):
+    """What an ``it`` record reads of a sensor signal."""
+
+    @property
+    def value(self) -> Any: ...
+
+
+class HasProposal(Protocol):
+    """What an ``it`` record reads of a behaviour."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def proposal(self) -> Any: ...
+
+
 class TraceWriter:
     """Writes a trace line by line, each line whole (the file is flushed on close).
 
     Lines are written compactly with sorted keys; floats in iteration and event records are
     rounded to 5 decimals (the header is written exactly), so the same run gives the same
-    bytes.
+    bytes. Lines go to the file in batches; :meth:`close` and :meth:`sha256` write the rest.
+
+    The lines go to a temporary file beside ``path``; :meth:`publish` renames it into place
+    (the runtime does so once the run has started recording), so a run that never started
+    leaves ``path`` as it was. An existing ``path`` that is not a regular file, or that holds
+    something other than a trace, is refused with :class:`TraceError` unless ``force``.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, force: bool = False) -> None:
         self.path = Path(path)
-        self._file: IO[str] | None = self.path.open("w", encoding="utf-8", newline="\n")
+        check_trace_target(self.path, force=force)
+        self._tmp = self.path.with_name(f".{self.path.name}.{secrets.token_hex(4)}.tmp")
+        try:
+            # os.open with 0o666 gives the file the mode a plain open() would (umask applied).
+            fd = os.open(self._tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except OSError as exc:
+            raise TraceError(f"{self.path}: cannot write the trace here ({exc.strerror})") from None
+        self._file: IO[bytes] | None = os.fdopen(fd, "wb")
         self._hash = hashlib.sha256()
+        self._pending: list[bytes] = []
+        self._motor_rounded: dict[tuple[float, float], list[float]] = {}
+        self._published = False
         self.lines = 0
+
+    @property
+    def published(self) -> bool:
+        """True once the trace is at :attr:`path` (see :meth:`publish`)."""
+        return self._published
+
+    def publish(self) -> None:
+        """Move the trace into place at :attr:`path`; later lines go on to the same file."""
+        if self._published or self._file is None:
+            return
+        self._flush_pending()
+        self._file.flush()
+        os.replace(self._tmp, self.path)
+        self._published = True
 
     def write(self, record: dict[str, Any], *, exact: bool = False) -> None:
         """Append one record; ``exact`` keeps floats unrounded (for the header)."""
         if self._file is None:
             return
-        data = record if exact else _round(record)
-        line = json.dumps(data, separators=(",", ":"), sort_keys=True) + "\n"
-        self._file.write(line)
-        self._hash.update(line.encode())
+        self._append(_encode_bytes(record if exact else _round(record)))
+
+    def write_iteration(
+        self,
+        k: int,
+        t: float,
+        pose: tuple[float, ...] | None,
+        sensors: Iterable[tuple[str, HasValue]],
+        behaviours: Iterable[HasProposal],
+        winner: str | None,
+        move: str,
+        motor: tuple[float, float],
+        gated: bool,
+    ) -> None:
+        """Append one ``it`` record (see docs/trace.md); the same bytes as :meth:`write`.
+
+        ``sensors`` are ``(name, signal)`` pairs, and the record holds each signal's
+        ``value``; ``behaviours`` give their ``name`` and standing ``proposal``.
+        """
+        if self._file is None:
+            return
+        nones = (pose is None) + (winner is None)
+        values = {}
+        for n, sig in sensors:
+            v = sig.value
+            cls = type(v)
+            if cls is tuple:
+                v = [round(x, 5) if type(x) is float else _round(x) for x in v]
+            elif cls is float:
+                v = round(v, 5)
+            elif v is None:
+                nones += 1
+            elif cls is not int:
+                v = _round(v)
+            values[n] = v
+        props = {}
+        for b in behaviours:
+            v = b.proposal
+            if v is None:
+                nones += 1
+            elif type(v) is not str:
+                v = _round(v)
+            props[b.name] = v
+        record = {
+            "gated": gated,
+            "k": k,
+            "motor": self._motor(motor),
+            "move": move,
+            "pose": None if pose is None else [round(x, 5) for x in pose],
+            "proposals": props,
+            "sensors": values,
+            "t": round(t, 5),
+            "type": "it",
+            "winner": winner,
+        }
+        self._append(_encode_fast(record, nones))
+
+    def _motor(self, motor: tuple[float, float]) -> list[float]:
+        # A run sends a handful of distinct power pairs (its moves): round each pair once.
+        rounded = self._motor_rounded.get(motor)
+        if rounded is None:
+            rounded = self._motor_rounded[motor] = [round(motor[0], 5), round(motor[1], 5)]
+        return rounded
+
+    def _append(self, line: bytes) -> None:
+        pending = self._pending
+        pending.append(line)
         self.lines += 1
+        if len(pending) >= _BATCH_LINES:
+            self._flush_pending()
+
+    def _flush_pending(self) -> None:
+        if not self._pending:
+            return
+        self._pending.append(b"")
+        chunk = b"\n".join(self._pending)
+        self._pending.clear()
+        if self._file is not None:
+            self._file.write(chunk)
+        self._hash.update(chunk)
 
     def close(self) -> None:
+        """Flush and close; a trace not yet published is published now."""
         if self._file is not None:
+            self._flush_pending()
             self._file.flush()
+            self.publish()
             self._file.close()
             self._file = None
 
+    def discard(self) -> None:
+        """Close and remove a trace that was never published: :attr:`path` stays untouched."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+        if not self._published:
+            with contextlib.suppress(FileNotFoundError):
+                self._tmp.unlink()
+
     def sha256(self) -> str:
         """Digest of everything written so far."""
+        self._flush_pending()
         return self._hash.hexdigest()
+
+
+#: The most of an existing file's first line read to tell whether it is a trace header.
+HEADER_PROBE_BYTES = 16 * 1024 * 1024
+
+
+def check_trace_target(path: Path, *, force: bool = False) -> None:
+    """Refuse to write a trace over a special file, or over a file that is not a trace.
+
+    An empty file or one whose first line is a subsume trace header may be replaced;
+    anything else needs ``force`` (``--force`` on the command line).
+    """
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise TraceError(f"{path}: cannot write the trace here ({exc.strerror})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise TraceError(f"{path}: not a regular file; give a file path for the trace")
+    if force or st.st_size == 0 or _starts_with_header(path):
+        return
+    raise TraceError(
+        f"{path}: exists and is not a subsume trace; refusing to overwrite it"
+        " (choose another path, or add --force)"
+    )
+
+
+def _starts_with_header(path: Path) -> bool:
+    try:
+        with path.open("rb") as f:
+            first = f.readline(HEADER_PROBE_BYTES)
+        rec = json.loads(first)
+    except (OSError, ValueError, RecursionError):
+        return False
+    return (
+        isinstance(rec, dict) and rec.get("type") == "header" and rec.get("format") == TRACE_FORMAT
+    )
+
+
+def _not_finite(name: str) -> Any:
+    raise ValueError(f"{name} is not a finite number")
 
 
 def read_trace(path: str | Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Read a trace: its header and every following record; one-line errors if broken."""
     p = Path(path)
     try:
+        if not stat.S_ISREG(p.stat().st_mode):  # a FIFO would block, /dev/zero never end
+            raise TraceError(f"{p}: not a regular file, not a subsume trace")
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise TraceError(f"{p}: no such trace file") from None
@@ -78,13 +324,20 @@ def read_trace(path: str | Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     records: list[dict[str, Any]] = []
     for n, line in enumerate(lines, start=1):
         try:
-            rec = json.loads(line)
+            rec = json.loads(line, parse_constant=_not_finite)
         except json.JSONDecodeError:
             if n == len(lines) and not text.endswith("\n"):
                 raise TraceError(f"{p}:{n}: trace is truncated (last line incomplete)") from None
             raise TraceError(f"{p}:{n}: not a JSON line, not a subsume trace") from None
+        except ValueError:  # NaN or Infinity: the writer never writes them
+            raise TraceError(f"{p}:{n}: a number that is not finite, not a subsume trace") from None
+        except RecursionError:
+            raise TraceError(f"{p}:{n}: nested too deep, not a subsume trace") from None
         if not isinstance(rec, dict) or "type" not in rec:
             raise TraceError(f"{p}:{n}: not a subsume trace record")
+        t = rec.get("t", 0.0)
+        if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
+            raise TraceError(f"{p}:{n}: its time 't' is not a finite number ({t!r})")
         records.append(rec)
     header = records[0]
     if header.get("type") != "header" or header.get("format") != TRACE_FORMAT:

@@ -11,18 +11,31 @@ from __future__ import annotations
 import asyncio
 import math
 from collections.abc import Callable, Iterable, Mapping
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
-from subsume.backends.base import Backend, BackendEvent
+from subsume.backends.base import Backend, BackendConfig, BackendEvent, RunContext, SteppedBackend
 from subsume.signals import Signal, SignalBus
 
-__all__ = ["FakeBackend"]
+if TYPE_CHECKING:
+    from subsume.config.robot import RobotConfig
+
+__all__ = ["FakeBackend", "FakeBackendConfig"]
 
 Script = Callable[[float], Any]
 _NO_EVENTS: list[BackendEvent] = []
 
 
-class FakeBackend(Backend):
+class FakeBackendConfig(BackendConfig):
+    """A scripted backend for tests: every sensor keeps its initial value."""
+
+    type: Literal["fake"] = "fake"
+    virtual_time: ClassVar[bool] = True
+
+    def create(self, robot: RobotConfig, context: RunContext) -> Backend:
+        return FakeBackend()
+
+
+class FakeBackend(SteppedBackend):
     """Publishes each sensor signal at its own rate with values from a script.
 
     ``script`` maps a signal name to a function of time; signals without a script keep
@@ -75,14 +88,20 @@ class FakeBackend(Backend):
         return self._soonest
 
     def advance_to(self, t: float) -> None:
-        nxt = self._next
+        # Once per instant of a run: one pass over the signals, no min() over another list.
+        nxt, counts, scripts = self._next, self._counts, self._scripts
+        due = t + 1e-12
+        soonest = math.inf
         for i, sig in enumerate(self._signals):
-            if nxt[i] <= t + 1e-12:
-                fn = self._scripts[i]
+            at = nxt[i]
+            if at <= due:
+                fn = scripts[i]
                 sig.publish(fn(t) if fn is not None else sig.value, t)
-                self._counts[i] += 1
-                nxt[i] = self._t0 + self._counts[i] * sig.period_s
-        self._soonest = min(nxt, default=math.inf)
+                counts[i] = c = counts[i] + 1
+                nxt[i] = at = self._t0 + c * sig.period_s
+            if at < soonest:
+                soonest = at
+        self._soonest = soonest
         if self._pending_events:
             while self._pending_events and self._pending_events[0].time_s <= t:
                 self._events.append(self._pending_events.pop(0))

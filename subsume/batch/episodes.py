@@ -7,12 +7,18 @@ a failure of the episode itself: the error is returned in :attr:`EpisodeResult.e
 
 from __future__ import annotations
 
+import contextlib
 import signal
+import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from subsume.missions.base import MetricValue
 
 __all__ = [
+    "DEFAULT_EPISODE_TIMEOUT_S",
     "EpisodeResult",
     "EpisodeSpec",
     "describe",
@@ -21,6 +27,10 @@ __all__ = [
     "run_episodes",
     "worker_init",
 ]
+
+#: A robot4 episode of 300 simulated seconds takes about a second of wall time; one still
+#: running after five minutes is stuck (a behaviour that never lets go), not slow.
+DEFAULT_EPISODE_TIMEOUT_S = 300.0
 
 
 @dataclass(frozen=True)
@@ -38,21 +48,23 @@ class EpisodeSpec:
     duration_s: float
     #: The overrides of the combination as ``{field.path: value}``, for the results.
     overrides: dict[str, Any] = field(default_factory=dict)
+    #: Wall-clock seconds the episode may take before it is stopped and failed (None: no
+    #: limit); ``subsume batch --episode-timeout``.
+    timeout_s: float | None = DEFAULT_EPISODE_TIMEOUT_S
 
 
 @dataclass
 class EpisodeResult:
-    """What one episode did; ``error`` is set (and the counts are zero) when it failed."""
+    """What one episode did; ``error`` is set (and ``metrics`` is empty) when it failed."""
 
     combination: int
     seed: int
     arena: str
     overrides: dict[str, Any]
-    bulbs_reached: int = 0
-    bucket_contacts: int = 0
-    stuck_events: int = 0
-    #: Virtual seconds from the start to the first bulb reached; None if none was.
-    first_bulb_s: float | None = None
+    #: What the arena's mission scored, by metric name (``RunResult.metrics``).
+    metrics: dict[str, MetricValue] = field(default_factory=dict)
+    #: Each metric's kind (``bool``, ``count``, ``seconds``, ``fraction``, ``number``).
+    metric_kinds: dict[str, str] = field(default_factory=dict)
     sim_time_s: float = 0.0
     #: Fraction of control iterations each behaviour won (``none``: nobody proposed).
     control_share: dict[str, float] = field(default_factory=dict)
@@ -100,6 +112,7 @@ def run_episodes(specs: list[EpisodeSpec]) -> list[EpisodeResult]:
 
 def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
     from subsume.backends.sim.backend import SimBackend
+    from subsume.backends.sim.config import sim_settings
     from subsume.config.arena import ArenaConfig
     from subsume.config.robot import RobotConfig
     from subsume.runtime import Runtime
@@ -107,26 +120,59 @@ def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
 
     config = RobotConfig.model_validate(spec.config)
     arena = ArenaConfig.model_validate(spec.arena_data)
-    physics_dt = config.backend.physics_dt_s if config.backend.type == "sim" else 0.01
+    physics_dt = sim_settings(config).physics_dt_s
     backend = SimBackend(config, arena, seed=spec.seed, physics_dt_s=physics_dt)
     runtime = Runtime(config, backend, seed=spec.seed)
-    result = run_virtual(runtime.run(spec.duration_s))
+    result = run_virtual(_limited(runtime, spec))
+    if result.stopped_by == TIMED_OUT:
+        return failed_result(
+            spec,
+            f"timed out: still running after {spec.timeout_s:g} s of wall time (--episode-timeout)",
+            time.perf_counter() - wall0,
+        )
     out = result.to_json()
-    first = result.first("bulb_reached")
     return EpisodeResult(
         combination=spec.combination,
         seed=spec.seed,
         arena=spec.arena,
         overrides=dict(spec.overrides),
-        bulbs_reached=int(out["bulbs_reached"]),
-        bucket_contacts=int(out["bucket_contacts"]),
-        stuck_events=int(out["stuck_events"]),
-        first_bulb_s=None if first is None else round(first, 6),
+        metrics=dict(result.metrics),
+        metric_kinds=dict(result.metric_kinds),
         sim_time_s=round(result.sim_time_s, 6),
         control_share=dict(out["control_share"]),
         behaviour_failures=dict(result.failures),
         wall_time_s=time.perf_counter() - wall0,
     )
+
+
+#: ``stopped_by`` of a run that :func:`_limited` stopped.
+TIMED_OUT = "episode_timeout"
+
+
+async def _limited(runtime: Any, spec: EpisodeSpec) -> Any:
+    """``runtime.run`` with a stop after ``spec.timeout_s`` of wall time.
+
+    A thread asks the loop to stop, so the limit holds in virtual time too (where the
+    loop's own timers are virtual). A loop held by a behaviour without awaiting is freed
+    by the watchdog first.
+    """
+    import asyncio  # here: the command line imports this module for every command
+
+    if spec.timeout_s is None:
+        return await runtime.run(spec.duration_s)
+    loop = asyncio.get_running_loop()
+
+    def expire() -> None:
+        with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
+            loop.call_soon_threadsafe(runtime.request_stop, TIMED_OUT)
+
+    timer = threading.Timer(spec.timeout_s, expire)
+    timer.daemon = True
+    timer.start()
+    try:
+        return await runtime.run(spec.duration_s)
+    finally:
+        timer.cancel()
 
 
 def worker_init() -> None:

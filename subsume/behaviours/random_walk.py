@@ -10,7 +10,7 @@ import asyncio
 
 from pydantic import Field, model_validator
 
-from subsume.behaviour import Behaviour
+from subsume.behaviour import Behaviour, Moment
 from subsume.config.base import StrictModel
 from subsume.registry import register
 
@@ -39,15 +39,19 @@ class RandomWalkParams(StrictModel):
 
 
 @register("random_walk")
-class RandomWalk(Behaviour):
+class RandomWalk(Behaviour[RandomWalkParams]):
     """Always wants control: the bottom layer of a stack."""
 
     Params = RandomWalkParams
     MOVE_FIELDS = ("forward_move", "spin_moves")
     ALWAYS_ACTIVE = True
 
+    @classmethod
+    def explain(cls, params: RandomWalkParams, moment: Moment) -> str:
+        return "always proposes: the bottom layer wanders when nobody else wants control"
+
     async def run(self) -> None:
-        p: RandomWalkParams = self.params  # type: ignore[assignment]
+        p = self.params
         rng = self.rng
         while True:
             self.propose(p.forward_move)

@@ -1,10 +1,19 @@
 """The simulated arena: pymunk physics for a differential-drive robot, lamps and obstacles.
 
-The robot is driven the way pymunk's ``examples/tank.py`` drives its tank: a kinematic control
-body pulls the robot's body through a pivot joint and a gear joint whose forces are limited to
-what the motors can push. The robot's velocity is never set directly, so against a rock the
-body stalls while the wheels are still commanded, which is the slip the encoder must see, and
-it cannot tunnel through walls.
+The robot is driven by its two wheels, each a DC motor through a wheel with limited
+traction. Every physics step each wheel pushes the body, at the wheel, with its motor's
+force: its share of ``max_force_n`` times the commanded power less the wheel's real speed
+over ``max_speed_m_s`` (a stalled motor pushes with the power's share of the stall force; a
+free one settles at the commanded speed; a moving one with the power off brakes). Its grip
+also stops the body sliding sideways, and push and grip together never exceed the wheel's
+share of ``max_force_n`` (a friction circle). The robot's velocity is never set directly,
+so against a rock the body stalls while the wheels are still commanded, which is the slip
+the encoder must see, and it cannot tunnel through walls. The force is recomputed from the
+body's real motion every step and is an external force, not a constraint: when the motors
+stop, or turn the robot instead, nothing keeps pushing into an obstacle. (A tank-style
+drive, a kinematic body pulling through force-limited joints, kept the solver's cached push
+against a wedge for ever, motors off or not: a robot wedged between a wall and a rock could
+not spin.)
 
 >>> from subsume.config.arena import ArenaConfig, Lamp
 >>> from subsume.config.robot import BodyConfig
@@ -27,40 +36,24 @@ from typing import Any, Literal
 import numpy as np
 import pymunk
 
-try:
-    from pymunk._chipmunk_cffi import lib as _lib
-except ImportError:  # pragma: no cover - a pymunk without it gets the public API
-    _lib = None
-
+from subsume.backends.sim._chipmunk import BodyAccess, RayCaster, fast_space_step
 from subsume.backends.sim.sensors import (
     BULB_SIZE_M2,
     LAMP_GAIN_M2,
     LIGHT_SENSOR_HEIGHT_M,
     BodyState,
-    BumpSensorModel,
+    Floor,
     LampGeometry,
-    LightSensorModel,
-    RangefinderModel,
-    RayCaster,
-    WheelEncoderModel,
+    NormalStream,
 )
 from subsume.config.arena import ArenaConfig, Obstacle, Rock, Wall
-from subsume.config.robot import (
-    BodyConfig,
-    BumpSensorConfig,
-    LightSensorConfig,
-    RangefinderConfig,
-    WheelEncoderConfig,
-    clamp_power,
-)
+from subsume.config.robot import BodyConfig, clamp_power
+from subsume.sensors.base import SensorConfig, SimSensor
 
 EventKind = Literal[
     "bulb_reached", "bucket_contact", "wall_contact", "rock_contact", "lamp_contact"
 ]
-SensorConfigs = Mapping[
-    str, LightSensorConfig | RangefinderConfig | WheelEncoderConfig | BumpSensorConfig
-]
-SensorModel = LightSensorModel | RangefinderModel | WheelEncoderModel | BumpSensorModel
+SensorConfigs = Mapping[str, SensorConfig]
 
 #: Walls are boxes this thick outside the arena: far thicker than one step's travel.
 WALL_THICKNESS_M = 0.5
@@ -77,18 +70,6 @@ _COLLISION_BUCKET = 2
 _COLLISION_WALL = 3
 _COLLISION_ROCK = 4
 _COLLISION_LAMP = 5
-
-
-def _position_of(body: pymunk.Body) -> pymunk.Vec2d:
-    return body.position
-
-
-def _angle_of(body: pymunk.Body) -> float:
-    return body.angle
-
-
-def _set_velocity_of(body: pymunk.Body, velocity: tuple[float, float]) -> None:
-    body.velocity = velocity
 
 
 def _gap_to_face(nx: float, ny: float, c: float) -> Callable[[float, float], float]:
@@ -121,6 +102,23 @@ class WorldEvent:
     time_s: float
     kind: EventKind
     data: dict[str, Any] = field(default_factory=dict)
+
+
+def _shadow_test(
+    rays: RayCaster,
+    lamp_xy: tuple[float, float],
+    shape_filter: pymunk.ShapeFilter,
+    base: pymunk.Shape,
+) -> Callable[[float, float], bool]:
+    """Whether the line from a point to the bulb meets a tall shape other than its own base."""
+    first = rays.first
+    own_base = rays.handle(base)
+
+    def shadowed(x: float, y: float) -> bool:
+        _, hit = first((x, y), lamp_xy, shape_filter)
+        return hit is not None and hit != own_base
+
+    return shadowed
 
 
 def derive_rng(seed: int, name: str) -> np.random.Generator:
@@ -248,11 +246,22 @@ class World:
             arena.next_lamp, self._lamp_xy, arena.first_lamp, derive_rng(seed, "world")
         )
 
-        self._v = 0.0
-        self._control_vx = 0.0
-        self._control_vy = 0.0
-        self._max_speed = body.max_speed_m_s
-        self._wheel_base = body.wheel_base_m
+        self._floor = Floor(
+            arena.floor_reflectance,
+            [(list(t.points_m), t.width_m, t.reflectance) for t in arena.tape],
+        )
+        # Commanded powers, and the constants of the wheel forces.
+        self._left = 0.0
+        self._right = 0.0
+        self._inv_max_speed = 1.0 / body.max_speed_m_s
+        self._half_base = 0.5 * body.wheel_base_m
+        self._wheel_force = 0.5 * body.max_force_n
+        traction = body.max_force_n if body.traction_n is None else body.traction_n
+        self._wheel_grip = 0.5 * traction
+        self._half_mass_per_dt = 0.5 * body.mass_kg / physics_dt_s
+        # Each wheel's own surface speed in the latest step: what wheel encoders count.
+        self._left_wheel_m_s = 0.0
+        self._right_wheel_m_s = 0.0
         self._readers = self._build_sensors(sensors, seed)
 
     # Time and control -----------------------------------------------------------------------
@@ -268,10 +277,8 @@ class World:
 
     def set_wheels(self, left: float, right: float) -> None:
         """Command the motor powers, each clamped to [-1, 1]; NaN means 0."""
-        left = clamp_power(left)
-        right = clamp_power(right)
-        self._v = 0.5 * (left + right) * self._max_speed
-        self._control.angular_velocity = (right - left) / self._wheel_base * self._max_speed
+        self._left = clamp_power(left)
+        self._right = clamp_power(right)
 
     def step(self) -> None:
         """Advance one physics step, then record bulbs reached; contacts record themselves.
@@ -280,16 +287,11 @@ class World:
         robot meets an obstacle until it has been ``CONTACT_RELEASE_M`` clear of it.
         """
         s = self._state
-        vx = self._v * s.cos_h
-        vy = self._v * s.sin_h
-        # Along the heading as it is now, so a body knocked round drives on its new heading.
-        # Setting costs more than the comparison, and driving straight repeats the same value.
-        if vx != self._control_vx or vy != self._control_vy:
-            self._set_velocity(self._control_handle, (vx, vy))
-            self._control_vx = vx
-            self._control_vy = vy
+        self._drive(s.cos_h, s.sin_h)
         self._steps += 1
         self._space_step(self._dt)
+        s.left_wheel_m += self._left_wheel_m_s * self._dt
+        s.right_wheel_m += self._right_wheel_m_s * self._dt
 
         position = self._get_position(self._body_handle)
         x = position.x
@@ -323,6 +325,44 @@ class World:
             elif not self._armed:
                 self._armed = True
 
+    def _drive(self, c: float, sn: float) -> None:
+        """Set this step's wheel forces from the body's real motion (heading ``(c, sn)``).
+
+        Chipmunk clears a body's force after every step, so nothing is left over.
+        """
+        handle = self._body_handle
+        vel = self._get_velocity(handle)
+        vx = vel.x
+        vy = vel.y
+        forward = vx * c + vy * sn
+        rim = self._get_angular_velocity(handle) * self._half_base
+        stall = self._wheel_force
+        grip = self._wheel_grip
+        scale = self._inv_max_speed
+        left = stall * (self._left - (forward - rim) * scale)
+        right = stall * (self._right - (forward + rim) * scale)
+        # Each wheel's grip stops its half of the sideways slide within the step...
+        side = self._half_mass_per_dt * (vx * sn - vy * c)
+        # ... and shares the wheel's traction with the push.
+        left_side = right_side = side
+        n = math.sqrt(left * left + side * side)
+        if n > grip:
+            left *= grip / n
+            left_side = side * grip / n
+        n = math.sqrt(right * right + side * side)
+        if n > grip:
+            right *= grip / n
+            right_side = side * grip / n
+        # The motor's force at its wheel's speed is what reaches the ground: gripping, the wheel
+        # turns with the ground under it; slipping (the traction clipped the force), it spins
+        # up until its motor's force falls to what the ground takes.
+        self._left_wheel_m_s = (self._left - left / stall) / scale
+        self._right_wheel_m_s = (self._right - right / stall) / scale
+        along = left + right
+        across = left_side + right_side
+        self._set_force(handle, (along * c - across * sn, along * sn + across * c))
+        self._set_torque(handle, (right - left) * self._half_base)
+
     def step_until(self, t_s: float) -> None:
         """Step while a whole step still fits before ``t_s`` (to half a step)."""
         half = 0.5 * self._dt
@@ -342,7 +382,7 @@ class World:
             raise KeyError(f"no sensor named '{sensor_name}' (sensors: {known})") from None
         return reader()
 
-    def sensor_model(self, sensor_name: str) -> SensorModel:
+    def sensor_model(self, sensor_name: str) -> SimSensor:
         """The model behind a sensor, for its noise-free values (``intensities``, ``distances``)."""
         return self._models[sensor_name]
 
@@ -439,6 +479,10 @@ class World:
                 for b, (x, y) in zip(arena.buckets, self._bucket_xy, strict=True)
             ],
             "rocks": rocks,
+            "tape": [
+                {"points_m": [list(p) for p in t.points_m], "width_m": t.width_m}
+                for t in arena.tape
+            ],
             "start": {
                 "x_m": arena.start.x_m,
                 "y_m": arena.start.y_m,
@@ -597,57 +641,24 @@ class World:
         shape.collision_type = _COLLISION_ROBOT
         shape.filter = pymunk.ShapeFilter(categories=_ROBOT_CATEGORY)
         self._robot_shape = shape
-
-        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        control.position = body.position
-        control.angle = heading
-        self._control = control
-        # No position correction (max_bias 0): the joints only match velocities, up to the
-        # force and torque the drive has, like wheels with limited traction.
-        pivot = pymunk.PivotJoint(control, body, (0.0, 0.0), (0.0, 0.0))
-        pivot.max_bias = 0.0
-        pivot.max_force = cfg.max_force_n
-        gear = pymunk.GearJoint(control, body, 0.0, 1.0)
-        gear.max_bias = 0.0
-        # Each wheel pushes at most half the force, half a wheel base from the centre.
-        gear.max_force = cfg.max_force_n * 0.5 * cfg.wheel_base_m
-        space.add(body, shape, control, pivot, gear)
+        space.add(body, shape)
         return body
 
     def _first_space_step(self, dt: float) -> None:
         # The first step goes through pymunk (it checks every body's mass once); later steps
-        # call chipmunk directly: pymunk's wrapper only adds queue handling for shapes added
-        # or removed inside callbacks, which this world never does. About 12% of a run.
+        # call chipmunk directly (see _chipmunk). About 12% of a run.
         self._space.step(dt)
-        if _lib is not None:
-            handle = self._space._space
-            step = _lib.cpSpaceStep
-
-            def fast(dt: float) -> None:
-                step(handle, dt)
-
-            self._space_step = fast
-        else:
-            self._space_step = self._space.step
+        self._space_step = fast_space_step(self._space)
 
     def _bind_body_accessors(self) -> None:
-        # pymunk's Body properties wrap one C call each in an assert and a new Vec2d; calling
-        # the C functions pymunk itself calls saves about 1 us of a 3 us step. Without pymunk's
-        # cffi module the public properties do the same job.
-        body_handle = getattr(self._body, "_body", None)
-        control_handle = getattr(self._control, "_body", None)
-        if _lib is not None and body_handle is not None and control_handle is not None:
-            self._body_handle: Any = body_handle
-            self._control_handle: Any = control_handle
-            self._get_position: Callable[[Any], Any] = _lib.cpBodyGetPosition
-            self._get_angle: Callable[[Any], float] = _lib.cpBodyGetAngle
-            self._set_velocity: Callable[[Any, tuple[float, float]], None] = _lib.cpBodySetVelocity
-        else:  # pragma: no cover - only without pymunk's cffi module
-            self._body_handle = self._body
-            self._control_handle = self._control
-            self._get_position = _position_of
-            self._get_angle = _angle_of
-            self._set_velocity = _set_velocity_of
+        body = BodyAccess(self._body)
+        self._body_handle: Any = body.handle
+        self._get_position: Callable[[Any], Any] = body.get_position
+        self._get_angle: Callable[[Any], float] = body.get_angle
+        self._get_velocity: Callable[[Any], Any] = body.get_velocity
+        self._get_angular_velocity: Callable[[Any], float] = body.get_angular_velocity
+        self._set_force: Callable[[Any, tuple[float, float]], None] = body.set_force
+        self._set_torque: Callable[[Any, float], None] = body.set_torque
 
     def _add_contact_handlers(self) -> None:
         space = self._space
@@ -705,37 +716,97 @@ class World:
         self, sensors: SensorConfigs, seed: int
     ) -> dict[str, Callable[[], tuple[int, ...]]]:
         arena = self.arena
-        rays = RayCaster(self._space)
+        self._seed = seed
+        self._rays = rays = RayCaster(self._space)
+        self._casters: dict[float, Callable[[float, float, float, float], float]] = {}
         lamps = []
         for i, (lamp, (x, y)) in enumerate(zip(arena.lamps, self._lamp_xy, strict=True)):
             rise = lamp.height_m - LIGHT_SENSOR_HEIGHT_M
+            # Only buckets and other shapes taller than the bulb cast a shadow.
+            shadow_filter = self._tall_filter(lamp.height_m) if arena.shadows else None
             lamps.append(
                 LampGeometry(
                     x_m=x,
                     y_m=y,
                     gain_m2=lamp.power * LAMP_GAIN_M2,
                     d0_m2=rise * rise + BULB_SIZE_M2,
-                    # Only buckets and other shapes taller than the bulb cast a shadow.
-                    shadow_filter=self._tall_filter(lamp.height_m) if arena.shadows else None,
-                    base=rays.handle(self._lamp_bases[i]),
+                    shadowed=None
+                    if shadow_filter is None
+                    else _shadow_test(rays, (x, y), shadow_filter, self._lamp_bases[i]),
                 )
             )
-        radius = self.body_config.radius_m
-        self._models: dict[str, SensorModel] = {}
-        for name, cfg in sensors.items():
-            rng = derive_rng(seed, f"sensor:{name}")
-            model: SensorModel
-            if isinstance(cfg, LightSensorConfig):
-                model = LightSensorModel(cfg, radius, lamps, arena.ambient, self._state, rays, rng)
-            elif isinstance(cfg, RangefinderConfig):
-                shape_filter = self._tall_filter(cfg.mount_height_m) or pymunk.ShapeFilter(mask=0)
-                model = RangefinderModel(cfg, radius, shape_filter, self._state, rays, rng)
-            elif isinstance(cfg, BumpSensorConfig):
-                model = BumpSensorModel(cfg, self._body, self._robot_shape, self._state)
-            else:
-                model = WheelEncoderModel(cfg, self._state)
-            self._models[name] = model
+        self._lamp_geometry = tuple(lamps)
+        self._models: dict[str, SimSensor] = {
+            name: cfg.sim_model(name, self) for name, cfg in sensors.items()
+        }
         return {name: model.read for name, model in self._models.items()}
+
+    # What sensor models read (the SimWorld protocol of subsume.sensors.base) ----------------
+
+    @property
+    def state(self) -> BodyState:
+        return self._state
+
+    @property
+    def body_radius_m(self) -> float:
+        return self.body_config.radius_m
+
+    @property
+    def ambient(self) -> float:
+        return self.arena.ambient
+
+    @property
+    def lamps(self) -> Sequence[LampGeometry]:
+        return self._lamp_geometry
+
+    def rng(self, name: str) -> np.random.Generator:
+        return derive_rng(self._seed, name)
+
+    def noise(self, name: str) -> NormalStream:
+        return NormalStream(self.rng(name))
+
+    def ray_caster(self, min_height_m: float) -> Callable[[float, float, float, float], float]:
+        cast = self._casters.get(min_height_m)
+        if cast is None:
+            shape_filter = self._tall_filter(min_height_m)
+            first = self._rays.first
+            if shape_filter is None:
+
+                def cast(x0: float, y0: float, x1: float, y1: float) -> float:
+                    return 1.0
+
+            else:
+
+                def cast(x0: float, y0: float, x1: float, y1: float) -> float:
+                    return first((x0, y0), (x1, y1), shape_filter)[0]
+
+            self._casters[min_height_m] = cast
+        return cast
+
+    def ray(
+        self, start: tuple[float, float], end: tuple[float, float], min_height_m: float
+    ) -> float | None:
+        alpha = self.ray_caster(min_height_m)(*start, *end)
+        return None if alpha >= 1.0 else alpha * math.dist(start, end)
+
+    def contact_angles(self) -> list[float]:
+        angles: list[float] = []
+        heading = self._state.heading_rad
+        robot = self._robot_shape
+
+        def visit(arbiter: pymunk.Arbiter) -> None:
+            if not arbiter.contact_point_set.points:
+                return
+            nx, ny = arbiter.normal
+            if arbiter.shapes[0] is not robot:
+                nx, ny = -nx, -ny
+            angles.append(math.remainder(math.atan2(ny, nx) - heading, math.tau))
+
+        self._body.each_arbiter(visit)
+        return angles
+
+    def floor_reflectance(self, x_m: float, y_m: float) -> float:
+        return self._floor.reflectance(x_m, y_m)
 
     # Lamps ----------------------------------------------------------------------------------
 

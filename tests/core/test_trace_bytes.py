@@ -1,0 +1,141 @@
+"""A seed's trace keeps its bytes: the clock and the writer may get faster, never different."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from subsume.backends.fake import FakeBackend
+from subsume.config.files import load_robot
+from subsume.config.robot import RobotConfig
+from subsume.runtime import Runtime
+from subsume.trace import TraceWriter
+from subsume.vtime import run_virtual
+
+#: sha256 of every line after the header (the header names library versions) of the run
+#: below. Recorded when the plug-in layer and robot4's direction-aware slip recovery landed
+#: (event data changed); every line of it re-encodes to the same bytes with the stdlib's
+#: json.dumps (the writer's promise, see the tests below).
+GOLDEN_BODY_SHA256 = "65401b9e4957febe1973462cedb230b7f45867e58359c343f96298c932266ddf"
+
+
+def _light(t: float) -> tuple[float, ...]:
+    phase = t % 6.0
+    if phase < 2.0:
+        return (0.1, 0.12, 0.11, 0.1)
+    bright = int(phase * 2.0) % 4
+    return tuple(0.8 if j == bright else 0.3 for j in range(4))
+
+
+def _range(t: float) -> tuple[float, float]:
+    phase = t % 5.0
+    return (0.2, 1.2) if 1.05 <= phase < 1.6 else (1.2, 0.3) if 3.3 <= phase < 3.7 else (1.2, 1.2)
+
+
+def _encoder(t: float) -> int:
+    return int(40 * min(t % 10.0, 7.0))
+
+
+def _config() -> RobotConfig:
+    data = load_robot(Path(__file__).with_name("robot4_frozen.yaml")).model_dump()
+    data["backend"] = {"type": "fake"}
+    return RobotConfig.model_validate(data)
+
+
+def test_a_seeds_trace_is_byte_identical_to_the_recorded_one(tmp_path: Path) -> None:
+    trace = TraceWriter(tmp_path / "t.jsonl")
+    backend = FakeBackend({"light": _light, "range": _range, "encoder": _encoder})
+    run_virtual(Runtime(_config(), backend, seed=5, trace=trace).run(60.0))
+    lines = (tmp_path / "t.jsonl").read_bytes().splitlines(keepends=True)
+    assert b'"type":"end"' in lines[-1]
+    assert sum(b'"kind":"stuck"' in line for line in lines) >= 2  # every layer had its turn
+    body = hashlib.sha256(b"".join(lines[1:])).hexdigest()
+    assert body == GOLDEN_BODY_SHA256
+
+
+# --- the fast iteration writer writes the stdlib's bytes, whatever the values ----------
+
+_floats = st.floats(allow_nan=True, allow_infinity=True) | st.sampled_from(
+    [1e-05, -3e-05, 9e-05, 1.5e-05, 0.0001, 1e16, 1.2345678901234567e16, -0.0, 2.5]
+)
+_scalars = (
+    _floats
+    | st.integers(min_value=-(2**70), max_value=2**70)
+    | st.booleans()
+    | st.none()
+    | st.text(max_size=6)
+    | st.sampled_from(["null", "0.00001", "a\\b", "\x7f", "é"])
+)
+_values = _scalars | st.tuples(_scalars, _scalars) | st.lists(_scalars, max_size=4)
+
+
+class _Sig:
+    def __init__(self, value: object) -> None:
+        self.value = value
+
+
+class _Beh:
+    def __init__(self, name: str, proposal: object) -> None:
+        self.name = name
+        self.proposal = proposal
+
+
+def _lines(path: Path) -> list[bytes]:
+    return path.read_bytes().splitlines()
+
+
+@settings(
+    max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    t=_floats,
+    pose=st.none() | st.tuples(_floats, _floats, _floats),
+    sensors=st.dictionaries(st.text(min_size=1, max_size=4), _values, max_size=3),
+    proposals=st.dictionaries(st.text(min_size=1, max_size=4), _values, max_size=3),
+    winner=st.none() | st.text(max_size=4),
+    motor=st.tuples(_floats, _floats),
+)
+def test_an_iteration_record_has_the_bytes_of_the_generic_writer(
+    tmp_path: Path,
+    t: float,
+    pose: tuple[float, float, float] | None,
+    sensors: dict[str, object],
+    proposals: dict[str, object],
+    winner: str | None,
+    motor: tuple[float, float],
+) -> None:
+    # hypothesis runs this many times in one tmp_path: each run replaces the last (force).
+    fast = TraceWriter(tmp_path / "fast.jsonl", force=True)
+    generic = TraceWriter(tmp_path / "gen.jsonl", force=True)
+    fast.write_iteration(
+        7,
+        t,
+        pose,
+        [(n, _Sig(v)) for n, v in sensors.items()],
+        [_Beh(n, v) for n, v in proposals.items()],
+        winner,
+        "forward",
+        motor,
+        False,
+    )
+    generic.write(
+        {
+            "type": "it",
+            "k": 7,
+            "t": t,
+            "pose": None if pose is None else list(pose),
+            "sensors": sensors,
+            "proposals": proposals,
+            "winner": winner,
+            "move": "forward",
+            "motor": list(motor),
+            "gated": False,
+        }
+    )
+    fast.close()
+    generic.close()
+    assert _lines(tmp_path / "fast.jsonl") == _lines(tmp_path / "gen.jsonl")
+    assert fast.sha256() == generic.sha256()
