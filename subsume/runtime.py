@@ -22,6 +22,7 @@ from subsume.backends.base import Backend, BackendEvent, SteppedBackend
 from subsume.behaviour import Behaviour, BehaviourState
 from subsume.config.robot import RobotConfig
 from subsume.errors import UsageError
+from subsume.failures import FailureReport, describe_failure
 from subsume.missions.base import Mission
 from subsume.motor import MotorControl, MotorState
 from subsume.signals import Signal, SignalBus
@@ -358,7 +359,7 @@ class Runtime:
         except BaseException as exc:  # SystemExit and GeneratorExit too: the host goes on
             if b.state is not BehaviourState.RUNNING:
                 raise  # abandoned by _finish, and now closed: it failed already
-            self._failed(b, _describe(exc))
+            self._failed(b, _describe(exc), describe_failure(exc, type(b)))
         finally:
             b.release()
             if b.state is not BehaviourState.RUNNING:
@@ -368,12 +369,21 @@ class Runtime:
             except BaseException as exc:
                 log.error("behaviour '%s' teardown failed: %s", b.name, _describe(exc))
 
-    def _failed(self, b: Behaviour, failure: str) -> None:
-        """Mark ``b`` failed: logged, recorded as a ``behaviour_failed`` event."""
+    def _failed(self, b: Behaviour, failure: str, report: FailureReport | None = None) -> None:
+        """Mark ``b`` failed: logged, recorded as a ``behaviour_failed`` event.
+
+        With a ``report``, the log shows where in the behaviour's code (the whole traceback
+        with ``-v``) and the event holds both.
+        """
         b.state = BehaviourState.FAILED
         b.failure = failure
-        log.error("behaviour '%s' failed: %s", b.name, b.failure)
-        self._behaviour_event("behaviour_failed", {"behaviour": b.name, "error": b.failure})
+        data: dict[str, Any] = {"behaviour": b.name, "error": b.failure}
+        shown = failure
+        if report is not None:
+            data.update(where=report.where, traceback=report.traceback)
+            shown = report.message(verbose=log.isEnabledFor(logging.DEBUG))
+        log.error("behaviour '%s' failed: %s", b.name, shown)
+        self._behaviour_event("behaviour_failed", data)
 
     async def _control(self, t0: float, duration_s: float | None) -> None:
         loop = asyncio.get_running_loop()

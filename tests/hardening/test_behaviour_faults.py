@@ -239,7 +239,8 @@ def assert_failed_alone(
     assert failed_in_trace(records) == result.failures
     assert records[-1]["failures"] == result.failures
     logged = [r.getMessage() for r in caplog.records if r.levelno == logging.ERROR]
-    assert f"behaviour '{name}' failed: {result.failures[name]}" in logged
+    # The one-line error first; then where in the behaviour's code it was raised.
+    assert any(m.startswith(f"behaviour '{name}' failed: {result.failures[name]}") for m in logged)
     assert behaviour(runtime, "low").state is BehaviourState.RUNNING
     assert powers_at(backend, after_s) == MOVES["forward"]
     assert result.stopped_by == "duration"
