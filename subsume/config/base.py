@@ -44,6 +44,9 @@ def plugin_model(registry_name: str, key: str) -> Any:
             raise _located(key, "plugin", name, str(exc)) from None
         return cls.model_validate(value)
 
+    # Read by the loader to suggest the closest key of the plug-in's model.
+    resolve.plugin_registry = registry_name  # type: ignore[attr-defined]
+    resolve.plugin_key = key  # type: ignore[attr-defined]
     return resolve
 
 

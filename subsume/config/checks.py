@@ -16,6 +16,7 @@ from subsume.behaviour import SignalInfo
 from subsume.config.robot import RobotConfig
 from subsume.errors import PluginError
 from subsume.plugins import BEHAVIOURS
+from subsume.suggest import did_you_mean
 
 __all__ = ["signal_info", "stack_problems"]
 
@@ -62,7 +63,8 @@ def stack_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
             for err in exc.errors(include_url=False):
                 msg = str(err["msg"]).removeprefix("Value error, ")
                 if err["type"] == "extra_forbidden":
-                    msg = f"unknown param for behaviour type '{bc.type}'"
+                    hint = did_you_mean(err["loc"][-1], cls.Params.model_fields)
+                    msg = f"unknown param for behaviour type '{bc.type}'{hint}"
                 elif err["type"] == "missing":
                     msg = "required param is missing"
                 problems.append(((*here, "params", *err["loc"]), msg))
@@ -92,7 +94,8 @@ def stack_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
                     problems.append(
                         (
                             (*here, "params", field, *sub),
-                            f"no move named '{move}' in motor.moves (moves: {known})",
+                            f"no move named '{move}' in motor.moves (moves: {known})"
+                            + did_you_mean(move, moves),
                         )
                     )
     return problems

@@ -20,6 +20,22 @@ def load_robot(path: str | Path) -> RobotConfig:
 
 def validate_robot(doc: Document) -> RobotConfig:
     """Check a robot file: its ``plugins:`` are imported first, so their types can be named."""
+    data = doc.data
+    if (
+        isinstance(data, dict)
+        and not {"robot", "behaviours"} & set(data)
+        and {"lamps", "size_m"} & set(data)
+    ):
+        # Else: one "required field is missing" per robot field, and not a word of why.
+        raise ConfigError(
+            [
+                doc.problem(
+                    (),
+                    "this is an arena file, not a robot file; run a robot in it with"
+                    f" --arena: subsume run robots/robot4.yaml --arena {doc.path}",
+                )
+            ]
+        )
     import_file_plugins(doc)
     return validate_document(doc, RobotConfig, stack_problems)
 

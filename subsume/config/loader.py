@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import re
 import stat
+import types
+import typing
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -15,6 +17,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from subsume.errors import ConfigError
+from subsume.suggest import did_you_mean
 
 Loc = tuple[str | int, ...]
 M = TypeVar("M", bound=BaseModel)
@@ -262,13 +265,88 @@ def _clean_loc(loc: tuple[Any, ...]) -> Loc:
     return tuple(p for p in loc if isinstance(p, int) or not str(p).startswith(("function-",)))
 
 
-def validation_problems(doc: Document, exc: ValidationError, prefix: Loc = ()) -> list[str]:
-    """Turn a pydantic error into ``FILE:LINE:COL: field: message`` lines."""
+def validation_problems(
+    doc: Document, exc: ValidationError, prefix: Loc = (), model: type[BaseModel] | None = None
+) -> list[str]:
+    """Turn a pydantic error into ``FILE:LINE:COL: field: message`` lines.
+
+    With the ``model`` validated, an unknown key gets the closest known one as a hint.
+    """
     problems = []
     for err in exc.errors(include_url=False):
         loc = _strip_tags(doc, (*prefix, *_clean_loc(tuple(err["loc"]))))
-        problems.append(doc.problem(loc, _message(err)))
+        message = _message(err)
+        if err.get("type") == "extra_forbidden" and model is not None and loc:
+            parent = _model_at(model, loc[len(prefix) : -1], doc.at(loc[:-1]))
+            if parent is not None:
+                message += did_you_mean(loc[-1], parent.model_fields)
+        problems.append(doc.problem(loc, message))
     return problems
+
+
+def _model_at(model: type[BaseModel], loc: Loc, data: Any) -> type[BaseModel] | None:
+    """The model that validates the mapping at ``loc`` (None where a union leaves it open).
+
+    ``data`` is that mapping: a union of models is settled by its ``kind`` or ``type`` tag.
+    """
+    current: Any = model
+    for part in loc:
+        current = _unwrap(current)
+        if typing.get_origin(current) in (list, tuple, dict):
+            args = typing.get_args(current)  # ``part`` is an index or a key: its element
+            current = args[-1] if typing.get_origin(current) is dict else args[0]
+        elif isinstance(current, type) and issubclass(current, BaseModel):
+            field = current.model_fields.get(str(part))
+            if field is None:
+                return None
+            current = field.annotation
+        else:
+            return None
+    current = _plugin_model(current, data) or _unwrap(current)
+    if isinstance(current, type) and issubclass(current, BaseModel):
+        return current
+    tag = next(
+        (data.get(k) for k in ("kind", "type") if isinstance(data, dict) and k in data), None
+    )
+    for arg in typing.get_args(current):
+        arg = _unwrap(arg)
+        if isinstance(arg, type) and issubclass(arg, BaseModel):
+            for k in ("kind", "type"):
+                f = arg.model_fields.get(k)
+                if f is not None and tag is not None and tag in typing.get_args(f.annotation):
+                    return arg
+    return None
+
+
+def _plugin_model(annotation: Any, data: Any) -> type[BaseModel] | None:
+    """The plug-in model (a sensor kind's, say) that ``data``'s tag picks, if it is one."""
+    if typing.get_origin(annotation) is not typing.Annotated or not isinstance(data, dict):
+        return None
+    for meta in typing.get_args(annotation)[1:]:
+        func = getattr(meta, "func", None)
+        registry_name = getattr(func, "plugin_registry", None)
+        if registry_name is not None:
+            from subsume import plugins
+
+            try:
+                found = getattr(plugins, registry_name).resolve(data.get(func.plugin_key))  # type: ignore[union-attr]
+            except Exception:  # an unknown kind: reported on its own
+                return None
+            return found if isinstance(found, type) and issubclass(found, BaseModel) else None
+    return None
+
+
+def _unwrap(annotation: Any) -> Any:
+    """``X`` out of ``Annotated[X, ...]`` and ``X | None``."""
+    while True:
+        origin = typing.get_origin(annotation)
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        if origin is typing.Annotated:
+            annotation = typing.get_args(annotation)[0]
+        elif origin in (typing.Union, types.UnionType) and len(args) == 1:
+            annotation = args[0]
+        else:
+            return annotation
 
 
 def _strip_tags(doc: Document, loc: Loc) -> Loc:
@@ -314,7 +392,7 @@ def validate_document(
     try:
         obj = model.model_validate(doc.data)
     except ValidationError as exc:
-        raise ConfigError(validation_problems(doc, exc)) from None
+        raise ConfigError(validation_problems(doc, exc, model=model)) from None
     if extra_checks is not None:
         problems = extra_checks(obj)
         if problems:

@@ -14,6 +14,7 @@ from pydantic import BeforeValidator, Field, SerializeAsAny, field_validator
 from subsume.backends.base import BackendConfig
 from subsume.config.base import StrictModel, plugin_model
 from subsume.sensors.base import Mount, SensorConfig
+from subsume.suggest import did_you_mean
 
 NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*$"
 Name = Annotated[str, Field(pattern=NAME_PATTERN, description="an identifier: letters, digits, _")]
@@ -169,13 +170,18 @@ class RobotConfig(StrictModel):
                     problems.append(
                         (
                             ("behaviours", i, "inputs", slot),
-                            f"no signal named '{sig}' (declared signals: {known})",
+                            f"no signal named '{sig}' (declared signals: {known})"
+                            + did_you_mean(sig, signals),
                         )
                     )
         for j, rule in enumerate(self.motor.duty):
             if rule.behaviour not in seen_names:
                 problems.append(
-                    (("motor", "duty", j, "behaviour"), f"no behaviour named '{rule.behaviour}'")
+                    (
+                        ("motor", "duty", j, "behaviour"),
+                        f"no behaviour named '{rule.behaviour}'"
+                        + did_you_mean(rule.behaviour, seen_names),
+                    )
                 )
         return problems
 

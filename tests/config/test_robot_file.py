@@ -223,3 +223,36 @@ def test_an_arena_whose_start_overlaps_a_bucket_is_a_located_error(
     robot = str(REPO / "robots" / "robot4.yaml")
     assert main(["run", robot, "--arena", str(path), "--duration", "1"]) == 2
     assert "overlaps bucket 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field", "hint"),
+    [
+        ("radius_m: 0.12", "radius_mm: 0.12", "body.radius_mm", "radius_m"),
+        ("type: random_walk", "type: random_wlak", "behaviours.3.type", "random_walk"),
+        ("threshold_m: 0.40", "treshold_m: 0.40", "behaviours.0.params.treshold_m", "threshold_m"),
+        ("inputs: {light: light}", "inputs: {light: lihgt}", "behaviours.2.inputs.light", "light"),
+        ("forward, arc_left]", "forward, arc_lfet]", "behaviours.2.params.moves.3", "arc_left"),
+        ("{behaviour: goal_seeking,", "{behaviour: goal_seeker,", "motor.duty.0.behaviour",
+         "goal_seeking"),
+    ],
+)  # fmt: skip
+def test_a_misspelt_name_gets_the_closest_known_one(
+    tmp_path: Path, old: str, new: str, field: str, hint: str
+) -> None:
+    text = ROBOT4.replace(old, new, 1)
+    assert text != ROBOT4
+    path = write(tmp_path, text)
+    assert_one_error(path, line_of(text, new), field, f"; did you mean '{hint}'?")
+
+
+def test_an_arena_file_given_as_the_robot_is_one_line_that_says_so(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    arena = REPO / "sims" / "arena.yaml"
+    assert main(["run", str(arena)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith(f"{arena}:")
+    assert "this is an arena file, not a robot file" in err
+    assert f"--arena {arena}" in err
