@@ -23,6 +23,7 @@ from typing import Any, NoReturn
 from subsume import __version__
 from subsume.argtypes import number
 from subsume.errors import SubsumeError, UsageError
+from subsume.text import printable
 
 __all__ = ["main"]
 
@@ -127,17 +128,17 @@ def cmd_check(args: argparse.Namespace) -> int:
                 robot = validate_robot(doc)
                 warnings = lint(robot, doc)
                 for warning in warnings:
-                    print(warning, file=sys.stderr)
+                    print(printable(str(warning)), file=sys.stderr)
                 if warnings and args.strict:
                     status = 2  # --strict: a warning fails the check like an error
                 else:
-                    print(f"{path}: ok: {_robot_summary(robot)}")
+                    print(printable(f"{path}: ok: {_robot_summary(robot)}"))
             else:
                 arena = validate_arena(doc)
                 _check_arena_fits_default_body(doc, arena)
-                print(f"{path}: ok: {_arena_summary(arena)}")
+                print(printable(f"{path}: ok: {_arena_summary(arena)}"))
         except ConfigError as exc:
-            print(str(exc), file=sys.stderr)
+            print(printable(str(exc)), file=sys.stderr)
             status = 2
     return status
 
@@ -248,7 +249,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out, sort_keys=True))
     else:
-        print(_human_summary(out))
+        print(printable(_human_summary(out)))
     return 1 if result.stopped_by == "error" else 0
 
 
@@ -376,7 +377,8 @@ def _dispatch(args: argparse.Namespace) -> int:
     try:
         code: int = args.func(args)
     except SubsumeError as exc:
-        print(f"subsume: {exc}" if not _is_located(exc) else str(exc), file=sys.stderr)
+        text = f"subsume: {exc}" if not _is_located(exc) else str(exc)
+        print(printable(text), file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("subsume: interrupted", file=sys.stderr)

@@ -9,6 +9,7 @@ Motor control publishes its own output as the ``motor`` signal, so a behaviour c
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 from subsume.behaviour import Behaviour
@@ -42,7 +43,15 @@ class MotorState(NamedTuple):
 class MotorControl:
     """Maps the winner's proposal to powers, applying duty rules."""
 
-    def __init__(self, config: MotorConfig) -> None:
+    def __init__(
+        self,
+        config: MotorConfig,
+        on_bad_powers: Callable[[Behaviour, tuple[float, float]], None] | None = None,
+    ) -> None:
+        #: Called with a winner whose powers are not finite numbers in [-1, 1] (a behaviour
+        #: that set them without :meth:`~subsume.behaviour.Behaviour.propose`); the motors
+        #: get a stop instead.
+        self.on_bad_powers = on_bad_powers
         self.moves: dict[str, tuple[float, float]] = {"stop": STOP, **config.moves}
         self._off_every = {rule.behaviour: rule.off_every for rule in config.duty}
         self._owner: Behaviour | None = None
@@ -62,6 +71,12 @@ class MotorControl:
         else:
             self._owner, self._streak = winner, 1
         left, right = winner.powers
+        if not (-1.0 <= left <= 1.0 and -1.0 <= right <= 1.0):  # NaN fails both tests too
+            if self.on_bad_powers is not None:
+                self.on_bad_powers(winner, (left, right))
+            self._owner, self._streak = None, 0
+            self._driving_since = math.inf
+            return MotorState(self.iteration, 0.0, 0.0, "stop", None, False, False)
         proposal = winner.proposal
         move = proposal if isinstance(proposal, str) else "powers"
         driving = left > 0.0 and right > 0.0

@@ -189,7 +189,7 @@ class Runtime:
         backend.attach(self.bus)
         self.behaviours = build_stack(config, self.bus, seed)
         self.arbiter = PriorityArbiter(self.behaviours)
-        self.motor = MotorControl(config.motor)
+        self.motor = MotorControl(config.motor, on_bad_powers=self._bad_powers)
         #: The first MAX_KEPT_EVENTS events, the latest few, and a count of every kind.
         self.events: list[BackendEvent] = []
         self.recent_events: deque[BackendEvent] = deque(maxlen=RECENT_EVENTS)
@@ -362,6 +362,12 @@ class Runtime:
                 b.teardown()
             except BaseException as exc:
                 log.error("behaviour '%s' teardown failed: %s", b.name, _describe(exc))
+
+    def _bad_powers(self, b: Behaviour, powers: tuple[float, float]) -> None:
+        # Powers set around propose(): never sent; the behaviour leaves arbitration.
+        b.release()
+        self.arbiter.remove(b)
+        self._failed(b, f"CommandError: powers {powers!r} are not two numbers in [-1, 1]")
 
     def _failed(self, b: Behaviour, failure: str) -> None:
         """Mark ``b`` failed: logged, recorded as a ``behaviour_failed`` event."""

@@ -25,7 +25,8 @@ TRACE_FORMAT = "subsume-trace/1"
 
 def _round(value: Any) -> Any:
     if isinstance(value, float):
-        return round(value, 5)
+        # NaN and infinity are not JSON: a value a behaviour set by hand is written as null.
+        return round(value, 5) if math.isfinite(value) else None
     if isinstance(value, tuple | list):
         return [_round(v) for v in value]
     if isinstance(value, dict):

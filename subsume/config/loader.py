@@ -15,6 +15,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from subsume.errors import ConfigError
+from subsume.text import printable
 
 Loc = tuple[str | int, ...]
 M = TypeVar("M", bound=BaseModel)
@@ -174,8 +175,11 @@ _LINE_BREAKS = re.compile("[\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029]")
 
 
 def _one_line(problem: str) -> str:
-    """A problem stays one line even when a key or value in it holds a line break."""
-    return _LINE_BREAKS.sub(lambda m: m.group().encode("unicode_escape").decode(), problem)
+    """A problem stays one line even when a key or value in it holds a line break, and
+    prints safely when it holds a terminal escape sequence."""
+    return printable(
+        _LINE_BREAKS.sub(lambda m: m.group().encode("unicode_escape").decode(), problem)
+    )
 
 
 #: The largest robot or arena file read, in bytes. robot4's is 3 kB; a stack of 5000

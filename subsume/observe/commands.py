@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from subsume.argtypes import number
+from subsume.text import printable
 
 __all__ = ["add_parsers", "cmd_animate", "cmd_explain", "cmd_plot"]
 
@@ -104,5 +105,5 @@ def cmd_explain(args: argparse.Namespace) -> int:
         summary = summarize(data)
         text = format_summary(summary)
         payload = summary.to_json()
-    print(json.dumps(payload, sort_keys=True) if args.json else text)
+    print(json.dumps(payload, sort_keys=True) if args.json else printable(text))
     return 0

@@ -578,3 +578,35 @@ def test_a_behaviour_that_ignores_cancellation_does_not_hang_a_real_time_run() -
         loop.close()
     assert result.failures == {"deaf": "ignored cancellation: still running 0.5 s later"}
     assert backend.last_motors == (0.0, 0.0)
+
+
+@register("t_fault_sets_powers")
+class SetsPowers(_Fault):
+    """Goes around propose(): sets its powers (and its proposal) to NaN by hand."""
+
+    async def run(self) -> None:
+        self.propose("spin_left")
+        await asyncio.sleep(self.p.at_s)
+        self._powers = (math.nan, 0.5)
+        self.proposal = (math.nan, 0.5)
+        await self.idle()
+
+
+def test_powers_set_by_hand_never_reach_the_motors_or_break_the_trace(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("bad", "t_fault_sets_powers", 20, at_s=1.0))
+    result, backend, runtime, records = run_traced(cfg, 3.0, tmp_path)
+    error = assert_failed_alone("bad", result, backend, runtime, records, caplog, after_s=2.0)
+    assert error == "CommandError: powers (nan, 0.5) are not two numbers in [-1, 1]"
+    # read_trace (in run_traced) refuses NaN: the whole trace is valid JSON.
+    assert all(r["motor"] != [None, 0.5] for r in records if r["type"] == "it")
+
+
+def test_the_trace_writes_a_non_finite_number_as_null(tmp_path: Path) -> None:
+    writer = TraceWriter(tmp_path / "t.jsonl")
+    writer.write({"type": "it", "t": 0.0, "proposals": {"b": [math.nan, math.inf]}})
+    writer.close()
+    assert (tmp_path / "t.jsonl").read_text() == (
+        '{"proposals":{"b":[null,null]},"t":0.0,"type":"it"}\n'
+    )

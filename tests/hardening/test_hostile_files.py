@@ -339,3 +339,35 @@ def test_a_hostile_trace_is_a_one_line_error_in_every_view(
         + ("" if "its time" in message else ", not a subsume trace")
         + "\n"
     )
+
+
+ESC = "\x1b]2;pwned\x07\x1b[2J"
+
+
+def test_terminal_escapes_in_names_are_printed_escaped_by_check_and_explain(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    shown = "\\x1b]2;pwned\\x07\\x1b[2J"
+    arena = tmp_path / "arena.yaml"
+    arena_text = (REPO / "sims" / "arena.yaml").read_text()
+    arena.write_text(arena_text.replace("name: seed", 'name: "a\\e]2;pwned\\a\\e[2J"', 1))
+    robot = tmp_path / "robot.yaml"
+    key = '"x\\e]2;pwned\\a\\e[2J": 1'
+    robot.write_text(ROBOT4.read_text().replace("robot: robot4", f"robot: robot4\n{key}"))
+    trace = tmp_path / "t.jsonl"
+    assert main(["run", str(ROBOT4), "--duration", "0.5", "--trace", str(trace)]) == 0
+    lines = trace.read_text().splitlines()
+    lines[0] = lines[0].replace(
+        '"robot":"robot4"',
+        '"robot":"r4' + ESC.replace("\x1b", "\\u001b").replace("\x07", "\\u0007") + '"',
+    )
+    trace.write_text("\n".join(lines) + "\n")
+    capsys.readouterr()
+    assert main(["check", str(arena)]) == 0
+    assert main(["check", str(robot)]) == 2
+    assert main(["explain", str(trace)]) == 0
+    out, err = capsys.readouterr()
+    assert "\x1b" not in out + err and "\x07" not in out + err
+    assert f"arena 'a{shown}'" in out
+    assert f"x{shown}: unknown key" in err
+    assert f"r4{shown}" in out
