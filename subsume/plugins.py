@@ -170,6 +170,7 @@ def import_module(module_name: str) -> object:
         # A folder without __init__.py that happens to be on the path: Python imports it as
         # an empty namespace package, and every attribute looked up in it is then "missing".
         where = ", ".join(str(p) for p in module.__path__)
+        sys.modules.pop(module_name, None)  # so that the real module can be imported later
         raise PluginError(
             f"'{module_name}' was found only as a folder ({where}), not as a module: is the"
             " folder that holds the module on PYTHONPATH, or is the name a file's?"
@@ -241,6 +242,8 @@ BEHAVIOURS: Registry[type[Behaviour]] = Registry(
         "proximity_avoid": "subsume.behaviours.proximity_avoid:ProximityAvoid",
         "bump_escape": "subsume.behaviours.bump_escape:BumpEscape",
         "wall_follow": "subsume.behaviours.wall_follow:WallFollow",
+        "line_follow": "subsume.behaviours.line_follow:LineFollow",
+        "obstacle_detour": "subsume.behaviours.obstacle_detour:ObstacleDetour",
     },
     _behaviour_type,
     "a subsume Behaviour subclass",
@@ -254,6 +257,10 @@ SENSOR_KINDS: Registry[type[SensorConfig]] = Registry(
         "rangefinder": "subsume.sensors.rangefinder:RangefinderConfig",
         "wheel_encoder": "subsume.sensors.wheel_encoder:WheelEncoderConfig",
         "bump": "subsume.sensors.bump:BumpSensorConfig",
+        "sonar": "subsume.sensors.sonar:SonarConfig",
+        "line": "subsume.sensors.line:LineSensorConfig",
+        "heading": "subsume.sensors.heading:HeadingConfig",
+        "odometry": "subsume.sensors.odometry:OdometryConfig",
     },
     _sensor_type,
     "a subsume SensorConfig subclass",
@@ -277,6 +284,7 @@ MISSIONS: Registry[type[MissionConfig]] = Registry(
     {
         "lamps": "subsume.missions.lamps:LampsMissionConfig",
         "explore": "subsume.missions.explore:ExploreMissionConfig",
+        "course": "subsume.missions.course:CourseMissionConfig",
         "none": "subsume.missions.base:NoMissionConfig",
     },
     _mission_type,

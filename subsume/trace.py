@@ -13,8 +13,11 @@ import math
 import os
 import secrets
 import stat
+from collections.abc import Iterable
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Protocol
+
+import orjson
 
 from subsume.errors import TraceError
 
@@ -23,7 +26,75 @@ __all__ = ["TRACE_FORMAT", "TraceWriter", "check_trace_target", "read_trace"]
 TRACE_FORMAT = "subsume-trace/1"
 
 
+#: The stdlib encoder that defines a trace's bytes: ``json.dumps(..., separators=(",", ":"),
+#: sort_keys=True)``, built once (``dumps`` with such arguments builds one per call). The
+#: records are trees built here and in the runtime, never cyclic: no cycle check.
+_encode_strict = json.JSONEncoder(
+    separators=(",", ":"), sort_keys=True, check_circular=False, allow_nan=False
+).encode
+#: orjson writes an ``it`` record about 10x faster than the stdlib (float formatting is most
+#: of a traced iteration's cost); these make its output the stdlib's, byte for byte.
+_ORJSON_OPTIONS = orjson.OPT_SORT_KEYS
+#: Lines kept in memory before they go to the file (and the digest) in one write: one
+#: ``write`` and one ``sha256.update`` per batch instead of per line. About 30 KiB of robot4.
+_BATCH_LINES = 100
+
+
+def _encode(record: dict[str, Any]) -> str:
+    try:
+        return _encode_strict(record)
+    except ValueError:
+        # NaN or infinity somewhere (a value a behaviour set by hand): not JSON, so null.
+        return _encode_strict(_finite(record))
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, tuple | list):
+        return [_finite(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    return value
+
+
+def _encode_bytes(record: dict[str, Any]) -> bytes:
+    # ensure_ascii (the default) makes every line ASCII, so its UTF-8 is its ASCII.
+    return _encode(record).encode("ascii")
+
+
+def _encode_fast(record: dict[str, Any], nones: int) -> bytes:
+    """``_encode(record)`` through orjson, for a record of rounded floats with ``nones`` Nones.
+
+    Where the two differ: orjson writes a non-finite float as ``null`` (the stdlib as
+    ``Infinity``/``NaN``), non-ASCII and DEL unescaped (the stdlib escapes them), the
+    rounded floats k * 1e-5 (k in 1..9) as ``0.00003`` (the stdlib as ``3e-05``), and
+    refuses integers beyond 64 bits and float subclasses. So its line is used only when it
+    is printable ASCII without escapes, has exactly the ``null``s the record's Nones account
+    for, and no ``0.0000``; any other record (a few in a long robot4 run) goes through the
+    stdlib encoder.
+    """
+    try:
+        data = orjson.dumps(record, option=_ORJSON_OPTIONS)
+    except TypeError:
+        return _encode_bytes(record)
+    if (
+        not data.isascii()
+        or b"\\" in data
+        or b"\x7f" in data
+        or b"0.0000" in data
+        or data.count(b"null") != nones
+    ):
+        return _encode_bytes(record)
+    return data
+
+
 def _round(value: Any) -> Any:
+    cls = type(value)
+    if cls is float:
+        return round(value, 5) if math.isfinite(value) else None
+    if cls is str or cls is int or cls is bool or value is None:
+        return value
     if isinstance(value, float):
         # NaN and infinity are not JSON: a value a behaviour set by hand is written as null.
         return round(value, 5) if math.isfinite(value) else None
@@ -34,12 +105,29 @@ def _round(value: Any) -> Any:
     return value
 
 
+class HasValue(Protocol):
+    """What an ``it`` record reads of a sensor signal."""
+
+    @property
+    def value(self) -> Any: ...
+
+
+class HasProposal(Protocol):
+    """What an ``it`` record reads of a behaviour."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def proposal(self) -> Any: ...
+
+
 class TraceWriter:
     """Writes a trace line by line, each line whole (the file is flushed on close).
 
     Lines are written compactly with sorted keys; floats in iteration and event records are
     rounded to 5 decimals (the header is written exactly), so the same run gives the same
-    bytes.
+    bytes. Lines go to the file in batches; :meth:`close` and :meth:`sha256` write the rest.
 
     The lines go to a temporary file beside ``path``; :meth:`publish` renames it into place
     (the runtime does so once the run has started recording), so a run that never started
@@ -56,10 +144,97 @@ class TraceWriter:
             fd = os.open(self._tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
         except OSError as exc:
             raise TraceError(f"{self.path}: cannot write the trace here ({exc.strerror})") from None
-        self._file: IO[str] | None = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
-        self._hash = hashlib.sha256()
+        self._file: IO[bytes] | None = os.fdopen(fd, "wb")
         self._published = False
+        self._hash = hashlib.sha256()
+        self._pending: list[bytes] = []
+        self._motor_rounded: dict[tuple[float, float], list[float]] = {}
         self.lines = 0
+
+    def write(self, record: dict[str, Any], *, exact: bool = False) -> None:
+        """Append one record; ``exact`` keeps floats unrounded (for the header)."""
+        if self._file is None:
+            return
+        self._append(_encode_bytes(record if exact else _round(record)))
+
+    def write_iteration(
+        self,
+        k: int,
+        t: float,
+        pose: tuple[float, ...] | None,
+        sensors: Iterable[tuple[str, HasValue]],
+        behaviours: Iterable[HasProposal],
+        winner: str | None,
+        move: str,
+        motor: tuple[float, float],
+        gated: bool,
+    ) -> None:
+        """Append one ``it`` record (see docs/trace.md); the same bytes as :meth:`write`.
+
+        ``sensors`` are ``(name, signal)`` pairs, and the record holds each signal's
+        ``value``; ``behaviours`` give their ``name`` and standing ``proposal``.
+        """
+        if self._file is None:
+            return
+        nones = (pose is None) + (winner is None)
+        values = {}
+        for n, sig in sensors:
+            v = sig.value
+            cls = type(v)
+            if cls is tuple:
+                v = [round(x, 5) if type(x) is float else _round(x) for x in v]
+            elif cls is float:
+                v = round(v, 5)
+            elif v is None:
+                nones += 1
+            elif cls is not int:
+                v = _round(v)
+            values[n] = v
+        props = {}
+        for b in behaviours:
+            v = b.proposal
+            if v is None:
+                nones += 1
+            elif type(v) is not str:
+                v = _round(v)
+            props[b.name] = v
+        record = {
+            "gated": gated,
+            "k": k,
+            "motor": self._motor(motor),
+            "move": move,
+            "pose": None if pose is None else [round(x, 5) for x in pose],
+            "proposals": props,
+            "sensors": values,
+            "t": round(t, 5),
+            "type": "it",
+            "winner": winner,
+        }
+        self._append(_encode_fast(record, nones))
+
+    def _motor(self, motor: tuple[float, float]) -> list[float]:
+        # A run sends a handful of distinct power pairs (its moves): round each pair once.
+        rounded = self._motor_rounded.get(motor)
+        if rounded is None:
+            rounded = self._motor_rounded[motor] = [round(motor[0], 5), round(motor[1], 5)]
+        return rounded
+
+    def _append(self, line: bytes) -> None:
+        pending = self._pending
+        pending.append(line)
+        self.lines += 1
+        if len(pending) >= _BATCH_LINES:
+            self._flush_pending()
+
+    def _flush_pending(self) -> None:
+        if not self._pending:
+            return
+        self._pending.append(b"")
+        chunk = b"\n".join(self._pending)
+        self._pending.clear()
+        if self._file is not None:
+            self._file.write(chunk)
+        self._hash.update(chunk)
 
     @property
     def published(self) -> bool:
@@ -70,23 +245,15 @@ class TraceWriter:
         """Move the trace into place at :attr:`path`; later lines go on to the same file."""
         if self._published or self._file is None:
             return
+        self._flush_pending()
         self._file.flush()
         os.replace(self._tmp, self.path)
         self._published = True
 
-    def write(self, record: dict[str, Any], *, exact: bool = False) -> None:
-        """Append one record; ``exact`` keeps floats unrounded (for the header)."""
-        if self._file is None:
-            return
-        data = record if exact else _round(record)
-        line = json.dumps(data, separators=(",", ":"), sort_keys=True) + "\n"
-        self._file.write(line)
-        self._hash.update(line.encode())
-        self.lines += 1
-
     def close(self) -> None:
-        """Flush and close; a trace not yet published is published now."""
+        """Write what is pending and close; a trace not yet published is published now."""
         if self._file is not None:
+            self._flush_pending()
             self._file.flush()
             self.publish()
             self._file.close()
@@ -95,6 +262,7 @@ class TraceWriter:
     def discard(self) -> None:
         """Close and remove a trace that was never published: :attr:`path` stays untouched."""
         if self._file is not None:
+            self._pending.clear()
             self._file.close()
             self._file = None
         if not self._published:
@@ -103,6 +271,7 @@ class TraceWriter:
 
     def sha256(self) -> str:
         """Digest of everything written so far."""
+        self._flush_pending()
         return self._hash.hexdigest()
 
 
@@ -133,15 +302,19 @@ def check_trace_target(path: Path, *, force: bool = False) -> None:
 
 
 def _starts_with_header(path: Path) -> bool:
+    """True when the first line is a trace record: a header, or (for a file another
+    writer of this module left headerless) any record type a trace holds."""
     try:
         with path.open("rb") as f:
             first = f.readline(HEADER_PROBE_BYTES)
         rec = json.loads(first)
     except (OSError, ValueError, RecursionError):
         return False
-    return (
-        isinstance(rec, dict) and rec.get("type") == "header" and rec.get("format") == TRACE_FORMAT
-    )
+    if not isinstance(rec, dict):
+        return False
+    if rec.get("type") == "header":
+        return rec.get("format") == TRACE_FORMAT
+    return rec.get("type") in ("it", "event", "end")
 
 
 def _not_finite(name: str) -> Any:

@@ -16,8 +16,8 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
@@ -31,6 +31,7 @@ if TYPE_CHECKING:  # the command line imports this module for every command: kee
     from subsume.batch.executors import EpisodeExecutor
     from subsume.batch.overrides import Override
     from subsume.batch.summary import Combination, CombinationSummary
+    from subsume.missions.base import Metric
 
 __all__ = ["BatchPlan", "add_parsers", "build_plan", "cmd_batch", "run_batch"]
 
@@ -46,8 +47,8 @@ def add_parsers(subparsers: Any) -> None:
         description=(
             "Run episodes with seeds S..S+N-1 for every combination of sweep values and"
             " arenas, on a local process pool or a Dask cluster, and summarise each"
-            " combination: success rate (at least one bulb) with a 95% Wilson interval,"
-            " median time to the first bulb, bucket-contact rate."
+            " combination over every metric the arena's mission declares: yes/no metrics"
+            " as a rate with a 95% Wilson interval, numbers as a mean and percentiles."
         ),
     )
     p.add_argument("config", type=Path, help="robot file")
@@ -72,8 +73,9 @@ def add_parsers(subparsers: Any) -> None:
         action="append",
         default=[],
         metavar="PATH",
-        help="arena file; repeat to run every combination in each"
-        " (default: the robot file's, else sims/arena.yaml)",
+        help="arena file, or generated:N (episode k runs generated arena k mod N, seeds"
+        " 0..N-1) or generated:N@FIRST (seeds FIRST..); repeat to run every combination in"
+        " each (default: the robot file's, else sims/arena.yaml)",
     )
     p.add_argument(
         "--set",
@@ -134,6 +136,8 @@ class BatchPlan:
     behaviours: list[str]
     seeds: range
     duration_s: float
+    #: Every metric of every combination's mission, in order (for the metric columns).
+    metrics: dict[str, Metric] = field(default_factory=dict)
 
 
 def _arena_for(config_path: Path, cfg: Any) -> Path:
@@ -163,7 +167,7 @@ def build_plan(
     from subsume.backends.sim.config import sim_settings
     from subsume.batch.episodes import EpisodeSpec
     from subsume.batch.overrides import apply_overrides, combinations, parse_set, parse_sweep
-    from subsume.batch.summary import Combination
+    from subsume.batch.summary import Combination, Scoring
     from subsume.config.files import validate_arena, validate_robot
     from subsume.config.loader import Document, read_document
 
@@ -173,18 +177,28 @@ def build_plan(
     validate_robot(doc)  # the file itself first: its own problems, without overrides
 
     arena_docs: dict[Path, tuple[Document, Any]] = {}
+    seeds = range(seed, seed + episodes)
 
     def arena(path: Path) -> tuple[Document, Any]:
         if path not in arena_docs:
-            adoc = read_document(path)
+            adoc = read_document(path) if generated_family(path) is None else _generated(path)
             arena_docs[path] = (adoc, validate_arena(adoc))
         return arena_docs[path]
+
+    def episode_arenas(path: Path) -> list[Path]:
+        """The arena of each seed: one file, or the family's arena k mod N for episode k."""
+        family = generated_family(path)
+        if family is None:
+            return [path] * len(seeds)
+        return [Path(f"generated:1@{family[k % len(family)]}") for k in range(len(seeds))]
 
     problems: list[str] = []
     combos: list[Combination] = []
     configs: list[dict[str, Any]] = []
-    arena_data: list[dict[str, Any]] = []
+    #: Per combination, per seed: the arena's label and data.
+    episode_data: list[list[tuple[str, dict[str, Any]]]] = []
     behaviours: dict[str, None] = {}
+    metrics: dict[str, Metric] = {}
     for overrides in combinations(set_overrides, sweep_list):
         try:
             odoc = apply_overrides(doc, overrides)
@@ -194,45 +208,105 @@ def build_plan(
             continue
         behaviours.update((b.name, None) for b in cfg.behaviours if b.enabled)
         for path in arenas or [_arena_for(config_path, cfg)]:
-            adoc, arena_cfg = arena(path)
-            try:
-                physics_dt = sim_settings(cfg).physics_dt_s
-                SimBackend(cfg, arena_cfg, physics_dt_s=physics_dt).check()
-            except ValueError as exc:
-                # The arena and this robot do not fit together (the start overlaps a bucket
-                # for this body's radius): point at the arena's start.
-                where = ", ".join(str(o) for o in overrides)
-                line = adoc.problem(("start",), str(exc))
-                problems.append(f"{where}: {line}" if where else line)
+            per_seed = episode_arenas(path)
+            fitted: list[tuple[str, dict[str, Any]]] = []
+            for one in dict.fromkeys(per_seed):
+                adoc, arena_cfg = arena(one)
+                try:
+                    physics_dt = sim_settings(cfg).physics_dt_s
+                    SimBackend(cfg, arena_cfg, physics_dt_s=physics_dt).check()
+                except ValueError as exc:
+                    # The arena and this robot do not fit together (the start overlaps a
+                    # bucket for this body's radius): point at the arena's start.
+                    where = ", ".join(str(o) for o in overrides)
+                    line = adoc.problem(("start",), str(exc))
+                    problems.append(f"{where}: {line}" if where else line)
+                    continue
+                mission = arena_cfg.mission.create(arena_cfg, cfg)
+                problems.extend(
+                    p for p in _metric_problems(adoc, mission.METRICS, metrics) if p not in problems
+                )
+                metrics.update((k, m) for k, m in mission.METRICS.items() if k not in metrics)
+                fitted.append((_label(one), adoc.data))
+            if len(fitted) < len(set(per_seed)):
                 continue
+            by_path = dict(zip(dict.fromkeys(per_seed), fitted, strict=True))
+            episode_data.append([by_path[one] for one in per_seed])
             combos.append(
                 Combination(
                     id=len(combos),
                     overrides=_as_dict(overrides),
                     swept=_as_dict([o for o in overrides if o.option == "--sweep"]),
                     arena=_label(path),
+                    scoring=Scoring.of(mission),
                 )
             )
             configs.append(odoc.data)
-            arena_data.append(adoc.data)
     if problems:
         raise ConfigError(problems)
-    seeds = range(seed, seed + episodes)
     specs = [
         EpisodeSpec(
             combination=c.id,
             seed=s,
             config=configs[c.id],
-            arena=c.arena,
-            arena_data=arena_data[c.id],
+            arena=episode_data[c.id][k][0],
+            arena_data=episode_data[c.id][k][1],
             duration_s=duration_s,
             overrides=c.overrides,
             timeout_s=episode_timeout_s,
         )
         for c in combos
-        for s in seeds
+        for k, s in enumerate(seeds)
     ]
-    return BatchPlan(config_path, combos, specs, list(behaviours), seeds, duration_s)
+    return BatchPlan(config_path, combos, specs, list(behaviours), seeds, duration_s, metrics)
+
+
+def _metric_problems(
+    adoc: Any, declared: Mapping[str, Metric], seen: Mapping[str, Metric]
+) -> list[str]:
+    """Metrics that cannot each have a result column: a reserved name, or one name with two
+    kinds in two arenas' missions."""
+    from subsume.batch.summary import reserved_metric_name
+
+    out = []
+    for name, m in declared.items():
+        if reserved_metric_name(name):
+            out.append(
+                adoc.problem(
+                    ("mission",),
+                    f"metric '{name}' would clash with a result column of that name;"
+                    " rename it in the mission",
+                )
+            )
+        elif name in seen and seen[name].kind != m.kind:
+            out.append(
+                adoc.problem(
+                    ("mission",),
+                    f"metric '{name}' is a {m.kind} here but a {seen[name].kind} in another"
+                    " arena's mission; one batch needs one kind per name",
+                )
+            )
+    return out
+
+
+def generated_family(path: Path) -> list[int] | None:
+    """The arena seeds ``--arena generated:...`` names, or None for an arena file."""
+    text = str(path)
+    if not text.startswith("generated:"):
+        return None
+    from subsume.config.generate import family_seeds
+
+    return family_seeds(text.removeprefix("generated:"))
+
+
+def _generated(path: Path) -> Any:
+    """The document of one generated arena, ``generated:1@SEED``, as if read from a file."""
+    from subsume.config.generate import arena_yaml, generate_arena
+    from subsume.config.loader import parse_document
+
+    (seed,) = generated_family(path) or [0]
+    text = arena_yaml(generate_arena(seed), f"subsume arena generate --seed {seed}")
+    return parse_document(text, path)
 
 
 def _as_dict(overrides: Sequence[Override]) -> dict[str, Any]:
@@ -315,7 +389,8 @@ def run_batch(
     from subsume.batch.summary import ResultWriter, columns, summarize
 
     stop = stop if stop is not None else threading.Event()
-    writer = ResultWriter(out, columns(plan.behaviours)) if out is not None else None
+    kinds = {name: m.kind for name, m in plan.metrics.items()}
+    writer = ResultWriter(out, columns(plan.behaviours, kinds), kinds) if out is not None else None
     results: list[EpisodeResult] = []
     errors = 0
     bar = _Progress(len(plan.specs)) if progress else None
@@ -422,5 +497,8 @@ def _summary_json(plan: BatchPlan, outcome: BatchOutcome, out: Path | None) -> d
         "wall_time_s": round(outcome.wall_time_s, 3),
         "episodes_per_s": round(done / outcome.wall_time_s, 3) if outcome.wall_time_s else None,
         "out": str(out) if out is not None else None,
+        "metrics": {
+            name: {"kind": m.kind, "description": m.description} for name, m in plan.metrics.items()
+        },
         "combinations": [s.to_json() for s in outcome.summaries],
     }

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from subsume.config.checks import stack_problems
 from subsume.config.loader import Document, read_document, validate_document
 from subsume.config.robot import RobotConfig
 from subsume.errors import ConfigError
@@ -19,13 +20,11 @@ def load_robot(path: str | Path) -> RobotConfig:
 
 def validate_robot(doc: Document) -> RobotConfig:
     """Check a robot file: its ``plugins:`` are imported first, so their types can be named."""
-    from subsume.stack import stack_problems
-
-    import_robot_plugins(doc)
+    import_file_plugins(doc)
     return validate_document(doc, RobotConfig, stack_problems)
 
 
-def import_robot_plugins(doc: Document) -> None:
+def import_file_plugins(doc: Document) -> None:
     """Import the modules the file's ``plugins:`` list names, each failure a located problem."""
     from subsume.errors import PluginError
     from subsume.plugins import import_plugins
@@ -54,6 +53,7 @@ def load_arena(path: str | Path) -> Any:
 def validate_arena(doc: Document) -> Any:
     from subsume.config.arena import ArenaConfig
 
+    import_file_plugins(doc)
     return validate_document(doc, ArenaConfig)
 
 

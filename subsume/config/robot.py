@@ -37,6 +37,15 @@ class BodyConfig(StrictModel):
     max_force_n: float = Field(
         12.0, ge=0.001, le=100_000, description="most force the drive can push with"
     )
+    traction_n: float | None = Field(
+        None,
+        ge=0.001,
+        le=100_000,
+        description=(
+            "most force the floor takes from the wheels before they slip; null: max_force_n"
+            " (the wheels stall with their motors rather than spin)"
+        ),
+    )
     friction: float = Field(0.7, ge=0, le=10, description="friction coefficient of the body shape")
 
 
