@@ -15,8 +15,9 @@ import logging
 import os
 import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -198,6 +199,29 @@ def _install_signal_handlers(loop: asyncio.AbstractEventLoop, stop: Callable[[st
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    # Until the run's loop has its own handlers, SIGTERM would end the process on the spot:
+    # make it an interrupt, so that a trace begun beside its path is removed on the way out.
+    with _sigterm_interrupts():
+        return _cmd_run(args)
+
+
+def _terminated(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
     from subsume.api import build_runtime
     from subsume.config.files import load_robot
 

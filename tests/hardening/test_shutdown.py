@@ -7,6 +7,7 @@ lines; the in-process tests show the stop reaching the backend's motors.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import os
 import signal
@@ -266,3 +267,25 @@ def test_a_run_ends_soon_after_its_duration_whatever_a_behaviour_does_on_cancel(
     assert proc.returncode == 0, err
     end = assert_complete_trace(trace, "duration")
     assert end["sim_time_s"] < 3.0
+
+
+@pytest.mark.timeout(120)
+def test_a_sigterm_at_any_moment_of_the_start_leaves_the_old_trace_or_a_whole_new_one(
+    tmp_path: Path,
+) -> None:
+    trace = tmp_path / "t.jsonl"
+    assert main(["run", str(ROBOT4), "--duration", "0.5", "--trace", str(trace)]) == 0
+    before = trace.read_bytes()
+    for delay_s in (0.0, 0.15, 0.3, 0.45, 0.6, 0.75, 0.9, 1.2):
+        proc = start_run(trace, "--duration", "1e5", "--seed", "3")
+        # Where in the start the signal lands; nothing below depends on how long it took.
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=delay_s)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+        assert "Traceback" not in err
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["t.jsonl"], "a temporary file is left"
+        if trace.read_bytes() != before:  # the run had started: its trace is whole
+            assert_complete_trace(trace, "sigterm")
+            assert proc.returncode == 0, err
+            trace.write_bytes(before)
