@@ -417,27 +417,55 @@ def test_the_previous_sigusr1_handler_is_back_after_a_run() -> None:
         signal.signal(signal.SIGUSR1, before)
 
 
-def test_off_the_main_thread_the_watchdog_stays_out_of_the_way() -> None:
+def _in_a_thread(work: Callable[[], object]) -> object:
     outcome: list[object] = []
 
-    def run_in_thread() -> None:
+    def run() -> None:
         try:
-            loop = VirtualTimeLoop()
-            try:
-                outcome.append(Watchdog().start(loop))
-            finally:
-                loop.close()
-            runtime = Runtime(stack(), FakeBackend())
-            outcome.append(run_virtual(runtime.run(1.0)).iterations)
-        except BaseException as exc:  # reported to the test below
+            outcome.append(work())
+        except BaseException as exc:  # reported to the test
             outcome.append(exc)
 
-    before = signal.getsignal(signal.SIGUSR1)
-    thread = threading.Thread(target=run_in_thread)
+    thread = threading.Thread(target=run)
     thread.start()
-    thread.join(timeout=20)
-    assert outcome == [False, 20]
+    thread.join(timeout=HANG_BOUND_S + 10)
+    assert outcome, "the thread did not finish"
+    return outcome[0]
+
+
+def test_off_the_main_thread_the_watchdog_leaves_sigusr1_alone() -> None:
+    def work() -> object:
+        loop = VirtualTimeLoop()
+        try:
+            dog = Watchdog()
+            started = dog.start(loop)
+            dog.stop()
+        finally:
+            loop.close()
+        runtime = Runtime(stack(), FakeBackend())
+        return started, run_virtual(runtime.run(1.0)).iterations
+
+    before = signal.getsignal(signal.SIGUSR1)
+    assert _in_a_thread(work) == (True, 20)
     assert signal.getsignal(signal.SIGUSR1) is before
+
+
+@pytest.mark.timeout(60)
+def test_a_behaviour_that_hangs_off_the_main_thread_is_failed_too(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    # As in a Dask worker, which runs each episode on a thread of its own.
+    cfg = stack(layer("bad", "t_fault_hangs", 20, at_s=1.0))
+
+    def work() -> object:
+        runtime = Runtime(cfg, FakeBackend())
+        return run_virtual(runtime.run(3.0)), runtime
+
+    result, runtime = _in_a_thread(work)  # type: ignore[misc]
+    assert result.failures == {"bad": "BehaviourHang: hung: no await for 1 s"}
+    assert result.iterations == 60
+    [interrupted] = behaviour(runtime, "bad").interrupted_after_s  # type: ignore[attr-defined]
+    assert interrupted >= 1.0 and interrupted < HANG_BOUND_S
 
 
 # Base exceptions ----------------------------------------------------------------------------
