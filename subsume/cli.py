@@ -199,18 +199,29 @@ def _install_signal_handlers(loop: asyncio.AbstractEventLoop, stop: Callable[[st
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    # Until the run's loop has its own handlers, SIGTERM would end the process on the spot:
-    # make it an interrupt, so that a trace begun beside its path is removed on the way out.
-    with _sigterm_interrupts():
+    with _sigterm_ends_the_start():
         return _cmd_run(args)
 
 
+#: The trace of the run being started, until its loop has its own signal handlers.
+_starting_trace: list[Any] = []
+
+
 def _terminated(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
+    # Nothing was sent to the motors yet (the backend opens inside the run). Raising here
+    # could land anywhere, a Rust extension included; leave at once instead, without
+    # the temporary file of a trace that never started.
+    for trace in _starting_trace:
+        with contextlib.suppress(Exception):
+            trace.discard()
+    os.write(2, b"subsume: terminated before the run started\n")
+    os._exit(128 + signal.SIGTERM)
 
 
 @contextlib.contextmanager
-def _sigterm_interrupts() -> Iterator[None]:
+def _sigterm_ends_the_start() -> Iterator[None]:
+    """Until the run's loop has its own handlers, SIGTERM would end the process on the
+    spot and leave a trace's temporary file behind: clean it up, then exit."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -218,6 +229,7 @@ def _sigterm_interrupts() -> Iterator[None]:
     try:
         yield
     finally:
+        _starting_trace.clear()
         signal.signal(signal.SIGTERM, previous)
 
 
@@ -234,6 +246,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # The writer refuses a path that is not a trace before any work is done, and writes
     # beside it until the run starts recording (see TraceWriter).
     trace = TraceWriter(args.trace, force=args.force) if args.trace else None
+    if trace is not None:
+        _starting_trace.append(trace)
     options = {"arena": args.arena, "port": args.port, "baud": args.baud}
     try:
         runtime = build_runtime(

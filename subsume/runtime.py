@@ -127,6 +127,10 @@ class RunResult:
         return out
 
 
+#: No task factory was replaced (the run ended before it began).
+_UNSET: Any = object()
+
+
 def _describe(exc: BaseException) -> str:
     """``Type: message`` (``Type`` alone when there is no message, as for ``sys.exit()``)."""
     text = str(exc)
@@ -201,6 +205,8 @@ class Runtime:
         #: The sensor signals an ``it`` record shows, looked up on the first traced iteration.
         self._traced_signals: list[tuple[str, Signal[Any]]] | None = None
         self._stop = asyncio.Event()
+        #: The behaviours' tasks and every task they started (see _task_factory).
+        self._descendants: set[asyncio.Task[Any]] = set()
         self._stop_reason = "duration"
         self._loop: asyncio.AbstractEventLoop | None = None
         for b in self.behaviours:
@@ -266,6 +272,7 @@ class Runtime:
         wall0 = time.perf_counter()
         t0 = loop.time()
         tasks: list[asyncio.Task[None]] = []
+        previous_factory: Any = _UNSET
         control: asyncio.Task[None] | None = None
         stopper: asyncio.Task[bool] | None = None
         try:
@@ -276,9 +283,13 @@ class Runtime:
             self._write_header()
             if self.trace is not None:
                 self.trace.publish()  # recording has started: the trace takes its path now
+            previous_factory = loop.get_task_factory()
+            loop.set_task_factory(self._task_factory(previous_factory))
             for b in self.behaviours:
                 name = f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
-                tasks.append(loop.create_task(self._supervise(b), name=name))
+                task = loop.create_task(self._supervise(b), name=name)
+                self._descendants.add(task)
+                tasks.append(task)
             control = loop.create_task(self._control(t0, duration_s), name="control")
             stopper = loop.create_task(self._stop.wait(), name="stop")
             self.watchdog.start(loop)
@@ -297,6 +308,8 @@ class Runtime:
                 await self._finish(tasks)  # still watched: a behaviour may hang on cancel
             finally:
                 self.watchdog.stop()
+                if previous_factory is not _UNSET:
+                    loop.set_task_factory(previous_factory)
             try:
                 await self.backend.close()
             finally:
@@ -322,10 +335,32 @@ class Runtime:
         state = MotorState(self.motor.iteration, 0.0, 0.0, "stop", None, False, False)
         self.bus["motor"].publish(state, loop.time())
 
+    def _task_factory(self, previous: Any) -> Any:
+        """A task factory that notes every task a behaviour's task starts (and theirs), so
+        that none outlives the run: they are cancelled with the behaviours at the end."""
+        descendants = self._descendants
+
+        def factory(loop: asyncio.AbstractEventLoop, coro: Any, **kwargs: Any) -> Any:
+            if previous is None:
+                task = asyncio.Task(coro, loop=loop, **kwargs)
+            else:
+                task = previous(loop, coro, **kwargs)
+            if asyncio.current_task(loop) in descendants:
+                descendants.add(task)
+                task.add_done_callback(descendants.discard)
+            return task
+
+        return factory
+
     async def _finish(self, tasks: list[asyncio.Task[None]]) -> None:
-        for t in tasks:
+        children = [t for t in self._descendants if t not in tasks and not t.done()]
+        for t in (*tasks, *children):
             t.cancel()
-        pending = await wait_bounded(tasks, CANCEL_GRACE_S)
+        pending = await wait_bounded([*tasks, *children], CANCEL_GRACE_S)
+        for child in children:
+            if child in pending:
+                abandon(child)  # a task a behaviour started that ignores cancellation too
+        self._descendants.clear()
         # One task per behaviour, in order; none when the backend failed to open.
         for task, b in zip(tasks, self.behaviours[: len(tasks)], strict=True):
             if task in pending:

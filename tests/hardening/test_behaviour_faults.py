@@ -638,3 +638,47 @@ def test_the_trace_writes_a_non_finite_number_as_null(tmp_path: Path) -> None:
     assert (tmp_path / "t.jsonl").read_text() == (
         '{"proposals":{"b":[null,null]},"t":0.0,"type":"it"}\n'
     )
+
+
+# Tasks a behaviour starts --------------------------------------------------------------------
+
+
+@register("t_fault_starts_children")
+class StartsChildren(_Fault):
+    """Starts a helper task (which starts one of its own) and keeps no handle on them."""
+
+    async def run(self) -> None:
+        self.propose("spin_left")
+        self.children_cancelled = 0
+
+        async def helper(depth: int) -> None:
+            if depth:
+                asyncio.get_running_loop().create_task(helper(depth - 1))
+            try:
+                while True:
+                    await asyncio.sleep(0.1)
+            except asyncio.CancelledError:
+                self.children_cancelled += 1
+                raise
+
+        self.helper = asyncio.ensure_future(helper(1))  # the runtime holds no handle on it
+        await self.idle()
+
+
+def test_tasks_a_behaviour_starts_end_with_it(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("parent", "t_fault_starts_children", 20))
+    backend = FakeBackend()
+    runtime = Runtime(cfg, backend)
+    caplog.set_level(logging.ERROR, logger="asyncio")
+    loop = VirtualTimeLoop()
+    try:
+        result = loop.run_until_complete(runtime.run(2.0))
+        left = [t for t in asyncio.all_tasks(loop) if not t.done()]
+    finally:
+        loop.close()
+    assert result.failures == {}
+    assert left == []  # before: two helpers still pending ("Task was destroyed but ...")
+    assert behaviour(runtime, "parent").children_cancelled == 2  # type: ignore[attr-defined]
+    assert loop.get_task_factory() is None
