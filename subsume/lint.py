@@ -74,6 +74,10 @@ def _types(config: RobotConfig) -> dict[int, type[Behaviour]]:
     return types
 
 
+#: How many of the layers below an always-active one a warning names.
+NAMED_LAYERS = 5
+
+
 def _enabled(config: RobotConfig) -> list[tuple[int, BehaviourConfig]]:
     return [(i, bc) for i, bc in enumerate(config.behaviours) if bc.enabled]
 
@@ -83,17 +87,21 @@ def _unreachable_layers(
 ) -> list[tuple[Loc, str]]:
     problems: list[tuple[Loc, str]] = []
     enabled = _enabled(config)
+    # Highest first, once: the layers below one are then a suffix (a stack of 5000 layers
+    # used to sort 5000 times and name every layer below in every warning).
+    ranked = sorted((other for _, other in enabled), key=lambda other: -other.priority)
+    position = {id(other): n for n, other in enumerate(ranked)}
     for i, bc in enabled:
         cls = types.get(i)
         if cls is None or not cls.ALWAYS_ACTIVE:
             continue
-        below = sorted(
-            (other for _, other in enabled if other.priority < bc.priority),
-            key=lambda other: -other.priority,
-        )
-        if below:
-            names = ", ".join(f"'{other.name}'" for other in below)
-            layers = "layer" if len(below) == 1 else "layers"
+        first = position[id(bc)] + 1  # priorities are unique: all after it are below it
+        count = len(ranked) - first
+        if count:
+            names = ", ".join(f"'{o.name}'" for o in ranked[first : first + NAMED_LAYERS])
+            if count > NAMED_LAYERS:
+                names += f" and {count - NAMED_LAYERS} more"
+            layers = "layer" if count == 1 else "layers"
             problems.append(
                 (
                     ("behaviours", i, "priority"),

@@ -88,13 +88,24 @@ class AnimationInfo:
     size: tuple[int, int]
 
 
+#: The most frames one animation may have: 1000 s of GIF at 10 fps, about 1.5 GB of RGBA
+#: frames at the default size before palette compression.
+MAX_FRAMES = 10_000
+
+
 def frame_times(start_s: float, end_s: float, speed: float, fps: float) -> list[float]:
     """The run time shown in each frame: ``round((end - start) / speed * fps)`` frames."""
     if not (speed > 0 and math.isfinite(speed)) or not (fps > 0 and math.isfinite(fps)):
         raise UsageError(f"speed and fps must be > 0 (got speed {speed:g}, fps {fps:g})")
     if not end_s > start_s:
         raise UsageError(f"the time range is empty: start {start_s:g} s, end {end_s:g} s")
-    count = max(1, round((end_s - start_s) / speed * fps))
+    frames = (end_s - start_s) / speed * fps
+    if not frames <= MAX_FRAMES:
+        raise UsageError(
+            f"that is {frames:.3g} frames, more than {MAX_FRAMES:,} (a GIF holds them all in"
+            " memory): raise --speed, lower --fps, or narrow --start/--end"
+        )
+    count = max(1, round(frames))
     step = speed / fps
     return [start_s + j * step for j in range(count)]
 

@@ -9,7 +9,7 @@ from conftest import REPO
 
 from subsume.cli import main
 from subsume.config.files import validate_robot
-from subsume.config.loader import parse_document
+from subsume.config.loader import parse_document, read_document
 from subsume.lint import lint, lint_problems
 
 #: A valid robot whose stack lints clean; the tests below change one thing each.
@@ -206,3 +206,16 @@ def test_check_strict_passes_a_clean_robot(
     path.write_text(CLEAN)
     assert main(["check", "--strict", str(path)]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_a_warning_names_a_few_of_the_layers_below_and_counts_the_rest(tmp_path: Path) -> None:
+    text = (REPO / "robots" / "robot4.yaml").read_text()
+    extra = "".join(
+        f"  - {{name: rw{i}, type: random_walk, priority: {100 + i}}}\n" for i in range(30)
+    )
+    path = tmp_path / "tall.yaml"
+    path.write_text(text.replace("behaviours:\n", "behaviours:\n" + extra, 1))
+    doc = read_document(path)
+    warnings = lint(validate_robot(doc), doc)
+    top = next(w for w in warnings if "'rw29' (random_walk)" in w)
+    assert "('rw28', 'rw27', 'rw26', 'rw25', 'rw24' and 28 more)" in top

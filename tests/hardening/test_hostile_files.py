@@ -371,3 +371,19 @@ def test_terminal_escapes_in_names_are_printed_escaped_by_check_and_explain(
     assert f"arena 'a{shown}'" in out
     assert f"x{shown}: unknown key" in err
     assert f"r4{shown}" in out
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("option", [["--fps", "1e9"], ["--speed", "1e-9"]])
+def test_an_animation_of_absurdly_many_frames_is_refused_before_any_is_drawn(
+    option: list[str], good_trace: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from subsume.observe.animate import MAX_FRAMES
+
+    trace = tmp_path / "t.jsonl"
+    trace.write_text("\n".join(good_trace) + "\n")
+    out = tmp_path / "a.gif"
+    assert main(["animate", str(trace), "-o", str(out), *option]) == 2
+    err = capsys.readouterr().err
+    assert f"frames, more than {MAX_FRAMES:,}" in err
+    assert not out.exists()
