@@ -34,6 +34,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "subsume.observe.view",
     "subsume.batch.commands",
     "subsume.observe.commands",
+    "subsume.observe.compare",
     "subsume.config.commands",
 )
 #: Optional dependencies by top-level module, and the extra that installs each.
@@ -46,6 +47,8 @@ OPTIONAL_MODULES = {
     "dask": "cluster",
     "distributed": "cluster",
     "pyarrow": "cluster",
+    "rerun": "rerun",
+    "foxglove": "mcap",
 }
 
 
@@ -70,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("check", help="validate robot and arena files")
     p.add_argument("files", nargs="+", type=Path)
     p.add_argument("--strict", action="store_true", help="treat lint warnings as errors")
+    p.add_argument(
+        "--trace", type=Path, help="also lint a run of the robot: warn about chatter in it"
+    )
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("schema", help="print the JSON Schema of robot (or arena) files")
@@ -94,7 +100,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--live", action="store_true", help="live terminal view (implies --realtime)")
     p.add_argument(
+        "--watch",
+        action="store_true",
+        help="reload the robot file when it changes (with --realtime, --live or hardware)",
+    )
+    p.add_argument(
         "--plot", type=Path, metavar="FILE", help="after the run, draw it (needs --trace)"
+    )
+    p.add_argument(
+        "--rerun",
+        nargs="+",
+        metavar="MODE",
+        help="stream the run to Rerun: 'spawn' a viewer, 'save FILE.rrd', or 'connect [ADDR]'"
+        " (needs the 'rerun' extra)",
     )
     p.add_argument("--port", help="serial port (serial backend)")
     p.add_argument("--baud", type=int, help="serial baud rate (serial backend)")
@@ -119,7 +137,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     from subsume.config.files import file_kind, validate_arena, validate_robot
     from subsume.config.loader import read_document
     from subsume.errors import ConfigError
-    from subsume.lint import lint
+    from subsume.lint import lint, lint_trace
 
     status = 0
     for path in args.files:
@@ -129,6 +147,8 @@ def cmd_check(args: argparse.Namespace) -> int:
             if kind == "robot":
                 robot = validate_robot(doc)
                 warnings = lint(robot, doc)
+                if args.trace is not None:
+                    warnings.extend(lint_trace(robot, doc, args.trace))
                 for warning in warnings:
                     print(printable(str(warning)), file=sys.stderr)
                 if warnings and args.strict:
@@ -164,9 +184,14 @@ def _robot_summary(cfg: Any) -> str:
         f"{n}x{getattr(s, 'count', 1)}" if getattr(s, "count", 1) > 1 else n
         for n, s in cfg.sensors.items()
     )
+    # Wires and the trigger only when used, so a strict-priority robot's line stays as it was.
+    verbs = {"suppress": "suppresses", "inhibit": "inhibits"}
+    wires = "".join(f"; {w.spec.by} {verbs[w.kind]} {w.spec.of}" for w in cfg.wires)
+    trigger = "" if cfg.motor.trigger == "periodic" else f" ({cfg.motor.trigger})"
     return (
         f"robot '{cfg.robot}': {len(layers)} behaviours: {stack}; sensors: {sensors or 'none'};"
-        f" {len(cfg.motor.moves)} moves at {cfg.motor.rate_hz:g} Hz; backend {cfg.backend.type}"
+        f" {len(cfg.motor.moves)} moves at {cfg.motor.rate_hz:g} Hz{trigger};"
+        f" backend {cfg.backend.type}{wires}"
     )
 
 
@@ -240,6 +265,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.plot is not None and not args.trace:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
     config = load_robot(args.config)
+    if args.rerun:
+        from subsume.observe.export_rerun import rerun_mode
+
+        rerun_mode(args.rerun)  # a mistake is reported before anything is opened
+    from subsume.api import backend_config
+
+    hardware = not backend_config(config, args.backend).virtual_time
+    if args.watch and not (args.realtime or args.live or hardware):
+        raise UsageError(
+            "--watch follows edits while the robot runs: add --realtime (a simulation runs"
+            " faster than anyone can edit)"
+        )
     duration = args.duration if args.duration is not None else 300.0
     from subsume.trace import TraceWriter
 
@@ -262,6 +299,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if trace is not None:
             trace.discard()
         raise
+    if args.watch:
+        runtime.follow(args.config)
 
     live = None
     if args.live:
@@ -269,6 +308,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         live = LiveView(duration_s=duration)
         runtime.on_iteration = live.update
+    rerun = None
+    if args.rerun:
+        from subsume.observe.export_rerun import LiveRerun, open_recording
+
+        rerun = LiveRerun(open_recording(args.rerun))
+        runtime.on_iteration = _chain(runtime.on_iteration, rerun.update)
     try:
         result = _run_runtime(
             runtime,
@@ -280,6 +325,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     finally:
         if live is not None:
             live.close()
+        if rerun is not None:
+            rerun.close()
     if args.plot is not None:
         from subsume.observe.plot import plot_trace
 
@@ -302,7 +349,7 @@ def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: boo
     asyncio.set_event_loop(loop)
     bar = _Progress(duration) if progress and sys.stderr.isatty() else None
     if bar is not None:
-        runtime.on_iteration = bar.update
+        runtime.on_iteration = _chain(runtime.on_iteration, bar.update)
     try:
         _install_signal_handlers(loop, runtime.request_stop)
         main = loop.create_task(runtime.run(duration), name="run")
@@ -322,6 +369,18 @@ def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: boo
             bar.close()
         asyncio.set_event_loop(None)
         loop.close()
+
+
+def _chain(first: Callable[..., None] | None, then: Callable[..., None]) -> Callable[..., None]:
+    """One ``on_iteration`` hook that calls ``first`` (if any), then ``then``."""
+    if first is None:
+        return then
+
+    def both(runtime: Any, state: Any) -> None:
+        first(runtime, state)
+        then(runtime, state)
+
+    return both
 
 
 class _Progress:
@@ -374,15 +433,9 @@ def _human_summary(out: dict[str, Any]) -> str:
 
 
 def _metric(name: str, value: Any) -> str:
-    if isinstance(value, bool):
-        shown = "yes" if value else "no"
-    elif value is None:
-        shown = "-"
-    elif isinstance(value, float):
-        shown = f"{value:.3g}"
-    else:
-        shown = str(value)
-    return f"{name.replace('_', ' ')} {shown}"
+    from subsume.missions.base import format_metric
+
+    return format_metric(name, value)
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:

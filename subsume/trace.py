@@ -21,7 +21,7 @@ import orjson
 
 from subsume.errors import TraceError
 
-__all__ = ["TRACE_FORMAT", "TraceWriter", "check_trace_target", "read_trace"]
+__all__ = ["TRACE_FORMAT", "TraceWriter", "check_trace_target", "config_digest", "read_trace"]
 
 TRACE_FORMAT = "subsume-trace/1"
 
@@ -89,6 +89,18 @@ def _encode_fast(record: dict[str, Any], nones: int) -> bytes:
     return data
 
 
+def config_digest(config: dict[str, Any]) -> str:
+    """SHA-256 of a validated robot config as JSON (the header's ``config_sha256``).
+
+    Keys are sorted, so the digest names the configuration, not the order of the file:
+
+    >>> config_digest({"b": 1, "a": [0.5]}) == config_digest({"a": [0.5], "b": 1})
+    True
+    """
+    text = json.dumps(config, separators=(",", ":"), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def _round(value: Any) -> Any:
     cls = type(value)
     if cls is float:
@@ -145,11 +157,25 @@ class TraceWriter:
         except OSError as exc:
             raise TraceError(f"{self.path}: cannot write the trace here ({exc.strerror})") from None
         self._file: IO[bytes] | None = os.fdopen(fd, "wb")
-        self._published = False
         self._hash = hashlib.sha256()
         self._pending: list[bytes] = []
         self._motor_rounded: dict[tuple[float, float], list[float]] = {}
+        self._published = False
         self.lines = 0
+
+    @property
+    def published(self) -> bool:
+        """True once the trace is at :attr:`path` (see :meth:`publish`)."""
+        return self._published
+
+    def publish(self) -> None:
+        """Move the trace into place at :attr:`path`; later lines go on to the same file."""
+        if self._published or self._file is None:
+            return
+        self._flush_pending()
+        self._file.flush()
+        os.replace(self._tmp, self.path)
+        self._published = True
 
     def write(self, record: dict[str, Any], *, exact: bool = False) -> None:
         """Append one record; ``exact`` keeps floats unrounded (for the header)."""
@@ -235,20 +261,6 @@ class TraceWriter:
         if self._file is not None:
             self._file.write(chunk)
         self._hash.update(chunk)
-
-    @property
-    def published(self) -> bool:
-        """True once the trace is at :attr:`path` (see :meth:`publish`)."""
-        return self._published
-
-    def publish(self) -> None:
-        """Move the trace into place at :attr:`path`; later lines go on to the same file."""
-        if self._published or self._file is None:
-            return
-        self._flush_pending()
-        self._file.flush()
-        os.replace(self._tmp, self.path)
-        self._published = True
 
     def close(self) -> None:
         """Write what is pending and close; a trace not yet published is published now."""

@@ -5,7 +5,6 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-from conftest import REPO
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -17,8 +16,10 @@ from subsume.trace import TraceWriter
 from subsume.vtime import run_virtual
 
 #: sha256 of every line after the header (the header names library versions) of the run
-#: below, as the stdlib writer and the clock of before public extension points wrote it.
-GOLDEN_BODY_SHA256 = "eeaff6c55c1adc0bed94d5c168334bc3903b211e56b584936f92ae9a100cb4c9"
+#: below. Recorded when the plug-in layer and robot4's direction-aware slip recovery landed
+#: (event data changed); every line of it re-encodes to the same bytes with the stdlib's
+#: json.dumps (the writer's promise, see the tests below).
+GOLDEN_BODY_SHA256 = "65401b9e4957febe1973462cedb230b7f45867e58359c343f96298c932266ddf"
 
 
 def _light(t: float) -> tuple[float, ...]:
@@ -39,7 +40,7 @@ def _encoder(t: float) -> int:
 
 
 def _config() -> RobotConfig:
-    data = load_robot(REPO / "robots" / "robot4.yaml").model_dump()
+    data = load_robot(Path(__file__).with_name("robot4_frozen.yaml")).model_dump()
     data["backend"] = {"type": "fake"}
     return RobotConfig.model_validate(data)
 
@@ -106,7 +107,9 @@ def test_an_iteration_record_has_the_bytes_of_the_generic_writer(
     winner: str | None,
     motor: tuple[float, float],
 ) -> None:
-    fast, generic = TraceWriter(tmp_path / "fast.jsonl"), TraceWriter(tmp_path / "gen.jsonl")
+    # hypothesis runs this many times in one tmp_path: each run replaces the last (force).
+    fast = TraceWriter(tmp_path / "fast.jsonl", force=True)
+    generic = TraceWriter(tmp_path / "gen.jsonl", force=True)
     fast.write_iteration(
         7,
         t,

@@ -34,6 +34,7 @@ EXAMPLES = REPO / "examples"
 SPIRAL = EXAMPLES / "02_custom_behaviour"
 WIGGLE = EXAMPLES / "03_thirdparty_package"
 BEACON = EXAMPLES / "04_sensor_plugin"
+BROOKS = EXAMPLES / "05_brooks_network"
 
 
 def run_script(script: Path, *args: str) -> str:
@@ -211,6 +212,30 @@ def test_04_script_and_checker_load_the_plug_ins_by_entry_point(
     assert "replayed: 600 iterations, stopped by finished" in out
     assert main(["check", "--strict", str(BEACON / "robot.yaml")]) == 0
     assert "home(20)" in capsys.readouterr().out
+
+
+# 05 ---------------------------------------------------------------------------------------------
+
+
+def test_05_runs_brooks_network_in_the_simulator_and_draws_it(tmp_path: Path) -> None:
+    net = tmp_path / "net.svg"
+    out = run_script(BROOKS / "brooks.py", "--seed", "0", "--duration", "60", "--graph", str(net))
+    assert out.startswith("brooks, seed 0: 60 s simulated\n")
+    assert "wire: avoid suppresses runaway (hold 0.5 s)" in out
+    assert "wire: collide inhibits wander (hold 0.3 s)" in out
+    assert "contacts: bucket_contact 0," in out
+    assert b"<svg" in net.read_bytes()[:400]
+
+
+def test_05_robot_file_checks_clean_and_runs_wired(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check", "--strict", str(BROOKS / "brooks.yaml")]) == 0
+    assert "runaway(30) > avoid(20) > wander(10) > collide(5)" in capsys.readouterr().out
+    robot = load_robot(BROOKS / "brooks.yaml")
+    arena = load_arena(REPO / "sims" / "open.yaml")
+    runtime = Runtime(robot, SimBackend(robot, arena, seed=1), seed=1)
+    result = run_virtual(runtime.run(120.0))
+    assert result.wins["avoid"] > 0 and result.wins["wander"] > result.wins["avoid"]
+    assert result.count("bucket_contact") == 0
 
 
 def test_every_example_folder_is_numbered_and_has_a_readme_a_script_and_its_yaml() -> None:
