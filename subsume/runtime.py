@@ -130,6 +130,10 @@ class RunResult:
         return out
 
 
+#: No task factory was replaced (the run ended before it began).
+_UNSET: Any = object()
+
+
 def _describe(exc: BaseException) -> str:
     """``Type: message`` (``Type`` alone when there is no message, as for ``sys.exit()``)."""
     text = str(exc)
@@ -210,7 +214,7 @@ class Runtime:
         self._staged: tuple[RobotConfig, str] | None = None
         self._tasks: dict[str, asyncio.Task[None]] = {}
         self._all_tasks: list[asyncio.Task[None]] = []
-        self.motor = MotorControl(config.motor)
+        self.motor = MotorControl(config.motor, on_bad_powers=self._bad_powers)
         #: The first MAX_KEPT_EVENTS events, the latest few, and a count of every kind.
         self.events: list[BackendEvent] = []
         self.recent_events: deque[BackendEvent] = deque(maxlen=RECENT_EVENTS)
@@ -222,6 +226,8 @@ class Runtime:
         #: The sensor signals an ``it`` record shows, looked up on the first traced iteration.
         self._traced_signals: list[tuple[str, Signal[Any]]] | None = None
         self._stop = asyncio.Event()
+        #: The behaviours' tasks and every task they started (see _task_factory).
+        self._descendants: set[asyncio.Task[Any]] = set()
         self._stop_reason = "duration"
         self._loop: asyncio.AbstractEventLoop | None = None
         for b in self.behaviours:
@@ -489,6 +495,7 @@ class Runtime:
         wall0 = time.perf_counter()
         t0 = loop.time()
         tasks: list[asyncio.Task[None]] = []
+        previous_factory: Any = _UNSET
         control: asyncio.Task[None] | None = None
         stopper: asyncio.Task[bool] | None = None
         try:
@@ -499,9 +506,12 @@ class Runtime:
             self._write_header()
             if self.trace is not None:
                 self.trace.publish()  # recording has started: the trace takes its path now
+            previous_factory = loop.get_task_factory()
+            loop.set_task_factory(self._task_factory(previous_factory))
             for b in self.behaviours:
                 name = f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
                 tasks.append(loop.create_task(self._supervise(b), name=name))
+                self._descendants.add(tasks[-1])
                 self._tasks[b.name] = tasks[-1]
             self._all_tasks = tasks  # a reload adds the tasks of the layers it starts
             if self.watch is not None:
@@ -526,6 +536,8 @@ class Runtime:
                 await self._finish(tasks)  # still watched: a behaviour may hang on cancel
             finally:
                 self.watchdog.stop()
+                if previous_factory is not _UNSET:
+                    loop.set_task_factory(previous_factory)
             try:
                 await self.backend.close()
             finally:
@@ -551,10 +563,35 @@ class Runtime:
         state = MotorState(self.motor.iteration, 0.0, 0.0, "stop", None, False, False)
         self.bus["motor"].publish(state, loop.time())
 
+    def _task_factory(self, previous: Any) -> Any:
+        """A task factory that notes every task a behaviour's task starts (and theirs), so
+        that none outlives the run: they are cancelled with the behaviours at the end."""
+        descendants = self._descendants
+
+        def factory(loop: asyncio.AbstractEventLoop, coro: Any, **kwargs: Any) -> Any:
+            if previous is None:
+                task = asyncio.Task(coro, loop=loop, **kwargs)
+            else:
+                task = previous(loop, coro, **kwargs)
+            # A behaviour's own task (those a hot reload starts too), or one it started.
+            name = kwargs.get("name")
+            root = isinstance(name, str) and name.startswith(BEHAVIOUR_TASK_PREFIX)
+            if root or asyncio.current_task(loop) in descendants:
+                descendants.add(task)
+                task.add_done_callback(descendants.discard)
+            return task
+
+        return factory
+
     async def _finish(self, tasks: list[asyncio.Task[None]]) -> None:
-        for t in tasks:
+        children = [t for t in self._descendants if t not in tasks and not t.done()]
+        for t in (*tasks, *children):
             t.cancel()
-        pending = await wait_bounded(tasks, CANCEL_GRACE_S)
+        pending = await wait_bounded([*tasks, *children], CANCEL_GRACE_S)
+        for child in children:
+            if child in pending:
+                abandon(child)  # a task a behaviour started that ignores cancellation too
+        self._descendants.clear()
         by_task = {name: b for b in self.behaviours for name in (BEHAVIOUR_TASK_PREFIX + b.name,)}
         for task in tasks:
             if task in pending:
@@ -597,6 +634,12 @@ class Runtime:
                 b.teardown()
             except BaseException as exc:
                 log.error("behaviour '%s' teardown failed: %s", b.name, _describe(exc))
+
+    def _bad_powers(self, b: Behaviour, powers: tuple[float, float]) -> None:
+        # Powers set around propose(): never sent; the behaviour leaves arbitration.
+        b.release()
+        self.arbiter.remove(b)
+        self._failed(b, f"CommandError: powers {powers!r} are not two numbers in [-1, 1]")
 
     def _failed(self, b: Behaviour, failure: str, report: FailureReport | None = None) -> None:
         """Mark ``b`` failed: logged, recorded as a ``behaviour_failed`` event.

@@ -29,13 +29,33 @@ TRACE_FORMAT = "subsume-trace/1"
 #: The stdlib encoder that defines a trace's bytes: ``json.dumps(..., separators=(",", ":"),
 #: sort_keys=True)``, built once (``dumps`` with such arguments builds one per call). The
 #: records are trees built here and in the runtime, never cyclic: no cycle check.
-_encode = json.JSONEncoder(separators=(",", ":"), sort_keys=True, check_circular=False).encode
+_encode_strict = json.JSONEncoder(
+    separators=(",", ":"), sort_keys=True, check_circular=False, allow_nan=False
+).encode
 #: orjson writes an ``it`` record about 10x faster than the stdlib (float formatting is most
 #: of a traced iteration's cost); these make its output the stdlib's, byte for byte.
 _ORJSON_OPTIONS = orjson.OPT_SORT_KEYS
 #: Lines kept in memory before they go to the file (and the digest) in one write: one
 #: ``write`` and one ``sha256.update`` per batch instead of per line. About 30 KiB of robot4.
 _BATCH_LINES = 100
+
+
+def _encode(record: dict[str, Any]) -> str:
+    try:
+        return _encode_strict(record)
+    except ValueError:
+        # NaN or infinity somewhere (a value a behaviour set by hand): not JSON, so null.
+        return _encode_strict(_finite(record))
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, tuple | list):
+        return [_finite(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    return value
 
 
 def _encode_bytes(record: dict[str, Any]) -> bytes:
@@ -84,11 +104,12 @@ def config_digest(config: dict[str, Any]) -> str:
 def _round(value: Any) -> Any:
     cls = type(value)
     if cls is float:
-        return round(value, 5)
+        return round(value, 5) if math.isfinite(value) else None
     if cls is str or cls is int or cls is bool or value is None:
         return value
     if isinstance(value, float):
-        return round(value, 5)
+        # NaN and infinity are not JSON: a value a behaviour set by hand is written as null.
+        return round(value, 5) if math.isfinite(value) else None
     if isinstance(value, tuple | list):
         return [_round(v) for v in value]
     if isinstance(value, dict):
@@ -242,7 +263,7 @@ class TraceWriter:
         self._hash.update(chunk)
 
     def close(self) -> None:
-        """Flush and close; a trace not yet published is published now."""
+        """Write what is pending and close; a trace not yet published is published now."""
         if self._file is not None:
             self._flush_pending()
             self._file.flush()
@@ -253,6 +274,7 @@ class TraceWriter:
     def discard(self) -> None:
         """Close and remove a trace that was never published: :attr:`path` stays untouched."""
         if self._file is not None:
+            self._pending.clear()
             self._file.close()
             self._file = None
         if not self._published:
@@ -292,15 +314,19 @@ def check_trace_target(path: Path, *, force: bool = False) -> None:
 
 
 def _starts_with_header(path: Path) -> bool:
+    """True when the first line is a trace record: a header, or (for a file another
+    writer of this module left headerless) any record type a trace holds."""
     try:
         with path.open("rb") as f:
             first = f.readline(HEADER_PROBE_BYTES)
         rec = json.loads(first)
     except (OSError, ValueError, RecursionError):
         return False
-    return (
-        isinstance(rec, dict) and rec.get("type") == "header" and rec.get("format") == TRACE_FORMAT
-    )
+    if not isinstance(rec, dict):
+        return False
+    if rec.get("type") == "header":
+        return rec.get("format") == TRACE_FORMAT
+    return rec.get("type") in ("it", "event", "end")
 
 
 def _not_finite(name: str) -> Any:

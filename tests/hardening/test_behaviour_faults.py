@@ -418,27 +418,55 @@ def test_the_previous_sigusr1_handler_is_back_after_a_run() -> None:
         signal.signal(signal.SIGUSR1, before)
 
 
-def test_off_the_main_thread_the_watchdog_stays_out_of_the_way() -> None:
+def _in_a_thread(work: Callable[[], object]) -> object:
     outcome: list[object] = []
 
-    def run_in_thread() -> None:
+    def run() -> None:
         try:
-            loop = VirtualTimeLoop()
-            try:
-                outcome.append(Watchdog().start(loop))
-            finally:
-                loop.close()
-            runtime = Runtime(stack(), FakeBackend())
-            outcome.append(run_virtual(runtime.run(1.0)).iterations)
-        except BaseException as exc:  # reported to the test below
+            outcome.append(work())
+        except BaseException as exc:  # reported to the test
             outcome.append(exc)
 
-    before = signal.getsignal(signal.SIGUSR1)
-    thread = threading.Thread(target=run_in_thread)
+    thread = threading.Thread(target=run)
     thread.start()
-    thread.join(timeout=20)
-    assert outcome == [False, 20]
+    thread.join(timeout=HANG_BOUND_S + 10)
+    assert outcome, "the thread did not finish"
+    return outcome[0]
+
+
+def test_off_the_main_thread_the_watchdog_leaves_sigusr1_alone() -> None:
+    def work() -> object:
+        loop = VirtualTimeLoop()
+        try:
+            dog = Watchdog()
+            started = dog.start(loop)
+            dog.stop()
+        finally:
+            loop.close()
+        runtime = Runtime(stack(), FakeBackend())
+        return started, run_virtual(runtime.run(1.0)).iterations
+
+    before = signal.getsignal(signal.SIGUSR1)
+    assert _in_a_thread(work) == (True, 20)
     assert signal.getsignal(signal.SIGUSR1) is before
+
+
+@pytest.mark.timeout(60)
+def test_a_behaviour_that_hangs_off_the_main_thread_is_failed_too(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    # As in a Dask worker, which runs each episode on a thread of its own.
+    cfg = stack(layer("bad", "t_fault_hangs", 20, at_s=1.0))
+
+    def work() -> object:
+        runtime = Runtime(cfg, FakeBackend())
+        return run_virtual(runtime.run(3.0)), runtime
+
+    result, runtime = _in_a_thread(work)  # type: ignore[misc]
+    assert result.failures == {"bad": "BehaviourHang: hung: no await for 1 s"}
+    assert result.iterations == 60
+    [interrupted] = behaviour(runtime, "bad").interrupted_after_s  # type: ignore[attr-defined]
+    assert interrupted >= 1.0 and interrupted < HANG_BOUND_S
 
 
 # Base exceptions ----------------------------------------------------------------------------
@@ -579,3 +607,79 @@ def test_a_behaviour_that_ignores_cancellation_does_not_hang_a_real_time_run() -
         loop.close()
     assert result.failures == {"deaf": "ignored cancellation: still running 0.5 s later"}
     assert backend.last_motors == (0.0, 0.0)
+
+
+@register("t_fault_sets_powers")
+class SetsPowers(_Fault):
+    """Goes around propose(): sets its powers (and its proposal) to NaN by hand."""
+
+    async def run(self) -> None:
+        self.propose("spin_left")
+        await asyncio.sleep(self.p.at_s)
+        self._powers = (math.nan, 0.5)
+        self.proposal = (math.nan, 0.5)
+        await self.idle()
+
+
+def test_powers_set_by_hand_never_reach_the_motors_or_break_the_trace(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("bad", "t_fault_sets_powers", 20, at_s=1.0))
+    result, backend, runtime, records = run_traced(cfg, 3.0, tmp_path)
+    error = assert_failed_alone("bad", result, backend, runtime, records, caplog, after_s=2.0)
+    assert error == "CommandError: powers (nan, 0.5) are not two numbers in [-1, 1]"
+    # read_trace (in run_traced) refuses NaN: the whole trace is valid JSON.
+    assert all(r["motor"] != [None, 0.5] for r in records if r["type"] == "it")
+
+
+def test_the_trace_writes_a_non_finite_number_as_null(tmp_path: Path) -> None:
+    writer = TraceWriter(tmp_path / "t.jsonl")
+    writer.write({"type": "it", "t": 0.0, "proposals": {"b": [math.nan, math.inf]}})
+    writer.close()
+    assert (tmp_path / "t.jsonl").read_text() == (
+        '{"proposals":{"b":[null,null]},"t":0.0,"type":"it"}\n'
+    )
+
+
+# Tasks a behaviour starts --------------------------------------------------------------------
+
+
+@register("t_fault_starts_children")
+class StartsChildren(_Fault):
+    """Starts a helper task (which starts one of its own) and keeps no handle on them."""
+
+    async def run(self) -> None:
+        self.propose("spin_left")
+        self.children_cancelled = 0
+
+        async def helper(depth: int) -> None:
+            if depth:
+                asyncio.get_running_loop().create_task(helper(depth - 1))
+            try:
+                while True:
+                    await asyncio.sleep(0.1)
+            except asyncio.CancelledError:
+                self.children_cancelled += 1
+                raise
+
+        self.helper = asyncio.ensure_future(helper(1))  # the runtime holds no handle on it
+        await self.idle()
+
+
+def test_tasks_a_behaviour_starts_end_with_it(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("parent", "t_fault_starts_children", 20))
+    backend = FakeBackend()
+    runtime = Runtime(cfg, backend)
+    caplog.set_level(logging.ERROR, logger="asyncio")
+    loop = VirtualTimeLoop()
+    try:
+        result = loop.run_until_complete(runtime.run(2.0))
+        left = [t for t in asyncio.all_tasks(loop) if not t.done()]
+    finally:
+        loop.close()
+    assert result.failures == {}
+    assert left == []  # before: two helpers still pending ("Task was destroyed but ...")
+    assert behaviour(runtime, "parent").children_cancelled == 2  # type: ignore[attr-defined]
+    assert loop.get_task_factory() is None
