@@ -64,7 +64,7 @@ class MotorControl:
             self._streak += 1
         else:
             self._owner, self._streak = winner, 1
-        left, right = winner.powers
+        left, right = winner._powers  # checked by propose(); the property costs a call
         proposal = winner.proposal
         move = proposal if isinstance(proposal, str) else "powers"
         driving = left > 0.0 and right > 0.0

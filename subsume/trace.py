@@ -38,32 +38,6 @@ def _encode_bytes(record: dict[str, Any]) -> bytes:
     return _encode(record).encode("ascii")
 
 
-def _encode_fast(record: dict[str, Any], nones: int) -> bytes:
-    """``_encode(record)`` through orjson, for a record of rounded floats with ``nones`` Nones.
-
-    Where the two differ: orjson writes a non-finite float as ``null`` (the stdlib as
-    ``Infinity``/``NaN``), non-ASCII and DEL unescaped (the stdlib escapes them), the
-    rounded floats k * 1e-5 (k in 1..9) as ``0.00003`` (the stdlib as ``3e-05``), and
-    refuses integers beyond 64 bits and float subclasses. So its line is used only when it
-    is printable ASCII without escapes, has exactly the ``null``s the record's Nones account
-    for, and no ``0.0000``; any other record (a few in a long robot4 run) goes through the
-    stdlib encoder.
-    """
-    try:
-        data = orjson.dumps(record, option=_ORJSON_OPTIONS)
-    except TypeError:
-        return _encode_bytes(record)
-    if (
-        not data.isascii()
-        or b"\\" in data
-        or b"\x7f" in data
-        or b"0.0000" in data
-        or data.count(b"null") != nones
-    ):
-        return _encode_bytes(record)
-    return data
-
-
 def _round(value: Any) -> Any:
     cls = type(value)
     if cls is float:
@@ -109,7 +83,6 @@ class TraceWriter:
         self._file: IO[bytes] | None = self.path.open("wb")
         self._hash = hashlib.sha256()
         self._pending: list[bytes] = []
-        self._motor_rounded: dict[tuple[float, float], list[float]] = {}
         self.lines = 0
 
     def write(self, record: dict[str, Any], *, exact: bool = False) -> None:
@@ -162,7 +135,7 @@ class TraceWriter:
         record = {
             "gated": gated,
             "k": k,
-            "motor": self._motor(motor),
+            "motor": [round(motor[0], 5), round(motor[1], 5)],
             "move": move,
             "pose": None if pose is None else [round(x, 5) for x in pose],
             "proposals": props,
@@ -171,14 +144,32 @@ class TraceWriter:
             "type": "it",
             "winner": winner,
         }
-        self._append(_encode_fast(record, nones))
-
-    def _motor(self, motor: tuple[float, float]) -> list[float]:
-        # A run sends a handful of distinct power pairs (its moves): round each pair once.
-        rounded = self._motor_rounded.get(motor)
-        if rounded is None:
-            rounded = self._motor_rounded[motor] = [round(motor[0], 5), round(motor[1], 5)]
-        return rounded
+        # orjson where its bytes are the stdlib's: it writes a non-finite float as ``null``
+        # (the stdlib ``Infinity``/``NaN``), non-ASCII and DEL unescaped (the stdlib
+        # escapes them), the rounded floats k * 1e-5 (k in 1..9) as ``0.00003`` (the
+        # stdlib ``3e-05``), and refuses integers beyond 64 bits and float subclasses. So
+        # its line is kept only when it is printable ASCII without escapes, has exactly
+        # the ``null``s the record's Nones account for, and no ``0.0000``; any other record
+        # (a few in a long robot4 run) goes through the stdlib encoder. Inline, not a
+        # helper: this runs once per control iteration.
+        try:
+            line = orjson.dumps(record, option=_ORJSON_OPTIONS)
+        except TypeError:
+            line = _encode_bytes(record)
+        else:
+            if (
+                not line.isascii()
+                or b"\\" in line
+                or b"\x7f" in line
+                or b"0.0000" in line
+                or line.count(b"null") != nones
+            ):
+                line = _encode_bytes(record)
+        pending = self._pending
+        pending.append(line)
+        self.lines += 1
+        if len(pending) >= _BATCH_LINES:
+            self._flush_pending()
 
     def _append(self, line: bytes) -> None:
         pending = self._pending
