@@ -32,6 +32,7 @@ __all__ = [
     "BehaviourState",
     "CommandError",
     "Inputs",
+    "Moment",
     "NoParams",
     "SignalInfo",
     "derive_rng",
@@ -50,7 +51,7 @@ class SignalInfo:
 
     #: The signal's name in the robot file.
     name: str
-    #: A sensor kind (``light``, ``rangefinder``, ``wheel_encoder``, ``bump``), ``motor``
+    #: A sensor kind (``light``, ``rangefinder``, ``sonar``, ``line``, ...), ``motor``
     #: or ``link``.
     kind: str
     #: Readings per value (sensor ``count``), 1 for scalar signals.
@@ -83,6 +84,21 @@ def expect_indices(
         for loc, index in indices
         if not 0 <= index < info.count
     ]
+
+
+@dataclass(frozen=True)
+class Moment:
+    """What :meth:`Behaviour.explain` is told about one control iteration of a recorded run."""
+
+    #: Seconds from the start of the run.
+    t: float
+    #: The behaviour's proposal at that iteration (a move name or powers), or None.
+    proposal: Command | None
+    #: Each bound input slot's value at that iteration (slots whose signal was not recorded,
+    #: such as ``motor``, are missing).
+    inputs: Mapping[str, Any]
+    #: The behaviour's own events up to then, oldest first, as ``(t, kind, data)``.
+    events: tuple[tuple[float, str, Mapping[str, Any]], ...] = ()
 
 
 class NoParams(StrictModel):
@@ -192,6 +208,9 @@ class Behaviour(Generic[P]):
         self.failure: str | None = None
         self._moves = moves
         self._emit: Callable[[str, dict[str, Any]], None] | None = None
+        #: Told when the proposal changes; set by the runtime only for wired arbitration or
+        #: the ``on_change`` trigger, so a strict-priority robot pays one None test.
+        self._changed: Callable[[Behaviour[Any]], None] | None = None
 
     async def run(self) -> None:
         """The behaviour itself: read inputs, propose, sleep, release — for the whole run."""
@@ -217,11 +236,22 @@ class Behaviour(Generic[P]):
                 )
         else:
             powers = _check_powers(self.name, command)
+        changed = self._changed
+        if changed is not None and command != self.proposal:
+            self.proposal = command
+            self._powers = powers
+            changed(self)
+            return
         self.proposal = command
         self._powers = powers
 
     def release(self) -> None:
         """Stop asking for control; the next layer down may take over."""
+        changed = self._changed
+        if changed is not None and self.proposal is not None:
+            self.proposal = None
+            changed(self)
+            return
         self.proposal = None
 
     @classmethod
@@ -235,6 +265,13 @@ class Behaviour(Generic[P]):
         "moves")``). Override to reject, say, a light input bound to a rangefinder.
         """
         return []
+
+    @classmethod
+    def explain(cls, params: P, moment: Moment) -> str:
+        """One sentence on why a behaviour of this type with ``params`` proposes what it does
+        (or nothing) at ``moment``; ``subsume explain`` shows it beside the layer. Override to
+        say more than nothing; read thresholds from ``params``, never from defaults."""
+        return ""
 
     def emit(self, kind: str, **data: Any) -> None:
         """Record an event in the run (``self.emit("stuck", repeat=True)``)."""

@@ -12,9 +12,13 @@ from subsume.errors import PluginError
 
 
 class StrictModel(BaseModel):
-    """A frozen pydantic model that forbids unknown keys."""
+    """A frozen pydantic model that forbids unknown keys and non-finite numbers.
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    No field of a robot or arena file means anything at infinity or NaN; let through,
+    they end a run deep in the physics (chipmunk aborts the process on an infinite mass).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 def plugin_model(registry_name: str, key: str) -> Any:
@@ -55,3 +59,24 @@ def _located(key: str, kind: str, value: Any, message: str) -> ValidationError:
             input=value,
         )
     return ValidationError.from_exception_data("plugin", [error])
+
+
+def closed_union(registry_name: str, key: str) -> Any:
+    """A discriminated union of every type the registry knows now, for JSON Schema: editors
+    then complete each kind's own fields (validation itself stays open to later plug-ins)."""
+    from typing import Annotated, Union
+
+    from pydantic import Field
+
+    from subsume import plugins
+
+    registry = getattr(plugins, registry_name)
+    types = []
+    for name in sorted(registry.available()):
+        try:
+            types.append(registry.resolve(name))
+        except PluginError:  # a broken third-party entry point: left out of the schema
+            continue
+    if len(types) == 1:
+        return types[0]
+    return Annotated[Union[tuple(types)], Field(discriminator=key)]  # noqa: UP007

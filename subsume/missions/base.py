@@ -34,6 +34,7 @@ __all__ = [
     "NoMission",
     "NoMissionConfig",
     "StayDetector",
+    "format_metric",
 ]
 
 MetricKind = Literal["count", "bool", "seconds", "fraction", "number"]
@@ -60,6 +61,13 @@ class Mission(abc.ABC):
     METRICS: ClassVar[Mapping[str, Metric]] = {}
     #: Whether :meth:`on_iteration` needs the robot's true pose (only simulated runs have it).
     needs_pose: ClassVar[bool] = False
+    #: The ``bool`` metric that says whether an episode succeeded, for ``batch`` summaries
+    #: (``successes``, ``success_rate``, ``success_ci95``); None: no such notion.
+    SUCCESS: ClassVar[str | None] = None
+    #: Extra keys of a ``batch --json`` combination, each a statistic of one metric:
+    #: ``{key: (metric, statistic)}`` (statistics: see :class:`subsume.batch.summary.MetricStats`).
+    #: For names that scripts relied on before metrics were generic.
+    SUMMARY_ALIASES: ClassVar[Mapping[str, tuple[str, str]]] = {}
 
     def on_event(self, event: BackendEvent) -> None:
         """Called for every event of the run, in order."""
@@ -144,6 +152,23 @@ class StayDetector:
             self.count += 1
             return anchor
         return None
+
+
+def format_metric(name: str, value: object) -> str:
+    """One metric as the human summaries show it: ``bulbs reached 3``, ``trapped no``.
+
+    >>> format_metric("coverage", 0.43751), format_metric("first_bulb_s", None)
+    ('coverage 0.438', 'first bulb s -')
+    """
+    if isinstance(value, bool):
+        shown = "yes" if value else "no"
+    elif value is None:
+        shown = "-"
+    elif isinstance(value, float):
+        shown = f"{value:.3g}"
+    else:
+        shown = str(value)
+    return f"{name.replace('_', ' ')} {shown}"
 
 
 def finite_or_none(value: float | None) -> float | None:

@@ -23,8 +23,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
+from subsume.behaviour import Behaviour, Moment
 from subsume.errors import TraceError, UsageError
+from subsume.missions.base import format_metric
 from subsume.observe.trace_data import (
     NONE,
     BehaviourInfo,
@@ -34,6 +37,7 @@ from subsume.observe.trace_data import (
 )
 
 __all__ = [
+    "Chatter",
     "Duty",
     "Explanation",
     "Input",
@@ -41,6 +45,7 @@ __all__ = [
     "Share",
     "Summary",
     "explain_at",
+    "find_chatter",
     "format_explanation",
     "format_summary",
     "summarize",
@@ -118,6 +123,8 @@ class Explanation:
     event_before: dict[str, Any] | None
     event_after: dict[str, Any] | None
     note: str = ""
+    #: What wires and commitment did at this iteration (traces of wired arbitration only).
+    wiring: str = ""
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = _plain(dataclasses.asdict(self))
@@ -143,59 +150,70 @@ def _fmt(v: float, digits: int = 3) -> str:
 
 
 def _reason(b: BehaviourInfo, proposal: Command | None, data: TraceData, i: int, t: float) -> str:
-    """A sentence on why ``b`` proposes or is silent, for the types robot4 uses."""
-    p = b.params
-    signal = b.inputs.get
-    if b.type == "ProximityAvoid" and signal("range") in data.sensors:
-        r = data.sensors[str(signal("range"))][i]
-        lefts = [int(j) for j in p.get("left_sensors", [0])]
-        rights = [int(j) for j in p.get("right_sensors", [1])]
-        left = min(float(r[j]) for j in lefts)
-        right = min(float(r[j]) for j in rights)
-        threshold = float(p.get("threshold_m", 0.35))
-        clear = float(p.get("clear_m", threshold))
-        seen = f"range left {_fmt(left)} m, right {_fmt(right)} m"
-        if proposal is None:
-            return f"{seen}: both at least threshold_m {threshold:g} m, nothing near"
-        if min(left, right) < threshold:
-            side = "left" if left <= right else "right"
-            return f"{seen}: {side} under threshold_m {threshold:g} m, spinning away"
-        if min(left, right) < clear:
-            return f"{seen}: turning until both clear clear_m {clear:g} m"
-        return f"{seen}: clear, turning a little past ({p.get('turn_past_s', 0):g} s)"
-    if b.type == "LightSeek" and signal("light") in data.sensors:
-        light = [float(v) for v in data.sensors[str(signal("light"))][i]]
-        ambient = float(p.get("ambient", 0.25))
-        contrast = float(p.get("contrast", 0.04))
-        j = int(np.argmax(light))
-        hi, lo = light[j], min(light)
-        seen = f"brightest light[{j}] {_fmt(hi)}, contrast {_fmt(hi - lo)}"
-        if hi <= ambient:
-            verdict = f"not above ambient {ambient:g}"
-        elif hi - lo < contrast:
-            verdict = f"contrast under {contrast:g}: only ambient light"
-        else:
-            moves = p.get("moves") or []
-            move = f" -> {moves[j]}" if j < len(moves) else ""
-            verdict = f"above ambient {ambient:g} with contrast >= {contrast:g}{move}"
-        return f"{seen}: {verdict}"
-    if b.type == "SlipRecovery":
-        stuck = [e for e in data.events if e.kind == "stuck" and e.data.get("behaviour") == b.name]
-        before = [e for e in stuck if e.t <= t + 1e-9]
-        enc = signal("encoder")
-        ticks = ""
-        if enc in data.sensors:
-            ticks = f"encoder {_value(data.sensors[str(enc)], i)} ticks; "
-        if not before:
-            return f"{ticks}not stuck so far (polls every {p.get('poll_interval_s', 0.5):g} s)"
-        last = before[-1]
-        how = "arcing back (stuck again soon after)" if last.data.get("repeat") else "spinning"
-        if proposal is not None:
-            return f"{ticks}stuck at {last.t:g} s ({last.data.get('ticks')} ticks): {how}"
-        return f"{ticks}last stuck at {last.t:g} s; that recovery is over"
-    if b.type == "RandomWalk":
-        return "always proposes: the bottom layer wanders when nobody else wants control"
-    return ""
+    """Why ``b`` proposes or is silent, in its type's own words (:meth:`Behaviour.explain`).
+
+    The type is looked up by the name the robot file gave it and its params validated again,
+    so the sentence uses the values the run used; a type that is not installed here says
+    nothing.
+    """
+    cls = _behaviour_type(data, b.name)
+    if cls is None:
+        return ""
+    try:
+        params = cls.Params.model_validate(b.params)
+    except ValidationError:
+        return ""
+    inputs = {
+        slot: _value(data.sensors[signal], i)
+        for slot, signal in b.inputs.items()
+        if signal in data.sensors
+    }
+    events = tuple(
+        (e.t, e.kind, e.data)
+        for e in data.events
+        if e.t <= t + 1e-9 and e.data.get("behaviour") == b.name
+    )
+    try:
+        return cls.explain(params, Moment(t, proposal, inputs, events))
+    except Exception:  # a type's explanation must never break explain
+        return ""
+
+
+def _behaviour_type(data: TraceData, name: str) -> type[Behaviour[Any]] | None:
+    from subsume.errors import PluginError
+    from subsume.registry import resolve
+
+    config = data.header.get("config")
+    layers = config.get("behaviours") if isinstance(config, dict) else None
+    for layer in layers if isinstance(layers, list) else []:
+        if isinstance(layer, dict) and layer.get("name") == name:
+            type_name = layer.get("type")
+            if not isinstance(type_name, str):
+                return None
+            try:
+                return resolve(type_name)
+            except PluginError:
+                return None
+    return None
+
+
+def _wiring(arb: dict[str, Any] | None, winner: str | None) -> str:
+    """A sentence from an iteration's ``arb`` record: where the command entered, and why."""
+    if not arb:
+        return ""
+    parts: list[str] = []
+    at = arb.get("at")
+    if winner is not None and at is not None and at != winner:
+        how = "held by" if arb.get("held") else "through"
+        parts.append(f"{winner}'s command enters at {at}'s place, {how} its suppress wire")
+    elif arb.get("held"):
+        parts.append(f"{winner}'s command is held by a suppress wire")
+    if arb.get("committed"):
+        parts.append(f"{winner} keeps control by commitment (min_hold_s)")
+    inhibited = arb.get("inhibited") or []
+    if inhibited:
+        parts.append("inhibited by a wire: " + ", ".join(inhibited))
+    return "; ".join(parts)
 
 
 def explain_at(data: TraceData, at_s: float) -> Explanation:
@@ -286,6 +304,7 @@ def explain_at(data: TraceData, at_s: float) -> Explanation:
         lit_lamp=None if lit < 0 else lit,
         event_before=_event_json(before[-1] if before else None),
         event_after=_event_json(after[0] if after else None),
+        wiring=_wiring(data.records[i].get("arb"), winner),
         note=note,
     )
 
@@ -340,12 +359,16 @@ def format_explanation(e: Explanation) -> str:
             if layer.priority > above[0].priority
         ]
         why = "the highest-priority layer proposing"
+        if e.wiring:
+            why = f"in control by the wires ({e.wiring})"
         lines.append(
             f"why: {e.winner} is {why}"
             + (f"; above it: {', '.join(higher)}" if higher else "; it is the top layer")
         )
     elif e.winner is None:
         lines.append("why: no layer was proposing")
+        if e.wiring:
+            lines.append(f"wires: {e.wiring}")
     lines.append("")
     lines.append("layers, highest priority first:")
     width = max((len(layer.name) for layer in e.layers), default=4)
@@ -450,14 +473,66 @@ class Summary:
     event_counts: dict[str, int]
     first_events: list[dict[str, Any]]
     failures: dict[str, str]
-    bulbs_reached: int | None
+    #: What the mission scored, from the ``end`` record (empty: no mission, or cut off).
+    metrics: dict[str, Any]
     complete: bool = True
     #: The ``end`` record's control share, when it has one, for comparison.
     end_share: dict[str, float] = field(default_factory=dict)
+    #: Things worth a look (chatter), one sentence each, with the remedy.
+    notes: list[str] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = _plain(dataclasses.asdict(self))
         return out
+
+
+@dataclass(frozen=True)
+class Chatter:
+    """The second of a run in which the winner switched most often."""
+
+    #: Winner switches within that second.
+    switches: int
+    #: When the second begins (the time of its first switch).
+    at_s: float
+    #: The two layers that traded control most often in it (``none``: nobody).
+    pair: tuple[str, str]
+
+
+def find_chatter(data: TraceData, window_s: float = 1.0) -> Chatter | None:
+    """The ``window_s`` of the run with the most winner switches, or None without any."""
+    stretches = data.stretches()
+    switches = [
+        (b.t_start, (a.winner or NONE, b.winner or NONE)) for a, b in itertools.pairwise(stretches)
+    ]
+    best: tuple[int, int] | None = None  # (count, index of the window's first switch)
+    lo = 0
+    for hi, (t, _) in enumerate(switches):
+        while t - switches[lo][0] >= window_s - 1e-9:
+            lo += 1
+        if best is None or hi - lo + 1 > best[0]:
+            best = (hi - lo + 1, lo)
+    if best is None:
+        return None
+    count, first = best
+    pairs = Counter(tuple(sorted(pair)) for _, pair in switches[first : first + count]).most_common(
+        1
+    )
+    a, b = pairs[0][0]
+    return Chatter(count, switches[first][0], (a, b))
+
+
+def chatter_note(chatter: Chatter | None) -> str | None:
+    """A sentence about chatter above the linter's threshold, or None."""
+    from subsume.lint import CHATTER_SWITCHES_PER_S
+
+    if chatter is None or chatter.switches <= CHATTER_SWITCHES_PER_S:
+        return None
+    a, b = chatter.pair
+    return (
+        f"chatter: the winner switched {chatter.switches} times in one second from"
+        f" {chatter.at_s:.2f} s, mostly between '{a}' and '{b}'; a min_hold_s on one of them"
+        " keeps it in control (see docs/arbitration.md)"
+    )
 
 
 def summarize(data: TraceData, *, first_events: int = FIRST_EVENTS) -> Summary:
@@ -509,9 +584,10 @@ def summarize(data: TraceData, *, first_events: int = FIRST_EVENTS) -> Summary:
             str(e.data.get("behaviour")): str(e.data.get("error", ""))
             for e in data.events_of("behaviour_failed")
         },
-        bulbs_reached=end.get("bulbs_reached", len(data.events_of("bulb_reached")) or None),
+        metrics=dict(end.get("metrics") or {}),
         complete=data.end is not None,
         end_share={str(k): float(v) for k, v in (end.get("control_share") or {}).items()},
+        notes=[n for n in (chatter_note(find_chatter(data)),) if n is not None],
     )
 
 
@@ -541,10 +617,11 @@ def format_summary(s: Summary) -> str:
         lines.append(f"  most often: {pairs}")
     if s.gated:
         lines.append(f"duty-gated iterations (motors off): {s.gated}")
-    if s.bulbs_reached is not None:
-        lines.append(f"bulbs reached: {s.bulbs_reached}")
+    if s.metrics:
+        lines.append("mission: " + ", ".join(format_metric(k, v) for k, v in s.metrics.items()))
     if s.failures:
         lines.append("failed: " + "; ".join(f"{k}: {v}" for k, v in s.failures.items()))
+    lines.extend(f"note: {note}" for note in s.notes)
     lines.append("")
     total = sum(s.event_counts.values())
     if not total:

@@ -110,8 +110,9 @@ def test_the_summary_matches_the_trace(trace: Path, capsys: pytest.CaptureFixtur
         assert f"{count / len(its) * 100:5.1f}%" in line
         assert f"{count:>6} it" in line
     assert f"hand-overs: {changes}" in text
-    assert "events: 6 (" in text
-    assert "11.82 s bulb_reached" in text
+    assert f"events: {sum(kinds.values())} (" in text
+    first_bulb = next(r for r in events if r.get("kind") == "bulb_reached")
+    assert f"{first_bulb['t']:.2f} s bulb_reached" in text
 
 
 def test_longest_stretch(trace: Path) -> None:
@@ -187,3 +188,16 @@ def test_the_explain_excerpts_of_observing_md_are_what_it_prints(
             assert all(line in out.splitlines() for line in shown.splitlines()), marker
         else:
             assert out == shown, marker
+
+
+def test_each_behaviour_type_explains_itself_with_the_run_s_own_params() -> None:
+    from subsume.behaviour import Moment
+    from subsume.behaviours.proximity_avoid import ProximityAvoid, ProximityAvoidParams
+
+    params = ProximityAvoidParams(threshold_m=0.3, clear_m=0.45, turn_past_s=0.7)
+    turning = Moment(10.0, "spin_left", {"range": [0.4, 0.8]})
+    assert ProximityAvoid.explain(params, turning).endswith(
+        "turning until both clear clear_m 0.45 m"
+    )
+    past = Moment(10.0, "spin_left", {"range": [0.6, 0.8]})
+    assert ProximityAvoid.explain(params, past).endswith("turning a little past (0.7 s)")
