@@ -73,7 +73,7 @@ class MotorControl:
             self._streak += 1
         else:
             self._owner, self._streak = winner, 1
-        left, right = winner.powers
+        left, right = winner._powers  # the property costs a call; checked just below
         if not (-1.0 <= left <= 1.0 and -1.0 <= right <= 1.0):  # NaN fails both tests too
             if self.on_bad_powers is not None:
                 self.on_bad_powers(winner, (left, right))
