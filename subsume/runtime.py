@@ -22,19 +22,23 @@ from subsume.arbiter import PriorityArbiter
 from subsume.backends.base import Backend, BackendEvent, SteppedBackend
 from subsume.behaviour import Behaviour, BehaviourState
 from subsume.config.robot import RobotConfig
+from subsume.errors import UsageError
 from subsume.missions.base import Mission
 from subsume.motor import MotorControl, MotorState
 from subsume.signals import Signal, SignalBus
 from subsume.stack import build_stack
-from subsume.trace import TRACE_FORMAT, TraceWriter
-from subsume.vtime import VirtualTimeLoop
+from subsume.trace import TRACE_FORMAT, TraceWriter, config_digest
+from subsume.vtime import CANCEL_GRACE_S, VirtualTimeLoop, abandon, wait_bounded
 from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, Watchdog, default_hang_after_s
 from subsume.wiring import WiredArbiter
 
-__all__ = ["RunResult", "Runtime", "make_bus"]
+__all__ = ["MAX_DURATION_S", "RunResult", "Runtime", "make_bus"]
 
 log = logging.getLogger("subsume")
 
+#: The longest run, seconds (about 32 years): beyond it an iteration count no longer fits
+#: a float's exact integers at any sane control rate.
+MAX_DURATION_S = 1e9
 #: Events a run keeps in memory in full (the trace records every one).
 MAX_KEPT_EVENTS = 5000
 #: The latest events kept for live views.
@@ -125,6 +129,12 @@ class RunResult:
         return out
 
 
+def _describe(exc: BaseException) -> str:
+    """``Type: message`` (``Type`` alone when there is no message, as for ``sys.exit()``)."""
+    text = str(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
 def _never() -> bool:
     return False
 
@@ -177,6 +187,8 @@ class Runtime:
         self.seed = seed
         self.trace = trace
         self._header_extra = header or {}
+        #: The duration asked of :meth:`run` (None: until stopped), for the header.
+        self._duration_s: float | None = None
         self.on_iteration = on_iteration
         self.bus = make_bus(config)
         backend.attach(self.bus)
@@ -192,10 +204,11 @@ class Runtime:
         self._wake: Callable[[], None] | None = None
         #: The robot file followed for hot reload (``--watch``), and a reload not yet applied.
         self.watch = watch
-        #: The sha256 of the file as this run's config was read; the watcher starts from it.
+        #: The sha256 of the file's bytes as this run's config was read: the watcher's start.
         self.watch_digest: str | None = None
-        self._staged: tuple[RobotConfig, str] | None = None
+        self._staged: RobotConfig | None = None
         self._tasks: dict[str, asyncio.Task[None]] = {}
+        self._task_owner: dict[asyncio.Task[None], Behaviour] = {}
         self._all_tasks: list[asyncio.Task[None]] = []
         self.motor = MotorControl(config.motor)
         #: The first MAX_KEPT_EVENTS events, the latest few, and a count of every kind.
@@ -248,30 +261,25 @@ class Runtime:
             b._changed = hook
 
     def follow(self, robot_file: Path) -> None:
-        """Reload ``robot_file`` whenever it changes (``--watch``); call before :meth:`run`.
-
-        The trace header records the file's sha256 as ``config_sha256``, so each ``reload``
-        event's digest can be told from the first.
-        """
-        from subsume.reload import config_digest
+        """Reload ``robot_file`` whenever it changes (``--watch``); call before :meth:`run`."""
+        from subsume.reload import file_digest
 
         self.watch = Path(robot_file)
-        self.watch_digest = config_digest(self.watch.read_bytes())
-        self._header_extra["config_sha256"] = self.watch_digest
+        self.watch_digest = file_digest(self.watch.read_bytes())
 
-    def request_reload(self, config: RobotConfig, digest: str) -> None:
+    def request_reload(self, config: RobotConfig) -> None:
         """Stage a validated ``config``; the next control iteration applies it first.
 
         Layers whose params changed restart their task with the new params (the same
         object, its RNG going on); added layers start, removed ones stop. The arbitration
-        is rebuilt at once, so the motors never see a half-applied stack. ``digest`` (the
-        file's sha256) goes into the ``reload`` trace event.
+        is rebuilt at once, so the motors never see a half-applied stack. The ``reload``
+        trace event carries the new config's ``config_sha256``, as the header has the first.
         """
-        self._staged = (config, digest)
+        self._staged = config
 
-    def record_reload_failure(self, digest: str, error: str) -> None:
+    def record_reload_failure(self, file_sha256: str, error: str) -> None:
         """A reload rejected (invalid file, or a change that needs a restart)."""
-        self._behaviour_event("reload_failed", {"digest": digest, "error": error})
+        self._behaviour_event("reload_failed", {"file_sha256": file_sha256, "error": error})
 
     def _reloading(self) -> Callable[[float], bool]:
         """The control iteration, applying a staged reload at its start."""
@@ -288,7 +296,7 @@ class Runtime:
 
     def _apply_reload(self, now: float) -> None:
         assert self._staged is not None and self._loop is not None
-        config, digest = self._staged
+        config = self._staged
         self._staged = None
         old = {b.name: b for b in self.behaviours}
         before = {bc.name: bc for bc in self.config.behaviours if bc.enabled}
@@ -345,7 +353,12 @@ class Runtime:
             BackendEvent(
                 now,
                 "reload",
-                {"digest": digest, "added": added, "removed": removed, "restarted": restarted},
+                {
+                    "config_sha256": config_digest(config.model_dump(mode="json")),
+                    "added": added,
+                    "removed": removed,
+                    "restarted": restarted,
+                },
             )
         )
 
@@ -356,6 +369,7 @@ class Runtime:
             self._supervise_after(previous, b), name=f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
         )
         self._tasks[b.name] = task
+        self._task_owner[task] = b
         self._all_tasks.append(task)
 
     def _stop_layer(self, b: Behaviour, *, release: bool = True) -> None:
@@ -459,8 +473,15 @@ class Runtime:
 
     async def run(self, duration_s: float | None = None) -> RunResult:
         """Run for ``duration_s`` seconds of the loop's clock (None: until stopped)."""
+        if duration_s is not None and not 0 <= duration_s <= MAX_DURATION_S:
+            if self.trace is not None:
+                self.trace.discard()  # nothing ran: the trace's path stays as it was
+            raise UsageError(
+                f"a run's duration must be between 0 and {MAX_DURATION_S:g} s, not {duration_s}"
+            )
         loop = asyncio.get_running_loop()
         self._loop = loop
+        self._duration_s = duration_s
         if self.backend.virtual_time:
             if not isinstance(loop, VirtualTimeLoop):
                 raise RuntimeError(f"the {self.backend.kind} backend needs a VirtualTimeLoop")
@@ -477,10 +498,13 @@ class Runtime:
             await self.backend.open()
             t0 = loop.time()
             self._write_header()
+            if self.trace is not None:
+                self.trace.publish()  # recording has started: the trace takes its path now
             for b in self.behaviours:
                 name = f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
                 tasks.append(loop.create_task(self._supervise(b), name=name))
                 self._tasks[b.name] = tasks[-1]
+                self._task_owner[tasks[-1]] = b
             self._all_tasks = tasks  # a reload adds the tasks of the layers it starts
             if self.watch is not None:
                 from subsume.reload import watch_robot_file
@@ -532,8 +556,17 @@ class Runtime:
     async def _finish(self, tasks: list[asyncio.Task[None]]) -> None:
         for t in tasks:
             t.cancel()
-        if tasks:
-            await asyncio.gather(*tasks, return_exceptions=True)
+        pending = await wait_bounded(tasks, CANCEL_GRACE_S)
+        # Each behaviour's task (a reload may have added some); none when the backend
+        # failed to open. The file watcher's task has no behaviour.
+        for task in tasks:
+            b = self._task_owner.get(task)
+            if b is not None and task in pending:
+                # It caught CancelledError and went on: waiting for it would hang the run
+                # (and the host) forever. The motors are already stopped; let it go.
+                abandon(task)
+                b.release()
+                self._failed(b, f"ignored cancellation: still running {CANCEL_GRACE_S:g} s later")
         for ev in self.backend.drain_events():
             self._record_event(ev)
 
@@ -543,21 +576,34 @@ class Runtime:
             b.setup()
             await b.run()
             b.state = BehaviourState.DONE
-        except asyncio.CancelledError:
-            raise
-        except Exception as exc:
-            b.state = BehaviourState.FAILED
-            b.failure = f"{type(exc).__name__}: {exc}"
-            log.error("behaviour '%s' failed: %s", b.name, b.failure)
-            self._behaviour_event("behaviour_failed", {"behaviour": b.name, "error": b.failure})
+        except asyncio.CancelledError as exc:
+            task = asyncio.current_task()
+            if task is None or task.cancelling():
+                raise  # the runtime is ending the run
+            self._failed(b, f"{_describe(exc)} (raised by the behaviour, not a stop)")
+        except KeyboardInterrupt:
+            # Ctrl-C landed inside this behaviour's code: a stop request, like SIGINT.
+            b.state = BehaviourState.DONE
+            self.request_stop("interrupted")
+        except BaseException as exc:  # SystemExit and GeneratorExit too: the host goes on
+            if b.state is not BehaviourState.RUNNING:
+                raise  # abandoned by _finish, and now closed: it failed already
+            self._failed(b, _describe(exc))
         finally:
             b.release()
             if b.state is not BehaviourState.RUNNING:
                 self.arbiter.remove(b)
             try:
                 b.teardown()
-            except Exception as exc:
-                log.error("behaviour '%s' teardown failed: %s", b.name, exc)
+            except BaseException as exc:
+                log.error("behaviour '%s' teardown failed: %s", b.name, _describe(exc))
+
+    def _failed(self, b: Behaviour, failure: str) -> None:
+        """Mark ``b`` failed: logged, recorded as a ``behaviour_failed`` event."""
+        b.state = BehaviourState.FAILED
+        b.failure = failure
+        log.error("behaviour '%s' failed: %s", b.name, b.failure)
+        self._behaviour_event("behaviour_failed", {"behaviour": b.name, "error": b.failure})
 
     async def _control(self, t0: float, duration_s: float | None) -> None:
         loop = asyncio.get_running_loop()
@@ -733,13 +779,17 @@ class Runtime:
         import pydantic
         import pymunk
 
+        config = self.config.model_dump(mode="json")
         self.trace.write(
             {
                 "type": "header",
                 "format": TRACE_FORMAT,
                 "seed": self.seed,
                 "robot": self.config.robot,
-                "config": self.config.model_dump(mode="json"),
+                "config": config,
+                # Lets 'subsume whatif' tell whether the robot file still is what ran.
+                "config_sha256": config_digest(config),
+                "duration_s": self._duration_s,
                 "behaviours": [
                     {"name": b.name, "priority": b.priority, "type": type(b).__name__}
                     for b in self.arbiter.layers
@@ -780,7 +830,11 @@ class Runtime:
     def _write_end(self, result: RunResult) -> None:
         if self.trace is None:
             return
-        self._write_header()  # a backend that failed to open still leaves a whole trace
+        if not self._header_written:
+            # The run never started (the backend did not open): a file already at the
+            # trace's path, say a good trace of an earlier run, is left as it was.
+            self.trace.discard()
+            return
         summary = result.to_json()
         for volatile in ("wall_time_s", "trace", "trace_sha256"):
             summary.pop(volatile, None)
