@@ -147,8 +147,9 @@ def run_one(job: tuple[str, str, dict[str, Any], dict[str, Any], int, float]) ->
         set=set_name,
         arena=label,
         seed=seed,
-        bulbs=int(result.backend.get("bulbs_reached", 0)),
-        bucket_contacts=int(result.backend.get("bucket_contacts", 0)),
+        # robot4's lamps mission scores them (the backend's summary no longer does).
+        bulbs=int(result.metrics["bulbs_reached"]),
+        bucket_contacts=int(result.metrics["bucket_contacts"]),
         trapped=watcher.longest_trap_s >= TRAP_S,
         longest_trap_s=round(watcher.longest_trap_s, 2),
         stuck=result.count("stuck"),

@@ -228,16 +228,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.plot is not None and not args.trace:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
     config = load_robot(args.config)
-    hardware = (args.backend or config.backend.type) == "serial"
+    if args.rerun:
+        from subsume.observe.export_rerun import rerun_mode
+
+        rerun_mode(args.rerun)  # a mistake is reported before anything is opened
+    from subsume.api import backend_config
+
+    hardware = not backend_config(config, args.backend).virtual_time
     if args.watch and not (args.realtime or args.live or hardware):
         raise UsageError(
             "--watch follows edits while the robot runs: add --realtime (a simulation runs"
             " faster than anyone can edit)"
         )
-    if args.rerun:
-        from subsume.observe.export_rerun import rerun_mode
-
-        rerun_mode(args.rerun)  # a mistake is reported before anything is opened
     duration = args.duration if args.duration is not None else 300.0
     from subsume.trace import TraceWriter
 
@@ -392,15 +394,9 @@ def _human_summary(out: dict[str, Any]) -> str:
 
 
 def _metric(name: str, value: Any) -> str:
-    if isinstance(value, bool):
-        shown = "yes" if value else "no"
-    elif value is None:
-        shown = "-"
-    elif isinstance(value, float):
-        shown = f"{value:.3g}"
-    else:
-        shown = str(value)
-    return f"{name.replace('_', ' ')} {shown}"
+    from subsume.missions.base import format_metric
+
+    return format_metric(name, value)
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:

@@ -208,7 +208,6 @@ class Runtime:
         self.watch_digest: str | None = None
         self._staged: RobotConfig | None = None
         self._tasks: dict[str, asyncio.Task[None]] = {}
-        self._task_owner: dict[asyncio.Task[None], Behaviour] = {}
         self._all_tasks: list[asyncio.Task[None]] = []
         self.motor = MotorControl(config.motor)
         #: The first MAX_KEPT_EVENTS events, the latest few, and a count of every kind.
@@ -369,7 +368,6 @@ class Runtime:
             self._supervise_after(previous, b), name=f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
         )
         self._tasks[b.name] = task
-        self._task_owner[task] = b
         self._all_tasks.append(task)
 
     def _stop_layer(self, b: Behaviour, *, release: bool = True) -> None:
@@ -504,7 +502,6 @@ class Runtime:
                 name = f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
                 tasks.append(loop.create_task(self._supervise(b), name=name))
                 self._tasks[b.name] = tasks[-1]
-                self._task_owner[tasks[-1]] = b
             self._all_tasks = tasks  # a reload adds the tasks of the layers it starts
             if self.watch is not None:
                 from subsume.reload import watch_robot_file
@@ -557,16 +554,18 @@ class Runtime:
         for t in tasks:
             t.cancel()
         pending = await wait_bounded(tasks, CANCEL_GRACE_S)
-        # Each behaviour's task (a reload may have added some); none when the backend
-        # failed to open. The file watcher's task has no behaviour.
+        by_task = {name: b for b in self.behaviours for name in (BEHAVIOUR_TASK_PREFIX + b.name,)}
         for task in tasks:
-            b = self._task_owner.get(task)
-            if b is not None and task in pending:
+            if task in pending:
                 # It caught CancelledError and went on: waiting for it would hang the run
                 # (and the host) forever. The motors are already stopped; let it go.
                 abandon(task)
-                b.release()
-                self._failed(b, f"ignored cancellation: still running {CANCEL_GRACE_S:g} s later")
+                b = by_task.get(task.get_name())
+                if b is not None:
+                    b.release()
+                    self._failed(
+                        b, f"ignored cancellation: still running {CANCEL_GRACE_S:g} s later"
+                    )
         for ev in self.backend.drain_events():
             self._record_event(ev)
 
