@@ -74,6 +74,8 @@ def test_changed_params_are_swapped_in_place_at_an_iteration_boundary(tmp_path: 
     [event] = [r for r in records if r.get("kind") == "reload"]
     edited_digest = config_digest(load_robot(path).model_dump(mode="json"))
     assert event["config_sha256"] == edited_digest != header["config_sha256"]
+    # The header names the config the run started with, as 'subsume whatif' reads it.
+    assert header["config_sha256"] == config_digest(header["config"])
     at = moves_by_time(states)
     # Written at 1.0 s, seen by the watcher's poll at 1.5 s, applied by that iteration:
     # it still drives the old command, the next one the new params.
