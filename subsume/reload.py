@@ -4,8 +4,9 @@
 is valid and changes only what a running robot can take (behaviours, their params,
 priorities and commitment, wires, duty rules), the runtime applies it at the next control
 iteration boundary (:meth:`subsume.runtime.Runtime.request_reload`). Anything else keeps the
-old stack running and prints one located line. Every attempt is a trace event with the
-file's sha256: ``reload``, or ``reload_failed``.
+old stack running and prints one located line. Every attempt is a trace event: ``reload``
+with the new config's ``config_sha256`` (the digest the header gives the first), or
+``reload_failed`` with the file's sha256.
 
 >>> reload_problems(config, config)  # doctest: +SKIP
 []
@@ -26,7 +27,7 @@ from subsume.errors import ConfigError
 if TYPE_CHECKING:
     from subsume.runtime import Runtime
 
-__all__ = ["RELOADABLE", "config_digest", "reload_problems", "watch_robot_file"]
+__all__ = ["RELOADABLE", "file_digest", "reload_problems", "watch_robot_file"]
 
 Loc = tuple[str | int, ...]
 #: Top-level keys a running robot can take new values of; ``motor`` only for its duty rules.
@@ -35,8 +36,8 @@ RELOADABLE = ("description", "behaviours", "wires")
 POLL_S = 0.5
 
 
-def config_digest(data: bytes) -> str:
-    """The sha256 of a robot file's bytes, as traces record it."""
+def file_digest(data: bytes) -> str:
+    """The sha256 of a robot file's bytes: how the watcher tells an edit."""
     return hashlib.sha256(data).hexdigest()
 
 
@@ -96,7 +97,7 @@ async def watch_robot_file(
             say(f"subsume: reload: {line}; the old stack runs on")
             runtime.record_reload_failure(digest, line)
             continue
-        runtime.request_reload(config, digest)
+        runtime.request_reload(config)
 
 
 def _read(path: Path) -> tuple[bytes | None, str | None]:
@@ -104,4 +105,4 @@ def _read(path: Path) -> tuple[bytes | None, str | None]:
         data = path.read_bytes()
     except OSError:
         return None, None
-    return data, config_digest(data)
+    return data, file_digest(data)

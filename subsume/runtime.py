@@ -209,9 +209,9 @@ class Runtime:
         self._wake: Callable[[], None] | None = None
         #: The robot file followed for hot reload (``--watch``), and a reload not yet applied.
         self.watch = watch
-        #: The sha256 of the file as this run's config was read; the watcher starts from it.
+        #: The sha256 of the file's bytes as this run's config was read: the watcher's start.
         self.watch_digest: str | None = None
-        self._staged: tuple[RobotConfig, str] | None = None
+        self._staged: RobotConfig | None = None
         self._tasks: dict[str, asyncio.Task[None]] = {}
         self._all_tasks: list[asyncio.Task[None]] = []
         self.motor = MotorControl(config.motor, on_bad_powers=self._bad_powers)
@@ -267,30 +267,25 @@ class Runtime:
             b._changed = hook
 
     def follow(self, robot_file: Path) -> None:
-        """Reload ``robot_file`` whenever it changes (``--watch``); call before :meth:`run`.
-
-        The trace header records the file's sha256 as ``config_sha256``, so each ``reload``
-        event's digest can be told from the first.
-        """
-        from subsume.reload import config_digest
+        """Reload ``robot_file`` whenever it changes (``--watch``); call before :meth:`run`."""
+        from subsume.reload import file_digest
 
         self.watch = Path(robot_file)
-        self.watch_digest = config_digest(self.watch.read_bytes())
-        self._header_extra["config_sha256"] = self.watch_digest
+        self.watch_digest = file_digest(self.watch.read_bytes())
 
-    def request_reload(self, config: RobotConfig, digest: str) -> None:
+    def request_reload(self, config: RobotConfig) -> None:
         """Stage a validated ``config``; the next control iteration applies it first.
 
         Layers whose params changed restart their task with the new params (the same
         object, its RNG going on); added layers start, removed ones stop. The arbitration
-        is rebuilt at once, so the motors never see a half-applied stack. ``digest`` (the
-        file's sha256) goes into the ``reload`` trace event.
+        is rebuilt at once, so the motors never see a half-applied stack. The ``reload``
+        trace event carries the new config's ``config_sha256``, as the header has the first.
         """
-        self._staged = (config, digest)
+        self._staged = config
 
-    def record_reload_failure(self, digest: str, error: str) -> None:
+    def record_reload_failure(self, file_sha256: str, error: str) -> None:
         """A reload rejected (invalid file, or a change that needs a restart)."""
-        self._behaviour_event("reload_failed", {"digest": digest, "error": error})
+        self._behaviour_event("reload_failed", {"file_sha256": file_sha256, "error": error})
 
     def _reloading(self) -> Callable[[float], bool]:
         """The control iteration, applying a staged reload at its start."""
@@ -307,7 +302,7 @@ class Runtime:
 
     def _apply_reload(self, now: float) -> None:
         assert self._staged is not None and self._loop is not None
-        config, digest = self._staged
+        config = self._staged
         self._staged = None
         old = {b.name: b for b in self.behaviours}
         before = {bc.name: bc for bc in self.config.behaviours if bc.enabled}
@@ -364,7 +359,12 @@ class Runtime:
             BackendEvent(
                 now,
                 "reload",
-                {"digest": digest, "added": added, "removed": removed, "restarted": restarted},
+                {
+                    "config_sha256": config_digest(config.model_dump(mode="json")),
+                    "added": added,
+                    "removed": removed,
+                    "restarted": restarted,
+                },
             )
         )
 
