@@ -29,7 +29,9 @@ TRACE_FORMAT = "subsume-trace/1"
 #: The stdlib encoder that defines a trace's bytes: ``json.dumps(..., separators=(",", ":"),
 #: sort_keys=True)``, built once (``dumps`` with such arguments builds one per call). The
 #: records are trees built here and in the runtime, never cyclic: no cycle check.
-_encode = json.JSONEncoder(separators=(",", ":"), sort_keys=True, check_circular=False).encode
+_encode_strict = json.JSONEncoder(
+    separators=(",", ":"), sort_keys=True, check_circular=False, allow_nan=False
+).encode
 #: orjson writes an ``it`` record about 10x faster than the stdlib (float formatting is most
 #: of a traced iteration's cost); these make its output the stdlib's, byte for byte.
 _ORJSON_OPTIONS = orjson.OPT_SORT_KEYS
@@ -38,35 +40,27 @@ _ORJSON_OPTIONS = orjson.OPT_SORT_KEYS
 _BATCH_LINES = 100
 
 
+def _encode(record: dict[str, Any]) -> str:
+    try:
+        return _encode_strict(record)
+    except ValueError:
+        # NaN or infinity somewhere (a value a behaviour set by hand): not JSON, so null.
+        return _encode_strict(_finite(record))
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, tuple | list):
+        return [_finite(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    return value
+
+
 def _encode_bytes(record: dict[str, Any]) -> bytes:
     # ensure_ascii (the default) makes every line ASCII, so its UTF-8 is its ASCII.
     return _encode(record).encode("ascii")
-
-
-def _encode_fast(record: dict[str, Any], nones: int) -> bytes:
-    """``_encode(record)`` through orjson, for a record of rounded floats with ``nones`` Nones.
-
-    Where the two differ: orjson writes a non-finite float as ``null`` (the stdlib as
-    ``Infinity``/``NaN``), non-ASCII and DEL unescaped (the stdlib escapes them), the
-    rounded floats k * 1e-5 (k in 1..9) as ``0.00003`` (the stdlib as ``3e-05``), and
-    refuses integers beyond 64 bits and float subclasses. So its line is used only when it
-    is printable ASCII without escapes, has exactly the ``null``s the record's Nones account
-    for, and no ``0.0000``; any other record (a few in a long robot4 run) goes through the
-    stdlib encoder.
-    """
-    try:
-        data = orjson.dumps(record, option=_ORJSON_OPTIONS)
-    except TypeError:
-        return _encode_bytes(record)
-    if (
-        not data.isascii()
-        or b"\\" in data
-        or b"\x7f" in data
-        or b"0.0000" in data
-        or data.count(b"null") != nones
-    ):
-        return _encode_bytes(record)
-    return data
 
 
 def config_digest(config: dict[str, Any]) -> str:
@@ -84,11 +78,12 @@ def config_digest(config: dict[str, Any]) -> str:
 def _round(value: Any) -> Any:
     cls = type(value)
     if cls is float:
-        return round(value, 5)
+        return round(value, 5) if math.isfinite(value) else None
     if cls is str or cls is int or cls is bool or value is None:
         return value
     if isinstance(value, float):
-        return round(value, 5)
+        # NaN and infinity are not JSON: a value a behaviour set by hand is written as null.
+        return round(value, 5) if math.isfinite(value) else None
     if isinstance(value, tuple | list):
         return [_round(v) for v in value]
     if isinstance(value, dict):
@@ -138,7 +133,6 @@ class TraceWriter:
         self._file: IO[bytes] | None = os.fdopen(fd, "wb")
         self._hash = hashlib.sha256()
         self._pending: list[bytes] = []
-        self._motor_rounded: dict[tuple[float, float], list[float]] = {}
         self._published = False
         self.lines = 0
 
@@ -206,7 +200,7 @@ class TraceWriter:
         record = {
             "gated": gated,
             "k": k,
-            "motor": self._motor(motor),
+            "motor": [round(motor[0], 5), round(motor[1], 5)],
             "move": move,
             "pose": None if pose is None else [round(x, 5) for x in pose],
             "proposals": props,
@@ -215,14 +209,32 @@ class TraceWriter:
             "type": "it",
             "winner": winner,
         }
-        self._append(_encode_fast(record, nones))
-
-    def _motor(self, motor: tuple[float, float]) -> list[float]:
-        # A run sends a handful of distinct power pairs (its moves): round each pair once.
-        rounded = self._motor_rounded.get(motor)
-        if rounded is None:
-            rounded = self._motor_rounded[motor] = [round(motor[0], 5), round(motor[1], 5)]
-        return rounded
+        # orjson where its bytes are the stdlib's: it writes a non-finite float as ``null``
+        # (the stdlib ``Infinity``/``NaN``), non-ASCII and DEL unescaped (the stdlib
+        # escapes them), the rounded floats k * 1e-5 (k in 1..9) as ``0.00003`` (the
+        # stdlib ``3e-05``), and refuses integers beyond 64 bits and float subclasses. So
+        # its line is kept only when it is printable ASCII without escapes, has exactly
+        # the ``null``s the record's Nones account for, and no ``0.0000``; any other record
+        # (a few in a long robot4 run) goes through the stdlib encoder. Inline, not a
+        # helper: this runs once per control iteration.
+        try:
+            line = orjson.dumps(record, option=_ORJSON_OPTIONS)
+        except TypeError:
+            line = _encode_bytes(record)
+        else:
+            if (
+                not line.isascii()
+                or b"\\" in line
+                or b"\x7f" in line
+                or b"0.0000" in line
+                or line.count(b"null") != nones
+            ):
+                line = _encode_bytes(record)
+        pending = self._pending
+        pending.append(line)
+        self.lines += 1
+        if len(pending) >= _BATCH_LINES:
+            self._flush_pending()
 
     def _append(self, line: bytes) -> None:
         pending = self._pending
@@ -242,7 +254,7 @@ class TraceWriter:
         self._hash.update(chunk)
 
     def close(self) -> None:
-        """Flush and close; a trace not yet published is published now."""
+        """Write what is pending and close; a trace not yet published is published now."""
         if self._file is not None:
             self._flush_pending()
             self._file.flush()
@@ -253,6 +265,7 @@ class TraceWriter:
     def discard(self) -> None:
         """Close and remove a trace that was never published: :attr:`path` stays untouched."""
         if self._file is not None:
+            self._pending.clear()
             self._file.close()
             self._file = None
         if not self._published:
@@ -292,15 +305,19 @@ def check_trace_target(path: Path, *, force: bool = False) -> None:
 
 
 def _starts_with_header(path: Path) -> bool:
+    """True when the first line is a trace record: a header, or (for a file another
+    writer of this module left headerless) any record type a trace holds."""
     try:
         with path.open("rb") as f:
             first = f.readline(HEADER_PROBE_BYTES)
         rec = json.loads(first)
     except (OSError, ValueError, RecursionError):
         return False
-    return (
-        isinstance(rec, dict) and rec.get("type") == "header" and rec.get("format") == TRACE_FORMAT
-    )
+    if not isinstance(rec, dict):
+        return False
+    if rec.get("type") == "header":
+        return rec.get("format") == TRACE_FORMAT
+    return rec.get("type") in ("it", "event", "end")
 
 
 def _not_finite(name: str) -> Any:

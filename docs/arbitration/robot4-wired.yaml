@@ -1,5 +1,5 @@
 # robot4 with wired arbitration (see docs/arbitration.md): the same four behaviours and
-# params as robots/robot4.yaml, plus commitment, two wires and the on_change trigger.
+# params as robot4-plain.yaml, plus commitment, two wires and the on_change trigger.
 robot: robot4_wired
 description: "robot4, calmer: commitment against chatter, and wires for what priority cannot say."
 

@@ -38,8 +38,9 @@ def test_timeline_data_and_pixels_match_the_winners(
     names = [b["name"] for b in load_trace(traces["sim"]).header["behaviours"]]
     assert [drawn.colours[n] for n in names] == list(PALETTE[: len(names)])
     assert len(set(drawn.colours.values())) == len(drawn.colours)
-    assert drawn.markers["bulb_reached"] == 1
-    assert drawn.markers["stuck"] == 2
+    events = [r for r in load_trace(traces["sim"]).records if r.get("type") == "event"]
+    assert drawn.markers["bulb_reached"] == sum(r["kind"] == "bulb_reached" for r in events) == 1
+    assert drawn.markers["stuck"] == sum(r["kind"] == "stuck" for r in events) > 0
 
     # The pixels: in the middle of every stretch of control at least 5 px wide, the strip
     # has that winner's colour.
