@@ -255,6 +255,9 @@ class World:
         # Commanded powers, and the constants of the wheel forces.
         self._left = 0.0
         self._right = 0.0
+        self._left_m_s = 0.0
+        self._right_m_s = 0.0
+        self._max_speed = body.max_speed_m_s
         self._inv_max_speed = 1.0 / body.max_speed_m_s
         self._half_base = 0.5 * body.wheel_base_m
         self._wheel_force = 0.5 * body.max_force_n
