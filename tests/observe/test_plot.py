@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -38,7 +39,8 @@ def test_timeline_data_and_pixels_match_the_winners(
     names = [b["name"] for b in load_trace(traces["sim"]).header["behaviours"]]
     assert [drawn.colours[n] for n in names] == list(PALETTE[: len(names)])
     assert len(set(drawn.colours.values())) == len(drawn.colours)
-    events = [r for r in load_trace(traces["sim"]).records if r.get("type") == "event"]
+    records = [json.loads(line) for line in traces["sim"].read_text().splitlines()]
+    events = [r for r in records if r.get("type") == "event"]
     assert drawn.markers["bulb_reached"] == sum(r["kind"] == "bulb_reached" for r in events) == 1
     assert drawn.markers["stuck"] == sum(r["kind"] == "stuck" for r in events) > 0
 
