@@ -188,7 +188,8 @@ GOAL_LINE = _goal_seeking_params_line()
         (
             ["--set", "behaviours.goal_seeking.params.ambiant=0.3"],
             r"^--set behaviours.goal_seeking.params.ambiant=0.3: .*robot4.yaml:{GOAL_LINE}:\d+:"
-            r" behaviours.2.params.ambiant: unknown param for behaviour type 'light_seek'$",
+            r" behaviours.2.params.ambiant: unknown param for behaviour type 'light_seek';"
+            r" did you mean 'ambient'\?$",
         ),
         (
             ["--set", "behaviours.goal_seeking.params.ambient=bright"],

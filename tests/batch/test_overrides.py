@@ -152,13 +152,17 @@ def test_an_unknown_param_of_a_behaviour(doc: Document) -> None:
 
 def test_an_unknown_top_level_key(doc: Document) -> None:
     (p,) = problems(doc, "bodyy.radius_m=0.1")
-    assert located(p)[2:] == ("bodyy", "unknown key")
+    assert located(p)[2:] == ("bodyy", "unknown key; did you mean 'body'?")
 
 
 def test_an_unknown_key_points_at_its_parent(doc: Document) -> None:
     (p,) = problems(doc, "body.radius=0.1")
     _, line, field, message = located(p)
-    assert (line, field, message) == (line_of("body:"), "body.radius", "unknown key")
+    assert (line, field, message) == (
+        line_of("body:"),
+        "body.radius",
+        "unknown key; did you mean 'radius_m'?",
+    )
 
 
 def test_a_behaviour_name_that_does_not_exist(doc: Document) -> None:
