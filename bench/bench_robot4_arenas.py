@@ -14,7 +14,8 @@ Episode k runs with robot seed k in the set's k-th arena. For each set it prints
 * **contact**: episodes that touch a bucket at least once;
 * **trapped**: episodes in which the robot stays within 0.35 m of one point for 60 s or more
   (the point is where it was when it last came out of the previous 0.35 m disc; positions
-  sampled every control iteration);
+  sampled every control iteration): the ``trapped`` metric of the arena's ``lamps`` mission
+  (``subsume.missions.lamps``);
 * the **stuck-event rate** (slip recovery's ``stuck`` events per simulated minute) and the
   share of them that are repeats (stuck again within ``recent_s`` of the last recovery);
 * two diagnostics: first-time spins that turn less than 10 degrees in ``spin_s``, and
@@ -147,9 +148,10 @@ def run_one(job: tuple[str, str, dict[str, Any], dict[str, Any], int, float]) ->
         set=set_name,
         arena=label,
         seed=seed,
-        bulbs=int(result.backend.get("bulbs_reached", 0)),
-        bucket_contacts=int(result.backend.get("bucket_contacts", 0)),
-        trapped=watcher.longest_trap_s >= TRAP_S,
+        bulbs=int(result.metrics["bulbs_reached"]),
+        bucket_contacts=int(result.metrics["bucket_contacts"]),
+        # The lamps mission's own figure (the same rule as longest_trap_s, from the same poses).
+        trapped=bool(result.metrics["trapped"]),
         longest_trap_s=round(watcher.longest_trap_s, 2),
         stuck=result.count("stuck"),
         stuck_repeats=sum(1 for e in stuck if e.data.get("repeat")),

@@ -15,14 +15,16 @@ import logging
 import os
 import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
 from subsume import __version__
 from subsume.argtypes import number
 from subsume.errors import SubsumeError, UsageError
+from subsume.text import printable
 
 __all__ = ["main"]
 
@@ -71,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("check", help="validate robot and arena files")
     p.add_argument("files", nargs="+", type=Path)
     p.add_argument("--strict", action="store_true", help="treat lint warnings as errors")
+    p.add_argument(
+        "--trace", type=Path, help="also lint a run of the robot: warn about chatter in it"
+    )
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("schema", help="print the JSON Schema of robot (or arena) files")
@@ -94,6 +99,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--live", action="store_true", help="live terminal view (implies --realtime)")
+    p.add_argument(
+        "--watch",
+        action="store_true",
+        help="reload the robot file when it changes (with --realtime, --live or hardware)",
+    )
     p.add_argument(
         "--plot", type=Path, metavar="FILE", help="after the run, draw it (needs --trace)"
     )
@@ -147,7 +157,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     from subsume.config.files import file_kind, validate_arena, validate_robot
     from subsume.config.loader import read_document
     from subsume.errors import ConfigError
-    from subsume.lint import lint
+    from subsume.lint import lint, lint_trace
 
     status = 0
     for path in args.files:
@@ -157,18 +167,20 @@ def cmd_check(args: argparse.Namespace) -> int:
             if kind == "robot":
                 robot = validate_robot(doc)
                 warnings = lint(robot, doc)
+                if args.trace is not None:
+                    warnings.extend(lint_trace(robot, doc, args.trace))
                 for warning in warnings:
-                    print(warning, file=sys.stderr)
+                    print(printable(str(warning)), file=sys.stderr)
                 if warnings and args.strict:
                     status = 2  # --strict: a warning fails the check like an error
                 else:
-                    print(f"{path}: ok: {_robot_summary(robot)}")
+                    print(printable(f"{path}: ok: {_robot_summary(robot)}"))
             else:
                 arena = validate_arena(doc)
                 _check_arena_fits_default_body(doc, arena)
-                print(f"{path}: ok: {_arena_summary(arena)}")
+                print(printable(f"{path}: ok: {_arena_summary(arena)}"))
         except ConfigError as exc:
-            print(str(exc), file=sys.stderr)
+            print(printable(str(exc)), file=sys.stderr)
             status = 2
     return status
 
@@ -192,9 +204,14 @@ def _robot_summary(cfg: Any) -> str:
         f"{n}x{getattr(s, 'count', 1)}" if getattr(s, "count", 1) > 1 else n
         for n, s in cfg.sensors.items()
     )
+    # Wires and the trigger only when used, so a strict-priority robot's line stays as it was.
+    verbs = {"suppress": "suppresses", "inhibit": "inhibits"}
+    wires = "".join(f"; {w.spec.by} {verbs[w.kind]} {w.spec.of}" for w in cfg.wires)
+    trigger = "" if cfg.motor.trigger == "periodic" else f" ({cfg.motor.trigger})"
     return (
         f"robot '{cfg.robot}': {len(layers)} behaviours: {stack}; sensors: {sensors or 'none'};"
-        f" {len(cfg.motor.moves)} moves at {cfg.motor.rate_hz:g} Hz; backend {cfg.backend.type}"
+        f" {len(cfg.motor.moves)} moves at {cfg.motor.rate_hz:g} Hz{trigger};"
+        f" backend {cfg.backend.type}{wires}"
     )
 
 
@@ -227,6 +244,41 @@ def _install_signal_handlers(loop: asyncio.AbstractEventLoop, stop: Callable[[st
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    with _sigterm_ends_the_start():
+        return _cmd_run(args)
+
+
+#: The trace of the run being started, until its loop has its own signal handlers.
+_starting_trace: list[Any] = []
+
+
+def _terminated(signum: int, frame: object) -> None:
+    # Nothing was sent to the motors yet (the backend opens inside the run). Raising here
+    # could land anywhere, a Rust extension included; leave at once instead, without
+    # the temporary file of a trace that never started.
+    for trace in _starting_trace:
+        with contextlib.suppress(Exception):
+            trace.discard()
+    os.write(2, b"subsume: terminated before the run started\n")
+    os._exit(128 + signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def _sigterm_ends_the_start() -> Iterator[None]:
+    """Until the run's loop has its own handlers, SIGTERM would end the process on the
+    spot and leave a trace's temporary file behind: clean it up, then exit."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _terminated)
+    try:
+        yield
+    finally:
+        _starting_trace.clear()
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
     from subsume.api import build_runtime
     from subsume.config.files import load_robot
 
@@ -237,12 +289,22 @@ def cmd_run(args: argparse.Namespace) -> int:
         from subsume.observe.export_rerun import rerun_mode
 
         rerun_mode(args.rerun)  # a mistake is reported before anything is opened
+    from subsume.api import backend_config
+
+    hardware = not backend_config(config, args.backend).virtual_time
+    if args.watch and not (args.realtime or args.live or hardware):
+        raise UsageError(
+            "--watch follows edits while the robot runs: add --realtime (a simulation runs"
+            " faster than anyone can edit)"
+        )
     duration = args.duration if args.duration is not None else 300.0
     from subsume.trace import TraceWriter
 
     # The writer refuses a path that is not a trace before any work is done, and writes
     # beside it until the run starts recording (see TraceWriter).
     trace = TraceWriter(args.trace, force=args.force) if args.trace else None
+    if trace is not None:
+        _starting_trace.append(trace)
     options = {"arena": args.arena, "port": args.port, "baud": args.baud}
     try:
         runtime = build_runtime(
@@ -257,6 +319,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         if trace is not None:
             trace.discard()
         raise
+    if args.watch:
+        runtime.follow(args.config)
 
     live = None
     if args.live:
@@ -291,7 +355,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out, sort_keys=True))
     else:
-        print(_human_summary(out))
+        print(printable(_human_summary(out)))
     return 1 if result.stopped_by == "error" else 0
 
 
@@ -389,15 +453,9 @@ def _human_summary(out: dict[str, Any]) -> str:
 
 
 def _metric(name: str, value: Any) -> str:
-    if isinstance(value, bool):
-        shown = "yes" if value else "no"
-    elif value is None:
-        shown = "-"
-    elif isinstance(value, float):
-        shown = f"{value:.3g}"
-    else:
-        shown = str(value)
-    return f"{name.replace('_', ' ')} {shown}"
+    from subsume.missions.base import format_metric
+
+    return format_metric(name, value)
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:
@@ -431,7 +489,8 @@ def _dispatch(args: argparse.Namespace) -> int:
     try:
         code: int = args.func(args)
     except SubsumeError as exc:
-        print(f"subsume: {exc}" if not _is_located(exc) else str(exc), file=sys.stderr)
+        text = f"subsume: {exc}" if not _is_located(exc) else str(exc)
+        print(printable(text), file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("subsume: interrupted", file=sys.stderr)

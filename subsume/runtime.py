@@ -14,6 +14,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from subsume import __version__
@@ -30,6 +31,7 @@ from subsume.stack import build_stack
 from subsume.trace import TRACE_FORMAT, TraceWriter, config_digest
 from subsume.vtime import CANCEL_GRACE_S, VirtualTimeLoop, abandon, wait_bounded
 from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, Watchdog, default_hang_after_s
+from subsume.wiring import WiredArbiter
 
 __all__ = ["MAX_DURATION_S", "RunResult", "Runtime", "make_bus"]
 
@@ -128,6 +130,10 @@ class RunResult:
         return out
 
 
+#: No task factory was replaced (the run ended before it began).
+_UNSET: Any = object()
+
+
 def _describe(exc: BaseException) -> str:
     """``Type: message`` (``Type`` alone when there is no message, as for ``sys.exit()``)."""
     text = str(exc)
@@ -174,6 +180,7 @@ class Runtime:
         on_iteration: Callable[[Runtime, MotorState], None] | None = None,
         hang_after_s: float | None = None,
         mission: Mission | None = None,
+        watch: Path | None = None,
     ) -> None:
         self.config = config
         self.backend = backend
@@ -191,8 +198,23 @@ class Runtime:
         self.bus = make_bus(config)
         backend.attach(self.bus)
         self.behaviours = build_stack(config, self.bus, seed)
-        self.arbiter = PriorityArbiter(self.behaviours)
-        self.motor = MotorControl(config.motor)
+        self.arbiter: PriorityArbiter | WiredArbiter
+        self._wired: WiredArbiter | None = None
+        self._on_change = config.motor.trigger == "on_change"
+        self._arbitrate()
+        #: The iteration an ``on_change`` takeover runs, while the control loop runs.
+        self._iterate_now: Callable[[float], bool] | None = None
+        self._extra_pending = False
+        self._deadline_at = math.inf
+        self._wake: Callable[[], None] | None = None
+        #: The robot file followed for hot reload (``--watch``), and a reload not yet applied.
+        self.watch = watch
+        #: The sha256 of the file's bytes as this run's config was read: the watcher's start.
+        self.watch_digest: str | None = None
+        self._staged: RobotConfig | None = None
+        self._tasks: dict[str, asyncio.Task[None]] = {}
+        self._all_tasks: list[asyncio.Task[None]] = []
+        self.motor = MotorControl(config.motor, on_bad_powers=self._bad_powers)
         #: The first MAX_KEPT_EVENTS events, the latest few, and a count of every kind.
         self.events: list[BackendEvent] = []
         self.recent_events: deque[BackendEvent] = deque(maxlen=RECENT_EVENTS)
@@ -204,6 +226,8 @@ class Runtime:
         #: The sensor signals an ``it`` record shows, looked up on the first traced iteration.
         self._traced_signals: list[tuple[str, Signal[Any]]] | None = None
         self._stop = asyncio.Event()
+        #: The behaviours' tasks and every task they started (see _task_factory).
+        self._descendants: set[asyncio.Task[Any]] = set()
         self._stop_reason = "duration"
         self._loop: asyncio.AbstractEventLoop | None = None
         for b in self.behaviours:
@@ -227,6 +251,207 @@ class Runtime:
 
     def _behaviour_event(self, kind: str, data: dict[str, Any]) -> None:
         self._record_event(BackendEvent(self._now(), kind, data))
+
+    def _arbitrate(self) -> None:
+        """The arbiter for ``self.config`` over ``self.behaviours``.
+
+        Only a robot file with wires or commitment gets the wired arbiter: every other robot
+        runs the plain priority pick, exactly as before they existed.
+        """
+        if self.config.strict_priority:
+            self.arbiter, self._wired = PriorityArbiter(self.behaviours), None
+        else:
+            self.arbiter = self._wired = WiredArbiter(self.behaviours, self.config, self._now)
+        hook = self._proposal_changed if self._wired is not None or self._on_change else None
+        for b in self.behaviours:
+            b._changed = hook
+
+    def follow(self, robot_file: Path) -> None:
+        """Reload ``robot_file`` whenever it changes (``--watch``); call before :meth:`run`."""
+        from subsume.reload import file_digest
+
+        self.watch = Path(robot_file)
+        self.watch_digest = file_digest(self.watch.read_bytes())
+
+    def request_reload(self, config: RobotConfig) -> None:
+        """Stage a validated ``config``; the next control iteration applies it first.
+
+        Layers whose params changed restart their task with the new params (the same
+        object, its RNG going on); added layers start, removed ones stop. The arbitration
+        is rebuilt at once, so the motors never see a half-applied stack. The ``reload``
+        trace event carries the new config's ``config_sha256``, as the header has the first.
+        """
+        self._staged = config
+
+    def record_reload_failure(self, file_sha256: str, error: str) -> None:
+        """A reload rejected (invalid file, or a change that needs a restart)."""
+        self._behaviour_event("reload_failed", {"file_sha256": file_sha256, "error": error})
+
+    def _reloading(self) -> Callable[[float], bool]:
+        """The control iteration, applying a staged reload at its start."""
+        inner = self._iteration_step()
+
+        def step(now: float) -> bool:
+            nonlocal inner
+            if self._staged is not None:
+                self._apply_reload(now)
+                inner = self._iteration_step()  # it holds the arbiter and motor control
+            return inner(now)
+
+        return step
+
+    def _apply_reload(self, now: float) -> None:
+        assert self._staged is not None and self._loop is not None
+        config = self._staged
+        self._staged = None
+        old = {b.name: b for b in self.behaviours}
+        before = {bc.name: bc for bc in self.config.behaviours if bc.enabled}
+        built: dict[str, Behaviour] | None = None  # instances for the layers that are new
+        stack: list[Behaviour] = []
+        added: list[str] = []
+        restarted: list[str] = []
+        for bc in config.behaviours:
+            if not bc.enabled:
+                continue
+            b, prev = old.get(bc.name), before.get(bc.name)
+            if (
+                b is not None
+                and prev is not None
+                and (prev.type, prev.inputs)
+                == (
+                    bc.type,
+                    bc.inputs,
+                )
+            ):
+                b.priority = bc.priority
+                if prev.params != bc.params:
+                    # Its old command stands until the old task ends and the new one
+                    # proposes, both in this instant: the next iteration sees new params.
+                    self._stop_layer(b, release=False)
+                    b.params = type(b).Params.model_validate(bc.params)
+                    self._start_layer(b)
+                    restarted.append(b.name)
+                stack.append(b)
+                continue
+            if b is not None:  # another type or other inputs: a new layer of the same name
+                self._stop_layer(b)
+                del old[bc.name]
+            if built is None:
+                built = {n.name: n for n in build_stack(config, self.bus, self.seed)}
+            b = built[bc.name]
+            b._emit = self._behaviour_event
+            self._start_layer(b)
+            self.wins.setdefault(b.name, 0)
+            stack.append(b)
+            added.append(b.name)
+        kept = {b.name for b in stack}
+        removed = [name for name in old if name not in kept]
+        for name in removed:
+            self._stop_layer(old[name])
+        if config.motor.duty != self.config.motor.duty:
+            motor = MotorControl(config.motor)
+            motor.iteration = self.motor.iteration  # the count goes on; the duty streak restarts
+            self.motor = motor
+        self.config = config
+        self.behaviours = stack
+        self._arbitrate()
+        self._record_event(
+            BackendEvent(
+                now,
+                "reload",
+                {
+                    "config_sha256": config_digest(config.model_dump(mode="json")),
+                    "added": added,
+                    "removed": removed,
+                    "restarted": restarted,
+                },
+            )
+        )
+
+    def _start_layer(self, b: Behaviour) -> None:
+        assert self._loop is not None
+        previous = self._tasks.get(b.name)
+        task = self._loop.create_task(
+            self._supervise_after(previous, b), name=f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
+        )
+        self._tasks[b.name] = task
+        self._all_tasks.append(task)
+
+    def _stop_layer(self, b: Behaviour, *, release: bool = True) -> None:
+        task = self._tasks.get(b.name)
+        if task is not None:
+            task.cancel()
+        if release:
+            b.release()  # silent from this boundary on, not from whenever its task ends
+
+    async def _supervise_after(self, previous: asyncio.Task[None] | None, b: Behaviour) -> None:
+        # A restarted layer runs again once its old task has torn down: never two at once.
+        if previous is not None:
+            await asyncio.gather(previous, return_exceptions=True)
+        await self._supervise(b)
+
+    def _proposal_changed(self, b: Behaviour) -> None:
+        if self._wired is not None:
+            self._wired.changed(b)
+        if self._on_change and not self._extra_pending and self._iterate_now is not None:
+            loop = self._loop
+            assert loop is not None
+            self._extra_pending = True
+            # In virtual time the takeover runs as this instant's last callback, after every
+            # behaviour has reacted to it, as a periodic iteration would.
+            if isinstance(loop, VirtualTimeLoop):
+                loop.call_last_at(loop.time(), self._takeover)
+            else:
+                loop.call_soon(self._takeover)
+
+    def _takeover(self) -> None:
+        self._extra_pending = False
+        iterate = self._iterate_now
+        if iterate is not None and iterate(self._now()):
+            self._stop.set()  # the backend finished: end the run as a periodic one would
+
+    def _once_per_instant(self, iterate: Callable[[float], bool]) -> Callable[[float], bool]:
+        """``iterate``, skipped when an iteration already ran at this very instant."""
+        last_at = -math.inf
+
+        def once(now: float) -> bool:
+            nonlocal last_at
+            if now == last_at:
+                return False
+            last_at = now
+            stop = iterate(now)
+            wired = self._wired  # a reload may add wires or take them away
+            if wired is not None and not stop:
+                self._wake_at(wired.next_deadline(now))
+            return stop
+
+        return once
+
+    def _wake_at(self, when: float) -> None:
+        """Run a takeover iteration at ``when``, when a wire's hold or a commitment ends."""
+        if not math.isfinite(when) or when == self._deadline_at:
+            return
+        self._deadline_at = when
+        loop = self._loop
+        assert loop is not None
+
+        def due() -> None:
+            if self._deadline_at == when:  # a later pick may have moved the deadline
+                self._deadline_at = math.inf
+                self._takeover()
+
+        self._cancel_wake()
+        if isinstance(loop, VirtualTimeLoop):
+            loop.call_last_at(when, due)
+            self._wake = lambda: loop.cancel_last(due)
+        else:
+            self._wake = loop.call_at(when, due).cancel
+
+    def _cancel_wake(self) -> None:
+        # A pending wake-up after the run would move virtual time past the run's end.
+        cancel, self._wake = self._wake, None
+        if cancel is not None:
+            cancel()
 
     def _stalled(self, task: str | None, stalled_s: float) -> None:
         log.warning(
@@ -270,6 +495,7 @@ class Runtime:
         wall0 = time.perf_counter()
         t0 = loop.time()
         tasks: list[asyncio.Task[None]] = []
+        previous_factory: Any = _UNSET
         control: asyncio.Task[None] | None = None
         stopper: asyncio.Task[bool] | None = None
         try:
@@ -280,9 +506,18 @@ class Runtime:
             self._write_header()
             if self.trace is not None:
                 self.trace.publish()  # recording has started: the trace takes its path now
+            previous_factory = loop.get_task_factory()
+            loop.set_task_factory(self._task_factory(previous_factory))
             for b in self.behaviours:
                 name = f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
                 tasks.append(loop.create_task(self._supervise(b), name=name))
+                self._descendants.add(tasks[-1])
+                self._tasks[b.name] = tasks[-1]
+            self._all_tasks = tasks  # a reload adds the tasks of the layers it starts
+            if self.watch is not None:
+                from subsume.reload import watch_robot_file
+
+                tasks.append(loop.create_task(watch_robot_file(self, self.watch), name="watch"))
             control = loop.create_task(self._control(t0, duration_s), name="control")
             stopper = loop.create_task(self._stop.wait(), name="stop")
             self.watchdog.start(loop)
@@ -301,6 +536,8 @@ class Runtime:
                 await self._finish(tasks)  # still watched: a behaviour may hang on cancel
             finally:
                 self.watchdog.stop()
+                if previous_factory is not _UNSET:
+                    loop.set_task_factory(previous_factory)
             try:
                 await self.backend.close()
             finally:
@@ -326,18 +563,47 @@ class Runtime:
         state = MotorState(self.motor.iteration, 0.0, 0.0, "stop", None, False, False)
         self.bus["motor"].publish(state, loop.time())
 
+    def _task_factory(self, previous: Any) -> Any:
+        """A task factory that notes every task a behaviour's task starts (and theirs), so
+        that none outlives the run: they are cancelled with the behaviours at the end."""
+        descendants = self._descendants
+
+        def factory(loop: asyncio.AbstractEventLoop, coro: Any, **kwargs: Any) -> Any:
+            if previous is None:
+                task = asyncio.Task(coro, loop=loop, **kwargs)
+            else:
+                task = previous(loop, coro, **kwargs)
+            # A behaviour's own task (those a hot reload starts too), or one it started.
+            name = kwargs.get("name")
+            root = isinstance(name, str) and name.startswith(BEHAVIOUR_TASK_PREFIX)
+            if root or asyncio.current_task(loop) in descendants:
+                descendants.add(task)
+                task.add_done_callback(descendants.discard)
+            return task
+
+        return factory
+
     async def _finish(self, tasks: list[asyncio.Task[None]]) -> None:
-        for t in tasks:
+        children = [t for t in self._descendants if t not in tasks and not t.done()]
+        for t in (*tasks, *children):
             t.cancel()
-        pending = await wait_bounded(tasks, CANCEL_GRACE_S)
-        # One task per behaviour, in order; none when the backend failed to open.
-        for task, b in zip(tasks, self.behaviours[: len(tasks)], strict=True):
+        pending = await wait_bounded([*tasks, *children], CANCEL_GRACE_S)
+        for child in children:
+            if child in pending:
+                abandon(child)  # a task a behaviour started that ignores cancellation too
+        self._descendants.clear()
+        by_task = {name: b for b in self.behaviours for name in (BEHAVIOUR_TASK_PREFIX + b.name,)}
+        for task in tasks:
             if task in pending:
                 # It caught CancelledError and went on: waiting for it would hang the run
                 # (and the host) forever. The motors are already stopped; let it go.
                 abandon(task)
-                b.release()
-                self._failed(b, f"ignored cancellation: still running {CANCEL_GRACE_S:g} s later")
+                b = by_task.get(task.get_name())
+                if b is not None:
+                    b.release()
+                    self._failed(
+                        b, f"ignored cancellation: still running {CANCEL_GRACE_S:g} s later"
+                    )
         for ev in self.backend.drain_events():
             self._record_event(ev)
 
@@ -369,6 +635,12 @@ class Runtime:
             except BaseException as exc:
                 log.error("behaviour '%s' teardown failed: %s", b.name, _describe(exc))
 
+    def _bad_powers(self, b: Behaviour, powers: tuple[float, float]) -> None:
+        # Powers set around propose(): never sent; the behaviour leaves arbitration.
+        b.release()
+        self.arbiter.remove(b)
+        self._failed(b, f"CommandError: powers {powers!r} are not two numbers in [-1, 1]")
+
     def _failed(self, b: Behaviour, failure: str, report: FailureReport | None = None) -> None:
         """Mark ``b`` failed: logged, recorded as a ``behaviour_failed`` event.
 
@@ -391,7 +663,24 @@ class Runtime:
         last = math.inf if duration_s is None else round(duration_s / period)
         if last <= 0:
             return
-        iterate = self._iteration_step()
+        iterate = self._iteration_step() if self.watch is None else self._reloading()
+        if self._on_change:
+            iterate = self._once_per_instant(iterate)
+            self._iterate_now = iterate
+        try:
+            await self._control_clocked(loop, iterate, t0, period, last)
+        finally:
+            self._iterate_now = None
+            self._cancel_wake()
+
+    async def _control_clocked(
+        self,
+        loop: asyncio.AbstractEventLoop,
+        iterate: Callable[[float], bool],
+        t0: float,
+        period: float,
+        last: float,
+    ) -> None:
         if isinstance(loop, VirtualTimeLoop):
             await self._control_virtual(loop, iterate, t0, period, last)
             return
@@ -494,6 +783,9 @@ class Runtime:
 
     def _trace_iteration(self, now: float, state: MotorState) -> None:
         assert self.trace is not None
+        if self._wired is not None:
+            self._trace_wired_iteration(now, state)
+            return
         signals = self._traced_signals
         if signals is None:
             bus = self.bus
@@ -508,6 +800,27 @@ class Runtime:
             state.move,
             (state.left, state.right),
             state.gated,
+        )
+
+    def _trace_wired_iteration(self, now: float, state: MotorState) -> None:
+        # The generic writer gives the same bytes for the common fields, plus the "arb"
+        # note of wired arbitration (sorted first); a strict-priority run never comes here.
+        assert self.trace is not None and self._wired is not None
+        pose = self.stepped.pose() if self.stepped is not None else None
+        self.trace.write(
+            {
+                "type": "it",
+                "k": state.iteration,
+                "t": now,
+                "pose": list(pose) if pose is not None else None,
+                "sensors": {n: self.bus[n].value for n in self.config.sensors if n in self.bus},
+                "proposals": {b.name: b.proposal for b in self.behaviours},
+                "winner": state.winner,
+                "move": state.move,
+                "motor": [state.left, state.right],
+                "gated": state.gated,
+                "arb": self._wired.note,
+            }
         )
 
     def _write_header(self) -> None:

@@ -223,6 +223,11 @@ class SlipRecovery(Behaviour):
             return f"{prefix}not stuck so far (polls every {params.poll_interval_s:g} s)"
         t, data = stuck[-1]
         how = "arcing back (stuck again soon after)" if data.get("repeat") else "spinning"
+        side = data.get("side")
+        if side is not None:
+            how += f" away from an obstacle on the {side}"
+            if data.get("cycle", 0) >= 2:
+                how += f" (stuck {data['cycle']} times in a row here: a cycle, so the other side)"
         if moment.proposal is not None:
             return f"{prefix}stuck at {t:g} s ({data.get('ticks')} ticks): {how}"
         return f"{prefix}last stuck at {t:g} s; that recovery is over"

@@ -1,4 +1,4 @@
-"""The ``plot``, ``animate`` and ``explain`` commands (see ``docs/observing.md``).
+"""The ``plot``, ``animate``, ``explain`` and ``timeline`` commands (``docs/observing.md``).
 
 Listed in :data:`subsume.cli.COMMAND_MODULES`. Matplotlib is imported only when a command
 runs, so ``subsume --help`` and the other commands never load it.
@@ -12,8 +12,9 @@ from pathlib import Path
 from typing import Any
 
 from subsume.argtypes import number
+from subsume.text import printable
 
-__all__ = ["add_parsers", "cmd_animate", "cmd_explain", "cmd_plot"]
+__all__ = ["add_parsers", "cmd_animate", "cmd_explain", "cmd_graph", "cmd_plot", "cmd_timeline"]
 
 _positive = number(float, gt=0)
 _dpi = number(int, ge=10, le=1000)
@@ -52,6 +53,24 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
     p.set_defaults(func=cmd_explain)
 
+    p = subparsers.add_parser(
+        "timeline", help="draw who proposed and who won, layer by layer (PNG or SVG)"
+    )
+    p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
+    p.add_argument("-o", "--output", type=Path, help=".png or .svg (default: TRACE with .png)")
+    p.add_argument("--start", type=_seconds, default=None, help="from this time, seconds")
+    p.add_argument("--end", type=_seconds, default=None, help="to this time, seconds")
+    p.add_argument("--dpi", type=_dpi, default=100, help="resolution (default 100)")
+    p.set_defaults(func=cmd_timeline)
+
+    p = subparsers.add_parser(
+        "graph", help="draw a robot file's network: layers, wires, commitment (PNG or SVG)"
+    )
+    p.add_argument("config", type=Path, help="robot file")
+    p.add_argument("-o", "--output", type=Path, help=".png or .svg (default: ROBOT with .svg)")
+    p.add_argument("--dpi", type=_dpi, default=100, help="resolution of a PNG (default 100)")
+    p.set_defaults(func=cmd_graph)
+
 
 def cmd_plot(args: argparse.Namespace) -> int:
     from subsume.observe.plot import plot_trace
@@ -59,6 +78,26 @@ def cmd_plot(args: argparse.Namespace) -> int:
     out = args.output or args.trace.with_suffix(".png")
     data = plot_trace(args.trace, out, dpi=args.dpi)
     print(f"{out}: {len(data.winners)} control iterations drawn")
+    return 0
+
+
+def cmd_timeline(args: argparse.Namespace) -> int:
+    from subsume.observe.timeline import timeline_trace
+
+    out = args.output or args.trace.with_suffix(".png")
+    n = timeline_trace(args.trace, out, t_from=args.start, t_to=args.end, dpi=args.dpi)
+    print(f"{out}: {n} control iterations drawn")
+    return 0
+
+
+def cmd_graph(args: argparse.Namespace) -> int:
+    from subsume.config.files import load_robot
+    from subsume.observe.graph import draw_network
+
+    config = load_robot(args.config)
+    out = args.output or args.config.with_suffix(".svg")
+    wires = draw_network(config, out, dpi=args.dpi)
+    print(f"{out}: {len(config.behaviours)} layers, {wires} wires drawn")
     return 0
 
 
@@ -104,5 +143,5 @@ def cmd_explain(args: argparse.Namespace) -> int:
         summary = summarize(data)
         text = format_summary(summary)
         payload = summary.to_json()
-    print(json.dumps(payload, sort_keys=True) if args.json else text)
+    print(json.dumps(payload, sort_keys=True) if args.json else printable(text))
     return 0

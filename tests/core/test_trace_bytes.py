@@ -139,3 +139,14 @@ def test_an_iteration_record_has_the_bytes_of_the_generic_writer(
     generic.close()
     assert _lines(tmp_path / "fast.jsonl") == _lines(tmp_path / "gen.jsonl")
     assert fast.sha256() == generic.sha256()
+
+
+def test_powers_that_compare_equal_keep_their_own_bytes(tmp_path: Path) -> None:
+    # 0.0 == -0.0, yet the stdlib writes them differently: each record rounds its own.
+    writer = TraceWriter(tmp_path / "t.jsonl")
+    for motor in ((0.0, 0.0), (-0.0, 0.0)):
+        writer.write_iteration(1, 0.05, None, [], [], None, "stop", motor, False)
+    writer.close()
+    first, second = (tmp_path / "t.jsonl").read_bytes().splitlines()
+    assert b'"motor":[0.0,0.0]' in first
+    assert b'"motor":[-0.0,0.0]' in second
