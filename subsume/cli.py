@@ -12,6 +12,7 @@ import contextlib
 import importlib
 import json
 import logging
+import math
 import os
 import signal
 import sys
@@ -61,6 +62,15 @@ class _Parser(argparse.ArgumentParser):
 _positive = number(float, gt=0)
 #: Seconds; the bound is subsume.runtime.MAX_DURATION_S (not imported: it pulls the runtime in).
 _duration = number(float, gt=0, le=1e9)
+
+
+def _run_duration(text: str) -> float:
+    """``--duration`` of ``run``: seconds, or ``inf`` to run until stopped."""
+    if text.strip().lower() in ("inf", "infinity"):
+        return math.inf
+    return _duration(text)
+
+
 _probability = number(float, ge=0, le=1)
 
 
@@ -91,7 +101,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--arena", type=Path, help="arena file (sim backend)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--duration", type=_duration, default=None, help="seconds (default 300)")
+    p.add_argument(
+        "--duration",
+        type=_run_duration,
+        default=None,
+        metavar="SECONDS",
+        help="seconds (default 300), or inf: until Ctrl-C or SIGTERM (hardware, --realtime)",
+    )
+    p.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="FIELD.PATH=VALUE",
+        help="change a field of the robot file, as batch --set does"
+        " (behaviours.goal_seeking.params.ambient=0.2); the value is YAML",
+    )
     p.add_argument("--realtime", action="store_true", help="pace the simulation to the clock")
     p.add_argument("--trace", type=Path, help="write a JSON Lines trace here")
     p.add_argument(
@@ -280,11 +305,12 @@ def _sigterm_ends_the_start() -> Iterator[None]:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from subsume.api import build_runtime
-    from subsume.config.files import load_robot
 
     if args.plot is not None and not args.trace:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
-    config = load_robot(args.config)
+    config = _load_robot(args.config, args.sets)
+    if args.sets and args.watch:
+        raise UsageError("--watch reloads the file as it is, without the --set changes: use one")
     if args.rerun:
         from subsume.observe.export_rerun import rerun_mode
 
@@ -298,6 +324,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
             " faster than anyone can edit)"
         )
     duration = args.duration if args.duration is not None else 300.0
+    if math.isinf(duration) and not (args.realtime or args.live or hardware):
+        raise UsageError(
+            "--duration inf runs until stopped: for hardware, or with --realtime or --live"
+            " (a simulation would run as fast as it can for ever)"
+        )
     from subsume.trace import TraceWriter
 
     # The writer refuses a path that is not a trace before any work is done, and writes
@@ -326,7 +357,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.live:
         from subsume.observe.live import LiveView
 
-        live = LiveView(duration_s=duration)
+        live = LiveView(duration_s=None if math.isinf(duration) else duration)
         runtime.on_iteration = live.update
     rerun = None
     if args.rerun:
@@ -359,6 +390,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 1 if result.stopped_by == "error" else 0
 
 
+def _load_robot(path: Path, sets: Sequence[str]) -> Any:
+    """The robot file with ``--set`` changes applied, checked like the file itself."""
+    from subsume.config.files import load_robot, validate_robot
+
+    if not sets:
+        return load_robot(path)
+    from subsume.batch.overrides import apply_overrides, parse_set
+    from subsume.config.loader import read_document
+
+    overrides = [parse_set(s) for s in sets]
+    doc = read_document(path)
+    validate_robot(doc)  # the file's own problems first, as batch does
+    return validate_robot(apply_overrides(doc, overrides))
+
+
 def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: bool = True) -> Any:
     from subsume.vtime import VirtualTimeLoop
 
@@ -367,12 +413,13 @@ def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: boo
     else:
         loop = asyncio.new_event_loop()
     asyncio.set_event_loop(loop)
-    bar = _Progress(duration) if progress and sys.stderr.isatty() else None
+    forever = math.isinf(duration)
+    bar = _Progress(duration) if progress and not forever and sys.stderr.isatty() else None
     if bar is not None:
         runtime.on_iteration = _chain(runtime.on_iteration, bar.update)
     try:
         _install_signal_handlers(loop, runtime.request_stop)
-        main = loop.create_task(runtime.run(duration), name="run")
+        main = loop.create_task(runtime.run(None if forever else duration), name="run")
         try:
             return loop.run_until_complete(main)
         except BaseException:
