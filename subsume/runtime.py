@@ -502,10 +502,13 @@ class Runtime:
             # Opened first: a serial handshake takes real time and tells the header the
             # firmware version; the episode's clock starts once the robot is there.
             await self.backend.open()
-            t0 = loop.time()
             self._write_header()
             if self.trace is not None:
                 self.trace.publish()  # recording has started: the trace takes its path now
+            # Only now: on the wall clock, anything slow after t0 (the header imports numpy
+            # and pymunk, 0.5 s on a busy machine) made the first iterations late, and then
+            # fire in a burst. In virtual time nothing above moves the clock.
+            t0 = loop.time()
             previous_factory = loop.get_task_factory()
             loop.set_task_factory(self._task_factory(previous_factory))
             for b in self.behaviours:
