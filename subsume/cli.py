@@ -531,6 +531,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     return code
 
 
+def _checkout() -> Path | None:
+    """The source checkout this package runs from (an editable install), if it is one."""
+    root = Path(__file__).resolve().parent.parent
+    pyproject = root / "pyproject.toml"
+    try:
+        if 'name = "subsume-robotics"' in pyproject.read_text(encoding="utf-8"):
+            return root
+    except OSError:
+        pass
+    return None
+
+
+def install_command(extra: str) -> str:
+    """How to install an extra here: from the checkout, or from PyPI when installed from it.
+
+    ``pip install 'subsume-robotics[plot]'`` from a checkout would fetch the released
+    package from PyPI next to the working copy, or fail without a network.
+    """
+    checkout = _checkout()
+    pypi = f"pip install 'subsume-robotics[{extra}]'"
+    if checkout is None:
+        return pypi
+    pip = Path(sys.executable).with_name("pip")
+    shown = os.path.relpath(pip) if pip.is_relative_to(Path.cwd()) else str(pip)
+    return f"{shown} install -e '{checkout}[{extra}]' (this checkout; from PyPI: {pypi})"
+
+
 def _dispatch(args: argparse.Namespace) -> int:
     """Run the command; every error becomes its one line and exit status."""
     try:
@@ -548,7 +575,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             raise
         print(
             f"subsume: this needs the optional dependency '{root}', which is not installed;"
-            f" install it with: pip install 'subsume-robotics[{OPTIONAL_MODULES[root]}]'",
+            f" install it with: {install_command(OPTIONAL_MODULES[root])}",
             file=sys.stderr,
         )
         return 2

@@ -36,7 +36,7 @@ from subsume.batch.summary import (
 )
 from subsume.behaviour import Inputs, derive_rng
 from subsume.behaviours.random_walk import RandomWalk, RandomWalkParams
-from subsume.cli import main
+from subsume.cli import install_command, main
 from subsume.missions.base import Metric
 from subsume.missions.explore import ExploreMission
 from subsume.missions.lamps import LampsMission, LampsMissionConfig
@@ -258,7 +258,7 @@ def test_a_missing_optional_dependency_is_a_one_line_error(
     err = capsys.readouterr().err.strip()
     assert err == (
         f"subsume: this needs the optional dependency '{module}', which is not installed;"
-        " install it with: pip install 'subsume-robotics[cluster]'"
+        f" install it with: {install_command('cluster')}"
     )
     assert not (tmp_path / "r.parquet").exists()
 

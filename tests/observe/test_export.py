@@ -19,7 +19,7 @@ from typing import Any
 import pytest
 from conftest_data import REPO, ROBOT4, SIM_ARGS, make_trace
 
-from subsume.cli import main
+from subsume.cli import install_command, main
 from subsume.observe.trace_data import TraceData, load_trace
 
 
@@ -293,7 +293,7 @@ def test_a_missing_extra_is_a_one_line_hint(
     assert main(["export", str(trace), "-o", str(out)]) == 2
     assert capsys.readouterr().err == (
         f"subsume: this needs the optional dependency '{module}', which is not installed;"
-        f" install it with: pip install 'subsume-robotics[{extra}]'\n"
+        f" install it with: {install_command(extra)}\n"
     )
     assert not out.exists()
 
