@@ -1,4 +1,4 @@
-"""Wire protocol v1 between the host and the robot's microcontroller.
+"""Wire protocol v1 (and the framing v2 shares) between the host and the robot's microcontroller.
 
 A frame on the wire is a COBS-encoded *packet* followed by one ``0x00`` delimiter::
 
@@ -25,7 +25,7 @@ import binascii
 import math
 import struct
 from dataclasses import dataclass
-from typing import ClassVar, TypeAlias
+from typing import ClassVar, Generic, TypeAlias, TypeVar
 
 PROTOCOL_VERSION = 1
 
@@ -450,26 +450,29 @@ _ERROR_COUNTER: dict[type[ProtocolError], str] = {
 }
 
 
-class FrameDecoder:
+FrameT = TypeVar("FrameT")
+
+
+class StreamDecoder(Generic[FrameT]):
     """Streaming receiver: feed it whatever the port gave, get back the good frames.
+
+    Subclasses say how one run between delimiters becomes a frame (:meth:`_decode_run`) and
+    how long a run may be (:attr:`max_frame`); :class:`FrameDecoder` is protocol v1's.
 
     It never raises on its input. Every non-empty run of bytes between delimiters is either a
     good frame (``frames_ok``) or counted once under exactly one error counter and dropped;
     empty runs (two delimiters in a row) are legal padding and not counted. Memory is bounded
-    by :data:`MAX_FRAME`: a longer run is counted as ``oversize`` and skipped up to the next
+    by :attr:`max_frame`: a longer run is counted as ``oversize`` and skipped up to the next
     delimiter without being buffered.
 
     ``resyncs`` counts how often the stream lost sync: a run of one or more bad frames with no
     good frame between them counts once. ``seq_gaps`` adds up the sequence numbers missing
     between consecutive good frames, mod 256 (a repeated number counts as 255 missing); the
     first good frame, and the first after :meth:`reset`, sets the baseline.
-
-    >>> decoder = FrameDecoder()
-    >>> decoder.feed(b"garbage\\x00" + encode_frame(Ack(TYPE_CONFIG), seq=3))
-    [Frame(seq=3, message=Ack(acked_type=2))]
-    >>> decoder.cobs_errors, decoder.resyncs
-    (1, 1)
     """
+
+    #: Most encoded bytes buffered before a delimiter; longer runs are skipped.
+    max_frame: ClassVar[int] = MAX_FRAME
 
     COUNTERS: ClassVar[tuple[str, ...]] = (
         "frames_ok",
@@ -513,7 +516,7 @@ class FrameDecoder:
 
     @property
     def buffered(self) -> int:
-        """Bytes held for a frame whose delimiter has not arrived yet (at most ``MAX_FRAME``)."""
+        """Bytes held for a frame whose delimiter has not arrived yet (at most ``max_frame``)."""
         return len(self._buf)
 
     def reset(self) -> None:
@@ -522,9 +525,9 @@ class FrameDecoder:
         self._discarding = False
         self._last_seq = None
 
-    def feed(self, data: bytes | bytearray | memoryview) -> list[Frame]:
+    def feed(self, data: bytes | bytearray | memoryview) -> list[FrameT]:
         """Take the next bytes from the stream; return the good frames they completed."""
-        frames: list[Frame] = []
+        frames: list[FrameT] = []
         chunk = data if isinstance(data, bytes) else bytes(data)
         if DELIMITER not in chunk:
             self._append_partial(chunk)
@@ -534,7 +537,7 @@ class FrameDecoder:
         if self._discarding:
             self._discarding = False  # the oversize run ends here and was counted already
         elif self._buf:
-            if len(self._buf) + len(first) > MAX_FRAME:
+            if len(self._buf) + len(first) > self.max_frame:
                 self._bad("oversize")
             else:
                 self._buf += first
@@ -551,27 +554,35 @@ class FrameDecoder:
     def _append_partial(self, data: bytes) -> None:
         if self._discarding or not data:
             return
-        if len(self._buf) + len(data) > MAX_FRAME:
+        if len(self._buf) + len(data) > self.max_frame:
             self._bad("oversize")
             self._buf.clear()
             self._discarding = True
         else:
             self._buf += data
 
-    def _handle_run(self, run: bytes, frames: list[Frame]) -> None:
-        if len(run) > MAX_FRAME:
+    def _decode_run(self, run: bytes) -> FrameT:
+        """One run's frame; raise a :class:`ProtocolError` subclass when it is not one."""
+        raise NotImplementedError
+
+    def _seq(self, frame: FrameT) -> int:
+        raise NotImplementedError
+
+    def _handle_run(self, run: bytes, frames: list[FrameT]) -> None:
+        if len(run) > self.max_frame:
             self._bad("oversize")
             return
         try:
-            frame = decode_packet(cobs_decode(run))
+            frame = self._decode_run(run)
         except ProtocolError as error:
             self._bad(_ERROR_COUNTER[type(error)])
             return
         self.frames_ok += 1
         self._in_sync = True
+        seq = self._seq(frame)
         if self._last_seq is not None:
-            self.seq_gaps += (frame.seq - self._last_seq - 1) & 0xFF
-        self._last_seq = frame.seq
+            self.seq_gaps += (seq - self._last_seq - 1) & 0xFF
+        self._last_seq = seq
         frames.append(frame)
 
     def _bad(self, counter: str) -> None:
@@ -579,3 +590,20 @@ class FrameDecoder:
         if self._in_sync:
             self.resyncs += 1
             self._in_sync = False
+
+
+class FrameDecoder(StreamDecoder[Frame]):
+    """Protocol v1's streaming receiver (see :class:`StreamDecoder`).
+
+    >>> decoder = FrameDecoder()
+    >>> decoder.feed(b"garbage\\x00" + encode_frame(Ack(TYPE_CONFIG), seq=3))
+    [Frame(seq=3, message=Ack(acked_type=2))]
+    >>> decoder.cobs_errors, decoder.resyncs
+    (1, 1)
+    """
+
+    def _decode_run(self, run: bytes) -> Frame:
+        return decode_packet(cobs_decode(run))
+
+    def _seq(self, frame: Frame) -> int:
+        return frame.seq
