@@ -71,6 +71,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("check", help="validate robot and arena files")
     p.add_argument("files", nargs="+", type=Path)
     p.add_argument("--strict", action="store_true", help="treat lint warnings as errors")
+    p.add_argument(
+        "--device",
+        metavar="PORT",
+        help="also read the device's manifest on PORT and compare it with the robot file",
+    )
+    p.add_argument("--baud", type=int, help="serial baud rate for --device")
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("schema", help="print the JSON Schema of robot (or arena) files")
@@ -108,9 +114,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--baud", type=int, help="serial baud rate (serial backend)")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("emulate", help="emulated robot4 firmware on a pseudo-terminal")
-    p.add_argument("--config", type=Path, default=Path("robots/robot4.yaml"))
-    p.add_argument("--arena", type=Path)
+    p = sub.add_parser("emulate", help="emulated firmware of a robot file on a pseudo-terminal")
+    p.add_argument("--config", type=Path, default=Path("robots/robot4.yaml"), help="robot file")
+    p.add_argument("--arena", type=Path, help="arena file (default: the robot file's own)")
+    p.add_argument(
+        "--protocol", type=int, choices=(1, 2), default=2, help="2; 1 plays a v1 board (robot4)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--corrupt-rate", type=_probability, default=0.0)
     p.add_argument("--drop-rate", type=_probability, default=0.0)
@@ -143,6 +152,8 @@ def cmd_check(args: argparse.Namespace) -> int:
                     status = 2  # --strict: a warning fails the check like an error
                 else:
                     print(f"{path}: ok: {_robot_summary(robot)}")
+                if args.device:
+                    status = max(status, _check_device(path, robot, args.device, args.baud))
             else:
                 arena = validate_arena(doc)
                 _check_arena_fits_default_body(doc, arena)
@@ -151,6 +162,22 @@ def cmd_check(args: argparse.Namespace) -> int:
             print(str(exc), file=sys.stderr)
             status = 2
     return status
+
+
+def _check_device(path: Path, robot: Any, port: str, baud: int | None) -> int:
+    """``check --device``: print the device's manifest and its differences from the file."""
+    import asyncio
+
+    from subsume.backends.serial.probe import probe
+
+    result = asyncio.run(probe(robot, port, baud=baud))
+    for line in result.lines:
+        print(line)
+    if result.differences:
+        for line in result.differences:
+            print(f"{path}: device: {line}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def _check_arena_fits_default_body(doc: Any, arena: Any) -> None:

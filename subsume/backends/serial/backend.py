@@ -1,10 +1,12 @@
 """The serial backend: a robot's microcontroller over USB serial, in real time.
 
-It speaks wire protocol v1 (``docs/serial-protocol.md``) through pyserial and
+It speaks wire protocol v2 (``docs/serial-protocol.md``) through pyserial and
 pyserial-asyncio-fast. ``docs/serial-backend.md`` describes its link states and rules; in
 short:
 
-* **open**: HELLO request (repeated) → HELLO → CONFIG (repeated) → ACK → first SENSORS.
+* **open**: HELLO request (repeated) → the device's manifest (one or more MANIFEST frames),
+  compared with the robot file: any difference refuses to drive, one line per difference, and
+  a protocol-v1 device is refused by name → CONFIG (repeated) → ACK → first SENSORS.
 * **up**: each SENSORS frame is calibrated per sensor and published; :meth:`set_motors` writes
   a MOTOR frame at once; a SENSORS frame with no MOTOR written since the one before repeats
   the held command, so the firmware's motor timeout never fires while the host is alive.
@@ -22,33 +24,35 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-import operator
 import time
 from collections.abc import Callable, Coroutine
 from typing import Any, ClassVar
 
 from subsume.backends.base import Backend, BackendEvent
 from subsume.backends.serial.config import SerialBackendConfig
-from subsume.backends.serial.link import (
-    LinkProtocol,
-    SensorSlot,
-    channel_layout,
-    open_port,
-    quiet_transport_errors,
-)
+from subsume.backends.serial.link import LinkProtocol, open_port, quiet_transport_errors
 from subsume.backends.serial.protocol import (
-    CAP_ENCODER,
-    PROTOCOL_VERSION,
     TYPE_CONFIG,
     Ack,
     Config,
-    FrameDecoder,
-    Hello,
     HelloRequest,
-    Message,
+    LengthError,
     Motor,
+)
+from subsume.backends.serial.protocol import Hello as HelloV1
+from subsume.backends.serial.protocol_v2 import (
+    PROTOCOL_VERSION,
+    FrameDecoder,
+    Manifest,
+    ManifestAssembler,
+    ManifestError,
+    ManifestPart,
+    Message,
+    ReadingsLayout,
     Sensors,
+    compare,
     encode_frame,
+    manifest_for,
 )
 from subsume.config.robot import RobotConfig
 from subsume.errors import BackendError, UsageError
@@ -76,6 +80,8 @@ HOLD_S = 1.0
 CLOSE_WAIT_S = 1.0
 
 _STOP = Motor.stop()
+#: What a device answers a HELLO request with: its manifest, a v1 HELLO, or a bad manifest.
+_Reply = Manifest | HelloV1 | ManifestError
 # Phases besides the three link states: before open, in a handshake, after close.
 _IDLE = "idle"
 _HANDSHAKE = "handshake"
@@ -85,11 +91,12 @@ _CLOSED = "closed"
 class _Connection:
     """One opened port, from open to connection_lost; a reconnect makes a new one."""
 
-    __slots__ = ("ack", "acked", "hello", "lost", "transport")
+    __slots__ = ("ack", "acked", "assembler", "hello", "lost", "transport")
 
     def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
         self.transport: asyncio.Transport | None = None
-        self.hello: asyncio.Future[Hello] = loop.create_future()
+        self.hello: asyncio.Future[_Reply] = loop.create_future()
+        self.assembler = ManifestAssembler()
         self.ack: asyncio.Future[None] = loop.create_future()
         self.lost: asyncio.Future[str] = loop.create_future()
         #: True once CONFIG was acknowledged: SENSORS before that are ignored.
@@ -100,22 +107,35 @@ class _Connection:
 
 
 class _Channel:
-    """One robot sensor fed from a SENSORS frame, published at the sensor's own rate."""
+    """One robot sensor fed from a SENSORS frame, published at the sensor's own rate.
 
-    __slots__ = ("convert", "due", "period_s", "signal", "slot")
+    ``counter`` channels (tick counts) are rebased across device resets so the published
+    count stays continuous; ``offset`` and ``last`` hold that per element.
+    """
+
+    __slots__ = ("convert", "counter", "due", "index", "last", "offset", "period_s", "signal")
 
     def __init__(
-        self, slot: SensorSlot, signal: Signal[Any], period_s: float, convert: Callable[..., Any]
+        self,
+        index: int,
+        signal: Signal[Any],
+        period_s: float,
+        convert: Converter,
+        *,
+        counter: bool,
     ) -> None:
-        self.slot = slot
+        self.index = index
         self.signal = signal
         self.period_s = period_s
         self.convert = convert
+        self.counter = counter
+        self.offset: tuple[int, ...] | None = None
+        self.last: tuple[int, ...] | None = None
         self.due = -math.inf
 
 
 class SerialBackend(Backend):
-    """A robot on a serial port, speaking wire protocol v1.
+    """A robot on a serial port, speaking wire protocol v2.
 
     ``instrument=True`` records, for each SENSORS frame acted on, the nanoseconds from its
     arrival in ``data_received`` to the next MOTOR frame :meth:`set_motors` writes
@@ -148,10 +168,17 @@ class SerialBackend(Backend):
         self.decoder = FrameDecoder()
         self.reconnects = 0
         self.stale_events = 0
-        self.hello: Hello | None = None
+        #: The device's manifest, once a handshake got one that agrees with the robot file.
+        self.manifest: Manifest | None = None
         self.instrument = instrument
         self.latencies_ns: list[int] = []
-        self._slots = channel_layout(config)
+        #: Readings the robot file expects that did not match the manifest's layout.
+        self.layout_errors = 0
+        try:
+            self.expected = manifest_for(config, motor_timeout_ms=settings.motor_timeout_ms)
+        except ValueError as exc:
+            raise BackendError(f"{exc}: split the robot's sensors or read fewer") from None
+        self._layout = ReadingsLayout(self.expected.sensors)
         self._channels: list[_Channel] = []
         self._link: Signal[str] | None = None
         self._phase = _IDLE
@@ -165,9 +192,7 @@ class SerialBackend(Backend):
         self._motor_since_sensors = False
         self._last_sensors = -math.inf
         self._last_stamp = -math.inf
-        self._encoder_offset = 0
-        self._encoder_last: int | None = None
-        self._rebase_encoder = False
+        self._rebase_counters = False
         self._arrival_ns = 0
         self._first_sensors: asyncio.Future[None] | None = None
         self._watch: asyncio.TimerHandle | None = None
@@ -201,15 +226,17 @@ class SerialBackend(Backend):
     def attach(self, bus: SignalBus) -> None:
         super().attach(bus)
         self._channels = []
-        for slot in self._slots:
-            cfg = self.config.sensors[slot.name]
-            raw_to_value = cfg.converter(self.config.body)
-            convert: Callable[[Sensors], Any]
-            if slot.kind == "encoder":
-                convert = self._encoder_converter(raw_to_value)
-            else:
-                convert = _converter(raw_to_value, slot)
-            self._channels.append(_Channel(slot, bus[slot.name], 1.0 / cfg.rate_hz, convert))
+        for index, channel in enumerate(self.expected.sensors):
+            cfg = self.config.sensors[channel.name]
+            self._channels.append(
+                _Channel(
+                    index,
+                    bus[channel.name],
+                    1.0 / cfg.rate_hz,
+                    cfg.converter(self.config.body),
+                    counter=channel.unit == "ticks",
+                )
+            )
         if "link" in bus:
             self._link = bus["link"]
         else:
@@ -294,19 +321,22 @@ class SerialBackend(Backend):
         link: dict[str, Any] = self.decoder.counters()
         link["reconnects"] = self.reconnects
         link["stale_events"] = self.stale_events
+        link["layout_errors"] = self.layout_errors
         link["state"] = self._final_state or self._link_state()
         return {"link": link}
 
     def header(self) -> dict[str, Any]:
-        hello = self.hello
+        manifest = self.manifest
         return {
             "type": self.kind,
             "port": self.port,
             "baud": self.baud,
+            "protocol": PROTOCOL_VERSION,
             "report_period_ms": self.settings.report_period_ms,
             "motor_timeout_ms": self.settings.motor_timeout_ms,
-            "firmware": None if hello is None else f"{hello.fw_major}.{hello.fw_minor}",
-            "capabilities": None if hello is None else hello.capabilities,
+            "firmware": None if manifest is None else _firmware(manifest),
+            "capabilities": None if manifest is None else manifest.capabilities,
+            "manifest_hash": None if manifest is None else f"{manifest.hash:08x}",
         }
 
     @property
@@ -326,13 +356,14 @@ class SerialBackend(Backend):
         self._last_sensors = -math.inf
         for ch in self._channels:
             ch.due = -math.inf
-        self._rebase_encoder = True
+        self._rebase_counters = True
         self._first_sensors = loop.create_future()
         self._conn = conn
         return conn
 
     async def _handshake(self, conn: _Connection) -> None:
-        """HELLO, CONFIG, ACK, first SENSORS; raise BackendError with the step that failed."""
+        """HELLO, manifest check, CONFIG, ACK, first SENSORS; raise BackendError with the step
+        that failed (a manifest that disagrees with the robot file: one line per difference)."""
         loop = asyncio.get_running_loop()
         port = self.port
         timeout = self.settings.hello_timeout_s
@@ -346,9 +377,7 @@ class SerialBackend(Backend):
                 )
             self._write(conn, HelloRequest())
             await self._wait(conn, conn.hello, min(HELLO_RETRY_S, remaining))
-        hello = conn.hello.result()
-        self._check_hello(hello)
-        self.hello = hello
+        self.manifest = self._check_device(conn.hello.result())
 
         config = Config(self.settings.report_period_ms, self.settings.motor_timeout_ms)
         deadline = loop.time() + timeout
@@ -375,28 +404,25 @@ class SerialBackend(Backend):
         if conn.lost.done() and not fut.done():
             raise BackendError(f"lost {self.port} during the handshake: {conn.lost.result()}")
 
-    def _check_hello(self, hello: Hello) -> None:
+    def _check_device(self, reply: _Reply) -> Manifest:
+        """The device's manifest if it agrees with the robot file; else a BackendError."""
         port = self.port
-        if hello.fw_major != PROTOCOL_VERSION:
+        if isinstance(reply, HelloV1):
             raise BackendError(
-                f"{port} runs firmware {hello.fw_major}.{hello.fw_minor}, which does not speak"
-                f" serial protocol v{PROTOCOL_VERSION}: flash firmware/robot4 or a compatible one"
+                f"{port} speaks serial protocol v1 (firmware {reply.fw_major}.{reply.fw_minor},"
+                f" no manifest), but this host speaks v{PROTOCOL_VERSION}: flash firmware"
+                " whose HELLO carries a manifest (docs/serial-protocol.md)"
             )
-        have = {"light": hello.light_count, "range": hello.range_count, "encoder": 1}
-        need = {"light": 0, "range": 0, "encoder": 0}
-        for slot in self._slots:
-            need[slot.kind] = max(need[slot.kind], slot.first + slot.count)
-        for kind in ("light", "range"):
-            if need[kind] > have[kind]:
-                raise BackendError(
-                    f"the robot file needs {need[kind]} {kind} sensor(s) but the firmware on"
-                    f" {port} has {have[kind]}"
-                )
-        if need["encoder"] and not hello.capabilities & CAP_ENCODER:
+        if isinstance(reply, ManifestError):
+            raise BackendError(f"{port} sent a manifest that is not valid: {reply}")
+        differences = compare(self.expected, reply)
+        if differences:
+            lines = "\n".join(f"  {d}" for d in differences)
             raise BackendError(
-                f"the robot file has a wheel encoder but the firmware on {port} counts no"
-                " encoder ticks"
+                f"the device on {port} does not match robot '{self.config.robot}'; not"
+                f" driving it:\n{lines}"
             )
+        return reply
 
     async def _close_conn(self, conn: _Connection, *, send_stop: bool) -> None:
         """Close one connection, a stop frame first if asked, and wait until it is closed."""
@@ -434,8 +460,8 @@ class SerialBackend(Backend):
     def _link_up(self, *, reconnect: bool) -> None:
         self._phase = LINK_UP
         self._publish_link(LINK_UP)
-        hello = self.hello
-        firmware = None if hello is None else f"{hello.fw_major}.{hello.fw_minor}"
+        manifest = self.manifest
+        firmware = None if manifest is None else _firmware(manifest)
         self._event("link_up", firmware=firmware, reconnect=reconnect)
         self._arm_watch(self._last_sensors + self.stale_after_s)
 
@@ -568,7 +594,16 @@ class SerialBackend(Backend):
             if isinstance(msg, Sensors):
                 if conn.acked:
                     latest = msg
-            elif isinstance(msg, Hello):
+            elif isinstance(msg, ManifestPart):
+                try:
+                    manifest = conn.assembler.add(msg)
+                except ManifestError as error:
+                    if not conn.hello.done():
+                        conn.hello.set_result(error)
+                    continue
+                if manifest is not None and not conn.hello.done():
+                    conn.hello.set_result(manifest)
+            elif isinstance(msg, HelloV1):
                 if not conn.hello.done():
                     conn.hello.set_result(msg)
             elif isinstance(msg, Ack) and msg.acked_type == TYPE_CONFIG:
@@ -587,6 +622,12 @@ class SerialBackend(Backend):
             self._event("device_reset")
             self._spawn(self._reconfigure(conn))
             return
+        try:
+            raws = self._layout.unpack(msg.readings)
+        except LengthError:
+            # Not the layout the manifest promised: drop it (counted) rather than guess.
+            self.layout_errors += 1
+            return
         loop = self._loop
         assert loop is not None
         now = loop.time()
@@ -599,16 +640,16 @@ class SerialBackend(Backend):
             self._publish_link(LINK_UP)
             self._event("link_up", firmware=None, reconnect=False, after="stale")
             self._arm_watch(now + self.stale_after_s)
-        if self._rebase_encoder:
-            self._rebase_encoder = False
-            # Keep the published count continuous across reconnects (a reset restarts at 0).
-            last = self._encoder_last
-            self._encoder_offset = 0 if last is None else last - msg.encoder
+        rebase = self._rebase_counters
+        self._rebase_counters = False
         # Publish each sensor at its own rate: due within half a report period means now.
         half = 0.5 * self.report_period_s
         for ch in self._channels:
+            raw = raws[ch.index]
+            if ch.counter:
+                raw = _rebased(ch, raw, rebase)
             if now + half >= ch.due:
-                ch.signal.publish(ch.convert(msg), now)
+                ch.signal.publish(ch.convert(raw), now)
                 due = ch.due + ch.period_s
                 ch.due = due if due > now else now + ch.period_s
         first = self._first_sensors
@@ -634,30 +675,24 @@ class SerialBackend(Backend):
         if self._phase in (LINK_UP, LINK_STALE):
             self._link_down(reason)
 
-    def _encoder_value(self, msg: Sensors) -> int:
-        value = msg.encoder + self._encoder_offset
-        self._encoder_last = value
-        return value
-
-    def _encoder_converter(self, raw_to_value: Converter) -> Callable[[Sensors], Any]:
-        # The count is rebased across device resets (see _on_sensors) before the kind sees it.
-        def convert(msg: Sensors) -> Any:
-            return raw_to_value((self._encoder_value(msg),))
-
-        return convert
-
     def _unquiet(self) -> None:
         restore, self._restore_handler = self._restore_handler, None
         if restore is not None:
             restore()
 
 
-def _converter(raw_to_value: Converter, slot: SensorSlot) -> Callable[[Sensors], Any]:
-    """This sensor's value from its channels of a SENSORS frame's ``slot.kind`` field."""
-    lo, hi = slot.first, slot.first + slot.count
-    channels = operator.attrgetter(slot.kind)
+def _firmware(manifest: Manifest) -> str:
+    major, minor = manifest.fw_version
+    return f"{manifest.firmware_id} {major}.{minor}"
 
-    def convert(msg: Sensors) -> Any:
-        return raw_to_value(channels(msg)[lo:hi])
 
-    return convert
+def _rebased(ch: _Channel, raw: tuple[int, ...], rebase: bool) -> tuple[int, ...]:
+    """A tick count kept continuous across reconnects (a device reset restarts it at 0)."""
+    if rebase:
+        last = ch.last
+        ch.offset = None if last is None else tuple(a - b for a, b in zip(last, raw, strict=True))
+    offset = ch.offset
+    if offset is not None:
+        raw = tuple(a + b for a, b in zip(raw, offset, strict=True))
+    ch.last = raw
+    return raw

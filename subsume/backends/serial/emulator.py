@@ -1,15 +1,19 @@
-"""Emulated robot4 firmware on a pseudo-terminal, for testing the serial backend without a board.
+"""Emulated firmware for any robot file on a pseudo-terminal, to test the serial backend
+without a board.
 
 :class:`Emulator` opens a pty pair with :func:`os.openpty`; the host opens the slave's path
 (:attr:`Emulator.port`, e.g. ``/dev/pts/3``) with pyserial exactly as it would open
 ``/dev/ttyACM0``, and a background thread serves the master side, doing in real time what
 ``firmware/robot4/robot4.ino``'s ``loop()`` does:
 
-* HELLO at boot and in answer to every HELLO request; CONFIG is applied and answered with ACK,
-  and the report cadence restarts at the ACK;
+* protocol v2 (the default): the robot file's manifest (:func:`~subsume.backends.serial.
+  protocol_v2.manifest_for`) at boot and in answer to every HELLO request; with
+  ``protocol=1`` robot4's v1 HELLO instead (a v1 board, to test that hosts refuse it);
+* CONFIG is applied and answered with ACK, and the report cadence restarts at the ACK;
 * SENSORS every report period (20 ms until configured) read from a simulated
-  :class:`~subsume.backends.sim.world.World` stepped to the current instant: raw ADC counts
-  for the light sensors and rangefinders, the passive wheel's tick count, ``millis()``;
+  :class:`~subsume.backends.sim.world.World` stepped to the current instant: each sensor's
+  raw reading as its kind's simulator model gives it, packed as the manifest says, and
+  ``millis()``;
 * MOTOR frames drive the world's wheels with the firmware's PWM quantisation
   (``round(|v| * 255 / 1000)`` of 255), and when no valid MOTOR frame came for the motor
   timeout the wheels stop and the ``motors_stopped_by_timeout`` flag is set.
@@ -44,6 +48,7 @@ from pathlib import Path
 from types import FrameType, TracebackType
 from typing import Any
 
+from subsume.backends.serial import protocol_v2 as v2
 from subsume.backends.serial.link import SensorSlot, channel_layout
 from subsume.backends.serial.protocol import (
     ADC_MAX,
@@ -70,13 +75,16 @@ from subsume.backends.serial.protocol import (
 )
 from subsume.config.arena import ArenaConfig
 from subsume.config.robot import RobotConfig
+from subsume.errors import UsageError
 
 __all__ = ["DEFAULT_ARENA", "Emulator", "MotorRecord", "main"]
 
 DEFAULT_ARENA = Path("sims/arena.yaml")
 MIN_REPORT_PERIOD_MS = 5
 FIRMWARE_VERSION = (1, 0)
+"""The firmware version a ``protocol=1`` emulator reports (a v2 one reports 2.0)."""
 CAPABILITIES = CAP_ENCODER | CAP_MOTOR_TIMEOUT
+"""The v1 HELLO capabilities of a ``protocol=1`` emulator."""
 _WAKE_STOP = b"s"
 _WAKE_RESET = b"r"
 #: Past a deadline by this much before acting, so ``millis()`` has surely reached it.
@@ -94,7 +102,10 @@ def duty_power(value: int) -> float:
 
 
 class Emulator:
-    """robot4's firmware serving a pty in a background thread, in real time.
+    """A robot's firmware serving a pty in a background thread, in real time.
+
+    ``config`` is the robot the *device* is (its manifest, its simulated sensors): give it a
+    different robot file than the host's to emulate a board that does not match.
 
     >>> with Emulator(config, arena) as emu:  # doctest: +SKIP
     ...     run_host(port=emu.port)
@@ -113,9 +124,12 @@ class Emulator:
         freeze_after: float | None = None,
         unplug_after: float | None = None,
         physics_dt_s: float = 0.01,
-        firmware: tuple[int, int] = FIRMWARE_VERSION,
+        firmware: tuple[int, int] | None = None,
         capabilities: int = CAPABILITIES,
+        protocol: int = v2.PROTOCOL_VERSION,
     ) -> None:
+        if protocol not in (1, v2.PROTOCOL_VERSION):
+            raise ValueError(f"the emulator speaks protocol 1 or 2, not {protocol}")
         for name, rate in (("corrupt_rate", corrupt_rate), ("drop_rate", drop_rate)):
             if not 0.0 <= rate <= 1.0:
                 raise ValueError(f"{name} must be within [0, 1], not {rate}")
@@ -127,14 +141,33 @@ class Emulator:
         self.drop_rate = drop_rate
         self.freeze_after = freeze_after
         self.unplug_after = unplug_after
+        self.protocol = protocol
+        if firmware is None:
+            firmware = FIRMWARE_VERSION if protocol == 1 else (v2.PROTOCOL_VERSION, 0)
         self.firmware = firmware
         self.capabilities = capabilities
         self.world = World(arena, config.body, config.sensors, seed=seed, physics_dt_s=physics_dt_s)
         #: Held while the thread steps or reads the world; hold it to read the world safely.
         self.lock = threading.Lock()
-        self._slots: list[SensorSlot] = channel_layout(config)
+        self.decoder: FrameDecoder | v2.FrameDecoder
+        if protocol == 1:
+            self._slots: list[SensorSlot] = channel_layout(config)
+            self.decoder = FrameDecoder()
+        else:
+            self._slots = []
+            self.decoder = v2.FrameDecoder()
+        #: The manifest a v2 emulator reports (None for v1), and how its SENSORS are packed.
+        self.manifest: v2.Manifest | None = None
+        if protocol != 1:
+            self.manifest = v2.manifest_for(config, motor_timeout_ms=DEFAULT_MOTOR_TIMEOUT_MS)
+            self.manifest = v2.Manifest(
+                self.manifest.firmware_id,
+                self.manifest.sensors,
+                fw_version=firmware,
+                motor_timeout_ms=DEFAULT_MOTOR_TIMEOUT_MS,
+            )
+            self._layout = v2.ReadingsLayout(self.manifest.sensors)
         self._faults = random.Random(seed)
-        self.decoder = FrameDecoder()
         #: Every MOTOR frame received, frozen or not, as (monotonic time, left, right) powers.
         self.received_motors: list[MotorRecord] = []
         self.counters: dict[str, int] = dict.fromkeys(
@@ -288,7 +321,7 @@ class Emulator:
 
     def _boot(self) -> None:
         # setup(): motors off, HELLO unprompted, both clocks start now.
-        self._send(self._hello())
+        self._send_hello()
         now = self.millis()
         self.last_motor_ms = now
         self.last_report_ms = now
@@ -359,11 +392,11 @@ class Emulator:
                 continue  # a hung board answers nothing
             self._handle(msg)
 
-    def _handle(self, msg: Message) -> None:
+    def _handle(self, msg: Message | v2.Message) -> None:
         # Only what the firmware acts on; other valid frames it drops (length or type errors).
         if isinstance(msg, HelloRequest):
             self.counters["hello_requests"] += 1
-            self._send(self._hello())
+            self._send_hello()
         elif isinstance(msg, Config):
             self.counters["configs"] += 1
             period = msg.report_period_ms
@@ -387,11 +420,37 @@ class Emulator:
         self.motor = (left, right)
         self.motor_active = left != 0 or right != 0
 
-    def _hello(self) -> Hello:
-        major, minor = self.firmware
-        return Hello(major, minor, self.capabilities, LIGHT_COUNT, RANGE_COUNT)
+    def _send_hello(self) -> None:
+        manifest = self.manifest
+        if manifest is None:
+            major, minor = self.firmware
+            self._send(Hello(major, minor, self.capabilities, LIGHT_COUNT, RANGE_COUNT))
+            return
+        self.counters["hellos_sent"] += 1
+        for part in manifest.parts():
+            self._send(part)
 
-    def _sensors(self, now_ms: int) -> Sensors:
+    def _flags(self) -> int:
+        flags = 0
+        if self.motor_timed_out:
+            flags |= FLAG_MOTOR_TIMEOUT
+        if self.configured:
+            flags |= FLAG_CONFIGURED
+        if self.motor_active:
+            flags |= FLAG_MOTOR_ACTIVE
+        return flags
+
+    def _sensors(self, now_ms: int) -> Sensors | v2.Sensors:
+        manifest = self.manifest
+        if manifest is not None:
+            with self.lock:
+                world = self.world
+                world.step_until(now_ms / 1000.0)
+                raws = [world.read_raw(ch.name) for ch in manifest.sensors]
+            return v2.Sensors(now_ms & 0xFFFFFFFF, self._flags(), self._layout.pack(raws))
+        return self._sensors_v1(now_ms)
+
+    def _sensors_v1(self, now_ms: int) -> Sensors:
         light = [0] * LIGHT_COUNT
         ranges = [0] * RANGE_COUNT
         encoder = 0
@@ -406,13 +465,7 @@ class Emulator:
                 target = light if slot.kind == "light" else ranges
                 for i in range(slot.count):
                     target[slot.first + i] = min(max(int(raw[i]), 0), ADC_MAX)
-        flags = 0
-        if self.motor_timed_out:
-            flags |= FLAG_MOTOR_TIMEOUT
-        if self.configured:
-            flags |= FLAG_CONFIGURED
-        if self.motor_active:
-            flags |= FLAG_MOTOR_ACTIVE
+        flags = self._flags()
         encoder = (encoder + 0x80000000) % 0x100000000 - 0x80000000  # an int32_t wraps
         return Sensors(
             now_ms & 0xFFFFFFFF,
@@ -422,12 +475,17 @@ class Emulator:
             flags,
         )
 
-    def _send(self, msg: Message) -> None:
-        frame = bytearray(encode_frame(msg, self._tx_seq))
+    def _send(self, msg: Message | v2.Message) -> None:
+        # Only v1's SENSORS needs v1's encoder: the messages both versions share have the
+        # same bytes in both.
+        if isinstance(msg, Sensors):
+            frame = bytearray(encode_frame(msg, self._tx_seq))
+        else:
+            frame = bytearray(v2.encode_frame(msg, self._tx_seq))
         self._tx_seq = (self._tx_seq + 1) & 0xFF
         counters = self.counters
         counters["frames_sent"] += 1
-        if isinstance(msg, Sensors):
+        if isinstance(msg, (Sensors, v2.Sensors)):
             counters["sensors_sent"] += 1
         elif isinstance(msg, Hello):
             counters["hellos_sent"] += 1
@@ -464,18 +522,31 @@ class Emulator:
         self._master = self._slave = -1
 
 
+def emulator_arena(config: RobotConfig, robot_file: Path, given: Path | None) -> Path:
+    """The arena an emulated robot lives in: ``--arena``, else the robot file's own.
+
+    The robot file's arena is relative to the robot file, so this works from any directory.
+    """
+    from subsume.backends.base import RunContext
+    from subsume.backends.sim.config import SimBackendConfig
+
+    if given is not None:
+        return given
+    backend = config.backend
+    if isinstance(backend, SimBackendConfig) and backend.arena:
+        return backend.arena_path(RunContext(robot_file=robot_file))
+    raise UsageError(
+        f"{robot_file} names no arena for the emulated robot to live in: give --arena FILE"
+    )
+
+
 def main(args: argparse.Namespace) -> int:
     """``subsume emulate``: serve one emulator until SIGINT or SIGTERM (or the unplug)."""
-    from subsume.backends.base import RunContext
-    from subsume.backends.sim.config import sim_settings
     from subsume.config.files import load_arena, load_robot
 
     config_path = Path(getattr(args, "config", None) or "robots/robot4.yaml")
     config = load_robot(config_path)
-    arena_path: Path | None = getattr(args, "arena", None)
-    if arena_path is None:
-        arena_path = sim_settings(config).arena_path(RunContext(robot_file=config_path))
-    arena = load_arena(arena_path)
+    arena = load_arena(emulator_arena(config, config_path, getattr(args, "arena", None)))
     emulator = Emulator(
         config,
         arena,
@@ -484,6 +555,7 @@ def main(args: argparse.Namespace) -> int:
         drop_rate=getattr(args, "drop_rate", 0.0) or 0.0,
         freeze_after=getattr(args, "freeze_after", None),
         unplug_after=getattr(args, "unplug_after", None),
+        protocol=getattr(args, "protocol", None) or v2.PROTOCOL_VERSION,
     )
     stop = threading.Event()
 

@@ -138,6 +138,12 @@ class SensorChannel:
     scale: float
     rate_hz: float
 
+    def __post_init__(self) -> None:
+        # The wire carries scale and rate as float32: hold what the wire holds, so a manifest
+        # equals itself after a round trip.
+        for name in ("scale", "rate_hz"):
+            object.__setattr__(self, name, _f32(getattr(self, name)))
+
     @property
     def wire(self) -> WireFormat:
         return WireFormat(self.encoding, self.count, self.unit, self.scale)
@@ -252,6 +258,10 @@ class Manifest:
 
 
 _CAP_NAMES = {CAP_MOTOR_TIMEOUT: "motor timeout", CAP_CONFIG: "config"}
+
+
+def _f32(value: float) -> float:
+    return float(struct.unpack("<f", struct.pack("<f", value))[0])
 
 
 def _text(value: str, what: str) -> bytes:

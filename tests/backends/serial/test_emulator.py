@@ -21,20 +21,17 @@ import pytest
 from conftest import REPO
 
 from subsume.backends.serial.emulator import Emulator, duty_power
-from subsume.backends.serial.protocol import (
-    CAP_ENCODER,
-    CAP_MOTOR_TIMEOUT,
-    TYPE_CONFIG,
-    Ack,
-    Config,
+from subsume.backends.serial.protocol import TYPE_CONFIG, Ack, Config, HelloRequest, Motor
+from subsume.backends.serial.protocol_v2 import (
     Frame,
     FrameDecoder,
-    Hello,
-    HelloRequest,
+    ManifestAssembler,
+    ManifestPart,
     Message,
-    Motor,
+    ReadingsLayout,
     Sensors,
     encode_frame,
+    manifest_for,
 )
 from subsume.config.files import load_arena, load_robot
 
@@ -43,6 +40,19 @@ serial_asyncio_fast = pytest.importorskip("serial_asyncio_fast")
 ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")
 ARENA = load_arena(REPO / "sims" / "arena.yaml")
 WAIT_S = 3.0
+MANIFEST = manifest_for(ROBOT4)
+LAYOUT = ReadingsLayout(MANIFEST.sensors)
+
+
+def raw(reading: Sensors) -> dict[str, tuple[int, ...]]:
+    """A SENSORS frame's raw values, by sensor name, as robot4's manifest lays them out."""
+    values = LAYOUT.unpack(reading.readings)
+    return {ch.name: v for ch, v in zip(MANIFEST.sensors, values, strict=True)}
+
+
+def is_hello(msg: Message) -> bool:
+    """The last MANIFEST part: the v2 HELLO is complete."""
+    return isinstance(msg, ManifestPart) and msg.index == msg.total - 1
 
 
 @pytest.fixture
@@ -121,7 +131,7 @@ class RawHost(asyncio.Protocol):
     async def handshake(self, config: Config) -> int:
         """HELLO then CONFIG; returns the index of the ACK."""
         self.send(HelloRequest())
-        await self.wait_for(lambda m: isinstance(m, Hello))
+        await self.wait_for(is_hello)
         self.send(config)
         i, _, _ = await self.wait_for(lambda m: isinstance(m, Ack))
         return i
@@ -140,8 +150,12 @@ async def test_hello_config_ack_then_sensors_at_the_configured_period(
     host = await RawHost.connect(emu.port)
     try:
         host.send(HelloRequest())
-        _, _, hello = await host.wait_for(lambda m: isinstance(m, Hello))
-        assert hello == Hello(1, 0, CAP_ENCODER | CAP_MOTOR_TIMEOUT, 4, 2)
+        await host.wait_for(is_hello)
+        # The manifest, in order and whole, is robot4's robot file's.
+        assembler = ManifestAssembler()
+        parts = [f.message for _, f in host.frames if isinstance(f.message, ManifestPart)]
+        assert len(parts) >= 2  # robot4's manifest spans two frames
+        assert [assembler.add(p) for p in parts][-1] == MANIFEST
         host.send(Config(report_period_ms=10, motor_timeout_ms=300))
         ack_at, _, ack = await host.wait_for(lambda m: isinstance(m, Ack))
         assert ack == Ack(TYPE_CONFIG)
@@ -154,7 +168,7 @@ async def test_hello_config_ack_then_sensors_at_the_configured_period(
         assert 9 <= statistics.median(steps) <= 11
         assert emu.report_period_ms == 10 and emu.motor_timeout_ms == 300
         # Real raw readings: light counts and range counts within the 10-bit ADC range.
-        assert all(0 <= v <= 1023 for r in reports for v in (*r.light, *r.range))
+        assert all(0 <= v <= 1023 for r in reports for v in (*raw(r)["light"], *raw(r)["range"]))
         assert host.decoder.errors == 0 and host.decoder.seq_gaps == 0
     finally:
         await host.close()
@@ -180,7 +194,7 @@ async def test_motor_frames_drive_the_world_with_pwm_quantisation(
         assert emu.motors()[-1][1:] == (0.8, 0.8)
         x1, y1, _ = emu.pose
         assert ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 > 0.05
-        assert host.sensors()[-1].encoder > 0
+        assert raw(host.sensors()[-1])["encoder"][0] > 0
     finally:
         await host.close()
     assert duty_power(1000) == 1.0 and duty_power(-5000) == -1.0 and duty_power(1) == 0.0
@@ -286,10 +300,13 @@ async def test_a_reset_forgets_the_config_and_says_hello(
         ack_at = await host.handshake(Config(10, 250))
         await host.wait_for(lambda m: isinstance(m, Sensors) and m.configured, after=ack_at)
         emu.reset()
-        i, _, _ = await host.wait_for(lambda m: isinstance(m, Hello), after=ack_at)
+        i, _, _ = await host.wait_for(is_hello, after=ack_at)
         _, _, report = await host.wait_for(lambda m: isinstance(m, Sensors), after=i)
         assert isinstance(report, Sensors) and not report.configured
-        assert host.frames[i][1].seq == 0
+        # The boot manifest's parts are the first frames after the reset: seq restarts at 0.
+        first = host.frames[i][1]
+        assert isinstance(first.message, ManifestPart)
+        assert first.seq == first.message.index == first.message.total - 1
     finally:
         await host.close()
 

@@ -20,19 +20,22 @@ from subsume.backends.serial.backend import SerialBackend
 from subsume.backends.serial.emulator import Emulator
 from subsume.backends.serial.link import channel_layout, open_error_message
 from subsume.backends.serial.protocol import (
-    CAP_ENCODER,
-    CAP_MOTOR_TIMEOUT,
     FLAG_CONFIGURED,
     TYPE_CONFIG,
     Ack,
     Config,
-    FrameDecoder,
-    Hello,
     HelloRequest,
-    Message,
     Motor,
+)
+from subsume.backends.serial.protocol_v2 import (
+    CAP_CONFIG,
+    CAP_MOTOR_TIMEOUT,
+    FrameDecoder,
+    Message,
+    ReadingsLayout,
     Sensors,
     encode_frame,
+    manifest_for,
 )
 from subsume.behaviour import Behaviour
 from subsume.calibration import calibrate
@@ -121,12 +124,13 @@ async def test_the_handshake_configures_the_board_and_the_link_comes_up(
         assert emu.configured and emu.report_period_ms == 25 and emu.motor_timeout_ms == 300
         header = backend.header()
         assert header["port"] == emu.port and header["baud"] == 115200
-        assert header["firmware"] == "1.0"
-        assert header["capabilities"] == CAP_ENCODER | CAP_MOTOR_TIMEOUT
+        assert header["firmware"] == "robot4 2.0" and header["protocol"] == 2
+        assert header["capabilities"] == CAP_MOTOR_TIMEOUT | CAP_CONFIG
+        assert header["manifest_hash"] == f"{manifest_for(ROBOT4).hash:08x}"
         # open() published a first reading of every sensor.
         assert all(backend.bus[name].updates >= 1 for name in ROBOT4.sensors)
         [up] = backend.drain_events()
-        assert up.kind == "link_up" and up.data["firmware"] == "1.0"
+        assert up.kind == "link_up" and up.data["firmware"] == "robot4 2.0"
     finally:
         await backend.close()
     link = backend.summary()["link"]
@@ -142,8 +146,10 @@ async def test_the_handshake_configures_the_board_and_the_link_comes_up(
         "seq_gaps",
         "reconnects",
         "stale_events",
+        "layout_errors",
         "state",
     }
+    assert link["layout_errors"] == 0
     assert backend.bus["link"].value == "down"
 
 
@@ -463,9 +469,14 @@ def test_too_many_channels_for_protocol_v1_is_refused() -> None:
 
 
 class ScriptedBoard:
-    """Answers HELLO and CONFIG like the firmware; sends the SENSORS frames it is told to."""
+    """Answers HELLO and CONFIG like the firmware; sends the SENSORS frames it is told to.
 
-    def __init__(self) -> None:
+    It is the robot ``config`` (light, range, encoder sensors): its manifest is that file's.
+    """
+
+    def __init__(self, config: RobotConfig) -> None:
+        self.manifest = manifest_for(config)
+        self.layout = ReadingsLayout(self.manifest.sensors)
         self.master, slave = os.openpty()
         os.set_blocking(self.master, False)
         self._slave = slave
@@ -484,7 +495,8 @@ class ScriptedBoard:
             msg = frame.message
             self.received.append(msg)
             if isinstance(msg, HelloRequest):
-                self.send(Hello(1, 0, CAP_ENCODER | CAP_MOTOR_TIMEOUT, 4, 2))
+                for part in self.manifest.parts():
+                    self.send(part)
             elif isinstance(msg, Config):
                 self.send(Ack(TYPE_CONFIG))
 
@@ -493,9 +505,23 @@ class ScriptedBoard:
         self.seq += 1
 
     def sensors(
-        self, light: tuple[int, int, int, int], ranges: tuple[int, int], ticks: int
+        self,
+        light: tuple[int, int, int, int],
+        ranges: tuple[int, int],
+        ticks: int,
+        flags: int = FLAG_CONFIGURED,
     ) -> None:
-        self.send(Sensors(1000 + self.seq, light, ranges, ticks, FLAG_CONFIGURED))
+        """Light channels go to the light sensors in file order, as on the v1 board."""
+        values = iter(light)
+        raws: list[tuple[int, ...]] = []
+        for ch in self.manifest.sensors:
+            if ch.kind == "light":
+                raws.append(tuple(next(values) for _ in range(ch.count)))
+            elif ch.kind == "rangefinder":
+                raws.append(ranges)
+            else:
+                raws.append((ticks,))
+        self.send(Sensors(1000 + self.seq, flags, self.layout.pack(raws)))
 
     def close(self) -> None:
         asyncio.get_running_loop().remove_reader(self.master)
@@ -530,7 +556,7 @@ async def test_each_firmware_channel_is_calibrated_into_its_robot_sensor() -> No
     }
     data["behaviours"] = [{"name": "walk", "type": "random_walk", "priority": 1}]
     config = RobotConfig.model_validate(data)
-    board = ScriptedBoard()
+    board = ScriptedBoard(config)
     backend = open_backend(config, board.port)
     bus = backend.bus
     assert bus is not None
@@ -550,7 +576,7 @@ async def test_each_firmware_channel_is_calibrated_into_its_robot_sensor() -> No
         # Light frames before the ACK are ignored; a board that forgot CONFIG is re-configured.
         configs = sum(isinstance(m, Config) for m in board.received)
         await asyncio.sleep(PERIOD_S)
-        board.send(Sensors(5000, (9, 9, 9, 9), (9, 9), 9, 0))  # configured flag clear
+        board.sensors((9, 9, 9, 9), (9, 9), 9, flags=0)  # configured flag clear
         await wait_until(lambda: sum(isinstance(m, Config) for m in board.received) > configs)
         assert bus["odometer"].value == -42
         await asyncio.sleep(PERIOD_S)
