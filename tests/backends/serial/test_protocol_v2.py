@@ -1,0 +1,290 @@
+"""Protocol v2: manifests round-trip for every sensor kind, every mismatch is named, and the
+decoder survives any byte stream."""
+
+from __future__ import annotations
+
+import dataclasses
+import random
+from typing import Any
+
+import pytest
+from conftest import REPO
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from subsume.backends.serial.protocol import Ack, Config, HelloRequest, Motor, cobs_decode
+from subsume.backends.serial.protocol import Hello as HelloV1
+from subsume.backends.serial.protocol_v2 import (
+    CAP_CONFIG,
+    CAP_MOTOR_TIMEOUT,
+    MAX_FRAME,
+    MAX_PACKET,
+    MAX_READINGS,
+    Frame,
+    FrameDecoder,
+    LengthError,
+    Manifest,
+    ManifestAssembler,
+    ManifestError,
+    ManifestPart,
+    ReadingsLayout,
+    SensorChannel,
+    Sensors,
+    compare,
+    decode_packet,
+    encode_frame,
+    manifest_for,
+)
+from subsume.config.files import load_robot
+from subsume.config.robot import RobotConfig
+from subsume.plugins import SENSOR_KINDS
+
+ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")
+
+
+def robot_with(sensors: dict[str, dict[str, Any]]) -> RobotConfig:
+    """robot4's body and motor with only ``sensors`` and a behaviour that needs none."""
+    data = ROBOT4.model_dump(mode="json")
+    data["sensors"] = sensors
+    data["behaviours"] = [{"name": "walk", "type": "random_walk", "priority": 1}]
+    return RobotConfig.model_validate(data)
+
+
+@pytest.mark.parametrize("kind", sorted(SENSOR_KINDS.available()))
+def test_the_manifest_of_every_sensor_kind_round_trips_and_its_readings_too(kind: str) -> None:
+    robot = robot_with({"probe": {"kind": kind, "rate_hz": 25}})
+    cfg = robot.sensors["probe"]
+    manifest = manifest_for(robot)
+    [channel] = manifest.sensors
+    wire = cfg.wire()
+    assert (channel.name, channel.kind, channel.encoding, channel.count, channel.unit) == (
+        "probe",
+        kind,
+        wire.encoding,
+        wire.count,
+        wire.unit,
+    )
+    assert channel.scale == pytest.approx(wire.scale, rel=1e-6) and channel.rate_hz == 25.0
+    # Bytes, parts, frames and back: the same manifest, and it agrees with its robot file.
+    frames = b"".join(encode_frame(p, seq) for seq, p in enumerate(manifest.parts()))
+    assembler = ManifestAssembler()
+    got = [assembler.add(f.message) for f in FrameDecoder().feed(frames)]  # type: ignore[arg-type]
+    assert got[-1] == manifest and got[-1].hash == manifest.hash
+    assert compare(manifest_for(robot), got[-1]) == []
+    # A reading at the encoding's extremes survives the SENSORS frame and converts.
+    layout = ReadingsLayout(got[-1].sensors)
+    lo, hi = {"u8": (0, 255), "u16": (0, 65535), "i16": (-32768, 32767), "bits": (0, 1)}.get(
+        wire.encoding, (-(2**31), 2**31 - 1) if wire.encoding == "i32" else (0, 2**32 - 1)
+    )
+    raw = tuple(lo if i % 2 else hi for i in range(wire.count))
+    [frame] = FrameDecoder().feed(encode_frame(Sensors(7, 2, layout.pack([raw])), seq=1))
+    assert isinstance(frame.message, Sensors)
+    assert layout.unpack(frame.message.readings) == [raw]
+    cfg.converter(robot.body)(raw)  # the kind takes what the wire carries
+
+
+def test_robot4_s_manifest_spans_two_frames_within_the_frame_limits() -> None:
+    manifest = manifest_for(ROBOT4)
+    parts = manifest.parts()
+    assert len(parts) == 2
+    for seq, part in enumerate(parts):
+        wire = encode_frame(part, seq)
+        assert len(wire) - 1 <= MAX_FRAME and len(cobs_decode(wire[:-1])) <= MAX_PACKET
+    assert manifest.readings_size == 4 * 2 + 2 * 2 + 4
+
+
+def test_a_manifest_that_does_not_fit_a_sensors_frame_is_refused() -> None:
+    lights = {f"l{i}": {"kind": "light", "count": 8, "angles_deg": [0] * 8} for i in range(8)}
+    with pytest.raises(ValueError, match=f"protocol v2 carries {MAX_READINGS}"):
+        manifest_for(robot_with(lights))
+
+
+def test_a_damaged_manifest_is_refused_by_its_hash_and_a_short_one_by_its_length() -> None:
+    data = bytearray(manifest_for(ROBOT4).encode())
+    data[10] ^= 0x40
+    with pytest.raises(ManifestError, match="hash"):
+        Manifest.decode(bytes(data))
+    with pytest.raises(ManifestError):
+        Manifest.decode(b"\x02")
+
+
+def test_parts_out_of_order_are_dropped_and_part_zero_starts_afresh() -> None:
+    first, second = manifest_for(ROBOT4).parts()
+    assembler = ManifestAssembler()
+    assert assembler.add(second) is None  # no part 0 yet
+    assert assembler.add(first) is None
+    assert assembler.add(first) is None  # a repeated HELLO restarts the manifest
+    assert assembler.add(second) == manifest_for(ROBOT4)
+
+
+def test_readings_pack_bits_lsb_first_saturate_adc_counts_and_wrap_counters() -> None:
+    layout = ReadingsLayout(
+        [
+            SensorChannel("bump", "bump", "bits", 10, "switch", 1.0, 50.0),
+            SensorChannel("adc", "light", "u16", 2, "adc", 1.0, 20.0),
+            SensorChannel("ticks", "wheel_encoder", "i32", 1, "ticks", 1.0, 10.0),
+        ]
+    )
+    data = layout.pack([(1, 0, 0, 0, 0, 0, 0, 0, 0, 1), (-5, 70000), (2**31,)])
+    assert data[:2] == bytes((0b0000_0001, 0b0000_0010))
+    assert layout.unpack(data) == [(1, 0, 0, 0, 0, 0, 0, 0, 0, 1), (0, 65535), (-(2**31),)]
+    assert layout.size == 2 + 4 + 4
+    with pytest.raises(LengthError, match="manifest says 10"):
+        layout.unpack(data[:-1])
+
+
+# Every mismatch class, and its one line. ----------------------------------------------------
+
+
+def _with(manifest: Manifest, **changes: Any) -> Manifest:
+    fields = {f.name: getattr(manifest, f.name) for f in dataclasses.fields(manifest) if f.init}
+    return Manifest(**{**fields, **changes})
+
+
+def _sensor(manifest: Manifest, name: str, **changes: Any) -> Manifest:
+    sensors = tuple(
+        dataclasses.replace(ch, **changes) if ch.name == name else ch for ch in manifest.sensors
+    )
+    return _with(manifest, sensors=sensors)
+
+
+WALL = manifest_for(load_robot(REPO / "robots" / "wallfollower.yaml"))
+MISMATCHES = {
+    "count": (
+        _sensor(WALL, "range", count=2),
+        "sensor 'range': file has 3 rangefinders, device reports 2",
+    ),
+    "kind": (
+        _sensor(WALL, "bump", kind="line"),
+        "sensor 'bump': file has kind bump, device reports line",
+    ),
+    "encoding": (
+        _sensor(WALL, "range", encoding="u8"),
+        "sensor 'range': file reads u16, device sends u8",
+    ),
+    "unit": (
+        _sensor(WALL, "range", unit="mv"),
+        "sensor 'range': file counts adc, device sends mv",
+    ),
+    "scale": (
+        _sensor(WALL, "range", scale=0.01),
+        "sensor 'range': file scales raw by 0.00488759, device by 0.01",
+    ),
+    "rate": (
+        _sensor(WALL, "bump", rate_hz=10.0),
+        "sensor 'bump': file reads it at 50 Hz, device samples it at 10 Hz",
+    ),
+    "missing": (
+        _with(WALL, sensors=WALL.sensors[:1]),
+        "sensor 'bump': file has 2 bumps, device reports none",
+    ),
+    "extra": (
+        _with(WALL, sensors=(*WALL.sensors, SensorChannel("cliff", "line", "u16", 2, "adc", 1, 9))),
+        "sensor 'cliff': device reports 2 lines, the file has none",
+    ),
+    "order": (
+        _with(WALL, sensors=WALL.sensors[::-1]),
+        "sensors: device sends them in the order bump, range; the file lists range, bump",
+    ),
+    "motor_channels": (
+        _with(WALL, motor_channels=4),
+        "motor: file drives 2 channels, device reports 4",
+    ),
+    "motor_range": (
+        _with(WALL, motor_min=-255, motor_max=255),
+        "motor: host sends -1000..1000, device takes -255..255",
+    ),
+    "no_motor_timeout": (
+        _with(WALL, capabilities=CAP_CONFIG),
+        "capabilities: device has no motor timeout; the host drives only with one",
+    ),
+    "no_config": (
+        _with(WALL, capabilities=CAP_MOTOR_TIMEOUT),
+        "capabilities: device does not take CONFIG; the host must set its period",
+    ),
+    "protocol": (_with(WALL, protocol_version=3), "protocol: host speaks v2, device reports v3"),
+}
+
+
+@pytest.mark.parametrize("mismatch", sorted(MISMATCHES))
+def test_every_mismatch_is_one_line_naming_it(mismatch: str) -> None:
+    device, line = MISMATCHES[mismatch]
+    # Through the wire and back, as the host sees it.
+    assert compare(WALL, Manifest.decode(device.encode())) == [line]
+
+
+def test_several_differences_give_one_line_each_and_a_faster_device_is_fine() -> None:
+    device = _sensor(_with(WALL, motor_channels=1), "range", count=4)
+    assert len(compare(WALL, device)) == 2
+    assert compare(WALL, _sensor(WALL, "bump", rate_hz=200.0)) == []
+    assert compare(WALL, _with(WALL, firmware_id="other", fw_version=(9, 9))) == []
+
+
+# The decoder: what v1 promised, with v2's types and limits. ---------------------------------
+
+
+def test_shared_messages_keep_v1_s_bytes_and_a_v1_hello_is_recognised() -> None:
+    from subsume.backends.serial.protocol import encode_frame as encode_v1
+
+    for msg in (HelloRequest(), Config(20, 250), Motor(-1000, 500), Ack(2)):
+        assert encode_frame(msg, 5) == encode_v1(msg, 5)
+    [frame] = FrameDecoder().feed(encode_v1(HelloV1(1, 0, 3), 0))
+    assert frame.message == HelloV1(1, 0, 3)
+
+
+def test_the_largest_sensors_frame_fits_and_a_longer_packet_is_refused() -> None:
+    with pytest.raises(ValueError, match="readings length"):
+        Sensors(0, 0, bytes(MAX_READINGS + 1))
+    wire = encode_frame(Sensors(0, 0, bytes(MAX_READINGS)), 0)
+    assert len(cobs_decode(wire[:-1])) == MAX_PACKET and len(wire) - 1 <= MAX_FRAME
+    with pytest.raises(LengthError, match=r"outside 4\.\.128"):
+        decode_packet(bytes(MAX_PACKET + 1))
+
+
+def _good_frames(rng: random.Random, n: int) -> list[tuple[int, object]]:
+    msgs: list[object] = []
+    for _ in range(n):
+        pick = rng.randrange(4)
+        if pick == 0:
+            msgs.append(Sensors(rng.randrange(2**32), rng.randrange(256), rng.randbytes(16)))
+        elif pick == 1:
+            msgs.append(Motor(rng.randrange(-1000, 1001), rng.randrange(-1000, 1001)))
+        elif pick == 2:
+            msgs.append(ManifestPart(0, 2, rng.randbytes(rng.randrange(1, 97))))
+        else:
+            msgs.append(Ack(2))
+    return list(enumerate(msgs))
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    noise=st.lists(st.binary(max_size=300), max_size=8),
+    seed=st.integers(0, 2**32 - 1),
+    cuts=st.lists(st.integers(1, 64), max_size=20),
+)
+def test_the_decoder_never_raises_and_finds_every_frame_after_the_noise(
+    noise: list[bytes], seed: int, cuts: list[int]
+) -> None:
+    rng = random.Random(seed)
+    good = _good_frames(rng, 6)
+    # Noise, then a delimiter (the receiver resynchronises at the next 0x00), then good frames.
+    stream = b"".join(noise) + b"\x00" + b"".join(encode_frame(m, s) for s, m in good)  # type: ignore[arg-type]
+    decoder = FrameDecoder()
+    frames: list[Frame] = []
+    pos = 0
+    for cut in cuts:
+        frames += decoder.feed(stream[pos : pos + cut])
+        pos += cut
+    frames += decoder.feed(stream[pos:])
+    # Noise may happen to hold valid frames; the good ones are the last six, whole and in order.
+    assert [(f.seq, f.message) for f in frames[-len(good) :]] == good
+    assert decoder.buffered == 0
+    assert decoder.frames_ok == len(frames)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=2000))
+def test_the_decoder_takes_any_bytes_with_bounded_memory(data: bytes) -> None:
+    decoder = FrameDecoder()
+    decoder.feed(data)
+    assert decoder.buffered <= MAX_FRAME
