@@ -190,6 +190,38 @@ def test_04_the_beacon_reading_passes_the_backend_conformance_suite() -> None:
 
 
 @pytest.mark.usefixtures("beacon_package")
+def test_04_the_beacon_robot_runs_over_the_emulated_serial_link() -> None:
+    """Issue 11's promise for a third-party kind: the same robot file on the serial link."""
+    pytest.importorskip("serial_asyncio_fast")
+    from subsume.backends.serial.emulator import Emulator, emulator_arena
+
+    path = BEACON / "robot.yaml"
+    robot = load_robot(path)
+    bearings: list[float | None] = []
+    with Emulator(robot, load_arena(emulator_arena(robot, path, None)), seed=1) as emu:
+        # The beacon's i16 centidegrees are in the manifest the device sends.
+        assert [ch.kind for ch in emu.manifest.sensors] == [
+            "beacon",
+            "rangefinder",
+            "wheel_encoder",
+        ]
+        result = subsume.run(
+            path,
+            backend="serial",
+            port=emu.port,
+            duration_s=2.0,
+            on_iteration=lambda rt, _: bearings.append(rt.bus["beacon"].value),
+        )
+        assert emu.error is None
+        motor_frames = emu.counters["motor_frames"]
+    assert result.stopped_by == "duration" and result.backend["link"]["state"] == "up"
+    assert result.backend["link"]["layout_errors"] == 0 and motor_frames > 10
+    # Bearings (or None: out of view) converted by the kind from the wire's raw values.
+    assert bearings and all(b is None or isinstance(b, float) for b in bearings)
+    assert emu.motor == (0, 0)  # the run ended with the motors stopped on the device
+
+
+@pytest.mark.usefixtures("beacon_package")
 def test_04_the_replay_backend_feeds_the_recorded_readings_back(tmp_path: Path) -> None:
     trace = tmp_path / "beacon.jsonl"
     first = subsume.run(BEACON / "robot.yaml", seed=2, duration_s=30.0, trace=trace)
