@@ -77,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="also read the device's manifest on PORT and compare it with the robot file",
     )
     p.add_argument("--baud", type=int, help="serial baud rate for --device")
+    p.add_argument(
+        "--trace", type=Path, help="also lint a run of the robot: warn about chatter in it"
+    )
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("schema", help="print the JSON Schema of robot (or arena) files")
@@ -100,6 +103,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--live", action="store_true", help="live terminal view (implies --realtime)")
+    p.add_argument(
+        "--watch",
+        action="store_true",
+        help="reload the robot file when it changes (with --realtime, --live or hardware)",
+    )
     p.add_argument(
         "--plot", type=Path, metavar="FILE", help="after the run, draw it (needs --trace)"
     )
@@ -136,7 +144,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     from subsume.config.files import file_kind, validate_arena, validate_robot
     from subsume.config.loader import read_document
     from subsume.errors import ConfigError
-    from subsume.lint import lint
+    from subsume.lint import lint, lint_trace
 
     status = 0
     for path in args.files:
@@ -146,6 +154,8 @@ def cmd_check(args: argparse.Namespace) -> int:
             if kind == "robot":
                 robot = validate_robot(doc)
                 warnings = lint(robot, doc)
+                if args.trace is not None:
+                    warnings.extend(lint_trace(robot, doc, args.trace))
                 for warning in warnings:
                     print(warning, file=sys.stderr)
                 if warnings and args.strict:
@@ -199,9 +209,14 @@ def _robot_summary(cfg: Any) -> str:
         f"{n}x{getattr(s, 'count', 1)}" if getattr(s, "count", 1) > 1 else n
         for n, s in cfg.sensors.items()
     )
+    # Wires and the trigger only when used, so a strict-priority robot's line stays as it was.
+    verbs = {"suppress": "suppresses", "inhibit": "inhibits"}
+    wires = "".join(f"; {w.spec.by} {verbs[w.kind]} {w.spec.of}" for w in cfg.wires)
+    trigger = "" if cfg.motor.trigger == "periodic" else f" ({cfg.motor.trigger})"
     return (
         f"robot '{cfg.robot}': {len(layers)} behaviours: {stack}; sensors: {sensors or 'none'};"
-        f" {len(cfg.motor.moves)} moves at {cfg.motor.rate_hz:g} Hz; backend {cfg.backend.type}"
+        f" {len(cfg.motor.moves)} moves at {cfg.motor.rate_hz:g} Hz{trigger};"
+        f" backend {cfg.backend.type}{wires}"
     )
 
 
@@ -244,6 +259,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         from subsume.observe.export_rerun import rerun_mode
 
         rerun_mode(args.rerun)  # a mistake is reported before anything is opened
+    from subsume.api import backend_config
+
+    hardware = not backend_config(config, args.backend).virtual_time
+    if args.watch and not (args.realtime or args.live or hardware):
+        raise UsageError(
+            "--watch follows edits while the robot runs: add --realtime (a simulation runs"
+            " faster than anyone can edit)"
+        )
     duration = args.duration if args.duration is not None else 300.0
     from subsume.trace import TraceWriter
 
@@ -264,6 +287,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         if trace is not None:
             trace.discard()
         raise
+    if args.watch:
+        runtime.follow(args.config)
 
     live = None
     if args.live:
@@ -396,15 +421,9 @@ def _human_summary(out: dict[str, Any]) -> str:
 
 
 def _metric(name: str, value: Any) -> str:
-    if isinstance(value, bool):
-        shown = "yes" if value else "no"
-    elif value is None:
-        shown = "-"
-    elif isinstance(value, float):
-        shown = f"{value:.3g}"
-    else:
-        shown = str(value)
-    return f"{name.replace('_', ' ')} {shown}"
+    from subsume.missions.base import format_metric
+
+    return format_metric(name, value)
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:

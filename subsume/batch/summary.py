@@ -256,23 +256,15 @@ def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.0f}%"
 
 
-def _number(kind: str, x: float, *, mean: bool = False) -> str:
-    if kind == "fraction":
-        return _pct(x)
-    if kind == "seconds":
-        return f"{x:.1f}"
-    return f"{x:.2f}" if mean else f"{x:.3g}"
-
-
 def format_cell(m: MetricStats | None) -> str:
     """One metric of one combination as the table shows it.
 
-    ``bool``: the rate and its 95% interval, ``65% (43-82%)``; other kinds: the mean and the
-    10th-90th percentiles, ``3.20 (1-5)``, ``14.1 s (11.9-20.3)``, with ``n=K`` when only K
-    episodes had a value.
+    ``bool``: the rate and its 95% interval, ``65% (43-82%)``; other kinds: the mean
+    (``3.20``, ``14.1 s``, ``41%`` for a fraction), with ``n=K`` when only K episodes had a
+    value. The quantiles are in the ``--json`` summary (the table stays narrow enough to read).
 
     >>> format_cell(metric_stats("seconds", [10.0, 20.0, None]))
-    '15.0 s (11.0-19.0) n=2'
+    '15.0 s n=2'
     """
     if m is None or not m.n:
         return "-"
@@ -280,10 +272,13 @@ def format_cell(m: MetricStats | None) -> str:
         assert m.ci95 is not None
         cell = f"{_pct(m.rate)} ({_pct(m.ci95[0]).rstrip('%')}-{_pct(m.ci95[1])})"
     else:
-        assert m.mean is not None and m.p10 is not None and m.p90 is not None
-        unit = " s" if m.kind == "seconds" else ""
-        spread = f"{_number(m.kind, m.p10).rstrip('%')}-{_number(m.kind, m.p90)}"
-        cell = f"{_number(m.kind, m.mean, mean=True)}{unit} ({spread})"
+        assert m.mean is not None
+        if m.kind == "fraction":
+            cell = _pct(m.mean)
+        elif m.kind == "seconds":
+            cell = f"{m.mean:.1f} s"
+        else:
+            cell = f"{m.mean:.2f}"
     return f"{cell} n={m.n}" if m.none else cell
 
 
@@ -394,7 +389,10 @@ def row_result(row: dict[str, Any]) -> EpisodeResult:
         if k.startswith(SHARE_PREFIX) and v is not None
     }
     failures = row.get("behaviour_failures") or ""
-    kinds: dict[str, str] = json.loads(row.get("metric_kinds") or "{}")
+    if "metric_kinds" in row:
+        kinds: dict[str, str] = json.loads(row["metric_kinds"] or "{}")
+    else:
+        kinds = _guessed_kinds(row)
     return EpisodeResult(
         combination=int(row["combination"]),
         seed=int(row["seed"]),
@@ -408,6 +406,23 @@ def row_result(row: dict[str, Any]) -> EpisodeResult:
         wall_time_s=float(row["wall_time_s"]),
         error=row["error"],
     )
+
+
+def _guessed_kinds(row: Mapping[str, Any]) -> dict[str, str]:
+    """The metrics of a row from a file written before ``metric_kinds`` was a column: every
+    other column, its kind guessed from its value (a float is a ``number``; an empty cell
+    says nothing, and the summary counts the episode as having none)."""
+    kinds: dict[str, str] = {}
+    for name, value in row.items():
+        if name in RESERVED_COLUMNS or name.startswith(SHARE_PREFIX) or value in (None, ""):
+            continue
+        if isinstance(value, bool) or value in ("True", "False"):
+            kinds[name] = "bool"
+        elif isinstance(value, int) or (isinstance(value, str) and value.lstrip("-").isdigit()):
+            kinds[name] = "count"
+        else:
+            kinds[name] = "number"
+    return kinds
 
 
 def output_format(path: Path) -> str:

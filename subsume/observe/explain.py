@@ -27,6 +27,7 @@ from pydantic import ValidationError
 
 from subsume.behaviour import Behaviour, Moment
 from subsume.errors import TraceError, UsageError
+from subsume.missions.base import format_metric
 from subsume.observe.trace_data import (
     NONE,
     BehaviourInfo,
@@ -36,6 +37,7 @@ from subsume.observe.trace_data import (
 )
 
 __all__ = [
+    "Chatter",
     "Duty",
     "Explanation",
     "Input",
@@ -43,6 +45,7 @@ __all__ = [
     "Share",
     "Summary",
     "explain_at",
+    "find_chatter",
     "format_explanation",
     "format_summary",
     "summarize",
@@ -120,6 +123,8 @@ class Explanation:
     event_before: dict[str, Any] | None
     event_after: dict[str, Any] | None
     note: str = ""
+    #: What wires and commitment did at this iteration (traces of wired arbitration only).
+    wiring: str = ""
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = _plain(dataclasses.asdict(self))
@@ -190,6 +195,25 @@ def _behaviour_type(data: TraceData, name: str) -> type[Behaviour[Any]] | None:
             except PluginError:
                 return None
     return None
+
+
+def _wiring(arb: dict[str, Any] | None, winner: str | None) -> str:
+    """A sentence from an iteration's ``arb`` record: where the command entered, and why."""
+    if not arb:
+        return ""
+    parts: list[str] = []
+    at = arb.get("at")
+    if winner is not None and at is not None and at != winner:
+        how = "held by" if arb.get("held") else "through"
+        parts.append(f"{winner}'s command enters at {at}'s place, {how} its suppress wire")
+    elif arb.get("held"):
+        parts.append(f"{winner}'s command is held by a suppress wire")
+    if arb.get("committed"):
+        parts.append(f"{winner} keeps control by commitment (min_hold_s)")
+    inhibited = arb.get("inhibited") or []
+    if inhibited:
+        parts.append("inhibited by a wire: " + ", ".join(inhibited))
+    return "; ".join(parts)
 
 
 def explain_at(data: TraceData, at_s: float) -> Explanation:
@@ -280,6 +304,7 @@ def explain_at(data: TraceData, at_s: float) -> Explanation:
         lit_lamp=None if lit < 0 else lit,
         event_before=_event_json(before[-1] if before else None),
         event_after=_event_json(after[0] if after else None),
+        wiring=_wiring(data.records[i].get("arb"), winner),
         note=note,
     )
 
@@ -334,12 +359,16 @@ def format_explanation(e: Explanation) -> str:
             if layer.priority > above[0].priority
         ]
         why = "the highest-priority layer proposing"
+        if e.wiring:
+            why = f"in control by the wires ({e.wiring})"
         lines.append(
             f"why: {e.winner} is {why}"
             + (f"; above it: {', '.join(higher)}" if higher else "; it is the top layer")
         )
     elif e.winner is None:
         lines.append("why: no layer was proposing")
+        if e.wiring:
+            lines.append(f"wires: {e.wiring}")
     lines.append("")
     lines.append("layers, highest priority first:")
     width = max((len(layer.name) for layer in e.layers), default=4)
@@ -444,14 +473,66 @@ class Summary:
     event_counts: dict[str, int]
     first_events: list[dict[str, Any]]
     failures: dict[str, str]
-    bulbs_reached: int | None
+    #: What the mission scored, from the ``end`` record (empty: no mission, or cut off).
+    metrics: dict[str, Any]
     complete: bool = True
     #: The ``end`` record's control share, when it has one, for comparison.
     end_share: dict[str, float] = field(default_factory=dict)
+    #: Things worth a look (chatter), one sentence each, with the remedy.
+    notes: list[str] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = _plain(dataclasses.asdict(self))
         return out
+
+
+@dataclass(frozen=True)
+class Chatter:
+    """The second of a run in which the winner switched most often."""
+
+    #: Winner switches within that second.
+    switches: int
+    #: When the second begins (the time of its first switch).
+    at_s: float
+    #: The two layers that traded control most often in it (``none``: nobody).
+    pair: tuple[str, str]
+
+
+def find_chatter(data: TraceData, window_s: float = 1.0) -> Chatter | None:
+    """The ``window_s`` of the run with the most winner switches, or None without any."""
+    stretches = data.stretches()
+    switches = [
+        (b.t_start, (a.winner or NONE, b.winner or NONE)) for a, b in itertools.pairwise(stretches)
+    ]
+    best: tuple[int, int] | None = None  # (count, index of the window's first switch)
+    lo = 0
+    for hi, (t, _) in enumerate(switches):
+        while t - switches[lo][0] >= window_s - 1e-9:
+            lo += 1
+        if best is None or hi - lo + 1 > best[0]:
+            best = (hi - lo + 1, lo)
+    if best is None:
+        return None
+    count, first = best
+    pairs = Counter(tuple(sorted(pair)) for _, pair in switches[first : first + count]).most_common(
+        1
+    )
+    a, b = pairs[0][0]
+    return Chatter(count, switches[first][0], (a, b))
+
+
+def chatter_note(chatter: Chatter | None) -> str | None:
+    """A sentence about chatter above the linter's threshold, or None."""
+    from subsume.lint import CHATTER_SWITCHES_PER_S
+
+    if chatter is None or chatter.switches <= CHATTER_SWITCHES_PER_S:
+        return None
+    a, b = chatter.pair
+    return (
+        f"chatter: the winner switched {chatter.switches} times in one second from"
+        f" {chatter.at_s:.2f} s, mostly between '{a}' and '{b}'; a min_hold_s on one of them"
+        " keeps it in control (see docs/arbitration.md)"
+    )
 
 
 def summarize(data: TraceData, *, first_events: int = FIRST_EVENTS) -> Summary:
@@ -503,9 +584,10 @@ def summarize(data: TraceData, *, first_events: int = FIRST_EVENTS) -> Summary:
             str(e.data.get("behaviour")): str(e.data.get("error", ""))
             for e in data.events_of("behaviour_failed")
         },
-        bulbs_reached=end.get("bulbs_reached", len(data.events_of("bulb_reached")) or None),
+        metrics=dict(end.get("metrics") or {}),
         complete=data.end is not None,
         end_share={str(k): float(v) for k, v in (end.get("control_share") or {}).items()},
+        notes=[n for n in (chatter_note(find_chatter(data)),) if n is not None],
     )
 
 
@@ -535,10 +617,11 @@ def format_summary(s: Summary) -> str:
         lines.append(f"  most often: {pairs}")
     if s.gated:
         lines.append(f"duty-gated iterations (motors off): {s.gated}")
-    if s.bulbs_reached is not None:
-        lines.append(f"bulbs reached: {s.bulbs_reached}")
+    if s.metrics:
+        lines.append("mission: " + ", ".join(format_metric(k, v) for k, v in s.metrics.items()))
     if s.failures:
         lines.append("failed: " + "; ".join(f"{k}: {v}" for k, v in s.failures.items()))
+    lines.extend(f"note: {note}" for note in s.notes)
     lines.append("")
     total = sum(s.event_counts.values())
     if not total:

@@ -179,6 +179,8 @@ class SerialBackend(Backend):
         except ValueError as exc:
             raise BackendError(f"{exc}: split the robot's sensors or read fewer") from None
         self._layout = ReadingsLayout(self.expected.sensors)
+        #: When instrumented: ``perf_counter_ns`` of the latest SENSORS frame's arrival.
+        self.last_arrival_ns = 0
         self._channels: list[_Channel] = []
         self._link: Signal[str] | None = None
         self._phase = _IDLE
@@ -664,6 +666,7 @@ class SerialBackend(Backend):
             self._motor_since_sensors = False
         if arrival:
             self._arrival_ns = arrival
+            self.last_arrival_ns = arrival
 
     def _on_lost(self, conn: _Connection, exc: Exception | None) -> None:
         reason = "port closed" if exc is None else (str(exc) or type(exc).__name__)
