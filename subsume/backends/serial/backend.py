@@ -177,7 +177,9 @@ class SerialBackend(Backend):
         try:
             self.expected = manifest_for(config, motor_timeout_ms=settings.motor_timeout_ms)
         except ValueError as exc:
-            raise BackendError(f"{exc}: split the robot's sensors or read fewer") from None
+            raise BackendError(
+                f"robot '{config.robot}' cannot run over serial protocol v2: {exc}"
+            ) from None
         self._layout = ReadingsLayout(self.expected.sensors)
         #: When instrumented: ``perf_counter_ns`` of the latest SENSORS frame's arrival.
         self.last_arrival_ns = 0

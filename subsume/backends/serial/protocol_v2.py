@@ -227,9 +227,20 @@ class Manifest:
             raise ManifestError("manifest ends in the middle of a field") from None
         if reader.left:
             raise ManifestError(f"{reader.left} bytes after the last sensor of the manifest")
-        return cls(
-            firmware_id, tuple(sensors), (major, minor), channels, lo, hi, caps, timeout, version
-        )
+        try:
+            return cls(
+                firmware_id,
+                tuple(sensors),
+                (major, minor),
+                channels,
+                lo,
+                hi,
+                caps,
+                timeout,
+                version,
+            )
+        except ValueError as exc:  # a field this host cannot hold (a name too long, no values)
+            raise ManifestError(str(exc)) from None
 
     def parts(self) -> list[ManifestPart]:
         """The MANIFEST frames that carry this manifest, in order."""

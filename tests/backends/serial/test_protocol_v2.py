@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import random
+import zlib
 from typing import Any
 
 import pytest
@@ -106,6 +107,25 @@ def test_a_damaged_manifest_is_refused_by_its_hash_and_a_short_one_by_its_length
         Manifest.decode(bytes(data))
     with pytest.raises(ManifestError):
         Manifest.decode(b"\x02")
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=200))
+def test_any_bytes_with_a_good_hash_decode_to_a_manifest_or_a_manifest_error(body: bytes) -> None:
+    data = body + zlib.crc32(body).to_bytes(4, "little")
+    try:
+        manifest = Manifest.decode(data)
+    except ManifestError:
+        return
+    assert Manifest.decode(manifest.encode()) == manifest
+
+
+def test_a_manifest_with_a_name_too_long_for_the_host_is_a_manifest_error() -> None:
+    good = manifest_for(ROBOT4).encode()[:-4]
+    # Lengthen the firmware id (offset 3) past 32 characters.
+    body = good[:3] + bytes((40,)) + b"x" * 40 + good[4 + good[3] :]
+    with pytest.raises(ManifestError, match="longer than 32"):
+        Manifest.decode(body + zlib.crc32(body).to_bytes(4, "little"))
 
 
 def test_parts_out_of_order_are_dropped_and_part_zero_starts_afresh() -> None:
