@@ -123,7 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("emulate", help="emulated firmware of a robot file on a pseudo-terminal")
-    p.add_argument("--config", type=Path, default=Path("robots/robot4.yaml"), help="robot file")
+    p.add_argument("--config", type=Path, help="robot file (default: robots/robot4.yaml)")
     p.add_argument("--arena", type=Path, help="arena file (default: the robot file's own)")
     p.add_argument(
         "--protocol", type=int, choices=(1, 2), default=2, help="2; 1 plays a v1 board (robot4)"

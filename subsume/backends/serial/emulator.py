@@ -544,7 +544,12 @@ def main(args: argparse.Namespace) -> int:
     """``subsume emulate``: serve one emulator until SIGINT or SIGTERM (or the unplug)."""
     from subsume.config.files import load_arena, load_robot
 
-    config_path = Path(getattr(args, "config", None) or "robots/robot4.yaml")
+    given = getattr(args, "config", None)
+    config_path = Path(given or "robots/robot4.yaml")
+    if given is None and not config_path.exists():
+        raise UsageError(
+            f"no robot file given and there is no {config_path} here: give --config ROBOT"
+        )
     config = load_robot(config_path)
     arena = load_arena(emulator_arena(config, config_path, getattr(args, "arena", None)))
     emulator = Emulator(

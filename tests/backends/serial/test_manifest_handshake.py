@@ -160,6 +160,14 @@ def test_the_arena_comes_from_the_robot_file_and_a_serial_robot_needs_arena(
         emulator_arena(RobotConfig.model_validate(data), tmp_path / "r.yaml", None)
 
 
+def test_subsume_emulate_without_a_robot_file_elsewhere_says_what_to_give(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["emulate"]) == 2
+    assert "give --config ROBOT" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("robot", ["wallfollower", "linefollower"])
 def test_subsume_emulate_serves_any_robot_from_any_directory(tmp_path: Path, robot: str) -> None:
     proc = subprocess.Popen(
