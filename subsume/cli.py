@@ -15,14 +15,16 @@ import logging
 import os
 import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
 from subsume import __version__
 from subsume.argtypes import number
 from subsume.errors import SubsumeError, UsageError
+from subsume.text import printable
 
 __all__ = ["main"]
 
@@ -137,7 +139,27 @@ def build_parser() -> argparse.ArgumentParser:
 
     for module_name in COMMAND_MODULES:
         importlib.import_module(module_name).add_parsers(sub)
+    _verbose_everywhere(parser)
     return parser
+
+
+def _verbose_everywhere(parser: argparse.ArgumentParser) -> None:
+    """Accept ``-v`` after any subcommand too (``subsume run f.yaml -v``).
+
+    The subcommands' own ``-v`` has no default, so it cannot undo a ``-v`` given before.
+    """
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                if "-v" not in sub._option_string_actions:
+                    sub.add_argument(
+                        "-v",
+                        "--verbose",
+                        action="store_true",
+                        default=argparse.SUPPRESS,
+                        help="log more",
+                    )
+                _verbose_everywhere(sub)
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -157,19 +179,19 @@ def cmd_check(args: argparse.Namespace) -> int:
                 if args.trace is not None:
                     warnings.extend(lint_trace(robot, doc, args.trace))
                 for warning in warnings:
-                    print(warning, file=sys.stderr)
+                    print(printable(str(warning)), file=sys.stderr)
                 if warnings and args.strict:
                     status = 2  # --strict: a warning fails the check like an error
                 else:
-                    print(f"{path}: ok: {_robot_summary(robot)}")
+                    print(printable(f"{path}: ok: {_robot_summary(robot)}"))
                 if args.device:
                     status = max(status, _check_device(path, robot, args.device, args.baud))
             else:
                 arena = validate_arena(doc)
                 _check_arena_fits_default_body(doc, arena)
-                print(f"{path}: ok: {_arena_summary(arena)}")
+                print(printable(f"{path}: ok: {_arena_summary(arena)}"))
         except ConfigError as exc:
-            print(str(exc), file=sys.stderr)
+            print(printable(str(exc)), file=sys.stderr)
             status = 2
     return status
 
@@ -181,11 +203,12 @@ def _check_device(path: Path, robot: Any, port: str, baud: int | None) -> int:
     from subsume.backends.serial.probe import probe
 
     result = asyncio.run(probe(robot, port, baud=baud))
+    # The device's strings (names, kinds, firmware id) are untrusted bytes: escape them.
     for line in result.lines:
-        print(line)
+        print(printable(line))
     if result.differences:
         for line in result.differences:
-            print(f"{path}: device: {line}", file=sys.stderr)
+            print(printable(f"{path}: device: {line}"), file=sys.stderr)
         return 2
     return 0
 
@@ -249,6 +272,41 @@ def _install_signal_handlers(loop: asyncio.AbstractEventLoop, stop: Callable[[st
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    with _sigterm_ends_the_start():
+        return _cmd_run(args)
+
+
+#: The trace of the run being started, until its loop has its own signal handlers.
+_starting_trace: list[Any] = []
+
+
+def _terminated(signum: int, frame: object) -> None:
+    # Nothing was sent to the motors yet (the backend opens inside the run). Raising here
+    # could land anywhere, a Rust extension included; leave at once instead, without
+    # the temporary file of a trace that never started.
+    for trace in _starting_trace:
+        with contextlib.suppress(Exception):
+            trace.discard()
+    os.write(2, b"subsume: terminated before the run started\n")
+    os._exit(128 + signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def _sigterm_ends_the_start() -> Iterator[None]:
+    """Until the run's loop has its own handlers, SIGTERM would end the process on the
+    spot and leave a trace's temporary file behind: clean it up, then exit."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _terminated)
+    try:
+        yield
+    finally:
+        _starting_trace.clear()
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
     from subsume.api import build_runtime
     from subsume.config.files import load_robot
 
@@ -273,6 +331,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     # The writer refuses a path that is not a trace before any work is done, and writes
     # beside it until the run starts recording (see TraceWriter).
     trace = TraceWriter(args.trace, force=args.force) if args.trace else None
+    if trace is not None:
+        _starting_trace.append(trace)
     options = {"arena": args.arena, "port": args.port, "baud": args.baud}
     try:
         runtime = build_runtime(
@@ -323,7 +383,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out, sort_keys=True))
     else:
-        print(_human_summary(out))
+        print(printable(_human_summary(out)))
     return 1 if result.stopped_by == "error" else 0
 
 
@@ -457,7 +517,8 @@ def _dispatch(args: argparse.Namespace) -> int:
     try:
         code: int = args.func(args)
     except SubsumeError as exc:
-        print(f"subsume: {exc}" if not _is_located(exc) else str(exc), file=sys.stderr)
+        text = f"subsume: {exc}" if not _is_located(exc) else str(exc)
+        print(printable(text), file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("subsume: interrupted", file=sys.stderr)

@@ -23,6 +23,7 @@ from subsume.backends.base import Backend, BackendEvent, SteppedBackend
 from subsume.behaviour import Behaviour, BehaviourState
 from subsume.config.robot import RobotConfig
 from subsume.errors import UsageError
+from subsume.failures import FailureReport, describe_failure
 from subsume.missions.base import Mission
 from subsume.motor import MotorControl, MotorState
 from subsume.signals import Signal, SignalBus
@@ -129,6 +130,10 @@ class RunResult:
         return out
 
 
+#: No task factory was replaced (the run ended before it began).
+_UNSET: Any = object()
+
+
 def _describe(exc: BaseException) -> str:
     """``Type: message`` (``Type`` alone when there is no message, as for ``sys.exit()``)."""
     text = str(exc)
@@ -204,12 +209,12 @@ class Runtime:
         self._wake: Callable[[], None] | None = None
         #: The robot file followed for hot reload (``--watch``), and a reload not yet applied.
         self.watch = watch
-        #: The sha256 of the file as this run's config was read; the watcher starts from it.
+        #: The sha256 of the file's bytes as this run's config was read: the watcher's start.
         self.watch_digest: str | None = None
-        self._staged: tuple[RobotConfig, str] | None = None
+        self._staged: RobotConfig | None = None
         self._tasks: dict[str, asyncio.Task[None]] = {}
         self._all_tasks: list[asyncio.Task[None]] = []
-        self.motor = MotorControl(config.motor)
+        self.motor = MotorControl(config.motor, on_bad_powers=self._bad_powers)
         #: The first MAX_KEPT_EVENTS events, the latest few, and a count of every kind.
         self.events: list[BackendEvent] = []
         self.recent_events: deque[BackendEvent] = deque(maxlen=RECENT_EVENTS)
@@ -221,6 +226,8 @@ class Runtime:
         #: The sensor signals an ``it`` record shows, looked up on the first traced iteration.
         self._traced_signals: list[tuple[str, Signal[Any]]] | None = None
         self._stop = asyncio.Event()
+        #: The behaviours' tasks and every task they started (see _task_factory).
+        self._descendants: set[asyncio.Task[Any]] = set()
         self._stop_reason = "duration"
         self._loop: asyncio.AbstractEventLoop | None = None
         for b in self.behaviours:
@@ -260,30 +267,25 @@ class Runtime:
             b._changed = hook
 
     def follow(self, robot_file: Path) -> None:
-        """Reload ``robot_file`` whenever it changes (``--watch``); call before :meth:`run`.
-
-        The trace header records the file's sha256 as ``config_sha256``, so each ``reload``
-        event's digest can be told from the first.
-        """
-        from subsume.reload import config_digest
+        """Reload ``robot_file`` whenever it changes (``--watch``); call before :meth:`run`."""
+        from subsume.reload import file_digest
 
         self.watch = Path(robot_file)
-        self.watch_digest = config_digest(self.watch.read_bytes())
-        self._header_extra["config_sha256"] = self.watch_digest
+        self.watch_digest = file_digest(self.watch.read_bytes())
 
-    def request_reload(self, config: RobotConfig, digest: str) -> None:
+    def request_reload(self, config: RobotConfig) -> None:
         """Stage a validated ``config``; the next control iteration applies it first.
 
         Layers whose params changed restart their task with the new params (the same
         object, its RNG going on); added layers start, removed ones stop. The arbitration
-        is rebuilt at once, so the motors never see a half-applied stack. ``digest`` (the
-        file's sha256) goes into the ``reload`` trace event.
+        is rebuilt at once, so the motors never see a half-applied stack. The ``reload``
+        trace event carries the new config's ``config_sha256``, as the header has the first.
         """
-        self._staged = (config, digest)
+        self._staged = config
 
-    def record_reload_failure(self, digest: str, error: str) -> None:
+    def record_reload_failure(self, file_sha256: str, error: str) -> None:
         """A reload rejected (invalid file, or a change that needs a restart)."""
-        self._behaviour_event("reload_failed", {"digest": digest, "error": error})
+        self._behaviour_event("reload_failed", {"file_sha256": file_sha256, "error": error})
 
     def _reloading(self) -> Callable[[float], bool]:
         """The control iteration, applying a staged reload at its start."""
@@ -300,7 +302,7 @@ class Runtime:
 
     def _apply_reload(self, now: float) -> None:
         assert self._staged is not None and self._loop is not None
-        config, digest = self._staged
+        config = self._staged
         self._staged = None
         old = {b.name: b for b in self.behaviours}
         before = {bc.name: bc for bc in self.config.behaviours if bc.enabled}
@@ -357,7 +359,12 @@ class Runtime:
             BackendEvent(
                 now,
                 "reload",
-                {"digest": digest, "added": added, "removed": removed, "restarted": restarted},
+                {
+                    "config_sha256": config_digest(config.model_dump(mode="json")),
+                    "added": added,
+                    "removed": removed,
+                    "restarted": restarted,
+                },
             )
         )
 
@@ -488,6 +495,7 @@ class Runtime:
         wall0 = time.perf_counter()
         t0 = loop.time()
         tasks: list[asyncio.Task[None]] = []
+        previous_factory: Any = _UNSET
         control: asyncio.Task[None] | None = None
         stopper: asyncio.Task[bool] | None = None
         try:
@@ -498,9 +506,12 @@ class Runtime:
             self._write_header()
             if self.trace is not None:
                 self.trace.publish()  # recording has started: the trace takes its path now
+            previous_factory = loop.get_task_factory()
+            loop.set_task_factory(self._task_factory(previous_factory))
             for b in self.behaviours:
                 name = f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
                 tasks.append(loop.create_task(self._supervise(b), name=name))
+                self._descendants.add(tasks[-1])
                 self._tasks[b.name] = tasks[-1]
             self._all_tasks = tasks  # a reload adds the tasks of the layers it starts
             if self.watch is not None:
@@ -525,6 +536,8 @@ class Runtime:
                 await self._finish(tasks)  # still watched: a behaviour may hang on cancel
             finally:
                 self.watchdog.stop()
+                if previous_factory is not _UNSET:
+                    loop.set_task_factory(previous_factory)
             try:
                 await self.backend.close()
             finally:
@@ -550,10 +563,35 @@ class Runtime:
         state = MotorState(self.motor.iteration, 0.0, 0.0, "stop", None, False, False)
         self.bus["motor"].publish(state, loop.time())
 
+    def _task_factory(self, previous: Any) -> Any:
+        """A task factory that notes every task a behaviour's task starts (and theirs), so
+        that none outlives the run: they are cancelled with the behaviours at the end."""
+        descendants = self._descendants
+
+        def factory(loop: asyncio.AbstractEventLoop, coro: Any, **kwargs: Any) -> Any:
+            if previous is None:
+                task = asyncio.Task(coro, loop=loop, **kwargs)
+            else:
+                task = previous(loop, coro, **kwargs)
+            # A behaviour's own task (those a hot reload starts too), or one it started.
+            name = kwargs.get("name")
+            root = isinstance(name, str) and name.startswith(BEHAVIOUR_TASK_PREFIX)
+            if root or asyncio.current_task(loop) in descendants:
+                descendants.add(task)
+                task.add_done_callback(descendants.discard)
+            return task
+
+        return factory
+
     async def _finish(self, tasks: list[asyncio.Task[None]]) -> None:
-        for t in tasks:
+        children = [t for t in self._descendants if t not in tasks and not t.done()]
+        for t in (*tasks, *children):
             t.cancel()
-        pending = await wait_bounded(tasks, CANCEL_GRACE_S)
+        pending = await wait_bounded([*tasks, *children], CANCEL_GRACE_S)
+        for child in children:
+            if child in pending:
+                abandon(child)  # a task a behaviour started that ignores cancellation too
+        self._descendants.clear()
         by_task = {name: b for b in self.behaviours for name in (BEHAVIOUR_TASK_PREFIX + b.name,)}
         for task in tasks:
             if task in pending:
@@ -587,7 +625,7 @@ class Runtime:
         except BaseException as exc:  # SystemExit and GeneratorExit too: the host goes on
             if b.state is not BehaviourState.RUNNING:
                 raise  # abandoned by _finish, and now closed: it failed already
-            self._failed(b, _describe(exc))
+            self._failed(b, _describe(exc), describe_failure(exc, type(b)))
         finally:
             b.release()
             if b.state is not BehaviourState.RUNNING:
@@ -597,12 +635,27 @@ class Runtime:
             except BaseException as exc:
                 log.error("behaviour '%s' teardown failed: %s", b.name, _describe(exc))
 
-    def _failed(self, b: Behaviour, failure: str) -> None:
-        """Mark ``b`` failed: logged, recorded as a ``behaviour_failed`` event."""
+    def _bad_powers(self, b: Behaviour, powers: tuple[float, float]) -> None:
+        # Powers set around propose(): never sent; the behaviour leaves arbitration.
+        b.release()
+        self.arbiter.remove(b)
+        self._failed(b, f"CommandError: powers {powers!r} are not two numbers in [-1, 1]")
+
+    def _failed(self, b: Behaviour, failure: str, report: FailureReport | None = None) -> None:
+        """Mark ``b`` failed: logged, recorded as a ``behaviour_failed`` event.
+
+        With a ``report``, the log shows where in the behaviour's code (the whole traceback
+        with ``-v``) and the event holds both.
+        """
         b.state = BehaviourState.FAILED
         b.failure = failure
-        log.error("behaviour '%s' failed: %s", b.name, b.failure)
-        self._behaviour_event("behaviour_failed", {"behaviour": b.name, "error": b.failure})
+        data: dict[str, Any] = {"behaviour": b.name, "error": b.failure}
+        shown = failure
+        if report is not None:
+            data.update(where=report.where, traceback=report.traceback)
+            shown = report.message(verbose=log.isEnabledFor(logging.DEBUG))
+        log.error("behaviour '%s' failed: %s", b.name, shown)
+        self._behaviour_event("behaviour_failed", data)
 
     async def _control(self, t0: float, duration_s: float | None) -> None:
         loop = asyncio.get_running_loop()

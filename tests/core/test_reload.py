@@ -14,9 +14,10 @@ from conftest import MOVES, make_config
 
 from subsume.backends.fake import FakeBackend
 from subsume.cli import main
+from subsume.config.files import load_robot
 from subsume.motor import MotorState
 from subsume.runtime import RunResult, Runtime
-from subsume.trace import TraceWriter, read_trace
+from subsume.trace import TraceWriter, config_digest, read_trace
 from subsume.vtime import run_virtual
 
 
@@ -49,8 +50,6 @@ def run_watched(
         if state.iteration in edits:
             path.write_text(edits[state.iteration])
 
-    from subsume.config.files import load_robot
-
     writer = None if trace is None else TraceWriter(trace)
     runtime = Runtime(load_robot(path), FakeBackend(), on_iteration=on_iteration, trace=writer)
     runtime.follow(path)
@@ -72,9 +71,11 @@ def test_changed_params_are_swapped_in_place_at_an_iteration_boundary(tmp_path: 
     result, states, runtime = run_watched(path, {20: edited}, trace=tmp_path / "t.jsonl")
     high = next(b for b in runtime.behaviours if b.name == "high")
     header, records = read_trace(tmp_path / "t.jsonl")
-    assert header["config_sha256"] == hashlib.sha256(BASE.encode()).hexdigest()
     [event] = [r for r in records if r.get("kind") == "reload"]
-    assert event["digest"] == hashlib.sha256(edited.encode()).hexdigest()
+    edited_digest = config_digest(load_robot(path).model_dump(mode="json"))
+    assert event["config_sha256"] == edited_digest != header["config_sha256"]
+    # The header names the config the run started with, as 'subsume whatif' reads it.
+    assert header["config_sha256"] == config_digest(header["config"])
     at = moves_by_time(states)
     # Written at 1.0 s, seen by the watcher's poll at 1.5 s, applied by that iteration:
     # it still drives the old command, the next one the new params.
@@ -82,7 +83,7 @@ def test_changed_params_are_swapped_in_place_at_an_iteration_boundary(tmp_path: 
     [reload] = [e for e in result.events if e.kind == "reload"]
     assert reload.time_s == pytest.approx(1.5)
     assert reload.data == {
-        "digest": hashlib.sha256(edited.encode()).hexdigest(),
+        "config_sha256": edited_digest,
         "added": [],
         "removed": [],
         "restarted": ["high"],
@@ -124,6 +125,7 @@ def test_an_invalid_file_keeps_the_old_stack_and_prints_one_located_line(
     assert at(2.55) == MOVES["arc_right"]  # and the next good edit is taken
     kinds = [e.kind for e in result.events]
     assert kinds == ["reload_failed", "reload"]
+    assert result.events[0].data["file_sha256"] == hashlib.sha256(broken.encode()).hexdigest()
 
 
 def test_a_change_that_needs_a_restart_is_refused_where_it_is(

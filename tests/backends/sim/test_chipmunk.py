@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 
 import pymunk
+import pytest
 from conftest import REPO
 
 from subsume.backends.sim import _chipmunk
@@ -28,6 +29,13 @@ def test_the_fast_paths_are_there_on_the_pinned_pymunk() -> None:
     access = _chipmunk.BodyAccess(body)
     position = access.get_position(access.handle)
     assert (position.x, position.y) == (1.0, 2.0)
+    # The drive's calls: a force and a torque for one step, then read back the velocities.
+    access.set_force(access.handle, (1.0, 0.0))
+    access.set_torque(access.handle, 1.0)
+    step(0.01)
+    velocity = access.get_velocity(access.handle)
+    assert velocity.x == pytest.approx(0.01) and velocity.y == 0.0
+    assert access.get_angular_velocity(access.handle) == pytest.approx(0.01)
 
 
 def test_no_other_module_touches_pymunk_s_private_parts() -> None:
