@@ -16,7 +16,7 @@ from subsume.batch.overrides import (
     parse_set,
     parse_sweep,
 )
-from subsume.config.files import validate_robot
+from subsume.config.files import load_robot, validate_robot
 from subsume.config.loader import Document, read_document
 from subsume.errors import ConfigError, UsageError
 
@@ -102,7 +102,8 @@ def test_behaviours_are_addressed_by_name(doc: Document) -> None:
     assert seek.params["ambient"] == 0.35
     assert new.applied[0][0] == ("behaviours", 2, "params", "ambient")
     # The original document is left as it was.
-    assert doc.data["behaviours"][2]["params"]["ambient"] == 0.18
+    original = load_robot(REPO / "robots" / "robot4.yaml").behaviours[2].params["ambient"]
+    assert doc.data["behaviours"][2]["params"]["ambient"] == original != 0.35
 
 
 def test_list_indices_and_whole_lists(doc: Document) -> None:
@@ -130,9 +131,9 @@ def test_a_wrong_type_points_at_the_files_line_and_names_the_override(doc: Docum
     (p,) = problems(doc, "behaviours.goal_seeking.params.ambient=abc")
     ov, line, field, message = located(p)
     assert ov == "--set behaviours.goal_seeking.params.ambient=abc"
-    assert line == line_of("params: {ambient: 0.18")
+    assert line == line_of("params: {ambient: estimate")
     assert field == "behaviours.2.params.ambient"
-    assert "valid number" in message
+    assert "should be a number" in message
 
 
 def test_a_constraint_of_the_model_is_checked(doc: Document) -> None:
@@ -146,7 +147,7 @@ def test_an_unknown_param_of_a_behaviour(doc: Document) -> None:
     (p,) = problems(doc, "behaviours.goal_seeking.params.ambiant=0.3")
     _, line, field, message = located(p)
     assert field == "behaviours.2.params.ambiant"
-    assert line == line_of("params: {ambient: 0.18")
+    assert line == line_of("params: {ambient: estimate")
     assert "unknown param for behaviour type 'light_seek'" in message
 
 

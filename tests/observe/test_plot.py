@@ -11,6 +11,7 @@ from PIL import Image
 from subsume.cli import main
 from subsume.observe.plot import plot_trace
 from subsume.observe.trace_data import NONE, PALETTE, load_trace
+from subsume.trace import read_trace
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +39,7 @@ def test_timeline_data_and_pixels_match_the_winners(
     names = [b["name"] for b in load_trace(traces["sim"]).header["behaviours"]]
     assert [drawn.colours[n] for n in names] == list(PALETTE[: len(names)])
     assert len(set(drawn.colours.values())) == len(drawn.colours)
-    events = [r for r in load_trace(traces["sim"]).records if r.get("type") == "event"]
+    events = [r for r in read_trace(traces["sim"])[1] if r.get("type") == "event"]
     assert drawn.markers["bulb_reached"] == sum(r["kind"] == "bulb_reached" for r in events) == 1
     assert drawn.markers["stuck"] == sum(r["kind"] == "stuck" for r in events) > 0
 
