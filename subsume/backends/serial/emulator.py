@@ -59,10 +59,10 @@ from subsume.backends.serial.protocol import (
     FLAG_CONFIGURED,
     FLAG_MOTOR_ACTIVE,
     FLAG_MOTOR_TIMEOUT,
-    LIGHT_COUNT,
     MOTOR_SCALE,
-    RANGE_COUNT,
     TYPE_CONFIG,
+    V1_LIGHT_CHANNELS,
+    V1_RANGE_CHANNELS,
     Ack,
     Config,
     FrameDecoder,
@@ -424,7 +424,7 @@ class Emulator:
         manifest = self.manifest
         if manifest is None:
             major, minor = self.firmware
-            self._send(Hello(major, minor, self.capabilities, LIGHT_COUNT, RANGE_COUNT))
+            self._send(Hello(major, minor, self.capabilities, V1_LIGHT_CHANNELS, V1_RANGE_CHANNELS))
             return
         self.counters["hellos_sent"] += 1
         for part in manifest.parts():
@@ -451,8 +451,8 @@ class Emulator:
         return self._sensors_v1(now_ms)
 
     def _sensors_v1(self, now_ms: int) -> Sensors:
-        light = [0] * LIGHT_COUNT
-        ranges = [0] * RANGE_COUNT
+        light = [0] * V1_LIGHT_CHANNELS
+        ranges = [0] * V1_RANGE_CHANNELS
         encoder = 0
         with self.lock:
             world = self.world

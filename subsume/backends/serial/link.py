@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol, cast
 
-from subsume.backends.serial.protocol import LIGHT_COUNT, RANGE_COUNT
+from subsume.backends.serial.protocol import V1_LIGHT_CHANNELS, V1_RANGE_CHANNELS
 from subsume.config.robot import RobotConfig
 from subsume.errors import BackendError
 
@@ -52,7 +52,7 @@ def channel_layout(config: RobotConfig) -> list[SensorSlot]:
     """
     slots: list[SensorSlot] = []
     used = {"light": 0, "range": 0, "encoder": 0}
-    limits = {"light": LIGHT_COUNT, "range": RANGE_COUNT, "encoder": 1}
+    limits = {"light": V1_LIGHT_CHANNELS, "range": V1_RANGE_CHANNELS, "encoder": 1}
     for name, cfg in config.sensors.items():
         group = cfg.v1_group
         if group not in limits:

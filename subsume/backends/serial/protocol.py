@@ -74,8 +74,8 @@ ADC_MAX = 1023
 
 DEFAULT_REPORT_PERIOD_MS = 20
 DEFAULT_MOTOR_TIMEOUT_MS = 250
-LIGHT_COUNT = 4
-RANGE_COUNT = 2
+V1_LIGHT_CHANNELS = 4
+V1_RANGE_CHANNELS = 2
 
 
 class ProtocolError(ValueError):
@@ -193,8 +193,8 @@ class Hello:
     fw_major: int
     fw_minor: int
     capabilities: int
-    light_count: int = LIGHT_COUNT
-    range_count: int = RANGE_COUNT
+    light_count: int = V1_LIGHT_CHANNELS
+    range_count: int = V1_RANGE_CHANNELS
 
     def __post_init__(self) -> None:
         _check_range("fw_major", self.fw_major, 0, 0xFF)
@@ -323,8 +323,10 @@ class Sensors:
 
     def __post_init__(self) -> None:
         _check_range("device_time_ms", self.device_time_ms, 0, 0xFFFFFFFF)
-        if len(self.light) != LIGHT_COUNT or len(self.range) != RANGE_COUNT:
-            raise ValueError(f"SENSORS carries {LIGHT_COUNT} light and {RANGE_COUNT} range values")
+        if len(self.light) != V1_LIGHT_CHANNELS or len(self.range) != V1_RANGE_CHANNELS:
+            raise ValueError(
+                f"SENSORS carries {V1_LIGHT_CHANNELS} light and {V1_RANGE_CHANNELS} range values"
+            )
         for value in (*self.light, *self.range):
             _check_range("sensor reading", value, 0, 0xFFFF)
         _check_range("encoder", self.encoder, -0x80000000, 0x7FFFFFFF)
