@@ -12,6 +12,7 @@ import contextlib
 import importlib
 import json
 import logging
+import math
 import os
 import signal
 import sys
@@ -61,6 +62,15 @@ class _Parser(argparse.ArgumentParser):
 _positive = number(float, gt=0)
 #: Seconds; the bound is subsume.runtime.MAX_DURATION_S (not imported: it pulls the runtime in).
 _duration = number(float, gt=0, le=1e9)
+
+
+def _run_duration(text: str) -> float:
+    """``--duration`` of ``run``: seconds, or ``inf`` to run until stopped."""
+    if text.strip().lower() in ("inf", "infinity"):
+        return math.inf
+    return _duration(text)
+
+
 _probability = number(float, ge=0, le=1)
 
 
@@ -73,6 +83,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("check", help="validate robot and arena files")
     p.add_argument("files", nargs="+", type=Path)
     p.add_argument("--strict", action="store_true", help="treat lint warnings as errors")
+    p.add_argument(
+        "--device",
+        metavar="PORT",
+        help="also read the device's manifest on PORT and compare it with the robot file",
+    )
+    p.add_argument("--baud", type=int, help="serial baud rate for --device")
     p.add_argument(
         "--trace", type=Path, help="also lint a run of the robot: warn about chatter in it"
     )
@@ -91,7 +107,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--arena", type=Path, help="arena file (sim backend)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--duration", type=_duration, default=None, help="seconds (default 300)")
+    p.add_argument(
+        "--duration",
+        type=_run_duration,
+        default=None,
+        metavar="SECONDS",
+        help="seconds (default 300), or inf: until Ctrl-C or SIGTERM (hardware, --realtime)",
+    )
+    p.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="FIELD.PATH=VALUE",
+        help="change a field of the robot file, as batch --set does"
+        " (behaviours.goal_seeking.params.ambient=0.2); the value is YAML",
+    )
     p.add_argument("--realtime", action="store_true", help="pace the simulation to the clock")
     p.add_argument("--trace", type=Path, help="write a JSON Lines trace here")
     p.add_argument(
@@ -118,9 +149,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--baud", type=int, help="serial baud rate (serial backend)")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("emulate", help="emulated robot4 firmware on a pseudo-terminal")
-    p.add_argument("--config", type=Path, default=Path("robots/robot4.yaml"))
-    p.add_argument("--arena", type=Path)
+    p = sub.add_parser("emulate", help="emulated firmware of a robot file on a pseudo-terminal")
+    p.add_argument("--config", type=Path, help="robot file (default: robots/robot4.yaml)")
+    p.add_argument("--arena", type=Path, help="arena file (default: the robot file's own)")
+    p.add_argument(
+        "--protocol", type=int, choices=(1, 2), default=2, help="2; 1 plays a v1 board (robot4)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--corrupt-rate", type=_probability, default=0.0)
     p.add_argument("--drop-rate", type=_probability, default=0.0)
@@ -175,6 +209,8 @@ def cmd_check(args: argparse.Namespace) -> int:
                     status = 2  # --strict: a warning fails the check like an error
                 else:
                     print(printable(f"{path}: ok: {_robot_summary(robot)}"))
+                if args.device:
+                    status = max(status, _check_device(path, robot, args.device, args.baud))
             else:
                 arena = validate_arena(doc)
                 _check_arena_fits_default_body(doc, arena)
@@ -183,6 +219,23 @@ def cmd_check(args: argparse.Namespace) -> int:
             print(printable(str(exc)), file=sys.stderr)
             status = 2
     return status
+
+
+def _check_device(path: Path, robot: Any, port: str, baud: int | None) -> int:
+    """``check --device``: print the device's manifest and its differences from the file."""
+    import asyncio
+
+    from subsume.backends.serial.probe import probe
+
+    result = asyncio.run(probe(robot, port, baud=baud))
+    # The device's strings (names, kinds, firmware id) are untrusted bytes: escape them.
+    for line in result.lines:
+        print(printable(line))
+    if result.differences:
+        for line in result.differences:
+            print(printable(f"{path}: device: {line}"), file=sys.stderr)
+        return 2
+    return 0
 
 
 def _check_arena_fits_default_body(doc: Any, arena: Any) -> None:
@@ -280,11 +333,12 @@ def _sigterm_ends_the_start() -> Iterator[None]:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from subsume.api import build_runtime
-    from subsume.config.files import load_robot
 
     if args.plot is not None and not args.trace:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
-    config = load_robot(args.config)
+    config = _load_robot(args.config, args.sets)
+    if args.sets and args.watch:
+        raise UsageError("--watch reloads the file as it is, without the --set changes: use one")
     if args.rerun:
         from subsume.observe.export_rerun import rerun_mode
 
@@ -298,6 +352,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
             " faster than anyone can edit)"
         )
     duration = args.duration if args.duration is not None else 300.0
+    if math.isinf(duration) and not (args.realtime or args.live or hardware):
+        raise UsageError(
+            "--duration inf runs until stopped: for hardware, or with --realtime or --live"
+            " (a simulation would run as fast as it can for ever)"
+        )
     from subsume.trace import TraceWriter
 
     # The writer refuses a path that is not a trace before any work is done, and writes
@@ -326,7 +385,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.live:
         from subsume.observe.live import LiveView
 
-        live = LiveView(duration_s=duration)
+        live = LiveView(duration_s=None if math.isinf(duration) else duration)
         runtime.on_iteration = live.update
     rerun = None
     if args.rerun:
@@ -359,6 +418,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 1 if result.stopped_by == "error" else 0
 
 
+def _load_robot(path: Path, sets: Sequence[str]) -> Any:
+    """The robot file with ``--set`` changes applied, checked like the file itself."""
+    from subsume.config.files import load_robot, validate_robot
+
+    if not sets:
+        return load_robot(path)
+    from subsume.batch.overrides import apply_overrides, parse_set
+    from subsume.config.loader import read_document
+
+    overrides = [parse_set(s) for s in sets]
+    doc = read_document(path)
+    validate_robot(doc)  # the file's own problems first, as batch does
+    return validate_robot(apply_overrides(doc, overrides))
+
+
 def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: bool = True) -> Any:
     from subsume.vtime import VirtualTimeLoop
 
@@ -367,12 +441,13 @@ def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: boo
     else:
         loop = asyncio.new_event_loop()
     asyncio.set_event_loop(loop)
-    bar = _Progress(duration) if progress and sys.stderr.isatty() else None
+    forever = math.isinf(duration)
+    bar = _Progress(duration) if progress and not forever and sys.stderr.isatty() else None
     if bar is not None:
         runtime.on_iteration = _chain(runtime.on_iteration, bar.update)
     try:
         _install_signal_handlers(loop, runtime.request_stop)
-        main = loop.create_task(runtime.run(duration), name="run")
+        main = loop.create_task(runtime.run(None if forever else duration), name="run")
         try:
             return loop.run_until_complete(main)
         except BaseException:
@@ -484,6 +559,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     return code
 
 
+def _checkout() -> Path | None:
+    """The source checkout this package runs from (an editable install), if it is one."""
+    root = Path(__file__).resolve().parent.parent
+    pyproject = root / "pyproject.toml"
+    try:
+        if 'name = "subsume-robotics"' in pyproject.read_text(encoding="utf-8"):
+            return root
+    except OSError:
+        pass
+    return None
+
+
+def install_command(extra: str) -> str:
+    """How to install an extra here: from the checkout, or from PyPI when installed from it.
+
+    ``pip install 'subsume-robotics[plot]'`` from a checkout would fetch the released
+    package from PyPI next to the working copy, or fail without a network.
+    """
+    checkout = _checkout()
+    pypi = f"pip install 'subsume-robotics[{extra}]'"
+    if checkout is None:
+        return pypi
+    pip = Path(sys.executable).with_name("pip")
+    shown = os.path.relpath(pip) if pip.is_relative_to(Path.cwd()) else str(pip)
+    return f"{shown} install -e '{checkout}[{extra}]' (this checkout; from PyPI: {pypi})"
+
+
 def _dispatch(args: argparse.Namespace) -> int:
     """Run the command; every error becomes its one line and exit status."""
     try:
@@ -501,7 +603,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             raise
         print(
             f"subsume: this needs the optional dependency '{root}', which is not installed;"
-            f" install it with: pip install 'subsume-robotics[{OPTIONAL_MODULES[root]}]'",
+            f" install it with: {install_command(OPTIONAL_MODULES[root])}",
             file=sys.stderr,
         )
         return 2

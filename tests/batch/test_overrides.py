@@ -16,7 +16,7 @@ from subsume.batch.overrides import (
     parse_set,
     parse_sweep,
 )
-from subsume.config.files import validate_robot
+from subsume.config.files import load_robot, validate_robot
 from subsume.config.loader import Document, read_document
 from subsume.errors import ConfigError, UsageError
 
@@ -102,7 +102,8 @@ def test_behaviours_are_addressed_by_name(doc: Document) -> None:
     assert seek.params["ambient"] == 0.35
     assert new.applied[0][0] == ("behaviours", 2, "params", "ambient")
     # The original document is left as it was.
-    assert doc.data["behaviours"][2]["params"]["ambient"] == "estimate"
+    original = load_robot(REPO / "robots" / "robot4.yaml").behaviours[2].params["ambient"]
+    assert doc.data["behaviours"][2]["params"]["ambient"] == original != 0.35
 
 
 def test_list_indices_and_whole_lists(doc: Document) -> None:
