@@ -8,6 +8,7 @@ stopped on every way out of :meth:`Runtime.run`: normal end, exception, cancella
 from __future__ import annotations
 
 import asyncio
+import importlib.metadata
 import logging
 import math
 import time
@@ -28,7 +29,13 @@ from subsume.missions.base import Mission
 from subsume.motor import MotorControl, MotorState
 from subsume.signals import Signal, SignalBus
 from subsume.stack import build_stack
-from subsume.trace import TRACE_FORMAT, TraceWriter, config_digest
+from subsume.trace import (
+    TRACE_FORMAT,
+    HeaderRecord,
+    TraceWriter,
+    WiredIterationRecord,
+    config_digest,
+)
 from subsume.vtime import CANCEL_GRACE_S, VirtualTimeLoop, abandon, wait_bounded
 from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, Watchdog, default_hang_after_s
 from subsume.wiring import WiredArbiter
@@ -138,6 +145,15 @@ def _describe(exc: BaseException) -> str:
     """``Type: message`` (``Type`` alone when there is no message, as for ``sys.exit()``)."""
     text = str(exc)
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _version_of(distribution: str) -> str:
+    # From the installed metadata: importing numpy or pymunk here would cost the header
+    # (written as the run's clock starts) a tenth of a second.
+    try:
+        return importlib.metadata.version(distribution)
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
 
 
 def _never() -> bool:
@@ -810,57 +826,47 @@ class Runtime:
         # note of wired arbitration (sorted first); a strict-priority run never comes here.
         assert self.trace is not None and self._wired is not None
         pose = self.stepped.pose() if self.stepped is not None else None
-        self.trace.write(
-            {
-                "type": "it",
-                "k": state.iteration,
-                "t": now,
-                "pose": list(pose) if pose is not None else None,
-                "sensors": {n: self.bus[n].value for n in self.config.sensors if n in self.bus},
-                "proposals": {b.name: b.proposal for b in self.behaviours},
-                "winner": state.winner,
-                "move": state.move,
-                "motor": [state.left, state.right],
-                "gated": state.gated,
-                "arb": self._wired.note,
-            }
-        )
+        record: WiredIterationRecord = {
+            "type": "it",
+            "k": state.iteration,
+            "t": now,
+            "pose": list(pose) if pose is not None else None,
+            "sensors": {n: self.bus[n].value for n in self.config.sensors if n in self.bus},
+            "proposals": {b.name: b.proposal for b in self.behaviours},
+            "winner": state.winner,
+            "move": state.move,
+            "motor": [state.left, state.right],
+            "gated": state.gated,
+            "arb": self._wired.note,
+        }
+        self.trace.write(record)
 
     def _write_header(self) -> None:
         if self.trace is None or self._header_written:
             return
         self._header_written = True
-        import numpy
-        import pydantic
-        import pymunk
-
         config = self.config.model_dump(mode="json")
-        self.trace.write(
-            {
-                "type": "header",
-                "format": TRACE_FORMAT,
-                "seed": self.seed,
-                "robot": self.config.robot,
-                "config": config,
-                # Lets 'subsume whatif' tell whether the robot file still is what ran.
-                "config_sha256": config_digest(config),
-                "duration_s": self._duration_s,
-                "behaviours": [
-                    {"name": b.name, "priority": b.priority, "type": type(b).__name__}
-                    for b in self.arbiter.layers
-                ],
-                "control_period_s": 1.0 / self.config.motor.rate_hz,
-                "backend": self.backend.header(),
-                "versions": {
-                    "subsume": __version__,
-                    "pymunk": pymunk.version,
-                    "numpy": numpy.__version__,
-                    "pydantic": pydantic.VERSION,
-                },
-                **self._header_extra,
+        header: HeaderRecord = {
+            "type": "header",
+            "format": TRACE_FORMAT,
+            "seed": self.seed,
+            "robot": self.config.robot,
+            "config": config,
+            # Lets 'subsume whatif' tell whether the robot file still is what ran.
+            "config_sha256": config_digest(config),
+            "duration_s": self._duration_s,
+            "behaviours": [
+                {"name": b.name, "priority": b.priority, "type": type(b).__name__}
+                for b in self.arbiter.layers
+            ],
+            "control_period_s": 1.0 / self.config.motor.rate_hz,
+            "backend": self.backend.header(),
+            "versions": {
+                "subsume": __version__,
+                **{name: _version_of(name) for name in ("pymunk", "numpy", "pydantic")},
             },
-            exact=True,
-        )
+        }
+        self.trace.write({**header, **self._header_extra}, exact=True)
 
     def _result(self, sim_s: float, wall_s: float) -> RunResult:
         failures = {b.name: b.failure or "" for b in self.behaviours if b.failure}

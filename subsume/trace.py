@@ -2,6 +2,11 @@
 
 Each line is one JSON object with a ``"type"``: ``"header"`` (first line), ``"it"`` (a
 control iteration), ``"event"``, and ``"end"`` (last line). See ``docs/trace.md``.
+
+The records' fields are defined once, here, as :class:`HeaderRecord`, :class:`IterationRecord`,
+:class:`EventRecord` and :class:`EndRecord`: the runtime builds its records as these types
+(so the type checker holds the writer to them) and :func:`record_problem`, which every
+reader uses, checks a record read back against the same definitions.
 """
 
 from __future__ import annotations
@@ -13,17 +18,121 @@ import math
 import os
 import secrets
 import stat
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import IO, Any, Protocol
+from typing import IO, Any, Protocol, TypedDict
 
 import orjson
 
 from subsume.errors import TraceError
 
-__all__ = ["TRACE_FORMAT", "TraceWriter", "check_trace_target", "config_digest", "read_trace"]
+__all__ = [
+    "RECORD_TYPES",
+    "TRACE_FORMAT",
+    "EndRecord",
+    "EventRecord",
+    "HeaderRecord",
+    "IterationRecord",
+    "TraceWriter",
+    "check_trace_target",
+    "config_digest",
+    "read_trace",
+    "record_problem",
+]
 
 TRACE_FORMAT = "subsume-trace/1"
+
+
+class _HeaderRequired(TypedDict):
+    type: str
+    format: str
+    seed: int
+    robot: str
+    config: dict[str, Any]
+    behaviours: list[dict[str, Any]]
+    control_period_s: float
+    backend: dict[str, Any]
+    versions: dict[str, str]
+
+
+class HeaderRecord(_HeaderRequired, total=False):
+    """The first line: what ran (the robot file as validated, the arena as placed), how."""
+
+    config_sha256: str
+    duration_s: float | None
+    robot_file: str
+    arena_file: str
+    port: str
+
+
+class IterationRecord(TypedDict):
+    """One control iteration: who proposed what, who won, what reached the motors."""
+
+    type: str
+    k: int
+    t: float
+    pose: list[float] | None
+    sensors: dict[str, Any]
+    proposals: dict[str, Any]
+    winner: str | None
+    move: str
+    motor: list[float]
+    gated: bool
+
+
+class WiredIterationRecord(IterationRecord):
+    """An iteration under wired arbitration: also which wire or commitment decided it."""
+
+    arb: Any
+
+
+class EventRecord(TypedDict):
+    """Something that happened; the event's own data are further fields."""
+
+    type: str
+    t: float
+    kind: str
+
+
+class _EndRequired(TypedDict):
+    type: str
+    seed: int
+    sim_time_s: float
+    iterations: int
+    metrics: dict[str, Any]
+    control_share: dict[str, float]
+    failures: dict[str, str]
+    stopped_by: str
+
+
+class EndRecord(_EndRequired, total=False):
+    """The last line: ``RunResult.to_json()`` less its wall-clock and trace fields."""
+
+
+#: Each record type's definition, by its ``type``.
+RECORD_TYPES: dict[str, type[Any]] = {
+    "header": HeaderRecord,
+    "it": IterationRecord,
+    "event": EventRecord,
+    "end": EndRecord,
+}
+
+
+def record_problem(record: dict[str, Any]) -> str | None:
+    """What is wrong with a record read back, against its definition; None when nothing.
+
+    >>> record_problem({"type": "event", "t": 1.0})
+    'event record without kind'
+    """
+    kind = record.get("type")
+    schema = RECORD_TYPES.get(kind) if isinstance(kind, str) else None
+    if schema is None:
+        return f"a record of unknown type {kind!r}"
+    missing = sorted(schema.__required_keys__ - record.keys())
+    if missing:
+        name = "iteration" if kind == "it" else str(kind)
+        return f"{name} record without {', '.join(missing)}"
+    return None
 
 
 #: The stdlib encoder that defines a trace's bytes: ``json.dumps(..., separators=(",", ":"),
@@ -40,7 +149,7 @@ _ORJSON_OPTIONS = orjson.OPT_SORT_KEYS
 _BATCH_LINES = 100
 
 
-def _encode(record: dict[str, Any]) -> str:
+def _encode(record: Mapping[str, Any]) -> str:
     try:
         return _encode_strict(record)
     except ValueError:
@@ -58,7 +167,7 @@ def _finite(value: Any) -> Any:
     return value
 
 
-def _encode_bytes(record: dict[str, Any]) -> bytes:
+def _encode_bytes(record: Mapping[str, Any]) -> bytes:
     # ensure_ascii (the default) makes every line ASCII, so its UTF-8 is its ASCII.
     return _encode(record).encode("ascii")
 
@@ -150,7 +259,7 @@ class TraceWriter:
         os.replace(self._tmp, self.path)
         self._published = True
 
-    def write(self, record: dict[str, Any], *, exact: bool = False) -> None:
+    def write(self, record: Mapping[str, Any], *, exact: bool = False) -> None:
         """Append one record; ``exact`` keeps floats unrounded (for the header)."""
         if self._file is None:
             return
@@ -197,7 +306,7 @@ class TraceWriter:
             elif type(v) is not str:
                 v = _round(v)
             props[b.name] = v
-        record = {
+        record: IterationRecord = {
             "gated": gated,
             "k": k,
             "motor": [round(motor[0], 5), round(motor[1], 5)],

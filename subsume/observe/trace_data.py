@@ -25,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from subsume.errors import TraceError
-from subsume.trace import read_trace
+from subsume.trace import read_trace, record_problem
 
 __all__ = [
     "NONE",
@@ -478,15 +478,11 @@ def _build(p: Path, header: dict[str, Any], records: list[dict[str, Any]]) -> Tr
     end: dict[str, Any] | None = None
     for line, rec in enumerate(records, start=2):
         kind = rec["type"]
-        if kind == "it":
-            missing = [f for f in ("k", "t", "winner", "motor") if f not in rec]
-            if missing:
-                raise TraceError(f"{p}:{line}: iteration record without {', '.join(missing)}")
-            its.append(rec)
-        elif kind == "event":
-            if "t" not in rec or "kind" not in rec:
-                raise TraceError(f"{p}:{line}: event record without t or kind")
-            raw_events.append(rec)
+        if kind in ("it", "event"):
+            problem = record_problem(rec)
+            if problem is not None:
+                raise TraceError(f"{p}:{line}: {problem}")
+            (its if kind == "it" else raw_events).append(rec)
         elif kind == "end":
             end = rec
     try:

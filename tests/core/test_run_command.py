@@ -32,13 +32,24 @@ def test_set_changes_a_field_for_this_run(capsys: pytest.CaptureFixture[str]) ->
     assert "goal_seeking" not in changed["control_share"]  # type: ignore[operator]
 
 
+def _goal_params_line() -> int:
+    lines = Path(ROBOT4).read_text().splitlines()
+    start = next(n for n, text in enumerate(lines) if "name: goal_seeking" in text)
+    return next(n for n in range(start, len(lines)) if lines[n].strip().startswith("params:")) + 1
+
+
+#: Where goal_seeking's params are in robots/robot4.yaml: a bad param points there.
+GOAL_PARAMS_LINE = _goal_params_line()
+
+
 @pytest.mark.parametrize(
     ("option", "expected"),
     [
         (
             "behaviours.goal_seeking.params.ambiant=0.2",
             "--set behaviours.goal_seeking.params.ambiant=0.2: "
-            f"{ROBOT4}:63:5: behaviours.2.params.ambiant: unknown param for behaviour type"
+            f"{ROBOT4}:{GOAL_PARAMS_LINE}:5: behaviours.2.params.ambiant: unknown param for"
+            " behaviour type"
             " 'light_seek'; did you mean 'ambient'?",
         ),
         ("body.radius_m", "subsume: --set body.radius_m: expected FIELD.PATH=VALUE"),

@@ -272,9 +272,13 @@ def test_a_bad_behaviour_type_or_plug_in_is_a_located_error(
 def test_an_absurd_duration_is_a_usage_error(
     duration: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(["run", str(ROBOT4), "--duration", duration])
-    assert exc.value.code == 2
+    # Refused by the option's parser (SystemExit), or, for inf (until stopped, which only
+    # a paced run may ask for), by the run command: exit 2 with one line either way.
+    try:
+        code = main(["run", str(ROBOT4), "--duration", duration])
+    except SystemExit as exc:
+        code = exc.code
+    assert code == 2
     assert "--duration" in capsys.readouterr().err
 
 
