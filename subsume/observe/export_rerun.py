@@ -86,7 +86,7 @@ class RerunLog:
         self.rays = sensor_rays(header)
         self.radius = float((config.get("body") or {}).get("radius_m") or 0.1)
         backend = header.get("backend") or {}
-        self.arena = Arena.from_header(backend["arena"]) if backend.get("arena") else None
+        self.arena = Arena.from_json(backend["arena"]) if backend.get("arena") else None
         self._winner: str | None = None
         self._first = True
         self._proposals: dict[str, Any] = {}

@@ -149,8 +149,8 @@ def draw_arena(ax: Axes, arena: Arena, *, lit_lamp: int | None = None) -> ArenaA
     width, height = arena.size_m
     ax.set_facecolor("#fbfbf7")
     # Tape on the floor, under everything else; its width to scale would be a hairline.
-    for tape in arena.raw.get("tape", []):
-        xs, ys = zip(*tape["points_m"], strict=True)
+    for tape in arena.tape:
+        xs, ys = zip(*tape.points_m, strict=True)
         ax.plot(xs, ys, color=TAPE_COLOUR, linewidth=2, zorder=1, gid="tape")
     for wall in arena.walls:
         ax.plot(

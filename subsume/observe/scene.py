@@ -105,15 +105,8 @@ class Tape:
 
 
 def arena_tape(arena: Arena) -> list[Tape]:
-    """The arena's tape lines (from the header's ``tape``, when it has any)."""
-    return [
-        Tape(
-            f"tape/{j}",
-            tuple((float(p[0]), float(p[1])) for p in t.get("points_m") or []),
-            float(t.get("width_m") or 0.02),
-        )
-        for j, t in enumerate(arena.raw.get("tape") or [])
-    ]
+    """The arena's tape lines (none in a trace written before arenas had tape)."""
+    return [Tape(f"tape/{j}", t.points_m, t.width_m) for j, t in enumerate(arena.tape)]
 
 
 def arena_solids(arena: Arena) -> tuple[list[WallSegment], list[Cylinder], list[Solid]]:

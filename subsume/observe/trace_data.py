@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from subsume.config.placed import PlacedArena, PlacedBucket, PlacedLamp, PlacedRock, PlacedWall
 from subsume.errors import TraceError
 from subsume.trace import read_trace, record_problem
 
@@ -91,109 +92,13 @@ class BehaviourInfo:
     params: dict[str, Any] = field(default_factory=dict)
 
 
-@dataclass(frozen=True)
-class Wall:
-    from_m: tuple[float, float]
-    to_m: tuple[float, float]
-    height_m: float
-
-
-@dataclass(frozen=True)
-class Lamp:
-    position_m: tuple[float, float]
-    base_radius_m: float
-    height_m: float
-    power: float
-
-
-@dataclass(frozen=True)
-class Bucket:
-    position_m: tuple[float, float]
-    radius_m: float
-    height_m: float
-
-
-@dataclass(frozen=True)
-class Rock:
-    """A ``round`` rock has ``radius_m``; a ``box`` rock has ``size_m`` and ``angle_deg``."""
-
-    shape: str
-    position_m: tuple[float, float]
-    height_m: float
-    radius_m: float | None = None
-    size_m: tuple[float, float] | None = None
-    angle_deg: float = 0.0
-
-
-@dataclass(frozen=True)
-class Arena:
-    """The arena as placed for the run's seed (``header["backend"]["arena"]``)."""
-
-    name: str
-    size_m: tuple[float, float]
-    ambient: float
-    reach_radius_m: float
-    walls: tuple[Wall, ...]
-    lamps: tuple[Lamp, ...]
-    buckets: tuple[Bucket, ...]
-    rocks: tuple[Rock, ...]
-    #: The start pose ``(x_m, y_m, heading_rad)``.
-    start: tuple[float, float, float]
-    #: The lamp lit at the start (index into ``lamps``), or None.
-    lit_lamp: int | None
-    #: The header's dictionary, as written.
-    raw: dict[str, Any] = field(repr=False, default_factory=dict)
-
-    @classmethod
-    def from_header(cls, arena: dict[str, Any]) -> Arena:
-        """Build from ``header["backend"]["arena"]``; raises KeyError/TypeError if malformed."""
-
-        def xy(v: Sequence[float]) -> tuple[float, float]:
-            return (float(v[0]), float(v[1]))
-
-        start = arena.get("start") or {}
-        lit = arena.get("lit_lamp")
-        return cls(
-            name=str(arena.get("name", "")),
-            size_m=xy(arena["size_m"]),
-            ambient=float(arena.get("ambient", 0.0)),
-            reach_radius_m=float(arena.get("reach_radius_m", 0.0)),
-            walls=tuple(
-                Wall(xy(w["from_m"]), xy(w["to_m"]), float(w.get("height_m", 0.0)))
-                for w in arena.get("walls", [])
-            ),
-            lamps=tuple(
-                Lamp(
-                    xy(lp["position_m"]),
-                    float(lp.get("base_radius_m", 0.05)),
-                    float(lp.get("height_m", 0.0)),
-                    float(lp.get("power", 1.0)),
-                )
-                for lp in arena.get("lamps", [])
-            ),
-            buckets=tuple(
-                Bucket(xy(b["position_m"]), float(b["radius_m"]), float(b.get("height_m", 0.0)))
-                for b in arena.get("buckets", [])
-            ),
-            rocks=tuple(
-                Rock(
-                    shape=str(r.get("shape", "round")),
-                    position_m=xy(r["position_m"]),
-                    height_m=float(r.get("height_m", 0.0)),
-                    radius_m=None if r.get("radius_m") is None else float(r["radius_m"]),
-                    size_m=None if r.get("size_m") is None else xy(r["size_m"]),
-                    angle_deg=float(r.get("angle_deg", 0.0)),
-                )
-                for r in arena.get("rocks", [])
-            ),
-            start=(
-                float(start.get("x_m", 0.0)),
-                float(start.get("y_m", 0.0)),
-                float(start.get("heading_rad", 0.0)),
-            ),
-            lit_lamp=None if lit is None else int(lit),
-            raw=arena,
-        )
+#: The arena as placed for the run's seed: one definition, shared with the simulator that
+#: wrote it (:mod:`subsume.config.placed`); the short names are kept for the views.
+Arena = PlacedArena
+Wall = PlacedWall
+Lamp = PlacedLamp
+Bucket = PlacedBucket
+Rock = PlacedRock
 
 
 @dataclass(frozen=True)
@@ -488,7 +393,7 @@ def _build(p: Path, header: dict[str, Any], records: list[dict[str, Any]]) -> Tr
     try:
         behaviours = _behaviours(header)
         backend = header.get("backend") or {}
-        arena = Arena.from_header(backend["arena"]) if backend.get("arena") else None
+        arena = Arena.from_json(backend["arena"]) if backend.get("arena") else None
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise TraceError(f"{p}:1: malformed trace header ({type(exc).__name__}: {exc})") from None
     names = [b.name for b in behaviours]

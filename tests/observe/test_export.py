@@ -330,7 +330,7 @@ def test_tape_on_the_floor_is_part_of_the_scene() -> None:
     from subsume.observe.scene import arena_tape
     from subsume.observe.trace_data import Arena
 
-    arena = Arena.from_header(
+    arena = Arena.from_json(
         {"size_m": [2, 2], "tape": [{"points_m": [[0.2, 0.2], [1.8, 0.2]], "width_m": 0.02}]}
     )
     [tape] = arena_tape(arena)

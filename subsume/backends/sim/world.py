@@ -47,6 +47,14 @@ from subsume.backends.sim.sensors import (
     NormalStream,
 )
 from subsume.config.arena import ArenaConfig, Obstacle, Rock, Wall
+from subsume.config.placed import (
+    PlacedArena,
+    PlacedBucket,
+    PlacedLamp,
+    PlacedRock,
+    PlacedTape,
+    PlacedWall,
+)
 from subsume.config.robot import BodyConfig, clamp_power
 from subsume.sensors.base import SensorConfig, SimSensor
 
@@ -432,69 +440,52 @@ class World:
 
     def snapshot(self) -> dict[str, Any]:
         """The arena as placed for this seed, in plain JSON-ready types, for plots and traces."""
+        return self.placed().to_json()
+
+    def placed(self) -> PlacedArena:
+        """The arena as placed for this seed (see :mod:`subsume.config.placed`)."""
         arena = self.arena
         width, height = arena.size_m
         corners = [(0.0, 0.0), (width, 0.0), (width, height), (0.0, height)]
-        rocks: list[dict[str, Any]] = []
-        for rock, (x, y) in zip(arena.rocks, self._rock_xy, strict=True):
-            item: dict[str, Any] = {"shape": rock.shape, "position_m": [x, y]}
-            if rock.size_m is None:
-                item["radius_m"] = rock.radius_m
-            else:
-                item["size_m"] = list(rock.size_m)
-                item["angle_deg"] = rock.angle_deg
-            item["height_m"] = rock.height_m
-            rocks.append(item)
-        return {
-            "name": arena.name,
-            "size_m": [width, height],
-            "ambient": arena.ambient,
-            "reach_radius_m": arena.reach_radius_m,
-            "walls": [
+        return PlacedArena(
+            name=arena.name,
+            size_m=(width, height),
+            ambient=arena.ambient,
+            reach_radius_m=arena.reach_radius_m,
+            walls=(
                 *(
-                    {
-                        "from_m": list(corners[i]),
-                        "to_m": list(corners[(i + 1) % 4]),
-                        "height_m": arena.wall_height_m,
-                    }
+                    PlacedWall(corners[i], corners[(i + 1) % 4], arena.wall_height_m)
                     for i in range(4)
                 ),
                 # Interior walls carry their thickness; the outer ones stand outside the floor.
                 *(
-                    {
-                        "from_m": list(w.from_m),
-                        "to_m": list(w.to_m),
-                        "height_m": self._wall_height(w),
-                        "thickness_m": w.thickness_m,
-                    }
+                    PlacedWall(w.from_m, w.to_m, self._wall_height(w), w.thickness_m)
                     for w in arena.walls
                 ),
-            ],
-            "lamps": [
-                {
-                    "position_m": [x, y],
-                    "base_radius_m": lamp.base_radius_m,
-                    "height_m": lamp.height_m,
-                    "power": lamp.power,
-                }
-                for lamp, (x, y) in zip(arena.lamps, self._lamp_xy, strict=True)
-            ],
-            "buckets": [
-                {"position_m": [x, y], "radius_m": b.radius_m, "height_m": b.height_m}
-                for b, (x, y) in zip(arena.buckets, self._bucket_xy, strict=True)
-            ],
-            "rocks": rocks,
-            "tape": [
-                {"points_m": [list(p) for p in t.points_m], "width_m": t.width_m}
-                for t in arena.tape
-            ],
-            "start": {
-                "x_m": arena.start.x_m,
-                "y_m": arena.start.y_m,
-                "heading_rad": self._start_heading,
-            },
-            "lit_lamp": self._state.lit_lamp,
-        }
+            ),
+            lamps=tuple(
+                PlacedLamp(xy, lamp.base_radius_m, lamp.height_m, lamp.power)
+                for lamp, xy in zip(arena.lamps, self._lamp_xy, strict=True)
+            ),
+            buckets=tuple(
+                PlacedBucket(xy, b.radius_m, b.height_m)
+                for b, xy in zip(arena.buckets, self._bucket_xy, strict=True)
+            ),
+            rocks=tuple(
+                PlacedRock(
+                    rock.shape,
+                    xy,
+                    rock.height_m,
+                    radius_m=rock.radius_m if rock.size_m is None else None,
+                    size_m=rock.size_m,
+                    angle_deg=rock.angle_deg,
+                )
+                for rock, xy in zip(arena.rocks, self._rock_xy, strict=True)
+            ),
+            tape=tuple(PlacedTape(tuple(t.points_m), t.width_m) for t in arena.tape),
+            start=(arena.start.x_m, arena.start.y_m, self._start_heading),
+            lit_lamp=self._state.lit_lamp,
+        )
 
     # Building -------------------------------------------------------------------------------
 
