@@ -36,6 +36,7 @@ __all__ = [
     "Degrees",
     "ElementPose",
     "Mount",
+    "RowSensorConfig",
     "SensorConfig",
     "SensorView",
     "SimSensor",
@@ -269,6 +270,30 @@ class SensorConfig(StrictModel):
     def view(self, body_radius_m: float) -> SensorView:
         """How views label and draw this sensor."""
         return SensorView(poses=tuple(self.element_poses(body_radius_m)))
+
+
+class RowSensorConfig(SensorConfig):
+    """A sensor of ``count`` like elements, each looking out along its ``angles_deg`` entry.
+
+    Kinds redefine the two fields with their own defaults; the rest is shared.
+    """
+
+    count: int = Field(1, ge=1, le=16, description="number of elements")
+    angles_deg: list[Degrees] = Field(
+        default_factory=lambda: [0.0],
+        description="where each element points, relative to the heading, degrees (+ = left)",
+    )
+
+    @model_validator(mode="after")
+    def _angles_match_count(self) -> RowSensorConfig:
+        angles_match_count(self.angles_deg, self.count)
+        return self
+
+    def elements(self) -> int:
+        return self.count
+
+    def element_angles_deg(self) -> Sequence[float]:
+        return self.angles_deg
 
 
 def _first(raw: tuple[int, ...]) -> int:

@@ -11,7 +11,6 @@ A bucket taller than the bulb on the line from the body to the lamp shadows ever
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from pydantic import Field, model_validator
@@ -19,11 +18,10 @@ from pydantic import Field, model_validator
 from subsume.sensors.base import (
     Converter,
     Degrees,
-    SensorConfig,
+    RowSensorConfig,
     SensorView,
     SimWorld,
     WireFormat,
-    angles_match_count,
     floats_check,
 )
 from subsume.sensors.calibration import LinearCalibration
@@ -34,7 +32,7 @@ if TYPE_CHECKING:
 __all__ = ["LightSensorConfig", "LightSensorModel"]
 
 
-class LightSensorConfig(SensorConfig):
+class LightSensorConfig(RowSensorConfig):
     """A row of photo sensors at the front, each with a directional response."""
 
     kind: Literal["light"]
@@ -52,17 +50,10 @@ class LightSensorConfig(SensorConfig):
     v1_group: ClassVar[str | None] = "light"
 
     @model_validator(mode="after")
-    def _angles_match_count(self) -> LightSensorConfig:
-        angles_match_count(self.angles_deg, self.count)
+    def _scale_is_not_zero(self) -> LightSensorConfig:
         if self.calibration.scale == 0:
             raise ValueError("calibration.scale must not be 0")
         return self
-
-    def elements(self) -> int:
-        return self.count
-
-    def element_angles_deg(self) -> Sequence[float]:
-        return self.angles_deg
 
     def initial_value(self) -> tuple[float, ...]:
         return (0.0,) * self.count

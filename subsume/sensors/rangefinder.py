@@ -8,19 +8,17 @@ inverse curve (:func:`gp2d12_volts`), folding back towards 0 V nearer than ``min
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field
 
 from subsume.sensors.base import (
     Converter,
     Degrees,
-    SensorConfig,
+    RowSensorConfig,
     SensorView,
     SimWorld,
     WireFormat,
-    angles_match_count,
     floats_check,
 )
 from subsume.sensors.calibration import SharpIrCalibration
@@ -31,7 +29,7 @@ if TYPE_CHECKING:
 __all__ = ["RangefinderConfig", "RangefinderModel", "gp2d12_volts"]
 
 
-class RangefinderConfig(SensorConfig):
+class RangefinderConfig(RowSensorConfig):
     """Sharp GP2D12-like infrared rangefinders mounted on the front."""
 
     kind: Literal["rangefinder"]
@@ -47,17 +45,6 @@ class RangefinderConfig(SensorConfig):
     calibration: SharpIrCalibration = Field(default_factory=SharpIrCalibration)
 
     v1_group: ClassVar[str | None] = "range"
-
-    @model_validator(mode="after")
-    def _angles_match_count(self) -> RangefinderConfig:
-        angles_match_count(self.angles_deg, self.count)
-        return self
-
-    def elements(self) -> int:
-        return self.count
-
-    def element_angles_deg(self) -> Sequence[float]:
-        return self.angles_deg
 
     def initial_value(self) -> tuple[float, ...]:
         return (self.calibration.max_m,) * self.count

@@ -15,18 +15,16 @@ the value reads ``max_m``. Nearer than ``min_m`` (the part's blind zone) reads `
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import Field, model_validator
 
 from subsume.sensors.base import (
     Converter,
-    SensorConfig,
+    RowSensorConfig,
     SensorView,
     SimWorld,
     WireFormat,
-    angles_match_count,
     floats_check,
 )
 
@@ -39,7 +37,7 @@ __all__ = ["SonarConfig", "SonarModel"]
 _MAX_ECHO_US = 65535
 
 
-class SonarConfig(SensorConfig):
+class SonarConfig(RowSensorConfig):
     """Ultrasonic rangefinders, each reporting the nearest echo within its cone, metres."""
 
     kind: Literal["sonar"]
@@ -65,7 +63,6 @@ class SonarConfig(SensorConfig):
 
     @model_validator(mode="after")
     def _consistent(self) -> SonarConfig:
-        angles_match_count(self.angles_deg, self.count)
         if self.min_m >= self.max_m:
             raise ValueError(f"min_m ({self.min_m:g}) must be below max_m ({self.max_m:g})")
         if self.no_echo_us() > _MAX_ECHO_US:
@@ -82,12 +79,6 @@ class SonarConfig(SensorConfig):
     def no_echo_us(self) -> int:
         """The reading with no echo in range: rounded up, so that it converts to ``max_m``."""
         return math.ceil(2.0 * self.max_m / self.speed_of_sound_m_s * 1e6)
-
-    def elements(self) -> int:
-        return self.count
-
-    def element_angles_deg(self) -> Sequence[float]:
-        return self.angles_deg
 
     def initial_value(self) -> tuple[float, ...]:
         return (self.max_m,) * self.count
