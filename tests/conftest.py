@@ -19,6 +19,15 @@ from subsume.runtime import RunResult, Runtime
 from subsume.vtime import run_virtual
 
 REPO = Path(__file__).resolve().parent.parent
+
+
+def params_line(robot_file: Path, behaviour: str) -> int:
+    """The line of a behaviour's ``params:`` in a robot file, where its param errors point."""
+    lines = robot_file.read_text().splitlines()
+    start = next(n for n, text in enumerate(lines) if f"name: {behaviour}" in text)
+    return next(n for n in range(start, len(lines)) if lines[n].strip().startswith("params:")) + 1
+
+
 MOVES = {
     "forward": (0.8, 0.8),
     "arc_left": (0.35, 0.8),

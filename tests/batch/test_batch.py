@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import REPO
+from conftest import REPO, params_line
 from pydantic import BaseModel, Field
 
 from subsume.batch.commands import build_plan, run_batch
@@ -172,14 +172,8 @@ def test_pool_and_dask_give_identical_per_episode_results(
     assert len({(r.metrics["stuck_events"], r.metrics["first_bulb_s"]) for r in pool}) > 1
 
 
-def _goal_seeking_params_line() -> int:
-    """The line of goal_seeking's params in robots/robot4.yaml, where its param errors point."""
-    lines = ROBOT4.read_text().splitlines()
-    start = next(n for n, text in enumerate(lines) if "name: goal_seeking" in text)
-    return next(n for n in range(start, len(lines)) if lines[n].strip().startswith("params:")) + 1
-
-
-GOAL_LINE = _goal_seeking_params_line()
+#: Where goal_seeking's params are in robots/robot4.yaml: a bad param points there.
+GOAL_LINE = params_line(ROBOT4, "goal_seeking")
 
 
 @pytest.mark.parametrize(

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import REPO
+from conftest import REPO, params_line
 
 from subsume.cli import build_parser, main
 
@@ -32,14 +32,7 @@ def test_set_changes_a_field_for_this_run(capsys: pytest.CaptureFixture[str]) ->
     assert "goal_seeking" not in changed["control_share"]  # type: ignore[operator]
 
 
-def _goal_params_line() -> int:
-    lines = Path(ROBOT4).read_text().splitlines()
-    start = next(n for n, text in enumerate(lines) if "name: goal_seeking" in text)
-    return next(n for n in range(start, len(lines)) if lines[n].strip().startswith("params:")) + 1
-
-
-#: Where goal_seeking's params are in robots/robot4.yaml: a bad param points there.
-GOAL_PARAMS_LINE = _goal_params_line()
+GOAL_PARAMS_LINE = params_line(Path(ROBOT4), "goal_seeking")
 
 
 @pytest.mark.parametrize(

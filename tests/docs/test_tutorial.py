@@ -137,6 +137,65 @@ def test_every_command_in_the_tutorial_parses(where: str, args: list[str]) -> No
         pytest.fail(f"{where}: does not parse (exit {exc.code})")
 
 
+def run_page(blocks: list[Block], page: str, root: Path, env: dict[str, str]) -> tuple[int, int]:
+    """Run a page's blocks from the top down in ``root`` (see the module docstring).
+
+    Returns how many snippets and commands ran and how many output blocks were compared.
+    """
+    namespace: dict[str, object] = {"__name__": page.removesuffix(".md")}
+    printed: str | None = None
+    ran = compared = 0
+    for block in blocks:
+        where = f"{page}:{block.line}"
+        if block.file is not None:
+            target = root / block.file
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_text(block.body, encoding="utf-8")
+            importlib.invalidate_caches()
+            if block.lang == "python":
+                compile(block.body, where, "exec")
+            elif block.lang == "yaml":
+                validate_yaml(block, Path(block.file))
+            printed = None
+        elif block.lang == "python":
+            out = io.StringIO()
+            with contextlib.redirect_stdout(out):
+                exec(compile(block.body, where, "exec"), namespace)
+            printed = out.getvalue()
+            ran += 1
+        elif block.lang == "yaml":
+            validate_yaml(block, Path(f"{where}.yaml"))
+        elif block.lang == "sh":
+            printed = ""
+            for words in commands(block):
+                if words[0] == "export":
+                    name, _, value = words[1].partition("=")
+                    env[name] = value
+                    continue
+                assert words[0] == "subsume", f"{where}: only subsume commands run here"
+                if not is_cheap(words[1:]):
+                    continue
+                done = subprocess.run(
+                    [sys.executable, "-m", "subsume.cli", *words[1:]],
+                    capture_output=True,
+                    text=True,
+                    env=env,
+                    timeout=120,
+                    check=False,
+                )
+                assert done.returncode == 0, f"{where}: {' '.join(words)}\n{done.stderr}"
+                printed += done.stderr + done.stdout
+                ran += 1
+        elif block.lang == "text" and block.marker == "output":
+            assert printed is not None, f"{where}: an output block after nothing that prints"
+            assert normalised(printed) == normalised(block.body), (
+                f"{where}: the page shows output that the block above no longer prints;"
+                f" it now prints:\n{printed}"
+            )
+            compared += 1
+    return ran, compared
+
+
 def test_the_tutorial_runs_from_top_to_bottom(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -146,57 +205,8 @@ def test_the_tutorial_runs_from_top_to_bottom(
     # The page runs its Python with PYTHONPATH=shy: the same here, for in-process snippets.
     monkeypatch.syspath_prepend(str(tmp_path / "shy"))
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    namespace: dict[str, object] = {"__name__": "tutorial"}
-    printed: str | None = None
-    ran = compared = 0
     try:
-        for block in BLOCKS:
-            where = f"tutorial.md:{block.line}"
-            if block.file is not None:
-                target = tmp_path / block.file
-                target.parent.mkdir(parents=True, exist_ok=True)
-                target.write_text(block.body, encoding="utf-8")
-                importlib.invalidate_caches()
-                if block.lang == "python":
-                    compile(block.body, where, "exec")
-                elif block.lang == "yaml":
-                    validate_yaml(block, Path(block.file))
-                printed = None
-            elif block.lang == "python":
-                out = io.StringIO()
-                with contextlib.redirect_stdout(out):
-                    exec(compile(block.body, where, "exec"), namespace)
-                printed = out.getvalue()
-            elif block.lang == "yaml":
-                validate_yaml(block, Path(f"{where}.yaml"))
-            elif block.lang == "sh":
-                printed = ""
-                for words in commands(block):
-                    if words[0] == "export":
-                        name, _, value = words[1].partition("=")
-                        env[name] = value
-                        continue
-                    assert words[0] == "subsume", f"{where}: only subsume commands run here"
-                    if not is_cheap(words[1:]):
-                        continue
-                    done = subprocess.run(
-                        [sys.executable, "-m", "subsume.cli", *words[1:]],
-                        capture_output=True,
-                        text=True,
-                        env=env,
-                        timeout=120,
-                        check=False,
-                    )
-                    assert done.returncode == 0, f"{where}: {' '.join(words)}\n{done.stderr}"
-                    printed += done.stderr + done.stdout
-                    ran += 1
-            elif block.lang == "text" and block.marker == "output":
-                assert printed is not None, f"{where}: an output block after nothing that prints"
-                assert normalised(printed) == normalised(block.body), (
-                    f"{where}: the page shows output that the block above no longer prints;"
-                    f" it now prints:\n{printed}"
-                )
-                compared += 1
+        ran, compared = run_page(BLOCKS, "tutorial.md", tmp_path, env)
     finally:
         sys.modules.pop("shy", None)
     assert ran >= 3
