@@ -17,7 +17,6 @@ import os
 import signal
 import sys
 import threading
-import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -414,7 +413,7 @@ def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: boo
         loop = asyncio.new_event_loop()
     asyncio.set_event_loop(loop)
     forever = math.isinf(duration)
-    bar = _Progress(duration) if progress and not forever and sys.stderr.isatty() else None
+    bar = _RunProgress(duration) if progress and not forever and sys.stderr.isatty() else None
     if bar is not None:
         runtime.on_iteration = _chain(runtime.on_iteration, bar.update)
     try:
@@ -450,27 +449,19 @@ def _chain(first: Callable[..., None] | None, then: Callable[..., None]) -> Call
     return both
 
 
-class _Progress:
-    """A one-line progress indication on a terminal's stderr, a few times a second."""
+class _RunProgress:
+    """The run's clock and who drives, on the shared progress bar (a terminal only)."""
 
     def __init__(self, duration: float) -> None:
-        self.duration = duration
-        self._last = 0.0
+        from subsume.progress import ProgressBar
+
+        self.bar = ProgressBar(duration, "s", rate=False, min_interval_s=0.25)
 
     def update(self, runtime: Any, state: Any) -> None:
-        now = time.monotonic()
-        if now - self._last < 0.25:
-            return
-        self._last = now
-        t = runtime._now()
-        frac = min(t / self.duration, 1.0) if self.duration else 0.0
-        bar = "#" * int(frac * 30)
-        sys.stderr.write(f"\r[{bar:<30}] {t:7.1f}/{self.duration:g} s  {state.winner or '-':<18}")
-        sys.stderr.flush()
+        self.bar.update(runtime._now(), state.winner or "-")
 
     def close(self) -> None:
-        sys.stderr.write("\r" + " " * 72 + "\r")
-        sys.stderr.flush()
+        self.bar.close()
 
 
 def _human_summary(out: dict[str, Any]) -> str:

@@ -316,34 +316,6 @@ def _as_dict(overrides: Sequence[Override]) -> dict[str, Any]:
 # --- running ------------------------------------------------------------------------------
 
 
-class _Progress:
-    """``[#####     ] 37/120 episodes  12.3/s  ETA 7 s`` on a terminal's stderr."""
-
-    def __init__(self, total: int) -> None:
-        self.total = total
-        self.t0 = time.monotonic()
-        self._last = 0.0
-
-    def update(self, done: int, errors: int, *, force: bool = False) -> None:
-        now = time.monotonic()
-        if not force and now - self._last < 0.1 and done < self.total:
-            return
-        self._last = now
-        frac = done / self.total if self.total else 1.0
-        rate = done / (now - self.t0) if now > self.t0 else 0.0
-        eta = f"ETA {(self.total - done) / rate:.0f} s" if rate > 0 and done < self.total else ""
-        bar = "#" * int(frac * 30)
-        err = f"  {errors} failed" if errors else ""
-        sys.stderr.write(
-            f"\r[{bar:<30}] {done}/{self.total} episodes  {rate:.1f}/s  {eta:<12}{err}"
-        )
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        sys.stderr.write("\r" + " " * 79 + "\r")
-        sys.stderr.flush()
-
-
 @contextlib.contextmanager
 def _stop_on_signals(stop: threading.Event) -> Iterator[None]:
     """Ctrl-C and SIGTERM set ``stop`` (the batch winds up); a second Ctrl-C aborts."""
@@ -393,19 +365,21 @@ def run_batch(
     writer = ResultWriter(out, columns(plan.behaviours, kinds), kinds) if out is not None else None
     results: list[EpisodeResult] = []
     errors = 0
-    bar = _Progress(len(plan.specs)) if progress else None
+    from subsume.progress import ProgressBar
+
+    bar = ProgressBar(len(plan.specs), "episodes") if progress else None
     wall0 = time.perf_counter()
     try:
         with writer if writer is not None else contextlib.nullcontext():
             if bar is not None:
-                bar.update(0, 0, force=True)
+                bar.update(0, force=True)
             for r in executor.run(plan.specs, stop):
                 results.append(r)
                 errors += r.error is not None
                 if writer is not None:
                     writer.write(r)
                 if bar is not None:
-                    bar.update(len(results), errors)
+                    bar.update(len(results), f"{errors} failed" if errors else "")
             results.sort(key=lambda r: r.key)
             if writer is not None:
                 writer.finish(results)

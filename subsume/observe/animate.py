@@ -24,11 +24,10 @@ import itertools
 import math
 import shutil
 import subprocess
-import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, TYPE_CHECKING
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -59,7 +58,6 @@ from subsume.sensors.base import ElementPose
 __all__ = [
     "FORMATS",
     "AnimationInfo",
-    "TerminalProgress",
     "animate_data",
     "animate_trace",
     "check_output",
@@ -121,33 +119,6 @@ def check_output(out_path: str | Path) -> None:
             f"{out}: writing .mp4 needs ffmpeg on PATH, and there is none; "
             "install ffmpeg or write a .gif"
         )
-
-
-class TerminalProgress:
-    """A one-line progress bar on a terminal (``stream``, default stderr); silent otherwise."""
-
-    def __init__(self, label: str, stream: IO[str] | None = None) -> None:
-        self.stream = stream if stream is not None else sys.stderr
-        self.label = label
-        isatty = getattr(self.stream, "isatty", None)
-        self.enabled = bool(isatty()) if callable(isatty) else False
-        self._shown = -1
-
-    def __call__(self, done: int, total: int) -> None:
-        if not self.enabled or total <= 0:
-            return
-        percent = int(done * 100 / total)
-        if percent == self._shown:
-            return
-        self._shown = percent
-        bar = "#" * (percent * 30 // 100)
-        self.stream.write(f"\r{self.label} [{bar:<30}] {done}/{total} frames")
-        self.stream.flush()
-
-    def close(self) -> None:
-        if self.enabled and self._shown >= 0:
-            self.stream.write("\r" + " " * (len(self.label) + 60) + "\r")
-            self.stream.flush()
 
 
 # -- the frame ---------------------------------------------------------------------------------

@@ -102,14 +102,22 @@ def cmd_graph(args: argparse.Namespace) -> int:
 
 
 def cmd_animate(args: argparse.Namespace) -> int:
-    from subsume.observe.animate import TerminalProgress, animate_trace
+    from subsume.observe.animate import animate_trace
+    from subsume.progress import ProgressBar
 
     out = args.output or args.trace.with_suffix(".gif")
     if args.start is not None and args.end is not None and args.end <= args.start:
         from subsume.errors import UsageError
 
         raise UsageError(f"--end {args.end:g} must come after --start {args.start:g}")
-    progress = TerminalProgress(f"{out.name}:")
+    bar: ProgressBar | None = None
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None:
+            bar = ProgressBar(total, "frames", label=f"{out.name}:")
+        bar.update(done)
+
     try:
         info = animate_trace(
             args.trace,
@@ -122,7 +130,8 @@ def cmd_animate(args: argparse.Namespace) -> int:
             progress=progress,
         )
     finally:
-        progress.close()
+        if bar is not None:
+            bar.close()
     print(
         f"{out}: {info.frames} frames at {info.fps:g} fps, {info.start_s:g}-{info.end_s:g} s"
         f" of the run at {info.speed:g}x"

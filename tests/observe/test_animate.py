@@ -13,8 +13,9 @@ from PIL import Image
 
 from subsume.cli import main
 from subsume.errors import UsageError
-from subsume.observe.animate import TerminalProgress, animate_trace, frame_times
+from subsume.observe.animate import animate_trace, frame_times
 from subsume.observe.trace_data import load_trace
+from subsume.progress import ProgressBar
 
 
 @pytest.fixture(scope="module")
@@ -93,11 +94,11 @@ def test_progress_bar_only_on_a_terminal() -> None:
 
     tty, pipe = Tty(), io.StringIO()
     for stream in (tty, pipe):
-        bar = TerminalProgress("x.gif:", stream)
+        bar = ProgressBar(10, "frames", label="x.gif:", stream=stream)
         for j in range(1, 11):
-            bar(j, 10)
+            bar.update(j)
         bar.close()
-    assert "10/10 frames" in tty.getvalue()
+    assert "x.gif: [" in tty.getvalue() and "10/10 frames" in tty.getvalue()
     assert pipe.getvalue() == ""
 
 
