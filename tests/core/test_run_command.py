@@ -19,6 +19,12 @@ from subsume.cli import build_parser, main
 ROBOT4 = str(REPO / "robots" / "robot4.yaml")
 
 
+def _line(needle: str) -> int:
+    """The line of robot4.yaml where ``needle`` first appears."""
+    lines = Path(ROBOT4).read_text().splitlines()
+    return next(i for i, line in enumerate(lines, start=1) if needle in line)
+
+
 def run_json(capsys: pytest.CaptureFixture[str], *args: str) -> dict[str, object]:
     assert main(["run", ROBOT4, "--duration", "5", "--json", *args]) == 0
     out: dict[str, object] = json.loads(capsys.readouterr().out)
@@ -38,8 +44,8 @@ def test_set_changes_a_field_for_this_run(capsys: pytest.CaptureFixture[str]) ->
         (
             "behaviours.goal_seeking.params.ambiant=0.2",
             "--set behaviours.goal_seeking.params.ambiant=0.2: "
-            f"{ROBOT4}:63:5: behaviours.2.params.ambiant: unknown param for behaviour type"
-            " 'light_seek'; did you mean 'ambient'?",
+            f"{ROBOT4}:{_line('params: {ambient')}:5: behaviours.2.params.ambiant:"
+            " unknown param for behaviour type 'light_seek'; did you mean 'ambient'?",
         ),
         ("body.radius_m", "subsume: --set body.radius_m: expected FIELD.PATH=VALUE"),
     ],

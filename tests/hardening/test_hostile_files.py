@@ -268,7 +268,7 @@ def test_a_bad_behaviour_type_or_plug_in_is_a_located_error(
     assert m["msg"].startswith(message)
 
 
-@pytest.mark.parametrize("duration", ["1e308", "1e10", "inf", "nan"])
+@pytest.mark.parametrize("duration", ["1e308", "1e10", "nan"])
 def test_an_absurd_duration_is_a_usage_error(
     duration: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -276,6 +276,14 @@ def test_an_absurd_duration_is_a_usage_error(
         main(["run", str(ROBOT4), "--duration", duration])
     assert exc.value.code == 2
     assert "--duration" in capsys.readouterr().err
+
+
+def test_duration_inf_of_a_simulation_not_paced_to_the_clock_is_a_usage_error(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # inf is "until stopped" (hardware, --realtime); a free-running simulation would never end.
+    assert main(["run", str(ROBOT4), "--duration", "inf"]) == 2
+    assert "--duration inf" in capsys.readouterr().err
 
 
 def test_the_runtime_refuses_an_absurd_duration_from_python_too() -> None:
