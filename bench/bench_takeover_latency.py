@@ -22,6 +22,7 @@ import asyncio
 import json
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any, ClassVar
@@ -125,8 +126,18 @@ def main() -> int:
     parser.add_argument("--json", action="store_true", help="print only the JSON summary")
     args = parser.parse_args()
 
+    # The device must report every sensor at the rate the host reads it (50 Hz), or the host
+    # refuses it: the emulator runs the same sensors, written out (JSON is YAML).
+    device = bench_config("periodic").model_dump(mode="json")
+    device["behaviours"] = [{"name": "walk", "type": "random_walk", "priority": 1}]
+    device_dir = tempfile.TemporaryDirectory()
+    device_file = Path(device_dir.name) / "robot4.yaml"
+    device_file.write_text(json.dumps(device))
     emulator = subprocess.Popen(
-        [sys.executable, "-m", "subsume.cli", "emulate", "--config", "robots/robot4.yaml"],
+        [
+            *(sys.executable, "-m", "subsume.cli", "emulate", "--config", str(device_file)),
+            *("--arena", str(REPO / "sims" / "arena.yaml")),
+        ],
         cwd=REPO,
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
@@ -148,6 +159,7 @@ def main() -> int:
     finally:
         emulator.terminate()
         emulator.wait(10)
+        device_dir.cleanup()
 
     result: dict[str, Any] = {"report_period_ms": REPORT_PERIOD_MS, "goal_p99_ms": GOAL_MS}
     for trigger, values in ms.items():
