@@ -268,7 +268,8 @@ def test_a_bad_behaviour_type_or_plug_in_is_a_located_error(
     assert m["msg"].startswith(message)
 
 
-@pytest.mark.parametrize("duration", ["1e308", "1e10", "inf", "nan"])
+# "inf" is a duration now: until stopped, for paced runs (tests/core/test_run_command.py).
+@pytest.mark.parametrize("duration", ["1e308", "1e10", "-inf", "nan"])
 def test_an_absurd_duration_is_a_usage_error(
     duration: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
