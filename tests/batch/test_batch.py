@@ -194,7 +194,8 @@ GOAL_LINE = _goal_seeking_params_line()
         (
             ["--set", "behaviours.goal_seeking.params.ambient=bright"],
             r"^--set behaviours.goal_seeking.params.ambient=bright: .*robot4.yaml:{GOAL_LINE}:\d+:"
-            r" behaviours.2.params.ambient: Input should be a valid number",
+            r" behaviours.2.params.ambient: should be a number \(calibrated light units\) or"
+            r" 'estimate', not 'bright'$",
         ),
         (
             ["--set", "behaviours.seeker.priority=5"],
@@ -202,7 +203,7 @@ GOAL_LINE = _goal_seeking_params_line()
         ),
         (
             ["--sweep", "motor.duty.0.off_every=2,one"],
-            r"^--sweep motor.duty.0.off_every=one: .*robot4.yaml:35:\d+:"
+            r"^--sweep motor.duty.0.off_every=one: .*robot4.yaml:37:\d+:"
             r" motor.duty.0.off_every: Input should be a valid integer",
         ),
         (["--set", "body.radius_m"], r"^subsume: --set body.radius_m: expected FIELD.PATH=VALUE$"),
