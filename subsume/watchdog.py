@@ -11,11 +11,6 @@ handler raises :class:`BehaviourHang` right there, so the behaviour fails as if 
 raised and the others go on. Anything else that stalls the loop (the stepper, a hook) cannot
 be blamed on a behaviour: it is reported through ``on_stall`` and left alone.
 
-Signals reach only the main thread. A loop on another thread (a Dask worker runs episodes
-in one) gets the exception through ``PyThreadState_SetAsyncExc`` instead, which CPython
-delivers between two bytecodes of that thread just as it runs a signal handler; the
-watchdog thread checks that the loop's current task is a behaviour's before it sends it.
-
 >>> dog = Watchdog(hang_after_s=1.0)
 >>> dog.beats += 1  # what the control loop does once per iteration
 """
@@ -82,32 +77,6 @@ def _supported() -> bool:
     return hasattr(signal, "pthread_kill") and hasattr(signal, "SIGUSR1")
 
 
-def _async_exc_supported() -> bool:
-    try:
-        import ctypes
-    except ImportError:  # pragma: no cover - an interpreter without ctypes
-        return False
-    return hasattr(getattr(ctypes, "pythonapi", None), "PyThreadState_SetAsyncExc")
-
-
-def _raise_in_thread(ident: int, exc_type: type[BaseException]) -> None:
-    import ctypes
-
-    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(ident), ctypes.py_object(exc_type))
-
-
-def _hang_type(behaviour: str, hang_after_s: float, stalled_s: float) -> type[BehaviourHang]:
-    """A :class:`BehaviourHang` that needs no arguments (an async exception is raised by
-    its class), named like its base so that the failure reads the same."""
-
-    class _Hang(BehaviourHang):
-        def __init__(self) -> None:
-            super().__init__(behaviour, hang_after_s, stalled_s)
-
-    _Hang.__name__ = _Hang.__qualname__ = "BehaviourHang"
-    return _Hang
-
-
 def _idle(frame: FrameType | None) -> bool:
     """True when the interrupted code is the loop waiting on its selector: nothing is hung."""
     return frame is not None and frame.f_code.co_filename.endswith("selectors.py")
@@ -117,10 +86,9 @@ def _idle(frame: FrameType | None) -> bool:
 class Watchdog:
     """Fails a behaviour that holds the event loop for ``hang_after_s`` of wall time.
 
-    :meth:`start` on the thread of the loop the behaviours run on; :meth:`stop` when the
-    run ends (on the main thread it restores the previous ``SIGUSR1`` handler). Where it
-    cannot interrupt that thread (no ``pthread_kill`` on the main thread, no ctypes off it)
-    both are no-ops.
+    :meth:`start` on the main thread, with the loop the behaviours run on; :meth:`stop`
+    when the run ends (it restores the previous ``SIGUSR1`` handler). Elsewhere (another
+    thread, a platform without ``pthread_kill``) both are no-ops.
     """
 
     #: Wall-clock seconds without a heartbeat after which the loop counts as hung.
@@ -136,7 +104,6 @@ class Watchdog:
     _previous: Any = field(default=None, init=False, repr=False)
     _suspect: int = field(default=-1, init=False, repr=False)
     _stalled_s: float = field(default=0.0, init=False, repr=False)
-    _signalled: bool = field(default=False, init=False, repr=False)
 
     @property
     def armed(self) -> bool:
@@ -147,20 +114,17 @@ class Watchdog:
         """Arm the watchdog for ``loop``; returns False where it cannot run (and does nothing)."""
         if self.armed:
             raise RuntimeError("the watchdog is already running")
-        on_main = threading.current_thread() is threading.main_thread()
-        if not (_supported() if on_main else _async_exc_supported()):
+        if not _supported() or threading.current_thread() is not threading.main_thread():
             return False
         if not self.hang_after_s > 0:
             raise ValueError(f"hang_after_s must be > 0, not {self.hang_after_s}")
         self._loop = loop
         self._suspect = -1
         self._halt.clear()
-        self._signalled = on_main
-        if on_main:
-            self._previous = signal.signal(signal.SIGUSR1, self._interrupted)
+        self._previous = signal.signal(signal.SIGUSR1, self._interrupted)
         self._thread = threading.Thread(
             target=self._watch,
-            args=(threading.get_ident(),),
+            args=(threading.main_thread().ident,),
             name="subsume-watchdog",
             daemon=True,
         )
@@ -177,11 +141,10 @@ class Watchdog:
         # Join before restoring: a SIGUSR1 the thread already sent is then delivered to our
         # handler, never to the default action (which would end the process).
         thread.join()
-        if self._signalled:
-            # None: the previous handler was not installed from Python (faulthandler's,
-            # say), and cannot be put back from Python either.
-            previous = signal.SIG_DFL if self._previous is None else self._previous
-            signal.signal(signal.SIGUSR1, previous)
+        # None: the previous handler was not installed from Python (faulthandler's, say),
+        # and cannot be put back from Python either.
+        previous = signal.SIG_DFL if self._previous is None else self._previous
+        signal.signal(signal.SIGUSR1, previous)
         self._previous = None
         self._loop = None
 
@@ -192,7 +155,7 @@ class Watchdog:
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
-    def _watch(self, loop_ident: int | None) -> None:
+    def _watch(self, main_ident: int | None) -> None:
         hang = self.hang_after_s
         poll = min(max(hang / 10.0, 0.005), 0.1)
         seen = self.beats
@@ -203,32 +166,14 @@ class Watchdog:
             if beats != seen:
                 seen, since = beats, now
                 continue
-            if now - since >= hang and loop_ident is not None:
+            if now - since >= hang and main_ident is not None:
                 self._stalled_s = now - since
                 self._suspect = beats
                 # Re-armed: if the loop is still stuck (the behaviour swallowed the
                 # exception, or it is not a behaviour), say so again after another period.
                 since = now
-                if not self._signalled:
-                    self._raise_off_main(loop_ident)
-                    continue
                 with contextlib.suppress(OSError):  # the process is exiting
-                    signal.pthread_kill(loop_ident, signal.SIGUSR1)
-
-    def _raise_off_main(self, ident: int) -> None:
-        """From the watchdog thread: fail the behaviour holding a loop off the main thread."""
-        loop = self._loop
-        if loop is None or self.beats != self._suspect:
-            return
-        self._suspect = -1
-        task = asyncio.current_task(loop)
-        name = task.get_name() if task is not None else None
-        if name is not None and name.startswith(BEHAVIOUR_TASK_PREFIX):
-            behaviour = name.removeprefix(BEHAVIOUR_TASK_PREFIX)
-            _raise_in_thread(ident, _hang_type(behaviour, self.hang_after_s, self._stalled_s))
-        elif name is not None and self.on_stall is not None:
-            with contextlib.suppress(RuntimeError):  # the loop is closed
-                loop.call_soon_threadsafe(self.on_stall, name, self._stalled_s)
+                    signal.pthread_kill(main_ident, signal.SIGUSR1)
 
     def _interrupted(self, signum: int, frame: FrameType | None) -> None:
         loop = self._loop

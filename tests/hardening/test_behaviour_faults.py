@@ -434,39 +434,19 @@ def _in_a_thread(work: Callable[[], object]) -> object:
     return outcome[0]
 
 
-def test_off_the_main_thread_the_watchdog_leaves_sigusr1_alone() -> None:
+def test_off_the_main_thread_the_watchdog_stays_out_of_the_way() -> None:
     def work() -> object:
         loop = VirtualTimeLoop()
         try:
-            dog = Watchdog()
-            started = dog.start(loop)
-            dog.stop()
+            started = Watchdog().start(loop)
         finally:
             loop.close()
         runtime = Runtime(stack(), FakeBackend())
         return started, run_virtual(runtime.run(1.0)).iterations
 
     before = signal.getsignal(signal.SIGUSR1)
-    assert _in_a_thread(work) == (True, 20)
+    assert _in_a_thread(work) == (False, 20)
     assert signal.getsignal(signal.SIGUSR1) is before
-
-
-@pytest.mark.timeout(60)
-def test_a_behaviour_that_hangs_off_the_main_thread_is_failed_too(
-    caplog: pytest.LogCaptureFixture,
-) -> None:
-    # As in a Dask worker, which runs each episode on a thread of its own.
-    cfg = stack(layer("bad", "t_fault_hangs", 20, at_s=1.0))
-
-    def work() -> object:
-        runtime = Runtime(cfg, FakeBackend())
-        return run_virtual(runtime.run(3.0)), runtime
-
-    result, runtime = _in_a_thread(work)  # type: ignore[misc]
-    assert result.failures == {"bad": "BehaviourHang: hung: no await for 1 s"}
-    assert result.iterations == 60
-    [interrupted] = behaviour(runtime, "bad").interrupted_after_s  # type: ignore[attr-defined]
-    assert interrupted >= 1.0 and interrupted < HANG_BOUND_S
 
 
 # Base exceptions ----------------------------------------------------------------------------
