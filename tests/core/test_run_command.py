@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import REPO
+from conftest import REPO, params_line
 
 from subsume.cli import build_parser, main
 
@@ -32,13 +32,17 @@ def test_set_changes_a_field_for_this_run(capsys: pytest.CaptureFixture[str]) ->
     assert "goal_seeking" not in changed["control_share"]  # type: ignore[operator]
 
 
+GOAL_PARAMS_LINE = params_line(Path(ROBOT4), "goal_seeking")
+
+
 @pytest.mark.parametrize(
     ("option", "expected"),
     [
         (
             "behaviours.goal_seeking.params.ambiant=0.2",
             "--set behaviours.goal_seeking.params.ambiant=0.2: "
-            f"{ROBOT4}:63:5: behaviours.2.params.ambiant: unknown param for behaviour type"
+            f"{ROBOT4}:{GOAL_PARAMS_LINE}:5: behaviours.2.params.ambiant: unknown param for"
+            " behaviour type"
             " 'light_seek'; did you mean 'ambient'?",
         ),
         ("body.radius_m", "subsume: --set body.radius_m: expected FIELD.PATH=VALUE"),
