@@ -268,12 +268,12 @@ def test_a_bad_behaviour_type_or_plug_in_is_a_located_error(
     assert m["msg"].startswith(message)
 
 
-@pytest.mark.parametrize("duration", ["1e308", "1e10", "nan"])
+# "inf" is a duration now: until stopped, for paced runs (tests/core/test_run_command.py).
+@pytest.mark.parametrize("duration", ["1e308", "1e10", "-inf", "nan"])
 def test_an_absurd_duration_is_a_usage_error(
     duration: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # Refused by the option's parser (SystemExit), or, for inf (until stopped, which only
-    # a paced run may ask for), by the run command: exit 2 with one line either way.
+    # Refused by the option's parser (SystemExit) or by the run command: exit 2 either way.
     try:
         code = main(["run", str(ROBOT4), "--duration", duration])
     except SystemExit as exc:
