@@ -8,6 +8,7 @@ SIGTERM) ends the iteration early; the episodes still running are abandoned.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import importlib
 import itertools
@@ -386,7 +387,10 @@ class DaskExecutor:
         attempt = itertools.count()
         chunks = [list(specs[i : i + size]) for i in range(0, len(specs), size)]
         dd = _distributed()
-        ac = dd.as_completed(with_results=True, raise_errors=False)
+        # Without results: gathering a result whose worker died meanwhile makes as_completed
+        # reschedule it and then fail in a callback of its own, and the future is never
+        # yielded (the batch hung). Each result is fetched below, where a loss is handled.
+        ac = dd.as_completed()
         # The tasks not yet delivered. A future is dropped as soon as its results are here:
         # while the client holds one, the scheduler keeps its result on the worker, and
         # recomputes it when that worker dies (on a worker killed again and again, that
@@ -398,6 +402,8 @@ class DaskExecutor:
         # been lost with the worker and its recomputation queued behind the culprit.) The
         # scheduler relays each task's word before it reports the task's failure.
         running: set[str] = set()
+        # How often each group (by its first episode) was sent again for another's fault.
+        retries: dict[tuple[int, int], Iterator[int]] = collections.defaultdict(itertools.count)
         topic = f"subsume-tasks-{token}"
 
         def on_event(event: tuple[float, tuple[str, str]]) -> None:
@@ -425,15 +431,18 @@ class DaskExecutor:
                 if not batch:
                     time.sleep(_POLL_S)
                     continue
-                for fut, value in batch:
+                for fut in batch:
                     key = fut.key
                     _, group = pending.pop(key)
-                    status = fut.status
+                    status, value = _settle(fut)
                     fut.release()
                     if status == "finished" and isinstance(value, list):
                         yield from value
-                    elif _killed(status, value) and key not in running:
-                        # It only waited on a worker that another task killed: again.
+                    elif (status == "lost" or (_killed(status, value) and key not in running)) and (
+                        next(retries[group[0].combination, group[0].seed]) < _MAX_RESENDS
+                    ):
+                        # It only waited on a worker that another task killed, or it finished
+                        # there and its result went down with that worker: again.
                         submit([group])
                     elif len(group) > 1:
                         # The task failed as a whole (its worker died, say): run each of its
@@ -448,6 +457,11 @@ class DaskExecutor:
                 client.unsubscribe_topic(topic)
 
 
+#: A task that did not fail of itself (its worker was killed by another, or its result was
+#: lost with that worker) is sent again this many times at most.
+_MAX_RESENDS = 8
+
+
 def _run_task(specs: list[EpisodeSpec], topic: str, key: str) -> list[EpisodeResult]:
     """A Dask task: its episodes, between two words to the client (see DaskExecutor.run).
 
@@ -458,6 +472,24 @@ def _run_task(specs: list[EpisodeSpec], topic: str, key: str) -> list[EpisodeRes
     results = run_episodes(specs)
     client.log_event(topic, ("finished", key))
     return results
+
+
+def _settle(fut: Any) -> tuple[str, Any]:
+    """A completed future's status and its result (or exception); ``lost`` when the result
+    cannot be fetched any more (its worker died after the task finished)."""
+    status = fut.status
+    try:
+        if status == "finished":
+            return status, fut.result(timeout=_FETCH_S)
+        if status == "error":
+            return status, fut.exception(timeout=_FETCH_S)
+    except Exception:
+        return "lost", None
+    return status, None
+
+
+#: How long fetching a finished task's result may take before it counts as lost.
+_FETCH_S = 30.0
 
 
 def _exception(value: Any) -> Any:
