@@ -1,8 +1,8 @@
 """Control overhead: one control iteration of a robot4-shaped stack, three ways, one run.
 
-The stack is robot4's (``robots/robot4.yaml``): bucket avoidance > slip recovery > goal
-seeking > random walk, the goal-seeking duty rule, with the light, range and encoder
-sensors all updating at the control rate (20 Hz). It is measured as:
+The stack is robot4's as first tuned (``bench/robot4_fixed.yaml``): bucket avoidance >
+slip recovery > goal seeking > random walk, the goal-seeking duty rule, with the light, range
+and encoder sensors all updating at the control rate (20 Hz). It is measured as:
 
 * **subsume**: ``Runtime`` on the ``FakeBackend`` in virtual time. Per-iteration cost is
   the wall time of ``run_virtual(runtime.run(duration))`` divided by the iterations: the
@@ -51,7 +51,8 @@ from subsume.runtime import RunResult, Runtime
 from subsume.vtime import VirtualTimeLoop, run_virtual
 
 REPO = Path(__file__).resolve().parent.parent
-ROBOT_FILE = REPO / "robots" / "robot4.yaml"
+#: robot4 as first tuned: the control law the flat loop writes out by hand (see the file).
+ROBOT_FILE = REPO / "bench" / "robot4_fixed.yaml"
 
 GOAL_PY_TREES = 0.5  # subsume / py_trees must be at most this
 GOAL_FLAT = 4.0  # subsume / flat must be at most this

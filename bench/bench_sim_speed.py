@@ -1,6 +1,7 @@
 """Simulation speed: robot4's full stack in the default arena, against a flat loop, one run.
 
-robot4 (``robots/robot4.yaml``) in ``sims/arena.yaml`` for ``--duration`` simulated seconds,
+robot4 as first tuned (``bench/robot4_fixed.yaml``) in ``sims/arena.yaml`` for ``--duration``
+simulated seconds,
 on the 100 Hz pymunk world (``World.step()`` every 0.01 s), two ways:
 
 * **framework**: ``Runtime`` + ``SimBackend`` on the ``VirtualTimeLoop``
@@ -63,7 +64,8 @@ from subsume.runtime import RunResult, Runtime
 from subsume.vtime import run_virtual
 
 REPO = Path(__file__).resolve().parent.parent
-ROBOT_FILE = REPO / "robots" / "robot4.yaml"
+#: robot4 as first tuned: the control law the flat loop writes out by hand (see the file).
+ROBOT_FILE = REPO / "bench" / "robot4_fixed.yaml"
 ARENA_FILE = REPO / "sims" / "arena.yaml"
 
 PHYSICS_DT_S = 0.01  # the 100 Hz physics step, SimBackend's default

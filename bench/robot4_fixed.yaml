@@ -1,0 +1,60 @@
+# robot4 as it was tuned in the first landing (fixed ambient 0.18, one back-arc direction):
+# the control law bench_sim_speed.py and bench_control_overhead.py write out by hand, so the
+# framework and the flat loop drive the same robot. Retuning robots/robot4.yaml leaves it.
+robot: robot4
+description: Finds the lit bulb, goes to it, never touches a bucket, gets itself unstuck.
+
+body:
+  radius_m: 0.12          # round chassis
+  wheel_base_m: 0.20      # distance between the two powered wheels
+  mass_kg: 1.5
+  max_speed_m_s: 0.25     # wheel surface speed at full power
+  max_force_n: 12.0       # the drive stalls against anything it cannot push
+
+sensors:
+  # Four light sensors on the front of the robot (+ angles are to the left).
+  light: {kind: light, count: 4, angles_deg: [-50, -15, 15, 50], rate_hz: 20}
+  # Two optical rangefinders mounted high on the front: they see buckets, not rocks.
+  # Angled 30 degrees out, so that together they cover the body's width a little ahead.
+  range: {kind: rangefinder, count: 2, angles_deg: [30, -30], mount_height_m: 0.30, rate_hz: 20}
+  # Encoder on the passive wheel: it turns only when the robot really moves.
+  encoder: {kind: wheel_encoder, ticks_per_m: 400, rate_hz: 10}
+
+motor:
+  rate_hz: 20
+  moves:
+    forward:       [0.8, 0.8]    # both motors forward at the same power
+    arc_left:      [0.35, 0.8]   # differential powers: an arc
+    arc_right:     [0.8, 0.35]
+    spin_left:     [-0.6, 0.6]   # one forward, one backward: spin in place
+    spin_right:    [0.6, -0.6]
+    back_arc_left: [0.0, -0.8]   # one motor off, the other in reverse: arc backwards
+    back_arc_right: [-0.8, 0.0]
+  duty:
+    # While goal seeking dominates, both motors are off on every third iteration,
+    # so that the robot does not overshoot the target.
+    - {behaviour: goal_seeking, off_every: 3}
+
+behaviours:
+  - name: bucket_avoidance
+    type: proximity_avoid
+    priority: 40
+    inputs: {range: range}
+    params: {threshold_m: 0.40, clear_m: 0.50, turn_past_s: 0.3, left_sensors: [0], right_sensors: [1]}
+  - name: slip_recovery
+    type: slip_recovery
+    priority: 30
+    inputs: {encoder: encoder, drive: motor}
+    params: {poll_interval_s: 0.5, min_ticks: 4, spin_s: 1.0, back_arc_s: 1.5, recent_s: 6.0, cycle_spin_s: 0.0}
+  - name: goal_seeking
+    type: light_seek
+    priority: 20
+    inputs: {light: light}
+    # The default arena's ambient light reads 0.15: a reading above 0.18 is a bulb in view.
+    params: {ambient: 0.18, contrast: 0.02, moves: [arc_right, forward, forward, arc_left]}
+  - name: random_walk
+    type: random_walk
+    priority: 10
+    params: {forward_s: [1.0, 4.0], spin_s: [0.3, 1.5]}
+
+backend: {type: sim, arena: ../sims/arena.yaml}
