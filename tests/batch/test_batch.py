@@ -96,8 +96,9 @@ def crash_at(seed: int, *, die: bool = False) -> list[str]:
 
 
 class SlowWalk(RandomWalk):
-    """random_walk that also holds the wall clock 20 ms every 50 virtual ms, and ignores
-    cancellation: an episode that takes far longer than its limit, then will not stop."""
+    """random_walk that also computes for 20 ms of wall time every 50 virtual ms (a CPU-bound
+    behaviour), and ignores cancellation: an episode that takes far longer than its limit,
+    then will not stop."""
 
     async def run(self) -> None:
         walk = asyncio.ensure_future(super().run())
@@ -107,7 +108,9 @@ class SlowWalk(RandomWalk):
             except asyncio.CancelledError:
                 walk.cancel()
                 continue
-            time.sleep(0.02)
+            busy_until = time.perf_counter() + 0.02
+            while time.perf_counter() < busy_until:
+                pass
 
 
 SLOW = ["--set", f"behaviours.random_walk.type={__name__}:SlowWalk"]
