@@ -632,6 +632,8 @@ class Runtime:
             b.setup()
             await b.run()
             b.state = BehaviourState.DONE
+            # A run() that returns ends the layer for good: say so, in the trace too.
+            self._behaviour_event("done", {"behaviour": b.name})
         except asyncio.CancelledError as exc:
             task = asyncio.current_task()
             if task is None or task.cancelling():

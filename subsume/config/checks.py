@@ -7,6 +7,7 @@ reported at its line like any other.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping
 from typing import Any
 
@@ -56,6 +57,15 @@ def stack_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
             cls = BEHAVIOURS.resolve(bc.type)
         except PluginError as exc:
             problems.append(((*here, "type"), str(exc)))
+            continue
+        if not inspect.iscoroutinefunction(cls.run):
+            where = f"{cls.__module__}:{cls.__qualname__}.run"
+            problems.append(
+                (
+                    (*here, "type"),
+                    f"{where} is not a coroutine function: write 'async def run(self)'",
+                )
+            )
             continue
         try:
             params = cls.Params.model_validate(bc.params)

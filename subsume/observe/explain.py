@@ -65,7 +65,7 @@ class Layer:
     name: str
     priority: int
     type: str
-    #: ``proposing``, ``silent`` or ``failed``.
+    #: ``proposing``, ``silent``, ``failed`` or ``finished`` (its ``run()`` returned).
     state: str
     proposal: Command | None
     #: ``winner``, ``suppressed`` (proposing below the winner), or ``""``.
@@ -233,6 +233,7 @@ def explain_at(data: TraceData, at_s: float) -> Explanation:
         note = f"{at_s:g} s is before the first control iteration; showing the first"
     winner = data.winners[i]
     failed = data.failed_by(t)
+    finished = data.finished_by(t)
     layers: list[Layer] = []
     above = True
     for b in data.behaviours:
@@ -243,7 +244,10 @@ def explain_at(data: TraceData, at_s: float) -> Explanation:
             role, above = "winner", False
         elif proposal is not None and not above:
             role = "suppressed"
-        reason = "" if state == "failed" else _reason(b, proposal, data, i, t)
+        if b.name in finished:
+            state, reason = "finished", f"its run() returned at {finished[b.name]:g} s"
+        else:
+            reason = "" if state == "failed" else _reason(b, proposal, data, i, t)
         layers.append(
             Layer(b.name, b.priority, b.type, state, proposal, role, reason, failed.get(b.name))
         )
@@ -376,6 +380,8 @@ def format_explanation(e: Explanation) -> str:
         mark = ">" if layer.role == "winner" else " "
         if layer.state == "failed":
             what = f"FAILED ({layer.failure})"
+        elif layer.state == "finished":
+            what = "finished"
         elif layer.proposal is None:
             what = "silent"
         else:

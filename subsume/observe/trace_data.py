@@ -272,6 +272,14 @@ class TraceData:
             if e.kind == "behaviour_failed" and e.t <= t + 1e-9
         }
 
+    def finished_by(self, t: float) -> dict[str, float]:
+        """Behaviours whose ``run()`` returned at or before ``t``: name -> when."""
+        return {
+            str(e.data.get("behaviour")): e.t
+            for e in self.events
+            if e.kind == "done" and e.t <= t + 1e-9
+        }
+
     def stretches(self) -> list[Stretch]:
         """Maximal runs of the same winner, in order."""
         out: list[Stretch] = []

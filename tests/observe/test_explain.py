@@ -15,6 +15,7 @@ from conftest_data import REPO, SIM_ARGS, bad_traces, end_record, iterations, ma
 from subsume.cli import main
 from subsume.observe.explain import explain_at, summarize
 from subsume.observe.trace_data import load_trace
+from subsume.trace import read_trace
 
 
 @pytest.fixture(scope="module")
@@ -201,3 +202,32 @@ def test_each_behaviour_type_explains_itself_with_the_run_s_own_params() -> None
     )
     past = Moment(10.0, "spin_left", {"range": [0.6, 0.8]})
     assert ProximityAvoid.explain(params, past).endswith("turning a little past (0.7 s)")
+
+
+def test_a_behaviour_whose_run_returns_is_finished_in_the_trace_and_in_explain(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    module = tmp_path / "early.py"
+    module.write_text(
+        "import asyncio\nimport subsume\n\n\n"
+        "@subsume.register('three_seconds')\n"
+        "class ThreeSeconds(subsume.Behaviour[subsume.NoParams]):\n"
+        "    async def run(self) -> None:\n"
+        "        self.propose('forward')\n"
+        "        await asyncio.sleep(3.0)\n"
+    )
+    robot = tmp_path / "early.yaml"
+    robot.write_text(
+        "robot: early\nplugins: [early]\n"
+        "motor:\n  moves: {forward: [0.5, 0.5]}\n"
+        "behaviours:\n  - {name: brief, type: three_seconds, priority: 1}\n"
+        f"backend: {{type: sim, arena: {REPO / 'sims' / 'arena.yaml'}}}\n"
+    )
+    trace = tmp_path / "t.jsonl"
+    assert main(["run", str(robot), "--duration", "5", "--trace", str(trace)]) == 0
+    capsys.readouterr()
+    done = [r for r in read_trace(trace)[1] if r.get("kind") == "done"]
+    assert [(r["behaviour"], r["t"]) for r in done] == [("brief", 3.0)]
+    text = _explain(capsys, str(trace), "--at", "4")
+    assert "brief  finished" in text
+    assert "its run() returned at 3 s" in text

@@ -205,3 +205,25 @@ def test_the_readme_s_behaviour_snippet_works_from_a_user_s_own_file(tmp_path: P
     result = subsume.run(robot, duration_s=5.0)
     assert result.failures == {}
     assert 0 < result.wins["zig"] < result.iterations
+
+
+def test_a_behaviour_whose_run_is_not_async_is_refused_by_check(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "plain.py").write_text(
+        "import subsume\n\n\n"
+        "@subsume.register('plain_run')\n"
+        "class Plain(subsume.Behaviour[subsume.NoParams]):\n"
+        "    def run(self) -> None:\n"
+        "        self.propose('forward')\n"
+    )
+    robot = tmp_path / "plain.yaml"
+    robot.write_text(
+        "robot: plain\nplugins: [plain]\n"
+        "motor:\n  moves: {forward: [0.5, 0.5]}\n"
+        "behaviours:\n  - {name: p, type: plain_run, priority: 1}\n"
+    )
+    assert main(["check", str(robot)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"{robot}:6:")
+    assert "behaviours.0.type: plain:Plain.run is not a coroutine function" in err
