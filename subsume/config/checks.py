@@ -16,6 +16,7 @@ from pydantic import ValidationError
 from subsume.behaviour import SignalInfo
 from subsume.config.robot import RobotConfig
 from subsume.errors import PluginError
+from subsume.failures import describe_failure
 from subsume.plugins import BEHAVIOURS
 from subsume.suggest import did_you_mean
 
@@ -96,7 +97,15 @@ def stack_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
                 )
         infos = {slot: signal_info(config, sig) for slot, sig in bc.inputs.items()}
         if not any(loc[:3] == (*here, "inputs") for loc, _ in problems):
-            problems.extend(((*here, *loc), msg) for loc, msg in cls.check_inputs(params, infos))
+            try:
+                found = cls.check_inputs(params, infos)
+            except Exception as exc:  # the user's own check failed: say where, not a crash
+                report = describe_failure(exc, cls)
+                at = f" at {report.where}" if report.where else ""
+                found = [
+                    (("inputs",), f"{cls.__qualname__}.check_inputs raised {report.summary}{at}")
+                ]
+            problems.extend(((*here, *loc), msg) for loc, msg in found)
         for field in cls.MOVE_FIELDS:
             for sub, move in _moves_in(getattr(params, field, None)):
                 if move not in moves:

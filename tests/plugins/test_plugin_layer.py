@@ -227,3 +227,29 @@ def test_a_behaviour_whose_run_is_not_async_is_refused_by_check(
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"{robot}:6:")
     assert "behaviours.0.type: plain:Plain.run is not a coroutine function" in err
+
+
+def test_an_exception_in_a_types_check_inputs_is_a_located_problem(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "picky.py").write_text(
+        "import subsume\n\n\n"
+        "@subsume.register('picky')\n"
+        "class Picky(subsume.Behaviour[subsume.NoParams]):\n"
+        "    @classmethod\n"
+        "    def check_inputs(cls, params, inputs):\n"
+        "        return 1 / 0\n\n"
+        "    async def run(self) -> None:\n"
+        "        return None\n"
+    )
+    robot = tmp_path / "picky.yaml"
+    robot.write_text(
+        "robot: picky\nplugins: [picky]\n"
+        "motor:\n  moves: {forward: [0.5, 0.5]}\n"
+        "behaviours:\n  - {name: p, type: picky, priority: 1}\n"
+    )
+    assert main(["check", str(robot)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "behaviours.0.inputs: Picky.check_inputs raised ZeroDivisionError" in err
+    assert "picky.py:8: return 1 / 0" in err
