@@ -303,8 +303,27 @@ class Motor:
         return cls(*cls._FORMAT.unpack(body))
 
 
+class StatusFlags:
+    """What a SENSORS frame's ``flags`` byte says (both protocol versions)."""
+
+    __slots__ = ()
+    flags: int
+
+    @property
+    def motors_stopped_by_timeout(self) -> bool:
+        return bool(self.flags & FLAG_MOTOR_TIMEOUT)
+
+    @property
+    def configured(self) -> bool:
+        return bool(self.flags & FLAG_CONFIGURED)
+
+    @property
+    def motor_active(self) -> bool:
+        return bool(self.flags & FLAG_MOTOR_ACTIVE)
+
+
 @dataclass(frozen=True, slots=True)
-class Sensors:
+class Sensors(StatusFlags):
     """Device → host, every report period: one snapshot of every sensor.
 
     ``light`` and ``range`` are raw 10-bit ADC counts (``0..1023``); ``encoder`` is the signed
@@ -331,18 +350,6 @@ class Sensors:
             _check_range("sensor reading", value, 0, 0xFFFF)
         _check_range("encoder", self.encoder, -0x80000000, 0x7FFFFFFF)
         _check_range("flags", self.flags, 0, 0xFF)
-
-    @property
-    def motors_stopped_by_timeout(self) -> bool:
-        return bool(self.flags & FLAG_MOTOR_TIMEOUT)
-
-    @property
-    def configured(self) -> bool:
-        return bool(self.flags & FLAG_CONFIGURED)
-
-    @property
-    def motor_active(self) -> bool:
-        return bool(self.flags & FLAG_MOTOR_ACTIVE)
 
     def encode_body(self) -> bytes:
         return self._FORMAT.pack(

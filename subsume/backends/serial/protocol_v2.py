@@ -40,9 +40,6 @@ from typing import TYPE_CHECKING, ClassVar, TypeAlias, cast
 from subsume.backends.serial.protocol import (
     CRC_SIZE,
     DELIMITER,
-    FLAG_CONFIGURED,
-    FLAG_MOTOR_ACTIVE,
-    FLAG_MOTOR_TIMEOUT,
     HEADER_SIZE,
     MOTOR_SCALE,
     TYPE_ACK,
@@ -56,6 +53,7 @@ from subsume.backends.serial.protocol import (
     LengthError,
     Motor,
     ProtocolError,
+    StatusFlags,
     StreamDecoder,
     UnknownTypeError,
     cobs_decode,
@@ -543,7 +541,7 @@ class ManifestAssembler:
 
 
 @dataclass(frozen=True, slots=True)
-class Sensors:
+class Sensors(StatusFlags):
     """Device → host, every report period: device time, flags, then the packed readings.
 
     ``readings`` is laid out by the manifest; :class:`ReadingsLayout` takes it apart.
@@ -560,18 +558,6 @@ class Sensors:
         _check("device_time_ms", self.device_time_ms, 0, 0xFFFFFFFF)
         _check("flags", self.flags, 0, 0xFF)
         _check("readings length", len(self.readings), 0, MAX_READINGS)
-
-    @property
-    def motors_stopped_by_timeout(self) -> bool:
-        return bool(self.flags & FLAG_MOTOR_TIMEOUT)
-
-    @property
-    def configured(self) -> bool:
-        return bool(self.flags & FLAG_CONFIGURED)
-
-    @property
-    def motor_active(self) -> bool:
-        return bool(self.flags & FLAG_MOTOR_ACTIVE)
 
     def encode_body(self) -> bytes:
         return self._HEAD.pack(self.device_time_ms, self.flags) + self.readings
