@@ -18,7 +18,7 @@ import math
 import os
 import secrets
 import stat
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any, Protocol, TypedDict
 
@@ -36,6 +36,8 @@ __all__ = [
     "TraceWriter",
     "check_trace_target",
     "config_digest",
+    "iter_trace",
+    "parse_record",
     "read_trace",
     "record_problem",
 ]
@@ -433,39 +435,73 @@ def _not_finite(name: str) -> Any:
     raise ValueError(f"{name} is not a finite number")
 
 
-def read_trace(path: str | Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Read a trace: its header and every following record; one-line errors if broken."""
+def parse_record(line: bytes) -> Any:
+    """One line of a trace as JSON: orjson (about 4x faster), the stdlib's reading where
+    orjson refuses a line (NaN, a huge number, deep nesting), so the errors stay the same."""
+    try:
+        return orjson.loads(line)
+    except orjson.JSONDecodeError:
+        return json.loads(line.decode("utf-8"), parse_constant=_not_finite)
+
+
+def iter_trace(path: str | Path) -> Iterator[tuple[int, int, dict[str, Any]]]:
+    """Stream a trace: ``(line number, byte offset, record)`` for each line, header first.
+
+    One line is held at a time, so the memory does not grow with the trace. The errors are
+    :func:`read_trace`'s, raised when the bad line is reached (a missing file, or one that
+    is not a trace, at the first ``next``).
+    """
     p = Path(path)
     try:
         if not stat.S_ISREG(p.stat().st_mode):  # a FIFO would block, /dev/zero never end
             raise TraceError(f"{p}: not a regular file, not a subsume trace")
-        text = p.read_text(encoding="utf-8")
+        f = p.open("rb")
     except FileNotFoundError:
         raise TraceError(f"{p}: no such trace file") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except OSError as exc:
         raise TraceError(f"{p}: cannot read trace ({exc})") from None
-    lines = text.splitlines()
-    if not lines:
-        raise TraceError(f"{p}: empty file, not a subsume trace")
-    records: list[dict[str, Any]] = []
-    for n, line in enumerate(lines, start=1):
+    with f:
+        offset = 0
+        n = 0
         try:
-            rec = json.loads(line, parse_constant=_not_finite)
-        except json.JSONDecodeError:
-            if n == len(lines) and not text.endswith("\n"):
-                raise TraceError(f"{p}:{n}: trace is truncated (last line incomplete)") from None
-            raise TraceError(f"{p}:{n}: not a JSON line, not a subsume trace") from None
-        except ValueError:  # NaN or Infinity: the writer never writes them
-            raise TraceError(f"{p}:{n}: a number that is not finite, not a subsume trace") from None
-        except RecursionError:
-            raise TraceError(f"{p}:{n}: nested too deep, not a subsume trace") from None
-        if not isinstance(rec, dict) or "type" not in rec:
-            raise TraceError(f"{p}:{n}: not a subsume trace record")
-        t = rec.get("t", 0.0)
-        if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
-            raise TraceError(f"{p}:{n}: its time 't' is not a finite number ({t!r})")
-        records.append(rec)
-    header = records[0]
-    if header.get("type") != "header" or header.get("format") != TRACE_FORMAT:
+            for n, line in enumerate(f, start=1):
+                yield n, offset, _record(p, n, line)
+                offset += len(line)
+        except OSError as exc:
+            raise TraceError(f"{p}: cannot read trace ({exc})") from None
+    if n == 0:
+        raise TraceError(f"{p}: empty file, not a subsume trace")
+
+
+def _record(p: Path, n: int, line: bytes) -> dict[str, Any]:
+    try:
+        rec = parse_record(line)
+    except UnicodeDecodeError as exc:
+        raise TraceError(f"{p}: cannot read trace ({exc})") from None
+    except json.JSONDecodeError:
+        if not line.endswith(b"\n"):
+            raise TraceError(f"{p}:{n}: trace is truncated (last line incomplete)") from None
+        raise TraceError(f"{p}:{n}: not a JSON line, not a subsume trace") from None
+    except ValueError:  # NaN or Infinity: the writer never writes them
+        raise TraceError(f"{p}:{n}: a number that is not finite, not a subsume trace") from None
+    except RecursionError:
+        raise TraceError(f"{p}:{n}: nested too deep, not a subsume trace") from None
+    if not isinstance(rec, dict) or "type" not in rec:
+        raise TraceError(f"{p}:{n}: not a subsume trace record")
+    t = rec.get("t", 0.0)
+    if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
+        raise TraceError(f"{p}:{n}: its time 't' is not a finite number ({t!r})")
+    if n == 1 and (rec.get("type") != "header" or rec.get("format") != TRACE_FORMAT):
         raise TraceError(f"{p}:1: not a subsume trace (no '{TRACE_FORMAT}' header)")
-    return header, records[1:]
+    return rec
+
+
+def read_trace(path: str | Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Read a trace: its header and every following record; one-line errors if broken.
+
+    The whole trace in memory, as dicts (about 10x the file): the views stream it with
+    :func:`iter_trace` instead.
+    """
+    records = iter_trace(path)
+    header = next(records)[2]
+    return header, [rec for _, _, rec in records]

@@ -224,8 +224,9 @@ def _first_divergence(a: TraceData, b: TraceData) -> Divergence | None:
 
 def _first_record_difference(a: TraceData, b: TraceData) -> int | None:
     n = min(a.n, b.n)
-    for i in range(n):
-        if a.records[i] != b.records[i]:
+    # In step through both files: the records are read from them (TraceData.records).
+    for i, (ra, rb) in enumerate(zip(a.records, b.records, strict=False)):
+        if ra != rb:
             return i
     if a.n != b.n:
         return n

@@ -149,14 +149,22 @@ def _fmt(v: float, digits: int = 3) -> str:
     return f"{v:.{digits}f}"
 
 
-def _reason(b: BehaviourInfo, proposal: Command | None, data: TraceData, i: int, t: float) -> str:
+def _reason(
+    b: BehaviourInfo,
+    proposal: Command | None,
+    data: TraceData,
+    i: int,
+    t: float,
+    types: dict[str, type[Behaviour[Any]] | None],
+    own_events: dict[str, list[TraceEvent]],
+) -> str:
     """Why ``b`` proposes or is silent, in its type's own words (:meth:`Behaviour.explain`).
 
     The type is looked up by the name the robot file gave it and its params validated again,
     so the sentence uses the values the run used; a type that is not installed here says
     nothing.
     """
-    cls = _behaviour_type(data, b.name)
+    cls = types.get(b.name)
     if cls is None:
         return ""
     try:
@@ -168,33 +176,41 @@ def _reason(b: BehaviourInfo, proposal: Command | None, data: TraceData, i: int,
         for slot, signal in b.inputs.items()
         if signal in data.sensors
     }
-    events = tuple(
-        (e.t, e.kind, e.data)
-        for e in data.events
-        if e.t <= t + 1e-9 and e.data.get("behaviour") == b.name
-    )
+    events = tuple((e.t, e.kind, e.data) for e in own_events.get(b.name, ()) if e.t <= t + 1e-9)
     try:
         return cls.explain(params, Moment(t, proposal, inputs, events))
     except Exception:  # a type's explanation must never break explain
         return ""
 
 
-def _behaviour_type(data: TraceData, name: str) -> type[Behaviour[Any]] | None:
+def _behaviour_types(data: TraceData) -> dict[str, type[Behaviour[Any]] | None]:
+    """Each layer's type by name, looked up once (looked up per layer, explaining a stack
+    of N layers cost N squared)."""
     from subsume.errors import PluginError
     from subsume.registry import resolve
 
     config = data.header.get("config")
     layers = config.get("behaviours") if isinstance(config, dict) else None
+    types: dict[str, type[Behaviour[Any]] | None] = {}
     for layer in layers if isinstance(layers, list) else []:
-        if isinstance(layer, dict) and layer.get("name") == name:
-            type_name = layer.get("type")
-            if not isinstance(type_name, str):
-                return None
-            try:
-                return resolve(type_name)
-            except PluginError:
-                return None
-    return None
+        if not isinstance(layer, dict) or layer.get("name") in types:
+            continue
+        type_name = layer.get("type")
+        try:
+            found = resolve(type_name) if isinstance(type_name, str) else None
+        except PluginError:
+            found = None
+        types[str(layer.get("name"))] = found
+    return types
+
+
+def _events_by_behaviour(data: TraceData) -> dict[str, list[TraceEvent]]:
+    out: dict[str, list[TraceEvent]] = {}
+    for e in data.events:
+        name = e.data.get("behaviour")
+        if isinstance(name, str):
+            out.setdefault(name, []).append(e)
+    return out
 
 
 def _wiring(arb: dict[str, Any] | None, winner: str | None) -> str:
@@ -236,6 +252,7 @@ def explain_at(data: TraceData, at_s: float) -> Explanation:
     finished = data.finished_by(t)
     layers: list[Layer] = []
     above = True
+    types, own_events = _behaviour_types(data), _events_by_behaviour(data)
     for b in data.behaviours:
         proposal = data.proposals[b.name][i]
         state = "failed" if b.name in failed else "silent" if proposal is None else "proposing"
@@ -247,7 +264,9 @@ def explain_at(data: TraceData, at_s: float) -> Explanation:
         if b.name in finished:
             state, reason = "finished", f"its run() returned at {finished[b.name]:g} s"
         else:
-            reason = "" if state == "failed" else _reason(b, proposal, data, i, t)
+            reason = (
+                "" if state == "failed" else _reason(b, proposal, data, i, t, types, own_events)
+            )
         layers.append(
             Layer(b.name, b.priority, b.type, state, proposal, role, reason, failed.get(b.name))
         )

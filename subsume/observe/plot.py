@@ -53,6 +53,8 @@ MARKERS: dict[str, tuple[str, str, str, float]] = {
 _CONTACTS = ("wall_contact", "rock_contact", "lamp_contact")
 _FORMATS = (".png", ".svg", ".pdf", ".jpg", ".jpeg")
 
+#: Most layers the legend names (those that were in control first, then by priority).
+LEGEND_LAYERS = 24
 BUCKET_COLOUR = "#9ecae1"
 ROCK_COLOUR = "#a68a64"
 TAPE_COLOUR = "#555555"
@@ -401,10 +403,19 @@ def plot_data(data: TraceData, out_path: str | Path, *, dpi: int = 100) -> PlotD
         )
 
     shares = data.control_share()
+    # The layers that were in control first: a legend of thousands of entries took most of
+    # a minute to lay out (a trace of 10,000 layers, 90 s).
+    shown = sorted(data.behaviours, key=lambda b: shares[b.name] <= 0)[:LEGEND_LAYERS]
+    shown.sort(key=lambda b: -b.priority)
     handles: list[Any] = [
-        Patch(facecolor=colours[name], label=f"{name} ({b.priority}) {shares[name] * 100:.1f}%")
-        for name, b in ((b.name, b) for b in data.behaviours)
+        Patch(
+            facecolor=colours[b.name], label=f"{b.name} ({b.priority}) {shares[b.name] * 100:.1f}%"
+        )
+        for b in shown
     ]
+    if len(data.behaviours) > len(shown):
+        rest = len(data.behaviours) - len(shown)
+        handles.append(Patch(facecolor="none", label=f"and {rest} more layers"))
     if shares[NONE] > 0:
         handles.append(Patch(facecolor=colours[NONE], label=f"nobody {shares[NONE] * 100:.1f}%"))
     if has_path:

@@ -1,7 +1,7 @@
 """A trace loaded into arrays, for every view of a run (plot, animation, explain, HTML).
 
 :func:`load_trace` reads a ``subsume-trace/1`` file (see ``docs/trace.md``) with
-:func:`subsume.trace.read_trace` and returns a :class:`TraceData`: one row per control
+:func:`subsume.trace.iter_trace` and returns a :class:`TraceData`: one row per control
 iteration (times, poses, winners, proposals, sensors, motor powers, gating), the events,
 the behaviour stack in priority order and, for simulated runs, the arena geometry.
 
@@ -14,19 +14,23 @@ Only numpy is needed here: no plotting library is imported.
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import math
+import weakref
+from array import array
 from collections import Counter
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, overload
 
 import numpy as np
 import numpy.typing as npt
 
 from subsume.config.placed import PlacedArena, PlacedBucket, PlacedLamp, PlacedRock, PlacedWall
 from subsume.errors import TraceError
-from subsume.trace import read_trace, record_problem
+from subsume.trace import iter_trace, parse_record, record_problem
 
 __all__ = [
     "NONE",
@@ -169,8 +173,8 @@ class TraceData:
     moves: list[str]
     #: Index of each iteration's winner in :attr:`names`, -1 when nobody proposed.
     winner_index: IntArray
-    #: Every behaviour's standing proposal per iteration, by name.
-    proposals: dict[str, list[Command | None]]
+    #: Every behaviour's standing proposal per iteration, by name: ``proposals[name][i]``.
+    proposals: Mapping[str, Sequence[Command | None]]
     #: ``(n, len(names))``: True where that behaviour had a proposal standing.
     proposing: BoolArray
     #: Sensor readings per iteration, by signal name: ``(n, count)`` for light sensors and
@@ -186,8 +190,11 @@ class TraceData:
     lit_lamp: IntArray
     #: Every event, in trace order.
     events: tuple[TraceEvent, ...]
-    #: The raw ``it`` records, for anything not in the arrays.
-    records: list[dict[str, Any]] = field(repr=False)
+    #: The raw ``it`` records, for anything not in the arrays (read from the file again).
+    records: Sequence[dict[str, Any]] = field(repr=False)
+    #: Where the run's clock stood at its start; :attr:`t` and the events' times are
+    #: seconds from then (0 for a simulated run; the monotonic clock on serial).
+    origin_s: float = 0.0
 
     # -- the stack -------------------------------------------------------------------------
 
@@ -325,6 +332,12 @@ class TraceData:
 # -- loading ---------------------------------------------------------------------------------
 
 
+#: Most behaviours a trace's header may list. Each view draws, lists or explains every
+#: layer at every iteration it shows; a header of 100,000 (what no robot file that
+#: ``check`` passes in reasonable time declares) made explain, plot and view run for minutes.
+MAX_TRACE_BEHAVIOURS = 1_000
+
+
 def _float(value: Any) -> float:
     return math.nan if value is None else float(value)
 
@@ -353,17 +366,246 @@ def _behaviours(header: dict[str, Any]) -> tuple[BehaviourInfo, ...]:
     return tuple(out)
 
 
-def _sensor_array(values: Iterable[Any]) -> FloatArray:
-    rows = [
-        [_float(v) for v in value] if isinstance(value, list | tuple) else _float(value)
-        for value in values
-    ]
-    try:
-        return np.asarray(rows, dtype=np.float64)
-    except ValueError:  # ragged (a sensor's count changed): pad with NaN
-        lists = [r if isinstance(r, list) else [r] for r in rows]
-        width = max(len(r) for r in lists)
-        return np.asarray([r + [math.nan] * (width - len(r)) for r in lists], dtype=np.float64)
+class Proposals(Mapping[str, "ProposalColumn"]):
+    """Every behaviour's standing proposal per iteration: ``proposals[name][i]``.
+
+    Stored sparse, per behaviour (the iterations at which a proposal stands, and the
+    command as a code into a table of the distinct commands), so that memory follows what
+    the trace holds, not iterations times layers.
+    """
+
+    def __init__(
+        self,
+        names: Sequence[str],
+        n: int,
+        row_start: array[int],
+        cols: array[int],
+        codes: array[int],
+        commands: list[Command | None],
+    ) -> None:
+        starts: IntArray = np.frombuffer(row_start, dtype=np.int64)
+        counts: IntArray = starts[1:] - starts[:-1]
+        rows = np.repeat(np.arange(n, dtype=np.int64), counts)
+        col = np.frombuffer(cols, dtype=np.int32) if cols else np.zeros(0, np.int32)
+        code = np.frombuffer(codes, dtype=np.int32) if codes else np.zeros(0, np.int32)
+        #: ``(rows, columns)`` of every standing proposal, for :attr:`TraceData.proposing`.
+        self.standing = (rows, col.astype(np.int64))
+        order = np.argsort(col, kind="stable")
+        bounds = np.searchsorted(col[order], np.arange(len(names) + 1))
+        rows_by_col, codes_by_col = rows[order], code[order]
+        self._columns = {
+            name: ProposalColumn(
+                n,
+                array("q", rows_by_col[bounds[j] : bounds[j + 1]].tobytes()),
+                array("i", codes_by_col[bounds[j] : bounds[j + 1]].tobytes()),
+                commands,
+            )
+            for j, name in enumerate(names)
+        }
+
+    def __getitem__(self, name: str) -> ProposalColumn:
+        return self._columns[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._columns)
+
+    def __len__(self) -> int:
+        return len(self._columns)
+
+
+class ProposalColumn(Sequence[Command | None]):
+    """One behaviour's proposals, indexed by iteration (see :class:`Proposals`)."""
+
+    def __init__(
+        self, n: int, rows: array[int], codes: array[int], commands: list[Command | None]
+    ) -> None:
+        self._n = n
+        self._rows = rows
+        self._codes = codes
+        self._commands = commands
+
+    def __len__(self) -> int:
+        return self._n
+
+    @overload
+    def __getitem__(self, i: int) -> Command | None: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[Command | None]: ...
+    def __getitem__(self, i: int | slice) -> Command | list[Command | None] | None:
+        if isinstance(i, slice):
+            return [self[x] for x in range(*i.indices(self._n))]
+        if i < 0:
+            i += self._n
+        rows = self._rows
+        x = bisect.bisect_left(rows, i)
+        if x < len(rows) and rows[x] == i:
+            return self._commands[self._codes[x]]
+        if not 0 <= i < self._n:
+            raise IndexError(i)
+        return None
+
+    def __iter__(self) -> Iterator[Command | None]:
+        commands, codes = self._commands, self._codes
+        last = 0
+        for x, row in enumerate(self._rows):
+            yield from itertools.repeat(None, row - last)
+            yield commands[codes[x]]
+            last = row + 1
+        yield from itertools.repeat(None, self._n - last)
+
+
+class IterationRecords(Sequence[dict[str, Any]]):
+    """The raw ``it`` records, read from the file when asked for (by byte offset), so that
+    a loaded trace does not hold them all. The file must not change meanwhile."""
+
+    def __init__(self, path: Path, offsets: array[int]) -> None:
+        self._path = path
+        self._offsets = offsets
+        self._file: IO[bytes] | None = None
+
+    def __len__(self) -> int:
+        return len(self._offsets)
+
+    def _open(self) -> IO[bytes]:
+        if self._file is None:
+            self._file = self._path.open("rb")
+            # Closed with this object, without a ResourceWarning.
+            weakref.finalize(self, self._file.close)
+        return self._file
+
+    @overload
+    def __getitem__(self, i: int) -> dict[str, Any]: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[dict[str, Any]]: ...
+    def __getitem__(self, i: int | slice) -> dict[str, Any] | list[dict[str, Any]]:
+        if isinstance(i, slice):
+            return [self[x] for x in range(*i.indices(len(self)))]
+        f = self._open()
+        f.seek(self._offsets[i])
+        rec: dict[str, Any] = parse_record(f.readline())
+        return rec
+
+    def __iter__(self) -> Iterator[dict[str, Any]]:
+        wanted = iter(self._offsets)
+        nxt = next(wanted, None)
+        offset = 0
+        with self._path.open("rb") as f:
+            for line in f:
+                if nxt is None:
+                    return
+                if offset == nxt:
+                    yield parse_record(line)
+                    nxt = next(wanted, None)
+                offset += len(line)
+
+
+class _Sensor:
+    """One signal's readings as they stream in: values flat, each row's width (-1: a
+    scalar), so that the rows cost 8 bytes a number while loading."""
+
+    def __init__(self, rows_before: int) -> None:
+        self.values = array("d", [math.nan] * rows_before)
+        self.widths = array("i", [-1] * rows_before)
+
+    def add(self, value: Any) -> None:
+        if isinstance(value, list | tuple):
+            self.values.extend(_float(v) for v in value)
+            self.widths.append(len(value))
+        else:
+            self.values.append(_float(value))
+            self.widths.append(-1)
+
+    def to_array(self) -> FloatArray:
+        n = len(self.widths)
+        flat = np.frombuffer(self.values, dtype=np.float64) if self.values else np.zeros(0)
+        widths = np.frombuffer(self.widths, dtype=np.int32) if n else np.zeros(0, np.int32)
+        if n and (widths == widths[0]).all():
+            w = int(widths[0])
+            return flat if w < 0 else flat.reshape(n, w)
+        if not n:
+            return np.zeros(0, dtype=np.float64)
+        # Ragged (a sensor's count changed): a scalar counts as one value, pad with NaN.
+        sizes = np.where(widths < 0, 1, widths)
+        out = np.full((n, int(sizes.max())), math.nan, dtype=np.float64)
+        starts = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+        for row in range(n):
+            out[row, : sizes[row]] = flat[starts[row] : starts[row] + sizes[row]]
+        return out
+
+
+@dataclass
+class _Columns:
+    """What :func:`load_trace` keeps of the ``it`` records while it streams them."""
+
+    names: list[str]
+    sensor_names: list[str]
+    position: dict[str, int] = field(default_factory=dict)
+    t: array[float] = field(default_factory=lambda: array("d"))
+    k: array[int] = field(default_factory=lambda: array("q"))
+    offsets: array[int] = field(default_factory=lambda: array("q"))
+    winners: list[str | None] = field(default_factory=list)
+    moves: list[str] = field(default_factory=list)
+    motor: array[float] = field(default_factory=lambda: array("d"))
+    gated: array[int] = field(default_factory=lambda: array("b"))
+    pose: array[float] = field(default_factory=lambda: array("d"))
+    any_pose: bool = False
+    row_start: array[int] = field(default_factory=lambda: array("q", [0]))
+    cols: array[int] = field(default_factory=lambda: array("i"))
+    codes: array[int] = field(default_factory=lambda: array("i"))
+    commands: list[Command | None] = field(default_factory=list)
+    command_code: dict[Command, int] = field(default_factory=dict)
+    strings: dict[str, str] = field(default_factory=dict)
+    sensors: dict[str, _Sensor] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.position = {name: j for j, name in enumerate(self.names)}
+        self.sensors = {name: _Sensor(0) for name in self.sensor_names}
+
+    def _intern(self, s: Any) -> Any:
+        return self.strings.setdefault(s, s) if isinstance(s, str) else s
+
+    def add(self, offset: int, r: dict[str, Any]) -> None:
+        self.offsets.append(offset)
+        self.t.append(float(r["t"]))
+        self.k.append(int(r["k"]))
+        winner = r["winner"]
+        self.winners.append(self._intern(winner))
+        self.moves.append(self._intern(str(r.get("move", "stop" if winner is None else ""))))
+        m = r["motor"]
+        self.motor.extend((float(m[0]), float(m[1])))
+        self.gated.append(bool(r.get("gated", False)))
+        pose = r.get("pose")
+        if pose is not None:
+            x, y, h = (_float(v) for v in pose)
+            self.pose.extend((x, y, h))
+            self.any_pose = True
+        else:
+            self.pose.extend((math.nan, math.nan, math.nan))
+        row: list[tuple[int, int]] = []
+        for name, value in (r.get("proposals") or {}).items():
+            j = self.position.get(name)
+            if j is None:  # a behaviour not in the header (should not happen)
+                j = self.position[name] = len(self.names)
+                self.names.append(name)
+            command = _command(value)
+            if command is None:
+                continue
+            code = self.command_code.get(command)
+            if code is None:
+                code = self.command_code[command] = len(self.commands)
+                self.commands.append(command)
+            row.append((j, code))
+        row.sort()
+        self.cols.extend(j for j, _ in row)
+        self.codes.extend(c for _, c in row)
+        self.row_start.append(len(self.cols))
+        readings = r.get("sensors") or {}
+        for name in readings:
+            if name not in self.sensors:
+                self.sensor_names.append(name)
+                self.sensors[name] = _Sensor(len(self.t) - 1)
+        for name, sensor in self.sensors.items():
+            sensor.add(readings.get(name))
 
 
 def load_trace(path: str | Path) -> TraceData:
@@ -372,9 +614,14 @@ def load_trace(path: str | Path) -> TraceData:
     Raises :class:`~subsume.errors.TraceError` (one line) for a missing, empty, truncated or
     non-trace file, and for a trace whose records lack the fields ``docs/trace.md`` lists.
     A trace without an ``end`` record (cut off between lines) loads, with ``end`` None.
+
+    The file is streamed, one line at a time, into arrays: a trace costs about half its
+    size in memory once loaded (robot4), and the raw records are read again from the file
+    when asked for (:attr:`TraceData.records`).
     """
     p = Path(path)
-    header, records = read_trace(p)
+    records = iter_trace(p)
+    header = next(records)[2]
     try:
         return _build(p, header, records)
     except TraceError:
@@ -385,85 +632,87 @@ def load_trace(path: str | Path) -> TraceData:
         ) from None
 
 
-def _build(p: Path, header: dict[str, Any], records: list[dict[str, Any]]) -> TraceData:
-    its: list[dict[str, Any]] = []
-    raw_events: list[dict[str, Any]] = []
-    end: dict[str, Any] | None = None
-    for line, rec in enumerate(records, start=2):
-        kind = rec["type"]
-        if kind in ("it", "event"):
-            problem = record_problem(rec)
-            if problem is not None:
-                raise TraceError(f"{p}:{line}: {problem}")
-            (its if kind == "it" else raw_events).append(rec)
-        elif kind == "end":
-            end = rec
+def _build(
+    p: Path, header: dict[str, Any], records: Iterator[tuple[int, int, dict[str, Any]]]
+) -> TraceData:
     try:
+        listed = header.get("behaviours", [])
+        if isinstance(listed, list) and len(listed) > MAX_TRACE_BEHAVIOURS:
+            raise TraceError(
+                f"{p}:1: the header lists {len(listed):,} behaviours, more than the"
+                f" {MAX_TRACE_BEHAVIOURS:,} a view can show"
+            )
         behaviours = _behaviours(header)
         backend = header.get("backend") or {}
         arena = Arena.from_json(backend["arena"]) if backend.get("arena") else None
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise TraceError(f"{p}:1: malformed trace header ({type(exc).__name__}: {exc})") from None
-    names = [b.name for b in behaviours]
-    # Behaviours that appear in the records but not in the header (should not happen).
-    for rec in its:
-        for name in rec.get("proposals") or {}:
-            if name not in names:
-                names.append(name)
-                behaviours = (*behaviours, BehaviourInfo(name, -len(names), ""))
-    position = {name: j for j, name in enumerate(names)}
+    config = header.get("config") or {}
+    sensor_cfg = config.get("sensors") or {}
+    columns = _Columns(names=[b.name for b in behaviours], sensor_names=list(sensor_cfg))
+    raw_events: list[dict[str, Any]] = []
+    end: dict[str, Any] | None = None
+    for line, offset, rec in records:
+        kind = rec["type"]
+        if kind in ("it", "event"):
+            problem = record_problem(rec)
+            if problem is not None:
+                raise TraceError(f"{p}:{line}: {problem}")
+            if kind == "it":
+                columns.add(offset, rec)
+            else:
+                raw_events.append(rec)
+        elif kind == "end":
+            end = rec
+    names = columns.names
+    if len(names) > MAX_TRACE_BEHAVIOURS:
+        raise TraceError(
+            f"{p}: the records name {len(names):,} behaviours, more than the"
+            f" {MAX_TRACE_BEHAVIOURS:,} a view can show"
+        )
+    for j in range(len(behaviours), len(names)):
+        behaviours = (*behaviours, BehaviourInfo(names[j], -(j + 1), ""))
+    position = columns.position
 
-    n = len(its)
-    t = np.fromiter((float(r["t"]) for r in its), dtype=np.float64, count=n)
-    k = np.fromiter((int(r["k"]) for r in its), dtype=np.int64, count=n)
-    winners: list[str | None] = [r["winner"] for r in its]
+    n = len(columns.t)
+    # The start of the run: the first iteration is due one period after it. On a serial
+    # run the loop's clock is the monotonic clock (1184.08 s); the views show seconds from
+    # the start, as for a simulated run (where the start is 0).
+    period_s = float(header.get("control_period_s") or 0.0)
+    t = np.frombuffer(columns.t, dtype=np.float64)
+    k = np.frombuffer(columns.k, dtype=np.int64)
+    if not period_s:
+        period_s = float(t[1] - t[0]) if n > 1 else 0.05
+    origin = float(t[0] - k[0] * period_s) if n else 0.0
+    if origin != 0.0:
+        t -= origin
+    winners = columns.winners
     winner_index = np.fromiter(
         (-1 if w is None else position.get(w, -1) for w in winners), dtype=np.int64, count=n
     )
-    moves = [str(r.get("move", "stop" if r["winner"] is None else "")) for r in its]
-    proposals: dict[str, list[Command | None]] = {
-        name: [_command((r.get("proposals") or {}).get(name)) for r in its] for name in names
-    }
-    proposing = np.zeros((n, len(names)), dtype=np.bool_)
-    for j, name in enumerate(names):
-        proposing[:, j] = [c is not None for c in proposals[name]]
-    motor = np.asarray(
-        [[float(r["motor"][0]), float(r["motor"][1])] for r in its], dtype=np.float64
+    proposals = Proposals(
+        names, n, columns.row_start, columns.cols, columns.codes, columns.commands
     )
-    motor = motor.reshape(n, 2)
-    gated = np.fromiter((bool(r.get("gated", False)) for r in its), dtype=np.bool_, count=n)
-
+    proposing = np.zeros((n, len(names)), dtype=np.bool_)
+    proposing[proposals.standing] = True
+    motor = np.frombuffer(columns.motor, dtype=np.float64).reshape(n, 2)
+    gated = np.frombuffer(columns.gated, dtype=np.int8).astype(np.bool_)
     pose: FloatArray | None = None
-    if any(r.get("pose") is not None for r in its):
-        pose = np.asarray(
-            [
-                [_float(v) for v in r["pose"]] if r.get("pose") is not None else [math.nan] * 3
-                for r in its
-            ],
-            dtype=np.float64,
-        ).reshape(n, 3)
+    if columns.any_pose:
+        pose = np.frombuffer(columns.pose, dtype=np.float64).reshape(n, 3)
 
-    config = header.get("config") or {}
-    sensor_cfg = config.get("sensors") or {}
-    sensor_names = list(sensor_cfg)
-    for r in its:
-        for name in r.get("sensors") or {}:
-            if name not in sensor_names:
-                sensor_names.append(name)
-    sensors = {
-        name: _sensor_array((r.get("sensors") or {}).get(name) for r in its)
-        for name in sensor_names
-    }
+    sensors = {name: s.to_array() for name, s in columns.sensors.items()}
     sensor_kinds = {
-        name: str((sensor_cfg.get(name) or {}).get("kind", "unknown")) for name in sensor_names
+        name: str((sensor_cfg.get(name) or {}).get("kind", "unknown"))
+        for name in columns.sensor_names
     }
 
     events = tuple(
         TraceEvent(
-            t=float(e["t"]),
+            t=float(e["t"]) - origin,
             kind=str(e["kind"]),
             data={key: v for key, v in e.items() if key not in ("type", "t", "kind")},
-            index=int(np.searchsorted(t, float(e["t"]) - 1e-9, side="left")),
+            index=int(np.searchsorted(t, float(e["t"]) - origin - 1e-9, side="left")),
         )
         for e in raw_events
     )
@@ -483,7 +732,7 @@ def _build(p: Path, header: dict[str, Any], records: list[dict[str, Any]]) -> Tr
         header=header,
         end=end,
         behaviours=behaviours,
-        period_s=float(header.get("control_period_s") or (t[1] - t[0] if n > 1 else 0.05)),
+        period_s=period_s,
         backend_type=str(backend.get("type", "unknown")),
         arena=arena,
         body_radius_m=None if radius is None else float(radius),
@@ -491,7 +740,7 @@ def _build(p: Path, header: dict[str, Any], records: list[dict[str, Any]]) -> Tr
         t=t,
         pose=pose,
         winners=winners,
-        moves=moves,
+        moves=columns.moves,
         winner_index=winner_index,
         proposals=proposals,
         proposing=proposing,
@@ -501,5 +750,6 @@ def _build(p: Path, header: dict[str, Any], records: list[dict[str, Any]]) -> Tr
         gated=gated,
         lit_lamp=lit,
         events=events,
-        records=its,
+        records=IterationRecords(p, columns.offsets),
+        origin_s=origin,
     )

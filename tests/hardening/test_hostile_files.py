@@ -6,6 +6,7 @@ loading as YAML says it should, and none of them blocks or takes the machine's m
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -399,3 +400,45 @@ def test_an_animation_of_absurdly_many_frames_is_refused_before_any_is_drawn(
     err = capsys.readouterr().err
     assert f"frames, more than {MAX_FRAMES:,}" in err
     assert not out.exists()
+
+
+def _widened(good_trace: list[str], path: Path, layers: int) -> Path:
+    """The trace with ``layers`` more behaviours in its header (none of them in a record)."""
+    header = json.loads(good_trace[0])
+    header["behaviours"] += [
+        {"name": f"extra{j}", "priority": -1 - j, "type": "RandomWalk"} for j in range(layers)
+    ]
+    path.write_text("\n".join([json.dumps(header), *good_trace[1:]]) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("command", ["explain", "plot", "view", "animate"])
+def test_a_header_listing_too_many_behaviours_is_refused_by_every_view(
+    command: str, good_trace: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from subsume.observe.trace_data import MAX_TRACE_BEHAVIOURS
+
+    # 100,000 layers in the header made explain, plot and view run for minutes.
+    path = _widened(good_trace, tmp_path / "wide.jsonl", 100_000)
+    out = tmp_path / {"view": "o.html", "animate": "o.gif"}.get(command, "o.png")
+    args = [command, str(path)] + ([] if command == "explain" else ["-o", str(out)])
+    assert main(args) == 2
+    assert capsys.readouterr().err == (
+        f"subsume: {path}:1: the header lists 100,004 behaviours, more than the"
+        f" {MAX_TRACE_BEHAVIOURS:,} a view can show\n"
+    )
+    assert not out.exists()
+
+
+@pytest.mark.timeout(60)
+def test_a_stack_as_large_as_a_view_shows_is_explained_layer_by_layer(
+    good_trace: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from subsume.observe.trace_data import MAX_TRACE_BEHAVIOURS
+
+    path = _widened(good_trace, tmp_path / "wide.jsonl", MAX_TRACE_BEHAVIOURS - 4)
+    assert main(["explain", str(path), "--at", "0.5"]) == 0
+    out = capsys.readouterr().out
+    assert len(re.findall(r"^ [ >]\s*-?\d+  extra\d+\s+silent$", out, re.M)) == 996
+    assert main(["explain", str(path)]) == 0
+    assert "extra995" in capsys.readouterr().out

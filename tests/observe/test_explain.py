@@ -231,3 +231,30 @@ def test_a_behaviour_whose_run_returns_is_finished_in_the_trace_and_in_explain(
     text = _explain(capsys, str(trace), "--at", "4")
     assert "brief  finished" in text
     assert "its run() returned at 3 s" in text
+
+
+def test_a_trace_on_the_monotonic_clock_is_explained_in_seconds_from_the_start(
+    trace: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A serial run's loop runs on the monotonic clock: its records say t = 1184.08 s and on.
+    # The same run, so shifted, reads the same in explain, by seconds from the start.
+    shifted = tmp_path / "shifted.jsonl"
+    with trace.open() as src, shifted.open("w") as dst:
+        for line in src:
+            rec = json.loads(line)
+            if "t" in rec:
+                rec["t"] += 1184.03
+            dst.write(json.dumps(rec) + "\n")
+    for extra in ([], ["--at", "12.5"], ["--at", "0"]):
+        want = _explain(capsys, str(trace), *extra).replace(str(trace), "TRACE")
+        got = _explain(capsys, str(shifted), *extra).replace(str(shifted), "TRACE")
+        assert _rounded(got) == _rounded(want)
+    assert "1184" not in _explain(capsys, str(shifted))
+    data = load_trace(shifted)
+    assert data.origin_s == pytest.approx(1184.03)
+    assert data.t[0] == pytest.approx(data.period_s)
+
+
+def _rounded(text: str) -> str:
+    """Numbers to 2 decimals: shifting by 1184.03 and back moves the last bits of a time."""
+    return re.sub(r"\d+\.\d+", lambda m: f"{float(m.group()):.2f}", text)
