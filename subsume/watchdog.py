@@ -11,6 +11,13 @@ handler raises :class:`BehaviourHang` right there, so the behaviour fails as if 
 raised and the others go on. Anything else that stalls the loop (the stepper, a hook) cannot
 be blamed on a behaviour: it is reported through ``on_stall`` and left alone.
 
+Signals reach only the main thread. A loop on another thread (a Dask worker runs episodes
+on one) gets the exception through ``PyThreadState_SetAsyncExc`` instead, which CPython
+delivers between two bytecodes of that thread, as it runs a signal handler. The watchdog
+thread sends it only after it saw that the loop's current task is the behaviour's, under a
+lock :meth:`Watchdog.stop` takes too, and takes it back if the loop moved on meanwhile; one
+still pending when the watchdog stops is cleared, so it never lands in code after the run.
+
 >>> dog = Watchdog(hang_after_s=1.0)
 >>> dog.beats += 1  # what the control loop does once per iteration
 """
@@ -77,6 +84,22 @@ def _supported() -> bool:
     return hasattr(signal, "pthread_kill") and hasattr(signal, "SIGUSR1")
 
 
+def _async_exc_supported() -> bool:
+    try:
+        import ctypes
+    except ImportError:  # pragma: no cover - an interpreter without ctypes
+        return False
+    return hasattr(getattr(ctypes, "pythonapi", None), "PyThreadState_SetAsyncExc")
+
+
+def _set_async_exc(ident: int, exc_type: type[BaseException] | None) -> None:
+    """Raise ``exc_type`` in thread ``ident`` at its next bytecode (None: clear a pending one)."""
+    import ctypes
+
+    exc = ctypes.py_object(exc_type) if exc_type is not None else ctypes.c_void_p(None)
+    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(ident), exc)
+
+
 def _idle(frame: FrameType | None) -> bool:
     """True when the interrupted code is the loop waiting on its selector: nothing is hung."""
     return frame is not None and frame.f_code.co_filename.endswith("selectors.py")
@@ -86,9 +109,10 @@ def _idle(frame: FrameType | None) -> bool:
 class Watchdog:
     """Fails a behaviour that holds the event loop for ``hang_after_s`` of wall time.
 
-    :meth:`start` on the main thread, with the loop the behaviours run on; :meth:`stop`
-    when the run ends (it restores the previous ``SIGUSR1`` handler). Elsewhere (another
-    thread, a platform without ``pthread_kill``) both are no-ops.
+    :meth:`start` on the thread of the loop the behaviours run on; :meth:`stop` when the
+    run ends, on that thread (on the main thread it restores the previous ``SIGUSR1``
+    handler). Where it cannot interrupt that thread (no ``pthread_kill`` on the main
+    thread, no ctypes off it) both are no-ops.
     """
 
     #: Wall-clock seconds without a heartbeat after which the loop counts as hung.
@@ -104,6 +128,11 @@ class Watchdog:
     _previous: Any = field(default=None, init=False, repr=False)
     _suspect: int = field(default=-1, init=False, repr=False)
     _stalled_s: float = field(default=0.0, init=False, repr=False)
+    #: Off the main thread: the loop's thread, and the exception type raised in it.
+    _async_ident: int | None = field(default=None, init=False, repr=False)
+    _async_hang: type[BehaviourHang] | None = field(default=None, init=False, repr=False)
+    _hang_args: tuple[str, float, float] = field(default=("", 0.0, 0.0), init=False, repr=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, init=False, repr=False)
 
     @property
     def armed(self) -> bool:
@@ -114,17 +143,23 @@ class Watchdog:
         """Arm the watchdog for ``loop``; returns False where it cannot run (and does nothing)."""
         if self.armed:
             raise RuntimeError("the watchdog is already running")
-        if not _supported() or threading.current_thread() is not threading.main_thread():
+        on_main = threading.current_thread() is threading.main_thread()
+        if not (_supported() if on_main else _async_exc_supported()):
             return False
         if not self.hang_after_s > 0:
             raise ValueError(f"hang_after_s must be > 0, not {self.hang_after_s}")
         self._loop = loop
         self._suspect = -1
         self._halt.clear()
-        self._previous = signal.signal(signal.SIGUSR1, self._interrupted)
+        if on_main:
+            self._async_ident = None
+            self._previous = signal.signal(signal.SIGUSR1, self._interrupted)
+        else:
+            self._async_ident = threading.get_ident()
+            self._async_hang = self._hang_type()
         self._thread = threading.Thread(
             target=self._watch,
-            args=(threading.main_thread().ident,),
+            args=(threading.get_ident(),),
             name="subsume-watchdog",
             daemon=True,
         )
@@ -138,6 +173,9 @@ class Watchdog:
             return
         self._suspect = -1
         self._halt.set()
+        if self._async_ident is not None:
+            self._stop_off_main(thread, self._async_ident)
+            return
         # Join before restoring: a SIGUSR1 the thread already sent is then delivered to our
         # handler, never to the default action (which would end the process).
         thread.join()
@@ -148,6 +186,22 @@ class Watchdog:
         self._previous = None
         self._loop = None
 
+    def _stop_off_main(self, thread: threading.Thread, ident: int) -> None:
+        hang = self._async_hang
+        assert hang is not None
+        try:
+            try:
+                # Once the lock is ours the watchdog thread sends nothing more.
+                with self._lock:
+                    self._loop = None
+                    # One sent that has not landed yet must not land in code after the run.
+                    _set_async_exc(ident, None)
+                thread.join()
+            except hang:  # landed here, as the run ended: the behaviour is gone already
+                pass
+        finally:
+            self._async_ident = None
+
     def __enter__(self) -> Watchdog:
         self.start(asyncio.get_running_loop())
         return self
@@ -155,7 +209,44 @@ class Watchdog:
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
-    def _watch(self, main_ident: int | None) -> None:
+    def _hang_type(self) -> type[BehaviourHang]:
+        """The :class:`BehaviourHang` raised off the main thread: an asynchronous exception is
+        raised by its class, so it takes what it says from this watchdog."""
+        dog = self
+
+        class _Hang(BehaviourHang):
+            def __init__(self) -> None:
+                super().__init__(*dog._hang_args)
+
+        _Hang.__name__ = _Hang.__qualname__ = "BehaviourHang"
+        return _Hang
+
+    def _raise_off_main(self, ident: int) -> None:
+        """From the watchdog thread: fail the behaviour that holds a loop off the main thread."""
+        with self._lock:
+            loop, hang, suspect = self._loop, self._async_hang, self._suspect
+            if loop is None or hang is None or self.beats != suspect:
+                return  # stopping, or the loop moved on
+            self._suspect = -1
+            task = asyncio.current_task(loop)
+            name = task.get_name() if task is not None else None
+            if name is None or not name.startswith(BEHAVIOUR_TASK_PREFIX):
+                if name is not None and self.on_stall is not None:
+                    with contextlib.suppress(RuntimeError):  # the loop is closed
+                        loop.call_soon_threadsafe(self.on_stall, name, self._stalled_s)
+                return
+            self._hang_args = (
+                name.removeprefix(BEHAVIOUR_TASK_PREFIX),
+                self.hang_after_s,
+                self._stalled_s,
+            )
+            _set_async_exc(ident, hang)
+            # Had the loop moved on between the look and the send (this thread lost the
+            # interpreter lock in between), take it back: it must not land in other code.
+            if self.beats != suspect or asyncio.current_task(loop) is not task:
+                _set_async_exc(ident, None)
+
+    def _watch(self, loop_ident: int | None) -> None:
         hang = self.hang_after_s
         poll = min(max(hang / 10.0, 0.005), 0.1)
         seen = self.beats
@@ -166,14 +257,17 @@ class Watchdog:
             if beats != seen:
                 seen, since = beats, now
                 continue
-            if now - since >= hang and main_ident is not None:
+            if now - since >= hang and loop_ident is not None:
                 self._stalled_s = now - since
                 self._suspect = beats
                 # Re-armed: if the loop is still stuck (the behaviour swallowed the
                 # exception, or it is not a behaviour), say so again after another period.
                 since = now
+                if self._async_ident is not None:
+                    self._raise_off_main(loop_ident)
+                    continue
                 with contextlib.suppress(OSError):  # the process is exiting
-                    signal.pthread_kill(main_ident, signal.SIGUSR1)
+                    signal.pthread_kill(loop_ident, signal.SIGUSR1)
 
     def _interrupted(self, signum: int, frame: FrameType | None) -> None:
         loop = self._loop

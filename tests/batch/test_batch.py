@@ -113,7 +113,19 @@ class SlowWalk(RandomWalk):
                 pass
 
 
+class HangingWalk(RandomWalk):
+    """random_walk that holds the CPU (no await) from 1 s on, for at most 30 s."""
+
+    async def run(self) -> None:
+        await asyncio.sleep(1.0)
+        deadline = time.perf_counter() + 30.0
+        while time.perf_counter() < deadline:
+            pass
+        await super().run()
+
+
 SLOW = ["--set", f"behaviours.random_walk.type={__name__}:SlowWalk"]
+HANGING = [f"behaviours.random_walk.type={__name__}:HangingWalk"]
 TIMED_OUT = "timed out: still running after 1 s of wall time (--episode-timeout)"
 
 
@@ -303,6 +315,17 @@ def test_an_episode_past_its_wall_clock_limit_is_stopped_and_failed_on_dask(
     plan = build_plan(ROBOT4, episodes=2, duration_s=1000.0, sets=SLOW[1::2], episode_timeout_s=1.0)
     outcome = run_batch(plan, dask_cluster)
     assert [r.error for r in outcome.results] == [TIMED_OUT, TIMED_OUT]
+
+
+@pytest.mark.timeout(120)
+def test_a_behaviour_that_hangs_on_a_dask_worker_thread_is_failed_by_the_watchdog(
+    dask_cluster: DaskExecutor,
+) -> None:
+    plan = build_plan(ROBOT4, episodes=1, duration_s=5.0, sets=HANGING)
+    [result] = run_batch(plan, dask_cluster).results
+    assert result.error is None
+    assert result.behaviour_failures == {"random_walk": "BehaviourHang: hung: no await for 1 s"}
+    assert result.wall_time_s < 25.0  # the hang alone would hold it 30 s
 
 
 def test_the_episode_timeout_must_be_positive(capsys: pytest.CaptureFixture[str]) -> None:

@@ -434,19 +434,61 @@ def _in_a_thread(work: Callable[[], object]) -> object:
     return outcome[0]
 
 
-def test_off_the_main_thread_the_watchdog_stays_out_of_the_way() -> None:
+def test_off_the_main_thread_the_watchdog_leaves_sigusr1_alone() -> None:
     def work() -> object:
         loop = VirtualTimeLoop()
         try:
-            started = Watchdog().start(loop)
+            dog = Watchdog()
+            started = dog.start(loop)
+            dog.stop()
         finally:
             loop.close()
         runtime = Runtime(stack(), FakeBackend())
         return started, run_virtual(runtime.run(1.0)).iterations
 
     before = signal.getsignal(signal.SIGUSR1)
-    assert _in_a_thread(work) == (False, 20)
+    assert _in_a_thread(work) == (True, 20)
     assert signal.getsignal(signal.SIGUSR1) is before
+
+
+@pytest.mark.timeout(60)
+def test_a_behaviour_that_hangs_off_the_main_thread_is_failed_too() -> None:
+    # As in a Dask worker, which runs each episode on a thread of its own.
+    cfg = stack(layer("bad", "t_fault_hangs", 20, at_s=1.0))
+
+    def work() -> object:
+        runtime = Runtime(cfg, FakeBackend())
+        return run_virtual(runtime.run(3.0)), runtime
+
+    result, runtime = _in_a_thread(work)  # type: ignore[misc]
+    assert result.failures == {"bad": "BehaviourHang: hung: no await for 1 s"}
+    assert result.iterations == 60
+    [interrupted] = behaviour(runtime, "bad").interrupted_after_s  # type: ignore[attr-defined]
+    assert interrupted >= 1.0 and interrupted < HANG_BOUND_S
+
+
+def test_off_the_main_thread_a_thread_held_outside_any_behaviour_is_not_interrupted() -> None:
+    # The watchdog fires at a loop held outside any behaviour's task: nothing is sent, and
+    # nothing lands in the code that runs after stop().
+    stalls: list[object] = []
+
+    def work() -> object:
+        loop = VirtualTimeLoop()
+        try:
+            dog = Watchdog(hang_after_s=0.05, on_stall=lambda *a: stalls.append(a))
+            assert dog.start(loop)
+            deadline = time.perf_counter() + 0.3
+            while time.perf_counter() < deadline:  # held, but not by a behaviour
+                pass
+            dog.stop()
+            after = 0
+            for _ in range(100_000):  # bytecodes after stop: a stray exception would land
+                after += 1
+            return after
+        finally:
+            loop.close()
+
+    assert _in_a_thread(work) == 100_000
 
 
 # Base exceptions ----------------------------------------------------------------------------
