@@ -140,16 +140,21 @@ def cmd_animate(args: argparse.Namespace) -> int:
 
 
 def cmd_explain(args: argparse.Namespace) -> int:
-    from subsume.observe.explain import explain_at, format_explanation, format_summary, summarize
-    from subsume.observe.trace_data import load_trace
+    from subsume.observe.explain import (
+        explain_trace_at,
+        format_explanation,
+        format_summary,
+        summarize,
+    )
+    from subsume.observe.trace_data import load_stats
 
-    data = load_trace(args.trace)
+    # Each in one pass, in memory that does not grow with the run's length.
     if args.at is not None:
-        explanation = explain_at(data, args.at)
+        explanation = explain_trace_at(args.trace, args.at)
         text = format_explanation(explanation)
         payload = explanation.to_json()
     else:
-        summary = summarize(data)
+        summary = summarize(load_stats(args.trace))
         text = format_summary(summary)
         payload = summary.to_json()
     print(json.dumps(payload, sort_keys=True) if args.json else printable(text))

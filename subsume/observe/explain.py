@@ -19,7 +19,9 @@ import dataclasses
 import itertools
 import math
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,6 +36,7 @@ from subsume.observe.trace_data import (
     Command,
     TraceData,
     TraceEvent,
+    TraceStats,
 )
 
 __all__ = [
@@ -45,6 +48,7 @@ __all__ = [
     "Share",
     "Summary",
     "explain_at",
+    "explain_trace_at",
     "find_chatter",
     "format_explanation",
     "format_summary",
@@ -238,11 +242,40 @@ def explain_at(data: TraceData, at_s: float) -> Explanation:
     Raises :class:`~subsume.errors.UsageError` for a time outside the run and
     :class:`~subsume.errors.TraceError` for a trace with no control iterations.
     """
-    if not data.n:
-        raise TraceError(f"{data.path}: the trace has no control iterations, nothing to explain")
-    if not (math.isfinite(at_s) and 0 <= at_s < data.t_end + 1e-9):
-        raise UsageError(f"--at {at_s:g} s is outside the run (0 to {data.duration_s:g} s)")
+    _check_at(data.path, data.n, data.t_end, data.duration_s, at_s)
     i = data.index_at(at_s)
+    return _explain(data, i, at_s, index=i, iterations=data.n, streak=lambda: data.streak(i))
+
+
+def explain_trace_at(path: str | Path, at_s: float) -> Explanation:
+    """:func:`explain_at` of the trace at ``path``, read in one pass that keeps only the
+    iteration in effect at ``at_s``, the one before it, and the events."""
+    from subsume.observe.trace_data import load_window
+
+    w = load_window(path, at_s)
+    _check_at(w.data.path, w.iterations, w.t_end, w.duration_s, at_s)
+    return _explain(
+        w.data, w.data.n - 1, at_s, index=w.index, iterations=w.iterations, streak=lambda: w.streak
+    )
+
+
+def _check_at(path: Path, n: int, t_end: float, duration_s: float, at_s: float) -> None:
+    if not n:
+        raise TraceError(f"{path}: the trace has no control iterations, nothing to explain")
+    if not (math.isfinite(at_s) and 0 <= at_s < t_end + 1e-9):
+        raise UsageError(f"--at {at_s:g} s is outside the run (0 to {duration_s:g} s)")
+
+
+def _explain(
+    data: TraceData,
+    i: int,
+    at_s: float,
+    *,
+    index: int,
+    iterations: int,
+    streak: Callable[[], int],
+) -> Explanation:
+    """The explanation of row ``i`` of ``data``: iteration ``index`` of ``iterations``."""
     t = float(data.t[i])
     note = ""
     if at_s < t - 1e-9:
@@ -296,10 +329,10 @@ def explain_at(data: TraceData, at_s: float) -> Explanation:
     rules = data.duty
     if winner is not None and winner in rules:
         n = rules[winner]
-        streak = data.streak(i)
+        won = streak()
         gated = bool(data.gated[i])
-        to_next = n - streak % n if streak % n else n
-        duty = Duty(winner, n, streak, gated, int(data.k[i]) + (0 if gated else to_next))
+        to_next = n - won % n if won % n else n
+        duty = Duty(winner, n, won, gated, int(data.k[i]) + (0 if gated else to_next))
 
     before = [e for e in data.events if e.t <= t + 1e-9]
     after = [e for e in data.events if e.t > t + 1e-9]
@@ -310,10 +343,10 @@ def explain_at(data: TraceData, at_s: float) -> Explanation:
     lit = int(data.lit_lamp[i])
     return Explanation(
         at_s=at_s,
-        index=i,
+        index=index,
         k=int(data.k[i]),
         t=t,
-        iterations=data.n,
+        iterations=iterations,
         winner=winner,
         move=data.moves[i],
         motor=(float(data.motor[i, 0]), float(data.motor[i, 1])),
@@ -523,7 +556,7 @@ class Chatter:
     pair: tuple[str, str]
 
 
-def find_chatter(data: TraceData, window_s: float = 1.0) -> Chatter | None:
+def find_chatter(data: TraceData | TraceStats, window_s: float = 1.0) -> Chatter | None:
     """The ``window_s`` of the run with the most winner switches, or None without any."""
     stretches = data.stretches()
     switches = [
@@ -560,8 +593,12 @@ def chatter_note(chatter: Chatter | None) -> str | None:
     )
 
 
-def summarize(data: TraceData, *, first_events: int = FIRST_EVENTS) -> Summary:
-    """Control share, hand-overs, longest stretches and events of the whole trace."""
+def summarize(data: TraceData | TraceStats, *, first_events: int = FIRST_EVENTS) -> Summary:
+    """Control share, hand-overs, longest stretches and events of the whole trace.
+
+    A :class:`~subsume.observe.trace_data.TraceStats` (``load_stats``) gives the same
+    summary as the loaded trace, in memory that does not grow with the run's length.
+    """
     wins = data.wins()
     total = max(data.n, 1)
     stretches = data.stretches()
@@ -602,7 +639,7 @@ def summarize(data: TraceData, *, first_events: int = FIRST_EVENTS) -> Summary:
         shares=shares,
         handovers=data.handovers(),
         handover_pairs=[(a, b, c) for (a, b), c in pairs.most_common(5)],
-        gated=int(data.gated.sum()),
+        gated=data.gated_count(),
         event_counts=data.event_counts(),
         first_events=[_event_json(e) or {} for e in data.events[:first_events]],
         failures={

@@ -231,6 +231,10 @@ class TraceData:
     def __len__(self) -> int:
         return self.n
 
+    def gated_count(self) -> int:
+        """Iterations in which a duty rule switched the motors off."""
+        return int(self.gated.sum())
+
     @property
     def t_start(self) -> float:
         """Time of the first iteration (0.0 when there is none)."""
@@ -632,9 +636,10 @@ def load_trace(path: str | Path) -> TraceData:
         ) from None
 
 
-def _build(
-    p: Path, header: dict[str, Any], records: Iterator[tuple[int, int, dict[str, Any]]]
-) -> TraceData:
+def _header_parts(
+    p: Path, header: dict[str, Any]
+) -> tuple[tuple[BehaviourInfo, ...], dict[str, Any], Arena | None]:
+    """The stack, the backend's header and the arena, or a one-line error at line 1."""
     try:
         listed = header.get("behaviours", [])
         if isinstance(listed, list) and len(listed) > MAX_TRACE_BEHAVIOURS:
@@ -647,6 +652,24 @@ def _build(
         arena = Arena.from_json(backend["arena"]) if backend.get("arena") else None
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise TraceError(f"{p}:1: malformed trace header ({type(exc).__name__}: {exc})") from None
+    return behaviours, backend, arena
+
+
+def _too_many(p: Path, names: Sequence[str]) -> None:
+    if len(names) > MAX_TRACE_BEHAVIOURS:
+        raise TraceError(
+            f"{p}: the records name {len(names):,} behaviours, more than the"
+            f" {MAX_TRACE_BEHAVIOURS:,} a view can show"
+        )
+
+
+def _build(
+    p: Path,
+    header: dict[str, Any],
+    records: Iterator[tuple[int, int, dict[str, Any]]],
+    origin: float | None = None,
+) -> TraceData:
+    behaviours, backend, arena = _header_parts(p, header)
     config = header.get("config") or {}
     sensor_cfg = config.get("sensors") or {}
     columns = _Columns(names=[b.name for b in behaviours], sensor_names=list(sensor_cfg))
@@ -665,11 +688,7 @@ def _build(
         elif kind == "end":
             end = rec
     names = columns.names
-    if len(names) > MAX_TRACE_BEHAVIOURS:
-        raise TraceError(
-            f"{p}: the records name {len(names):,} behaviours, more than the"
-            f" {MAX_TRACE_BEHAVIOURS:,} a view can show"
-        )
+    _too_many(p, names)
     for j in range(len(behaviours), len(names)):
         behaviours = (*behaviours, BehaviourInfo(names[j], -(j + 1), ""))
     position = columns.position
@@ -683,7 +702,8 @@ def _build(
     k = np.frombuffer(columns.k, dtype=np.int64)
     if not period_s:
         period_s = float(t[1] - t[0]) if n > 1 else 0.05
-    origin = float(t[0] - k[0] * period_s) if n else 0.0
+    if origin is None:
+        origin = float(t[0] - k[0] * period_s) if n else 0.0
     if origin != 0.0:
         t -= origin
     winners = columns.winners
@@ -753,3 +773,257 @@ def _build(
         records=IterationRecords(p, columns.offsets),
         origin_s=origin,
     )
+
+
+@dataclass
+class TraceStats:
+    """What the summary of a run needs (``subsume explain`` without ``--at``), read from a
+    trace in one pass: the memory grows with its hand-overs and events, not its length.
+
+    It answers what :func:`subsume.observe.explain.summarize` asks of a :class:`TraceData`
+    (``wins``, ``stretches``, ``events``, ...), with the same values. The events' ``index``
+    is the number of iterations before them in the file.
+    """
+
+    path: Path
+    header: dict[str, Any]
+    end: dict[str, Any] | None
+    behaviours: tuple[BehaviourInfo, ...]
+    period_s: float
+    backend_type: str
+    arena: Arena | None
+    #: Number of control iterations, and the time of the last one (from the start).
+    n: int
+    t_last: float
+    events: tuple[TraceEvent, ...]
+    origin_s: float
+    gated_total: int
+    #: Iterations won, by index in :attr:`names` (-1: nobody).
+    won: dict[int, int]
+    runs: list[Stretch] = field(repr=False)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(b.name for b in self.behaviours)
+
+    @property
+    def duration_s(self) -> float:
+        """As :attr:`TraceData.duration_s`."""
+        if self.end is not None and isinstance(self.end.get("sim_time_s"), int | float):
+            return float(self.end["sim_time_s"])
+        return self.t_last if self.n else 0.0
+
+    def gated_count(self) -> int:
+        return self.gated_total
+
+    def stretches(self) -> list[Stretch]:
+        return list(self.runs)
+
+    def handovers(self) -> int:
+        return max(len(self.runs) - 1, 0)
+
+    def wins(self) -> dict[str, int]:
+        out = {name: self.won.get(j, 0) for j, name in enumerate(self.names)}
+        out[NONE] = self.won.get(-1, 0)
+        return out
+
+    def events_of(self, *kinds: str) -> list[TraceEvent]:
+        if not kinds:
+            return list(self.events)
+        return [e for e in self.events if e.kind in kinds]
+
+    def event_counts(self) -> dict[str, int]:
+        return dict(Counter(e.kind for e in self.events).most_common())
+
+
+def load_stats(path: str | Path) -> TraceStats:
+    """Read a trace's :class:`TraceStats`, with :func:`load_trace`'s one-line errors."""
+    p = Path(path)
+    records = iter_trace(p)
+    header = next(records)[2]
+    try:
+        return _stats(p, header, records)
+    except TraceError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        raise TraceError(
+            f"{p}: not a trace this version can read ({type(exc).__name__}: {exc})"
+        ) from None
+
+
+def _stats(
+    p: Path, header: dict[str, Any], records: Iterator[tuple[int, int, dict[str, Any]]]
+) -> TraceStats:
+    behaviours, backend, arena = _header_parts(p, header)
+    names = [b.name for b in behaviours]
+    position = {name: j for j, name in enumerate(names)}
+    period_s = float(header.get("control_period_s") or 0.0)
+    raw_events: list[tuple[dict[str, Any], int]] = []
+    end: dict[str, Any] | None = None
+    n = gated = 0
+    won: Counter[int] = Counter()
+    # Stretches as (winner index, winner, first iteration, its time, the last one's time).
+    runs: list[tuple[int, str | None, int, float, float]] = []
+    first: tuple[float, int] | None = None
+    second_t: float | None = None
+    for line, _, rec in records:
+        kind = rec["type"]
+        if kind == "end":
+            end = rec
+            continue
+        if kind not in ("it", "event"):
+            continue
+        problem = record_problem(rec)
+        if problem is not None:
+            raise TraceError(f"{p}:{line}: {problem}")
+        if kind == "event":
+            raw_events.append((rec, n))
+            continue
+        for name in rec.get("proposals") or {}:
+            if name not in position:
+                position[name] = len(names)
+                names.append(name)
+        t = float(rec["t"])
+        k = int(rec["k"])
+        if first is None:
+            first = (t, k)
+        elif second_t is None:
+            second_t = t
+        winner = rec["winner"]
+        j = -1 if winner is None else position.get(winner, -1)
+        won[j] += 1
+        gated += bool(rec.get("gated", False))
+        if runs and runs[-1][0] == j:
+            runs[-1] = (*runs[-1][:4], t)
+        else:
+            runs.append((j, winner, n, t, t))
+        n += 1
+    _too_many(p, names)
+    for j in range(len(behaviours), len(names)):
+        behaviours = (*behaviours, BehaviourInfo(names[j], -(j + 1), ""))
+    if not period_s:
+        period_s = second_t - first[0] if first is not None and second_t is not None else 0.05
+    # As load_trace computes them: seconds from the start of the run.
+    origin = first[0] - first[1] * period_s if first is not None else 0.0
+    stretches = [
+        Stretch(w, a, b[2] if b is not None else n, t0 - origin, t1 - origin + period_s)
+        for (_, w, a, t0, t1), b in zip(runs, [*runs[1:], None], strict=True)
+    ]
+    events = tuple(
+        TraceEvent(
+            t=float(e["t"]) - origin,
+            kind=str(e["kind"]),
+            data={key: v for key, v in e.items() if key not in ("type", "t", "kind")},
+            index=before,
+        )
+        for e, before in raw_events
+    )
+    return TraceStats(
+        path=p,
+        header=header,
+        end=end,
+        behaviours=behaviours,
+        period_s=period_s,
+        backend_type=str(backend.get("type", "unknown")),
+        arena=arena,
+        n=n,
+        t_last=runs[-1][4] - origin if runs else 0.0,
+        events=events,
+        origin_s=origin,
+        gated_total=gated,
+        won=dict(won),
+        runs=stretches,
+    )
+
+
+@dataclass(frozen=True)
+class TraceWindow:
+    """The iteration in effect at one instant and the one before it, as a two-row
+    :class:`TraceData` with every event, and what ``explain --at`` needs of the rest."""
+
+    data: TraceData
+    #: The iteration's index in the whole trace, and the number of iterations there.
+    index: int
+    iterations: int
+    #: Iterations in a row its winner has won, this one included (:meth:`TraceData.streak`).
+    streak: int
+    t_end: float
+    duration_s: float
+
+
+def load_window(path: str | Path, at_s: float) -> TraceWindow:
+    """The :class:`TraceWindow` at ``at_s`` (seconds from the start), in one pass that keeps
+    the two iterations and the events: memory that does not grow with the run's length."""
+    p = Path(path)
+    records = iter_trace(p)
+    header = next(records)[2]
+    try:
+        return _window(p, header, records, at_s)
+    except TraceError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        raise TraceError(
+            f"{p}: not a trace this version can read ({type(exc).__name__}: {exc})"
+        ) from None
+
+
+def _window(
+    p: Path,
+    header: dict[str, Any],
+    records: Iterator[tuple[int, int, dict[str, Any]]],
+    at_s: float,
+) -> TraceWindow:
+    period_s = float(header.get("control_period_s") or 0.0)
+    if not period_s:  # never written so: as load_trace, from the first two iterations
+        its = (r for _, _, r in iter_trace(p) if r.get("type") == "it")
+        first, second = next(its, None), next(its, None)
+        period_s = 0.05
+        if first is not None and second is not None:
+            period_s = float(second["t"]) - float(first["t"])
+        header = {**header, "control_period_s": period_s}
+    behaviours, _, _ = _header_parts(p, header)
+    position = {b.name: j for j, b in enumerate(behaviours)}
+    kept: list[tuple[int, int, dict[str, Any]]] = []
+    events: list[tuple[int, int, dict[str, Any]]] = []
+    end: tuple[int, int, dict[str, Any]] | None = None
+    origin: float | None = None
+    n = index = streak = 0
+    last_j: int | None = None
+    t_last = 0.0
+    limit = at_s + 1e-9
+    for line, offset, rec in records:
+        kind = rec["type"]
+        if kind == "end":
+            end = (line, offset, rec)
+            continue
+        if kind not in ("it", "event"):
+            continue
+        problem = record_problem(rec)
+        if problem is not None:
+            raise TraceError(f"{p}:{line}: {problem}")
+        if kind == "event":
+            events.append((line, offset, rec))
+            continue
+        t = float(rec["t"])
+        if origin is None:
+            origin = t - int(rec["k"]) * period_s
+        t_last = t - origin if origin != 0.0 else t
+        winner = rec["winner"]
+        for name in rec.get("proposals") or {}:
+            position.setdefault(name, len(position))
+        j = -1 if winner is None else position.get(winner, -1)
+        if n == 0 or t_last <= limit:
+            streak = streak + 1 if j == last_j else 1
+            kept = [*kept[-1:], (line, offset, rec)]
+            index = n
+        last_j = j
+        n += 1
+    rows = sorted([*kept, *events, *([end] if end is not None else [])])
+    data = _build(p, header, iter(rows), origin=origin if origin is not None else 0.0)
+    end_rec = end[2] if end is not None else None
+    duration = (
+        float(end_rec["sim_time_s"])
+        if end_rec is not None and isinstance(end_rec.get("sim_time_s"), int | float)
+        else (t_last if n else 0.0)
+    )
+    return TraceWindow(data, index, n, streak, t_last + period_s if n else 0.0, duration)

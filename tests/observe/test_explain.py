@@ -258,3 +258,37 @@ def test_a_trace_on_the_monotonic_clock_is_explained_in_seconds_from_the_start(
 def _rounded(text: str) -> str:
     """Numbers to 2 decimals: shifting by 1184.03 and back moves the last bits of a time."""
     return re.sub(r"\d+\.\d+", lambda m: f"{float(m.group()):.2f}", text)
+
+
+def test_the_summary_read_in_one_pass_is_the_summary_of_the_loaded_trace(
+    trace: Path, tmp_path: Path
+) -> None:
+    from subsume.observe.trace_data import load_stats
+
+    text = trace.read_text()
+    cut = tmp_path / "cut.jsonl"  # no end record: the duration comes from the last iteration
+    cut.write_text("".join(text.splitlines(keepends=True)[:-1]))
+    other = make_trace(
+        tmp_path, "other", "--seed", "1", "--duration", "20", "--set", "motor.duty=[]"
+    )
+    for path in (trace, cut, other):
+        assert summarize(load_stats(path)) == summarize(load_trace(path))
+    stats = load_stats(trace)
+    assert stats.handovers() > 5 and stats.gated_count() > 0
+
+
+def test_explain_at_read_in_one_pass_is_explain_at_of_the_loaded_trace(
+    trace: Path, tmp_path: Path
+) -> None:
+    from subsume.observe.explain import explain_trace_at
+
+    lines = trace.read_text().splitlines(keepends=True)
+    cut = tmp_path / "cut.jsonl"  # no end record
+    cut.write_text("".join(lines[:-1]))
+    data = load_trace(trace)
+    instants = [0.0, 0.01, 29.99, *(float(t) + d for t in data.t[::97] for d in (0.0, 0.02))]
+    instants += [float(data.t[i]) for i in range(data.n) if data.gated[i]][:3]
+    for path in (trace, cut):
+        loaded = load_trace(path)
+        for at in instants:
+            assert explain_trace_at(path, at) == explain_at(loaded, at), at
