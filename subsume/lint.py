@@ -77,9 +77,9 @@ def lint_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
 def lint_trace(config: RobotConfig, doc: Document, trace: str | Path) -> list[str]:
     """Warnings that need a run of ``config``: chatter in the trace at ``trace``."""
     from subsume.observe.explain import find_chatter  # numpy: only when a trace is linted
-    from subsume.observe.trace_data import load_trace
+    from subsume.observe.trace_data import load_stats
 
-    chatter = find_chatter(load_trace(trace))
+    chatter = find_chatter(load_stats(trace))  # one pass: only the stretches are kept
     if chatter is None:
         return []
     problems = chatter_problems(config, chatter.switches, chatter.pair, chatter.at_s)
