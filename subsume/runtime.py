@@ -37,7 +37,12 @@ from subsume.trace import (
     config_digest,
 )
 from subsume.vtime import CANCEL_GRACE_S, VirtualTimeLoop, abandon, wait_bounded
-from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, Watchdog, default_hang_after_s
+from subsume.watchdog import (
+    BEHAVIOUR_TASK_PREFIX,
+    BehaviourHang,
+    Watchdog,
+    default_hang_after_s,
+)
 from subsume.wiring import WiredArbiter
 
 __all__ = ["MAX_DURATION_S", "RunResult", "Runtime", "make_bus"]
@@ -255,7 +260,9 @@ class Runtime:
                 virtual=backend.virtual_time,
             )
         #: Fails a behaviour that holds the loop without awaiting (see subsume.watchdog).
-        self.watchdog = Watchdog(hang_after_s, on_stall=self._stalled)
+        self.watchdog = Watchdog(hang_after_s, on_stall=self._stalled, on_busy=self._busy)
+        #: Behaviour tasks the watchdog found keeping virtual time still, cancelled to fail.
+        self._busy_hangs: dict[asyncio.Task[Any], BehaviourHang] = {}
 
     def request_stop(self, reason: str = "stopped") -> None:
         """End the run at the next opportunity (e.g. on SIGINT); motors stop as usual."""
@@ -469,6 +476,13 @@ class Runtime:
         if cancel is not None:
             cancel()
 
+    def _busy(self, task: asyncio.Task[Any], hang: BehaviourHang) -> None:
+        # The behaviour awaits, so it can be stopped at its await: cancel it there, and
+        # _supervise fails it with ``hang`` (a cancellation of the run still ends it).
+        if task not in self._busy_hangs:
+            self._busy_hangs[task] = hang
+            task.cancel()
+
     def _stalled(self, task: str | None, stalled_s: float) -> None:
         log.warning(
             "watchdog: the event loop was held for %.2f s by %s, not by a behaviour",
@@ -636,6 +650,12 @@ class Runtime:
             self._behaviour_event("done", {"behaviour": b.name})
         except asyncio.CancelledError as exc:
             task = asyncio.current_task()
+            hang = None if task is None else self._busy_hangs.pop(task, None)
+            if task is not None and hang is not None and task.uncancel() == 0:
+                # Cancelled by the watchdog at its await: fail it there, as if it raised.
+                report = describe_failure(hang.with_traceback(exc.__traceback__), type(b))
+                self._failed(b, _describe(hang), report)
+                return
             if task is None or task.cancelling():
                 raise  # the runtime is ending the run
             self._failed(b, f"{_describe(exc)} (raised by the behaviour, not a stop)")

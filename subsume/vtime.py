@@ -151,6 +151,7 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         self._pace = pace
         self._wall0 = time.monotonic()
         self._polled = -math.inf
+        self._turns = 0
         self._last: list[tuple[float, int, Callable[[], None]]] = []
         self._last_seq = 0
         #: Every timer handed out, by deadline: the loop's own queue is private, and the
@@ -177,6 +178,15 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     def time(self) -> float:
         return self._now
+
+    @property
+    def turns(self) -> int:
+        """How often the loop went round, counted at most once per millisecond of wall time.
+
+        The watchdog reads it from its thread: a loop that turns while neither the clock nor
+        the control loop moves has tasks that await only what is ready at once.
+        """
+        return self._turns
 
     def call_at(
         self,
@@ -228,6 +238,7 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         wall = time.monotonic()
         if wall - self._polled >= _POLL_EVERY_S:
             self._polled = wall
+            self._turns += 1
             events = self._clock_selector.poll(0)
             if events:
                 return events

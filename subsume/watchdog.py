@@ -11,6 +11,13 @@ handler raises :class:`BehaviourHang` right there, so the behaviour fails as if 
 raised and the others go on. Anything else that stalls the loop (the stepper, a hook) cannot
 be blamed on a behaviour: it is reported through ``on_stall`` and left alone.
 
+On a :class:`~subsume.vtime.VirtualTimeLoop` a behaviour can also stop the run while it
+awaits: ``while True: propose(...); await asyncio.sleep(0)`` is always ready, so the loop
+never falls quiet and virtual time never reaches the next control iteration. The watchdog
+tells the two apart by the loop's :attr:`~subsume.vtime.VirtualTimeLoop.turns` (it went
+round in the second half of the stall: the behaviour awaits) and says which happened. On
+the wall clock the same loop is only wasteful: time passes and the run goes on.
+
 >>> dog = Watchdog(hang_after_s=1.0)
 >>> dog.beats += 1  # what the control loop does once per iteration
 """
@@ -19,6 +26,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import inspect
 import signal
 import threading
 import time
@@ -28,6 +36,7 @@ from types import FrameType
 from typing import Any
 
 from subsume.errors import SubsumeError
+from subsume.vtime import VirtualTimeLoop
 
 __all__ = [
     "BEHAVIOUR_TASK_PREFIX",
@@ -49,6 +58,7 @@ VIRTUAL_TIME_HANG_AFTER_S = 1.0
 REAL_TIME_HANG_PERIODS = 10.0
 
 StallHandler = Callable[[str | None, float], None]
+BusyHandler = Callable[["asyncio.Task[Any]", "BehaviourHang"], None]
 
 
 class BehaviourHang(SubsumeError):
@@ -58,12 +68,25 @@ class BehaviourHang(SubsumeError):
     with a hang does not depend on how busy the machine was.
     """
 
-    def __init__(self, behaviour: str, hang_after_s: float, stalled_s: float) -> None:
+    def __init__(
+        self, behaviour: str, hang_after_s: float, stalled_s: float, *, busy: bool = False
+    ) -> None:
         self.behaviour = behaviour
         self.hang_after_s = hang_after_s
         #: How long the loop had been held when the watchdog fired, wall-clock seconds.
         self.stalled_s = stalled_s
-        super().__init__(f"hung: no await for {hang_after_s:g} s")
+        #: True: the behaviour awaited, but only what was ready at once, so virtual time
+        #: stood still (False: it never awaited at all).
+        self.busy = busy
+        if busy:
+            message = (
+                f"never let virtual time advance for {hang_after_s:g} s: each await was"
+                " ready at once (asyncio.sleep(0) in a loop?); await a reading or"
+                " asyncio.sleep(period) instead"
+            )
+        else:
+            message = f"hung: no await for {hang_after_s:g} s"
+        super().__init__(message)
 
 
 def default_hang_after_s(rate_hz: float, late_after_periods: float, *, virtual: bool) -> float:
@@ -75,6 +98,25 @@ def default_hang_after_s(rate_hz: float, late_after_periods: float, *, virtual: 
 
 def _supported() -> bool:
     return hasattr(signal, "pthread_kill") and hasattr(signal, "SIGUSR1")
+
+
+def _ready_at_once(task: asyncio.Task[Any]) -> bool:
+    """True when ``task`` is suspended at a bare ``yield`` (``asyncio.sleep(0)`` ends in
+    one): asyncio then runs it again at once, without waiting for anything.
+
+    A task waiting for a future ends its chain of awaits in the future's iterator instead.
+    """
+    if task.done():
+        return False
+    obj: Any = task.get_coro()
+    for _ in range(1000):  # a chain of awaits is never this deep; a cycle would be
+        inner = getattr(obj, "cr_await", None)
+        if inner is None:
+            inner = getattr(obj, "gi_yieldfrom", None)
+        if inner is None:
+            break
+        obj = inner
+    return inspect.isgenerator(obj) and inspect.getgeneratorstate(obj) == inspect.GEN_SUSPENDED
 
 
 def _idle(frame: FrameType | None) -> bool:
@@ -96,6 +138,10 @@ class Watchdog:
     #: Called on the loop, soon after a stall that was not inside a behaviour, with the
     #: name of the task that held the loop (None: a plain callback) and the stall in seconds.
     on_stall: StallHandler | None = None
+    #: Called on the loop with a behaviour's task that keeps virtual time from advancing
+    #: (see the module docstring) and the error to fail it with; None: the task is
+    #: cancelled with that error as the message.
+    on_busy: BusyHandler | None = None
     #: The heartbeat: the control loop adds 1 per iteration.
     beats: int = field(default=0, init=False)
     _loop: asyncio.AbstractEventLoop | None = field(default=None, init=False, repr=False)
@@ -158,22 +204,62 @@ class Watchdog:
     def _watch(self, main_ident: int | None) -> None:
         hang = self.hang_after_s
         poll = min(max(hang / 10.0, 0.005), 0.1)
+        loop = self._loop
+        virtual = loop if isinstance(loop, VirtualTimeLoop) else None
         seen = self.beats
-        since = time.monotonic()
+        since = fire_at = time.monotonic()
+        fire_at += hang
+        #: The loop's turns when the stall was half over (None: not yet, or not counted).
+        halfway: int | None = None
+        sample_at = since + hang / 2
         while not self._halt.wait(poll):
             beats = self.beats
             now = time.monotonic()
             if beats != seen:
-                seen, since = beats, now
+                seen, since, fire_at, halfway = beats, now, now + hang, None
+                sample_at = now + hang / 2
                 continue
-            if now - since >= hang and main_ident is not None:
-                self._stalled_s = now - since
-                self._suspect = beats
+            if virtual is not None and halfway is None and now >= sample_at:
+                halfway = virtual.turns
+            if now >= fire_at and main_ident is not None:
                 # Re-armed: if the loop is still stuck (the behaviour swallowed the
                 # exception, or it is not a behaviour), say so again after another period.
-                since = now
+                fire_at, sample_at = now + hang, now + hang / 2
+                turned = halfway is not None and virtual is not None and virtual.turns != halfway
+                halfway = None
+                if turned and virtual is not None:
+                    # The loop turns, so a signal would land in its selector, not in the
+                    # task that keeps it busy: look for that task from the loop itself.
+                    with contextlib.suppress(RuntimeError):  # the loop is closed
+                        virtual.call_soon_threadsafe(self._blame_busy, beats, now - since)
+                    continue
+                self._stalled_s = now - since
+                self._suspect = beats
                 with contextlib.suppress(OSError):  # the process is exiting
                     signal.pthread_kill(main_ident, signal.SIGUSR1)
+
+    def _blame_busy(self, beats: int, stalled_s: float) -> None:
+        """On the loop: fail each behaviour task that keeps virtual time from moving."""
+        loop = self._loop
+        if loop is None or beats != self.beats:
+            return  # the control loop moved on meanwhile
+        busy = sorted(
+            (
+                t
+                for t in asyncio.all_tasks(loop)
+                if t.get_name().startswith(BEHAVIOUR_TASK_PREFIX) and _ready_at_once(t)
+            ),
+            key=asyncio.Task.get_name,
+        )
+        for task in busy:
+            name = task.get_name().removeprefix(BEHAVIOUR_TASK_PREFIX)
+            hang = BehaviourHang(name, self.hang_after_s, stalled_s, busy=True)
+            if self.on_busy is None:
+                task.cancel(str(hang))
+            else:
+                self.on_busy(task, hang)
+        if not busy and self.on_stall is not None:
+            self.on_stall(None, stalled_s)
 
     def _interrupted(self, signum: int, frame: FrameType | None) -> None:
         loop = self._loop
@@ -184,7 +270,9 @@ class Watchdog:
         name = task.get_name() if task is not None else None
         if name is not None and name.startswith(BEHAVIOUR_TASK_PREFIX):
             raise BehaviourHang(
-                name.removeprefix(BEHAVIOUR_TASK_PREFIX), self.hang_after_s, self._stalled_s
+                name.removeprefix(BEHAVIOUR_TASK_PREFIX),
+                self.hang_after_s,
+                self._stalled_s,
             )
         if (task is None and _idle(frame)) or self.on_stall is None:
             return

@@ -119,6 +119,20 @@ class Hangs(_Fault):
         await self.idle()
 
 
+@register("t_fault_spins")
+class Spins(_Fault):
+    """Proposes again and again with ``await asyncio.sleep(0)`` between: it awaits, but
+    only what is ready at once (bounded on the wall clock, like the hangs)."""
+
+    async def run(self) -> None:
+        await asyncio.sleep(self.p.at_s)
+        deadline = time.perf_counter() + HANG_BOUND_S
+        while time.perf_counter() < deadline:
+            self.propose("spin_left")
+            await asyncio.sleep(0)
+        await self.idle()
+
+
 @register("t_fault_blocks")
 class BlocksOnce(_Fault):
     """Holds the loop once for ``block_s`` (a behaviour bug: a blocking call), then idles."""
@@ -301,6 +315,33 @@ def test_a_behaviour_that_hangs_is_failed_by_the_watchdog_after_one_wall_second(
     assert [r["t"] for r in records if r["type"] == "event"] == [pytest.approx(1.0)]
     assert result.iterations == 60
     assert result.wins["low"] == 41  # the iteration at 1.0 runs after the failure
+
+
+@pytest.mark.timeout(30)
+def test_a_behaviour_that_awaits_only_sleep_0_is_failed_for_stopping_virtual_time(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    cfg = stack(layer("bad", "t_fault_spins", 20, at_s=1.0))
+    result, backend, runtime, records = run_traced(cfg, 3.0, tmp_path, hang_after_s=0.3)
+    error = assert_failed_alone("bad", result, backend, runtime, records, caplog, after_s=2.0)
+    # Not "no await": it awaited all along, but never let the clock move.
+    assert error == (
+        "BehaviourHang: never let virtual time advance for 0.3 s: each await was ready at"
+        " once (asyncio.sleep(0) in a loop?); await a reading or asyncio.sleep(period) instead"
+    )
+    [failed] = [r for r in records if r["type"] == "event"]  # no watchdog warning besides
+    assert failed["t"] == pytest.approx(1.0)
+    assert failed["where"].endswith(": await asyncio.sleep(0)")  # the line it kept awaiting
+
+
+@pytest.mark.timeout(30)
+def test_a_behaviour_that_awaits_only_sleep_0_runs_on_the_wall_clock() -> None:
+    # Real time passes while it spins, so control iterations go on and nothing fails.
+    cfg = stack(layer("bad", "t_fault_spins", 20, at_s=0.1))
+    result, backend = run_real_time(cfg, 1.0)
+    assert result.failures == {}
+    assert result.iterations >= 5  # about 20, fewer on a loaded machine
+    assert MOVES["spin_left"] in [(left, right) for _, left, right in backend.motor_log]
 
 
 @pytest.mark.timeout(30)
