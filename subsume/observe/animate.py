@@ -130,6 +130,8 @@ class _Frame:
     def __init__(self, data: TraceData, dpi: float) -> None:
         self.data = data
         self.colours = data.colours
+        #: How each sensor's readings are printed, asked of its kind (switches: off/on).
+        self.views = sensor_views(data.header)
         self.fig = Figure(figsize=(7.2, 4.2), dpi=dpi)
         self.canvas = FigureCanvasAgg(self.fig)
         self.moving: list[Artist] = []
@@ -260,6 +262,12 @@ class _Frame:
 
     # Drawing -------------------------------------------------------------------------------
 
+    def _text(self, name: str, v: float) -> str:
+        if name == "motor":
+            return _number(v)
+        view = self.views.get(name)
+        return _number(v) if view is None else view.element_text(v, digits=2)
+
     def render(self, i: int, t: float, frame: int, frames: int) -> RGBA:
         """The frame for iteration ``i`` shown at run time ``t``, as an RGBA array."""
         self._update(i, t, frame, frames)
@@ -289,10 +297,11 @@ class _Frame:
                 bar.set_height(v if math.isfinite(v) else 0.0)
                 if name == "motor":
                     bar.set_color(colour)
-            lines.append(f"{name:<7} " + " ".join(_number(float(v)) for v in values))
+            shown = (self._text(name, float(v)) for v in values)
+            lines.append(f"{name:<7} " + " ".join(shown))
         for name, values in data.sensors.items():
             if values.ndim == 1:
-                lines.append(f"{name:<7} {_number(float(values[i]))}")
+                lines.append(f"{name:<7} {self._text(name, float(values[i]))}")
         self.values.set_text("\n".join(lines))
         if self.arena is not None:
             self.arena.light(int(data.lit_lamp[i]))

@@ -28,6 +28,7 @@ from pydantic import ValidationError
 from subsume.behaviour import Behaviour, Moment
 from subsume.errors import TraceError, UsageError
 from subsume.missions.base import format_metric
+from subsume.observe.sensor_views import sensor_views
 from subsume.observe.trace_data import (
     NONE,
     BehaviourInfo,
@@ -35,6 +36,7 @@ from subsume.observe.trace_data import (
     TraceData,
     TraceEvent,
 )
+from subsume.sensors.base import SensorView
 
 __all__ = [
     "Chatter",
@@ -83,6 +85,8 @@ class Input:
     signal: str
     kind: str
     value: Any
+    #: The value as every view prints it (its kind's :meth:`SensorView.text`).
+    text: str = ""
 
 
 @dataclass
@@ -125,6 +129,8 @@ class Explanation:
     note: str = ""
     #: What wires and commitment did at this iteration (traces of wired arbitration only).
     wiring: str = ""
+    #: Each sensor's reading as every view prints it (switches as ``off``/``on``).
+    sensor_text: dict[str, str] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = _plain(dataclasses.asdict(self))
@@ -262,12 +268,23 @@ def explain_at(data: TraceData, at_s: float) -> Explanation:
             "winner": data.winners[i - 1],
             "gated": bool(data.gated[i - 1]),
         }
+    views = sensor_views(data.header)
+    plain = SensorView()  # a sensor whose kind is not installed here: numbers
+    readings = {
+        name: views.get(name, plain).plain(_value(values, i))
+        for name, values in data.sensors.items()
+    }
+    # Switches by their states' names; numbers as explain has always printed them.
+    sensor_text = {
+        name: views[name].text(v) if name in views and views[name].states else _show(v)
+        for name, v in readings.items()
+    }
     if winner is not None:
         info = data.behaviour(winner)
         for slot, name in info.inputs.items():
             if name in data.sensors:
-                value = _value(data.sensors[name], i)
-                inputs.append(Input(slot, name, data.sensor_kinds.get(name, "?"), value))
+                kind = data.sensor_kinds.get(name, "?")
+                inputs.append(Input(slot, name, kind, readings[name], sensor_text[name]))
             elif name == "motor":
                 inputs.append(Input(slot, name, "motor", previous))
             else:
@@ -303,7 +320,8 @@ def explain_at(data: TraceData, at_s: float) -> Explanation:
         inputs=inputs,
         previous_motor=previous,
         duty=duty,
-        sensors={name: _value(values, i) for name, values in data.sensors.items()},
+        sensors=readings,
+        sensor_text=sensor_text,
         pose=pose,
         lit_lamp=None if lit < 0 else lit,
         event_before=_event_json(before[-1] if before else None),
@@ -409,7 +427,8 @@ def format_explanation(e: Explanation) -> str:
                 )
                 lines.append(f"  {inp.slot} = {inp.signal} (motor state): {shown}")
             else:
-                lines.append(f"  {inp.slot} = {inp.signal} ({inp.kind}): {_show(inp.value)}")
+                shown = inp.text or _show(inp.value)
+                lines.append(f"  {inp.slot} = {inp.signal} ({inp.kind}): {shown}")
     lines.append("")
     if e.duty is not None:
         d = e.duty
@@ -427,7 +446,10 @@ def format_explanation(e: Explanation) -> str:
         lines.append(f"duty: no duty rule for {e.winner or 'nobody'}; motors as proposed")
     lines.append("")
     lines.append(
-        "sensors: " + "; ".join(f"{name} {_show(value)}" for name, value in e.sensors.items())
+        "sensors: "
+        + "; ".join(
+            f"{name} {e.sensor_text.get(name) or _show(value)}" for name, value in e.sensors.items()
+        )
     )
     if e.pose is not None:
         x, y, h = e.pose

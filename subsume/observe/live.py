@@ -60,6 +60,8 @@ class SensorLine:
     low: float
     high: float
     stale: bool = False
+    #: Each reading as every view prints it (its kind's :meth:`SensorView.element_text`).
+    texts: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -144,10 +146,11 @@ def snapshot(
         values = (
             tuple(float(v) for v in value) if isinstance(value, tuple | list) else (float(value),)
         )
-        bar = cfg.view(runtime.config.body.radius_m).bar
-        low, high = bar if bar is not None else (0.0, 0.0)  # (0, 0): a number, no bar
+        view = cfg.view(runtime.config.body.radius_m)
+        low, high = view.bar if view.bar is not None else (0.0, 0.0)  # (0, 0): no bar
         stale = signal.updates > 0 and signal.is_stale(now)
-        sensors.append(SensorLine(name, cfg.kind, values, low, high, stale))
+        texts = tuple(view.element_text(v) for v in values)
+        sensors.append(SensorLine(name, cfg.kind, values, low, high, stale, texts))
     link = str(bus["link"].value) if "link" in bus else None
     events = tuple(
         f"{e.time_s:.2f} s {e.kind}"
@@ -245,7 +248,7 @@ def render_live(snap: LiveSnapshot) -> RenderableType:
             label = f"{s.name}[{j}]" if len(s.values) > 1 else s.name
             if s.stale:
                 label += " (stale)"
-            shown = str(int(v)) if s.high <= s.low and float(v).is_integer() else f"{v:.3f}"
+            shown = s.texts[j] if j < len(s.texts) else f"{v:.3f}"
             bar = _bar(v, s.low, s.high) if s.high > s.low else ""
             sensors.add_row(label, Text(bar, style="cyan"), shown)
 
@@ -297,7 +300,8 @@ class LiveView:
         self.renders = 0
         self._last = -math.inf
         self._latest: LiveSnapshot | None = None
-        self._pending: tuple[Runtime, MotorState] | None = None
+        #: The latest iteration not drawn yet (a redraw skipped), as it was then.
+        self._pending: LiveSnapshot | None = None
         self._live: Live | None = None
         self._live_type = Live
 
@@ -305,7 +309,11 @@ class LiveView:
         """Called after every control iteration; redraws when the interval has passed."""
         now = self.clock()
         if now - self._last < self.interval_s - 1e-3:  # 1 ms of slack for a clock's jitter
-            self._pending = (runtime, state)
+            # Taken now, not when close() draws it: by then the run has stopped and every
+            # layer has released (a layer that always proposes would show as silent). The
+            # view runs on the wall clock (--live implies --realtime): 20 small snapshots a
+            # second cost nothing worth saving.
+            self._pending = snapshot(runtime, state, duration_s=self.duration_s)
             return
         self._last = now
         self._pending = None
@@ -331,9 +339,7 @@ class LiveView:
     def close(self) -> None:
         """Draw the last state, stop the display and leave it on screen. Safe to call twice."""
         if self._pending is not None:
-            runtime, state = self._pending
-            self._pending = None
-            self._latest = snapshot(runtime, state, duration_s=self.duration_s)
+            self._latest, self._pending = self._pending, None
             self._draw(self._latest)
         if self._live is not None:
             self._live.stop()

@@ -47,6 +47,7 @@ def view_meta(view: SensorView) -> dict[str, Any]:
         "rays": None if view.rays is None else list(view.rays),
         "unit": view.unit,
         "marker": view.marker,
+        "states": None if view.states is None else list(view.states),
         "poses": [
             [round(p.x_m, 4), round(p.y_m, 4), round(math.degrees(p.heading_rad), 2)]
             for p in view.poses

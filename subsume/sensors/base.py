@@ -112,6 +112,45 @@ class SensorView:
     poses: tuple[ElementPose, ...] = field(default_factory=tuple)
     #: ``dot``: a mark per element on the body, shaded by its reading (light sensors).
     marker: Literal["dot"] | None = None
+    #: The names of a two-state element's states, off then on (switches: ``("off", "on")``);
+    #: None: its readings are numbers. Every view prints a reading through :meth:`text`.
+    states: tuple[str, str] | None = None
+
+    def element_text(self, value: float | None, digits: int = 3) -> str:
+        """One element's reading as every view prints it.
+
+        >>> SensorView(states=("off", "on")).element_text(1.0)
+        'on'
+        >>> SensorView().element_text(0.25), SensorView().element_text(412.0)
+        ('0.250', '412')
+        """
+        if value is None or not math.isfinite(value):
+            return "-"
+        if self.states is not None:
+            return self.states[1] if value else self.states[0]
+        return str(int(value)) if float(value).is_integer() else f"{value:.{digits}f}"
+
+    def text(self, value: Any, digits: int = 3) -> str:
+        """A whole reading: one element, or a sequence of them as ``[off, on]``."""
+        if isinstance(value, list | tuple):
+            return "[" + ", ".join(self.element_text(_number(v), digits) for v in value) + "]"
+        return self.element_text(_number(value), digits)
+
+    def plain(self, value: Any) -> Any:
+        """A reading as JSON holds it: a switch's elements as booleans (as in the trace)."""
+        if self.states is None:
+            return value
+        if isinstance(value, list | tuple):
+            return [self.plain(v) for v in value]
+        number = _number(value)
+        return None if number is None or not math.isfinite(number) else bool(number)
+
+
+def _number(value: Any) -> float | None:
+    try:
+        return None if value is None else float(value)
+    except (TypeError, ValueError):
+        return None
 
 
 class SimSensor(Protocol):

@@ -54,7 +54,7 @@ class BumpSensorConfig(SensorConfig):
         return WireFormat("bits", 2, "switch")
 
     def view(self, body_radius_m: float) -> SensorView:
-        return SensorView(bar=(0.0, 1.0))
+        return SensorView(bar=(0.0, 1.0), states=("off", "on"))
 
     def sim_model(self, name: str, world: SimWorld) -> BumpSensorModel:
         return BumpSensorModel(self, world)

@@ -113,3 +113,22 @@ def test_live_view_redraws_about_five_times_a_second() -> None:
     assert 19 <= view.renders <= 21  # 4 s at 5 Hz
     assert "cruise" in out.getvalue()
     assert "+0.80" in out.getvalue()
+
+
+def test_the_last_frame_after_a_stop_shows_the_last_iteration_not_the_stopped_runtime() -> None:
+    # Ctrl-C ends the run between two redraws: the frame close() draws is the last
+    # iteration's, when the layer that always proposes was proposing, not the stopped
+    # runtime's, where every layer has released.
+    config = make_config(
+        [{"name": "cruise", "type": "t_scripted", "priority": 10,
+          "params": {"script": [[0.0, "forward"]]}}]
+    )  # fmt: skip
+    out = io.StringIO()
+    view = LiveView(console=Console(file=out, force_terminal=True, width=100), clock=_Clock())
+    run_fake(config, 1.0, on_iteration=view.update)  # the clock stands still: one redraw
+    view.close()
+    assert view.renders == 2
+    last = view._latest
+    assert last is not None and last.iteration == 20
+    [cruise] = last.behaviours
+    assert (cruise.state, cruise.proposal) == ("proposing", "forward")
