@@ -58,6 +58,17 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+#: What ``subsume --help`` says first and last (plain text: argparse prints it as it is).
+DESCRIPTION = (
+    "Subsumption-architecture robots from YAML: check a robot file, run it in simulation or"
+    " on hardware, and look at the run."
+)
+EPILOG = (
+    "Start with: subsume run robots/robot4.yaml (see README.md and docs/tutorial.md);"
+    " subsume COMMAND --help for each command. Exit status: 0 done, 1 the run failed,"
+    " 2 bad input (a located one-line message, no traceback)."
+)
+
 _positive = number(float, gt=0)
 #: Seconds; the bound is subsume.runtime.MAX_DURATION_S (not imported: it pulls the runtime in).
 _duration = number(float, gt=0, le=1e9)
@@ -74,7 +85,7 @@ _probability = number(float, ge=0, le=1)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="subsume", description=__doc__.splitlines()[0] if __doc__ else None)
+    parser = _Parser(prog="subsume", description=DESCRIPTION, epilog=EPILOG)
     parser.add_argument("--version", action="version", version=f"subsume {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log more")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -102,7 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--backend",
         metavar="NAME",
-        help="a registered backend (sim, serial, fake, ...) instead of the file's",
+        help="use this backend instead of the robot file's backend: type"
+        " (sim, serial, fake, or one a plug-in registers)",
     )
     p.add_argument("--arena", type=Path, help="arena file (sim backend)")
     p.add_argument("--seed", type=int, default=0)
@@ -252,8 +264,11 @@ def _check_arena_fits_default_body(doc: Any, arena: Any) -> None:
 def _robot_summary(cfg: Any) -> str:
     layers = sorted(cfg.behaviours, key=lambda b: b.priority, reverse=True)
     stack = " > ".join(f"{b.name}({b.priority})" for b in layers)
+    from subsume.text import plural
+
+    # ``xN`` only for a sensor whose file gives a count (a bumper's two switches are not one).
     sensors = ", ".join(
-        f"{n}x{getattr(s, 'count', 1)}" if getattr(s, "count", 1) > 1 else n
+        f"{n}x{s.count}" if "count" in type(s).model_fields and s.count > 1 else n
         for n, s in cfg.sensors.items()
     )
     # Wires and the trigger only when used, so a strict-priority robot's line stays as it was.
@@ -261,17 +276,20 @@ def _robot_summary(cfg: Any) -> str:
     wires = "".join(f"; {w.spec.by} {verbs[w.kind]} {w.spec.of}" for w in cfg.wires)
     trigger = "" if cfg.motor.trigger == "periodic" else f" ({cfg.motor.trigger})"
     return (
-        f"robot '{cfg.robot}': {len(layers)} behaviours: {stack}; sensors: {sensors or 'none'};"
-        f" {len(cfg.motor.moves)} moves at {cfg.motor.rate_hz:g} Hz{trigger};"
+        f"robot '{cfg.robot}': {plural(len(layers), 'behaviour')}: {stack};"
+        f" sensors: {sensors or 'none'};"
+        f" {plural(len(cfg.motor.moves), 'move')} at {cfg.motor.rate_hz:g} Hz{trigger};"
         f" backend {cfg.backend.type}{wires}"
     )
 
 
 def _arena_summary(arena: Any) -> str:
+    from subsume.text import plural
+
     w, h = arena.size_m
     return (
-        f"arena '{arena.name}': {w:g} m x {h:g} m, {len(arena.lamps)} lamps,"
-        f" {len(arena.buckets)} buckets, {len(arena.rocks)} rocks"
+        f"arena '{arena.name}': {w:g} m x {h:g} m, {plural(len(arena.lamps), 'lamp')},"
+        f" {plural(len(arena.buckets), 'bucket')}, {plural(len(arena.rocks), 'rock')}"
     )
 
 

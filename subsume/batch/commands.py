@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 from subsume.argtypes import number
 from subsume.batch.episodes import DEFAULT_EPISODE_TIMEOUT_S
 from subsume.errors import ConfigError
+from subsume.text import plural
 
 if TYPE_CHECKING:  # the command line imports this module for every command: keep it light
     from subsume.batch.episodes import EpisodeResult, EpisodeSpec
@@ -428,17 +429,18 @@ def cmd_batch(args: argparse.Namespace) -> int:
         print(format_table(outcome.summaries))
         rate = done / outcome.wall_time_s if outcome.wall_time_s > 0 else 0.0
         saved = f"; results in {args.out}" if args.out is not None and done else ""
-        print(f"{done} episodes in {outcome.wall_time_s:.1f} s ({rate:.1f}/s){saved}")
+        print(f"{plural(done, 'episode')} in {outcome.wall_time_s:.1f} s ({rate:.1f}/s){saved}")
     if failed:
         first = failed[0]
         print(
-            f"subsume: {len(failed)} of {done} episodes failed (see the error column); first:"
+            f"subsume: {len(failed)} of {plural(done, 'episode')} failed (see the error column);"
+            " first:"
             f" combination {first.combination} seed {first.seed}: {first.error}",
             file=sys.stderr,
         )
     if outcome.interrupted:
         where = f"results so far in {args.out}" if args.out is not None else "no --out given"
-        print(f"interrupted: {done} of {total} episodes done; {where}", file=sys.stderr)
+        print(f"interrupted: {done} of {plural(total, 'episode')} done; {where}", file=sys.stderr)
         return 130
     return 1 if failed and len(failed) == done else 0
 
@@ -451,8 +453,8 @@ def _header(plan: BatchPlan, outcome: BatchOutcome) -> str:
 
     fixed = "".join(f"; --set {k}={format_value(v)}" for k, v in sets.items())
     return (
-        f"{plan.config_path}: {len(plan.combinations)} combination"
-        f"{'s' if len(plan.combinations) != 1 else ''} x {len(s)} episodes ({seeds}),"
+        f"{plan.config_path}: {plural(len(plan.combinations), 'combination')}"
+        f" x {plural(len(s), 'episode')} ({seeds}),"
         f" {plan.duration_s:g} s each, on a {outcome.executor}{fixed}"
     )
 

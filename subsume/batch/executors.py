@@ -35,6 +35,7 @@ from subsume.batch.episodes import (
     worker_init,
 )
 from subsume.errors import UsageError
+from subsume.text import plural
 
 __all__ = [
     "DaskExecutor",
@@ -296,7 +297,7 @@ class DaskExecutor:
             if not count.isdigit() or int(count) < 1:
                 raise UsageError(f"--cluster {address}: expected local:K with K >= 1 workers")
             self.local_workers = int(count)
-            self.description = f"Dask LocalCluster, {self.local_workers} workers"
+            self.description = f"Dask LocalCluster, {plural(self.local_workers, 'worker')}"
         elif "://" in address or ":" in address:
             self.description = f"Dask cluster at {address}"
         else:

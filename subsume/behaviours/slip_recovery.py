@@ -37,6 +37,7 @@ from subsume.behaviour import Behaviour, Moment, SignalInfo, expect_indices, exp
 from subsume.config.base import StrictModel
 from subsume.motor import MotorState
 from subsume.registry import register
+from subsume.text import plural
 
 Side = Literal["left", "right"]
 _OTHER: dict[Side, Side] = {"left": "right", "right": "left"}
@@ -217,7 +218,7 @@ class SlipRecovery(Behaviour):
     def explain(cls, params: BaseModel, moment: Moment) -> str:
         assert isinstance(params, SlipRecoveryParams)
         ticks = moment.inputs.get("encoder")
-        prefix = "" if ticks is None else f"encoder {ticks} ticks; "
+        prefix = "" if ticks is None else f"encoder {plural(ticks, 'tick')}; "
         stuck = [(t, data) for t, kind, data in moment.events if kind == "stuck"]
         if not stuck:
             return f"{prefix}not stuck so far (polls every {params.poll_interval_s:g} s)"
@@ -229,5 +230,7 @@ class SlipRecovery(Behaviour):
             if data.get("cycle", 0) >= 2:
                 how += f" (stuck {data['cycle']} times in a row here: a cycle, so the other side)"
         if moment.proposal is not None:
-            return f"{prefix}stuck at {t:g} s ({data.get('ticks')} ticks): {how}"
+            at = data.get("ticks")
+            counted = plural(at, "tick") if isinstance(at, int) else f"{at} ticks"
+            return f"{prefix}stuck at {t:g} s ({counted}): {how}"
         return f"{prefix}last stuck at {t:g} s; that recovery is over"

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from subsume.argtypes import number
+from subsume.text import plural
 
 __all__ = ["add_parsers", "cmd_arena_generate"]
 
@@ -70,8 +71,9 @@ def cmd_arena_generate(args: argparse.Namespace) -> int:
     else:
         args.output.write_text(text, encoding="utf-8")
         print(
-            f"{args.output}: {arena.size_m[0]:g} m x {arena.size_m[1]:g} m, {len(arena.lamps)}"
-            f" lamps, {len(arena.buckets)} buckets, {len(arena.rocks)} rocks,"
-            f" {len(arena.walls)} walls, ambient {arena.ambient:g}"
+            f"{args.output}: {arena.size_m[0]:g} m x {arena.size_m[1]:g} m,"
+            f" {plural(len(arena.lamps), 'lamp')}, {plural(len(arena.buckets), 'bucket')},"
+            f" {plural(len(arena.rocks), 'rock')}, {plural(len(arena.walls), 'wall')},"
+            f" ambient {arena.ambient:g}"
         )
     return 0

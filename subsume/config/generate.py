@@ -34,6 +34,7 @@ import numpy as np
 
 from subsume.config.arena import ArenaConfig, Bucket, Lamp, Pose, Rock, Wall
 from subsume.errors import UsageError
+from subsume.text import plural
 
 __all__ = [
     "HOLDOUT_FIRST_SEED",
@@ -451,8 +452,9 @@ def _try(
     return ArenaConfig(
         name=f"generated-{seed}",
         description=(
-            f"Generated from seed {seed}: {k_lamps} lamps,"
-            f" {k_buckets} buckets, {k_rocks} rocks, {k_walls} interior walls."
+            f"Generated from seed {seed}: {plural(k_lamps, 'lamp')},"
+            f" {plural(k_buckets, 'bucket')}, {plural(k_rocks, 'rock')},"
+            f" {plural(k_walls, 'interior wall')}."
         ),
         size_m=(width, height),
         ambient=room_light,

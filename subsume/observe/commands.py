@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from subsume.argtypes import number
-from subsume.text import printable
+from subsume.text import plural, printable
 
 __all__ = ["add_parsers", "cmd_animate", "cmd_explain", "cmd_graph", "cmd_plot", "cmd_timeline"]
 
@@ -77,7 +77,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     out = args.output or args.trace.with_suffix(".png")
     data = plot_trace(args.trace, out, dpi=args.dpi)
-    print(f"{out}: {len(data.winners)} control iterations drawn")
+    print(f"{out}: {plural(len(data.winners), 'control iteration')} drawn")
     return 0
 
 
@@ -86,7 +86,7 @@ def cmd_timeline(args: argparse.Namespace) -> int:
 
     out = args.output or args.trace.with_suffix(".png")
     n = timeline_trace(args.trace, out, t_from=args.start, t_to=args.end, dpi=args.dpi)
-    print(f"{out}: {n} control iterations drawn")
+    print(f"{out}: {plural(n, 'control iteration')} drawn")
     return 0
 
 
@@ -97,7 +97,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
     config = load_robot(args.config)
     out = args.output or args.config.with_suffix(".svg")
     wires = draw_network(config, out, dpi=args.dpi)
-    print(f"{out}: {len(config.behaviours)} layers, {wires} wires drawn")
+    print(f"{out}: {plural(len(config.behaviours), 'layer')}, {plural(wires, 'wire')} drawn")
     return 0
 
 

@@ -17,6 +17,7 @@ from typing import Any
 
 from subsume.argtypes import number
 from subsume.errors import UsageError
+from subsume.text import plural
 
 __all__ = ["add_parsers", "cmd_diff", "cmd_export", "cmd_whatif"]
 
@@ -149,5 +150,8 @@ def cmd_export(args: argparse.Namespace) -> int:
         from subsume.observe.export_rerun import export_rrd
 
         counts = export_rrd(data, args.output)
-    print(f"{args.output}: {EXPORTS[suffix]}, {data.n} control iterations, {counts.events} events")
+    print(
+        f"{args.output}: {EXPORTS[suffix]}, {plural(data.n, 'control iteration')},"
+        f" {plural(counts.events, 'event')}"
+    )
     return 0

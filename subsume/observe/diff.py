@@ -24,6 +24,7 @@ import numpy as np
 
 from subsume.errors import TraceError, UsageError
 from subsume.observe.trace_data import NONE, Command, TraceData, behaviour_colours
+from subsume.text import plural
 
 __all__ = [
     "DiffPicture",
@@ -343,8 +344,8 @@ def _motor(run: RunAt) -> str:
 def format_diff(diff: TraceDiff, *, labels: tuple[str, str] = ("A", "B")) -> str:
     """The comparison as text, for the terminal."""
     la, lb = labels
-    lines = [f"{la}: {diff.a} ({diff.iterations[0]} iterations)"]
-    lines.append(f"{lb}: {diff.b} ({diff.iterations[1]} iterations)")
+    lines = [f"{la}: {diff.a} ({plural(diff.iterations[0], 'iteration')})"]
+    lines.append(f"{lb}: {diff.b} ({plural(diff.iterations[1], 'iteration')})")
     for name, va, vb in diff.setup:
         lines.append(f"note: {name} differs: {va} in {la}, {vb} in {lb}")
     if diff.identical:

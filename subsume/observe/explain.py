@@ -37,6 +37,7 @@ from subsume.observe.trace_data import (
     TraceEvent,
 )
 from subsume.sensors.base import SensorView
+from subsume.text import plural
 
 __all__ = [
     "Chatter",
@@ -622,8 +623,8 @@ def summarize(data: TraceData, *, first_events: int = FIRST_EVENTS) -> Summary:
 def format_summary(s: Summary) -> str:
     """The text ``subsume explain`` prints without ``--at``."""
     where = f"{s.backend} backend" + (f", arena '{s.arena}'" if s.arena else "")
-    head = f"{s.path}: {s.robot}, seed {s.seed}, {where}: {s.duration_s:g} s, {s.iterations}"
-    head += " control iterations"
+    head = f"{s.path}: {s.robot}, seed {s.seed}, {where}: {s.duration_s:g} s,"
+    head += f" {plural(s.iterations, 'control iteration')}"
     head += f", stopped by {s.stopped_by}" if s.stopped_by else " (cut off: no end record)"
     lines = [head, "", "control share (iterations won), highest priority first:"]
     width = max((len(sh.name) for sh in s.shares), default=4)
@@ -636,7 +637,7 @@ def format_summary(s: Summary) -> str:
         )
         lines.append(
             f"  {prio:>4}  {sh.name:<{width}}  {sh.share * 100:5.1f}%  {sh.iterations:>6} it"
-            f"  {sh.stretches:>4} stretches  {longest}"
+            f"  {sh.stretches:>4} {'stretch' if sh.stretches == 1 else 'stretches':<9}  {longest}"
         )
     lines.append("")
     lines.append(f"hand-overs: {s.handovers}")

@@ -276,9 +276,12 @@ def cmd_view(args: argparse.Namespace) -> int:
             " the page replays what the trace holds",
             file=sys.stderr,
         )
+    from subsume.text import plural
+
     every = f", 1 in {result.stride} iterations" if result.stride > 1 else ""
     print(
-        f"{result.path}: replay of {result.iterations} iterations ({result.frames} frames"
+        f"{result.path}: replay of {plural(result.iterations, 'iteration')}"
+        f" ({plural(result.frames, 'frame')}"
         f"{every}), {result.bytes / 1024:.0f} KiB"
     )
     return 0

@@ -152,6 +152,33 @@ def test_check_prints_one_summary_line_for_a_valid_file(capsys: pytest.CaptureFi
     assert "bucket_avoidance(40) > slip_recovery(30) > goal_seeking(20) > random_walk(10)" in out[0]
 
 
+def test_check_counts_one_of_a_thing_in_the_singular_and_a_bumper_without_a_count(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    robot = write(
+        tmp_path,
+        "robot: solo\n"
+        "sensors:\n"
+        "  bumper: {kind: bump}\n"
+        "  range: {kind: rangefinder, count: 2, angles_deg: [-20, 20]}\n"
+        "motor:\n"
+        "  moves: {forward: [0.5, 0.5]}\n"
+        "behaviours:\n"
+        "  - {name: cruise, type: random_walk, priority: 10,\n"
+        "     params: {forward_move: forward, spin_moves: [forward]}}\n",
+    )
+    arena = tmp_path / "arena.yaml"
+    arena.write_text(
+        "name: tiny\nsize_m: [2.0, 2.0]\nlamps: [{position_m: [1.5, 1.5]}]\n"
+        "buckets: [{position_m: [0.5, 1.5]}]\nrocks: [{position_m: [1.5, 0.5], radius_m: 0.1}]\n"
+        "start: {x_m: 0.5, y_m: 0.5, heading_deg: 45}\n"
+    )
+    assert main(["check", str(robot), str(arena)]) == 0
+    out = capsys.readouterr().out
+    assert "1 behaviour: cruise(10); sensors: bumper, rangex2; 1 move at 20 Hz" in out
+    assert "arena 'tiny': 2 m x 2 m, 1 lamp, 1 bucket, 1 rock" in out
+
+
 def test_check_exits_2_with_located_errors_and_no_traceback(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

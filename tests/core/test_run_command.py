@@ -96,3 +96,33 @@ def _iterations(trace: Path) -> int:
         return sum(1 for line in trace.read_text().splitlines() if '"type":"it"' in line)
     except FileNotFoundError:
         return 0
+
+
+def _every_help() -> dict[str, str]:
+    """The --help text of the command and of every subcommand (and theirs)."""
+    import argparse
+
+    out: dict[str, str] = {}
+    todo = [build_parser()]
+    while todo:
+        parser = todo.pop()
+        out[parser.prog] = parser.format_help()
+        for action in parser._actions:  # argparse has no public walk over its subcommands
+            if isinstance(action, argparse._SubParsersAction):
+                todo.extend(action.choices.values())
+    return out
+
+
+def test_help_texts_are_plain_text_not_markup() -> None:
+    helps = _every_help()
+    assert {"subsume", "subsume run", "subsume batch", "subsume arena generate"} <= set(helps)
+    for prog, text in helps.items():
+        for markup in ("``", ":class:", ":func:", ":meth:", ":mod:"):
+            assert markup not in text, f"{prog} --help shows {markup!r}"
+    top = helps["subsume"]
+    assert "subsume run robots/robot4.yaml" in top and "Exit status" in top
+
+
+def test_run_backend_help_says_what_it_replaces() -> None:
+    text = " ".join(_every_help()["subsume run"].split())
+    assert "--backend NAME use this backend instead of the robot file's backend: type" in text

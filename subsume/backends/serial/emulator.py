@@ -76,6 +76,7 @@ from subsume.backends.serial.protocol import (
 from subsume.config.arena import ArenaConfig
 from subsume.config.robot import RobotConfig
 from subsume.errors import UsageError
+from subsume.text import plural
 
 __all__ = ["DEFAULT_ARENA", "Emulator", "MotorRecord", "main"]
 
@@ -580,9 +581,9 @@ def main(args: argparse.Namespace) -> int:
     s = emulator.summary()
     how = "unplugged" if emulator.unplugged.is_set() else "stopped"
     print(
-        f"emulator {how}: sent {s['frames_sent']} frames ({s['sensors_sent']} SENSORS,"
+        f"emulator {how}: sent {plural(s['frames_sent'], 'frame')} ({s['sensors_sent']} SENSORS,"
         f" {s['frames_dropped']} dropped, {s['frames_corrupted']} corrupted), received"
-        f" {s['rx_frames_ok']} good frames ({s['motor_frames']} MOTOR,"
+        f" {plural(s['rx_frames_ok'], 'good frame')} ({s['motor_frames']} MOTOR,"
         f" {s['rx_crc_errors'] + s['rx_cobs_errors'] + s['rx_length_errors']} bad),"
         f" motor timeouts {s['motor_timeouts']}, lamps reached {s['lamps_reached']}",
         file=sys.stderr,
