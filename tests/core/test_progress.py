@@ -55,3 +55,20 @@ def test_run_and_batch_draw_the_same_bar_on_a_terminal(
     monkeypatch.setattr(sys, "stderr", tty)
     assert main(args) == 0
     assert re.search(BAR + unit, tty.getvalue()), tty.getvalue()
+
+
+def test_a_batch_on_a_terminal_shows_an_estimate_of_the_time_left(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import subsume.progress
+
+    class EveryUpdate(ProgressBar):  # a fast machine finishes episodes within 0.1 s
+        def __init__(self, *args: object, **kwargs: object) -> None:
+            super().__init__(*args, **kwargs, min_interval_s=0.0)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(subsume.progress, "ProgressBar", EveryUpdate)
+    tty = Tty()
+    monkeypatch.setattr(sys, "stderr", tty)
+    args = ["batch", ROBOT4, "--episodes", "3", "--duration", "5", "--workers", "1"]
+    assert main(args) == 0
+    assert re.search(BAR + r"episodes  [\d.]+/s  ETA \d+ s", tty.getvalue()), tty.getvalue()

@@ -5,8 +5,10 @@ written to PATH (a YAML one is then validated as a robot or arena file). Any oth
 block is run, any other ``yaml`` block validated. In an ``sh`` block, ``export NAME=VALUE``
 sets the environment of the commands after it, and each ``subsume`` command must parse;
 the cheap ones (``check``, ``schema``, a short simulated ``run``) are run too, with
-``python -m subsume.cli``. A ``text`` block after ``<!-- output -->`` must be what the block
-before it printed, wall-clock figures aside.
+``python -m subsume.cli``; ``python FILE`` runs a file the page wrote, and a ``pip`` line
+(installing an extra) is the reader's step only: the test environment has every extra. A
+``text`` block after ``<!-- output -->`` must be what the block before it printed,
+wall-clock figures aside.
 
 When an output block fails after a code change, the assertion shows the new output: paste it
 into the page.
@@ -172,11 +174,17 @@ def run_page(blocks: list[Block], page: str, root: Path, env: dict[str, str]) ->
                     name, _, value = words[1].partition("=")
                     env[name] = value
                     continue
-                assert words[0] == "subsume", f"{where}: only subsume commands run here"
-                if not is_cheap(words[1:]):
+                if words[0] == "pip":
                     continue
+                if words[0] == "python":
+                    argv = [sys.executable, *words[1:]]
+                else:
+                    assert words[0] == "subsume", f"{where}: only subsume and python run here"
+                    if not is_cheap(words[1:]):
+                        continue
+                    argv = [sys.executable, "-m", "subsume.cli", *words[1:]]
                 done = subprocess.run(
-                    [sys.executable, "-m", "subsume.cli", *words[1:]],
+                    argv,
                     capture_output=True,
                     text=True,
                     env=env,
@@ -202,7 +210,7 @@ def test_the_tutorial_runs_from_top_to_bottom(
     shutil.copytree(REPO / "sims", tmp_path / "sims")
     (tmp_path / "shy").mkdir()
     monkeypatch.chdir(tmp_path)
-    # The page runs its Python with PYTHONPATH=shy: the same here, for in-process snippets.
+    # The page exports PYTHONPATH=shy for its subsume commands: the same for in-process snippets.
     monkeypatch.syspath_prepend(str(tmp_path / "shy"))
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     try:
@@ -212,6 +220,25 @@ def test_the_tutorial_runs_from_top_to_bottom(
     assert ran >= 3
     assert compared >= 5
     assert (tmp_path / "shy.jsonl").is_file()
+
+
+def test_the_fake_backend_step_names_its_file_and_the_command_that_runs_it() -> None:
+    bench = next(i for i, b in enumerate(BLOCKS) if b.file == "shy/bench.py")
+    after = BLOCKS[bench + 1 : bench + 3]
+    assert [(b.lang, b.marker) for b in after] == [("sh", None), ("text", "output")]
+    assert commands(after[0]) == [["python", "shy/bench.py"]]
+
+
+def test_the_plot_step_says_how_to_install_the_plot_extra_that_make_demo_leaves_out() -> None:
+    import tomllib
+
+    project = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    assert any(d.startswith("matplotlib") for d in project["optional-dependencies"]["plot"])
+    demo = (REPO / "Makefile").read_text(encoding="utf-8")
+    assert "pip install --quiet -e .\n" in demo  # make demo: the package, no extras
+    lines = [words for b in BLOCKS if b.lang == "sh" for words in commands(b)]
+    plot = next(i for i, w in enumerate(lines) if w[:2] == ["subsume", "plot"])
+    assert ["pip", "install", "-e", ".[plot]"] in lines[:plot]
 
 
 _CODE_REF = re.compile(r"`(subsume(?:\.\w+)*):(\w+)`")
