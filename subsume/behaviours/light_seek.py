@@ -43,6 +43,7 @@ from pydantic import BaseModel, Field, field_validator
 from subsume.behaviour import Behaviour, Moment, SignalInfo, expect_kind
 from subsume.config.base import StrictModel
 from subsume.registry import register
+from subsume.text import plural
 
 
 class LightSeekParams(StrictModel):
@@ -126,7 +127,8 @@ class LightSeek(Behaviour):
             problems.append(
                 (
                     ("params", "moves"),
-                    f"{len(moves)} moves for {light.count} light sensors: give one per sensor",
+                    f"{plural(len(moves), 'move')} for {plural(light.count, 'light sensor')}:"
+                    " give one per sensor",
                 )
             )
         return problems
@@ -158,8 +160,8 @@ class LightSeek(Behaviour):
         light = self.inputs.light
         if len(self._moves_by_sensor) != len(light.value):
             raise ValueError(
-                f"params.moves has {len(self._moves_by_sensor)} entries but the '{light.name}'"
-                f" signal has {len(light.value)} readings"
+                f"params.moves has {plural(len(self._moves_by_sensor), 'entry', 'entries')}"
+                f" but the '{light.name}' signal has {plural(len(light.value), 'reading')}"
             )
         loop = asyncio.get_running_loop()
         last = loop.time()

@@ -16,6 +16,7 @@ from pydantic import BaseModel, Field, model_validator
 from subsume.behaviour import Behaviour, Moment, SignalInfo, expect_indices, expect_kind
 from subsume.config.base import StrictModel
 from subsume.registry import register
+from subsume.text import plural
 
 
 class ProximityAvoidParams(StrictModel):
@@ -109,7 +110,9 @@ class ProximityAvoid(Behaviour[ProximityAvoidParams]):
         count = len(rng.value)
         bad = [i for i in (*p.left_sensors, *p.right_sensors) if not 0 <= i < count]
         if bad:
-            raise ValueError(f"sensor index {bad[0]} is out of range for {count} rangefinders")
+            raise ValueError(
+                f"sensor index {bad[0]} is out of range for {plural(count, 'rangefinder')}"
+            )
         loop = asyncio.get_running_loop()
         clear_since = math.inf
         while True:

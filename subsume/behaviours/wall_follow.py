@@ -25,6 +25,7 @@ from pydantic import BaseModel, Field, model_validator
 from subsume.behaviour import Behaviour, SignalInfo, expect_indices, expect_kind
 from subsume.config.base import StrictModel
 from subsume.registry import register
+from subsume.text import plural
 
 Side = Literal["left", "right"]
 
@@ -135,7 +136,9 @@ class WallFollow(Behaviour[WallFollowParams]):
         count = len(rng.value)
         for index in (p.left_sensor, p.front_sensor, p.right_sensor):
             if index >= count:
-                raise ValueError(f"sensor index {index} is out of range for {count} rangefinders")
+                raise ValueError(
+                    f"sensor index {index} is out of range for {plural(count, 'rangefinder')}"
+                )
         loop = asyncio.get_running_loop()
         ignore_until = -math.inf
         leave_at = math.inf

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, Protocol
 from pydantic import Field, model_validator
 
 from subsume.config.base import StrictModel
+from subsume.text import plural
 
 if TYPE_CHECKING:
     from subsume.config.robot import BodyConfig
@@ -232,8 +233,8 @@ class SensorConfig(StrictModel):
     def _mounts_match_elements(self) -> SensorConfig:
         if isinstance(self.mount, list) and len(self.mount) != self.elements():
             raise ValueError(
-                f"mount lists {len(self.mount)} poses but the sensor has {self.elements()}"
-                " elements; give one mount, or one per element"
+                f"mount lists {plural(len(self.mount), 'pose')} but the sensor has"
+                f" {plural(self.elements(), 'element')}; give one mount, or one per element"
             )
         return self
 
@@ -358,4 +359,6 @@ def floats_check(value: Any, count: int, lo: float = -math.inf, hi: float = math
 def angles_match_count(angles: Sequence[float] | None, count: int) -> None:
     """Raise ValueError when an ``angles_deg`` list does not have ``count`` entries."""
     if angles is not None and len(angles) != count:
-        raise ValueError(f"angles_deg has {len(angles)} entries but count is {count}")
+        raise ValueError(
+            f"angles_deg has {plural(len(angles), 'entry', 'entries')} but count is {count}"
+        )

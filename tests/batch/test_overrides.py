@@ -204,7 +204,7 @@ def test_a_model_check_of_the_parent_is_attributed_to_the_override(doc: Document
     assert ov == "--set sensors.range.angles_deg=[25]"
     assert field == "sensors.range"
     assert line == line_of("range: {kind: rangefinder")
-    assert "angles_deg has 1 entries but count is 2" in message
+    assert "angles_deg has 1 entry but count is 2" in message
 
 
 def test_combinations_are_the_product_of_the_sweeps_first_slowest() -> None:

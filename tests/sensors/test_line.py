@@ -81,7 +81,7 @@ def test_per_element_mounts_place_each_sensor() -> None:
 
 
 def test_a_mount_list_of_the_wrong_length_is_refused() -> None:
-    with pytest.raises(ValueError, match="mount lists 1 poses but the sensor has 5"):
+    with pytest.raises(ValueError, match="mount lists 1 pose but the sensor has 5 elements"):
         LineSensorConfig(kind="line", mount=[Mount()])
 
 
