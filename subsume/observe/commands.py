@@ -133,8 +133,8 @@ def cmd_animate(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     print(
-        f"{out}: {info.frames} frames at {info.fps:g} fps, {info.start_s:g}-{info.end_s:g} s"
-        f" of the run at {info.speed:g}x"
+        f"{out}: {plural(info.frames, 'frame')} at {info.fps:g} fps,"
+        f" {info.start_s:g}-{info.end_s:g} s of the run at {info.speed:g}x"
     )
     return 0
 
