@@ -155,9 +155,10 @@ MissionConfigField = Annotated[
 
 
 def _default_mission() -> MissionConfig:
-    from subsume.missions.lamps import LampsMissionConfig
+    # By name through the registry: config stays below every mission that plugs into it.
+    from subsume.plugins import MISSIONS
 
-    return LampsMissionConfig()
+    return MISSIONS.resolve("lamps").model_validate({})
 
 
 class ArenaConfig(StrictModel):

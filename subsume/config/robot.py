@@ -136,9 +136,10 @@ class BehaviourConfig(StrictModel):
 
 
 def _default_backend() -> BackendConfig:
-    from subsume.backends.sim.config import SimBackendConfig
+    # By name through the registry: config stays below every backend that plugs into it.
+    from subsume.plugins import BACKENDS
 
-    return SimBackendConfig()
+    return BACKENDS.resolve("sim").model_validate({})
 
 
 class RobotConfig(StrictModel):

@@ -45,6 +45,36 @@ __all__ = [
     "WireFormat",
 ]
 
+#: Highest count of the 10-bit ADCs that analog sensors (light, range, line) are read with.
+ADC_MAX = 1023
+
+
+class NoiseStream(Protocol):
+    """A seeded stream of standard normal draws (what ``SimWorld.noise`` gives)."""
+
+    def take(self) -> float: ...
+    def take_many(self, count: int) -> list[float]: ...
+
+
+def to_counts(
+    values: list[float], noise: NoiseStream, std: float, offset: float, gain: float
+) -> tuple[int, ...]:
+    """``round((value + noise - offset) * gain)`` for each value, clamped to the ADC's range.
+
+    One loop with the clamping inline: per-value helper calls would cost as much as the rest
+    of a reading.
+    """
+    counts: list[int] = []
+    for value, z in zip(values, noise.take_many(len(values)), strict=True):
+        count = round((value + std * z - offset) * gain)
+        if count < 0:
+            count = 0
+        elif count > ADC_MAX:
+            count = ADC_MAX
+        counts.append(count)
+    return tuple(counts)
+
+
 #: Raw readings of one sensor (ADC counts, ticks, switch states) to the value behaviours see.
 Converter = Callable[[tuple[int, ...]], Any]
 #: An angle of a sensing element from the heading, degrees: a turn either way at most.

@@ -23,6 +23,7 @@ from subsume.sensors.base import (
     SimWorld,
     WireFormat,
     floats_check,
+    to_counts,
 )
 from subsume.sensors.calibration import LinearCalibration
 
@@ -80,8 +81,6 @@ class LightSensorModel:
     """The light sensors' simulator model: raw 10-bit ADC counts, one per sensor."""
 
     def __init__(self, cfg: LightSensorConfig, world: SimWorld, name: str = "light") -> None:
-        from subsume.backends.sim.sensors import to_counts
-
         self._to_counts = to_counts
         poses = cfg.element_poses(world.body_radius_m)
         self._elements = [

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any, Literal
 from pydantic import Field
 
 from subsume.sensors.base import (
+    ADC_MAX,
     Converter,
     ElementPose,
     SensorConfig,
@@ -28,15 +29,13 @@ from subsume.sensors.base import (
     SimWorld,
     WireFormat,
     floats_check,
+    to_counts,
 )
 
 if TYPE_CHECKING:
     from subsume.config.robot import BodyConfig
 
 __all__ = ["LineSensorConfig", "LineSensorModel"]
-
-#: Highest count of the 10-bit ADC; a reflectance of 1 reads this.
-_ADC_MAX = 1023
 
 
 class LineSensorConfig(SensorConfig):
@@ -65,7 +64,7 @@ class LineSensorConfig(SensorConfig):
         return floats_check(value, self.count, 0.0, 1.0)
 
     def wire(self) -> WireFormat:
-        return WireFormat("u16", self.count, "adc", 1.0 / _ADC_MAX)
+        return WireFormat("u16", self.count, "adc", 1.0 / ADC_MAX)
 
     def element_poses(self, body_radius_m: float) -> list[ElementPose]:
         mount = self.mount
@@ -97,15 +96,13 @@ class LineSensorConfig(SensorConfig):
 
 
 def _reflectance(raws: tuple[int, ...]) -> tuple[float, ...]:
-    return tuple([raw / _ADC_MAX for raw in raws])
+    return tuple([raw / ADC_MAX for raw in raws])
 
 
 class LineSensorModel:
     """The line sensors' simulator model: 10-bit ADC counts of the floor under each one."""
 
     def __init__(self, cfg: LineSensorConfig, world: SimWorld, name: str = "line") -> None:
-        from subsume.backends.sim.sensors import to_counts
-
         self._to_counts = to_counts
         self._points = [(p.x_m, p.y_m) for p in cfg.element_poses(world.body_radius_m)]
         self._world = world
@@ -126,4 +123,4 @@ class LineSensorModel:
 
     def read(self) -> tuple[int, ...]:
         """Raw ADC counts, one per sensor."""
-        return self._to_counts(self.reflectances(), self._noise, self._noise_std, 0.0, _ADC_MAX)
+        return self._to_counts(self.reflectances(), self._noise, self._noise_std, 0.0, ADC_MAX)

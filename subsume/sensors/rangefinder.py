@@ -20,6 +20,7 @@ from subsume.sensors.base import (
     SimWorld,
     WireFormat,
     floats_check,
+    to_counts,
 )
 from subsume.sensors.calibration import SharpIrCalibration
 
@@ -92,8 +93,6 @@ class RangefinderModel:
     """The rangefinders' simulator model: raw 10-bit ADC counts, one per element."""
 
     def __init__(self, cfg: RangefinderConfig, world: SimWorld, name: str = "range") -> None:
-        from subsume.backends.sim.sensors import to_counts
-
         self._to_counts = to_counts
         cal = cfg.calibration
         self._elements = [

@@ -18,8 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Highest count of the 10-bit ADCs.
-ADC_MAX = 1023
 #: Height of the light sensors above the floor; the bulbs are higher.
 LIGHT_SENSOR_HEIGHT_M = 0.08
 #: A bulb is not a point: this keeps the intensity finite right next to it.
@@ -110,25 +108,6 @@ def directional_response(off_axis_rad: float, half_width_rad: float) -> float:
     if off_axis_rad >= half_width_rad:
         return 0.0
     return math.cos(off_axis_rad * (0.5 * math.pi / half_width_rad))
-
-
-def to_counts(
-    values: list[float], noise: NormalStream, std: float, offset: float, gain: float
-) -> tuple[int, ...]:
-    """``round((value + noise - offset) * gain)`` for each value, clamped to the ADC's range.
-
-    One loop with the clamping inline: per-value helper calls would cost as much as the rest
-    of a reading.
-    """
-    counts: list[int] = []
-    for value, z in zip(values, noise.take_many(len(values)), strict=True):
-        count = round((value + std * z - offset) * gain)
-        if count < 0:
-            count = 0
-        elif count > ADC_MAX:
-            count = ADC_MAX
-        counts.append(count)
-    return tuple(counts)
 
 
 #: Width of the soft edge of a tape line as a downward sensor's spot crosses it, metres.
