@@ -30,6 +30,7 @@ from pydantic import ValidationError
 from subsume.behaviour import Behaviour, Moment
 from subsume.errors import TraceError, UsageError
 from subsume.missions.base import format_metric
+from subsume.observe.sensor_views import sensor_views
 from subsume.observe.trace_data import (
     NONE,
     BehaviourInfo,
@@ -38,6 +39,8 @@ from subsume.observe.trace_data import (
     TraceEvent,
     TraceStats,
 )
+from subsume.sensors.base import SensorView
+from subsume.text import plural
 
 __all__ = [
     "Chatter",
@@ -87,6 +90,8 @@ class Input:
     signal: str
     kind: str
     value: Any
+    #: The value as every view prints it (its kind's :meth:`SensorView.text`).
+    text: str = ""
 
 
 @dataclass
@@ -129,6 +134,8 @@ class Explanation:
     note: str = ""
     #: What wires and commitment did at this iteration (traces of wired arbitration only).
     wiring: str = ""
+    #: Each sensor's reading as every view prints it (switches as ``off``/``on``).
+    sensor_text: dict[str, str] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = _plain(dataclasses.asdict(self))
@@ -314,12 +321,23 @@ def _explain(
             "winner": data.winners[i - 1],
             "gated": bool(data.gated[i - 1]),
         }
+    views = sensor_views(data.header)
+    plain = SensorView()  # a sensor whose kind is not installed here: numbers
+    readings = {
+        name: views.get(name, plain).plain(_value(values, i))
+        for name, values in data.sensors.items()
+    }
+    # Switches by their states' names; numbers as explain has always printed them.
+    sensor_text = {
+        name: views[name].text(v) if name in views and views[name].states else _show(v)
+        for name, v in readings.items()
+    }
     if winner is not None:
         info = data.behaviour(winner)
         for slot, name in info.inputs.items():
             if name in data.sensors:
-                value = _value(data.sensors[name], i)
-                inputs.append(Input(slot, name, data.sensor_kinds.get(name, "?"), value))
+                kind = data.sensor_kinds.get(name, "?")
+                inputs.append(Input(slot, name, kind, readings[name], sensor_text[name]))
             elif name == "motor":
                 inputs.append(Input(slot, name, "motor", previous))
             else:
@@ -355,7 +373,8 @@ def _explain(
         inputs=inputs,
         previous_motor=previous,
         duty=duty,
-        sensors={name: _value(values, i) for name, values in data.sensors.items()},
+        sensors=readings,
+        sensor_text=sensor_text,
         pose=pose,
         lit_lamp=None if lit < 0 else lit,
         event_before=_event_json(before[-1] if before else None),
@@ -461,7 +480,8 @@ def format_explanation(e: Explanation) -> str:
                 )
                 lines.append(f"  {inp.slot} = {inp.signal} (motor state): {shown}")
             else:
-                lines.append(f"  {inp.slot} = {inp.signal} ({inp.kind}): {_show(inp.value)}")
+                shown = inp.text or _show(inp.value)
+                lines.append(f"  {inp.slot} = {inp.signal} ({inp.kind}): {shown}")
     lines.append("")
     if e.duty is not None:
         d = e.duty
@@ -479,7 +499,10 @@ def format_explanation(e: Explanation) -> str:
         lines.append(f"duty: no duty rule for {e.winner or 'nobody'}; motors as proposed")
     lines.append("")
     lines.append(
-        "sensors: " + "; ".join(f"{name} {_show(value)}" for name, value in e.sensors.items())
+        "sensors: "
+        + "; ".join(
+            f"{name} {e.sensor_text.get(name) or _show(value)}" for name, value in e.sensors.items()
+        )
     )
     if e.pose is not None:
         x, y, h = e.pose
@@ -656,8 +679,8 @@ def summarize(data: TraceData | TraceStats, *, first_events: int = FIRST_EVENTS)
 def format_summary(s: Summary) -> str:
     """The text ``subsume explain`` prints without ``--at``."""
     where = f"{s.backend} backend" + (f", arena '{s.arena}'" if s.arena else "")
-    head = f"{s.path}: {s.robot}, seed {s.seed}, {where}: {s.duration_s:g} s, {s.iterations}"
-    head += " control iterations"
+    head = f"{s.path}: {s.robot}, seed {s.seed}, {where}: {s.duration_s:g} s,"
+    head += f" {plural(s.iterations, 'control iteration')}"
     head += f", stopped by {s.stopped_by}" if s.stopped_by else " (cut off: no end record)"
     lines = [head, "", "control share (iterations won), highest priority first:"]
     width = max((len(sh.name) for sh in s.shares), default=4)
@@ -670,7 +693,7 @@ def format_summary(s: Summary) -> str:
         )
         lines.append(
             f"  {prio:>4}  {sh.name:<{width}}  {sh.share * 100:5.1f}%  {sh.iterations:>6} it"
-            f"  {sh.stretches:>4} stretches  {longest}"
+            f"  {sh.stretches:>4} {'stretch' if sh.stretches == 1 else 'stretches':<9}  {longest}"
         )
     lines.append("")
     lines.append(f"hand-overs: {s.handovers}")

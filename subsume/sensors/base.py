@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, Protocol
 from pydantic import Field, model_validator
 
 from subsume.config.base import StrictModel
+from subsume.text import plural
 
 if TYPE_CHECKING:
     from subsume.config.robot import BodyConfig
@@ -43,6 +44,36 @@ __all__ = [
     "SimWorld",
     "WireFormat",
 ]
+
+#: Highest count of the 10-bit ADCs that analog sensors (light, range, line) are read with.
+ADC_MAX = 1023
+
+
+class NoiseStream(Protocol):
+    """A seeded stream of standard normal draws (what ``SimWorld.noise`` gives)."""
+
+    def take(self) -> float: ...
+    def take_many(self, count: int) -> list[float]: ...
+
+
+def to_counts(
+    values: list[float], noise: NoiseStream, std: float, offset: float, gain: float
+) -> tuple[int, ...]:
+    """``round((value + noise - offset) * gain)`` for each value, clamped to the ADC's range.
+
+    One loop with the clamping inline: per-value helper calls would cost as much as the rest
+    of a reading.
+    """
+    counts: list[int] = []
+    for value, z in zip(values, noise.take_many(len(values)), strict=True):
+        count = round((value + std * z - offset) * gain)
+        if count < 0:
+            count = 0
+        elif count > ADC_MAX:
+            count = ADC_MAX
+        counts.append(count)
+    return tuple(counts)
+
 
 #: Raw readings of one sensor (ADC counts, ticks, switch states) to the value behaviours see.
 Converter = Callable[[tuple[int, ...]], Any]
@@ -112,6 +143,45 @@ class SensorView:
     poses: tuple[ElementPose, ...] = field(default_factory=tuple)
     #: ``dot``: a mark per element on the body, shaded by its reading (light sensors).
     marker: Literal["dot"] | None = None
+    #: The names of a two-state element's states, off then on (switches: ``("off", "on")``);
+    #: None: its readings are numbers. Every view prints a reading through :meth:`text`.
+    states: tuple[str, str] | None = None
+
+    def element_text(self, value: float | None, digits: int = 3) -> str:
+        """One element's reading as every view prints it.
+
+        >>> SensorView(states=("off", "on")).element_text(1.0)
+        'on'
+        >>> SensorView().element_text(0.25), SensorView().element_text(412.0)
+        ('0.250', '412')
+        """
+        if value is None or not math.isfinite(value):
+            return "-"
+        if self.states is not None:
+            return self.states[1] if value else self.states[0]
+        return str(int(value)) if float(value).is_integer() else f"{value:.{digits}f}"
+
+    def text(self, value: Any, digits: int = 3) -> str:
+        """A whole reading: one element, or a sequence of them as ``[off, on]``."""
+        if isinstance(value, list | tuple):
+            return "[" + ", ".join(self.element_text(_number(v), digits) for v in value) + "]"
+        return self.element_text(_number(value), digits)
+
+    def plain(self, value: Any) -> Any:
+        """A reading as JSON holds it: a switch's elements as booleans (as in the trace)."""
+        if self.states is None:
+            return value
+        if isinstance(value, list | tuple):
+            return [self.plain(v) for v in value]
+        number = _number(value)
+        return None if number is None or not math.isfinite(number) else bool(number)
+
+
+def _number(value: Any) -> float | None:
+    try:
+        return None if value is None else float(value)
+    except (TypeError, ValueError):
+        return None
 
 
 class SimSensor(Protocol):
@@ -193,8 +263,8 @@ class SensorConfig(StrictModel):
     def _mounts_match_elements(self) -> SensorConfig:
         if isinstance(self.mount, list) and len(self.mount) != self.elements():
             raise ValueError(
-                f"mount lists {len(self.mount)} poses but the sensor has {self.elements()}"
-                " elements; give one mount, or one per element"
+                f"mount lists {plural(len(self.mount), 'pose')} but the sensor has"
+                f" {plural(self.elements(), 'element')}; give one mount, or one per element"
             )
         return self
 
@@ -319,4 +389,6 @@ def floats_check(value: Any, count: int, lo: float = -math.inf, hi: float = math
 def angles_match_count(angles: Sequence[float] | None, count: int) -> None:
     """Raise ValueError when an ``angles_deg`` list does not have ``count`` entries."""
     if angles is not None and len(angles) != count:
-        raise ValueError(f"angles_deg has {len(angles)} entries but count is {count}")
+        raise ValueError(
+            f"angles_deg has {plural(len(angles), 'entry', 'entries')} but count is {count}"
+        )
