@@ -499,7 +499,7 @@ def _record(p: Path, n: int, line: bytes) -> dict[str, Any]:
 def read_trace(path: str | Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Read a trace: its header and every following record; one-line errors if broken.
 
-    The whole trace in memory, as dicts (about 10x the file): the views stream it with
+    The whole trace in memory, as dicts (several times the file): the views stream it with
     :func:`iter_trace` instead.
     """
     records = iter_trace(path)
