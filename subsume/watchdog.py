@@ -123,6 +123,26 @@ def _set_async_exc(ident: int, exc_type: type[BaseException] | None) -> None:
     ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(ident), exc)
 
 
+class _Flush(BaseException):
+    """Raised by :func:`_flush_async_exc` in its own thread, and caught there at once."""
+
+
+def _flush_async_exc() -> None:
+    """Replace an exception pending for this thread by one caught here at once.
+
+    CPython 3.11 keeps one "asynchronous exception pending" flag per interpreter, set by
+    every ``PyThreadState_SetAsyncExc`` (clearing with NULL too) and cleared only when an
+    exception is delivered. Left set, every thread takes the slow path of the eval loop at
+    every call and loop: a test run after an off-main-thread run became 100x slower.
+    """
+    try:
+        _set_async_exc(threading.get_ident(), _Flush)
+        for _ in range(1000):  # delivered at the first backward jump
+            pass
+    except _Flush:
+        return
+
+
 def _ready_at_once(task: asyncio.Task[Any]) -> bool:
     """True when ``task`` is suspended at a bare ``yield`` (``asyncio.sleep(0)`` ends in
     one): asyncio then runs it again at once, without waiting for anything.
@@ -241,7 +261,9 @@ class Watchdog:
                 with self._lock:
                     self._loop = None
                     # One sent that has not landed yet must not land in code after the run.
-                    _set_async_exc(ident, None)
+                    if ident != threading.get_ident():
+                        _set_async_exc(ident, None)
+                    _flush_async_exc()
                 thread.join()
             except hang:  # landed here, as the run ended: the behaviour is gone already
                 pass
@@ -288,7 +310,8 @@ class Watchdog:
             )
             _set_async_exc(ident, hang)
             # Had the loop moved on between the look and the send (this thread lost the
-            # interpreter lock in between), take it back: it must not land in other code.
+            # interpreter lock in between), take it back: it must not land in other code
+            # (stop() then clears the flag that leaves set: see _flush_async_exc).
             if self.beats != suspect or asyncio.current_task(loop) is not task:
                 _set_async_exc(ident, None)
 
