@@ -164,12 +164,11 @@ def run_one(job: tuple[str, str, dict[str, Any], dict[str, Any], int, float]) ->
 
 
 def jobs_for(
-    set_name: str, count: int, config_data: dict[str, Any], duration: float
+    set_name: str, count: int, config_data: dict[str, Any], duration: float, first: int
 ) -> list[tuple[str, str, dict[str, Any], dict[str, Any], int, float]]:
     if set_name == "default":
         data = load_arena(DEFAULT_ARENA).model_dump(mode="json")
         return [(set_name, "sims/arena.yaml", config_data, data, k, duration) for k in range(20)]
-    first = 0 if set_name == "tune" else HOLDOUT_FIRST_SEED
     return [
         (
             set_name,
@@ -224,8 +223,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--arenas", type=int, default=50, help="generated arenas per set")
     ap.add_argument("--duration", type=float, default=300.0)
     ap.add_argument("--sets", default="tune,holdout,default")
+    ap.add_argument("--tune-first", type=int, default=0, help="first seed of the tune set")
+    ap.add_argument("--holdout-first", type=int, default=HOLDOUT_FIRST_SEED, help="its first seed")
     ap.add_argument("--set", dest="sets_", action="append", default=[], metavar="PATH=VALUE")
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--episodes-out", type=Path, help="write every episode as JSON Lines")
     ap.add_argument("--json", action="store_true", help="only the JSON summary")
     args = ap.parse_args(argv)
@@ -233,7 +234,12 @@ def main(argv: list[str] | None = None) -> int:
     doc = apply_overrides(read_document(args.robot), [parse_set(s) for s in args.sets_])
     config_data = validate_robot(doc).model_dump(mode="json")
     sets = [s.strip() for s in args.sets.split(",") if s.strip()]
-    jobs = [j for s in sets for j in jobs_for(s, args.arenas, config_data, args.duration)]
+    firsts = {"tune": args.tune_first, "holdout": args.holdout_first}
+    jobs = [
+        j
+        for s in sets
+        for j in jobs_for(s, args.arenas, config_data, args.duration, firsts.get(s, 0))
+    ]
     wall0 = time.perf_counter()
     ctx = multiprocessing.get_context("spawn")
     with ctx.Pool(args.workers) as pool:

@@ -51,12 +51,16 @@ behaviours:
       poll_interval_s: 0.5
       min_ticks: 4
       spin_s: 1.0
-      back_arc_s: 1.5
+      back_arc_s: 1.0
       recent_s: 6.0
       # Away from an obstacle on the left: spin right, or arc back pivoting on the left wheel
       # (its nose swings right); and the mirror image for one on the right.
       spin_away: {left: spin_right, right: spin_left}
       back_arc_away: {left: back_arc_left, right: back_arc_right}
+      # Stuck again and again in one place: after the (short, blind) back arc, spin away
+      # 1.5 s. A round body spinning in place sweeps nothing new; a back arc's rear sweeps
+      # floor no beam has looked at (docs/robot4.md, B).
+      cycle_spin_s: 1.5
   - name: goal_seeking
     type: light_seek
     priority: 20

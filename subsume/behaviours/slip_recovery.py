@@ -12,7 +12,8 @@ side is judged from what the robot knows, in this order:
 1. the move it was making when it stalled: arcing left (right wheel faster), it drove
    into something on its left; arcing right, on its right;
 2. the side on which its rangefinders (the optional ``range`` input) last saw something
-   nearer than ``seen_m``, within ``seen_within_s``;
+   nearer than ``seen_m``, within ``seen_within_s``: every reading counts, those taken
+   while a recovery turns the beams past what stands around the robot too;
 3. otherwise, the side it turned away from last time.
 
 A robot stuck again and again in the same place (each time within ``recent_s`` of the
@@ -166,6 +167,23 @@ class SlipRecovery(Behaviour):
             side = self._seen[0]
         return side if side is not None else self._last_side
 
+    async def _pause(self, seconds: float) -> None:
+        """Wait ``seconds``, remembering every range sighting meanwhile.
+
+        A spin or a back arc turns the beams past what stands around the robot; sampling
+        them only at polls would miss exactly the sightings a next back arc needs.
+        """
+        rng = self.inputs.get("range")
+        if rng is None:
+            await asyncio.sleep(seconds)
+            return
+        loop = asyncio.get_running_loop()
+        end = loop.time() + seconds
+        while (left := end - loop.time()) > 1e-9:
+            done, _ = await asyncio.wait((rng.next(),), timeout=left)
+            if done:
+                self.look(loop.time())
+
     async def run(self) -> None:
         p = self._p
         encoder, drive = self.inputs.encoder, self.inputs.drive
@@ -175,9 +193,8 @@ class SlipRecovery(Behaviour):
         stuck_at_ticks: int | None = None
         cycle = 0
         while True:
-            await asyncio.sleep(p.poll_interval_s)
+            await self._pause(p.poll_interval_s)
             now = loop.time()
-            self.look(now)
             ticks = encoder.value
             moved = abs(ticks - last_ticks)
             last_ticks = ticks
@@ -200,13 +217,13 @@ class SlipRecovery(Behaviour):
             spin = p.spin_move if p.spin_away is None else p.spin_away[side]
             if repeat:
                 self.propose(p.back_arc_move if p.back_arc_away is None else p.back_arc_away[side])
-                await asyncio.sleep(p.back_arc_s)
+                await self._pause(p.back_arc_s)
                 if cycle >= 2 and p.cycle_spin_s > 0:
                     self.propose(spin)
-                    await asyncio.sleep(p.cycle_spin_s)
+                    await self._pause(p.cycle_spin_s)
             else:
                 self.propose(spin)
-                await asyncio.sleep(p.spin_s)
+                await self._pause(p.spin_s)
             self._last_side = side
             self.release()
             last_stuck = loop.time()

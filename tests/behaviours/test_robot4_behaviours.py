@@ -221,6 +221,14 @@ def test_driving_straight_it_turns_away_from_the_side_its_rangefinders_last_saw(
     assert [m for m, _ in runs[:2]] == [spin, back_arc]
 
 
+def test_what_the_rangefinders_see_during_a_recovery_decides_the_next_side() -> None:
+    # Stuck driving straight at 1 s; during the spin (1-2 s, no poll) the right rangefinder
+    # sweeps past something near. Stuck again at 2.5 s: the back arc turns away from the
+    # right, although at every poll the beams read clear.
+    runs = recoveries("forward", range=lambda t: (0.8, 0.3) if 1.2 <= t < 1.8 else (0.8, 0.8))
+    assert [m for m, _ in runs[:2]] == ["spin_right", "back_arc_right"]
+
+
 def test_stuck_again_and_again_in_one_place_it_changes_side_and_turns_further() -> None:
     runs = recoveries("arc_left", duration=20.0)
     moves = [m for m, _ in runs]
