@@ -8,8 +8,8 @@ module needs to import this one.
 
 >>> SENSOR_KINDS.resolve("light").__name__
 'LightSensorConfig'
->>> sorted(BACKENDS.available())[:3]
-['fake', 'serial', 'sim']
+>>> sorted(BACKENDS.available())[:4]
+['fake', 'firmware', 'serial', 'sim']
 """
 
 from __future__ import annotations
@@ -273,6 +273,7 @@ BACKENDS: Registry[type[BackendConfig]] = Registry(
         "sim": "subsume.backends.sim.config:SimBackendConfig",
         "serial": "subsume.backends.serial.config:SerialBackendConfig",
         "fake": "subsume.backends.fake:FakeBackendConfig",
+        "firmware": "subsume.backends.firmware.config:FirmwareBackendConfig",
     },
     _backend_type,
     "a subsume BackendConfig subclass",

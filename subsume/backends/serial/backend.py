@@ -353,7 +353,7 @@ class SerialBackend(Backend):
     async def _connect(self) -> _Connection:
         loop = asyncio.get_running_loop()
         conn = _Connection(loop)
-        conn.transport = await open_port(self.port, self.baud, lambda: LinkProtocol(self, conn))
+        conn.transport = await self._open_transport(lambda: LinkProtocol(self, conn))
         # The device's seq restarts after a reset; partial bytes belong to the old stream.
         self.decoder.reset()
         # Before any byte of the new stream: its first SENSORS publishes every sensor.
@@ -364,6 +364,12 @@ class SerialBackend(Backend):
         self._first_sensors = loop.create_future()
         self._conn = conn
         return conn
+
+    async def _open_transport(
+        self, protocol_factory: Callable[[], asyncio.Protocol]
+    ) -> asyncio.Transport:
+        """Open the port; the firmware backend connects to an emulated board's UART instead."""
+        return await open_port(self.port, self.baud, protocol_factory)
 
     async def _handshake(self, conn: _Connection) -> None:
         """HELLO, manifest check, CONFIG, ACK, first SENSORS; raise BackendError with the step
