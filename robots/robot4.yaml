@@ -70,3 +70,15 @@ behaviours:
     params: {forward_s: [1.0, 4.0], spin_s: [0.3, 1.5]}
 
 backend: {type: sim, arena: ../sims/arena.yaml}
+
+# The board and its wiring, for `subsume firmware robots/robot4.yaml -o DIR` (docs/hardware.md).
+# An Arduino Uno with an L298N dual H-bridge; element order as in sensors: above.
+hardware:
+  board: uno
+  sensors:
+    light: {pins: [A0, A1, A2, A3]}        # photo-sensor dividers, raw 10-bit ADC of 0..5 V
+    range: {pins: [A4, A5]}                # Sharp GP2D12 analogue outputs
+    encoder: {pins: [D2], direction_pins: [D4]}  # INT0 counts rising edges; D4 LOW counts down
+  motor:
+    left:  {pwm_pin: D5, direction_pins: [D7, D8]}   # L298N ENA, IN1, IN2
+    right: {pwm_pin: D6, direction_pins: [D9, D10]}  # L298N ENB, IN3, IN4

@@ -50,3 +50,14 @@ behaviours:
     params: {forward_s: [2.0, 6.0], spin_s: [0.3, 1.2]}
 
 backend: {type: sim, arena: ../sims/maze.yaml}
+
+# The board and its wiring, for `subsume firmware robots/wallfollower.yaml -o DIR`
+# (docs/hardware.md): an Arduino Uno with an L298N dual H-bridge.
+hardware:
+  board: uno
+  sensors:
+    range: {pins: [A0, A1, A2]}   # left-front, ahead, right-front: Sharp GP2D12 outputs
+    bump: {pins: [D3, D4]}        # left, right switch to ground (active low, pull-up)
+  motor:
+    left:  {pwm_pin: D5, direction_pins: [D7, D8]}   # L298N ENA, IN1, IN2
+    right: {pwm_pin: D6, direction_pins: [D9, D10]}  # L298N ENB, IN3, IN4

@@ -21,6 +21,7 @@ from pydantic import (
 from subsume.backends.base import BackendConfig
 from subsume.config.base import StrictModel, plugin_model
 from subsume.config.wiring import WireConfig, wire_problems
+from subsume.hardware.config import HardwareConfig, hardware_problems
 from subsume.sensors.base import Mount, SensorConfig
 from subsume.suggest import did_you_mean
 
@@ -162,10 +163,13 @@ class RobotConfig(StrictModel):
         default_factory=list, description="suppressor and inhibitor nodes between layers"
     )
     backend: BackendConfigField = Field(default_factory=_default_backend)
+    hardware: HardwareConfig | None = Field(
+        None, description="the board and its wiring, for subsume firmware (docs/hardware.md)"
+    )
 
     @model_serializer(mode="wrap")
     def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
-        return _without_defaults(self, handler(self), ("wires",))
+        return _without_defaults(self, handler(self), ("wires", "hardware"))
 
     @property
     def strict_priority(self) -> bool:
@@ -226,6 +230,7 @@ class RobotConfig(StrictModel):
                     )
                 )
         problems.extend(wire_problems(self.wires, {b.name: b.priority for b in self.behaviours}))
+        problems.extend(hardware_problems(self))
         return problems
 
 

@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     from subsume.config.robot import BodyConfig
 
 __all__ = [
+    "BoardInput",
     "Converter",
     "Degrees",
     "ElementPose",
@@ -49,6 +50,10 @@ Converter = Callable[[tuple[int, ...]], Any]
 #: An angle of a sensing element from the heading, degrees: a turn either way at most.
 Degrees = Annotated[float, Field(ge=-360, le=360)]
 WireEncoding = Literal["u8", "u16", "i16", "u32", "i32", "bits"]
+#: How a kind's elements attach to a microcontroller board (``hardware:``, ``subsume firmware``):
+#: ``analog`` an ADC pin each, ``digital`` a digital input each (active low, pull-up),
+#: ``counter`` an external-interrupt pin each (see :mod:`subsume.hardware.config`).
+BoardInput = Literal["analog", "digital", "counter"]
 
 
 class Mount(StrictModel):
@@ -188,6 +193,9 @@ class SensorConfig(StrictModel):
 
     #: Which protocol-v1 channel group carries this kind on the serial link (None: none).
     v1_group: ClassVar[str | None] = None
+    #: How the generated firmware reads this kind on a board (None: it has no driver, and a
+    #: ``hardware:`` section cannot wire it).
+    board_input: ClassVar[BoardInput | None] = None
 
     @model_validator(mode="after")
     def _mounts_match_elements(self) -> SensorConfig:

@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from pydantic import Field
 
-from subsume.sensors.base import Converter, SensorConfig, SensorView, SimWorld, WireFormat
+from subsume.sensors.base import (
+    BoardInput,
+    Converter,
+    SensorConfig,
+    SensorView,
+    SimWorld,
+    WireFormat,
+)
 
 if TYPE_CHECKING:
     from subsume.config.robot import BodyConfig
@@ -23,6 +30,8 @@ class BumpSensorConfig(SensorConfig):
     """
 
     kind: Literal["bump"]
+    board_input: ClassVar[BoardInput | None] = "digital"
+
     rate_hz: float = Field(50.0, ge=0.01, le=1000, description="how often a reading is published")
     arc_deg: float = Field(
         180.0, gt=0, le=360, description="width of the bumper, centred on the heading, degrees"

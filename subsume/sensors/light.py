@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 from pydantic import Field, model_validator
 
 from subsume.sensors.base import (
+    BoardInput,
     Converter,
     Degrees,
     RowSensorConfig,
@@ -48,6 +49,7 @@ class LightSensorConfig(RowSensorConfig):
     calibration: LinearCalibration = Field(default_factory=LinearCalibration)
 
     v1_group: ClassVar[str | None] = "light"
+    board_input: ClassVar[BoardInput | None] = "analog"
 
     @model_validator(mode="after")
     def _scale_is_not_zero(self) -> LightSensorConfig:

@@ -16,11 +16,12 @@ rightmost, like the other kinds' angles: a higher index is further to the left.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from pydantic import Field
 
 from subsume.sensors.base import (
+    BoardInput,
     Converter,
     ElementPose,
     SensorConfig,
@@ -43,6 +44,8 @@ class LineSensorConfig(SensorConfig):
     """A row of downward reflectance sensors across the front of the body."""
 
     kind: Literal["line"]
+    board_input: ClassVar[BoardInput | None] = "analog"
+
     rate_hz: float = Field(50.0, gt=0, le=1000, description="how often a reading is published")
     count: int = Field(5, ge=1, le=32, description="how many sensors in the row")
     spacing_m: float = Field(0.015, gt=0, le=1, description="distance between neighbours")

@@ -19,11 +19,12 @@ body's ``wheel_base_m`` and keeps its pose between readings, so each run gets a 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from pydantic import Field
 
 from subsume.sensors.base import (
+    BoardInput,
     Converter,
     SensorConfig,
     SensorView,
@@ -42,6 +43,8 @@ class OdometryConfig(SensorConfig):
     """Encoders on both powered wheels, integrated into a pose estimate on the host."""
 
     kind: Literal["odometry"]
+    board_input: ClassVar[BoardInput | None] = "counter"
+
     ticks_per_m: float = Field(
         1000.0, gt=0, le=1e6, description="encoder ticks per metre of nominal wheel travel"
     )

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 from pydantic import Field
 
 from subsume.sensors.base import (
+    BoardInput,
     Converter,
     Degrees,
     RowSensorConfig,
@@ -45,6 +46,7 @@ class RangefinderConfig(RowSensorConfig):
     calibration: SharpIrCalibration = Field(default_factory=SharpIrCalibration)
 
     v1_group: ClassVar[str | None] = "range"
+    board_input: ClassVar[BoardInput | None] = "analog"
 
     def initial_value(self) -> tuple[float, ...]:
         return (self.calibration.max_m,) * self.count

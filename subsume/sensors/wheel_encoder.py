@@ -7,7 +7,7 @@ from typing import ClassVar, Literal
 
 from pydantic import Field
 
-from subsume.sensors.base import SensorConfig, SensorView, SimWorld, WireFormat
+from subsume.sensors.base import BoardInput, SensorConfig, SensorView, SimWorld, WireFormat
 
 __all__ = ["WheelEncoderConfig", "WheelEncoderModel"]
 
@@ -25,6 +25,7 @@ class WheelEncoderConfig(SensorConfig):
     )
 
     v1_group: ClassVar[str | None] = "encoder"
+    board_input: ClassVar[BoardInput | None] = "counter"
 
     def wire(self) -> WireFormat:
         return WireFormat("i32", 1, "ticks", 1.0 / self.ticks_per_m)
