@@ -102,9 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--backend",
         metavar="NAME",
-        help="a registered backend (sim, serial, fake, ...) instead of the file's",
+        help="a registered backend (sim, serial, firmware, fake, ...) instead of the file's",
     )
-    p.add_argument("--arena", type=Path, help="arena file (sim backend)")
+    p.add_argument("--arena", type=Path, help="arena file (sim and firmware backends)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--duration",
@@ -146,6 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--port", help="serial port (serial backend)")
     p.add_argument("--baud", type=int, help="serial baud rate (serial backend)")
+    p.add_argument("--elf", type=Path, help="compiled firmware to run (firmware backend)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("emulate", help="emulated firmware of a robot file on a pseudo-terminal")
@@ -363,7 +364,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     trace = TraceWriter(args.trace, force=args.force) if args.trace else None
     if trace is not None:
         _starting_trace.append(trace)
-    options = {"arena": args.arena, "port": args.port, "baud": args.baud}
+    options = {"arena": args.arena, "port": args.port, "baud": args.baud, "elf": args.elf}
     try:
         runtime = build_runtime(
             config,

@@ -13,6 +13,7 @@
 
 #include <simavr/avr_adc.h>
 #include <simavr/avr_ioport.h>
+#include <simavr/avr_timer.h>
 #include <simavr/avr_uart.h>
 #include <simavr/sim_avr.h>
 #include <simavr/sim_elf.h>
@@ -101,6 +102,24 @@ static avr_cycle_count_t toggle(avr_t *avr, avr_cycle_count_t when, void *param)
   return t->left > 0 ? when + t->half_period : 0;
 }
 
+// simavr 1.6 knows no phase-correct PWM mode (WGM 1) for the ATmega328P's timers: it takes it
+// for a timer whose top is 0 and wakes the chip every timer tick (every 64 cycles under the
+// Arduino core, which puts timers 1 and 2 in that mode), five times the firmware's own work.
+// Filling the gap makes those timers count to 0xFF as the chip does; later simavr has it.
+static void fill_pwm_modes(avr_t *avr) {
+  for (avr_io_t *io = avr->io_port; io; io = io->next) {
+    if (strcmp(io->kind, "timer") != 0) continue;
+    avr_timer_t *t = (avr_timer_t *)io;
+    avr_timer_wgm_t pc8 = AVR_TIMER_WGM_FCPWM8();
+    if (t->wgm_op[1].kind == avr_timer_wgm_none) t->wgm_op[1] = pc8;
+    if (t->name == '1') {
+      avr_timer_wgm_t pc9 = AVR_TIMER_WGM_FCPWM9(), pc10 = AVR_TIMER_WGM_FCPWM10();
+      if (t->wgm_op[2].kind == avr_timer_wgm_none) t->wgm_op[2] = pc9;
+      if (t->wgm_op[3].kind == avr_timer_wgm_none) t->wgm_op[3] = pc10;
+    }
+  }
+}
+
 static avr_irq_t *pin_irq(subsume_avr_t *s, char port, int bit) {
   return avr_io_getirq(s->avr, AVR_IOCTL_IOPORT_GETIRQ(port), bit);
 }
@@ -126,6 +145,7 @@ subsume_avr_t *subsume_avr_new(const char *elf, const char *mcu, uint32_t freque
     return NULL;
   }
   avr_init(s->avr);
+  fill_pwm_modes(s->avr);
   s->avr->sleep = no_sleep;
   s->avr->log = LOG_ERROR;
   s->firmware.frequency = frequency;
@@ -133,10 +153,10 @@ subsume_avr_t *subsume_avr_new(const char *elf, const char *mcu, uint32_t freque
   s->avr->frequency = frequency;
   s->avr->vcc = s->avr->avcc = s->avr->aref = vcc_mv;
 
-  // The UART's bytes go to the host, not to simavr's stdout log.
+  // The UART's bytes go to the host, not to simavr's stdout log (AVR_UART_FLAG_STDIO), and a
+  // firmware polling its status register must not usleep on the wall clock
+  // (AVR_UART_FLAG_POOL_SLEEP: it did for about 60% of a run's time).
   uint32_t flags = 0;
-  avr_ioctl(s->avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
-  flags &= ~AVR_UART_FLAG_STDIO;
   avr_ioctl(s->avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
   s->uart_in = avr_io_getirq(s->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
   avr_irq_register_notify(avr_io_getirq(s->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),

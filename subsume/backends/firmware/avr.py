@@ -64,14 +64,28 @@ def build_shim(target: Path | None = None) -> Path:
         return target
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if cc is None:
-        raise BackendError(f"the firmware backend needs a C compiler to build its simavr shim: {_INSTALL_HINT}")
+        raise BackendError(
+            f"the firmware backend needs a C compiler to build its simavr shim: {_INSTALL_HINT}"
+        )
     if not Path(SIMAVR_INCLUDE, "sim_avr.h").exists():
-        raise BackendError(f"the firmware backend needs simavr's headers ({SIMAVR_INCLUDE}): {_INSTALL_HINT}")
+        raise BackendError(
+            f"the firmware backend needs simavr's headers ({SIMAVR_INCLUDE}): {_INSTALL_HINT}"
+        )
     target.parent.mkdir(parents=True, exist_ok=True)
     # Built next to the target and renamed: two runs building at once never load half a file.
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
     os.close(fd)
-    command = [cc, "-shared", "-fPIC", "-O2", f"-I{SIMAVR_INCLUDE}", str(SHIM_SOURCE), "-o", tmp, "-lsimavr"]
+    command = [
+        cc,
+        "-shared",
+        "-fPIC",
+        "-O2",
+        f"-I{SIMAVR_INCLUDE}",
+        str(SHIM_SOURCE),
+        "-o",
+        tmp,
+        "-lsimavr",
+    ]
     try:
         done = subprocess.run(command, capture_output=True, text=True, check=False)
         if done.returncode != 0:
@@ -97,14 +111,24 @@ def _load() -> ctypes.CDLL:
     sig: dict[str, tuple[object, list[object]]] = {
         "subsume_avr_new": (
             vp,
-            [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_uint32, ctypes.c_uint32, ctypes.c_char_p, ctypes.c_int],
+            [
+                ctypes.c_char_p,
+                ctypes.c_char_p,
+                ctypes.c_uint32,
+                ctypes.c_uint32,
+                ctypes.c_char_p,
+                ctypes.c_int,
+            ],
         ),
         "subsume_avr_free": (None, [vp]),
         "subsume_avr_run_until": (ctypes.c_int, [vp, ctypes.c_uint64]),
         "subsume_avr_cycle": (ctypes.c_uint64, [vp]),
         "subsume_avr_set_adc_mv": (None, [vp, ctypes.c_int, ctypes.c_uint32]),
         "subsume_avr_set_pin": (None, [vp, ctypes.c_char, ctypes.c_int, ctypes.c_int]),
-        "subsume_avr_pulse": (ctypes.c_int, [vp, ctypes.c_char, ctypes.c_int, ctypes.c_uint32, ctypes.c_uint64]),
+        "subsume_avr_pulse": (
+            ctypes.c_int,
+            [vp, ctypes.c_char, ctypes.c_int, ctypes.c_uint32, ctypes.c_uint64],
+        ),
         "subsume_avr_peek": (ctypes.c_uint8, [vp, ctypes.c_uint16]),
         "subsume_avr_uart_push": (ctypes.c_int, [vp, u8p, ctypes.c_int]),
         "subsume_avr_uart_pull": (ctypes.c_int, [vp, u8p, ctypes.c_int]),
@@ -126,16 +150,25 @@ class Avr:
     """
 
     def __init__(
-        self, elf: str | Path, *, mcu: str = "atmega328p", frequency_hz: int = 16_000_000, vcc_mv: int = 5000
+        self,
+        elf: str | Path,
+        *,
+        mcu: str = "atmega328p",
+        frequency_hz: int = 16_000_000,
+        vcc_mv: int = 5000,
     ) -> None:
         lib = _load()
         self._lib = lib
         self.frequency_hz = frequency_hz
         self.vcc_mv = vcc_mv
         err = ctypes.create_string_buffer(256)
-        handle = lib.subsume_avr_new(str(elf).encode(), mcu.encode(), frequency_hz, vcc_mv, err, len(err))
+        handle = lib.subsume_avr_new(
+            str(elf).encode(), mcu.encode(), frequency_hz, vcc_mv, err, len(err)
+        )
         if not handle:
-            raise BackendError(f"{err.value.decode(errors='replace')}: build it with `make -C firmware`?")
+            raise BackendError(
+                f"{err.value.decode(errors='replace')}: build it with `make -C firmware`?"
+            )
         self._h: int | None = handle
         self._buf = (ctypes.c_uint8 * 8192)()
         self.state = 0
@@ -177,7 +210,10 @@ class Avr:
 
     def pulse(self, port: str, bit: int, toggles: int, half_period_cycles: int) -> None:
         """Toggle a pin ``toggles`` times, one every ``half_period_cycles`` (after any pending)."""
-        if self._lib.subsume_avr_pulse(self._h, port.encode(), bit, toggles, half_period_cycles) < 0:
+        if (
+            self._lib.subsume_avr_pulse(self._h, port.encode(), bit, toggles, half_period_cycles)
+            < 0
+        ):
             raise BackendError("the emulated board has no pulse train left for another pin")
 
     def peek(self, addr: int) -> int:

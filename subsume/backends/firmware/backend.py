@@ -82,11 +82,15 @@ class _UartTransport(asyncio.Transport):
 class _Link(SerialBackend):
     """The serial backend, unchanged but for its port: the emulated board's UART."""
 
-    def __init__(self, board: FirmwareBackend, config: RobotConfig, settings: SerialBackendConfig) -> None:
+    def __init__(
+        self, board: FirmwareBackend, config: RobotConfig, settings: SerialBackendConfig
+    ) -> None:
         super().__init__(config, f"simavr:{board.elf.name}", settings=settings)
         self._board = board
 
-    async def _open_transport(self, protocol_factory: Callable[[], asyncio.Protocol]) -> asyncio.Transport:
+    async def _open_transport(
+        self, protocol_factory: Callable[[], asyncio.Protocol]
+    ) -> asyncio.Transport:
         return self._board._attach(protocol_factory())
 
 
@@ -154,7 +158,11 @@ class FirmwareBackend(SteppedBackend):
 
     def _build_world(self) -> World:
         return World(
-            self.arena, self.config.body, self.config.sensors, seed=self.seed, physics_dt_s=self.physics_dt_s
+            self.arena,
+            self.config.body,
+            self.config.sensors,
+            seed=self.seed,
+            physics_dt_s=self.physics_dt_s,
         )
 
     async def open(self) -> None:
@@ -200,7 +208,7 @@ class FirmwareBackend(SteppedBackend):
             self._protocol.data_received(data)
         if not avr.running and not self._crash_noted:
             self._crash_noted = True
-            what = "crashed" if avr.crashed else "stopped (it slept with interrupts off)"
+            what = "crashed" if avr.crashed else "stopped"
             self._events.append(BackendEvent(t, "firmware_stopped", {"state": what}))
         # The next poll of the UART, on a fixed grid so that the schedule never depends on
         # which timers happened to wake the loop.
@@ -310,5 +318,14 @@ class FirmwareBackend(SteppedBackend):
             "physics_dt_s": self.physics_dt_s,
             "poll_ms": self.settings.poll_ms,
             "arena": snapshot,
-            **{k: link[k] for k in ("protocol", "report_period_ms", "motor_timeout_ms", "firmware", "manifest_hash")},
+            **{
+                k: link[k]
+                for k in (
+                    "protocol",
+                    "report_period_ms",
+                    "motor_timeout_ms",
+                    "firmware",
+                    "manifest_hash",
+                )
+            },
         }

@@ -80,9 +80,17 @@ class FirmwareBackendConfig(BackendConfig):
         arena_doc = read_document(arena_path)
         arena_model = validate_arena(arena_doc)
         try:
-            World(arena_model, robot.body, robot.sensors, seed=context.seed, physics_dt_s=self.physics_dt_s)
+            World(
+                arena_model,
+                robot.body,
+                robot.sensors,
+                seed=context.seed,
+                physics_dt_s=self.physics_dt_s,
+            )
         except ValueError as exc:
             raise ConfigError([arena_doc.problem(("start",), str(exc))]) from None
-        backend = FirmwareBackend(robot, arena_model, self.elf_path(robot, context), settings=self, seed=context.seed)
+        backend = FirmwareBackend(
+            robot, arena_model, self.elf_path(robot, context), settings=self, seed=context.seed
+        )
         backend.arena_file = str(arena_path)
         return backend

@@ -133,7 +133,9 @@ class MotorPins:
         return -power if self.reversed else power
 
 
-def _duty(peek: Callable[[int], int], port: tuple[str, int], pwm: tuple[int, int, int] | None) -> float:
+def _duty(
+    peek: Callable[[int], int], port: tuple[str, int], pwm: tuple[int, int, int] | None
+) -> float:
     if pwm is not None:
         tccr, shift, ocr = pwm
         com = peek(tccr) >> shift & 0b11
@@ -187,7 +189,9 @@ class Wiring:
                     dirs,
                 )
             )
-        return cls(board, tuple(drivers), _motor(board, hw.motor.left), _motor(board, hw.motor.right))
+        return cls(
+            board, tuple(drivers), _motor(board, hw.motor.left), _motor(board, hw.motor.right)
+        )
 
 
 def _port(port: tuple[str, int] | None, name: str) -> tuple[str, int]:
