@@ -246,4 +246,13 @@ int subsume_avr_uart_pull(subsume_avr_t *s, uint8_t *buf, int cap) {
   return n;
 }
 
+// run_until and uart_pull in one call (the host polls the UART a thousand times a simulated
+// second): returns how many bytes went into buf, and the run state in *state.
+int subsume_avr_advance(subsume_avr_t *s, uint64_t cycle, uint8_t *buf, int cap, int *state) {
+  int st = s->avr->state;
+  if (st != cpu_Done && st != cpu_Crashed) st = subsume_avr_run_until(s, cycle);
+  *state = st;
+  return s->tx_len ? subsume_avr_uart_pull(s, buf, cap) : 0;
+}
+
 uint32_t subsume_avr_uart_dropped(subsume_avr_t *s) { return s->tx_dropped; }

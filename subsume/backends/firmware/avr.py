@@ -132,6 +132,10 @@ def _load() -> ctypes.CDLL:
         "subsume_avr_peek": (ctypes.c_uint8, [vp, ctypes.c_uint16]),
         "subsume_avr_uart_push": (ctypes.c_int, [vp, u8p, ctypes.c_int]),
         "subsume_avr_uart_pull": (ctypes.c_int, [vp, u8p, ctypes.c_int]),
+        "subsume_avr_advance": (
+            ctypes.c_int,
+            [vp, ctypes.c_uint64, u8p, ctypes.c_int, ctypes.POINTER(ctypes.c_int)],
+        ),
         "subsume_avr_uart_dropped": (ctypes.c_uint32, [vp]),
     }
     for name, (restype, argtypes) in sig.items():
@@ -171,6 +175,9 @@ class Avr:
             )
         self._h: int | None = handle
         self._buf = (ctypes.c_uint8 * 8192)()
+        self._state = ctypes.c_int(0)
+        self._state_ref = ctypes.byref(self._state)
+        self._advance = lib.subsume_avr_advance
         self.state = 0
 
     def close(self) -> None:
@@ -199,6 +206,14 @@ class Avr:
         """Execute instructions until the cycle count reaches ``cycle``."""
         if self.running:
             self.state = self._lib.subsume_avr_run_until(self._h, cycle)
+
+    def advance(self, cycle: int) -> bytes:
+        """:meth:`run_until` ``cycle``, then :meth:`uart_pull`, in one call into the shim."""
+        n = self._advance(self._h, cycle, self._buf, len(self._buf), self._state_ref)
+        self.state = self._state.value
+        if n == len(self._buf):
+            return bytes(self._buf) + self.uart_pull()
+        return bytes(self._buf[:n]) if n else b""
 
     def set_adc_mv(self, channel: int, mv: int) -> None:
         """The voltage on ADC input ``channel``, millivolts (sampled at the next conversion)."""

@@ -202,8 +202,7 @@ class FirmwareBackend(SteppedBackend):
         per_s = self._cycles_per_s
         while self._steps * dt <= rel + 1e-9:
             self._boundary(avr, world)
-        avr.run_until(round(rel * per_s))
-        data = avr.uart_pull()
+        data = avr.advance(round(rel * per_s))
         if data and self._protocol is not None:
             self._protocol.data_received(data)
         if not avr.running and not self._crash_noted:

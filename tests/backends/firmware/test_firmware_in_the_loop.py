@@ -1,0 +1,133 @@
+"""Each robot's own firmware, on simavr's emulated ATmega328P, drives it in the simulated arena.
+
+The host is the real serial backend (manifest check, CONFIG, MOTOR, SENSORS) on the chip's
+emulated UART; the chip's pins are wired to the simulator's sensors and wheels. Every time
+here is virtual. Skips only when the AVR toolchain, a C compiler or simavr is missing
+(``make test`` installs them).
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest import REPO
+
+from subsume.api import build_runtime
+from subsume.backends.firmware.backend import FirmwareBackend, default_elf
+from subsume.config.files import load_robot
+from subsume.config.robot import RobotConfig
+from subsume.motor import MotorState
+from subsume.runtime import RunResult, Runtime
+from subsume.trace import TraceWriter
+from subsume.vtime import run_virtual
+
+ROBOT4_FILE = REPO / "robots" / "robot4.yaml"
+WALLFOLLOWER_FILE = REPO / "robots" / "wallfollower.yaml"
+
+
+def _missing_tools() -> str | None:
+    if shutil.which("avr-gcc") is None or not Path("/usr/share/arduino/Arduino.mk").exists():
+        return "AVR toolchain not installed (firmware/install-toolchain.sh)"
+    if not Path("/usr/include/simavr/sim_avr.h").exists() or shutil.which("cc") is None:
+        return "simavr not installed (firmware/install-toolchain.sh --simavr)"
+    return None
+
+
+def _build(robot: RobotConfig) -> Path:
+    """The robot's firmware as ``make -C firmware`` builds it (make keeps it up to date)."""
+    reason = _missing_tools()
+    if reason is not None:
+        pytest.skip(reason)
+    result = subprocess.run(
+        ["make", "-C", str(REPO / "firmware"), robot.robot],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert result.returncode == 0, f"make -C firmware failed:\n{result.stdout}{result.stderr}"
+    elf = default_elf(robot)
+    assert elf.is_file(), f"make -C firmware built no {elf}"
+    return elf
+
+
+ROBOT4 = load_robot(ROBOT4_FILE)
+WALLFOLLOWER = load_robot(WALLFOLLOWER_FILE)
+
+
+@pytest.fixture(scope="module")
+def robot4_elf() -> Path:
+    return _build(ROBOT4)
+
+
+@pytest.fixture(scope="module")
+def wallfollower_elf() -> Path:
+    return _build(WALLFOLLOWER)
+
+
+def _run(
+    config: RobotConfig,
+    robot_file: Path,
+    elf: Path,
+    seed: int,
+    duration_s: float,
+    *,
+    on_iteration: Callable[[Runtime, MotorState], None] | None = None,
+    trace: Path | None = None,
+) -> tuple[RunResult, Runtime]:
+    writer = TraceWriter(trace) if trace is not None else None
+    runtime = build_runtime(
+        config,
+        backend="firmware",
+        seed=seed,
+        robot_file=robot_file,
+        options={"elf": elf},
+        trace=writer,
+        on_iteration=on_iteration,
+    )
+    assert isinstance(runtime.backend, FirmwareBackend)
+    return run_virtual(runtime.run(duration_s)), runtime
+
+
+def _stop_at_first_bulb(runtime: Runtime, _state: MotorState) -> None:
+    if runtime.event_counts.get("bulb_reached"):
+        runtime.request_stop("finished")
+
+
+def test_robot4_reaches_a_bulb_through_its_own_firmware(robot4_elf: Path) -> None:
+    reached = {}
+    for seed in range(1, 6):
+        result, _ = _run(
+            ROBOT4, ROBOT4_FILE, robot4_elf, seed, 300.0, on_iteration=_stop_at_first_bulb
+        )
+        reached[seed] = result.metrics["reached_bulb"]
+        link: dict[str, Any] = result.to_json()["link"]
+        # The whole way through the real host path: the manifest agreed and SENSORS came all
+        # along (20 ms reports), none of them damaged.
+        assert link["state"] == "up" and link["stale_events"] == 0, link
+        assert link["frames_ok"] >= result.sim_time_s / 0.02 * 0.9, link
+        assert link["crc_errors"] == link["layout_errors"] == 0, link
+    assert sum(reached.values()) >= 4, reached
+
+
+def test_the_same_seed_gives_the_same_trace_twice(robot4_elf: Path, tmp_path: Path) -> None:
+    first, _ = _run(ROBOT4, ROBOT4_FILE, robot4_elf, 3, 8.0, trace=tmp_path / "a.jsonl")
+    second, _ = _run(ROBOT4, ROBOT4_FILE, robot4_elf, 3, 8.0, trace=tmp_path / "b.jsonl")
+    assert first.trace_sha256 == second.trace_sha256
+    assert (tmp_path / "a.jsonl").read_bytes() == (tmp_path / "b.jsonl").read_bytes()
+    other, _ = _run(ROBOT4, ROBOT4_FILE, robot4_elf, 4, 8.0, trace=tmp_path / "c.jsonl")
+    assert other.trace_sha256 != first.trace_sha256  # the seed does reach the run
+
+
+def test_the_wall_follower_explores_through_its_own_firmware(wallfollower_elf: Path) -> None:
+    result, runtime = _run(WALLFOLLOWER, WALLFOLLOWER_FILE, wallfollower_elf, 3, 120.0)
+    assert result.metrics["rooms_visited"] >= 2, result.metrics
+    assert result.to_json()["distance_m"] > 5.0
+    # The bumper's switches reached the host through the firmware's digital inputs: the
+    # escape layer, bound to them alone, acted on a press.
+    assert runtime.event_counts.get("bump", 0) >= 1, runtime.event_counts
