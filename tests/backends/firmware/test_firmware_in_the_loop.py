@@ -8,6 +8,7 @@ here is virtual. Skips only when the AVR toolchain, a C compiler or simavr is mi
 
 from __future__ import annotations
 
+import asyncio
 import shutil
 import subprocess
 from collections.abc import Callable
@@ -18,13 +19,15 @@ import pytest
 from conftest import REPO
 
 from subsume.api import build_runtime
+from subsume.backends.conformance import CHECKS, run_check
 from subsume.backends.firmware.backend import FirmwareBackend, default_elf
-from subsume.config.files import load_robot
+from subsume.config.files import load_arena, load_robot
 from subsume.config.robot import RobotConfig
 from subsume.motor import MotorState
 from subsume.runtime import RunResult, Runtime
 from subsume.trace import TraceWriter
-from subsume.vtime import run_virtual
+from subsume.runtime import make_bus
+from subsume.vtime import VirtualTimeLoop, run_virtual
 
 ROBOT4_FILE = REPO / "robots" / "robot4.yaml"
 WALLFOLLOWER_FILE = REPO / "robots" / "wallfollower.yaml"
@@ -58,6 +61,7 @@ def _build(robot: RobotConfig) -> Path:
 
 ROBOT4 = load_robot(ROBOT4_FILE)
 WALLFOLLOWER = load_robot(WALLFOLLOWER_FILE)
+ARENA = load_arena(REPO / "sims" / "arena.yaml")
 
 
 @pytest.fixture(scope="module")
@@ -131,3 +135,40 @@ def test_the_wall_follower_explores_through_its_own_firmware(wallfollower_elf: P
     # The bumper's switches reached the host through the firmware's digital inputs: the
     # escape layer, bound to them alone, acted on a press.
     assert runtime.event_counts.get("bump", 0) >= 1, runtime.event_counts
+
+
+@pytest.mark.parametrize("check", sorted(CHECKS))
+def test_the_firmware_backend_conforms(check: str, robot4_elf: Path) -> None:
+    run_check(check, lambda: FirmwareBackend(ROBOT4, ARENA, robot4_elf, seed=3), ROBOT4)
+
+
+def test_the_firmware_stops_the_wheels_when_the_host_falls_silent(robot4_elf: Path) -> None:
+    backend = FirmwareBackend(ROBOT4, ARENA, robot4_elf, seed=3)
+    backend.attach(make_bus(ROBOT4))
+
+    async def scenario() -> tuple[float, float, float, float]:
+        loop = asyncio.get_running_loop()
+        assert isinstance(loop, VirtualTimeLoop)
+        loop.set_stepper(backend)
+        await backend.open()
+        backend.set_motors(0.8, -0.4)
+        await asyncio.sleep(0.1)
+        assert backend.avr is not None and backend.world is not None
+        peek = backend.avr.peek
+        driving = backend.wiring.left.power(peek), backend.wiring.right.power(peek)
+        # The wire is cut: nothing the host writes reaches the board any more.
+        backend._to_firmware = lambda data: None  # type: ignore[method-assign]
+        cut = loop.time()
+        while backend.wiring.left.power(peek) != 0.0 and loop.time() - cut < 1.0:
+            await asyncio.sleep(0.001)
+        stopped_after = loop.time() - cut
+        left_after = backend.wiring.right.power(peek)
+        await backend.close()
+        return driving[0], driving[1], stopped_after, left_after
+
+    left, right, stopped_after, right_after = run_virtual(scenario())
+    # The duty is round(|p| * 255) / 255: 0.8 -> 204/255, -0.4 -> -102/255.
+    assert (left, right) == (204 / 255, -102 / 255)
+    # The firmware's 250 ms motor timeout, counted from the last MOTOR frame it took.
+    assert 0.2 <= stopped_after <= 0.26, stopped_after
+    assert right_after == 0.0
