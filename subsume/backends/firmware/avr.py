@@ -62,10 +62,12 @@ def build_shim(target: Path | None = None) -> Path:
     target = target or shim_path()
     if target.exists():
         return target
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    wanted = os.environ.get("CC") or "cc"
+    cc = shutil.which(wanted) or (None if "CC" in os.environ else shutil.which("gcc"))
     if cc is None:
         raise BackendError(
-            f"the firmware backend needs a C compiler to build its simavr shim: {_INSTALL_HINT}"
+            f"the firmware backend needs a C compiler ({wanted}) to build its simavr shim:"
+            f" {_INSTALL_HINT}"
         )
     if not Path(SIMAVR_INCLUDE, "sim_avr.h").exists():
         raise BackendError(
@@ -89,6 +91,7 @@ def build_shim(target: Path | None = None) -> Path:
     try:
         done = subprocess.run(command, capture_output=True, text=True, check=False)
         if done.returncode != 0:
+            # The last line says most often what is missing ("cannot find -lsimavr").
             first = (done.stderr.strip().splitlines() or ["no output"])[-1]
             raise BackendError(f"building the simavr shim failed ({first}): {_INSTALL_HINT}")
         os.replace(tmp, target)
@@ -182,7 +185,7 @@ class Avr:
 
     def close(self) -> None:
         """Free the emulated board; safe to call twice."""
-        handle, self._h = self._h, None
+        handle, self._h = getattr(self, "_h", None), None
         if handle is not None:
             self._lib.subsume_avr_free(handle)
 

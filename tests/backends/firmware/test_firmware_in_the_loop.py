@@ -24,9 +24,8 @@ from subsume.backends.firmware.backend import FirmwareBackend, default_elf
 from subsume.config.files import load_arena, load_robot
 from subsume.config.robot import RobotConfig
 from subsume.motor import MotorState
-from subsume.runtime import RunResult, Runtime
+from subsume.runtime import RunResult, Runtime, make_bus
 from subsume.trace import TraceWriter
-from subsume.runtime import make_bus
 from subsume.vtime import VirtualTimeLoop, run_virtual
 
 ROBOT4_FILE = REPO / "robots" / "robot4.yaml"

@@ -9,6 +9,8 @@ import pytest
 from conftest import REPO
 
 from subsume.api import build_backend
+from subsume.backends.firmware import avr
+from subsume.backends.firmware.avr import build_shim
 from subsume.backends.firmware.wiring import MotorPins, Wiring, millivolts
 from subsume.config.files import load_robot
 from subsume.errors import BackendError
@@ -97,3 +99,22 @@ def test_a_missing_firmware_names_the_file_and_how_to_build_it(tmp_path: Path) -
             robot_file=REPO / "robots" / "robot4.yaml",
             options={"elf": elf},
         )
+
+
+def test_a_missing_compiler_is_one_line_naming_what_to_install(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    with pytest.raises(BackendError, match=r"needs a C compiler .*apt-get install gcc simavr"):
+        build_shim(tmp_path / "shim.so")
+
+
+def test_missing_simavr_headers_are_one_line_naming_what_to_install(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(avr, "SIMAVR_INCLUDE", str(tmp_path / "nowhere"))
+    monkeypatch.delenv("CC", raising=False)
+    if avr.shutil.which("cc") is None and avr.shutil.which("gcc") is None:
+        pytest.skip("no C compiler here: the compiler's message comes first")
+    with pytest.raises(BackendError, match=r"needs simavr's headers .*libsimavr-dev"):
+        build_shim(tmp_path / "shim.so")
