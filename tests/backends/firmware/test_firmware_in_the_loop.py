@@ -171,3 +171,38 @@ def test_the_firmware_stops_the_wheels_when_the_host_falls_silent(robot4_elf: Pa
     # The firmware's 250 ms motor timeout, counted from the last MOTOR frame it took.
     assert 0.2 <= stopped_after <= 0.26, stopped_after
     assert right_after == 0.0
+
+
+def test_what_the_firmware_reads_off_its_pins_is_what_the_simulator_sensed(
+    robot4_elf: Path,
+) -> None:
+    backend = FirmwareBackend(ROBOT4, ARENA, robot4_elf, seed=2)
+    bus = make_bus(ROBOT4)
+    backend.attach(bus)
+
+    async def scenario() -> tuple[Any, list[float], int, float]:
+        loop = asyncio.get_running_loop()
+        assert isinstance(loop, VirtualTimeLoop)
+        loop.set_stepper(backend)
+        await backend.open()
+        await asyncio.sleep(0.3)  # standing still
+        world = backend.world
+        assert world is not None
+        model: Any = world.sensor_model("light")
+        light = bus["light"].value, model.intensities()
+        backend.set_motors(0.8, 0.8)
+        await asyncio.sleep(1.0)
+        backend.set_motors(0.0, 0.0)
+        await asyncio.sleep(0.5)  # stopped, and the last reports are in
+        ticks, travel = bus["encoder"].value, world.travel_m
+        await backend.close()
+        return *light, ticks, travel
+
+    published, sensed, ticks, travel_m = run_virtual(scenario())
+    # ADC voltage, analogRead, the SENSORS frame and the calibration, back to where it began:
+    # within the sensor's noise (0.005) and one ADC count.
+    assert published == pytest.approx(sensed, abs=4 * 0.005 + 1 / 1023)
+    assert len(set(published)) > 1  # the four sensors see different light
+    # Each tick of real travel was one edge on the interrupt pin, counted by the firmware.
+    assert travel_m > 0.15
+    assert abs(ticks - travel_m * 400.0) <= 1.5  # robot4.yaml: ticks_per_m 400
