@@ -25,6 +25,7 @@ test: $(VENV)/.installed-dev
 	$(BIN)/ruff format --check subsume tests bench examples
 	$(BIN)/mypy
 	sh scripts/install-browser.sh
+	sh scripts/install-firmware-tools.sh
 	$(BIN)/pytest
 
 firmware:

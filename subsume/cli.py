@@ -36,6 +36,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "subsume.observe.commands",
     "subsume.observe.compare",
     "subsume.config.commands",
+    "subsume.hardware.commands",
 )
 #: Optional dependencies by top-level module, and the extra that installs each.
 OPTIONAL_MODULES = {

@@ -1,65 +1,93 @@
-// robot4 reference firmware for an Arduino Uno (ATmega328P, 16 MHz).
+// subsume's generic firmware for an ATmega328P board (Arduino Uno, Nano), serial protocol v2.
 //
-// Speaks subsume wire protocol v1 (docs/serial-protocol.md) at 115200 baud 8N1:
+// One source for every robot: what differs per robot (its manifest, which pins each sensor
+// element and motor driver input is wired to) is in robot_config.h, which
+// `subsume firmware ROBOT -o DIR` writes from the robot file's hardware: section. Do not edit
+// the copy in a generated folder; change the robot file and generate again.
+//
+// Wire protocol v2 (docs/serial-protocol.md, section 8) at SERIAL_BAUD 8N1:
 //   frame = COBS(type:u8 | seq:u8 | body | crc:u16 LE) followed by 0x00,
 //   crc   = CRC-16/CCITT-FALSE over type|seq|body.
-// Sends HELLO at boot and on request, answers CONFIG with ACK, streams SENSORS every report
-// period (20 ms until configured), drives an L298N-style dual H-bridge from MOTOR frames and
-// stops the motors when no valid MOTOR frame arrived within the motor timeout (250 ms default).
-// The pin map is in firmware/README.md.
+// At boot and in answer to every HELLO request it sends its manifest (MANIFEST parts; the
+// bytes were made by the host's own code, so host and device agree by construction). It
+// answers CONFIG with ACK, streams SENSORS (laid out by the manifest) every report period
+// (20 ms until configured), drives the motor driver from MOTOR frames, and stops the motors
+// when no valid MOTOR frame arrived within the motor timeout (250 ms unless CONFIG sets
+// another). Between loop iterations it sleeps in SLEEP_MODE_IDLE: timer 0 (millis) and the
+// UART wake it, so nothing is missed, the board draws less, and a simulator can skip ahead.
+//
+// Pin conventions (docs/hardware.md):
+//   analogue inputs  raw 10-bit analogRead against AVcc (5 V): volts * 1024 / 5, at most
+//                    1023 (an 8-bit channel sends the top 8 bits);
+//   digital inputs   INPUT_PULLUP, active low: a switch closed to ground reads 1;
+//   counters         rising edges on an external-interrupt pin; while the optional direction
+//                    pin (pull-up) is LOW each edge counts down; 16-bit channels wrap;
+//   motors           power p (-1000..1000) -> PWM duty round(|p| * 255 / 1000); two direction
+//                    pins: HIGH/LOW forward, LOW/HIGH reverse, LOW/LOW stop; one: HIGH
+//                    forward, LOW reverse.
 
 #include <Arduino.h>
+#include <avr/pgmspace.h>
+#include <avr/sleep.h>
 #include <util/atomic.h>
 
-// ---- protocol constants (keep in step with subsume/backends/serial/protocol.py) ----------------
-#define FW_MAJOR 1
-#define FW_MINOR 0
+// ---- what robot_config.h describes -------------------------------------------------------------
+#define ATTACH_ANALOG 0
+#define ATTACH_DIGITAL 1
+#define ATTACH_COUNTER 2
 
+// One sensor of the manifest, in manifest order. `width` is bytes per value on the wire (1, 2
+// or 4; 0 for bits). `first` indexes SENSOR_PINS (analogue, digital) or the counters.
+struct Channel {
+  uint8_t attach;
+  uint8_t width;
+  uint8_t count;
+  uint8_t first;
+};
+
+struct MotorPins {
+  uint8_t pwm;
+  uint8_t dir_a;
+  uint8_t dir_b;  // NO_PIN: a DIR + PWM driver with one direction input
+  bool reversed;
+};
+
+#define NO_PIN 0xFF
+
+#include "robot_config.h"
+
+// ---- protocol constants (keep in step with subsume/backends/serial/protocol*.py) ---------------
 #define TYPE_HELLO 0x01
 #define TYPE_CONFIG 0x02
 #define TYPE_MOTOR 0x03
-#define TYPE_SENSORS 0x04
 #define TYPE_ACK 0x05
-
-#define CAP_ENCODER (1u << 0)
-#define CAP_MOTOR_TIMEOUT (1u << 1)
-#define CAPABILITIES (CAP_ENCODER | CAP_MOTOR_TIMEOUT)
+#define TYPE_MANIFEST 0x06
+#define TYPE_SENSORS 0x07
 
 #define FLAG_MOTOR_TIMEOUT (1u << 0)
 #define FLAG_CONFIGURED (1u << 1)
 #define FLAG_MOTOR_ACTIVE (1u << 2)
 
-#define MAX_PACKET 64  // decoded type|seq|body|crc
-#define MAX_FRAME 80   // encoded bytes buffered before a delimiter
+#define MAX_PACKET 128  // decoded type|seq|body|crc
+#define MAX_FRAME 144   // encoded bytes buffered before a delimiter
+#define HEADER 2        // type, seq
 #define MOTOR_SCALE 1000
 
 #define DEFAULT_REPORT_PERIOD_MS 20
 #define MIN_REPORT_PERIOD_MS 5
-#define DEFAULT_MOTOR_TIMEOUT_MS 250
 
-#define LIGHT_COUNT 4
-#define RANGE_COUNT 2
-
-// ---- pin map (L298N-style dual H-bridge) -------------------------------------------------------
-#define PIN_ENA 5  // left motor PWM (timer0, OC0B)
-#define PIN_IN1 7  // left motor direction A
-#define PIN_IN2 8  // left motor direction B
-#define PIN_ENB 6  // right motor PWM (timer0, OC0A)
-#define PIN_IN3 9  // right motor direction A
-#define PIN_IN4 10 // right motor direction B
-#define PIN_ENCODER_A 2   // passive-wheel encoder, INT0, counts on rising edges
-#define PIN_ENCODER_DIR 4 // optional direction channel: HIGH (or unconnected) counts up, LOW down
-
-static const uint8_t LIGHT_PINS[LIGHT_COUNT] = {A0, A1, A2, A3};
-static const uint8_t RANGE_PINS[RANGE_COUNT] = {A4, A5};
+#if 5 + READINGS_SIZE + HEADER + 2 > MAX_PACKET
+#error "the robot's readings do not fit one SENSORS frame"
+#endif
+#if COUNTER_COUNT > 2
+#error "an ATmega328P has two external interrupts (INT0 on D2, INT1 on D3)"
+#endif
 
 // ---- state ----------------------------------------------------------------------------------------
-static volatile int32_t encoder_ticks = 0;
-
 static uint16_t report_period_ms = DEFAULT_REPORT_PERIOD_MS;
 static uint16_t motor_timeout_ms = DEFAULT_MOTOR_TIMEOUT_MS;
 static bool configured = false;
-static bool motor_timed_out = false;
+static bool motor_timed_out = false;  // set when the timeout stops the motors (as v1)
 static bool motor_active = false;
 static uint32_t last_motor_ms = 0;
 static uint32_t last_report_ms = 0;
@@ -68,14 +96,63 @@ static uint8_t tx_seq = 0;
 static uint8_t rx_buf[MAX_FRAME];
 static uint8_t rx_len = 0;
 static bool rx_overflow = false;
+// Frames are built in place: the body goes straight after type and seq.
+static uint8_t tx_packet[MAX_PACKET];
+static uint8_t tx_frame[MAX_PACKET + MAX_PACKET / 254 + 2];
 
-// Receive diagnostics; not on the wire in protocol v1, visible in a debugger or simulator.
+// Receive diagnostics; not on the wire, visible in a debugger or simulator.
 static uint16_t rx_frames_ok = 0;
 static uint16_t rx_oversize = 0;
 static uint16_t rx_cobs_errors = 0;
 static uint16_t rx_crc_errors = 0;
 static uint16_t rx_length_errors = 0;
 static uint16_t rx_unknown_types = 0;
+
+// ---- counters (wheel encoders) ---------------------------------------------------------------------
+#if COUNTER_COUNT > 0
+static volatile int32_t counters[COUNTER_COUNT];
+// Direction inputs are read through their port register: an ISR has no time for digitalRead.
+static volatile uint8_t *counter_dir_in[COUNTER_COUNT];
+static uint8_t counter_dir_mask[COUNTER_COUNT];
+
+static inline void count_edge(uint8_t i) {
+  if (counter_dir_in[i] == 0 || (*counter_dir_in[i] & counter_dir_mask[i])) {
+    counters[i]++;
+  } else {
+    counters[i]--;
+  }
+}
+static void counter0_isr() { count_edge(0); }
+#if COUNTER_COUNT > 1
+static void counter1_isr() { count_edge(1); }
+#endif
+
+static void counters_begin() {
+  static const uint8_t pins[COUNTER_COUNT] = COUNTER_PINS;
+  static const uint8_t dir_pins[COUNTER_COUNT] = COUNTER_DIR_PINS;
+  for (uint8_t i = 0; i < COUNTER_COUNT; i++) {
+    pinMode(pins[i], INPUT_PULLUP);
+    if (dir_pins[i] != NO_PIN) {
+      pinMode(dir_pins[i], INPUT_PULLUP);
+      counter_dir_in[i] = portInputRegister(digitalPinToPort(dir_pins[i]));
+      counter_dir_mask[i] = digitalPinToBitMask(dir_pins[i]);
+    }
+  }
+  attachInterrupt(digitalPinToInterrupt(pins[0]), counter0_isr, RISING);
+#if COUNTER_COUNT > 1
+  attachInterrupt(digitalPinToInterrupt(pins[1]), counter1_isr, RISING);
+#endif
+}
+
+static int32_t counter_value(uint8_t i) {
+  int32_t value;
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { value = counters[i]; }  // 4 bytes: not atomic on AVR
+  return value;
+}
+#else
+static void counters_begin() {}
+static int32_t counter_value(uint8_t) { return 0; }
+#endif
 
 // ---- CRC-16/CCITT-FALSE and COBS ---------------------------------------------------------------------
 static uint16_t crc16_ccitt(const uint8_t *data, uint8_t len) {
@@ -136,6 +213,8 @@ static int16_t cobs_decode(const uint8_t *in, uint8_t len, uint8_t *out, uint8_t
 }
 
 // ---- sending ---------------------------------------------------------------------------------------------
+static uint8_t *const tx_body = tx_packet + HEADER;
+
 static void put_u16(uint8_t *p, uint16_t v) {
   p[0] = (uint8_t)v;
   p[1] = (uint8_t)(v >> 8);
@@ -148,77 +227,119 @@ static void put_u32(uint8_t *p, uint32_t v) {
   p[3] = (uint8_t)(v >> 24);
 }
 
-static void send_packet(uint8_t type, const uint8_t *body, uint8_t body_len) {
-  uint8_t packet[MAX_PACKET];
-  uint8_t frame[MAX_PACKET + 2];
-  uint8_t n = 0;
-  packet[n++] = type;
-  packet[n++] = tx_seq++;
-  for (uint8_t i = 0; i < body_len; i++) packet[n++] = body[i];
-  put_u16(&packet[n], crc16_ccitt(packet, n));
+// Sends tx_body[0 .. body_len) as a frame of `type`.
+static void send_packet(uint8_t type, uint8_t body_len) {
+  uint8_t n = HEADER + body_len;
+  tx_packet[0] = type;
+  tx_packet[1] = tx_seq++;
+  put_u16(&tx_packet[n], crc16_ccitt(tx_packet, n));
   n += 2;
-  uint8_t m = cobs_encode(packet, n, frame);
-  frame[m++] = 0x00;
-  Serial.write(frame, m);
+  uint8_t m = cobs_encode(tx_packet, n, tx_frame);
+  tx_frame[m++] = 0x00;
+  Serial.write(tx_frame, m);
 }
 
-static void send_hello() {
-  uint8_t body[6];
-  body[0] = FW_MAJOR;
-  body[1] = FW_MINOR;
-  put_u16(&body[2], CAPABILITIES);
-  body[4] = LIGHT_COUNT;
-  body[5] = RANGE_COUNT;
-  send_packet(TYPE_HELLO, body, sizeof body);
+static void send_manifest() {
+  const uint8_t total = (MANIFEST_SIZE + MANIFEST_CHUNK - 1) / MANIFEST_CHUNK;
+  for (uint8_t i = 0; i < total; i++) {
+    uint16_t start = (uint16_t)i * MANIFEST_CHUNK;
+    uint8_t n = MANIFEST_SIZE - start < MANIFEST_CHUNK ? MANIFEST_SIZE - start : MANIFEST_CHUNK;
+    tx_body[0] = i;
+    tx_body[1] = total;
+    memcpy_P(&tx_body[2], &MANIFEST[start], n);
+    send_packet(TYPE_MANIFEST, 2 + n);
+  }
 }
 
 static void send_ack(uint8_t acked_type) {
-  send_packet(TYPE_ACK, &acked_type, 1);
+  tx_body[0] = acked_type;
+  send_packet(TYPE_ACK, 1);
+}
+
+static uint8_t flags() {
+  uint8_t f = 0;
+  if (motor_timed_out) f |= FLAG_MOTOR_TIMEOUT;
+  if (configured) f |= FLAG_CONFIGURED;
+  if (motor_active) f |= FLAG_MOTOR_ACTIVE;
+  return f;
+}
+
+// Packs every channel's values in manifest order (docs/serial-protocol.md, 8.5).
+static uint8_t read_sensors(uint8_t *out) {
+  uint8_t n = 0;
+  for (uint8_t c = 0; c < CHANNEL_COUNT; c++) {
+    const Channel &ch = CHANNELS[c];
+    if (ch.attach == ATTACH_DIGITAL) {
+      uint8_t bits = 0;
+      for (uint8_t k = 0; k < ch.count; k++) {
+        if (digitalRead(SENSOR_PINS[ch.first + k]) == LOW) bits |= (uint8_t)(1u << (k & 7));
+        if ((k & 7) == 7 || k + 1 == ch.count) {
+          out[n++] = bits;
+          bits = 0;
+        }
+      }
+      continue;
+    }
+    for (uint8_t k = 0; k < ch.count; k++) {
+      uint32_t v;
+      if (ch.attach == ATTACH_ANALOG) {
+        v = (uint32_t)analogRead(SENSOR_PINS[ch.first + k]);
+        if (ch.width == 1) v >>= 2;
+      } else {
+        v = (uint32_t)counter_value(ch.first + k);  // truncated below: 16-bit counters wrap
+      }
+      if (ch.width == 1) {
+        out[n++] = (uint8_t)v;
+      } else if (ch.width == 2) {
+        put_u16(&out[n], (uint16_t)v);
+        n += 2;
+      } else {
+        put_u32(&out[n], v);
+        n += 4;
+      }
+    }
+  }
+  return n;
 }
 
 static void send_sensors(uint32_t now) {
-  uint8_t body[21];
-  uint8_t n = 0;
-  put_u32(&body[n], now);
-  n += 4;
-  for (uint8_t i = 0; i < LIGHT_COUNT; i++, n += 2) put_u16(&body[n], analogRead(LIGHT_PINS[i]));
-  for (uint8_t i = 0; i < RANGE_COUNT; i++, n += 2) put_u16(&body[n], analogRead(RANGE_PINS[i]));
-  int32_t ticks;
-  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { ticks = encoder_ticks; }  // 4-byte read: not atomic on AVR
-  put_u32(&body[n], (uint32_t)ticks);
-  n += 4;
-  uint8_t flags = 0;
-  if (motor_timed_out) flags |= FLAG_MOTOR_TIMEOUT;
-  if (configured) flags |= FLAG_CONFIGURED;
-  if (motor_active) flags |= FLAG_MOTOR_ACTIVE;
-  body[n++] = flags;
-  send_packet(TYPE_SENSORS, body, n);
+  put_u32(&tx_body[0], now);
+  tx_body[4] = flags();
+  uint8_t n = read_sensors(&tx_body[5]);
+  send_packet(TYPE_SENSORS, 5 + n);
 }
 
 // ---- motors ------------------------------------------------------------------------------------------------
-static void drive_channel(uint8_t pwm_pin, uint8_t dir_a, uint8_t dir_b, int16_t value) {
+static void drive(const MotorPins &m, int16_t value) {
   if (value > MOTOR_SCALE) value = MOTOR_SCALE;
   if (value < -MOTOR_SCALE) value = -MOTOR_SCALE;
+  if (m.reversed) value = -value;
   uint8_t duty = (uint8_t)(((int32_t)(value < 0 ? -value : value) * 255 + MOTOR_SCALE / 2) / MOTOR_SCALE);
   // Direction pins change before the duty so a reversal never drives the old way at new power.
-  digitalWrite(dir_a, value > 0 ? HIGH : LOW);
-  digitalWrite(dir_b, value < 0 ? HIGH : LOW);
-  analogWrite(pwm_pin, duty);
+  digitalWrite(m.dir_a, value > 0 ? HIGH : LOW);
+  if (m.dir_b != NO_PIN) digitalWrite(m.dir_b, value < 0 ? HIGH : LOW);
+  analogWrite(m.pwm, duty);
 }
 
 static void motors_set(int16_t left, int16_t right) {
-  drive_channel(PIN_ENA, PIN_IN1, PIN_IN2, left);
-  drive_channel(PIN_ENB, PIN_IN3, PIN_IN4, right);
+  drive(MOTOR_LEFT, left);
+  drive(MOTOR_RIGHT, right);
   motor_active = (left != 0 || right != 0);
 }
 
 static void motors_stop() { motors_set(0, 0); }
 
+static void motor_begin(const MotorPins &m) {
+  pinMode(m.dir_a, OUTPUT);
+  if (m.dir_b != NO_PIN) pinMode(m.dir_b, OUTPUT);
+  pinMode(m.pwm, OUTPUT);
+}
+
 // ---- receiving --------------------------------------------------------------------------------------------
 static uint16_t get_u16(const uint8_t *p) { return (uint16_t)p[0] | ((uint16_t)p[1] << 8); }
 
 static void handle_packet(const uint8_t *packet, uint8_t len) {
-  if (len < 4) {
+  if (len < HEADER + 2) {
     rx_length_errors++;
     return;
   }
@@ -228,13 +349,13 @@ static void handle_packet(const uint8_t *packet, uint8_t len) {
     return;
   }
   uint8_t type = packet[0];
-  const uint8_t *body = &packet[2];
-  uint8_t body_len = head_len - 2;
+  const uint8_t *body = &packet[HEADER];
+  uint8_t body_len = head_len - HEADER;
   switch (type) {
     case TYPE_HELLO:
       if (body_len != 0) break;
       rx_frames_ok++;
-      send_hello();
+      send_manifest();
       return;
     case TYPE_CONFIG: {
       if (body_len != 4) break;
@@ -288,29 +409,19 @@ static void rx_byte(uint8_t b) {
   rx_overflow = false;
 }
 
-// ---- encoder ------------------------------------------------------------------------------------------------
-static void encoder_isr() {
-  if (PIND & _BV(PIN_ENCODER_DIR)) {  // D4 is PD4 on the Uno
-    encoder_ticks++;
-  } else {
-    encoder_ticks--;
-  }
-}
-
 // ---- Arduino entry points ------------------------------------------------------------------------------------
 void setup() {
-  pinMode(PIN_IN1, OUTPUT);
-  pinMode(PIN_IN2, OUTPUT);
-  pinMode(PIN_IN3, OUTPUT);
-  pinMode(PIN_IN4, OUTPUT);
-  pinMode(PIN_ENA, OUTPUT);
-  pinMode(PIN_ENB, OUTPUT);
+  motor_begin(MOTOR_LEFT);
+  motor_begin(MOTOR_RIGHT);
   motors_stop();
-  pinMode(PIN_ENCODER_A, INPUT_PULLUP);
-  pinMode(PIN_ENCODER_DIR, INPUT_PULLUP);
-  attachInterrupt(digitalPinToInterrupt(PIN_ENCODER_A), encoder_isr, RISING);
-  Serial.begin(115200);
-  send_hello();
+  for (uint8_t c = 0; c < CHANNEL_COUNT; c++) {
+    if (CHANNELS[c].attach != ATTACH_DIGITAL) continue;
+    for (uint8_t k = 0; k < CHANNELS[c].count; k++) pinMode(SENSOR_PINS[CHANNELS[c].first + k], INPUT_PULLUP);
+  }
+  counters_begin();
+  set_sleep_mode(SLEEP_MODE_IDLE);
+  Serial.begin(SERIAL_BAUD);
+  send_manifest();
   last_motor_ms = millis();
   last_report_ms = millis();
 }
@@ -329,4 +440,7 @@ void loop() {
     if ((uint32_t)(now - last_report_ms) >= report_period_ms) last_report_ms = now;
     send_sensors(now);
   }
+  // Until the next interrupt: timer 0's overflow (every 1.024 ms, it keeps millis()), a byte
+  // on the UART, a counter edge. A byte that came just before sleeping waits at most 1 ms.
+  sleep_mode();
 }

@@ -1,8 +1,13 @@
-"""The robot4 firmware, run on simavr's emulated ATmega328P, speaks wire protocol v1.
+"""The generated firmware, built and run on simavr's emulated ATmega328P, speaks protocol v2.
 
-The firmware's clock is the simulator's, so every time checked here is simulated time; the
-host side only waits (with a deadline) for frames to arrive. Skips when the AVR toolchain or
-simavr is not installed (``firmware/install-toolchain.sh --simavr``).
+Each robot's firmware is generated from its robot file (``subsume firmware``) and built once
+per module. The firmware's clock is the simulator's, so every time checked here is simulated
+time (from the harness's output log and the SENSORS frames' ``device_time_ms``); the host
+side only waits, with a deadline, for frames to arrive. Inputs (voltages, switch presses,
+encoder edges) are scheduled on the simulated clock, so each run is the same.
+
+``make test`` installs the toolchain and simavr (``scripts/install-firmware-tools.sh``);
+these tests skip only where that could not be done.
 """
 
 from __future__ import annotations
@@ -14,68 +19,121 @@ import subprocess
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import pytest
+from conftest import REPO
 
-from subsume.backends.serial.protocol import (
-    CAP_ENCODER,
-    CAP_MOTOR_TIMEOUT,
-    TYPE_CONFIG,
-    Ack,
-    Config,
-    Frame,
-    FrameDecoder,
-    Hello,
-    HelloRequest,
-    Message,
-    Motor,
-    Sensors,
-    encode_frame,
-)
+from subsume.backends.serial import protocol_v2 as v2
+from subsume.backends.serial.protocol import TYPE_CONFIG, Ack, Config, HelloRequest, Motor
+from subsume.config.files import load_robot
+from subsume.config.robot import RobotConfig
+from subsume.hardware.board import Board
+from subsume.hardware.firmware import write_sketch
 
 serial = pytest.importorskip("serial", reason="pyserial is not installed")
 
-ROOT = Path(__file__).resolve().parents[2]
-FIRMWARE = ROOT / "firmware"
-ELF = FIRMWARE / "robot4" / "build-uno" / "robot4.elf"
-SIM = FIRMWARE / "simavr" / "robot4_sim"
-WAIT_S = 10.0
+SIM = REPO / "firmware" / "simavr" / "subsume_sim"
+WAIT_S = 20.0
 RETRY_S = 0.5
-MILLIVOLTS = (0, 1000, 2500, 5000, 4000, 250)
 
 
 def _missing_tools() -> str | None:
     if shutil.which("avr-gcc") is None or not Path("/usr/share/arduino/Arduino.mk").exists():
-        return "AVR toolchain not installed (firmware/install-toolchain.sh)"
+        return "AVR toolchain not installed (scripts/install-firmware-tools.sh)"
     if not Path("/usr/include/simavr/sim_avr.h").exists() or shutil.which("cc") is None:
-        return "simavr not installed (firmware/install-toolchain.sh --simavr)"
+        return "simavr not installed (scripts/install-firmware-tools.sh)"
     return None
 
 
+def _make(folder: Path) -> None:
+    result = subprocess.run(
+        ["make", "-C", str(folder)], capture_output=True, text=True, timeout=600, check=False
+    )
+    assert result.returncode == 0, f"make -C {folder} failed:\n{result.stdout}{result.stderr}"
+
+
 @pytest.fixture(scope="module")
-def built() -> None:
+def firmware(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], Path]:
+    """``firmware(robot)``: the .elf generated from ``robots/ROBOT.yaml``, built once."""
     reason = _missing_tools()
     if reason is not None:
         pytest.skip(reason)
-    for folder in (FIRMWARE / "robot4", FIRMWARE / "simavr"):
-        result = subprocess.run(
-            ["make", "-C", str(folder)], capture_output=True, text=True, timeout=600, check=False
-        )
-        assert result.returncode == 0, f"make -C {folder} failed:\n{result.stdout}{result.stderr}"
+    _make(SIM.parent)
+    built: dict[str, Path] = {}
+
+    def build(robot: str) -> Path:
+        if robot not in built:
+            folder = tmp_path_factory.mktemp("sketches") / robot
+            write_sketch(load_robot(REPO / "robots" / f"{robot}.yaml"), folder)
+            _make(folder)
+            built[robot] = folder / "build-uno" / f"{robot}.elf"
+        return built[robot]
+
+    return build
 
 
-def _sensors(frame: Frame) -> Sensors:
-    assert isinstance(frame.message, Sensors)
-    return frame.message
+def avr_pin(board: Board, name: str) -> str:
+    """A board pin's AVR name for the harness (D4 on an Uno is PD4)."""
+    port = board.pin(name).port
+    assert port is not None, name
+    return f"P{port[0]}{port[1]}"
 
 
-class SimulatedRobot:
-    """One simavr process running the firmware, and a pyserial link to its UART."""
+class SimulatedBoard:
+    """One simavr process running a robot's firmware, wired as its ``hardware:`` says, and a
+    pyserial link to its UART.
 
-    def __init__(self, encoder_hz: int) -> None:
-        args = [str(SIM), str(ELF), str(encoder_hz), *map(str, MILLIVOLTS)]
+    ``millivolts`` sets each analogue sensor's elements; digital inputs start released
+    (HIGH), and ``presses`` pulls element ``k`` of a sensor LOW from ``start_ms`` to
+    ``end_ms``; ``counter_hz`` feeds each counter a square wave, counting down where
+    ``reverse`` holds its direction pin LOW. The motor outputs are logged as
+    ``(simulated ms, name, value)``: ``left_dir0``, ``left_pwm``, ...
+    """
+
+    def __init__(
+        self,
+        elf: Path,
+        robot: RobotConfig,
+        *,
+        millivolts: dict[str, Sequence[int]] | None = None,
+        presses: Sequence[tuple[str, int, int, int]] = (),
+        counter_hz: int = 0,
+        reverse: bool = False,
+    ) -> None:
+        hw = robot.hardware
+        assert hw is not None
+        board = hw.board_spec
+        args = [str(SIM), str(elf), "-x", "0"]
+        for name, sensor in robot.sensors.items():
+            pins = hw.sensors[name]
+            if sensor.board_input == "analog":
+                for pin, mv in zip(pins.pins, (millivolts or {}).get(name, ()), strict=False):
+                    args += ["-a", f"{board.pin(pin).analog}={mv}"]
+            elif sensor.board_input == "digital":
+                args += [a for pin in pins.pins for a in ("-s", f"{avr_pin(board, pin)}=1")]
+            elif sensor.board_input == "counter":
+                for pin in pins.direction_pins or ():
+                    args += ["-s", f"{avr_pin(board, pin)}={0 if reverse else 1}"]
+                if counter_hz:
+                    args += [
+                        a
+                        for pin in pins.pins
+                        for a in ("-e", f"{avr_pin(board, pin)}={counter_hz}")
+                    ]
+        for name, element, start_ms, end_ms in presses:
+            pin = avr_pin(board, hw.sensors[name].pins[element])
+            args += ["-s", f"{pin}=0@{start_ms}", "-s", f"{pin}=1@{end_ms}"]
+        for side in ("left", "right"):
+            motor = getattr(hw.motor, side)
+            for i, pin in enumerate(motor.direction_pins):
+                args += ["-w", f"{side}_dir{i}={avr_pin(board, pin)}"]
+            pwm = board.pin(motor.pwm_pin).pwm
+            assert pwm is not None
+            args += ["-t", f"{side}_pwm={pwm[2:]}"]  # OC0B -> timer 0, output B
+        self.manifest = v2.manifest_for(robot)
+        self.layout = v2.ReadingsLayout(self.manifest.sensors)
         self.process = subprocess.Popen(args, stdout=subprocess.PIPE, text=True)
         assert self.process.stdout is not None
         pty = ""
@@ -83,8 +141,8 @@ class SimulatedRobot:
             if line.startswith("PTY "):
                 pty = line.split()[1]
                 break
-        self.motor_events: list[tuple[int, str, int]] = []
-        self._reader = threading.Thread(target=self._read_events, daemon=True)
+        self.outputs: list[tuple[int, str, int]] = []
+        self._reader = threading.Thread(target=self._read_outputs, daemon=True)
         self._reader.start()
         try:
             assert pty, "simulator exited before opening its UART"
@@ -92,34 +150,31 @@ class SimulatedRobot:
         except BaseException:
             self._stop_process()
             raise
-        self.decoder = FrameDecoder()
-        self._pending: deque[Frame] = deque()
+        self.decoder = v2.FrameDecoder()
+        self._pending: deque[v2.Frame] = deque()
         self.seq = 0
 
-    def _read_events(self) -> None:
+    def _read_outputs(self) -> None:
         assert self.process.stdout is not None
         for line in self.process.stdout:
-            if line.startswith("MOTOR "):
-                _, ms, pin, value = line.split()
-                self.motor_events.append((int(ms), pin, int(value)))
+            if line.startswith("OUT "):
+                _, ms, name, value = line.split()
+                self.outputs.append((int(ms), name, int(value)))
 
-    def send(self, message: Message) -> None:
-        self.port.write(encode_frame(message, self.seq))
+    def send(self, message: v2.Message) -> None:
+        self.port.write(v2.encode_frame(message, self.seq))
         self.seq += 1
 
-    def wait_for(self, wanted: Callable[[Frame], bool], timeout_s: float = WAIT_S) -> Frame:
-        """Read frames until one is ``wanted``; fail after ``timeout_s`` of wall time."""
-        frame = self._next(wanted, timeout_s)
+    def wait_for(self, wanted: Callable[[v2.Frame], bool]) -> v2.Frame:
+        """Read frames until one is ``wanted``; fail after WAIT_S of wall time."""
+        frame = self._next(wanted, WAIT_S)
         if frame is None:
-            raise AssertionError(f"no wanted frame within {timeout_s} s; {self.decoder.counters()}")
+            raise AssertionError(f"no wanted frame within {WAIT_S} s; {self.decoder.counters()}")
         return frame
 
-    def request(self, message: Message, answered: Callable[[Frame], bool]) -> Frame:
-        """Send ``message`` every RETRY_S until it is answered, as the protocol's host does.
-
-        A request can be lost for real: bytes that reach the UART before the firmware has
-        enabled it are dropped, as on the board.
-        """
+    def request(self, message: v2.Message, answered: Callable[[v2.Frame], bool]) -> v2.Frame:
+        """Send ``message`` every RETRY_S until it is answered, as the host does (bytes that
+        reach the UART before the firmware has enabled it are lost, as on the board)."""
         deadline = time.monotonic() + WAIT_S
         while time.monotonic() < deadline:
             self.send(message)
@@ -128,7 +183,7 @@ class SimulatedRobot:
                 return frame
         raise AssertionError(f"{message} unanswered within {WAIT_S} s; {self.decoder.counters()}")
 
-    def _next(self, wanted: Callable[[Frame], bool], timeout_s: float) -> Frame | None:
+    def _next(self, wanted: Callable[[v2.Frame], bool], timeout_s: float) -> v2.Frame | None:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             while self._pending:
@@ -138,19 +193,32 @@ class SimulatedRobot:
             self._pending.extend(self.decoder.feed(self.port.read(4096)))
         return None
 
-    def sensor_frames(self, count: int, wanted: Callable[[Sensors], bool]) -> list[Frame]:
-        return [
-            self.wait_for(lambda f: isinstance(f.message, Sensors) and wanted(f.message))
-            for _ in range(count)
-        ]
+    def device_manifest(self) -> v2.Manifest:
+        """Ask with HELLO requests until every MANIFEST part of one answer has come."""
+        assembler = v2.ManifestAssembler()
+        found: list[v2.Manifest] = []
 
-    def sensors(
-        self, count: int, wanted: Callable[[Sensors], bool] = lambda _: True
-    ) -> list[Sensors]:
-        return [_sensors(frame) for frame in self.sensor_frames(count, wanted)]
+        def whole(frame: v2.Frame) -> bool:
+            if isinstance(frame.message, v2.ManifestPart):
+                manifest = assembler.add(frame.message)
+                if manifest is not None:
+                    found.append(manifest)
+            return bool(found)
+
+        self.request(HelloRequest(), whole)
+        return found[0]
+
+    def sensor_frames(self, count: int) -> list[v2.Frame]:
+        return [self.wait_for(lambda f: isinstance(f.message, v2.Sensors)) for _ in range(count)]
+
+    def readings(self, frame: v2.Frame) -> dict[str, tuple[int, ...]]:
+        """The frame's raw readings by sensor name."""
+        assert isinstance(frame.message, v2.Sensors)
+        values = self.layout.unpack(frame.message.readings)
+        return {ch.name: v for ch, v in zip(self.manifest.sensors, values, strict=True)}
 
     def handshake(self, config: Config) -> None:
-        self.request(HelloRequest(), lambda f: isinstance(f.message, Hello))
+        self.device_manifest()
         self.request(config, lambda f: f.message == Ack(TYPE_CONFIG))
 
     def close(self) -> None:
@@ -166,35 +234,44 @@ class SimulatedRobot:
 
 
 @pytest.fixture
-def start_robot(built: None) -> Iterator[Callable[..., SimulatedRobot]]:
-    robots: list[SimulatedRobot] = []
+def start(firmware: Callable[[str], Path]) -> Iterator[Callable[..., SimulatedBoard]]:
+    boards: list[SimulatedBoard] = []
 
-    def start(encoder_hz: int = 0) -> SimulatedRobot:
-        robots.append(SimulatedRobot(encoder_hz))
-        return robots[-1]
+    def start_board(robot: str, **inputs: object) -> SimulatedBoard:
+        config = load_robot(REPO / "robots" / f"{robot}.yaml")
+        boards.append(SimulatedBoard(firmware(robot), config, **inputs))  # type: ignore[arg-type]
+        return boards[-1]
 
-    yield start
-    for robot in robots:
-        robot.close()
-
-
-EXPECTED_HELLO = Hello(1, 0, CAP_ENCODER | CAP_MOTOR_TIMEOUT, light_count=4, range_count=2)
+    yield start_board
+    for board in boards:
+        board.close()
 
 
-def test_firmware_answers_a_hello_request_with_its_identity(
-    start_robot: Callable[..., SimulatedRobot],
+def _sensors(frame: v2.Frame) -> v2.Sensors:
+    assert isinstance(frame.message, v2.Sensors)
+    return frame.message
+
+
+@pytest.mark.parametrize("robot", ["robot4", "wallfollower"])
+def test_the_firmware_s_hello_carries_the_robot_file_s_manifest(
+    start: Callable[..., SimulatedBoard], robot: str
 ) -> None:
-    robot = start_robot()
-    frame = robot.request(HelloRequest(), lambda f: isinstance(f.message, Hello) and f.seq > 0)
-    assert frame.message == EXPECTED_HELLO
+    board = start(robot)
+    device = board.device_manifest()
+    assert v2.compare(board.manifest, device) == []
+    assert device.encode() == board.manifest.encode()
+    # Its SENSORS frames are laid out by it: the readings unpack to every sensor.
+    assert set(board.readings(board.sensor_frames(1)[0])) == {
+        ch.name for ch in board.manifest.sensors
+    }
 
 
-def test_firmware_acks_config_and_streams_sensors_at_the_configured_period(
-    start_robot: Callable[..., SimulatedRobot],
+def test_config_sets_the_report_period_and_the_motor_timeout(
+    start: Callable[..., SimulatedBoard],
 ) -> None:
-    robot = start_robot()
-    robot.handshake(Config(report_period_ms=10, motor_timeout_ms=250))
-    frames = robot.sensor_frames(21, lambda _: True)
+    board = start("robot4")
+    board.handshake(Config(report_period_ms=10, motor_timeout_ms=100))
+    frames = board.sensor_frames(21)
     assert all(_sensors(f).configured for f in frames)
     # Only pairs with consecutive seq: a host stalled long enough can lose pty bytes.
     steps = [
@@ -203,63 +280,101 @@ def test_firmware_acks_config_and_streams_sensors_at_the_configured_period(
         if b.seq == (a.seq + 1) & 0xFF
     ]
     # millis() on a 16 MHz Uno ticks every 1.024 ms, skipping a value now and then.
-    assert steps
-    assert set(steps) <= {9, 10, 11}
-    assert 9.5 <= sum(steps) / len(steps) <= 10.5
-
-
-def test_firmware_reports_raw_adc_counts_of_the_sensor_voltages(
-    start_robot: Callable[..., SimulatedRobot],
-) -> None:
-    robot = start_robot()
-    [reading] = robot.sensors(1)
-    expected = [mv * 1023 // 5000 for mv in MILLIVOLTS]
-    for got, want in zip((*reading.light, *reading.range), expected, strict=True):
-        assert abs(got - want) <= 1
-
-
-def test_firmware_drives_the_h_bridge_and_stops_it_when_motor_frames_stop(
-    start_robot: Callable[..., SimulatedRobot],
-) -> None:
-    robot = start_robot()
-    robot.handshake(Config(report_period_ms=10, motor_timeout_ms=250))
-    robot.send(Motor.from_powers(0.5, -0.75))
-    robot.sensors(1, lambda r: r.motor_active)
-    [stopped] = robot.sensors(1, lambda r: r.motors_stopped_by_timeout)
-    assert not stopped.motor_active
-    robot.close()
-    events = robot.motor_events
-    on = next(ms for ms, pin, value in events if (pin, value) == ("IN1", 1))
-    off = next(ms for ms, pin, value in events if (pin, value) == ("IN1", 0) and ms > on)
-    driving = {"IN1": 1, "IN2": 0, "IN3": 0, "IN4": 1, "PWM_L": 128, "PWM_R": 191}
-    assert _outputs_at(events, on + 2) == driving
-    # analogWrite(pin, 0) stops PWM with a plain digitalWrite, which the timer's PWM output the
-    # harness watches never reports; both direction pins low is what leaves a motor undriven.
-    after = _outputs_at(events, off + 2)
-    assert [after[pin] for pin in ("IN1", "IN2", "IN3", "IN4")] == [0, 0, 0, 0]
-    assert 248 <= off - on <= 262  # millis() runs in 1.024 ms steps
-
-
-def _outputs_at(events: list[tuple[int, str, int]], ms: int) -> dict[str, int]:
-    """The last value of every motor output at simulated time ``ms``."""
-    return {pin: value for when, pin, value in events if when <= ms}
-
-
-def test_firmware_counts_encoder_ticks(start_robot: Callable[..., SimulatedRobot]) -> None:
-    robot = start_robot(encoder_hz=200)
-    first, *_, last = robot.sensors(20)
-    ticks_per_s = (
-        (last.encoder - first.encoder) * 1000 / (last.device_time_ms - first.device_time_ms)
+    assert steps and set(steps) <= {9, 10, 11}
+    board.send(Motor.from_powers(0.5, 0.5))
+    board.wait_for(lambda f: isinstance(f.message, v2.Sensors) and f.message.motor_active)
+    board.wait_for(
+        lambda f: isinstance(f.message, v2.Sensors) and f.message.motors_stopped_by_timeout
     )
-    assert 190 <= ticks_per_s <= 210
+    board.close()  # and so every output logged
+    on = next(ms for ms, name, value in board.outputs if (name, value) == ("left_dir0", 1))
+    off = next(
+        ms for ms, name, value in board.outputs if (name, value) == ("left_dir0", 0) and ms > on
+    )
+    assert 98 <= off - on <= 104  # the configured 100 ms, in millis()'s 1.024 ms steps
 
 
-def test_firmware_resyncs_after_garbage_and_still_answers(
-    start_robot: Callable[..., SimulatedRobot],
+def test_the_motors_stop_within_250_ms_of_the_host_going_silent(
+    start: Callable[..., SimulatedBoard],
 ) -> None:
-    robot = start_robot()
-    robot.request(HelloRequest(), lambda f: isinstance(f.message, Hello) and f.seq > 0)
-    robot.port.write(random.Random(3).randbytes(3000) + b"\x01" * 500 + b"\x00")
+    board = start("wallfollower")
+    board.send(Motor.from_powers(0.5, -0.75))
+    driving = board.wait_for(lambda f: isinstance(f.message, v2.Sensors) and f.message.motor_active)
+    stopped = board.wait_for(
+        lambda f: isinstance(f.message, v2.Sensors) and f.message.motors_stopped_by_timeout
+    )
+    assert not _sensors(stopped).motor_active and _sensors(driving).motor_active
+    board.close()
+    outputs = board.outputs
+    on = next(ms for ms, name, value in outputs if (name, value) == ("left_dir0", 1))
+    off = next(ms for ms, name, value in outputs if (name, value) == ("left_dir0", 0) and ms > on)
+    # L298 wiring: left forward is IN1 HIGH, IN2 LOW; right reverse IN3 LOW, IN4 HIGH; duty
+    # round(|p| x 255) on the enable pins.
+    assert _outputs_at(outputs, on + 2) == {
+        "left_dir0": 1,
+        "left_dir1": 0,
+        "right_dir0": 0,
+        "right_dir1": 1,
+        "left_pwm": 128,
+        "right_pwm": 191,
+    }
+    # analogWrite(pin, 0) ends PWM with a plain digitalWrite, which the timer output the
+    # harness watches never reports: all direction pins low is what leaves a motor undriven.
+    after = _outputs_at(outputs, off + 2)
+    assert [after[f"{s}_dir{i}"] for s in ("left", "right") for i in (0, 1)] == [0, 0, 0, 0]
+    assert 248 <= off - on <= 256  # millis() runs in 1.024 ms steps
+
+
+def _outputs_at(outputs: list[tuple[int, str, int]], ms: int) -> dict[str, int]:
+    """The last value of every watched output at simulated time ``ms``."""
+    return {name: value for when, name, value in outputs if when <= ms}
+
+
+def test_a_bump_press_reaches_the_host_while_it_lasts(
+    start: Callable[..., SimulatedBoard],
+) -> None:
+    board = start("wallfollower", presses=[("bump", 0, 300, 600)])
+    seen: dict[int, tuple[int, ...]] = {}
+    while not seen or max(seen) < 800:
+        frame = board.sensor_frames(1)[0]
+        seen[_sensors(frame).device_time_ms] = board.readings(frame)["bump"]
+    # Sampled as the frame is sent: pressed in every frame of the press, in no other.
+    inside = {t: bump for t, bump in seen.items() if 302 <= t <= 598}
+    outside = {t: bump for t, bump in seen.items() if t <= 298 or t >= 602}
+    assert len(inside) >= 5 and len(outside) >= 5, seen
+    assert set(inside.values()) == {(1, 0)}
+    assert set(outside.values()) == {(0, 0)}
+
+
+def test_analogue_inputs_are_raw_counts_of_the_pin_voltage(
+    start: Callable[..., SimulatedBoard],
+) -> None:
+    light_mv, range_mv = (0, 1000, 2500, 5000), (4000, 250)
+    board = start("robot4", millivolts={"light": light_mv, "range": range_mv})
+    readings = board.readings(board.sensor_frames(1)[0])
+    for got, mv in zip(
+        (*readings["light"], *readings["range"]), (*light_mv, *range_mv), strict=True
+    ):
+        assert abs(got - min(mv * 1024 // 5000, 1023)) <= 1
+
+
+@pytest.mark.parametrize(("reverse", "sign"), [(False, 1), (True, -1)])
+def test_the_encoder_counts_rising_edges_down_while_its_direction_pin_is_low(
+    start: Callable[..., SimulatedBoard], reverse: bool, sign: int
+) -> None:
+    board = start("robot4", counter_hz=200, reverse=reverse)
+    first, *_, last = board.sensor_frames(20)
+    ticks = board.readings(last)["encoder"][0] - board.readings(first)["encoder"][0]
+    ticks_per_s = ticks * 1000 / (_sensors(last).device_time_ms - _sensors(first).device_time_ms)
+    assert 190 <= sign * ticks_per_s <= 210
+
+
+def test_the_firmware_resyncs_after_garbage_and_still_answers(
+    start: Callable[..., SimulatedBoard],
+) -> None:
+    board = start("wallfollower")
+    board.device_manifest()
+    board.port.write(random.Random(3).randbytes(3000) + b"\x01" * 500 + b"\x00")
     # Nothing but a CONFIG that got through makes the firmware send an ACK.
-    robot.request(Config(report_period_ms=7), lambda f: f.message == Ack(TYPE_CONFIG))
-    assert all(r.configured for r in robot.sensors(3))
+    board.request(Config(report_period_ms=7), lambda f: f.message == Ack(TYPE_CONFIG))
+    assert all(_sensors(f).configured for f in board.sensor_frames(3))

@@ -1,0 +1,79 @@
+"""``subsume firmware ROBOT -o DIR``: write the robot's firmware as a buildable sketch folder.
+
+Listed in :data:`subsume.cli.COMMAND_MODULES`; see ``docs/hardware.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_parsers", "cmd_firmware"]
+
+
+def add_parsers(subparsers: Any) -> None:
+    """Register ``firmware``."""
+    p = subparsers.add_parser(
+        "firmware",
+        help="write a robot's firmware (a sketch folder) from its hardware: section",
+        description=(
+            "Write DIR/NAME.ino (the generic protocol-v2 firmware; NAME is DIR's name, as the"
+            " Arduino IDE wants), DIR/robot_config.h (the robot's manifest and pins) and"
+            " DIR/Makefile (Debian's arduino-mk: make, make upload). The firmware's manifest"
+            " is the robot file's, so the host drives it without a difference."
+        ),
+    )
+    p.add_argument("robot", type=Path, help="robot file with a hardware: section")
+    p.add_argument(
+        "-o", "--output", type=Path, required=True, metavar="DIR", help="sketch folder to write"
+    )
+    p.set_defaults(func=cmd_firmware)
+
+
+def cmd_firmware(args: argparse.Namespace) -> int:
+    from subsume.backends.serial.protocol_v2 import manifest_for
+    from subsume.config.files import validate_robot
+    from subsume.config.loader import read_document
+    from subsume.errors import ConfigError, UsageError
+    from subsume.hardware.firmware import FirmwareError, sketch_name, write_sketch
+
+    doc = read_document(args.robot)
+    robot = validate_robot(doc)
+    if robot.hardware is None:
+        raise ConfigError(
+            [
+                doc.problem(
+                    (),
+                    "no hardware: section, so there is no firmware to write; add the board"
+                    " and its pins (docs/hardware.md)",
+                )
+            ]
+        )
+    try:
+        sketch_name(args.output)
+        written = write_sketch(robot, args.output, origin=_shown(args.robot))
+    except FirmwareError as exc:
+        where = ("sensors",) if "SENSORS frame" in str(exc) else ()
+        if not where:
+            raise UsageError(f"{args.output}: {exc}") from None
+        raise ConfigError([doc.problem(where, str(exc))]) from None
+    except OSError as exc:
+        raise UsageError(f"cannot write {args.output}: {exc.strerror}") from None
+    manifest = manifest_for(robot)
+    hw = robot.hardware
+    print(
+        f"{args.output}: firmware for '{robot.robot}' on a {hw.board}: {len(robot.sensors)}"
+        f" sensors, manifest {len(manifest.encode())} bytes (hash {manifest.hash:08x});"
+        f" {', '.join(p.name for p in written)}; build it with: make -C {args.output}"
+    )
+    return 0
+
+
+def _shown(path: Path) -> str:
+    """The robot file's path as the generated headers name it: relative where it can be."""
+    try:
+        return os.path.relpath(path)
+    except ValueError:
+        return str(path)
