@@ -13,6 +13,7 @@ these tests skip only where that could not be done.
 from __future__ import annotations
 
 import itertools
+import json
 import random
 import shutil
 import subprocess
@@ -27,6 +28,7 @@ from conftest import REPO
 
 from subsume.backends.serial import protocol_v2 as v2
 from subsume.backends.serial.protocol import TYPE_CONFIG, Ack, Config, HelloRequest, Motor
+from subsume.cli import main
 from subsume.config.files import load_robot
 from subsume.config.robot import RobotConfig
 from subsume.hardware.board import Board
@@ -101,11 +103,13 @@ class SimulatedBoard:
         presses: Sequence[tuple[str, int, int, int]] = (),
         counter_hz: int = 0,
         reverse: bool = False,
+        speed: float = 0.0,
+        connect: bool = True,
     ) -> None:
         hw = robot.hardware
         assert hw is not None
         board = hw.board_spec
-        args = [str(SIM), str(elf), "-x", "0"]
+        args = [str(SIM), str(elf), "-x", str(speed)]
         for name, sensor in robot.sensors.items():
             pins = hw.sensors[name]
             if sensor.board_input == "analog":
@@ -144,9 +148,12 @@ class SimulatedBoard:
         self.outputs: list[tuple[int, str, int]] = []
         self._reader = threading.Thread(target=self._read_outputs, daemon=True)
         self._reader.start()
+        self.pty = pty
+        self.port: serial.Serial | None = None
         try:
             assert pty, "simulator exited before opening its UART"
-            self.port = serial.Serial(pty, 115200, timeout=0.05)
+            if connect:
+                self.port = serial.Serial(pty, 115200, timeout=0.05)
         except BaseException:
             self._stop_process()
             raise
@@ -162,6 +169,7 @@ class SimulatedBoard:
                 self.outputs.append((int(ms), name, int(value)))
 
     def send(self, message: v2.Message) -> None:
+        assert self.port is not None
         self.port.write(v2.encode_frame(message, self.seq))
         self.seq += 1
 
@@ -190,6 +198,7 @@ class SimulatedBoard:
                 frame = self._pending.popleft()
                 if wanted(frame):
                     return frame
+            assert self.port is not None
             self._pending.extend(self.decoder.feed(self.port.read(4096)))
         return None
 
@@ -222,7 +231,8 @@ class SimulatedBoard:
         self.request(config, lambda f: f.message == Ack(TYPE_CONFIG))
 
     def close(self) -> None:
-        self.port.close()
+        if self.port is not None:
+            self.port.close()
         self._stop_process()
 
     def _stop_process(self) -> None:
@@ -264,6 +274,38 @@ def test_the_firmware_s_hello_carries_the_robot_file_s_manifest(
     assert set(board.readings(board.sensor_frames(1)[0])) == {
         ch.name for ch in board.manifest.sensors
     }
+
+
+def test_check_device_finds_the_firmware_agrees_with_its_robot_file_only(
+    start: Callable[..., SimulatedBoard], capsys: pytest.CaptureFixture[str]
+) -> None:
+    board = start("wallfollower", connect=False)
+    robots = REPO / "robots"
+    assert main(["check", str(robots / "wallfollower.yaml"), "--device", board.pty]) == 0
+    out, err = capsys.readouterr()
+    assert "manifest agrees with robot 'wallfollower'" in out and err == ""
+    assert main(["check", str(robots / "robot4.yaml"), "--device", board.pty]) == 2
+    assert (
+        "device: sensor 'light': file has 4 lights, device reports none" in capsys.readouterr().err
+    )
+
+
+def test_the_host_drives_the_wall_follower_through_its_own_firmware(
+    start: Callable[..., SimulatedBoard], capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Real time on both sides: the host's loop against the firmware's clock, for 2 s.
+    board = start("wallfollower", connect=False, speed=1.0, millivolts={"range": (900,) * 3})
+    robot = str(REPO / "robots" / "wallfollower.yaml")
+    args = ["run", robot, "--backend", "serial", "--port", board.pty, "--duration", "2", "--json"]
+    assert main(args) == 0
+    result = json.loads(capsys.readouterr().out)
+    link = result["link"]
+    # Frames only: on a loaded machine the emulated chip may fall behind the wall clock, and
+    # the host then goes stale now and then, as it would with a slow board.
+    assert result["failures"] == {}
+    assert link["frames_ok"] >= 20 and link["layout_errors"] == 0 and link["crc_errors"] == 0
+    board.close()
+    assert any(name.endswith("_pwm") and value > 0 for _, name, value in board.outputs)
 
 
 def test_config_sets_the_report_period_and_the_motor_timeout(
@@ -374,6 +416,7 @@ def test_the_firmware_resyncs_after_garbage_and_still_answers(
 ) -> None:
     board = start("wallfollower")
     board.device_manifest()
+    assert board.port is not None
     board.port.write(random.Random(3).randbytes(3000) + b"\x01" * 500 + b"\x00")
     # Nothing but a CONFIG that got through makes the firmware send an ACK.
     board.request(Config(report_period_ms=7), lambda f: f.message == Ack(TYPE_CONFIG))
