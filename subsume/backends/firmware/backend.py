@@ -34,6 +34,7 @@ from subsume.backends.sim.world import World
 from subsume.config.arena import ArenaConfig
 from subsume.config.robot import RobotConfig
 from subsume.errors import BackendError
+from subsume.hardware.board import UNO
 from subsume.missions.base import Mission
 from subsume.signals import SignalBus
 
@@ -44,9 +45,12 @@ _CHECKOUT = Path(__file__).resolve().parents[3]
 
 
 def default_elf(robot: RobotConfig) -> Path:
-    """What ``make -C firmware`` builds for ``robot``: ``firmware/build/ROBOT/ROBOT.elf``."""
+    """What ``make -C firmware`` builds for ``robot`` in this checkout:
+    ``firmware/ROBOT/build-uno/ROBOT.elf`` (arduino-mk's folder for the file's board)."""
     name = robot.robot
-    return _CHECKOUT / "firmware" / "build" / name / f"{name}.elf"
+    board = robot.hardware.board_spec if robot.hardware is not None else UNO
+    build = f"build-{board.board_tag}" + (f"-{board.board_sub}" if board.board_sub else "")
+    return _CHECKOUT / "firmware" / name / build / f"{name}.elf"
 
 
 class _UartTransport(asyncio.Transport):
