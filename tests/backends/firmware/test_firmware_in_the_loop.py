@@ -23,6 +23,7 @@ from subsume.backends.conformance import CHECKS, run_check
 from subsume.backends.firmware.backend import FirmwareBackend, default_elf
 from subsume.config.files import load_arena, load_robot
 from subsume.config.robot import RobotConfig
+from subsume.errors import BackendError
 from subsume.motor import MotorState
 from subsume.runtime import RunResult, Runtime, make_bus
 from subsume.trace import TraceWriter
@@ -206,3 +207,22 @@ def test_what_the_firmware_reads_off_its_pins_is_what_the_simulator_sensed(
     # Each tick of real travel was one edge on the interrupt pin, counted by the firmware.
     assert travel_m > 0.15
     assert abs(ticks - travel_m * 400.0) <= 1.5  # robot4.yaml: ticks_per_m 400
+
+
+def test_another_robots_firmware_is_refused_before_anything_moves(robot4_elf: Path) -> None:
+    # The wall follower's robot file against robot4's firmware: the host compares the
+    # manifests and refuses to drive, one line per difference, as with a real board.
+    runtime = build_runtime(
+        WALLFOLLOWER,
+        backend="firmware",
+        robot_file=WALLFOLLOWER_FILE,
+        options={"elf": robot4_elf},
+    )
+    with pytest.raises(BackendError) as info:
+        run_virtual(runtime.run(5.0))
+    message = str(info.value)
+    assert "does not match robot 'wallfollower'; not driving it" in message
+    assert "  sensor 'range': file has 3 rangefinders, device reports 2\n" in message
+    assert "  sensor 'bump': file has 2 bumps, device reports none\n" in message
+    assert isinstance(runtime.backend, FirmwareBackend)
+    assert runtime.backend.world is not None and runtime.backend.world.travel_m == 0.0
