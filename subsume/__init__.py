@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from subsume.plugins import BACKENDS, BEHAVIOURS, MISSIONS, SENSOR_KINDS
     from subsume.registry import register
     from subsume.runtime import RunResult, Runtime
-    from subsume.sensors.base import Mount, SensorConfig, SensorView, WireFormat
+    from subsume.sensors.base import BoardInput, Mount, SensorConfig, SensorView, WireFormat
 
 _WHERE = {
     "run": "subsume.api",
@@ -73,6 +73,7 @@ _WHERE = {
     "register": "subsume.registry",
     "RunResult": "subsume.runtime",
     "Runtime": "subsume.runtime",
+    "BoardInput": "subsume.sensors.base",
     "Mount": "subsume.sensors.base",
     "SensorConfig": "subsume.sensors.base",
     "SensorView": "subsume.sensors.base",
@@ -90,6 +91,7 @@ __all__ = [
     "BackendEvent",
     "Behaviour",
     "BehaviourError",
+    "BoardInput",
     "ConfigError",
     "Inputs",
     "Metric",

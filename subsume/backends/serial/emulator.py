@@ -4,7 +4,7 @@ without a board.
 :class:`Emulator` opens a pty pair with :func:`os.openpty`; the host opens the slave's path
 (:attr:`Emulator.port`, e.g. ``/dev/pts/3``) with pyserial exactly as it would open
 ``/dev/ttyACM0``, and a background thread serves the master side, doing in real time what
-``firmware/robot4/robot4.ino``'s ``loop()`` does:
+the generated firmware's ``loop()`` does (``subsume/hardware/sketch/firmware.ino``):
 
 * protocol v2 (the default): the robot file's manifest (:func:`~subsume.backends.serial.
   protocol_v2.manifest_for`) at boot and in answer to every HELLO request; with
@@ -186,7 +186,7 @@ class Emulator:
             ),
             0,
         )
-        # Firmware state, named as in robot4.ino.
+        # Firmware state, named as in the firmware (subsume/hardware/sketch/firmware.ino).
         self.report_period_ms = DEFAULT_REPORT_PERIOD_MS
         self.motor_timeout_ms = DEFAULT_MOTOR_TIMEOUT_MS
         self.configured = False

@@ -6,7 +6,8 @@ A frame on the wire is a COBS-encoded *packet* followed by one ``0x00`` delimite
 
 ``crc`` is CRC-16/CCITT-FALSE over ``type | seq | body``, little-endian like every other
 multi-byte field. ``docs/serial-protocol.md`` describes every byte; this module is the Python
-side of that document and the firmware in ``firmware/robot4/`` is the C side.
+side of that document; the generated firmware (``subsume/hardware/sketch/firmware.ino``)
+is the C side of v2, which keeps this framing.
 
 Example::
 
