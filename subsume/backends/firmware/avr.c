@@ -150,6 +150,8 @@ subsume_avr_t *subsume_avr_new(const char *elf, const char *mcu, uint32_t freque
   s->avr->log = LOG_ERROR;
   s->firmware.frequency = frequency;
   avr_load_firmware(s->avr, &s->firmware);
+  free(s->firmware.flash);  // copied into the chip's flash: a run keeps no second copy
+  s->firmware.flash = NULL;
   s->avr->frequency = frequency;
   s->avr->vcc = s->avr->avcc = s->avr->aref = vcc_mv;
 
