@@ -9,6 +9,7 @@ here is virtual. Skips only when the AVR toolchain, a C compiler or simavr is mi
 from __future__ import annotations
 
 import asyncio
+import json
 import shutil
 import subprocess
 from collections.abc import Callable
@@ -226,3 +227,18 @@ def test_another_robots_firmware_is_refused_before_anything_moves(robot4_elf: Pa
     assert "  sensor 'bump': file has 2 bumps, device reports none\n" in message
     assert isinstance(runtime.backend, FirmwareBackend)
     assert runtime.backend.world is not None and runtime.backend.world.travel_m == 0.0
+
+
+def test_subsume_run_drives_the_robot_through_its_firmware(
+    robot4_elf: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from subsume.cli import main
+
+    args = ["run", str(ROBOT4_FILE), "--backend", "firmware", "--elf", str(robot4_elf)]
+    assert main([*args, "--duration", "3", "--seed", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["link"]["state"] == "up" and out["distance_m"] > 0.1, out
+    assert main([*args[:4], "--elf", str(robot4_elf.with_name("missing.elf"))]) == 1
+    err = capsys.readouterr().err
+    assert "missing.elf does not exist: build it with `make -C firmware`" in err
+    assert "Traceback" not in err
