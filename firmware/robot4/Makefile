@@ -4,6 +4,7 @@
 #   make upload          flash it with avrdude (MONITOR_PORT=/dev/ttyACM0 by default)
 TARGET       = robot4
 BOARD_TAG    = uno
+OBJDIR       = build-uno
 ARDUINO_DIR ?= /usr/share/arduino
 ARDUINO_LIBS =
 MONITOR_PORT ?= /dev/ttyACM0

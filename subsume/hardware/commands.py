@@ -29,6 +29,11 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument(
         "-o", "--output", type=Path, required=True, metavar="DIR", help="sketch folder to write"
     )
+    p.add_argument(
+        "--build",
+        action="store_true",
+        help="then build it with make (Debian's AVR toolchain) and print its size",
+    )
     p.set_defaults(func=cmd_firmware)
 
 
@@ -37,7 +42,13 @@ def cmd_firmware(args: argparse.Namespace) -> int:
     from subsume.config.files import validate_robot
     from subsume.config.loader import read_document
     from subsume.errors import ConfigError, UsageError
-    from subsume.hardware.firmware import FirmwareError, sketch_name, write_sketch
+    from subsume.hardware.firmware import (
+        FirmwareError,
+        build_sketch,
+        firmware_size,
+        sketch_name,
+        write_sketch,
+    )
 
     doc = read_document(args.robot)
     robot = validate_robot(doc)
@@ -66,8 +77,19 @@ def cmd_firmware(args: argparse.Namespace) -> int:
     print(
         f"{args.output}: firmware for '{robot.robot}' on a {hw.board}: {len(robot.sensors)}"
         f" sensors, manifest {len(manifest.encode())} bytes (hash {manifest.hash:08x});"
-        f" {', '.join(p.name for p in written)}; build it with: make -C {args.output}"
+        f" {', '.join(p.name for p in written)}"
+        + ("" if args.build else f"; build it with: make -C {args.output}")
     )
+    if args.build:
+        try:
+            elf = build_sketch(args.output, hw.board_spec)
+            flash, ram = firmware_size(elf, hw.board_spec)
+        except FirmwareError as exc:
+            raise UsageError(str(exc)) from None
+        print(
+            f"{elf}: {flash} bytes of flash, {ram} bytes of RAM;"
+            f" flash it with: make -C {args.output} upload"
+        )
     return 0
 
 

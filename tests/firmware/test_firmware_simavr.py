@@ -31,8 +31,8 @@ from subsume.backends.serial.protocol import TYPE_CONFIG, Ack, Config, HelloRequ
 from subsume.cli import main
 from subsume.config.files import load_robot
 from subsume.config.robot import RobotConfig
-from subsume.hardware.board import Board
-from subsume.hardware.firmware import write_sketch
+from subsume.hardware.board import UNO, Board
+from subsume.hardware.firmware import build_sketch, firmware_size, toolchain_missing, write_sketch
 
 serial = pytest.importorskip("serial", reason="pyserial is not installed")
 
@@ -42,8 +42,9 @@ RETRY_S = 0.5
 
 
 def _missing_tools() -> str | None:
-    if shutil.which("avr-gcc") is None or not Path("/usr/share/arduino/Arduino.mk").exists():
-        return "AVR toolchain not installed (scripts/install-firmware-tools.sh)"
+    missing = toolchain_missing()
+    if missing is not None:
+        return f"{missing} (scripts/install-firmware-tools.sh)"
     if not Path("/usr/include/simavr/sim_avr.h").exists() or shutil.which("cc") is None:
         return "simavr not installed (scripts/install-firmware-tools.sh)"
     return None
@@ -68,9 +69,10 @@ def firmware(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], Path]:
     def build(robot: str) -> Path:
         if robot not in built:
             folder = tmp_path_factory.mktemp("sketches") / robot
-            write_sketch(load_robot(REPO / "robots" / f"{robot}.yaml"), folder)
-            _make(folder)
-            built[robot] = folder / "build-uno" / f"{robot}.elf"
+            config = load_robot(REPO / "robots" / f"{robot}.yaml")
+            assert config.hardware is not None
+            write_sketch(config, folder)
+            built[robot] = build_sketch(folder, config.hardware.board_spec)
         return built[robot]
 
     return build
@@ -274,6 +276,17 @@ def test_the_firmware_s_hello_carries_the_robot_file_s_manifest(
     assert set(board.readings(board.sensor_frames(1)[0])) == {
         ch.name for ch in board.manifest.sensors
     }
+
+
+@pytest.mark.parametrize("robot", ["robot4", "wallfollower"])
+def test_the_firmware_fits_an_uno_with_room_for_its_stack(
+    firmware: Callable[[str], Path], robot: str
+) -> None:
+    flash, ram = firmware_size(firmware(robot), UNO)
+    assert flash <= 32256  # the Uno's flash less its bootloader
+    # Static RAM; the rest of the 2048 bytes is the stack (a frame being decoded, 128 bytes,
+    # and the calls that handle it).
+    assert ram <= 1024
 
 
 def test_check_device_finds_the_firmware_agrees_with_its_robot_file_only(

@@ -99,11 +99,20 @@ class PressureConfig(subsume.SensorConfig):
     board_input: ClassVar[str | None] = "analog"
 
 
+class Ticks16Config(subsume.SensorConfig):
+    kind: Literal["fw_test_ticks16"]
+    board_input: ClassVar[str | None] = "counter"
+
+    def wire(self) -> subsume.WireFormat:
+        return subsume.WireFormat("i16", 1, "ticks")
+
+
 subsume.SENSOR_KINDS.register("fw_test_pressure")(PressureConfig)
+subsume.SENSOR_KINDS.register("fw_test_ticks16")(Ticks16Config)
 """
 
 
-def test_a_plug_in_kind_with_a_board_input_joins_the_firmware(tmp_path: Path) -> None:
+def test_plug_in_kinds_with_a_board_input_join_the_firmware(tmp_path: Path) -> None:
     (tmp_path / "pressure.py").write_text(PRESSURE)
     text = (
         ROBOT4.replace("robot: robot4\n", "robot: robot4\nplugins: [pressure]\n")
@@ -113,10 +122,18 @@ def test_a_plug_in_kind_with_a_board_input_joins_the_firmware(tmp_path: Path) ->
         )
         .replace("board: uno", "board: nano")
         .replace("    encoder: {pins", "    grip: {pins: [A6]}\n    encoder: {pins")
+        .replace(
+            "  encoder: {kind: wheel_encoder",
+            "  idler: {kind: fw_test_ticks16}\n  encoder: {kind: wheel_encoder",
+        )
+        .replace("    encoder: {pins", "    idler: {pins: [D3]}\n    encoder: {pins")
     )
     (tmp_path / "robot.yaml").write_text(text)
     files = sketch_files(load_robot(tmp_path / "robot.yaml"), name="r")
     header = files["robot_config.h"]
     assert "SENSOR_PINS[] = {A0, A1, A2, A3, A4, A5, A6};" in header
     assert "{ATTACH_ANALOG, 2, 1, 6},  // grip: 1 x fw_test_pressure" in header
+    # A 16-bit counter is counter 0 (D3, INT1); the wheel encoder counter 1 (D2, INT0).
+    assert "{ATTACH_COUNTER, 2, 1, 0},  // idler: 1 x fw_test_ticks16, i16 ticks" in header
+    assert "#define COUNTER_PINS {3, 2}\n#define COUNTER_DIR_PINS {NO_PIN, 4}" in header
     assert "BOARD_TAG    = nano\nBOARD_SUB    = atmega328\n" in files["Makefile"]
