@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, Protocol
 from pydantic import Field, model_validator
 
 from subsume.config.base import StrictModel
+from subsume.text import plural
 
 if TYPE_CHECKING:
     from subsume.config.robot import BodyConfig
@@ -117,6 +118,45 @@ class SensorView:
     poses: tuple[ElementPose, ...] = field(default_factory=tuple)
     #: ``dot``: a mark per element on the body, shaded by its reading (light sensors).
     marker: Literal["dot"] | None = None
+    #: The names of a two-state element's states, off then on (switches: ``("off", "on")``);
+    #: None: its readings are numbers. Every view prints a reading through :meth:`text`.
+    states: tuple[str, str] | None = None
+
+    def element_text(self, value: float | None, digits: int = 3) -> str:
+        """One element's reading as every view prints it.
+
+        >>> SensorView(states=("off", "on")).element_text(1.0)
+        'on'
+        >>> SensorView().element_text(0.25), SensorView().element_text(412.0)
+        ('0.250', '412')
+        """
+        if value is None or not math.isfinite(value):
+            return "-"
+        if self.states is not None:
+            return self.states[1] if value else self.states[0]
+        return str(int(value)) if float(value).is_integer() else f"{value:.{digits}f}"
+
+    def text(self, value: Any, digits: int = 3) -> str:
+        """A whole reading: one element, or a sequence of them as ``[off, on]``."""
+        if isinstance(value, list | tuple):
+            return "[" + ", ".join(self.element_text(_number(v), digits) for v in value) + "]"
+        return self.element_text(_number(value), digits)
+
+    def plain(self, value: Any) -> Any:
+        """A reading as JSON holds it: a switch's elements as booleans (as in the trace)."""
+        if self.states is None:
+            return value
+        if isinstance(value, list | tuple):
+            return [self.plain(v) for v in value]
+        number = _number(value)
+        return None if number is None or not math.isfinite(number) else bool(number)
+
+
+def _number(value: Any) -> float | None:
+    try:
+        return None if value is None else float(value)
+    except (TypeError, ValueError):
+        return None
 
 
 class SimSensor(Protocol):
@@ -201,8 +241,8 @@ class SensorConfig(StrictModel):
     def _mounts_match_elements(self) -> SensorConfig:
         if isinstance(self.mount, list) and len(self.mount) != self.elements():
             raise ValueError(
-                f"mount lists {len(self.mount)} poses but the sensor has {self.elements()}"
-                " elements; give one mount, or one per element"
+                f"mount lists {plural(len(self.mount), 'pose')} but the sensor has"
+                f" {plural(self.elements(), 'element')}; give one mount, or one per element"
             )
         return self
 
@@ -327,4 +367,6 @@ def floats_check(value: Any, count: int, lo: float = -math.inf, hi: float = math
 def angles_match_count(angles: Sequence[float] | None, count: int) -> None:
     """Raise ValueError when an ``angles_deg`` list does not have ``count`` entries."""
     if angles is not None and len(angles) != count:
-        raise ValueError(f"angles_deg has {len(angles)} entries but count is {count}")
+        raise ValueError(
+            f"angles_deg has {plural(len(angles), 'entry', 'entries')} but count is {count}"
+        )
