@@ -148,7 +148,10 @@ class FirmwareBackend(SteppedBackend):
         self._steps = 0
         self._cycles_per_s = float(self.wiring.board.f_cpu_hz)
         self._step_cycles = round(self.physics_dt_s * self._cycles_per_s)
+        #: The sensors put on their pins at their own rate (period, and how many so far).
         self._due: list[tuple[SensorDriver, float]] = []
+        self._sensor_count: list[int] = []
+        #: The counters, given their edges every physics step.
         self._counters: list[SensorDriver] = []
         self._events: list[BackendEvent] = []
         self._crash_noted = False
@@ -185,7 +188,7 @@ class FirmwareBackend(SteppedBackend):
             if d.board_input != "counter":
                 period = 1.0 / self.config.sensors[d.name].rate_hz
                 self._due.append((d, period))
-        self._sensor_count: list[int] = [0] * len(self._due)
+        self._sensor_count = [0] * len(self._due)
         self._open = True
         self._next = self._t0
         try:
