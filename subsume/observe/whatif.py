@@ -51,6 +51,23 @@ def _canonical(value: Any) -> Any:
     return json.loads(json.dumps(value, sort_keys=True))
 
 
+def _same_firmware(where: Path, backend: dict[str, Any]) -> str:
+    """The firmware a firmware-backend run ran, if it is still there and unchanged."""
+    import hashlib
+
+    elf = backend.get("elf")
+    if not elf or not Path(elf).is_file():
+        raise NotReproducible(
+            f"{where}: its firmware {elf} is not there: build it again (make -C firmware)"
+        )
+    if hashlib.sha256(Path(elf).read_bytes()).hexdigest() != backend.get("elf_sha256"):
+        raise NotReproducible(
+            f"{where}: the firmware {elf} changed since this run (its SHA-256 differs from the"
+            " trace's elf_sha256); rebuild the one it ran, or record a new trace"
+        )
+    return str(elf)
+
+
 def whatif(trace: TraceData, sets: Sequence[str], out: str | Path) -> Rerun:
     """Run ``trace``'s robot, arena and seed again with ``sets`` applied; trace it to ``out``.
 
@@ -69,7 +86,7 @@ def whatif(trace: TraceData, sets: Sequence[str], out: str | Path) -> Rerun:
     overrides = [parse_set(s) for s in sets]  # a typo is reported before anything runs
     header = trace.header
     where = trace.path
-    if trace.backend_type != "sim":
+    if trace.backend_type not in ("sim", "firmware"):
         what = "a run on the robot" if trace.backend_type == "serial" else "not simulated"
         raise NotReproducible(
             f"{where}: {what} ({trace.backend_type} backend): only simulated runs can be"
@@ -101,7 +118,10 @@ def whatif(trace: TraceData, sets: Sequence[str], out: str | Path) -> Rerun:
         )
     seed = int(header.get("seed", 0))
     options = {"arena": arena_file}
-    placed = build_backend(original, backend="sim", seed=seed, options=options).header()
+    kind = trace.backend_type
+    if kind == "firmware":
+        options["elf"] = _same_firmware(where, header["backend"])
+    placed = build_backend(original, backend=kind, seed=seed, options=options).header()
     if _canonical(placed.get("arena")) != _canonical(header["backend"].get("arena")):
         raise NotReproducible(
             f"{where}: the arena file {arena_file} changed since this run (the arena it places"
@@ -112,7 +132,7 @@ def whatif(trace: TraceData, sets: Sequence[str], out: str | Path) -> Rerun:
     duration = float(header.get("duration_s") or trace.duration_s)
     if trace.end is not None and trace.end.get("stopped_by") in _INTERRUPTED:
         duration = trace.duration_s  # up to the instant the run was interrupted
-    backend = build_backend(config, backend="sim", seed=seed, options=options)
+    backend = build_backend(config, backend=kind, seed=seed, options=options)
     # The header 'subsume run' wrote, so that a run with no change is byte-identical.
     extra: dict[str, Any] = {"arena_file": arena_file, "robot_file": robot_file}
     if overrides:

@@ -19,6 +19,7 @@ seed: the same seed gives the same trace.
 from __future__ import annotations
 
 import asyncio
+import hashlib
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -125,6 +126,8 @@ class FirmwareBackend(SteppedBackend):
                 f"firmware {self.elf} does not exist: build it with `make -C firmware`, or name"
                 " another with --elf"
             )
+        #: The firmware image's digest, for the trace header (whatif checks it).
+        self.elf_sha256 = hashlib.sha256(self.elf.read_bytes()).hexdigest()
         self.wiring = Wiring.of(config)
         self.physics_dt_s = settings.physics_dt_s
         self.poll_s = settings.poll_ms / 1000.0
@@ -320,6 +323,7 @@ class FirmwareBackend(SteppedBackend):
         return {
             "type": self.kind,
             "elf": str(self.elf),
+            "elf_sha256": self.elf_sha256,
             "board": self.wiring.board.name,
             "physics_dt_s": self.physics_dt_s,
             "poll_ms": self.settings.poll_ms,

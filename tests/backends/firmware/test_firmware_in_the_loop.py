@@ -242,3 +242,26 @@ def test_subsume_run_drives_the_robot_through_its_firmware(
     err = capsys.readouterr().err
     assert "missing.elf does not exist: build it with `make -C firmware`" in err
     assert "Traceback" not in err
+
+
+def test_whatif_runs_a_firmware_run_again_byte_for_byte(
+    robot4_elf: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from subsume.cli import main
+
+    trace, again = tmp_path / "t.jsonl", tmp_path / "again.jsonl"
+    run = ["run", str(ROBOT4_FILE), "--backend", "firmware", "--elf", str(robot4_elf)]
+    assert main([*run, "--duration", "4", "--seed", "5", "--trace", str(trace)]) == 0
+    capsys.readouterr()
+    assert main(["whatif", str(trace), "--trace", str(again)]) == 0
+    assert "identical" in capsys.readouterr().out
+    assert again.read_bytes() == trace.read_bytes()
+    # A firmware that is not the one the run ran is refused, as a changed robot file is.
+    other = tmp_path / "other.elf"
+    other.write_bytes(robot4_elf.read_bytes() + b"\0")
+    header = json.loads(trace.read_text(encoding="utf-8").splitlines()[0])
+    header["backend"]["elf"] = str(other)
+    lines = trace.read_text(encoding="utf-8").splitlines()
+    trace.write_text("\n".join([json.dumps(header), *lines[1:]]) + "\n", encoding="utf-8")
+    assert main(["whatif", str(trace)]) == 2
+    assert f"the firmware {other} changed since this run" in capsys.readouterr().err
