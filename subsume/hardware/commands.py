@@ -42,6 +42,7 @@ def cmd_firmware(args: argparse.Namespace) -> int:
     from subsume.config.files import validate_robot
     from subsume.config.loader import read_document
     from subsume.errors import ConfigError, UsageError
+    from subsume.text import plural
     from subsume.hardware.firmware import (
         FirmwareError,
         build_sketch,
@@ -75,8 +76,8 @@ def cmd_firmware(args: argparse.Namespace) -> int:
     manifest = manifest_for(robot)
     hw = robot.hardware
     print(
-        f"{args.output}: firmware for '{robot.robot}' on a {hw.board}: {len(robot.sensors)}"
-        f" sensors, manifest {len(manifest.encode())} bytes (hash {manifest.hash:08x});"
+        f"{args.output}: firmware for '{robot.robot}' on a {hw.board}:"
+        f" {plural(len(robot.sensors), 'sensor')}, manifest {len(manifest.encode())} bytes (hash {manifest.hash:08x});"
         f" {', '.join(p.name for p in written)}"
         + ("" if args.build else f"; build it with: make -C {args.output}")
     )

@@ -30,6 +30,7 @@ from pydantic import BeforeValidator, Field
 from subsume.config.base import StrictModel
 from subsume.hardware.board import BOARDS, Board, BoardPin
 from subsume.suggest import did_you_mean
+from subsume.text import plural
 
 if TYPE_CHECKING:
     from subsume.config.robot import RobotConfig
@@ -197,7 +198,8 @@ def _sensor_problems(
     if len(pins.pins) != elements:
         yield (
             (*here, "pins"),
-            f"{len(pins.pins)} pins for {elements} elements of '{sensor.kind}';"
+            f"{plural(len(pins.pins), 'pin')} for {plural(elements, 'element')} of"
+            f" '{sensor.kind}';"
             " give one pin per element, in element order",
         )
     if pins.direction_pins is not None:
@@ -209,7 +211,8 @@ def _sensor_problems(
         elif len(pins.direction_pins) != len(pins.pins):
             yield (
                 (*here, "direction_pins"),
-                f"{len(pins.direction_pins)} direction pins for {len(pins.pins)} counters;"
+                f"{plural(len(pins.direction_pins), 'direction pin')} for"
+                f" {plural(len(pins.pins), 'counter')};"
                 " give one per counter",
             )
     for i, pin in enumerate(pins.pins):
