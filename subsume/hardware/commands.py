@@ -42,7 +42,6 @@ def cmd_firmware(args: argparse.Namespace) -> int:
     from subsume.config.files import validate_robot
     from subsume.config.loader import read_document
     from subsume.errors import ConfigError, UsageError
-    from subsume.text import plural
     from subsume.hardware.firmware import (
         FirmwareError,
         build_sketch,
@@ -50,6 +49,7 @@ def cmd_firmware(args: argparse.Namespace) -> int:
         sketch_name,
         write_sketch,
     )
+    from subsume.text import plural
 
     doc = read_document(args.robot)
     robot = validate_robot(doc)
@@ -77,7 +77,8 @@ def cmd_firmware(args: argparse.Namespace) -> int:
     hw = robot.hardware
     print(
         f"{args.output}: firmware for '{robot.robot}' on a {hw.board}:"
-        f" {plural(len(robot.sensors), 'sensor')}, manifest {len(manifest.encode())} bytes (hash {manifest.hash:08x});"
+        f" {plural(len(robot.sensors), 'sensor')}, manifest {len(manifest.encode())} bytes"
+        f" (hash {manifest.hash:08x});"
         f" {', '.join(p.name for p in written)}"
         + ("" if args.build else f"; build it with: make -C {args.output}")
     )
