@@ -6,7 +6,7 @@
 # to a robot file or to subsume/hardware/sketch/firmware.ino; tests/firmware checks they agree).
 ARDUINO_DIR := /usr/share/arduino
 ROBOTS := robot4 wallfollower
-SUBSUME ?= $(firstword $(wildcard ../.venv/bin/subsume) subsume)
+SUBSUME ?= $(if $(wildcard ../.venv/bin/subsume),$(abspath ../.venv/bin/subsume),subsume)
 TOOLCHAIN_OK := $(shell command -v avr-gcc >/dev/null 2>&1 \
 	&& test -f $(ARDUINO_DIR)/Arduino.mk \
 	&& test -d $(ARDUINO_DIR)/hardware/arduino/avr/cores/arduino && echo yes)
@@ -26,7 +26,7 @@ ifneq ($(TOOLCHAIN_OK),yes)
 endif
 
 generate:
-	cd .. && for r in $(ROBOTS); do $(abspath $(SUBSUME)) firmware robots/$$r.yaml -o firmware/$$r || exit 1; done
+	cd .. && for r in $(ROBOTS); do $(SUBSUME) firmware robots/$$r.yaml -o firmware/$$r || exit 1; done
 
 # The simulator harness used by tests/firmware/.
 simavr:
