@@ -49,6 +49,7 @@ def cmd_firmware(args: argparse.Namespace) -> int:
         sketch_name,
         write_sketch,
     )
+    from subsume.text import plural
 
     doc = read_document(args.robot)
     robot = validate_robot(doc)
@@ -75,8 +76,9 @@ def cmd_firmware(args: argparse.Namespace) -> int:
     manifest = manifest_for(robot)
     hw = robot.hardware
     print(
-        f"{args.output}: firmware for '{robot.robot}' on a {hw.board}: {len(robot.sensors)}"
-        f" sensors, manifest {len(manifest.encode())} bytes (hash {manifest.hash:08x});"
+        f"{args.output}: firmware for '{robot.robot}' on a {hw.board}:"
+        f" {plural(len(robot.sensors), 'sensor')}, manifest {len(manifest.encode())} bytes"
+        f" (hash {manifest.hash:08x});"
         f" {', '.join(p.name for p in written)}"
         + ("" if args.build else f"; build it with: make -C {args.output}")
     )
