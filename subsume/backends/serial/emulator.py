@@ -4,7 +4,7 @@ without a board.
 :class:`Emulator` opens a pty pair with :func:`os.openpty`; the host opens the slave's path
 (:attr:`Emulator.port`, e.g. ``/dev/pts/3``) with pyserial exactly as it would open
 ``/dev/ttyACM0``, and a background thread serves the master side, doing in real time what
-``firmware/robot4/robot4.ino``'s ``loop()`` does:
+the generated firmware's ``loop()`` does (``subsume/hardware/sketch/firmware.ino``):
 
 * protocol v2 (the default): the robot file's manifest (:func:`~subsume.backends.serial.
   protocol_v2.manifest_for`) at boot and in answer to every HELLO request; with
@@ -76,6 +76,7 @@ from subsume.backends.serial.protocol import (
 from subsume.config.arena import ArenaConfig
 from subsume.config.robot import RobotConfig
 from subsume.errors import UsageError
+from subsume.text import plural
 
 __all__ = ["DEFAULT_ARENA", "Emulator", "MotorRecord", "main"]
 
@@ -186,7 +187,7 @@ class Emulator:
             ),
             0,
         )
-        # Firmware state, named as in robot4.ino.
+        # Firmware state, named as in the firmware (subsume/hardware/sketch/firmware.ino).
         self.report_period_ms = DEFAULT_REPORT_PERIOD_MS
         self.motor_timeout_ms = DEFAULT_MOTOR_TIMEOUT_MS
         self.configured = False
@@ -580,9 +581,9 @@ def main(args: argparse.Namespace) -> int:
     s = emulator.summary()
     how = "unplugged" if emulator.unplugged.is_set() else "stopped"
     print(
-        f"emulator {how}: sent {s['frames_sent']} frames ({s['sensors_sent']} SENSORS,"
+        f"emulator {how}: sent {plural(s['frames_sent'], 'frame')} ({s['sensors_sent']} SENSORS,"
         f" {s['frames_dropped']} dropped, {s['frames_corrupted']} corrupted), received"
-        f" {s['rx_frames_ok']} good frames ({s['motor_frames']} MOTOR,"
+        f" {plural(s['rx_frames_ok'], 'good frame')} ({s['motor_frames']} MOTOR,"
         f" {s['rx_crc_errors'] + s['rx_cobs_errors'] + s['rx_length_errors']} bad),"
         f" motor timeouts {s['motor_timeouts']}, lamps reached {s['lamps_reached']}",
         file=sys.stderr,
