@@ -38,11 +38,9 @@ def test_robot4_reaches_a_bulb_in_at_least_90_percent_of_episodes(
     assert sum(reached) / len(reached) >= 0.9, [r.backend for r in episodes]
 
 
-def test_robot4_touches_a_bucket_in_at_most_5_percent_of_episodes(
-    episodes: list[RunResult],
-) -> None:
+def test_robot4_never_touches_a_bucket_in_20_episodes(episodes: list[RunResult]) -> None:
     touched = [r.metrics["bucket_contacts"] > 0 for r in episodes]
-    assert sum(touched) / len(touched) <= 0.05, [r.backend for r in episodes]
+    assert sum(touched) == 0, [r.backend for r in episodes]
 
 
 def test_every_layer_takes_control_at_some_point(episodes: list[RunResult]) -> None:
