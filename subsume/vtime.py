@@ -22,10 +22,9 @@ from __future__ import annotations
 import asyncio
 import atexit
 import contextlib
-import functools
 import heapq
+import itertools
 import math
-import operator
 import selectors
 import sys
 import threading
@@ -37,6 +36,8 @@ from typing import Any, Protocol, TypeVarTuple
 
 _Ts = TypeVarTuple("_Ts")
 _heappop = heapq.heappop
+_base_call_soon = asyncio.SelectorEventLoop.call_soon
+_base_call_at = asyncio.SelectorEventLoop.call_at
 
 __all__ = [
     "CANCEL_GRACE_S",
@@ -97,19 +98,48 @@ class StepperError(RuntimeError):
     """A stepper did not move its own schedule forward, which would stall virtual time."""
 
 
-class _ClockSelector(selectors.BaseSelector):
-    """The loop's selector: real descriptors are delegated, waiting moves virtual time.
+class _Clock(selectors.BaseSelector):
+    """The loop's selector, and its virtual clock: waiting moves virtual time.
 
-    What it relies on (``BaseEventLoop._run_once`` on every tested Python): once per pass,
-    before moving due timers to the ready queue, the loop calls ``select(timeout)`` with
-    ``timeout == 0`` when a callback is ready, the loop is stopping or a timer is already
-    due, and otherwise with the delay until its earliest timer (None when it has none). So a
-    call with a positive or no timeout means the instant is *quiet*.
+    Real descriptors are delegated to an ordinary selector. What the clock relies on
+    (``BaseEventLoop._run_once`` on every tested Python): once per pass, before moving due
+    timers to the ready queue, the loop calls ``select(timeout)`` with ``timeout == 0`` when
+    a callback is ready, the loop is stopping or a timer is already due, and otherwise with
+    the delay until its earliest timer (None when it has none). So a call with a positive or
+    no timeout means the instant is *quiet*.
+
+    The clock's state lives here, not on the loop: CPython keeps an object's attributes in
+    a compact per-instance form only while it has at most 30 of them (``asyncio`` gives the
+    loop 24), and only in that form does the interpreter find the loop's attributes and
+    methods at their cached places on every pass (with them all on the loop, a control
+    iteration cost about 3% more).
     """
 
-    def __init__(self, clock: VirtualTimeLoop) -> None:
+    def __init__(self, loop: VirtualTimeLoop, pace: float | None) -> None:
         self._real = selectors.DefaultSelector()
-        self._clock = clock
+        self._loop = loop
+        self._stepper: Stepper | None = None
+        self._pace = pace
+        self._wall0 = time.monotonic()
+        self._polled = -math.inf
+        #: The :meth:`VirtualTimeLoop.call_last_at` callbacks, by instant.
+        self.last: list[tuple[float, int, Callable[[], None]]] = []
+        self.last_seq = 0
+        #: Every timer handed out, by deadline: the loop's own queue is private, and the
+        #: jump goes to a timer's exact deadline, not to ``now + timeout`` (which rounding
+        #: can land a hair short of it).
+        self.timers: list[tuple[float, int, asyncio.TimerHandle]] = []
+        self.timer_seq = 0
+        #: Handles the running last callbacks made ready (see :meth:`select`).
+        self._made_ready: list[asyncio.Handle] = []
+        #: The instant the stepper was last advanced to (its guard is checked at the next jump).
+        self._stepped_to = -math.inf
+        #: What the loop itself counts as "due now" (``BaseEventLoop`` uses the same).
+        self._resolution = time.get_clock_info("monotonic").resolution
+
+    def set_stepper(self, stepper: Stepper | None) -> None:
+        self._stepper = stepper
+        self._stepped_to = -math.inf
 
     def register(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
         return self._real.register(fileobj, events, data)
@@ -126,12 +156,103 @@ class _ClockSelector(selectors.BaseSelector):
     def close(self) -> None:
         self._real.close()
 
-    def poll(self, timeout: float) -> list[tuple[selectors.SelectorKey, int]]:
-        """Wait on the real descriptors for up to ``timeout`` wall seconds."""
-        return self._real.select(timeout)
+    def counting_call_soon(
+        self,
+        callback: Callable[[*_Ts], object],
+        *args: *_Ts,
+        context: Context | None = None,
+    ) -> asyncio.Handle:
+        """The loop's ``call_soon`` while the instant's last callbacks run: it notes what
+        they make ready."""
+        handle = _base_call_soon(self._loop, callback, *args, context=context)
+        self._made_ready.append(handle)
+        return handle
 
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
-        return self._clock._wait(timeout)
+        """Poll real I/O, and on a quiet instant move time on."""
+        wall = time.monotonic()
+        if wall - self._polled >= _POLL_EVERY_S:
+            self._polled = wall
+            events = self._real.select(0)
+            if events:
+                return events
+        if timeout is not None and timeout < self._resolution:
+            return []  # a callback is ready or a timer is due: the instant is not quiet
+        # Quiet: the loop has no timer due now, so every handle before ``end`` has run.
+        loop = self._loop
+        now = loop._now
+        end = now + self._resolution
+        timers = self.timers
+        while timers and timers[0][0] < end:
+            _heappop(timers)
+        last = self.last
+        if last and last[0][0] < end:
+            # While the instant's last callbacks run, ``call_soon`` counts what they make
+            # ready; when they make nothing ready and set no timer for now, the instant is
+            # still quiet and time moves on in this same pass (a pass of the loop costs
+            # more than a control iteration's own work). Counting only here, through an
+            # instance attribute, keeps every other ``call_soon`` at its ordinary cost.
+            made = self._made_ready
+            made.clear()
+            loop.call_soon = self.counting_call_soon  # type: ignore[method-assign]
+            try:
+                while last and last[0][0] < end:
+                    _heappop(last)[2]()
+                    if made or (timers and timers[0][0] < end):
+                        return []
+            finally:
+                del loop.call_soon
+        # The next instant anything is due: the stepper's next event, the next last
+        # callback, or a timer before both.
+        target = math.inf
+        stepper = self._stepper
+        if stepper is not None:
+            target = stepper.next_event_time()
+            if target <= self._stepped_to:
+                raise StepperError(
+                    f"{type(stepper).__name__}.advance_to({self._stepped_to}) left its next"
+                    " event due at or before that time; a stepper must move its schedule"
+                    " forward"
+                )
+        if last and last[0][0] < target:
+            target = last[0][0]
+        # Only a timer before that instant can move it; whether it was cancelled is asked
+        # of that timer alone (a Python call each pass would cost, most passes for nothing).
+        while timers and timers[0][0] < target:
+            if not timers[0][2].cancelled():
+                target = timers[0][0]
+                break
+            _heappop(timers)
+        if not timers and timeout is not None and now + timeout < target:
+            target = now + timeout  # a timer made without call_at, if ever there is one
+        if math.isinf(target):
+            return self._wait_for_real_io()
+        if self._pace is not None:
+            # Wait on the real descriptors until the wall clock catches up with ``target``,
+            # so a signal (Ctrl-C) or I/O still wakes the loop promptly.
+            delay = self._wall0 + target / self._pace - time.monotonic()
+            if delay > 0:
+                events = self._real.select(delay)
+                if events:
+                    return events
+        if target > now:
+            loop._now = target
+        if stepper is not None:
+            # Its guard (the next event after ``target``) is checked at the next jump: the
+            # stepper is asked for its next event once per jump, not twice.
+            self._stepped_to = target
+            stepper.advance_to(target)
+        return []
+
+    def _wait_for_real_io(self) -> list[tuple[selectors.SelectorKey, int]]:
+        # Nothing is pending in virtual time; only real I/O (a signal, a pipe) can still
+        # wake a task. Wait a little for it, then say what is wrong.
+        events = self._real.select(_DEADLOCK_WAIT_S)
+        if events:
+            return events
+        raise DeadlockError(
+            "virtual time cannot advance: every task waits and nothing is scheduled"
+        )
 
 
 class VirtualTimeLoop(asyncio.SelectorEventLoop):
@@ -146,37 +267,19 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
     """
 
     def __init__(self, *, pace: float | None = None) -> None:
+        # Two attributes of its own, beside asyncio's (see _Clock for why so few).
         self._now = 0.0
-        self._stepper: Stepper | None = None
-        self._pace = pace
-        self._wall0 = time.monotonic()
-        self._polled = -math.inf
-        self._last: list[tuple[float, int, Callable[[], None]]] = []
-        self._last_seq = 0
-        #: Every timer handed out, by deadline: the loop's own queue is private, and the
-        #: jump goes to a timer's exact deadline, not to ``now + timeout`` (which rounding
-        #: can land a hair short of it).
-        self._timers: list[tuple[float, int, asyncio.TimerHandle]] = []
-        self._timer_seq = 0
-        #: Handles the running :meth:`call_last_at` callbacks made ready (see :meth:`_wait`).
-        self._made_ready: list[asyncio.Handle] = []
-        self._counting_call_soon = self._call_soon_counted
-        #: The instant the stepper was last advanced to (its guard is checked at the next jump).
-        self._stepped_to = -math.inf
-        #: What the loop itself counts as "due now" (``BaseEventLoop`` uses the same).
-        self._resolution = time.get_clock_info("monotonic").resolution
-        self._clock_selector = _ClockSelector(self)
+        self._clock_selector = _Clock(self, pace)
         super().__init__(self._clock_selector)
-        # Two calls the loop makes on every pass, given as C callables through instance
-        # attributes, so that neither costs a Python frame (together a twentieth of a control
-        # iteration): the selector's ``select`` is ``_wait`` itself, and ``time()`` reads
-        # ``_now``. Not for a subclass that defines its own ``time``.
-        vars(self._clock_selector)["select"] = self._wait
-        if type(self).time is VirtualTimeLoop.time:
-            vars(self)["time"] = functools.partial(operator.attrgetter("_now"), self)
 
     def time(self) -> float:
         return self._now
+
+    def set_debug(self, enabled: bool) -> None:
+        super().set_debug(enabled)
+        # Asked for every future and handle made (four times a control iteration): a C
+        # callable in the instance costs no Python frame.
+        self.get_debug = itertools.repeat(bool(enabled)).__next__  # type: ignore[method-assign]
 
     def call_at(
         self,
@@ -185,25 +288,15 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         *args: *_Ts,
         context: Context | None = None,
     ) -> asyncio.TimerHandle:
-        timer = super().call_at(when, callback, *args, context=context)
-        self._timer_seq += 1
-        heapq.heappush(self._timers, (timer.when(), self._timer_seq, timer))
+        timer = _base_call_at(self, when, callback, *args, context=context)
+        clock = self._clock_selector
+        clock.timer_seq += 1
+        heapq.heappush(clock.timers, (timer.when(), clock.timer_seq, timer))
         return timer
-
-    def _call_soon_counted(
-        self,
-        callback: Callable[[*_Ts], object],
-        *args: *_Ts,
-        context: Context | None = None,
-    ) -> asyncio.Handle:
-        handle = super().call_soon(callback, *args, context=context)
-        self._made_ready.append(handle)
-        return handle
 
     def set_stepper(self, stepper: Stepper | None) -> None:
         """Let ``stepper`` advance its world inline whenever the clock moves."""
-        self._stepper = stepper
-        self._stepped_to = -math.inf
+        self._clock_selector.set_stepper(stepper)
 
     def call_last_at(self, when: float, callback: Callable[[], None]) -> None:
         """Run ``callback`` at virtual time ``when``, after everything else due then.
@@ -213,97 +306,17 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         The control loop uses this so that each iteration sees every behaviour's reaction
         to the readings of that instant, whatever order their timers were set in.
         """
-        self._last_seq += 1
-        heapq.heappush(self._last, (when, self._last_seq, callback))
+        clock = self._clock_selector
+        clock.last_seq += 1
+        heapq.heappush(clock.last, (when, clock.last_seq, callback))
 
     def cancel_last(self, callback: Callable[[], None]) -> None:
         """Forget every pending :meth:`call_last_at` of ``callback``."""
         # In place: a pass of the loop may hold this list while a callback cancels another;
         # a new list there would leave the old one's entries to run a second time.
-        self._last[:] = [e for e in self._last if e[2] is not callback]
-        heapq.heapify(self._last)
-
-    def _wait(self, timeout: float | None) -> list[tuple[selectors.SelectorKey, int]]:
-        """The selector's ``select``: poll real I/O, and on a quiet instant move time on."""
-        wall = time.monotonic()
-        if wall - self._polled >= _POLL_EVERY_S:
-            self._polled = wall
-            events = self._clock_selector.poll(0)
-            if events:
-                return events
-        end = self._now + self._resolution
-        if timeout is not None and timeout < self._resolution:
-            return []  # a callback is ready or a timer is due: the instant is not quiet
-        # Quiet: the loop has no timer due now, so every handle before ``end`` has run.
-        timers = self._timers
-        while timers and (timers[0][0] < end or timers[0][2].cancelled()):
-            _heappop(timers)
-        last = self._last
-        if last and last[0][0] < end:
-            # While the instant's last callbacks run, ``call_soon`` counts what they make
-            # ready; when they make nothing ready and set no timer for now, the instant is
-            # still quiet and time moves on in this same pass (a pass of the loop costs
-            # more than a control iteration's own work). Counting only here, through an
-            # instance attribute, keeps every other ``call_soon`` at its ordinary cost.
-            made = self._made_ready
-            made.clear()
-            attrs = self.__dict__
-            attrs["call_soon"] = self._counting_call_soon
-            try:
-                while last and last[0][0] < end:
-                    _heappop(last)[2]()
-                    if made or (timers and timers[0][0] < end):
-                        return []
-            finally:
-                del attrs["call_soon"]
-        # (With no timer of ours left, asyncio's timeout covers one made without call_at.)
-        later = math.inf if timeout is None else self._now + timeout
-        return self._advance(timers[0][0] if timers else later)
-
-    def _advance(self, target: float) -> list[tuple[selectors.SelectorKey, int]]:
-        """Move the clock to the next instant anything is due and step the world to it."""
-        stepper = self._stepper
-        if stepper is not None:
-            nxt = stepper.next_event_time()
-            if nxt <= self._stepped_to:
-                raise StepperError(
-                    f"{type(stepper).__name__}.advance_to({self._stepped_to}) left its next"
-                    " event due at or before that time; a stepper must move its schedule"
-                    " forward"
-                )
-            if nxt < target:
-                target = nxt
-        last = self._last
-        if last and last[0][0] < target:
-            target = last[0][0]
-        if math.isinf(target):
-            return self._wait_for_real_io()
-        if self._pace is not None:
-            # Wait on the real descriptors until the wall clock catches up with ``target``,
-            # so a signal (Ctrl-C) or I/O still wakes the loop promptly.
-            delay = self._wall0 + target / self._pace - time.monotonic()
-            if delay > 0:
-                events = self._clock_selector.poll(delay)
-                if events:
-                    return events
-        if target > self._now:
-            self._now = target
-        if stepper is not None:
-            # Its guard (the next event after ``target``) is checked at the next jump: the
-            # stepper is asked for its next event once per jump, not twice.
-            self._stepped_to = target
-            stepper.advance_to(target)
-        return []
-
-    def _wait_for_real_io(self) -> list[tuple[selectors.SelectorKey, int]]:
-        # Nothing is pending in virtual time; only real I/O (a signal, a pipe) can still
-        # wake a task. Wait a little for it, then say what is wrong.
-        events = self._clock_selector.poll(_DEADLOCK_WAIT_S)
-        if events:
-            return events
-        raise DeadlockError(
-            "virtual time cannot advance: every task waits and nothing is scheduled"
-        )
+        last = self._clock_selector.last
+        last[:] = [e for e in last if e[2] is not callback]
+        heapq.heapify(last)
 
 
 def run_virtual(coro: Any, *, pace: float | None = None) -> Any:
