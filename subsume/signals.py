@@ -61,8 +61,13 @@ class Signal(Generic[T]):
         waiter = self._next
         if waiter is not None:
             self._next = None
-            if not waiter.done():
+            # Asking done() first would cost a method call on every reading awaited (and
+            # contextlib.suppress a context manager); only a future cancelled with its waiter
+            # (a timeout) refuses the result.
+            try:  # noqa: SIM105
                 waiter.set_result(value)
+            except asyncio.InvalidStateError:
+                pass
 
     def next(self) -> asyncio.Future[T]:
         """A future for the next published value (shared by every waiter)."""

@@ -9,6 +9,9 @@ The loop is an ordinary ``asyncio.SelectorEventLoop`` built on two public extens
 its :meth:`~VirtualTimeLoop.time` is a number it sets itself, and the selector it is given
 (a :class:`selectors.BaseSelector`) does not sleep when asked to wait: it moves the clock
 (the approach of trio's ``MockClock`` with ``autojump_threshold=0`` and of ``looptime``).
+One private detail is used, and only on the Pythons it was tested on: ``call_soon`` appends
+to the loop's ready queue itself (see :func:`_lean_call_soon`); elsewhere asyncio's own
+``call_soon`` runs.
 
 >>> loop = VirtualTimeLoop()
 >>> loop.run_until_complete(asyncio.sleep(3600.0))
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import asyncio
 import atexit
+import collections
 import contextlib
 import heapq
 import itertools
@@ -37,6 +41,10 @@ from typing import Any, Protocol, TypeVarTuple
 _Ts = TypeVarTuple("_Ts")
 _heappop = heapq.heappop
 _base_call_soon = asyncio.SelectorEventLoop.call_soon
+_INF = math.inf
+#: What ``select`` returns when no real descriptor is ready (asyncio only iterates it): one
+#: list for every pass, not a new one each.
+_NO_EVENTS: list[tuple[selectors.SelectorKey, int]] = []
 _base_call_at = asyncio.SelectorEventLoop.call_at
 
 __all__ = [
@@ -132,6 +140,12 @@ class _Clock(selectors.BaseSelector):
         self.timer_seq = 0
         #: Handles the running last callbacks made ready (see :meth:`select`).
         self._made_ready: list[asyncio.Handle] = []
+        #: The loop's ``call_soon`` outside the last callbacks: the lean one where this
+        #: Python's loop is as tested, else None (asyncio's own); set by the loop.
+        self.lean_call_soon: Callable[..., asyncio.Handle] | None = None
+        self._counting = self.counting_call_soon
+        #: True while the instant's last callbacks run (``call_soon`` is then counting).
+        self.counting = False
         #: The instant the stepper was last advanced to (its guard is checked at the next jump).
         self._stepped_to = -math.inf
         #: What the loop itself counts as "due now" (``BaseEventLoop`` uses the same).
@@ -164,7 +178,11 @@ class _Clock(selectors.BaseSelector):
     ) -> asyncio.Handle:
         """The loop's ``call_soon`` while the instant's last callbacks run: it notes what
         they make ready."""
-        handle = _base_call_soon(self._loop, callback, *args, context=context)
+        lean = self.lean_call_soon
+        if lean is not None:
+            handle = lean(callback, *args, context=context)
+        else:
+            handle = _base_call_soon(self._loop, callback, *args, context=context)
         self._made_ready.append(handle)
         return handle
 
@@ -177,7 +195,7 @@ class _Clock(selectors.BaseSelector):
             if events:
                 return events
         if timeout is not None and timeout < self._resolution:
-            return []  # a callback is ready or a timer is due: the instant is not quiet
+            return _NO_EVENTS  # a callback is ready or a timer is due: the instant is not quiet
         # Quiet: the loop has no timer due now, so every handle before ``end`` has run.
         loop = self._loop
         now = loop._now
@@ -194,14 +212,20 @@ class _Clock(selectors.BaseSelector):
             # instance attribute, keeps every other ``call_soon`` at its ordinary cost.
             made = self._made_ready
             made.clear()
-            loop.call_soon = self.counting_call_soon  # type: ignore[method-assign]
+            loop.call_soon = self._counting  # type: ignore[method-assign]
+            self.counting = True
             try:
                 while last and last[0][0] < end:
                     _heappop(last)[2]()
                     if made or (timers and timers[0][0] < end):
-                        return []
+                        return _NO_EVENTS
             finally:
-                del loop.call_soon
+                self.counting = False
+                lean = self.lean_call_soon
+                if lean is None:
+                    del loop.call_soon
+                else:
+                    loop.call_soon = lean  # type: ignore[method-assign,assignment]
         # The next instant anything is due: the stepper's next event, the next last
         # callback, or a timer before both.
         target = math.inf
@@ -225,7 +249,7 @@ class _Clock(selectors.BaseSelector):
             _heappop(timers)
         if not timers and timeout is not None and now + timeout < target:
             target = now + timeout  # a timer made without call_at, if ever there is one
-        if math.isinf(target):
+        if target == _INF:  # (a comparison, not a call: target is never -inf or NaN)
             return self._wait_for_real_io()
         if self._pace is not None:
             # Wait on the real descriptors until the wall clock catches up with ``target``,
@@ -242,7 +266,7 @@ class _Clock(selectors.BaseSelector):
             # stepper is asked for its next event once per jump, not twice.
             self._stepped_to = target
             stepper.advance_to(target)
-        return []
+        return _NO_EVENTS
 
     def _wait_for_real_io(self) -> list[tuple[selectors.SelectorKey, int]]:
         # Nothing is pending in virtual time; only real I/O (a signal, a pipe) can still
@@ -271,15 +295,34 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         self._now = 0.0
         self._clock_selector = _Clock(self, pace)
         super().__init__(self._clock_selector)
+        self._use_lean_call_soon(not self.get_debug())
 
     def time(self) -> float:
         return self._now
 
     def set_debug(self, enabled: bool) -> None:
         super().set_debug(enabled)
+        if hasattr(self, "_clock_selector"):  # asyncio sets it once before __init__ ends
+            self._use_lean_call_soon(not enabled)
         # Asked for every future and handle made (four times a control iteration): a C
         # callable in the instance costs no Python frame.
         self.get_debug = itertools.repeat(bool(enabled)).__next__  # type: ignore[method-assign]
+
+    def close(self) -> None:
+        super().close()
+        self._use_lean_call_soon(False)  # a closed loop's call_soon raises, as asyncio's does
+
+    def _use_lean_call_soon(self, on: bool) -> None:
+        # Not in debug mode, where asyncio's call_soon checks the thread and the callback.
+        clock = self._clock_selector
+        had = clock.lean_call_soon is not None
+        lean = clock.lean_call_soon = _lean_call_soon(self) if on else None
+        if clock.counting:
+            return  # the last callbacks are running: select() puts it in place after them
+        if lean is not None:
+            self.call_soon = lean  # type: ignore[method-assign,assignment]
+        elif had:
+            del self.call_soon
 
     def call_at(
         self,
@@ -317,6 +360,32 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         last = self._clock_selector.last
         last[:] = [e for e in last if e[2] is not callback]
         heapq.heapify(last)
+
+
+def _lean_call_soon(loop: VirtualTimeLoop) -> Callable[..., asyncio.Handle] | None:
+    """``loop.call_soon`` as asyncio's does it outside debug mode, in one Python call
+    instead of three: a task wakes through it twice a control iteration, and asyncio's
+    ``call_soon``, ``_check_closed`` and ``_call_soon`` cost about 4% of one.
+
+    It appends to the loop's private ready queue, so it is made only on the Pythons this
+    module was tested on (``tests/core/test_vtime.py`` checks it is made there, and that the
+    loop behaves the same with it), and only where the queue is the deque it expects: on any
+    other Python, None, and the loop runs asyncio's own ``call_soon``.
+    """
+    ready = getattr(loop, "_ready", None)
+    if sys.version_info[:2] not in TESTED_PYTHONS or type(ready) is not collections.deque:
+        return None
+    append = ready.append
+    handle_of = asyncio.Handle
+
+    def call_soon(
+        callback: Callable[..., object], *args: Any, context: Context | None = None
+    ) -> asyncio.Handle:
+        handle = handle_of(callback, args, loop, context)
+        append(handle)
+        return handle
+
+    return call_soon
 
 
 def run_virtual(coro: Any, *, pace: float | None = None) -> Any:

@@ -150,7 +150,7 @@ class LightSeek(Behaviour):
         ambient = self._ambient if self.estimate is None else self.estimate.level
         if brightest <= ambient + self._above or brightest - min(readings) < self._contrast:
             return None
-        index = list(readings).index(brightest)
+        index = readings.index(brightest)
         moves = self._moves_by_sensor
         return moves[index] if index < len(moves) else None
 

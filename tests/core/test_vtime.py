@@ -288,6 +288,32 @@ def test_asyncio_calls_the_selector_as_the_virtual_clock_relies_on() -> None:
     assert fired == [7.0]
 
 
+def test_the_lean_call_soon_runs_on_this_python_and_behaves_as_asyncios() -> None:
+    """Fails loudly where the ready queue is not what the lean ``call_soon`` appends to.
+
+    The loop's own ``call_soon`` (one Python call, not asyncio's three) is made only on the
+    tested Pythons; it must schedule as asyncio's does, give way to asyncio's own in debug
+    mode (which checks threads and callbacks), and refuse once the loop is closed.
+    """
+    loop = VirtualTimeLoop()
+    lean = loop.call_soon
+    assert getattr(lean, "__self__", None) is not loop, "asyncio's call_soon, not the lean one"
+    ran: list[str] = []
+    handle = lean(ran.append, "first")
+    lean(ran.append, "second")
+    lean(ran.append, "cancelled").cancel()
+    assert isinstance(handle, asyncio.Handle)
+    loop.run_until_complete(asyncio.sleep(0))
+    assert ran == ["first", "second"]
+    loop.set_debug(True)
+    assert getattr(loop.call_soon, "__self__", None) is loop  # asyncio's, with its checks
+    loop.set_debug(False)
+    assert getattr(loop.call_soon, "__self__", None) is not loop
+    loop.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        loop.call_soon(ran.append, "late")
+
+
 def test_this_python_is_one_the_clock_was_tested_on() -> None:
     assert sys.version_info[:2] in TESTED_PYTHONS, (
         f"Python {sys.version_info[0]}.{sys.version_info[1]} is not in subsume.vtime."
