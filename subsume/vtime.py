@@ -130,6 +130,8 @@ class _Clock(selectors.BaseSelector):
         self._pace = pace
         self._wall0 = time.monotonic()
         self._polled = -math.inf
+        #: How often the loop went round, counted at most once per millisecond of wall time.
+        self.turns = 0
         #: The :meth:`VirtualTimeLoop.call_last_at` callbacks, by instant.
         self.last: list[tuple[float, int, Callable[[], None]]] = []
         self.last_seq = 0
@@ -191,6 +193,7 @@ class _Clock(selectors.BaseSelector):
         wall = time.monotonic()
         if wall - self._polled >= _POLL_EVERY_S:
             self._polled = wall
+            self.turns += 1
             events = self._real.select(0)
             if events:
                 return events
@@ -323,6 +326,15 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
             self.call_soon = lean  # type: ignore[method-assign,assignment]
         elif had:
             del self.call_soon
+
+    @property
+    def turns(self) -> int:
+        """How often the loop went round, counted at most once per millisecond of wall time.
+
+        The watchdog reads it from its thread: a loop that turns while neither the clock nor
+        the control loop moves has tasks that await only what is ready at once.
+        """
+        return self._clock_selector.turns
 
     def call_at(
         self,

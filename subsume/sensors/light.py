@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 from pydantic import Field, model_validator
 
 from subsume.sensors.base import (
+    BoardInput,
     Converter,
     Degrees,
     RowSensorConfig,
@@ -23,6 +24,7 @@ from subsume.sensors.base import (
     SimWorld,
     WireFormat,
     floats_check,
+    to_counts,
 )
 from subsume.sensors.calibration import LinearCalibration
 
@@ -48,6 +50,7 @@ class LightSensorConfig(RowSensorConfig):
     calibration: LinearCalibration = Field(default_factory=LinearCalibration)
 
     v1_group: ClassVar[str | None] = "light"
+    board_input: ClassVar[BoardInput | None] = "analog"
 
     @model_validator(mode="after")
     def _scale_is_not_zero(self) -> LightSensorConfig:
@@ -80,8 +83,6 @@ class LightSensorModel:
     """The light sensors' simulator model: raw 10-bit ADC counts, one per sensor."""
 
     def __init__(self, cfg: LightSensorConfig, world: SimWorld, name: str = "light") -> None:
-        from subsume.backends.sim.sensors import to_counts
-
         self._to_counts = to_counts
         poses = cfg.element_poses(world.body_radius_m)
         self._elements = [

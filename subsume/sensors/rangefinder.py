@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 from pydantic import Field
 
 from subsume.sensors.base import (
+    BoardInput,
     Converter,
     Degrees,
     RowSensorConfig,
@@ -20,6 +21,7 @@ from subsume.sensors.base import (
     SimWorld,
     WireFormat,
     floats_check,
+    to_counts,
 )
 from subsume.sensors.calibration import SharpIrCalibration
 
@@ -45,6 +47,7 @@ class RangefinderConfig(RowSensorConfig):
     calibration: SharpIrCalibration = Field(default_factory=SharpIrCalibration)
 
     v1_group: ClassVar[str | None] = "range"
+    board_input: ClassVar[BoardInput | None] = "analog"
 
     def initial_value(self) -> tuple[float, ...]:
         return (self.calibration.max_m,) * self.count
@@ -92,8 +95,6 @@ class RangefinderModel:
     """The rangefinders' simulator model: raw 10-bit ADC counts, one per element."""
 
     def __init__(self, cfg: RangefinderConfig, world: SimWorld, name: str = "range") -> None:
-        from subsume.backends.sim.sensors import to_counts
-
         self._to_counts = to_counts
         cal = cfg.calibration
         self._elements = [
