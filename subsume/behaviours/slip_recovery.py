@@ -44,7 +44,9 @@ _OTHER: dict[Side, Side] = {"left": "right", "right": "left"}
 
 
 class SlipRecoveryParams(StrictModel):
-    poll_interval_s: float = Field(0.5, gt=0, description="how often the encoder is checked")
+    # A floor of 1 ms: the encoder reports at tens of hertz, and a poll far below the float
+    # resolution of the run's clock would spin without letting virtual time advance.
+    poll_interval_s: float = Field(0.5, ge=0.001, description="how often the encoder is checked")
     min_ticks: int = Field(
         4, ge=1, description="fewer ticks than this in one interval means not moving"
     )
