@@ -17,8 +17,8 @@ from subsume.vtime import run_virtual
 
 #: sha256 of every line after the header (the header names library versions) of the run
 #: below. Recorded again when slip recovery started remembering range sightings between its
-#: polls too (the frozen robot's recoveries turn to other sides); every line of it re-encodes to the same bytes with the stdlib's
-#: json.dumps (the writer's promise, see the tests below).
+#: polls too (the frozen robot's recoveries turn to other sides); every line of it re-encodes
+#: to the same bytes with the stdlib's json.dumps (the writer's promise, see the tests below).
 GOLDEN_BODY_SHA256 = "bdd902f17d95ec74e6201797b6e46a583908b4c7730edf6c865a6dfc0b6d2cdf"
 
 
