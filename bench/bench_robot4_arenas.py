@@ -2,9 +2,10 @@
 
 One robot file (``robots/robot4.yaml`` unless ``--robot``), 300 s episodes, on three sets:
 
-* ``tune``: generated arenas of seeds 0..N-1 (``subsume.config.generate``), the only ones a
-  robot file may be tuned on;
-* ``holdout``: generated arenas of seeds 10000..10000+N-1, never tuned on;
+* ``tune``: generated arenas (``subsume.config.generate``) of seeds 0..N-1 (from
+  ``--tune-first``), the only ones a robot file may be tuned on;
+* ``holdout``: generated arenas of seeds 10000..10000+N-1 (from ``--holdout-first``), never
+  tuned on;
 * ``default``: ``sims/arena.yaml``, 20 seeds (the arena robot4 was first tuned in).
 
 Episode k runs with robot seed k in the set's k-th arena. For each set it prints, with the
@@ -22,6 +23,7 @@ Episode k runs with robot seed k in the set's k-th arena. For each set it prints
   recoveries (spin or back arc) that touch an obstacle while they run.
 
     python bench/bench_robot4_arenas.py [--arenas N] [--duration S] [--sets tune,holdout]
+        [--tune-first SEED] [--holdout-first SEED]
         [--robot FILE] [--set FIELD.PATH=VALUE ...] [--workers K] [--json]
 
 Ends with a one-line JSON summary. Not a timed benchmark: the figures are the robot's.
