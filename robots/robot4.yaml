@@ -51,12 +51,16 @@ behaviours:
       poll_interval_s: 0.5
       min_ticks: 4
       spin_s: 1.0
-      back_arc_s: 1.5
+      back_arc_s: 1.0
       recent_s: 6.0
       # Away from an obstacle on the left: spin right, or arc back pivoting on the left wheel
       # (its nose swings right); and the mirror image for one on the right.
       spin_away: {left: spin_right, right: spin_left}
       back_arc_away: {left: back_arc_left, right: back_arc_right}
+      # Stuck again and again in one place: after the (short, blind) back arc, spin away
+      # 1.5 s. A round body spinning in place sweeps nothing new; a back arc's rear sweeps
+      # floor no beam has looked at (docs/robot4.md, B).
+      cycle_spin_s: 1.5
   - name: goal_seeking
     type: light_seek
     priority: 20
@@ -70,3 +74,15 @@ behaviours:
     params: {forward_s: [1.0, 4.0], spin_s: [0.3, 1.5]}
 
 backend: {type: sim, arena: ../sims/arena.yaml}
+
+# The board and its wiring, for `subsume firmware robots/robot4.yaml -o DIR` (docs/hardware.md).
+# An Arduino Uno with an L298N dual H-bridge; element order as in sensors: above.
+hardware:
+  board: uno
+  sensors:
+    light: {pins: [A0, A1, A2, A3]}        # photo-sensor dividers, raw 10-bit ADC of 0..5 V
+    range: {pins: [A4, A5]}                # Sharp GP2D12 analogue outputs
+    encoder: {pins: [D2], direction_pins: [D4]}  # INT0 counts rising edges; D4 LOW counts down
+  motor:
+    left:  {pwm_pin: D5, direction_pins: [D7, D8]}   # L298N ENA, IN1, IN2
+    right: {pwm_pin: D6, direction_pins: [D9, D10]}  # L298N ENB, IN3, IN4

@@ -36,6 +36,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "subsume.observe.commands",
     "subsume.observe.compare",
     "subsume.config.commands",
+    "subsume.hardware.commands",
 )
 #: Optional dependencies by top-level module, and the extra that installs each.
 OPTIONAL_MODULES = {
@@ -114,9 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--backend",
         metavar="NAME",
         help="use this backend instead of the robot file's backend: type"
-        " (sim, serial, fake, or one a plug-in registers)",
+        " (sim, serial, firmware, fake, or one a plug-in registers)",
     )
-    p.add_argument("--arena", type=Path, help="arena file (sim backend)")
+    p.add_argument("--arena", type=Path, help="arena file (sim and firmware backends)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--duration",
@@ -158,6 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--port", help="serial port (serial backend)")
     p.add_argument("--baud", type=int, help="serial baud rate (serial backend)")
+    p.add_argument("--elf", type=Path, help="compiled firmware to run (firmware backend)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("emulate", help="emulated firmware of a robot file on a pseudo-terminal")
@@ -381,7 +383,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     trace = TraceWriter(args.trace, force=args.force) if args.trace else None
     if trace is not None:
         _starting_trace.append(trace)
-    options = {"arena": args.arena, "port": args.port, "baud": args.baud}
+    options = {"arena": args.arena, "port": args.port, "baud": args.baud, "elf": args.elf}
     try:
         runtime = build_runtime(
             config,
