@@ -202,6 +202,31 @@ def _round(value: Any) -> Any:
     return value
 
 
+#: The most floats a writer keeps rounded (see :class:`_Rounded`): about 340 KiB when full.
+_ROUNDED_MAX = 4096
+
+
+class _Rounded(dict[float, float]):
+    """``round(x, 5)`` of each float seen, by the float: a lookup costs a sixth of a round.
+
+    Sensor readings come from ADC counts and powers from the move table, so a run's values
+    repeat (robot4: light, range and motor, 8 of the 12 floats an iteration rounds). Only
+    floats may be looked up (an ``int`` or ``bool`` equal to a cached float would get the
+    float back), and a zero is never kept: ``0.0 == -0.0``, yet each has its own bytes.
+    Full, it starts again (a run whose values do not repeat pays a lookup per value).
+    """
+
+    __slots__ = ()
+
+    def __missing__(self, x: float) -> float:
+        r = round(x, 5)
+        if x:
+            if len(self) >= _ROUNDED_MAX:
+                self.clear()
+            self[x] = r
+        return r
+
+
 class HasValue(Protocol):
     """What an ``it`` record reads of a sensor signal."""
 
@@ -244,6 +269,7 @@ class TraceWriter:
         self._file: IO[bytes] | None = os.fdopen(fd, "wb")
         self._hash = hashlib.sha256()
         self._pending: list[bytes] = []
+        self._rounded = _Rounded()
         self._published = False
         self.lines = 0
 
@@ -287,14 +313,15 @@ class TraceWriter:
         if self._file is None:
             return
         nones = (pose is None) + (winner is None)
+        rounded = self._rounded
         values = {}
         for n, sig in sensors:
             v = sig.value
             cls = type(v)
             if cls is tuple:
-                v = [round(x, 5) if type(x) is float else _round(x) for x in v]
+                v = [rounded[x] if type(x) is float else _round(x) for x in v]
             elif cls is float:
-                v = round(v, 5)
+                v = rounded[v]
             elif v is None:
                 nones += 1
             elif cls is not int:
@@ -308,12 +335,22 @@ class TraceWriter:
             elif type(v) is not str:
                 v = _round(v)
             props[b.name] = v
+        if pose is None:
+            at = None
+        elif len(pose) == 3:  # (x, y, heading): a list display, without a comprehension's call
+            x, y, heading = pose
+            at = [round(x, 5), round(y, 5), round(heading, 5)]
+        else:
+            at = [round(x, 5) for x in pose]
         record: IterationRecord = {
             "gated": gated,
             "k": k,
-            "motor": [round(motor[0], 5), round(motor[1], 5)],
+            "motor": [
+                rounded[left] if type(left := motor[0]) is float else round(left, 5),
+                rounded[right] if type(right := motor[1]) is float else round(right, 5),
+            ],
             "move": move,
-            "pose": None if pose is None else [round(x, 5) for x in pose],
+            "pose": at,
             "proposals": props,
             "sensors": values,
             "t": round(t, 5),
@@ -334,10 +371,12 @@ class TraceWriter:
             line = _encode_bytes(record)
         else:
             if (
+                # An int is found with one memchr, a one-byte bytes through the general
+                # search (a sixth of the time); ``find`` likewise skips ``in``'s slow path.
                 not line.isascii()
-                or b"\\" in line
-                or b"\x7f" in line
-                or b"0.0000" in line
+                or 92 in line  # a backslash
+                or 127 in line  # DEL
+                or line.find(b"0.0000") >= 0
                 or line.count(b"null") != nones
             ):
                 line = _encode_bytes(record)

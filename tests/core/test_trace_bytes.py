@@ -5,9 +5,11 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from subsume import trace
 from subsume.backends.fake import FakeBackend
 from subsume.config.files import load_robot
 from subsume.config.robot import RobotConfig
@@ -150,3 +152,57 @@ def test_powers_that_compare_equal_keep_their_own_bytes(tmp_path: Path) -> None:
     first, second = (tmp_path / "t.jsonl").read_bytes().splitlines()
     assert b'"motor":[0.0,0.0]' in first
     assert b'"motor":[-0.0,0.0]' in second
+
+
+def _both(tmp_path: Path, iterations: list[tuple[object, tuple[float, float]]]) -> TraceWriter:
+    """Each (sensor value, motor) through the fast writer and the generic one: same lines."""
+    fast = TraceWriter(tmp_path / "fast.jsonl", force=True)
+    generic = TraceWriter(tmp_path / "gen.jsonl", force=True)
+    for k, (value, motor) in enumerate(iterations, start=1):
+        fast.write_iteration(k, 0.05 * k, None, [("s", _Sig(value))], [], None, "m", motor, False)
+        generic.write(
+            {
+                "type": "it",
+                "k": k,
+                "t": 0.05 * k,
+                "pose": None,
+                "sensors": {"s": value},
+                "proposals": {},
+                "winner": None,
+                "move": "m",
+                "motor": list(motor),
+                "gated": False,
+            }
+        )
+    fast.close()
+    generic.close()
+    assert _lines(tmp_path / "fast.jsonl") == _lines(tmp_path / "gen.jsonl")
+    return fast
+
+
+def test_values_equal_to_ones_rounded_before_keep_their_own_bytes(tmp_path: Path) -> None:
+    # The writer remembers the floats it rounded; 1 == 1.0 == True and 0.0 == -0.0 as keys,
+    # so a later equal value of another type or sign must not come back as the earlier one.
+    _both(
+        tmp_path,
+        [
+            ((1.0, 0.123456789), (1.0, 0.35)),
+            ((1, True), (1, 0.35)),
+            ((True, 0.123456789), (0.35, 1.0)),
+            (1.0, (0.0, -0.0)),
+            (True, (-0.0, 0.0)),
+            (1, (0.0, 0.0)),
+            ((-0.0, 0.0, 1e-07, -1e-07), (0.0, -0.0)),
+            ((0.0, -0.0, -1e-07, 1e-07), (1e-07, -1e-07)),
+        ],
+    )
+
+
+def test_a_full_memory_of_rounded_floats_starts_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(trace, "_ROUNDED_MAX", 3)
+    values = [0.1 * i + 0.123456 for i in range(8)]
+    iterations = [((v, values[i // 2]), (values[i * 3 % 8], 0.5)) for i, v in enumerate(values * 2)]
+    writer = _both(tmp_path, iterations)  # type: ignore[arg-type]
+    assert 0 < len(writer._rounded) <= 3
