@@ -20,10 +20,10 @@ import math
 import weakref
 from array import array
 from collections import Counter
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, overload
+from typing import IO, Any, TypeVar, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -612,6 +612,26 @@ class _Columns:
             sensor.add(readings.get(name))
 
 
+_Records = Iterator[tuple[int, int, dict[str, Any]]]
+_R = TypeVar("_R")
+
+
+def _read(path: str | Path, build: Callable[[Path, dict[str, Any], _Records], _R]) -> _R:
+    """``build(path, header, records)`` over the streamed trace; a record of a shape this
+    version cannot read is a one-line :class:`TraceError`, like a file that is no trace."""
+    p = Path(path)
+    records = iter_trace(p)
+    header = next(records)[2]
+    try:
+        return build(p, header, records)
+    except TraceError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        raise TraceError(
+            f"{p}: not a trace this version can read ({type(exc).__name__}: {exc})"
+        ) from None
+
+
 def load_trace(path: str | Path) -> TraceData:
     """Read a trace into a :class:`TraceData`.
 
@@ -623,17 +643,7 @@ def load_trace(path: str | Path) -> TraceData:
     size in memory once loaded (robot4), and the raw records are read again from the file
     when asked for (:attr:`TraceData.records`).
     """
-    p = Path(path)
-    records = iter_trace(p)
-    header = next(records)[2]
-    try:
-        return _build(p, header, records)
-    except TraceError:
-        raise
-    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
-        raise TraceError(
-            f"{p}: not a trace this version can read ({type(exc).__name__}: {exc})"
-        ) from None
+    return _read(path, _build)
 
 
 def _header_parts(
@@ -666,7 +676,7 @@ def _too_many(p: Path, names: Sequence[str]) -> None:
 def _build(
     p: Path,
     header: dict[str, Any],
-    records: Iterator[tuple[int, int, dict[str, Any]]],
+    records: _Records,
     origin: float | None = None,
 ) -> TraceData:
     behaviours, backend, arena = _header_parts(p, header)
@@ -838,22 +848,10 @@ class TraceStats:
 
 def load_stats(path: str | Path) -> TraceStats:
     """Read a trace's :class:`TraceStats`, with :func:`load_trace`'s one-line errors."""
-    p = Path(path)
-    records = iter_trace(p)
-    header = next(records)[2]
-    try:
-        return _stats(p, header, records)
-    except TraceError:
-        raise
-    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
-        raise TraceError(
-            f"{p}: not a trace this version can read ({type(exc).__name__}: {exc})"
-        ) from None
+    return _read(path, _stats)
 
 
-def _stats(
-    p: Path, header: dict[str, Any], records: Iterator[tuple[int, int, dict[str, Any]]]
-) -> TraceStats:
+def _stats(p: Path, header: dict[str, Any], records: _Records) -> TraceStats:
     behaviours, backend, arena = _header_parts(p, header)
     names = [b.name for b in behaviours]
     position = {name: j for j, name in enumerate(names)}
@@ -954,23 +952,13 @@ class TraceWindow:
 def load_window(path: str | Path, at_s: float) -> TraceWindow:
     """The :class:`TraceWindow` at ``at_s`` (seconds from the start), in one pass that keeps
     the two iterations and the events: memory that does not grow with the run's length."""
-    p = Path(path)
-    records = iter_trace(p)
-    header = next(records)[2]
-    try:
-        return _window(p, header, records, at_s)
-    except TraceError:
-        raise
-    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
-        raise TraceError(
-            f"{p}: not a trace this version can read ({type(exc).__name__}: {exc})"
-        ) from None
+    return _read(path, lambda p, header, records: _window(p, header, records, at_s))
 
 
 def _window(
     p: Path,
     header: dict[str, Any],
-    records: Iterator[tuple[int, int, dict[str, Any]]],
+    records: _Records,
     at_s: float,
 ) -> TraceWindow:
     period_s = float(header.get("control_period_s") or 0.0)
