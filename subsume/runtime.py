@@ -122,8 +122,8 @@ class RunResult:
         """The result as one JSON object.
 
         ``metrics`` holds the mission's figures; each is also a top-level key (unless the name
-        is one of the keys below), so scripts written for robot4's ``bulbs_reached``,
-        ``bucket_contacts`` and ``stuck_events`` keep working.
+        is one of the keys below), so scripts written before ``metrics`` existed, which read
+        the figures at the top level, keep working (docs/configuration.md, missions).
         """
         out: dict[str, Any] = {
             "seed": self.seed,
