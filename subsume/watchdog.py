@@ -326,20 +326,29 @@ class Watchdog:
         #: The loop's turns when the stall was half over (None: not yet, or not counted).
         halfway: int | None = None
         sample_at = since + hang / 2
+        #: The loop's turns at this thread's previous wake-up. A thread that wakes late
+        #: (the loop's thread kept the interpreter lock: seen for a second on a quiet
+        #: machine) would sample the halfway mark and fire in one wake-up, and see the loop
+        #: standing still; it counts from its previous wake-up instead.
+        previous = virtual.turns if virtual is not None else 0
         while not self._halt.wait(poll):
             beats = self.beats
             now = time.monotonic()
+            turns = virtual.turns if virtual is not None else 0
+            late = now >= fire_at
             if beats != seen:
                 seen, since, fire_at, halfway = beats, now, now + hang, None
                 sample_at = now + hang / 2
+                previous = turns
                 continue
             if virtual is not None and halfway is None and now >= sample_at:
-                halfway = virtual.turns
+                halfway = previous if late else turns
+            previous = turns
             if now >= fire_at and loop_ident is not None:
                 # Re-armed: if the loop is still stuck (the behaviour swallowed the
                 # exception, or it is not a behaviour), say so again after another period.
                 fire_at, sample_at = now + hang, now + hang / 2
-                turned = halfway is not None and virtual is not None and virtual.turns != halfway
+                turned = halfway is not None and virtual is not None and turns != halfway
                 halfway = None
                 if turned and virtual is not None:
                     # The loop turns, so a signal would land in its selector, not in the
