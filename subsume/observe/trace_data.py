@@ -141,12 +141,8 @@ class Stretch:
 
 
 @dataclass
-class TraceData:
-    """A whole trace as arrays indexed by iteration ``i`` (0 .. ``n - 1``).
-
-    Iteration ``i`` is the trace's ``it`` record with ``k == i + 1`` in a normal trace; it
-    holds from ``t[i]`` until the next iteration. Per-iteration arrays all have length ``n``.
-    """
+class TraceHead:
+    """What every reader of a trace knows from its header and its ``end`` record."""
 
     path: Path
     #: The header record as written.
@@ -161,6 +157,32 @@ class TraceData:
     backend_type: str
     #: The arena (sim runs), or None.
     arena: Arena | None
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Behaviour names, highest priority first."""
+        return tuple(b.name for b in self.behaviours)
+
+    @property
+    def duration_s(self) -> float:
+        """Seconds of run the trace covers (the ``end`` record's ``sim_time_s`` if any)."""
+        if self.end is not None and isinstance(self.end.get("sim_time_s"), int | float):
+            return float(self.end["sim_time_s"])
+        return self._last_t()
+
+    def _last_t(self) -> float:
+        """Time of the last iteration (0.0 when there is none)."""
+        raise NotImplementedError
+
+
+@dataclass
+class TraceData(TraceHead):
+    """A whole trace as arrays indexed by iteration ``i`` (0 .. ``n - 1``).
+
+    Iteration ``i`` is the trace's ``it`` record with ``k == i + 1`` in a normal trace; it
+    holds from ``t[i]`` until the next iteration. Per-iteration arrays all have length ``n``.
+    """
+
     #: The robot's body radius from the robot file, or None.
     body_radius_m: float | None
     #: Iteration numbers ``k`` (from 1) and times ``t`` (seconds).
@@ -197,11 +219,6 @@ class TraceData:
     origin_s: float = 0.0
 
     # -- the stack -------------------------------------------------------------------------
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        """Behaviour names, highest priority first."""
-        return tuple(b.name for b in self.behaviours)
 
     @property
     def colours(self) -> dict[str, str]:
@@ -245,11 +262,7 @@ class TraceData:
         """End of the last iteration: its time plus one period."""
         return float(self.t[-1]) + self.period_s if self.n else 0.0
 
-    @property
-    def duration_s(self) -> float:
-        """Seconds of run the trace covers (the ``end`` record's ``sim_time_s`` if any)."""
-        if self.end is not None and isinstance(self.end.get("sim_time_s"), int | float):
-            return float(self.end["sim_time_s"])
+    def _last_t(self) -> float:
         return float(self.t[-1]) if self.n else 0.0
 
     def index_at(self, t: float) -> int:
@@ -786,7 +799,7 @@ def _build(
 
 
 @dataclass
-class TraceStats:
+class TraceStats(TraceHead):
     """What the summary of a run needs (``subsume explain`` without ``--at``), read from a
     trace in one pass: the memory grows with its hand-overs and events, not its length.
 
@@ -795,13 +808,6 @@ class TraceStats:
     is the number of iterations before them in the file.
     """
 
-    path: Path
-    header: dict[str, Any]
-    end: dict[str, Any] | None
-    behaviours: tuple[BehaviourInfo, ...]
-    period_s: float
-    backend_type: str
-    arena: Arena | None
     #: Number of control iterations, and the time of the last one (from the start).
     n: int
     t_last: float
@@ -812,15 +818,7 @@ class TraceStats:
     won: dict[int, int]
     runs: list[Stretch] = field(repr=False)
 
-    @property
-    def names(self) -> tuple[str, ...]:
-        return tuple(b.name for b in self.behaviours)
-
-    @property
-    def duration_s(self) -> float:
-        """As :attr:`TraceData.duration_s`."""
-        if self.end is not None and isinstance(self.end.get("sim_time_s"), int | float):
-            return float(self.end["sim_time_s"])
+    def _last_t(self) -> float:
         return self.t_last if self.n else 0.0
 
     def gated_count(self) -> int:
