@@ -64,6 +64,12 @@ __all__ = [
 #: often in wall time while callbacks are ready: a system call per pass would cost more than
 #: a control iteration.
 _POLL_EVERY_S = 0.001
+#: ... and this often while virtual time stands still between two polls (a behaviour spins
+#: on ``asyncio.sleep(0)``). Well above the interpreter's 5 ms switch interval: a poll gives
+#: the interpreter lock up for an instant, and a thread waiting for the lock is woken by
+#: each such release, finds it taken again and never asks for it; polled every millisecond,
+#: a spinning loop starved the watchdog's thread for seconds.
+_SPIN_POLL_EVERY_S = 0.02
 #: How long to wait on real descriptors when nothing virtual is pending before giving up.
 _DEADLOCK_WAIT_S = 1.0
 #: How long cancelled tasks get to finish, in wall seconds and in seconds of the loop's own
@@ -130,7 +136,10 @@ class _Clock(selectors.BaseSelector):
         self._pace = pace
         self._wall0 = time.monotonic()
         self._polled = -math.inf
-        #: How often the loop went round, counted at most once per millisecond of wall time.
+        self._poll_every = _POLL_EVERY_S
+        #: Virtual time at the latest poll of the real descriptors.
+        self._polled_at = -math.inf
+        #: How often the loop went round, counted at most once per poll (see _POLL_EVERY_S).
         self.turns = 0
         #: The :meth:`VirtualTimeLoop.call_last_at` callbacks, by instant.
         self.last: list[tuple[float, int, Callable[[], None]]] = []
@@ -191,9 +200,12 @@ class _Clock(selectors.BaseSelector):
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
         """Poll real I/O, and on a quiet instant move time on."""
         wall = time.monotonic()
-        if wall - self._polled >= _POLL_EVERY_S:
+        if wall - self._polled >= self._poll_every:
             self._polled = wall
             self.turns += 1
+            now = self._loop._now
+            self._poll_every = _POLL_EVERY_S if now != self._polled_at else _SPIN_POLL_EVERY_S
+            self._polled_at = now
             events = self._real.select(0)
             if events:
                 return events
@@ -329,7 +341,7 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     @property
     def turns(self) -> int:
-        """How often the loop went round, counted at most once per millisecond of wall time.
+        """How often the loop went round, counted at most once per poll of the real descriptors.
 
         The watchdog reads it from its thread: a loop that turns while neither the clock nor
         the control loop moves has tasks that await only what is ready at once.
