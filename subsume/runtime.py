@@ -13,7 +13,7 @@ import logging
 import math
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -167,10 +167,16 @@ def _never() -> bool:
 
 def _pose_scorer(
     stepped: SteppedBackend | None, mission: Mission | None
-) -> Callable[[float], list[BackendEvent]] | None:
-    """The per-iteration call of a mission that scores where the robot went (simulation only)."""
+) -> Callable[[float], Sequence[BackendEvent]] | None:
+    """The per-iteration call of a mission that scores where the robot went (simulation only):
+    the mission's own fast path on the backend's live pose where both have one."""
     if stepped is None or mission is None or not mission.needs_pose:
         return None
+    live = stepped.live_pose()
+    if live is not None:
+        fast = mission.pose_scorer(live)
+        if fast is not None:
+            return fast
     pose_of = stepped.pose
     on_iteration = mission.on_iteration
 
@@ -788,13 +794,14 @@ class Runtime:
         stepped = self.stepped
         mission = self.mission
         world_done = stepped.finished if stepped is not None else _never
-        mission_done = mission.finished if mission is not None else _never
+        mission_done = mission.finished if mission is not None and mission.can_finish else _never
         score_pose = _pose_scorer(stepped, mission)
-        # Only the checks that can say yes (not the base class's "never"): a call each.
+        # Only the checks that can say yes (not the base classes' "never"): a call each.
         done_checks = tuple(
             f
             for f in (world_done, mission_done)
-            if f is not _never and getattr(f, "__func__", None) is not SteppedBackend.finished
+            if f is not _never
+            and getattr(f, "__func__", None) not in (SteppedBackend.finished, Mission.finished)
         )
 
         def iterate(now: float) -> bool:

@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 from subsume.config.base import StrictModel
 from subsume.signals import SignalBus
@@ -23,7 +23,14 @@ if TYPE_CHECKING:
     from subsume.config.robot import RobotConfig
     from subsume.missions.base import Mission
 
-__all__ = ["Backend", "BackendConfig", "BackendEvent", "RunContext", "SteppedBackend"]
+__all__ = [
+    "Backend",
+    "BackendConfig",
+    "BackendEvent",
+    "LivePose",
+    "RunContext",
+    "SteppedBackend",
+]
 
 
 @dataclass(frozen=True)
@@ -70,6 +77,22 @@ class BackendEvent:
     time_s: float
     kind: str
     data: dict[str, Any] = field(default_factory=dict)
+
+
+class LivePose(Protocol):
+    """An object that always holds the robot's true pose, updated in place as the world steps.
+
+    ``heading_rad`` is not wrapped to [-pi, pi] (:meth:`SteppedBackend.pose` wraps it). For a
+    reader that looks at the pose every control iteration and wants no call per look (see
+    :meth:`subsume.missions.base.Mission.pose_scorer`).
+    """
+
+    @property
+    def x_m(self) -> float: ...
+    @property
+    def y_m(self) -> float: ...
+    @property
+    def heading_rad(self) -> float: ...
 
 
 class Backend(abc.ABC):
@@ -161,8 +184,20 @@ class SteppedBackend(Backend):
         """The robot's true pose (x_m, y_m, heading_rad)."""
         return None
 
+    def live_pose(self) -> LivePose | None:
+        """The pose as a live object, for per-iteration readers (None: ask :meth:`pose`).
+
+        Optional: the default says there is none, and missions then get :meth:`pose`. Asked
+        once per run, after :meth:`open`.
+        """
+        return None
+
     def finished(self) -> bool:
-        """True when the world says the episode is over."""
+        """True when the world says the episode is over.
+
+        Only a backend that overrides it is asked (at every control iteration): one whose
+        world never ends an episode leaves it as it is.
+        """
         return False
 
     def mission(self) -> Mission | None:

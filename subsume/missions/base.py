@@ -1,7 +1,8 @@
 """What a mission is: a config model that builds the object scoring one run.
 
 A mission sees every event of the run (the world's contacts and bulbs, the behaviours' own
-events) and, where it asks for it, the robot's true pose at every control iteration; it may
+events) and, where it asks for it, the robot's true pose at every control iteration (through
+:meth:`Mission.on_iteration`, or the optional fast path :meth:`Mission.pose_scorer`); it may
 end the episode and it reports its figures as a flat mapping of named :class:`Metric` values,
 which ``RunResult.metrics``, ``--json``, the run summary and ``batch`` statistics carry
 without knowing what they mean.
@@ -15,14 +16,14 @@ from __future__ import annotations
 
 import abc
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar, Literal
 
 from subsume.config.base import StrictModel
 
 if TYPE_CHECKING:
-    from subsume.backends.base import BackendEvent
+    from subsume.backends.base import BackendEvent, LivePose
     from subsume.config.arena import ArenaConfig
     from subsume.config.robot import RobotConfig
 
@@ -68,6 +69,10 @@ class Mission(abc.ABC):
     #: ``{key: (metric, statistic)}`` (statistics: see :class:`subsume.batch.summary.MetricStats`).
     #: For names that scripts relied on before metrics were generic.
     SUMMARY_ALIASES: ClassVar[Mapping[str, tuple[str, str]]] = {}
+    #: False when :meth:`finished` cannot say yes in this run (say, no goal was set): the
+    #: runtime then does not ask it at every iteration. Set it per instance where that depends
+    #: on the config. A mission that does not override :meth:`finished` is never asked.
+    can_finish: bool = True
 
     def on_event(self, event: BackendEvent) -> None:
         """Called for every event of the run, in order."""
@@ -76,6 +81,17 @@ class Mission(abc.ABC):
     def on_iteration(self, now: float, pose: tuple[float, float, float]) -> list[BackendEvent]:
         """Called after every control iteration with the true pose; returns new events."""
         return []
+
+    def pose_scorer(self, pose: LivePose) -> Callable[[float], Sequence[BackendEvent]] | None:
+        """Optional fast path for :meth:`on_iteration`, for backends with a live pose.
+
+        Asked once per run (simulated runs: ``SteppedBackend.live_pose``). The function it
+        returns is then called after every control iteration with the time, *instead of*
+        :meth:`on_iteration`, and must do what that would with ``(pose.x_m, pose.y_m,
+        heading)``, reading the live ``pose`` itself: it saves the pose tuple and a few calls
+        per iteration. None (the default): :meth:`on_iteration` is called.
+        """
+        return None
 
     def finished(self) -> bool:
         """True when the episode may end (say, enough bulbs reached)."""

@@ -119,6 +119,8 @@ class CourseMission(Mission):
         self.on_line_iterations = 0
         self.collisions = 0
         self.first_lap_s: float | None = None
+        # Without a number of laps to make, nothing ends the run: finished is never asked.
+        self.can_finish = config.end_after_laps is not None
 
     @property
     def laps(self) -> int:

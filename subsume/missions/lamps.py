@@ -8,6 +8,7 @@ for ``trapped_after_s`` or more (each such span is also a ``trapped`` run event)
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, ClassVar, Literal
 
 from pydantic import Field
@@ -16,10 +17,13 @@ from subsume.backends.base import BackendEvent
 from subsume.missions.base import Metric, MetricValue, Mission, MissionConfig, StayDetector
 
 if TYPE_CHECKING:
+    from subsume.backends.base import LivePose
     from subsume.config.arena import ArenaConfig
     from subsume.config.robot import RobotConfig
 
 __all__ = ["LampsMission", "LampsMissionConfig"]
+
+_NO_EVENTS: tuple[BackendEvent, ...] = ()
 
 
 class LampsMissionConfig(MissionConfig):
@@ -66,6 +70,8 @@ class LampsMission(Mission):
         self.buckets = 0
         self.stuck = 0
         self.first_bulb_s: float | None = None
+        # Without a number of bulbs to reach, nothing ends the run: finished is never asked.
+        self.can_finish = end_after_bulbs is not None
 
     def on_event(self, event: BackendEvent) -> None:
         kind = event.kind
@@ -80,8 +86,19 @@ class LampsMission(Mission):
 
     def on_iteration(self, now: float, pose: tuple[float, float, float]) -> list[BackendEvent]:
         span = self._trap.update(now, pose[0], pose[1])
-        if span is None:
-            return []
+        return [] if span is None else self._trapped(now, span)
+
+    def pose_scorer(self, pose: LivePose) -> Callable[[float], Sequence[BackendEvent]]:
+        # on_iteration without the pose tuple: two calls per iteration instead of five.
+        update = self._trap.update
+
+        def score(now: float) -> Sequence[BackendEvent]:
+            span = update(now, pose.x_m, pose.y_m)
+            return _NO_EVENTS if span is None else self._trapped(now, span)
+
+        return score
+
+    def _trapped(self, now: float, span: tuple[float, float, float]) -> list[BackendEvent]:
         since, x, y = span
         return [
             BackendEvent(

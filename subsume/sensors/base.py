@@ -20,6 +20,7 @@ the views ask the config object.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, Protocol
@@ -374,8 +375,9 @@ class RowSensorConfig(SensorConfig):
         return self.angles_deg
 
 
-def _first(raw: tuple[int, ...]) -> int:
-    return raw[0]
+#: A single-element reading's value: ``raw[0]``. ``itemgetter`` runs in C, where a Python
+#: function would add a call to every reading of such a sensor (an encoder, a heading).
+_first: Converter = operator.itemgetter(0)
 
 
 def floats_check(value: Any, count: int, lo: float = -math.inf, hi: float = math.inf) -> str | None:

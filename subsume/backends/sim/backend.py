@@ -13,8 +13,8 @@ import math
 from collections.abc import Callable
 from typing import Any, ClassVar
 
-from subsume.backends.base import BackendEvent, SteppedBackend
-from subsume.backends.sim.world import World
+from subsume.backends.base import BackendEvent, LivePose, SteppedBackend
+from subsume.backends.sim.world import World, WorldEvent
 from subsume.config.arena import ArenaConfig
 from subsume.config.robot import RobotConfig
 from subsume.missions.base import Mission
@@ -28,17 +28,28 @@ _NO_EVENTS: list[BackendEvent] = []
 class _Channel:
     """One sensor: how to read it, calibrate it, and when it is next due."""
 
-    __slots__ = ("convert", "count", "due", "name", "period_s", "signal")
+    __slots__ = ("convert", "count", "due", "name", "period_s", "publish", "read", "signal")
 
     def __init__(
         self, signal: Signal[Any], period_s: float, convert: Callable[[tuple[int, ...]], Any]
     ) -> None:
         self.name = signal.name
         self.signal = signal
+        # Bound once: the channel loop runs at every jump of virtual time.
+        self.publish = signal.publish
         self.period_s = period_s
         self.convert = convert
+        self.read: Callable[[], tuple[int, ...]] = _unopened
         self.count = 0
         self.due = 0.0
+
+
+def _unopened() -> tuple[int, ...]:
+    raise RuntimeError("the simulated backend is not open")
+
+
+def _no_world(*_: float) -> None:
+    """What stepping and driving do before the world is built: nothing."""
 
 
 class SimBackend(SteppedBackend):
@@ -65,6 +76,9 @@ class SimBackend(SteppedBackend):
         self._t0 = 0.0
         self._open = False
         self._soonest = math.inf
+        self._step_until: Callable[[float], None] = _no_world
+        self._set_wheels: Callable[[float, float], None] = _no_world
+        self._pending: list[WorldEvent] = []
         self._snapshot: dict[str, Any] | None = None
         #: The arena file's path, for the trace header (None when built from a model).
         self.arena_file: str | None = None
@@ -93,58 +107,65 @@ class SimBackend(SteppedBackend):
         )
 
     async def open(self) -> None:
-        self.world = self._build_world()
-        self._snapshot = self.world.snapshot()
+        self.world = world = self._build_world()
+        self._snapshot = world.snapshot()
         self._t0 = asyncio.get_running_loop().time()
         for ch in self._channels:
+            ch.read = world.reader(ch.name)
             ch.count = 0
             ch.due = self._t0
+        # Bound once per world: each is used at every control iteration or jump of time.
+        self._step_until = world.step_until
+        self._set_wheels = world.set_wheels
+        self._pending = world.pending
         self._soonest = self._t0
         self._open = True
         self.advance_to(self._t0)
 
     def next_event_time(self) -> float:
-        return self._soonest if self._open else math.inf
+        return self._soonest
 
     def advance_to(self, t: float) -> None:
-        world = self.world
-        if world is None or not self._open:
+        if not self._open:
             return
-        world.step_until(t - self._t0)
-        read = world.read_raw
+        self._step_until(t - self._t0)
+        limit = t + 1e-9
         soonest = math.inf
         for ch in self._channels:
-            if ch.due <= t + 1e-9:
-                ch.signal.publish(ch.convert(read(ch.name)), t)
-                ch.count += 1
-                ch.due = self._t0 + ch.count * ch.period_s
-            if ch.due < soonest:
-                soonest = ch.due
+            due = ch.due
+            if due <= limit:
+                ch.publish(ch.convert(ch.read()), t)
+                count = ch.count = ch.count + 1
+                due = ch.due = self._t0 + count * ch.period_s
+            if due < soonest:
+                soonest = due
         self._soonest = soonest
 
     def set_motors(self, left: float, right: float) -> None:
         self.last_motors = (left, right)
-        if self.world is not None:
-            self.world.set_wheels(left, right)
+        self._set_wheels(left, right)
 
     async def close(self) -> None:
         self.stop_motors()
         self._open = False
-
-    def finished(self) -> bool:
-        return False
+        self._soonest = math.inf
 
     def mission(self) -> Mission | None:
         return self.arena.mission.create(self.arena, self.config)
 
     def drain_events(self) -> list[BackendEvent]:
-        if self.world is None or not self.world.has_events:
+        # The world's live list of pending events: asked at every control iteration, it is
+        # empty at almost all of them.
+        if not self._pending or self.world is None:
             return _NO_EVENTS
         t0 = self._t0
         return [BackendEvent(t0 + e.time_s, e.kind, e.data) for e in self.world.drain_events()]
 
     def pose(self) -> tuple[float, float, float] | None:
         return self.world.pose if self.world is not None else None
+
+    def live_pose(self) -> LivePose | None:
+        return self.world.state if self.world is not None else None
 
     def summary(self) -> dict[str, Any]:
         if self.world is None:

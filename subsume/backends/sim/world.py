@@ -197,7 +197,9 @@ class World:
         self.body_config = body
         self._dt = physics_dt_s
         self._steps = 0
-        self._events: list[WorldEvent] = []
+        #: The events not yet drained, oldest first: always this one list, so that a reader
+        #: can hold it and test it for emptiness at no cost (read it; never modify it).
+        self.pending: list[WorldEvent] = []
         #: Lit lamps reached and bucket touches so far (what a mission scores them as is
         #: the mission's business: see subsume.missions).
         self.lamps_reached = 0
@@ -391,9 +393,17 @@ class World:
         try:
             reader = self._readers[sensor_name]
         except KeyError:
+            return self.reader(sensor_name)()  # raises the KeyError that names the sensors
+        return reader()
+
+    def reader(self, sensor_name: str) -> Callable[[], tuple[int, ...]]:
+        """The function behind :meth:`read_raw` for one sensor, for a caller that reads it
+        often (the sim backend binds each sensor's once per run)."""
+        try:
+            return self._readers[sensor_name]
+        except KeyError:
             known = ", ".join(sorted(self._readers)) or "none"
             raise KeyError(f"no sensor named '{sensor_name}' (sensors: {known})") from None
-        return reader()
 
     def sensor_model(self, sensor_name: str) -> SimSensor:
         """The model behind a sensor, for its noise-free values (``intensities``, ``distances``)."""
@@ -430,12 +440,12 @@ class World:
     @property
     def has_events(self) -> bool:
         """Whether anything happened since the previous drain (cheap to ask every iteration)."""
-        return bool(self._events)
+        return bool(self.pending)
 
     def drain_events(self) -> list[WorldEvent]:
-        """The events since the previous drain, oldest first."""
-        events = self._events
-        self._events = []
+        """The events since the previous drain, oldest first (a new list; ``pending`` empties)."""
+        events = self.pending[:]
+        self.pending.clear()
         return events
 
     def snapshot(self) -> dict[str, Any]:
@@ -706,7 +716,7 @@ class World:
             self._record("lamp_contact", {"lamp": self._shape_index[other]})
 
     def _record(self, kind: EventKind, data: dict[str, Any]) -> None:
-        self._events.append(WorldEvent(self.time_s, kind, data))
+        self.pending.append(WorldEvent(self.time_s, kind, data))
 
     def _build_sensors(
         self, sensors: SensorConfigs, seed: int
