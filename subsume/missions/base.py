@@ -38,6 +38,8 @@ __all__ = [
     "format_metric",
 ]
 
+_NO_EVENTS: tuple[BackendEvent, ...] = ()
+
 MetricKind = Literal["count", "bool", "seconds", "fraction", "number"]
 MetricValue = int | float | bool | None
 
@@ -168,6 +170,39 @@ class StayDetector:
             self.count += 1
             return anchor
         return None
+
+    def scorer(
+        self,
+        pose: LivePose,
+        report: Callable[[float, tuple[float, float, float]], Sequence[BackendEvent]],
+    ) -> Callable[[float], Sequence[BackendEvent]]:
+        """:meth:`update` on a live pose, as a mission's :meth:`Mission.pose_scorer`: one call
+        per iteration. ``report(now, span)`` makes the events of a span that reaches the limit.
+
+        The same spans as :meth:`update` fed ``(now, pose.x_m, pose.y_m)``, on the same state.
+        """
+        r2, after = self._r2, self._after
+
+        def score(now: float) -> Sequence[BackendEvent]:
+            x = pose.x_m
+            y = pose.y_m
+            anchor = self._anchor
+            if anchor is None:
+                self._anchor = (now, x, y)
+                return _NO_EVENTS
+            since, ax, ay = anchor
+            dx, dy = x - ax, y - ay
+            if dx * dx + dy * dy > r2:
+                self._anchor = (now, x, y)
+                self._fired = False
+                return _NO_EVENTS
+            if self._fired or now - since < after:
+                return _NO_EVENTS
+            self._fired = True
+            self.count += 1
+            return report(now, anchor)
+
+        return score
 
 
 def format_metric(name: str, value: object) -> str:

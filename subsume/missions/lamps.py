@@ -23,8 +23,6 @@ if TYPE_CHECKING:
 
 __all__ = ["LampsMission", "LampsMissionConfig"]
 
-_NO_EVENTS: tuple[BackendEvent, ...] = ()
-
 
 class LampsMissionConfig(MissionConfig):
     """Bulbs reached and buckets touched; ``end_after_bulbs`` comes from the arena."""
@@ -89,14 +87,8 @@ class LampsMission(Mission):
         return [] if span is None else self._trapped(now, span)
 
     def pose_scorer(self, pose: LivePose) -> Callable[[float], Sequence[BackendEvent]]:
-        # on_iteration without the pose tuple: two calls per iteration instead of five.
-        update = self._trap.update
-
-        def score(now: float) -> Sequence[BackendEvent]:
-            span = update(now, pose.x_m, pose.y_m)
-            return _NO_EVENTS if span is None else self._trapped(now, span)
-
-        return score
+        # on_iteration without the pose tuple: one call per iteration instead of five.
+        return self._trap.scorer(pose, self._trapped)
 
     def _trapped(self, now: float, span: tuple[float, float, float]) -> list[BackendEvent]:
         since, x, y = span

@@ -315,3 +315,24 @@ def test_derived_generators_are_independent_per_name_and_repeat_per_seed() -> No
     a = derive_rng(5, "sensor:light").standard_normal(3)
     assert np.array_equal(a, derive_rng(5, "sensor:light").standard_normal(3))
     assert not np.array_equal(a, derive_rng(5, "sensor:range").standard_normal(3))
+
+
+def test_pending_events_stay_one_list_that_a_drain_empties() -> None:
+    w = world(arena(rocks=[Rock(position_m=(1.5, 1.5), radius_m=0.1)]))
+    pending = w.pending
+    w.set_wheels(1.0, 1.0)
+    w.step_until(5.0)
+    assert w.has_events and [e.kind for e in pending] == ["rock_contact"]
+    drained = w.drain_events()
+    assert [e.kind for e in drained] == ["rock_contact"]
+    assert w.pending is pending and not pending and not w.has_events
+
+
+def test_a_sensor_s_reader_reads_what_read_raw_reads_and_an_unknown_name_is_named() -> None:
+    w = world(arena())
+    w.set_wheels(1.0, 1.0)
+    w.step_until(1.0)
+    assert w.reader("encoder")() == w.read_raw("encoder") == (ticks(w),)
+    for read in (w.reader, w.read_raw):
+        with pytest.raises(KeyError, match="no sensor named 'sonar' \\(sensors: encoder\\)"):
+            read("sonar")
