@@ -34,18 +34,26 @@ import sys
 import threading
 import time
 import warnings
+from asyncio import format_helpers
 from collections.abc import Callable, Iterable, Mapping
 from contextvars import Context
 from typing import Any, Protocol, TypeVarTuple
 
 _Ts = TypeVarTuple("_Ts")
 _heappop = heapq.heappop
+_heappush = heapq.heappush
+_monotonic = time.monotonic
 _base_call_soon = asyncio.SelectorEventLoop.call_soon
 _INF = math.inf
 #: What ``select`` returns when no real descriptor is ready (asyncio only iterates it): one
 #: list for every pass, not a new one each.
 _NO_EVENTS: list[tuple[selectors.SelectorKey, int]] = []
 _base_call_at = asyncio.SelectorEventLoop.call_at
+#: Whether loops made from now on run the fused pass where they can (tests turn it off to run
+#: the clock's semantics on asyncio's own pass too).
+_FUSED_PASS = True
+#: asyncio's own threshold for sweeping cancelled timers out of the heap.
+_MIN_TIMERS_TO_CLEAN = 100
 
 __all__ = [
     "CANCEL_GRACE_S",
@@ -157,6 +165,8 @@ class _Clock(selectors.BaseSelector):
         self._counting = self.counting_call_soon
         #: True while the instant's last callbacks run (``call_soon`` is then counting).
         self.counting = False
+        #: True while the loop runs its fused pass (see :meth:`VirtualTimeLoop._run_once`).
+        self.fused = False
         #: The instant the stepper was last advanced to (its guard is checked at the next jump).
         self._stepped_to = -math.inf
         #: What the loop itself counts as "due now" (``BaseEventLoop`` uses the same).
@@ -199,14 +209,9 @@ class _Clock(selectors.BaseSelector):
 
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
         """Poll real I/O, and on a quiet instant move time on."""
-        wall = time.monotonic()
+        wall = _monotonic()
         if wall - self._polled >= self._poll_every:
-            self._polled = wall
-            self.turns += 1
-            now = self._loop._now
-            self._poll_every = _POLL_EVERY_S if now != self._polled_at else _SPIN_POLL_EVERY_S
-            self._polled_at = now
-            events = self._real.select(0)
+            events = self.poll(wall)
             if events:
                 return events
         if timeout is not None and timeout < self._resolution:
@@ -243,18 +248,7 @@ class _Clock(selectors.BaseSelector):
                     loop.call_soon = lean  # type: ignore[method-assign,assignment]
         # The next instant anything is due: the stepper's next event, the next last
         # callback, or a timer before both.
-        target = math.inf
-        stepper = self._stepper
-        if stepper is not None:
-            target = stepper.next_event_time()
-            if target <= self._stepped_to:
-                raise StepperError(
-                    f"{type(stepper).__name__}.advance_to({self._stepped_to}) left its next"
-                    " event due at or before that time; a stepper must move its schedule"
-                    " forward"
-                )
-        if last and last[0][0] < target:
-            target = last[0][0]
+        target = self.next_instant()
         # Only a timer before that instant can move it; whether it was cancelled is asked
         # of that timer alone (a Python call each pass would cost, most passes for nothing).
         while timers and timers[0][0] < target:
@@ -264,6 +258,30 @@ class _Clock(selectors.BaseSelector):
             _heappop(timers)
         if not timers and timeout is not None and now + timeout < target:
             target = now + timeout  # a timer made without call_at, if ever there is one
+        return self.jump(now, target)
+
+    def next_instant(self) -> float:
+        """The stepper's next event or the next last callback, whichever comes first."""
+        target = _INF
+        stepper = self._stepper
+        if stepper is not None:
+            target = stepper.next_event_time()
+            if target <= self._stepped_to:
+                raise StepperError(
+                    f"{type(stepper).__name__}.advance_to({self._stepped_to}) left its next"
+                    " event due at or before that time; a stepper must move its schedule"
+                    " forward"
+                )
+        last = self.last
+        if last and last[0][0] < target:
+            target = last[0][0]
+        return target
+
+    def jump(self, now: float, target: float) -> list[tuple[selectors.SelectorKey, int]]:
+        """Move the clock from ``now`` to ``target`` and advance the stepper there.
+
+        Returns the real events that arrived first (the clock has not moved then), if any.
+        """
         if target == _INF:  # (a comparison, not a call: target is never -inf or NaN)
             return self._wait_for_real_io()
         if self._pace is not None:
@@ -275,13 +293,23 @@ class _Clock(selectors.BaseSelector):
                 if events:
                     return events
         if target > now:
-            loop._now = target
+            self._loop._now = target
+        stepper = self._stepper
         if stepper is not None:
             # Its guard (the next event after ``target``) is checked at the next jump: the
             # stepper is asked for its next event once per jump, not twice.
             self._stepped_to = target
             stepper.advance_to(target)
         return _NO_EVENTS
+
+    def poll(self, wall: float) -> list[tuple[selectors.SelectorKey, int]]:
+        """Poll the real descriptors (at ``wall``, the monotonic clock) and count a turn."""
+        self._polled = wall
+        self.turns += 1
+        now = self._loop._now
+        self._poll_every = _POLL_EVERY_S if now != self._polled_at else _SPIN_POLL_EVERY_S
+        self._polled_at = now
+        return self._real.select(0)
 
     def _wait_for_real_io(self) -> list[tuple[selectors.SelectorKey, int]]:
         # Nothing is pending in virtual time; only real I/O (a signal, a pipe) can still
@@ -328,16 +356,119 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         self._use_lean_call_soon(False)  # a closed loop's call_soon raises, as asyncio's does
 
     def _use_lean_call_soon(self, on: bool) -> None:
-        # Not in debug mode, where asyncio's call_soon checks the thread and the callback.
+        # Not in debug mode, where asyncio's call_soon checks the thread and the callback
+        # and its pass times each callback.
         clock = self._clock_selector
         had = clock.lean_call_soon is not None
         lean = clock.lean_call_soon = _lean_call_soon(self) if on else None
+        clock.fused = (
+            _FUSED_PASS and lean is not None and type(getattr(self, "_scheduled", None)) is list
+        )
         if clock.counting:
             return  # the last callbacks are running: select() puts it in place after them
         if lean is not None:
             self.call_soon = lean  # type: ignore[method-assign,assignment]
         elif had:
             del self.call_soon
+
+    def _run_once(self) -> None:
+        """Run the loop's passes until it stops: asyncio's own pass where the fused one is off.
+
+        The fused pass (on the tested Pythons, outside debug mode) does what one of asyncio's
+        passes and the clock's ``select`` do together, in one Python frame for the whole run
+        rather than four calls per pass: poll the real descriptors (at most every
+        millisecond), on a quiet instant run its last callbacks and move time on, collect the
+        due timers, run the ready callbacks. It reads asyncio's ready queue and timer heap and
+        the handles' fields (asyncio 3.11-3.13 keep them alike), so it is the one place
+        besides :func:`_lean_call_soon` that relies on asyncio's internals;
+        ``tests/core/test_vtime.py`` runs the clock's semantics tests both ways.
+        """
+        clock = self._clock_selector
+        if not clock.fused:
+            super()._run_once()  # type: ignore[misc]
+            return
+        # asyncio's fields, untyped: the loop as its own pass sees it.
+        base: Any = self
+        ready: collections.deque[Any] = base._ready
+        popleft = ready.popleft
+        scheduled: list[Any] = base._scheduled
+        last = clock.last
+        timers = clock.timers
+        resolution = clock._resolution
+        while clock.fused:
+            wall = _monotonic()
+            if wall - clock._polled >= clock._poll_every:
+                events = clock.poll(wall)
+                if events:
+                    base._process_events(events)
+            if not ready and not base._stopping:
+                now = self._now
+                end = now + resolution
+                while scheduled and scheduled[0]._cancelled:
+                    base._timer_cancelled_count -= 1
+                    _heappop(scheduled)._scheduled = False
+                if not scheduled or scheduled[0]._when >= end:
+                    # Quiet: the instant's last callbacks, then (if they made nothing ready
+                    # and set no timer for now) on to the next instant, in this same pass.
+                    while timers and timers[0][0] < end:
+                        _heappop(timers)
+                    quiet = True
+                    while last and last[0][0] < end:
+                        _heappop(last)[2]()
+                        if ready or (scheduled and scheduled[0]._when < end):
+                            quiet = False
+                            break
+                    if quiet:
+                        if len(scheduled) > _MIN_TIMERS_TO_CLEAN:
+                            self._sweep_cancelled_timers(scheduled)
+                        while scheduled and scheduled[0]._cancelled:
+                            base._timer_cancelled_count -= 1
+                            _heappop(scheduled)._scheduled = False
+                        target = clock.next_instant()
+                        if scheduled and scheduled[0]._when < target:
+                            target = scheduled[0]._when
+                        events = clock.jump(now, target)
+                        if events:
+                            base._process_events(events)
+            end = self._now + resolution
+            while scheduled and scheduled[0]._when < end:
+                handle = _heappop(scheduled)
+                handle._scheduled = False
+                ready.append(handle)
+            for _ in range(len(ready)):
+                handle = popleft()
+                if handle._cancelled:
+                    continue
+                # Handle._run without its frame: the same call, the same error handling.
+                try:
+                    handle._context.run(handle._callback, *handle._args)
+                except (SystemExit, KeyboardInterrupt):
+                    raise
+                except BaseException as exc:
+                    self._callback_failed(handle, exc)
+            handle = None  # no cycle through a failed callback
+            if base._stopping:
+                return
+
+    def _sweep_cancelled_timers(self, scheduled: list[Any]) -> None:
+        """Drop every cancelled timer from the heap once they are most of it (asyncio's rule)."""
+        base: Any = self
+        if base._timer_cancelled_count * 2 <= len(scheduled):
+            return
+        for handle in scheduled:
+            if handle._cancelled:
+                handle._scheduled = False
+        scheduled[:] = [h for h in scheduled if not h._cancelled]
+        heapq.heapify(scheduled)
+        base._timer_cancelled_count = 0
+
+    def _callback_failed(self, handle: Any, exc: BaseException) -> None:
+        # What Handle._run reports (debug mode, with its source traceback, never comes here).
+        callback = handle._callback
+        source = format_helpers._format_callback_source(callback, handle._args)
+        self.call_exception_handler(
+            {"message": f"Exception in callback {source}", "exception": exc, "handle": handle}
+        )
 
     @property
     def turns(self) -> int:

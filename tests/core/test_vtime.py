@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import collections
 import math
 import selectors
 import sys
@@ -12,6 +13,7 @@ from typing import Any
 import pytest
 from conftest import REPO
 
+import subsume.vtime as vtime
 from subsume.vtime import (
     TESTED_PYTHONS,
     DeadlockError,
@@ -19,6 +21,14 @@ from subsume.vtime import (
     VirtualTimeLoop,
     run_virtual,
 )
+
+
+@pytest.fixture(autouse=True, params=["fused", "asyncio"])
+def loop_pass(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Every test here runs on the loop's fused pass and on asyncio's own (with the clock's
+    ``select``): the two must give the same semantics."""
+    monkeypatch.setattr(vtime, "_FUSED_PASS", request.param == "fused")
+    return str(request.param)
 
 
 class _Stepper:
@@ -246,13 +256,15 @@ def _first_timeout(setup: Any) -> float | None:
         loop.close()
 
 
-def test_asyncio_calls_the_selector_as_the_virtual_clock_relies_on() -> None:
+def test_asyncio_calls_the_selector_as_the_virtual_clock_relies_on(loop_pass: str) -> None:
     """Fails loudly on a Python whose event loop asks its selector differently.
 
     The clock reads ``select(0)`` as "callbacks are ready or a timer is due" and a positive
     or no timeout as "the instant is quiet; the next timer is ``timeout`` away (None: there
     is none)", and it moves time inside ``select``, before the loop collects due timers.
     """
+    if loop_pass == "fused":
+        pytest.skip("asyncio's own pass asks the selector; the fused pass does not")
     noop = lambda: None  # noqa: E731
     assert _first_timeout(lambda loop: loop.call_soon(noop)) == 0
     assert _first_timeout(lambda loop: (loop.call_soon(noop), loop.call_later(30, noop))) == 0
@@ -327,3 +339,102 @@ def test_requires_python_matches_the_tested_range() -> None:
     low, high = TESTED_PYTHONS[0], TESTED_PYTHONS[-1]
     want = f">={low[0]}.{low[1]},<{high[0]}.{high[1] + 1}"
     assert meta["project"]["requires-python"] == want
+
+
+def test_the_fused_pass_runs_on_this_python_outside_debug_mode(loop_pass: str) -> None:
+    """Fails loudly where asyncio's internals differ from what the fused pass reads."""
+    loop = asyncio.SelectorEventLoop()
+    try:
+        timer = loop.call_later(1.0, lambda: None)
+        handle = loop.call_soon(lambda: None)
+        assert type(loop._ready) is collections.deque  # type: ignore[attr-defined]
+        assert type(loop._scheduled) is list  # type: ignore[attr-defined]
+        assert loop._scheduled[0] is timer  # type: ignore[attr-defined]
+        assert isinstance(loop._timer_cancelled_count, int)  # type: ignore[attr-defined]
+        assert loop._stopping is False  # type: ignore[attr-defined]
+        assert callable(loop._process_events)  # type: ignore[attr-defined]
+        for name in ("_cancelled", "_context", "_callback", "_args"):
+            assert hasattr(handle, name), name
+        assert timer._when == timer.when() and timer._scheduled  # type: ignore[attr-defined]
+        timer.cancel()
+        assert loop._timer_cancelled_count == 1  # type: ignore[attr-defined]
+    finally:
+        loop.close()
+    vloop = VirtualTimeLoop()
+    try:
+        clock = vloop._clock_selector
+        assert clock.fused is (loop_pass == "fused")
+        vloop.set_debug(True)
+        assert not clock.fused  # asyncio's pass, which times each callback
+        vloop.set_debug(False)
+        assert clock.fused is (loop_pass == "fused")
+    finally:
+        vloop.close()
+    assert not clock.fused
+
+
+def test_a_failing_callback_reaches_the_exception_handler_as_asyncio_says_it() -> None:
+    loop = VirtualTimeLoop()
+    seen: list[dict[str, Any]] = []
+    loop.set_exception_handler(lambda _loop, context: seen.append(context))
+
+    def boom(x: int) -> None:
+        raise ValueError(f"bad {x}")
+
+    async def main() -> float:
+        loop.call_soon(boom, 7)
+        loop.call_later(2.0, boom, 8)
+        await asyncio.sleep(5.0)
+        return loop.time()
+
+    try:
+        assert loop.run_until_complete(main()) == 5.0
+    finally:
+        loop.close()
+    assert [str(c["exception"]) for c in seen] == ["bad 7", "bad 8"]
+    assert seen[0]["message"].startswith("Exception in callback ")
+    assert "boom(7)" in seen[0]["message"]
+    assert isinstance(seen[0]["handle"], asyncio.Handle)
+
+
+def test_many_cancelled_timers_leave_the_heap_and_never_fire() -> None:
+    loop = VirtualTimeLoop()
+    fired: list[float] = []
+
+    async def main() -> int:
+        # A wait_for per reading that times out rarely: most timers end cancelled.
+        handles = [loop.call_later(10.0 + i, fired.append, i) for i in range(300)]
+        for h in handles[:250]:
+            h.cancel()
+        await asyncio.sleep(1.0)
+        return len(loop._scheduled)  # type: ignore[attr-defined]
+
+    try:
+        left = loop.run_until_complete(main())
+        loop.run_until_complete(asyncio.sleep(400.0))
+    finally:
+        loop.close()
+    assert left == 50  # swept as asyncio sweeps them
+    assert fired == list(range(250, 300))
+
+
+def test_switching_to_debug_mode_mid_run_keeps_time_and_order() -> None:
+    loop = VirtualTimeLoop()
+    seen: list[tuple[str, float]] = []
+
+    async def ticker(name: str, period: float) -> None:
+        for _ in range(4):
+            await asyncio.sleep(period)
+            seen.append((name, loop.time()))
+
+    async def main() -> None:
+        loop.call_later(1.5, loop.set_debug, True)
+        await asyncio.gather(ticker("a", 1.0), ticker("b", 0.75))
+
+    try:
+        loop.run_until_complete(main())
+    finally:
+        loop.close()
+    assert seen == sorted(seen, key=lambda e: e[1])
+    assert [t for n, t in seen if n == "a"] == [1.0, 2.0, 3.0, 4.0]
+    assert [t for n, t in seen if n == "b"] == [0.75, 1.5, 2.25, 3.0]
