@@ -36,7 +36,7 @@ import time
 import warnings
 from asyncio import format_helpers
 from collections.abc import Callable, Iterable, Mapping
-from contextvars import Context
+from contextvars import Context, copy_context
 from typing import Any, Protocol, TypeVarTuple
 
 _Ts = TypeVarTuple("_Ts")
@@ -519,8 +519,9 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
 def _lean_call_soon(loop: VirtualTimeLoop) -> Callable[..., asyncio.Handle] | None:
     """``loop.call_soon`` as asyncio's does it outside debug mode, in one Python call
-    instead of three: a task wakes through it twice a control iteration, and asyncio's
-    ``call_soon``, ``_check_closed`` and ``_call_soon`` cost about 4% of one.
+    instead of four: a task wakes through it twice a control iteration, and asyncio's
+    ``call_soon``, ``_check_closed``, ``_call_soon`` and ``Handle.__init__`` cost about 7%
+    of one. The handle's fields are the ones ``Handle.__init__`` sets (a test compares them).
 
     It appends to the loop's private ready queue, so it is made only on the Pythons this
     module was tested on (``tests/core/test_vtime.py`` checks it is made there, and that the
@@ -531,14 +532,24 @@ def _lean_call_soon(loop: VirtualTimeLoop) -> Callable[..., asyncio.Handle] | No
     if sys.version_info[:2] not in TESTED_PYTHONS or type(ready) is not collections.deque:
         return None
     append = ready.append
-    handle_of = asyncio.Handle
+    handle_class = asyncio.Handle
+    new = handle_class.__new__
 
     def call_soon(
         callback: Callable[..., object], *args: Any, context: Context | None = None
     ) -> asyncio.Handle:
-        handle = handle_of(callback, args, loop, context)
+        # Handle.__init__'s fields outside debug mode, set here: its frame and its
+        # get_debug() call cost a third of a wake-up.
+        handle: Any = new(handle_class)
+        handle._callback = callback
+        handle._args = args
+        handle._loop = loop
+        handle._cancelled = False
+        handle._context = copy_context() if context is None else context
+        handle._repr = None
+        handle._source_traceback = None
         append(handle)
-        return handle
+        return handle  # type: ignore[no-any-return]
 
     return call_soon
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import contextvars
 import math
 import selectors
 import sys
@@ -314,7 +315,19 @@ def test_the_lean_call_soon_runs_on_this_python_and_behaves_as_asyncios() -> Non
     handle = lean(ran.append, "first")
     lean(ran.append, "second")
     lean(ran.append, "cancelled").cancel()
-    assert isinstance(handle, asyncio.Handle)
+    assert type(handle) is asyncio.Handle
+    context = contextvars.copy_context()
+    made, built = (
+        lean(ran.append, "x", context=context),
+        asyncio.Handle(ran.append, ("x",), loop, context),
+    )
+    for name in asyncio.Handle.__slots__:
+        if name != "__weakref__":
+            assert getattr(made, name) == getattr(built, name), name
+    made.cancel()
+    without = lean(ran.append, "y")
+    assert isinstance(without._context, contextvars.Context)  # type: ignore[attr-defined]
+    without.cancel()
     loop.run_until_complete(asyncio.sleep(0))
     assert ran == ["first", "second"]
     loop.set_debug(True)
@@ -355,7 +368,7 @@ def test_the_fused_pass_runs_on_this_python_outside_debug_mode(loop_pass: str) -
         assert callable(loop._process_events)  # type: ignore[attr-defined]
         for name in ("_cancelled", "_context", "_callback", "_args"):
             assert hasattr(handle, name), name
-        assert timer._when == timer.when() and timer._scheduled  # type: ignore[attr-defined]
+        assert timer._when == timer.when() and timer._scheduled
         timer.cancel()
         assert loop._timer_cancelled_count == 1  # type: ignore[attr-defined]
     finally:
