@@ -49,6 +49,8 @@ _INF = math.inf
 #: list for every pass, not a new one each.
 _NO_EVENTS: list[tuple[selectors.SelectorKey, int]] = []
 _base_call_at = asyncio.SelectorEventLoop.call_at
+_TimerHandle = asyncio.TimerHandle
+_new_timer = _TimerHandle.__new__
 #: Whether loops made from now on run the fused pass where they can (tests turn it off to run
 #: the clock's semantics on asyncio's own pass too).
 _FUSED_PASS = True
@@ -361,9 +363,19 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         clock = self._clock_selector
         had = clock.lean_call_soon is not None
         lean = clock.lean_call_soon = _lean_call_soon(self) if on else None
+        was_fused = clock.fused
         clock.fused = (
             _FUSED_PASS and lean is not None and type(getattr(self, "_scheduled", None)) is list
         )
+        if clock.fused:
+            clock.timers.clear()  # the fused pass and call_at use the loop's own heap
+        elif was_fused:
+            # asyncio's pass and the clock's select take over: they need the clock's record
+            # of every timer, which the fused pass does not keep.
+            scheduled: list[Any] = getattr(self, "_scheduled", [])
+            clock.timers[:] = [(h._when, i, h) for i, h in enumerate(scheduled)]
+            heapq.heapify(clock.timers)
+            clock.timer_seq = len(scheduled)
         if clock.counting:
             return  # the last callbacks are running: select() puts it in place after them
         if lean is not None:
@@ -393,7 +405,6 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         popleft = ready.popleft
         scheduled: list[Any] = base._scheduled
         last = clock.last
-        timers = clock.timers
         resolution = clock._resolution
         while clock.fused:
             wall = _monotonic()
@@ -410,8 +421,6 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
                 if not scheduled or scheduled[0]._when >= end:
                     # Quiet: the instant's last callbacks, then (if they made nothing ready
                     # and set no timer for now) on to the next instant, in this same pass.
-                    while timers and timers[0][0] < end:
-                        _heappop(timers)
                     quiet = True
                     while last and last[0][0] < end:
                         _heappop(last)[2]()
@@ -486,11 +495,40 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         *args: *_Ts,
         context: Context | None = None,
     ) -> asyncio.TimerHandle:
-        timer = _base_call_at(self, when, callback, *args, context=context)
         clock = self._clock_selector
+        if clock.fused:
+            # asyncio's call_at outside debug mode in one frame instead of five (call_at,
+            # _check_closed, two __init__, and the clock's own record): the fused pass reads
+            # the loop's heap itself. A behaviour's sleep or timeout goes through here.
+            if when is None:
+                raise TypeError("when cannot be None")
+            fast: Any = _new_timer(_TimerHandle)
+            fast._callback = callback
+            fast._args = args
+            fast._loop = self
+            fast._cancelled = False
+            fast._context = copy_context() if context is None else context
+            fast._repr = None
+            fast._source_traceback = None
+            fast._when = when
+            fast._scheduled = True
+            _heappush(self._scheduled, fast)  # type: ignore[attr-defined]
+            return fast  # type: ignore[no-any-return]
+        timer = _base_call_at(self, when, callback, *args, context=context)
         clock.timer_seq += 1
-        heapq.heappush(clock.timers, (timer.when(), clock.timer_seq, timer))
+        _heappush(clock.timers, (timer.when(), clock.timer_seq, timer))
         return timer
+
+    def call_later(
+        self,
+        delay: float,
+        callback: Callable[[*_Ts], object],
+        *args: *_Ts,
+        context: Context | None = None,
+    ) -> asyncio.TimerHandle:
+        if delay is None:
+            raise TypeError("delay must not be None")
+        return self.call_at(self._now + delay, callback, *args, context=context)
 
     def set_stepper(self, stepper: Stepper | None) -> None:
         """Let ``stepper`` advance its world inline whenever the clock moves."""

@@ -377,6 +377,18 @@ def test_the_fused_pass_runs_on_this_python_outside_debug_mode(loop_pass: str) -
     try:
         clock = vloop._clock_selector
         assert clock.fused is (loop_pass == "fused")
+        # The fused pass's call_at sets the fields asyncio's TimerHandle sets.
+        context = contextvars.copy_context()
+        made = vloop.call_at(5.0, print, "x", context=context)
+        built = asyncio.TimerHandle(5.0, print, ("x",), vloop, context)
+        for name in (*asyncio.Handle.__slots__, *asyncio.TimerHandle.__slots__):
+            if name not in ("__weakref__", "_scheduled"):
+                assert getattr(made, name) == getattr(built, name), name
+        assert made._scheduled  # type: ignore[attr-defined]
+        later = vloop.call_later(2.0, print)
+        assert type(later) is asyncio.TimerHandle and later.when() == 2.0
+        made.cancel()
+        later.cancel()
         vloop.set_debug(True)
         assert not clock.fused  # asyncio's pass, which times each callback
         vloop.set_debug(False)
