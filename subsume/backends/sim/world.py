@@ -55,7 +55,7 @@ from subsume.config.placed import (
     PlacedTape,
     PlacedWall,
 )
-from subsume.config.robot import BodyConfig, clamp_power
+from subsume.config.robot import BodyConfig
 from subsume.sensors.base import SensorConfig, SimSensor
 
 EventKind = Literal[
@@ -292,8 +292,18 @@ class World:
 
     def set_wheels(self, left: float, right: float) -> None:
         """Command the motor powers, each clamped to [-1, 1]; NaN means 0."""
-        self._left = clamp_power(left)
-        self._right = clamp_power(right)
+        # clamp_power written out (``x != x``: NaN): two calls of it cost about 0.4 us, as
+        # much as the rest of a control iteration's motor path; tests/backends/sim checks both
+        # give the same for every kind of value.
+        self._left = 0.0 if left != left else 1.0 if left >= 1.0 else -1.0 if left <= -1.0 else left
+        self._right = (
+            0.0 if right != right else 1.0 if right >= 1.0 else -1.0 if right <= -1.0 else right
+        )
+
+    @property
+    def wheels(self) -> tuple[float, float]:
+        """The commanded ``(left, right)`` powers, as clamped."""
+        return (self._left, self._right)
 
     def step(self) -> None:
         """Advance one physics step, then record bulbs reached; contacts record themselves.
@@ -380,9 +390,15 @@ class World:
 
     def step_until(self, t_s: float) -> None:
         """Step while a whole step still fits before ``t_s`` (to half a step)."""
-        half = 0.5 * self._dt
+        dt = self._dt
+        half = 0.5 * dt
+        # The steps to make first, then a plain loop: the same count as testing
+        # ``self._steps * dt + half <= t_s`` before each step, without its attribute loads.
+        start = end = self._steps
+        while end * dt + half <= t_s:
+            end += 1
         step = self.step
-        while self._steps * self._dt + half <= t_s:
+        for _ in range(end - start):
             step()
 
     # Observations ---------------------------------------------------------------------------

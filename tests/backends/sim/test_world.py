@@ -15,6 +15,7 @@ from subsume.config.robot import (
     LightSensorConfig,
     RangefinderConfig,
     WheelEncoderConfig,
+    clamp_power,
 )
 
 SIMS = Path(__file__).resolve().parents[3] / "sims"
@@ -336,3 +337,14 @@ def test_a_sensor_s_reader_reads_what_read_raw_reads_and_an_unknown_name_is_name
     for read in (w.reader, w.read_raw):
         with pytest.raises(KeyError, match="no sensor named 'sonar' \\(sensors: encoder\\)"):
             read("sonar")
+
+
+def test_set_wheels_clamps_every_kind_of_value_as_clamp_power_does() -> None:
+    w = world(arena())
+    nan, inf = math.nan, math.inf
+    values: list[float] = [nan, inf, -inf, 2, -2, 1, -1, 0, 1.0, -1.0, 0.0, -0.0, 0.5, -0.75]
+    values += [math.nextafter(1.0, 2.0), math.nextafter(-1.0, -2.0), 1e-300]
+    for v in values:
+        w.set_wheels(v, -v)
+        for got, want in zip(w.wheels, (clamp_power(v), clamp_power(-v)), strict=True):
+            assert repr(got) == repr(want) and type(got) is type(want), v
