@@ -390,15 +390,9 @@ class World:
 
     def step_until(self, t_s: float) -> None:
         """Step while a whole step still fits before ``t_s`` (to half a step)."""
-        dt = self._dt
-        half = 0.5 * dt
-        # The steps to make first, then a plain loop: the same count as testing
-        # ``self._steps * dt + half <= t_s`` before each step, without its attribute loads.
-        start = end = self._steps
-        while end * dt + half <= t_s:
-            end += 1
+        half = 0.5 * self._dt
         step = self.step
-        for _ in range(end - start):
+        while self._steps * self._dt + half <= t_s:
             step()
 
     # Observations ---------------------------------------------------------------------------
