@@ -61,6 +61,14 @@ class MotorControl:
         self._streak = 0
         self._driving_since = math.inf
         self.iteration = 0
+        # The owner's name and duty rule, and the last proposal checked with what it gave
+        # (most iterations repeat the last one: then nothing is looked up or checked again).
+        self._name = ""
+        self._duty: int | None = None
+        self._powers: tuple[float, float] | None = None
+        self._proposal: object = None
+        self._move = "stop"
+        self._driving = False
 
     def command(self, winner: Behaviour | None, now: float = 0.0) -> MotorState:
         """The motor output of one control iteration at time ``now`` for ``winner``."""
@@ -70,27 +78,35 @@ class MotorControl:
             self._driving_since = math.inf
             return _new(MotorState, (k, 0.0, 0.0, "stop", None, False, False, math.inf))
         if winner is self._owner:
-            self._streak += 1
+            self._streak = streak = self._streak + 1
         else:
-            self._owner, self._streak = winner, 1
-        left, right = winner._powers  # the property costs a call; checked just below
-        if not (-1.0 <= left <= 1.0 and -1.0 <= right <= 1.0):  # NaN fails both tests too
-            if self.on_bad_powers is not None:
-                self.on_bad_powers(winner, (left, right))
-            self._owner, self._streak = None, 0
-            self._driving_since = math.inf
-            return MotorState(self.iteration, 0.0, 0.0, "stop", None, False, False)
+            self._owner, self._streak, streak = winner, 1, 1
+            self._name = winner.name
+            self._duty = self._off_every.get(self._name)
+        powers = winner._powers  # the property costs a call
         proposal = winner.proposal
-        move = proposal if isinstance(proposal, str) else "powers"
-        driving = left > 0.0 and right > 0.0
+        if powers is not self._powers or proposal is not self._proposal:
+            # A new proposal (most iterations keep the last one: then nothing is redone).
+            left, right = powers
+            if not (-1.0 <= left <= 1.0 and -1.0 <= right <= 1.0):  # NaN fails both too
+                self._powers = None
+                if self.on_bad_powers is not None:
+                    self.on_bad_powers(winner, (left, right))
+                self._owner, self._streak = None, 0
+                self._driving_since = math.inf
+                return MotorState(k, 0.0, 0.0, "stop", None, False, False)
+            self._powers, self._proposal = powers, proposal
+            self._move = proposal if isinstance(proposal, str) else "powers"
+            self._driving = left > 0.0 and right > 0.0
+        driving = self._driving
         if not driving:
             self._driving_since = since = math.inf
         else:
             since = self._driving_since
             if since == math.inf:
                 self._driving_since = since = now
-        name = winner.name
-        n = self._off_every.get(name)
-        if n is not None and self._streak % n == 0:
-            return _new(MotorState, (k, 0.0, 0.0, move, name, True, driving, since))
-        return _new(MotorState, (k, left, right, move, name, False, driving, since))
+        n = self._duty
+        if n is not None and streak % n == 0:
+            return _new(MotorState, (k, 0.0, 0.0, self._move, self._name, True, driving, since))
+        left, right = powers
+        return _new(MotorState, (k, left, right, self._move, self._name, False, driving, since))

@@ -406,7 +406,7 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         scheduled: list[Any] = base._scheduled
         last = clock.last
         resolution = clock._resolution
-        while clock.fused:
+        while True:
             wall = _monotonic()
             if wall - clock._polled >= clock._poll_every:
                 events = clock.poll(wall)
@@ -415,9 +415,7 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
             if not ready and not base._stopping:
                 now = self._now
                 end = now + resolution
-                while scheduled and scheduled[0]._cancelled:
-                    base._timer_cancelled_count -= 1
-                    _heappop(scheduled)._scheduled = False
+                # (A cancelled timer due now makes one more pass, where it is dropped.)
                 if not scheduled or scheduled[0]._when >= end:
                     # Quiet: the instant's last callbacks, then (if they made nothing ready
                     # and set no timer for now) on to the next instant, in this same pass.
@@ -428,22 +426,40 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
                             quiet = False
                             break
                     if quiet:
-                        if len(scheduled) > _MIN_TIMERS_TO_CLEAN:
-                            self._sweep_cancelled_timers(scheduled)
-                        while scheduled and scheduled[0]._cancelled:
-                            base._timer_cancelled_count -= 1
-                            _heappop(scheduled)._scheduled = False
-                        target = clock.next_instant()
-                        if scheduled and scheduled[0]._when < target:
+                        # clock.next_instant() and clock.jump() written out for the usual
+                        # case (two calls an instant fewer); they run for the rest.
+                        target = _INF
+                        if base._timer_cancelled_count:  # (asyncio counts those on the heap)
+                            self._drop_cancelled_timers(scheduled)
+                        if scheduled:
                             target = scheduled[0]._when
-                        events = clock.jump(now, target)
-                        if events:
-                            base._process_events(events)
+                        stepper = clock._stepper
+                        if stepper is not None:
+                            at = stepper.next_event_time()
+                            if at <= clock._stepped_to:
+                                clock.next_instant()  # raises StepperError, with its message
+                            if at < target:
+                                target = at
+                        if last and last[0][0] < target:
+                            target = last[0][0]
+                        if target == _INF or clock._pace is not None:
+                            events = clock.jump(now, target)
+                            if events:
+                                base._process_events(events)
+                        else:
+                            if target > now:
+                                self._now = target
+                            if stepper is not None:
+                                clock._stepped_to = target
+                                stepper.advance_to(target)
             end = self._now + resolution
             while scheduled and scheduled[0]._when < end:
                 handle = _heappop(scheduled)
                 handle._scheduled = False
-                ready.append(handle)
+                if handle._cancelled:
+                    base._timer_cancelled_count -= 1
+                else:
+                    ready.append(handle)
             for _ in range(len(ready)):
                 handle = popleft()
                 if handle._cancelled:
@@ -456,20 +472,26 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
                 except BaseException as exc:
                     self._callback_failed(handle, exc)
             handle = None  # no cycle through a failed callback
-            if base._stopping:
+            if base._stopping or not clock.fused:
                 return
 
-    def _sweep_cancelled_timers(self, scheduled: list[Any]) -> None:
-        """Drop every cancelled timer from the heap once they are most of it (asyncio's rule)."""
+    def _drop_cancelled_timers(self, scheduled: list[Any]) -> None:
+        """Drop the cancelled timers at the heap's head, and every cancelled one once they
+        are most of it (asyncio's rules)."""
         base: Any = self
-        if base._timer_cancelled_count * 2 <= len(scheduled):
+        if len(scheduled) > _MIN_TIMERS_TO_CLEAN and base._timer_cancelled_count * 2 > len(
+            scheduled
+        ):
+            for handle in scheduled:
+                if handle._cancelled:
+                    handle._scheduled = False
+            scheduled[:] = [h for h in scheduled if not h._cancelled]
+            heapq.heapify(scheduled)
+            base._timer_cancelled_count = 0
             return
-        for handle in scheduled:
-            if handle._cancelled:
-                handle._scheduled = False
-        scheduled[:] = [h for h in scheduled if not h._cancelled]
-        heapq.heapify(scheduled)
-        base._timer_cancelled_count = 0
+        while scheduled and scheduled[0]._cancelled:
+            base._timer_cancelled_count -= 1
+            _heappop(scheduled)._scheduled = False
 
     def _callback_failed(self, handle: Any, exc: BaseException) -> None:
         # What Handle._run reports (debug mode, with its source traceback, never comes here).

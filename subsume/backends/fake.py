@@ -35,6 +35,24 @@ class FakeBackendConfig(BackendConfig):
         return FakeBackend()
 
 
+class _Group:
+    """Signals in a row of the bus with the same period: published together, in order."""
+
+    __slots__ = ("count", "members", "next_at", "period_s", "t0")
+
+    def __init__(
+        self,
+        period_s: float,
+        t0: float,
+        members: list[tuple[Callable[[Any, float], None], Script | None, Signal[Any]]],
+    ) -> None:
+        self.period_s = period_s
+        self.t0 = t0
+        self.next_at = t0
+        self.count = 0
+        self.members = members
+
+
 class FakeBackend(SteppedBackend):
     """Publishes each sensor signal at its own rate with values from a script.
 
@@ -57,8 +75,7 @@ class FakeBackend(SteppedBackend):
         self.script = dict(script or {})
         self._names = None if sensors is None else list(sensors)
         self._signals: list[Signal[Any]] = []
-        self._counts: list[int] = []
-        self._next: list[float] = []
+        self._groups: list[_Group] = []
         self._t0 = 0.0
         self._loop: asyncio.AbstractEventLoop | None = None
         self._pending_events = sorted(events, key=lambda e: e.time_s)
@@ -75,9 +92,15 @@ class FakeBackend(SteppedBackend):
     async def open(self) -> None:
         self._loop = asyncio.get_running_loop()
         self._t0 = self._loop.time()
-        self._counts = [0] * len(self._signals)
-        self._next = [self._t0] * len(self._signals)
-        self._scripts = [self.script.get(sig.name) for sig in self._signals]
+        # Signals in a row with the same period are due together: one check per group, in
+        # the bus's order (the order they are published in, and so their readers wake in).
+        self._groups = []
+        for sig in self._signals:
+            member = (sig.publish, self.script.get(sig.name), sig)
+            if self._groups and self._groups[-1].period_s == sig.period_s:
+                self._groups[-1].members.append(member)
+            else:
+                self._groups.append(_Group(sig.period_s, self._t0, [member]))
         self._soonest = self._t0
         self.opened = True
         self.advance_to(self._t0)
@@ -88,17 +111,16 @@ class FakeBackend(SteppedBackend):
         return self._soonest
 
     def advance_to(self, t: float) -> None:
-        # Once per instant of a run: one pass over the signals, no min() over another list.
-        nxt, counts, scripts = self._next, self._counts, self._scripts
+        # Once per instant of a run: one pass over the groups, no min() over another list.
         due = t + 1e-12
         soonest = math.inf
-        for i, sig in enumerate(self._signals):
-            at = nxt[i]
+        for group in self._groups:
+            at = group.next_at
             if at <= due:
-                fn = scripts[i]
-                sig.publish(fn(t) if fn is not None else sig.value, t)
-                counts[i] = c = counts[i] + 1
-                nxt[i] = at = self._t0 + c * sig.period_s
+                for publish, fn, sig in group.members:
+                    publish(fn(t) if fn is not None else sig.value, t)
+                group.count = c = group.count + 1
+                group.next_at = at = group.t0 + c * group.period_s
             if at < soonest:
                 soonest = at
         self._soonest = soonest

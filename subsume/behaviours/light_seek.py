@@ -173,7 +173,8 @@ class LightSeek(Behaviour):
                 last = now
             move = self.decide(readings)
             if move is None:
-                self.release()
+                if self.proposal is not None:  # (most readings see no bulb: no call then)
+                    self.release()
             elif move != self.proposal:
                 self.propose(move)
 
