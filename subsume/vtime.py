@@ -80,6 +80,8 @@ _POLL_EVERY_S = 0.001
 #: each such release, finds it taken again and never asks for it; polled every millisecond,
 #: a spinning loop starved the watchdog's thread for seconds.
 _SPIN_POLL_EVERY_S = 0.02
+#: The fused pass reads the wall clock (to know when to poll) once in this many passes.
+_PASSES_PER_WALL_CHECK = 8
 #: How long to wait on real descriptors when nothing virtual is pending before giving up.
 _DEADLOCK_WAIT_S = 1.0
 #: How long cancelled tasks get to finish, in wall seconds and in seconds of the loop's own
@@ -406,12 +408,18 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         scheduled: list[Any] = base._scheduled
         last = clock.last
         resolution = clock._resolution
+        countdown = 1
         while True:
-            wall = _monotonic()
-            if wall - clock._polled >= clock._poll_every:
-                events = clock.poll(wall)
-                if events:
-                    base._process_events(events)
+            countdown -= 1
+            if not countdown:
+                # The wall clock is read every few passes (a pass takes microseconds): the
+                # real descriptors are still polled at most every millisecond or so.
+                countdown = _PASSES_PER_WALL_CHECK
+                wall = _monotonic()
+                if wall - clock._polled >= clock._poll_every:
+                    events = clock.poll(wall)
+                    if events:
+                        base._process_events(events)
             if not ready and not base._stopping:
                 now = self._now
                 end = now + resolution
@@ -419,13 +427,11 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
                 if not scheduled or scheduled[0]._when >= end:
                     # Quiet: the instant's last callbacks, then (if they made nothing ready
                     # and set no timer for now) on to the next instant, in this same pass.
-                    quiet = True
                     while last and last[0][0] < end:
                         _heappop(last)[2]()
                         if ready or (scheduled and scheduled[0]._when < end):
-                            quiet = False
                             break
-                    if quiet:
+                    else:
                         # clock.next_instant() and clock.jump() written out for the usual
                         # case (two calls an instant fewer); they run for the rest.
                         target = _INF
