@@ -595,9 +595,11 @@ def run_floor(config: RobotConfig, iterations: int) -> float:
     stepper = _FloorStepper(loop, period, 2)
     loop.set_stepper(stepper)
 
+    futures = stepper.futures
+
     async def behaviour(i: int) -> None:
-        while True:
-            fut = stepper.futures[i] = loop.create_future()
+        while True:  # as a behaviour awaits a reading (Signal.next makes the future so)
+            fut = futures[i] = asyncio.Future(loop=loop)
             await fut
 
     done = loop.create_future()
