@@ -398,28 +398,34 @@ def test_the_fused_pass_runs_on_this_python_outside_debug_mode(loop_pass: str) -
     assert not clock.fused
 
 
-def test_a_failing_callback_reaches_the_exception_handler_as_asyncio_says_it() -> None:
-    loop = VirtualTimeLoop()
+def _failing_callbacks(loop: asyncio.AbstractEventLoop) -> list[dict[str, Any]]:
+    """What the exception handler of ``loop`` is told of two callbacks that raise."""
     seen: list[dict[str, Any]] = []
     loop.set_exception_handler(lambda _loop, context: seen.append(context))
 
     def boom(x: int) -> None:
         raise ValueError(f"bad {x}")
 
-    async def main() -> float:
+    async def main() -> None:
         loop.call_soon(boom, 7)
-        loop.call_later(2.0, boom, 8)
-        await asyncio.sleep(5.0)
-        return loop.time()
+        loop.call_later(0.0, boom, 8)  # a timer, due at once: no wall-clock wait
+        for _ in range(3):
+            await asyncio.sleep(0)
 
     try:
-        assert loop.run_until_complete(main()) == 5.0
+        loop.run_until_complete(main())
     finally:
         loop.close()
+    return seen
+
+
+def test_a_failing_callback_reaches_the_exception_handler_as_asyncio_says_it() -> None:
+    seen = _failing_callbacks(VirtualTimeLoop())
+    told = _failing_callbacks(asyncio.SelectorEventLoop())  # asyncio's own, on the wall clock
     assert [str(c["exception"]) for c in seen] == ["bad 7", "bad 8"]
+    assert [c["message"] for c in seen] == [c["message"] for c in told]
     assert seen[0]["message"].startswith("Exception in callback ")
-    assert "boom(7)" in seen[0]["message"]
-    assert isinstance(seen[0]["handle"], asyncio.Handle)
+    assert all(isinstance(c["handle"], asyncio.Handle) for c in seen)
 
 
 def test_many_cancelled_timers_leave_the_heap_and_never_fire() -> None:
