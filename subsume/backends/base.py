@@ -188,7 +188,7 @@ class SteppedBackend(Backend):
         """The pose as a live object, for per-iteration readers (None: ask :meth:`pose`).
 
         Optional: the default says there is none, and missions then get :meth:`pose`. Asked
-        once per run, after :meth:`open`.
+        after :meth:`open`, when the control loop starts (and after a reload).
         """
         return None
 

@@ -87,11 +87,13 @@ class Mission(abc.ABC):
     def pose_scorer(self, pose: LivePose) -> Callable[[float], Sequence[BackendEvent]] | None:
         """Optional fast path for :meth:`on_iteration`, for backends with a live pose.
 
-        Asked once per run (simulated runs: ``SteppedBackend.live_pose``). The function it
-        returns is then called after every control iteration with the time, *instead of*
-        :meth:`on_iteration`, and must do what that would with ``(pose.x_m, pose.y_m,
-        heading)``, reading the live ``pose`` itself: it saves the pose tuple and a few calls
-        per iteration. None (the default): :meth:`on_iteration` is called.
+        Asked when the run starts and again after a reload (``--watch``), so it keeps its
+        state on the mission, not in the function (simulated runs:
+        ``SteppedBackend.live_pose``). The function it returns is then called after every
+        control iteration with the time, *instead of* :meth:`on_iteration`, and must do what
+        that would with ``(pose.x_m, pose.y_m, heading)``, reading the live ``pose`` itself:
+        it saves the pose tuple and a few calls per iteration. None (the default):
+        :meth:`on_iteration` is called.
         """
         return None
 
