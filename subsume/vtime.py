@@ -528,6 +528,8 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
             # asyncio's call_at outside debug mode in one frame instead of five (call_at,
             # _check_closed, two __init__, and the clock's own record): the fused pass reads
             # the loop's heap itself. A behaviour's sleep or timeout goes through here.
+            # The fields are _lean_call_soon's, written out again: a shared helper would be
+            # the very frame this saves.
             if when is None:
                 raise TypeError("when cannot be None")
             fast: Any = _new_timer(_TimerHandle)
