@@ -372,7 +372,7 @@ class Runtime:
         for name in removed:
             self._stop_layer(old[name])
         if config.motor.duty != self.config.motor.duty:
-            motor = MotorControl(config.motor)
+            motor = MotorControl(config.motor, on_bad_powers=self._bad_powers)
             motor.iteration = self.motor.iteration  # the count goes on; the duty streak restarts
             self.motor = motor
         self.config = config
