@@ -9,9 +9,11 @@ The loop is an ordinary ``asyncio.SelectorEventLoop`` built on two public extens
 its :meth:`~VirtualTimeLoop.time` is a number it sets itself, and the selector it is given
 (a :class:`selectors.BaseSelector`) does not sleep when asked to wait: it moves the clock
 (the approach of trio's ``MockClock`` with ``autojump_threshold=0`` and of ``looptime``).
-One private detail is used, and only on the Pythons it was tested on: ``call_soon`` appends
-to the loop's ready queue itself (see :func:`_lean_call_soon`); elsewhere asyncio's own
-``call_soon`` runs.
+This module uses no private part of asyncio. For speed, on the Pythons it was tested on
+and outside debug mode, the loop also runs the functions of
+:mod:`subsume.asyncio_internals`, the one module that does: a leaner ``call_soon`` and
+``call_at``, and a pass that does asyncio's and the selector's work in one Python frame.
+Elsewhere asyncio's own pass, ``call_soon`` and ``call_at`` run.
 
 >>> loop = VirtualTimeLoop()
 >>> loop.run_until_complete(asyncio.sleep(3600.0))
@@ -24,7 +26,6 @@ from __future__ import annotations
 
 import asyncio
 import atexit
-import collections
 import contextlib
 import heapq
 import itertools
@@ -34,10 +35,12 @@ import sys
 import threading
 import time
 import warnings
-from asyncio import format_helpers
 from collections.abc import Callable, Iterable, Mapping
-from contextvars import Context, copy_context
+from contextvars import Context
 from typing import Any, Protocol, TypeVarTuple
+
+from subsume import asyncio_internals as internals
+from subsume.asyncio_internals import TESTED_PYTHONS
 
 _Ts = TypeVarTuple("_Ts")
 _heappop = heapq.heappop
@@ -49,13 +52,9 @@ _INF = math.inf
 #: list for every pass, not a new one each.
 _NO_EVENTS: list[tuple[selectors.SelectorKey, int]] = []
 _base_call_at = asyncio.SelectorEventLoop.call_at
-_TimerHandle = asyncio.TimerHandle
-_new_timer = _TimerHandle.__new__
 #: Whether loops made from now on run the fused pass where they can (tests turn it off to run
 #: the clock's semantics on asyncio's own pass too).
 _FUSED_PASS = True
-#: asyncio's own threshold for sweeping cancelled timers out of the heap.
-_MIN_TIMERS_TO_CLEAN = 100
 
 __all__ = [
     "CANCEL_GRACE_S",
@@ -80,20 +79,12 @@ _POLL_EVERY_S = 0.001
 #: each such release, finds it taken again and never asks for it; polled every millisecond,
 #: a spinning loop starved the watchdog's thread for seconds.
 _SPIN_POLL_EVERY_S = 0.02
-#: The fused pass reads the wall clock (to know when to poll) once in this many passes.
-_PASSES_PER_WALL_CHECK = 8
 #: How long to wait on real descriptors when nothing virtual is pending before giving up.
 _DEADLOCK_WAIT_S = 1.0
 #: How long cancelled tasks get to finish, in wall seconds and in seconds of the loop's own
 #: clock (whichever runs out first), before a task that ignores cancellation is abandoned:
 #: a run must end within a second of its duration or a signal, whatever a behaviour does.
 CANCEL_GRACE_S = 0.5
-
-#: The minor versions of CPython whose event loop this module was tested against. The clock
-#: relies on one behaviour of ``BaseEventLoop`` that the documentation does not promise (see
-#: :class:`_ClockSelector`); ``tests/core/test_vtime.py`` checks it and fails loudly on an
-#: interpreter where it differs.
-TESTED_PYTHONS = ((3, 11), (3, 12), (3, 13))
 
 if sys.version_info[:2] not in TESTED_PYTHONS:  # pragma: no cover - other interpreters
     warnings.warn(
@@ -144,13 +135,13 @@ class _Clock(selectors.BaseSelector):
     def __init__(self, loop: VirtualTimeLoop, pace: float | None) -> None:
         self._real = selectors.DefaultSelector()
         self._loop = loop
-        self._stepper: Stepper | None = None
-        self._pace = pace
+        self.stepper: Stepper | None = None
+        self.pace = pace
         self._wall0 = time.monotonic()
-        self._polled = -math.inf
-        self._poll_every = _POLL_EVERY_S
+        self.polled = -math.inf
+        self.poll_every = _POLL_EVERY_S
         #: Virtual time at the latest poll of the real descriptors.
-        self._polled_at = -math.inf
+        self.polled_at = -math.inf
         #: How often the loop went round, counted at most once per poll (see _POLL_EVERY_S).
         self.turns = 0
         #: The :meth:`VirtualTimeLoop.call_last_at` callbacks, by instant.
@@ -172,13 +163,13 @@ class _Clock(selectors.BaseSelector):
         #: True while the loop runs its fused pass (see :meth:`VirtualTimeLoop._run_once`).
         self.fused = False
         #: The instant the stepper was last advanced to (its guard is checked at the next jump).
-        self._stepped_to = -math.inf
+        self.stepped_to = -math.inf
         #: What the loop itself counts as "due now" (``BaseEventLoop`` uses the same).
-        self._resolution = time.get_clock_info("monotonic").resolution
+        self.resolution = time.get_clock_info("monotonic").resolution
 
     def set_stepper(self, stepper: Stepper | None) -> None:
-        self._stepper = stepper
-        self._stepped_to = -math.inf
+        self.stepper = stepper
+        self.stepped_to = -math.inf
 
     def register(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
         return self._real.register(fileobj, events, data)
@@ -214,16 +205,16 @@ class _Clock(selectors.BaseSelector):
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
         """Poll real I/O, and on a quiet instant move time on."""
         wall = _monotonic()
-        if wall - self._polled >= self._poll_every:
+        if wall - self.polled >= self.poll_every:
             events = self.poll(wall)
             if events:
                 return events
-        if timeout is not None and timeout < self._resolution:
+        if timeout is not None and timeout < self.resolution:
             return _NO_EVENTS  # a callback is ready or a timer is due: the instant is not quiet
         # Quiet: the loop has no timer due now, so every handle before ``end`` has run.
         loop = self._loop
         now = loop._now
-        end = now + self._resolution
+        end = now + self.resolution
         timers = self.timers
         while timers and timers[0][0] < end:
             _heappop(timers)
@@ -267,12 +258,12 @@ class _Clock(selectors.BaseSelector):
     def next_instant(self) -> float:
         """The stepper's next event or the next last callback, whichever comes first."""
         target = _INF
-        stepper = self._stepper
+        stepper = self.stepper
         if stepper is not None:
             target = stepper.next_event_time()
-            if target <= self._stepped_to:
+            if target <= self.stepped_to:
                 raise StepperError(
-                    f"{type(stepper).__name__}.advance_to({self._stepped_to}) left its next"
+                    f"{type(stepper).__name__}.advance_to({self.stepped_to}) left its next"
                     " event due at or before that time; a stepper must move its schedule"
                     " forward"
                 )
@@ -288,31 +279,31 @@ class _Clock(selectors.BaseSelector):
         """
         if target == _INF:  # (a comparison, not a call: target is never -inf or NaN)
             return self._wait_for_real_io()
-        if self._pace is not None:
+        if self.pace is not None:
             # Wait on the real descriptors until the wall clock catches up with ``target``,
             # so a signal (Ctrl-C) or I/O still wakes the loop promptly.
-            delay = self._wall0 + target / self._pace - time.monotonic()
+            delay = self._wall0 + target / self.pace - time.monotonic()
             if delay > 0:
                 events = self._real.select(delay)
                 if events:
                     return events
         if target > now:
             self._loop._now = target
-        stepper = self._stepper
+        stepper = self.stepper
         if stepper is not None:
             # Its guard (the next event after ``target``) is checked at the next jump: the
             # stepper is asked for its next event once per jump, not twice.
-            self._stepped_to = target
+            self.stepped_to = target
             stepper.advance_to(target)
         return _NO_EVENTS
 
     def poll(self, wall: float) -> list[tuple[selectors.SelectorKey, int]]:
         """Poll the real descriptors (at ``wall``, the monotonic clock) and count a turn."""
-        self._polled = wall
+        self.polled = wall
         self.turns += 1
         now = self._loop._now
-        self._poll_every = _POLL_EVERY_S if now != self._polled_at else _SPIN_POLL_EVERY_S
-        self._polled_at = now
+        self.poll_every = _POLL_EVERY_S if now != self.polled_at else _SPIN_POLL_EVERY_S
+        self.polled_at = now
         return self._real.select(0)
 
     def _wait_for_real_io(self) -> list[tuple[selectors.SelectorKey, int]]:
@@ -342,7 +333,7 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         self._now = 0.0
         self._clock_selector = _Clock(self, pace)
         super().__init__(self._clock_selector)
-        self._use_lean_call_soon(not self.get_debug())
+        self._use_fast_paths(not self.get_debug())
 
     def time(self) -> float:
         return self._now
@@ -350,34 +341,31 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
     def set_debug(self, enabled: bool) -> None:
         super().set_debug(enabled)
         if hasattr(self, "_clock_selector"):  # asyncio sets it once before __init__ ends
-            self._use_lean_call_soon(not enabled)
+            self._use_fast_paths(not enabled)
         # Asked for every future and handle made (four times a control iteration): a C
         # callable in the instance costs no Python frame.
         self.get_debug = itertools.repeat(bool(enabled)).__next__  # type: ignore[method-assign]
 
     def close(self) -> None:
         super().close()
-        self._use_lean_call_soon(False)  # a closed loop's call_soon raises, as asyncio's does
+        self._use_fast_paths(False)  # a closed loop's call_soon raises, as asyncio's does
 
-    def _use_lean_call_soon(self, on: bool) -> None:
+    def _use_fast_paths(self, on: bool) -> None:
         # Not in debug mode, where asyncio's call_soon checks the thread and the callback
         # and its pass times each callback.
         clock = self._clock_selector
         had = clock.lean_call_soon is not None
-        lean = clock.lean_call_soon = _lean_call_soon(self) if on else None
+        lean = clock.lean_call_soon = internals.lean_call_soon(self) if on else None
         was_fused = clock.fused
-        clock.fused = (
-            _FUSED_PASS and lean is not None and type(getattr(self, "_scheduled", None)) is list
-        )
+        clock.fused = _FUSED_PASS and lean is not None
         if clock.fused:
             clock.timers.clear()  # the fused pass and call_at use the loop's own heap
         elif was_fused:
             # asyncio's pass and the clock's select take over: they need the clock's record
             # of every timer, which the fused pass does not keep.
-            scheduled: list[Any] = getattr(self, "_scheduled", [])
-            clock.timers[:] = [(h._when, i, h) for i, h in enumerate(scheduled)]
+            clock.timers[:] = internals.timer_records(self)
             heapq.heapify(clock.timers)
-            clock.timer_seq = len(scheduled)
+            clock.timer_seq = len(clock.timers)
         if clock.counting:
             return  # the last callbacks are running: select() puts it in place after them
         if lean is not None:
@@ -386,126 +374,17 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
             del self.call_soon
 
     def _run_once(self) -> None:
-        """Run the loop's passes until it stops: asyncio's own pass where the fused one is off.
+        """Run the loop's passes: the fused pass where it is on, else asyncio's own pass.
 
-        The fused pass (on the tested Pythons, outside debug mode) does what one of asyncio's
-        passes and the clock's ``select`` do together, in one Python frame for the whole run
-        rather than four calls per pass: poll the real descriptors (at most every
-        millisecond), on a quiet instant run its last callbacks and move time on, collect the
-        due timers, run the ready callbacks. It reads asyncio's ready queue and timer heap and
-        the handles' fields (asyncio 3.11-3.13 keep them alike), so it is the one place
-        besides :func:`_lean_call_soon` that relies on asyncio's internals;
-        ``tests/core/test_vtime.py`` runs the clock's semantics tests both ways.
+        The fused pass (:func:`subsume.asyncio_internals.run_passes`, on the tested Pythons
+        outside debug mode) does what asyncio's passes and the clock's ``select`` do, in one
+        Python frame until the loop stops; ``tests/core/test_vtime.py`` runs the clock's
+        semantics tests both ways.
         """
-        clock = self._clock_selector
-        if not clock.fused:
+        if self._clock_selector.fused:
+            internals.run_passes(self, self._clock_selector)
+        else:
             super()._run_once()  # type: ignore[misc]
-            return
-        # asyncio's fields, untyped: the loop as its own pass sees it.
-        base: Any = self
-        ready: collections.deque[Any] = base._ready
-        popleft = ready.popleft
-        scheduled: list[Any] = base._scheduled
-        last = clock.last
-        resolution = clock._resolution
-        countdown = 1
-        while True:
-            countdown -= 1
-            if not countdown:
-                # The wall clock is read every few passes (a pass takes microseconds): the
-                # real descriptors are still polled at most every millisecond or so.
-                countdown = _PASSES_PER_WALL_CHECK
-                wall = _monotonic()
-                if wall - clock._polled >= clock._poll_every:
-                    events = clock.poll(wall)
-                    if events:
-                        base._process_events(events)
-            if not ready and not base._stopping:
-                now = self._now
-                end = now + resolution
-                # (A cancelled timer due now makes one more pass, where it is dropped.)
-                if not scheduled or scheduled[0]._when >= end:
-                    # Quiet: the instant's last callbacks, then (if they made nothing ready
-                    # and set no timer for now) on to the next instant, in this same pass.
-                    while last and last[0][0] < end:
-                        _heappop(last)[2]()
-                        if ready or (scheduled and scheduled[0]._when < end):
-                            break
-                    else:
-                        # clock.next_instant() and clock.jump() written out for the usual
-                        # case (two calls an instant fewer); they run for the rest.
-                        target = _INF
-                        if base._timer_cancelled_count:  # (asyncio counts those on the heap)
-                            self._drop_cancelled_timers(scheduled)
-                        if scheduled:
-                            target = scheduled[0]._when
-                        stepper = clock._stepper
-                        if stepper is not None:
-                            at = stepper.next_event_time()
-                            if at <= clock._stepped_to:
-                                clock.next_instant()  # raises StepperError, with its message
-                            if at < target:
-                                target = at
-                        if last and last[0][0] < target:
-                            target = last[0][0]
-                        if target == _INF or clock._pace is not None:
-                            events = clock.jump(now, target)
-                            if events:
-                                base._process_events(events)
-                        else:
-                            if target > now:
-                                self._now = target
-                            if stepper is not None:
-                                clock._stepped_to = target
-                                stepper.advance_to(target)
-            end = self._now + resolution
-            while scheduled and scheduled[0]._when < end:
-                handle = _heappop(scheduled)
-                handle._scheduled = False
-                if handle._cancelled:
-                    base._timer_cancelled_count -= 1
-                else:
-                    ready.append(handle)
-            for _ in range(len(ready)):
-                handle = popleft()
-                if handle._cancelled:
-                    continue
-                # Handle._run without its frame: the same call, the same error handling.
-                try:
-                    handle._context.run(handle._callback, *handle._args)
-                except (SystemExit, KeyboardInterrupt):
-                    raise
-                except BaseException as exc:
-                    self._callback_failed(handle, exc)
-            handle = None  # no cycle through a failed callback
-            if base._stopping or not clock.fused:
-                return
-
-    def _drop_cancelled_timers(self, scheduled: list[Any]) -> None:
-        """Drop the cancelled timers at the heap's head, and every cancelled one once they
-        are most of it (asyncio's rules)."""
-        base: Any = self
-        if len(scheduled) > _MIN_TIMERS_TO_CLEAN and base._timer_cancelled_count * 2 > len(
-            scheduled
-        ):
-            for handle in scheduled:
-                if handle._cancelled:
-                    handle._scheduled = False
-            scheduled[:] = [h for h in scheduled if not h._cancelled]
-            heapq.heapify(scheduled)
-            base._timer_cancelled_count = 0
-            return
-        while scheduled and scheduled[0]._cancelled:
-            base._timer_cancelled_count -= 1
-            _heappop(scheduled)._scheduled = False
-
-    def _callback_failed(self, handle: Any, exc: BaseException) -> None:
-        # What Handle._run reports (debug mode, with its source traceback, never comes here).
-        callback = handle._callback
-        source = format_helpers._format_callback_source(callback, handle._args)
-        self.call_exception_handler(
-            {"message": f"Exception in callback {source}", "exception": exc, "handle": handle}
-        )
 
     @property
     def turns(self) -> int:
@@ -525,25 +404,8 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
     ) -> asyncio.TimerHandle:
         clock = self._clock_selector
         if clock.fused:
-            # asyncio's call_at outside debug mode in one frame instead of five (call_at,
-            # _check_closed, two __init__, and the clock's own record): the fused pass reads
-            # the loop's heap itself. A behaviour's sleep or timeout goes through here.
-            # The fields are _lean_call_soon's, written out again: a shared helper would be
-            # the very frame this saves.
-            if when is None:
-                raise TypeError("when cannot be None")
-            fast: Any = _new_timer(_TimerHandle)
-            fast._callback = callback
-            fast._args = args
-            fast._loop = self
-            fast._cancelled = False
-            fast._context = copy_context() if context is None else context
-            fast._repr = None
-            fast._source_traceback = None
-            fast._when = when
-            fast._scheduled = True
-            _heappush(self._scheduled, fast)  # type: ignore[attr-defined]
-            return fast  # type: ignore[no-any-return]
+            # The fused pass reads the loop's own heap: one frame instead of asyncio's five.
+            return internals.make_timer(self, when, callback, args, context)
         timer = _base_call_at(self, when, callback, *args, context=context)
         clock.timer_seq += 1
         _heappush(clock.timers, (timer.when(), clock.timer_seq, timer))
@@ -583,43 +445,6 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         last = self._clock_selector.last
         last[:] = [e for e in last if e[2] is not callback]
         heapq.heapify(last)
-
-
-def _lean_call_soon(loop: VirtualTimeLoop) -> Callable[..., asyncio.Handle] | None:
-    """``loop.call_soon`` as asyncio's does it outside debug mode, in one Python call
-    instead of four: a task wakes through it twice a control iteration, and asyncio's
-    ``call_soon``, ``_check_closed``, ``_call_soon`` and ``Handle.__init__`` cost about 7%
-    of one. The handle's fields are the ones ``Handle.__init__`` sets (a test compares them).
-
-    It appends to the loop's private ready queue, so it is made only on the Pythons this
-    module was tested on (``tests/core/test_vtime.py`` checks it is made there, and that the
-    loop behaves the same with it), and only where the queue is the deque it expects: on any
-    other Python, None, and the loop runs asyncio's own ``call_soon``.
-    """
-    ready = getattr(loop, "_ready", None)
-    if sys.version_info[:2] not in TESTED_PYTHONS or type(ready) is not collections.deque:
-        return None
-    append = ready.append
-    handle_class = asyncio.Handle
-    new = handle_class.__new__
-
-    def call_soon(
-        callback: Callable[..., object], *args: Any, context: Context | None = None
-    ) -> asyncio.Handle:
-        # Handle.__init__'s fields outside debug mode, set here: its frame and its
-        # get_debug() call cost a third of a wake-up.
-        handle: Any = new(handle_class)
-        handle._callback = callback
-        handle._args = args
-        handle._loop = loop
-        handle._cancelled = False
-        handle._context = copy_context() if context is None else context
-        handle._repr = None
-        handle._source_traceback = None
-        append(handle)
-        return handle  # type: ignore[no-any-return]
-
-    return call_soon
 
 
 def run_virtual(coro: Any, *, pace: float | None = None) -> Any:
@@ -704,8 +529,7 @@ def abandon(task: asyncio.Future[Any]) -> None:
     asyncio is told not to report it as "destroyed but pending" (the run has recorded it).
     ``_log_destroy_pending`` is the flag asyncio itself keeps for this."""
     _abandoned.append(task)
-    with contextlib.suppress(AttributeError):
-        task._log_destroy_pending = False  # type: ignore[attr-defined]
+    internals.quiet_destroy(task)
 
 
 def abandoned() -> int:

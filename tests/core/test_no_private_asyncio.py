@@ -1,7 +1,7 @@
-"""No module but the clock may touch asyncio's private attributes.
+"""No module but ``subsume/asyncio_internals.py`` may touch asyncio's private attributes.
 
-A point release of CPython may rename or drop any of them; confined to ``subsume/vtime.py``,
-a change breaks one module, guarded by its own tests, rather than every simulated run.
+A point release of CPython may rename or drop any of them; confined to that module, a change
+breaks one module, guarded by its own tests, rather than every simulated run.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 from conftest import REPO
 
 #: The one module allowed to rely on asyncio's internals.
-ALLOWED = {Path("subsume/vtime.py")}
+ALLOWED = {Path("subsume/asyncio_internals.py")}
 
 
 def _asyncio_private_names() -> frozenset[str]:
@@ -95,4 +95,5 @@ def test_no_module_outside_the_clock_uses_asyncio_private_attributes() -> None:
             continue
         for line, name in private_uses(path.read_text(encoding="utf-8")):
             offenders.append(f"{rel}:{line}: {name}")
-    assert offenders == [], "asyncio internals outside subsume/vtime.py:\n" + "\n".join(offenders)
+    where = "asyncio internals outside subsume/asyncio_internals.py:\n"
+    assert offenders == [], where + "\n".join(offenders)
