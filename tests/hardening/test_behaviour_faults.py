@@ -18,12 +18,15 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import pytest
+import yaml
 from conftest import MOVES, make_config
 
 from subsume.backends.fake import FakeBackend
 from subsume.behaviour import Behaviour, BehaviourState
 from subsume.config.base import StrictModel
+from subsume.config.files import load_robot
 from subsume.config.robot import RobotConfig
+from subsume.motor import MotorState
 from subsume.registry import register
 from subsume.runtime import RunResult, Runtime
 from subsume.trace import TraceWriter, read_trace
@@ -693,6 +696,33 @@ def test_powers_set_by_hand_never_reach_the_motors_or_break_the_trace(
     assert error == "CommandError: powers (nan, 0.5) are not two numbers in [-1, 1]"
     # read_trace (in run_traced) refuses NaN: the whole trace is valid JSON.
     assert all(r["motor"] != [None, 0.5] for r in records if r["type"] == "it")
+
+
+def test_powers_set_by_hand_still_fail_the_behaviour_after_a_reload_of_the_duty_rules(
+    tmp_path: Path,
+) -> None:
+    # A reload that changes the duty rules rebuilds motor control: it must still report
+    # (and fail) a behaviour whose powers are not two numbers in [-1, 1].
+    data = stack(layer("bad", "t_fault_sets_powers", 20, at_s=2.0)).model_dump(mode="json")
+    path = tmp_path / "bot.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    edited = {**data, "motor": {**data["motor"], "duty": [{"behaviour": "bad", "off_every": 5}]}}
+
+    def edit(rt: Runtime, state: MotorState) -> None:
+        if state.iteration == 10:  # 0.5 s: reloaded by 1.5 s, before the bad powers at 2 s
+            path.write_text(yaml.safe_dump(edited, sort_keys=False))
+
+    backend = FakeBackend()
+    runtime = Runtime(load_robot(path), backend, on_iteration=edit)
+    runtime.follow(path)
+    result = run_virtual(runtime.run(3.0))
+    assert [e.kind for e in runtime.events].count("reload") == 1
+    assert runtime.config.motor.duty[0].off_every == 5
+    assert result.failures == {
+        "bad": "CommandError: powers (nan, 0.5) are not two numbers in [-1, 1]"
+    }
+    assert all(math.isfinite(left) and math.isfinite(right) for _, left, right in backend.motor_log)
+    assert powers_at(backend, 2.5) == MOVES["forward"]  # the layer below drives on
 
 
 def test_the_trace_writes_a_non_finite_number_as_null(tmp_path: Path) -> None:
