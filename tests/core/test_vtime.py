@@ -8,6 +8,7 @@ import contextvars
 import math
 import selectors
 import sys
+import time
 import tomllib
 from typing import Any
 
@@ -469,3 +470,24 @@ def test_switching_to_debug_mode_mid_run_keeps_time_and_order() -> None:
     assert seen == sorted(seen, key=lambda e: e[1])
     assert [t for n, t in seen if n == "a"] == [1.0, 2.0, 3.0, 4.0]
     assert [t for n, t in seen if n == "b"] == [0.75, 1.5, 2.25, 3.0]
+
+
+def test_a_paced_loop_waits_for_the_wall_clock_and_lands_on_the_instants() -> None:
+    # pace=100: a virtual second takes at least 10 ms of wall time (a busy machine can only
+    # make it longer); the instants are the same as unpaced.
+    loop = VirtualTimeLoop(pace=100.0)
+    seen: list[float] = []
+
+    async def main() -> None:
+        for _ in range(3):
+            await asyncio.sleep(0.25)
+            seen.append(loop.time())
+
+    try:
+        t0 = time.monotonic()
+        loop.run_until_complete(main())
+        wall = time.monotonic() - t0
+    finally:
+        loop.close()
+    assert seen == [0.25, 0.5, 0.75]
+    assert wall >= 0.75 / 100.0 * 0.9
