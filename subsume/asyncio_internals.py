@@ -11,7 +11,7 @@ these functions and without, and ``tests/core/test_no_private_asyncio.py`` fails
 other module of subsume touches an asyncio internal.
 
 - :func:`lean_call_soon`: ``call_soon`` in one Python frame (asyncio's takes four).
-- :func:`make_timer`: ``call_at`` in one frame (asyncio's takes five).
+- :func:`make_timer`: ``call_at`` in one frame of its own (asyncio's takes five).
 - :func:`run_passes`: the loop's passes, fused with the clock's ``select``, in one frame for
   the whole run, callbacks run without ``Handle._run``'s frame.
 - :func:`quiet_destroy`: the flag that tells asyncio a pending task was given up on.

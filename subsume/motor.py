@@ -65,8 +65,8 @@ class MotorControl:
         # (most iterations repeat the last one: then nothing is looked up or checked again).
         self._name = ""
         self._duty: int | None = None
-        self._powers: tuple[float, float] | None = None
-        self._proposal: object = None
+        self._checked: tuple[float, float] | None = None
+        self._checked_proposal: object = None
         self._move = "stop"
         self._driving = False
 
@@ -85,17 +85,17 @@ class MotorControl:
             self._duty = self._off_every.get(self._name)
         powers = winner._powers  # the property costs a call
         proposal = winner.proposal
-        if powers is not self._powers or proposal is not self._proposal:
+        if powers is not self._checked or proposal is not self._checked_proposal:
             # A new proposal (most iterations keep the last one: then nothing is redone).
             left, right = powers
             if not (-1.0 <= left <= 1.0 and -1.0 <= right <= 1.0):  # NaN fails both too
-                self._powers = None
+                self._checked = None
                 if self.on_bad_powers is not None:
                     self.on_bad_powers(winner, (left, right))
                 self._owner, self._streak = None, 0
                 self._driving_since = math.inf
                 return MotorState(k, 0.0, 0.0, "stop", None, False, False)
-            self._powers, self._proposal = powers, proposal
+            self._checked, self._checked_proposal = powers, proposal
             self._move = proposal if isinstance(proposal, str) else "powers"
             self._driving = left > 0.0 and right > 0.0
         driving = self._driving

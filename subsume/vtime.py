@@ -404,7 +404,7 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
     ) -> asyncio.TimerHandle:
         clock = self._clock_selector
         if clock.fused:
-            # The fused pass reads the loop's own heap: one frame instead of asyncio's five.
+            # The fused pass reads the loop's own heap: two frames instead of asyncio's five.
             return internals.make_timer(self, when, callback, args, context)
         timer = _base_call_at(self, when, callback, *args, context=context)
         clock.timer_seq += 1
