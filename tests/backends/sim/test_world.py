@@ -348,3 +348,41 @@ def test_set_wheels_clamps_every_kind_of_value_as_clamp_power_does() -> None:
         w.set_wheels(v, -v)
         for got, want in zip(w.wheels, (clamp_power(v), clamp_power(-v)), strict=True):
             assert repr(got) == repr(want) and type(got) is type(want), v
+
+
+def reference_steps(steps: int, dt: float, t_s: float) -> int:
+    """The steps ``step_until`` must have taken: whole steps ``k`` with ``k * dt + dt / 2 <= t``,
+    written out with no shared state."""
+    while steps * dt + 0.5 * dt <= t_s:
+        steps += 1
+    return steps
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.005, 1 / 60, 0.002, 1 / 3, 0.1])
+def test_step_until_takes_exactly_the_steps_that_fit_to_half_a_step(dt: float) -> None:
+    w = World(arena(), BODY, {"encoder": ENCODER}, seed=1, physics_dt_s=dt)
+    assert w.physics_dt_s == dt
+    taken: list[int] = []
+
+    def counting_step() -> None:  # the physics is not what is checked here
+        w._steps += 1
+        taken.append(w._steps)
+
+    w.step = counting_step  # type: ignore[method-assign]
+    rng = np.random.default_rng(7)
+    targets: list[float] = [-1.0, 0.0, 0.25 * dt, 0.5 * dt]
+    t = 0.0
+    for _ in range(400):
+        t += float(rng.uniform(0.0, 7.0 * dt))
+        k = round(t / dt)
+        # Random times, and the boundaries themselves with their neighbouring floats.
+        edge = k * dt + 0.5 * dt
+        targets += [t, math.nextafter(edge, -math.inf), edge, math.nextafter(edge, math.inf)]
+    targets += [math.nan, t]
+    steps = 0
+    for target in targets:
+        expected = reference_steps(steps, dt, target)
+        w.step_until(target)
+        assert w._steps == expected, (dt, target)
+        steps = expected
+    assert taken == list(range(1, steps + 1))
