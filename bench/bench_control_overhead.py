@@ -18,7 +18,12 @@ sweeping across the sensors, light without contrast, buckets left, right and in 
 hysteresis band, a stalled encoder that makes slip recovery spin and then arc back).
 Each is timed best of ``--repeats`` runs, interleaved, after a warm-up.
 
+With ``--breakdown`` it also times subsume with its control iteration cut down (motor
+control's command, the motor write and the ``motor`` signal only; then the winner's powers
+written to the motors only): what the control iteration's own work costs, for information.
+
     python bench/bench_control_overhead.py [--iterations N] [--repeats R] [--profile]
+        [--breakdown]
 """
 
 from __future__ import annotations
@@ -160,6 +165,65 @@ def run_subsume(config: RobotConfig, iterations: int, seed: int) -> tuple[float,
     wall = time.perf_counter() - t0
     if result.iterations != iterations:
         raise RuntimeError(f"subsume ran {result.iterations} iterations, not {iterations}")
+    return wall, runtime
+
+
+class _CutRuntime(Runtime):
+    """subsume with its control iteration cut down, for ``--breakdown`` only: how much of a
+    run the control iteration's own work is. It replaces a private method of ``Runtime``
+    (``_iteration_step``, what builds the iteration), so it tracks that method's contract:
+    a function of the instant that returns True to end the run.
+
+    ``keep="output"``: what identical motor output needs (motor control's command, the motor
+    write, the ``motor`` signal that slip recovery reads); no win counts, watchdog beat,
+    event drain, trace or mission checks. ``keep="write"``: the winner's powers written to
+    the motors, nothing else (no ``motor`` signal, so slip recovery acts differently).
+    """
+
+    def __init__(self, *args: Any, keep: str, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._keep = keep
+
+    def _iteration_step(self) -> Callable[[float], bool]:
+        winner_of = self.arbiter.winner
+        set_motors = self.backend.set_motors
+        motor = self.motor
+        if self._keep == "output":
+            command = motor.command
+            publish = self.bus["motor"].publish
+
+            def iterate(now: float) -> bool:
+                state = command(winner_of(), now)
+                set_motors(state.left, state.right)
+                publish(state, now)
+                return False
+
+            return iterate
+
+        def write(now: float) -> bool:
+            motor.iteration += 1  # what the run counts its iterations by
+            winner = winner_of()
+            if winner is None:
+                set_motors(0.0, 0.0)
+            else:
+                left, right = winner.powers
+                set_motors(left, right)
+            return False
+
+        return write
+
+
+def run_cut(config: RobotConfig, iterations: int, seed: int, keep: str) -> tuple[float, Runtime]:
+    """:func:`run_subsume` on :class:`_CutRuntime`."""
+    backend = FakeBackend(SCRIPT)
+    runtime = _CutRuntime(config, backend, seed=seed, keep=keep)
+    duration = iterations / config.motor.rate_hz
+    gc.collect()
+    t0 = time.perf_counter()
+    result: RunResult = run_virtual(runtime.run(duration))
+    wall = time.perf_counter() - t0
+    if result.iterations != iterations:
+        raise RuntimeError(f"the cut run ran {result.iterations} iterations, not {iterations}")
     return wall, runtime
 
 
@@ -674,6 +738,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--profile", action="store_true", help="also print a cProfile of one subsume run"
     )
+    ap.add_argument(
+        "--breakdown",
+        action="store_true",
+        help="also time subsume with its control iteration cut down (for information)",
+    )
     args = ap.parse_args(argv)
     n, repeats, seed = args.iterations, max(1, args.repeats), args.seed
 
@@ -695,6 +764,9 @@ def main(argv: list[str] | None = None) -> int:
     run_py_trees(config, warm, seed, tick_once=True)
     run_flat(config, warm, seed)
     run_floor(config, warm)
+    cuts = ("output", "write") if args.breakdown else ()
+    for keep in cuts:
+        run_cut(config, warm, seed, keep)
 
     times: dict[str, list[float]] = {
         "subsume": [],
@@ -702,7 +774,9 @@ def main(argv: list[str] | None = None) -> int:
         "tick_once": [],
         "flat": [],
         "floor": [],
+        **{f"cut_{keep}": [] for keep in cuts},
     }
+    cut_runtimes: dict[str, Runtime] = {}
     runtime: Runtime | None = None
     ref: dict[str, list[Powers]] = {}
     for _ in range(repeats):
@@ -715,6 +789,9 @@ def main(argv: list[str] | None = None) -> int:
         wall, ref["flat"] = run_flat(config, n, seed)
         times["flat"].append(wall)
         times["floor"].append(run_floor(config, n))
+        for keep in cuts:
+            wall, cut_runtimes[keep] = run_cut(config, n, seed, keep)
+            times[f"cut_{keep}"].append(wall)
     assert runtime is not None
 
     us = {k: min(v) / n * 1e6 for k, v in times.items()}
@@ -756,6 +833,20 @@ def main(argv: list[str] | None = None) -> int:
         f" floor + flat = {floor + 1.0:.3f} x flat: the least a design with one task per"
         " behaviour can cost"
     )
+    if cuts:
+        print()
+        print("breakdown (for information): subsume with its control iteration cut down")
+        for keep, label in (
+            ("output", "command, motor write, motor signal only"),
+            ("write", "the winner's powers to the motors only"),
+        ):
+            cut = us[f"cut_{keep}"]
+            same_cut = agreement(powers, subsume_powers(cut_runtimes[keep], n))
+            print(
+                f"  {label:<46} {cut:8.2f} us/iteration   = {cut / us['flat']:.3f} x flat;"
+                f" {us['subsume'] - cut:.2f} us less than the full one;"
+                f" same motor output {same_cut:.2%}"
+            )
     if args.profile:
         print()
         print(profile_subsume(config, n, seed, 30))
@@ -767,6 +858,7 @@ def main(argv: list[str] | None = None) -> int:
         "ratio_flat": round(ratio_flat, 4),
         "floor_us": round(us["floor"], 3),
         "ratio_floor_flat": round(floor, 4),
+        **{f"cut_{keep}_us": round(us[f"cut_{keep}"], 3) for keep in cuts},
     }
     print(json.dumps(summary))
     sys.stdout.flush()
