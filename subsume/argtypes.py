@@ -1,4 +1,5 @@
-"""Argument types for the command line: numbers with bounds and one-line errors.
+"""Argument types for the command line: numbers with bounds and one-line errors, and the
+``--set`` option that ``run``, ``batch`` and ``whatif`` share.
 
 >>> positive = number(float, gt=0)
 >>> positive("2.5")
@@ -12,7 +13,7 @@ import math
 from collections.abc import Callable
 from typing import TypeVar
 
-__all__ = ["number"]
+__all__ = ["add_set_option", "number"]
 
 N = TypeVar("N", int, float)
 
@@ -45,3 +46,16 @@ def number(
         return value
 
     return parse
+
+
+def add_set_option(parser: argparse.ArgumentParser, help_text: str) -> None:
+    """``--set FIELD.PATH=VALUE``, repeatable, into ``args.sets`` (parsed later by
+    :mod:`subsume.batch.overrides`, which names a bad one)."""
+    parser.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="FIELD.PATH=VALUE",
+        help=help_text,
+    )

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from subsume import __version__
-from subsume.argtypes import number
+from subsume.argtypes import add_set_option, number
 from subsume.errors import SubsumeError, UsageError
 from subsume.text import printable
 
@@ -126,13 +126,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SECONDS",
         help="seconds (default 300), or inf: until Ctrl-C or SIGTERM (hardware, --realtime)",
     )
-    p.add_argument(
-        "--set",
-        dest="sets",
-        action="append",
-        default=[],
-        metavar="FIELD.PATH=VALUE",
-        help="change a field of the robot file, as batch --set does"
+    add_set_option(
+        p,
+        "change a field of the robot file, as batch --set does"
         " (behaviours.goal_seeking.params.ambient=0.2); the value is YAML",
     )
     p.add_argument("--realtime", action="store_true", help="pace the simulation to the clock")

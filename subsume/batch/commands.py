@@ -22,7 +22,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
-from subsume.argtypes import number
+from subsume.argtypes import add_set_option, number
 from subsume.batch.episodes import DEFAULT_EPISODE_TIMEOUT_S
 from subsume.errors import ConfigError
 from subsume.text import plural
@@ -78,13 +78,9 @@ def add_parsers(subparsers: Any) -> None:
         " 0..N-1) or generated:N@FIRST (seeds FIRST..); repeat to run every combination in"
         " each (default: the robot file's, else sims/arena.yaml)",
     )
-    p.add_argument(
-        "--set",
-        dest="sets",
-        action="append",
-        default=[],
-        metavar="FIELD.PATH=VALUE",
-        help="change a field of the robot file (behaviours by name:"
+    add_set_option(
+        p,
+        "change a field of the robot file (behaviours by name:"
         " behaviours.goal_seeking.params.ambient=0.2); the value is YAML",
     )
     p.add_argument(

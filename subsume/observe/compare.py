@@ -15,7 +15,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from subsume.argtypes import number
+from subsume.argtypes import add_set_option, number
 from subsume.errors import UsageError
 from subsume.text import plural
 
@@ -50,13 +50,9 @@ def add_parsers(subparsers: Any) -> None:
         " identical, 1: they differ, 2: a bad trace or a run that cannot be reproduced.",
     )
     p.add_argument("trace", type=Path, help="a trace of a simulated run")
-    p.add_argument(
-        "--set",
-        dest="sets",
-        action="append",
-        default=[],
-        metavar="FIELD.PATH=VALUE",
-        help="change a field of the robot file, as in 'batch --set'"
+    add_set_option(
+        p,
+        "change a field of the robot file, as in 'batch --set'"
         " (behaviours.goal_seeking.params.ambient=0.2); repeat for several",
     )
     p.add_argument(
