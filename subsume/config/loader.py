@@ -250,6 +250,25 @@ def parse_document(text: str, path: Path) -> Document:
     return Document(path, data, builder.marks)
 
 
+#: pydantic's words for a section that is not a mapping name its model class ("a valid
+#: dictionary or instance of BodyConfig"), which a YAML file cannot give.
+_NOT_A_MAPPING = ("model_type", "model_attributes_type", "dataclass_type")
+
+
+def _what_is(value: object) -> str:
+    if value is None:
+        return "empty"
+    if isinstance(value, bool):
+        return "true or false"
+    if isinstance(value, list | tuple):
+        return "a list"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, int | float):
+        return "a number"
+    return f"a {type(value).__name__}"
+
+
 def _message(err: Any) -> str:
     kind = err.get("type", "")
     msg = str(err.get("msg", "invalid value"))
@@ -257,6 +276,11 @@ def _message(err: Any) -> str:
         return "unknown key"
     if kind == "missing":
         return "required field is missing"
+    if kind in _NOT_A_MAPPING:
+        got = err.get("input")
+        scalar = got is not None and not isinstance(got, dict | list | tuple)
+        shown = f" ({got!r})" if scalar else ""
+        return f"should be a mapping of fields (key: value), not {_what_is(got)}{shown}"
     msg = msg.removeprefix("Value error, ")
     if "input" in err and kind not in ("missing",) and not isinstance(err["input"], dict | list):
         return f"{msg} (got {err['input']!r})"

@@ -68,6 +68,25 @@ def test_wrong_type_names_the_field_and_line(tmp_path: Path) -> None:
     assert_one_error(path, line_of(text, "mass_kg: heavy"), "body.mass_kg", "valid number")
 
 
+@pytest.mark.parametrize(
+    ("value", "what"),
+    [("[0.12, 0.2]", "not a list"), ("round", "not a string ('round')"), ("3", "not a number (3)")],
+)
+def test_a_section_that_is_not_a_mapping_says_so_without_a_class_name(
+    tmp_path: Path, value: str, what: str
+) -> None:
+    body = ROBOT4[ROBOT4.index("body:\n") : ROBOT4.index("\nsensors:")]
+    text = ROBOT4.replace(body, f"body: {value}\n")
+    path = write(tmp_path, text)
+    assert_one_error(
+        path,
+        line_of(text, f"body: {value}"),
+        "body",
+        f"should be a mapping of fields (key: value), {what}",
+    )
+    assert "BodyConfig" not in errors_of(path)[0]
+
+
 def test_missing_field_names_the_parent_line(tmp_path: Path) -> None:
     text = ROBOT4.replace("    priority: 30\n", "")
     path = write(tmp_path, text)
