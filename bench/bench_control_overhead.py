@@ -155,19 +155,6 @@ def params_of(config: RobotConfig) -> dict[str, dict[str, Any]]:
 # --------------------------------------------------------------------------------------
 
 
-def run_subsume(config: RobotConfig, iterations: int, seed: int) -> tuple[float, Runtime]:
-    backend = FakeBackend(SCRIPT)
-    runtime = Runtime(config, backend, seed=seed)
-    duration = iterations / config.motor.rate_hz
-    gc.collect()
-    t0 = time.perf_counter()
-    result: RunResult = run_virtual(runtime.run(duration))
-    wall = time.perf_counter() - t0
-    if result.iterations != iterations:
-        raise RuntimeError(f"subsume ran {result.iterations} iterations, not {iterations}")
-    return wall, runtime
-
-
 class _CutRuntime(Runtime):
     """subsume with its control iteration cut down, for ``--breakdown`` only: how much of a
     run the control iteration's own work is. It replaces a private method of ``Runtime``
@@ -213,17 +200,24 @@ class _CutRuntime(Runtime):
         return write
 
 
-def run_cut(config: RobotConfig, iterations: int, seed: int, keep: str) -> tuple[float, Runtime]:
-    """:func:`run_subsume` on :class:`_CutRuntime`."""
+def run_subsume(
+    config: RobotConfig, iterations: int, seed: int, *, cut: str | None = None
+) -> tuple[float, Runtime]:
+    """One timed run; with ``cut``, on :class:`_CutRuntime` keeping that much of the
+    control iteration."""
     backend = FakeBackend(SCRIPT)
-    runtime = _CutRuntime(config, backend, seed=seed, keep=keep)
+    runtime = (
+        Runtime(config, backend, seed=seed)
+        if cut is None
+        else _CutRuntime(config, backend, seed=seed, keep=cut)
+    )
     duration = iterations / config.motor.rate_hz
     gc.collect()
     t0 = time.perf_counter()
     result: RunResult = run_virtual(runtime.run(duration))
     wall = time.perf_counter() - t0
     if result.iterations != iterations:
-        raise RuntimeError(f"the cut run ran {result.iterations} iterations, not {iterations}")
+        raise RuntimeError(f"subsume ran {result.iterations} iterations, not {iterations}")
     return wall, runtime
 
 
@@ -766,7 +760,7 @@ def main(argv: list[str] | None = None) -> int:
     run_floor(config, warm)
     cuts = ("output", "write") if args.breakdown else ()
     for keep in cuts:
-        run_cut(config, warm, seed, keep)
+        run_subsume(config, warm, seed, cut=keep)
 
     times: dict[str, list[float]] = {
         "subsume": [],
@@ -790,7 +784,7 @@ def main(argv: list[str] | None = None) -> int:
         times["flat"].append(wall)
         times["floor"].append(run_floor(config, n))
         for keep in cuts:
-            wall, cut_runtimes[keep] = run_cut(config, n, seed, keep)
+            wall, cut_runtimes[keep] = run_subsume(config, n, seed, cut=keep)
             times[f"cut_{keep}"].append(wall)
     assert runtime is not None
 
