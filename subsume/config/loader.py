@@ -257,9 +257,9 @@ _NOT_A_MAPPING = ("model_type", "model_attributes_type", "dataclass_type")
 
 def _what_is(value: object) -> str:
     if value is None:
-        return "empty"
+        return "left empty"
     if isinstance(value, bool):
-        return "true or false"
+        return "a boolean"
     if isinstance(value, list | tuple):
         return "a list"
     if isinstance(value, str):

@@ -70,7 +70,12 @@ def test_wrong_type_names_the_field_and_line(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(
     ("value", "what"),
-    [("[0.12, 0.2]", "not a list"), ("round", "not a string ('round')"), ("3", "not a number (3)")],
+    [
+        ("[0.12, 0.2]", "not a list"),
+        ("round", "not a string ('round')"),
+        ("3", "not a number (3)"),
+        ("", "not left empty"),
+    ],
 )
 def test_a_section_that_is_not_a_mapping_says_so_without_a_class_name(
     tmp_path: Path, value: str, what: str
