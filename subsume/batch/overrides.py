@@ -27,7 +27,7 @@ from typing import Any, Literal
 
 import yaml
 
-from subsume.config.loader import Document, Loc
+from subsume.config.loader import Document, Loc, kind_of
 from subsume.errors import ConfigError, UsageError
 
 __all__ = [
@@ -186,16 +186,6 @@ def apply_overrides(doc: Document, overrides: Sequence[Override]) -> OverriddenD
     return OverriddenDocument(doc, data, marks, applied)
 
 
-def _describe(value: Any) -> str:
-    if value is None:
-        return "empty (null)"
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, int | float):
-        return "a number"
-    return "a string"
-
-
 def _set(
     doc: Document, data: dict[str, Any], marks: dict[Loc, tuple[int, int]], ov: Override
 ) -> Loc:
@@ -221,7 +211,7 @@ def _set(
             key = _list_key(node, part, loc, fail)
         else:
             raise fail(
-                loc, f"is {_describe(node)} ({format_value(node)}), so it has no field '{part}'"
+                loc, f"is {kind_of(node)} ({format_value(node)}), so it has no field '{part}'"
             )
         if last:
             assert isinstance(key, int)

@@ -255,17 +255,18 @@ def parse_document(text: str, path: Path) -> Document:
 _NOT_A_MAPPING = ("model_type", "model_attributes_type", "dataclass_type")
 
 
-def _what_is(value: object) -> str:
+def kind_of(value: object) -> str:
+    """How an error names the kind of a value a file gave: "a list", "a number"..."""
     if value is None:
-        return "left empty"
+        return "empty (null)"
     if isinstance(value, bool):
         return "a boolean"
     if isinstance(value, list | tuple):
         return "a list"
-    if isinstance(value, str):
-        return "a string"
     if isinstance(value, int | float):
         return "a number"
+    if isinstance(value, str):
+        return "a string"
     return f"a {type(value).__name__}"
 
 
@@ -280,7 +281,8 @@ def _message(err: Any) -> str:
         got = err.get("input")
         scalar = got is not None and not isinstance(got, dict | list | tuple)
         shown = f" ({got!r})" if scalar else ""
-        return f"should be a mapping of fields (key: value), not {_what_is(got)}{shown}"
+        what = "left empty" if got is None else kind_of(got)
+        return f"should be a mapping of fields (key: value), not {what}{shown}"
     msg = msg.removeprefix("Value error, ")
     if "input" in err and kind not in ("missing",) and not isinstance(err["input"], dict | list):
         return f"{msg} (got {err['input']!r})"

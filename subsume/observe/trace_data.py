@@ -175,8 +175,25 @@ class TraceHead:
         raise NotImplementedError
 
 
+class _EventQueries:
+    """The questions about a trace's events that :class:`TraceData` and :class:`TraceStats`
+    both answer, from their ``events``."""
+
+    events: tuple[TraceEvent, ...]
+
+    def events_of(self, *kinds: str) -> list[TraceEvent]:
+        """The events of these kinds (all events when none are given)."""
+        if not kinds:
+            return list(self.events)
+        return [e for e in self.events if e.kind in kinds]
+
+    def event_counts(self) -> dict[str, int]:
+        """Number of events of each kind, most frequent first."""
+        return dict(Counter(e.kind for e in self.events).most_common())
+
+
 @dataclass
-class TraceData(TraceHead):
+class TraceData(TraceHead, _EventQueries):
     """A whole trace as arrays indexed by iteration ``i`` (0 .. ``n - 1``).
 
     Iteration ``i`` is the trace's ``it`` record with ``k == i + 1`` in a normal trace; it
@@ -277,16 +294,6 @@ class TraceData(TraceHead):
         return min(max(i, 0), self.n - 1)
 
     # -- derived views ---------------------------------------------------------------------
-
-    def events_of(self, *kinds: str) -> list[TraceEvent]:
-        """The events of these kinds (all events when none are given)."""
-        if not kinds:
-            return list(self.events)
-        return [e for e in self.events if e.kind in kinds]
-
-    def event_counts(self) -> dict[str, int]:
-        """Number of events of each kind, most frequent first."""
-        return dict(Counter(e.kind for e in self.events).most_common())
 
     def failed_by(self, t: float) -> dict[str, str]:
         """Behaviours that failed at or before ``t``: name -> ``"ExceptionType: message"``."""
@@ -799,7 +806,7 @@ def _build(
 
 
 @dataclass
-class TraceStats(TraceHead):
+class TraceStats(TraceHead, _EventQueries):
     """What the summary of a run needs (``subsume explain`` without ``--at``), read from a
     trace in one pass: the memory grows with its hand-overs and events, not its length.
 
@@ -834,14 +841,6 @@ class TraceStats(TraceHead):
         out = {name: self.won.get(j, 0) for j, name in enumerate(self.names)}
         out[NONE] = self.won.get(-1, 0)
         return out
-
-    def events_of(self, *kinds: str) -> list[TraceEvent]:
-        if not kinds:
-            return list(self.events)
-        return [e for e in self.events if e.kind in kinds]
-
-    def event_counts(self) -> dict[str, int]:
-        return dict(Counter(e.kind for e in self.events).most_common())
 
 
 def load_stats(path: str | Path) -> TraceStats:
