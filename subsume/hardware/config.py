@@ -127,9 +127,10 @@ class HardwareConfig(StrictModel):
 def hardware_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
     """Every wiring problem of ``config.hardware`` with its field path (none without one).
 
-    Checks that each sensor is wired, by pins its kind can use (analogue, digital input,
-    external interrupt), one per element; that the motor pins can do PWM and digital output;
-    that every pin exists on the board, is free for use and is used once.
+    Checks that each sensor's name fits the manifest and that it is wired, by pins its kind
+    can use (analogue, digital input, external interrupt), one per element; that the motor
+    pins can do PWM and digital output; that every pin exists on the board, is free for use
+    and is used once.
     """
     hw = config.hardware
     if hw is None:
@@ -147,7 +148,20 @@ def hardware_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
         if problem is not None:
             problems.append((loc, problem))
 
+    # Here, not at the top: robot files are read without importing any backend.
+    from subsume.backends.serial.protocol_v2 import MAX_NAME
+
     for name, cfg in config.sensors.items():
+        if len(name) > MAX_NAME:
+            # The firmware's manifest carries each name: check it here, so that check refuses
+            # what subsume firmware would, on its line.
+            problems.append(
+                (
+                    ("sensors", name),
+                    f"{len(name)} characters long; the board's manifest carries a sensor"
+                    f" name of at most {MAX_NAME}, so shorten it",
+                )
+            )
         if name not in hw.sensors:
             problems.append(
                 (

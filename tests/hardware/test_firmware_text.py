@@ -261,3 +261,24 @@ def test_a_header_with_a_hostile_plug_in_kind_and_unit_compiles(tmp_path: Path) 
         (sketch / filename).write_text(text)
     built = _make(sketch, "build-uno/fw.ino.o")
     assert built.returncode == 0, built.stdout + built.stderr
+
+
+def test_a_sensor_name_too_long_for_the_manifest_is_refused_on_its_line_by_check(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    long = "light_" + "x" * 27
+    robot = tmp_path / "robot.yaml"
+    robot.write_text(
+        ROBOT4.replace("  light: {kind", f"  {long}: {{kind", 1)
+        .replace("inputs: {light: light}", f"inputs: {{light: {long}}}")
+        .replace("    light: {pins", f"    {long}: {{pins")
+    )
+    line = next(i for i, t in enumerate(ROBOT4.splitlines(), 1) if "  light: {kind" in t)
+    refusal = (
+        f"{robot}:{line}:3: sensors.{long}: 33 characters long; the board's manifest carries"
+        " a sensor name of at most 32, so shorten it\n"
+    )
+    assert main(["check", str(robot)]) == 2
+    assert capsys.readouterr().err == refusal
+    assert main(["firmware", str(robot), "-o", str(tmp_path / "fw")]) == 2
+    assert capsys.readouterr().err == refusal
