@@ -5,7 +5,8 @@ events) and, where it asks for it, the robot's true pose at every control iterat
 :meth:`Mission.on_iteration`, or the optional fast path :meth:`Mission.pose_scorer`); it may
 end the episode and it reports its figures as a flat mapping of named :class:`Metric` values,
 which ``RunResult.metrics``, ``--json``, the run summary and ``batch`` statistics carry
-without knowing what they mean.
+without knowing what they mean. In a simulated arena its config may also add a rule that the
+world applies after every physics step (:meth:`MissionConfig.world_rule`: robot4's lamps).
 
 >>> m = NoMission()
 >>> m.metrics()
@@ -18,7 +19,7 @@ import abc
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol
 
 from subsume.config.base import StrictModel
 
@@ -34,11 +35,45 @@ __all__ = [
     "MissionConfig",
     "NoMission",
     "NoMissionConfig",
+    "SimulatedWorld",
     "StayDetector",
+    "WorldRule",
     "format_metric",
 ]
 
 _NO_EVENTS: tuple[BackendEvent, ...] = ()
+
+#: What a simulated world calls after every physics step, with the robot's centre ``(x, y)``.
+WorldRule = Callable[[float, float], None]
+
+
+class WorldState(Protocol):
+    """The body's state as a world rule sees it: where it is, and which lamp is lit."""
+
+    x_m: float
+    y_m: float
+    lit_lamp: int | None
+
+
+class SimulatedWorld(Protocol):
+    """What a mission's world rule may use of a simulated world
+    (:class:`subsume.backends.sim.world.World`)."""
+
+    @property
+    def state(self) -> WorldState: ...
+    @property
+    def lamp_positions_m(self) -> Sequence[tuple[float, float]]:
+        """Each lamp's centre as placed for this seed."""
+        ...
+
+    def rng(self, name: str) -> Any:
+        """A seeded ``numpy.random.Generator`` for ``name``."""
+        ...
+
+    def record(self, kind: Any, data: dict[str, Any]) -> None:
+        """Record an event of the world's at the current simulated time."""
+        ...
+
 
 MetricKind = Literal["count", "bool", "seconds", "fraction", "number"]
 MetricValue = int | float | bool | None
@@ -118,6 +153,16 @@ class MissionConfig(StrictModel):
     @abc.abstractmethod
     def create(self, arena: ArenaConfig, robot: RobotConfig) -> Mission:
         """The mission object for one run of ``robot`` in ``arena``."""
+
+    def world_rule(self, arena: ArenaConfig, world: SimulatedWorld) -> WorldRule | None:
+        """What a simulated ``world`` of ``arena`` does after every physics step for this
+        mission, once its contacts are resolved; None (the default): nothing.
+
+        Asked once per world, as it is built (every world of the arena asks, with or without
+        a run around it: the serial emulator's and the firmware backend's too). Called at the
+        physics rate, so it must be cheap; what it records is drained with the contacts.
+        """
+        return None
 
 
 class NoMission(Mission):

@@ -4,7 +4,9 @@ A facade over the simulator's parts, each in its own module: :mod:`~subsume.back
 builds the pymunk space for the seed, :mod:`~subsume.backends.sim.drive` pushes the body with
 its wheels, :mod:`~subsume.backends.sim.contacts` turns collisions into touches and
 :mod:`~subsume.backends.sim.sensors` serves the sensor models. The world steps them in a
-fixed order and keeps the events they record.
+fixed order and keeps the events they record. What the arena's mission adds to every step
+(robot4's lamps: :class:`subsume.missions.lamps.LampRound`) comes from its config's
+:meth:`~subsume.missions.base.MissionConfig.world_rule`; the world itself never ends a run.
 
 >>> from subsume.config.arena import ArenaConfig, Lamp
 >>> from subsume.config.robot import BodyConfig
@@ -19,6 +21,7 @@ fixed order and keeps the events they record.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -35,7 +38,7 @@ from subsume.config.placed import PlacedArena
 from subsume.config.robot import BodyConfig
 from subsume.sensors.base import SensorConfig, SimSensor
 
-__all__ = ["EventKind", "LampSchedule", "SensorConfigs", "World", "WorldEvent", "derive_rng"]
+__all__ = ["EventKind", "SensorConfigs", "World", "WorldEvent", "derive_rng"]
 
 EventKind = Literal[
     "bulb_reached", "bucket_contact", "wall_contact", "rock_contact", "lamp_contact"
@@ -50,52 +53,6 @@ class WorldEvent:
     time_s: float
     kind: EventKind
     data: dict[str, Any] = field(default_factory=dict)
-
-
-class LampSchedule:
-    """Which lamp lights after the lit one is reached.
-
-    ``sequential`` takes the next index; ``random`` any other lamp; ``nearest`` and
-    ``farthest`` measure from the lamp just reached and choose among the lamps not yet lit in
-    this round, so that every lamp gets its turn before one repeats. The lamp just reached is
-    never chosen again unless it is the only one.
-    """
-
-    def __init__(
-        self,
-        policy: Literal["sequential", "random", "nearest", "farthest"],
-        positions_m: Sequence[tuple[float, float]],
-        first: int,
-        rng: np.random.Generator,
-    ) -> None:
-        self._policy = policy
-        self._positions = list(positions_m)
-        self._rng = rng
-        self._lit_this_round = {first}
-
-    def after(self, current: int) -> int:
-        count = len(self._positions)
-        if count == 1:
-            return current
-        if self._policy == "sequential":
-            return (current + 1) % count
-        others = [i for i in range(count) if i != current]
-        if self._policy == "random":
-            return others[int(self._rng.integers(len(others)))]
-        fresh = [i for i in others if i not in self._lit_this_round]
-        if not fresh:
-            self._lit_this_round = {current}
-            fresh = others
-        cx, cy = self._positions[current]
-
-        def distance(i: int) -> float:
-            x, y = self._positions[i]
-            return math.hypot(x - cx, y - cy)
-
-        pick = min if self._policy == "nearest" else max
-        chosen = pick(fresh, key=distance)
-        self._lit_this_round.add(chosen)
-        return chosen
 
 
 class World:
@@ -118,25 +75,19 @@ class World:
         #: The events not yet drained, oldest first: always this one list, so that a reader
         #: can hold it and test it for emptiness at no cost (read it; never modify it).
         self.pending: list[WorldEvent] = []
-        #: Lit lamps reached so far (what a mission scores it as is the mission's business:
-        #: see subsume.missions).
-        self.lamps_reached = 0
+        #: How many events of each kind were recorded so far, drained or not.
+        self.event_counts: Counter[str] = Counter()
+        self._seed = seed
 
         self._built = built = ArenaSpace(arena, body, seed)
-        self._lamp_xy = built.lamp_xy
         self._space_step: Callable[[float], None] = self._first_space_step
-        self._contacts = contacts = Contacts(built, self._record)
+        self._contacts = contacts = Contacts(built, self.record)
         self._touching = contacts.touching
         self._release_touches = contacts.release
 
         self._state = state = BodyState(arena.start.x_m, arena.start.y_m, built.start_heading)
         state.lit_lamp = arena.first_lamp
-        self._reach2 = arena.reach_radius_m**2
-        # A lamp counts only when the robot enters its radius, not while it stays inside.
-        self._armed = not self._inside(arena.first_lamp)
-        self._schedule = LampSchedule(
-            arena.next_lamp, self._lamp_xy, arena.first_lamp, derive_rng(seed, "world")
-        )
+        self._rule = arena.mission.world_rule(arena, self)
 
         access = BodyAccess(built.robot)
         self._body_handle: Any = access.handle
@@ -170,7 +121,7 @@ class World:
 
     def step(self) -> None:
         """Advance one physics step: the wheels push, chipmunk steps (contacts record
-        themselves), the body's state follows, then touches end and bulbs are reached."""
+        themselves), the body's state follows, touches end, then the mission's rule runs."""
         s = self._state
         self._push(s.cos_h, s.sin_h)
         self._steps += 1
@@ -196,17 +147,9 @@ class World:
         s.sin_h = sh
         if self._touching:
             self._release_touches(x, y)
-
-        lit = s.lit_lamp
-        if lit is not None:
-            lx, ly = self._lamp_xy[lit]
-            dx = lx - x
-            dy = ly - y
-            if dx * dx + dy * dy <= self._reach2:
-                if self._armed:
-                    self._reach(lit)
-            elif not self._armed:
-                self._armed = True
+        rule = self._rule
+        if rule is not None:
+            rule(x, y)
 
     def step_until(self, t_s: float) -> None:
         """Step while a whole step still fits before ``t_s`` (to half a step)."""
@@ -280,15 +223,23 @@ class World:
         return self._state.lit_lamp
 
     @property
-    def bucket_touches(self) -> int:
-        """Bucket touches so far (what a mission scores them as is the mission's business)."""
-        return self._contacts.bucket_touches
+    def lamp_positions_m(self) -> Sequence[tuple[float, float]]:
+        """Each lamp's centre as placed for this seed."""
+        return self._built.lamp_xy
 
     @property
-    def done(self) -> bool:
-        """Whether the arena's ``end_after_bulbs`` has been met."""
-        goal = self.arena.end_after_bulbs
-        return goal is not None and self.lamps_reached >= goal
+    def lamps_reached(self) -> int:
+        """``bulb_reached`` events so far (what a mission scores them as is its business)."""
+        return self.event_counts["bulb_reached"]
+
+    @property
+    def bucket_touches(self) -> int:
+        """``bucket_contact`` events so far."""
+        return self.event_counts["bucket_contact"]
+
+    def rng(self, name: str) -> np.random.Generator:
+        """A seeded generator for ``name``: the same seed and name give the same stream."""
+        return derive_rng(self._seed, name)
 
     @property
     def has_events(self) -> bool:
@@ -309,19 +260,7 @@ class World:
         """The arena as placed for this seed (see :mod:`subsume.config.placed`)."""
         return self._built.placed(self._state.lit_lamp)
 
-    def _record(self, kind: EventKind, data: dict[str, Any]) -> None:
+    def record(self, kind: EventKind, data: dict[str, Any]) -> None:
+        """Record an event at the current simulated time (the contacts', the mission rule's)."""
+        self.event_counts[kind] += 1
         self.pending.append(WorldEvent(self.time_s, kind, data))
-
-    # Lamps ----------------------------------------------------------------------------------
-
-    def _inside(self, lamp: int) -> bool:
-        lx, ly = self._lamp_xy[lamp]
-        s = self._state
-        return (lx - s.x_m) ** 2 + (ly - s.y_m) ** 2 <= self._reach2
-
-    def _reach(self, lamp: int) -> None:
-        self.lamps_reached += 1
-        nxt = self._schedule.after(lamp)
-        self._state.lit_lamp = nxt
-        self._armed = not self._inside(nxt)
-        self._record("bulb_reached", {"lamp": lamp, "next": nxt, "count": self.lamps_reached})

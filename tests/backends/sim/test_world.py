@@ -2,13 +2,13 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
 import yaml
 
-from subsume.backends.sim.world import LampSchedule, SensorConfigs, World, derive_rng
+from subsume.backends.sim.world import SensorConfigs, World, derive_rng
 from subsume.config.arena import ArenaConfig, Bucket, Lamp, Pose, Rock
 from subsume.config.robot import (
     BodyConfig,
@@ -17,6 +17,7 @@ from subsume.config.robot import (
     WheelEncoderConfig,
     clamp_power,
 )
+from subsume.missions.base import NoMissionConfig, SimulatedWorld, WorldRule
 
 SIMS = Path(__file__).resolve().parents[3] / "sims"
 BODY = BodyConfig()
@@ -149,76 +150,6 @@ def test_sliding_round_a_bucket_is_one_touch() -> None:
     w.step_until(8.0)
     assert w.bucket_touches == 1
     assert [e.kind for e in w.drain_events()].count("bucket_contact") == 1
-
-
-def test_reaching_the_lit_lamp_records_bulb_reached_and_lights_the_next() -> None:
-    lamps = [Lamp(position_m=(2.0, 1.5)), Lamp(position_m=(0.5, 2.6))]
-    w = world(arena(lamps=lamps))
-    assert w.lit_lamp == 0
-    w.set_wheels(1.0, 1.0)
-    w.step_until(8.0)
-    assert w.lamps_reached == 1
-    assert w.lit_lamp == 1
-    [event] = [e for e in w.drain_events() if e.kind == "bulb_reached"]
-    assert event.data == {"lamp": 0, "next": 1, "count": 1}
-    # The robot's centre is within reach_radius_m when it crosses x = 2.0 - 0.25.
-    assert event.time_s == pytest.approx((2.0 - 0.25 - 0.5) / 0.25, abs=0.05)
-
-
-def test_an_unlit_lamp_is_not_reached() -> None:
-    lamps = [Lamp(position_m=(2.7, 2.7)), Lamp(position_m=(2.0, 1.5))]
-    w = world(arena(lamps=lamps))
-    w.set_wheels(1.0, 1.0)
-    w.step_until(8.0)
-    assert w.lamps_reached == 0
-    assert w.lit_lamp == 0
-
-
-def test_a_single_lamp_counts_again_only_after_the_robot_has_left_it() -> None:
-    w = world(arena(lamps=[Lamp(position_m=(2.0, 1.5))], end_after_bulbs=2))
-    w.set_wheels(1.0, 1.0)
-    w.step_until(8.0)
-    assert (w.lamps_reached, w.lit_lamp, w.done) == (1, 0, False)
-    w.set_wheels(-1.0, -1.0)
-    w.step_until(12.0)
-    w.set_wheels(1.0, 1.0)
-    w.step_until(20.0)
-    assert (w.lamps_reached, w.done) == (2, True)
-
-
-def test_the_sequential_schedule_takes_the_next_index_and_wraps() -> None:
-    schedule = LampSchedule("sequential", [(0, 0), (1, 0), (2, 0)], 0, derive_rng(1, "world"))
-    assert [schedule.after(i) for i in (0, 1, 2)] == [1, 2, 0]
-
-
-def test_the_random_schedule_never_picks_the_lamp_just_reached() -> None:
-    positions = [(float(i), 0.0) for i in range(4)]
-    schedule = LampSchedule("random", positions, 0, derive_rng(1, "world"))
-    current, seen = 0, set()
-    for _ in range(200):
-        nxt = schedule.after(current)
-        assert nxt != current
-        seen.add(nxt)
-        current = nxt
-    assert seen == {0, 1, 2, 3}
-
-
-def test_the_nearest_schedule_visits_every_lamp_before_repeating() -> None:
-    positions = [(0.0, 0.0), (1.0, 0.0), (3.0, 0.0), (6.0, 0.0)]
-    schedule = LampSchedule("nearest", positions, 0, derive_rng(1, "world"))
-    order = [0]
-    for _ in range(6):
-        order.append(schedule.after(order[-1]))
-    assert order[:4] == [0, 1, 2, 3]
-    assert len(set(order[3:7])) == 4
-
-
-def test_the_farthest_schedule_jumps_to_the_farthest_unlit_lamp() -> None:
-    positions = [(0.0, 0.0), (1.0, 0.0), (3.0, 0.0), (6.0, 0.0)]
-    schedule = LampSchedule("farthest", positions, 0, derive_rng(1, "world"))
-    assert schedule.after(0) == 3
-    assert schedule.after(3) == 1
-    assert schedule.after(1) == 2
 
 
 def _run(w: World) -> list[tuple[Any, ...]]:
@@ -386,3 +317,32 @@ def test_step_until_takes_exactly_the_steps_that_fit_to_half_a_step(dt: float) -
         assert w._steps == expected, (dt, target)
         steps = expected
     assert taken == list(range(1, steps + 1))
+
+
+class RuleProbe(NoMissionConfig):
+    """A mission whose world rule notes what it is given, and how many events are pending."""
+
+    def world_rule(self, arena: ArenaConfig, world: SimulatedWorld) -> WorldRule:
+        def rule(x: float, y: float) -> None:
+            state = world.state
+            RULE_CALLS.append((x, y, state.x_m, state.y_m, len(cast(World, world).pending)))
+
+        return rule
+
+
+RULE_CALLS: list[tuple[float, float, float, float, int]] = []
+
+
+def test_the_mission_s_world_rule_runs_after_every_step_once_the_contacts_are_in() -> None:
+    RULE_CALLS.clear()
+    cfg = arena(rocks=[Rock(position_m=(1.0, 1.5), radius_m=0.1)]).model_copy(
+        update={"mission": RuleProbe()}
+    )
+    w = world(cfg)
+    w.set_wheels(1.0, 1.0)
+    w.step_until(3.0)
+    assert len(RULE_CALLS) == 300
+    assert all(x == sx and y == sy for x, y, sx, sy, _ in RULE_CALLS)
+    [contact] = w.drain_events()
+    first_seen = next(i for i, call in enumerate(RULE_CALLS) if call[4])
+    assert round(contact.time_s / 0.01) == first_seen + 1
