@@ -197,9 +197,9 @@ class SimSensor(Protocol):
 
 
 class SimWorld(Protocol):
-    """What the simulated world offers a sensor model (see ``subsume.backends.sim.world``).
+    """What the simulated world offers a sensor model (``subsume.backends.sim.sensors``).
 
-    The sim backend passes its world; a third-party kind needs nothing but this to read it.
+    The simulator passes its sensor services; a third-party kind needs nothing but this.
     """
 
     #: The body's pose after the latest physics step (``x_m``, ``y_m``, ``heading_rad``,

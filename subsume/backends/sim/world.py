@@ -87,7 +87,6 @@ class World:
 
         self._state = state = BodyState(arena.start.x_m, arena.start.y_m, built.start_heading)
         state.lit_lamp = arena.first_lamp
-        self._rule = arena.mission.world_rule(arena, self)
 
         access = BodyAccess(built.robot)
         self._body_handle: Any = access.handle
@@ -102,6 +101,8 @@ class World:
             built, state, sensors, seed, lambda: self.time_s, contacts.angles
         )
         self._readers = self._sensing.readers
+        # Last: the rule is given the whole world, as it stands before the first step.
+        self._rule = arena.mission.world_rule(arena, self)
 
     # Time and control -----------------------------------------------------------------------
 
