@@ -19,6 +19,29 @@ from subsume.runtime import RunResult, Runtime
 from subsume.vtime import run_virtual
 
 REPO = Path(__file__).resolve().parent.parent
+#: The longest a test waits for another thread or process (an emulated board, a child
+#: ``subsume``). Generous, as a busy machine may be slow: a wait returns as soon as its
+#: condition holds, so only a broken subject waits this long.
+WAIT_S = 10.0
+
+
+async def until(cond: Callable[[], bool], timeout: float = WAIT_S, what: str = "") -> None:
+    """Return as soon as ``cond()`` holds, polling every 5 ms; fail after ``timeout`` seconds.
+
+    For conditions on other threads or processes, which run on the wall clock; a test of a
+    run in virtual time has no need to wait.
+    """
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout
+    while not cond():
+        if loop.time() >= deadline:
+            pytest.fail(f"{what or 'the condition'} did not hold within {timeout:g} s")
+        await asyncio.sleep(0.005)
+
+
+def wait_until(cond: Callable[[], bool], timeout: float = WAIT_S, what: str = "") -> None:
+    """:func:`until` for a test that has no event loop running."""
+    asyncio.run(until(cond, timeout, what))
 
 
 def params_line(robot_file: Path, behaviour: str) -> int:

@@ -10,7 +10,6 @@ received, so a frame the emulator could not decode (a mangled line) is still che
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import ctypes
 import json
@@ -26,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from conftest import wait_until
 
 from subsume.backends.serial.emulator import Emulator
 from subsume.backends.serial.protocol import (
@@ -166,14 +166,6 @@ def run_subsume(*args: str, prefix: list[str] | None = None) -> subprocess.Compl
         timeout=60,
         check=False,
     )
-
-
-def wait_until(cond: Callable[[], bool], timeout: float = 10.0) -> None:
-    async def poll() -> None:
-        while not cond():
-            await asyncio.sleep(0.01)
-
-    asyncio.run(asyncio.wait_for(poll(), timeout))
 
 
 def assert_one_line_failure(done: subprocess.CompletedProcess[str], *expected: str) -> str:

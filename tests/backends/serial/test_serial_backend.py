@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import pytest
-from conftest import REPO
+from conftest import REPO, until
 
 from subsume.backends.serial.backend import SerialBackend
 from subsume.backends.serial.emulator import Emulator
@@ -61,14 +61,6 @@ def serial_robot(**settings: Any) -> RobotConfig:
     return RobotConfig.model_validate(data)
 
 
-async def wait_until(cond: Callable[[], bool], timeout: float = WAIT_S) -> None:
-    async def poll() -> None:
-        while not cond():
-            await asyncio.sleep(0.005)
-
-    await asyncio.wait_for(poll(), timeout)
-
-
 @pytest.fixture
 def make_emulator() -> Iterator[Callable[..., Emulator]]:
     started: list[Emulator] = []
@@ -93,7 +85,7 @@ def last_motor(emu: Emulator) -> tuple[float, float] | None:
 async def stopped_last(emu: Emulator) -> None:
     """Wait until the last frame the board received is a stop (the board reads on its own
     thread, so the host's final frame may still be in the pty when close() returns)."""
-    await wait_until(lambda: last_motor(emu) == (0.0, 0.0))
+    await until(lambda: last_motor(emu) == (0.0, 0.0))
 
 
 def open_backend(config: RobotConfig, port: str) -> SerialBackend:
@@ -212,10 +204,10 @@ async def test_motor_frames_reach_the_board_at_once(make_emulator: Callable[...,
     try:
         backend.set_motors(0.5, -0.25)
         assert backend.last_motors == (0.5, -0.25)
-        await wait_until(lambda: emu.motor == (500, -250))
+        await until(lambda: emu.motor == (500, -250))
         assert emu.motors()[-1][1:] == (0.5, -0.25)
         backend.set_motors(float("nan"), 7.0)  # clamped, NaN means stop
-        await wait_until(lambda: emu.motor == (0, 1000))
+        await until(lambda: emu.motor == (0, 1000))
     finally:
         await backend.close()
     await stopped_last(emu)
@@ -298,12 +290,12 @@ async def test_a_link_stale_for_long_is_closed_and_reopened(
     backend = open_backend(config, emu.port)
     await backend.open()
     try:
-        await wait_until(lambda: backend.link_state == "stale")
-        await wait_until(lambda: backend.link_state == "down")
+        await until(lambda: backend.link_state == "stale")
+        await until(lambda: backend.link_state == "down")
         received = emu.decoder.frames_ok
         # The reconnect loop reopens the port and asks for HELLO again (a frozen board stays
         # silent, so it keeps trying); close() must end it cleanly mid-handshake.
-        await wait_until(lambda: emu.decoder.frames_ok >= received + 2)
+        await until(lambda: emu.decoder.frames_ok >= received + 2)
     finally:
         await backend.close()
     events = backend.drain_events()
@@ -342,9 +334,9 @@ async def test_after_an_unplug_the_host_reconnects_to_a_new_board(
         fresh = tmp_path / "robot.new"
         fresh.symlink_to(second.port)
         os.replace(fresh, port)
-        await wait_until(lambda: backend.link_state == "up")
+        await until(lambda: backend.link_state == "up")
         backend.set_motors(0.2, 0.6)
-        await wait_until(lambda: second.motor == (200, 600))
+        await until(lambda: second.motor == (200, 600))
         assert second.configured
         assert backend.decoder.frames_ok > frames_before  # counters carried on
     finally:
@@ -367,11 +359,11 @@ async def test_a_board_that_resets_is_configured_again(
     await backend.open()
     try:
         emu.reset()
-        await wait_until(lambda: emu.resets == 1 and emu.configured)
+        await until(lambda: emu.resets == 1 and emu.configured)
         assert emu.report_period_ms == 10 and emu.counters["configs"] == 2
-        await wait_until(lambda: backend.link_state == "up")
+        await until(lambda: backend.link_state == "up")
         backend.set_motors(0.1, 0.1)
-        await wait_until(lambda: emu.motor == (100, 100))
+        await until(lambda: emu.motor == (100, 100))
     finally:
         await backend.close()
     assert "device_reset" in [e.kind for e in backend.drain_events()]
@@ -386,14 +378,14 @@ async def test_the_held_command_keeps_the_board_driving_then_lapses(
     await backend.open()
     try:
         backend.set_motors(0.4, 0.4)
-        await wait_until(lambda: emu.motor == (400, 400))
+        await until(lambda: emu.motor == (400, 400))
         timeouts = emu.counters["motor_timeouts"]  # the board timed out once at boot
         await asyncio.sleep(0.5)  # no set_motors for twice the firmware's timeout
-        await wait_until(lambda: emu.motor == (400, 400), timeout=0.1)
+        await until(lambda: emu.motor == (400, 400), timeout=0.1)
         assert emu.counters["motor_timeouts"] == timeouts
         assert sum(1 for m in emu.motors() if m[1:] == (0.4, 0.4)) >= 10
         # A control loop that stopped calling must not keep the robot driving for ever.
-        await wait_until(lambda: emu.motor == (0, 0))
+        await until(lambda: emu.motor == (0, 0))
         assert emu.counters["motor_timeouts"] == timeouts  # stopped by the host's stop frames
     finally:
         await backend.close()
@@ -565,7 +557,7 @@ async def test_each_firmware_channel_is_calibrated_into_its_robot_sensor() -> No
         # Each reading one report period after the last, as the firmware sends them.
         await asyncio.sleep(PERIOD_S)
         board.sensors((0, 1023, 500, 100), (300, 0), -42)
-        await wait_until(lambda: bus["odometer"].value == -42)
+        await until(lambda: bus["odometer"].value == -42)
         assert bus["left_eye"].value == (0.0, 1.0)
         assert bus["right_eye"].value == pytest.approx((0.9, 0.1))
         rangefinder = config.sensors["range"]
@@ -577,15 +569,15 @@ async def test_each_firmware_channel_is_calibrated_into_its_robot_sensor() -> No
         configs = sum(isinstance(m, Config) for m in board.received)
         await asyncio.sleep(PERIOD_S)
         board.sensors((9, 9, 9, 9), (9, 9), 9, flags=0)  # configured flag clear
-        await wait_until(lambda: sum(isinstance(m, Config) for m in board.received) > configs)
+        await until(lambda: sum(isinstance(m, Config) for m in board.received) > configs)
         assert bus["odometer"].value == -42
         await asyncio.sleep(PERIOD_S)
         board.sensors((0, 0, 0, 0), (0, 0), 7)
-        await wait_until(lambda: bus["odometer"].value == 7)
+        await until(lambda: bus["odometer"].value == 7)
         backend.set_motors(0.25, -1.0)
-        await wait_until(lambda: Motor(250, -1000) in board.received)
+        await until(lambda: Motor(250, -1000) in board.received)
     finally:
         await backend.close()
-        await wait_until(lambda: board.received[-1] == Motor(0, 0))
+        await until(lambda: board.received[-1] == Motor(0, 0))
         board.close()
     assert board.received[-1] == Motor(0, 0)  # read before the board closed

@@ -6,18 +6,17 @@ as a child process that opens the emulator's pty like a real serial port.
 
 from __future__ import annotations
 
-import asyncio
 import json
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import REPO
+from conftest import REPO, wait_until
 
 from subsume.backends.serial.emulator import Emulator
 from subsume.config.files import load_arena, load_robot
@@ -40,14 +39,6 @@ def run_subsume(*args: str, timeout: float = 30.0) -> subprocess.CompletedProces
     return subprocess.run(
         [*SUBSUME, *args], cwd=REPO, capture_output=True, text=True, timeout=timeout, check=False
     )
-
-
-def wait_until(cond: Callable[[], bool], timeout: float = 10.0) -> None:
-    async def poll() -> None:
-        while not cond():
-            await asyncio.sleep(0.01)
-
-    asyncio.run(asyncio.wait_for(poll(), timeout))
 
 
 def stopped_last(emu: Emulator) -> bool:
