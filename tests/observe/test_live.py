@@ -25,13 +25,27 @@ def _text(snap: LiveSnapshot) -> str:
     return console.export_text()
 
 
+#: Iterations of robot4, seed 3, that differ in what the view must show: a gated iteration
+#: (goal seeking wins, the motors are off), a spin each way (the two powers of opposite sign,
+#: so a view that swapped the wheels or dropped a sign would show it), and random walk
+#: winning while goal seeking is silent.
+SHOWN = (3, 47, 120, 301)
+
+
+def _motor_row(text: str, side: str) -> tuple[str, str]:
+    """The bar and the power printed on the motor row for ``side``."""
+    row = next(line for line in text.splitlines() if line.startswith(f"{side} "))
+    _, bar, power = row.split()
+    return bar, power
+
+
 def test_the_view_shows_the_winner_and_the_motor_powers(tmp_path: Path) -> None:
     config = load_robot(ROBOT4)
     arena = validate_arena(read_document(REPO / "sims" / "arena.yaml"))
     taken: dict[int, LiveSnapshot] = {}
 
     def take(runtime: Runtime, state: MotorState) -> None:
-        if state.iteration in (28, 301, 309):
+        if state.iteration in SHOWN:
             taken[state.iteration] = snapshot(runtime, state, duration_s=16.0)
 
     trace = tmp_path / "live.jsonl"
@@ -41,28 +55,44 @@ def test_the_view_shows_the_winner_and_the_motor_powers(tmp_path: Path) -> None:
     )  # fmt: skip
     run_virtual(runtime.run(16.0))
     records = {r["k"]: r for r in iterations(trace)}
-    assert set(taken) == {28, 301, 309}
+    assert set(taken) == set(SHOWN)
+    # The iterations shown do differ in all that the view shows (or the checks below prove
+    # little): gated and not, powers of either sign, three winners.
+    shown = [records[k] for k in SHOWN]
+    assert {r["gated"] for r in shown} == {True, False}
+    assert any(r["motor"][0] < 0 < r["motor"][1] for r in shown)
+    assert any(r["motor"][1] < 0 < r["motor"][0] for r in shown)
+    assert len({r["winner"] for r in shown}) == 3
     for k, snap in taken.items():
         rec = records[k]
         text = _text(snap)
+        lines = text.splitlines()
         assert (snap.winner, snap.move) == (rec["winner"], rec["move"])
         left, right = rec["motor"]
-        assert (
-            f"winner: {rec['winner']}  move {rec['move']}  motors [{left:.2f}, {right:.2f}]" in text
-        )
-        assert "left   " in text and f"{left:+.2f}" in text and f"{right:+.2f}" in text
-        winner_line = next(line for line in text.splitlines() if line.startswith(">"))
-        assert rec["winner"] in winner_line and "WINS" in winner_line
-        assert f"iteration {k}" in text and "/ 16 s" in text
+        head = f"winner: {rec['winner']}  move {rec['move']}  motors [{left:.2f}, {right:.2f}]"
+        assert lines[1] == head + ("  gated: motors off" if rec["gated"] else "")
+        for side, power in (("left", left), ("right", right)):
+            bar, printed = _motor_row(text, side)
+            assert printed == f"{power:+.2f}"
+            reverse, forward = bar.split("|")
+            # The bar fills from the centre: leftwards in reverse, rightwards forwards.
+            assert ("█" in reverse, "█" in forward) == (power < 0, power > 0)
+        [winner_line] = [line for line in lines if line.startswith(">")]
+        assert f" {rec['winner']} " in winner_line and "WINS" in winner_line
+        assert f"iteration {k}" in lines[0] and "/ 16 s" in lines[0]
         for name, proposal in rec["proposals"].items():
-            line = next(line for line in text.splitlines() if f" {name} " in line)
-            assert ("silent" in line) == (proposal is None)
-            if proposal is not None:
-                assert str(proposal) in line
-        assert f"{rec['sensors']['light'][0]:.3f}" in text
-        assert f"{rec['sensors']['encoder']}" in text
-    assert "gated: motors off" in _text(taken[309]) or not records[309]["gated"]
-    assert "link" not in _text(taken[28])  # no link on the simulator
+            [line] = [line for line in lines[2:] if f" {name} " in line]
+            words = line.split()
+            assert words[words.index(name) + 1] == ("silent" if proposal is None else "proposing")
+            assert ("WINS" in words) == (name == rec["winner"])
+            assert words[-2] == (proposal or "-")
+        for j, value in enumerate(rec["sensors"]["light"]):
+            row = next(line for line in lines if line.startswith(f"light[{j}] "))
+            assert row.split()[-1] == f"{value:.3f}"
+        assert next(line for line in lines if line.startswith("encoder ")).split()[-1] == str(
+            rec["sensors"]["encoder"]
+        )
+        assert "link" not in text  # no link on the simulator
 
 
 def test_a_failed_behaviour_is_shown_failed() -> None:
