@@ -10,6 +10,7 @@ from conftest import MOVES, make_config, run_fake
 from subsume.backends.base import BackendEvent
 from subsume.backends.fake import FakeBackend
 from subsume.behaviour import BehaviourState
+from subsume.motor import MotorState
 from subsume.runtime import Runtime
 from subsume.vtime import VirtualTimeLoop, run_virtual
 
@@ -75,14 +76,30 @@ def test_nobody_proposing_means_stop() -> None:
 
 
 def test_suppressed_behaviours_keep_running() -> None:
+    # The low layer changes its mind twice while suppressed; when the high layer lets go at
+    # 4 s, what reaches the motors is the low layer's latest proposal, not its first.
+    low_script = [(0.0, "forward"), (2.0, "arc_left"), (3.0, "arc_right")]
     cfg = make_config(
-        [scripted("low", 10, [(0.0, "forward")]), scripted("high", 20, [(0.0, "spin_left")])]
+        [scripted("low", 10, low_script), scripted("high", 20, [(0.0, "spin_left"), (4.0, None)])]
     )
-    result, _, runtime = run_fake(cfg, 5.0)
-    low = next(b for b in runtime.behaviours if b.name == "low")
-    assert result.wins["low"] == 0
-    assert low.wakeups >= 49  # woke every 0.1 s for 5 s although it never won
-    assert low.state is BehaviourState.RUNNING or low.proposal is None
+    seen: list[tuple[float, str | None, BehaviourState, object, int]] = []
+
+    def watch(runtime: Runtime, state: MotorState) -> None:
+        low = next(b for b in runtime.behaviours if b.name == "low")
+        seen.append(
+            (runtime.bus["motor"].stamp, state.winner, low.state, low.proposal, low.wakeups)
+        )
+
+    result, backend, _ = run_fake(cfg, 5.0, on_iteration=watch)
+    suppressed = [entry for entry in seen if entry[0] < 4.0 - 1e-9]
+    assert len(suppressed) == 79  # iterations at 0.05, 0.10, ... 3.95 s
+    for t, winner, state, proposal, wakeups in suppressed:
+        assert winner == "high"
+        assert state is BehaviourState.RUNNING
+        assert proposal == [m for at, m in low_script if at <= t + 1e-9][-1], t
+        assert wakeups == int(t * 10 + 1e-6) + 1, t  # woke every 0.1 s, from 0 s on
+    assert result.wins["low"] == 21  # from the instant the high layer lets go, 4.0 s, on
+    assert powers_at(backend, 4.0) == MOVES["arc_right"]
 
 
 def test_a_crashing_behaviour_drops_out_while_the_rest_go_on() -> None:
