@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,6 @@ from subsume.cli import main
 from subsume.errors import UsageError
 from subsume.observe.animate import animate_trace, frame_times
 from subsume.observe.trace_data import load_trace
-from subsume.progress import ProgressBar
 
 
 @pytest.fixture(scope="module")
@@ -87,19 +87,25 @@ def test_whole_run_by_default(trace: Path, tmp_path: Path) -> None:
     assert (info.start_s, info.end_s, info.frames) == (0.0, 30.0, 2)
 
 
-def test_progress_bar_only_on_a_terminal() -> None:
-    class Tty(io.StringIO):
-        def isatty(self) -> bool:
-            return True
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
 
-    tty, pipe = Tty(), io.StringIO()
-    for stream in (tty, pipe):
-        bar = ProgressBar(10, "frames", label="x.gif:", stream=stream)
-        for j in range(1, 11):
-            bar.update(j)
-        bar.close()
-    assert "x.gif: [" in tty.getvalue() and "10/10 frames" in tty.getvalue()
-    assert pipe.getvalue() == ""
+
+def test_progress_bar_only_on_a_terminal(
+    trace: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["animate", str(trace), "--start", "5", "--end", "15", "--speed", "2", "--fps", "1"]
+    terminal = _Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    assert main([*args, "-o", str(tmp_path / "x.gif")]) == 0
+    shown = terminal.getvalue()
+    assert "x.gif: [" in shown and "5/5 frames" in shown
+    assert shown.endswith("\r")  # the bar is erased before the summary line
+    assert "5 frames at 1 fps" in capsys.readouterr().out
+    monkeypatch.undo()  # stderr is a pipe again (pytest's capture): no bar at all
+    assert main([*args, "-o", str(tmp_path / "y.gif")]) == 0
+    assert capsys.readouterr().err == ""
 
 
 def test_mp4_without_ffmpeg_is_a_one_line_error(
