@@ -95,7 +95,15 @@ def test_run_json_reports_the_summary_and_the_trace_digest(
     out = json.loads(capsys.readouterr().out)
     for key in ("seed", "sim_time_s", "wall_time_s", "bulbs_reached", "bucket_contacts"):
         assert key in out
-    assert out["stuck_events"] >= 0
+    _, records = read_trace(trace)
+    events = [r for r in records if r["type"] == "event"]
+    # Seed 1, 20 s: one bulb at 11.98 s, and slip recovery finds the robot stuck at 14.5 s.
+    stuck = [e for e in events if e["kind"] == "stuck"]
+    bulbs = [e for e in events if e["kind"] == "bulb_reached"]
+    assert [e["t"] for e in stuck] == [14.5] and [e["t"] for e in bulbs] == [11.98]
+    assert out["stuck_events"] == len(stuck) == out["metrics"]["stuck_events"]
+    assert out["bulbs_reached"] == len(bulbs) and out["first_bulb_s"] == bulbs[0]["t"]
+    assert out["control_share"]["slip_recovery"] > 0  # it drove, once stuck
     assert out["sim_time_s"] == pytest.approx(20.0)
     assert abs(sum(out["control_share"].values()) - 1.0) < 1e-6
     assert out["trace"] == str(trace)
