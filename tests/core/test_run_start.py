@@ -1,8 +1,8 @@
 """A run's clock starts once everything slow before the first iteration is done.
 
-On the wall clock, work between ``t0`` and the first control iteration makes the first
+On the wall clock, work between the start and the first control iteration makes the first
 iterations late and then fire in a burst (10 MOTOR frames within 7 ms on the serial link,
-when the trace header imported numpy and pymunk after ``t0``)."""
+when the trace header imported numpy and pymunk after the clock had started)."""
 
 from __future__ import annotations
 
@@ -16,6 +16,9 @@ from subsume.backends.fake import FakeBackend
 from subsume.runtime import Runtime
 from subsume.trace import TraceWriter
 
+#: How long writing the header takes in this test, in seconds of the loop's clock.
+SLOW_HEADER_S = 0.5
+
 
 class RealTimeFake(FakeBackend):
     """The fake backend on an ordinary loop and the wall clock."""
@@ -23,24 +26,48 @@ class RealTimeFake(FakeBackend):
     virtual_time: ClassVar[bool] = False
 
 
+class SkippingLoop(asyncio.SelectorEventLoop):
+    """An ordinary loop whose clock a test can move on, as slow work moves the wall clock
+    (without the test having to wait for it)."""
+
+    skipped_s = 0.0
+
+    def time(self) -> float:
+        return super().time() + self.skipped_s
+
+
+class SlowHeaderTrace(TraceWriter):
+    """A trace whose header takes :data:`SLOW_HEADER_S` to write."""
+
+    def __init__(self, path: Path, loop: SkippingLoop) -> None:
+        super().__init__(path)
+        self.loop = loop
+        self.header_written_at: float | None = None
+
+    def write(self, record: Any, *, exact: bool = False) -> None:
+        super().write(record, exact=exact)
+        if record.get("type") == "header":
+            self.loop.skipped_s += SLOW_HEADER_S
+            self.header_written_at = self.loop.time()
+
+
 def test_the_clock_starts_after_the_trace_header_is_written(tmp_path: Path) -> None:
     cfg = make_config([{"name": "low", "type": "t_scripted", "priority": 10,
                         "params": {"script": [(0.0, "forward")]}}])  # fmt: skip
-    runtime = Runtime(cfg, RealTimeFake(), trace=TraceWriter(tmp_path / "run.jsonl"))
-    seen: dict[str, float] = {}
-    write_header = runtime._write_header
-    control = runtime._control
-
-    def timed_header() -> None:
-        write_header()
-        seen["header_done"] = asyncio.get_running_loop().time()
-
-    async def timed_control(t0: float, duration_s: float | None) -> Any:
-        seen["t0"] = t0
-        return await control(t0, duration_s)
-
-    runtime._write_header = timed_header  # type: ignore[method-assign]
-    runtime._control = timed_control  # type: ignore[method-assign]
-    result = asyncio.run(runtime.run(0.2))
-    assert result.stopped_by == "duration"
-    assert seen["t0"] >= seen["header_done"]
+    loop = SkippingLoop()
+    trace = SlowHeaderTrace(tmp_path / "run.jsonl", loop)
+    backend = RealTimeFake()
+    try:
+        result = loop.run_until_complete(Runtime(cfg, backend, trace=trace).run(0.5))
+    finally:
+        loop.close()
+    assert result.stopped_by == "duration" and result.iterations == 10
+    assert [e.kind for e in result.events if e.kind == "late_iteration"] == []
+    assert trace.header_written_at is not None
+    commands = [t for t, left, right in backend.motor_log if (left, right) != (0.0, 0.0)]
+    assert len(commands) == 10
+    # The first iteration comes a whole period after the header, not in a burst with the
+    # others the moment it is written.
+    period = 1 / cfg.motor.rate_hz
+    assert commands[0] >= trace.header_written_at + period - 1e-6
+    assert commands[-1] >= trace.header_written_at + 10 * period - 1e-6
