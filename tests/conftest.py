@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import pytest
 from pydantic import Field
@@ -42,6 +42,42 @@ async def until(cond: Callable[[], bool], timeout: float = WAIT_S, what: str = "
 def wait_until(cond: Callable[[], bool], timeout: float = WAIT_S, what: str = "") -> None:
     """:func:`until` for a test that has no event loop running."""
     asyncio.run(until(cond, timeout, what))
+
+
+class _Board(Protocol):
+    def motors(self) -> list[tuple[float, float, float]]: ...
+
+
+def stopped_last(board: _Board) -> bool:
+    """The last MOTOR frame an emulated board received is a stop (wait for it with
+    :func:`wait_until`: the board reads on its own thread, so the host's last frame may
+    still be in the pty)."""
+    motors = board.motors()
+    return bool(motors) and motors[-1][1:] == (0.0, 0.0)
+
+
+def drove_for(board: _Board, seconds: float) -> bool:
+    """The board has received commands that move for ``seconds`` of its clock."""
+    motors = board.motors()
+    first = next((m[0] for m in motors if m[1:] != (0.0, 0.0)), None)
+    return first is not None and motors[-1][0] - first >= seconds
+
+
+def assert_stopped_within_a_second(
+    motors: Sequence[tuple[float, float, float]], signalled_at: float
+) -> None:
+    """A board's MOTOR frames (its clock, left, right) show the run stopped within a second
+    of ``signalled_at``, at the run's own pace: the frames up to the last that moves are
+    fewer than the board received in the second before, and the last frame is a stop.
+
+    A host starved of the CPU sends fewer frames, so a busy machine cannot turn this red.
+    """
+    before = [m for m in motors if signalled_at - 1.0 <= m[0] < signalled_at]
+    after = [m[1:] for m in motors if m[0] >= signalled_at]
+    moving = [j for j, powers in enumerate(after) if powers != (0.0, 0.0)]
+    sent = moving[-1] + 1 if moving else 0
+    assert sent < len(before), f"{sent} frames after the signal, {len(before)} in the second before"
+    assert after and after[-1] == (0.0, 0.0), f"the last frame is not a stop: {after[-3:]}"
 
 
 def params_line(robot_file: Path, behaviour: str) -> int:

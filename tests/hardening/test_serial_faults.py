@@ -25,7 +25,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import wait_until
+from conftest import (
+    WAIT_S,
+    assert_stopped_within_a_second,
+    drove_for,
+    stopped_last,
+    wait_until,
+)
 
 from subsume.backends.serial.emulator import Emulator
 from subsume.backends.serial.protocol import (
@@ -47,9 +53,6 @@ ARENA = load_arena(REPO / "sims" / "arena.yaml")
 SUBSUME = [sys.executable, "-m", "subsume.cli"]
 #: The handshake timeout of the robot file these tests use (the default is 2 s).
 HELLO_TIMEOUT_S = 0.5
-# The promise is a second; on a busy machine the process itself may be starved for longer,
-# so the tests allow ten (a run that does not stop on its own waits for ever).
-EXIT_WITHIN_S = 10.0
 #: Drops CAP_DAC_OVERRIDE and CAP_DAC_READ_SEARCH, then runs the rest of argv: as root,
 #: that is what makes a mode-000 file unreadable, as it is for any other user.
 DROP_DAC_THEN_EXEC = """
@@ -285,7 +288,7 @@ def test_bursts_of_garbage_mid_run_are_counted_and_the_run_goes_on(
     commands = emu.host_motor_commands()
     assert any(p != (0.0, 0.0) for p in commands), "it drove"
     assert all(-1 <= x <= 1 for p in commands for x in p)
-    wait_until(lambda: bool(emu.motors()) and emu.motors()[-1][1:] == (0.0, 0.0), timeout=2)
+    wait_until(lambda: stopped_last(emu), what="a stop frame last")
 
 
 @pytest.mark.timeout(60)
@@ -304,28 +307,23 @@ def test_a_signal_ends_a_serial_run_within_a_second_with_a_stop_and_a_complete_t
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
-        wait_until(
-            lambda: (
-                proc.poll() is not None or (trace.exists() and trace.read_bytes().count(b"\n") >= 3)
-            ),
-            timeout=20,
-        )
+        # Driving for a second, so the board has seen what a second of the run sends.
+        wait_until(lambda: proc.poll() is not None or drove_for(emu, 1.0))
         assert proc.poll() is None, proc.communicate()
-        sent_at = time.perf_counter()
+        sent_at = time.monotonic()
         proc.send_signal(signum)
-        out, err = proc.communicate(timeout=30)
-        took = time.perf_counter() - sent_at
+        out, err = proc.communicate(timeout=WAIT_S)  # returns the moment it exits
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
     name = signum.name.lower()
     assert proc.returncode == 0, err
-    assert took < EXIT_WITHIN_S, f"exit took {took:.3f} s"
     assert "Traceback" not in err
     assert f"stopped by {name}" in out
-    # The board's last command is a stop, and it moved before.
-    wait_until(lambda: bool(emu.motors()) and emu.motors()[-1][1:] == (0.0, 0.0), timeout=2)
+    wait_until(lambda: stopped_last(emu), what="a stop frame last")
+    assert_stopped_within_a_second(emu.motors(), sent_at)
+    # What the host wrote moved the robot (read from the raw bytes, as the emulator saw them).
     assert any(p != (0.0, 0.0) for p in emu.host_motor_commands())
     # The trace is whole and ends with the end record.
     data = trace.read_bytes()

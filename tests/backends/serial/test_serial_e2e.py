@@ -16,7 +16,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import REPO, wait_until
+from conftest import (
+    REPO,
+    WAIT_S,
+    assert_stopped_within_a_second,
+    drove_for,
+    stopped_last,
+    wait_until,
+)
 
 from subsume.backends.serial.emulator import Emulator
 from subsume.config.files import load_arena, load_robot
@@ -41,13 +48,6 @@ def run_subsume(*args: str, timeout: float = 30.0) -> subprocess.CompletedProces
     )
 
 
-def stopped_last(emu: Emulator) -> bool:
-    """The last MOTOR frame the board received is a stop (call through wait_until: the board
-    reads on its own thread, so the host's last frame may still be in the pty)."""
-    motors = emu.motors()
-    return bool(motors) and motors[-1][1:] == (0.0, 0.0)
-
-
 def moving(emu: Emulator) -> bool:
     return any(m[1:] != (0.0, 0.0) for m in emu.motors())
 
@@ -66,12 +66,12 @@ def test_robot4_runs_end_to_end_over_the_emulator(emulator: Emulator) -> None:
     assert link["reconnects"] == 0
     assert link["crc_errors"] == 0 and link["seq_gaps"] == 0
     assert moving(emulator)
-    wait_until(lambda: stopped_last(emulator), timeout=2)
+    wait_until(lambda: stopped_last(emulator), what="a stop frame last")
     assert emulator.decoder.errors == 0
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["sigint", "sigterm"])
-def test_ctrl_c_or_sigterm_ends_the_run_with_a_stop_frame(
+def test_ctrl_c_or_sigterm_ends_the_run_within_a_second_with_a_stop_frame(
     emulator: Emulator, signum: signal.Signals
 ) -> None:
     proc = subprocess.Popen(
@@ -80,23 +80,22 @@ def test_ctrl_c_or_sigterm_ends_the_run_with_a_stop_frame(
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
-        wait_until(lambda: moving(emulator) or proc.poll() is not None)
+        # Driving for a second, so the board has seen what a second of the run sends.
+        wait_until(lambda: proc.poll() is not None or drove_for(emulator, 1.0))
         assert proc.poll() is None, proc.communicate()
         sent_at = time.monotonic()
         proc.send_signal(signum)
-        out, err = proc.communicate(timeout=30)
-        took = time.monotonic() - sent_at
+        out, err = proc.communicate(timeout=WAIT_S)  # returns the moment it exits
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
     assert proc.returncode == 0, err
-    # The promise is a second; a busy machine may starve the process for longer.
-    assert took < 10.0, f"took {took:.2f} s to stop"
     assert f"stopped by {signum.name.lower()}" in out
     assert "link: frames_ok" in out
-    wait_until(lambda: stopped_last(emulator), timeout=2)
     assert "Traceback" not in err
+    wait_until(lambda: stopped_last(emulator), what="a stop frame last")
+    assert_stopped_within_a_second(emulator.motors(), sent_at)
 
 
 def test_a_host_that_hangs_is_stopped_by_the_firmware_timeout(emulator: Emulator) -> None:
@@ -112,20 +111,20 @@ def test_a_host_that_hangs_is_stopped_by_the_firmware_timeout(emulator: Emulator
         wait_until(lambda: emulator.motor != (0, 0))
         timeouts = emulator.counters["motor_timeouts"]  # one at boot, before any host
         proc.send_signal(signal.SIGSTOP)
-        wait_until(lambda: emulator.counters["motor_timeouts"] > timeouts, timeout=5)
+        wait_until(lambda: emulator.counters["motor_timeouts"] > timeouts, what="a motor timeout")
         assert emulator.motor == (0, 0) and emulator.motor_timed_out
         assert emulator.motor_timeout_at_ms is not None
         assert emulator.motor_timeout_at_ms - emulator.last_motor_ms >= 250
         proc.send_signal(signal.SIGCONT)
         proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=5)
+        _, err = proc.communicate(timeout=WAIT_S)
     finally:
         if proc.poll() is None:
             proc.send_signal(signal.SIGCONT)
             proc.kill()
             proc.communicate()
     assert proc.returncode == 0, err
-    wait_until(lambda: stopped_last(emulator), timeout=2)
+    wait_until(lambda: stopped_last(emulator), what="a stop frame last")
 
 
 def test_a_port_that_does_not_exist_is_one_line_and_no_traceback(tmp_path: Path) -> None:
