@@ -1,7 +1,9 @@
 """Ctrl-C and SIGTERM: the run ends within a second, the motors stop, the trace is complete.
 
-The command line is run as a real subprocess and signalled once it has written a few trace
-lines; the in-process tests show the stop reaching the backend's motors.
+The command line runs as a real subprocess; a plug-in layer sends the process the signal at
+a known instant of the run's clock (as a user at the keyboard would, at a time the test
+knows), so "within a second" is read from the trace, in the run's own time, and a busy
+machine cannot make it false. The in-process tests show the stop reaching the motors.
 """
 
 from __future__ import annotations
@@ -29,47 +31,94 @@ from subsume.trace import read_trace
 
 REPO = Path(__file__).resolve().parents[2]
 ROBOT4 = REPO / "robots" / "robot4.yaml"
-#: How long a signalled run may take to exit, wall-clock seconds.
-# The promise is a second; on a busy machine the process itself may be starved for longer,
-# so the tests allow ten (a run that does not stop on its own waits for ever).
-EXIT_WITHIN_S = 10.0
 SIGNALS = {"sigint": signal.SIGINT, "sigterm": signal.SIGTERM}
+#: When the plug-in layer signals its own process, seconds of the run's clock.
+SIGNAL_AT_S = 2.0
+#: How long after the signal the run may go on, seconds of the run's clock (the promise).
+ENDS_WITHIN_S = 1.0
+#: A generous bound on how long a child may take, wall clock: reached only when it hangs.
+HANG_S = 60.0
+
+SIGNALLER_MODULE = f'''
+import asyncio
+import os
+import signal
+
+from subsume.behaviour import Behaviour
 
 
-def start_run(trace: Path, *extra: str) -> subprocess.Popen[str]:
+class SignalsItself(Behaviour):
+    """Never proposes; at {SIGNAL_AT_S} s of the run's clock signals its own process."""
+
+    SIGNUM = signal.SIGTERM
+
+    async def run(self):
+        await asyncio.sleep({SIGNAL_AT_S})
+        os.kill(os.getpid(), self.SIGNUM)
+        while True:
+            await asyncio.sleep(1.0)
+
+
+class Sigterm(SignalsItself):
+    SIGNUM = signal.SIGTERM
+
+
+class Sigint(SignalsItself):
+    SIGNUM = signal.SIGINT
+'''
+
+
+def start_run(
+    trace: Path, *extra: str, robot: Path = ROBOT4, env: dict[str, str] | None = None
+) -> subprocess.Popen[str]:
     return subprocess.Popen(
-        [sys.executable, "-m", "subsume.cli", "run", str(ROBOT4), "--trace", str(trace), *extra],
+        [sys.executable, "-m", "subsume.cli", "run", str(robot), "--trace", str(trace), *extra],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         cwd=REPO,
+        env=env,
     )
 
 
-def wait_for_trace_lines(proc: subprocess.Popen[str], trace: Path, lines: int) -> None:
-    """Wait (on the process, 50 ms at a time) until the trace holds ``lines`` whole lines."""
-    deadline = time.monotonic() + 30.0
-    while time.monotonic() < deadline:
-        if trace.exists() and trace.read_bytes().count(b"\n") >= lines:
-            return
-        try:
-            proc.wait(timeout=0.05)
-        except subprocess.TimeoutExpired:
-            continue
-        pytest.fail(f"the run ended before writing {lines} trace lines: {proc.stderr}")
-    pytest.fail("no trace lines after 30 s")
+def robot_with(tmp_path: Path, *layers: tuple[str, str, int]) -> tuple[Path, dict[str, str]]:
+    """robot4 with extra layers ``(name, type, priority)`` from the plug-in modules written
+    to ``tmp_path``, and the environment that lets the child import them."""
+    (tmp_path / "signaller.py").write_text(SIGNALLER_MODULE)
+    (tmp_path / "deafmod.py").write_text(DEAF_MODULE)
+    text = ROBOT4.read_text().replace("../sims/arena.yaml", str(REPO / "sims" / "arena.yaml"))
+    extra = "".join(
+        f"  - {{name: {name}, type: '{kind}', priority: {priority}}}\n"
+        for name, kind, priority in layers
+    )
+    text = text.replace("behaviours:\n", f"behaviours:\n{extra}", 1)
+    robot = tmp_path / "signalled.yaml"
+    robot.write_text(text)
+    return robot, {**os.environ, "PYTHONPATH": str(tmp_path)}
 
 
-def signal_and_time_exit(proc: subprocess.Popen[str], signum: int) -> tuple[float, str, str]:
-    t0 = time.perf_counter()
-    proc.send_signal(signum)
+def run_signalled_child(
+    tmp_path: Path, signame: str, *extra: str, deaf: str | None = None
+) -> tuple[subprocess.Popen[str], str, str, Path]:
+    """Run the CLI on robot4 with a layer that signals the process at ``SIGNAL_AT_S``."""
+    layers = [("signaller", f"signaller:{signame.capitalize()}", 3)]
+    if deaf is not None:
+        layers.append(("deaf", f"deafmod:{deaf}", 5))
+    robot, env = robot_with(tmp_path, *layers)
+    trace = tmp_path / "run.jsonl"
+    proc = start_run(trace, *extra, robot=robot, env=env)
     try:
-        out, err = proc.communicate(timeout=30.0)
+        out, err = proc.communicate(timeout=HANG_S)  # returns the moment the child exits
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.communicate()
-        pytest.fail("the run did not exit within 10 s of the signal")
-    return time.perf_counter() - t0, out, err
+        pytest.fail(f"the run did not end within {HANG_S:g} s of the wall clock")
+    return proc, out, err, trace
+
+
+def assert_ended_within_a_second_of_the_signal(end: dict[str, Any]) -> None:
+    """The run's clock, in the end record, stopped within a second of the signal."""
+    assert SIGNAL_AT_S <= end["sim_time_s"] <= SIGNAL_AT_S + ENDS_WITHIN_S, end["sim_time_s"]
 
 
 def assert_complete_trace(trace: Path, stopped_by: str) -> dict[str, Any]:
@@ -86,21 +135,17 @@ def assert_complete_trace(trace: Path, stopped_by: str) -> dict[str, Any]:
     return end
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(120)
 @pytest.mark.parametrize("name", sorted(SIGNALS))
 def test_a_signal_ends_a_realtime_sim_run_within_a_second_with_a_complete_trace(
     name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    trace = tmp_path / "run.jsonl"
-    proc = start_run(trace, "--realtime", "--duration", "30")
-    wait_for_trace_lines(proc, trace, 3)
-    took, out, err = signal_and_time_exit(proc, SIGNALS[name])
+    proc, out, err, trace = run_signalled_child(tmp_path, name, "--realtime", "--duration", "30")
     assert proc.returncode == 0, err
-    assert took < EXIT_WITHIN_S, f"exit took {took:.3f} s"
     assert "Traceback" not in err
     assert f"stopped by {name}" in out
     end = assert_complete_trace(trace, name)
-    assert end["sim_time_s"] < 30.0
+    assert_ended_within_a_second_of_the_signal(end)
     # The trace reads back with the observing tools.
     capsys.readouterr()
     assert main(["explain", str(trace)]) == 0
@@ -109,16 +154,13 @@ def test_a_signal_ends_a_realtime_sim_run_within_a_second_with_a_complete_trace(
     assert summary
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(120)
 def test_a_signal_ends_a_fast_virtual_time_run_within_a_second_too(tmp_path: Path) -> None:
-    trace = tmp_path / "fast.jsonl"
-    proc = start_run(trace, "--duration", "100000")
-    wait_for_trace_lines(proc, trace, 200)
-    took, out, err = signal_and_time_exit(proc, signal.SIGTERM)
+    proc, out, err, trace = run_signalled_child(tmp_path, "sigterm", "--duration", "100000")
     assert proc.returncode == 0, err
-    assert took < EXIT_WITHIN_S, f"exit took {took:.3f} s"
     assert "stopped by sigterm" in out
-    assert_complete_trace(trace, "sigterm")
+    end = assert_complete_trace(trace, "sigterm")
+    assert_ended_within_a_second_of_the_signal(end)
 
 
 @register("t_shutdown_raises_signal")
@@ -140,21 +182,19 @@ class RaisesSignal(Behaviour):
             await asyncio.sleep(0.1)
 
 
-def run_signalled(signum: int, *, hang: bool) -> tuple[RunResult, FakeBackend, float]:
+def run_signalled(signum: int, *, hang: bool) -> tuple[RunResult, FakeBackend]:
     cfg = make_config([{"name": "driver", "type": "t_shutdown_raises_signal", "priority": 10}])
     backend = FakeBackend()
     runtime = Runtime(cfg, backend, hang_after_s=0.3)
     driver = runtime.behaviours[0]
     assert isinstance(driver, RaisesSignal)
     driver.signum, driver.hang = signum, hang
-    t0 = time.perf_counter()
-    result = _run_runtime(runtime, 10.0, realtime=False)
-    return result, backend, time.perf_counter() - t0
+    return _run_runtime(runtime, 10.0, realtime=False), backend
 
 
 @pytest.mark.parametrize("name", sorted(SIGNALS))
 def test_the_stop_on_a_signal_reaches_the_backends_motors(name: str) -> None:
-    result, backend, _ = run_signalled(SIGNALS[name], hang=False)
+    result, backend = run_signalled(SIGNALS[name], hang=False)
     assert result.stopped_by == name
     # Virtual time runs on until the loop next polls for signals (each wall millisecond).
     assert result.sim_time_s >= 1.0 and result.sim_time_s < 10.0
@@ -169,10 +209,11 @@ def test_the_stop_on_a_signal_reaches_the_backends_motors(name: str) -> None:
 
 @pytest.mark.timeout(30)
 def test_ctrl_c_while_a_behaviour_hangs_still_ends_the_run() -> None:
-    result, backend, took = run_signalled(signal.SIGINT, hang=True)
+    result, backend = run_signalled(signal.SIGINT, hang=True)
     assert result.stopped_by == "sigint"
+    # Broken into by the watchdog (left alone, the hang would end by itself after 20 s
+    # with no failure at all).
     assert result.failures == {"driver": "BehaviourHang: hung: no await for 0.3 s"}
-    assert took < 0.3 + EXIT_WITHIN_S
     assert backend.last_motors == (0.0, 0.0)
 
 
@@ -206,33 +247,7 @@ class DeafToEverything(Deaf):
 '''
 
 
-def deaf_robot(tmp_path: Path, kind: str) -> Path:
-    (tmp_path / "deafmod.py").write_text(DEAF_MODULE)
-    text = ROBOT4.read_text().replace("../sims/arena.yaml", str(REPO / "sims" / "arena.yaml"))
-    text = text.replace(
-        "behaviours:\n",
-        f"behaviours:\n  - {{name: deaf, type: 'deafmod:{kind}', priority: 5}}\n",
-        1,
-    )
-    robot = tmp_path / "deaf.yaml"
-    robot.write_text(text)
-    return robot
-
-
-def start_deaf_run(tmp_path: Path, kind: str, trace: Path, *extra: str) -> subprocess.Popen[str]:
-    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
-    robot = deaf_robot(tmp_path, kind)
-    return subprocess.Popen(
-        [sys.executable, "-m", "subsume.cli", "run", str(robot), "--trace", str(trace), *extra],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=REPO,
-        env=env,
-    )
-
-
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(120)
 @pytest.mark.parametrize(
     ("kind", "pace"),
     [
@@ -245,16 +260,13 @@ def start_deaf_run(tmp_path: Path, kind: str, trace: Path, *extra: str) -> subpr
 def test_a_signal_ends_a_run_within_a_second_whatever_a_behaviour_does_on_cancel(
     kind: str, pace: str, tmp_path: Path
 ) -> None:
-    trace = tmp_path / "deaf.jsonl"
     extra = ["--realtime", "--duration", "30"] if pace == "--realtime" else ["--duration", "1e5"]
-    proc = start_deaf_run(tmp_path, kind, trace, *extra)
-    wait_for_trace_lines(proc, trace, 3 if pace == "--realtime" else 200)
-    took, out, err = signal_and_time_exit(proc, signal.SIGTERM)
+    proc, out, err, trace = run_signalled_child(tmp_path, "sigterm", *extra, deaf=kind)
     assert proc.returncode == 0, err
-    assert took < EXIT_WITHIN_S, f"exit took {took:.3f} s"
     assert "stopped by sigterm" in out
     assert "deaf: ignored cancellation" in out
     end = assert_complete_trace(trace, "sigterm")
+    assert_ended_within_a_second_of_the_signal(end)
     assert end["failures"] == {"deaf": "ignored cancellation: still running 0.5 s later"}
     assert "Traceback" not in err
 
@@ -264,8 +276,9 @@ def test_a_run_ends_soon_after_its_duration_whatever_a_behaviour_does_on_cancel(
     tmp_path: Path,
 ) -> None:
     trace = tmp_path / "deaf.jsonl"
-    proc = start_deaf_run(tmp_path, "DeafBusy", trace, "--duration", "2")
-    _, err = proc.communicate(timeout=30)
+    robot, env = robot_with(tmp_path, ("deaf", "deafmod:DeafBusy", 5))
+    proc = start_run(trace, "--duration", "2", robot=robot, env=env)
+    _, err = proc.communicate(timeout=HANG_S)
     assert proc.returncode == 0, err
     end = assert_complete_trace(trace, "duration")
     assert end["sim_time_s"] < 3.0
