@@ -35,10 +35,8 @@ from typing import Any
 from subsume.arbiter import PriorityArbiter
 from subsume.backends.serial.backend import SerialBackend
 from subsume.backends.serial.emulator import emulator_arena
-from subsume.backends.serial.protocol import DEFAULT_BAUD, Motor
-from subsume.backends.serial.protocol import Sensors as SensorsV1
-from subsume.backends.serial.protocol import encode_frame as encode_v1
-from subsume.backends.serial.protocol_v2 import Sensors, encode_frame, manifest_for
+from subsume.backends.serial.manifest import manifest_for
+from subsume.backends.serial.protocol import DEFAULT_BAUD, Motor, Sensors, encode_frame
 from subsume.behaviour import Behaviour
 from subsume.config.files import load_robot
 from subsume.config.robot import RobotConfig, SerialBackendConfig
@@ -130,17 +128,14 @@ def percentile(values: list[float], q: float) -> float:
     return ordered[index]
 
 
-def wire_budget(robot_file: Path | None, baud: int, period_ms: int) -> dict[str, float]:
-    """Bytes per period for a robot file over v2 (None: robot4 over v1, for comparison).
+def wire_budget(robot_file: Path, baud: int, period_ms: int) -> dict[str, float]:
+    """Bytes per period for a robot file.
 
     Worst case: every byte of the readings non-zero costs nothing extra under COBS below 254
     bytes, so any values give the same length; these use 0xFF throughout.
     """
-    if robot_file is None:
-        sensors = len(encode_v1(SensorsV1(0, (1, 2, 3, 4), (5, 6), 7, 2), seq=1))
-    else:
-        size = manifest_for(load_robot(robot_file)).readings_size
-        sensors = len(encode_frame(Sensors(0xFFFFFFFF, 2, b"\xff" * size), seq=1))
+    size = manifest_for(load_robot(robot_file)).readings_size
+    sensors = len(encode_frame(Sensors(0xFFFFFFFF, 2, b"\xff" * size), seq=1))
     motor = len(encode_frame(Motor(500, -250), seq=1))
     period_s = period_ms / 1000.0
 
@@ -225,9 +220,7 @@ def main() -> int:
         robots = [REPO / "robots" / "robot4.yaml", widest]
         robots = list(dict.fromkeys(robots))
     runs = [run_one(robot.resolve(), args.frames) for robot in robots]
-    wire = {"robot4 (v1)": wire_budget(None, DEFAULT_BAUD, REPORT_PERIOD_MS)}
-    for robot in every:
-        wire[robot.stem] = wire_budget(robot, DEFAULT_BAUD, REPORT_PERIOD_MS)
+    wire = {robot.stem: wire_budget(robot, DEFAULT_BAUD, REPORT_PERIOD_MS) for robot in every}
     result: dict[str, Any] = {
         "report_period_ms": REPORT_PERIOD_MS,
         "baud": DEFAULT_BAUD,

@@ -161,9 +161,6 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("emulate", help="emulated firmware of a robot file on a pseudo-terminal")
     p.add_argument("--config", type=Path, help="robot file (default: robots/robot4.yaml)")
     p.add_argument("--arena", type=Path, help="arena file (default: the robot file's own)")
-    p.add_argument(
-        "--protocol", type=int, choices=(1, 2), default=2, help="2; 1 plays a v1 board (robot4)"
-    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--corrupt-rate", type=_probability, default=0.0)
     p.add_argument("--drop-rate", type=_probability, default=0.0)

@@ -6,7 +6,7 @@
 #define SERIAL_BAUD 115200
 #define DEFAULT_MOTOR_TIMEOUT_MS 250
 
-// The manifest, byte for byte as subsume.backends.serial.protocol_v2:manifest_for
+// The manifest, byte for byte as subsume.backends.serial.manifest:manifest_for
 // makes it from the robot file: the device sends it in MANIFEST parts.
 #define MANIFEST_SIZE 120
 #define MANIFEST_CHUNK 96

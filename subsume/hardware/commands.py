@@ -38,7 +38,7 @@ def add_parsers(subparsers: Any) -> None:
 
 
 def cmd_firmware(args: argparse.Namespace) -> int:
-    from subsume.backends.serial.protocol_v2 import manifest_for
+    from subsume.backends.serial.manifest import manifest_for
     from subsume.config.files import validate_robot
     from subsume.config.loader import read_document
     from subsume.errors import ConfigError, UsageError

@@ -4,7 +4,7 @@
 protocol-v2 firmware (``sketch/firmware.ino``, package data, the same for every robot), the
 robot's ``robot_config.h`` (its manifest's bytes, the pin of every sensor element and motor
 driver input) and a ``Makefile`` for Debian's arduino-mk. The manifest's bytes come from
-:func:`subsume.backends.serial.protocol_v2.manifest_for`, the function the host compares a
+:func:`subsume.backends.serial.manifest.manifest_for`, the function the host compares a
 device's manifest with, so a board running the firmware agrees with its robot file by
 construction.
 
@@ -30,7 +30,7 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from subsume.backends.serial.protocol_v2 import MANIFEST_CHUNK, Manifest, manifest_for
+from subsume.backends.serial.manifest import MANIFEST_CHUNK, Manifest, manifest_for
 from subsume.hardware.board import Board
 from subsume.hardware.config import HardwareConfig, MotorDriverPins
 
@@ -184,7 +184,7 @@ def robot_config_h(config: RobotConfig, hw: HardwareConfig, manifest: Manifest, 
         f"#define SERIAL_BAUD {SERIAL_BAUD}",
         f"#define DEFAULT_MOTOR_TIMEOUT_MS {manifest.motor_timeout_ms}",
         "",
-        "// The manifest, byte for byte as subsume.backends.serial.protocol_v2:manifest_for",
+        "// The manifest, byte for byte as subsume.backends.serial.manifest:manifest_for",
         "// makes it from the robot file: the device sends it in MANIFEST parts.",
         f"#define MANIFEST_SIZE {len(data)}",
         f"#define MANIFEST_CHUNK {MANIFEST_CHUNK}",

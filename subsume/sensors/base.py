@@ -262,8 +262,6 @@ class SensorConfig(StrictModel):
         ),
     )
 
-    #: Which protocol-v1 channel group carries this kind on the serial link (None: none).
-    v1_group: ClassVar[str | None] = None
     #: How the generated firmware reads this kind on a board (None: it has no driver, and a
     #: ``hardware:`` section cannot wire it).
     board_input: ClassVar[BoardInput | None] = None

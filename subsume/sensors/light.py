@@ -49,7 +49,6 @@ class LightSensorConfig(RowSensorConfig):
     noise_std: float = Field(0.005, ge=0, le=10, description="noise, in calibrated units")
     calibration: LinearCalibration = Field(default_factory=LinearCalibration)
 
-    v1_group: ClassVar[str | None] = "light"
     board_input: ClassVar[BoardInput | None] = "analog"
 
     @model_validator(mode="after")

@@ -46,7 +46,6 @@ class RangefinderConfig(RowSensorConfig):
     noise_std_v: float = Field(0.02, ge=0, le=5, description="output noise, volts")
     calibration: SharpIrCalibration = Field(default_factory=SharpIrCalibration)
 
-    v1_group: ClassVar[str | None] = "range"
     board_input: ClassVar[BoardInput | None] = "analog"
 
     def initial_value(self) -> tuple[float, ...]:

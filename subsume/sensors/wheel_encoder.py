@@ -24,7 +24,6 @@ class WheelEncoderConfig(SensorConfig):
         400.0, ge=0.001, le=1e6, description="encoder ticks per metre of travel"
     )
 
-    v1_group: ClassVar[str | None] = "encoder"
     board_input: ClassVar[BoardInput | None] = "counter"
 
     def wire(self) -> WireFormat:

@@ -26,8 +26,26 @@ from pathlib import Path
 import pytest
 from conftest import REPO
 
-from subsume.backends.serial import protocol_v2 as v2
-from subsume.backends.serial.protocol import TYPE_CONFIG, Ack, Config, HelloRequest, Motor
+from subsume.backends.serial.manifest import (
+    Manifest,
+    ManifestAssembler,
+    ReadingsLayout,
+    compare,
+    manifest_for,
+)
+from subsume.backends.serial.protocol import (
+    TYPE_CONFIG,
+    Ack,
+    Config,
+    Frame,
+    FrameDecoder,
+    HelloRequest,
+    ManifestPart,
+    Message,
+    Motor,
+    Sensors,
+    encode_frame,
+)
 from subsume.cli import main
 from subsume.config.files import load_robot
 from subsume.config.robot import RobotConfig
@@ -138,8 +156,8 @@ class SimulatedBoard:
             pwm = board.pin(motor.pwm_pin).pwm
             assert pwm is not None
             args += ["-t", f"{side}_pwm={pwm[2:]}"]  # OC0B -> timer 0, output B
-        self.manifest = v2.manifest_for(robot)
-        self.layout = v2.ReadingsLayout(self.manifest.sensors)
+        self.manifest = manifest_for(robot)
+        self.layout = ReadingsLayout(self.manifest.sensors)
         self.process = subprocess.Popen(args, stdout=subprocess.PIPE, text=True)
         assert self.process.stdout is not None
         pty = ""
@@ -159,8 +177,8 @@ class SimulatedBoard:
         except BaseException:
             self._stop_process()
             raise
-        self.decoder = v2.FrameDecoder()
-        self._pending: deque[v2.Frame] = deque()
+        self.decoder = FrameDecoder()
+        self._pending: deque[Frame] = deque()
         self.seq = 0
 
     def _read_outputs(self) -> None:
@@ -170,19 +188,19 @@ class SimulatedBoard:
                 _, ms, name, value = line.split()
                 self.outputs.append((int(ms), name, int(value)))
 
-    def send(self, message: v2.Message) -> None:
+    def send(self, message: Message) -> None:
         assert self.port is not None
-        self.port.write(v2.encode_frame(message, self.seq))
+        self.port.write(encode_frame(message, self.seq))
         self.seq += 1
 
-    def wait_for(self, wanted: Callable[[v2.Frame], bool]) -> v2.Frame:
+    def wait_for(self, wanted: Callable[[Frame], bool]) -> Frame:
         """Read frames until one is ``wanted``; fail after WAIT_S of wall time."""
         frame = self._next(wanted, WAIT_S)
         if frame is None:
             raise AssertionError(f"no wanted frame within {WAIT_S} s; {self.decoder.counters()}")
         return frame
 
-    def request(self, message: v2.Message, answered: Callable[[v2.Frame], bool]) -> v2.Frame:
+    def request(self, message: Message, answered: Callable[[Frame], bool]) -> Frame:
         """Send ``message`` every RETRY_S until it is answered, as the host does (bytes that
         reach the UART before the firmware has enabled it are lost, as on the board)."""
         deadline = time.monotonic() + WAIT_S
@@ -193,7 +211,7 @@ class SimulatedBoard:
                 return frame
         raise AssertionError(f"{message} unanswered within {WAIT_S} s; {self.decoder.counters()}")
 
-    def _next(self, wanted: Callable[[v2.Frame], bool], timeout_s: float) -> v2.Frame | None:
+    def _next(self, wanted: Callable[[Frame], bool], timeout_s: float) -> Frame | None:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             while self._pending:
@@ -204,13 +222,13 @@ class SimulatedBoard:
             self._pending.extend(self.decoder.feed(self.port.read(4096)))
         return None
 
-    def device_manifest(self) -> v2.Manifest:
+    def device_manifest(self) -> Manifest:
         """Ask with HELLO requests until every MANIFEST part of one answer has come."""
-        assembler = v2.ManifestAssembler()
-        found: list[v2.Manifest] = []
+        assembler = ManifestAssembler()
+        found: list[Manifest] = []
 
-        def whole(frame: v2.Frame) -> bool:
-            if isinstance(frame.message, v2.ManifestPart):
+        def whole(frame: Frame) -> bool:
+            if isinstance(frame.message, ManifestPart):
                 manifest = assembler.add(frame.message)
                 if manifest is not None:
                     found.append(manifest)
@@ -219,12 +237,12 @@ class SimulatedBoard:
         self.request(HelloRequest(), whole)
         return found[0]
 
-    def sensor_frames(self, count: int) -> list[v2.Frame]:
-        return [self.wait_for(lambda f: isinstance(f.message, v2.Sensors)) for _ in range(count)]
+    def sensor_frames(self, count: int) -> list[Frame]:
+        return [self.wait_for(lambda f: isinstance(f.message, Sensors)) for _ in range(count)]
 
-    def readings(self, frame: v2.Frame) -> dict[str, tuple[int, ...]]:
+    def readings(self, frame: Frame) -> dict[str, tuple[int, ...]]:
         """The frame's raw readings by sensor name."""
-        assert isinstance(frame.message, v2.Sensors)
+        assert isinstance(frame.message, Sensors)
         values = self.layout.unpack(frame.message.readings)
         return {ch.name: v for ch, v in zip(self.manifest.sensors, values, strict=True)}
 
@@ -259,8 +277,8 @@ def start(firmware: Callable[[str], Path]) -> Iterator[Callable[..., SimulatedBo
         board.close()
 
 
-def _sensors(frame: v2.Frame) -> v2.Sensors:
-    assert isinstance(frame.message, v2.Sensors)
+def _sensors(frame: Frame) -> Sensors:
+    assert isinstance(frame.message, Sensors)
     return frame.message
 
 
@@ -270,7 +288,7 @@ def test_the_firmware_s_hello_carries_the_robot_file_s_manifest(
 ) -> None:
     board = start(robot)
     device = board.device_manifest()
-    assert v2.compare(board.manifest, device) == []
+    assert compare(board.manifest, device) == []
     assert device.encode() == board.manifest.encode()
     # Its SENSORS frames are laid out by it: the readings unpack to every sensor.
     assert set(board.readings(board.sensor_frames(1)[0])) == {
@@ -341,10 +359,8 @@ def test_config_sets_the_report_period_and_the_motor_timeout(
     # millis() on a 16 MHz Uno ticks every 1.024 ms, skipping a value now and then.
     assert steps and set(steps) <= {9, 10, 11}
     board.send(Motor.from_powers(0.5, 0.5))
-    board.wait_for(lambda f: isinstance(f.message, v2.Sensors) and f.message.motor_active)
-    board.wait_for(
-        lambda f: isinstance(f.message, v2.Sensors) and f.message.motors_stopped_by_timeout
-    )
+    board.wait_for(lambda f: isinstance(f.message, Sensors) and f.message.motor_active)
+    board.wait_for(lambda f: isinstance(f.message, Sensors) and f.message.motors_stopped_by_timeout)
     board.close()  # and so every output logged
     on = next(ms for ms, name, value in board.outputs if (name, value) == ("left_dir0", 1))
     off = next(
@@ -358,9 +374,9 @@ def test_the_motors_stop_within_250_ms_of_the_host_going_silent(
 ) -> None:
     board = start("wallfollower")
     board.send(Motor.from_powers(0.5, -0.75))
-    driving = board.wait_for(lambda f: isinstance(f.message, v2.Sensors) and f.message.motor_active)
+    driving = board.wait_for(lambda f: isinstance(f.message, Sensors) and f.message.motor_active)
     stopped = board.wait_for(
-        lambda f: isinstance(f.message, v2.Sensors) and f.message.motors_stopped_by_timeout
+        lambda f: isinstance(f.message, Sensors) and f.message.motors_stopped_by_timeout
     )
     assert not _sensors(stopped).motor_active and _sensors(driving).motor_active
     board.close()

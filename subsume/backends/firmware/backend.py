@@ -27,10 +27,10 @@ from typing import Any, ClassVar
 
 from subsume.backends.base import BackendEvent, SteppedBackend
 from subsume.backends.firmware.avr import Avr
-from subsume.backends.firmware.config import FirmwareBackendConfig
+from subsume.backends.firmware.settings import BoardSettings
 from subsume.backends.firmware.wiring import SensorDriver, Wiring
 from subsume.backends.serial.backend import SerialBackend
-from subsume.backends.serial.config import SerialBackendConfig
+from subsume.backends.serial.settings import LinkSettings
 from subsume.backends.sim.world import World
 from subsume.config.arena import ArenaConfig
 from subsume.config.robot import RobotConfig
@@ -87,9 +87,7 @@ class _UartTransport(asyncio.Transport):
 class _Link(SerialBackend):
     """The serial backend, unchanged but for its port: the emulated board's UART."""
 
-    def __init__(
-        self, board: FirmwareBackend, config: RobotConfig, settings: SerialBackendConfig
-    ) -> None:
+    def __init__(self, board: FirmwareBackend, config: RobotConfig, settings: LinkSettings) -> None:
         super().__init__(config, f"simavr:{board.elf.name}", settings=settings)
         self._board = board
 
@@ -111,11 +109,11 @@ class FirmwareBackend(SteppedBackend):
         arena: ArenaConfig,
         elf: Path,
         *,
-        settings: FirmwareBackendConfig | None = None,
+        settings: BoardSettings | None = None,
         seed: int = 0,
     ) -> None:
         super().__init__()
-        settings = settings or FirmwareBackendConfig()
+        settings = settings or BoardSettings()
         self.config = config
         self.arena = arena
         self.elf = Path(elf)
@@ -134,7 +132,7 @@ class FirmwareBackend(SteppedBackend):
         self.link = _Link(
             self,
             config,
-            SerialBackendConfig(
+            LinkSettings(
                 report_period_ms=settings.report_period_ms,
                 motor_timeout_ms=settings.motor_timeout_ms,
             ),

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, ClassVar, Literal
 from pydantic import Field
 
 from subsume.backends.base import Backend, BackendConfig, RunContext
+from subsume.backends.firmware.settings import BoardSettings
 
 if TYPE_CHECKING:
     from subsume.config.robot import RobotConfig
@@ -20,7 +21,7 @@ if TYPE_CHECKING:
 __all__ = ["FirmwareBackendConfig"]
 
 
-class FirmwareBackendConfig(BackendConfig):
+class FirmwareBackendConfig(BoardSettings, BackendConfig):
     """Run the robot's compiled firmware on an emulated board in the simulated arena."""
 
     type: Literal["firmware"] = "firmware"
@@ -32,18 +33,6 @@ class FirmwareBackendConfig(BackendConfig):
         ),
     )
     arena: str | None = Field(None, description="arena file, relative to the robot file")
-    physics_dt_s: float = Field(0.01, ge=0.0001, le=0.05, description="physics step, seconds")
-    poll_ms: float = Field(
-        1.0,
-        ge=0.1,
-        le=20,
-        description=(
-            "the host reads the emulated UART this often, milliseconds (a USB serial"
-            " adapter's latency: full-speed USB polls every 1 ms)"
-        ),
-    )
-    report_period_ms: int = Field(20, ge=5, le=1000, description="SENSORS period asked of firmware")
-    motor_timeout_ms: int = Field(250, ge=20, le=5000, description="firmware stops motors after")
 
     virtual_time: ClassVar[bool] = True
 

@@ -1,22 +1,25 @@
 """The serial backend: a robot's microcontroller over USB serial, in real time.
 
 It speaks wire protocol v2 (``docs/serial-protocol.md``) through pyserial and
-pyserial-asyncio-fast. ``docs/serial-backend.md`` describes its link states and rules; in
-short:
+pyserial-asyncio-fast, and moves through the states of
+:class:`~subsume.backends.serial.states.LinkState` (``docs/serial-backend.md``); in short:
 
-* **open**: HELLO request (repeated) → the device's manifest (one or more MANIFEST frames),
-  compared with the robot file: any difference refuses to drive, one line per difference, and
-  a protocol-v1 device is refused by name → CONFIG (repeated) → ACK → first SENSORS.
+* **handshake** (:mod:`~subsume.backends.serial.handshake`): HELLO request (repeated) → the
+  device's manifest, compared with the robot file: any difference refuses to drive, one
+  line per difference → CONFIG (repeated) → ACK → first SENSORS.
 * **up**: each SENSORS frame is calibrated per sensor and published; :meth:`set_motors` writes
   a MOTOR frame at once; a SENSORS frame with no MOTOR written since the one before repeats
   the held command, so the firmware's motor timeout never fires while the host is alive.
-* **stale**: no SENSORS for ``stale_after_periods`` report periods: a stop frame goes out and
-  every command is replaced by a stop until SENSORS resume. Stale for
-  :data:`STALE_RESET_S` more and the port is closed and reopened, as after an unplug.
-* **down**: the port failed or vanished: reconnect with exponential backoff, wait for HELLO,
-  CONFIG again, then up. Decoder counters carry on across reconnects.
+* **stale** (:mod:`~subsume.backends.serial.staleness`): no SENSORS for
+  ``stale_after_periods`` report periods: a stop frame goes out and every command is
+  replaced by a stop until SENSORS resume. Stale for ``STALE_RESET_S`` more and the port is
+  closed and reopened, as after an unplug.
+* **down** (:mod:`~subsume.backends.serial.reconnect`): the port failed or vanished:
+  reconnect with exponential backoff, handshake again, then up. Decoder counters carry on
+  across reconnects.
 
-The ``link`` signal carries ``"up"``, ``"stale"`` or ``"down"`` for behaviours that care.
+The ``link`` signal carries ``"up"``, ``"stale"`` or ``"down"`` (:attr:`LinkState.reported`)
+for behaviours that care.
 """
 
 from __future__ import annotations
@@ -26,53 +29,36 @@ import logging
 import math
 import time
 from collections.abc import Callable, Coroutine
+from functools import partial
 from typing import Any, ClassVar
 
 from subsume.backends.base import Backend, BackendEvent
-from subsume.backends.serial.config import SerialBackendConfig
+from subsume.backends.serial.framing import LengthError
+from subsume.backends.serial.handshake import Connection, handshake, reconfigure
 from subsume.backends.serial.link import LinkProtocol, open_port, quiet_transport_errors
+from subsume.backends.serial.manifest import Manifest, ReadingsLayout, manifest_for, shown
 from subsume.backends.serial.protocol import (
-    TYPE_CONFIG,
-    Ack,
-    Config,
-    HelloRequest,
-    LengthError,
-    Motor,
-)
-from subsume.backends.serial.protocol import Hello as HelloV1
-from subsume.backends.serial.protocol_v2 import (
     PROTOCOL_VERSION,
+    Config,
     FrameDecoder,
-    Manifest,
-    ManifestAssembler,
-    ManifestError,
-    ManifestPart,
     Message,
-    ReadingsLayout,
+    Motor,
     Sensors,
-    compare,
     encode_frame,
-    manifest_for,
 )
+from subsume.backends.serial.reconnect import Backoff, retry
+from subsume.backends.serial.settings import LinkSettings
+from subsume.backends.serial.staleness import StaleWatch
+from subsume.backends.serial.states import LinkState
 from subsume.config.robot import RobotConfig
 from subsume.errors import BackendError, UsageError
 from subsume.sensors.base import Converter
 from subsume.signals import Signal, SignalBus
 
-__all__ = ["LINK_DOWN", "LINK_STALE", "LINK_UP", "SerialBackend"]
+__all__ = ["SerialBackend"]
 
 log = logging.getLogger("subsume.serial")
 
-LINK_UP = "up"
-LINK_STALE = "stale"
-LINK_DOWN = "down"
-
-#: Resend a HELLO request this often until HELLO comes (the board may still be booting).
-HELLO_RETRY_S = 0.25
-#: Resend CONFIG this often until its ACK comes.
-CONFIG_RETRY_S = 0.25
-#: A link stale this long past the stale mark is treated as lost: close, reopen, handshake.
-STALE_RESET_S = 1.0
 #: A held command is repeated only this long (or 3 control periods, if longer) after the last
 #: set_motors call: a host whose control loop stopped calling must not keep the robot driving.
 HOLD_S = 1.0
@@ -80,30 +66,6 @@ HOLD_S = 1.0
 CLOSE_WAIT_S = 1.0
 
 _STOP = Motor.stop()
-#: What a device answers a HELLO request with: its manifest, a v1 HELLO, or a bad manifest.
-_Reply = Manifest | HelloV1 | ManifestError
-# Phases besides the three link states: before open, in a handshake, after close.
-_IDLE = "idle"
-_HANDSHAKE = "handshake"
-_CLOSED = "closed"
-
-
-class _Connection:
-    """One opened port, from open to connection_lost; a reconnect makes a new one."""
-
-    __slots__ = ("ack", "acked", "assembler", "hello", "lost", "transport")
-
-    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
-        self.transport: asyncio.Transport | None = None
-        self.hello: asyncio.Future[_Reply] = loop.create_future()
-        self.assembler = ManifestAssembler()
-        self.ack: asyncio.Future[None] = loop.create_future()
-        self.lost: asyncio.Future[str] = loop.create_future()
-        #: True once CONFIG was acknowledged: SENSORS before that are ignored.
-        self.acked = False
-
-    def writable(self) -> bool:
-        return self.transport is not None and not self.transport.is_closing()
 
 
 class _Channel:
@@ -134,6 +96,14 @@ class _Channel:
         self.due = -math.inf
 
 
+def _settings_of(config: RobotConfig, settings: LinkSettings | None) -> LinkSettings:
+    """The given settings, else the robot file's (a serial ``backend:``), else the defaults."""
+    if settings is not None:
+        return settings
+    backend = config.backend
+    return backend if isinstance(backend, LinkSettings) else LinkSettings()
+
+
 class SerialBackend(Backend):
     """A robot on a serial port, speaking wire protocol v2.
 
@@ -151,14 +121,11 @@ class SerialBackend(Backend):
         port: str,
         *,
         baud: int | None = None,
-        settings: SerialBackendConfig | None = None,
+        settings: LinkSettings | None = None,
         instrument: bool = False,
     ) -> None:
         super().__init__()
-        if settings is None:
-            backend = config.backend
-            settings = backend if isinstance(backend, SerialBackendConfig) else None
-            settings = settings or SerialBackendConfig()
+        settings = _settings_of(config, settings)
         self.config = config
         self.settings = settings
         self.port = port
@@ -181,25 +148,24 @@ class SerialBackend(Backend):
                 f"robot '{config.robot}' cannot run over serial protocol v2: {exc}"
             ) from None
         self._layout = ReadingsLayout(self.expected.sensors)
+        self._config_msg = Config(settings.report_period_ms, settings.motor_timeout_ms)
         #: When instrumented: ``perf_counter_ns`` of the latest SENSORS frame's arrival.
         self.last_arrival_ns = 0
         self._channels: list[_Channel] = []
         self._link: Signal[str] | None = None
-        self._phase = _IDLE
-        self._final_state: str | None = None
+        self._state = LinkState.IDLE
+        self._final_state: LinkState | None = None
+        self._watch = StaleWatch(self.stale_after_s, on_stale=self._go_stale, on_lost=self._lost)
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._conn: _Connection | None = None
+        self._conn: Connection | None = None
         self._tx_seq = 0
         self._command = _STOP
         self._command_at = -math.inf
         self._hold_s = max(HOLD_S, 3.0 / config.motor.rate_hz)
         self._motor_since_sensors = False
-        self._last_sensors = -math.inf
         self._last_stamp = -math.inf
         self._rebase_counters = False
         self._arrival_ns = 0
-        self._first_sensors: asyncio.Future[None] | None = None
-        self._watch: asyncio.TimerHandle | None = None
         self._tasks: set[asyncio.Task[None]] = set()
         self._events: list[BackendEvent] = []
         self._restore_handler: Callable[[], None] | None = None
@@ -211,13 +177,10 @@ class SerialBackend(Backend):
         *,
         port: str | None,
         baud: int | None,
-        settings: SerialBackendConfig | None = None,
+        settings: LinkSettings | None = None,
     ) -> SerialBackend:
         """The backend for a robot file, the port and baud from the command line or the file."""
-        if settings is None:
-            backend = config.backend
-            settings = backend if isinstance(backend, SerialBackendConfig) else None
-        settings = settings or SerialBackendConfig()
+        settings = _settings_of(config, settings)
         port = port or settings.port
         if not port:
             raise UsageError("no serial port given: use --port PATH")
@@ -244,14 +207,14 @@ class SerialBackend(Backend):
         if "link" in bus:
             self._link = bus["link"]
         else:
-            self._link = bus.add(Signal("link", LINK_DOWN))
+            self._link = bus.add(Signal("link", str(LinkState.DOWN)))
 
     async def open(self) -> None:
-        if self._phase not in (_IDLE, _CLOSED):
+        if self._state not in (LinkState.IDLE, LinkState.CLOSED):
             raise BackendError(f"the serial backend on {self.port} is already open")
         loop = asyncio.get_running_loop()
         self._loop = loop
-        self._phase = _HANDSHAKE
+        self._state = LinkState.HANDSHAKE
         self._final_state = None
         self._restore_handler = quiet_transport_errors(loop)
         try:
@@ -262,7 +225,7 @@ class SerialBackend(Backend):
                 await self._close_conn(conn, send_stop=False)
                 raise
         except BaseException:
-            self._phase = _CLOSED
+            self._state = LinkState.CLOSED
             self._unquiet()
             raise
         self._link_up(reconnect=False)
@@ -275,12 +238,12 @@ class SerialBackend(Backend):
         if loop is not None:
             self._command_at = loop.time()
         conn = self._conn
-        phase = self._phase
         if conn is None or conn.transport is None:
             return
-        if phase == LINK_UP:
+        state = self._state
+        if state is LinkState.UP:
             self._write_motor(conn.transport, command, reaction=True)
-        elif phase == LINK_STALE:
+        elif state is LinkState.STALE:
             self._write_motor(conn.transport, _STOP, reaction=False)
 
     def stop_motors(self) -> None:
@@ -294,16 +257,14 @@ class SerialBackend(Backend):
             log.debug("writing a stop frame to %s failed", self.port, exc_info=True)
 
     async def close(self) -> None:
-        if self._phase in (_IDLE, _CLOSED):
-            self.last_motors = (0.0, 0.0)
-            self._command = _STOP
-            self._phase = _CLOSED
-            return
-        self._final_state = self._link_state()
-        self._phase = _CLOSED
         self.last_motors = (0.0, 0.0)
         self._command = _STOP
-        self._cancel_watch()
+        if self._state in (LinkState.IDLE, LinkState.CLOSED):
+            self._state = LinkState.CLOSED
+            return
+        self._final_state = self._state.reported
+        self._state = LinkState.CLOSED
+        self._watch.stop()
         tasks = list(self._tasks)
         for task in tasks:
             task.cancel()
@@ -314,7 +275,7 @@ class SerialBackend(Backend):
             if conn is not None:
                 await self._close_conn(conn, send_stop=True)
         finally:
-            self._publish_link(LINK_DOWN)
+            self._publish_link(LinkState.DOWN)
             self._unquiet()
 
     def drain_events(self) -> list[BackendEvent]:
@@ -326,7 +287,7 @@ class SerialBackend(Backend):
         link["reconnects"] = self.reconnects
         link["stale_events"] = self.stale_events
         link["layout_errors"] = self.layout_errors
-        link["state"] = self._final_state or self._link_state()
+        link["state"] = str(self._final_state or self._state.reported)
         return {"link": link}
 
     def header(self) -> dict[str, Any]:
@@ -344,24 +305,28 @@ class SerialBackend(Backend):
         }
 
     @property
-    def link_state(self) -> str:
-        """``"up"``, ``"stale"`` or ``"down"``."""
-        return self._link_state()
+    def state(self) -> LinkState:
+        """Where the link is, all six states (:class:`LinkState`)."""
+        return self._state
+
+    @property
+    def link_state(self) -> LinkState:
+        """What the ``link`` signal says: ``"up"``, ``"stale"`` or ``"down"``."""
+        return self._state.reported
 
     # Connecting ----------------------------------------------------------------------------
 
-    async def _connect(self) -> _Connection:
+    async def _connect(self) -> Connection:
         loop = asyncio.get_running_loop()
-        conn = _Connection(loop)
+        conn = Connection(loop)
         conn.transport = await self._open_transport(lambda: LinkProtocol(self, conn))
         # The device's seq restarts after a reset; partial bytes belong to the old stream.
         self.decoder.reset()
         # Before any byte of the new stream: its first SENSORS publishes every sensor.
-        self._last_sensors = -math.inf
+        self._watch.last_sensors = -math.inf
         for ch in self._channels:
             ch.due = -math.inf
         self._rebase_counters = True
-        self._first_sensors = loop.create_future()
         self._conn = conn
         return conn
 
@@ -371,70 +336,20 @@ class SerialBackend(Backend):
         """Open the port; the firmware backend connects to an emulated board's UART instead."""
         return await open_port(self.port, self.baud, protocol_factory)
 
-    async def _handshake(self, conn: _Connection) -> None:
-        """HELLO, manifest check, CONFIG, ACK, first SENSORS; raise BackendError with the step
-        that failed (a manifest that disagrees with the robot file: one line per difference)."""
-        loop = asyncio.get_running_loop()
-        port = self.port
+    async def _handshake(self, conn: Connection) -> None:
         timeout = self.settings.hello_timeout_s
-        deadline = loop.time() + timeout
-        while not conn.hello.done():
-            remaining = deadline - loop.time()
-            if remaining <= 0:
-                raise BackendError(
-                    f"no HELLO from {port} within {timeout:g} s: is the firmware flashed and"
-                    " the baud rate right?"
-                )
-            self._write(conn, HelloRequest())
-            await self._wait(conn, conn.hello, min(HELLO_RETRY_S, remaining))
-        self.manifest = self._check_device(conn.hello.result())
+        self.manifest = await handshake(
+            conn,
+            partial(self._write, conn),
+            expected=self.expected,
+            robot=self.config.robot,
+            port=self.port,
+            config=self._config_msg,
+            timeout_s=timeout,
+            first_within_s=max(timeout, 5 * self.report_period_s),
+        )
 
-        config = Config(self.settings.report_period_ms, self.settings.motor_timeout_ms)
-        deadline = loop.time() + timeout
-        while not conn.ack.done():
-            remaining = deadline - loop.time()
-            if remaining <= 0:
-                raise BackendError(f"{port} sent HELLO but did not acknowledge CONFIG")
-            self._write(conn, config)
-            await self._wait(conn, conn.ack, min(CONFIG_RETRY_S, remaining))
-
-        # open() promises a first reading of every sensor: wait for the first SENSORS.
-        first = self._first_sensors
-        assert first is not None
-        try:
-            await self._wait(conn, first, max(timeout, 5 * self.report_period_s))
-        finally:
-            self._first_sensors = None
-        if not first.done():
-            raise BackendError(f"{port} acknowledged CONFIG but sends no SENSORS")
-
-    async def _wait(self, conn: _Connection, fut: asyncio.Future[Any], timeout: float) -> None:
-        """Wait for ``fut`` up to ``timeout``; raise BackendError if the port goes meanwhile."""
-        await asyncio.wait((fut, conn.lost), timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
-        if conn.lost.done() and not fut.done():
-            raise BackendError(f"lost {self.port} during the handshake: {conn.lost.result()}")
-
-    def _check_device(self, reply: _Reply) -> Manifest:
-        """The device's manifest if it agrees with the robot file; else a BackendError."""
-        port = self.port
-        if isinstance(reply, HelloV1):
-            raise BackendError(
-                f"{port} speaks serial protocol v1 (firmware {reply.fw_major}.{reply.fw_minor},"
-                f" no manifest), but this host speaks v{PROTOCOL_VERSION}: flash firmware"
-                " whose HELLO carries a manifest (docs/serial-protocol.md)"
-            )
-        if isinstance(reply, ManifestError):
-            raise BackendError(f"{port} sent a manifest that is not valid: {reply}")
-        differences = compare(self.expected, reply)
-        if differences:
-            lines = "\n".join(f"  {d}" for d in differences)
-            raise BackendError(
-                f"the device on {port} does not match robot '{self.config.robot}'; not"
-                f" driving it:\n{lines}"
-            )
-        return reply
-
-    async def _close_conn(self, conn: _Connection, *, send_stop: bool) -> None:
+    async def _close_conn(self, conn: Connection, *, send_stop: bool) -> None:
         """Close one connection, a stop frame first if asked, and wait until it is closed."""
         if self._conn is conn:
             self._conn = None
@@ -451,41 +366,90 @@ class SerialBackend(Backend):
         except TimeoutError:
             transport.abort()
 
-    # The link states -------------------------------------------------------------------------
+    async def _reconnect(self, old: Connection | None) -> None:
+        if old is not None:
+            # Closed (and its lock released) before the port is opened again.
+            await self._close_conn(old, send_stop=True)
+        first, longest = self.settings.reconnect_backoff_s
+        if await retry(
+            self._reconnect_once,
+            Backoff(first, longest),
+            wanted=lambda: self._state is LinkState.DOWN,
+        ):
+            self.reconnects += 1
+            self._link_up(reconnect=True)
 
-    def _link_state(self) -> str:
-        phase = self._phase
-        return phase if phase in (LINK_UP, LINK_STALE) else LINK_DOWN
+    async def _reconnect_once(self) -> bool:
+        try:
+            conn = await self._connect()
+        except BackendError as exc:
+            log.debug("reconnect to %s failed: %s", self.port, exc)
+            return False
+        self._state = LinkState.HANDSHAKE
+        try:
+            await self._handshake(conn)
+        except BackendError as exc:
+            log.debug("handshake with %s failed: %s", self.port, exc)
+            self._state = LinkState.DOWN
+            await self._close_conn(conn, send_stop=False)
+            return False
+        except BaseException:
+            await self._close_conn(conn, send_stop=False)
+            raise
+        return True
 
-    def _publish_link(self, state: str) -> None:
+    # Moving between states -------------------------------------------------------------------
+
+    def _publish_link(self, state: LinkState) -> None:
         link = self._link
-        if link is not None and link.value != state:
+        value = str(state.reported)
+        if link is not None and link.value != value:
             loop = self._loop
-            link.publish(state, loop.time() if loop is not None else 0.0)
+            link.publish(value, loop.time() if loop is not None else 0.0)
 
     def _event(self, kind: str, **data: Any) -> None:
         now = self._loop.time() if self._loop is not None else 0.0
         self._events.append(BackendEvent(now, kind, {"port": self.port, **data}))
 
     def _link_up(self, *, reconnect: bool) -> None:
-        self._phase = LINK_UP
-        self._publish_link(LINK_UP)
+        self._state = LinkState.UP
+        self._publish_link(LinkState.UP)
         manifest = self.manifest
         firmware = None if manifest is None else _firmware(manifest)
         self._event("link_up", firmware=firmware, reconnect=reconnect)
-        self._arm_watch(self._last_sensors + self.stale_after_s)
+        assert self._loop is not None
+        self._watch.start(self._loop)
 
-    def _link_down(self, reason: str, old: _Connection | None = None) -> None:
+    def _link_down(self, reason: str, old: Connection | None = None) -> None:
         """The port is gone (or given up): stop watching, tell everyone, start reconnecting.
 
         ``old`` is a connection still open that the reconnect closes first.
         """
-        self._cancel_watch()
-        self._phase = LINK_DOWN
-        self._publish_link(LINK_DOWN)
+        self._watch.stop()
+        self._state = LinkState.DOWN
+        self._publish_link(LinkState.DOWN)
         self._event("link_down", reason=reason)
         log.warning("serial link on %s down (%s); reconnecting", self.port, reason)
         self._spawn(self._reconnect(old))
+
+    def _go_stale(self, silent: float) -> None:
+        if self._state is not LinkState.UP:
+            return
+        self._state = LinkState.STALE
+        self.stale_events += 1
+        self._publish_link(LinkState.STALE)
+        self._event("link_stale", silent_s=round(silent, 4))
+        log.warning("serial link on %s stale: no SENSORS for %.0f ms", self.port, silent * 1e3)
+        conn = self._conn
+        if conn is not None and conn.transport is not None and conn.writable():
+            self._write_motor(conn.transport, _STOP, reaction=False)
+
+    def _lost(self, silent: float) -> None:
+        """Stale for too long: give the port up and reconnect, as after an unplug."""
+        if self._state is not LinkState.STALE:
+            return
+        conn, self._conn = self._conn, None
+        self._link_down(f"no SENSORS for {silent:.2f} s", old=conn)
 
     def _spawn(self, coro: Coroutine[Any, Any, None]) -> None:
         assert self._loop is not None
@@ -499,88 +463,9 @@ class SerialBackend(Backend):
             # Nobody awaits these tasks: say what broke instead of dying silently.
             log.error("serial link task on %s failed: %r", self.port, task.exception())
 
-    def _arm_watch(self, when: float) -> None:
-        self._cancel_watch()
-        assert self._loop is not None
-        self._watch = self._loop.call_at(when, self._check_stale)
-
-    def _cancel_watch(self) -> None:
-        if self._watch is not None:
-            self._watch.cancel()
-            self._watch = None
-
-    def _check_stale(self) -> None:
-        """The watchdog: re-armed lazily at the next possible stale mark, never per frame."""
-        self._watch = None
-        loop = self._loop
-        if loop is None:
-            return
-        now = loop.time()
-        silent = now - self._last_sensors
-        # call_at may fire up to the clock's resolution early.
-        mark = self.stale_after_s - 1e-4
-        if self._phase == LINK_UP:
-            if silent >= mark:
-                self._go_stale(silent)
-                self._arm_watch(self._last_sensors + self.stale_after_s + STALE_RESET_S)
-            else:
-                self._arm_watch(self._last_sensors + self.stale_after_s)
-        elif self._phase == LINK_STALE:
-            if silent >= mark + STALE_RESET_S:
-                conn, self._conn = self._conn, None
-                self._link_down(f"no SENSORS for {silent:.2f} s", old=conn)
-            else:
-                self._arm_watch(self._last_sensors + self.stale_after_s + STALE_RESET_S)
-
-    def _go_stale(self, silent: float) -> None:
-        self._phase = LINK_STALE
-        self.stale_events += 1
-        self._publish_link(LINK_STALE)
-        self._event("link_stale", silent_s=round(silent, 4))
-        log.warning("serial link on %s stale: no SENSORS for %.0f ms", self.port, silent * 1e3)
-        conn = self._conn
-        if conn is not None and conn.transport is not None and conn.writable():
-            self._write_motor(conn.transport, _STOP, reaction=False)
-
-    async def _reconnect(self, old: _Connection | None) -> None:
-        if old is not None:
-            # Closed (and its lock released) before the port is opened again.
-            await self._close_conn(old, send_stop=True)
-        first, longest = self.settings.reconnect_backoff_s
-        delay = max(first, 0.0)
-        while self._phase == LINK_DOWN:
-            await asyncio.sleep(delay)
-            delay = min(max(delay * 2.0, 0.01), max(longest, first))
-            try:
-                conn = await self._connect()
-            except BackendError as exc:
-                log.debug("reconnect to %s failed: %s", self.port, exc)
-                continue
-            self._phase = _HANDSHAKE
-            try:
-                await self._handshake(conn)
-            except BackendError as exc:
-                log.debug("handshake with %s failed: %s", self.port, exc)
-                self._phase = LINK_DOWN
-                await self._close_conn(conn, send_stop=False)
-                continue
-            except BaseException:
-                await self._close_conn(conn, send_stop=False)
-                raise
-            self.reconnects += 1
-            self._link_up(reconnect=True)
-            return
-
-    async def _reconfigure(self, conn: _Connection) -> None:
-        """The device reset under us (SENSORS without ``configured``): CONFIG it again."""
-        config = Config(self.settings.report_period_ms, self.settings.motor_timeout_ms)
-        while self._conn is conn and not conn.acked and not conn.lost.done():
-            self._write(conn, config)
-            await asyncio.wait((conn.ack, conn.lost), timeout=CONFIG_RETRY_S)
-
     # Bytes in and out ------------------------------------------------------------------------
 
-    def _write(self, conn: _Connection, msg: Message) -> None:
+    def _write(self, conn: Connection, msg: Message) -> None:
         transport = conn.transport
         if transport is not None and not transport.is_closing():
             transport.write(encode_frame(msg, self._tx_seq))
@@ -594,7 +479,7 @@ class SerialBackend(Backend):
             self.latencies_ns.append(time.perf_counter_ns() - self._arrival_ns)
             self._arrival_ns = 0
 
-    def _on_data(self, conn: _Connection, data: bytes) -> None:
+    def _on_data(self, conn: Connection, data: bytes) -> None:
         arrival = time.perf_counter_ns() if self.instrument else 0
         if conn is not self._conn:
             return  # bytes from a port already given up
@@ -604,33 +489,25 @@ class SerialBackend(Backend):
             if isinstance(msg, Sensors):
                 if conn.acked:
                     latest = msg
-            elif isinstance(msg, ManifestPart):
-                try:
-                    manifest = conn.assembler.add(msg)
-                except ManifestError as error:
-                    if not conn.hello.done():
-                        conn.hello.set_result(error)
-                    continue
-                if manifest is not None and not conn.hello.done():
-                    conn.hello.set_result(manifest)
-            elif isinstance(msg, HelloV1):
-                if not conn.hello.done():
-                    conn.hello.set_result(msg)
-            elif isinstance(msg, Ack) and msg.acked_type == TYPE_CONFIG:
-                conn.acked = True
-                if not conn.ack.done():
-                    conn.ack.set_result(None)
+            else:
+                conn.take(msg)
         # Several SENSORS in one read (after a stall) are one late reading: act on the newest.
         if latest is not None:
             self._on_sensors(conn, latest, arrival)
 
-    def _on_sensors(self, conn: _Connection, msg: Sensors, arrival: int) -> None:
+    def _on_sensors(self, conn: Connection, msg: Sensors, arrival: int) -> None:
         if not msg.configured:
             # The device reset since our ACK (it forgets CONFIG): ignore it until re-acked.
-            conn.acked = False
-            conn.ack = asyncio.get_running_loop().create_future()
+            conn.expect_ack()
             self._event("device_reset")
-            self._spawn(self._reconfigure(conn))
+            self._spawn(
+                reconfigure(
+                    conn,
+                    partial(self._write, conn),
+                    self._config_msg,
+                    current=lambda: self._conn is conn,
+                )
+            )
             return
         try:
             raws = self._layout.unpack(msg.readings)
@@ -644,12 +521,12 @@ class SerialBackend(Backend):
         if now <= self._last_stamp:  # two reads within the clock's resolution
             now = math.nextafter(self._last_stamp, math.inf)
         self._last_stamp = now
-        self._last_sensors = now
-        if self._phase == LINK_STALE:
-            self._phase = LINK_UP
-            self._publish_link(LINK_UP)
+        self._watch.last_sensors = now
+        if self._state is LinkState.STALE:
+            self._state = LinkState.UP
+            self._publish_link(LinkState.UP)
             self._event("link_up", firmware=None, reconnect=False, after="stale")
-            self._arm_watch(now + self.stale_after_s)
+            self._watch.start(loop)
         rebase = self._rebase_counters
         self._rebase_counters = False
         # Publish each sensor at its own rate: due within half a report period means now.
@@ -662,10 +539,9 @@ class SerialBackend(Backend):
                 ch.signal.publish(ch.convert(raw), now)
                 due = ch.due + ch.period_s
                 ch.due = due if due > now else now + ch.period_s
-        first = self._first_sensors
-        if first is not None and not first.done():
-            first.set_result(None)
-        if self._phase == LINK_UP and conn.transport is not None:
+        if not conn.first.done():
+            conn.first.set_result(None)
+        if self._state is LinkState.UP and conn.transport is not None:
             # The firmware stops the motors without MOTOR frames: if the control loop wrote
             # none since the previous SENSORS, repeat the held command (a stop once it is old).
             if not self._motor_since_sensors:
@@ -676,14 +552,14 @@ class SerialBackend(Backend):
             self._arrival_ns = arrival
             self.last_arrival_ns = arrival
 
-    def _on_lost(self, conn: _Connection, exc: Exception | None) -> None:
+    def _on_lost(self, conn: Connection, exc: Exception | None) -> None:
         reason = "port closed" if exc is None else (str(exc) or type(exc).__name__)
         if not conn.lost.done():
             conn.lost.set_result(reason)
         if conn is not self._conn:
             return
         self._conn = None
-        if self._phase in (LINK_UP, LINK_STALE):
+        if self._state.connected:
             self._link_down(reason)
 
     def _unquiet(self) -> None:
@@ -694,7 +570,7 @@ class SerialBackend(Backend):
 
 def _firmware(manifest: Manifest) -> str:
     major, minor = manifest.fw_version
-    return f"{manifest.firmware_id} {major}.{minor}"
+    return f"{shown(manifest.firmware_id)} {major}.{minor}"
 
 
 def _rebased(ch: _Channel, raw: tuple[int, ...], rebase: bool) -> tuple[int, ...]:

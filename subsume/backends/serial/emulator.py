@@ -6,9 +6,8 @@ without a board.
 ``/dev/ttyACM0``, and a background thread serves the master side, doing in real time what
 the generated firmware's ``loop()`` does (``subsume/hardware/sketch/firmware.ino``):
 
-* protocol v2 (the default): the robot file's manifest (:func:`~subsume.backends.serial.
-  protocol_v2.manifest_for`) at boot and in answer to every HELLO request; with
-  ``protocol=1`` robot4's v1 HELLO instead (a v1 board, to test that hosts refuse it);
+* the robot file's manifest (:func:`~subsume.backends.serial.manifest.manifest_for`) at
+  boot and in answer to every HELLO request;
 * CONFIG is applied and answered with ACK, and the report cadence restarts at the ACK;
 * SENSORS every report period (20 ms until configured) read from a simulated
   :class:`~subsume.backends.sim.world.World` stepped to the current instant: each sensor's
@@ -48,11 +47,9 @@ from pathlib import Path
 from types import FrameType, TracebackType
 from typing import Any
 
-from subsume.backends.serial import protocol_v2 as v2
-from subsume.backends.serial.link import SensorSlot, channel_layout
+from subsume.backends.serial.manifest import Manifest, ReadingsLayout, manifest_for
 from subsume.backends.serial.protocol import (
-    ADC_MAX,
-    CAP_ENCODER,
+    CAP_CONFIG,
     CAP_MOTOR_TIMEOUT,
     DEFAULT_MOTOR_TIMEOUT_MS,
     DEFAULT_REPORT_PERIOD_MS,
@@ -60,13 +57,11 @@ from subsume.backends.serial.protocol import (
     FLAG_MOTOR_ACTIVE,
     FLAG_MOTOR_TIMEOUT,
     MOTOR_SCALE,
+    PROTOCOL_VERSION,
     TYPE_CONFIG,
-    V1_LIGHT_CHANNELS,
-    V1_RANGE_CHANNELS,
     Ack,
     Config,
     FrameDecoder,
-    Hello,
     HelloRequest,
     Message,
     Motor,
@@ -82,10 +77,10 @@ __all__ = ["DEFAULT_ARENA", "Emulator", "MotorRecord", "main"]
 
 DEFAULT_ARENA = Path("sims/arena.yaml")
 MIN_REPORT_PERIOD_MS = 5
-FIRMWARE_VERSION = (1, 0)
-"""The firmware version a ``protocol=1`` emulator reports (a v2 one reports 2.0)."""
-CAPABILITIES = CAP_ENCODER | CAP_MOTOR_TIMEOUT
-"""The v1 HELLO capabilities of a ``protocol=1`` emulator."""
+FIRMWARE_VERSION = (PROTOCOL_VERSION, 0)
+"""The firmware version the emulator's manifest reports unless told another."""
+CAPABILITIES = CAP_MOTOR_TIMEOUT | CAP_CONFIG
+"""The manifest capabilities the emulator reports unless told others."""
 _WAKE_STOP = b"s"
 _WAKE_RESET = b"r"
 #: Past a deadline by this much before acting, so ``millis()`` has surely reached it.
@@ -125,12 +120,9 @@ class Emulator:
         freeze_after: float | None = None,
         unplug_after: float | None = None,
         physics_dt_s: float = 0.01,
-        firmware: tuple[int, int] | None = None,
+        firmware: tuple[int, int] = FIRMWARE_VERSION,
         capabilities: int = CAPABILITIES,
-        protocol: int = v2.PROTOCOL_VERSION,
     ) -> None:
-        if protocol not in (1, v2.PROTOCOL_VERSION):
-            raise ValueError(f"the emulator speaks protocol 1 or 2, not {protocol}")
         for name, rate in (("corrupt_rate", corrupt_rate), ("drop_rate", drop_rate)):
             if not 0.0 <= rate <= 1.0:
                 raise ValueError(f"{name} must be within [0, 1], not {rate}")
@@ -142,32 +134,22 @@ class Emulator:
         self.drop_rate = drop_rate
         self.freeze_after = freeze_after
         self.unplug_after = unplug_after
-        self.protocol = protocol
-        if firmware is None:
-            firmware = FIRMWARE_VERSION if protocol == 1 else (v2.PROTOCOL_VERSION, 0)
         self.firmware = firmware
         self.capabilities = capabilities
         self.world = World(arena, config.body, config.sensors, seed=seed, physics_dt_s=physics_dt_s)
         #: Held while the thread steps or reads the world; hold it to read the world safely.
         self.lock = threading.Lock()
-        self.decoder: FrameDecoder | v2.FrameDecoder
-        if protocol == 1:
-            self._slots: list[SensorSlot] = channel_layout(config)
-            self.decoder = FrameDecoder()
-        else:
-            self._slots = []
-            self.decoder = v2.FrameDecoder()
-        #: The manifest a v2 emulator reports (None for v1), and how its SENSORS are packed.
-        self.manifest: v2.Manifest | None = None
-        if protocol != 1:
-            self.manifest = v2.manifest_for(config, motor_timeout_ms=DEFAULT_MOTOR_TIMEOUT_MS)
-            self.manifest = v2.Manifest(
-                self.manifest.firmware_id,
-                self.manifest.sensors,
-                fw_version=firmware,
-                motor_timeout_ms=DEFAULT_MOTOR_TIMEOUT_MS,
-            )
-            self._layout = v2.ReadingsLayout(self.manifest.sensors)
+        self.decoder = FrameDecoder()
+        #: The manifest the emulator reports, and how its SENSORS are packed.
+        own = manifest_for(config, motor_timeout_ms=DEFAULT_MOTOR_TIMEOUT_MS)
+        self.manifest = Manifest(
+            own.firmware_id,
+            own.sensors,
+            fw_version=firmware,
+            capabilities=capabilities,
+            motor_timeout_ms=DEFAULT_MOTOR_TIMEOUT_MS,
+        )
+        self._layout = ReadingsLayout(self.manifest.sensors)
         self._faults = random.Random(seed)
         #: Every MOTOR frame received, frozen or not, as (monotonic time, left, right) powers.
         self.received_motors: list[MotorRecord] = []
@@ -393,7 +375,7 @@ class Emulator:
                 continue  # a hung board answers nothing
             self._handle(msg)
 
-    def _handle(self, msg: Message | v2.Message) -> None:
+    def _handle(self, msg: Message) -> None:
         # Only what the firmware acts on; other valid frames it drops (length or type errors).
         if isinstance(msg, HelloRequest):
             self.counters["hello_requests"] += 1
@@ -422,13 +404,8 @@ class Emulator:
         self.motor_active = left != 0 or right != 0
 
     def _send_hello(self) -> None:
-        manifest = self.manifest
-        if manifest is None:
-            major, minor = self.firmware
-            self._send(Hello(major, minor, self.capabilities, V1_LIGHT_CHANNELS, V1_RANGE_CHANNELS))
-            return
         self.counters["hellos_sent"] += 1
-        for part in manifest.parts():
+        for part in self.manifest.parts():
             self._send(part)
 
     def _flags(self) -> int:
@@ -441,55 +418,20 @@ class Emulator:
             flags |= FLAG_MOTOR_ACTIVE
         return flags
 
-    def _sensors(self, now_ms: int) -> Sensors | v2.Sensors:
-        manifest = self.manifest
-        if manifest is not None:
-            with self.lock:
-                world = self.world
-                world.step_until(now_ms / 1000.0)
-                raws = [world.read_raw(ch.name) for ch in manifest.sensors]
-            return v2.Sensors(now_ms & 0xFFFFFFFF, self._flags(), self._layout.pack(raws))
-        return self._sensors_v1(now_ms)
-
-    def _sensors_v1(self, now_ms: int) -> Sensors:
-        light = [0] * V1_LIGHT_CHANNELS
-        ranges = [0] * V1_RANGE_CHANNELS
-        encoder = 0
+    def _sensors(self, now_ms: int) -> Sensors:
         with self.lock:
             world = self.world
             world.step_until(now_ms / 1000.0)
-            for slot in self._slots:
-                raw = world.read_raw(slot.name)
-                if slot.kind == "encoder":
-                    encoder = raw[0]
-                    continue
-                target = light if slot.kind == "light" else ranges
-                for i in range(slot.count):
-                    target[slot.first + i] = min(max(int(raw[i]), 0), ADC_MAX)
-        flags = self._flags()
-        encoder = (encoder + 0x80000000) % 0x100000000 - 0x80000000  # an int32_t wraps
-        return Sensors(
-            now_ms & 0xFFFFFFFF,
-            (light[0], light[1], light[2], light[3]),
-            (ranges[0], ranges[1]),
-            encoder,
-            flags,
-        )
+            raws = [world.read_raw(ch.name) for ch in self.manifest.sensors]
+        return Sensors(now_ms & 0xFFFFFFFF, self._flags(), self._layout.pack(raws))
 
-    def _send(self, msg: Message | v2.Message) -> None:
-        # Only v1's SENSORS needs v1's encoder: the messages both versions share have the
-        # same bytes in both.
-        if isinstance(msg, Sensors):
-            frame = bytearray(encode_frame(msg, self._tx_seq))
-        else:
-            frame = bytearray(v2.encode_frame(msg, self._tx_seq))
+    def _send(self, msg: Message) -> None:
+        frame = bytearray(encode_frame(msg, self._tx_seq))
         self._tx_seq = (self._tx_seq + 1) & 0xFF
         counters = self.counters
         counters["frames_sent"] += 1
-        if isinstance(msg, (Sensors, v2.Sensors)):
+        if isinstance(msg, Sensors):
             counters["sensors_sent"] += 1
-        elif isinstance(msg, Hello):
-            counters["hellos_sent"] += 1
         elif isinstance(msg, Ack):
             counters["acks_sent"] += 1
         faults = self._faults
@@ -561,7 +503,6 @@ def main(args: argparse.Namespace) -> int:
         drop_rate=getattr(args, "drop_rate", 0.0) or 0.0,
         freeze_after=getattr(args, "freeze_after", None),
         unplug_after=getattr(args, "unplug_after", None),
-        protocol=getattr(args, "protocol", None) or v2.PROTOCOL_VERSION,
     )
     stop = threading.Event()
 

@@ -1,9 +1,6 @@
 """The pieces under :class:`~subsume.backends.serial.backend.SerialBackend` that know nothing of
-link states: where each robot sensor sits in a SENSORS frame, opening the port with one clear
-sentence per failure, and the asyncio protocol that hands bytes to the backend.
-
-The emulated firmware uses :func:`channel_layout` too, so both ends agree on which firmware
-channel feeds which robot sensor.
+link states: opening the port with one clear sentence per failure, and the asyncio protocol
+that hands bytes to the backend.
 """
 
 from __future__ import annotations
@@ -12,65 +9,18 @@ import asyncio
 import errno
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any, Literal, Protocol, cast
+from typing import Any, Protocol
 
-from subsume.backends.serial.protocol import V1_LIGHT_CHANNELS, V1_RANGE_CHANNELS
-from subsume.config.robot import RobotConfig
 from subsume.errors import BackendError
 
 __all__ = [
     "LinkProtocol",
-    "SensorSlot",
-    "channel_layout",
     "open_error_message",
     "open_port",
     "quiet_transport_errors",
 ]
 
 log = logging.getLogger("subsume.serial")
-
-SlotKind = Literal["light", "range", "encoder"]
-
-
-@dataclass(frozen=True, slots=True)
-class SensorSlot:
-    """One robot sensor and the firmware channels ``first .. first + count - 1`` it reads."""
-
-    name: str
-    kind: SlotKind
-    first: int
-    count: int
-
-
-def channel_layout(config: RobotConfig) -> list[SensorSlot]:
-    """Map the robot's sensors to SENSORS channels, by kind, in the order the file declares them.
-
-    Light sensors share the four light channels (A0..A3), rangefinders the two range channels
-    (A4, A5), and one wheel encoder reads the encoder count. A robot that needs more channels
-    than protocol v1 carries cannot run on the serial backend.
-    """
-    slots: list[SensorSlot] = []
-    used = {"light": 0, "range": 0, "encoder": 0}
-    limits = {"light": V1_LIGHT_CHANNELS, "range": V1_RANGE_CHANNELS, "encoder": 1}
-    for name, cfg in config.sensors.items():
-        group = cfg.v1_group
-        if group not in limits:
-            raise BackendError(
-                f"sensor '{name}' (kind {cfg.kind}) cannot be read over serial protocol v1,"
-                " which carries light, rangefinder and wheel encoder channels only"
-            )
-        kind = cast(SlotKind, group)
-        count = cfg.elements()
-        first = used[kind]
-        if first + count > limits[kind]:
-            raise BackendError(
-                f"the robot file needs {first + count} {kind} channel(s) (sensor '{name}'),"
-                f" but serial protocol v1 carries {limits[kind]}"
-            )
-        used[kind] = first + count
-        slots.append(SensorSlot(name, kind, first, count))
-    return slots
 
 
 def open_error_message(port: str, exc: BaseException) -> str:

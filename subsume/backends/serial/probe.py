@@ -10,27 +10,14 @@ import asyncio
 from dataclasses import dataclass
 from typing import Any
 
+from subsume.backends.serial.handshake import HELLO_RETRY_S, Connection
 from subsume.backends.serial.link import LinkProtocol, open_port, quiet_transport_errors
-from subsume.backends.serial.protocol import DEFAULT_BAUD, HelloRequest
-from subsume.backends.serial.protocol import Hello as HelloV1
-from subsume.backends.serial.protocol_v2 import (
-    PROTOCOL_VERSION,
-    FrameDecoder,
-    Manifest,
-    ManifestAssembler,
-    ManifestError,
-    ManifestPart,
-    compare,
-    encode_frame,
-    manifest_for,
-)
+from subsume.backends.serial.manifest import Manifest, ManifestError, compare, manifest_for
+from subsume.backends.serial.protocol import DEFAULT_BAUD, FrameDecoder, HelloRequest, encode_frame
 from subsume.config.robot import RobotConfig
 from subsume.errors import BackendError
 
 __all__ = ["ProbeResult", "probe"]
-
-#: Resend the HELLO request this often until an answer comes.
-RETRY_S = 0.25
 
 
 @dataclass(frozen=True)
@@ -43,31 +30,19 @@ class ProbeResult:
 
 
 class _Listener:
+    """Hands the device's frames to a :class:`Connection`, which assembles the manifest."""
+
     def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
         self.decoder = FrameDecoder()
-        self.assembler = ManifestAssembler()
-        self.reply: asyncio.Future[Manifest | HelloV1 | ManifestError] = loop.create_future()
-        self.lost: asyncio.Future[str] = loop.create_future()
+        self.conn = Connection(loop)
 
     def _on_data(self, conn: Any, data: bytes) -> None:
         for frame in self.decoder.feed(data):
-            msg = frame.message
-            if self.reply.done():
-                return
-            if isinstance(msg, HelloV1):
-                self.reply.set_result(msg)
-            elif isinstance(msg, ManifestPart):
-                try:
-                    manifest = self.assembler.add(msg)
-                except ManifestError as error:
-                    self.reply.set_result(error)
-                    continue
-                if manifest is not None:
-                    self.reply.set_result(manifest)
+            self.conn.take(frame.message)
 
     def _on_lost(self, conn: Any, exc: Exception | None) -> None:
-        if not self.lost.done():
-            self.lost.set_result("port closed" if exc is None else str(exc))
+        if not self.conn.lost.done():
+            self.conn.lost.set_result("port closed" if exc is None else str(exc))
 
 
 async def probe(
@@ -81,9 +56,9 @@ async def probe(
     try:
         deadline = loop.time() + timeout_s
         seq = 0
-        while not listener.reply.done():
+        while not listener.conn.hello.done():
             remaining = deadline - loop.time()
-            if remaining <= 0 or listener.lost.done():
+            if remaining <= 0 or listener.conn.lost.done():
                 raise BackendError(
                     f"no HELLO from {port} within {timeout_s:g} s: is the firmware flashed and"
                     " the baud rate right?"
@@ -91,20 +66,14 @@ async def probe(
             transport.write(encode_frame(HelloRequest(), seq))
             seq = (seq + 1) & 0xFF
             await asyncio.wait(
-                (listener.reply, listener.lost),
-                timeout=min(RETRY_S, remaining),
+                (listener.conn.hello, listener.conn.lost),
+                timeout=min(HELLO_RETRY_S, remaining),
                 return_when=asyncio.FIRST_COMPLETED,
             )
     finally:
         transport.close()
         restore()
-    reply = listener.reply.result()
-    if isinstance(reply, HelloV1):
-        text = (
-            f"{port} speaks serial protocol v1 (firmware {reply.fw_major}.{reply.fw_minor},"
-            f" no manifest), but this host speaks v{PROTOCOL_VERSION}"
-        )
-        return ProbeResult([f"device: {text}"], [text], None)
+    reply = listener.conn.hello.result()
     if isinstance(reply, ManifestError):
         text = f"{port} sent a manifest that is not valid: {reply}"
         return ProbeResult([f"device: {text}"], [text], None)

@@ -5,7 +5,7 @@
 // `subsume firmware ROBOT -o DIR` writes from the robot file's hardware: section. Do not edit
 // the copy in a generated folder; change the robot file and generate again.
 //
-// Wire protocol v2 (docs/serial-protocol.md, section 8) at SERIAL_BAUD 8N1:
+// Wire protocol v2 (docs/serial-protocol.md) at SERIAL_BAUD 8N1:
 //   frame = COBS(type:u8 | seq:u8 | body | crc:u16 LE) followed by 0x00,
 //   crc   = CRC-16/CCITT-FALSE over type|seq|body.
 // At boot and in answer to every HELLO request it sends its manifest (MANIFEST parts; the
@@ -56,7 +56,7 @@ struct MotorPins {
 
 #include "robot_config.h"
 
-// ---- protocol constants (keep in step with subsume/backends/serial/protocol*.py) ---------------
+// ---- protocol constants (keep in step with subsume/backends/serial/framing.py, protocol.py) ----
 #define TYPE_HELLO 0x01
 #define TYPE_CONFIG 0x02
 #define TYPE_MOTOR 0x03
@@ -87,7 +87,7 @@ struct MotorPins {
 static uint16_t report_period_ms = DEFAULT_REPORT_PERIOD_MS;
 static uint16_t motor_timeout_ms = DEFAULT_MOTOR_TIMEOUT_MS;
 static bool configured = false;
-static bool motor_timed_out = false;  // set when the timeout stops the motors (as v1)
+static bool motor_timed_out = false;  // set when the timeout stops the motors
 static bool motor_active = false;
 static uint32_t last_motor_ms = 0;
 static uint32_t last_report_ms = 0;

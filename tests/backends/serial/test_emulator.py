@@ -1,4 +1,4 @@
-"""The emulated robot4 firmware, driven by a bare protocol v1 host over a real pty.
+"""The emulated robot4 firmware, driven by a bare protocol v2 host over a real pty.
 
 The host here is a few lines on top of pyserial-asyncio-fast, not the serial backend, so these
 tests pin down what the emulator does on the wire (the firmware's behaviour and timing)
@@ -21,17 +21,19 @@ import pytest
 from conftest import REPO
 
 from subsume.backends.serial.emulator import Emulator, duty_power
-from subsume.backends.serial.protocol import TYPE_CONFIG, Ack, Config, HelloRequest, Motor
-from subsume.backends.serial.protocol_v2 import (
+from subsume.backends.serial.manifest import ManifestAssembler, ReadingsLayout, manifest_for
+from subsume.backends.serial.protocol import (
+    TYPE_CONFIG,
+    Ack,
+    Config,
     Frame,
     FrameDecoder,
-    ManifestAssembler,
+    HelloRequest,
     ManifestPart,
     Message,
-    ReadingsLayout,
+    Motor,
     Sensors,
     encode_frame,
-    manifest_for,
 )
 from subsume.config.files import load_arena, load_robot
 
@@ -51,7 +53,7 @@ def raw(reading: Sensors) -> dict[str, tuple[int, ...]]:
 
 
 def is_hello(msg: Message) -> bool:
-    """The last MANIFEST part: the v2 HELLO is complete."""
+    """The last MANIFEST part: the answer to HELLO is complete."""
     return isinstance(msg, ManifestPart) and msg.index == msg.total - 1
 
 

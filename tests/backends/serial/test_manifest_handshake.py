@@ -6,6 +6,7 @@ real pty, as ``subsume emulate`` would.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -19,6 +20,7 @@ from conftest import REPO
 
 from subsume.backends.serial.backend import SerialBackend
 from subsume.backends.serial.emulator import Emulator, emulator_arena
+from subsume.backends.serial.manifest import Manifest
 from subsume.cli import main
 from subsume.config.files import load_arena, load_robot
 from subsume.config.robot import RobotConfig
@@ -36,16 +38,31 @@ ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")
 def emulate() -> Iterator[Callable[..., Emulator]]:
     started: list[Emulator] = []
 
-    def start(robot: RobotConfig, robot_file: Path = WALL_FILE, **kwargs: Any) -> Emulator:
+    def start(
+        robot: RobotConfig,
+        robot_file: Path = WALL_FILE,
+        *,
+        forge: Callable[[Manifest], Manifest] | None = None,
+        **kwargs: Any,
+    ) -> Emulator:
         arena = load_arena(emulator_arena(robot, robot_file, None))
-        emu = Emulator(robot, arena, **kwargs).start()
-        started.append(emu)
+        emu = Emulator(robot, arena, **kwargs)
+        if forge is not None:  # a device that tells the host something else than it is
+            emu.manifest = forge(emu.manifest)
+        started.append(emu.start())
         return emu
 
     yield start
     for emu in started:
         emu.stop()
         assert emu.error is None, f"the emulator thread failed: {emu.error!r}"
+
+
+def kind_with_a_newline(manifest: Manifest) -> Manifest:
+    """The range sensor's kind, as the device names it, tries to add a line of its own."""
+    range_, bump = manifest.sensors
+    forged = dataclasses.replace(range_, kind="lidar\n  sensor 'bump': agrees")
+    return dataclasses.replace(manifest, sensors=(forged, bump))
 
 
 def two_rangefinders() -> RobotConfig:
@@ -95,12 +112,16 @@ async def test_a_device_that_differs_from_the_file_is_refused_with_one_line_per_
 
 
 @pytest.mark.asyncio
-async def test_a_protocol_v1_device_is_refused_by_name(
+async def test_device_text_in_the_refusal_is_escaped_and_forges_no_line(
     emulate: Callable[..., Emulator],
 ) -> None:
-    emu = emulate(ROBOT4, REPO / "robots" / "robot4.yaml", protocol=1)
-    with pytest.raises(BackendError, match=r"speaks serial protocol v1 \(firmware 1\.0"):
-        await _open(ROBOT4, emu.port)
+    emu = emulate(WALL, forge=kind_with_a_newline)
+    with pytest.raises(BackendError) as refused:
+        await _open(WALL, emu.port)
+    assert str(refused.value).splitlines()[1:] == [
+        "  sensor 'range': file has kind rangefinder, device reports"
+        " lidar\\n  sensor \\'bump\\': agrees"
+    ]
     assert not emu.configured and emu.counters["motor_frames"] == 0
 
 
@@ -128,13 +149,19 @@ def test_check_device_names_each_difference_and_fails(
     ]
 
 
-def test_check_device_on_a_v1_board_says_so(
+def test_check_device_shows_device_text_escaped(
     emulate: Callable[..., Emulator], capsys: pytest.CaptureFixture[str]
 ) -> None:
-    robot4_file = REPO / "robots" / "robot4.yaml"
-    emu = emulate(ROBOT4, robot4_file, protocol=1)
-    assert main(["check", str(robot4_file), "--device", emu.port]) == 2
-    assert "speaks serial protocol v1" in capsys.readouterr().err
+    emu = emulate(WALL, forge=kind_with_a_newline)
+    assert main(["check", str(WALL_FILE), "--device", emu.port]) == 2
+    captured = capsys.readouterr()
+    assert f"device {emu.port}: sensor 'range': 3 x lidar\\n  sensor \\'bump\\': agrees" in (
+        captured.out
+    )
+    assert captured.err.splitlines() == [
+        f"{WALL_FILE}: device: sensor 'range': file has kind rangefinder, device reports"
+        " lidar\\n  sensor \\'bump\\': agrees"
+    ]
 
 
 def test_check_device_on_a_silent_port_is_one_line_and_exit_2(

@@ -1,4 +1,4 @@
-"""Wire protocol v1: framing, COBS, CRC, messages and the streaming decoder."""
+"""Wire protocol v2 and its framing: COBS, CRC, messages and the streaming decoder."""
 
 from __future__ import annotations
 
@@ -9,35 +9,37 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from subsume.backends.serial.protocol import (
-    CAP_ENCODER,
-    CAP_MOTOR_TIMEOUT,
-    FLAG_CONFIGURED,
-    FLAG_MOTOR_ACTIVE,
-    FLAG_MOTOR_TIMEOUT,
-    MAX_FRAME,
-    MAX_PACKET,
-    TYPE_CONFIG,
-    TYPE_MOTOR,
-    Ack,
+from subsume.backends.serial.framing import (
     CobsError,
-    Config,
     CrcError,
-    Frame,
-    FrameDecoder,
-    Hello,
-    HelloRequest,
     LengthError,
-    Message,
-    Motor,
-    Sensors,
     UnknownTypeError,
     cobs_decode,
     cobs_encode,
     crc16,
+    split_packet,
+)
+from subsume.backends.serial.protocol import (
+    FLAG_CONFIGURED,
+    FLAG_MOTOR_ACTIVE,
+    FLAG_MOTOR_TIMEOUT,
+    MANIFEST_CHUNK,
+    MAX_FRAME,
+    MAX_PACKET,
+    MAX_READINGS,
+    TYPE_CONFIG,
+    TYPE_MOTOR,
+    Ack,
+    Config,
+    Frame,
+    FrameDecoder,
+    HelloRequest,
+    ManifestPart,
+    Message,
+    Motor,
+    Sensors,
     decode_frame,
     encode_frame,
-    encode_packet,
 )
 
 DETERMINISTIC = settings(derandomize=True, database=None, deadline=None, max_examples=300)
@@ -45,41 +47,46 @@ DETERMINISTIC = settings(derandomize=True, database=None, deadline=None, max_exa
 u8 = st.integers(0, 0xFF)
 u16 = st.integers(0, 0xFFFF)
 i16 = st.integers(-0x8000, 0x7FFF)
+manifest_parts = st.integers(0, 0xFE).flatmap(
+    lambda index: st.builds(
+        ManifestPart,
+        st.just(index),
+        st.integers(index + 1, 0xFF),
+        st.binary(min_size=1, max_size=MANIFEST_CHUNK),
+    )
+)
 messages: st.SearchStrategy[Message] = st.one_of(
     st.just(HelloRequest()),
-    st.builds(Hello, u8, u8, u16, u8, u8),
+    manifest_parts,
     st.builds(Config, u16, u16),
     st.builds(Motor, i16, i16),
-    st.builds(
-        Sensors,
-        st.integers(0, 0xFFFFFFFF),
-        st.tuples(u16, u16, u16, u16),
-        st.tuples(u16, u16),
-        st.integers(-0x80000000, 0x7FFFFFFF),
-        u8,
-    ),
+    st.builds(Sensors, st.integers(0, 0xFFFFFFFF), u8, st.binary(max_size=MAX_READINGS)),
     st.builds(Ack, u8),
 )
 seqs = st.integers(0, 0xFF)
 
 EXAMPLES: list[Message] = [
     HelloRequest(),
-    Hello(fw_major=1, fw_minor=0, capabilities=CAP_ENCODER | CAP_MOTOR_TIMEOUT),
+    ManifestPart(index=1, total=2, chunk=b"\x02\x00wall"),
     Config(report_period_ms=20, motor_timeout_ms=250),
     Motor(left=1000, right=-1000),
-    Sensors(0xFFFFFFFF, (0, 1, 512, 1023), (0, 1023), -(2**31), 0xFF),
+    Sensors(0xFFFFFFFF, 0xFF, bytes((0, 1, 2, 3, 0xFF, 0xFE, 0xFD))),
     Ack(TYPE_CONFIG),
 ]
 
 # The worked examples printed in docs/serial-protocol.md.
 DOC_MOTOR_FRAME = bytes.fromhex("09 03 07 f4 01 06 ff fe 71 00")
-DOC_SENSORS_FRAME = bytes.fromhex(
-    "05 04 2a d2 04 01 02 64 02 c8 05 2c 01 ff 03 02 02 01 08 fb ff ff ff 06 bb ae 00"
-)
+DOC_SENSORS_FRAME = bytes.fromhex("05 07 2a d2 04 01 04 06 2c 01 07 02 ff 03 01 0b fc 00")
+DOC_HELLO_REQUEST_FRAME = bytes.fromhex("02 01 03 3e 2e 00")
 
 
 def sensor_frame(seq: int) -> bytes:
-    return encode_frame(Sensors(seq, (1, 2, 3, 4), (5, 6), -seq, FLAG_CONFIGURED), seq)
+    return encode_frame(Sensors(seq, FLAG_CONFIGURED, bytes((1, 2, 3, 4, 5, 6))), seq)
+
+
+def packet_of(message: Message, seq: int) -> bytes:
+    """The packet ``type | seq | body | crc`` of a message, before COBS."""
+    return cobs_decode(encode_frame(message, seq)[:-1])
 
 
 def cobs_runs(stream: bytes) -> int:
@@ -96,7 +103,7 @@ def test_crc_matches_the_ccitt_false_check_value() -> None:
 
 
 def test_crc_is_appended_little_endian_over_type_seq_and_body() -> None:
-    packet = encode_packet(Ack(TYPE_CONFIG), seq=9)
+    packet = packet_of(Ack(TYPE_CONFIG), seq=9)
     assert packet[:3] == bytes((0x05, 9, TYPE_CONFIG))
     assert int.from_bytes(packet[3:], "little") == crc16(packet[:3])
 
@@ -179,7 +186,7 @@ def test_any_message_round_trips_through_a_frame(message: Message, seq: int) -> 
 @DETERMINISTIC
 @given(messages)
 def test_every_message_fits_the_packet_and_frame_bounds(message: Message) -> None:
-    assert len(encode_packet(message, 0)) <= MAX_PACKET
+    assert len(packet_of(message, 0)) <= MAX_PACKET
     assert len(encode_frame(message, 0)) - 1 <= MAX_FRAME
 
 
@@ -188,17 +195,19 @@ def test_sequence_number_is_taken_mod_256() -> None:
     assert decode_frame(encode_frame(Ack(1), seq=-1)).seq == 255
 
 
-def test_hello_request_and_hello_share_a_type_and_differ_by_body_length() -> None:
-    assert HelloRequest.TYPE == Hello.TYPE == 0x01
-    assert HelloRequest().encode_body() == b""
-    assert len(Hello(1, 0, 0).encode_body()) == 6
+def test_packets_split_into_type_seq_and_body_after_their_crc_is_checked() -> None:
+    assert split_packet(packet_of(Motor(500, -250), seq=7)) == (TYPE_MOTOR, 7, b"\xf4\x01\x06\xff")
+    with pytest.raises(CrcError):
+        split_packet(packet_of(Ack(2), 0)[:-1] + b"\x00")
 
 
-def test_hello_reports_its_capabilities() -> None:
-    hello = Hello(fw_major=1, fw_minor=2, capabilities=CAP_ENCODER)
-    assert hello.has_encoder
-    assert not hello.has_motor_timeout
-    assert (hello.light_count, hello.range_count) == (4, 2)
+def test_a_hello_with_a_body_is_not_a_message_of_the_protocol() -> None:
+    # An old board's identity frame (type 0x01, six bytes) and its fixed SENSORS (0x04) are
+    # counted and dropped: the host then times out waiting for a manifest.
+    decoder = FrameDecoder()
+    assert decoder.feed(raw_frame(bytes((0x01, 0, 1, 0, 3, 0, 4, 2)))) == []
+    assert decoder.feed(raw_frame(bytes((0x04, 1)) + bytes(21))) == []
+    assert (decoder.length_errors, decoder.unknown_types) == (1, 1)
 
 
 def test_config_defaults_to_50_hz_reports_and_a_250_ms_motor_timeout() -> None:
@@ -221,11 +230,11 @@ def test_motor_reads_a_nan_power_as_stop() -> None:
 
 
 def test_sensors_flags_read_as_named_properties() -> None:
-    reading = Sensors(0, (0, 0, 0, 0), (0, 0), 0, FLAG_MOTOR_TIMEOUT | FLAG_CONFIGURED)
+    reading = Sensors(0, FLAG_MOTOR_TIMEOUT | FLAG_CONFIGURED, b"")
     assert reading.motors_stopped_by_timeout
     assert reading.configured
     assert not reading.motor_active
-    assert Sensors(0, (0, 0, 0, 0), (0, 0), 0, FLAG_MOTOR_ACTIVE).motor_active
+    assert Sensors(0, FLAG_MOTOR_ACTIVE, b"").motor_active
 
 
 def test_messages_reject_values_that_do_not_fit_their_fields() -> None:
@@ -234,13 +243,17 @@ def test_messages_reject_values_that_do_not_fit_their_fields() -> None:
     with pytest.raises(ValueError):
         Config(report_period_ms=-1)
     with pytest.raises(ValueError):
-        Sensors(0, (0, 0, 0), (0, 0), 0, 0)  # type: ignore[arg-type]
+        Sensors(0, 0, bytes(MAX_READINGS + 1))
+    with pytest.raises(ValueError):
+        ManifestPart(index=2, total=2, chunk=b"x")
 
 
 def test_worked_examples_in_the_protocol_doc_are_true() -> None:
     assert encode_frame(Motor.from_powers(0.5, -0.25), seq=7) == DOC_MOTOR_FRAME
-    sensors = Sensors(1234, (100, 200, 300, 1023), (512, 0), -5, 0b110)
+    # The wall follower: ranges 300, 512, 1023 (u16 each), left bump switch pressed (bits).
+    sensors = Sensors(1234, 0b110, bytes.fromhex("2c 01 00 02 ff 03 01"))
     assert encode_frame(sensors, seq=42) == DOC_SENSORS_FRAME
+    assert encode_frame(HelloRequest(), seq=0) == DOC_HELLO_REQUEST_FRAME
 
 
 # ---- packet errors ---------------------------------------------------------------------------
@@ -253,7 +266,7 @@ def raw_frame(packet_without_crc: bytes, crc_xor: int = 0) -> bytes:
 
 def test_decode_frame_names_each_kind_of_problem() -> None:
     with pytest.raises(CrcError):
-        decode_frame(raw_frame(encode_packet(Motor(1, 2), 0)[:-2], crc_xor=0x0100))
+        decode_frame(raw_frame(packet_of(Motor(1, 2), 0)[:-2], crc_xor=0x0100))
     with pytest.raises(LengthError):
         decode_frame(raw_frame(bytes((TYPE_MOTOR, 0, 1, 2, 3))))
     with pytest.raises(UnknownTypeError):
@@ -275,7 +288,7 @@ def test_decoder_delivers_frames_with_their_sequence_numbers() -> None:
 
 def test_decoder_counts_a_crc_error_and_drops_the_frame() -> None:
     decoder = FrameDecoder()
-    assert decoder.feed(raw_frame(encode_packet(Ack(2), 1)[:-2], crc_xor=1)) == []
+    assert decoder.feed(raw_frame(packet_of(Ack(2), 1)[:-2], crc_xor=1)) == []
     assert decoder.crc_errors == 1
 
 
@@ -412,3 +425,64 @@ def test_every_single_bit_flip_of_an_example_frame_is_detected(message: Message)
         decoder = FrameDecoder()
         assert decoder.feed(bytes(damaged)) == [], f"bit {bit} slipped through"
         assert decoder.errors >= 1
+
+
+# The decoder over long, noisy streams. -----------------------------------------------------
+
+
+def test_the_largest_sensors_frame_fits_and_a_longer_packet_is_refused() -> None:
+    with pytest.raises(ValueError, match="readings length"):
+        Sensors(0, 0, bytes(MAX_READINGS + 1))
+    wire = encode_frame(Sensors(0, 0, bytes(MAX_READINGS)), 0)
+    assert len(cobs_decode(wire[:-1])) == MAX_PACKET and len(wire) - 1 <= MAX_FRAME
+    with pytest.raises(LengthError, match=r"outside 4\.\.128"):
+        split_packet(bytes(MAX_PACKET + 1))
+
+
+def _good_frames(rng: random.Random, n: int) -> list[tuple[int, object]]:
+    msgs: list[object] = []
+    for _ in range(n):
+        pick = rng.randrange(4)
+        if pick == 0:
+            msgs.append(Sensors(rng.randrange(2**32), rng.randrange(256), rng.randbytes(16)))
+        elif pick == 1:
+            msgs.append(Motor(rng.randrange(-1000, 1001), rng.randrange(-1000, 1001)))
+        elif pick == 2:
+            msgs.append(ManifestPart(0, 2, rng.randbytes(rng.randrange(1, 97))))
+        else:
+            msgs.append(Ack(2))
+    return list(enumerate(msgs))
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    noise=st.lists(st.binary(max_size=300), max_size=8),
+    seed=st.integers(0, 2**32 - 1),
+    cuts=st.lists(st.integers(1, 64), max_size=20),
+)
+def test_the_decoder_never_raises_and_finds_every_frame_after_the_noise(
+    noise: list[bytes], seed: int, cuts: list[int]
+) -> None:
+    rng = random.Random(seed)
+    good = _good_frames(rng, 6)
+    # Noise, then a delimiter (the receiver resynchronises at the next 0x00), then good frames.
+    stream = b"".join(noise) + b"\x00" + b"".join(encode_frame(m, s) for s, m in good)  # type: ignore[arg-type]
+    decoder = FrameDecoder()
+    frames: list[Frame] = []
+    pos = 0
+    for cut in cuts:
+        frames += decoder.feed(stream[pos : pos + cut])
+        pos += cut
+    frames += decoder.feed(stream[pos:])
+    # Noise may happen to hold valid frames; the good ones are the last six, whole and in order.
+    assert [(f.seq, f.message) for f in frames[-len(good) :]] == good
+    assert decoder.buffered == 0
+    assert decoder.frames_ok == len(frames)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=2000))
+def test_the_decoder_takes_any_bytes_with_bounded_memory(data: bytes) -> None:
+    decoder = FrameDecoder()
+    decoder.feed(data)
+    assert decoder.buffered <= MAX_FRAME

@@ -18,24 +18,21 @@ from conftest import REPO
 
 from subsume.backends.serial.backend import SerialBackend
 from subsume.backends.serial.emulator import Emulator
-from subsume.backends.serial.link import channel_layout, open_error_message
+from subsume.backends.serial.link import open_error_message
+from subsume.backends.serial.manifest import ReadingsLayout, manifest_for
 from subsume.backends.serial.protocol import (
+    CAP_CONFIG,
+    CAP_MOTOR_TIMEOUT,
     FLAG_CONFIGURED,
     TYPE_CONFIG,
     Ack,
     Config,
-    HelloRequest,
-    Motor,
-)
-from subsume.backends.serial.protocol_v2 import (
-    CAP_CONFIG,
-    CAP_MOTOR_TIMEOUT,
     FrameDecoder,
+    HelloRequest,
     Message,
-    ReadingsLayout,
+    Motor,
     Sensors,
     encode_frame,
-    manifest_for,
 )
 from subsume.behaviour import Behaviour
 from subsume.calibration import calibrate
@@ -454,15 +451,12 @@ def test_open_errors_name_the_port_and_what_to_do() -> None:
         assert "/dev/ttyACM0" in message and "\n" not in message
 
 
-def test_too_many_channels_for_protocol_v1_is_refused() -> None:
+def test_a_robot_whose_readings_outgrow_one_sensors_frame_is_refused_in_one_sentence() -> None:
     data = ROBOT4.model_dump(mode="json")
-    data["sensors"]["more_light"] = {"kind": "light", "count": 1, "angles_deg": [0]}
-    with pytest.raises(BackendError, match="5 light channel"):
-        channel_layout(RobotConfig.model_validate(data))
-    del data["sensors"]["more_light"]
-    data["sensors"]["bumper"] = {"kind": "bump"}
-    with pytest.raises(BackendError, match="cannot be read over serial protocol v1"):
-        channel_layout(RobotConfig.model_validate(data))
+    for i in range(7):
+        data["sensors"][f"eye{i}"] = {"kind": "light", "count": 8, "angles_deg": [0] * 8}
+    with pytest.raises(BackendError, match=r"cannot run over serial protocol v2: .* needs 128"):
+        SerialBackend(RobotConfig.model_validate(data), "/dev/null")
 
 
 # A scripted board: the test itself plays the firmware on a pty, so readings are exact. ------
@@ -511,7 +505,7 @@ class ScriptedBoard:
         ticks: int,
         flags: int = FLAG_CONFIGURED,
     ) -> None:
-        """Light channels go to the light sensors in file order, as on the v1 board."""
+        """Light values go to the light sensors in file order, range and ticks to the rest."""
         values = iter(light)
         raws: list[tuple[int, ...]] = []
         for ch in self.manifest.sensors:

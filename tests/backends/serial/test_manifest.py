@@ -1,10 +1,9 @@
-"""Protocol v2: manifests round-trip for every sensor kind, every mismatch is named, and the
-decoder survives any byte stream."""
+"""The manifest: it round-trips for every sensor kind, every mismatch is named in one line,
+and text from a device is shown escaped."""
 
 from __future__ import annotations
 
 import dataclasses
-import random
 import zlib
 from typing import Any
 
@@ -13,28 +12,26 @@ from conftest import REPO
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from subsume.backends.serial.protocol import Ack, Config, HelloRequest, Motor, cobs_decode
-from subsume.backends.serial.protocol import Hello as HelloV1
-from subsume.backends.serial.protocol_v2 import (
+from subsume.backends.serial.framing import LengthError, cobs_decode
+from subsume.backends.serial.manifest import (
+    Manifest,
+    ManifestAssembler,
+    ManifestError,
+    ReadingsLayout,
+    SensorChannel,
+    compare,
+    manifest_for,
+    shown,
+)
+from subsume.backends.serial.protocol import (
     CAP_CONFIG,
     CAP_MOTOR_TIMEOUT,
     MAX_FRAME,
     MAX_PACKET,
     MAX_READINGS,
-    Frame,
     FrameDecoder,
-    LengthError,
-    Manifest,
-    ManifestAssembler,
-    ManifestError,
-    ManifestPart,
-    ReadingsLayout,
-    SensorChannel,
     Sensors,
-    compare,
-    decode_packet,
     encode_frame,
-    manifest_for,
 )
 from subsume.config.files import load_robot
 from subsume.config.robot import RobotConfig
@@ -240,71 +237,34 @@ def test_several_differences_give_one_line_each_and_a_faster_device_is_fine() ->
     assert compare(WALL, _with(WALL, firmware_id="other", fw_version=(9, 9))) == []
 
 
-# The decoder: what v1 promised, with v2's types and limits. ---------------------------------
+# Text from a device, in messages. ---------------------------------------------------------
 
 
-def test_shared_messages_keep_v1_s_bytes_and_a_v1_hello_is_recognised() -> None:
-    from subsume.backends.serial.protocol import encode_frame as encode_v1
-
-    for msg in (HelloRequest(), Config(20, 250), Motor(-1000, 500), Ack(2)):
-        assert encode_frame(msg, 5) == encode_v1(msg, 5)
-    [frame] = FrameDecoder().feed(encode_v1(HelloV1(1, 0, 3), 0))
-    assert frame.message == HelloV1(1, 0, 3)
+def test_device_text_is_shown_on_one_line_with_its_controls_and_quotes_escaped() -> None:
+    assert shown("range") == "range"
+    assert shown("a\nb\rc\x1b[2J") == "a\\nb\\x0dc\\x1b[2J"
+    assert shown("it's \\ \ufffd") == "it\\'s \\\\ \\ufffd"
 
 
-def test_the_largest_sensors_frame_fits_and_a_longer_packet_is_refused() -> None:
-    with pytest.raises(ValueError, match="readings length"):
-        Sensors(0, 0, bytes(MAX_READINGS + 1))
-    wire = encode_frame(Sensors(0, 0, bytes(MAX_READINGS)), 0)
-    assert len(cobs_decode(wire[:-1])) == MAX_PACKET and len(wire) - 1 <= MAX_FRAME
-    with pytest.raises(LengthError, match=r"outside 4\.\.128"):
-        decode_packet(bytes(MAX_PACKET + 1))
+def test_a_device_name_with_a_newline_cannot_forge_a_line_of_the_mismatch() -> None:
+    forged = "bump\n  sensor 'range': agrees"
+    device = _with(
+        WALL, sensors=(WALL.sensors[0], dataclasses.replace(WALL.sensors[1], name=forged))
+    )
+    lines = compare(WALL, Manifest.decode(device.encode()))
+    assert lines == [
+        "sensor 'bump': file has 2 bumps, device reports none",
+        "sensor 'bump\\n  sensor \\'range\\': agrees': device reports 2 bumps, the file has none",
+    ]
+    assert all("\n" not in line for line in lines)
 
 
-def _good_frames(rng: random.Random, n: int) -> list[tuple[int, object]]:
-    msgs: list[object] = []
-    for _ in range(n):
-        pick = rng.randrange(4)
-        if pick == 0:
-            msgs.append(Sensors(rng.randrange(2**32), rng.randrange(256), rng.randbytes(16)))
-        elif pick == 1:
-            msgs.append(Motor(rng.randrange(-1000, 1001), rng.randrange(-1000, 1001)))
-        elif pick == 2:
-            msgs.append(ManifestPart(0, 2, rng.randbytes(rng.randrange(1, 97))))
-        else:
-            msgs.append(Ack(2))
-    return list(enumerate(msgs))
-
-
-@settings(max_examples=300, deadline=None)
-@given(
-    noise=st.lists(st.binary(max_size=300), max_size=8),
-    seed=st.integers(0, 2**32 - 1),
-    cuts=st.lists(st.integers(1, 64), max_size=20),
-)
-def test_the_decoder_never_raises_and_finds_every_frame_after_the_noise(
-    noise: list[bytes], seed: int, cuts: list[int]
-) -> None:
-    rng = random.Random(seed)
-    good = _good_frames(rng, 6)
-    # Noise, then a delimiter (the receiver resynchronises at the next 0x00), then good frames.
-    stream = b"".join(noise) + b"\x00" + b"".join(encode_frame(m, s) for s, m in good)  # type: ignore[arg-type]
-    decoder = FrameDecoder()
-    frames: list[Frame] = []
-    pos = 0
-    for cut in cuts:
-        frames += decoder.feed(stream[pos : pos + cut])
-        pos += cut
-    frames += decoder.feed(stream[pos:])
-    # Noise may happen to hold valid frames; the good ones are the last six, whole and in order.
-    assert [(f.seq, f.message) for f in frames[-len(good) :]] == good
-    assert decoder.buffered == 0
-    assert decoder.frames_ok == len(frames)
-
-
-@settings(max_examples=300, deadline=None)
-@given(st.binary(max_size=2000))
-def test_the_decoder_takes_any_bytes_with_bounded_memory(data: bytes) -> None:
-    decoder = FrameDecoder()
-    decoder.feed(data)
-    assert decoder.buffered <= MAX_FRAME
+def test_device_text_in_the_description_and_in_manifest_errors_is_escaped() -> None:
+    device = _with(WALL, firmware_id="wall\x1b]2;owned\x07")
+    assert device.describe()[0].startswith("protocol v2, firmware 'wall\\x1b]2;owned\\x07' 2.0")
+    good = manifest_for(ROBOT4).encode()[:-4]
+    name = b"evil\nline" * 4  # 40 bytes: longer than the host takes
+    body = good[:3] + bytes((len(name),)) + name + good[4 + good[3] :]
+    with pytest.raises(ManifestError) as caught:
+        Manifest.decode(body + zlib.crc32(body).to_bytes(4, "little"))
+    assert "\n" not in str(caught.value) and "evil\\nline" in str(caught.value)

@@ -1,22 +1,17 @@
-"""Wire protocol v2: a self-describing device, so any robot file can run on hardware.
+"""The manifest: what a protocol-v2 device says it is, so any robot file can run on hardware.
 
-v2 keeps v1's framing (COBS, ``type | seq | body | crc``, CRC-16/CCITT-FALSE, ``0x00``
-delimiter; see :mod:`subsume.backends.serial.protocol`) and v1's CONFIG, MOTOR and ACK
-messages byte for byte. What changes:
-
-* The device answers a HELLO request with its **manifest** (:class:`Manifest`): protocol
-  version, firmware id, every sensor channel (name, kind, count, wire encoding, unit, scale,
-  sample rate), the motor channels and their range, its capabilities and motor timeout, and a
-  CRC-32 of all of it. A manifest longer than one frame travels as numbered MANIFEST parts.
-* SENSORS frames (:class:`Sensors`) carry ``device_time_ms``, ``flags`` and then every
-  channel's raw values in manifest order, packed as the manifest says
-  (:class:`ReadingsLayout`): their length follows from the manifest, not from the protocol.
-* Frames may be longer: :data:`MAX_PACKET` is 128 bytes (v1: 64), for the manifest parts and
-  for robots with many channels.
+The device answers a HELLO request with its manifest (:class:`Manifest`): protocol version,
+firmware id, every sensor channel (name, kind, count, wire encoding, unit, scale, sample
+rate), the motor channels and their range, its capabilities and motor timeout, and a CRC-32
+of all of it. A manifest longer than one frame travels as numbered MANIFEST parts
+(:class:`~subsume.backends.serial.protocol.ManifestPart`). SENSORS readings are packed
+channel by channel as the manifest says (:class:`ReadingsLayout`).
 
 The host builds the manifest it expects from the robot file (:func:`manifest_for`, through
 each sensor kind's ``wire()``) and drives only when the device's manifest agrees
-(:func:`compare`). ``docs/serial-protocol.md`` describes every byte.
+(:func:`compare`). ``docs/serial-protocol.md``, section 5, describes every byte. Text from a
+device (its firmware id, names, kinds, units) is shown escaped (:func:`shown`), so it cannot
+add lines to, or hide parts of, a message.
 
 Example::
 
@@ -33,77 +28,36 @@ from __future__ import annotations
 import math
 import struct
 import zlib
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, ClassVar, TypeAlias, cast
+from typing import TYPE_CHECKING, cast
 
+from subsume.backends.serial.framing import LengthError, ProtocolError
 from subsume.backends.serial.protocol import (
-    CRC_SIZE,
-    DELIMITER,
-    HEADER_SIZE,
+    CAP_CONFIG,
+    CAP_MOTOR_TIMEOUT,
+    MANIFEST_CHUNK,
+    MAX_READINGS,
     MOTOR_SCALE,
-    TYPE_ACK,
-    TYPE_CONFIG,
-    TYPE_HELLO,
-    TYPE_MOTOR,
-    Ack,
-    Config,
-    CrcError,
-    HelloRequest,
-    LengthError,
-    Motor,
-    ProtocolError,
-    StatusFlags,
-    StreamDecoder,
-    UnknownTypeError,
-    cobs_decode,
-    cobs_encode,
-    crc16,
+    PROTOCOL_VERSION,
+    ManifestPart,
 )
-from subsume.backends.serial.protocol import Hello as HelloV1
 from subsume.sensors.base import WireEncoding, WireFormat
 
 if TYPE_CHECKING:
     from subsume.config.robot import RobotConfig
 
 __all__ = [
-    "CAP_CONFIG",
-    "CAP_MOTOR_TIMEOUT",
-    "MAX_FRAME",
-    "MAX_PACKET",
-    "PROTOCOL_VERSION",
-    "Frame",
-    "FrameDecoder",
+    "MANIFEST_CHUNK",
     "Manifest",
     "ManifestAssembler",
     "ManifestError",
-    "ManifestPart",
     "ReadingsLayout",
     "SensorChannel",
-    "Sensors",
     "compare",
-    "encode_frame",
     "manifest_for",
+    "shown",
 ]
-
-PROTOCOL_VERSION = 2
-
-MAX_PACKET = 128
-"""Largest decoded packet (type, seq, body and CRC) either side may send, in bytes (v1: 64)."""
-MAX_FRAME = 144
-"""Most encoded bytes a receiver buffers before a delimiter: ``MAX_PACKET + 1`` plus margin."""
-MANIFEST_CHUNK = 96
-"""Manifest bytes per MANIFEST part (the last part may be shorter)."""
-MAX_READINGS = MAX_PACKET - HEADER_SIZE - CRC_SIZE - 5
-"""Most bytes of packed readings one SENSORS frame can carry (after time and flags)."""
-
-TYPE_MANIFEST = 0x06
-TYPE_SENSORS = 0x07
-
-CAP_MOTOR_TIMEOUT = 1 << 0
-"""Manifest capability: the device stops the motors when MOTOR frames stop arriving."""
-CAP_CONFIG = 1 << 1
-"""Manifest capability: the device applies CONFIG (report period, motor timeout)."""
 
 #: Wire encodings by code, in manifest order; the code is the index.
 ENCODINGS: tuple[WireEncoding, ...] = ("u8", "u16", "i16", "u32", "i32", "bits")
@@ -118,6 +72,29 @@ _RANGE = {
 }
 #: Names, kinds, units and the firmware id are short ASCII strings.
 MAX_NAME = 32
+
+
+def shown(text: str) -> str:
+    """Text a device sent, for a message: printable ASCII on one line.
+
+    Backslashes, quotes and every other character (newlines, escape sequences, the
+    replacement character of a non-ASCII byte) are written as escapes.
+
+    >>> shown("ir\\nsensor 'x': fine")
+    "ir\\\\nsensor \\\\'x\\\\': fine"
+    """
+    out: list[str] = []
+    for ch in text:
+        if ch in "\\'":
+            out.append("\\" + ch)
+        elif " " <= ch <= "~":
+            out.append(ch)
+        elif ch == "\n":
+            out.append("\\n")
+        else:
+            code = ord(ch)
+            out.append(f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}")
+    return "".join(out)
 
 
 class ManifestError(ProtocolError):
@@ -149,7 +126,7 @@ class SensorChannel:
 
 @dataclass(frozen=True, slots=True)
 class Manifest:
-    """What a v2 device says it is: see the module docstring and ``docs/serial-protocol.md``."""
+    """What a device says it is: see the module docstring and ``docs/serial-protocol.md``."""
 
     firmware_id: str
     sensors: tuple[SensorChannel, ...]
@@ -195,7 +172,7 @@ class Manifest:
         )
         for ch in self.sensors:
             if not 1 <= ch.count <= 0xFF:
-                raise ValueError(f"sensor '{ch.name}' has {ch.count} values; 1..255 fit")
+                raise ValueError(f"sensor '{shown(ch.name)}' has {ch.count} values; 1..255 fit")
             out += _text(ch.name, "sensor name") + _text(ch.kind, "sensor kind")
             out += struct.pack("<BB", ENCODINGS.index(ch.encoding), ch.count)
             out += _text(ch.unit, "unit") + struct.pack("<ff", ch.scale, ch.rate_hz)
@@ -219,7 +196,7 @@ class Manifest:
                 unit = reader.text()
                 scale, rate = reader.unpack("<ff")
                 if code >= len(ENCODINGS):
-                    raise ManifestError(f"sensor '{name}' has unknown encoding code {code}")
+                    raise ManifestError(f"sensor '{shown(name)}' has unknown encoding code {code}")
                 sensors.append(SensorChannel(name, kind, ENCODINGS[code], count, unit, scale, rate))
         except struct.error:
             raise ManifestError("manifest ends in the middle of a field") from None
@@ -253,15 +230,15 @@ class Manifest:
         major, minor = self.fw_version
         caps = [n for bit, n in _CAP_NAMES.items() if self.capabilities & bit] or ["none"]
         lines = [
-            f"protocol v{self.protocol_version}, firmware '{self.firmware_id}'"
+            f"protocol v{self.protocol_version}, firmware '{shown(self.firmware_id)}'"
             f" {major}.{minor}, manifest hash {self.hash:08x}",
             f"motor: {self.motor_channels} channels, {self.motor_min}..{self.motor_max}",
             f"capabilities: {', '.join(caps)}; motor timeout {self.motor_timeout_ms} ms",
         ]
         for ch in self.sensors:
             lines.append(
-                f"sensor '{ch.name}': {ch.count} x {ch.kind}, {ch.encoding}"
-                f" ({ch.unit} x {ch.scale:.6g}), {ch.rate_hz:g} Hz"
+                f"sensor '{shown(ch.name)}': {ch.count} x {shown(ch.kind)}, {ch.encoding}"
+                f" ({shown(ch.unit)} x {ch.scale:.6g}), {ch.rate_hz:g} Hz"
             )
         return lines
 
@@ -276,7 +253,7 @@ def _f32(value: float) -> float:
 def _text(value: str, what: str) -> bytes:
     data = value.encode("ascii", "replace")
     if len(data) > MAX_NAME:
-        raise ValueError(f"{what} '{value}' is longer than {MAX_NAME} characters")
+        raise ValueError(f"{what} '{shown(value)}' is longer than {MAX_NAME} characters")
     return bytes((len(data),)) + data
 
 
@@ -370,25 +347,26 @@ def compare(expected: Manifest, device: Manifest) -> list[str]:
         out.append("capabilities: device does not take CONFIG; the host must set its period")
     have = {ch.name: ch for ch in device.sensors}
     for want in expected.sensors:
-        name = want.name
-        got = have.pop(name, None)
+        got = have.pop(want.name, None)
+        name, kind = shown(want.name), shown(want.kind)
         if got is None:
             out.append(
-                f"sensor '{name}': file has {_plural(want.kind, want.count)}, device reports none"
+                f"sensor '{name}': file has {_plural(kind, want.count)}, device reports none"
             )
             continue
         if got.kind != want.kind:
-            out.append(f"sensor '{name}': file has kind {want.kind}, device reports {got.kind}")
+            out.append(f"sensor '{name}': file has kind {kind}, device reports {shown(got.kind)}")
             continue
         if got.count != want.count:
             out.append(
-                f"sensor '{name}': file has {_plural(want.kind, want.count)},"
-                f" device reports {got.count}"
+                f"sensor '{name}': file has {_plural(kind, want.count)}, device reports {got.count}"
             )
         if got.encoding != want.encoding:
             out.append(f"sensor '{name}': file reads {want.encoding}, device sends {got.encoding}")
         if got.unit != want.unit:
-            out.append(f"sensor '{name}': file counts {want.unit}, device sends {got.unit}")
+            out.append(
+                f"sensor '{name}': file counts {shown(want.unit)}, device sends {shown(got.unit)}"
+            )
         if not math.isclose(got.scale, want.scale, rel_tol=1e-6, abs_tol=1e-12):
             out.append(
                 f"sensor '{name}': file scales raw by {want.scale:.6g}, device by {got.scale:.6g}"
@@ -402,13 +380,14 @@ def compare(expected: Manifest, device: Manifest) -> list[str]:
     if not out and order != [w.name for w in expected.sensors]:
         out.append(
             "sensors: device sends them in the order "
-            + ", ".join(order)
+            + ", ".join(shown(n) for n in order)
             + "; the file lists "
-            + ", ".join(w.name for w in expected.sensors)
+            + ", ".join(shown(w.name) for w in expected.sensors)
         )
     for name, got in have.items():
         out.append(
-            f"sensor '{name}': device reports {_plural(got.kind, got.count)}, the file has none"
+            f"sensor '{shown(name)}': device reports {_plural(shown(got.kind), got.count)},"
+            " the file has none"
         )
     return out
 
@@ -483,39 +462,6 @@ class ReadingsLayout:
         return self._struct.pack(*flat)
 
 
-def _check(name: str, value: int, lo: int, hi: int) -> None:
-    if not lo <= value <= hi:
-        raise ValueError(f"{name} must be in {lo}..{hi}, got {value}")
-
-
-@dataclass(frozen=True, slots=True)
-class ManifestPart:
-    """Device → host: part ``index`` of ``total`` of the manifest's bytes (the v2 HELLO)."""
-
-    TYPE: ClassVar[int] = TYPE_MANIFEST
-
-    index: int
-    total: int
-    chunk: bytes
-
-    def __post_init__(self) -> None:
-        _check("index", self.index, 0, 0xFE)
-        _check("total", self.total, self.index + 1, 0xFF)
-        _check("chunk length", len(self.chunk), 1, MANIFEST_CHUNK)
-
-    def encode_body(self) -> bytes:
-        return bytes((self.index, self.total)) + self.chunk
-
-    @classmethod
-    def decode_body(cls, body: bytes) -> ManifestPart:
-        if len(body) < 3:
-            raise LengthError(f"MANIFEST body is 3..{MANIFEST_CHUNK + 2} bytes, got {len(body)}")
-        try:
-            return cls(body[0], body[1], body[2:])
-        except ValueError as exc:
-            raise LengthError(str(exc)) from None
-
-
 class ManifestAssembler:
     """Joins MANIFEST parts into a :class:`Manifest`; part 0 starts afresh, a gap drops it."""
 
@@ -538,116 +484,3 @@ class ManifestAssembler:
         data = b"".join(self._chunks)
         self._chunks, self._total = [], 0
         return Manifest.decode(data)
-
-
-@dataclass(frozen=True, slots=True)
-class Sensors(StatusFlags):
-    """Device → host, every report period: device time, flags, then the packed readings.
-
-    ``readings`` is laid out by the manifest; :class:`ReadingsLayout` takes it apart.
-    """
-
-    TYPE: ClassVar[int] = TYPE_SENSORS
-    _HEAD: ClassVar[struct.Struct] = struct.Struct("<IB")
-
-    device_time_ms: int
-    flags: int
-    readings: bytes
-
-    def __post_init__(self) -> None:
-        _check("device_time_ms", self.device_time_ms, 0, 0xFFFFFFFF)
-        _check("flags", self.flags, 0, 0xFF)
-        _check("readings length", len(self.readings), 0, MAX_READINGS)
-
-    def encode_body(self) -> bytes:
-        return self._HEAD.pack(self.device_time_ms, self.flags) + self.readings
-
-    @classmethod
-    def decode_body(cls, body: bytes) -> Sensors:
-        if len(body) < 5:
-            raise LengthError(f"SENSORS body is at least 5 bytes, got {len(body)}")
-        t, flags = cls._HEAD.unpack_from(body)
-        return cls(t, flags, bytes(body[5:]))
-
-
-Message: TypeAlias = HelloRequest | HelloV1 | ManifestPart | Config | Motor | Sensors | Ack
-"""Every message a v2 link carries (a v1 HELLO only so that a v1 device can be named)."""
-
-
-def _fixed(
-    cls: type[HelloRequest] | type[HelloV1] | type[Config] | type[Motor] | type[Ack],
-) -> Callable[[bytes], Message]:
-    def decode(body: bytes) -> Message:
-        if len(body) != cls.BODY_SIZE:
-            raise LengthError(f"{cls.__name__} body is {cls.BODY_SIZE} bytes, got {len(body)}")
-        return cls.decode_body(body)
-
-    return decode
-
-
-def _hello(body: bytes) -> Message:
-    # Type 0x01 is the request (empty) both ways and a v1 device's HELLO answer (6 bytes).
-    return HelloV1.decode_body(body) if body else HelloRequest()
-
-
-_DECODERS: dict[int, Callable[[bytes], Message]] = {
-    TYPE_HELLO: _hello,
-    TYPE_CONFIG: _fixed(Config),
-    TYPE_MOTOR: _fixed(Motor),
-    TYPE_ACK: _fixed(Ack),
-    TYPE_MANIFEST: ManifestPart.decode_body,
-    TYPE_SENSORS: Sensors.decode_body,
-}
-
-
-@dataclass(frozen=True, slots=True)
-class Frame:
-    """One good v2 frame: its sequence number and the message it carried."""
-
-    seq: int
-    message: Message
-
-
-def encode_frame(msg: Message, seq: int) -> bytes:
-    """The bytes to write for ``msg``: COBS-encoded packet plus the ``0x00`` delimiter."""
-    head = bytes((msg.TYPE, seq & 0xFF)) + msg.encode_body()
-    packet = head + crc16(head).to_bytes(CRC_SIZE, "little")
-    if len(packet) > MAX_PACKET:
-        raise ValueError(f"a {len(packet)}-byte packet exceeds MAX_PACKET={MAX_PACKET}")
-    return cobs_encode(packet) + DELIMITER
-
-
-def decode_packet(packet: bytes) -> Frame:
-    """Check and parse one decoded v2 packet; raise a :class:`ProtocolError` subclass."""
-    if not HEADER_SIZE + CRC_SIZE <= len(packet) <= MAX_PACKET:
-        raise LengthError(f"packet of {len(packet)} bytes is outside 4..{MAX_PACKET}")
-    head = packet[:-CRC_SIZE]
-    if crc16(head) != int.from_bytes(packet[-CRC_SIZE:], "little"):
-        raise CrcError("CRC mismatch")
-    decode = _DECODERS.get(head[0])
-    if decode is None:
-        raise UnknownTypeError(f"unknown message type 0x{head[0]:02x}")
-    try:
-        return Frame(head[1], decode(head[HEADER_SIZE:]))
-    except ValueError as exc:
-        if isinstance(exc, ProtocolError):
-            raise
-        raise LengthError(str(exc)) from None
-
-
-class FrameDecoder(StreamDecoder[Frame]):
-    """Protocol v2's streaming receiver: v1's rules (never raises, counts, resynchronises)
-    with v2's message types and :data:`MAX_FRAME`.
-
-    >>> decoder = FrameDecoder()
-    >>> decoder.feed(b"junk\\x00" + encode_frame(Sensors(5, 2, b"\\x01\\x02"), seq=9))
-    [Frame(seq=9, message=Sensors(device_time_ms=5, flags=2, readings=b'\\x01\\x02'))]
-    """
-
-    max_frame: ClassVar[int] = MAX_FRAME
-
-    def _decode_run(self, run: bytes) -> Frame:
-        return decode_packet(cobs_decode(run))
-
-    def _seq(self, frame: Frame) -> int:
-        return frame.seq
