@@ -303,9 +303,9 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def _install_signal_handlers(loop: asyncio.AbstractEventLoop, stop: Callable[[str], None]) -> None:
-    for sig, name in ((signal.SIGINT, "sigint"), (signal.SIGTERM, "sigterm")):
+    for sig in (signal.SIGHUP, signal.SIGINT, signal.SIGQUIT, signal.SIGTERM):  # all that end us
         with contextlib.suppress(NotImplementedError, RuntimeError):
-            loop.add_signal_handler(sig, stop, name)
+            loop.add_signal_handler(sig, stop, sig.name.lower())
 
 
 def cmd_run(args: argparse.Namespace) -> int:

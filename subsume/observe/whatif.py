@@ -27,7 +27,7 @@ from subsume.observe.trace_data import TraceData
 __all__ = ["NotReproducible", "Rerun", "whatif"]
 
 #: How a run that ended early (interrupted) is re-run: up to the instant it stopped.
-_INTERRUPTED = frozenset({"sigint", "sigterm", "stopped", "cancelled"})
+_INTERRUPTED = frozenset({"sighup", "sigint", "sigquit", "sigterm", "stopped", "cancelled"})
 
 
 class NotReproducible(SubsumeError):

@@ -1,5 +1,5 @@
 """Serial faults: garbage on the line, a baud-rate mismatch, a board that never says HELLO,
-a port that is missing or forbidden, and Ctrl-C mid-run.
+a port that is missing or forbidden, and Ctrl-C, SIGTERM, SIGHUP or SIGQUIT mid-run.
 
 ``subsume run`` runs as a child process against the emulated firmware on a pty, as a user
 runs it. A fault that stops the run gives one line on stderr, a non-zero exit and no
@@ -297,7 +297,12 @@ def test_bursts_of_garbage_mid_run_are_counted_and_the_run_goes_on(
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["sigint", "sigterm"])
+@pytest.mark.parametrize(
+    "signum",
+    # SIGHUP is what a dropped ssh session sends; each of these ends a process by default.
+    [signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT],
+    ids=["sigint", "sigterm", "sighup", "sigquit"],
+)
 def test_a_signal_ends_a_serial_run_within_a_second_with_a_stop_and_a_complete_trace(
     make_emulator: Callable[..., FaultyEmulator],
     signum: signal.Signals,
