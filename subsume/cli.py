@@ -161,9 +161,6 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("emulate", help="emulated firmware of a robot file on a pseudo-terminal")
     p.add_argument("--config", type=Path, help="robot file (default: robots/robot4.yaml)")
     p.add_argument("--arena", type=Path, help="arena file (default: the robot file's own)")
-    p.add_argument(
-        "--protocol", type=int, choices=(1, 2), default=2, help="2; 1 plays a v1 board (robot4)"
-    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--corrupt-rate", type=_probability, default=0.0)
     p.add_argument("--drop-rate", type=_probability, default=0.0)
@@ -306,9 +303,9 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def _install_signal_handlers(loop: asyncio.AbstractEventLoop, stop: Callable[[str], None]) -> None:
-    for sig, name in ((signal.SIGINT, "sigint"), (signal.SIGTERM, "sigterm")):
+    for sig in (signal.SIGHUP, signal.SIGINT, signal.SIGQUIT, signal.SIGTERM):  # all that end us
         with contextlib.suppress(NotImplementedError, RuntimeError):
-            loop.add_signal_handler(sig, stop, name)
+            loop.add_signal_handler(sig, stop, sig.name.lower())
 
 
 def cmd_run(args: argparse.Namespace) -> int:
