@@ -149,7 +149,7 @@ def hardware_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
             problems.append((loc, problem))
 
     # Here, not at the top: robot files are read without importing any backend.
-    from subsume.backends.serial.protocol_v2 import MAX_NAME
+    from subsume.backends.serial.manifest import MAX_NAME
 
     for name, cfg in config.sensors.items():
         if len(name) > MAX_NAME:
