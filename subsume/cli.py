@@ -134,7 +134,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--realtime", action="store_true", help="pace the simulation to the clock")
     p.add_argument("--trace", type=Path, help="write a JSON Lines trace here")
     p.add_argument(
-        "--force", action="store_true", help="let --trace replace a file that is not a trace"
+        "--force",
+        action="store_true",
+        help="let --trace replace a file that is not a trace, and --plot and --rerun save an"
+        " existing file (docs/outputs.md)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--live", action="store_true", help="live terminal view (implies --realtime)")
@@ -351,13 +354,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     if args.plot is not None and not args.trace:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
+    outputs = _check_run_outputs(args)  # before any work, so a mistake costs nothing
     config = _load_robot(args.config, args.sets)
     if args.sets and args.watch:
         raise UsageError("--watch reloads the file as it is, without the --set changes: use one")
-    if args.rerun:
-        from subsume.observe.export_rerun import rerun_mode
-
-        rerun_mode(args.rerun)  # a mistake is reported before anything is opened
     from subsume.api import backend_config
 
     hardware = not backend_config(config, args.backend).virtual_time
@@ -406,7 +406,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.rerun:
         from subsume.observe.export_rerun import LiveRerun, open_recording
 
-        rerun = LiveRerun(open_recording(args.rerun))
+        rec, saving = open_recording(args.rerun, save_to=outputs.get("rerun"))
+        rerun = LiveRerun(rec, saving=saving)
         runtime.on_iteration = _chain(runtime.on_iteration, rerun.update)
     try:
         result = _run_runtime(
@@ -424,13 +425,46 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         from subsume.observe.plot import plot_trace
 
-        plot_trace(args.trace, args.plot)
+        plot_trace(args.trace, outputs["plot"])
     out = result.to_json()
     if args.json:
-        print(json.dumps(out, sort_keys=True))
+        from subsume.outputs import print_result
+
+        print_result(json.dumps(out, sort_keys=True))  # a lost result is an error, not 0
     else:
         print(printable(_human_summary(out)))
     return 1 if result.stopped_by == "error" else 0
+
+
+def _check_run_outputs(args: argparse.Namespace) -> dict[str, Any]:
+    """Check what the run writes (docs/outputs.md): never an input, each path fit to write."""
+    from subsume.outputs import PICTURES, FileOutput, require_stdout
+
+    if args.json:
+        require_stdout("--json")
+    inputs = [args.config, args.arena, args.elf]
+    checked: dict[str, Any] = {}
+    if args.trace:
+        from subsume.trace import check_trace_target
+
+        check_trace_target(args.trace, force=args.force, inputs=inputs)
+    if args.rerun:
+        from subsume.observe.export_rerun import recording_target
+
+        # A mistake in the mode is reported here too, before anything is opened.
+        checked["rerun"] = recording_target(
+            args.rerun, force=args.force, inputs=[*inputs, args.trace]
+        )
+    if args.plot is not None:
+        checked["plot"] = FileOutput.check(
+            args.plot,
+            what="the picture",
+            formats=PICTURES,
+            kind="image",
+            inputs=[*inputs, args.trace],
+            force=args.force,
+        )
+    return checked
 
 
 def _load_robot(path: Path, sets: Sequence[str]) -> Any:

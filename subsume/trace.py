@@ -11,12 +11,9 @@ reader uses, checks a record read back against the same definitions.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import math
-import os
-import secrets
 import stat
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
@@ -25,6 +22,7 @@ from typing import IO, Any, Protocol, TypedDict
 import orjson
 
 from subsume.errors import TraceError
+from subsume.outputs import FileOutput, OutputError
 
 __all__ = [
     "RECORD_TYPES",
@@ -251,22 +249,19 @@ class TraceWriter:
     rounded to 5 decimals (the header is written exactly), so the same run gives the same
     bytes. Lines go to the file in batches; :meth:`close` and :meth:`sha256` write the rest.
 
-    The lines go to a temporary file beside ``path``; :meth:`publish` renames it into place
-    (the runtime does so once the run has started recording), so a run that never started
-    leaves ``path`` as it was. An existing ``path`` that is not a regular file, or that holds
-    something other than a trace, is refused with :class:`TraceError` unless ``force``.
+    The lines go to a temporary file beside ``path``, renamed into place by :meth:`close` once
+    the trace is whole (see :mod:`subsume.outputs`): a run that never started, or one whose
+    writing failed (a full disk), leaves ``path`` as it was and no temporary behind. At a
+    path that held nothing, :meth:`publish` puts the trace in place as soon as the run starts
+    recording, to grow there (nothing can be lost; a failure removes it again). An
+    existing ``path`` that is not a regular file, or that holds something other than a
+    trace, is refused with :class:`~subsume.outputs.OutputError` unless ``force``.
     """
 
     def __init__(self, path: str | Path, *, force: bool = False) -> None:
         self.path = Path(path)
-        check_trace_target(self.path, force=force)
-        self._tmp = self.path.with_name(f".{self.path.name}.{secrets.token_hex(4)}.tmp")
-        try:
-            # os.open with 0o666 gives the file the mode a plain open() would (umask applied).
-            fd = os.open(self._tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        except OSError as exc:
-            raise TraceError(f"{self.path}: cannot write the trace here ({exc.strerror})") from None
-        self._file: IO[bytes] | None = os.fdopen(fd, "wb")
+        self._staged = check_trace_target(self.path, force=force).open()
+        self._file: IO[bytes] | None = self._staged.file
         self._hash = hashlib.sha256()
         self._pending: list[bytes] = []
         self._rounded = _Rounded()
@@ -279,13 +274,13 @@ class TraceWriter:
         return self._published
 
     def publish(self) -> None:
-        """Move the trace into place at :attr:`path`; later lines go on to the same file."""
-        if self._published or self._file is None:
+        """The run has started recording: at a path that held nothing, the trace takes it
+        now and grows there; over an earlier file it waits for :meth:`close`, so that a
+        failure later (a full disk) cannot leave a cut-off trace in place of a whole one."""
+        if self._file is None or self._published:
             return
         self._flush_pending()
-        self._file.flush()
-        os.replace(self._tmp, self.path)
-        self._published = True
+        self._published = self._staged.place_early()
 
     def write(self, record: Mapping[str, Any], *, exact: bool = False) -> None:
         """Append one record; ``exact`` keeps floats unrounded (for the header)."""
@@ -400,27 +395,30 @@ class TraceWriter:
         chunk = b"\n".join(self._pending)
         self._pending.clear()
         if self._file is not None:
-            self._file.write(chunk)
+            # A failed write (a full disk) drops the temporary file and ends the trace here,
+            # with one error naming the path; the path keeps what it had.
+            try:
+                self._staged.write(chunk)
+            except OutputError:
+                self._file = None
+                raise
         self._hash.update(chunk)
 
     def close(self) -> None:
-        """Write what is pending and close; a trace not yet published is published now."""
+        """Write what is pending, close, and move the whole trace into place at :attr:`path`."""
         if self._file is not None:
-            self._flush_pending()
-            self._file.flush()
-            self.publish()
-            self._file.close()
-            self._file = None
+            try:
+                self._flush_pending()
+            finally:
+                self._file = None
+            self._staged.commit()
+            self._published = True
 
     def discard(self) -> None:
         """Close and remove a trace that was never published: :attr:`path` stays untouched."""
-        if self._file is not None:
-            self._pending.clear()
-            self._file.close()
-            self._file = None
-        if not self._published:
-            with contextlib.suppress(FileNotFoundError):
-                self._tmp.unlink()
+        self._pending.clear()
+        self._file = None
+        self._staged.discard()
 
     def sha256(self) -> str:
         """Digest of everything written so far."""
@@ -432,26 +430,32 @@ class TraceWriter:
 HEADER_PROBE_BYTES = 16 * 1024 * 1024
 
 
-def check_trace_target(path: Path, *, force: bool = False) -> None:
+def check_trace_target(
+    path: Path, *, force: bool = False, inputs: Iterable[str | Path | None] = ()
+) -> FileOutput:
     """Refuse to write a trace over a special file, or over a file that is not a trace.
 
     An empty file or one whose first line is a subsume trace header may be replaced;
-    anything else needs ``force`` (``--force`` on the command line).
+    anything else needs ``force`` (``--force`` on the command line). The rest of the policy
+    (the folder, symbolic links, never one of ``inputs``) is
+    :class:`subsume.outputs.FileOutput`'s.
     """
-    try:
-        st = path.stat()
-    except FileNotFoundError:
-        return
-    except OSError as exc:
-        raise TraceError(f"{path}: cannot write the trace here ({exc.strerror})") from None
-    if not stat.S_ISREG(st.st_mode):
-        raise TraceError(f"{path}: not a regular file; give a file path for the trace")
-    if force or st.st_size == 0 or _starts_with_header(path):
-        return
-    raise TraceError(
-        f"{path}: exists and is not a subsume trace; refusing to overwrite it"
-        " (choose another path, or add --force)"
+    return FileOutput.check(
+        path,
+        what="the trace",
+        force=force,
+        inputs=inputs,
+        replaceable=_replaceable,
+        refusal="exists and is not a subsume trace; refusing to overwrite it",
     )
+
+
+def _replaceable(path: Path) -> bool:
+    try:
+        empty = path.stat().st_size == 0
+    except OSError:
+        return False
+    return empty or _starts_with_header(path)
 
 
 def _starts_with_header(path: Path) -> bool:

@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import argparse
 import shlex
-import sys
-from pathlib import Path
 from typing import Any
 
 from subsume.argtypes import number
+from subsume.outputs import FileOutput, add_force_option, output_path, print_result
 from subsume.text import plural
 
 __all__ = ["add_parsers", "cmd_arena_generate"]
@@ -42,13 +41,25 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument("--rocks", type=_count, metavar="K")
     p.add_argument("--walls", type=_count, metavar="K", help="interior walls")
     p.add_argument("--ambient", type=number(float, ge=0), metavar="A", help="room light")
-    p.add_argument("-o", "--output", type=Path, metavar="FILE", help="arena file (default: stdout)")
+    p.add_argument(
+        "-o", "--output", type=output_path, metavar="FILE", help="arena file (default: stdout)"
+    )
+    add_force_option(p)
     p.set_defaults(func=cmd_arena_generate)
 
 
 def cmd_arena_generate(args: argparse.Namespace) -> int:
     from subsume.config.generate import arena_yaml, generate_arena
 
+    out = None
+    if args.output is not None:
+        out = FileOutput.check(
+            args.output,
+            what="the arena file",
+            formats=(".yaml", ".yml"),
+            kind="arena file",
+            force=args.force,
+        )
     arena = generate_arena(
         args.seed,
         size_m=tuple(args.size_m) if args.size_m else None,
@@ -66,10 +77,10 @@ def cmd_arena_generate(args: argparse.Namespace) -> int:
         if value is not None:
             words += [f"--{name}", f"{value:g}"]
     text = arena_yaml(arena, shlex.join(words))
-    if args.output is None:
-        sys.stdout.write(text)
+    if out is None:
+        print_result(text, end="")
     else:
-        args.output.write_text(text, encoding="utf-8")
+        out.write_text(text)
         print(
             f"{args.output}: {arena.size_m[0]:g} m x {arena.size_m[1]:g} m,"
             f" {plural(len(arena.lamps), 'lamp')}, {plural(len(arena.buckets), 'bucket')},"

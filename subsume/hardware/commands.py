@@ -10,6 +10,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+from subsume.outputs import add_force_option, output_path
+
 __all__ = ["add_parsers", "cmd_firmware"]
 
 
@@ -22,12 +24,23 @@ def add_parsers(subparsers: Any) -> None:
             "Write DIR/NAME.ino (the generic protocol-v2 firmware; NAME is DIR's name, as the"
             " Arduino IDE wants), DIR/robot_config.h (the robot's manifest and pins) and"
             " DIR/Makefile (Debian's arduino-mk: make, make upload). The firmware's manifest"
-            " is the robot file's, so the host drives it without a difference."
+            " is the robot file's, so the host drives it without a difference. DIR is a new"
+            " or empty folder, or one this command wrote before (docs/outputs.md)."
         ),
     )
     p.add_argument("robot", type=Path, help="robot file with a hardware: section")
     p.add_argument(
-        "-o", "--output", type=Path, required=True, metavar="DIR", help="sketch folder to write"
+        "-o",
+        "--output",
+        type=output_path,
+        required=True,
+        metavar="DIR",
+        help="sketch folder to write",
+    )
+    add_force_option(
+        p,
+        "write into DIR even when it is the current folder or holds other files, replacing"
+        " its Makefile and the rest (never through a symbolic link)",
     )
     p.add_argument(
         "--build",
@@ -46,11 +59,15 @@ def cmd_firmware(args: argparse.Namespace) -> int:
         FirmwareError,
         build_sketch,
         firmware_size,
-        sketch_name,
+        sketch_target,
         write_sketch,
     )
     from subsume.text import plural
 
+    try:
+        target = sketch_target(args.output, force=args.force)  # before any work
+    except FirmwareError as exc:
+        raise UsageError(f"{args.output}: {exc}") from None
     doc = read_document(args.robot)
     robot = validate_robot(doc)
     if robot.hardware is None:
@@ -64,15 +81,12 @@ def cmd_firmware(args: argparse.Namespace) -> int:
             ]
         )
     try:
-        sketch_name(args.output)
-        written = write_sketch(robot, args.output, origin=_shown(args.robot))
+        written = write_sketch(robot, target, origin=_shown(args.robot))
     except FirmwareError as exc:
         where = ("sensors",) if "SENSORS frame" in str(exc) else ()
         if not where:
             raise UsageError(f"{args.output}: {exc}") from None
         raise ConfigError([doc.problem(where, str(exc))]) from None
-    except OSError as exc:
-        raise UsageError(f"cannot write {args.output}: {exc.strerror}") from None
     manifest = manifest_for(robot)
     hw = robot.hardware
     print(

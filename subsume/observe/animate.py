@@ -53,6 +53,7 @@ from subsume.observe.plot import (
 )
 from subsume.observe.sensor_views import sensor_views
 from subsume.observe.trace_data import NONE, TraceData, load_trace
+from subsume.outputs import FileOutput
 from subsume.sensors.base import ElementPose
 
 __all__ = [
@@ -394,6 +395,7 @@ def _write_gif(out: Path, frames: Iterator[RGBA], fps: float, keep: list[str]) -
         previous = pixels
     images[0].save(
         out,
+        format="GIF",
         save_all=True,
         append_images=images[1:],
         duration=max(20, round(1000 / fps)),
@@ -404,10 +406,11 @@ def _write_gif(out: Path, frames: Iterator[RGBA], fps: float, keep: list[str]) -
     )
 
 
-def _write_mp4(out: Path, frames: Iterator[RGBA], fps: float) -> None:
+def _write_mp4(out: Path, frames: Iterator[RGBA], fps: float, shown: Path) -> None:
+    """Encode to ``out`` (the temporary file; ``shown`` is the output's path, for messages)."""
     ffmpeg = shutil.which("ffmpeg")
     if ffmpeg is None:  # checked before rendering; PATH may have changed since
-        raise UsageError(f"{out}: writing .mp4 needs ffmpeg on PATH, and there is none")
+        raise UsageError(f"{shown}: writing .mp4 needs ffmpeg on PATH, and there is none")
     first = next(frames)
     height, width = first.shape[:2]
     cmd = [
@@ -415,7 +418,7 @@ def _write_mp4(out: Path, frames: Iterator[RGBA], fps: float) -> None:
         "-f", "rawvideo", "-pix_fmt", "rgba", "-s", f"{width}x{height}", "-r", f"{fps:g}",
         "-i", "-",
         "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2",
-        "-c:v", "libx264", "-pix_fmt", "yuv420p", str(out),
+        "-c:v", "libx264", "-pix_fmt", "yuv420p", "-f", "mp4", str(out),
     ]  # fmt: skip
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
     assert proc.stdin is not None
@@ -432,12 +435,12 @@ def _write_mp4(out: Path, frames: Iterator[RGBA], fps: float) -> None:
     _, err = proc.communicate()  # closes stdin and waits
     if proc.returncode != 0:
         last = (err or b"").decode(errors="replace").strip().splitlines()
-        raise SubsumeError(f"{out}: ffmpeg failed: {last[-1] if last else proc.returncode}")
+        raise SubsumeError(f"{shown}: ffmpeg failed: {last[-1] if last else proc.returncode}")
 
 
 def animate_data(
     data: TraceData,
-    out_path: str | Path,
+    out_path: str | Path | FileOutput,
     *,
     start: float | None = None,
     end: float | None = None,
@@ -451,8 +454,9 @@ def animate_data(
     ``start``/``end`` (seconds, default the whole run) choose the part shown; ``progress``
     is called as ``progress(frames_done, frames)`` after each frame.
     """
-    out = Path(out_path)
-    check_output(out)
+    check_output(out_path.path if isinstance(out_path, FileOutput) else out_path)
+    target = FileOutput.of(out_path, what="the animation")
+    out = target.path
     if not data.n:
         raise TraceError(f"{data.path}: the trace has no control iterations, nothing to animate")
     t0 = 0.0 if start is None else float(start)
@@ -469,18 +473,19 @@ def animate_data(
             if progress is not None:
                 progress(j + 1, len(times))
 
-    if out.suffix.lower() == ".gif":
-        keep = [*data.colours.values(), *_KEEP, LIT_COLOUR, LAMP_COLOUR, BUCKET_COLOUR, ROCK_COLOUR]
-        _write_gif(out, frames(), fps, keep)
-    else:
-        _write_mp4(out, frames(), fps)
+    with target.writing() as tmp:
+        if target.format == "gif":
+            keep = [*data.colours.values(), *_KEEP, LIT_COLOUR, LAMP_COLOUR, BUCKET_COLOUR]
+            _write_gif(tmp, frames(), fps, [*keep, ROCK_COLOUR])
+        else:
+            _write_mp4(tmp, frames(), fps, out)
     width, height = (round(v) for v in frame.fig.get_size_inches() * dpi)
     return AnimationInfo(out, len(times), fps, speed, t0, t1, times, indices, (width, height))
 
 
 def animate_trace(
     trace_path: str | Path,
-    out_path: str | Path,
+    out_path: str | Path | FileOutput,
     *,
     start: float | None = None,
     end: float | None = None,
@@ -494,7 +499,7 @@ def animate_trace(
     Raises :class:`~subsume.errors.TraceError` for a missing, truncated or non-trace file
     and :class:`~subsume.errors.UsageError` for a bad format, range, speed or fps.
     """
-    check_output(out_path)  # say so before loading a long trace
+    check_output(out_path.path if isinstance(out_path, FileOutput) else out_path)
     return animate_data(
         load_trace(trace_path),
         out_path,

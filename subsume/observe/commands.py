@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from subsume.argtypes import number
+from subsume.outputs import PICTURES, PNG_OR_SVG, FileOutput, add_force_option, output_path
 from subsume.text import plural, printable
 
 __all__ = ["add_parsers", "cmd_animate", "cmd_explain", "cmd_graph", "cmd_plot", "cmd_timeline"]
@@ -27,14 +28,18 @@ def add_parsers(subparsers: Any) -> None:
         "plot", help="draw a run from its trace: the path by behaviour, and a timeline"
     )
     p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
-    p.add_argument("-o", "--output", type=Path, help="image file (default: TRACE with .png)")
+    p.add_argument("-o", "--output", type=output_path, help="image file (default: TRACE with .png)")
     p.add_argument("--dpi", type=_dpi, default=100, help="resolution (default 100)")
+    add_force_option(p)
     p.set_defaults(func=cmd_plot)
 
     p = subparsers.add_parser("animate", help="animate a run from its trace (GIF, or MP4)")
     p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
     p.add_argument(
-        "-o", "--output", type=Path, help=".gif, or .mp4 with ffmpeg (default: TRACE with .gif)"
+        "-o",
+        "--output",
+        type=output_path,
+        help=".gif, or .mp4 with ffmpeg (default: TRACE with .gif)",
     )
     p.add_argument("--start", type=_seconds, default=None, help="from this time, seconds")
     p.add_argument("--end", type=_seconds, default=None, help="to this time, seconds")
@@ -43,6 +48,7 @@ def add_parsers(subparsers: Any) -> None:
     )
     p.add_argument("--fps", type=_positive, default=10.0, help="frames per second (default 10)")
     p.add_argument("--dpi", type=_dpi, default=80, help="resolution (default 80)")
+    add_force_option(p)
     p.set_defaults(func=cmd_animate)
 
     p = subparsers.add_parser(
@@ -57,59 +63,93 @@ def add_parsers(subparsers: Any) -> None:
         "timeline", help="draw who proposed and who won, layer by layer (PNG or SVG)"
     )
     p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
-    p.add_argument("-o", "--output", type=Path, help=".png or .svg (default: TRACE with .png)")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=output_path,
+        help=".png or .svg (default: TRACE with .timeline.png)",
+    )
     p.add_argument("--start", type=_seconds, default=None, help="from this time, seconds")
     p.add_argument("--end", type=_seconds, default=None, help="to this time, seconds")
     p.add_argument("--dpi", type=_dpi, default=100, help="resolution (default 100)")
+    add_force_option(p)
     p.set_defaults(func=cmd_timeline)
 
     p = subparsers.add_parser(
         "graph", help="draw a robot file's network: layers, wires, commitment (PNG or SVG)"
     )
     p.add_argument("config", type=Path, help="robot file")
-    p.add_argument("-o", "--output", type=Path, help=".png or .svg (default: ROBOT with .svg)")
+    p.add_argument(
+        "-o", "--output", type=output_path, help=".png or .svg (default: ROBOT with .svg)"
+    )
     p.add_argument("--dpi", type=_dpi, default=100, help="resolution of a PNG (default 100)")
+    add_force_option(p)
     p.set_defaults(func=cmd_graph)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    out = FileOutput.check(
+        args.output or args.trace.with_suffix(".png"),
+        what="the picture",
+        formats=PICTURES,
+        kind="image",
+        inputs=[args.trace],
+        force=args.force,
+    )
     from subsume.observe.plot import plot_trace
 
-    out = args.output or args.trace.with_suffix(".png")
     data = plot_trace(args.trace, out, dpi=args.dpi)
-    print(f"{out}: {plural(len(data.winners), 'control iteration')} drawn")
+    print(f"{out.path}: {plural(len(data.winners), 'control iteration')} drawn")
     return 0
 
 
 def cmd_timeline(args: argparse.Namespace) -> int:
+    # Not TRACE.png: that is plot's picture (and run --plot's, often), not to be replaced.
+    out = FileOutput.check(
+        args.output or args.trace.with_name(f"{args.trace.stem}.timeline.png"),
+        what="the timeline",
+        formats=PNG_OR_SVG,
+        kind="image",
+        inputs=[args.trace],
+        force=args.force,
+    )
     from subsume.observe.timeline import timeline_trace
 
-    out = args.output or args.trace.with_suffix(".png")
     n = timeline_trace(args.trace, out, t_from=args.start, t_to=args.end, dpi=args.dpi)
-    print(f"{out}: {plural(n, 'control iteration')} drawn")
+    print(f"{out.path}: {plural(n, 'control iteration')} drawn")
     return 0
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
+    out = FileOutput.check(
+        args.output or args.config.with_suffix(".svg"),
+        what="the drawing",
+        formats=PNG_OR_SVG,
+        kind="image",
+        inputs=[args.config],
+        force=args.force,
+    )
     from subsume.config.files import load_robot
     from subsume.observe.graph import draw_network
 
     config = load_robot(args.config)
-    out = args.output or args.config.with_suffix(".svg")
     wires = draw_network(config, out, dpi=args.dpi)
-    print(f"{out}: {plural(len(config.behaviours), 'layer')}, {plural(wires, 'wire')} drawn")
+    print(f"{out.path}: {plural(len(config.behaviours), 'layer')}, {plural(wires, 'wire')} drawn")
     return 0
 
 
 def cmd_animate(args: argparse.Namespace) -> int:
-    from subsume.observe.animate import animate_trace
+    from subsume.observe.animate import animate_trace, check_output
     from subsume.progress import ProgressBar
 
-    out = args.output or args.trace.with_suffix(".gif")
     if args.start is not None and args.end is not None and args.end <= args.start:
         from subsume.errors import UsageError
 
         raise UsageError(f"--end {args.end:g} must come after --start {args.start:g}")
+    path = args.output or args.trace.with_suffix(".gif")
+    check_output(path)  # the format, and ffmpeg for .mp4
+    target = FileOutput.check(path, what="the animation", inputs=[args.trace], force=args.force)
+    out = target.path
     bar: ProgressBar | None = None
 
     def progress(done: int, total: int) -> None:
@@ -121,7 +161,7 @@ def cmd_animate(args: argparse.Namespace) -> int:
     try:
         info = animate_trace(
             args.trace,
-            out,
+            target,
             start=args.start,
             end=args.end,
             speed=args.speed,

@@ -17,6 +17,7 @@ from typing import Any
 
 from subsume.argtypes import add_set_option, number
 from subsume.errors import UsageError
+from subsume.outputs import PICTURES, FileOutput, add_force_option, output_path
 from subsume.text import plural
 
 __all__ = ["add_parsers", "cmd_diff", "cmd_export", "cmd_whatif"]
@@ -58,9 +59,9 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument(
         "--trace",
         dest="out_trace",
-        type=Path,
+        type=output_path,
         metavar="FILE",
-        help="keep the new run's trace here (default: a temporary file)",
+        help="keep the new run's trace here (default: a temporary file; never TRACE itself)",
     )
     _add_output(p)
     p.set_defaults(func=cmd_whatif)
@@ -74,29 +75,57 @@ def add_parsers(subparsers: Any) -> None:
     )
     p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
     p.add_argument(
-        "-o", "--output", type=Path, required=True, help="run.mcap or run.rrd: what to write"
+        "-o",
+        "--output",
+        type=output_path,
+        required=True,
+        help="run.mcap or run.rrd: what to write",
     )
+    add_force_option(p)
     p.set_defaults(func=cmd_export)
 
 
 def _add_output(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "-o", "--output", type=Path, help="also draw both runs' winners, one above the other"
+        "-o",
+        "--output",
+        type=output_path,
+        help="also draw both runs' winners, one above the other",
     )
     p.add_argument("--dpi", type=_dpi, default=100, help="resolution of -o (default 100)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
+    add_force_option(p, "replace a file already at the path of -o or --trace (docs/outputs.md)")
+
+
+def _picture(args: argparse.Namespace, *inputs: Path | None) -> FileOutput | None:
+    """``-o``, checked before any trace is read or run is made."""
+    if args.output is None:
+        return None
+    return FileOutput.check(
+        args.output,
+        what="the picture",
+        formats=PICTURES,
+        kind="image",
+        inputs=inputs,
+        force=args.force,
+    )
 
 
 def _report(
-    a: Any, b: Any, args: argparse.Namespace, labels: tuple[str, str], b_name: str | None = None
+    a: Any,
+    b: Any,
+    args: argparse.Namespace,
+    labels: tuple[str, str],
+    picture: FileOutput | None,
+    b_name: str | None = None,
 ) -> int:
     from subsume.observe.diff import diff_traces, format_diff, plot_diff
 
     diff = diff_traces(a, b)
     if b_name is not None:
         diff.b = Path(b_name)
-    if args.output is not None:
-        plot_diff(a, b, diff, args.output, labels=labels, dpi=args.dpi)
+    if picture is not None:
+        plot_diff(a, b, diff, picture, labels=labels, dpi=args.dpi)
     if args.json:
         print(json.dumps(diff.to_json(), sort_keys=True))
     else:
@@ -109,17 +138,23 @@ def _report(
 def cmd_diff(args: argparse.Namespace) -> int:
     from subsume.observe.trace_data import load_trace
 
-    return _report(load_trace(args.a), load_trace(args.b), args, ("A", "B"))
+    picture = _picture(args, args.a, args.b)
+    return _report(load_trace(args.a), load_trace(args.b), args, ("A", "B"), picture)
 
 
 def cmd_whatif(args: argparse.Namespace) -> int:
     from subsume.observe.trace_data import load_trace
     from subsume.observe.whatif import whatif
+    from subsume.trace import check_trace_target
 
+    # Every output checked before the run (seconds of it): never the input trace itself.
+    picture = _picture(args, args.trace, args.out_trace)
+    if args.out_trace is not None:
+        check_trace_target(args.out_trace, force=args.force, inputs=[args.trace])
     original = load_trace(args.trace)
     with tempfile.TemporaryDirectory(prefix="subsume-whatif-") as tmp:
         out = args.out_trace or Path(tmp) / "whatif.jsonl"
-        rerun = whatif(original, args.sets, out)
+        rerun = whatif(original, args.sets, out, force=args.force)
         labels = ("trace", "what if")
         if not args.json:
             change = "; ".join(f"--set {s}" for s in rerun.sets) or "no change"
@@ -127,7 +162,7 @@ def cmd_whatif(args: argparse.Namespace) -> int:
             if args.out_trace is not None:
                 print(f"its trace: {out}")
         kept = None if args.out_trace else "a new run (not kept: --trace FILE keeps it)"
-        return _report(original, load_trace(out), args, labels, kept)
+        return _report(original, load_trace(out), args, labels, picture, kept)
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -137,15 +172,16 @@ def cmd_export(args: argparse.Namespace) -> int:
     if suffix not in EXPORTS:
         known = ", ".join(f"{k} ({v})" for k, v in EXPORTS.items())
         raise UsageError(f"{args.output}: export writes {known}; name the output so")
+    out = FileOutput.check(args.output, what=EXPORTS[suffix], inputs=[args.trace], force=args.force)
     data = load_trace(args.trace)
     if suffix == ".mcap":
         from subsume.observe.export_mcap import export_mcap
 
-        counts = export_mcap(data, args.output)
+        counts = export_mcap(data, out)
     else:
         from subsume.observe.export_rerun import export_rrd
 
-        counts = export_rrd(data, args.output)
+        counts = export_rrd(data, out)
     print(
         f"{args.output}: {EXPORTS[suffix]}, {plural(data.n, 'control iteration')},"
         f" {plural(counts.events, 'event')}"

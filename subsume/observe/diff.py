@@ -22,8 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from subsume.errors import TraceError, UsageError
+from subsume.errors import TraceError
 from subsume.observe.trace_data import NONE, Command, TraceData, behaviour_colours
+from subsume.outputs import PICTURES, FileOutput
 from subsume.text import plural
 
 __all__ = [
@@ -405,8 +406,6 @@ def format_diff(diff: TraceDiff, *, labels: tuple[str, str] = ("A", "B")) -> str
 
 # -- picture ---------------------------------------------------------------------------------
 
-_FORMATS = (".png", ".svg", ".pdf", ".jpg", ".jpeg")
-
 
 @dataclass(frozen=True)
 class DiffPicture:
@@ -432,7 +431,7 @@ def plot_diff(
     a: TraceData,
     b: TraceData,
     diff: TraceDiff,
-    out_path: str | Path,
+    out_path: str | Path | FileOutput,
     *,
     labels: tuple[str, str] = ("A", "B"),
     dpi: int = 100,
@@ -449,9 +448,8 @@ def plot_diff(
     from matplotlib.figure import Figure
     from matplotlib.patches import Patch
 
-    out = Path(out_path)
-    if out.suffix.lower() not in _FORMATS:
-        raise UsageError(f"{out}: unknown image format '{out.suffix}' (use {', '.join(_FORMATS)})")
+    target = FileOutput.of(out_path, what="the picture", formats=PICTURES, kind="image")
+    out = target.path
     if not a.n or not b.n:
         empty = a if not a.n else b
         raise TraceError(f"{empty.path}: the trace has no control iterations, nothing to draw")
@@ -527,7 +525,8 @@ def plot_diff(
         frameon=False,
         bbox_to_anchor=(0.53, 0.0),
     )
-    fig.savefig(out, dpi=dpi)
+    with target.writing() as tmp:
+        fig.savefig(tmp, dpi=dpi, format=target.format)
     height = round(fig.get_size_inches()[1] * dpi)
 
     def box(ax: Any) -> tuple[float, float, float, float]:

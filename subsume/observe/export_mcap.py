@@ -23,6 +23,7 @@ Message times are the trace's (simulated seconds, as nanoseconds).
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 from pathlib import Path
@@ -41,6 +42,7 @@ from subsume.observe.scene import (
     takeover_reason,
 )
 from subsume.observe.trace_data import TraceData
+from subsume.outputs import FileOutput
 
 if TYPE_CHECKING:
     from foxglove.messages import Color, Pose, SceneEntity
@@ -164,8 +166,19 @@ def _arena_entities(data: TraceData, t_ns: int) -> list[SceneEntity]:
     return entities
 
 
-def export_mcap(data: TraceData, out_path: str | Path) -> ExportCounts:
-    """Write ``data`` to ``out_path`` as MCAP (overwriting it); return what was written."""
+def export_mcap(data: TraceData, out_path: str | Path | FileOutput) -> ExportCounts:
+    """Write ``data`` to ``out_path`` as MCAP (whole, or not at all); return what was written."""
+    target = FileOutput.of(out_path, what="the MCAP file", inputs=[data.path])
+    with target.writing() as tmp:
+        try:
+            return _write_mcap(data, tmp)
+        except RuntimeError as exc:  # the SDK's writer reports a failed write (a full disk)
+            if "I/O error" not in str(exc):
+                raise
+            raise target.failure(OSError(errno.EIO, str(exc))) from None
+
+
+def _write_mcap(data: TraceData, out_path: Path) -> ExportCounts:
     import foxglove
     from foxglove.channels import (
         FrameTransformChannel,
@@ -196,7 +209,8 @@ def export_mcap(data: TraceData, out_path: str | Path) -> ExportCounts:
         return Timestamp(ns // 10**9, ns % 10**9)
 
     ctx = foxglove.Context()  # its own context: nothing else logging reaches this file
-    writer = foxglove.open_mcap(Path(out_path), allow_overwrite=True, context=ctx)
+    # The temporary file beside the output exists (empty): the writer may replace it.
+    writer = foxglove.open_mcap(out_path, allow_overwrite=True, context=ctx)
     try:
         arena_ch = SceneUpdateChannel("/arena", context=ctx)
         robot_ch = SceneUpdateChannel("/robot", context=ctx)

@@ -27,6 +27,7 @@ Needs the ``rerun`` extra (``rerun-sdk``).
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import math
 from collections.abc import Sequence
@@ -47,6 +48,7 @@ from subsume.observe.scene import (
     takeover_reason,
 )
 from subsume.observe.trace_data import NONE, Arena, TraceData, behaviour_colours
+from subsume.outputs import FileOutput, Staged
 
 if TYPE_CHECKING:
     import rerun as rr
@@ -54,7 +56,16 @@ if TYPE_CHECKING:
     from subsume.motor import MotorState
     from subsume.runtime import Runtime
 
-__all__ = ["APPLICATION_ID", "LiveRerun", "RerunLog", "export_rrd", "open_recording", "rerun_mode"]
+__all__ = [
+    "APPLICATION_ID",
+    "LiveRerun",
+    "RerunLog",
+    "check_recording_whole",
+    "export_rrd",
+    "open_recording",
+    "recording_target",
+    "rerun_mode",
+]
 
 APPLICATION_ID = "subsume"
 #: The trail is logged whole every this many iterations (and at the end): a growing line
@@ -305,8 +316,40 @@ def _show(command: Any) -> str | None:
     return f"[{float(command[0]):g}, {float(command[1]):g}]"
 
 
-def export_rrd(data: TraceData, out_path: str | Path) -> ExportCounts:
-    """Write the trace ``data`` to ``out_path`` as a Rerun recording; return what was written."""
+def export_rrd(data: TraceData, out_path: str | Path | FileOutput) -> ExportCounts:
+    """Write the trace ``data`` to ``out_path`` as a Rerun recording (whole, or not at all);
+    return what was written."""
+    target = FileOutput.of(out_path, what="the Rerun recording", inputs=[data.path])
+    with target.writing() as tmp:
+        try:
+            counts = _write_rrd(data, tmp)
+        except RuntimeError as exc:  # Rerun's file writer stopped (a full disk)
+            raise target.failure(OSError(errno.EIO, str(exc))) from None
+        check_recording_whole(tmp, target)
+    return counts
+
+
+#: How an .rrd file ends: Rerun writes its footer last.
+_RRD_END = b"RRF2FOOT"
+
+
+def check_recording_whole(path: Path, target: FileOutput) -> None:
+    """Raise :class:`~subsume.outputs.OutputError` unless ``path`` ends with Rerun's footer.
+
+    Rerun's file writer runs in a thread of its own and only logs a failed write (a full
+    disk), so that a recording cut short would otherwise pass for a whole one.
+    """
+    try:
+        with path.open("rb") as f:
+            f.seek(max(path.stat().st_size - 64, 0))
+            tail = f.read()
+    except OSError as exc:
+        raise target.failure(exc) from None
+    if _RRD_END not in tail:
+        raise target.failure(OSError(errno.EIO, "Rerun stopped short: is the disk full?"))
+
+
+def _write_rrd(data: TraceData, out_path: Path) -> ExportCounts:
     import rerun as rr
 
     # The viewer merges recordings with the same id: the same trace gets the same id, and
@@ -319,7 +362,7 @@ def export_rrd(data: TraceData, out_path: str | Path) -> ExportCounts:
     rec = rr.RecordingStream(
         APPLICATION_ID, recording_id=f"{robot}-seed{seed}-{digest.hexdigest()[:12]}"
     )
-    rec.save(Path(out_path))
+    rec.save(out_path)
     try:
         out = RerunLog(rec, data.header)
         out.log_static()
@@ -364,8 +407,29 @@ def rerun_mode(mode: Sequence[str]) -> tuple[str, str | None]:
     return kind, rest[0] if rest else None
 
 
-def open_recording(mode: Sequence[str]) -> rr.RecordingStream:
-    """A recording stream for ``--rerun MODE [ARG]`` (see :func:`rerun_mode`).
+def recording_target(
+    mode: Sequence[str], *, force: bool = False, inputs: Sequence[str | Path | None] = ()
+) -> FileOutput | None:
+    """The file ``--rerun save FILE`` writes, checked before the run (None for other modes)."""
+    kind, arg = rerun_mode(mode)
+    if kind != "save":
+        return None
+    assert arg is not None
+    return FileOutput.check(
+        arg,
+        what="the Rerun recording",
+        formats=(".rrd",),
+        kind="recording",
+        inputs=inputs,
+        force=force,
+    )
+
+
+def open_recording(
+    mode: Sequence[str], *, save_to: FileOutput | None = None
+) -> tuple[rr.RecordingStream, Staged | None]:
+    """A recording stream for ``--rerun MODE [ARG]`` (see :func:`rerun_mode`), and for
+    ``save`` the temporary file it streams to (:class:`LiveRerun` moves it into place).
 
     Each run is a recording of its own (a random id), so that two runs streamed to one
     viewer stay apart.
@@ -374,21 +438,30 @@ def open_recording(mode: Sequence[str]) -> rr.RecordingStream:
 
     kind, arg = rerun_mode(mode)
     rec = rr.RecordingStream(APPLICATION_ID)
+    staged = None
     if kind == "spawn":
         rec.spawn()
     elif kind == "save":
-        assert arg is not None
-        rec.save(Path(arg))
+        target = save_to or recording_target(mode, force=True)
+        assert target is not None
+        staged = target.open()
+        staged.close_file()
+        rec.save(staged.tmp)
     else:
         rec.connect_grpc(arg)
-    return rec
+    return rec, staged
 
 
 class LiveRerun:
-    """Streams a run to Rerun as it goes; :meth:`update` fits ``Runtime.on_iteration``."""
+    """Streams a run to Rerun as it goes; :meth:`update` fits ``Runtime.on_iteration``.
 
-    def __init__(self, rec: rr.RecordingStream) -> None:
+    ``saving`` is the temporary file of ``--rerun save``: :meth:`close` moves it into place
+    once Rerun has written all of it.
+    """
+
+    def __init__(self, rec: rr.RecordingStream, *, saving: Staged | None = None) -> None:
         self.rec = rec
+        self.saving = saving
         self.log: RerunLog | None = None
         self._runtime: Runtime | None = None
         self._events_seen = 0
@@ -438,5 +511,20 @@ class LiveRerun:
         if self.log is not None and self._runtime is not None:
             self._log_new_events(self._runtime, self.log)
             self.log.log_trail()
-        self.rec.flush()
-        self.rec.disconnect()
+        saving = self.saving
+        try:
+            self.rec.flush()
+        except RuntimeError as exc:  # Rerun's file writer stopped (a full disk)
+            if saving is None:
+                raise
+            saving.discard()
+            raise saving.output.failure(OSError(errno.EIO, str(exc))) from None
+        finally:
+            self.rec.disconnect()
+        if saving is not None:
+            try:
+                check_recording_whole(saving.tmp, saving.output)
+            except BaseException:
+                saving.discard()
+                raise
+            saving.commit()

@@ -14,6 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from subsume.config.robot import RobotConfig
+from subsume.outputs import PNG_OR_SVG, FileOutput
 
 __all__ = ["draw_network"]
 
@@ -32,8 +33,9 @@ def _commitment(min_hold_s: float, cooldown_s: float, preempts: bool) -> str:
     return ", ".join(parts)
 
 
-def draw_network(config: RobotConfig, out_path: str | Path, *, dpi: int = 100) -> int:
+def draw_network(config: RobotConfig, out_path: str | Path | FileOutput, *, dpi: int = 100) -> int:
     """Draw ``config``'s network to ``out_path``; returns how many wires it has."""
+    target = FileOutput.of(out_path, what="the drawing", formats=PNG_OR_SVG, kind="image")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.backends.backend_svg import FigureCanvasSVG
     from matplotlib.figure import Figure
@@ -120,7 +122,7 @@ def draw_network(config: RobotConfig, out_path: str | Path, *, dpi: int = 100) -
     ax.set_ylim(-0.9, top + 0.9)
     ax.set_title(f"{config.robot}: layers by priority, wires as S (suppress) and I (inhibit)")
     fig.tight_layout()
-    out = Path(out_path)
-    canvas = FigureCanvasSVG(fig) if out.suffix.lower() == ".svg" else FigureCanvasAgg(fig)
-    canvas.print_figure(str(out), dpi=dpi)
+    canvas = FigureCanvasSVG(fig) if target.format == "svg" else FigureCanvasAgg(fig)
+    with target.writing() as tmp:
+        canvas.print_figure(str(tmp), dpi=dpi, format=target.format)
     return len(wires)

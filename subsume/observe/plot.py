@@ -28,8 +28,9 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Rectangle
 
-from subsume.errors import TraceError, UsageError
+from subsume.errors import TraceError
 from subsume.observe.trace_data import NONE, Arena, TraceData, load_trace
+from subsume.outputs import PICTURES, FileOutput
 
 __all__ = [
     "MARKERS",
@@ -51,7 +52,6 @@ MARKERS: dict[str, tuple[str, str, str, float]] = {
     "contact": ("wall/rock/lamp contact", "x", "#000000", 6.0),
 }
 _CONTACTS = ("wall_contact", "rock_contact", "lamp_contact")
-_FORMATS = (".png", ".svg", ".pdf", ".jpg", ".jpeg")
 
 #: Most layers the legend names (those that were in control first, then by priority).
 LEGEND_LAYERS = 24
@@ -322,11 +322,13 @@ def _draw_event_ticks(timeline: Axes, data: TraceData) -> None:
         )
 
 
-def plot_data(data: TraceData, out_path: str | Path, *, dpi: int = 100) -> PlotData:
-    """Draw ``data`` to ``out_path`` (PNG, SVG, PDF or JPEG by suffix) and say what was drawn."""
-    out = Path(out_path)
-    if out.suffix.lower() not in _FORMATS:
-        raise UsageError(f"{out}: unknown image format '{out.suffix}' (use {', '.join(_FORMATS)})")
+def plot_data(data: TraceData, out_path: str | Path | FileOutput, *, dpi: int = 100) -> PlotData:
+    """Draw ``data`` to ``out_path`` (PNG, SVG, PDF or JPEG by suffix) and say what was drawn.
+
+    A path is written as :mod:`subsume.outputs` writes (replaced whole, or left as it was).
+    """
+    target = FileOutput.of(out_path, what="the picture", formats=PICTURES, kind="image")
+    out = target.path
     if not data.n:
         raise TraceError(f"{data.path}: the trace has no control iterations, nothing to plot")
     colours = data.colours
@@ -483,7 +485,8 @@ def plot_data(data: TraceData, out_path: str | Path, *, dpi: int = 100) -> PlotD
         title += " (cut off: no end record)"
     fig.suptitle(title, fontsize=11, y=0.975)
 
-    fig.savefig(out, dpi=dpi)
+    with target.writing() as tmp:
+        fig.savefig(tmp, dpi=dpi, format=target.format)
     width_px, height_px = (round(v) for v in fig.get_size_inches() * dpi)
     box = timeline.get_window_extent()
     return PlotData(
@@ -505,7 +508,9 @@ def plot_data(data: TraceData, out_path: str | Path, *, dpi: int = 100) -> PlotD
     )
 
 
-def plot_trace(trace_path: str | Path, out_path: str | Path, *, dpi: int = 100) -> PlotData:
+def plot_trace(
+    trace_path: str | Path, out_path: str | Path | FileOutput, *, dpi: int = 100
+) -> PlotData:
     """Load the trace at ``trace_path`` and draw it to ``out_path`` (see :func:`plot_data`).
 
     Raises :class:`~subsume.errors.TraceError` for a missing, truncated or non-trace file.

@@ -16,6 +16,7 @@ from typing import Any
 
 from subsume.errors import UsageError
 from subsume.observe.trace_data import TraceData, load_trace
+from subsume.outputs import PNG_OR_SVG, FileOutput
 
 __all__ = ["draw_timeline", "timeline_trace"]
 
@@ -37,13 +38,14 @@ def _runs(flags: list[bool]) -> list[tuple[int, int]]:
 
 def draw_timeline(
     data: TraceData,
-    out_path: str | Path,
+    out_path: str | Path | FileOutput,
     *,
     t_from: float | None = None,
     t_to: float | None = None,
     dpi: int = 100,
 ) -> int:
     """Draw iterations from ``t_from`` to ``t_to`` to ``out_path``; returns how many."""
+    target = FileOutput.of(out_path, what="the timeline", formats=PNG_OR_SVG, kind="image")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.backends.backend_svg import FigureCanvasSVG
     from matplotlib.figure import Figure
@@ -112,15 +114,15 @@ def draw_timeline(
     ]
     ax.legend(handles=legend, loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=5, fontsize=8)
     fig.tight_layout()
-    out = Path(out_path)
-    canvas = FigureCanvasSVG(fig) if out.suffix.lower() == ".svg" else FigureCanvasAgg(fig)
-    canvas.print_figure(str(out), dpi=dpi)
+    canvas = FigureCanvasSVG(fig) if target.format == "svg" else FigureCanvasAgg(fig)
+    with target.writing() as tmp:
+        canvas.print_figure(str(tmp), dpi=dpi, format=target.format)
     return len(idx)
 
 
 def timeline_trace(
     trace_path: str | Path,
-    out_path: str | Path,
+    out_path: str | Path | FileOutput,
     *,
     t_from: float | None = None,
     t_to: float | None = None,

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from subsume.errors import TraceError, UsageError
+from subsume.outputs import FileOutput, add_force_option, output_path
 
 if TYPE_CHECKING:
     from subsume.observe.trace_data import TraceData
@@ -240,23 +241,19 @@ def render_html(data: dict[str, Any], *, title: str | None = None) -> str:
 
 def write_view(
     trace: str | Path,
-    output: str | Path,
+    output: str | Path | FileOutput,
     *,
     max_frames: int = DEFAULT_MAX_FRAMES,
 ) -> ViewResult:
-    """Read ``trace`` and write its replay page to ``output``."""
+    """Read ``trace`` and write its replay page to ``output`` (whole, or not at all)."""
     from subsume.observe.trace_data import load_trace
 
+    target = FileOutput.of(output, what="the page", inputs=[trace])
     data = build_view_data(load_trace(trace), max_frames=max_frames)
     text = render_html(data)
-    out = Path(output)
-    try:
-        out.write_text(text, encoding="utf-8", newline="\n")
-    except OSError as exc:
-        reason = exc.strerror or type(exc).__name__
-        raise UsageError(f"{out}: cannot write the page ({reason})") from None
+    target.write_text(text)
     return ViewResult(
-        path=out,
+        path=target.path,
         frames=len(data["t"]),
         iterations=int(data["iterations"]),
         stride=int(data["stride"]),
@@ -267,9 +264,8 @@ def write_view(
 
 def cmd_view(args: argparse.Namespace) -> int:
     output: Path = args.output if args.output is not None else args.trace.with_suffix(".html")
-    if output.resolve() == args.trace.resolve():
-        raise UsageError(f"{output}: the page would overwrite the trace; pick another -o")
-    result = write_view(args.trace, output, max_frames=args.max_frames)
+    target = FileOutput.check(output, what="the page", inputs=[args.trace], force=args.force)
+    result = write_view(args.trace, target, max_frames=args.max_frames)
     if not result.complete:
         print(
             f"subsume: warning: {args.trace}: no 'end' record (the run was cut off);"
@@ -296,8 +292,13 @@ def add_parsers(subparsers: Any) -> None:
     )
     p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
     p.add_argument(
-        "-o", "--output", type=Path, default=None, help="the page (default: TRACE with .html)"
+        "-o",
+        "--output",
+        type=output_path,
+        default=None,
+        help="the page (default: TRACE with .html)",
     )
+    add_force_option(p)
     p.add_argument(
         "--max-frames",
         type=number(int, ge=2),

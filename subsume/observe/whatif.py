@@ -68,8 +68,11 @@ def _same_firmware(where: Path, backend: dict[str, Any]) -> str:
     return str(elf)
 
 
-def whatif(trace: TraceData, sets: Sequence[str], out: str | Path) -> Rerun:
+def whatif(trace: TraceData, sets: Sequence[str], out: str | Path, *, force: bool = False) -> Rerun:
     """Run ``trace``'s robot, arena and seed again with ``sets`` applied; trace it to ``out``.
+
+    ``out`` is never ``trace``'s own file; ``force`` lets it replace a file that is not a
+    trace (:func:`subsume.trace.check_trace_target`).
 
     ``sets`` use the grammar of ``batch --set`` (:mod:`subsume.batch.overrides`). Raises
     :class:`NotReproducible` for a run that cannot be reproduced, and
@@ -80,10 +83,11 @@ def whatif(trace: TraceData, sets: Sequence[str], out: str | Path) -> Rerun:
     from subsume.config.files import validate_robot
     from subsume.config.loader import read_document
     from subsume.runtime import Runtime
-    from subsume.trace import TraceWriter, config_digest
+    from subsume.trace import TraceWriter, check_trace_target, config_digest
     from subsume.vtime import run_virtual
 
     overrides = [parse_set(s) for s in sets]  # a typo is reported before anything runs
+    check_trace_target(Path(out), force=force, inputs=[trace.path])
     header = trace.header
     where = trace.path
     if trace.backend_type not in ("sim", "firmware"):
@@ -137,6 +141,7 @@ def whatif(trace: TraceData, sets: Sequence[str], out: str | Path) -> Rerun:
     extra: dict[str, Any] = {"arena_file": arena_file, "robot_file": robot_file}
     if overrides:
         extra["whatif"] = {"trace": str(where), "set": [str(o) for o in overrides]}
-    runtime = Runtime(config, backend, seed=seed, trace=TraceWriter(out), header=extra)
+    writer = TraceWriter(out, force=force)
+    runtime = Runtime(config, backend, seed=seed, trace=writer, header=extra)
     run_virtual(runtime.run(duration))
     return Rerun(Path(out), tuple(sets), duration)
