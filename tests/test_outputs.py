@@ -306,6 +306,19 @@ def test_an_output_in_a_read_only_folder_names_it_and_exits_2(
     assert list(folder.iterdir()) == []
 
 
+def test_a_sketch_in_a_read_only_folder_names_it_and_exits_2(tmp_path: Path) -> None:
+    folder = tmp_path / "read-only"
+    folder.mkdir()
+    folder.chmod(0o555)
+    argv = ["firmware", str(WALLFOLLOWER), "-o", str(folder / "board")]
+    result = run_cli(argv, cwd=tmp_path, unprivileged=True)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr == (
+        f"subsume: {folder / 'board'}: cannot write into the folder {folder} (permission denied)\n"
+    )
+    assert list(folder.iterdir()) == []
+
+
 # -- a full disk ------------------------------------------------------------------------------
 
 

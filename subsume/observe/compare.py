@@ -58,7 +58,7 @@ def add_parsers(subparsers: Any) -> None:
     )
     p.add_argument(
         "--trace",
-        dest="out_trace",
+        dest="out_trace",  # its --force comes with -o's (_add_output)
         type=output_path,
         metavar="FILE",
         help="keep the new run's trace here (default: a temporary file; never TRACE itself)",
@@ -94,7 +94,7 @@ def _add_output(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--dpi", type=_dpi, default=100, help="resolution of -o (default 100)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
-    add_force_option(p, "replace a file already at the path of -o or --trace (docs/outputs.md)")
+    add_force_option(p)
 
 
 def _picture(args: argparse.Namespace, *inputs: Path | None) -> FileOutput | None:
