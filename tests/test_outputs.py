@@ -390,6 +390,8 @@ FULL_DISK = {
     "run-trace": (["run", str(ROBOT4), "--duration", "5", "--seed", "4", "--trace", "{out}.jsonl"],
                   16384),
     "arena": (["arena", "generate", "--seed", "2", "-o", "{out}.yaml", "--force"], 256),
+    "run-rerun": (["run", str(ROBOT4), "--duration", "5", "--rerun", "save", "{out}.rrd",
+                   "--force"], 4096),
 }  # fmt: skip
 
 
