@@ -38,6 +38,7 @@ from subsume.behaviour import Behaviour
 from subsume.config.loader import Document
 from subsume.config.robot import ACTUATOR_SIGNALS, BehaviourConfig, RobotConfig
 from subsume.errors import PluginError
+from subsume.observe.chatter import CHATTER_SWITCHES_PER_S
 from subsume.registry import resolve
 
 __all__ = [
@@ -52,8 +53,6 @@ __all__ = [
 Loc = tuple[str | int, ...]
 #: An input whose signal is published at under this fraction of ``motor.rate_hz`` is slow.
 SLOW_SIGNAL_FRACTION = 0.25
-#: More winner switches than this within one second of a run is chatter.
-CHATTER_SWITCHES_PER_S = 4
 
 
 def lint(config: RobotConfig, doc: Document) -> list[str]:
@@ -76,8 +75,8 @@ def lint_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
 
 def lint_trace(config: RobotConfig, doc: Document, trace: str | Path) -> list[str]:
     """Warnings that need a run of ``config``: chatter in the trace at ``trace``."""
-    from subsume.observe.explain import find_chatter  # numpy: only when a trace is linted
-    from subsume.observe.trace_data import load_stats
+    from subsume.observe.chatter import find_chatter
+    from subsume.observe.trace_stats import load_stats  # numpy: only when a trace is linted
 
     chatter = find_chatter(load_stats(trace))  # one pass: only the stretches are kept
     if chatter is None:

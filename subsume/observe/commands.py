@@ -146,7 +146,7 @@ def cmd_explain(args: argparse.Namespace) -> int:
         format_summary,
         summarize,
     )
-    from subsume.observe.trace_data import load_stats
+    from subsume.observe.trace_stats import load_stats
 
     # Each in one pass, in memory that does not grow with the run's length.
     if args.at is not None:

@@ -1,10 +1,11 @@
-"""``subsume explain``: who had control, and why, from a trace; or a summary of the run.
+"""``subsume explain``: who had control at one instant, and why, from a trace.
 
 ``explain_at(data, t)`` describes the control iteration in effect at time ``t``: every
 layer's proposal or silence in priority order, the winner, the inputs the winner reads
 (the sensor values at that iteration, the motor state), the duty rule and whether it gated
-the motors. ``summarize(data)`` gives the control share per behaviour, the hand-overs,
-the longest stretch of control per behaviour, and the events.
+the motors. ``explain_trace_at(path, t)`` gives the same from one pass that keeps two
+iterations (:class:`subsume.observe.trace_stats.WindowAt`). The summary of the whole run
+(``summarize``, ``format_summary``) is :mod:`subsume.observe.summary`'s, named here too.
 
 Both return dataclasses (``to_json()`` for ``--json``) and have a ``format_*`` function for
 the text the command prints.
@@ -16,9 +17,7 @@ the text the command prints.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
-from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,18 +28,20 @@ from pydantic import ValidationError
 
 from subsume.behaviour import Behaviour, Moment
 from subsume.errors import TraceError, UsageError
-from subsume.missions.base import format_metric
+from subsume.observe.chatter import Chatter, find_chatter
 from subsume.observe.sensor_views import sensor_views
-from subsume.observe.trace_data import (
-    NONE,
-    BehaviourInfo,
-    Command,
-    TraceData,
-    TraceEvent,
-    TraceStats,
+from subsume.observe.summary import (
+    Share,
+    Summary,
+    _event_json,
+    _event_line,
+    _plain,
+    _show,
+    format_summary,
+    summarize,
 )
+from subsume.observe.trace_data import BehaviourInfo, Command, TraceData, TraceEvent
 from subsume.sensors.base import SensorView
-from subsume.text import plural
 
 __all__ = [
     "Chatter",
@@ -57,9 +58,6 @@ __all__ = [
     "format_summary",
     "summarize",
 ]
-
-#: Events listed by time in a summary.
-FIRST_EVENTS = 10
 
 
 # -- one instant -----------------------------------------------------------------------------
@@ -148,16 +146,6 @@ def _value(values: np.ndarray[Any, Any], i: int) -> Any:
         v = float(row)
         return int(v) if math.isfinite(v) and v.is_integer() else v
     return [float(v) for v in row]
-
-
-def _event_json(e: TraceEvent | None) -> dict[str, Any] | None:
-    if e is None:
-        return None
-    return {"t": e.t, "kind": e.kind, **e.data}
-
-
-def _fmt(v: float, digits: int = 3) -> str:
-    return f"{v:.{digits}f}"
 
 
 def _reason(
@@ -257,7 +245,7 @@ def explain_at(data: TraceData, at_s: float) -> Explanation:
 def explain_trace_at(path: str | Path, at_s: float) -> Explanation:
     """:func:`explain_at` of the trace at ``path``, read in one pass that keeps only the
     iteration in effect at ``at_s``, the one before it, and the events."""
-    from subsume.observe.trace_data import load_window
+    from subsume.observe.trace_stats import load_window
 
     w = load_window(path, at_s)
     _check_at(w.data.path, w.iterations, w.t_end, w.duration_s, at_s)
@@ -384,16 +372,6 @@ def _explain(
     )
 
 
-def _show(value: Any) -> str:
-    if isinstance(value, list):
-        return "[" + ", ".join(_show(v) for v in value) + "]"
-    if isinstance(value, float):
-        return f"{value:.3f}".rstrip("0").rstrip(".") if math.isfinite(value) else "-"
-    if isinstance(value, dict):
-        return ", ".join(f"{k} {_show(v)}" for k, v in value.items())
-    return str(value)
-
-
 def _command(c: Command | None) -> str:
     if c is None:
         return "-"
@@ -406,11 +384,6 @@ def _ordinal(n: int) -> str:
     if 10 <= n % 100 <= 20:
         return f"{n}th"
     return f"{n}{ {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th') }"
-
-
-def _event_line(e: dict[str, Any]) -> str:
-    rest = ", ".join(f"{k} {_show(v)}" for k, v in e.items() if k not in ("t", "kind"))
-    return f"{e['t']:.2f} s {e['kind']}" + (f" ({rest})" if rest else "")
 
 
 def format_explanation(e: Explanation) -> str:
@@ -514,219 +487,3 @@ def format_explanation(e: Explanation) -> str:
     if e.event_after is not None:
         lines.append(f"next event: {_event_line(e.event_after)}")
     return "\n".join(lines)
-
-
-# -- the whole run ---------------------------------------------------------------------------
-
-
-@dataclass
-class Share:
-    """One behaviour's control over the whole run (``name`` ``none``: nobody proposed)."""
-
-    name: str
-    priority: int | None
-    iterations: int
-    share: float
-    stretches: int
-    #: The longest stretch of control: seconds, and when it began and ended.
-    longest_s: float
-    longest_from_s: float | None
-    longest_to_s: float | None
-
-
-@dataclass
-class Summary:
-    """A run at a glance (see :func:`summarize`)."""
-
-    path: str
-    robot: str
-    seed: Any
-    backend: str
-    arena: str | None
-    duration_s: float
-    iterations: int
-    stopped_by: str | None
-    shares: list[Share]
-    handovers: int
-    #: The most frequent hand-overs: ``[from, to, count]`` (``none``: nobody).
-    handover_pairs: list[tuple[str, str, int]]
-    gated: int
-    event_counts: dict[str, int]
-    first_events: list[dict[str, Any]]
-    failures: dict[str, str]
-    #: What the mission scored, from the ``end`` record (empty: no mission, or cut off).
-    metrics: dict[str, Any]
-    complete: bool = True
-    #: The ``end`` record's control share, when it has one, for comparison.
-    end_share: dict[str, float] = field(default_factory=dict)
-    #: Things worth a look (chatter), one sentence each, with the remedy.
-    notes: list[str] = field(default_factory=list)
-
-    def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = _plain(dataclasses.asdict(self))
-        return out
-
-
-@dataclass(frozen=True)
-class Chatter:
-    """The second of a run in which the winner switched most often."""
-
-    #: Winner switches within that second.
-    switches: int
-    #: When the second begins (the time of its first switch).
-    at_s: float
-    #: The two layers that traded control most often in it (``none``: nobody).
-    pair: tuple[str, str]
-
-
-def find_chatter(data: TraceData | TraceStats, window_s: float = 1.0) -> Chatter | None:
-    """The ``window_s`` of the run with the most winner switches, or None without any."""
-    stretches = data.stretches()
-    switches = [
-        (b.t_start, (a.winner or NONE, b.winner or NONE)) for a, b in itertools.pairwise(stretches)
-    ]
-    best: tuple[int, int] | None = None  # (count, index of the window's first switch)
-    lo = 0
-    for hi, (t, _) in enumerate(switches):
-        while t - switches[lo][0] >= window_s - 1e-9:
-            lo += 1
-        if best is None or hi - lo + 1 > best[0]:
-            best = (hi - lo + 1, lo)
-    if best is None:
-        return None
-    count, first = best
-    pairs = Counter(tuple(sorted(pair)) for _, pair in switches[first : first + count]).most_common(
-        1
-    )
-    a, b = pairs[0][0]
-    return Chatter(count, switches[first][0], (a, b))
-
-
-def chatter_note(chatter: Chatter | None) -> str | None:
-    """A sentence about chatter above the linter's threshold, or None."""
-    from subsume.lint import CHATTER_SWITCHES_PER_S
-
-    if chatter is None or chatter.switches <= CHATTER_SWITCHES_PER_S:
-        return None
-    a, b = chatter.pair
-    return (
-        f"chatter: the winner switched {chatter.switches} times in one second from"
-        f" {chatter.at_s:.2f} s, mostly between '{a}' and '{b}'; a min_hold_s on one of them"
-        " keeps it in control (see docs/arbitration.md)"
-    )
-
-
-def summarize(data: TraceData | TraceStats, *, first_events: int = FIRST_EVENTS) -> Summary:
-    """Control share, hand-overs, longest stretches and events of the whole trace.
-
-    A :class:`~subsume.observe.trace_data.TraceStats` (``load_stats``) gives the same
-    summary as the loaded trace, in memory that does not grow with the run's length.
-    """
-    wins = data.wins()
-    total = max(data.n, 1)
-    stretches = data.stretches()
-    shares: list[Share] = []
-    priorities: dict[str, int | None] = {b.name: b.priority for b in data.behaviours}
-    priorities[NONE] = None
-    for name in [*data.names, NONE]:
-        mine = [s for s in stretches if (s.winner or NONE) == name]
-        longest = max(mine, key=lambda s: s.duration_s, default=None)
-        if name == NONE and not mine:
-            continue
-        shares.append(
-            Share(
-                name=name,
-                priority=priorities[name],
-                iterations=wins[name],
-                share=wins[name] / total,
-                stretches=len(mine),
-                longest_s=0.0 if longest is None else longest.duration_s,
-                longest_from_s=None if longest is None else longest.t_start,
-                longest_to_s=None if longest is None else longest.t_end,
-            )
-        )
-    pairs = Counter(
-        ((a.winner or NONE), (b.winner or NONE)) for a, b in itertools.pairwise(stretches)
-    )
-    end = data.end or {}
-    arena = data.arena.name if data.arena is not None else None
-    return Summary(
-        path=str(data.path),
-        robot=str(data.header.get("robot", "?")),
-        seed=data.header.get("seed"),
-        backend=data.backend_type,
-        arena=arena,
-        duration_s=data.duration_s,
-        iterations=data.n,
-        stopped_by=end.get("stopped_by"),
-        shares=shares,
-        handovers=data.handovers(),
-        handover_pairs=[(a, b, c) for (a, b), c in pairs.most_common(5)],
-        gated=data.gated_count(),
-        event_counts=data.event_counts(),
-        first_events=[_event_json(e) or {} for e in data.events[:first_events]],
-        failures={
-            str(e.data.get("behaviour")): str(e.data.get("error", ""))
-            for e in data.events_of("behaviour_failed")
-        },
-        metrics=dict(end.get("metrics") or {}),
-        complete=data.end is not None,
-        end_share={str(k): float(v) for k, v in (end.get("control_share") or {}).items()},
-        notes=[n for n in (chatter_note(find_chatter(data)),) if n is not None],
-    )
-
-
-def format_summary(s: Summary) -> str:
-    """The text ``subsume explain`` prints without ``--at``."""
-    where = f"{s.backend} backend" + (f", arena '{s.arena}'" if s.arena else "")
-    head = f"{s.path}: {s.robot}, seed {s.seed}, {where}: {s.duration_s:g} s,"
-    head += f" {plural(s.iterations, 'control iteration')}"
-    head += f", stopped by {s.stopped_by}" if s.stopped_by else " (cut off: no end record)"
-    lines = [head, "", "control share (iterations won), highest priority first:"]
-    width = max((len(sh.name) for sh in s.shares), default=4)
-    for sh in s.shares:
-        prio = "" if sh.priority is None else str(sh.priority)
-        longest = (
-            f"longest {sh.longest_s:.2f} s ({sh.longest_from_s:.2f}-{sh.longest_to_s:.2f} s)"
-            if sh.longest_from_s is not None and sh.longest_to_s is not None
-            else "never in control"
-        )
-        lines.append(
-            f"  {prio:>4}  {sh.name:<{width}}  {sh.share * 100:5.1f}%  {sh.iterations:>6} it"
-            f"  {sh.stretches:>4} {'stretch' if sh.stretches == 1 else 'stretches':<9}  {longest}"
-        )
-    lines.append("")
-    lines.append(f"hand-overs: {s.handovers}")
-    if s.handover_pairs:
-        pairs = ", ".join(f"{a} -> {b} {c}" for a, b, c in s.handover_pairs)
-        lines.append(f"  most often: {pairs}")
-    if s.gated:
-        lines.append(f"duty-gated iterations (motors off): {s.gated}")
-    if s.metrics:
-        lines.append("mission: " + ", ".join(format_metric(k, v) for k, v in s.metrics.items()))
-    if s.failures:
-        lines.append("failed: " + "; ".join(f"{k}: {v}" for k, v in s.failures.items()))
-    lines.extend(f"note: {note}" for note in s.notes)
-    lines.append("")
-    total = sum(s.event_counts.values())
-    if not total:
-        lines.append("events: none")
-    else:
-        counts = ", ".join(f"{k} {v}" for k, v in s.event_counts.items())
-        lines.append(f"events: {total} ({counts})")
-        if total > len(s.first_events):
-            lines.append(f"  the first {len(s.first_events)}:")
-        for e in s.first_events:
-            lines.append(f"  {_event_line(e)}")
-    return "\n".join(lines)
-
-
-def _plain(value: Any) -> Any:
-    """Tuples as lists, floats rounded to 6 places: JSON-ready."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    if isinstance(value, float):
-        return round(value, 6) if math.isfinite(value) else None
-    return value

@@ -116,7 +116,7 @@ def whatif(trace: TraceData, sets: Sequence[str], out: str | Path) -> Rerun:
             f"{where}: the robot file {robot_file} changed since this run (its config digest"
             " differs from the trace's config_sha256); restore it, or record a new trace"
         )
-    seed = int(header.get("seed", 0))
+    seed = trace.seed
     options = {"arena": arena_file}
     kind = trace.backend_type
     if kind == "firmware":

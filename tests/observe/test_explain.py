@@ -263,7 +263,7 @@ def _rounded(text: str) -> str:
 def test_the_summary_read_in_one_pass_is_the_summary_of_the_loaded_trace(
     trace: Path, tmp_path: Path
 ) -> None:
-    from subsume.observe.trace_data import load_stats
+    from subsume.observe.trace_stats import load_stats
 
     text = trace.read_text()
     cut = tmp_path / "cut.jsonl"  # no end record: the duration comes from the last iteration
