@@ -220,10 +220,9 @@ class TraceReader:
         header = next(self._lines)[2]
         listed, backend, arena = _header_parts(p, header)
         period = header.get("control_period_s") or 0.0
-        if isinstance(period, bool) or not isinstance(period, int | float) or period < 0:
+        if type(period) not in _NUMBER or not 0 <= period <= MAX_TIME_S:
             raise TraceError(f"{p}:1: control_period_s: not a period in seconds ({period!r})")
         self._n = 0
-        self._end_seen = False
         names = [b.name for b in listed]
         self.head = Head(
             p,
@@ -291,8 +290,8 @@ class TraceReader:
         return self._iteration(line, offset, rec, float(t))
 
     def _iteration(self, line: int, offset: int, rec: dict[str, Any], t: float) -> Iteration:
-        # Checked by exact type (what JSON reads back as): isinstance per value made the
-        # reading of robot4's trace about twice as slow.
+        # Checked by exact type (what JSON reads back as), over lists in C where it can be
+        # (issuperset of map(type, ...)): this runs for every record of every trace read.
         k = rec["k"]
         if type(k) is not int or not 0 <= k <= MAX_K:
             self._bad(line, "k", f"not an iteration number ({k!r})")

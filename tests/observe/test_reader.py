@@ -171,3 +171,16 @@ def test_a_seed_past_64_bits_is_refused_by_whatif_and_still_explained(
     )
     assert main(["explain", str(path)]) == 0
     assert "seed 1e+30" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("period", ["fast", -0.05, 1e308])
+def test_a_header_period_that_is_no_period_is_refused_at_line_1(
+    period: Any, lines: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    header = json.loads(lines[0])
+    header["control_period_s"] = period
+    path = _write(tmp_path / "period.jsonl", [json.dumps(header), *lines[1:]])
+    assert main(["explain", str(path), "--at", "1"]) == 2
+    assert capsys.readouterr().err == (
+        f"subsume: {path}:1: control_period_s: not a period in seconds ({period!r})\n"
+    )
