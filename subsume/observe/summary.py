@@ -83,7 +83,7 @@ class Summary:
 def summarize(data: TraceData | TraceStats, *, first_events: int = FIRST_EVENTS) -> Summary:
     """Control share, hand-overs, longest stretches and events of the whole trace.
 
-    A :class:`~subsume.observe.trace_data.TraceStats` (``load_stats``) gives the same
+    A :class:`~subsume.observe.trace_stats.TraceStats` (``load_stats``) gives the same
     summary as the loaded trace, in memory that does not grow with the run's length.
     """
     wins = data.wins()

@@ -1,7 +1,8 @@
 """A trace loaded into arrays, for every view of a run (plot, animation, explain, HTML).
 
-:func:`load_trace` reads a ``subsume-trace/1`` file (see ``docs/trace.md``) with
-:func:`subsume.trace.iter_trace` and returns a :class:`TraceData`: one row per control
+:func:`load_trace` reads a ``subsume-trace/1`` file (see ``docs/trace.md``) in one pass of
+the fold :class:`TraceArrays` over :mod:`subsume.observe.reader`'s checked records, and
+returns a :class:`TraceData`: one row per control
 iteration (times, poses, winners, proposals, sensors, motor powers, gating), the events,
 the behaviour stack in priority order and, for simulated runs, the arena geometry.
 
