@@ -299,14 +299,16 @@ class TraceReader:
         if type(proposals) is not dict:
             self._bad(line, "proposals", f"not a mapping of behaviour to proposal ({proposals!r})")
         position, names = self.head.position, self.head.names
-        commands: dict[str, Command | None] = {}
+        commands: dict[str, Command | None] = proposals  # as read, unless powers need tuples
         for name, value in proposals.items():
-            if value is None or type(value) is str:
-                commands[name] = value
-            elif type(value) is list and len(value) == 2 and _NUMBER.issuperset(map(type, value)):
+            if value is not None and type(value) is not str:
+                if not (type(value) is list and len(value) == 2) or not _NUMBER.issuperset(
+                    map(type, value)
+                ):
+                    self._bad(line, f"proposals.{name}", f"not a move or two powers ({value!r})")
+                if commands is proposals:
+                    commands = dict(proposals)
                 commands[name] = (float(value[0]), float(value[1]))
-            else:
-                self._bad(line, f"proposals.{name}", f"not a move or two powers ({value!r})")
             if name not in position:  # a behaviour not in the header (run never writes it)
                 if len(names) >= MAX_TRACE_BEHAVIOURS:
                     raise TraceError(
@@ -345,7 +347,11 @@ class TraceReader:
             str(rec["move"]),
             (float(motor[0]), float(motor[1])),
             bool(rec["gated"]),
-            None if pose is None else (_float(pose[0]), _float(pose[1]), _float(pose[2])),
+            None
+            if pose is None
+            else (float(pose[0]), float(pose[1]), float(pose[2]))
+            if None not in pose
+            else (_float(pose[0]), _float(pose[1]), _float(pose[2])),
             commands,
             sensors,
         )
