@@ -193,9 +193,14 @@ def read(path: str | Path, *folds: Fold[Any]) -> Any:
     try:
         for f in folds:
             f.start(reader.head)
-        for record in reader:
-            for f in folds:
-                f.add(record)
+        if len(folds) == 1:  # the usual case, without a loop per record
+            add = folds[0].add
+            for record in reader:
+                add(record)
+        else:
+            for record in reader:
+                for f in folds:
+                    f.add(record)
         results = [f.finish() for f in folds]
     except TraceError:
         raise
