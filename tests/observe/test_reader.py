@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import tracemalloc
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -86,6 +88,40 @@ def test_a_header_without_a_period_takes_it_from_the_first_two_iterations(
     window = load_window(path, 3.0)
     assert window.data.t.tolist() == data.t[58:60].tolist()
     assert explain_at(window.data, 3.0).k == explain_at(data, 3.0).k == 60
+
+
+def _repeated(trace: Path, path: Path, times: int) -> Path:
+    """The run ``times`` over, its ``k`` and ``t`` running on (as bench_trace_memory.py)."""
+    lines = trace.read_text(encoding="utf-8").splitlines()
+    body = [json.loads(x) for x in lines[1:-1]]
+    span_k = max(r["k"] for r in body if r["type"] == "it")
+    out = [lines[0]]
+    for n in range(times):
+        for rec in body:
+            shifted = {**rec, "t": round(rec["t"] + n * span_k * 0.05, 6)}
+            if rec["type"] == "it":
+                shifted["k"] = rec["k"] + n * span_k
+            out.append(json.dumps(shifted, separators=(",", ":"), sort_keys=True))
+    return _write(path, [*out, lines[-1]])
+
+
+@pytest.mark.parametrize(
+    "explain",
+    [lambda p: load_stats(p), lambda p: load_window(p, 100.0)],
+    ids=["summary", "at"],
+)
+def test_explain_keeps_less_than_a_fifth_of_the_trace_in_memory(
+    explain: Callable[[Path], object], trace: Path, tmp_path: Path
+) -> None:
+    big = _repeated(trace, tmp_path / "big.jsonl", 20)  # 4 MB, 12,000 iterations
+    tracemalloc.start()
+    try:
+        explain(big)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    # Python's allocations: loading the arrays (load_trace) peaks at about 0.8x.
+    assert peak < 0.2 * big.stat().st_size
 
 
 # -- hostile traces: a located line, exit 2, in every command that reads one -------------------
