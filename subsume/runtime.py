@@ -22,7 +22,9 @@ from subsume import __version__
 from subsume.arbiter import PriorityArbiter
 from subsume.backends.base import Backend, BackendEvent, SteppedBackend
 from subsume.behaviour import Behaviour, BehaviourState
+from subsume.clock import clock_of
 from subsume.config.robot import RobotConfig
+from subsume.core.loop import ControlLoop
 from subsume.errors import UsageError
 from subsume.failures import FailureReport, describe_failure
 from subsume.missions.base import Mission
@@ -36,7 +38,7 @@ from subsume.trace import (
     WiredIterationRecord,
     config_digest,
 )
-from subsume.vtime import CANCEL_GRACE_S, VirtualTimeLoop, abandon, wait_bounded
+from subsume.vtime import CANCEL_GRACE_S, abandon, wait_bounded
 from subsume.watchdog import (
     BEHAVIOUR_TASK_PREFIX,
     BehaviourHang,
@@ -229,11 +231,7 @@ class Runtime:
         self._wired: WiredArbiter | None = None
         self._on_change = config.motor.trigger == "on_change"
         self._arbitrate()
-        #: The iteration an ``on_change`` takeover runs, while the control loop runs.
-        self._iterate_now: Callable[[float], bool] | None = None
-        self._extra_pending = False
-        self._deadline_at = math.inf
-        self._wake: Callable[[], None] | None = None
+        self._control_loop: ControlLoop | None = None
         #: The robot file followed for hot reload (``--watch``), and a reload not yet applied.
         self.watch = watch
         #: The sha256 of the file's bytes as this run's config was read: the watcher's start.
@@ -422,65 +420,12 @@ class Runtime:
     def _proposal_changed(self, b: Behaviour) -> None:
         if self._wired is not None:
             self._wired.changed(b)
-        if self._on_change and not self._extra_pending and self._iterate_now is not None:
-            loop = self._loop
-            assert loop is not None
-            self._extra_pending = True
-            # In virtual time the takeover runs as this instant's last callback, after every
-            # behaviour has reacted to it, as a periodic iteration would.
-            if isinstance(loop, VirtualTimeLoop):
-                loop.call_last_at(loop.time(), self._takeover)
-            else:
-                loop.call_soon(self._takeover)
+        if self._control_loop is not None:
+            self._control_loop.changed()
 
-    def _takeover(self) -> None:
-        self._extra_pending = False
-        iterate = self._iterate_now
-        if iterate is not None and iterate(self._now()):
-            self._stop.set()  # the backend finished: end the run as a periodic one would
-
-    def _once_per_instant(self, iterate: Callable[[float], bool]) -> Callable[[float], bool]:
-        """``iterate``, skipped when an iteration already ran at this very instant."""
-        last_at = -math.inf
-
-        def once(now: float) -> bool:
-            nonlocal last_at
-            if now == last_at:
-                return False
-            last_at = now
-            stop = iterate(now)
-            wired = self._wired  # a reload may add wires or take them away
-            if wired is not None and not stop:
-                self._wake_at(wired.next_deadline(now))
-            return stop
-
-        return once
-
-    def _wake_at(self, when: float) -> None:
-        """Run a takeover iteration at ``when``, when a wire's hold or a commitment ends."""
-        if not math.isfinite(when) or when == self._deadline_at:
-            return
-        self._deadline_at = when
-        loop = self._loop
-        assert loop is not None
-
-        def due() -> None:
-            if self._deadline_at == when:  # a later pick may have moved the deadline
-                self._deadline_at = math.inf
-                self._takeover()
-
-        self._cancel_wake()
-        if isinstance(loop, VirtualTimeLoop):
-            loop.call_last_at(when, due)
-            self._wake = lambda: loop.cancel_last(due)
-        else:
-            self._wake = loop.call_at(when, due).cancel
-
-    def _cancel_wake(self) -> None:
-        # A pending wake-up after the run would move virtual time past the run's end.
-        cancel, self._wake = self._wake, None
-        if cancel is not None:
-            cancel()
+    def _next_deadline(self, now: float) -> float:
+        wired = self._wired  # a reload may add wires or take them away
+        return math.inf if wired is None else wired.next_deadline(now)
 
     def _busy(self, task: asyncio.Task[Any], hang: BehaviourHang) -> None:
         # The behaviour awaits, so it can be stopped at its await: cancel it there, and
@@ -523,10 +468,20 @@ class Runtime:
         loop = asyncio.get_running_loop()
         self._loop = loop
         self._duration_s = duration_s
+        clock = clock_of(loop)
         if self.backend.virtual_time:
-            if not isinstance(loop, VirtualTimeLoop):
-                raise RuntimeError(f"the {self.backend.kind} backend needs a VirtualTimeLoop")
-            loop.set_stepper(self.stepped)
+            if not clock.virtual:
+                raise RuntimeError(f"the {self.backend.kind} backend needs virtual time")
+            clock.set_stepper(self.stepped)
+        period = 1.0 / self.config.motor.rate_hz
+        self._control_loop = ControlLoop(
+            clock,
+            period=period,
+            late_s=period * self.config.motor.late_after_periods,
+            on_late=self._late,
+            on_change=self._on_change,
+            deadline=self._next_deadline,
+        )
         self.bus.bind(loop)
         wall0 = time.perf_counter()
         t0 = loop.time()
@@ -580,8 +535,8 @@ class Runtime:
             try:
                 await self.backend.close()
             finally:
-                if isinstance(loop, VirtualTimeLoop):
-                    loop.set_stepper(None)
+                if clock.virtual:
+                    clock.set_stepper(None)
                 result = self._result(loop.time() - t0, time.perf_counter() - wall0)
                 self._write_end(result)
         return result
@@ -705,81 +660,14 @@ class Runtime:
         self._behaviour_event("behaviour_failed", data)
 
     async def _control(self, t0: float, duration_s: float | None) -> None:
-        loop = asyncio.get_running_loop()
         period = 1.0 / self.config.motor.rate_hz
         last = math.inf if duration_s is None else round(duration_s / period)
-        if last <= 0:
-            return
         iterate = self._iteration_step() if self.watch is None else self._reloading()
-        if self._on_change:
-            iterate = self._once_per_instant(iterate)
-            self._iterate_now = iterate
-        try:
-            await self._control_clocked(loop, iterate, t0, period, last)
-        finally:
-            self._iterate_now = None
-            self._cancel_wake()
+        assert self._control_loop is not None
+        await self._control_loop.run(iterate, t0, last)
 
-    async def _control_clocked(
-        self,
-        loop: asyncio.AbstractEventLoop,
-        iterate: Callable[[float], bool],
-        t0: float,
-        period: float,
-        last: float,
-    ) -> None:
-        if isinstance(loop, VirtualTimeLoop):
-            await self._control_virtual(loop, iterate, t0, period, last)
-            return
-        late_s = period * self.config.motor.late_after_periods
-        k = 0
-        while k < last:
-            k += 1
-            due = t0 + k * period
-            delay = due - loop.time()
-            if delay > 0:
-                await asyncio.sleep(delay)
-            now = loop.time()
-            if now - due > late_s:
-                self._record_event(
-                    BackendEvent(now, "late_iteration", {"iteration": k, "late_s": now - due})
-                )
-            if iterate(now):
-                return
-
-    async def _control_virtual(
-        self,
-        loop: VirtualTimeLoop,
-        iterate: Callable[[float], bool],
-        t0: float,
-        period: float,
-        last: float,
-    ) -> None:
-        # In virtual time each iteration runs as the instant's last callback: after every
-        # behaviour has reacted to that instant's readings and timers, whatever their order.
-        done: asyncio.Future[None] = loop.create_future()
-        count = 0
-
-        def tick() -> None:
-            nonlocal count
-            count += 1
-            try:
-                stop = iterate(loop.time())
-            except BaseException as exc:
-                if not done.done():
-                    done.set_exception(exc)
-                return
-            if stop or count >= last:
-                if not done.done():
-                    done.set_result(None)
-            else:
-                loop.call_last_at(t0 + (count + 1) * period, tick)
-
-        loop.call_last_at(t0 + period, tick)
-        try:
-            await done
-        finally:
-            loop.cancel_last(tick)
+    def _late(self, k: int, now: float, late_s: float) -> None:
+        self._record_event(BackendEvent(now, "late_iteration", {"iteration": k, "late_s": late_s}))
 
     def _iteration_step(self) -> Callable[[float], bool]:
         """One control iteration at time ``now``; returns True when the run should end."""
