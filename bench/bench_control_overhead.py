@@ -172,7 +172,7 @@ class _CutRuntime(Runtime):
         self._keep = keep
 
     def _iteration_step(self) -> Callable[[float], bool]:
-        winner_of = self.arbiter.winner
+        pick = self.arbiter.pick
         set_motors = self.backend.set_motors
         motor = self.motor
         if self._keep == "output":
@@ -180,7 +180,7 @@ class _CutRuntime(Runtime):
             publish = self.bus["motor"].publish
 
             def iterate(now: float) -> bool:
-                state = command(winner_of(), now)
+                state = command(pick(now), now)
                 set_motors(state.left, state.right)
                 publish(state, now)
                 return False
@@ -189,7 +189,7 @@ class _CutRuntime(Runtime):
 
         def write(now: float) -> bool:
             motor.iteration += 1  # what the run counts its iterations by
-            winner = winner_of()
+            winner = pick(now)
             if winner is None:
                 set_motors(0.0, 0.0)
             else:

@@ -108,7 +108,8 @@ async def measure(robot_file: Path, port: str, frames: int) -> tuple[list[int], 
     motor = MotorControl(config.motor)
 
     def control_step() -> None:
-        state = motor.command(arbiter.winner(), loop.time())
+        now = loop.time()
+        state = motor.command(arbiter.pick(now), now)
         backend.set_motors(state.left, state.right)
 
     react.after_propose = control_step

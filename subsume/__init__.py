@@ -9,6 +9,8 @@ What a script needs is here::
         async def run(self) -> None: ...
 
     result = subsume.run("robots/robot4.yaml", seed=1, duration_s=60)
+    # or, with observers of your own:
+    result = subsume.Session("robots/robot4.yaml", seed=1, duration_s=60).run_sync()
     print(result.metrics)
 
 Names are imported on first use, so ``import subsume`` (and the command line) stays fast.
@@ -19,7 +21,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from subsume.version import __version__
 
 if TYPE_CHECKING:
     from subsume.api import build_runtime, run
@@ -27,6 +29,10 @@ if TYPE_CHECKING:
     from subsume.behaviour import Behaviour, Inputs, NoParams, SignalInfo
     from subsume.config.base import StrictModel
     from subsume.config.files import load_arena, load_robot
+    from subsume.core.observer import Observer
+    from subsume.core.result import RunResult
+    from subsume.core.runtime import Runtime
+    from subsume.core.session import Session
     from subsume.errors import (
         BackendError,
         BehaviourError,
@@ -39,11 +45,12 @@ if TYPE_CHECKING:
     from subsume.missions.base import Metric, Mission, MissionConfig
     from subsume.plugins import BACKENDS, BEHAVIOURS, MISSIONS, SENSOR_KINDS
     from subsume.registry import register
-    from subsume.runtime import RunResult, Runtime
     from subsume.sensors.base import BoardInput, Mount, SensorConfig, SensorView, WireFormat
 
 _WHERE = {
     "run": "subsume.api",
+    "Session": "subsume.core.session",
+    "Observer": "subsume.core.observer",
     "build_runtime": "subsume.api",
     "Backend": "subsume.backends.base",
     "BackendConfig": "subsume.backends.base",
@@ -71,8 +78,8 @@ _WHERE = {
     "MISSIONS": "subsume.plugins",
     "SENSOR_KINDS": "subsume.plugins",
     "register": "subsume.registry",
-    "RunResult": "subsume.runtime",
-    "Runtime": "subsume.runtime",
+    "RunResult": "subsume.core.result",
+    "Runtime": "subsume.core.runtime",
     "BoardInput": "subsume.sensors.base",
     "Mount": "subsume.sensors.base",
     "SensorConfig": "subsume.sensors.base",
@@ -99,12 +106,14 @@ __all__ = [
     "MissionConfig",
     "Mount",
     "NoParams",
+    "Observer",
     "PluginError",
     "RunContext",
     "RunResult",
     "Runtime",
     "SensorConfig",
     "SensorView",
+    "Session",
     "SignalInfo",
     "StrictModel",
     "SubsumeError",

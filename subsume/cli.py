@@ -7,7 +7,6 @@ message and never a Python traceback.
 from __future__ import annotations
 
 import argparse
-import asyncio
 import contextlib
 import importlib
 import json
@@ -17,14 +16,18 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
-from subsume import __version__
 from subsume.argtypes import add_set_option, number
+from subsume.core.observer import Observer
 from subsume.errors import SubsumeError, UsageError
 from subsume.text import printable
+from subsume.version import __version__
+
+if TYPE_CHECKING:
+    from subsume.motor import MotorState
 
 __all__ = ["main"]
 
@@ -71,7 +74,7 @@ EPILOG = (
 )
 
 _positive = number(float, gt=0)
-#: Seconds; the bound is subsume.runtime.MAX_DURATION_S (not imported: it pulls the runtime in).
+#: Seconds; the bound is subsume.core.result.MAX_DURATION_S (not imported: it pulls the runtime in).
 _duration = number(float, gt=0, le=1e9)
 
 
@@ -305,12 +308,6 @@ def cmd_schema(args: argparse.Namespace) -> int:
     return 0
 
 
-def _install_signal_handlers(loop: asyncio.AbstractEventLoop, stop: Callable[[str], None]) -> None:
-    for sig, name in ((signal.SIGINT, "sigint"), (signal.SIGTERM, "sigterm")):
-        with contextlib.suppress(NotImplementedError, RuntimeError):
-            loop.add_signal_handler(sig, stop, name)
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     with _sigterm_ends_the_start():
         return _cmd_run(args)
@@ -347,8 +344,6 @@ def _sigterm_ends_the_start() -> Iterator[None]:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from subsume.api import build_runtime
-
     if args.plot is not None and not args.trace:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
     config = _load_robot(args.config, args.sets)
@@ -380,43 +375,48 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if trace is not None:
         _starting_trace.append(trace)
     options = {"arena": args.arena, "port": args.port, "baud": args.baud, "elf": args.elf}
-    try:
-        runtime = build_runtime(
-            config,
-            backend=args.backend,
-            seed=args.seed,
-            robot_file=args.config,
-            options=options,
-            trace=trace,
-        )
-    except BaseException:
-        if trace is not None:
-            trace.discard()
-        raise
-    if args.watch:
-        runtime.follow(args.config)
+    from subsume.core.session import Session
 
+    observers: list[Any] = []
     live = None
     if args.live:
         from subsume.observe.live import LiveView
 
         live = LiveView(duration_s=None if math.isinf(duration) else duration)
-        runtime.on_iteration = live.update
+        observers.append(live)
     rerun = None
     if args.rerun:
         from subsume.observe.export_rerun import LiveRerun, open_recording
 
         rerun = LiveRerun(open_recording(args.rerun))
-        runtime.on_iteration = _chain(runtime.on_iteration, rerun.update)
+        observers.append(rerun)
+    bar = None
+    if live is None and not math.isinf(duration) and sys.stderr.isatty():
+        bar = _RunProgress(duration)
+        observers.append(bar)
     try:
-        result = _run_runtime(
-            runtime,
-            duration,
-            # A live view of a run a thousand times faster than real time shows nothing.
-            realtime=args.realtime or args.live or not runtime.backend.virtual_time,
-            progress=live is None,
-        )
+        try:
+            session = Session(
+                config,
+                backend=args.backend,
+                seed=args.seed,
+                robot_file=args.config,
+                options=options,
+                trace=trace,
+                duration_s=duration,
+                observers=observers,
+                # A live view of a run a thousand times faster than real time shows nothing.
+                realtime=args.realtime or args.live or hardware,
+                watch=args.watch,
+            )
+        except BaseException:
+            if trace is not None:
+                trace.discard()
+            raise
+        result = session.run_sync(handle_signals=True)
     finally:
+        if bar is not None:
+            bar.close()
         if live is not None:
             live.close()
         if rerun is not None:
@@ -448,52 +448,7 @@ def _load_robot(path: Path, sets: Sequence[str]) -> Any:
     return validate_robot(apply_overrides(doc, overrides))
 
 
-def _run_runtime(runtime: Any, duration: float, *, realtime: bool, progress: bool = True) -> Any:
-    from subsume.vtime import VirtualTimeLoop
-
-    if runtime.backend.virtual_time:
-        loop: asyncio.AbstractEventLoop = VirtualTimeLoop(pace=1.0 if realtime else None)
-    else:
-        loop = asyncio.new_event_loop()
-    asyncio.set_event_loop(loop)
-    forever = math.isinf(duration)
-    bar = _RunProgress(duration) if progress and not forever and sys.stderr.isatty() else None
-    if bar is not None:
-        runtime.on_iteration = _chain(runtime.on_iteration, bar.update)
-    try:
-        _install_signal_handlers(loop, runtime.request_stop)
-        main = loop.create_task(runtime.run(None if forever else duration), name="run")
-        try:
-            return loop.run_until_complete(main)
-        except BaseException:
-            # Something escaped the loop (a KeyboardInterrupt outside any behaviour, say)
-            # while the run was suspended: let it wind up, so the motors stop and the trace
-            # gets its end, before the error goes on.
-            if not main.done():
-                main.cancel()
-                with contextlib.suppress(BaseException):
-                    loop.run_until_complete(main)
-            raise
-    finally:
-        if bar is not None:
-            bar.close()
-        asyncio.set_event_loop(None)
-        loop.close()
-
-
-def _chain(first: Callable[..., None] | None, then: Callable[..., None]) -> Callable[..., None]:
-    """One ``on_iteration`` hook that calls ``first`` (if any), then ``then``."""
-    if first is None:
-        return then
-
-    def both(runtime: Any, state: Any) -> None:
-        first(runtime, state)
-        then(runtime, state)
-
-    return both
-
-
-class _RunProgress:
+class _RunProgress(Observer):
     """The run's clock and who drives, on the shared progress bar (a terminal only)."""
 
     def __init__(self, duration: float) -> None:
@@ -501,8 +456,8 @@ class _RunProgress:
 
         self.bar = ProgressBar(duration, "s", rate=False, min_interval_s=0.25)
 
-    def update(self, runtime: Any, state: Any) -> None:
-        self.bar.update(runtime._now(), state.winner or "-")
+    def iteration(self, now: float, state: MotorState) -> None:
+        self.bar.update(now, state.winner or "-")
 
     def close(self) -> None:
         self.bar.close()

@@ -10,17 +10,35 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
-from subsume.behaviour import Behaviour
+from subsume.behaviour import Command
 from subsume.config.robot import MotorConfig
 
-__all__ = ["MotorControl", "MotorState"]
+__all__ = ["Drive", "MotorControl", "MotorState"]
 
 STOP = (0.0, 0.0)
 #: A NamedTuple's generated ``__new__`` is a Python function; motor control builds its state
 #: with the tuple constructor itself (a tenth of a control iteration's own cost).
 _new = tuple.__new__
+
+
+class Drive(Protocol):
+    """What arbitration hands motor control: who drives, with which command and powers.
+
+    A behaviour is one (strict priority); a wired arbiter hands the command on a layer's
+    output wire, which may be a suppressor's.
+    """
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def proposal(self) -> Command | None: ...
+
+    #: The command's (left, right) powers (read directly: a property costs a call).
+    @property
+    def _powers(self) -> tuple[float, float]: ...
 
 
 class MotorState(NamedTuple):
@@ -49,7 +67,7 @@ class MotorControl:
     def __init__(
         self,
         config: MotorConfig,
-        on_bad_powers: Callable[[Behaviour, tuple[float, float]], None] | None = None,
+        on_bad_powers: Callable[[Drive, tuple[float, float]], None] | None = None,
     ) -> None:
         #: Called with a winner whose powers are not finite numbers in [-1, 1] (a behaviour
         #: that set them without :meth:`~subsume.behaviour.Behaviour.propose`); the motors
@@ -57,7 +75,7 @@ class MotorControl:
         self.on_bad_powers = on_bad_powers
         self.moves: dict[str, tuple[float, float]] = {"stop": STOP, **config.moves}
         self._off_every = {rule.behaviour: rule.off_every for rule in config.duty}
-        self._owner: Behaviour | None = None
+        self._owner: Drive | None = None
         self._streak = 0
         self._driving_since = math.inf
         self.iteration = 0
@@ -70,7 +88,7 @@ class MotorControl:
         self._move = "stop"
         self._driving = False
 
-    def command(self, winner: Behaviour | None, now: float = 0.0) -> MotorState:
+    def command(self, winner: Drive | None, now: float = 0.0) -> MotorState:
         """The motor output of one control iteration at time ``now`` for ``winner``."""
         self.iteration = k = self.iteration + 1
         if winner is None:

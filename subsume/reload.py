@@ -3,8 +3,8 @@
 :func:`watch_robot_file` polls the file. A changed file is validated first, in full; when it
 is valid and changes only what a running robot can take (behaviours, their params,
 priorities and commitment, wires, duty rules), the runtime applies it at the next control
-iteration boundary (:meth:`subsume.runtime.Runtime.request_reload`). Anything else keeps the
-old stack running and prints one located line. Every attempt is a trace event: ``reload``
+iteration boundary (:func:`apply_reload`). Anything else keeps the old stack running and
+prints one located line. Every attempt is a trace event: ``reload``
 with the new config's ``config_sha256`` (the digest the header gives the first), or
 ``reload_failed`` with the file's sha256.
 
@@ -19,21 +19,132 @@ import hashlib
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
+from subsume.backends.base import BackendEvent
+from subsume.behaviour import Behaviour
 from subsume.config.robot import RobotConfig
 from subsume.errors import ConfigError
+from subsume.signals import SignalBus
+from subsume.stack import build_stack
 
-if TYPE_CHECKING:
-    from subsume.runtime import Runtime
-
-__all__ = ["RELOADABLE", "file_digest", "reload_problems", "watch_robot_file"]
+__all__ = [
+    "RELOADABLE",
+    "Reloadable",
+    "Watched",
+    "apply_reload",
+    "file_digest",
+    "reload_problems",
+    "watch_robot_file",
+]
 
 Loc = tuple[str | int, ...]
 #: Top-level keys a running robot can take new values of; ``motor`` only for its duty rules.
 RELOADABLE = ("description", "behaviours", "wires")
 #: How often the file is looked at, seconds of the loop's clock.
 POLL_S = 0.5
+
+
+class Layers(Protocol):
+    """Starts and stops the task of a layer (the run's supervisor)."""
+
+    def start(self, b: Behaviour) -> None: ...
+
+    def stop(self, b: Behaviour, *, release: bool = True) -> None: ...
+
+
+class Reloadable(Protocol):
+    """The run's side of a reload: what :func:`apply_reload` reads and asks of it."""
+
+    config: RobotConfig
+    behaviours: list[Behaviour]
+    bus: SignalBus
+    seed: int
+
+    @property
+    def supervisor(self) -> Layers: ...
+
+    def adopt(self, b: Behaviour) -> None:
+        """A layer the reload added: its events are the run's, its wins counted."""
+        ...
+
+    def install(self, config: RobotConfig, stack: list[Behaviour]) -> None:
+        """Take ``config`` and ``stack`` as the run's own (arbitration rebuilt at once)."""
+        ...
+
+    def record_event(self, event: BackendEvent) -> None: ...
+
+
+class Watched(Protocol):
+    """What :func:`watch_robot_file` reads and asks of the run it stages reloads on."""
+
+    config: RobotConfig
+    watch_digest: str | None
+
+    def request_reload(self, config: RobotConfig) -> None: ...
+
+    def record_reload_failure(self, file_sha256: str, error: str) -> None: ...
+
+
+def apply_reload(run: Reloadable, config: RobotConfig, now: float) -> None:
+    """Apply ``config`` to ``run`` at a control iteration boundary, at time ``now``.
+
+    Layers whose params changed restart their task with the new params (the same object,
+    its RNG going on); added layers start, removed ones stop. The arbitration is rebuilt at
+    once, so the motors never see a half-applied stack. The ``reload`` event carries the new
+    config's ``config_sha256``, as the trace's header has the first.
+    """
+    from subsume.trace import config_digest
+
+    layers = run.supervisor
+    old = {b.name: b for b in run.behaviours}
+    before = {bc.name: bc for bc in run.config.behaviours if bc.enabled}
+    built: dict[str, Behaviour] | None = None  # instances for the layers that are new
+    stack: list[Behaviour] = []
+    added: list[str] = []
+    restarted: list[str] = []
+    for bc in config.behaviours:
+        if not bc.enabled:
+            continue
+        b, prev = old.get(bc.name), before.get(bc.name)
+        if b is not None and prev is not None and (prev.type, prev.inputs) == (bc.type, bc.inputs):
+            b.priority = bc.priority
+            if prev.params != bc.params:
+                # Its old command stands until the old task ends and the new one proposes,
+                # both in this instant: the next iteration sees new params.
+                layers.stop(b, release=False)
+                b.params = type(b).Params.model_validate(bc.params)
+                layers.start(b)
+                restarted.append(b.name)
+            stack.append(b)
+            continue
+        if b is not None:  # another type or other inputs: a new layer of the same name
+            layers.stop(b)
+            del old[bc.name]
+        if built is None:
+            built = {n.name: n for n in build_stack(config, run.bus, run.seed)}
+        b = built[bc.name]
+        run.adopt(b)
+        layers.start(b)
+        stack.append(b)
+        added.append(b.name)
+    kept = {b.name for b in stack}
+    removed = [name for name in old if name not in kept]
+    for name in removed:
+        layers.stop(old[name])
+    run.install(config, stack)
+    run.record_event(
+        BackendEvent(
+            now,
+            "reload",
+            {
+                "config_sha256": config_digest(config.model_dump(mode="json")),
+                "added": added,
+                "removed": removed,
+                "restarted": restarted,
+            },
+        )
+    )
 
 
 def file_digest(data: bytes) -> str:
@@ -67,7 +178,7 @@ def _one_line(exc: ConfigError) -> str:
 
 
 async def watch_robot_file(
-    runtime: Runtime,
+    runtime: Watched,
     path: Path,
     *,
     poll_s: float = POLL_S,

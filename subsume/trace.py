@@ -304,11 +304,13 @@ class TraceWriter:
         move: str,
         motor: tuple[float, float],
         gated: bool,
+        notes: Mapping[str, Any] | None = None,
     ) -> None:
         """Append one ``it`` record (see docs/trace.md); the same bytes as :meth:`write`.
 
         ``sensors`` are ``(name, signal)`` pairs, and the record holds each signal's
-        ``value``; ``behaviours`` give their ``name`` and standing ``proposal``.
+        ``value``; ``behaviours`` give their ``name`` and standing ``proposal``. ``notes``
+        are further fields (wired arbitration's ``arb``).
         """
         if self._file is None:
             return
@@ -357,6 +359,10 @@ class TraceWriter:
             "type": "it",
             "winner": winner,
         }
+        if notes is not None:
+            # Rare (wired robots only): the stdlib encoder, without the fast path's checks.
+            self._append(_encode_bytes({**record, **_round(notes)}))
+            return
         # orjson where its bytes are the stdlib's: it writes a non-finite float as ``null``
         # (the stdlib ``Infinity``/``NaN``), non-ASCII and DEL unescaped (the stdlib
         # escapes them), the rounded floats k * 1e-5 (k in 1..9) as ``0.00003`` (the

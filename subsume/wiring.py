@@ -19,20 +19,21 @@ won less than its ``min_hold_s`` ago and still wants control, and then only a la
 ``preempts: true`` above it may take over. A layer that lost control cannot win again for
 its ``cooldown_s``.
 
-Times come from the arbiter's clock (the event loop's) and from the moments proposals
-change, which the runtime reports through :meth:`WiredArbiter.changed`, so a hold lasts
-exactly ``hold_s`` of (virtual) time after the release, whenever iterations fall.
+Times come from :meth:`WiredArbiter.pick`'s ``now`` and from the moments proposals change,
+which the run reports through :meth:`WiredArbiter.changed`, so a hold lasts exactly
+``hold_s`` of (virtual) time after the release, whenever iterations fall.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
 from subsume.behaviour import Behaviour, Command
 from subsume.config.robot import RobotConfig
+from subsume.motor import Drive
 
 __all__ = ["Output", "WiredArbiter"]
 
@@ -40,18 +41,26 @@ __all__ = ["Output", "WiredArbiter"]
 EPS_S = 1e-9
 
 
-class Output(Behaviour):
-    """The command on one layer's output wire, as motor control sees it.
+class Output:
+    """The command on one layer's output wire, as motor control sees it (a
+    :class:`~subsume.motor.Drive`, not a behaviour).
 
     It carries the layer's live proposal or the one a suppressor still holds; one object per
     layer, so motor control's duty rules count a win across a live-to-held hand-over.
     """
 
+    __slots__ = ("_powers", "name", "proposal", "source")
+
     def __init__(self, source: Behaviour) -> None:
-        super().__init__(
-            source.name, source.params, source.inputs, source.rng, {}, priority=source.priority
-        )
+        self.name = source.name
         self.source = source
+        self.proposal: Command | None = None
+        self._powers: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def powers(self) -> tuple[float, float]:
+        """The (left, right) powers of the command carried."""
+        return self._powers
 
     def carry(self, command: Command, powers: tuple[float, float]) -> None:
         self.proposal = command
@@ -74,18 +83,14 @@ class _Pick:
 class WiredArbiter:
     """Priority arbitration with suppression, inhibition, commitment and cooldown."""
 
-    def __init__(
-        self,
-        behaviours: Iterable[Behaviour],
-        config: RobotConfig,
-        clock: Callable[[], float],
-    ) -> None:
+    notes = True
+
+    def __init__(self, behaviours: Iterable[Behaviour], config: RobotConfig) -> None:
         ordered = sorted(behaviours, key=lambda b: b.priority, reverse=True)
         prios = [b.priority for b in ordered]
         if len(set(prios)) != len(prios):
             raise ValueError("behaviour priorities must be unique")
         self._ordered = ordered
-        self._clock = clock
         by_name = {b.name: b for b in ordered}
         self._suppressors: dict[str, list[_Node]] = {}
         self._inhibitors: dict[str, list[_Node]] = {}
@@ -126,10 +131,16 @@ class WiredArbiter:
             self._ordered.remove(behaviour)
         self._gone.add(behaviour.name)
 
-    def changed(self, behaviour: Behaviour) -> None:
-        """Called when ``behaviour``'s proposal changes: keeps its last command and release time."""
+    def source_of(self, drive: Drive) -> Behaviour:
+        """The layer whose command ``drive`` carries (the suppressor's, for a held one)."""
+        assert isinstance(drive, Output)
+        return drive.source
+
+    def changed(self, behaviour: Behaviour, now: float) -> None:
+        """Called when ``behaviour``'s proposal changes at ``now``: keeps its last command
+        and release time."""
         if behaviour.proposal is None:
-            self._released_at[behaviour.name] = self._clock()
+            self._released_at[behaviour.name] = now
         else:
             self._last[behaviour.name] = (behaviour.proposal, behaviour.powers)
 
@@ -185,9 +196,8 @@ class WiredArbiter:
                 picks.append(pick)
         return picks
 
-    def winner(self) -> Behaviour | None:
-        """The output that drives the motors this iteration, or None."""
-        now = self._clock()
+    def pick(self, now: float) -> Output | None:
+        """The output that drives the motors at ``now``, or None."""
         picks = self._candidates(now)
         pick = picks[0] if picks else None
         committed = False

@@ -17,9 +17,11 @@ from collections.abc import Awaitable, Callable
 from typing import Any
 
 from subsume.backends.base import Backend
+from subsume.clock import new_loop
 from subsume.config.robot import RobotConfig
+from subsume.core.runtime import make_bus
+from subsume.core.session import Session
 from subsume.errors import SubsumeError
-from subsume.runtime import Runtime, make_bus
 from subsume.signals import Signal
 from subsume.vtime import VirtualTimeLoop
 
@@ -140,8 +142,7 @@ async def check_a_runtime_episode_ends_with_the_motors_stopped(
     make: Factory, config: RobotConfig, seconds: float
 ) -> None:
     backend = make()
-    runtime = Runtime(config, backend, seed=1)
-    result = await runtime.run(seconds)
+    result = await Session(config, backend=backend, seed=1, duration_s=seconds).run()
     if backend.last_motors != (0.0, 0.0):
         raise _fail(backend, f"motors at {backend.last_motors} after a run")
     want = round(seconds * config.motor.rate_hz)
@@ -163,8 +164,7 @@ CHECKS: dict[str, Callable[[Factory, RobotConfig, float], Awaitable[None]]] = {
 
 def run_check(name: str, make: Factory, config: RobotConfig, *, seconds: float = 2.0) -> None:
     """Run one check on a loop that suits the backend."""
-    virtual = make().virtual_time
-    loop = VirtualTimeLoop() if virtual else asyncio.new_event_loop()
+    loop = new_loop(virtual=make().virtual_time)
     try:
         loop.run_until_complete(CHECKS[name](make, config, seconds))
     finally:

@@ -63,7 +63,7 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="S", help="first seed (default 0)")
     p.add_argument(
         "--duration",
-        type=number(float, gt=0, le=1e9),  # subsume.runtime.MAX_DURATION_S
+        type=number(float, gt=0, le=1e9),  # subsume.core.result.MAX_DURATION_S
         default=DEFAULT_DURATION_S,
         metavar="SECONDS",
         help=f"simulated seconds per episode (default {DEFAULT_DURATION_S:g})",

@@ -115,15 +115,15 @@ def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
     from subsume.backends.sim.config import sim_settings
     from subsume.config.arena import ArenaConfig
     from subsume.config.robot import RobotConfig
-    from subsume.runtime import Runtime
+    from subsume.core.session import Session
     from subsume.vtime import run_virtual
 
     config = RobotConfig.model_validate(spec.config)
     arena = ArenaConfig.model_validate(spec.arena_data)
     physics_dt = sim_settings(config).physics_dt_s
     backend = SimBackend(config, arena, seed=spec.seed, physics_dt_s=physics_dt)
-    runtime = Runtime(config, backend, seed=spec.seed)
-    result = run_virtual(_limited(runtime, spec))
+    session = Session(config, backend=backend, seed=spec.seed, duration_s=spec.duration_s)
+    result = run_virtual(_limited(session, spec))
     if result.stopped_by == TIMED_OUT:
         return failed_result(
             spec,
@@ -149,8 +149,8 @@ def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
 TIMED_OUT = "episode_timeout"
 
 
-async def _limited(runtime: Any, spec: EpisodeSpec) -> Any:
-    """``runtime.run`` with a stop after ``spec.timeout_s`` of wall time.
+async def _limited(session: Any, spec: EpisodeSpec) -> Any:
+    """``session.run`` with a stop after ``spec.timeout_s`` of wall time.
 
     A thread asks the loop to stop, so the limit holds in virtual time too (where the
     loop's own timers are virtual). A loop held by a behaviour without awaiting is freed
@@ -159,18 +159,18 @@ async def _limited(runtime: Any, spec: EpisodeSpec) -> Any:
     import asyncio  # here: the command line imports this module for every command
 
     if spec.timeout_s is None:
-        return await runtime.run(spec.duration_s)
+        return await session.run()
     loop = asyncio.get_running_loop()
 
     def expire() -> None:
         with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
-            loop.call_soon_threadsafe(runtime.request_stop, TIMED_OUT)
+            loop.call_soon_threadsafe(session.request_stop, TIMED_OUT)
 
     timer = threading.Timer(spec.timeout_s, expire)
     timer.daemon = True
     timer.start()
     try:
-        return await runtime.run(spec.duration_s)
+        return await session.run()
     finally:
         timer.cancel()
 
@@ -185,4 +185,4 @@ def worker_init() -> None:
     # Import the simulator once per worker, not inside the first episode's wall time.
     import subsume.backends.sim.backend
     import subsume.behaviours
-    import subsume.runtime  # noqa: F401
+    import subsume.core.session  # noqa: F401

@@ -33,6 +33,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from subsume.core.observer import Observer, RunView
 from subsume.errors import UsageError
 from subsume.observe.scene import (
     EVENT_ERRORS,
@@ -52,7 +53,6 @@ if TYPE_CHECKING:
     import rerun as rr
 
     from subsume.motor import MotorState
-    from subsume.runtime import Runtime
 
 __all__ = ["APPLICATION_ID", "LiveRerun", "RerunLog", "export_rrd", "open_recording", "rerun_mode"]
 
@@ -384,16 +384,18 @@ def open_recording(mode: Sequence[str]) -> rr.RecordingStream:
     return rec
 
 
-class LiveRerun:
-    """Streams a run to Rerun as it goes; :meth:`update` fits ``Runtime.on_iteration``."""
+class LiveRerun(Observer):
+    """Streams a run to Rerun as it goes: an observer of the run (or call :meth:`update`
+    from an ``on_iteration`` hook)."""
 
     def __init__(self, rec: rr.RecordingStream) -> None:
         self.rec = rec
         self.log: RerunLog | None = None
-        self._runtime: Runtime | None = None
+        self._runtime: RunView | None = None
+        self._run: RunView | None = None
         self._events_seen = 0
 
-    def _start(self, runtime: Runtime) -> RerunLog:
+    def _start(self, runtime: RunView) -> RerunLog:
         header = {
             "config": runtime.config.model_dump(mode="json"),
             "behaviours": [
@@ -405,7 +407,7 @@ class LiveRerun:
         log.log_static()
         return log
 
-    def _log_new_events(self, runtime: Runtime, log: RerunLog) -> None:
+    def _log_new_events(self, runtime: RunView, log: RerunLog) -> None:
         # The runtime keeps the latest RECENT_EVENTS events and a count of all of them.
         total = sum(runtime.event_counts.values())
         new = total - self._events_seen
@@ -414,7 +416,14 @@ class LiveRerun:
                 log.log_event(ev.time_s, ev.kind, dict(ev.data))
             self._events_seen = total
 
-    def update(self, runtime: Runtime, state: MotorState) -> None:
+    def start(self, run: RunView) -> None:
+        self._run = run
+
+    def iteration(self, now: float, state: MotorState) -> None:
+        assert self._run is not None
+        self.update(self._run, state)
+
+    def update(self, runtime: RunView, state: MotorState) -> None:
         if self.log is None:
             self.log = self._start(runtime)
             self._runtime = runtime
@@ -423,7 +432,7 @@ class LiveRerun:
         pose = runtime.stepped.pose() if runtime.stepped is not None else None
         log.log_iteration(
             state.iteration,
-            runtime._now(),
+            runtime.time(),
             None if pose is None else list(pose),
             {n: runtime.bus[n].value for n in runtime.config.sensors if n in runtime.bus},
             {b.name: b.proposal for b in runtime.behaviours},

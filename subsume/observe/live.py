@@ -3,12 +3,11 @@
 Sensor bars, every behaviour's state (proposing, silent, failed), the winner, the motor
 powers and, on hardware, the link state, redrawn a few times a second of wall time.
 
-:class:`LiveView` plugs into :attr:`subsume.runtime.Runtime.on_iteration`::
+:class:`LiveView` is an observer of the run::
 
     view = LiveView(duration_s=120.0)
-    runtime.on_iteration = view.update
     try:
-        ...  # run
+        Session("robots/robot4.yaml", realtime=True, observers=[view]).run_sync()
     finally:
         view.close()
 
@@ -25,13 +24,13 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from subsume.behaviour import BehaviourState
+from subsume.core.observer import Observer, RunView
 from subsume.motor import MotorState
 
 if TYPE_CHECKING:
     from rich.console import Console, RenderableType
     from rich.live import Live
 
-    from subsume.runtime import Runtime
 
 __all__ = [
     "BehaviourLine",
@@ -107,7 +106,7 @@ def _proposal_text(proposal: Any) -> str | None:
 
 
 def snapshot(
-    runtime: Runtime, state: MotorState, *, duration_s: float | None = None
+    runtime: RunView, state: MotorState, *, duration_s: float | None = None
 ) -> LiveSnapshot:
     """What the view shows, taken from a runtime after its iteration ``state``."""
     bus = runtime.bus
@@ -274,8 +273,9 @@ def render_live(snap: LiveSnapshot) -> RenderableType:
     return Group(*parts)
 
 
-class LiveView:
-    """A rich ``Live`` display fed by :meth:`update` from ``Runtime.on_iteration``.
+class LiveView(Observer):
+    """A rich ``Live`` display: an observer of the run (or fed by :meth:`update` from an
+    ``on_iteration`` hook).
 
     Redraws at most ``refresh_hz`` times a second of wall time (``clock``), on ``console``
     (default: a console on stderr, so that ``--json`` output on stdout stays clean).
@@ -304,8 +304,16 @@ class LiveView:
         self._pending: LiveSnapshot | None = None
         self._live: Live | None = None
         self._live_type = Live
+        self._run: RunView | None = None
 
-    def update(self, runtime: Runtime, state: MotorState) -> None:
+    def start(self, run: RunView) -> None:
+        self._run = run
+
+    def iteration(self, now: float, state: MotorState) -> None:
+        assert self._run is not None
+        self.update(self._run, state)
+
+    def update(self, runtime: RunView, state: MotorState) -> None:
         """Called after every control iteration; redraws when the interval has passed."""
         now = self.clock()
         if now - self._last < self.interval_s - 1e-3:  # 1 ms of slack for a clock's jitter

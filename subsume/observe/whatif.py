@@ -79,9 +79,8 @@ def whatif(trace: TraceData, sets: Sequence[str], out: str | Path) -> Rerun:
     from subsume.batch.overrides import apply_overrides, parse_set
     from subsume.config.files import validate_robot
     from subsume.config.loader import read_document
-    from subsume.runtime import Runtime
-    from subsume.trace import TraceWriter, config_digest
-    from subsume.vtime import run_virtual
+    from subsume.core.session import Session
+    from subsume.trace import config_digest
 
     overrides = [parse_set(s) for s in sets]  # a typo is reported before anything runs
     header = trace.header
@@ -137,6 +136,7 @@ def whatif(trace: TraceData, sets: Sequence[str], out: str | Path) -> Rerun:
     extra: dict[str, Any] = {"arena_file": arena_file, "robot_file": robot_file}
     if overrides:
         extra["whatif"] = {"trace": str(where), "set": [str(o) for o in overrides]}
-    runtime = Runtime(config, backend, seed=seed, trace=TraceWriter(out), header=extra)
-    run_virtual(runtime.run(duration))
+    Session(
+        config, backend=backend, seed=seed, trace=out, header=extra, duration_s=duration
+    ).run_sync()
     return Rerun(Path(out), tuple(sets), duration)

@@ -228,7 +228,7 @@ def test_event_data_cannot_overwrite_the_records_own_fields() -> None:
 
 
 def test_a_long_run_keeps_counts_of_every_event_but_only_the_first_in_memory() -> None:
-    from subsume.runtime import MAX_KEPT_EVENTS
+    from subsume.core.result import MAX_KEPT_EVENTS
 
     cfg = make_config([scripted("walk", 10, [(0.0, "forward")])])
     many = [BackendEvent(0.001 * i, "tick") for i in range(MAX_KEPT_EVENTS + 500)]

@@ -6,15 +6,15 @@ when the trace header imported numpy and pymunk after ``t0``)."""
 
 from __future__ import annotations
 
-import asyncio
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import ClassVar
 
 from conftest import make_config
 
 from subsume.backends.fake import FakeBackend
-from subsume.runtime import Runtime
-from subsume.trace import TraceWriter
+from subsume.core.observer import Observer, RunView
+from subsume.core.session import Session
+from subsume.motor import MotorState
 
 
 class RealTimeFake(FakeBackend):
@@ -23,24 +23,37 @@ class RealTimeFake(FakeBackend):
     virtual_time: ClassVar[bool] = False
 
 
+class Timing(Observer):
+    """When the run started (after the trace's header, which comes first) and when the
+    first control iteration ran."""
+
+    def __init__(self) -> None:
+        self.run: RunView | None = None
+        self.started = self.first = -1.0
+
+    def start(self, run: RunView) -> None:
+        self.run = run
+        self.started = run.time()
+
+    def iteration(self, now: float, state: MotorState) -> None:
+        if self.first < 0:
+            self.first = now
+
+
 def test_the_clock_starts_after_the_trace_header_is_written(tmp_path: Path) -> None:
     cfg = make_config([{"name": "low", "type": "t_scripted", "priority": 10,
                         "params": {"script": [(0.0, "forward")]}}])  # fmt: skip
-    runtime = Runtime(cfg, RealTimeFake(), trace=TraceWriter(tmp_path / "run.jsonl"))
-    seen: dict[str, float] = {}
-    write_header = runtime._write_header
-    control = runtime._control
-
-    def timed_header() -> None:
-        write_header()
-        seen["header_done"] = asyncio.get_running_loop().time()
-
-    async def timed_control(t0: float, duration_s: float | None) -> Any:
-        seen["t0"] = t0
-        return await control(t0, duration_s)
-
-    runtime._write_header = timed_header  # type: ignore[method-assign]
-    runtime._control = timed_control  # type: ignore[method-assign]
-    result = asyncio.run(runtime.run(0.2))
+    timing = Timing()
+    session = Session(
+        cfg,
+        backend=RealTimeFake(),
+        trace=tmp_path / "run.jsonl",
+        duration_s=0.2,
+        observers=[timing],
+    )
+    result = session.run_sync()
     assert result.stopped_by == "duration"
-    assert seen["t0"] >= seen["header_done"]
+    period = 1.0 / cfg.motor.rate_hz
+    # The first iteration is due one period after the clock started, and the clock started
+    # once the header was written: not a period after some earlier instant.
+    assert timing.first >= timing.started + period - 1e-6

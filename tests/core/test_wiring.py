@@ -230,7 +230,7 @@ def test_on_change_runs_at_most_one_iteration_per_instant_and_is_deterministic()
         trigger="on_change",
     )
     times: list[float] = []
-    a = run_fake(cfg, 20.0, seed=3, on_iteration=lambda rt, s: times.append(rt._now()))[1]
+    a = run_fake(cfg, 20.0, seed=3, on_iteration=lambda rt, s: times.append(rt.time()))[1]
     b = run_fake(cfg, 20.0, seed=3)[1]
     assert a.motor_log == b.motor_log
     assert all(t2 > t1 for t1, t2 in itertools.pairwise(times))

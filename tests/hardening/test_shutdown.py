@@ -22,9 +22,10 @@ from conftest import make_config
 
 from subsume.backends.fake import FakeBackend
 from subsume.behaviour import Behaviour
-from subsume.cli import _run_runtime, main
+from subsume.cli import main
+from subsume.core.session import Session
 from subsume.registry import register
-from subsume.runtime import RunResult, Runtime
+from subsume.runtime import RunResult
 from subsume.trace import read_trace
 
 REPO = Path(__file__).resolve().parents[2]
@@ -143,12 +144,12 @@ class RaisesSignal(Behaviour):
 def run_signalled(signum: int, *, hang: bool) -> tuple[RunResult, FakeBackend, float]:
     cfg = make_config([{"name": "driver", "type": "t_shutdown_raises_signal", "priority": 10}])
     backend = FakeBackend()
-    runtime = Runtime(cfg, backend, hang_after_s=0.3)
-    driver = runtime.behaviours[0]
+    session = Session(cfg, backend=backend, hang_after_s=0.3, duration_s=10.0)
+    driver = session.runtime.behaviours[0]
     assert isinstance(driver, RaisesSignal)
     driver.signum, driver.hang = signum, hang
     t0 = time.perf_counter()
-    result = _run_runtime(runtime, 10.0, realtime=False)
+    result = session.run_sync(handle_signals=True)  # as the command line runs it
     return result, backend, time.perf_counter() - t0
 
 

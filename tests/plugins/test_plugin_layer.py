@@ -48,8 +48,9 @@ def test_the_core_imports_no_numpy_pymunk_or_io() -> None:
     code = (
         "import sys\n"
         "import subsume.behaviour, subsume.signals, subsume.arbiter, subsume.motor\n"
-        "import subsume.runtime\n"
-        "print(sorted(m for m in ('numpy', 'pymunk', 'serial', 'matplotlib') if m in sys.modules))"
+        "import subsume.runtime, subsume.core.session\n"
+        "heavy = ('numpy', 'pymunk', 'serial', 'matplotlib', 'orjson')\n"
+        "print(sorted(m for m in heavy if m in sys.modules))"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "[]"

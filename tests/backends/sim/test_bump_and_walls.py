@@ -164,7 +164,7 @@ def test_the_sim_backend_publishes_the_bumper_as_two_booleans() -> None:
     assert make_bus(config)["bump"].value == (False, False)
     seen: list[tuple[float, Any]] = []
     runtime = Runtime(config, SimBackend(config, arena(), seed=1), seed=1)
-    runtime.on_iteration = lambda rt, state: seen.append((rt._now(), rt.bus["bump"].value))
+    runtime.on_iteration = lambda rt, state: seen.append((rt.time(), rt.bus["bump"].value))
     run_virtual(runtime.run(4.0))
     assert {value for _, value in seen} == {(False, False), (True, True)}
     first_press = next(t for t, value in seen if value == (True, True))

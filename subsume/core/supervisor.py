@@ -1,0 +1,236 @@
+"""The supervisor: owns the lifecycle of every behaviour task of a run.
+
+Each behaviour runs in a task of its own. One that raises is logged, marked failed and
+leaves arbitration; the others go on. At the end every behaviour task, and every task they
+started, is cancelled; one that ignores cancellation is let go after
+:data:`~subsume.vtime.CANCEL_GRACE_S` instead of hanging the run.
+
+Why not :class:`asyncio.TaskGroup`: its semantics are the opposite of what a subsumption
+stack needs on two counts. A child that fails cancels its siblings (here a failing layer
+must not stop the layers beside it), and leaving the group waits for every child without
+bound (here a behaviour that catches its cancellation must not hang the host). Tasks a
+behaviour starts with plain ``asyncio.create_task`` would not belong to the group either;
+a task factory finds them instead.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import Callable
+from typing import Any
+
+from subsume.behaviour import Behaviour, BehaviourState
+from subsume.core.observer import Observer
+from subsume.failures import FailureReport, describe_failure
+from subsume.motor import MotorState
+from subsume.vtime import CANCEL_GRACE_S, abandon, wait_bounded
+from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, BehaviourHang, Watchdog
+
+__all__ = ["Heartbeat", "Supervisor", "describe"]
+
+log = logging.getLogger("subsume")
+
+#: No task factory was replaced (the run ended before it began).
+_UNSET: Any = object()
+
+
+def describe(exc: BaseException) -> str:
+    """``Type: message`` (``Type`` alone when there is no message, as for ``sys.exit()``)."""
+    text = str(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+class Heartbeat(Observer):
+    """Beats the watchdog once per control iteration: the loop is alive."""
+
+    def __init__(self, watchdog: Watchdog) -> None:
+        self.watchdog = watchdog
+
+    def iteration(self, now: float, state: MotorState) -> None:
+        self.watchdog.beats += 1
+
+
+class Supervisor:
+    """Starts, restarts, stops and fails the behaviour tasks of one run.
+
+    ``emit(kind, data)`` records an event at the run's time; ``leave(b)`` takes ``b`` out of
+    arbitration; ``stop_run(reason)`` ends the run (a Ctrl-C inside a behaviour).
+    """
+
+    def __init__(
+        self,
+        hang_after_s: float,
+        *,
+        emit: Callable[[str, dict[str, Any]], None],
+        leave: Callable[[Behaviour], None],
+        stop_run: Callable[[str], None],
+    ) -> None:
+        self._emit = emit
+        self._leave = leave
+        self._stop_run = stop_run
+        #: Fails a behaviour that holds the loop without awaiting (see subsume.watchdog).
+        self.watchdog = Watchdog(hang_after_s, on_stall=self._stalled, on_busy=self._busy)
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._previous_factory: Any = _UNSET
+        #: The latest task of each layer, and every task started (layers and helpers).
+        self._by_name: dict[str, asyncio.Task[None]] = {}
+        self._tasks: list[asyncio.Task[None]] = []
+        #: The behaviours' tasks and every task they started (see _task_factory).
+        self._descendants: set[asyncio.Task[Any]] = set()
+        #: Behaviour tasks the watchdog found keeping virtual time still, cancelled to fail.
+        self._busy_hangs: dict[asyncio.Task[Any], BehaviourHang] = {}
+        self._behaviours: dict[str, Behaviour] = {}
+
+    def begin(self, loop: asyncio.AbstractEventLoop) -> None:
+        """Note every task the behaviours start from now on (see :meth:`_task_factory`)."""
+        self._loop = loop
+        self._previous_factory = loop.get_task_factory()
+        loop.set_task_factory(self._task_factory(self._previous_factory))
+
+    def start(self, b: Behaviour) -> None:
+        """Run ``b`` in a task of its own (after its previous task ended, on a restart)."""
+        assert self._loop is not None
+        previous = self._by_name.get(b.name)
+        task = self._loop.create_task(
+            self._supervise_after(previous, b), name=f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
+        )
+        self._descendants.add(task)
+        self._by_name[b.name] = task
+        self._tasks.append(task)
+        self._behaviours[task.get_name()] = b
+
+    def spawn(self, coro: Any, name: str) -> None:
+        """A helper task of the run (the file watcher), cancelled with the behaviours."""
+        assert self._loop is not None
+        self._tasks.append(self._loop.create_task(coro, name=name))
+
+    def stop(self, b: Behaviour, *, release: bool = True) -> None:
+        """Cancel ``b``'s task; ``release``: silent from this boundary on, not from whenever
+        its task ends."""
+        task = self._by_name.get(b.name)
+        if task is not None:
+            task.cancel()
+        if release:
+            b.release()
+
+    async def finish(self) -> None:
+        """Cancel every task; let go of those that ignore it (failing their behaviour)."""
+        tasks = self._tasks
+        try:
+            children = [t for t in self._descendants if t not in tasks and not t.done()]
+            for t in (*tasks, *children):
+                t.cancel()
+            pending = await wait_bounded([*tasks, *children], CANCEL_GRACE_S)
+            for child in children:
+                if child in pending:
+                    abandon(child)  # a task a behaviour started that ignores cancellation too
+            self._descendants.clear()
+            for task in tasks:
+                if task in pending:
+                    # It caught CancelledError and went on: waiting for it would hang the run
+                    # (and the host) forever. The motors are already stopped; let it go.
+                    abandon(task)
+                    b = self._behaviours.get(task.get_name())
+                    if b is not None:
+                        b.release()
+                        self.failed(
+                            b, f"ignored cancellation: still running {CANCEL_GRACE_S:g} s later"
+                        )
+        finally:
+            self.watchdog.stop()
+            if self._previous_factory is not _UNSET and self._loop is not None:
+                self._loop.set_task_factory(self._previous_factory)
+
+    def failed(self, b: Behaviour, failure: str, report: FailureReport | None = None) -> None:
+        """Mark ``b`` failed: logged, recorded as a ``behaviour_failed`` event.
+
+        With a ``report``, the log shows where in the behaviour's code (the whole traceback
+        with ``-v``) and the event holds both.
+        """
+        b.state = BehaviourState.FAILED
+        b.failure = failure
+        data: dict[str, Any] = {"behaviour": b.name, "error": b.failure}
+        shown = failure
+        if report is not None:
+            data.update(where=report.where, traceback=report.traceback)
+            shown = report.message(verbose=log.isEnabledFor(logging.DEBUG))
+        log.error("behaviour '%s' failed: %s", b.name, shown)
+        self._emit("behaviour_failed", data)
+
+    def _task_factory(self, previous: Any) -> Any:
+        """A task factory that notes every task a behaviour's task starts (and theirs), so
+        that none outlives the run: they are cancelled with the behaviours at the end."""
+        descendants = self._descendants
+
+        def factory(loop: asyncio.AbstractEventLoop, coro: Any, **kwargs: Any) -> Any:
+            if previous is None:
+                task = asyncio.Task(coro, loop=loop, **kwargs)
+            else:
+                task = previous(loop, coro, **kwargs)
+            # A behaviour's own task (those a hot reload starts too), or one it started.
+            name = kwargs.get("name")
+            root = isinstance(name, str) and name.startswith(BEHAVIOUR_TASK_PREFIX)
+            if root or asyncio.current_task(loop) in descendants:
+                descendants.add(task)
+                task.add_done_callback(descendants.discard)
+            return task
+
+        return factory
+
+    async def _supervise_after(self, previous: asyncio.Task[None] | None, b: Behaviour) -> None:
+        # A restarted layer runs again once its old task has torn down: never two at once.
+        if previous is not None:
+            await asyncio.gather(previous, return_exceptions=True)
+        await self._supervise(b)
+
+    async def _supervise(self, b: Behaviour) -> None:
+        b.state = BehaviourState.RUNNING
+        try:
+            b.setup()
+            await b.run()
+            b.state = BehaviourState.DONE
+            # A run() that returns ends the layer for good: say so, in the trace too.
+            self._emit("done", {"behaviour": b.name})
+        except asyncio.CancelledError as exc:
+            task = asyncio.current_task()
+            hang = None if task is None else self._busy_hangs.pop(task, None)
+            if task is not None and hang is not None and task.uncancel() == 0:
+                # Cancelled by the watchdog at its await: fail it there, as if it raised.
+                report = describe_failure(hang.with_traceback(exc.__traceback__), type(b))
+                self.failed(b, describe(hang), report)
+                return
+            if task is None or task.cancelling():
+                raise  # the run is ending
+            self.failed(b, f"{describe(exc)} (raised by the behaviour, not a stop)")
+        except KeyboardInterrupt:
+            # Ctrl-C landed inside this behaviour's code: a stop request, like SIGINT.
+            b.state = BehaviourState.DONE
+            self._stop_run("interrupted")
+        except BaseException as exc:  # SystemExit and GeneratorExit too: the host goes on
+            if b.state is not BehaviourState.RUNNING:
+                raise  # abandoned by finish(), and now closed: it failed already
+            self.failed(b, describe(exc), describe_failure(exc, type(b)))
+        finally:
+            b.release()
+            if b.state is not BehaviourState.RUNNING:
+                self._leave(b)
+            try:
+                b.teardown()
+            except BaseException as exc:
+                log.error("behaviour '%s' teardown failed: %s", b.name, describe(exc))
+
+    def _busy(self, task: asyncio.Task[Any], hang: BehaviourHang) -> None:
+        # The behaviour awaits, so it can be stopped at its await: cancel it there, and
+        # _supervise fails it with ``hang`` (a cancellation of the run still ends it).
+        if task not in self._busy_hangs:
+            self._busy_hangs[task] = hang
+            task.cancel()
+
+    def _stalled(self, task: str | None, stalled_s: float) -> None:
+        log.warning(
+            "watchdog: the event loop was held for %.2f s by %s, not by a behaviour",
+            stalled_s,
+            task or "a callback",
+        )
+        self._emit("watchdog", {"task": task, "stalled_s": stalled_s})

@@ -1,0 +1,103 @@
+"""A session is the one way to run a robot; observers watch it without the loop knowing them."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from pathlib import Path
+
+from conftest import REPO, make_config
+
+from subsume import Observer, Session
+from subsume.backends.base import BackendEvent
+from subsume.backends.fake import FakeBackend
+from subsume.core.observer import RunView, hooks
+from subsume.core.result import RunResult
+from subsume.motor import MotorState
+
+
+def scripted(name: str, priority: int, script: list[tuple[float, str | None]]) -> dict[str, object]:
+    return {"name": name, "type": "t_scripted", "priority": priority, "params": {"script": script}}
+
+
+class Journal(Observer):
+    """Notes every call, in order."""
+
+    def __init__(self) -> None:
+        self.calls: list[str] = []
+        self.winners: list[str | None] = []
+        self.events: list[str] = []
+        self.result: RunResult | None = None
+        self.header: dict[str, object] = {}
+
+    def start(self, run: RunView) -> None:
+        self.calls.append("start")
+        self.header = dict(run.header)
+
+    def iteration(self, now: float, state: MotorState) -> None:
+        if self.calls[-1] != "iteration":
+            self.calls.append("iteration")
+        self.winners.append(state.winner)
+
+    def event(self, event: BackendEvent) -> None:
+        self.events.append(event.kind)
+
+    def end(self, result: RunResult) -> None:
+        self.calls.append("end")
+        self.result = result
+
+
+def test_an_observer_hears_the_start_every_iteration_every_event_and_the_end() -> None:
+    cfg = make_config([scripted("low", 10, [(0.0, "forward"), (0.5, None)])])
+    journal = Journal()
+    backend = FakeBackend(events=[BackendEvent(0.2, "bump")])
+    result = Session(cfg, backend=backend, duration_s=1.0, observers=[journal]).run_sync()
+    assert journal.calls == ["start", "iteration", "end"]
+    assert len(journal.winners) == result.iterations == 20
+    assert journal.winners.count("low") == result.wins["low"]
+    assert "bump" in journal.events
+    assert journal.result is result
+
+
+def test_only_the_methods_an_observer_overrides_are_called() -> None:
+    class Quiet(Observer):
+        def end(self, result: RunResult) -> None:
+            return None
+
+    quiet = Quiet()
+    assert hooks([quiet], "iteration") == ()
+    assert hooks([quiet], "end") == (quiet.end,)
+
+
+def test_a_session_runs_in_the_running_loop_as_an_async_context_manager() -> None:
+    cfg = make_config([scripted("low", 10, [(0.0, "forward")])])
+
+    async def main() -> RunResult:
+        async with Session(cfg, backend=FakeBackend(), duration_s=2.0) as session:
+            return await session.run()
+
+    from subsume.vtime import run_virtual
+
+    result = run_virtual(main())
+    assert result.iterations == 40 and result.stopped_by == "duration"
+
+
+def test_a_session_that_never_ran_leaves_the_traces_path_as_it_was(tmp_path: Path) -> None:
+    cfg = make_config([scripted("low", 10, [(0.0, "forward")])])
+    path = tmp_path / "run.jsonl"
+
+    async def main() -> None:
+        async with Session(cfg, backend=FakeBackend(), trace=path):
+            pass  # never run
+
+    asyncio.run(main())
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_session_from_a_robot_file_names_it_in_the_trace_header(tmp_path: Path) -> None:
+    path = tmp_path / "run.jsonl"
+    robot = REPO / "robots" / "robot4.yaml"
+    result = Session(robot, seed=2, duration_s=1.0, trace=path).run_sync()
+    header = json.loads(path.read_text().splitlines()[0])
+    assert header["robot_file"] == str(robot) and header["seed"] == 2
+    assert result.trace == str(path) and result.trace_sha256 is not None
