@@ -66,7 +66,7 @@ class Supervisor:
         leave: Callable[[Behaviour], None],
         stop_run: Callable[[str], None],
     ) -> None:
-        self._emit = emit
+        self._event = emit
         self._leave = leave
         self._stop_run = stop_run
         #: Fails a behaviour that holds the loop without awaiting (see subsume.watchdog).
@@ -156,7 +156,7 @@ class Supervisor:
             data.update(where=report.where, traceback=report.traceback)
             shown = report.message(verbose=log.isEnabledFor(logging.DEBUG))
         log.error("behaviour '%s' failed: %s", b.name, shown)
-        self._emit("behaviour_failed", data)
+        self._event("behaviour_failed", data)
 
     def _task_factory(self, previous: Any) -> Any:
         """A task factory that notes every task a behaviour's task starts (and theirs), so
@@ -191,7 +191,7 @@ class Supervisor:
             await b.run()
             b.state = BehaviourState.DONE
             # A run() that returns ends the layer for good: say so, in the trace too.
-            self._emit("done", {"behaviour": b.name})
+            self._event("done", {"behaviour": b.name})
         except asyncio.CancelledError as exc:
             task = asyncio.current_task()
             hang = None if task is None else self._busy_hangs.pop(task, None)
@@ -233,4 +233,4 @@ class Supervisor:
             stalled_s,
             task or "a callback",
         )
-        self._emit("watchdog", {"task": task, "stalled_s": stalled_s})
+        self._event("watchdog", {"task": task, "stalled_s": stalled_s})
