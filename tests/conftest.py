@@ -14,8 +14,10 @@ from subsume.backends.fake import FakeBackend
 from subsume.behaviour import Behaviour
 from subsume.config.base import StrictModel
 from subsume.config.robot import RobotConfig
+from subsume.core.result import RunResult
+from subsume.core.runtime import Runtime
+from subsume.core.session import Session
 from subsume.registry import register
-from subsume.runtime import RunResult, Runtime
 from subsume.vtime import run_virtual
 
 REPO = Path(__file__).resolve().parent.parent
@@ -106,9 +108,9 @@ def run_fake(
     **kwargs: Any,
 ) -> tuple[RunResult, FakeBackend, Runtime]:
     backend = FakeBackend(script)
-    runtime = Runtime(config, backend, seed=seed, **kwargs)
-    result = run_virtual(runtime.run(duration))
-    return result, backend, runtime
+    session = Session(config, backend=backend, seed=seed, duration_s=duration, **kwargs)
+    result = run_virtual(session.run())
+    return result, backend, session.runtime
 
 
 @pytest.fixture

@@ -92,9 +92,10 @@ class Supervisor:
         """Run ``b`` in a task of its own (after its previous task ended, on a restart)."""
         assert self._loop is not None
         previous = self._by_name.get(b.name)
-        task = self._loop.create_task(
-            self._supervise_after(previous, b), name=f"{BEHAVIOUR_TASK_PREFIX}{b.name}"
-        )
+        # Without a previous task, no wrapper: each coroutine frame between the task and
+        # the behaviour is resumed at every step (two steps per control iteration in robot4).
+        coro = self._supervise(b) if previous is None else self._supervise_after(previous, b)
+        task = self._loop.create_task(coro, name=f"{BEHAVIOUR_TASK_PREFIX}{b.name}")
         self._descendants.add(task)
         self._by_name[b.name] = task
         self._tasks.append(task)
@@ -178,10 +179,9 @@ class Supervisor:
 
         return factory
 
-    async def _supervise_after(self, previous: asyncio.Task[None] | None, b: Behaviour) -> None:
+    async def _supervise_after(self, previous: asyncio.Task[None], b: Behaviour) -> None:
         # A restarted layer runs again once its old task has torn down: never two at once.
-        if previous is not None:
-            await asyncio.gather(previous, return_exceptions=True)
+        await asyncio.gather(previous, return_exceptions=True)
         await self._supervise(b)
 
     async def _supervise(self, b: Behaviour) -> None:
