@@ -106,7 +106,9 @@ class Runtime:
         backend.attach(self.bus)
         self.behaviours = build_stack(config, self.bus, seed)
         self.counters = Counters([b.name for b in self.behaviours])
+        # Set when the run starts, from every observer's overridden methods.
         self._event_hooks: tuple[Callable[[BackendEvent], None], ...] = (self.counters.event,)
+        self._iteration_hooks: tuple[Callable[[float, MotorState], None], ...] = ()
         self._on_change = config.motor.trigger == "on_change"
         self.arbiter: Arbiter
         self._arbitrate()
