@@ -82,9 +82,8 @@ def whatif(trace: TraceData, sets: Sequence[str], out: str | Path, *, force: boo
     from subsume.batch.overrides import apply_overrides, parse_set
     from subsume.config.files import validate_robot
     from subsume.config.loader import read_document
-    from subsume.runtime import Runtime
+    from subsume.core.session import Session
     from subsume.trace import TraceWriter, check_trace_target, config_digest
-    from subsume.vtime import run_virtual
 
     overrides = [parse_set(s) for s in sets]  # a typo is reported before anything runs
     check_trace_target(Path(out), force=force, inputs=[trace.path])
@@ -142,6 +141,7 @@ def whatif(trace: TraceData, sets: Sequence[str], out: str | Path, *, force: boo
     if overrides:
         extra["whatif"] = {"trace": str(where), "set": [str(o) for o in overrides]}
     writer = TraceWriter(out, force=force)
-    runtime = Runtime(config, backend, seed=seed, trace=writer, header=extra)
-    run_virtual(runtime.run(duration))
+    Session(
+        config, backend=backend, seed=seed, trace=writer, header=extra, duration_s=duration
+    ).run_sync()
     return Rerun(Path(out), tuple(sets), duration)

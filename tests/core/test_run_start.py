@@ -13,7 +13,7 @@ from typing import Any, ClassVar
 from conftest import make_config
 
 from subsume.backends.fake import FakeBackend
-from subsume.runtime import Runtime
+from subsume.core.session import Session
 from subsume.trace import TraceWriter
 
 #: How long writing the header takes in this test, in seconds of the loop's clock.
@@ -58,7 +58,9 @@ def test_the_clock_starts_after_the_trace_header_is_written(tmp_path: Path) -> N
     trace = SlowHeaderTrace(tmp_path / "run.jsonl", loop)
     backend = RealTimeFake()
     try:
-        result = loop.run_until_complete(Runtime(cfg, backend, trace=trace).run(0.5))
+        result = loop.run_until_complete(
+            Session(cfg, backend=backend, trace=trace, duration_s=0.5).run()
+        )
     finally:
         loop.close()
     assert result.stopped_by == "duration" and result.iterations == 10
