@@ -11,8 +11,8 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from subsume.backends.base import Backend
 from subsume.config.robot import RobotConfig
+from subsume.core.backend import Backend
 from subsume.core.session import Session, backend_config, build_backend
 
 if TYPE_CHECKING:

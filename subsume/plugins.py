@@ -26,9 +26,9 @@ from typing import TYPE_CHECKING, Generic, TypeVar
 from subsume.errors import PluginError
 
 if TYPE_CHECKING:
-    from subsume.backends.base import BackendConfig
     from subsume.behaviour import Behaviour
-    from subsume.missions.base import MissionConfig
+    from subsume.config.backend import BackendConfig
+    from subsume.config.mission import MissionConfig
     from subsume.sensors.base import SensorConfig
 
 __all__ = [
@@ -221,13 +221,13 @@ def _sensor_type(obj: object) -> type[SensorConfig] | None:
 
 
 def _backend_type(obj: object) -> type[BackendConfig] | None:
-    from subsume.backends.base import BackendConfig
+    from subsume.config.backend import BackendConfig
 
     return obj if isinstance(obj, type) and issubclass(obj, BackendConfig) else None
 
 
 def _mission_type(obj: object) -> type[MissionConfig] | None:
-    from subsume.missions.base import MissionConfig
+    from subsume.config.mission import MissionConfig
 
     return obj if isinstance(obj, type) and issubclass(obj, MissionConfig) else None
 

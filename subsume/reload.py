@@ -21,9 +21,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Protocol
 
-from subsume.backends.base import BackendEvent
 from subsume.behaviour import Behaviour
 from subsume.config.robot import RobotConfig
+from subsume.core.backend import BackendEvent
 from subsume.errors import ConfigError
 from subsume.signals import SignalBus
 from subsume.stack import build_stack

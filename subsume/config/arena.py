@@ -14,7 +14,7 @@ from pydantic import BeforeValidator, Field, SerializeAsAny, ValidationError, mo
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from subsume.config.base import StrictModel, plugin_model
-from subsume.missions.base import MissionConfig
+from subsume.config.mission import MissionConfig
 
 #: A length in an arena: positive and at most 100 m (an arena, not a county).
 Positive = Annotated[float, Field(gt=0, le=100)]

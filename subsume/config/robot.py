@@ -18,7 +18,7 @@ from pydantic import (
     model_serializer,
 )
 
-from subsume.backends.base import BackendConfig
+from subsume.config.backend import BackendConfig
 from subsume.config.base import StrictModel, plugin_model
 from subsume.config.wiring import WireConfig, wire_problems
 from subsume.hardware.config import HardwareConfig, hardware_problems

@@ -25,9 +25,9 @@ from subsume.core.result import MAX_KEPT_EVENTS, RECENT_EVENTS
 
 if TYPE_CHECKING:
     from subsume.arbiter import Arbiter
-    from subsume.backends.base import Backend, BackendEvent, SteppedBackend
     from subsume.behaviour import Behaviour
     from subsume.config.robot import RobotConfig
+    from subsume.core.backend import Backend, BackendEvent, SteppedBackend
     from subsume.core.result import RunResult
     from subsume.motor import MotorState
     from subsume.signals import SignalBus

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from subsume.backends.base import BackendEvent
+    from subsume.core.backend import BackendEvent
 
 __all__ = ["MAX_DURATION_S", "MAX_KEPT_EVENTS", "RECENT_EVENTS", "RunResult"]
 

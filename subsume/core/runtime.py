@@ -18,16 +18,16 @@ from pathlib import Path
 from typing import Any
 
 from subsume.arbiter import Arbiter, PriorityArbiter
-from subsume.backends.base import Backend, BackendEvent, SteppedBackend
 from subsume.behaviour import Behaviour
 from subsume.clock import clock_of
 from subsume.config.robot import RobotConfig
+from subsume.core.backend import Backend, BackendEvent, SteppedBackend
 from subsume.core.loop import ControlLoop, Iterate
+from subsume.core.mission import Mission
 from subsume.core.observer import Callback, Counters, Observer, hooks
 from subsume.core.result import MAX_DURATION_S, RunResult
 from subsume.core.supervisor import Heartbeat, Supervisor
 from subsume.errors import UsageError
-from subsume.missions.base import Mission
 from subsume.motor import Drive, MotorControl, MotorState
 from subsume.signals import Signal, SignalBus
 from subsume.stack import build_stack
@@ -318,7 +318,7 @@ class Runtime:
 
             observers.append(TraceRecorder(self.trace))
         if self.mission is not None:
-            from subsume.missions.observer import MissionObserver
+            from subsume.core.mission import MissionObserver
 
             observers.append(MissionObserver(self.mission))
         observers.append(Heartbeat(self.watchdog))

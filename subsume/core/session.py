@@ -24,15 +24,16 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from subsume.backends.base import Backend, BackendConfig, RunContext
 from subsume.clock import new_loop
+from subsume.config.backend import BackendConfig, RunContext
 from subsume.config.robot import RobotConfig
+from subsume.core.backend import Backend
 from subsume.core.observer import Observer
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime
 
 if TYPE_CHECKING:
-    from subsume.missions.base import Mission
+    from subsume.core.mission import Mission
     from subsume.motor import MotorState
     from subsume.trace import TraceWriter
 

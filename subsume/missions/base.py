@@ -15,18 +15,17 @@ world applies after every physics step (:meth:`MissionConfig.world_rule`: robot4
 
 from __future__ import annotations
 
-import abc
 import math
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Literal
 
-from subsume.config.base import StrictModel
+from subsume.config.mission import MissionConfig, SimulatedWorld, WorldRule
+from subsume.core.mission import Metric, MetricValue, Mission
 
 if TYPE_CHECKING:
-    from subsume.backends.base import BackendEvent, LivePose
     from subsume.config.arena import ArenaConfig
     from subsume.config.robot import RobotConfig
+    from subsume.core.backend import BackendEvent, LivePose
 
 __all__ = [
     "Metric",
@@ -42,127 +41,6 @@ __all__ = [
 ]
 
 _NO_EVENTS: tuple[BackendEvent, ...] = ()
-
-#: What a simulated world calls after every physics step, with the robot's centre ``(x, y)``.
-WorldRule = Callable[[float, float], None]
-
-
-class WorldState(Protocol):
-    """The body's state as a world rule sees it: where it is, and which lamp is lit."""
-
-    x_m: float
-    y_m: float
-    lit_lamp: int | None
-
-
-class SimulatedWorld(Protocol):
-    """What a mission's world rule may use of a simulated world
-    (:class:`subsume.backends.sim.world.World`)."""
-
-    @property
-    def state(self) -> WorldState: ...
-    @property
-    def lamp_positions_m(self) -> Sequence[tuple[float, float]]:
-        """Each lamp's centre as placed for this seed."""
-        ...
-
-    def rng(self, name: str) -> Any:
-        """A seeded ``numpy.random.Generator`` for ``name``."""
-        ...
-
-    def record(self, kind: Any, data: dict[str, Any]) -> None:
-        """Record an event of the world's at the current simulated time."""
-        ...
-
-
-MetricKind = Literal["count", "bool", "seconds", "fraction", "number"]
-MetricValue = int | float | bool | None
-
-
-@dataclass(frozen=True)
-class Metric:
-    """One figure a mission reports: its kind decides how a batch summarises it.
-
-    ``bool``: the share of episodes where it is true, with a Wilson interval; ``count``,
-    ``seconds``, ``fraction``, ``number``: mean and quantiles (None values are left out, and
-    their count is reported).
-    """
-
-    kind: MetricKind
-    description: str
-
-
-class Mission(abc.ABC):
-    """Scores one run. Subclasses set :attr:`METRICS` and fill in the hooks they need."""
-
-    #: Every metric this mission reports, by name, in the order to show them.
-    METRICS: ClassVar[Mapping[str, Metric]] = {}
-    #: Whether :meth:`on_iteration` needs the robot's true pose (only simulated runs have it).
-    needs_pose: ClassVar[bool] = False
-    #: The ``bool`` metric that says whether an episode succeeded, for ``batch`` summaries
-    #: (``successes``, ``success_rate``, ``success_ci95``); None: no such notion.
-    SUCCESS: ClassVar[str | None] = None
-    #: Extra keys of a ``batch --json`` combination, each a statistic of one metric:
-    #: ``{key: (metric, statistic)}`` (statistics: see :class:`subsume.batch.summary.MetricStats`).
-    #: For names that scripts relied on before metrics were generic.
-    SUMMARY_ALIASES: ClassVar[Mapping[str, tuple[str, str]]] = {}
-    #: False when :meth:`finished` cannot say yes in this run (say, no goal was set): the
-    #: runtime then does not ask it at every iteration. Set it per instance where that depends
-    #: on the config. A mission that does not override :meth:`finished` is never asked.
-    can_finish: bool = True
-
-    def on_event(self, event: BackendEvent) -> None:
-        """Called for every event of the run, in order."""
-        return None
-
-    def on_iteration(self, now: float, pose: tuple[float, float, float]) -> list[BackendEvent]:
-        """Called after every control iteration with the true pose; returns new events."""
-        return []
-
-    def pose_scorer(self, pose: LivePose) -> Callable[[float], Sequence[BackendEvent]] | None:
-        """Optional fast path for :meth:`on_iteration`, for backends with a live pose.
-
-        Asked when the run starts and again after a reload (``--watch``), so it keeps its
-        state on the mission, not in the function (simulated runs:
-        ``SteppedBackend.live_pose``). The function it returns is then called after every
-        control iteration with the time, *instead of* :meth:`on_iteration`, and must do what
-        that would with ``(pose.x_m, pose.y_m, heading)``, reading the live ``pose`` itself:
-        it saves the pose tuple and a few calls per iteration. None (the default):
-        :meth:`on_iteration` is called.
-        """
-        return None
-
-    def finished(self) -> bool:
-        """True when the episode may end (say, enough bulbs reached)."""
-        return False
-
-    @abc.abstractmethod
-    def metrics(self) -> dict[str, MetricValue]:
-        """The figures so far, by name (a key for every entry of :attr:`METRICS`)."""
-
-    def summary_line(self) -> str | None:
-        """One line for the human run summary; None: every metric as ``name value``."""
-        return None
-
-
-class MissionConfig(StrictModel):
-    """Base of every mission's arena-file model (``mission: {type: ..., ...}``)."""
-
-    type: str
-
-    @abc.abstractmethod
-    def create(self, arena: ArenaConfig, robot: RobotConfig) -> Mission:
-        """The mission object for one run of ``robot`` in ``arena``."""
-
-    def world_rule(self, arena: ArenaConfig, world: SimulatedWorld) -> WorldRule | None:
-        """What a simulated ``world`` of ``arena`` does after every physics step for this
-        mission, once its contacts are resolved; None (the default): nothing.
-
-        Asked once per world, as it is built (every world of the arena asks, with or without
-        a run around it: the serial emulator's and the firmware backend's too). Called at the
-        physics rate, so it must be cheap; what it records is drained with the contacts.
-        """
-        return None
 
 
 class NoMission(Mission):

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, ClassVar, Literal
 
 from pydantic import Field
 
-from subsume.backends.base import BackendEvent
+from subsume.core.backend import BackendEvent
 from subsume.errors import ConfigError
 from subsume.missions.base import Metric, MetricValue, Mission, MissionConfig
 from subsume.missions.explore import CONTACT_EVENTS

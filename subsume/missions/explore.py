@@ -12,8 +12,8 @@ from typing import TYPE_CHECKING, ClassVar, Literal
 
 from pydantic import Field, model_validator
 
-from subsume.backends.base import BackendEvent
 from subsume.config.base import StrictModel
+from subsume.core.backend import BackendEvent
 from subsume.missions.base import Metric, MetricValue, Mission, MissionConfig, StayDetector
 
 if TYPE_CHECKING:

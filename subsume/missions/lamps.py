@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, ClassVar, Literal
 
 from pydantic import Field
 
-from subsume.backends.base import BackendEvent
+from subsume.core.backend import BackendEvent
 from subsume.missions.base import (
     Metric,
     MetricValue,
@@ -33,9 +33,9 @@ from subsume.missions.base import (
 if TYPE_CHECKING:
     import numpy as np
 
-    from subsume.backends.base import LivePose
     from subsume.config.arena import ArenaConfig
     from subsume.config.robot import RobotConfig
+    from subsume.core.backend import LivePose
 
 __all__ = ["LampRound", "LampSchedule", "LampsMission", "LampsMissionConfig"]
 

@@ -14,7 +14,7 @@ from subsume.trace import TRACE_FORMAT, HeaderRecord, TraceWriter, config_digest
 from subsume.version import versions
 
 if TYPE_CHECKING:
-    from subsume.backends.base import BackendEvent
+    from subsume.core.backend import BackendEvent
     from subsume.core.result import RunResult
     from subsume.motor import MotorState
     from subsume.signals import Signal
