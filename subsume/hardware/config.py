@@ -46,6 +46,9 @@ __all__ = [
 ]
 
 Loc = tuple[str | int, ...]
+#: Names, kinds, units and the firmware id travel in a board's manifest as short ASCII
+#: strings of at most this many bytes (protocol v2).
+MAX_NAME = 32
 _PIN = re.compile(r"^[AD][0-9]{1,2}$")
 
 
@@ -149,7 +152,6 @@ def hardware_problems(config: RobotConfig) -> list[tuple[Loc, str]]:
             problems.append((loc, problem))
 
     # Here, not at the top: robot files are read without importing any backend.
-    from subsume.backends.serial.manifest import MAX_NAME
 
     for name, cfg in config.sensors.items():
         if len(name) > MAX_NAME:

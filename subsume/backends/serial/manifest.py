@@ -42,6 +42,7 @@ from subsume.backends.serial.protocol import (
     PROTOCOL_VERSION,
     ManifestPart,
 )
+from subsume.hardware.config import MAX_NAME
 from subsume.sensors.base import WireEncoding, WireFormat
 
 if TYPE_CHECKING:
@@ -70,8 +71,6 @@ _RANGE = {
     "i32": (-0x80000000, 0x7FFFFFFF),
     "bits": (0, 1),
 }
-#: Names, kinds, units and the firmware id are short ASCII strings.
-MAX_NAME = 32
 
 
 def shown(text: str) -> str:
