@@ -18,6 +18,8 @@ powers and, on hardware, the link state, redrawn a few times a second of wall ti
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -41,6 +43,8 @@ __all__ = [
     "render_live",
     "snapshot",
 ]
+
+log = logging.getLogger("subsume.live")
 
 #: Default redraws per second of wall time.
 REFRESH_HZ = 5.0
@@ -103,7 +107,19 @@ def _proposal_text(proposal: Any) -> str | None:
         return None
     if isinstance(proposal, str):
         return proposal
-    return f"[{float(proposal[0]):.2f}, {float(proposal[1]):.2f}]"
+    try:
+        return f"[{float(proposal[0]):.2f}, {float(proposal[1]):.2f}]"
+    except (TypeError, ValueError, IndexError):
+        return str(proposal)
+
+
+def _reading(value: Any) -> float:
+    """One element as a number the bars can draw: NaN (no bar, shown ``-``) for None or
+    anything not a number, as a plug-in sensor may read (a beacon out of view reads None)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
 
 
 def snapshot(
@@ -144,7 +160,9 @@ def snapshot(
         signal = bus[name]
         value = signal.value
         values = (
-            tuple(float(v) for v in value) if isinstance(value, tuple | list) else (float(value),)
+            tuple(_reading(v) for v in value)
+            if isinstance(value, tuple | list)
+            else (_reading(value),)
         )
         view = cfg.view(runtime.config.body.radius_m)
         low, high = view.bar if view.bar is not None else (0.0, 0.0)  # (0, 0): no bar
@@ -280,6 +298,7 @@ class LiveView:
     Redraws at most ``refresh_hz`` times a second of wall time (``clock``), on ``console``
     (default: a console on stderr, so that ``--json`` output on stdout stays clean).
     :meth:`close` draws the last state (if a redraw was skipped) and stops the display.
+    A view that fails logs why once and turns itself off (:attr:`failure`); the run goes on.
     """
 
     def __init__(
@@ -304,9 +323,29 @@ class LiveView:
         self._pending: LiveSnapshot | None = None
         self._live: Live | None = None
         self._live_type = Live
+        #: Why the view turned itself off, or None while it works.
+        self.failure: str | None = None
 
     def update(self, runtime: Runtime, state: MotorState) -> None:
         """Called after every control iteration; redraws when the interval has passed."""
+        if self.failure is not None:
+            return
+        try:
+            self._update(runtime, state)
+        except Exception as exc:  # a view is a watcher: its bug must not end the robot's run
+            self._off(exc)
+
+    def _off(self, exc: Exception) -> None:
+        self.failure = f"{type(exc).__name__}: {exc}"
+        self._pending = None
+        live, self._live = self._live, None
+        if live is not None:
+            # Already failing: the warning below says why, a second error would say less.
+            with contextlib.suppress(Exception):
+                live.stop()
+        log.warning("the live view failed (%s); the run goes on without it", self.failure)
+
+    def _update(self, runtime: Runtime, state: MotorState) -> None:
         now = self.clock()
         if now - self._last < self.interval_s - 1e-3:  # 1 ms of slack for a clock's jitter
             # Taken now, not when close() draws it: by then the run has stopped and every
@@ -338,9 +377,13 @@ class LiveView:
 
     def close(self) -> None:
         """Draw the last state, stop the display and leave it on screen. Safe to call twice."""
-        if self._pending is not None:
+        if self._pending is not None and self.failure is None:
             self._latest, self._pending = self._pending, None
-            self._draw(self._latest)
+            try:
+                self._draw(self._latest)
+            except Exception as exc:  # the run is over; its summary must still print
+                self._off(exc)
+                return
         if self._live is not None:
             self._live.stop()
             self._live = None

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import io
+import logging
 from pathlib import Path
 
+import pytest
 from conftest import make_config, run_fake
 from conftest_data import REPO, ROBOT4, iterations
 from rich.console import Console
@@ -162,3 +164,52 @@ def test_the_last_frame_after_a_stop_shows_the_last_iteration_not_the_stopped_ru
     assert last is not None and last.iteration == 20
     [cruise] = last.behaviours
     assert (cruise.state, cruise.proposal) == ("proposing", "forward")
+
+
+def test_a_sensor_that_reads_none_or_a_word_is_shown_as_a_dash() -> None:
+    # A plug-in beacon out of view reads None; nothing stops a plug-in reading a word.
+    config = make_config(
+        [{"name": "cruise", "type": "t_scripted", "priority": 10,
+          "params": {"script": [[0.0, "forward"]]}}]
+    )  # fmt: skip
+    script = {"light": lambda t: (None, 0.5, "dark", float("nan")), "range": lambda t: None}
+    last: list[LiveSnapshot] = []
+    run_fake(config, 0.5, script=script, on_iteration=lambda rt, st: last.append(snapshot(rt, st)))
+    lines = _text(last[-1]).splitlines()
+    for label in ("light[0]", "light[2]", "light[3]", "range"):
+        [row] = [line for line in lines if line.split()[:1] == [label]]
+        assert row.split()[1:] == ["-"]  # no bar, no number
+    [lit] = [line for line in lines if line.startswith("light[1]")]
+    assert lit.split()[-1] == "0.500" and "█" in lit
+
+
+def test_a_view_that_fails_is_dropped_once_and_the_run_goes_on(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    config = make_config(
+        [{"name": "cruise", "type": "t_scripted", "priority": 10,
+          "params": {"script": [[0.0, "forward"]]}}]
+    )  # fmt: skip
+    clock = _Clock()
+    calls = 0
+
+    def broken(snap: LiveSnapshot) -> str:
+        nonlocal calls
+        calls += 1
+        raise ValueError("cannot draw")
+
+    view = LiveView(console=Console(file=io.StringIO(), width=100), clock=clock)
+
+    def update(runtime: Runtime, state: MotorState) -> None:
+        clock.now += 0.25  # a redraw due at every iteration
+        view.update(runtime, state)
+
+    view._draw = broken  # type: ignore[method-assign]
+    with caplog.at_level(logging.WARNING, logger="subsume.live"):
+        result, _, _ = run_fake(config, 2.0, on_iteration=update)
+        view.close()
+    assert result.iterations == 40  # the whole run, not the first iteration
+    assert calls == 1
+    assert view.failure == "ValueError: cannot draw"
+    [warning] = [r.getMessage() for r in caplog.records if r.name == "subsume.live"]
+    assert "ValueError: cannot draw" in warning
