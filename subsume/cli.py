@@ -264,10 +264,8 @@ def _robot_summary(cfg: Any) -> str:
     stack = " > ".join(f"{b.name}({b.priority})" for b in layers)
     from subsume.text import plural
 
-    # ``xN`` only for a sensor whose file gives a count (a bumper's two switches are not one).
     sensors = ", ".join(
-        f"{n}x{s.count}" if "count" in type(s).model_fields and s.count > 1 else n
-        for n, s in cfg.sensors.items()
+        f"{n}x{k}" if (k := _reading_size(s)) > 1 else n for n, s in cfg.sensors.items()
     )
     # Wires and the trigger only when used, so a strict-priority robot's line stays as it was.
     verbs = {"suppress": "suppresses", "inhibit": "inhibits"}
@@ -279,6 +277,13 @@ def _robot_summary(cfg: Any) -> str:
         f" {plural(len(cfg.motor.moves), 'move')} at {cfg.motor.rate_hz:g} Hz{trigger};"
         f" backend {cfg.backend.type}{wires}"
     )
+
+
+def _reading_size(sensor: Any) -> int:
+    """How many values a behaviour sees in one reading: a bumper's two switches are two, an
+    odometer's pose three (from two raw counters), a plug-in kind's ``elements()``."""
+    value = sensor.initial_value()
+    return len(value) if isinstance(value, tuple | list) else int(sensor.elements())
 
 
 def _arena_summary(arena: Any) -> str:
@@ -429,7 +434,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out, sort_keys=True))
     else:
-        print(printable(_human_summary(out)))
+        print(printable(_human_summary(out, simulated=runtime.backend.virtual_time)))
     return 1 if result.stopped_by == "error" else 0
 
 
@@ -508,14 +513,15 @@ class _RunProgress:
         self.bar.close()
 
 
-def _human_summary(out: dict[str, Any]) -> str:
+def _human_summary(out: dict[str, Any], *, simulated: bool) -> str:
     share = ", ".join(
         f"{k} {v * 100:.1f}%"
         for k, v in sorted(out["control_share"].items(), key=lambda kv: -kv[1])
     )
     speed = out["sim_time_s"] / out["wall_time_s"] if out["wall_time_s"] > 0 else float("inf")
-    # A hardware run (it has a link) runs in real time: nothing was simulated.
-    ran = "on the robot" if "link" in out else "simulated"
+    # Asked of the backend, not read from the result: the firmware backend has a link too,
+    # but its board and its world are emulated in virtual time.
+    ran = "simulated" if simulated else "on the robot"
     lines = [
         f"seed {out['seed']}: {out['sim_time_s']:.1f} s {ran} in {out['wall_time_s']:.2f} s"
         f" wall ({speed:.0f}x real time), stopped by {out['stopped_by']}",

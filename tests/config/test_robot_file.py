@@ -176,7 +176,7 @@ def test_check_prints_one_summary_line_for_a_valid_file(capsys: pytest.CaptureFi
     assert "bucket_avoidance(40) > slip_recovery(30) > goal_seeking(20) > random_walk(10)" in out[0]
 
 
-def test_check_counts_one_of_a_thing_in_the_singular_and_a_bumper_without_a_count(
+def test_check_counts_one_of_a_thing_in_the_singular_and_a_bumper_as_its_two_switches(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     robot = write(
@@ -199,7 +199,8 @@ def test_check_counts_one_of_a_thing_in_the_singular_and_a_bumper_without_a_coun
     )
     assert main(["check", str(robot), str(arena)]) == 0
     out = capsys.readouterr().out
-    assert "1 behaviour: cruise(10); sensors: bumper, rangex2; 1 move at 20 Hz" in out
+    # Every sensor whose reading has n values reads as n: the bumper's two switches too.
+    assert "1 behaviour: cruise(10); sensors: bumperx2, rangex2; 1 move at 20 Hz" in out
     assert "arena 'tiny': 2 m x 2 m, 1 lamp, 1 bucket, 1 rock" in out
 
 

@@ -238,6 +238,9 @@ def test_subsume_run_drives_the_robot_through_its_firmware(
     assert main([*args, "--duration", "3", "--seed", "2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["link"]["state"] == "up" and out["distance_m"] > 0.1, out
+    # The board has a link, yet it and its world are emulated: the summary says simulated.
+    assert main([*args, "--duration", "1"]) == 0
+    assert "seed 0: 1.0 s simulated in " in capsys.readouterr().out
     assert main([*args[:4], "--elf", str(robot4_elf.with_name("missing.elf"))]) == 1
     err = capsys.readouterr().err
     assert "missing.elf does not exist: build it with `make -C firmware`" in err
