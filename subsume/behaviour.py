@@ -28,6 +28,7 @@ from subsume.errors import SubsumeError
 from subsume.signals import Signal
 
 __all__ = [
+    "DISTANCES",
     "Behaviour",
     "BehaviourState",
     "CommandError",
@@ -38,6 +39,7 @@ __all__ = [
     "derive_rng",
     "expect_indices",
     "expect_kind",
+    "expect_unit",
 ]
 
 Command = str | tuple[float, float]
@@ -56,6 +58,9 @@ class SignalInfo:
     kind: str
     #: Readings per value (sensor ``count``), 1 for scalar signals.
     count: int = 1
+    #: The unit the sensor's readings are in (its view's ``unit``: ``m`` for a rangefinder
+    #: or a sonar), ``""`` for none or a signal that is not a sensor.
+    unit: str = ""
 
 
 def expect_kind(
@@ -67,6 +72,27 @@ def expect_kind(
         return []
     want = " or ".join(kinds)
     return [(("inputs", slot), f"'{info.name}' is a {info.kind} signal; this slot needs {want}")]
+
+
+#: What a slot that measures distances asks for (:func:`expect_unit`).
+DISTANCES = "distances in metres (a rangefinder, a sonar or any kind read in m)"
+
+
+def expect_unit(
+    slot: str, inputs: Mapping[str, SignalInfo], unit: str, what: str
+) -> list[tuple[tuple[str | int, ...], str]]:
+    """A problem when the signal bound to ``slot`` is not read in ``unit``.
+
+    For a slot that needs a quantity, not a kind: any sensor kind, shipped or plug-in, whose
+    readings are in ``unit`` fits it.
+
+    >>> expect_unit("range", {"range": SignalInfo("eyes", "light")}, "m", DISTANCES)[0][1]
+    "'eyes' is a light signal; this slot needs distances in metres (a rangefinder, a sonar or any kind read in m)"
+    """  # noqa: E501 - a doctest's output is one line
+    info = inputs.get(slot)
+    if info is None or info.unit == unit:
+        return []
+    return [(("inputs", slot), f"'{info.name}' is a {info.kind} signal; this slot needs {what}")]
 
 
 def expect_indices(

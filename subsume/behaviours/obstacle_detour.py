@@ -25,7 +25,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import Behaviour, SignalInfo, expect_kind
+from subsume.behaviour import DISTANCES, Behaviour, SignalInfo, expect_kind, expect_unit
 from subsume.config.base import StrictModel
 from subsume.registry import register
 from subsume.signals import Signal
@@ -77,7 +77,7 @@ class ObstacleDetour(Behaviour[ObstacleDetourParams]):
         cls, params: BaseModel, inputs: Mapping[str, SignalInfo]
     ) -> list[tuple[tuple[str | int, ...], str]]:
         return [
-            *expect_kind("range", inputs, "sonar", "rangefinder"),
+            *expect_unit("range", inputs, "m", DISTANCES),
             *expect_kind("line", inputs, "line"),
             *expect_kind("odometry", inputs, "odometry"),
         ]

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 
 from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import Behaviour, Moment, SignalInfo, expect_indices, expect_kind
+from subsume.behaviour import DISTANCES, Behaviour, Moment, SignalInfo, expect_indices, expect_unit
 from subsume.config.base import StrictModel
 from subsume.registry import register
 from subsume.text import plural
@@ -55,7 +55,7 @@ class ProximityAvoid(Behaviour[ProximityAvoidParams]):
     def check_inputs(
         cls, params: BaseModel, inputs: Mapping[str, SignalInfo]
     ) -> list[tuple[tuple[str | int, ...], str]]:
-        problems = expect_kind("range", inputs, "rangefinder")
+        problems = expect_unit("range", inputs, "m", DISTANCES)
         if problems:
             return problems
         indices = [

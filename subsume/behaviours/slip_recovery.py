@@ -34,7 +34,15 @@ from typing import Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import Behaviour, Moment, SignalInfo, expect_indices, expect_kind
+from subsume.behaviour import (
+    DISTANCES,
+    Behaviour,
+    Moment,
+    SignalInfo,
+    expect_indices,
+    expect_kind,
+    expect_unit,
+)
 from subsume.config.base import StrictModel
 from subsume.motor import MotorState
 from subsume.registry import register
@@ -118,7 +126,7 @@ class SlipRecovery(Behaviour):
             *expect_kind("drive", inputs, "motor"),
         ]
         if "range" in inputs:
-            range_problems = expect_kind("range", inputs, "rangefinder")
+            range_problems = expect_unit("range", inputs, "m", DISTANCES)
             if not range_problems:
                 indices = [
                     (("params", field, j), index)

@@ -22,7 +22,7 @@ from typing import Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import Behaviour, SignalInfo, expect_indices, expect_kind
+from subsume.behaviour import DISTANCES, Behaviour, SignalInfo, expect_indices, expect_unit
 from subsume.config.base import StrictModel
 from subsume.registry import register
 from subsume.text import plural
@@ -79,7 +79,7 @@ class WallFollow(Behaviour[WallFollowParams]):
     def check_inputs(
         cls, params: BaseModel, inputs: Mapping[str, SignalInfo]
     ) -> list[tuple[tuple[str | int, ...], str]]:
-        problems = expect_kind("range", inputs, "rangefinder")
+        problems = expect_unit("range", inputs, "m", DISTANCES)
         if problems:
             return problems
         indices = [

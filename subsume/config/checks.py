@@ -36,10 +36,11 @@ def _moves_in(value: Any) -> list[tuple[Loc, str]]:
 
 
 def signal_info(config: RobotConfig, name: str) -> SignalInfo:
-    """The kind and size of the signal called ``name`` in this robot."""
+    """The kind, size and unit of the signal called ``name`` in this robot."""
     sensor = config.sensors.get(name)
     if sensor is not None:
-        return SignalInfo(name, sensor.kind, getattr(sensor, "count", 1))
+        unit = sensor.view(config.body.radius_m).unit
+        return SignalInfo(name, sensor.kind, getattr(sensor, "count", 1), unit)
     return SignalInfo(name, name)
 
 

@@ -136,6 +136,7 @@ def test_the_detour_needs_sonar_line_and_odometry_inputs() -> None:
     assert problems == [
         (
             ("behaviours", 0, "inputs", "range"),
-            "'line' is a line signal; this slot needs sonar or rangefinder",
+            "'line' is a line signal; this slot needs distances in metres (a rangefinder,"
+            " a sonar or any kind read in m)",
         )
     ]

@@ -325,3 +325,36 @@ def test_bucket_avoidance_keeps_turning_until_clear_then_gives_control_back() ->
     # Clear at 2.0 s, it turns on for turn_past_s (default 0.3 s) so the body clears too.
     assert by_t[2.2].winner == "avoid"
     assert by_t[2.4].winner == "cruise"
+
+
+def test_bucket_avoidance_takes_a_sonar_as_it_takes_rangefinders() -> None:
+    # Both give metres: the slot asks for distances, not for a kind.
+    from subsume.config.checks import stack_problems
+
+    sonar = {"range": {"kind": "sonar", "count": 2, "angles_deg": [30, -30]}}
+    cfg = make_config([AVOID, FORWARD], sensors=sonar)
+    assert stack_problems(cfg) == []
+    states: list[MotorState] = []
+    run_fake(cfg, 2.0, script={"range": lambda t: (0.2, 1.5)}, on_iteration=record(states))
+    assert (states[-1].winner, states[-1].move) == ("avoid", "spin_right")
+
+
+@pytest.mark.parametrize("type_", ["proximity_avoid", "wall_follow", "slip_recovery"])
+def test_a_slot_for_distances_refuses_a_signal_not_read_in_metres(type_: str) -> None:
+    from subsume.config.checks import stack_problems
+
+    bound = {
+        "range": "light",
+        **({"encoder": "encoder", "drive": "motor"} if "slip" in type_ else {}),
+    }
+    cfg = make_config([FORWARD])
+    bad = cfg.model_copy(
+        update={"behaviours": [*cfg.behaviours, cfg.behaviours[0].model_copy(
+            update={"name": "bad", "type": type_, "priority": 50, "inputs": bound, "params": {}}
+        )]}
+    )  # fmt: skip
+    assert (
+        ("behaviours", 1, "inputs", "range"),
+        "'light' is a light signal; this slot needs distances in metres (a rangefinder,"
+        " a sonar or any kind read in m)",
+    ) in stack_problems(bad)
