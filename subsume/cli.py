@@ -197,7 +197,12 @@ def _verbose_everywhere(parser: argparse.ArgumentParser) -> None:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from subsume.config.files import file_kind, validate_arena, validate_robot
+    from subsume.config.files import (
+        file_kind,
+        named_file_problems,
+        validate_arena,
+        validate_robot,
+    )
     from subsume.config.loader import read_document
     from subsume.errors import ConfigError
     from subsume.lint import lint, lint_trace
@@ -209,6 +214,8 @@ def cmd_check(args: argparse.Namespace) -> int:
             kind = file_kind(doc)
             if kind == "robot":
                 robot = validate_robot(doc)
+                if missing := named_file_problems(robot, doc):
+                    raise ConfigError(missing)
                 warnings = lint(robot, doc)
                 if args.trace is not None:
                     warnings.extend(lint_trace(robot, doc, args.trace))
@@ -357,6 +364,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.plot is not None and not args.trace:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
     config = _load_robot(args.config, args.sets)
+    from subsume.config.files import check_named_files
+
+    # Before the backend looks for them: a missing file is refused on the line naming it.
+    check_named_files(config, args.config, given={n for n in ("arena", "elf") if vars(args)[n]})
     if args.sets and args.watch:
         raise UsageError("--watch reloads the file as it is, without the --set changes: use one")
     if args.rerun:

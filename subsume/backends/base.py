@@ -56,6 +56,9 @@ class BackendConfig(StrictModel):
 
     #: True when the backend advances a world of its own as virtual time moves.
     virtual_time: ClassVar[bool] = False
+    #: Fields that name a file, relative to the robot file: ``check`` and ``run`` refuse a
+    #: file that is not there on the line that names it (``subsume.config.files``).
+    FILE_FIELDS: ClassVar[tuple[str, ...]] = ()
 
     def signals(self) -> tuple[str, ...]:
         """Signals this backend adds to the bus (the serial link's state); bindable."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
@@ -10,7 +11,7 @@ from subsume.config.loader import Document, read_document, validate_document
 from subsume.config.robot import RobotConfig
 from subsume.errors import ConfigError
 
-__all__ = ["file_kind", "load_arena", "load_robot"]
+__all__ = ["check_named_files", "file_kind", "load_arena", "load_robot", "named_file_problems"]
 
 
 def load_robot(path: str | Path) -> RobotConfig:
@@ -90,3 +91,47 @@ def resolve_relative(base_file: str | Path, ref: str) -> Path:
     """A path named inside a file, taken relative to that file's folder."""
     p = Path(ref)
     return p if p.is_absolute() else Path(base_file).parent / p
+
+
+def named_file_problems(
+    config: RobotConfig, doc: Document, *, given: Collection[str] = ()
+) -> list[str]:
+    """Every file the robot file names that is not there, each on the line that names it.
+
+    ``given``: fields the command line overrides (``--arena``), not looked for. A named arena
+    that is there is checked too, its problems in its own file.
+    """
+    backend = config.backend
+    problems: list[str] = []
+    for name in type(backend).FILE_FIELDS:
+        ref = getattr(backend, name, None)
+        if not isinstance(ref, str) or name in given:
+            continue
+        path = resolve_relative(doc.path, ref)
+        if not path.is_file():
+            problems.append(
+                doc.problem(
+                    ("backend", name),
+                    f"no such file '{ref}' (looked for {path}); the path is relative to this"
+                    " file: is it spelt right?",
+                )
+            )
+        elif name == "arena":
+            try:
+                validate_arena(read_document(path))
+            except ConfigError as exc:
+                problems.extend(exc.problems)
+    return problems
+
+
+def check_named_files(
+    config: RobotConfig, robot_file: str | Path, *, given: Collection[str] = ()
+) -> None:
+    """Raise :class:`ConfigError` with :func:`named_file_problems`, if there are any."""
+    backend = config.backend
+    refs = [getattr(backend, n, None) for n in type(backend).FILE_FIELDS if n not in given]
+    if not any(isinstance(ref, str) for ref in refs):
+        return  # nothing named: the file need not be read again
+    problems = named_file_problems(config, read_document(robot_file), given=given)
+    if problems:
+        raise ConfigError(problems)

@@ -46,6 +46,8 @@ class FirmwareBackendConfig(BackendConfig):
     motor_timeout_ms: int = Field(250, ge=20, le=5000, description="firmware stops motors after")
 
     virtual_time: ClassVar[bool] = True
+    # A missing default firmware (elf: null) is built on first use; a named one must exist.
+    FILE_FIELDS: ClassVar[tuple[str, ...]] = ("arena", "elf")
 
     def signals(self) -> tuple[str, ...]:
         return ("link",)

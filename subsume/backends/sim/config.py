@@ -26,6 +26,7 @@ class SimBackendConfig(BackendConfig):
     physics_dt_s: float = Field(0.01, ge=0.0001, le=0.05, description="physics step, seconds")
 
     virtual_time: ClassVar[bool] = True
+    FILE_FIELDS: ClassVar[tuple[str, ...]] = ("arena",)
 
     def arena_path(self, context: RunContext) -> Path:
         """The arena file for a run: ``--arena``, else the file's own (relative to it)."""
