@@ -54,8 +54,9 @@ class FirmwareBackendConfig(BackendConfig):
 
     def elf_path(self, robot: RobotConfig, context: RunContext) -> Path:
         """The firmware for a run: ``--elf``, else the file's own (relative to it), else what
-        ``make -C firmware`` builds for the robot."""
+        ``make -C firmware`` builds for the robot (built first when missing or stale)."""
         from subsume.backends.firmware.backend import default_elf
+        from subsume.backends.firmware.build import ensure_built
 
         given = context.option("elf")
         if given is not None:
@@ -65,7 +66,8 @@ class FirmwareBackendConfig(BackendConfig):
             if ref.is_absolute() or context.robot_file is None:
                 return ref
             return context.robot_file.parent / ref
-        return default_elf(robot)
+        elf = default_elf(robot)
+        return ensure_built(elf.parents[1], elf)  # firmware/ROBOT/build-BOARD/ROBOT.elf
 
     def create(self, robot: RobotConfig, context: RunContext) -> Backend:
         from subsume.backends.firmware.backend import FirmwareBackend
