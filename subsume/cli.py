@@ -200,7 +200,12 @@ def _verbose_everywhere(parser: argparse.ArgumentParser) -> None:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from subsume.config.files import file_kind, validate_arena, validate_robot
+    from subsume.config.files import (
+        file_kind,
+        named_file_problems,
+        validate_arena,
+        validate_robot,
+    )
     from subsume.config.loader import read_document
     from subsume.errors import ConfigError
     from subsume.lint import lint, lint_trace
@@ -212,6 +217,8 @@ def cmd_check(args: argparse.Namespace) -> int:
             kind = file_kind(doc)
             if kind == "robot":
                 robot = validate_robot(doc)
+                if missing := named_file_problems(robot, doc):
+                    raise ConfigError(missing)
                 warnings = lint(robot, doc)
                 if args.trace is not None:
                     warnings.extend(lint_trace(robot, doc, args.trace))
@@ -267,10 +274,8 @@ def _robot_summary(cfg: Any) -> str:
     stack = " > ".join(f"{b.name}({b.priority})" for b in layers)
     from subsume.text import plural
 
-    # ``xN`` only for a sensor whose file gives a count (a bumper's two switches are not one).
     sensors = ", ".join(
-        f"{n}x{s.count}" if "count" in type(s).model_fields and s.count > 1 else n
-        for n, s in cfg.sensors.items()
+        f"{n}x{k}" if (k := _reading_size(s)) > 1 else n for n, s in cfg.sensors.items()
     )
     # Wires and the trigger only when used, so a strict-priority robot's line stays as it was.
     verbs = {"suppress": "suppresses", "inhibit": "inhibits"}
@@ -282,6 +287,13 @@ def _robot_summary(cfg: Any) -> str:
         f" {plural(len(cfg.motor.moves), 'move')} at {cfg.motor.rate_hz:g} Hz{trigger};"
         f" backend {cfg.backend.type}{wires}"
     )
+
+
+def _reading_size(sensor: Any) -> int:
+    """How many values a behaviour sees in one reading: a bumper's two switches are two, an
+    odometer's pose three (from two raw counters), a plug-in kind's ``elements()``."""
+    value = sensor.initial_value()
+    return len(value) if isinstance(value, tuple | list) else int(sensor.elements())
 
 
 def _arena_summary(arena: Any) -> str:
@@ -348,6 +360,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
     outputs = _check_run_outputs(args)  # before any work, so a mistake costs nothing
     config = _load_robot(args.config, args.sets)
+    from subsume.config.files import check_named_files
+
+    # Before the backend looks for them: a missing file is refused on the line naming it.
+    check_named_files(config, args.config, given={n for n in ("arena", "elf") if vars(args)[n]})
     if args.sets and args.watch:
         raise UsageError("--watch reloads the file as it is, without the --set changes: use one")
     from subsume.api import backend_config
@@ -429,7 +445,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         print_result(json.dumps(out, sort_keys=True))  # a lost result is an error, not 0
     else:
-        print(printable(_human_summary(out)))
+        print(printable(_human_summary(out, simulated=not hardware)))
     return 1 if result.stopped_by == "error" else 0
 
 
@@ -494,14 +510,15 @@ class _RunProgress(Observer):
         self.bar.close()
 
 
-def _human_summary(out: dict[str, Any]) -> str:
+def _human_summary(out: dict[str, Any], *, simulated: bool) -> str:
     share = ", ".join(
         f"{k} {v * 100:.1f}%"
         for k, v in sorted(out["control_share"].items(), key=lambda kv: -kv[1])
     )
     speed = out["sim_time_s"] / out["wall_time_s"] if out["wall_time_s"] > 0 else float("inf")
-    # A hardware run (it has a link) runs in real time: nothing was simulated.
-    ran = "on the robot" if "link" in out else "simulated"
+    # Asked of the backend, not read from the result: the firmware backend has a link too,
+    # but its board and its world are emulated in virtual time.
+    ran = "simulated" if simulated else "on the robot"
     lines = [
         f"seed {out['seed']}: {out['sim_time_s']:.1f} s {ran} in {out['wall_time_s']:.2f} s"
         f" wall ({speed:.0f}x real time), stopped by {out['stopped_by']}",
