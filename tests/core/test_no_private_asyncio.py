@@ -1,19 +1,16 @@
-"""No module but ``subsume/asyncio_internals.py`` may touch asyncio's private attributes.
+"""No module of subsume touches asyncio's private attributes, the virtual clock included.
 
-A point release of CPython may rename or drop any of them; confined to that module, a change
-breaks one module, guarded by its own tests, rather than every simulated run.
+A release of CPython may rename or drop any of them, and a simulated run must not depend on
+which: the clock is built on asyncio's public extension points only.
 """
 
 from __future__ import annotations
 
 import ast
 import asyncio
-from pathlib import Path
+import re
 
 from conftest import REPO
-
-#: The one module allowed to rely on asyncio's internals.
-ALLOWED = {Path("subsume/asyncio_internals.py")}
 
 
 def _asyncio_private_names() -> frozenset[str]:
@@ -87,13 +84,25 @@ def test_the_checker_finds_private_uses() -> None:
     assert {"_ready", "_scheduled", "_selector", "_when", "_run"} <= PRIVATE
 
 
-def test_no_module_outside_the_clock_uses_asyncio_private_attributes() -> None:
+def test_no_module_uses_asyncio_private_attributes() -> None:
     offenders = []
     for path in sorted((REPO / "subsume").rglob("*.py")):
         rel = path.relative_to(REPO)
-        if rel in ALLOWED:
-            continue
         for line, name in private_uses(path.read_text(encoding="utf-8")):
             offenders.append(f"{rel}:{line}: {name}")
-    where = "asyncio internals outside subsume/asyncio_internals.py:\n"
-    assert offenders == [], where + "\n".join(offenders)
+    assert offenders == [], "asyncio internals used:\n" + "\n".join(offenders)
+
+
+def test_not_even_by_name_the_loop_internals_the_clock_once_read() -> None:
+    # The AST check above forgives a name a module sets on ``self`` itself; this one does not.
+    internals = re.compile(
+        r"\._(ready|scheduled|selector|process_events|timer_cancelled_count|run_once)\b"
+    )
+    hits = [
+        f"{path.relative_to(REPO)}:{n}: {line.strip()}"
+        for path in sorted((REPO / "subsume").rglob("*.py"))
+        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+        if internals.search(line)
+    ]
+    assert hits == []
+    assert not (REPO / "subsume" / "asyncio_internals.py").exists()

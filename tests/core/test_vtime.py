@@ -3,11 +3,8 @@
 from __future__ import annotations
 
 import asyncio
-import collections
-import contextvars
 import math
 import selectors
-import sys
 import time
 import tomllib
 from typing import Any
@@ -15,22 +12,7 @@ from typing import Any
 import pytest
 from conftest import REPO
 
-import subsume.vtime as vtime
-from subsume.vtime import (
-    TESTED_PYTHONS,
-    DeadlockError,
-    StepperError,
-    VirtualTimeLoop,
-    run_virtual,
-)
-
-
-@pytest.fixture(autouse=True, params=["fused", "asyncio"])
-def loop_pass(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
-    """Every test here runs on the loop's fused pass and on asyncio's own (with the clock's
-    ``select``): the two must give the same semantics."""
-    monkeypatch.setattr(vtime, "_FUSED_PASS", request.param == "fused")
-    return str(request.param)
+from subsume.vtime import DeadlockError, StepperError, VirtualTimeLoop, run_virtual
 
 
 class _Stepper:
@@ -139,6 +121,25 @@ def test_a_last_callback_that_wakes_a_task_lets_it_run_before_time_moves() -> No
     assert seen == [("woken", 2.0), ("second last", 2.0)]
 
 
+def test_a_cancelled_last_callback_never_runs_and_time_does_not_stop_at_it() -> None:
+    seen: list[float] = []
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        assert isinstance(loop, VirtualTimeLoop)
+        stepper = _Stepper(10.0)
+        loop.set_stepper(stepper)
+        cancel = loop.call_last_at(3.0, lambda: seen.append(loop.time()))
+        loop.call_last_at(4.0, lambda: seen.append(loop.time()))
+        cancel()
+        cancel()  # a second time changes nothing
+        await asyncio.sleep(5.0)
+        seen.extend(stepper.advanced)
+
+    run_virtual(main())
+    assert seen == [4.0, 4.0, 5.0]  # the stepper was never advanced to 3.0
+
+
 def test_cancel_last_forgets_the_callback() -> None:
     ran: list[float] = []
 
@@ -227,7 +228,7 @@ def test_two_runs_interleave_their_timers_identically() -> None:
     assert run() == run()
 
 
-# --- what the clock relies on in asyncio (see subsume.vtime._ClockSelector) --------------
+# --- what the clock relies on in asyncio (see subsume.vtime._Clock) ----------------------
 
 
 class _RecordingSelector(selectors.DefaultSelector):  # type: ignore[misc,valid-type]
@@ -258,15 +259,13 @@ def _first_timeout(setup: Any) -> float | None:
         loop.close()
 
 
-def test_asyncio_calls_the_selector_as_the_virtual_clock_relies_on(loop_pass: str) -> None:
+def test_asyncio_calls_the_selector_as_the_virtual_clock_relies_on() -> None:
     """Fails loudly on a Python whose event loop asks its selector differently.
 
     The clock reads ``select(0)`` as "callbacks are ready or a timer is due" and a positive
     or no timeout as "the instant is quiet; the next timer is ``timeout`` away (None: there
     is none)", and it moves time inside ``select``, before the loop collects due timers.
     """
-    if loop_pass == "fused":
-        pytest.skip("asyncio's own pass asks the selector; the fused pass does not")
     noop = lambda: None  # noqa: E731
     assert _first_timeout(lambda loop: loop.call_soon(noop)) == 0
     assert _first_timeout(lambda loop: (loop.call_soon(noop), loop.call_later(30, noop))) == 0
@@ -279,7 +278,7 @@ def test_asyncio_calls_the_selector_as_the_virtual_clock_relies_on(loop_pass: st
     # jump makes due runs at exactly its deadline.
     vloop = VirtualTimeLoop()
     waits: list[float | None] = []
-    selector = vloop._clock_selector  # the clock's own selector, not asyncio's attribute
+    selector = vloop._clock  # the clock's own selector, not asyncio's attribute
     original = selector.select
 
     def spy(timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
@@ -302,101 +301,10 @@ def test_asyncio_calls_the_selector_as_the_virtual_clock_relies_on(loop_pass: st
     assert fired == [7.0]
 
 
-def test_the_lean_call_soon_runs_on_this_python_and_behaves_as_asyncios() -> None:
-    """Fails loudly where the ready queue is not what the lean ``call_soon`` appends to.
-
-    The loop's own ``call_soon`` (one Python call, not asyncio's three) is made only on the
-    tested Pythons; it must schedule as asyncio's does, give way to asyncio's own in debug
-    mode (which checks threads and callbacks), and refuse once the loop is closed.
-    """
-    loop = VirtualTimeLoop()
-    lean = loop.call_soon
-    assert getattr(lean, "__self__", None) is not loop, "asyncio's call_soon, not the lean one"
-    ran: list[str] = []
-    handle = lean(ran.append, "first")
-    lean(ran.append, "second")
-    lean(ran.append, "cancelled").cancel()
-    assert type(handle) is asyncio.Handle
-    context = contextvars.copy_context()
-    made, built = (
-        lean(ran.append, "x", context=context),
-        asyncio.Handle(ran.append, ("x",), loop, context),
-    )
-    for name in asyncio.Handle.__slots__:
-        if name != "__weakref__":
-            assert getattr(made, name) == getattr(built, name), name
-    made.cancel()
-    without = lean(ran.append, "y")
-    assert isinstance(without._context, contextvars.Context)  # type: ignore[attr-defined]
-    without.cancel()
-    loop.run_until_complete(asyncio.sleep(0))
-    assert ran == ["first", "second"]
-    loop.set_debug(True)
-    assert getattr(loop.call_soon, "__self__", None) is loop  # asyncio's, with its checks
-    loop.set_debug(False)
-    assert getattr(loop.call_soon, "__self__", None) is not loop
-    loop.close()
-    with pytest.raises(RuntimeError, match="closed"):
-        loop.call_soon(ran.append, "late")
-
-
-def test_this_python_is_one_the_clock_was_tested_on() -> None:
-    assert sys.version_info[:2] in TESTED_PYTHONS, (
-        f"Python {sys.version_info[0]}.{sys.version_info[1]} is not in subsume.vtime."
-        "TESTED_PYTHONS: check that the tests above pass, then add it there and widen"
-        " requires-python in pyproject.toml"
-    )
-
-
-def test_requires_python_matches_the_tested_range() -> None:
+def test_requires_python_has_no_upper_bound() -> None:
+    # The clock uses no private part of asyncio: nothing ties it to a range of Pythons.
     meta = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
-    low, high = TESTED_PYTHONS[0], TESTED_PYTHONS[-1]
-    want = f">={low[0]}.{low[1]},<{high[0]}.{high[1] + 1}"
-    assert meta["project"]["requires-python"] == want
-
-
-def test_the_fused_pass_runs_on_this_python_outside_debug_mode(loop_pass: str) -> None:
-    """Fails loudly where asyncio's internals differ from what the fused pass reads."""
-    loop = asyncio.SelectorEventLoop()
-    try:
-        timer = loop.call_later(1.0, lambda: None)
-        handle = loop.call_soon(lambda: None)
-        assert type(loop._ready) is collections.deque  # type: ignore[attr-defined]
-        assert type(loop._scheduled) is list  # type: ignore[attr-defined]
-        assert loop._scheduled[0] is timer  # type: ignore[attr-defined]
-        assert isinstance(loop._timer_cancelled_count, int)  # type: ignore[attr-defined]
-        assert loop._stopping is False  # type: ignore[attr-defined]
-        assert callable(loop._process_events)  # type: ignore[attr-defined]
-        for name in ("_cancelled", "_context", "_callback", "_args"):
-            assert hasattr(handle, name), name
-        assert timer._when == timer.when() and timer._scheduled
-        timer.cancel()
-        assert loop._timer_cancelled_count == 1  # type: ignore[attr-defined]
-    finally:
-        loop.close()
-    vloop = VirtualTimeLoop()
-    try:
-        clock = vloop._clock_selector
-        assert clock.fused is (loop_pass == "fused")
-        # The fused pass's call_at sets the fields asyncio's TimerHandle sets.
-        context = contextvars.copy_context()
-        made = vloop.call_at(5.0, print, "x", context=context)
-        built = asyncio.TimerHandle(5.0, print, ("x",), vloop, context)
-        for name in (*asyncio.Handle.__slots__, *asyncio.TimerHandle.__slots__):
-            if name not in ("__weakref__", "_scheduled"):
-                assert getattr(made, name) == getattr(built, name), name
-        assert made._scheduled  # type: ignore[attr-defined]
-        later = vloop.call_later(2.0, print)
-        assert type(later) is asyncio.TimerHandle and later.when() == 2.0
-        made.cancel()
-        later.cancel()
-        vloop.set_debug(True)
-        assert not clock.fused  # asyncio's pass, which times each callback
-        vloop.set_debug(False)
-        assert clock.fused is (loop_pass == "fused")
-    finally:
-        vloop.close()
-    assert not clock.fused
+    assert meta["project"]["requires-python"] == ">=3.11"
 
 
 def _failing_callbacks(loop: asyncio.AbstractEventLoop) -> list[dict[str, Any]]:
@@ -429,7 +337,7 @@ def test_a_failing_callback_reaches_the_exception_handler_as_asyncio_says_it() -
     assert all(isinstance(c["handle"], asyncio.Handle) for c in seen)
 
 
-def test_many_cancelled_timers_leave_the_heap_and_never_fire() -> None:
+def test_many_cancelled_timers_never_fire_and_do_not_pile_up() -> None:
     loop = VirtualTimeLoop()
     fired: list[float] = []
 
@@ -438,15 +346,19 @@ def test_many_cancelled_timers_leave_the_heap_and_never_fire() -> None:
         handles = [loop.call_later(10.0 + i, fired.append, i) for i in range(300)]
         for h in handles[:250]:
             h.cancel()
-        await asyncio.sleep(1.0)
-        return len(loop._scheduled)  # type: ignore[attr-defined]
+        most = 0
+        for _ in range(2000):
+            loop.call_later(60.0, fired.append, -1).cancel()
+            await asyncio.sleep(0.01)
+            most = max(most, len(loop._clock.timers))
+        return most
 
     try:
-        left = loop.run_until_complete(main())
+        most = loop.run_until_complete(main())
         loop.run_until_complete(asyncio.sleep(400.0))
     finally:
         loop.close()
-    assert left == 50  # swept as asyncio sweeps them
+    assert most < 600  # the clock's record of timers is swept, not 2,000 long
     assert fired == list(range(250, 300))
 
 

@@ -1,0 +1,92 @@
+r"""Cancelling tasks within a bound, and giving up on those that ignore it.
+
+A task that catches ``CancelledError`` and goes on would hang a run's end (and the host)
+forever: the runtime waits for its tasks with :func:`wait_bounded` and :func:`abandon`\ s
+those still running after :data:`CANCEL_GRACE_S`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import atexit
+import contextlib
+import functools
+import threading
+from collections.abc import Iterable
+from typing import Any
+
+__all__ = ["CANCEL_GRACE_S", "abandon", "abandoned", "wait_bounded"]
+
+#: How long cancelled tasks get to finish, in wall seconds and in the loop's own seconds
+#: (whichever runs out first), before one that ignores cancellation is abandoned.
+CANCEL_GRACE_S = 0.5
+
+
+async def wait_bounded(tasks: Iterable[asyncio.Future[Any]], timeout_s: float) -> set[Any]:
+    """Wait for ``tasks`` at most ``timeout_s`` on the wall clock *and* on the loop's clock
+    (the wall bound holds even when a task keeps virtual time still); returns those still
+    pending."""
+    if not (pending := {t for t in tasks if not t.done()}):
+        return pending
+    loop = asyncio.get_running_loop()
+    expired: asyncio.Future[None] = loop.create_future()
+
+    def expire() -> None:
+        if not expired.done():
+            expired.set_result(None)
+
+    def from_thread() -> None:
+        with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
+            loop.call_soon_threadsafe(expire)
+
+    timer = threading.Timer(timeout_s, from_thread)
+    timer.daemon = True
+    timer.start()
+    handle = loop.call_later(timeout_s, expire)
+    try:
+        while pending and not expired.done():
+            await asyncio.wait({*pending, expired}, return_when=asyncio.FIRST_COMPLETED)
+            pending = {t for t in pending if not t.done()}
+    finally:
+        timer.cancel()
+        handle.cancel()
+    return pending
+
+
+#: Tasks given up on, kept alive: were one collected, Python would close its coroutine and
+#: so run its code again. The command line leaves with ``os._exit`` when there are any.
+_abandoned: list[asyncio.Future[Any]] = []
+_hushed: set[int] = set()  # their ids (a reference would keep them alive)
+
+
+def abandon(task: asyncio.Future[Any]) -> None:
+    """Give up on a task that ignores cancellation: it stays pending and referenced."""
+    _abandoned.append(task)
+
+
+def abandoned() -> int:
+    """How many tasks this process has given up on (see :func:`abandon`)."""
+    return len(_abandoned)
+
+
+def _hush(previous: Any, loop: asyncio.AbstractEventLoop, context: dict[str, Any]) -> None:
+    """An exception handler that drops the "destroyed but pending" report of an abandoned
+    task (the run recorded it already) and passes on every other."""
+    if id(context.get("task")) not in _hushed or "pending" not in context.get("message", ""):
+        (previous or type(loop).default_exception_handler)(loop, context)
+
+
+@atexit.register
+def _close_abandoned() -> None:
+    # Closed while the interpreter is whole: at its shutdown their cleanup code would run
+    # with the modules' globals gone.
+    while _abandoned:
+        task = _abandoned.pop()
+        _hushed.add(id(task))
+        loop, coro = task.get_loop(), task.get_coro() if isinstance(task, asyncio.Task) else None
+        if getattr(previous := loop.get_exception_handler(), "func", None) is not _hush:
+            loop.set_exception_handler(functools.partial(_hush, previous))
+        if coro is not None:
+            with contextlib.suppress(BaseException):
+                coro.close()
+        del task
