@@ -11,12 +11,12 @@ handler raises :class:`BehaviourHang` right there, so the behaviour fails as if 
 raised and the others go on. Anything else that stalls the loop (the stepper, a hook) cannot
 be blamed on a behaviour: it is reported through ``on_stall`` and left alone.
 
-On a :class:`~subsume.vtime.VirtualTimeLoop` a behaviour can also stop the run while it
-awaits: ``while True: propose(...); await asyncio.sleep(0)`` is always ready, so the loop
-never falls quiet and virtual time never reaches the next control iteration. The watchdog
-tells the two apart by the loop's :attr:`~subsume.vtime.VirtualTimeLoop.turns` (it went
-round in the second half of the stall: the behaviour awaits) and says which happened. On
-the wall clock the same loop is only wasteful: time passes and the run goes on.
+In virtual time a behaviour can also stop the run while it awaits: ``while True:
+propose(...); await asyncio.sleep(0)`` is always ready, so the loop never falls quiet and
+virtual time never reaches the next control iteration. The watchdog tells the two apart by
+the clock's :attr:`~subsume.clock.Clock.turns` (the loop went round in the second half of
+the stall: the behaviour awaits) and says which happened. On the wall clock the same loop
+is only wasteful: time passes and the run goes on.
 
 Signals reach only the main thread. A loop on another thread (a Dask worker runs episodes
 on one) gets the exception through ``PyThreadState_SetAsyncExc`` instead, which CPython
@@ -42,8 +42,8 @@ from dataclasses import dataclass, field
 from types import FrameType
 from typing import Any
 
+from subsume.clock import clock_of
 from subsume.errors import SubsumeError
-from subsume.vtime import VirtualTimeLoop
 
 __all__ = [
     "BEHAVIOUR_TASK_PREFIX",
@@ -319,7 +319,8 @@ class Watchdog:
         hang = self.hang_after_s
         poll = min(max(hang / 10.0, 0.005), 0.1)
         loop = self._loop
-        virtual = loop if isinstance(loop, VirtualTimeLoop) else None
+        clock = None if loop is None else clock_of(loop)
+        counted = clock is not None and clock.turns is not None  # (in virtual time)
         seen = self.beats
         since = fire_at = time.monotonic()
         fire_at += hang
@@ -330,31 +331,31 @@ class Watchdog:
         #: (the loop's thread kept the interpreter lock: seen for a second on a quiet
         #: machine) would sample the halfway mark and fire in one wake-up, and see the loop
         #: standing still; it counts from its previous wake-up instead.
-        previous = virtual.turns if virtual is not None else 0
+        previous = (clock.turns or 0) if clock is not None else 0
         while not self._halt.wait(poll):
             beats = self.beats
             now = time.monotonic()
-            turns = virtual.turns if virtual is not None else 0
+            turns = (clock.turns or 0) if clock is not None else 0
             late = now >= fire_at
             if beats != seen:
                 seen, since, fire_at, halfway = beats, now, now + hang, None
                 sample_at = now + hang / 2
                 previous = turns
                 continue
-            if virtual is not None and halfway is None and now >= sample_at:
+            if counted and halfway is None and now >= sample_at:
                 halfway = previous if late else turns
             previous = turns
             if now >= fire_at and loop_ident is not None:
                 # Re-armed: if the loop is still stuck (the behaviour swallowed the
                 # exception, or it is not a behaviour), say so again after another period.
                 fire_at, sample_at = now + hang, now + hang / 2
-                turned = halfway is not None and virtual is not None and turns != halfway
+                turned = halfway is not None and counted and turns != halfway
                 halfway = None
-                if turned and virtual is not None:
+                if turned and loop is not None:
                     # The loop turns, so a signal would land in its selector, not in the
                     # task that keeps it busy: look for that task from the loop itself.
                     with contextlib.suppress(RuntimeError):  # the loop is closed
-                        virtual.call_soon_threadsafe(self._blame_busy, beats, now - since)
+                        loop.call_soon_threadsafe(self._blame_busy, beats, now - since)
                     continue
                 self._stalled_s = now - since
                 self._suspect = beats

@@ -5,8 +5,8 @@ sentence saying which promise the backend broke. Run them all with :func:`check_
 
     check_backend(lambda: MyBackend(...), robot_config)
 
-A virtual-time backend is checked on a :class:`~subsume.vtime.VirtualTimeLoop`; any other
-on an ordinary event loop in real time (so keep ``seconds`` short).
+A virtual-time backend is checked on a loop in virtual time; any other on an ordinary event
+loop in real time (so keep ``seconds`` short).
 """
 
 from __future__ import annotations
@@ -17,11 +17,11 @@ from collections.abc import Awaitable, Callable
 from typing import Any
 
 from subsume.backends.base import Backend
+from subsume.clock import clock_of, new_loop
 from subsume.config.robot import RobotConfig
 from subsume.errors import SubsumeError
 from subsume.runtime import Runtime, make_bus
 from subsume.signals import Signal
-from subsume.vtime import VirtualTimeLoop
 
 __all__ = ["CHECKS", "ConformanceError", "check_backend", "run_check"]
 
@@ -41,9 +41,9 @@ async def _open_for(backend: Backend, config: RobotConfig, seconds: float) -> di
     bus = make_bus(config)
     backend.attach(bus)
     loop = asyncio.get_running_loop()
+    clock = clock_of(loop)
     if backend.virtual_time:
-        assert isinstance(loop, VirtualTimeLoop)
-        loop.set_stepper(backend)  # type: ignore[arg-type]
+        clock.set_stepper(backend)  # type: ignore[arg-type]
     bus.bind(loop)
     seen: dict[str, list[Any]] = {name: [] for name in config.sensors}
 
@@ -62,8 +62,7 @@ async def _open_for(backend: Backend, config: RobotConfig, seconds: float) -> di
             w.cancel()
         await asyncio.gather(*watchers, return_exceptions=True)
         await backend.close()
-        if isinstance(loop, VirtualTimeLoop):
-            loop.set_stepper(None)
+        clock.set_stepper(None)
     return seen
 
 
@@ -121,9 +120,9 @@ async def check_close_stops_the_motors_and_is_idempotent(
 async def check_set_motors_is_applied(make: Factory, config: RobotConfig, seconds: float) -> None:
     backend = make()
     backend.attach(make_bus(config))
-    loop = asyncio.get_running_loop()
-    if backend.virtual_time and isinstance(loop, VirtualTimeLoop):
-        loop.set_stepper(backend)  # type: ignore[arg-type]
+    clock = clock_of()
+    if backend.virtual_time and clock.virtual:
+        clock.set_stepper(backend)  # type: ignore[arg-type]
     try:
         await backend.open()
         backend.set_motors(0.5, -0.25)
@@ -132,8 +131,7 @@ async def check_set_motors_is_applied(make: Factory, config: RobotConfig, second
         await asyncio.sleep(min(seconds, 0.2))
     finally:
         await backend.close()
-        if isinstance(loop, VirtualTimeLoop):
-            loop.set_stepper(None)
+        clock.set_stepper(None)
 
 
 async def check_a_runtime_episode_ends_with_the_motors_stopped(
@@ -164,7 +162,7 @@ CHECKS: dict[str, Callable[[Factory, RobotConfig, float], Awaitable[None]]] = {
 def run_check(name: str, make: Factory, config: RobotConfig, *, seconds: float = 2.0) -> None:
     """Run one check on a loop that suits the backend."""
     virtual = make().virtual_time
-    loop = VirtualTimeLoop() if virtual else asyncio.new_event_loop()
+    loop = new_loop(virtual=virtual)
     try:
         loop.run_until_complete(CHECKS[name](make, config, seconds))
     finally:
