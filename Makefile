@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test lint typecheck bench firmware clean
+.PHONY: demo test test-other-pythons lint typecheck bench firmware clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,11 @@ test: $(VENV)/.installed-dev
 	sh scripts/install-browser.sh
 	sh scripts/install-firmware-tools.sh
 	$(BIN)/pytest
+	sh scripts/test-other-pythons.sh
+
+# The core and simulator tests on Python 3.12 and 3.13 too (each skipped where absent).
+test-other-pythons:
+	sh scripts/test-other-pythons.sh
 
 firmware:
 	$(MAKE) -C firmware
@@ -35,4 +40,4 @@ bench: $(VENV)/.installed-dev
 	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) build dist .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) .venv-3.* build dist .pytest_cache .mypy_cache .ruff_cache
