@@ -36,9 +36,9 @@ _base_call_soon, _base_call_at = asyncio.SelectorEventLoop.call_soon, asyncio.Ba
 _Events = list[tuple[selectors.SelectorKey, int]]
 _NO_EVENTS: _Events = []  # one list for every pass: asyncio only iterates it
 #: Real descriptors (signals, pipes) are polled at most this often in wall time (a system
-#: call per pass would cost more than a control iteration), and this often while virtual
-#: time stands still: a poll releases the interpreter lock, and polled every millisecond a
-#: spinning loop starved the watchdog's thread of it for seconds.
+#: call per pass costs more than a control iteration), and this often while virtual time
+#: stands still since the last two polls: a poll releases the interpreter lock, and polled
+#: every millisecond a spinning loop starved the watchdog's thread of it for seconds.
 _POLL_EVERY_S, _SPIN_POLL_EVERY_S = 0.001, 0.02
 #: How long to wait on real descriptors, when nothing virtual is pending, before giving up.
 _DEADLOCK_WAIT_S = 1.0
@@ -88,7 +88,7 @@ class _Clock(selectors.DefaultSelector):
     def select(self, timeout: float | None = None) -> _Events:
         """Poll real I/O now and then; on a quiet instant run its last callbacks, then jump."""
         wall = _monotonic()
-        if wall - self.polled >= self.poll_every:
+        if wall - self.polled >= (self.poll_every if self.now == self.polled_at else _POLL_EVERY_S):
             self.polled, self.turns = wall, self.turns + 1
             self.poll_every = _POLL_EVERY_S if self.now != self.polled_at else _SPIN_POLL_EVERY_S
             self.polled_at = self.now
