@@ -1,13 +1,13 @@
-"""The clock of a run: the one module that knows which kind of event loop a run is on.
+"""A run's clock: the one module that asks which kind of loop a run is on.
 
-Everything else asks :func:`clock_of` for the loop's clock and uses its few calls; nothing
-else tests the loop's type. Virtual time (simulation) jumps to the next due instant; real
-time is the ordinary loop on the wall clock.
+On virtual time (:class:`subsume.vtime.VirtualTimeLoop`) the clock jumps to the next due
+instant, advances a stepper inline and can run a callback as an instant's last; on an
+ordinary loop it is the wall clock. Everything else in subsume asks :func:`clock_of`.
 
 >>> loop = new_loop(virtual=True)
->>> clock_of(loop).virtual
-True
->>> loop.close()
+>>> clock = clock_of(loop)
+>>> clock.virtual, clock.time(), loop.close()
+(True, 0.0, None)
 """
 
 from __future__ import annotations
@@ -22,81 +22,60 @@ __all__ = ["Clock", "clock_of", "new_loop"]
 
 
 class Clock(Protocol):
-    """What a run asks of its loop's time."""
+    """What a run needs of its loop's time."""
 
     @property
     def virtual(self) -> bool:
         """True when time jumps to the next due instant (simulation), False on the wall clock."""
-        ...
 
     def time(self) -> float:
         """The loop's clock in seconds (``loop.time()``)."""
-        ...
 
     def call_last_at(self, when: float, callback: Callable[[], None]) -> Callable[[], None]:
-        """Run ``callback`` at ``when`` (virtual: as that instant's last callback, after
-        everything else due then); returns a function that cancels this call."""
-        ...
+        """Run ``callback`` at ``when``; on virtual time as that instant's last callback,
+        after every other callback and task step due then. Returns a function that cancels
+        the call."""
 
     def set_stepper(self, stepper: Stepper | None) -> None:
-        """Virtual: advance ``stepper`` inline as time jumps. Real: only None is accepted."""
-        ...
+        """Advance ``stepper`` inline as virtual time jumps; on the wall clock a stepper is
+        refused (RuntimeError) and None is a no-op."""
 
     @property
     def turns(self) -> int | None:
         """Passes the loop has made (the watchdog's stall check); None where not counted."""
-        ...
 
 
 class _VirtualClock:
-    __slots__ = ("_loop",)
+    virtual = True
 
     def __init__(self, loop: VirtualTimeLoop) -> None:
         self._loop = loop
-
-    @property
-    def virtual(self) -> bool:
-        return True
-
-    def time(self) -> float:
-        return self._loop.time()
-
-    def call_last_at(self, when: float, callback: Callable[[], None]) -> Callable[[], None]:
-        loop = self._loop
-        loop.call_last_at(when, callback)
-        return lambda: loop.cancel_last(callback)
-
-    def set_stepper(self, stepper: Stepper | None) -> None:
-        self._loop.set_stepper(stepper)
+        self.time = loop.time
+        self.call_last_at = loop.call_last_at
+        self.set_stepper = loop.set_stepper
 
     @property
     def turns(self) -> int | None:
         return self._loop.turns
 
 
-class _RealClock:
-    __slots__ = ("_loop",)
+class _WallClock:
+    virtual = False
+    turns = None
 
     def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
         self._loop = loop
-
-    @property
-    def virtual(self) -> bool:
-        return False
-
-    def time(self) -> float:
-        return self._loop.time()
+        self.time = loop.time
 
     def call_last_at(self, when: float, callback: Callable[[], None]) -> Callable[[], None]:
         return self._loop.call_at(when, callback).cancel
 
     def set_stepper(self, stepper: Stepper | None) -> None:
         if stepper is not None:
-            raise RuntimeError(f"{type(stepper).__name__} needs virtual time")
-
-    @property
-    def turns(self) -> int | None:
-        return None
+            raise RuntimeError(
+                f"{type(stepper).__name__} needs virtual time: run it on a loop made by"
+                " subsume.clock.new_loop(virtual=True)"
+            )
 
 
 def clock_of(loop: asyncio.AbstractEventLoop | None = None) -> Clock:
@@ -105,11 +84,11 @@ def clock_of(loop: asyncio.AbstractEventLoop | None = None) -> Clock:
         loop = asyncio.get_running_loop()
     if isinstance(loop, VirtualTimeLoop):
         return _VirtualClock(loop)
-    return _RealClock(loop)
+    return _WallClock(loop)
 
 
 def new_loop(*, virtual: bool, pace: float | None = None) -> asyncio.AbstractEventLoop:
-    """A fresh loop: virtual time (``pace=1.0`` paces it to the wall clock) or an ordinary one."""
-    if virtual:
-        return VirtualTimeLoop(pace=pace)
-    return asyncio.new_event_loop()
+    """A fresh loop: on virtual time (``pace=1.0`` keeps it in step with the wall clock, ``k``
+    k times faster, None as fast as it can), or an ordinary one, which always runs on the
+    wall clock."""
+    return VirtualTimeLoop(pace=pace) if virtual else asyncio.new_event_loop()
