@@ -52,7 +52,8 @@ from subsume.backends.fake import FakeBackend
 from subsume.behaviour import derive_rng
 from subsume.config.files import load_robot
 from subsume.config.robot import RobotConfig
-from subsume.runtime import RunResult, Runtime
+from subsume.core.result import RunResult
+from subsume.core.runtime import Runtime
 from subsume.vtime import VirtualTimeLoop, run_virtual
 
 REPO = Path(__file__).resolve().parent.parent

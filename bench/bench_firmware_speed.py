@@ -24,7 +24,7 @@ from pathlib import Path
 from subsume.api import build_backend
 from subsume.backends.firmware.backend import FirmwareBackend, default_elf
 from subsume.config.files import load_robot
-from subsume.runtime import Runtime
+from subsume.core.runtime import Runtime
 from subsume.vtime import run_virtual
 
 REPO = Path(__file__).resolve().parent.parent

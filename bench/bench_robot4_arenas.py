@@ -51,7 +51,7 @@ from subsume.config.generate import HOLDOUT_FIRST_SEED, generate_arena
 from subsume.config.loader import read_document
 from subsume.config.robot import RobotConfig
 from subsume.motor import MotorState
-from subsume.runtime import Runtime
+from subsume.core.runtime import Runtime
 from subsume.vtime import run_virtual
 
 REPO = Path(__file__).resolve().parent.parent

@@ -42,7 +42,7 @@ from subsume.config.files import load_robot
 from subsume.config.robot import RobotConfig, SerialBackendConfig
 from subsume.motor import MotorControl
 from subsume.registry import register
-from subsume.runtime import make_bus
+from subsume.core.runtime import make_bus
 from subsume.stack import build_stack
 
 REPO = Path(__file__).resolve().parent.parent

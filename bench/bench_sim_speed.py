@@ -60,7 +60,8 @@ from subsume.config.robot import (
     RobotConfig,
     WheelEncoderConfig,
 )
-from subsume.runtime import RunResult, Runtime
+from subsume.core.result import RunResult
+from subsume.core.runtime import Runtime
 from subsume.vtime import run_virtual
 
 REPO = Path(__file__).resolve().parent.parent

@@ -42,7 +42,8 @@ from subsume.config.arena import ArenaConfig
 from subsume.config.files import load_arena, load_robot
 from subsume.config.robot import RobotConfig, SimBackendConfig
 from subsume.motor import MotorState
-from subsume.runtime import RunResult, Runtime
+from subsume.core.result import RunResult
+from subsume.core.runtime import Runtime
 from subsume.trace import TraceWriter
 from subsume.vtime import run_virtual
 

@@ -1,6 +1,6 @@
 """Takeover latency on the emulated serial link: ``motor.trigger`` periodic against on_change.
 
-Runs the real :class:`~subsume.runtime.Runtime` on the serial backend against the emulated
+Runs the real :class:`~subsume.core.runtime.Runtime` on the serial backend against the emulated
 firmware (50 Hz SENSORS, 20 Hz control). Two layers: ``cruise`` always drives forward;
 ``flip``, above it, reads the light signal and takes over on every sixth SENSORS frame,
 releasing three frames later. For each takeover it measures the host time from the arrival
@@ -32,7 +32,7 @@ from subsume.behaviour import Behaviour
 from subsume.config.files import load_robot
 from subsume.config.robot import RobotConfig, SerialBackendConfig
 from subsume.registry import register
-from subsume.runtime import Runtime
+from subsume.core.runtime import Runtime
 
 REPO = Path(__file__).resolve().parent.parent
 REPORT_PERIOD_MS = 20

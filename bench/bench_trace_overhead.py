@@ -33,7 +33,7 @@ from subsume.backends.sim.backend import SimBackend
 from subsume.config.arena import ArenaConfig
 from subsume.config.files import load_arena, load_robot
 from subsume.config.robot import RobotConfig
-from subsume.runtime import Runtime
+from subsume.core.runtime import Runtime
 from subsume.trace import TRACE_FORMAT, TraceWriter
 from subsume.vtime import run_virtual
 

@@ -93,7 +93,7 @@ def _context() -> multiprocessing.context.BaseContext:
         ctx.set_forkserver_preload(
             [
                 "subsume.batch.episodes",
-                "subsume.runtime",
+                "subsume.core.runtime",
                 "subsume.backends.sim.backend",
                 "subsume.behaviours",
             ]

@@ -9,7 +9,7 @@ import pytest
 from conftest import make_config, run_fake
 
 from subsume.motor import MotorState
-from subsume.runtime import RunResult
+from subsume.core.result import RunResult
 from subsume.stack import stack_problems
 
 SENSORS = {

@@ -11,7 +11,7 @@ from subsume.backends.base import BackendEvent
 from subsume.backends.fake import FakeBackend
 from subsume.behaviour import BehaviourState
 from subsume.motor import MotorState
-from subsume.runtime import Runtime
+from subsume.core.runtime import Runtime
 from subsume.vtime import VirtualTimeLoop, run_virtual
 
 

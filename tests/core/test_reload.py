@@ -16,7 +16,8 @@ from subsume.backends.fake import FakeBackend
 from subsume.cli import main
 from subsume.config.files import load_robot
 from subsume.motor import MotorState
-from subsume.runtime import RunResult, Runtime
+from subsume.core.result import RunResult
+from subsume.core.runtime import Runtime
 from subsume.trace import TraceWriter, config_digest, read_trace
 from subsume.vtime import run_virtual
 

@@ -13,7 +13,7 @@ from subsume import trace
 from subsume.backends.fake import FakeBackend
 from subsume.config.files import load_robot
 from subsume.config.robot import RobotConfig
-from subsume.runtime import Runtime
+from subsume.core.runtime import Runtime
 from subsume.trace import TraceWriter
 from subsume.vtime import run_virtual
 

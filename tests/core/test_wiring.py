@@ -261,7 +261,7 @@ def _iterations(path: Path) -> list[dict[str, Any]]:
 def test_wired_arbitration_without_wires_picks_as_strict_priority_does(tmp_path: Path) -> None:
     from subsume.backends.sim.backend import SimBackend
     from subsume.config.files import load_arena
-    from subsume.runtime import Runtime
+    from subsume.core.runtime import Runtime
     from subsume.vtime import run_virtual
 
     plain = load_robot(REPO / "robots" / "robot4.yaml")

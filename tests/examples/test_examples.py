@@ -27,7 +27,7 @@ from subsume.cli import main
 from subsume.config.files import load_arena, load_robot
 from subsume.plugins import BACKENDS, SENSOR_KINDS
 from subsume.registry import ENTRY_POINT_GROUP, available, resolve
-from subsume.runtime import Runtime
+from subsume.core.runtime import Runtime
 from subsume.vtime import run_virtual
 
 EXAMPLES = REPO / "examples"

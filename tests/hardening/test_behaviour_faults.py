@@ -28,7 +28,8 @@ from subsume.config.files import load_robot
 from subsume.config.robot import RobotConfig
 from subsume.motor import MotorState
 from subsume.registry import register
-from subsume.runtime import RunResult, Runtime
+from subsume.core.result import RunResult
+from subsume.core.runtime import Runtime
 from subsume.trace import TraceWriter, read_trace
 from subsume.vtime import VirtualTimeLoop, run_virtual
 from subsume.watchdog import BehaviourHang, Watchdog

@@ -293,7 +293,7 @@ def test_duration_inf_of_a_simulation_not_paced_to_the_clock_is_a_usage_error(
 
 def test_the_runtime_refuses_an_absurd_duration_from_python_too() -> None:
     from subsume.errors import UsageError
-    from subsume.runtime import MAX_DURATION_S
+    from subsume.core.result import MAX_DURATION_S
 
     with pytest.raises(UsageError, match="duration must be between"):
         import subsume

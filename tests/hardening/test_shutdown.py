@@ -27,7 +27,7 @@ from subsume.behaviour import Behaviour
 from subsume.cli import main
 from subsume.core.session import Session
 from subsume.registry import register
-from subsume.runtime import RunResult
+from subsume.core.result import RunResult
 from subsume.trace import read_trace
 
 REPO = Path(__file__).resolve().parents[2]

@@ -13,7 +13,8 @@ from conftest import REPO
 from subsume.backends.sim.backend import SimBackend
 from subsume.config.files import load_robot
 from subsume.config.generate import HOLDOUT_FIRST_SEED, generate_arena
-from subsume.runtime import RunResult, Runtime
+from subsume.core.result import RunResult
+from subsume.core.runtime import Runtime
 from subsume.vtime import run_virtual
 
 ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")

@@ -12,7 +12,8 @@ from conftest import REPO
 from subsume.backends.sim.backend import SimBackend
 from subsume.cli import main
 from subsume.config.files import load_arena, load_robot
-from subsume.runtime import RunResult, Runtime
+from subsume.core.result import RunResult
+from subsume.core.runtime import Runtime
 from subsume.trace import TraceWriter, read_trace
 from subsume.vtime import run_virtual
 

@@ -20,7 +20,8 @@ from subsume.backends.sim.backend import SimBackend
 from subsume.config.files import load_arena, load_robot
 from subsume.config.robot import RobotConfig
 from subsume.motor import MotorState
-from subsume.runtime import RunResult, Runtime
+from subsume.core.result import RunResult
+from subsume.core.runtime import Runtime
 from subsume.trace import TraceWriter
 from subsume.vtime import run_virtual
 

@@ -16,7 +16,7 @@ from subsume.config.files import load_robot
 from subsume.config.robot import BodyConfig
 from subsume.missions.explore import ExploreMissionConfig
 from subsume.missions.lamps import LampSchedule, LampsMissionConfig
-from subsume.runtime import Runtime
+from subsume.core.runtime import Runtime
 from subsume.vtime import run_virtual
 
 BODY = BodyConfig()

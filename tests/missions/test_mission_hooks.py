@@ -14,7 +14,8 @@ from subsume.backends.sim.backend import SimBackend
 from subsume.config.files import load_arena, load_robot
 from subsume.missions.base import MetricValue, Mission, StayDetector
 from subsume.missions.lamps import LampsMission, LampsMissionConfig
-from subsume.runtime import RunResult, Runtime
+from subsume.core.result import RunResult
+from subsume.core.runtime import Runtime
 from subsume.vtime import run_virtual
 
 ARENA = load_arena(REPO / "sims" / "arena.yaml")

@@ -16,7 +16,7 @@ from subsume.config.files import load_robot, validate_arena
 from subsume.config.loader import read_document
 from subsume.motor import MotorState
 from subsume.observe.live import LiveSnapshot, LiveView, render_live, snapshot
-from subsume.runtime import Runtime
+from subsume.core.runtime import Runtime
 from subsume.trace import TraceWriter
 from subsume.vtime import run_virtual
 

@@ -15,7 +15,7 @@ from subsume.observe.explain import explain_at, format_explanation
 from subsume.observe.live import LiveSnapshot, snapshot
 from subsume.observe.trace_data import load_trace
 from subsume.observe.view import build_view_data
-from subsume.runtime import Runtime
+from subsume.core.runtime import Runtime
 from subsume.trace import TraceWriter, read_trace
 
 

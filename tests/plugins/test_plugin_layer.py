@@ -48,7 +48,7 @@ def test_the_core_imports_no_numpy_pymunk_or_io() -> None:
     code = (
         "import sys\n"
         "import subsume.behaviour, subsume.signals, subsume.arbiter, subsume.motor\n"
-        "import subsume.runtime, subsume.core.session\n"
+        "import subsume.core.runtime, subsume.core.session\n"
         "heavy = ('numpy', 'pymunk', 'serial', 'matplotlib', 'orjson')\n"
         "print(sorted(m for m in heavy if m in sys.modules))"
     )

@@ -26,7 +26,8 @@ from subsume.config.files import load_arena, load_robot
 from subsume.config.robot import RobotConfig
 from subsume.errors import BackendError
 from subsume.motor import MotorState
-from subsume.runtime import RunResult, Runtime, make_bus
+from subsume.core.result import RunResult
+from subsume.core.runtime import Runtime, make_bus
 from subsume.trace import TraceWriter
 from subsume.vtime import VirtualTimeLoop, run_virtual
 

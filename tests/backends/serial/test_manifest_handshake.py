@@ -25,7 +25,7 @@ from subsume.cli import main
 from subsume.config.files import load_arena, load_robot
 from subsume.config.robot import RobotConfig
 from subsume.errors import BackendError, UsageError
-from subsume.runtime import make_bus
+from subsume.core.runtime import make_bus
 
 pytest.importorskip("serial_asyncio_fast")
 

@@ -40,7 +40,7 @@ from subsume.config.files import load_arena, load_robot
 from subsume.config.robot import RangefinderConfig, RobotConfig
 from subsume.errors import BackendError, UsageError
 from subsume.registry import register
-from subsume.runtime import Runtime, make_bus
+from subsume.core.runtime import Runtime, make_bus
 
 pytest.importorskip("serial_asyncio_fast")
 

@@ -11,7 +11,7 @@ from subsume.backends.sim.backend import SimBackend
 from subsume.backends.sim.world import SensorConfigs, World
 from subsume.config.arena import ArenaConfig, Lamp, Pose, Rock, Wall
 from subsume.config.robot import BodyConfig, BumpSensorConfig, RangefinderConfig, RobotConfig
-from subsume.runtime import Runtime, make_bus
+from subsume.core.runtime import Runtime, make_bus
 from subsume.sensors.bump import BumpSensorModel
 from subsume.sensors.rangefinder import RangefinderModel
 from subsume.vtime import run_virtual
