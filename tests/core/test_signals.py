@@ -55,3 +55,12 @@ def test_without_a_time_is_stale_asks_the_bound_loops_clock() -> None:
         return fresh, at_the_limit, sig.is_stale()
 
     assert run_virtual(probe()) == (False, False, True)
+
+
+def test_a_signal_counts_its_updates_and_allows_three_periods_by_default() -> None:
+    sig: Signal[int] = Signal("sonar", 0, period_s=0.5)
+    assert sig.updates == 0
+    assert sig.stale_after_s == 1.5
+    sig.publish(1, 1.0)
+    sig.publish(2, 1.5)
+    assert sig.updates == 2 and sig.value == 2 and sig.stamp == 1.5

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import random
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -13,6 +14,7 @@ from conftest import MOVES, REPO, make_config, run_fake
 
 from subsume.arbiter import PriorityArbiter
 from subsume.backends.fake import FakeBackend
+from subsume.behaviour import Behaviour
 from subsume.config.files import load_robot
 from subsume.config.robot import RobotConfig
 from subsume.trace import TraceWriter
@@ -323,3 +325,15 @@ def test_an_on_change_run_with_holds_lasts_exactly_its_duration() -> None:
     )
     result, _, _ = run_fake(cfg, 9.0)
     assert result.sim_time_s == pytest.approx(9.0)
+
+
+def test_both_arbiters_refuse_two_layers_of_one_priority() -> None:
+    # The robot file's checks refuse this first; the arbiters must not rely on it.
+    def layer(name: str) -> Behaviour[Any]:
+        return Behaviour(name, None, {}, random.Random(0), {}, priority=3)
+
+    config = wired([scripted("a", 3, [(0.0, None)])])
+    with pytest.raises(ValueError, match="priorities must be unique"):
+        WiredArbiter([layer("a"), layer("b")], config, lambda: 0.0)
+    with pytest.raises(ValueError, match="priorities must be unique"):
+        PriorityArbiter([layer("a"), layer("b")])
