@@ -24,6 +24,7 @@ test: $(VENV)/.installed-dev
 	$(BIN)/ruff check subsume tests bench examples
 	$(BIN)/ruff format --check subsume tests bench examples
 	$(BIN)/mypy
+	$(BIN)/lint-imports
 	sh scripts/install-browser.sh
 	sh scripts/install-firmware-tools.sh
 	$(BIN)/pytest

@@ -49,12 +49,12 @@ import py_trees
 from py_trees.common import Access, Status
 
 from subsume.backends.fake import FakeBackend
-from subsume.behaviour import derive_rng
-from subsume.config.files import load_robot
-from subsume.config.robot import RobotConfig
+from subsume.core.behaviour import derive_rng
+from subsume.core.files import load_robot
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime
-from subsume.vtime import VirtualTimeLoop, run_virtual
+from subsume.core.vtime import VirtualTimeLoop, run_virtual
+from subsume.schema.robot import RobotConfig
 
 REPO = Path(__file__).resolve().parent.parent
 #: robot4 as first tuned: the control law the flat loop writes out by hand (see the file).
@@ -143,7 +143,7 @@ def bench_config() -> RobotConfig:
 
 def params_of(config: RobotConfig) -> dict[str, dict[str, Any]]:
     """Each behaviour's validated params (defaults filled in), by behaviour name."""
-    from subsume.registry import resolve
+    from subsume.core.registry import resolve
 
     return {
         b.name: resolve(b.type).Params.model_validate(b.params).model_dump()

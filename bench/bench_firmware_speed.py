@@ -23,9 +23,9 @@ from pathlib import Path
 
 from subsume.api import build_backend
 from subsume.backends.firmware.backend import FirmwareBackend, default_elf
-from subsume.config.files import load_robot
+from subsume.core.files import load_robot
 from subsume.core.runtime import Runtime
-from subsume.vtime import run_virtual
+from subsume.core.vtime import run_virtual
 
 REPO = Path(__file__).resolve().parent.parent
 ROBOT_FILE = REPO / "robots" / "robot4.yaml"

@@ -36,7 +36,7 @@ BOMB = "\n".join(
 )
 DEAF = """
 import asyncio
-from subsume.behaviour import Behaviour
+from subsume.core.behaviour import Behaviour
 
 
 class Deaf(Behaviour):

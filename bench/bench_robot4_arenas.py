@@ -2,7 +2,7 @@
 
 One robot file (``robots/robot4.yaml`` unless ``--robot``), 300 s episodes, on three sets:
 
-* ``tune``: generated arenas (``subsume.config.generate``) of seeds 0..N-1 (from
+* ``tune``: generated arenas (``subsume.schema.generate``) of seeds 0..N-1 (from
   ``--tune-first``), the only ones a robot file may be tuned on;
 * ``holdout``: generated arenas of seeds 10000..10000+N-1 (from ``--holdout-first``), never
   tuned on;
@@ -43,16 +43,16 @@ from pathlib import Path
 from typing import Any
 
 from subsume.backends.sim.backend import SimBackend
-from subsume.batch.overrides import apply_overrides, parse_set
 from subsume.batch.summary import wilson_interval
-from subsume.config.arena import ArenaConfig
-from subsume.config.files import load_arena, validate_robot
-from subsume.config.generate import HOLDOUT_FIRST_SEED, generate_arena
-from subsume.config.loader import read_document
-from subsume.config.robot import RobotConfig
-from subsume.motor import MotorState
+from subsume.core.files import load_arena, validate_robot
+from subsume.core.motor import MotorState
 from subsume.core.runtime import Runtime
-from subsume.vtime import run_virtual
+from subsume.core.vtime import run_virtual
+from subsume.schema.arena import ArenaConfig
+from subsume.schema.generate import HOLDOUT_FIRST_SEED, generate_arena
+from subsume.schema.loader import read_document
+from subsume.schema.overrides import apply_overrides, parse_set
+from subsume.schema.robot import RobotConfig
 
 REPO = Path(__file__).resolve().parent.parent
 ROBOT_FILE = REPO / "robots" / "robot4.yaml"

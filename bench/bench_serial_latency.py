@@ -32,18 +32,18 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from subsume.arbiter import PriorityArbiter
 from subsume.backends.serial.backend import SerialBackend
 from subsume.backends.serial.emulator import emulator_arena
 from subsume.backends.serial.manifest import manifest_for
 from subsume.backends.serial.protocol import DEFAULT_BAUD, Motor, Sensors, encode_frame
-from subsume.behaviour import Behaviour
-from subsume.config.files import load_robot
-from subsume.config.robot import RobotConfig, SerialBackendConfig
-from subsume.motor import MotorControl
-from subsume.registry import register
+from subsume.core.arbiter import PriorityArbiter
+from subsume.core.behaviour import Behaviour
+from subsume.core.files import load_robot
+from subsume.core.motor import MotorControl
+from subsume.core.registry import register
 from subsume.core.runtime import make_bus
-from subsume.stack import build_stack
+from subsume.core.stack import build_stack
+from subsume.schema.robot import RobotConfig, SerialBackendConfig
 
 REPO = Path(__file__).resolve().parent.parent
 REPORT_PERIOD_MS = 20

@@ -50,19 +50,19 @@ from typing import Any
 
 from subsume.backends.sim.backend import SimBackend
 from subsume.backends.sim.world import World
-from subsume.behaviour import derive_rng
 from subsume.calibration import make_calibrator
-from subsume.config.arena import ArenaConfig
-from subsume.config.files import load_arena, load_robot
-from subsume.config.robot import (
+from subsume.core.behaviour import derive_rng
+from subsume.core.files import load_arena, load_robot
+from subsume.core.result import RunResult
+from subsume.core.runtime import Runtime
+from subsume.core.vtime import run_virtual
+from subsume.schema.arena import ArenaConfig
+from subsume.schema.robot import (
     LightSensorConfig,
     RangefinderConfig,
     RobotConfig,
     WheelEncoderConfig,
 )
-from subsume.core.result import RunResult
-from subsume.core.runtime import Runtime
-from subsume.vtime import run_virtual
 
 REPO = Path(__file__).resolve().parent.parent
 #: robot4 as first tuned: the control law the flat loop writes out by hand (see the file).
@@ -100,7 +100,7 @@ def load_config() -> tuple[RobotConfig, ArenaConfig]:
 
 def params_of(config: RobotConfig) -> dict[str, dict[str, Any]]:
     """Each behaviour's validated params (defaults filled in), by behaviour type."""
-    from subsume.registry import resolve
+    from subsume.core.registry import resolve
 
     return {
         b.type: resolve(b.type).Params.model_validate(b.params).model_dump()

@@ -38,14 +38,14 @@ from pathlib import Path
 from typing import Any
 
 from subsume.backends.sim.backend import SimBackend
-from subsume.config.arena import ArenaConfig
-from subsume.config.files import load_arena, load_robot
-from subsume.config.robot import RobotConfig, SimBackendConfig
-from subsume.motor import MotorState
+from subsume.core.files import load_arena, load_robot
+from subsume.core.motor import MotorState
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime
-from subsume.trace import TraceWriter
-from subsume.vtime import run_virtual
+from subsume.core.trace import TraceWriter
+from subsume.core.vtime import run_virtual
+from subsume.schema.arena import ArenaConfig
+from subsume.schema.robot import RobotConfig, SimBackendConfig
 
 REPO = Path(__file__).resolve().parent.parent
 ROBOT_FILE = REPO / "robots" / "robot4.yaml"

@@ -28,11 +28,11 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from subsume.backends.serial.backend import SerialBackend
-from subsume.behaviour import Behaviour
-from subsume.config.files import load_robot
-from subsume.config.robot import RobotConfig, SerialBackendConfig
-from subsume.registry import register
+from subsume.core.behaviour import Behaviour
+from subsume.core.files import load_robot
+from subsume.core.registry import register
 from subsume.core.runtime import Runtime
+from subsume.schema.robot import RobotConfig, SerialBackendConfig
 
 REPO = Path(__file__).resolve().parent.parent
 REPORT_PERIOD_MS = 20

@@ -30,12 +30,12 @@ from importlib.metadata import version
 from pathlib import Path
 
 from subsume.backends.sim.backend import SimBackend
-from subsume.config.arena import ArenaConfig
-from subsume.config.files import load_arena, load_robot
-from subsume.config.robot import RobotConfig
+from subsume.core.files import load_arena, load_robot
 from subsume.core.runtime import Runtime
-from subsume.trace import TRACE_FORMAT, TraceWriter
-from subsume.vtime import run_virtual
+from subsume.core.trace import TRACE_FORMAT, TraceWriter
+from subsume.core.vtime import run_virtual
+from subsume.schema.arena import ArenaConfig
+from subsume.schema.robot import RobotConfig
 
 REPO = Path(__file__).resolve().parent.parent
 ROBOT_FILE = REPO / "robots" / "robot4.yaml"

@@ -1,7 +1,7 @@
 # The default arena, after the seed's: a walled floor about 3 m square with four bulbs, lit one
 # at a time; tall buckets the robot must never touch; low rocks it can get stuck on.
 # Coordinates in metres from the south-west corner, x east, y north; headings in degrees
-# counter-clockwise from east. Every key is a field of subsume.config.arena.ArenaConfig.
+# counter-clockwise from east. Every key is a field of subsume.schema.arena.ArenaConfig.
 name: seed
 description: >-
   Close to the 2003 robot's arena: four lamps near the corners, five buckets in a loose ring

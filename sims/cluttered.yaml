@@ -2,7 +2,7 @@
 # rocks. Every gap between two buckets is still at least 0.64 m, so the robot (0.24 m across)
 # can always get through, but it has to turn away from buckets far more often.
 # Coordinates in metres from the south-west corner, x east, y north; headings in degrees
-# counter-clockwise from east. Every key is a field of subsume.config.arena.ArenaConfig.
+# counter-clockwise from east. Every key is a field of subsume.schema.arena.ArenaConfig.
 name: cluttered
 description: Eight buckets, six rocks and four lamps in a 3 m square.
 plugins: []

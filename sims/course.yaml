@@ -4,7 +4,7 @@
 # must leave the line round it and find the line again; a low rock and a lamp base stand
 # beside the course. Coordinates in metres from the south-west corner, x east, y north;
 # headings in degrees counter-clockwise from east. Every key is a field of
-# subsume.config.arena.ArenaConfig.
+# subsume.schema.arena.ArenaConfig.
 #
 #   y=3.4 +--------------------------------------------+
 #         |            ( bucket on the tape )           |

@@ -2,7 +2,7 @@
 # cross of interior walls, with a 0.6 m doorway in each arm of the cross. The walls are
 # 0.30 m tall, so rangefinders mounted lower (0.12 m on the wall follower) see them.
 # Coordinates in metres from the south-west corner, x east, y north; headings in degrees
-# counter-clockwise from east. Every key is a field of subsume.config.arena.ArenaConfig.
+# counter-clockwise from east. Every key is a field of subsume.schema.arena.ArenaConfig.
 #
 #   y=3 +-------------------+-------------------+
 #       |                   |                   |

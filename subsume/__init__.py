@@ -26,10 +26,10 @@ from subsume.version import __version__
 if TYPE_CHECKING:
     from subsume.api import build_runtime, run
     from subsume.backends.base import Backend, BackendConfig, BackendEvent, RunContext
-    from subsume.behaviour import Behaviour, Inputs, NoParams, SignalInfo
-    from subsume.config.base import StrictModel
-    from subsume.config.files import load_arena, load_robot
+    from subsume.core.behaviour import Behaviour, Inputs, NoParams, SignalInfo
+    from subsume.core.files import load_arena, load_robot
     from subsume.core.observer import Observer
+    from subsume.core.registry import BEHAVIOURS, register
     from subsume.core.result import RunResult
     from subsume.core.runtime import Runtime
     from subsume.core.session import Session
@@ -43,9 +43,9 @@ if TYPE_CHECKING:
         UsageError,
     )
     from subsume.missions.base import Metric, Mission, MissionConfig
-    from subsume.plugins import BACKENDS, BEHAVIOURS, MISSIONS, SENSOR_KINDS
-    from subsume.registry import register
-    from subsume.sensors.base import BoardInput, Mount, SensorConfig, SensorView, WireFormat
+    from subsume.schema.base import StrictModel
+    from subsume.schema.plugins import BACKENDS, MISSIONS, SENSOR_KINDS
+    from subsume.schema.sensor import BoardInput, Mount, SensorConfig, SensorView, WireFormat
 
 _WHERE = {
     "run": "subsume.api",
@@ -56,13 +56,13 @@ _WHERE = {
     "BackendConfig": "subsume.backends.base",
     "BackendEvent": "subsume.backends.base",
     "RunContext": "subsume.backends.base",
-    "Behaviour": "subsume.behaviour",
-    "Inputs": "subsume.behaviour",
-    "NoParams": "subsume.behaviour",
-    "SignalInfo": "subsume.behaviour",
-    "StrictModel": "subsume.config.base",
-    "load_robot": "subsume.config.files",
-    "load_arena": "subsume.config.files",
+    "Behaviour": "subsume.core.behaviour",
+    "Inputs": "subsume.core.behaviour",
+    "NoParams": "subsume.core.behaviour",
+    "SignalInfo": "subsume.core.behaviour",
+    "StrictModel": "subsume.schema.base",
+    "load_robot": "subsume.core.files",
+    "load_arena": "subsume.core.files",
     "SubsumeError": "subsume.errors",
     "ConfigError": "subsume.errors",
     "UsageError": "subsume.errors",
@@ -73,18 +73,18 @@ _WHERE = {
     "Metric": "subsume.missions.base",
     "Mission": "subsume.missions.base",
     "MissionConfig": "subsume.missions.base",
-    "BACKENDS": "subsume.plugins",
-    "BEHAVIOURS": "subsume.plugins",
-    "MISSIONS": "subsume.plugins",
-    "SENSOR_KINDS": "subsume.plugins",
-    "register": "subsume.registry",
+    "BACKENDS": "subsume.schema.plugins",
+    "BEHAVIOURS": "subsume.core.registry",
+    "MISSIONS": "subsume.schema.plugins",
+    "SENSOR_KINDS": "subsume.schema.plugins",
+    "register": "subsume.core.registry",
     "RunResult": "subsume.core.result",
     "Runtime": "subsume.core.runtime",
-    "BoardInput": "subsume.sensors.base",
-    "Mount": "subsume.sensors.base",
-    "SensorConfig": "subsume.sensors.base",
-    "SensorView": "subsume.sensors.base",
-    "WireFormat": "subsume.sensors.base",
+    "BoardInput": "subsume.schema.sensor",
+    "Mount": "subsume.schema.sensor",
+    "SensorConfig": "subsume.schema.sensor",
+    "SensorView": "subsume.schema.sensor",
+    "WireFormat": "subsume.schema.sensor",
 }
 
 __all__ = [

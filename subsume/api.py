@@ -11,15 +11,15 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from subsume.config.robot import RobotConfig
 from subsume.core.backend import Backend
 from subsume.core.session import Session, backend_config, build_backend
+from subsume.schema.robot import RobotConfig
 
 if TYPE_CHECKING:
+    from subsume.core.motor import MotorState
     from subsume.core.result import RunResult
     from subsume.core.runtime import Runtime
-    from subsume.motor import MotorState
-    from subsume.trace import TraceWriter
+    from subsume.core.trace import TraceWriter
 
 __all__ = ["Session", "backend_config", "build_backend", "build_runtime", "run"]
 

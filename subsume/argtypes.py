@@ -50,7 +50,7 @@ def number(
 
 def add_set_option(parser: argparse.ArgumentParser, help_text: str) -> None:
     """``--set FIELD.PATH=VALUE``, repeatable, into ``args.sets`` (parsed later by
-    :mod:`subsume.batch.overrides`, which names a bad one)."""
+    :mod:`subsume.schema.overrides`, which names a bad one)."""
     parser.add_argument(
         "--set",
         dest="sets",

@@ -27,7 +27,7 @@ from subsume.text import printable
 from subsume.version import __version__
 
 if TYPE_CHECKING:
-    from subsume.motor import MotorState
+    from subsume.core.motor import MotorState
 
 __all__ = ["main"]
 
@@ -38,7 +38,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "subsume.batch.commands",
     "subsume.observe.commands",
     "subsume.observe.compare",
-    "subsume.config.commands",
+    "subsume.schema.commands",
     "subsume.hardware.commands",
 )
 #: Optional dependencies by top-level module, and the extra that installs each.
@@ -200,15 +200,15 @@ def _verbose_everywhere(parser: argparse.ArgumentParser) -> None:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from subsume.config.files import (
+    from subsume.core.files import (
         file_kind,
         named_file_problems,
         validate_arena,
         validate_robot,
     )
-    from subsume.config.loader import read_document
     from subsume.errors import ConfigError
-    from subsume.lint import lint, lint_trace
+    from subsume.observe.lint import lint, lint_trace
+    from subsume.schema.loader import read_document
 
     status = 0
     for path in args.files:
@@ -260,8 +260,8 @@ def _check_device(path: Path, robot: Any, port: str, baud: int | None) -> int:
 def _check_arena_fits_default_body(doc: Any, arena: Any) -> None:
     """Build the arena's world once with a default body: catches a start inside a bucket."""
     from subsume.backends.sim.world import World
-    from subsume.config.robot import BodyConfig
     from subsume.errors import ConfigError
+    from subsume.schema.robot import BodyConfig
 
     try:
         World(arena, BodyConfig(), {}, seed=0)
@@ -308,11 +308,11 @@ def _arena_summary(arena: Any) -> str:
 
 def cmd_schema(args: argparse.Namespace) -> int:
     if args.arena:
-        from subsume.config.arena import arena_schema
+        from subsume.schema.arena import arena_schema
 
         schema = arena_schema()
     else:
-        from subsume.config.robot import robot_schema
+        from subsume.schema.robot import robot_schema
 
         schema = robot_schema()
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
@@ -360,7 +360,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
     outputs = _check_run_outputs(args)  # before any work, so a mistake costs nothing
     config = _load_robot(args.config, args.sets)
-    from subsume.config.files import check_named_files
+    from subsume.core.files import check_named_files
 
     # Before the backend looks for them: a missing file is refused on the line naming it.
     check_named_files(config, args.config, given={n for n in ("arena", "elf") if vars(args)[n]})
@@ -380,7 +380,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             "--duration inf runs until stopped: for hardware, or with --realtime or --live"
             " (a simulation would run as fast as it can for ever)"
         )
-    from subsume.trace import TraceWriter
+    from subsume.core.trace import TraceWriter
 
     # The writer refuses a path that is not a trace before any work is done, and writes
     # beside it until the run starts recording (see TraceWriter).
@@ -458,7 +458,7 @@ def _check_run_outputs(args: argparse.Namespace) -> dict[str, Any]:
     inputs = [args.config, args.arena, args.elf]
     checked: dict[str, Any] = {}
     if args.trace:
-        from subsume.trace import check_trace_target
+        from subsume.core.trace import check_trace_target
 
         check_trace_target(args.trace, force=args.force, inputs=inputs)
     if args.rerun:
@@ -482,12 +482,12 @@ def _check_run_outputs(args: argparse.Namespace) -> dict[str, Any]:
 
 def _load_robot(path: Path, sets: Sequence[str]) -> Any:
     """The robot file with ``--set`` changes applied, checked like the file itself."""
-    from subsume.config.files import load_robot, validate_robot
+    from subsume.core.files import load_robot, validate_robot
 
     if not sets:
         return load_robot(path)
-    from subsume.batch.overrides import apply_overrides, parse_set
-    from subsume.config.loader import read_document
+    from subsume.schema.loader import read_document
+    from subsume.schema.overrides import apply_overrides, parse_set
 
     overrides = [parse_set(s) for s in sets]
     doc = read_document(path)
@@ -630,7 +630,7 @@ def _dispatch(args: argparse.Namespace) -> int:
 
 
 def _abandoned() -> int:
-    vtime = sys.modules.get("subsume.vtime")  # not imported: no run, nothing abandoned
+    vtime = sys.modules.get("subsume.core.vtime")  # not imported: no run, nothing abandoned
     return 0 if vtime is None else int(vtime.abandoned())
 
 

@@ -11,14 +11,14 @@ import pytest
 from pydantic import Field
 
 from subsume.backends.fake import FakeBackend
-from subsume.behaviour import Behaviour
-from subsume.config.base import StrictModel
-from subsume.config.robot import RobotConfig
+from subsume.core.behaviour import Behaviour
+from subsume.core.registry import register
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime
 from subsume.core.session import Session
-from subsume.registry import register
-from subsume.vtime import run_virtual
+from subsume.core.vtime import run_virtual
+from subsume.schema.base import StrictModel
+from subsume.schema.robot import RobotConfig
 
 REPO = Path(__file__).resolve().parent.parent
 #: The longest a test waits for another thread or process (an emulated board, a child

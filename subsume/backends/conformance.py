@@ -17,12 +17,12 @@ from collections.abc import Awaitable, Callable
 from typing import Any
 
 from subsume.backends.base import Backend
-from subsume.clock import clock_of, new_loop
-from subsume.config.robot import RobotConfig
+from subsume.core.clock import clock_of, new_loop
 from subsume.core.runtime import make_bus
 from subsume.core.session import Session
+from subsume.core.signals import Signal
 from subsume.errors import SubsumeError
-from subsume.signals import Signal
+from subsume.schema.robot import RobotConfig
 
 __all__ = ["CHECKS", "ConformanceError", "check_backend", "run_check"]
 

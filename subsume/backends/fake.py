@@ -1,6 +1,6 @@
 """A scripted backend for tests: sensor values are functions of time, motors are logged.
 
->>> from subsume.signals import Signal, SignalBus
+>>> from subsume.core.signals import Signal, SignalBus
 >>> bus = SignalBus(); _ = bus.add(Signal("light", (0.0,), period_s=0.1))
 >>> fake = FakeBackend({"light": lambda t: (t,)})
 >>> fake.attach(bus)
@@ -14,10 +14,10 @@ from collections.abc import Callable, Iterable, Mapping
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from subsume.backends.base import Backend, BackendConfig, BackendEvent, RunContext, SteppedBackend
-from subsume.signals import Signal, SignalBus
+from subsume.core.signals import Signal, SignalBus
 
 if TYPE_CHECKING:
-    from subsume.config.robot import RobotConfig
+    from subsume.schema.robot import RobotConfig
 
 __all__ = ["FakeBackend", "FakeBackendConfig"]
 

@@ -3,7 +3,7 @@
 The command is ``subsume batch`` (:mod:`subsume.batch.commands`); the pieces are usable on
 their own:
 
-- :mod:`subsume.batch.overrides`: ``--set``/``--sweep`` parsing and applying to a robot file;
+- :mod:`subsume.schema.overrides`: ``--set``/``--sweep`` parsing and applying to a robot file;
 - :mod:`subsume.batch.episodes`: the picklable episode function run by the workers;
 - :mod:`subsume.batch.executors`: the local process pool and the Dask executor;
 - :mod:`subsume.batch.summary`: result files (CSV, Parquet) and per-combination statistics.

@@ -30,9 +30,9 @@ from subsume.text import plural
 if TYPE_CHECKING:  # the command line imports this module for every command: keep it light
     from subsume.batch.episodes import EpisodeResult, EpisodeSpec
     from subsume.batch.executors import EpisodeExecutor
-    from subsume.batch.overrides import Override
     from subsume.batch.summary import Combination, CombinationSummary
     from subsume.missions.base import Metric
+    from subsume.schema.overrides import Override
 
 __all__ = ["BatchPlan", "add_parsers", "build_plan", "cmd_batch", "run_batch"]
 
@@ -163,10 +163,10 @@ def build_plan(
     from subsume.backends.sim.backend import SimBackend
     from subsume.backends.sim.config import sim_settings
     from subsume.batch.episodes import EpisodeSpec
-    from subsume.batch.overrides import apply_overrides, combinations, parse_set, parse_sweep
     from subsume.batch.summary import Combination, Scoring
-    from subsume.config.files import validate_arena, validate_robot
-    from subsume.config.loader import Document, read_document
+    from subsume.core.files import validate_arena, validate_robot
+    from subsume.schema.loader import Document, read_document
+    from subsume.schema.overrides import apply_overrides, combinations, parse_set, parse_sweep
 
     set_overrides = [parse_set(s) for s in sets]
     sweep_list = [parse_sweep(s) for s in sweeps]
@@ -291,15 +291,15 @@ def generated_family(path: Path) -> list[int] | None:
     text = str(path)
     if not text.startswith("generated:"):
         return None
-    from subsume.config.generate import family_seeds
+    from subsume.schema.generate import family_seeds
 
     return family_seeds(text.removeprefix("generated:"))
 
 
 def _generated(path: Path) -> Any:
     """The document of one generated arena, ``generated:1@SEED``, as if read from a file."""
-    from subsume.config.generate import arena_yaml, generate_arena
-    from subsume.config.loader import parse_document
+    from subsume.schema.generate import arena_yaml, generate_arena
+    from subsume.schema.loader import parse_document
 
     (seed,) = generated_family(path) or [0]
     text = arena_yaml(generate_arena(seed), f"subsume arena generate --seed {seed}")
@@ -445,7 +445,7 @@ def _header(plan: BatchPlan, outcome: BatchOutcome) -> str:
     s = plan.seeds
     seeds = f"seed {s.start}" if len(s) == 1 else f"seeds {s.start}..{s.stop - 1}"
     sets = {k: v for c in plan.combinations[:1] for k, v in c.overrides.items() if k not in c.swept}
-    from subsume.batch.overrides import format_value
+    from subsume.schema.overrides import format_value
 
     fixed = "".join(f"; --set {k}={format_value(v)}" for k, v in sets.items())
     return (

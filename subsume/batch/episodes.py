@@ -113,10 +113,10 @@ def run_episodes(specs: list[EpisodeSpec]) -> list[EpisodeResult]:
 def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
     from subsume.backends.sim.backend import SimBackend
     from subsume.backends.sim.config import sim_settings
-    from subsume.config.arena import ArenaConfig
-    from subsume.config.robot import RobotConfig
     from subsume.core.session import Session
-    from subsume.vtime import run_virtual
+    from subsume.core.vtime import run_virtual
+    from subsume.schema.arena import ArenaConfig
+    from subsume.schema.robot import RobotConfig
 
     config = RobotConfig.model_validate(spec.config)
     arena = ArenaConfig.model_validate(spec.arena_data)

@@ -21,8 +21,8 @@ from types import TracebackType
 from typing import TYPE_CHECKING, Any, TextIO
 
 from subsume.batch.episodes import EpisodeResult
-from subsume.batch.overrides import format_value
 from subsume.errors import UsageError
+from subsume.schema.overrides import format_value
 
 if TYPE_CHECKING:
     from subsume.missions.base import Mission

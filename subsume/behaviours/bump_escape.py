@@ -16,9 +16,9 @@ from collections.abc import Mapping
 
 from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import Behaviour, SignalInfo, expect_kind
-from subsume.config.base import StrictModel
-from subsume.registry import register
+from subsume.core.behaviour import Behaviour, SignalInfo, expect_kind
+from subsume.core.registry import register
+from subsume.schema.base import StrictModel
 
 
 class BumpEscapeParams(StrictModel):

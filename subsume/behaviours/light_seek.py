@@ -40,9 +40,9 @@ from typing import Literal
 
 from pydantic import BaseModel, Field, field_validator
 
-from subsume.behaviour import Behaviour, Moment, SignalInfo, expect_kind
-from subsume.config.base import StrictModel
-from subsume.registry import register
+from subsume.core.behaviour import Behaviour, Moment, SignalInfo, expect_kind
+from subsume.core.registry import register
+from subsume.schema.base import StrictModel
 from subsume.text import plural
 
 

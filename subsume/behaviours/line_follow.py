@@ -23,9 +23,9 @@ from typing import Literal
 
 from pydantic import BaseModel, Field
 
-from subsume.behaviour import Behaviour, SignalInfo, expect_kind
-from subsume.config.base import StrictModel
-from subsume.registry import register
+from subsume.core.behaviour import Behaviour, SignalInfo, expect_kind
+from subsume.core.registry import register
+from subsume.schema.base import StrictModel
 
 
 class LineFollowParams(StrictModel):

@@ -25,10 +25,10 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import DISTANCES, Behaviour, SignalInfo, expect_kind, expect_unit
-from subsume.config.base import StrictModel
-from subsume.registry import register
-from subsume.signals import Signal
+from subsume.core.behaviour import DISTANCES, Behaviour, SignalInfo, expect_kind, expect_unit
+from subsume.core.registry import register
+from subsume.core.signals import Signal
+from subsume.schema.base import StrictModel
 
 
 class ObstacleDetourParams(StrictModel):

@@ -13,9 +13,16 @@ from collections.abc import Mapping
 
 from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import DISTANCES, Behaviour, Moment, SignalInfo, expect_indices, expect_unit
-from subsume.config.base import StrictModel
-from subsume.registry import register
+from subsume.core.behaviour import (
+    DISTANCES,
+    Behaviour,
+    Moment,
+    SignalInfo,
+    expect_indices,
+    expect_unit,
+)
+from subsume.core.registry import register
+from subsume.schema.base import StrictModel
 from subsume.text import plural
 
 

@@ -10,9 +10,9 @@ import asyncio
 
 from pydantic import Field, model_validator
 
-from subsume.behaviour import Behaviour, Moment
-from subsume.config.base import StrictModel
-from subsume.registry import register
+from subsume.core.behaviour import Behaviour, Moment
+from subsume.core.registry import register
+from subsume.schema.base import StrictModel
 
 
 class RandomWalkParams(StrictModel):

@@ -34,7 +34,7 @@ from typing import Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import (
+from subsume.core.behaviour import (
     DISTANCES,
     Behaviour,
     Moment,
@@ -43,9 +43,9 @@ from subsume.behaviour import (
     expect_kind,
     expect_unit,
 )
-from subsume.config.base import StrictModel
-from subsume.motor import MotorState
-from subsume.registry import register
+from subsume.core.motor import MotorState
+from subsume.core.registry import register
+from subsume.schema.base import StrictModel
 from subsume.text import plural
 
 Side = Literal["left", "right"]

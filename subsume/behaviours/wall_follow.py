@@ -22,9 +22,9 @@ from typing import Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from subsume.behaviour import DISTANCES, Behaviour, SignalInfo, expect_indices, expect_unit
-from subsume.config.base import StrictModel
-from subsume.registry import register
+from subsume.core.behaviour import DISTANCES, Behaviour, SignalInfo, expect_indices, expect_unit
+from subsume.core.registry import register
+from subsume.schema.base import StrictModel
 from subsume.text import plural
 
 Side = Literal["left", "right"]

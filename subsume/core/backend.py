@@ -1,6 +1,6 @@
 """The interface every backend implements: where readings come from and powers go.
 
-A backend is a plug-in: its robot-file model is a :class:`~subsume.config.backend.BackendConfig`
+A backend is a plug-in: its robot-file model is a :class:`~subsume.schema.backend.BackendConfig`
 subclass registered under its ``type``, whose ``create`` builds the :class:`Backend` for a
 run. Backends that advance a world of their own in virtual time are stepped backends
 (:class:`SteppedBackend`). Backend authors import these names from
@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from types import TracebackType
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
-from subsume.signals import SignalBus
+from subsume.core.signals import SignalBus
 
 if TYPE_CHECKING:
     from subsume.core.mission import Mission
@@ -56,7 +56,7 @@ class Backend(abc.ABC):
     :meth:`stop_motors` must be safe to call at any time, including after an error.
 
     A backend with ``virtual_time = True`` also implements ``next_event_time`` and
-    ``advance_to`` (see :class:`subsume.vtime.Stepper`) and runs on the virtual-time loop.
+    ``advance_to`` (see :class:`subsume.core.vtime.Stepper`) and runs on the virtual-time loop.
     """
 
     #: The backend type name used in robot files.
@@ -118,7 +118,7 @@ class SteppedBackend(Backend):
     """A backend with a world of its own, stepped inline as virtual time advances.
 
     Besides :class:`Backend` it implements ``next_event_time`` and ``advance_to`` (see
-    :class:`subsume.vtime.Stepper`), knows the robot's true pose, and may carry a mission that
+    :class:`subsume.core.vtime.Stepper`), knows the robot's true pose, and may carry a mission that
     scores the run.
     """
 

@@ -1,6 +1,6 @@
 """The control loop: one body for real and virtual time.
 
-Each iteration runs through the clock's :meth:`~subsume.clock.Clock.call_last_at`: in
+Each iteration runs through the clock's :meth:`~subsume.core.clock.Clock.call_last_at`: in
 virtual time as the instant's last callback, after every behaviour has reacted to that
 instant's readings and timers, whatever their order; on the wall clock at its due time,
 and an iteration that runs more than ``late_s`` after it was due is reported as late.
@@ -15,7 +15,7 @@ import asyncio
 import math
 from collections.abc import Callable
 
-from subsume.clock import Clock
+from subsume.core.clock import Clock
 
 __all__ = ["ControlLoop", "Iterate"]
 

@@ -17,7 +17,7 @@ from subsume.core.backend import BackendEvent, LivePose, SteppedBackend
 from subsume.core.observer import Observer, RunView
 
 if TYPE_CHECKING:
-    from subsume.motor import MotorState
+    from subsume.core.motor import MotorState
 
 __all__ = ["Metric", "MetricKind", "MetricValue", "Mission", "MissionObserver"]
 

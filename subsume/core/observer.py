@@ -24,13 +24,13 @@ from typing import TYPE_CHECKING, Any, Protocol
 from subsume.core.result import MAX_KEPT_EVENTS, RECENT_EVENTS
 
 if TYPE_CHECKING:
-    from subsume.arbiter import Arbiter
-    from subsume.behaviour import Behaviour
-    from subsume.config.robot import RobotConfig
+    from subsume.core.arbiter import Arbiter
     from subsume.core.backend import Backend, BackendEvent, SteppedBackend
+    from subsume.core.behaviour import Behaviour
+    from subsume.core.motor import MotorState
     from subsume.core.result import RunResult
-    from subsume.motor import MotorState
-    from subsume.signals import SignalBus
+    from subsume.core.signals import SignalBus
+    from subsume.schema.robot import RobotConfig
 
 __all__ = ["Callback", "Counters", "Observer", "RunView", "hooks"]
 

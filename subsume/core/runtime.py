@@ -17,22 +17,22 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from subsume.arbiter import Arbiter, PriorityArbiter
-from subsume.behaviour import Behaviour
-from subsume.clock import clock_of
-from subsume.config.robot import RobotConfig
+from subsume.core.arbiter import Arbiter, PriorityArbiter
 from subsume.core.backend import Backend, BackendEvent, SteppedBackend
+from subsume.core.behaviour import Behaviour
+from subsume.core.clock import clock_of
 from subsume.core.loop import ControlLoop, Iterate
 from subsume.core.mission import Mission
+from subsume.core.motor import Drive, MotorControl, MotorState
 from subsume.core.observer import Callback, Counters, Observer, hooks
 from subsume.core.result import MAX_DURATION_S, RunResult
+from subsume.core.signals import Signal, SignalBus
+from subsume.core.stack import build_stack
 from subsume.core.supervisor import Heartbeat, Supervisor
+from subsume.core.watchdog import default_hang_after_s
+from subsume.core.wires import WiredArbiter
 from subsume.errors import UsageError
-from subsume.motor import Drive, MotorControl, MotorState
-from subsume.signals import Signal, SignalBus
-from subsume.stack import build_stack
-from subsume.watchdog import default_hang_after_s
-from subsume.wiring import WiredArbiter
+from subsume.schema.robot import RobotConfig
 
 __all__ = ["Runtime", "make_bus"]
 
@@ -68,7 +68,7 @@ def _never() -> bool:
 class Runtime:
     """Runs one robot on one backend for a duration, or until stopped.
 
-    ``trace`` (a :class:`~subsume.trace.TraceWriter`), ``mission`` and ``on_iteration``
+    ``trace`` (a :class:`~subsume.core.trace.TraceWriter`), ``mission`` and ``on_iteration``
     become observers, placed before ``observers``: the trace, then the mission, then
     ``observers``, then ``on_iteration``.
     """
@@ -136,7 +136,7 @@ class Runtime:
             leave=lambda b: self.arbiter.remove(b),
             stop_run=self.request_stop,
         )
-        #: Fails a behaviour that holds the loop without awaiting (see subsume.watchdog).
+        #: Fails a behaviour that holds the loop without awaiting (see subsume.core.watchdog).
         self.watchdog = self.supervisor.watchdog
 
     # What observers read (see subsume.core.observer.RunView).
@@ -199,18 +199,18 @@ class Runtime:
         if self._control_loop is not None:
             self._control_loop.changed()
 
-    # Hot reload (the algorithm is subsume.reload's; these are the run's side of it).
+    # Hot reload (the algorithm is subsume.core.reload's; these are the run's side of it).
 
     def follow(self, robot_file: Path) -> None:
         """Reload ``robot_file`` whenever it changes (``--watch``); call before :meth:`run`."""
-        from subsume.reload import file_digest
+        from subsume.core.reload import file_digest
 
         self.watch = Path(robot_file)
         self.watch_digest = file_digest(self.watch.read_bytes())
 
     def request_reload(self, config: RobotConfig) -> None:
         """Stage a validated ``config``; the next control iteration applies it first
-        (see :func:`subsume.reload.apply_reload`)."""
+        (see :func:`subsume.core.reload.apply_reload`)."""
         self._staged = config
 
     def record_reload_failure(self, file_sha256: str, error: str) -> None:
@@ -235,7 +235,7 @@ class Runtime:
 
     def _reloading(self) -> Iterate:
         """The control iteration, applying a staged reload at its start."""
-        from subsume.reload import apply_reload
+        from subsume.core.reload import apply_reload
 
         inner = self._iteration_step()
 
@@ -314,7 +314,7 @@ class Runtime:
     def _all_observers(self) -> list[Observer]:
         observers: list[Observer] = [self.counters]
         if self.trace is not None:
-            from subsume.observe.record import TraceRecorder  # the writer needs orjson
+            from subsume.core.record import TraceRecorder  # the writer needs orjson
 
             observers.append(TraceRecorder(self.trace))
         if self.mission is not None:
@@ -377,7 +377,7 @@ class Runtime:
             for b in self.behaviours:
                 supervisor.start(b)
             if self.watch is not None:
-                from subsume.reload import watch_robot_file
+                from subsume.core.reload import watch_robot_file
 
                 supervisor.spawn(watch_robot_file(self, self.watch), "watch")
             control = loop.create_task(self._control(t0, duration_s), name="control")

@@ -24,18 +24,18 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from subsume.clock import new_loop
-from subsume.config.backend import BackendConfig, RunContext
-from subsume.config.robot import RobotConfig
 from subsume.core.backend import Backend
+from subsume.core.clock import new_loop
 from subsume.core.observer import Observer
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime
+from subsume.schema.backend import BackendConfig, RunContext
+from subsume.schema.robot import RobotConfig
 
 if TYPE_CHECKING:
     from subsume.core.mission import Mission
-    from subsume.motor import MotorState
-    from subsume.trace import TraceWriter
+    from subsume.core.motor import MotorState
+    from subsume.core.trace import TraceWriter
 
 __all__ = ["Session", "backend_config", "build_backend"]
 
@@ -44,7 +44,7 @@ def backend_config(robot: RobotConfig, backend_type: str | None = None) -> Backe
     """The robot file's backend settings, or the defaults of another backend by name."""
     if backend_type is None or backend_type == robot.backend.type:
         return robot.backend
-    from subsume.plugins import BACKENDS
+    from subsume.schema.plugins import BACKENDS
 
     cls: type[BackendConfig] = BACKENDS.resolve(backend_type)
     return cls.model_validate({"type": backend_type})
@@ -71,12 +71,12 @@ def build_backend(
 class Session:
     """One run of one robot, built at once (a config or backend error is raised here).
 
-    ``robot``: a robot file or a loaded :class:`~subsume.config.robot.RobotConfig` (then
+    ``robot``: a robot file or a loaded :class:`~subsume.schema.robot.RobotConfig` (then
     ``robot_file`` may name the file it came from, for the trace's header). ``backend``: a
     backend type by name (default: the file's), or a built :class:`Backend`. ``arena`` and
     ``options`` go to the backend (``port``, ``baud``...). ``duration_s``: seconds of the
     run's clock, None or ``inf`` to run until stopped. ``trace``: a path or a
-    :class:`~subsume.trace.TraceWriter`. ``observers`` watch the run after the trace and
+    :class:`~subsume.core.trace.TraceWriter`. ``observers`` watch the run after the trace and
     the mission (see :class:`~subsume.core.observer.Observer`); ``on_iteration(run,
     state)`` is called after them. ``watch``: reload the robot file as it changes.
     """
@@ -103,7 +103,7 @@ class Session:
         writer = _writer(trace)
         try:
             if not isinstance(robot, RobotConfig):
-                from subsume.config.files import load_robot
+                from subsume.core.files import load_robot
 
                 robot_file = Path(robot)
                 robot = load_robot(robot_file)
@@ -215,6 +215,6 @@ class Session:
 def _writer(trace: str | Path | TraceWriter | None) -> TraceWriter | None:
     if trace is None or not isinstance(trace, str | Path):
         return trace
-    from subsume.trace import TraceWriter  # here: it needs orjson
+    from subsume.core.trace import TraceWriter  # here: it needs orjson
 
     return TraceWriter(trace)

@@ -3,7 +3,7 @@
 Each behaviour runs in a task of its own. One that raises is logged, marked failed and
 leaves arbitration; the others go on. At the end every behaviour task, and every task they
 started, is cancelled; one that ignores cancellation is let go after
-:data:`~subsume.vtime.CANCEL_GRACE_S` instead of hanging the run.
+:data:`~subsume.core.vtime.CANCEL_GRACE_S` instead of hanging the run.
 
 Why not :class:`asyncio.TaskGroup`: its semantics are the opposite of what a subsumption
 stack needs on two counts. A child that fails cancels its siblings (here a failing layer
@@ -20,12 +20,12 @@ import logging
 from collections.abc import Callable
 from typing import Any
 
-from subsume.behaviour import Behaviour, BehaviourState
+from subsume.core.behaviour import Behaviour, BehaviourState
+from subsume.core.failures import FailureReport, describe_failure
+from subsume.core.motor import MotorState
 from subsume.core.observer import Observer
-from subsume.failures import FailureReport, describe_failure
-from subsume.motor import MotorState
-from subsume.vtime import CANCEL_GRACE_S, abandon, wait_bounded
-from subsume.watchdog import BEHAVIOUR_TASK_PREFIX, BehaviourHang, Watchdog
+from subsume.core.vtime import CANCEL_GRACE_S, abandon, wait_bounded
+from subsume.core.watchdog import BEHAVIOUR_TASK_PREFIX, BehaviourHang, Watchdog
 
 __all__ = ["Heartbeat", "Supervisor", "describe"]
 
@@ -69,7 +69,7 @@ class Supervisor:
         self._event = emit
         self._leave = leave
         self._stop_run = stop_run
-        #: Fails a behaviour that holds the loop without awaiting (see subsume.watchdog).
+        #: Fails a behaviour that holds the loop without awaiting (see subsume.core.watchdog).
         self.watchdog = Watchdog(hang_after_s, on_stall=self._stalled, on_busy=self._busy)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._previous_factory: Any = _UNSET

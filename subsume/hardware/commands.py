@@ -52,8 +52,7 @@ def add_parsers(subparsers: Any) -> None:
 
 def cmd_firmware(args: argparse.Namespace) -> int:
     from subsume.backends.serial.manifest import manifest_for
-    from subsume.config.files import validate_robot
-    from subsume.config.loader import read_document
+    from subsume.core.files import validate_robot
     from subsume.errors import ConfigError, UsageError
     from subsume.hardware.firmware import (
         FirmwareError,
@@ -62,6 +61,7 @@ def cmd_firmware(args: argparse.Namespace) -> int:
         sketch_target,
         write_sketch,
     )
+    from subsume.schema.loader import read_document
     from subsume.text import plural
 
     try:

@@ -18,7 +18,7 @@ Every other value there comes from the board's table or is a number.
 
 Example::
 
-    >>> from subsume.config.files import load_robot
+    >>> from subsume.core.files import load_robot
     >>> files = sketch_files(load_robot("robots/wallfollower.yaml"), name="wallfollower")
     >>> sorted(files)
     ['Makefile', 'robot_config.h', 'wallfollower.ino']
@@ -37,12 +37,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from subsume.backends.serial.manifest import MANIFEST_CHUNK, Manifest, manifest_for
-from subsume.hardware.board import Board
-from subsume.hardware.config import HardwareConfig, MotorDriverPins
 from subsume.outputs import FolderOutput
+from subsume.schema.board import Board
+from subsume.schema.hardware import HardwareConfig, MotorDriverPins
 
 if TYPE_CHECKING:
-    from subsume.config.robot import RobotConfig
+    from subsume.schema.robot import RobotConfig
 
 __all__ = [
     "SERIAL_BAUD",

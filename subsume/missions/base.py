@@ -19,13 +19,13 @@ import math
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Literal
 
-from subsume.config.mission import MissionConfig, SimulatedWorld, WorldRule
 from subsume.core.mission import Metric, MetricValue, Mission
+from subsume.schema.mission import MissionConfig, SimulatedWorld, WorldRule
 
 if TYPE_CHECKING:
-    from subsume.config.arena import ArenaConfig
-    from subsume.config.robot import RobotConfig
     from subsume.core.backend import BackendEvent, LivePose
+    from subsume.schema.arena import ArenaConfig
+    from subsume.schema.robot import RobotConfig
 
 __all__ = [
     "Metric",

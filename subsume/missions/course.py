@@ -31,8 +31,8 @@ from subsume.missions.base import Metric, MetricValue, Mission, MissionConfig
 from subsume.missions.explore import CONTACT_EVENTS
 
 if TYPE_CHECKING:
-    from subsume.config.arena import ArenaConfig
-    from subsume.config.robot import RobotConfig
+    from subsume.schema.arena import ArenaConfig
+    from subsume.schema.robot import RobotConfig
 
 __all__ = ["CourseMission", "CourseMissionConfig", "Polyline"]
 

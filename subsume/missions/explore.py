@@ -12,13 +12,13 @@ from typing import TYPE_CHECKING, ClassVar, Literal
 
 from pydantic import Field, model_validator
 
-from subsume.config.base import StrictModel
 from subsume.core.backend import BackendEvent
 from subsume.missions.base import Metric, MetricValue, Mission, MissionConfig, StayDetector
+from subsume.schema.base import StrictModel
 
 if TYPE_CHECKING:
-    from subsume.config.arena import ArenaConfig
-    from subsume.config.robot import RobotConfig
+    from subsume.schema.arena import ArenaConfig
+    from subsume.schema.robot import RobotConfig
 
 __all__ = ["ExploreMission", "ExploreMissionConfig", "Room"]
 

@@ -33,9 +33,9 @@ from subsume.missions.base import (
 if TYPE_CHECKING:
     import numpy as np
 
-    from subsume.config.arena import ArenaConfig
-    from subsume.config.robot import RobotConfig
     from subsume.core.backend import LivePose
+    from subsume.schema.arena import ArenaConfig
+    from subsume.schema.robot import RobotConfig
 
 __all__ = ["LampRound", "LampSchedule", "LampsMission", "LampsMissionConfig"]
 

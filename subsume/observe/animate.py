@@ -54,7 +54,7 @@ from subsume.observe.plot import (
 from subsume.observe.sensor_views import sensor_views
 from subsume.observe.trace_data import NONE, TraceData, load_trace
 from subsume.outputs import FileOutput
-from subsume.sensors.base import ElementPose
+from subsume.schema.sensor import ElementPose
 
 __all__ = [
     "FORMATS",

@@ -1,7 +1,7 @@
 """Chatter: the winner switching back and forth, found in a run's stretches of control.
 
 Shared by ``subsume explain`` (a note in the summary) and ``subsume check --trace`` (a
-warning located in the robot file, :func:`subsume.lint.lint_trace`).
+warning located in the robot file, :func:`subsume.observe.lint.lint_trace`).
 
 >>> from subsume.observe.trace_data import Stretch
 >>> runs = [Stretch("a" if i % 2 else "b", i, i + 1, i * 0.1, i * 0.1 + 0.1) for i in range(8)]

@@ -16,11 +16,22 @@ from typing import IO, Any, overload
 
 import numpy as np
 import numpy.typing as npt
+import orjson
 
+from subsume.core import trace as _trace
 from subsume.observe.reader import Command, Iteration
-from subsume.trace import parse_record
 
 __all__ = ["Columns", "IterationRecords", "ProposalColumn", "Proposals", "SensorColumn"]
+
+
+def parse_record(line: bytes) -> Any:
+    """One line of a trace as JSON: orjson (about 4x faster), the stdlib's reading where
+    orjson refuses a line (NaN, a huge number, deep nesting), so the errors stay the same."""
+    try:
+        return orjson.loads(line)
+    except orjson.JSONDecodeError:
+        return _trace.parse_record(line)
+
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]

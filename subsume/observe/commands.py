@@ -129,7 +129,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
         inputs=[args.config],
         force=args.force,
     )
-    from subsume.config.files import load_robot
+    from subsume.core.files import load_robot
     from subsume.observe.graph import draw_network
 
     config = load_robot(args.config)

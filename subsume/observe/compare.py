@@ -143,9 +143,9 @@ def cmd_diff(args: argparse.Namespace) -> int:
 
 
 def cmd_whatif(args: argparse.Namespace) -> int:
+    from subsume.core.trace import check_trace_target
     from subsume.observe.trace_data import load_trace
     from subsume.observe.whatif import whatif
-    from subsume.trace import check_trace_target
 
     # Every output checked before the run (seconds of it): never the input trace itself.
     picture = _picture(args, args.trace, args.out_trace)

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from subsume.behaviour import Behaviour, Moment
+from subsume.core.behaviour import Behaviour, Moment
 from subsume.errors import TraceError, UsageError
 from subsume.observe.chatter import Chatter, find_chatter
 from subsume.observe.sensor_views import sensor_views
@@ -41,7 +41,7 @@ from subsume.observe.summary import (
     summarize,
 )
 from subsume.observe.trace_data import BehaviourInfo, Command, TraceData, TraceEvent
-from subsume.sensors.base import SensorView
+from subsume.schema.sensor import SensorView
 
 __all__ = [
     "Chatter",
@@ -185,8 +185,8 @@ def _reason(
 def _behaviour_types(data: TraceData) -> dict[str, type[Behaviour[Any]] | None]:
     """Each layer's type by name, looked up once (looked up per layer, explaining a stack
     of N layers cost N squared)."""
+    from subsume.core.registry import resolve
     from subsume.errors import PluginError
-    from subsume.registry import resolve
 
     config = data.header.get("config")
     layers = config.get("behaviours") if isinstance(config, dict) else None

@@ -54,7 +54,7 @@ from subsume.outputs import FileOutput, Staged
 if TYPE_CHECKING:
     import rerun as rr
 
-    from subsume.motor import MotorState
+    from subsume.core.motor import MotorState
 
 __all__ = [
     "APPLICATION_ID",

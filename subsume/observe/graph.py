@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from subsume.config.robot import RobotConfig
 from subsume.outputs import PNG_OR_SVG, FileOutput
+from subsume.schema.robot import RobotConfig
 
 __all__ = ["draw_network"]
 

@@ -25,9 +25,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from subsume.behaviour import BehaviourState
+from subsume.core.behaviour import BehaviourState
+from subsume.core.motor import MotorState
 from subsume.core.observer import Observer, RunView
-from subsume.motor import MotorState
 
 if TYPE_CHECKING:
     from rich.console import Console, RenderableType

@@ -1,7 +1,7 @@
 """One pass over a trace: every record parsed and checked once, handed on typed, to folds.
 
 :class:`TraceReader` streams a ``subsume-trace/1`` file (see ``docs/trace.md``) with
-:func:`subsume.trace.iter_trace`. It reads the header into a :class:`Head`, checks each
+:func:`subsume.core.trace.iter_trace`. It reads the header into a :class:`Head`, checks each
 record against what the views rely on (a bad field is one located line,
 ``TRACE:LINE: field: message``), and yields :class:`Iteration`, :class:`Event` and
 :class:`End` records, their times in seconds from the run's start. What a command needs
@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple, NoReturn, Protocol, TypeVar, overload
 
-from subsume.config.placed import PlacedArena
+from subsume.core.trace import RECORD_TYPES, iter_trace, record_problem
 from subsume.errors import TraceError
-from subsume.trace import RECORD_TYPES, iter_trace, record_problem
+from subsume.schema.placed import PlacedArena
 
 __all__ = [
     "MAX_TIME_S",
@@ -365,7 +365,7 @@ class TraceReader:
         raise TraceError(f"{self.path}:{line}: {where}: {message}")
 
 
-#: The fields each record type must have (:data:`subsume.trace.RECORD_TYPES`).
+#: The fields each record type must have (:data:`subsume.core.trace.RECORD_TYPES`).
 _REQUIRED = {kind: RECORD_TYPES[kind].__required_keys__ for kind in ("it", "event")}
 #: The types a number, a coordinate (null: unknown) and a reading (a switch's may be a
 #: boolean) read back as from JSON.

@@ -169,7 +169,7 @@ class Ray:
 def sensor_rays(header: dict[str, Any]) -> list[Ray]:
     """Every beam of the trace header's sensors, as their kinds draw them.
 
-    A kind's :class:`~subsume.sensors.base.SensorView` says where its elements sit and
+    A kind's :class:`~subsume.schema.sensor.SensorView` says where its elements sit and
     whether they cast a beam as long as the reading (rangefinders) or show a level (light
     sensors, drawn as a short ray in their direction); other kinds are not drawn.
     """

@@ -10,14 +10,14 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from subsume.sensors.base import SensorView
+from subsume.schema.sensor import SensorView
 
 __all__ = ["sensor_views", "view_meta"]
 
 
 def sensor_views(header: dict[str, Any]) -> dict[str, SensorView]:
     """Each sensor's :class:`SensorView`, by signal name, from a trace header."""
-    from subsume.plugins import SENSOR_KINDS
+    from subsume.schema.plugins import SENSOR_KINDS
 
     config = header.get("config")
     config = config if isinstance(config, dict) else {}

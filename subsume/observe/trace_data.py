@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from subsume.config.placed import PlacedArena, PlacedBucket, PlacedLamp, PlacedRock, PlacedWall
 from subsume.observe.columns import Columns, IterationRecords, Proposals
 from subsume.observe.reader import (
     MAX_TRACE_BEHAVIOURS,
@@ -38,6 +37,7 @@ from subsume.observe.reader import (
     header_seed,
     read,
 )
+from subsume.schema.placed import PlacedArena, PlacedBucket, PlacedLamp, PlacedRock, PlacedWall
 
 __all__ = [
     "MAX_TRACE_BEHAVIOURS",
@@ -90,7 +90,7 @@ def behaviour_colours(names: Sequence[str]) -> dict[str, str]:
 
 
 #: The arena as placed for the run's seed: one definition, shared with the simulator that
-#: wrote it (:mod:`subsume.config.placed`); the short names are kept for the views.
+#: wrote it (:mod:`subsume.schema.placed`); the short names are kept for the views.
 Arena = PlacedArena
 Wall = PlacedWall
 Lamp = PlacedLamp

@@ -72,18 +72,17 @@ def whatif(trace: TraceData, sets: Sequence[str], out: str | Path, *, force: boo
     """Run ``trace``'s robot, arena and seed again with ``sets`` applied; trace it to ``out``.
 
     ``out`` is never ``trace``'s own file; ``force`` lets it replace a file that is not a
-    trace (:func:`subsume.trace.check_trace_target`).
+    trace (:func:`subsume.core.trace.check_trace_target`).
 
-    ``sets`` use the grammar of ``batch --set`` (:mod:`subsume.batch.overrides`). Raises
+    ``sets`` use the grammar of ``batch --set`` (:mod:`subsume.schema.overrides`). Raises
     :class:`NotReproducible` for a run that cannot be reproduced, and
     :class:`~subsume.errors.ConfigError` for an override the robot file does not take.
     """
-    from subsume.api import build_backend
-    from subsume.batch.overrides import apply_overrides, parse_set
-    from subsume.config.files import validate_robot
-    from subsume.config.loader import read_document
-    from subsume.core.session import Session
-    from subsume.trace import TraceWriter, check_trace_target, config_digest
+    from subsume.core.files import validate_robot
+    from subsume.core.session import Session, build_backend
+    from subsume.core.trace import TraceWriter, check_trace_target, config_digest
+    from subsume.schema.loader import read_document
+    from subsume.schema.overrides import apply_overrides, parse_set
 
     overrides = [parse_set(s) for s in sets]  # a typo is reported before anything runs
     check_trace_target(Path(out), force=force, inputs=[trace.path])

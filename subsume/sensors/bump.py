@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from pydantic import Field
 
-from subsume.sensors.base import (
+from subsume.schema.sensor import (
     BoardInput,
     Converter,
     SensorConfig,
@@ -17,7 +17,7 @@ from subsume.sensors.base import (
 )
 
 if TYPE_CHECKING:
-    from subsume.config.robot import BodyConfig
+    from subsume.schema.robot import BodyConfig
 
 __all__ = ["BumpSensorConfig", "BumpSensorModel"]
 

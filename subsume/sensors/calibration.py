@@ -11,7 +11,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from subsume.config.base import StrictModel
+from subsume.schema.base import StrictModel
 
 __all__ = ["Calibration", "LinearCalibration", "SharpIrCalibration"]
 

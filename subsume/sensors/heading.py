@@ -18,10 +18,10 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import Field
 
-from subsume.sensors.base import Converter, SensorConfig, SensorView, SimWorld, WireFormat
+from subsume.schema.sensor import Converter, SensorConfig, SensorView, SimWorld, WireFormat
 
 if TYPE_CHECKING:
-    from subsume.config.robot import BodyConfig
+    from subsume.schema.robot import BodyConfig
 
 __all__ = ["HeadingConfig", "HeadingModel", "wrap_deg"]
 

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from pydantic import Field, model_validator
 
-from subsume.sensors.base import (
+from subsume.schema.sensor import (
     BoardInput,
     Converter,
     Degrees,
@@ -29,7 +29,7 @@ from subsume.sensors.base import (
 from subsume.sensors.calibration import LinearCalibration
 
 if TYPE_CHECKING:
-    from subsume.config.robot import BodyConfig
+    from subsume.schema.robot import BodyConfig
 
 __all__ = ["LightSensorConfig", "LightSensorModel"]
 

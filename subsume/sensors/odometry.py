@@ -10,7 +10,7 @@ The value is ``(x_m, y_m, heading_rad)`` relative to the start: x forward along 
 heading, y to its left, the heading in [-pi, pi]. The converter integrates the ticks with the
 body's ``wheel_base_m`` and keeps its pose between readings, so each run gets a fresh one.
 
->>> from subsume.config.robot import BodyConfig
+>>> from subsume.schema.robot import BodyConfig
 >>> convert = OdometryConfig(kind="odometry").converter(BodyConfig())
 >>> convert((1000, 1000))
 (1.0, 0.0, 0.0)
@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from pydantic import Field
 
-from subsume.sensors.base import (
+from subsume.schema.sensor import (
     BoardInput,
     Converter,
     SensorConfig,
@@ -34,7 +34,7 @@ from subsume.sensors.base import (
 )
 
 if TYPE_CHECKING:
-    from subsume.config.robot import BodyConfig
+    from subsume.schema.robot import BodyConfig
 
 __all__ = ["OdometryConfig", "OdometryModel"]
 

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from pydantic import Field
 
-from subsume.sensors.base import (
+from subsume.schema.sensor import (
     BoardInput,
     Converter,
     Degrees,
@@ -26,7 +26,7 @@ from subsume.sensors.base import (
 from subsume.sensors.calibration import SharpIrCalibration
 
 if TYPE_CHECKING:
-    from subsume.config.robot import BodyConfig
+    from subsume.schema.robot import BodyConfig
 
 __all__ = ["RangefinderConfig", "RangefinderModel", "gp2d12_volts"]
 

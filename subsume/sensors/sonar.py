@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import Field, model_validator
 
-from subsume.sensors.base import (
+from subsume.schema.sensor import (
     Converter,
     RowSensorConfig,
     SensorView,
@@ -29,7 +29,7 @@ from subsume.sensors.base import (
 )
 
 if TYPE_CHECKING:
-    from subsume.config.robot import BodyConfig
+    from subsume.schema.robot import BodyConfig
 
 __all__ = ["SonarConfig", "SonarModel"]
 

@@ -7,7 +7,7 @@ from typing import ClassVar, Literal
 
 from pydantic import Field
 
-from subsume.sensors.base import BoardInput, SensorConfig, SensorView, SimWorld, WireFormat
+from subsume.schema.sensor import BoardInput, SensorConfig, SensorView, SimWorld, WireFormat
 
 __all__ = ["WheelEncoderConfig", "WheelEncoderModel"]
 

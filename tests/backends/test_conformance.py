@@ -10,8 +10,8 @@ from conftest import REPO
 from subsume.backends.base import Backend
 from subsume.backends.conformance import CHECKS, ConformanceError, run_check
 from subsume.backends.fake import FakeBackend
-from subsume.config.files import load_arena, load_robot
-from subsume.config.robot import RobotConfig
+from subsume.core.files import load_arena, load_robot
+from subsume.schema.robot import RobotConfig
 
 ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")
 

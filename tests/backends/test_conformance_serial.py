@@ -20,8 +20,8 @@ from conftest import REPO, wait_until
 
 from subsume.backends.base import Backend
 from subsume.backends.conformance import CHECKS, run_check
-from subsume.config.files import load_arena, load_robot
-from subsume.config.robot import RobotConfig
+from subsume.core.files import load_arena, load_robot
+from subsume.schema.robot import RobotConfig
 
 if TYPE_CHECKING:
     from subsume.backends.serial.emulator import Emulator

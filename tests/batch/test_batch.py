@@ -34,9 +34,9 @@ from subsume.batch.summary import (
     wilson_interval,
     write_results,
 )
-from subsume.behaviour import Inputs, derive_rng
 from subsume.behaviours.random_walk import RandomWalk, RandomWalkParams
 from subsume.cli import install_command, main
+from subsume.core.behaviour import Inputs, derive_rng
 from subsume.missions.base import Metric
 from subsume.missions.explore import ExploreMission
 from subsume.missions.lamps import LampsMission, LampsMissionConfig

@@ -8,7 +8,10 @@ from pathlib import Path
 import pytest
 from conftest import REPO
 
-from subsume.batch.overrides import (
+from subsume.core.files import load_robot, validate_robot
+from subsume.errors import ConfigError, UsageError
+from subsume.schema.loader import Document, read_document
+from subsume.schema.overrides import (
     Override,
     apply_overrides,
     combinations,
@@ -16,9 +19,6 @@ from subsume.batch.overrides import (
     parse_set,
     parse_sweep,
 )
-from subsume.config.files import load_robot, validate_robot
-from subsume.config.loader import Document, read_document
-from subsume.errors import ConfigError, UsageError
 
 ROBOT4_PATH = REPO / "robots" / "robot4.yaml"
 ROBOT4_TEXT = ROBOT4_PATH.read_text()

@@ -9,8 +9,8 @@ import pytest
 from conftest import make_config, run_fake
 
 from subsume.behaviours.line_follow import LineFollow
-from subsume.motor import MotorState
-from subsume.stack import stack_problems
+from subsume.core.motor import MotorState
+from subsume.core.stack import stack_problems
 
 SENSORS = {
     "line": {"kind": "line", "count": 7},

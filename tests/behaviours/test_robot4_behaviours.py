@@ -9,7 +9,7 @@ import pytest
 from conftest import MOVES, make_config, run_fake
 
 from subsume.behaviours.slip_recovery import SlipRecoveryParams
-from subsume.motor import MotorState
+from subsume.core.motor import MotorState
 
 
 def layer(name: str, type_: str, priority: int, **kw: Any) -> dict[str, Any]:
@@ -329,7 +329,7 @@ def test_bucket_avoidance_keeps_turning_until_clear_then_gives_control_back() ->
 
 def test_bucket_avoidance_takes_a_sonar_as_it_takes_rangefinders() -> None:
     # Both give metres: the slot asks for distances, not for a kind.
-    from subsume.config.checks import stack_problems
+    from subsume.core.checks import stack_problems
 
     sonar = {"range": {"kind": "sonar", "count": 2, "angles_deg": [30, -30]}}
     cfg = make_config([AVOID, FORWARD], sensors=sonar)
@@ -341,7 +341,7 @@ def test_bucket_avoidance_takes_a_sonar_as_it_takes_rangefinders() -> None:
 
 @pytest.mark.parametrize("type_", ["proximity_avoid", "wall_follow", "slip_recovery"])
 def test_a_slot_for_distances_refuses_a_signal_not_read_in_metres(type_: str) -> None:
-    from subsume.config.checks import stack_problems
+    from subsume.core.checks import stack_problems
 
     bound = {
         "range": "light",

@@ -8,9 +8,9 @@ from typing import Any
 import pytest
 from conftest import make_config, run_fake
 
-from subsume.motor import MotorState
+from subsume.core.motor import MotorState
 from subsume.core.result import RunResult
-from subsume.stack import stack_problems
+from subsume.core.stack import stack_problems
 
 SENSORS = {
     "range": {"kind": "rangefinder", "count": 3, "angles_deg": [60, 0, -60]},

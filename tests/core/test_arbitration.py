@@ -9,10 +9,10 @@ from conftest import MOVES, make_config, run_fake
 
 from subsume.backends.base import BackendEvent
 from subsume.backends.fake import FakeBackend
-from subsume.behaviour import BehaviourState
-from subsume.motor import MotorState
+from subsume.core.behaviour import BehaviourState
+from subsume.core.motor import MotorState
 from subsume.core.runtime import Runtime
-from subsume.vtime import VirtualTimeLoop, run_virtual
+from subsume.core.vtime import VirtualTimeLoop, run_virtual
 
 
 def scripted(name: str, priority: int, script: list[tuple[float, str | None]], **extra: object):

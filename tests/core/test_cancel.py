@@ -9,7 +9,7 @@ from conftest import REPO
 
 _DEAF = """
 import asyncio
-from subsume.vtime import abandoned, run_virtual
+from subsume.core.vtime import abandoned, run_virtual
 
 async def deaf():
     while True:

@@ -6,7 +6,7 @@ import asyncio
 
 import pytest
 
-from subsume.clock import clock_of, new_loop
+from subsume.core.clock import clock_of, new_loop
 
 
 class _Stepper:

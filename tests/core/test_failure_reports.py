@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from conftest import REPO
 
-from subsume.failures import describe_failure
+from subsume.core.failures import describe_failure
 
 SEEK = """\
 from __future__ import annotations
@@ -87,7 +87,7 @@ def test_verbose_shows_the_whole_traceback_before_or_after_the_subcommand(
 
 
 def test_the_place_shown_is_the_behaviours_own_line_not_the_frameworks() -> None:
-    from subsume.behaviour import Behaviour
+    from subsume.core.behaviour import Behaviour
 
     class Bad(Behaviour):
         async def run(self) -> None:

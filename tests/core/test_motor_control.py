@@ -9,8 +9,8 @@ from typing import Any
 import pytest
 from conftest import make_config
 
-from subsume.behaviour import Behaviour
-from subsume.motor import MotorControl, MotorState
+from subsume.core.behaviour import Behaviour
+from subsume.core.motor import MotorControl, MotorState
 
 
 def control(bad: list[tuple[str, tuple[float, float]]] | None = None) -> MotorControl:

@@ -8,7 +8,7 @@ from typing import Any
 
 import pytest
 
-from subsume.behaviour import Behaviour, CommandError
+from subsume.core.behaviour import Behaviour, CommandError
 
 
 def layer() -> Behaviour[Any]:

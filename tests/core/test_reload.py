@@ -14,12 +14,12 @@ from conftest import MOVES, make_config
 
 from subsume.backends.fake import FakeBackend
 from subsume.cli import main
-from subsume.config.files import load_robot
-from subsume.motor import MotorState
+from subsume.core.files import load_robot
+from subsume.core.motor import MotorState
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime
-from subsume.trace import TraceWriter, config_digest, read_trace
-from subsume.vtime import run_virtual
+from subsume.core.trace import TraceWriter, config_digest, read_trace
+from subsume.core.vtime import run_virtual
 
 
 def layer(name: str, priority: int, move: str) -> dict[str, Any]:

@@ -14,7 +14,7 @@ from conftest import make_config
 
 from subsume.backends.fake import FakeBackend
 from subsume.core.session import Session
-from subsume.trace import TraceWriter
+from subsume.core.trace import TraceWriter
 
 #: How long writing the header takes in this test, in seconds of the loop's clock.
 SLOW_HEADER_S = 0.5

@@ -11,9 +11,9 @@ from conftest import REPO, make_config
 from subsume import Observer, Session
 from subsume.backends.base import BackendEvent
 from subsume.backends.fake import FakeBackend
+from subsume.core.motor import MotorState
 from subsume.core.observer import RunView, hooks
 from subsume.core.result import RunResult
-from subsume.motor import MotorState
 
 
 def scripted(name: str, priority: int, script: list[tuple[float, str | None]]) -> dict[str, object]:
@@ -76,7 +76,7 @@ def test_a_session_runs_in_the_running_loop_as_an_async_context_manager() -> Non
         async with Session(cfg, backend=FakeBackend(), duration_s=2.0) as session:
             return await session.run()
 
-    from subsume.vtime import run_virtual
+    from subsume.core.vtime import run_virtual
 
     result = run_virtual(main())
     assert result.iterations == 40 and result.stopped_by == "duration"

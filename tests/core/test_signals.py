@@ -5,8 +5,8 @@ from __future__ import annotations
 import asyncio
 import math
 
-from subsume.signals import Signal
-from subsume.vtime import run_virtual
+from subsume.core.signals import Signal
+from subsume.core.vtime import run_virtual
 
 
 def test_a_signal_is_stale_until_its_first_update() -> None:

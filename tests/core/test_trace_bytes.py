@@ -9,13 +9,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from subsume import trace
 from subsume.backends.fake import FakeBackend
-from subsume.config.files import load_robot
-from subsume.config.robot import RobotConfig
+from subsume.core import trace
+from subsume.core.files import load_robot
 from subsume.core.runtime import Runtime
-from subsume.trace import TraceWriter
-from subsume.vtime import run_virtual
+from subsume.core.trace import TraceWriter
+from subsume.core.vtime import run_virtual
+from subsume.schema.robot import RobotConfig
 
 #: sha256 of every line after the header (the header names library versions) of the run
 #: below. Recorded again when slip recovery started remembering range sightings between its

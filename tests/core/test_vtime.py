@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 from conftest import REPO
 
-from subsume.vtime import DeadlockError, StepperError, VirtualTimeLoop, run_virtual
+from subsume.core.vtime import DeadlockError, StepperError, VirtualTimeLoop, run_virtual
 
 
 class _Stepper:
@@ -228,7 +228,7 @@ def test_two_runs_interleave_their_timers_identically() -> None:
     assert run() == run()
 
 
-# --- what the clock relies on in asyncio (see subsume.vtime._Clock) ----------------------
+# --- what the clock relies on in asyncio (see subsume.core.vtime._Clock) ----------------------
 
 
 class _RecordingSelector(selectors.DefaultSelector):  # type: ignore[misc,valid-type]

@@ -12,13 +12,13 @@ from typing import Any
 import pytest
 from conftest import MOVES, REPO, make_config, run_fake
 
-from subsume.arbiter import PriorityArbiter
 from subsume.backends.fake import FakeBackend
-from subsume.behaviour import Behaviour
-from subsume.config.files import load_robot
-from subsume.config.robot import RobotConfig
-from subsume.trace import TraceWriter
-from subsume.wiring import WiredArbiter
+from subsume.core.arbiter import PriorityArbiter
+from subsume.core.behaviour import Behaviour
+from subsume.core.files import load_robot
+from subsume.core.trace import TraceWriter
+from subsume.core.wires import WiredArbiter
+from subsume.schema.robot import RobotConfig
 
 FORWARD, ARC, SPIN_L, SPIN_R = (
     MOVES["forward"],
@@ -262,9 +262,9 @@ def _iterations(path: Path) -> list[dict[str, Any]]:
 
 def test_wired_arbitration_without_wires_picks_as_strict_priority_does(tmp_path: Path) -> None:
     from subsume.backends.sim.backend import SimBackend
-    from subsume.config.files import load_arena
+    from subsume.core.files import load_arena
     from subsume.core.runtime import Runtime
-    from subsume.vtime import run_virtual
+    from subsume.core.vtime import run_virtual
 
     plain = load_robot(REPO / "robots" / "robot4.yaml")
     data = plain.model_dump(mode="json")
@@ -285,7 +285,7 @@ def test_wired_arbitration_without_wires_picks_as_strict_priority_does(tmp_path:
 def test_cancelling_a_last_callback_from_another_runs_neither_twice() -> None:
     import asyncio
 
-    from subsume.vtime import VirtualTimeLoop
+    from subsume.core.vtime import VirtualTimeLoop
 
     loop = VirtualTimeLoop()
     ran: list[str] = []

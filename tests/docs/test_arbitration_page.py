@@ -11,11 +11,11 @@ import pytest
 from conftest import REPO
 
 from subsume.cli import main
-from subsume.config.files import load_robot
-from subsume.config.loader import read_document
-from subsume.lint import lint
+from subsume.core.files import load_robot
 from subsume.observe.explain import find_chatter
+from subsume.observe.lint import lint
 from subsume.observe.trace_data import load_trace
+from subsume.schema.loader import read_document
 
 PAGE = REPO / "docs" / "arbitration.md"
 WIRED = REPO / "docs" / "arbitration" / "robot4-wired.yaml"

@@ -22,14 +22,14 @@ from pydantic import BaseModel, TypeAdapter
 from subsume.backends.base import BackendConfig
 from subsume.backends.sim.world import EventKind
 from subsume.cli import build_parser, main
-from subsume.config.arena import ArenaConfig
-from subsume.config.files import file_kind, validate_arena, validate_robot
-from subsume.config.loader import parse_document
-from subsume.config.robot import RobotConfig
+from subsume.core.files import file_kind, validate_arena, validate_robot
+from subsume.core.registry import available, resolve
 from subsume.missions.base import MissionConfig
-from subsume.plugins import BACKENDS, MISSIONS, SENSOR_KINDS
-from subsume.registry import available, resolve
-from subsume.sensors.base import SensorConfig
+from subsume.schema.arena import ArenaConfig
+from subsume.schema.loader import parse_document
+from subsume.schema.plugins import BACKENDS, MISSIONS, SENSOR_KINDS
+from subsume.schema.robot import RobotConfig
+from subsume.schema.sensor import SensorConfig
 
 REPO = Path(__file__).resolve().parents[2]
 DOCS = REPO / "docs"

@@ -10,8 +10,8 @@ from conftest import REPO
 from subsume.backends.sim import sensors
 from subsume.backends.sim.world import World
 from subsume.calibration import calibrate_all
-from subsume.config.arena import ArenaConfig, Lamp, Pose
-from subsume.config.robot import BodyConfig
+from subsume.schema.arena import ArenaConfig, Lamp, Pose
+from subsume.schema.robot import BodyConfig
 from subsume.sensors.light import LightSensorConfig
 
 PAGE = (REPO / "docs" / "configuration.md").read_text(encoding="utf-8")

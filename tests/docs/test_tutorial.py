@@ -33,8 +33,8 @@ import yaml
 from conftest import REPO
 
 from subsume.cli import build_parser
-from subsume.config.files import file_kind, validate_arena, validate_robot
-from subsume.config.loader import parse_document
+from subsume.core.files import file_kind, validate_arena, validate_robot
+from subsume.schema.loader import parse_document
 
 PAGE = REPO / "docs" / "tutorial.md"
 #: Commands run for real (the rest only parse): quick, and with no hardware or display.

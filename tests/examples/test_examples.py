@@ -24,11 +24,11 @@ import subsume
 from subsume.backends.conformance import check_backend
 from subsume.backends.sim.backend import SimBackend
 from subsume.cli import main
-from subsume.config.files import load_arena, load_robot
-from subsume.plugins import BACKENDS, SENSOR_KINDS
-from subsume.registry import ENTRY_POINT_GROUP, available, resolve
+from subsume.core.files import load_arena, load_robot
+from subsume.core.registry import ENTRY_POINT_GROUP, available, resolve
 from subsume.core.runtime import Runtime
-from subsume.vtime import run_virtual
+from subsume.core.vtime import run_virtual
+from subsume.schema.plugins import BACKENDS, SENSOR_KINDS
 
 EXAMPLES = REPO / "examples"
 SPIRAL = EXAMPLES / "02_custom_behaviour"

@@ -47,10 +47,10 @@ from subsume.backends.serial.protocol import (
     encode_frame,
 )
 from subsume.cli import main
-from subsume.config.files import load_robot
-from subsume.config.robot import RobotConfig
-from subsume.hardware.board import UNO, Board
+from subsume.core.files import load_robot
 from subsume.hardware.firmware import build_sketch, firmware_size, toolchain_missing, write_sketch
+from subsume.schema.board import UNO, Board
+from subsume.schema.robot import RobotConfig
 
 serial = pytest.importorskip("serial", reason="pyserial is not installed")
 

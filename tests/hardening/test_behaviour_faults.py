@@ -22,17 +22,17 @@ import yaml
 from conftest import MOVES, make_config
 
 from subsume.backends.fake import FakeBackend
-from subsume.behaviour import Behaviour, BehaviourState
-from subsume.config.base import StrictModel
-from subsume.config.files import load_robot
-from subsume.config.robot import RobotConfig
-from subsume.motor import MotorState
-from subsume.registry import register
+from subsume.core.behaviour import Behaviour, BehaviourState
+from subsume.core.files import load_robot
+from subsume.core.motor import MotorState
+from subsume.core.registry import register
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime
-from subsume.trace import TraceWriter, read_trace
-from subsume.vtime import VirtualTimeLoop, run_virtual
-from subsume.watchdog import BehaviourHang, Watchdog
+from subsume.core.trace import TraceWriter, read_trace
+from subsume.core.vtime import VirtualTimeLoop, run_virtual
+from subsume.core.watchdog import BehaviourHang, Watchdog
+from subsume.schema.base import StrictModel
+from subsume.schema.robot import RobotConfig
 
 #: A hang that the watchdog fails to stop ends by itself after this long (wall clock).
 HANG_BOUND_S = 20.0

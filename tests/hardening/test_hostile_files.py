@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 
 from subsume.cli import main
-from subsume.config.files import load_robot
-from subsume.config.loader import MAX_DEPTH, MAX_EXPANDED_VALUES, MAX_FILE_BYTES
+from subsume.core.files import load_robot
+from subsume.schema.loader import MAX_DEPTH, MAX_EXPANDED_VALUES, MAX_FILE_BYTES
 
 REPO = Path(__file__).resolve().parents[2]
 ROBOT4 = REPO / "robots" / "robot4.yaml"
@@ -126,7 +126,7 @@ def test_merge_keys_are_supported_and_the_nodes_own_keys_win(tmp_path: Path) -> 
     text = text.replace("description:", anchor + "description:")
     path = tmp_path / "robot.yaml"
     path.write_text(text)
-    from subsume.config.loader import read_document
+    from subsume.schema.loader import read_document
 
     doc = read_document(path)
     walk = next(b for b in doc.data["behaviours"] if b["name"] == "random_walk")
@@ -292,8 +292,8 @@ def test_duration_inf_of_a_simulation_not_paced_to_the_clock_is_a_usage_error(
 
 
 def test_the_runtime_refuses_an_absurd_duration_from_python_too() -> None:
-    from subsume.errors import UsageError
     from subsume.core.result import MAX_DURATION_S
+    from subsume.errors import UsageError
 
     with pytest.raises(UsageError, match="duration must be between"):
         import subsume

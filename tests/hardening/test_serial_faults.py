@@ -41,8 +41,8 @@ from subsume.backends.serial.protocol import (
     encode_frame,
 )
 from subsume.cli import main
-from subsume.config.files import load_arena, load_robot
-from subsume.trace import read_trace
+from subsume.core.files import load_arena, load_robot
+from subsume.core.trace import read_trace
 
 pytest.importorskip("serial_asyncio_fast")
 

@@ -23,12 +23,12 @@ import pytest
 from conftest import make_config
 
 from subsume.backends.fake import FakeBackend
-from subsume.behaviour import Behaviour
 from subsume.cli import main
-from subsume.core.session import Session
-from subsume.registry import register
+from subsume.core.behaviour import Behaviour
+from subsume.core.registry import register
 from subsume.core.result import RunResult
-from subsume.trace import read_trace
+from subsume.core.session import Session
+from subsume.core.trace import read_trace
 
 REPO = Path(__file__).resolve().parents[2]
 ROBOT4 = REPO / "robots" / "robot4.yaml"
@@ -45,7 +45,7 @@ import asyncio
 import os
 import signal
 
-from subsume.behaviour import Behaviour
+from subsume.core.behaviour import Behaviour
 
 
 class SignalsItself(Behaviour):
@@ -221,7 +221,7 @@ def test_ctrl_c_while_a_behaviour_hangs_still_ends_the_run() -> None:
 DEAF_MODULE = '''
 import asyncio
 
-from subsume.behaviour import Behaviour
+from subsume.core.behaviour import Behaviour
 
 
 class Deaf(Behaviour):

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from subsume.cli import main
-from subsume.trace import TRACE_FORMAT, TraceWriter, read_trace
+from subsume.core.trace import TRACE_FORMAT, TraceWriter, read_trace
 
 REPO = Path(__file__).resolve().parents[2]
 ROBOT4 = REPO / "robots" / "robot4.yaml"

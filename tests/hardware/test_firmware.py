@@ -9,7 +9,7 @@ import pytest
 from conftest import REPO
 
 from subsume.cli import main
-from subsume.config.files import load_robot
+from subsume.core.files import load_robot
 from subsume.hardware.firmware import firmware_source, sketch_files
 
 ROBOT4 = (REPO / "robots" / "robot4.yaml").read_text().replace("../sims/", f"{REPO}/sims/")

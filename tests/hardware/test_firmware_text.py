@@ -21,7 +21,7 @@ import pytest
 from conftest import REPO
 
 from subsume.cli import main
-from subsume.config.files import load_robot
+from subsume.core.files import load_robot
 from subsume.hardware.firmware import (
     FirmwareError,
     c_comment,
@@ -29,7 +29,7 @@ from subsume.hardware.firmware import (
     sketch_files,
     toolchain_missing,
 )
-from subsume.sensors.base import SensorConfig, WireFormat
+from subsume.schema.sensor import SensorConfig, WireFormat
 
 ROBOT4 = (REPO / "robots" / "robot4.yaml").read_text().replace("../sims/", f"{REPO}/sims/")
 MISSING = toolchain_missing()

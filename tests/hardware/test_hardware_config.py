@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 from conftest import REPO
 
-from subsume.config.files import load_robot
+from subsume.core.files import load_robot
 from subsume.errors import ConfigError
-from subsume.plugins import SENSOR_KINDS
+from subsume.schema.plugins import SENSOR_KINDS
 
 ROBOT4 = (REPO / "robots" / "robot4.yaml").read_text().replace("../sims/", f"{REPO}/sims/")
 LINEFOLLOWER = (REPO / "robots" / "linefollower.yaml").read_text()

@@ -18,12 +18,12 @@ from conftest import REPO
 
 from subsume.backends.sim.backend import SimBackend
 from subsume.cli import main
-from subsume.config.files import load_arena, load_robot
-from subsume.config.robot import RobotConfig
+from subsume.core.files import load_arena, load_robot
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime
-from subsume.trace import TraceWriter
-from subsume.vtime import run_virtual
+from subsume.core.trace import TraceWriter
+from subsume.core.vtime import run_virtual
+from subsume.schema.robot import RobotConfig
 
 ROBOT = load_robot(REPO / "robots" / "linefollower.yaml")
 COURSE = load_arena(REPO / "sims" / "course.yaml")

@@ -11,11 +11,11 @@ import pytest
 from conftest import REPO
 
 from subsume.backends.sim.backend import SimBackend
-from subsume.config.files import load_robot
-from subsume.config.generate import HOLDOUT_FIRST_SEED, generate_arena
+from subsume.core.files import load_robot
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime
-from subsume.vtime import run_virtual
+from subsume.core.vtime import run_virtual
+from subsume.schema.generate import HOLDOUT_FIRST_SEED, generate_arena
 
 ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")
 ROOMS = range(HOLDOUT_FIRST_SEED, HOLDOUT_FIRST_SEED + 6)

@@ -11,11 +11,11 @@ from conftest import REPO
 
 from subsume.backends.sim.backend import SimBackend
 from subsume.cli import main
-from subsume.config.files import load_arena, load_robot
+from subsume.core.files import load_arena, load_robot
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime
-from subsume.trace import TraceWriter, read_trace
-from subsume.vtime import run_virtual
+from subsume.core.trace import TraceWriter, read_trace
+from subsume.core.vtime import run_virtual
 
 ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")
 ARENA = load_arena(REPO / "sims" / "arena.yaml")

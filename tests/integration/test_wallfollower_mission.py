@@ -17,13 +17,13 @@ import pytest
 from conftest import REPO
 
 from subsume.backends.sim.backend import SimBackend
-from subsume.config.files import load_arena, load_robot
-from subsume.config.robot import RobotConfig
-from subsume.motor import MotorState
+from subsume.core.files import load_arena, load_robot
+from subsume.core.motor import MotorState
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime
-from subsume.trace import TraceWriter
-from subsume.vtime import run_virtual
+from subsume.core.trace import TraceWriter
+from subsume.core.vtime import run_virtual
+from subsume.schema.robot import RobotConfig
 
 ROBOT = load_robot(REPO / "robots" / "wallfollower.yaml")
 MAZE = load_arena(REPO / "sims" / "maze.yaml")

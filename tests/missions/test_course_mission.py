@@ -8,10 +8,10 @@ import pytest
 from conftest import REPO
 
 from subsume.backends.base import BackendEvent
-from subsume.config.arena import ArenaConfig, Lamp, Tape
-from subsume.config.files import load_arena, load_robot
+from subsume.core.files import load_arena, load_robot
 from subsume.errors import ConfigError
 from subsume.missions.course import CourseMission, CourseMissionConfig, Polyline
+from subsume.schema.arena import ArenaConfig, Lamp, Tape
 
 ROBOT = load_robot(REPO / "robots" / "linefollower.yaml")
 #: A 2 m x 1 m closed rectangle of tape, 6 m round.

@@ -11,13 +11,13 @@ from conftest import REPO
 from subsume.backends.base import BackendEvent
 from subsume.backends.sim.backend import SimBackend
 from subsume.backends.sim.world import World, derive_rng
-from subsume.config.arena import ArenaConfig, Lamp, Pose
-from subsume.config.files import load_robot
-from subsume.config.robot import BodyConfig
+from subsume.core.files import load_robot
+from subsume.core.runtime import Runtime
+from subsume.core.vtime import run_virtual
 from subsume.missions.explore import ExploreMissionConfig
 from subsume.missions.lamps import LampSchedule, LampsMissionConfig
-from subsume.core.runtime import Runtime
-from subsume.vtime import run_virtual
+from subsume.schema.arena import ArenaConfig, Lamp, Pose
+from subsume.schema.robot import BodyConfig
 
 BODY = BodyConfig()
 ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")

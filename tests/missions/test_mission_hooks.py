@@ -11,12 +11,12 @@ from conftest import REPO
 
 from subsume.backends.base import BackendEvent
 from subsume.backends.sim.backend import SimBackend
-from subsume.config.files import load_arena, load_robot
-from subsume.missions.base import MetricValue, Mission, StayDetector
-from subsume.missions.lamps import LampsMission, LampsMissionConfig
+from subsume.core.files import load_arena, load_robot
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime
-from subsume.vtime import run_virtual
+from subsume.core.vtime import run_virtual
+from subsume.missions.base import MetricValue, Mission, StayDetector
+from subsume.missions.lamps import LampsMission, LampsMissionConfig
 
 ARENA = load_arena(REPO / "sims" / "arena.yaml")
 ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")

@@ -7,7 +7,7 @@ from conftest import REPO
 
 import subsume
 from subsume.backends.base import BackendEvent
-from subsume.config.files import load_arena, load_robot
+from subsume.core.files import load_arena, load_robot
 from subsume.missions.base import StayDetector
 from subsume.missions.explore import ExploreMissionConfig, Room
 from subsume.missions.lamps import LampsMissionConfig

@@ -9,10 +9,10 @@ import pytest
 from conftest import make_config, run_fake
 
 from subsume.cli import main
-from subsume.config.robot import RobotConfig
+from subsume.core.trace import TraceWriter
 from subsume.observe.explain import find_chatter, format_summary, summarize
 from subsume.observe.trace_data import load_trace
-from subsume.trace import TraceWriter
+from subsume.schema.robot import RobotConfig
 
 #: 'flicker' wants control for 0.1 s out of every 0.2 s: without commitment, control chatters.
 FLICKER = [(round(0.2 * k, 1), "spin_left") for k in range(25)] + [

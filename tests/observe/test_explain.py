@@ -13,9 +13,9 @@ import pytest
 from conftest_data import REPO, SIM_ARGS, bad_traces, end_record, iterations, make_trace
 
 from subsume.cli import main
+from subsume.core.trace import read_trace
 from subsume.observe.explain import explain_at, summarize
 from subsume.observe.trace_data import load_trace
-from subsume.trace import read_trace
 
 
 @pytest.fixture(scope="module")
@@ -192,8 +192,8 @@ def test_the_explain_excerpts_of_observing_md_are_what_it_prints(
 
 
 def test_each_behaviour_type_explains_itself_with_the_run_s_own_params() -> None:
-    from subsume.behaviour import Moment
     from subsume.behaviours.proximity_avoid import ProximityAvoid, ProximityAvoidParams
+    from subsume.core.behaviour import Moment
 
     params = ProximityAvoidParams(threshold_m=0.3, clear_m=0.45, turn_past_s=0.7)
     turning = Moment(10.0, "spin_left", {"range": [0.4, 0.8]})

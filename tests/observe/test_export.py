@@ -303,7 +303,7 @@ def test_run_rerun_streams_a_run_on_the_serial_backend(tmp_path: Path) -> None:
     the winners, the powers and the readings stream all the same."""
     pytest.importorskip("serial_asyncio_fast")
     from subsume.backends.serial.emulator import Emulator
-    from subsume.config.files import load_arena, load_robot
+    from subsume.core.files import load_arena, load_robot
 
     trace, rrd = tmp_path / "serial.jsonl", tmp_path / "serial.rrd"
     robot, arena = load_robot(ROBOT4), load_arena(REPO / "sims" / "arena.yaml")

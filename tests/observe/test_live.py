@@ -12,13 +12,13 @@ from conftest_data import REPO, ROBOT4, iterations
 from rich.console import Console
 
 from subsume.backends.sim.backend import SimBackend
-from subsume.config.files import load_robot, validate_arena
-from subsume.config.loader import read_document
-from subsume.motor import MotorState
-from subsume.observe.live import LiveSnapshot, LiveView, render_live, snapshot
+from subsume.core.files import load_robot, validate_arena
+from subsume.core.motor import MotorState
 from subsume.core.runtime import Runtime
-from subsume.trace import TraceWriter
-from subsume.vtime import run_virtual
+from subsume.core.trace import TraceWriter
+from subsume.core.vtime import run_virtual
+from subsume.observe.live import LiveSnapshot, LiveView, render_live, snapshot
+from subsume.schema.loader import read_document
 
 
 def _text(snap: LiveSnapshot) -> str:

@@ -9,9 +9,9 @@ from conftest_data import SIM_ARGS, bad_traces, iterations, make_trace
 from PIL import Image
 
 from subsume.cli import main
+from subsume.core.trace import read_trace
 from subsume.observe.plot import plot_trace
 from subsume.observe.trace_data import NONE, PALETTE, load_trace
-from subsume.trace import read_trace
 
 
 @pytest.fixture(scope="module")

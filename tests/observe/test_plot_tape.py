@@ -8,7 +8,7 @@ import matplotlib.pyplot as plt
 from conftest import REPO
 
 from subsume.cli import main
-from subsume.config.files import load_arena
+from subsume.core.files import load_arena
 from subsume.observe.plot import draw_arena
 from subsume.observe.trace_data import load_trace
 

@@ -9,14 +9,14 @@ from browser import chromium, open_page, unavailable
 from conftest import run_fake
 from conftest_data import REPO
 
-from subsume.config.files import load_robot
-from subsume.motor import MotorState
+from subsume.core.files import load_robot
+from subsume.core.motor import MotorState
+from subsume.core.runtime import Runtime
+from subsume.core.trace import TraceWriter, read_trace
 from subsume.observe.explain import explain_at, format_explanation
 from subsume.observe.live import LiveSnapshot, snapshot
 from subsume.observe.trace_data import load_trace
 from subsume.observe.view import build_view_data
-from subsume.core.runtime import Runtime
-from subsume.trace import TraceWriter, read_trace
 
 
 def _bump_trace(path: Path, on_iteration: object = None) -> None:

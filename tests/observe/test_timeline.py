@@ -8,7 +8,7 @@ import pytest
 from conftest import make_config, run_fake
 
 from subsume.cli import main
-from subsume.trace import TraceWriter
+from subsume.core.trace import TraceWriter
 
 
 @pytest.fixture

@@ -16,8 +16,8 @@ import pytest
 from browser import canvas_signature, chromium, open_page, unavailable
 
 from subsume.cli import main
+from subsume.core.trace import read_trace
 from subsume.observe.view import write_view
-from subsume.trace import read_trace
 
 REPO = Path(__file__).resolve().parents[2]
 ROBOT4 = REPO / "robots" / "robot4.yaml"

@@ -11,9 +11,10 @@ from conftest import REPO
 
 import subsume
 from subsume.cli import main
-from subsume.config.files import load_arena, load_robot
+from subsume.core.files import load_arena, load_robot
+from subsume.core.registry import BEHAVIOURS
 from subsume.errors import ConfigError, PluginError
-from subsume.plugins import BACKENDS, BEHAVIOURS, MISSIONS, SENSOR_KINDS
+from subsume.schema.plugins import BACKENDS, MISSIONS, SENSOR_KINDS
 
 ROBOT4 = (REPO / "robots" / "robot4.yaml").read_text()
 
@@ -47,7 +48,8 @@ def test_import_subsume_alone_loads_no_numpy_or_pymunk() -> None:
 def test_the_core_imports_no_numpy_pymunk_or_io() -> None:
     code = (
         "import sys\n"
-        "import subsume.behaviour, subsume.signals, subsume.arbiter, subsume.motor\n"
+        "import subsume.core.behaviour, subsume.core.signals, subsume.core.arbiter\n"
+        "import subsume.core.motor\n"
         "import subsume.core.runtime, subsume.core.session\n"
         "heavy = ('numpy', 'pymunk', 'serial', 'matplotlib', 'orjson')\n"
         "print(sorted(m for m in heavy if m in sys.modules))"

@@ -8,8 +8,8 @@ import statistics
 import pytest
 
 from subsume.backends.sim.world import World
-from subsume.config.arena import ArenaConfig, Lamp, Pose
-from subsume.config.robot import BodyConfig
+from subsume.schema.arena import ArenaConfig, Lamp, Pose
+from subsume.schema.robot import BodyConfig
 from subsume.sensors.heading import HeadingConfig, HeadingModel, wrap_deg
 
 BODY = BodyConfig()

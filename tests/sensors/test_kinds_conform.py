@@ -9,8 +9,8 @@ import pytest
 from subsume.backends.base import Backend
 from subsume.backends.conformance import CHECKS, run_check
 from subsume.backends.sim.backend import SimBackend
-from subsume.config.arena import ArenaConfig, Bucket, Lamp, Pose, Tape
-from subsume.config.robot import RobotConfig
+from subsume.schema.arena import ArenaConfig, Bucket, Lamp, Pose, Tape
+from subsume.schema.robot import RobotConfig
 
 SENSORS: dict[str, dict[str, Any]] = {
     "sonar": {"kind": "sonar", "count": 2, "angles_deg": [20, -20]},

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 
 from subsume.backends.sim.world import World
-from subsume.config.arena import ArenaConfig, Lamp, Pose, Tape
-from subsume.config.robot import BodyConfig
-from subsume.sensors.base import Mount
+from subsume.schema.arena import ArenaConfig, Lamp, Pose, Tape
+from subsume.schema.robot import BodyConfig
+from subsume.schema.sensor import Mount
 from subsume.sensors.line import LineSensorConfig, LineSensorModel
 
 BODY = BodyConfig()

@@ -5,9 +5,9 @@ from __future__ import annotations
 from conftest import REPO
 
 from subsume.backends.sim.world import World
-from subsume.config.arena import ArenaConfig, Bucket, Lamp, Pose
-from subsume.config.files import load_robot
-from subsume.sensors.base import Mount
+from subsume.core.files import load_robot
+from subsume.schema.arena import ArenaConfig, Bucket, Lamp, Pose
+from subsume.schema.sensor import Mount
 from subsume.sensors.rangefinder import RangefinderConfig, RangefinderModel
 
 ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")

@@ -7,8 +7,8 @@ import math
 import pytest
 
 from subsume.backends.sim.world import World
-from subsume.config.arena import ArenaConfig, Lamp, Pose
-from subsume.config.robot import BodyConfig
+from subsume.schema.arena import ArenaConfig, Lamp, Pose
+from subsume.schema.robot import BodyConfig
 from subsume.sensors.odometry import OdometryConfig
 
 BODY = BodyConfig()

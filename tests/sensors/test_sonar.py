@@ -7,9 +7,9 @@ import math
 import pytest
 
 from subsume.backends.sim.world import World
-from subsume.config.arena import ArenaConfig, Bucket, Lamp, Pose
-from subsume.config.robot import BodyConfig
-from subsume.sensors.base import Mount
+from subsume.schema.arena import ArenaConfig, Bucket, Lamp, Pose
+from subsume.schema.robot import BodyConfig
+from subsume.schema.sensor import Mount
 from subsume.sensors.sonar import SonarConfig, SonarModel
 
 BODY = BodyConfig()

@@ -32,12 +32,12 @@ from subsume.backends.firmware.wiring import SensorDriver, Wiring
 from subsume.backends.serial.backend import SerialBackend
 from subsume.backends.serial.settings import LinkSettings
 from subsume.backends.sim.world import World
-from subsume.config.arena import ArenaConfig
-from subsume.config.robot import RobotConfig
+from subsume.core.signals import SignalBus
 from subsume.errors import BackendError
-from subsume.hardware.board import UNO
 from subsume.missions.base import Mission
-from subsume.signals import SignalBus
+from subsume.schema.arena import ArenaConfig
+from subsume.schema.board import UNO
+from subsume.schema.robot import RobotConfig
 
 __all__ = ["FirmwareBackend", "default_elf"]
 

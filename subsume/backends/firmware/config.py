@@ -16,7 +16,7 @@ from subsume.backends.base import Backend, BackendConfig, RunContext
 from subsume.backends.firmware.settings import BoardSettings
 
 if TYPE_CHECKING:
-    from subsume.config.robot import RobotConfig
+    from subsume.schema.robot import RobotConfig
 
 __all__ = ["FirmwareBackendConfig"]
 
@@ -62,9 +62,9 @@ class FirmwareBackendConfig(BoardSettings, BackendConfig):
         from subsume.backends.firmware.backend import FirmwareBackend
         from subsume.backends.sim.config import SimBackendConfig, sim_settings
         from subsume.backends.sim.world import World
-        from subsume.config.files import validate_arena
-        from subsume.config.loader import read_document
+        from subsume.core.files import validate_arena
         from subsume.errors import ConfigError
+        from subsume.schema.loader import read_document
 
         # The arena is found as the sim backend finds it: --arena, this section's, the file's
         # simulator arena (a robot file that names the sim backend), the default.

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pydantic import Field
 
-from subsume.config.base import StrictModel
+from subsume.schema.base import StrictModel
 
 __all__ = ["BoardSettings"]
 

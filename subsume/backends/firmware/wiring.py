@@ -32,8 +32,8 @@ from subsume.errors import BackendError
 
 if TYPE_CHECKING:
     from subsume.backends.firmware.avr import Avr
-    from subsume.config.robot import RobotConfig
-    from subsume.hardware.board import Board
+    from subsume.schema.board import Board
+    from subsume.schema.robot import RobotConfig
 
 __all__ = ["MotorPins", "SensorDriver", "Wiring", "millivolts"]
 
@@ -201,7 +201,7 @@ def _port(port: tuple[str, int] | None, name: str) -> tuple[str, int]:
 
 
 def _motor(board: Board, pins: object) -> MotorPins:
-    from subsume.hardware.config import MotorDriverPins
+    from subsume.schema.hardware import MotorDriverPins
 
     assert isinstance(pins, MotorDriverPins)
     pwm = board.pin(pins.pwm_pin)

@@ -50,10 +50,10 @@ from subsume.backends.serial.reconnect import Backoff, retry
 from subsume.backends.serial.settings import LinkSettings
 from subsume.backends.serial.staleness import StaleWatch
 from subsume.backends.serial.states import LinkState
-from subsume.config.robot import RobotConfig
+from subsume.core.signals import Signal, SignalBus
 from subsume.errors import BackendError, UsageError
-from subsume.sensors.base import Converter
-from subsume.signals import Signal, SignalBus
+from subsume.schema.robot import RobotConfig
+from subsume.schema.sensor import Converter
 
 __all__ = ["SerialBackend"]
 

@@ -8,7 +8,7 @@ from subsume.backends.base import Backend, BackendConfig, RunContext
 from subsume.backends.serial.settings import LinkSettings
 
 if TYPE_CHECKING:
-    from subsume.config.robot import RobotConfig
+    from subsume.schema.robot import RobotConfig
 
 __all__ = ["SerialBackendConfig"]
 

@@ -68,9 +68,9 @@ from subsume.backends.serial.protocol import (
     Sensors,
     encode_frame,
 )
-from subsume.config.arena import ArenaConfig
-from subsume.config.robot import RobotConfig
 from subsume.errors import UsageError
+from subsume.schema.arena import ArenaConfig
+from subsume.schema.robot import RobotConfig
 from subsume.text import plural
 
 __all__ = ["DEFAULT_ARENA", "Emulator", "MotorRecord", "main"]
@@ -485,7 +485,7 @@ def emulator_arena(config: RobotConfig, robot_file: Path, given: Path | None) ->
 
 def main(args: argparse.Namespace) -> int:
     """``subsume emulate``: serve one emulator until SIGINT or SIGTERM (or the unplug)."""
-    from subsume.config.files import load_arena, load_robot
+    from subsume.core.files import load_arena, load_robot
 
     given = getattr(args, "config", None)
     config_path = Path(given or "robots/robot4.yaml")

@@ -42,11 +42,11 @@ from subsume.backends.serial.protocol import (
     PROTOCOL_VERSION,
     ManifestPart,
 )
-from subsume.hardware.config import MAX_NAME
-from subsume.sensors.base import WireEncoding, WireFormat
+from subsume.schema.hardware import MAX_NAME
+from subsume.schema.sensor import WireEncoding, WireFormat
 
 if TYPE_CHECKING:
-    from subsume.config.robot import RobotConfig
+    from subsume.schema.robot import RobotConfig
 
 __all__ = [
     "MANIFEST_CHUNK",

@@ -14,8 +14,8 @@ from subsume.backends.serial.handshake import HELLO_RETRY_S, Connection
 from subsume.backends.serial.link import LinkProtocol, open_port, quiet_transport_errors
 from subsume.backends.serial.manifest import Manifest, ManifestError, compare, manifest_for
 from subsume.backends.serial.protocol import DEFAULT_BAUD, FrameDecoder, HelloRequest, encode_frame
-from subsume.config.robot import RobotConfig
 from subsume.errors import BackendError
+from subsume.schema.robot import RobotConfig
 
 __all__ = ["ProbeResult", "probe"]
 

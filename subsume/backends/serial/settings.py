@@ -10,7 +10,7 @@ from __future__ import annotations
 from pydantic import Field, model_validator
 
 from subsume.backends.serial.protocol import DEFAULT_BAUD
-from subsume.config.base import StrictModel
+from subsume.schema.base import StrictModel
 
 __all__ = ["LinkSettings"]
 

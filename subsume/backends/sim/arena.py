@@ -6,8 +6,8 @@ function (how far a point is from its surface), which the contacts use to tell w
 robot has come clear of it. The robot is one dynamic circle; what moves it is
 :mod:`subsume.backends.sim.drive`.
 
->>> from subsume.config.arena import ArenaConfig, Lamp
->>> from subsume.config.robot import BodyConfig
+>>> from subsume.schema.arena import ArenaConfig, Lamp
+>>> from subsume.schema.robot import BodyConfig
 >>> built = ArenaSpace(ArenaConfig(name="demo", lamps=[Lamp(position_m=(2.5, 2.5))]),
 ...                    BodyConfig(), seed=1)
 >>> len(built.space.shapes), built.lamp_xy
@@ -23,8 +23,8 @@ import numpy as np
 import pymunk
 
 from subsume.backends.sim.sensors import derive_rng
-from subsume.config.arena import ArenaConfig, Obstacle, Rock, Wall
-from subsume.config.placed import (
+from subsume.schema.arena import ArenaConfig, Obstacle, Rock, Wall
+from subsume.schema.placed import (
     PlacedArena,
     PlacedBucket,
     PlacedLamp,
@@ -32,7 +32,7 @@ from subsume.config.placed import (
     PlacedTape,
     PlacedWall,
 )
-from subsume.config.robot import BodyConfig
+from subsume.schema.robot import BodyConfig
 
 __all__ = [
     "COLLISION_BUCKET",
@@ -151,7 +151,7 @@ class ArenaSpace:
         return pymunk.ShapeFilter(mask=mask) if mask else None
 
     def placed(self, lit_lamp: int | None) -> PlacedArena:
-        """The arena as placed for this seed (see :mod:`subsume.config.placed`)."""
+        """The arena as placed for this seed (see :mod:`subsume.schema.placed`)."""
         arena = self.arena
         width, height = arena.size_m
         corners = [(0.0, 0.0), (width, 0.0), (width, height), (0.0, height)]

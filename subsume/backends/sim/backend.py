@@ -15,10 +15,10 @@ from typing import Any, ClassVar
 
 from subsume.backends.base import BackendEvent, LivePose, SteppedBackend
 from subsume.backends.sim.world import World, WorldEvent
-from subsume.config.arena import ArenaConfig
-from subsume.config.robot import RobotConfig
+from subsume.core.signals import Signal, SignalBus
 from subsume.missions.base import Mission
-from subsume.signals import Signal, SignalBus
+from subsume.schema.arena import ArenaConfig
+from subsume.schema.robot import RobotConfig
 
 __all__ = ["SimBackend"]
 

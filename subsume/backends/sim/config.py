@@ -10,7 +10,7 @@ from pydantic import Field
 from subsume.backends.base import Backend, BackendConfig, RunContext
 
 if TYPE_CHECKING:
-    from subsume.config.robot import RobotConfig
+    from subsume.schema.robot import RobotConfig
 
 __all__ = ["DEFAULT_ARENA", "SimBackendConfig"]
 
@@ -42,9 +42,9 @@ class SimBackendConfig(BackendConfig):
 
     def create(self, robot: RobotConfig, context: RunContext) -> Backend:
         from subsume.backends.sim.backend import SimBackend
-        from subsume.config.files import validate_arena
-        from subsume.config.loader import read_document
+        from subsume.core.files import validate_arena
         from subsume.errors import ConfigError
+        from subsume.schema.loader import read_document
 
         arena_path = self.arena_path(context)
         arena_doc = read_document(arena_path)

@@ -23,7 +23,7 @@ from typing import Any
 
 from subsume.backends.sim._chipmunk import BodyAccess
 from subsume.backends.sim.sensors import BodyState
-from subsume.config.robot import BodyConfig
+from subsume.schema.robot import BodyConfig
 
 __all__ = ["Drive"]
 

@@ -3,7 +3,7 @@
 Each sensor kind's model lives with its kind (``subsume/sensors/<kind>.py``) and turns the
 body's pose (kept in a shared :class:`BodyState`) into the raw numbers the hardware sends;
 :class:`SensorServices` is what it reads them through (the ``SimWorld`` protocol of
-:mod:`subsume.sensors.base`). Noise comes from a per-sensor seeded stream.
+:mod:`subsume.schema.sensor`). Noise comes from a per-sensor seeded stream.
 
 The hot paths use plain floats and ``math``: for four values, numpy's per-call overhead is
 larger than the arithmetic. Rays go through ``_chipmunk.RayCaster``, which skips the result
@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
     from subsume.backends.sim._chipmunk import RayCaster
     from subsume.backends.sim.arena import ArenaSpace
-    from subsume.sensors.base import SensorConfig, SimSensor
+    from subsume.schema.sensor import SensorConfig, SimSensor
 
 #: A sensor's ``read``: the raw reading the hardware would send, now.
 Reader = Callable[[], tuple[int, ...]]
@@ -263,7 +263,7 @@ class SensorServices:
         #: Each sensor's ``read``, bound once.
         self.readers: dict[str, Reader] = {name: m.read for name, m in self.models.items()}
 
-    # The SimWorld protocol of subsume.sensors.base -------------------------------------------
+    # The SimWorld protocol of subsume.schema.sensor -------------------------------------------
 
     @property
     def state(self) -> BodyState:

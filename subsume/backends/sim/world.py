@@ -8,8 +8,8 @@ fixed order and keeps the events they record. What the arena's mission adds to e
 (robot4's lamps: :class:`subsume.missions.lamps.LampRound`) comes from its config's
 :meth:`~subsume.missions.base.MissionConfig.world_rule`; the world itself never ends a run.
 
->>> from subsume.config.arena import ArenaConfig, Lamp
->>> from subsume.config.robot import BodyConfig
+>>> from subsume.schema.arena import ArenaConfig, Lamp
+>>> from subsume.schema.robot import BodyConfig
 >>> world = World(ArenaConfig(name="demo", lamps=[Lamp(position_m=(2.5, 2.5))]), BodyConfig(),
 ...               {}, seed=1)
 >>> world.set_wheels(1.0, 1.0)
@@ -33,10 +33,10 @@ from subsume.backends.sim.arena import ArenaSpace
 from subsume.backends.sim.contacts import Contacts
 from subsume.backends.sim.drive import Drive
 from subsume.backends.sim.sensors import BodyState, Reader, SensorServices, derive_rng
-from subsume.config.arena import ArenaConfig
-from subsume.config.placed import PlacedArena
-from subsume.config.robot import BodyConfig
-from subsume.sensors.base import SensorConfig, SimSensor
+from subsume.schema.arena import ArenaConfig
+from subsume.schema.placed import PlacedArena
+from subsume.schema.robot import BodyConfig
+from subsume.schema.sensor import SensorConfig, SimSensor
 
 __all__ = ["EventKind", "SensorConfigs", "World", "WorldEvent", "derive_rng"]
 
@@ -258,7 +258,7 @@ class World:
         return self.placed().to_json()
 
     def placed(self) -> PlacedArena:
-        """The arena as placed for this seed (see :mod:`subsume.config.placed`)."""
+        """The arena as placed for this seed (see :mod:`subsume.schema.placed`)."""
         return self._built.placed(self._state.lit_lamp)
 
     def record(self, kind: EventKind, data: dict[str, Any]) -> None:

@@ -77,7 +77,7 @@ def test_a_run_that_names_no_firmware_builds_the_robots_own_first(
     from subsume.backends.base import RunContext
     from subsume.backends.firmware.backend import default_elf
     from subsume.backends.firmware.config import FirmwareBackendConfig
-    from subsume.config.files import load_robot
+    from subsume.core.files import load_robot
 
     asked: list[tuple[Path, Path]] = []
     monkeypatch.setattr(build, "ensure_built", lambda s, e: asked.append((s, e)) or e)

@@ -22,14 +22,14 @@ from conftest import REPO
 from subsume.api import build_runtime
 from subsume.backends.conformance import CHECKS, run_check
 from subsume.backends.firmware.backend import FirmwareBackend, default_elf
-from subsume.config.files import load_arena, load_robot
-from subsume.config.robot import RobotConfig
-from subsume.errors import BackendError
-from subsume.motor import MotorState
+from subsume.core.files import load_arena, load_robot
+from subsume.core.motor import MotorState
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime, make_bus
-from subsume.trace import TraceWriter
-from subsume.vtime import VirtualTimeLoop, run_virtual
+from subsume.core.trace import TraceWriter
+from subsume.core.vtime import VirtualTimeLoop, run_virtual
+from subsume.errors import BackendError
+from subsume.schema.robot import RobotConfig
 
 ROBOT4_FILE = REPO / "robots" / "robot4.yaml"
 WALLFOLLOWER_FILE = REPO / "robots" / "wallfollower.yaml"

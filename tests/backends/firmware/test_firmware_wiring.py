@@ -12,7 +12,7 @@ from subsume.api import build_backend
 from subsume.backends.firmware import avr
 from subsume.backends.firmware.avr import build_shim
 from subsume.backends.firmware.wiring import MotorPins, Wiring, millivolts
-from subsume.config.files import load_robot
+from subsume.core.files import load_robot
 from subsume.errors import BackendError
 
 PORTB, PORTD, TCCR0A, OCR0B = 0x25, 0x2B, 0x44, 0x48

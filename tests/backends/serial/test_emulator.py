@@ -35,7 +35,7 @@ from subsume.backends.serial.protocol import (
     Sensors,
     encode_frame,
 )
-from subsume.config.files import load_arena, load_robot
+from subsume.core.files import load_arena, load_robot
 
 serial_asyncio_fast = pytest.importorskip("serial_asyncio_fast")
 

@@ -13,7 +13,7 @@ import pytest
 from subsume.backends.serial.reconnect import Backoff, retry
 from subsume.backends.serial.staleness import StaleWatch
 from subsume.backends.serial.states import LinkState
-from subsume.vtime import VirtualTimeLoop
+from subsume.core.vtime import VirtualTimeLoop
 
 
 def test_the_link_signal_says_up_stale_or_down_for_every_state() -> None:

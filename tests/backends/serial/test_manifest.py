@@ -33,9 +33,9 @@ from subsume.backends.serial.protocol import (
     Sensors,
     encode_frame,
 )
-from subsume.config.files import load_robot
-from subsume.config.robot import RobotConfig
-from subsume.plugins import SENSOR_KINDS
+from subsume.core.files import load_robot
+from subsume.schema.plugins import SENSOR_KINDS
+from subsume.schema.robot import RobotConfig
 
 ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")
 

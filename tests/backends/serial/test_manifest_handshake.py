@@ -22,10 +22,10 @@ from subsume.backends.serial.backend import SerialBackend
 from subsume.backends.serial.emulator import Emulator, emulator_arena
 from subsume.backends.serial.manifest import Manifest
 from subsume.cli import main
-from subsume.config.files import load_arena, load_robot
-from subsume.config.robot import RobotConfig
-from subsume.errors import BackendError, UsageError
+from subsume.core.files import load_arena, load_robot
 from subsume.core.runtime import make_bus
+from subsume.errors import BackendError, UsageError
+from subsume.schema.robot import RobotConfig
 
 pytest.importorskip("serial_asyncio_fast")
 

@@ -34,13 +34,13 @@ from subsume.backends.serial.protocol import (
     Sensors,
     encode_frame,
 )
-from subsume.behaviour import Behaviour
 from subsume.calibration import calibrate
-from subsume.config.files import load_arena, load_robot
-from subsume.config.robot import RangefinderConfig, RobotConfig
-from subsume.errors import BackendError, UsageError
-from subsume.registry import register
+from subsume.core.behaviour import Behaviour
+from subsume.core.files import load_arena, load_robot
+from subsume.core.registry import register
 from subsume.core.runtime import Runtime, make_bus
+from subsume.errors import BackendError, UsageError
+from subsume.schema.robot import RangefinderConfig, RobotConfig
 
 pytest.importorskip("serial_asyncio_fast")
 

@@ -26,7 +26,7 @@ from conftest import (
 )
 
 from subsume.backends.serial.emulator import Emulator
-from subsume.config.files import load_arena, load_robot
+from subsume.core.files import load_arena, load_robot
 
 pytest.importorskip("serial_asyncio_fast")
 

@@ -9,12 +9,12 @@ from pydantic import ValidationError
 
 from subsume.backends.sim.backend import SimBackend
 from subsume.backends.sim.world import SensorConfigs, World
-from subsume.config.arena import ArenaConfig, Lamp, Pose, Rock, Wall
-from subsume.config.robot import BodyConfig, BumpSensorConfig, RangefinderConfig, RobotConfig
 from subsume.core.runtime import Runtime, make_bus
+from subsume.core.vtime import run_virtual
+from subsume.schema.arena import ArenaConfig, Lamp, Pose, Rock, Wall
+from subsume.schema.robot import BodyConfig, BumpSensorConfig, RangefinderConfig, RobotConfig
 from subsume.sensors.bump import BumpSensorModel
 from subsume.sensors.rangefinder import RangefinderModel
-from subsume.vtime import run_virtual
 
 BODY = BodyConfig()
 R = BODY.radius_m

@@ -12,8 +12,8 @@ import math
 import pytest
 
 from subsume.backends.sim.world import World
-from subsume.config.arena import ArenaConfig, Bucket, Lamp, Pose, Rock
-from subsume.config.robot import BodyConfig
+from subsume.schema.arena import ArenaConfig, Bucket, Lamp, Pose, Rock
+from subsume.schema.robot import BodyConfig
 
 BODY = BodyConfig(mass_kg=1.5, max_force_n=12.0)
 LAMP = [Lamp(position_m=(2.8, 2.8))]

@@ -16,8 +16,8 @@ from subsume.backends.sim.sensors import (
 )
 from subsume.backends.sim.world import World, derive_rng
 from subsume.calibration import calibrate, calibrate_all
-from subsume.config.arena import ArenaConfig, Bucket, Lamp, Pose, Rock
-from subsume.config.robot import BodyConfig
+from subsume.schema.arena import ArenaConfig, Bucket, Lamp, Pose, Rock
+from subsume.schema.robot import BodyConfig
 from subsume.sensors.calibration import LinearCalibration, SharpIrCalibration
 from subsume.sensors.light import LightSensorConfig, LightSensorModel
 from subsume.sensors.rangefinder import RangefinderConfig, RangefinderModel, gp2d12_volts
@@ -267,7 +267,7 @@ def test_the_fast_ray_caster_agrees_with_pymunks_public_query() -> None:
 
 def test_the_bound_calibrator_agrees_with_calibrate_on_every_raw_count() -> None:
     from subsume.calibration import calibrate, make_calibrator
-    from subsume.config.robot import LinearCalibration, SharpIrCalibration
+    from subsume.schema.robot import LinearCalibration, SharpIrCalibration
 
     for cfg in (LinearCalibration(), SharpIrCalibration()):
         raws = tuple(range(1024))

@@ -9,15 +9,15 @@ import pytest
 import yaml
 
 from subsume.backends.sim.world import SensorConfigs, World, derive_rng
-from subsume.config.arena import ArenaConfig, Bucket, Lamp, Pose, Rock
-from subsume.config.robot import (
+from subsume.missions.base import NoMissionConfig, SimulatedWorld, WorldRule
+from subsume.schema.arena import ArenaConfig, Bucket, Lamp, Pose, Rock
+from subsume.schema.robot import (
     BodyConfig,
     LightSensorConfig,
     RangefinderConfig,
     WheelEncoderConfig,
     clamp_power,
 )
-from subsume.missions.base import NoMissionConfig, SimulatedWorld, WorldRule
 
 SIMS = Path(__file__).resolve().parents[3] / "sims"
 BODY = BodyConfig()

@@ -17,7 +17,7 @@ from pydantic import Field
 
 import subsume
 from subsume.backends.base import SteppedBackend
-from subsume.trace import read_trace
+from subsume.core.trace import read_trace
 
 __all__ = ["ReplayBackend", "ReplayBackendConfig"]
 

@@ -1,1 +1,0 @@
-"""Configuration models and loading."""

@@ -1,0 +1,57 @@
+"""The robot file's ``backend:`` section: the base model every backend's settings extend,
+and what a backend is given besides the robot file to be built for one run."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
+
+from subsume.schema.base import StrictModel
+
+if TYPE_CHECKING:
+    from subsume.core.backend import Backend
+    from subsume.schema.robot import RobotConfig
+
+__all__ = ["BackendConfig", "RunContext"]
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """What a backend may need besides the robot file to be built for one run.
+
+    ``options`` holds the command line's backend options by name (``arena``, ``port``,
+    ``baud``), None where not given; a backend reads the ones it knows.
+    """
+
+    seed: int = 0
+    robot_file: Path | None = None
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def option(self, name: str) -> Any:
+        return self.options.get(name)
+
+
+class BackendConfig(StrictModel):
+    """Base of every backend's robot-file model (``backend: {type: ..., ...}``)."""
+
+    type: str
+
+    #: True when the backend advances a world of its own as virtual time moves.
+    virtual_time: ClassVar[bool] = False
+    #: Fields that name a file, relative to the robot file: ``check`` and ``run`` refuse a
+    #: file that is not there on the line that names it (``subsume.core.files``).
+    FILE_FIELDS: ClassVar[tuple[str, ...]] = ()
+
+    def signals(self) -> tuple[str, ...]:
+        """Signals this backend adds to the bus (the serial link's state); bindable."""
+        return ()
+
+    def create(self, robot: RobotConfig, context: RunContext) -> Backend:
+        """The backend for one run of ``robot``.
+
+        Raises :class:`~subsume.errors.SubsumeError` subclasses for the user's mistakes (a
+        missing port, an arena that does not fit the robot).
+        """
+        raise NotImplementedError(f"backend '{self.type}' cannot be created")
