@@ -57,6 +57,24 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+def _verbose_option() -> argparse.ArgumentParser:
+    # No default: a subcommand's ``-v`` cannot undo one given before the subcommand.
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument(
+        "-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help="log more"
+    )
+    return common
+
+
+class _CommandParser(_Parser):
+    """A subcommand's parser: it takes ``-v`` too (``subsume run f.yaml -v``), through
+    argparse's ``parents``; its own subcommands (``arena generate``) are built the same way."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs["parents"] = [*kwargs.get("parents", ()), _verbose_option()]
+        super().__init__(*args, **kwargs)
+
+
 #: What ``subsume --help`` says first and last (plain text: argparse prints it as it is).
 DESCRIPTION = (
     "Subsumption-architecture robots from YAML: check a robot file, run it in simulation or"
@@ -87,7 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="subsume", description=DESCRIPTION, epilog=EPILOG)
     parser.add_argument("--version", action="version", version=f"subsume {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log more")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_CommandParser)
 
     p = sub.add_parser("check", help="validate robot and arena files")
     p.add_argument("files", nargs="+", type=Path)
@@ -171,27 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     for module_name in COMMAND_MODULES:
         importlib.import_module(module_name).add_parsers(sub)
-    _verbose_everywhere(parser)
     return parser
-
-
-def _verbose_everywhere(parser: argparse.ArgumentParser) -> None:
-    """Accept ``-v`` after any subcommand too (``subsume run f.yaml -v``).
-
-    The subcommands' own ``-v`` has no default, so it cannot undo a ``-v`` given before.
-    """
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            for sub in action.choices.values():
-                if "-v" not in sub._option_string_actions:
-                    sub.add_argument(
-                        "-v",
-                        "--verbose",
-                        action="store_true",
-                        default=argparse.SUPPRESS,
-                        help="log more",
-                    )
-                _verbose_everywhere(sub)
 
 
 def cmd_check(args: argparse.Namespace) -> int:
