@@ -83,14 +83,22 @@ def chromium(width: int = 1200, height: int = 860) -> Iterator[Any]:
             context.close()
 
 
-def open_page(context: Any, path: Path, *, errors: list[str] | None = None) -> Any:
+def open_page(
+    context: Any, path: Path, *, errors: list[str] | None = None, clock_paused: bool = False
+) -> Any:
     """Open a replay page from its ``file://`` URL and wait until its script is ready.
 
-    Script errors are appended to ``errors`` (from before the page loads).
+    Script errors are appended to ``errors`` (from before the page loads). With
+    ``clock_paused`` the page's clock (its timers, ``performance.now`` and
+    ``requestAnimationFrame``) stands still from before it loads and moves only by
+    ``page.clock.run_for(ms)``, one animation frame per 16 ms, however busy the machine.
     """
     page = context.new_page()
     if errors is not None:
         page.on("pageerror", lambda exc: errors.append(str(exc)))
+    if clock_paused:
+        page.clock.install(time=0)
+        page.clock.pause_at(1000)
     page.goto(path.resolve().as_uri())
     # The page's CSP forbids eval, which wait_for_function needs: poll with evaluate.
     for _ in range(200):

@@ -6,6 +6,7 @@ The browser tests open the page in Debian's headless Chromium through Playwright
 
 from __future__ import annotations
 
+import itertools
 import json
 import re
 from collections.abc import Iterator
@@ -166,7 +167,9 @@ def test_a_trace_cut_between_lines_is_replayed_with_a_warning(
 
 
 @pytest.fixture(scope="module")
-def browser() -> Iterator[Any]:
+def browser(pages: dict[str, Path]) -> Iterator[Any]:
+    """Chromium, started after the pages are made: Playwright's sync API runs an event loop
+    of its own in this thread, and ``subsume run`` could not run its loop beside it."""
     reason = unavailable()
     if reason is not None:
         pytest.skip(reason)
@@ -176,7 +179,8 @@ def browser() -> Iterator[Any]:
 
 @pytest.fixture
 def page(browser: Any, pages: dict[str, Path]) -> Iterator[Any]:
-    """The seed-1 page, fresh; afterwards: no script errors, no request but the page."""
+    """The seed-1 page, fresh, its clock paused (only a test moves it); afterwards: no script
+    errors, no request but the page."""
     requests: list[str] = []
     errors: list[str] = []
 
@@ -185,7 +189,7 @@ def page(browser: Any, pages: dict[str, Path]) -> Iterator[Any]:
 
     browser.on("request", on_request)
     try:
-        p = open_page(browser, pages["sim"], errors=errors)
+        p = open_page(browser, pages["sim"], errors=errors, clock_paused=True)
         yield p
         p.close()
     finally:
@@ -273,19 +277,42 @@ def test_the_lit_lamp_changes_when_a_bulb_is_reached(page: Any) -> None:
     assert "bulb_reached" in page.locator("#events").inner_text()
 
 
+#: Counts the page's animation frames (its own requestAnimationFrame callbacks).
+COUNT_FRAMES_JS = """() => {
+  window.animationFrames = 0;
+  const count = () => { window.animationFrames++; requestAnimationFrame(count); };
+  requestAnimationFrame(count);
+}"""
+
+
+def _animation_frames(page: Any) -> int:
+    frames: int = page.evaluate("window.animationFrames")
+    return frames
+
+
 def test_play_advances_and_pause_stops(page: Any) -> None:
-    page.evaluate("window.subsume.setSpeed(32)")
+    # The page's clock moves only by run_for, so what a step shows does not depend on how
+    # fast the machine is: 100 ms of it is six animation frames, 0.4 s of the run at 4x.
+    page.evaluate(COUNT_FRAMES_JS)
+    page.evaluate("window.subsume.setSpeed(4)")
     page.locator("#play").click()
-    for _ in range(100):  # the page's CSP forbids eval, so no wait_for_function
-        if _state(page)["t"] > 1.0:
-            break
-        page.wait_for_timeout(50)
-    assert _state(page)["t"] > 1.0
+    start = _state(page)
+    frames = [start["frame"]]
+    for _ in range(5):
+        page.clock.run_for(100)
+        frames.append(_state(page)["frame"])
+    played = _state(page)
+    assert played["playing"]
+    assert all(a < b for a, b in itertools.pairwise(frames)), frames
+    assert 4 * 0.45 <= played["clock"] - start["clock"] <= 4 * 0.5  # the speed chosen
     page.locator("#play").click()
     stopped = _state(page)
     assert not stopped["playing"]
-    page.wait_for_timeout(150)
-    assert _state(page)["frame"] == stopped["frame"]
+    counted = _animation_frames(page)
+    page.clock.run_for(500)
+    assert _animation_frames(page) - counted >= 30  # the page went on drawing frames ...
+    assert _state(page)["frame"] == stopped["frame"]  # ... none of which moved the replay
+    assert _state(page)["clock"] == stopped["clock"]
 
 
 def test_a_trace_without_poses_still_replays(browser: Any, pages: dict[str, Path]) -> None:
