@@ -14,7 +14,7 @@ from __future__ import annotations
 import asyncio
 import itertools
 from collections.abc import Awaitable, Callable
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 from subsume.backends.base import Backend
 from subsume.config.robot import RobotConfig
@@ -23,7 +23,7 @@ from subsume.runtime import Runtime, make_bus
 from subsume.signals import Signal
 from subsume.vtime import VirtualTimeLoop
 
-__all__ = ["CHECKS", "ConformanceError", "check_backend", "run_check"]
+__all__ = ["CHECKS", "ConformanceError", "CountsDeviceReports", "check_backend", "run_check"]
 
 Factory = Callable[[], Backend]
 
@@ -67,20 +67,47 @@ async def _open_for(backend: Backend, config: RobotConfig, seconds: float) -> di
     return seen
 
 
+@runtime_checkable
+class CountsDeviceReports(Protocol):
+    """A real-time backend that says how many reports its device made it act on."""
+
+    def device_reports(self) -> tuple[int, float]:
+        """Reports acted on since ``open()``, and the device's seconds from first to last."""
+        ...
+
+
 async def check_publishes_every_sensor_at_its_rate(
     make: Factory, config: RobotConfig, seconds: float
 ) -> None:
     backend = make()
     seen = await _open_for(backend, config, seconds)
-    slack = 1 if backend.virtual_time else max(2, int(0.3 * seconds * 50))
+    if backend.virtual_time or not isinstance(backend, CountsDeviceReports):
+        slack = 1 if backend.virtual_time else max(2, int(0.3 * seconds * 50))
+        for name, cfg in config.sensors.items():
+            expected = cfg.rate_hz * seconds
+            got = len(seen[name])
+            if abs(got - expected) > slack + 0.05 * expected:
+                raise _fail(
+                    backend,
+                    f"sensor '{name}' published {got} readings in {seconds} s, "
+                    f"expected about {expected:g} at {cfg.rate_hz:g} Hz",
+                )
+        return
+    # A device in real time makes fewer reports when the machine is busy (an emulated board
+    # shares the CPU): judge by the reports it made, on its own clock, not by the wall clock.
+    # A sensor publishes at its rate over the device time they span, at most once a report.
+    reports, span_s = backend.device_reports()
+    if reports < 2:
+        raise _fail(backend, f"acted on {reports} device reports in {seconds} s")
     for name, cfg in config.sensors.items():
-        expected = cfg.rate_hz * seconds
+        expected = min(reports, cfg.rate_hz * span_s + 1)
         got = len(seen[name])
-        if abs(got - expected) > slack + 0.05 * expected:
+        if abs(got - expected) > 2 + 0.05 * expected or got > cfg.rate_hz * seconds + 2:
             raise _fail(
                 backend,
-                f"sensor '{name}' published {got} readings in {seconds} s, "
-                f"expected about {expected:g} at {cfg.rate_hz:g} Hz",
+                f"sensor '{name}' published {got} readings for {reports} device reports "
+                f"over {span_s:.2f} s of the device's clock, expected about {expected:.0f} "
+                f"at {cfg.rate_hz:g} Hz",
             )
 
 

@@ -196,6 +196,10 @@ class SerialBackend(Backend):
         self._motor_since_sensors = False
         self._last_sensors = -math.inf
         self._last_stamp = -math.inf
+        #: SENSORS reports acted on since open(), and the device time they spanned.
+        self._reports = 0
+        self._report_span_s = 0.0
+        self._device_s = -math.inf
         self._rebase_counters = False
         self._arrival_ns = 0
         self._first_sensors: asyncio.Future[None] | None = None
@@ -253,6 +257,8 @@ class SerialBackend(Backend):
         self._loop = loop
         self._phase = _HANDSHAKE
         self._final_state = None
+        self._reports = 0
+        self._report_span_s = 0.0
         self._restore_handler = quiet_transport_errors(loop)
         try:
             conn = await self._connect()
@@ -343,6 +349,11 @@ class SerialBackend(Backend):
             "manifest_hash": None if manifest is None else f"{manifest.hash:08x}",
         }
 
+    def device_reports(self) -> tuple[int, float]:
+        """The device's SENSORS reports acted on since :meth:`open`, and the seconds of the
+        device's clock from the first to the last (the conformance suite's reference)."""
+        return self._reports, self._report_span_s
+
     @property
     def link_state(self) -> str:
         """``"up"``, ``"stale"`` or ``"down"``."""
@@ -358,6 +369,7 @@ class SerialBackend(Backend):
         self.decoder.reset()
         # Before any byte of the new stream: its first SENSORS publishes every sensor.
         self._last_sensors = -math.inf
+        self._device_s = -math.inf
         for ch in self._channels:
             ch.due = -math.inf
         self._rebase_counters = True
@@ -652,16 +664,26 @@ class SerialBackend(Backend):
             self._arm_watch(now + self.stale_after_s)
         rebase = self._rebase_counters
         self._rebase_counters = False
+        # Each sensor's rate is kept on the device's clock, which a busy host cannot bend: a
+        # report late on arrival still publishes what was due when the device made it.
+        device_s = msg.device_time_ms / 1000.0
+        if device_s < self._device_s:  # the device's clock restarted (a reset) or wrapped
+            for ch in self._channels:
+                ch.due = -math.inf
+        elif self._device_s > -math.inf:
+            self._report_span_s += device_s - self._device_s
+        self._device_s = device_s
+        self._reports += 1
         # Publish each sensor at its own rate: due within half a report period means now.
         half = 0.5 * self.report_period_s
         for ch in self._channels:
             raw = raws[ch.index]
             if ch.counter:
                 raw = _rebased(ch, raw, rebase)
-            if now + half >= ch.due:
+            if device_s + half >= ch.due:
                 ch.signal.publish(ch.convert(raw), now)
                 due = ch.due + ch.period_s
-                ch.due = due if due > now else now + ch.period_s
+                ch.due = due if due > device_s else device_s + ch.period_s
         first = self._first_sensors
         if first is not None and not first.done():
             first.set_result(None)

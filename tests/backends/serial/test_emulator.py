@@ -291,7 +291,9 @@ async def test_unplugging_makes_the_port_vanish(make_emulator: Callable[..., Emu
     emu.unplug_after = emu.millis() / 1000.0 + 0.05
     exc = await asyncio.wait_for(asyncio.shield(host.lost), WAIT_S)
     assert exc is not None  # the host sees the port fail, not a clean close
-    assert emu.unplugged.is_set() and not os.path.exists(port)
+    # The board closes the pty before it flags the unplug: the host may see the loss first.
+    await asyncio.wait_for(asyncio.to_thread(emu.unplugged.wait), WAIT_S)
+    assert not os.path.exists(port)
 
 
 @pytest.mark.asyncio

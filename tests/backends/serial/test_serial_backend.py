@@ -513,7 +513,8 @@ class ScriptedBoard:
                 raws.append(ranges)
             else:
                 raws.append((ticks,))
-        self.send(Sensors(1000 + self.seq, flags, self.layout.pack(raws)))
+        # The device clock moves a report period per frame, as the firmware's millis() would.
+        self.send(Sensors(1000 + 20 * self.seq, flags, self.layout.pack(raws)))
 
     def close(self) -> None:
         asyncio.get_running_loop().remove_reader(self.master)
