@@ -33,6 +33,7 @@ from functools import partial
 from typing import Any, ClassVar
 
 from subsume.backends.base import Backend, BackendEvent
+from subsume.backends.serial.channels import Channel, rebased
 from subsume.backends.serial.framing import LengthError
 from subsume.backends.serial.handshake import Connection, handshake, reconfigure
 from subsume.backends.serial.link import LinkProtocol, open_port, quiet_transport_errors
@@ -53,7 +54,6 @@ from subsume.backends.serial.states import LinkState
 from subsume.core.signals import Signal, SignalBus
 from subsume.errors import BackendError, UsageError
 from subsume.schema.robot import RobotConfig
-from subsume.schema.sensor import Converter
 
 __all__ = ["SerialBackend"]
 
@@ -66,34 +66,6 @@ HOLD_S = 1.0
 CLOSE_WAIT_S = 1.0
 
 _STOP = Motor.stop()
-
-
-class _Channel:
-    """One robot sensor fed from a SENSORS frame, published at the sensor's own rate.
-
-    ``counter`` channels (tick counts) are rebased across device resets so the published
-    count stays continuous; ``offset`` and ``last`` hold that per element.
-    """
-
-    __slots__ = ("convert", "counter", "due", "index", "last", "offset", "period_s", "signal")
-
-    def __init__(
-        self,
-        index: int,
-        signal: Signal[Any],
-        period_s: float,
-        convert: Converter,
-        *,
-        counter: bool,
-    ) -> None:
-        self.index = index
-        self.signal = signal
-        self.period_s = period_s
-        self.convert = convert
-        self.counter = counter
-        self.offset: tuple[int, ...] | None = None
-        self.last: tuple[int, ...] | None = None
-        self.due = -math.inf
 
 
 def _settings_of(config: RobotConfig, settings: LinkSettings | None) -> LinkSettings:
@@ -151,7 +123,7 @@ class SerialBackend(Backend):
         self._config_msg = Config(settings.report_period_ms, settings.motor_timeout_ms)
         #: When instrumented: ``perf_counter_ns`` of the latest SENSORS frame's arrival.
         self.last_arrival_ns = 0
-        self._channels: list[_Channel] = []
+        self._channels: list[Channel] = []
         self._link: Signal[str] | None = None
         self._state = LinkState.IDLE
         self._final_state: LinkState | None = None
@@ -164,6 +136,10 @@ class SerialBackend(Backend):
         self._hold_s = max(HOLD_S, 3.0 / config.motor.rate_hz)
         self._motor_since_sensors = False
         self._last_stamp = -math.inf
+        #: SENSORS reports acted on since open(), and the device time they spanned.
+        self._reports = 0
+        self._report_span_s = 0.0
+        self._device_s = -math.inf
         self._rebase_counters = False
         self._arrival_ns = 0
         self._tasks: set[asyncio.Task[None]] = set()
@@ -196,7 +172,7 @@ class SerialBackend(Backend):
         for index, channel in enumerate(self.expected.sensors):
             cfg = self.config.sensors[channel.name]
             self._channels.append(
-                _Channel(
+                Channel(
                     index,
                     bus[channel.name],
                     1.0 / cfg.rate_hz,
@@ -216,6 +192,8 @@ class SerialBackend(Backend):
         self._loop = loop
         self._state = LinkState.HANDSHAKE
         self._final_state = None
+        self._reports = 0
+        self._report_span_s = 0.0
         self._restore_handler = quiet_transport_errors(loop)
         try:
             conn = await self._connect()
@@ -304,6 +282,11 @@ class SerialBackend(Backend):
             "manifest_hash": None if manifest is None else f"{manifest.hash:08x}",
         }
 
+    def device_reports(self) -> tuple[int, float]:
+        """The device's SENSORS reports acted on since :meth:`open`, and the seconds of the
+        device's clock from the first to the last (the conformance suite's reference)."""
+        return self._reports, self._report_span_s
+
     @property
     def state(self) -> LinkState:
         """Where the link is, all six states (:class:`LinkState`)."""
@@ -324,6 +307,7 @@ class SerialBackend(Backend):
         self.decoder.reset()
         # Before any byte of the new stream: its first SENSORS publishes every sensor.
         self._watch.last_sensors = -math.inf
+        self._device_s = -math.inf
         for ch in self._channels:
             ch.due = -math.inf
         self._rebase_counters = True
@@ -529,16 +513,26 @@ class SerialBackend(Backend):
             self._watch.start(loop)
         rebase = self._rebase_counters
         self._rebase_counters = False
+        # Each sensor's rate is kept on the device's clock, which a busy host cannot bend: a
+        # report late on arrival still publishes what was due when the device made it.
+        device_s = msg.device_time_ms / 1000.0
+        if device_s < self._device_s:  # the device's clock restarted (a reset) or wrapped
+            for ch in self._channels:
+                ch.due = -math.inf
+        elif self._device_s > -math.inf:
+            self._report_span_s += device_s - self._device_s
+        self._device_s = device_s
+        self._reports += 1
         # Publish each sensor at its own rate: due within half a report period means now.
         half = 0.5 * self.report_period_s
         for ch in self._channels:
             raw = raws[ch.index]
             if ch.counter:
-                raw = _rebased(ch, raw, rebase)
-            if now + half >= ch.due:
+                raw = rebased(ch, raw, rebase)
+            if device_s + half >= ch.due:
                 ch.signal.publish(ch.convert(raw), now)
                 due = ch.due + ch.period_s
-                ch.due = due if due > now else now + ch.period_s
+                ch.due = due if due > device_s else device_s + ch.period_s
         if not conn.first.done():
             conn.first.set_result(None)
         if self._state is LinkState.UP and conn.transport is not None:
@@ -571,15 +565,3 @@ class SerialBackend(Backend):
 def _firmware(manifest: Manifest) -> str:
     major, minor = manifest.fw_version
     return f"{shown(manifest.firmware_id)} {major}.{minor}"
-
-
-def _rebased(ch: _Channel, raw: tuple[int, ...], rebase: bool) -> tuple[int, ...]:
-    """A tick count kept continuous across reconnects (a device reset restarts it at 0)."""
-    if rebase:
-        last = ch.last
-        ch.offset = None if last is None else tuple(a - b for a, b in zip(last, raw, strict=True))
-    offset = ch.offset
-    if offset is not None:
-        raw = tuple(a + b for a, b in zip(raw, offset, strict=True))
-    ch.last = raw
-    return raw
