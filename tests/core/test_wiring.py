@@ -334,6 +334,6 @@ def test_both_arbiters_refuse_two_layers_of_one_priority() -> None:
 
     config = wired([scripted("a", 3, [(0.0, None)])])
     with pytest.raises(ValueError, match="priorities must be unique"):
-        WiredArbiter([layer("a"), layer("b")], config, lambda: 0.0)
+        WiredArbiter([layer("a"), layer("b")], config)
     with pytest.raises(ValueError, match="priorities must be unique"):
         PriorityArbiter([layer("a"), layer("b")])

@@ -193,8 +193,8 @@ def test_an_event_at_an_absurd_time_is_one_located_line(
 def test_a_seed_past_64_bits_is_refused_by_whatif_and_still_explained(
     lines: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # It reads back as a float (1e+30): run again, it placed another arena, and whatif
-    # said the arena file had changed.
+    # The views read it back as a float (1e+30): run again, it placed another arena, and
+    # whatif said the arena file had changed. whatif reads the header exactly and refuses it.
     header = json.loads(lines[0])
     header["seed"] = 10**30
     path = _write(tmp_path / "seed.jsonl", [json.dumps(header), *lines[1:]])
@@ -202,7 +202,7 @@ def test_a_seed_past_64_bits_is_refused_by_whatif_and_still_explained(
     out, err = capsys.readouterr()
     assert (out, err) == (
         "",
-        f"subsume: {path}:1: seed: 1e+30 is not a seed this version reads back exactly (an"
+        f"subsume: {path}:1: seed: {10**30} is not a seed this version reads back exactly (an"
         " integer from -2**63 to 2**64 - 1); record the run again with a smaller --seed\n",
     )
     assert main(["explain", str(path)]) == 0
