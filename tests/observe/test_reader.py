@@ -193,8 +193,9 @@ def test_an_event_at_an_absurd_time_is_one_located_line(
 def test_a_seed_past_64_bits_is_refused_by_whatif_and_still_explained(
     lines: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # The views read it back as a float (1e+30): run again, it placed another arena, and
-    # whatif said the arena file had changed. whatif reads the header exactly and refuses it.
+    # Read back as a float (1e+30), a run again placed another arena, and whatif said the
+    # arena file had changed; it is read exactly now, and whatif refuses what it cannot pass
+    # on to the simulator as a seed.
     header = json.loads(lines[0])
     header["seed"] = 10**30
     path = _write(tmp_path / "seed.jsonl", [json.dumps(header), *lines[1:]])
@@ -206,7 +207,7 @@ def test_a_seed_past_64_bits_is_refused_by_whatif_and_still_explained(
         " integer from -2**63 to 2**64 - 1); record the run again with a smaller --seed\n",
     )
     assert main(["explain", str(path)]) == 0
-    assert "seed 1e+30" in capsys.readouterr().out
+    assert f"seed {10**30}" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("period", ["fast", -0.05, 1e308])
