@@ -341,7 +341,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _checkout() -> Path | None:
     """The source checkout this package runs from (an editable install), if it is one."""
-    root = Path(__file__).resolve().parent.parent
+    import subsume
+
+    root = Path(subsume.__file__).resolve().parent.parent
     pyproject = root / "pyproject.toml"
     try:
         if 'name = "subsume-robotics"' in pyproject.read_text(encoding="utf-8"):
