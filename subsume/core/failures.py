@@ -29,7 +29,8 @@ from pathlib import Path
 
 __all__ = ["FailureReport", "describe_failure"]
 
-_PACKAGE_DIR = str(Path(__file__).resolve().parent) + os.sep
+#: subsume/ itself (this module is in subsume/core/): frames there are not the user's.
+_PACKAGE_DIR = str(Path(__file__).resolve().parent.parent) + os.sep
 _STDLIB_DIRS = tuple(
     str(Path(p).resolve()) + os.sep
     for p in {sysconfig.get_paths()["stdlib"], sysconfig.get_paths()["platstdlib"]}
