@@ -224,12 +224,6 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         _push(clock.last, entry)
         return functools.partial(entry.__setitem__, 2, None)
 
-    def cancel_last(self, callback: Callable[[], None]) -> None:
-        """Forget every pending :meth:`call_last_at` of ``callback``."""
-        for entry in self._clock.last:
-            if entry[2] is callback:
-                entry[2] = None
-
 
 def run_virtual(coro: Any, *, pace: float | None = None) -> Any:
     """Run ``coro`` to completion on a fresh :class:`VirtualTimeLoop` and close it."""

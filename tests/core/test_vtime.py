@@ -140,7 +140,7 @@ def test_a_cancelled_last_callback_never_runs_and_time_does_not_stop_at_it() -> 
     assert seen == [4.0, 4.0, 5.0]  # the stepper was never advanced to 3.0
 
 
-def test_cancel_last_forgets_the_callback() -> None:
+def test_a_cancelled_last_callback_is_forgotten() -> None:
     ran: list[float] = []
 
     async def main() -> None:
@@ -151,9 +151,9 @@ def test_cancel_last_forgets_the_callback() -> None:
             ran.append(loop.time())
 
         loop.call_last_at(1.0, cb)
-        loop.call_last_at(2.0, cb)
+        cancel = loop.call_last_at(2.0, cb)
         await asyncio.sleep(1.5)
-        loop.cancel_last(cb)
+        cancel()
         await asyncio.sleep(1.0)
 
     run_virtual(main())

@@ -5,7 +5,7 @@ from __future__ import annotations
 import itertools
 import json
 import random
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -296,13 +296,15 @@ def test_cancelling_a_last_callback_from_another_runs_neither_twice() -> None:
     def third() -> None:
         ran.append("third")
 
+    cancels: dict[str, Callable[[], None]] = {}
+
     def first() -> None:
         ran.append("first")
-        loop.cancel_last(second)
+        cancels["second"]()
 
     async def main() -> None:
         for cb in (first, second, third):
-            loop.call_last_at(1.0, cb)
+            cancels[cb.__name__] = loop.call_last_at(1.0, cb)
         await asyncio.sleep(2.0)
 
     try:
