@@ -19,13 +19,14 @@ import ctypes
 import hashlib
 import os
 import shutil
+import struct
 import subprocess
 import tempfile
 from pathlib import Path
 
 from subsume.errors import BackendError
 
-__all__ = ["SHIM_SOURCE", "Avr", "build_shim", "shim_path"]
+__all__ = ["SHIM_SOURCE", "Avr", "build_shim", "elf_problem", "shim_path"]
 
 #: The shim's C source, shipped inside the package.
 SHIM_SOURCE = Path(__file__).with_name("avr.c")
@@ -40,6 +41,36 @@ _INSTALL_HINT = (
 )
 
 _lib: ctypes.CDLL | None = None
+
+
+#: ``e_machine`` of an AVR ELF file.
+EM_AVR = 83
+
+
+def elf_problem(data: bytes) -> str | None:
+    """What keeps ``data`` from being AVR firmware simavr can load, or None.
+
+    simavr trusts the file: another machine's program crashes the host process, a cut-off
+    one prints the simulator's own errors; so the header and every table it points to are
+    checked first (32-bit little-endian ELF, machine AVR, program and section headers and
+    each segment's bytes within the file).
+    """
+    if len(data) < 52 or data[:4] != b"\x7fELF":
+        return "not an ELF file"
+    (machine,) = struct.unpack_from("<H" if data[5] == 1 else ">H", data, 18)  # both classes
+    if machine != EM_AVR:
+        return f"a program for another processor (ELF machine {machine}), not AVR firmware"
+    if data[4] != 1 or data[5] != 1:
+        return "not a 32-bit little-endian ELF file, as AVR firmware is"
+    phoff, shoff = struct.unpack_from("<II", data, 28)
+    phentsize, phnum, shentsize, shnum = struct.unpack_from("<HHHxxH", data, 42)
+    if phoff + phnum * phentsize > len(data) or shoff + shnum * shentsize > len(data):
+        return "cut off: its header points past the end of the file"
+    for k in range(phnum):
+        offset, _, _, filesz = struct.unpack_from("<IIII", data, phoff + k * phentsize + 4)
+        if offset + filesz > len(data):
+            return "cut off: a segment of the program runs past the end of the file"
+    return None
 
 
 def _cache_dir() -> Path:

@@ -26,14 +26,14 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from subsume.backends.base import BackendEvent, SteppedBackend
-from subsume.backends.firmware.avr import Avr
+from subsume.backends.firmware.avr import Avr, elf_problem
 from subsume.backends.firmware.settings import BoardSettings
 from subsume.backends.firmware.wiring import SensorDriver, Wiring
 from subsume.backends.serial.backend import SerialBackend
 from subsume.backends.serial.settings import LinkSettings
 from subsume.backends.sim.world import World
 from subsume.core.signals import SignalBus
-from subsume.errors import BackendError
+from subsume.errors import BackendError, UsageError
 from subsume.missions.base import Mission
 from subsume.schema.arena import ArenaConfig
 from subsume.schema.board import UNO
@@ -119,13 +119,18 @@ class FirmwareBackend(SteppedBackend):
         self.elf = Path(elf)
         self.settings = settings
         self.seed = seed
+        if self.elf.is_dir():
+            raise UsageError(f"firmware {self.elf} is a folder: name the .elf file inside it")
         if not self.elf.is_file():
             raise BackendError(
                 f"firmware {self.elf} does not exist: build it with `make -C firmware`, or name"
                 " another with --elf"
             )
         #: The firmware image's digest, for the trace header (whatif checks it).
-        self.elf_sha256 = hashlib.sha256(self.elf.read_bytes()).hexdigest()
+        image = self.elf.read_bytes()
+        if (problem := elf_problem(image)) is not None:
+            raise UsageError(f"firmware {self.elf} is {problem}: name the robot's .elf with --elf")
+        self.elf_sha256 = hashlib.sha256(image).hexdigest()
         self.wiring = Wiring.of(config)
         self.physics_dt_s = settings.physics_dt_s
         self.poll_s = settings.poll_ms / 1000.0
