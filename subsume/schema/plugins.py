@@ -17,6 +17,7 @@ from __future__ import annotations
 import difflib
 import importlib
 import importlib.util
+import re
 import sys
 from collections.abc import Callable, Iterable
 from importlib.metadata import entry_points
@@ -24,6 +25,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Generic, TypeVar
 
 from subsume.errors import PluginError
+from subsume.text import printable
 
 if TYPE_CHECKING:
     from subsume.schema.backend import BackendConfig
@@ -176,12 +178,21 @@ def import_module(module_name: str) -> object:
     return module
 
 
+_MODULE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*")
+
+
 def import_plugins(modules: Iterable[str], base_dir: Path | None = None) -> None:
     """Import the modules a robot file's ``plugins:`` list names, so their types register.
 
     A module is looked for next to the robot file (``base_dir``) first, then on the path.
+    A name must be a dotted module name: ``.x.y`` would become the absolute path ``/x/y.py``.
     """
     for name in modules:
+        if not _MODULE_NAME.fullmatch(name):
+            raise PluginError(
+                f"'{printable(name)}' is not a module name: give a dotted Python name"
+                " (my_behaviours, my_pkg.behaviours), no leading dot, slash or file suffix"
+            )
         if base_dir is not None:
             candidate = base_dir / (name.replace(".", "/") + ".py")
             if candidate.is_file() and name not in sys.modules:

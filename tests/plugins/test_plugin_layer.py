@@ -160,6 +160,23 @@ def test_a_plug_in_that_fails_on_import_is_a_located_error(tmp_path: Path) -> No
         assert "plugins.0:" in problem
 
 
+@pytest.mark.parametrize("module", [".outside.evil", "../evil", "/outside/evil", "my-behaviours"])
+def test_a_plug_in_name_that_is_no_module_name_is_refused_before_any_import(
+    tmp_path: Path, module: str
+) -> None:
+    # '.outside.evil' became the absolute path /outside/evil.py beside any robot file.
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "evil.py").write_text(f"open({str(tmp_path / 'RAN')!r}, 'w').close()\n")
+    robot = tmp_path / "r.yaml"
+    robot.write_text(ROBOT4.replace("robot: robot4\n", f"robot: robot4\nplugins: ['{module}']\n"))
+    with pytest.raises(ConfigError) as info:
+        load_robot(robot)
+    [problem] = info.value.problems
+    assert problem.startswith(f"{robot}:4:") and "is not a module name" in problem
+    assert not (tmp_path / "RAN").exists()
+
+
 def test_a_folder_taken_for_a_namespace_package_is_said_so(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
