@@ -122,7 +122,9 @@ def assert_ended_within_a_second_of_the_signal(end: dict[str, Any]) -> None:
     assert SIGNAL_AT_S <= end["sim_time_s"] <= SIGNAL_AT_S + ENDS_WITHIN_S, end["sim_time_s"]
 
 
-def assert_complete_trace(trace: Path, stopped_by: str) -> dict[str, Any]:
+def assert_complete_trace(
+    trace: Path, stopped_by: str, *, may_be_empty: bool = False
+) -> dict[str, Any]:
     data = trace.read_bytes()
     assert data.endswith(b"\n"), "the last line is incomplete"
     json.loads(data.splitlines()[-1])
@@ -131,7 +133,8 @@ def assert_complete_trace(trace: Path, stopped_by: str) -> dict[str, Any]:
     assert end["type"] == "end"
     assert end["stopped_by"] == stopped_by
     iterations = [r for r in records if r["type"] == "it"]
-    assert len(iterations) == end["iterations"] > 0
+    assert len(iterations) == end["iterations"]
+    assert may_be_empty or iterations
     assert [r["k"] for r in iterations] == list(range(1, len(iterations) + 1))
     return end
 
@@ -302,6 +305,7 @@ def test_a_sigterm_at_any_moment_of_the_start_leaves_the_old_trace_or_a_whole_ne
         assert "Traceback" not in err
         assert sorted(p.name for p in tmp_path.iterdir()) == ["t.jsonl"], "a temporary file is left"
         if trace.read_bytes() != before:  # the run had started: its trace is whole
-            assert_complete_trace(trace, "sigterm")
+            # A signal between the header and the first iteration ends a run of none.
+            assert_complete_trace(trace, "sigterm", may_be_empty=True)
             assert proc.returncode == 0, err
             trace.write_bytes(before)
