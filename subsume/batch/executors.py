@@ -212,6 +212,10 @@ class LocalPool:
                         try:
                             result = _outcome(fut, spec)
                         except BrokenProcessPool:
+                            # The pool's own thread reaps its dead worker: read the status
+                            # only once it has (two readers of the forkserver's status pipe
+                            # race, and the one that loses reads 255).
+                            pool.shutdown(wait=True)
                             codes = [p.exitcode for p in procs[pool]]
                             result = failed_result(spec, _died(codes[0] if codes else None))
                         yield result
@@ -240,7 +244,7 @@ def _close(pool: ProcessPoolExecutor, *, abandon: bool) -> None:
     if not abandon:
         pool.shutdown(wait=True)
         return
-    procs = list(getattr(pool, "_processes", {}).values())
+    procs = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
     for proc in procs:
         with contextlib.suppress(Exception):
