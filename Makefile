@@ -14,7 +14,7 @@ $(VENV)/.installed-base: pyproject.toml | $(BIN)/python
 	touch $@
 
 $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet -e '.[dev,serial,plot,cluster,rerun,mcap]' -e examples/03_thirdparty_package -e examples/04_sensor_plugin
+	$(BIN)/pip install --quiet -e '.[dev,serial,plot,cluster,rerun,mcap,ros2,gpio,firmata,gym,onnx,serve]' -e examples/03_thirdparty_package -e examples/04_sensor_plugin
 	touch $@ $(VENV)/.installed-base
 
 demo: $(VENV)/.installed-base

@@ -48,6 +48,12 @@ OPTIONAL_MODULES = {
     "pyarrow": "cluster",
     "rerun": "rerun",
     "foxglove": "mcap",
+    "rclpy": "ros2",
+    "gpiozero": "gpio",
+    "pyfirmata2": "firmata",
+    "gymnasium": "gym",
+    "onnxruntime": "onnx",
+    "aiohttp": "serve",
 }
 
 
