@@ -14,7 +14,7 @@ if TYPE_CHECKING:
     from subsume.core.backend import Backend
     from subsume.schema.robot import RobotConfig
 
-__all__ = ["BackendConfig", "RunContext"]
+__all__ = ["BackendConfig", "PinRow", "RunContext"]
 
 
 @dataclass(frozen=True)
@@ -31,6 +31,17 @@ class RunContext:
 
     def option(self, name: str) -> Any:
         return self.options.get(name)
+
+
+@dataclass(frozen=True)
+class PinRow:
+    """One line of ``subsume check ROBOT --pins``: a pin the robot file asks for, what for,
+    and what the board offers on it."""
+
+    pin: str  #: as the board names it ("GPIO17", "D5", "A0")
+    wanted: str  #: what the robot file uses it for ("left motor forward, PWM")
+    offered: str  #: the pin's modes on the board ("digital in/out, PWM"), or "absent"
+    ok: bool  #: the board can do what is wanted
 
 
 class BackendConfig(StrictModel):
@@ -55,3 +66,10 @@ class BackendConfig(StrictModel):
         missing port, an arena that does not fit the robot).
         """
         raise NotImplementedError(f"backend '{self.type}' cannot be created")
+
+    def pin_report(self, robot: RobotConfig, context: RunContext) -> list[PinRow]:
+        """The pins ``robot`` asks of this backend's board, against what the board offers
+        (``check --pins``); a backend without pins of its own says so."""
+        from subsume.errors import UsageError
+
+        raise UsageError(f"backend '{self.type}' has no pins to show (check --pins)")
