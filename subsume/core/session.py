@@ -41,9 +41,13 @@ __all__ = ["Session", "backend_config", "build_backend"]
 
 
 def backend_config(robot: RobotConfig, backend_type: str | None = None) -> BackendConfig:
-    """The robot file's backend settings, or the defaults of another backend by name."""
+    """The robot file's backend settings; for another backend by name, its settings in the
+    file's ``backends:`` list, or that backend's defaults."""
     if backend_type is None or backend_type == robot.backend.type:
         return robot.backend
+    for other in robot.backends:
+        if other.type == backend_type:
+            return other
     from subsume.schema.plugins import BACKENDS
 
     cls: type[BackendConfig] = BACKENDS.resolve(backend_type)

@@ -164,13 +164,20 @@ class RobotConfig(StrictModel):
         default_factory=list, description="suppressor and inhibitor nodes between layers"
     )
     backend: BackendConfigField = Field(default_factory=_default_backend)
+    backends: list[BackendConfigField] = Field(
+        default_factory=list,
+        description=(
+            "the settings of other backends this robot can run on, each with its type;"
+            " 'run --backend TYPE' takes them from here (docs/hardware.md)"
+        ),
+    )
     hardware: HardwareConfig | None = Field(
         None, description="the board and its wiring, for subsume firmware (docs/hardware.md)"
     )
 
     @model_serializer(mode="wrap")
     def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
-        return _without_defaults(self, handler(self), ("wires", "hardware"))
+        return _without_defaults(self, handler(self), ("wires", "backends", "hardware"))
 
     @property
     def strict_priority(self) -> bool:
@@ -231,6 +238,13 @@ class RobotConfig(StrictModel):
                     )
                 )
         problems.extend(wire_problems(self.wires, {b.name: b.priority for b in self.behaviours}))
+        seen_types: dict[str, tuple[str | int, ...]] = {self.backend.type: ("backend", "type")}
+        for k, settings in enumerate(self.backends):
+            if settings.type in seen_types:
+                where = ".".join(map(str, seen_types[settings.type]))
+                message = f"backend '{settings.type}' is already set in {where}"
+                problems.append((("backends", k, "type"), message))
+            seen_types.setdefault(settings.type, ("backends", k, "type"))
         problems.extend(hardware_problems(self))
         return problems
 
@@ -301,10 +315,12 @@ def robot_schema() -> dict[str, Any]:
     from subsume.schema.base import closed_union
 
     sensors: Any = types.GenericAlias(dict, (Name, closed_union("SENSOR_KINDS", "kind")))
+    backends: Any = types.GenericAlias(list, (closed_union("BACKENDS", "type"),))
     model = create_model(
         "RobotConfig",
         __base__=RobotConfig,
         sensors=(sensors, Field(default_factory=dict)),
         backend=(closed_union("BACKENDS", "type"), Field(default_factory=_default_backend)),
+        backends=(backends, Field(default_factory=list)),
     )
     return model.model_json_schema()

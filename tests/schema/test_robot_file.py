@@ -308,3 +308,37 @@ def test_an_arena_file_given_as_the_robot_is_one_line_that_says_so(
     assert err.startswith(f"{arena}:")
     assert "this is an arena file, not a robot file" in err
     assert f"--arena {arena}" in err
+
+
+BACKENDS_LIST = "\nbackends:\n  - {type: serial, port: /dev/ttyUSB7, baud: 57600}\n"
+
+
+def test_run_backend_takes_another_backends_settings_from_the_backends_list(
+    tmp_path: Path,
+) -> None:
+    from subsume.backends.serial.config import SerialBackendConfig
+    from subsume.core.session import backend_config
+
+    robot = load_robot(write(tmp_path, ROBOT4 + BACKENDS_LIST))
+    assert robot.backend.type == "sim"
+    serial = backend_config(robot, "serial")
+    assert isinstance(serial, SerialBackendConfig)
+    assert (serial.type, serial.port, serial.baud) == (
+        "serial",
+        "/dev/ttyUSB7",
+        57600,
+    )
+    # A backend the list does not name gets its defaults; the file's own stays its own.
+    assert backend_config(robot, "fake").type == "fake"
+    assert backend_config(robot, None) is robot.backend
+
+
+def test_a_backend_set_twice_is_a_located_error(tmp_path: Path) -> None:
+    text = ROBOT4 + BACKENDS_LIST + "  - {type: sim}\n"
+    path = write(tmp_path, text)
+    assert_one_error(
+        path,
+        len(text.splitlines()),
+        "backends.1.type",
+        "backend 'sim' is already set in backend.type",
+    )
