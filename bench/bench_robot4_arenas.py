@@ -6,7 +6,10 @@ One robot file (``robots/robot4.yaml`` unless ``--robot``), 300 s episodes, on t
   ``--tune-first``), the only ones a robot file may be tuned on;
 * ``holdout``: generated arenas of seeds 10000..10000+N-1 (from ``--holdout-first``), never
   tuned on;
-* ``default``: ``sims/arena.yaml``, 20 seeds (the arena robot4 was first tuned in).
+* ``default``: ``sims/arena.yaml``, 20 seeds (the arena robot4 was first tuned in);
+* ``room:CLASS``: N rooms of a room class (``subsume.schema.rooms``: ``corridor_l``, ``ring``,
+  ...) from the holdout seeds, ``room-tune:CLASS`` from the tune seeds; ``rooms`` is
+  ``room:CLASS`` for every class.
 
 Episode k runs with robot seed k in the set's k-th arena. For each set it prints, with the
 95% Wilson interval of each rate:
@@ -53,6 +56,7 @@ from subsume.schema.generate import HOLDOUT_FIRST_SEED, generate_arena
 from subsume.schema.loader import read_document
 from subsume.schema.overrides import apply_overrides, parse_set
 from subsume.schema.robot import RobotConfig
+from subsume.schema.rooms import ROOM_CLASSES, generate_room
 
 REPO = Path(__file__).resolve().parent.parent
 ROBOT_FILE = REPO / "robots" / "robot4.yaml"
@@ -171,12 +175,18 @@ def jobs_for(
     if set_name == "default":
         data = load_arena(DEFAULT_ARENA).model_dump(mode="json")
         return [(set_name, "sims/arena.yaml", config_data, data, k, duration) for k in range(20)]
+    room_class = set_name.partition(":")[2] or "open"
+    prefix = "generated:" if room_class == "open" else f"generated:{room_class}:"
     return [
         (
             set_name,
-            f"generated:1@{first + k}",
+            f"{prefix}1@{first + k}",
             config_data,
-            generate_arena(first + k).model_dump(mode="json"),
+            (
+                generate_arena(first + k)
+                if room_class == "open"
+                else generate_room(room_class, first + k)
+            ).model_dump(mode="json"),
             k,
             duration,
         )
@@ -236,7 +246,14 @@ def main(argv: list[str] | None = None) -> int:
     doc = apply_overrides(read_document(args.robot), [parse_set(s) for s in args.sets_])
     config_data = validate_robot(doc).model_dump(mode="json")
     sets = [s.strip() for s in args.sets.split(",") if s.strip()]
+    sets = [x for s in sets for x in ([f"room:{c}" for c in ROOM_CLASSES] if s == "rooms" else [s])]
     firsts = {"tune": args.tune_first, "holdout": args.holdout_first}
+    for s in sets:
+        kind, _, room_class = s.partition(":")
+        if kind in ("room", "room-tune"):
+            if room_class not in ROOM_CLASSES:
+                ap.error(f"no room class '{room_class}' (classes: {', '.join(ROOM_CLASSES)})")
+            firsts[s] = args.tune_first if kind == "room-tune" else args.holdout_first
     jobs = [
         j
         for s in sets

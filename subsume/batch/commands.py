@@ -75,7 +75,8 @@ def add_parsers(subparsers: Any) -> None:
         default=[],
         metavar="PATH",
         help="arena file, or generated:N (episode k runs generated arena k mod N, seeds"
-        " 0..N-1) or generated:N@FIRST (seeds FIRST..); repeat to run every combination in"
+        " 0..N-1) or generated:N@FIRST (seeds FIRST..), or generated:CLASS:N[@FIRST] for a"
+        " room class (arena generate --class); repeat to run every combination in"
         " each (default: the robot file's, else sims/arena.yaml)",
     )
     add_set_option(
@@ -187,7 +188,9 @@ def build_plan(
         family = generated_family(path)
         if family is None:
             return [path] * len(seeds)
-        return [Path(f"generated:1@{family[k % len(family)]}") for k in range(len(seeds))]
+        tag = _room_class(path)
+        prefix = "generated:" if tag == "open" else f"generated:{tag}:"
+        return [Path(f"{prefix}1@{family[k % len(family)]}") for k in range(len(seeds))]
 
     problems: list[str] = []
     combos: list[Combination] = []
@@ -293,16 +296,28 @@ def generated_family(path: Path) -> list[int] | None:
         return None
     from subsume.schema.generate import family_seeds
 
-    return family_seeds(text.removeprefix("generated:"))
+    return family_seeds(text.removeprefix("generated:").rpartition(":")[2])
+
+
+def _room_class(path: Path) -> str:
+    """The room class of ``generated:CLASS:N@FIRST`` (``open`` for ``generated:N``)."""
+    head, _, _ = str(path).removeprefix("generated:").rpartition(":")
+    return head or "open"
 
 
 def _generated(path: Path) -> Any:
-    """The document of one generated arena, ``generated:1@SEED``, as if read from a file."""
-    from subsume.schema.generate import arena_yaml, generate_arena
+    """The document of one generated arena, ``generated:[CLASS:]1@SEED``, as if read from a
+    file."""
+    from subsume.schema.generate import arena_yaml
     from subsume.schema.loader import parse_document
+    from subsume.schema.rooms import generate_room
 
     (seed,) = generated_family(path) or [0]
-    text = arena_yaml(generate_arena(seed), f"subsume arena generate --seed {seed}")
+    room_class = _room_class(path)
+    command = f"subsume arena generate --seed {seed}"
+    if room_class != "open":
+        command += f" --class {room_class}"
+    text = arena_yaml(generate_room(room_class, seed), command)
     return parse_document(text, path)
 
 

@@ -35,6 +35,15 @@ def add_parsers(subparsers: Any) -> None:
         ),
     )
     p.add_argument("--seed", type=int, required=True, metavar="N", help="the arena's seed")
+    p.add_argument(
+        "--class",
+        dest="room_class",
+        default="open",
+        metavar="NAME",
+        help="the kind of room: open (the default), rooms, corridor_l, corridor_u, large, dim,"
+        " crowded, ring, grid or pockets (docs/robot4.md); other than open, it decides the"
+        " room's size and contents",
+    )
     p.add_argument("--size-m", type=_side, nargs=2, metavar=("W", "H"), help="width, height")
     p.add_argument("--lamps", type=number(int, ge=1, le=12), metavar="K")
     p.add_argument("--buckets", type=_count, metavar="K")
@@ -49,7 +58,7 @@ def add_parsers(subparsers: Any) -> None:
 
 
 def cmd_arena_generate(args: argparse.Namespace) -> int:
-    from subsume.schema.generate import arena_yaml, generate_arena
+    from subsume.schema.generate import generate_arena
 
     out = None
     if args.output is not None:
@@ -60,6 +69,21 @@ def cmd_arena_generate(args: argparse.Namespace) -> int:
             kind="arena file",
             force=args.force,
         )
+    words = ["subsume", "arena", "generate", "--seed", str(args.seed)]
+    if args.room_class != "open":
+        from subsume.errors import UsageError
+        from subsume.schema.rooms import generate_room
+
+        given = [n for n in ("size_m", "lamps", "buckets", "rocks", "walls", "ambient")]
+        given = [n for n in given if getattr(args, n) is not None]
+        if given:
+            flag = "--" + given[0].replace("_", "-")
+            raise UsageError(
+                f"{flag} is for open rooms: a --class {args.room_class} room is drawn whole"
+            )
+        arena = generate_room(args.room_class, args.seed)
+        words += ["--class", args.room_class]
+        return _write(args, out, arena, words)
     arena = generate_arena(
         args.seed,
         size_m=tuple(args.size_m) if args.size_m else None,
@@ -69,13 +93,18 @@ def cmd_arena_generate(args: argparse.Namespace) -> int:
         walls=args.walls,
         ambient=args.ambient,
     )
-    words = ["subsume", "arena", "generate", "--seed", str(args.seed)]
     if args.size_m:
         words += ["--size-m", *(f"{v:g}" for v in args.size_m)]
     for name in ("lamps", "buckets", "rocks", "walls", "ambient"):
         value = getattr(args, name)
         if value is not None:
             words += [f"--{name}", f"{value:g}"]
+    return _write(args, out, arena, words)
+
+
+def _write(args: argparse.Namespace, out: FileOutput | None, arena: Any, words: list[str]) -> int:
+    from subsume.schema.generate import arena_yaml
+
     text = arena_yaml(arena, shlex.join(words))
     if out is None:
         print_result(text, end="")
