@@ -334,10 +334,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     before = _abandoned()
     code = _dispatch(args)
-    if _abandoned() > before:
+    if _abandoned() > before or _stray_threads():
         # This run gave up on a task that ignored cancellation. A normal exit would collect
         # it, and Python closes a coroutine by running its code again: one that catches
-        # everything would then never let the process end. Leave at once.
+        # everything would then never let the process end. Leave at once. So too when a
+        # plug-in left a thread that is not a daemon: Python would wait for it forever.
         with contextlib.suppress(Exception):
             sys.stdout.flush()
             sys.stderr.flush()
@@ -410,6 +411,11 @@ def _dispatch(args: argparse.Namespace) -> int:
 def _abandoned() -> int:
     vtime = sys.modules.get("subsume.core.vtime")  # not imported: no run, nothing abandoned
     return 0 if vtime is None else int(vtime.abandoned())
+
+
+def _stray_threads() -> bool:
+    plugins = sys.modules.get("subsume.schema.plugins")
+    return plugins is not None and bool(plugins.stray_threads())
 
 
 def _is_located(exc: SubsumeError) -> bool:
