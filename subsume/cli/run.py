@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from subsume.core.observer import Observer
 from subsume.errors import UsageError
-from subsume.text import printable
+from subsume.text import plural, printable
 
 if TYPE_CHECKING:
     from subsume.core.motor import MotorState
@@ -150,7 +150,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         print_result(json.dumps(out, sort_keys=True))  # a lost result is an error, not 0
     else:
-        print(printable(_human_summary(out, simulated=not hardware)))
+        late = result.count("late_iteration") if args.realtime or args.live or hardware else 0
+        print(printable(_human_summary(out, simulated=not hardware, late=late)))
     return 1 if result.stopped_by == "error" else 0
 
 
@@ -215,18 +216,27 @@ class _RunProgress(Observer):
         self.bar.close()
 
 
-def _human_summary(out: dict[str, Any], *, simulated: bool) -> str:
+def _human_summary(out: dict[str, Any], *, simulated: bool, late: int = 0) -> str:
+    """``late``: the iterations of a run in real time that came late (``late_iteration``)."""
     share = ", ".join(
         f"{k} {v * 100:.1f}%"
         for k, v in sorted(out["control_share"].items(), key=lambda kv: -kv[1])
     )
-    speed = out["sim_time_s"] / out["wall_time_s"] if out["wall_time_s"] > 0 else float("inf")
+    ran_s, wall_s = out["sim_time_s"], out["wall_time_s"]
+    speed = ran_s / wall_s if wall_s > 0 else float("inf")
+    # Two figures below 10x: a run in real time that fell behind by a fifth is 0.80x, not
+    # the "1x" a rounding to whole numbers made of it.
+    factor = f"{speed:.0f}x" if speed >= 10 else f"{speed:.2f}x"
+    factor += " real time"
+    if late:
+        # Paced virtual time catches up after the loop was held: the factor alone reads 1x.
+        factor += f"; it fell behind: {plural(late, 'iteration')} late"
     # Asked of the backend, not read from the result: the firmware backend has a link too,
     # but its board and its world are emulated in virtual time.
     ran = "simulated" if simulated else "on the robot"
     lines = [
-        f"seed {out['seed']}: {out['sim_time_s']:.1f} s {ran} in {out['wall_time_s']:.2f} s"
-        f" wall ({speed:.0f}x real time), stopped by {out['stopped_by']}",
+        f"seed {out['seed']}: {ran_s:.1f} s {ran} in {wall_s:.2f} s"
+        f" wall ({factor}), stopped by {out['stopped_by']}",
         f"control share: {share}",
     ]
     if out.get("metrics"):

@@ -44,6 +44,16 @@ class Clock(Protocol):
     def turns(self) -> int | None:
         """Passes the loop has made (the watchdog's stall check); None where not counted."""
 
+    @property
+    def follows_wall(self) -> bool:
+        """True when the loop's time keeps pace with the wall clock (an ordinary loop, or
+        virtual time paced): work handed to a thread then returns at a time the wall
+        decides, not virtual time's next jump."""
+
+    def lag(self) -> float:
+        """Seconds paced virtual time is behind the wall clock (a held loop catches up in
+        a burst); 0 elsewhere (the wall clock is never behind itself)."""
+
 
 class _VirtualClock:
     virtual = True
@@ -53,6 +63,10 @@ class _VirtualClock:
         self.time = loop.time
         self.call_last_at = loop.call_last_at
         self.set_stepper = loop.set_stepper
+        self.follows_wall = loop.pace is not None
+
+    def lag(self) -> float:
+        return self._loop.lag()
 
     @property
     def turns(self) -> int | None:
@@ -62,6 +76,7 @@ class _VirtualClock:
 class _WallClock:
     virtual = False
     turns = None
+    follows_wall = True
 
     def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
         self._loop = loop
@@ -69,6 +84,9 @@ class _WallClock:
 
     def call_last_at(self, when: float, callback: Callable[[], None]) -> Callable[[], None]:
         return self._loop.call_at(when, callback).cancel
+
+    def lag(self) -> float:
+        return 0.0
 
     def set_stepper(self, stepper: Stepper | None) -> None:
         if stepper is not None:

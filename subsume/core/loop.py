@@ -71,13 +71,23 @@ class ControlLoop:
         done = self._done = loop.create_future()
         count = 0
         cancel: Callable[[], None]
+        # Paced virtual time runs each iteration at its instant, and after a held loop it
+        # catches up in a burst: late is how far behind the wall it then is, above the least
+        # it has been (the start, importing numpy and pymunk, leaves it behind a while).
+        clock = self._clock
+        lag = clock.lag if clock.virtual and clock.follows_wall else None
+        floor = math.inf
 
         def tick() -> None:
-            nonlocal count, cancel
+            nonlocal count, cancel, floor
             count += 1
             now = now_of()
-            late = now - (t0 + count * period)
-            if late > late_s:  # never in virtual time: an iteration runs at its instant
+            late = now - (t0 + count * period)  # on the wall clock
+            if lag is not None:
+                behind = lag()
+                floor = min(floor, behind)
+                late = behind - floor
+            if late > late_s:
                 on_late(count, now, late)
             try:
                 stop = iterate(now)

@@ -15,8 +15,13 @@ with the new config's ``config_sha256`` (the digest the header gives the first),
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import dataclasses
 import hashlib
+import os
+import stat
 import sys
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Protocol
@@ -27,6 +32,7 @@ from subsume.core.signals import SignalBus
 from subsume.core.stack import build_stack
 from subsume.errors import ConfigError
 from subsume.schema.robot import RobotConfig
+from subsume.text import printable
 
 __all__ = [
     "RELOADABLE",
@@ -83,7 +89,7 @@ class Watched(Protocol):
 
     def request_reload(self, config: RobotConfig) -> None: ...
 
-    def record_reload_failure(self, file_sha256: str, error: str) -> None: ...
+    def record_reload_failure(self, file_sha256: str | None, error: str) -> None: ...
 
 
 def apply_reload(run: Reloadable, config: RobotConfig, now: float) -> None:
@@ -184,36 +190,136 @@ async def watch_robot_file(
     poll_s: float = POLL_S,
     report: Callable[[str], None] | None = None,
 ) -> None:
-    """Follow ``path`` for the whole run, staging each valid edit on ``runtime``."""
+    """Follow ``path`` for the whole run, staging each valid edit on ``runtime``.
+
+    Only a regular file of at most :data:`subsume.schema.loader.MAX_FILE_BYTES` is read
+    (without blocking: a FIFO or a device swapped in is a failed reload). On a loop that keeps
+    pace with the wall clock the file is parsed and checked on a thread of its own, so the
+    control loop goes on meanwhile; as fast as it can, in virtual time, it is done inline (the
+    reload then lands at the same iteration on every machine). Every failure, whatever the
+    plug-ins it imports raise, is a ``reload_failed`` event and one printed line, and the
+    watcher goes on.
+    """
+    from subsume.core.clock import clock_of
+
+    say = report or (lambda line: print(line, file=sys.stderr, flush=True))
+    offload = clock_of().follows_wall
+    # From the file the running config came from: an edit made since is not missed.
+    last = runtime.watch_digest or _look(path).key
+    while True:
+        await asyncio.sleep(poll_s)
+        look = _look(path)
+        if look.key is None or look.key == last:
+            continue  # unchanged, or being replaced by an editor right now
+        last = look.key
+        if look.data is None:
+            failed: str | RobotConfig = f"{path}:1:1: <root>: {look.problem}"
+        elif offload:
+            failed = await _on_a_thread(_checked, look.data, path, runtime.config)
+        else:
+            failed = _checked(look.data, path, runtime.config)
+        if isinstance(failed, str):
+            say(f"subsume: reload: {printable(failed)}; the old stack runs on")
+            runtime.record_reload_failure(look.digest, failed)
+            continue
+        runtime.request_reload(failed)
+
+
+def _checked(data: bytes, path: Path, current: RobotConfig) -> RobotConfig | str:
+    """The new config, or the one line that says why it cannot be taken."""
     from subsume.core.files import validate_robot
     from subsume.schema.loader import parse_document
 
-    say = report or (lambda line: print(line, file=sys.stderr, flush=True))
-    # From the file the running config came from: an edit made since is not missed.
-    last = runtime.watch_digest or _read(path)[1]
-    while True:
-        await asyncio.sleep(poll_s)
-        data, digest = _read(path)
-        if data is None or digest is None or digest == last:
-            continue  # unchanged, or being replaced by an editor right now
-        last = digest
-        try:
-            doc = parse_document(data.decode("utf-8", errors="replace"), path)
-            config = validate_robot(doc)
-            problems = reload_problems(runtime.config, config)
-            if problems:
-                raise ConfigError([doc.problem(loc, msg) for loc, msg in problems])
-        except ConfigError as exc:
-            line = _one_line(exc)
-            say(f"subsume: reload: {line}; the old stack runs on")
-            runtime.record_reload_failure(digest, line)
-            continue
-        runtime.request_reload(config)
-
-
-def _read(path: Path) -> tuple[bytes | None, str | None]:
     try:
-        data = path.read_bytes()
+        text = data.decode("utf-8", errors="replace").replace("\r\n", "\n").replace("\r", "\n")
+        doc = parse_document(text, path)
+        config = validate_robot(doc)
+        problems = reload_problems(current, config)
+        if problems:
+            raise ConfigError([doc.problem(loc, msg) for loc, msg in problems])
+    except ConfigError as exc:
+        return _one_line(exc)
+    except (KeyboardInterrupt, asyncio.CancelledError):
+        raise
+    except BaseException as exc:  # what a plug-in imported by the new file raises, too
+        return f"{path}:1:1: <root>: {type(exc).__name__}: {exc}"
+    return config
+
+
+async def _on_a_thread(
+    fn: Callable[[bytes, Path, RobotConfig], RobotConfig | str],
+    data: bytes,
+    path: Path,
+    current: RobotConfig,
+) -> RobotConfig | str:
+    """``fn(...)`` on a daemon thread, its result handed back to the loop.
+
+    Not the loop's executor: its threads are joined when the loop closes and at exit, so a
+    plug-in that loops forever at import would keep the process from ending.
+    """
+    loop = asyncio.get_running_loop()
+    done: asyncio.Future[RobotConfig | str] = loop.create_future()
+
+    def hand_back(result: RobotConfig | str) -> None:
+        if not done.done():  # else cancelled: the run has ended without it
+            done.set_result(result)
+
+    def work() -> None:
+        try:
+            result = fn(data, path, current)
+        except BaseException as exc:  # a Ctrl-C is the main thread's; here, a plug-in's own
+            result = f"{path}:1:1: <root>: {type(exc).__name__}: {exc}"
+        with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
+            loop.call_soon_threadsafe(hand_back, result)
+
+    threading.Thread(target=work, name="subsume reload", daemon=True).start()
+    return await done
+
+
+@dataclasses.dataclass(frozen=True)
+class _Look:
+    """The watched path as one poll found it: its bytes, or why they were not read."""
+
+    key: str | None = None  # what tells one state of the path from another; None: not there
+    data: bytes | None = None
+    digest: str | None = None
+    problem: str = ""
+
+
+def _look(path: Path) -> _Look:
+    from subsume.schema.loader import MAX_FILE_BYTES
+
+    try:
+        st = os.stat(path)  # a symlink to a robot file is followed, and fine
     except OSError:
-        return None, None
-    return data, file_digest(data)
+        return _Look()
+    state = f"{stat.S_IFMT(st.st_mode)}:{st.st_ino}:{st.st_size}:{st.st_mtime_ns}"
+    if not stat.S_ISREG(st.st_mode):
+        what = _KINDS.get(stat.S_IFMT(st.st_mode), "something else")
+        return _Look(state, problem=f"is now {what}, not a regular file; only a file is reloaded")
+    limit = f"{MAX_FILE_BYTES // (1024 * 1024)} MiB"
+    too_big = _Look(state, problem=f"is larger than {limit}; not a robot file")
+    if st.st_size > MAX_FILE_BYTES:
+        return too_big
+    try:
+        # Non-blocking: a FIFO put there since the stat must not hold the loop.
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+        with os.fdopen(fd, "rb") as f:
+            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+                return _Look(state, problem="is not a regular file; only a file is reloaded")
+            data = f.read(MAX_FILE_BYTES + 1)
+    except OSError:
+        return _Look()
+    if len(data) > MAX_FILE_BYTES:
+        return too_big
+    digest = file_digest(data)
+    return _Look(digest, data, digest)
+
+
+_KINDS = {
+    stat.S_IFIFO: "a FIFO",
+    stat.S_IFCHR: "a character device",
+    stat.S_IFBLK: "a block device",
+    stat.S_IFDIR: "a folder",
+    stat.S_IFSOCK: "a socket",
+}

@@ -213,8 +213,9 @@ class Runtime:
         (see :func:`subsume.core.reload.apply_reload`)."""
         self._staged = config
 
-    def record_reload_failure(self, file_sha256: str, error: str) -> None:
-        """A reload rejected (invalid file, or a change that needs a restart)."""
+    def record_reload_failure(self, file_sha256: str | None, error: str) -> None:
+        """A reload rejected (invalid file, or a change that needs a restart); no sha256 when
+        the path is no longer a regular file of a robot file's size."""
         self._behaviour_event("reload_failed", {"file_sha256": file_sha256, "error": error})
 
     def adopt(self, b: Behaviour) -> None:

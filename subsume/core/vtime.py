@@ -181,6 +181,18 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         self.get_debug = itertools.repeat(bool(enabled)).__next__  # type: ignore[method-assign]
 
     @property
+    def pace(self) -> float | None:
+        """How many virtual seconds pass per wall second (None: as fast as it can)."""
+        return self._clock.pace
+
+    def lag(self) -> float:
+        """Seconds this loop's time is behind the wall clock's pace (0 when unpaced)."""
+        clock = self._clock
+        if clock.pace is None:
+            return 0.0
+        return max(0.0, _monotonic() - clock.wall0 - clock.now / clock.pace)
+
+    @property
     def turns(self) -> int:
         """Passes of the loop, counted at most once per poll of the real descriptors (the
         watchdog reads it from its thread)."""
