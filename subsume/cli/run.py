@@ -34,6 +34,15 @@ def cmd_run(args: argparse.Namespace) -> int:
 _starting_trace: list[Any] = []
 
 
+#: The signals that end a process by default and are not Ctrl-C (KeyboardInterrupt: exit 130,
+#: "subsume: interrupted"), with what is printed when one ends the start.
+_ENDING = {
+    signal.SIGTERM: "terminated",
+    signal.SIGHUP: "hung up (SIGHUP)",
+    signal.SIGQUIT: "quit (SIGQUIT)",
+}
+
+
 def _terminated(signum: int, frame: object) -> None:
     # Nothing was sent to the motors yet (the backend opens inside the run). Raising here
     # could land anywhere, a Rust extension included; leave at once instead, without
@@ -41,23 +50,25 @@ def _terminated(signum: int, frame: object) -> None:
     for trace in _starting_trace:
         with contextlib.suppress(Exception):
             trace.discard()
-    os.write(2, b"subsume: terminated before the run started\n")
-    os._exit(128 + signal.SIGTERM)
+    what = _ENDING.get(signal.Signals(signum), "terminated")
+    os.write(2, f"subsume: {what} before the run started\n".encode())
+    os._exit(128 + signum)
 
 
 @contextlib.contextmanager
 def _sigterm_ends_the_start() -> Iterator[None]:
-    """Until the run's loop has its own handlers, SIGTERM would end the process on the
-    spot and leave a trace's temporary file behind: clean it up, then exit."""
+    """Until the run's loop has its own handlers, SIGTERM, SIGHUP or SIGQUIT would end the
+    process on the spot and leave a trace's temporary file behind: clean it up, then exit."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, _terminated)
+    previous = {sig: signal.signal(sig, _terminated) for sig in _ENDING}
     try:
         yield
     finally:
         _starting_trace.clear()
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import make_config
+from conftest import WAIT_S, make_config, wait_until
 
 from subsume.backends.fake import FakeBackend
 from subsume.cli import main
@@ -309,3 +309,47 @@ def test_a_sigterm_at_any_moment_of_the_start_leaves_the_old_trace_or_a_whole_ne
             assert_complete_trace(trace, "sigterm", may_be_empty=True)
             assert proc.returncode == 0, err
             trace.write_bytes(before)
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize(
+    ("sig", "stopped_by", "said"),
+    [
+        (signal.SIGHUP, "sighup", "subsume: hung up (SIGHUP) before the run started"),
+        (signal.SIGQUIT, "sigquit", "subsume: quit (SIGQUIT) before the run started"),
+    ],
+)
+@pytest.mark.parametrize("when", ["the trace is opened", "the run drives"])
+def test_a_sighup_or_sigquit_in_the_start_or_the_run_leaves_the_old_trace_or_a_whole_one(
+    tmp_path: Path, sig: signal.Signals, stopped_by: str, said: str, when: str
+) -> None:
+    trace = tmp_path / "t.jsonl"
+    assert main(["run", str(ROBOT4), "--duration", "0.5", "--trace", str(trace)]) == 0
+    before = trace.read_bytes()
+
+    def new_trace() -> bytes | None:
+        # The new trace grows beside the old one until the run ends.
+        found = [p for p in tmp_path.iterdir() if p.name != "t.jsonl"]
+        return found[0].read_bytes() if found else None
+
+    def ready() -> bool:
+        data = new_trace()
+        return data is not None and (when == "the trace is opened" or b'"it"' in data)
+
+    proc = start_run(trace, "--duration", "1e5", "--seed", "3")
+    try:
+        wait_until(ready, WAIT_S * 3, f"{when} in the child")
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=WAIT_S * 3)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.jsonl"], "a temporary file is left"
+    if proc.returncode == 0:  # the loop's handlers were in: the run stopped, its trace whole
+        assert_complete_trace(trace, stopped_by, may_be_empty=when == "the trace is opened")
+    else:  # still in the start: one line, and the old trace as it was
+        assert when == "the trace is opened", err
+        assert proc.returncode == 128 + sig, err
+        assert err.strip().splitlines()[-1] == said
+        assert trace.read_bytes() == before
