@@ -6,7 +6,8 @@ priorities and commitment, wires, duty rules), the runtime applies it at the nex
 iteration boundary (:func:`apply_reload`). Anything else keeps the old stack running and
 prints one located line. Every attempt is a trace event: ``reload``
 with the new config's ``config_sha256`` (the digest the header gives the first), or
-``reload_failed`` with the file's sha256.
+``reload_failed`` with the file's sha256 (None when the path is no longer a regular file of
+at most :data:`subsume.schema.loader.MAX_FILE_BYTES`, which is then not read at all).
 
 >>> reload_problems(config, config)  # doctest: +SKIP
 []

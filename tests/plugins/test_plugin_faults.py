@@ -4,6 +4,7 @@ names."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import signal
 import subprocess
@@ -148,6 +149,24 @@ def test_a_plug_in_file_named_like_an_installed_module_is_refused(
     assert main(["check", str(robot)]) == 2
     line = located_line(capsys.readouterr().err, robot)
     assert "a module 'pydantic' is imported already" in line
+
+
+def test_a_plug_in_file_named_like_an_installed_module_not_yet_imported_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Imported from the file, it would hide the installed module from the whole process.
+    name = next(
+        n
+        for n in ("cma", "onnx", "gymnasium", "rosbags")
+        if n not in sys.modules and importlib.util.find_spec(n) is not None
+    )
+    (tmp_path / f"{name}.py").write_text("raise AssertionError('never imported')\n")
+    robot = robot_with_plugin(tmp_path, name)
+    assert main(["check", str(robot)]) == 2
+    line = located_line(capsys.readouterr().err, robot)
+    assert f"'{name}' is an installed module (" in line
+    assert "would hide from every other user: rename the file" in line
+    assert name not in sys.modules
 
 
 def test_two_packages_giving_one_entry_point_name_are_both_named(tmp_path: Path) -> None:
