@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from subsume.core.observer import Observer
 from subsume.errors import UsageError
-from subsume.text import printable
+from subsume.text import plural, printable
 
 if TYPE_CHECKING:
     from subsume.core.motor import MotorState
@@ -34,6 +34,15 @@ def cmd_run(args: argparse.Namespace) -> int:
 _starting_trace: list[Any] = []
 
 
+#: The signals that end a process by default and are not Ctrl-C (KeyboardInterrupt: exit 130,
+#: "subsume: interrupted"), with what is printed when one ends the start.
+_ENDING = {
+    signal.SIGTERM: "terminated",
+    signal.SIGHUP: "hung up (SIGHUP)",
+    signal.SIGQUIT: "quit (SIGQUIT)",
+}
+
+
 def _terminated(signum: int, frame: object) -> None:
     # Nothing was sent to the motors yet (the backend opens inside the run). Raising here
     # could land anywhere, a Rust extension included; leave at once instead, without
@@ -41,23 +50,25 @@ def _terminated(signum: int, frame: object) -> None:
     for trace in _starting_trace:
         with contextlib.suppress(Exception):
             trace.discard()
-    os.write(2, b"subsume: terminated before the run started\n")
-    os._exit(128 + signal.SIGTERM)
+    what = _ENDING.get(signal.Signals(signum), "terminated")
+    os.write(2, f"subsume: {what} before the run started\n".encode())
+    os._exit(128 + signum)
 
 
 @contextlib.contextmanager
 def _sigterm_ends_the_start() -> Iterator[None]:
-    """Until the run's loop has its own handlers, SIGTERM would end the process on the
-    spot and leave a trace's temporary file behind: clean it up, then exit."""
+    """Until the run's loop has its own handlers, SIGTERM, SIGHUP or SIGQUIT would end the
+    process on the spot and leave a trace's temporary file behind: clean it up, then exit."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, _terminated)
+    previous = {sig: signal.signal(sig, _terminated) for sig in _ENDING}
     try:
         yield
     finally:
         _starting_trace.clear()
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -150,7 +161,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         print_result(json.dumps(out, sort_keys=True))  # a lost result is an error, not 0
     else:
-        print(printable(_human_summary(out, simulated=not hardware)))
+        late = result.count("late_iteration") if args.realtime or args.live or hardware else 0
+        print(printable(_human_summary(out, simulated=not hardware, late=late)))
     return 1 if result.stopped_by == "error" else 0
 
 
@@ -215,18 +227,27 @@ class _RunProgress(Observer):
         self.bar.close()
 
 
-def _human_summary(out: dict[str, Any], *, simulated: bool) -> str:
+def _human_summary(out: dict[str, Any], *, simulated: bool, late: int = 0) -> str:
+    """``late``: the iterations of a run in real time that came late (``late_iteration``)."""
     share = ", ".join(
         f"{k} {v * 100:.1f}%"
         for k, v in sorted(out["control_share"].items(), key=lambda kv: -kv[1])
     )
-    speed = out["sim_time_s"] / out["wall_time_s"] if out["wall_time_s"] > 0 else float("inf")
+    ran_s, wall_s = out["sim_time_s"], out["wall_time_s"]
+    speed = ran_s / wall_s if wall_s > 0 else float("inf")
+    # Two figures below 10x: a run in real time that fell behind by a fifth is 0.80x, not
+    # the "1x" a rounding to whole numbers made of it.
+    factor = f"{speed:.0f}x" if speed >= 10 else f"{speed:.2f}x"
+    factor += " real time"
+    if late:
+        # Paced virtual time catches up after the loop was held: the factor alone reads 1x.
+        factor += f"; it fell behind: {plural(late, 'iteration')} late"
     # Asked of the backend, not read from the result: the firmware backend has a link too,
     # but its board and its world are emulated in virtual time.
     ran = "simulated" if simulated else "on the robot"
     lines = [
-        f"seed {out['seed']}: {out['sim_time_s']:.1f} s {ran} in {out['wall_time_s']:.2f} s"
-        f" wall ({speed:.0f}x real time), stopped by {out['stopped_by']}",
+        f"seed {out['seed']}: {ran_s:.1f} s {ran} in {wall_s:.2f} s"
+        f" wall ({factor}), stopped by {out['stopped_by']}",
         f"control share: {share}",
     ]
     if out.get("metrics"):
