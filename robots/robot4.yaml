@@ -75,6 +75,22 @@ behaviours:
 
 backend: {type: sim, arena: ../sims/arena.yaml}
 
+# The other backends robot4 runs on (docs/configuration.md, backend): `subsume run
+# robots/robot4.yaml --backend TYPE` takes the settings of TYPE from here.
+backends:
+  # A Raspberry Pi 4 with an L298N and an MCP3008 (docs/hardware.md, "Raspberry Pi GPIO");
+  # `--backend gpio --mock-pins` runs it on gpiozero's mock pins, with the simulator behind.
+  - type: gpio
+    board: pi4b
+    motors:
+      left:  {forward: GPIO17, backward: GPIO27, enable: GPIO22}   # L298N IN1, IN2, ENA
+      right: {forward: GPIO23, backward: GPIO24, enable: GPIO25}   # L298N IN3, IN4, ENB
+    adc: {chip: MCP3008}                           # on SPI0: GPIO8 (CE0), GPIO9-11
+    sensors:
+      light: {device: adc, channels: [0, 1, 2, 3]}   # photo-sensor dividers
+      range: {device: adc, channels: [4, 5]}         # Sharp GP2D12 outputs
+      encoder: {device: rotary_encoder, pins: [[GPIO5, GPIO6]]}  # passive wheel, A and B
+
 # The board and its wiring, for `subsume firmware robots/robot4.yaml -o DIR` (docs/hardware.md).
 # An Arduino Uno with an L298N dual H-bridge; element order as in sensors: above.
 hardware:

@@ -51,6 +51,20 @@ behaviours:
 
 backend: {type: sim, arena: ../sims/maze.yaml}
 
+# The other backends it runs on (docs/configuration.md, backend): `--backend TYPE`.
+backends:
+  # A Raspberry Pi with a DRV8835 in phase/enable mode and an MCP3008 (docs/hardware.md);
+  # `--backend gpio --mock-pins` runs it on gpiozero's mock pins, with the simulator behind.
+  - type: gpio
+    board: pi4b
+    motors:
+      left:  {driver: phase_enable, phase: GPIO5, enable: GPIO12}   # DRV8835 APHASE, AENABLE
+      right: {driver: phase_enable, phase: GPIO6, enable: GPIO13}   # BPHASE, BENABLE
+    adc: {chip: MCP3008}                           # on SPI0: GPIO8 (CE0), GPIO9-11
+    sensors:
+      range: {device: adc, channels: [0, 1, 2]}      # left-front, ahead, right-front GP2D12s
+      bump: {device: button, pins: [GPIO26, GPIO16]} # left, right switch to ground
+
 # The board and its wiring, for `subsume firmware robots/wallfollower.yaml -o DIR`
 # (docs/hardware.md): an Arduino Uno with an L298N dual H-bridge.
 hardware:

@@ -125,6 +125,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--trace", type=Path, help="also lint a run of the robot: warn about chatter in it"
     )
+    p.add_argument(
+        "--pins",
+        action="store_true",
+        help="print the pins the robot file asks of its board against what the board offers",
+    )
+    p.add_argument(
+        "--backend",
+        metavar="NAME",
+        help="with --pins: this backend's settings (default: every one with pins of its own)",
+    )
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("schema", help="print the JSON Schema of robot (or arena) files")
@@ -181,6 +191,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", help="serial port (serial backend)")
     p.add_argument("--baud", type=int, help="serial baud rate (serial backend)")
     p.add_argument("--elf", type=Path, help="compiled firmware to run (firmware backend)")
+    p.add_argument(
+        "--mock-pins",
+        action="store_true",
+        help="gpio backend: on gpiozero's mock pins, driven by the simulator in virtual time",
+    )
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("emulate", help="emulated firmware of a robot file on a pseudo-terminal")
@@ -229,6 +244,8 @@ def cmd_check(args: argparse.Namespace) -> int:
                     print(printable(f"{path}: ok: {_robot_summary(robot)}"))
                 if args.device:
                     status = max(status, _check_device(path, robot, args.device, args.baud))
+                if args.pins:
+                    status = max(status, _check_pins(path, robot, args.backend))
             else:
                 arena = validate_arena(doc)
                 _check_arena_fits_default_body(doc, arena)
@@ -254,6 +271,39 @@ def _check_device(path: Path, robot: Any, port: str, baud: int | None) -> int:
             print(printable(f"{path}: device: {line}"), file=sys.stderr)
         return 2
     return 0
+
+
+def _check_pins(path: Path, robot: Any, backend: str | None) -> int:
+    """``check --pins``: each backend's pin table; 2 when the board cannot do what is asked."""
+    from subsume.core.session import backend_config
+    from subsume.schema.backend import BackendConfig, RunContext
+
+    def has_pins(cfg: BackendConfig) -> bool:
+        return type(cfg).pin_report is not BackendConfig.pin_report
+
+    if backend is not None:
+        configs = [backend_config(robot, backend)]
+    else:
+        configs = [c for c in (robot.backend, *robot.backends) if has_pins(c)] or [robot.backend]
+    status = 0
+    context = RunContext(robot_file=path)
+    for cfg in configs:
+        rows = cfg.pin_report(robot, context)
+        table = [("pin", "wanted", "offered", "ok")]
+        table += [(r.pin, r.wanted, r.offered, "ok" if r.ok else "NO") for r in rows]
+        widths = [max(len(row[i]) for row in table) for i in range(3)]
+        print(printable(f"{path}: pins of backend {cfg.type}:"))
+        for row in table:
+            cells = [cell.ljust(width) for cell, width in zip(row, widths, strict=False)]
+            print(printable("  " + "  ".join([*cells, row[3]])))
+        if not all(r.ok for r in rows):
+            status = 2
+            bad = sum(not r.ok for r in rows)
+            print(
+                printable(f"{path}: backend {cfg.type}: {bad} of {len(rows)} pins not offered"),
+                file=sys.stderr,
+            )
+    return status
 
 
 def _check_arena_fits_default_body(doc: Any, arena: Any) -> None:

@@ -73,7 +73,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise UsageError("--watch reloads the file as it is, without the --set changes: use one")
     from subsume.api import backend_config
 
-    hardware = not backend_config(config, args.backend).virtual_time
+    chosen = backend_config(config, args.backend)
+    if args.mock_pins and not getattr(chosen, "MOCK_PINS", False):
+        raise UsageError(
+            f"--mock-pins runs a board's pins in the simulator; backend '{chosen.type}' has"
+            " none: add --backend gpio"
+        )
+    hardware = not (chosen.virtual_time or args.mock_pins)
     if args.watch and not (args.realtime or args.live or hardware):
         raise UsageError(
             "--watch follows edits while the robot runs: add --realtime (a simulation runs"
@@ -93,6 +99,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if trace is not None:
         _starting_trace.append(trace)
     options = {"arena": args.arena, "port": args.port, "baud": args.baud, "elf": args.elf}
+    if args.mock_pins:
+        options["mock_pins"] = True
     from subsume.core.session import Session
 
     observers: list[Any] = []
