@@ -235,8 +235,11 @@ class RobotDevices:
             out = []
             for d in sonars:
                 sample(d)
-                distance = d.distance
-                out.append(min(longest, round(2.0 * distance / speed * 1e6)))
+                value = d.value
+                # gpiozero says 1.0 for "at max_distance or beyond": no echo in range, which
+                # the sensor kinds read as the longest echo.
+                echo = longest if value >= 1.0 else round(2.0 * value * max_m / speed * 1e6)
+                out.append(min(longest, echo))
             return tuple(out)
 
         return echoes

@@ -200,6 +200,7 @@ class MockPinsBackend(SteppedBackend):
         self.factory: SimPinFactory | None = None
         self.devices: RobotDevices | None = None
         self.adc: SimAdc | None = None
+        self._adc_reads: int | None = None
         self._channels: list[
             tuple[
                 str,
@@ -476,6 +477,7 @@ class MockPinsBackend(SteppedBackend):
             devices.close()
         adc, self.adc = self.adc, None
         if adc is not None:
+            self._adc_reads = adc.reads
             adc.close()
         factory, self.factory = self.factory, None
         if factory is not None:
@@ -505,8 +507,9 @@ class MockPinsBackend(SteppedBackend):
 
     def summary(self) -> dict[str, Any]:
         out: dict[str, Any] = {"pins": "mock", "board": self.settings.board}
-        if self.adc is not None:
-            out["adc_reads"] = self.adc.reads
+        reads = self.adc.reads if self.adc is not None else self._adc_reads
+        if reads is not None:
+            out["adc_reads"] = reads
         if self.lost is not None:
             out["lost"] = self.lost
         if self.world is not None:

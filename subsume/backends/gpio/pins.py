@@ -79,14 +79,13 @@ def _motor_uses(cfg: GpioBackendConfig) -> Iterator[PinUse]:
 
 
 def uses(cfg: GpioBackendConfig) -> list[PinUse]:
-    """Every header pin the section uses, motors first, then sensors, then the SPI bus."""
-    out = list(_motor_uses(cfg))
-    adc = False
+    """Every header pin the section uses: the ADC's SPI bus first (its pins are fixed, so a
+    clash is the other wire's), then the motors, then the sensors."""
+    out = list(_spi_uses(cfg))
+    out.extend(_motor_uses(cfg))
     for name, s in cfg.sensors.items():
         at: Loc = ("sensors", name)
-        if isinstance(s, AdcInput):
-            adc = True
-        elif isinstance(s, ButtonInput):
+        if isinstance(s, ButtonInput):
             for i, p in enumerate(s.pins):
                 out.append(PinUse((*at, "pins", i), p, f"{name}[{i}] switch, digital in"))
         elif isinstance(s, LineSensorInput):
@@ -104,17 +103,19 @@ def uses(cfg: GpioBackendConfig) -> list[PinUse]:
             for i, p in enumerate(s.trigger_pins):
                 use = f"{name}[{i}] HC-SR04 trigger, digital out"
                 out.append(PinUse((*at, "trigger_pins", i), p, use))
-    if adc:
-        spi = _SPI_PINS[cfg.adc.spi_port]
-        roles = ("clock", "MOSI", "MISO")
-        bus = f"SPI{cfg.adc.spi_port}"
-        for role, p in zip(roles, spi[:3], strict=True):
-            out.append(PinUse(("adc", "spi_port"), p, f"{cfg.adc.chip} {bus} {role}"))
-        if cfg.adc.spi_device + 3 < len(spi):
-            select = spi[3 + cfg.adc.spi_device]
-            use = f"{cfg.adc.chip} {bus} CE{cfg.adc.spi_device}"
-            out.append(PinUse(("adc", "spi_device"), select, use))
     return out
+
+
+def _spi_uses(cfg: GpioBackendConfig) -> Iterator[PinUse]:
+    if not any(isinstance(s, AdcInput) for s in cfg.sensors.values()):
+        return
+    spi = _SPI_PINS[cfg.adc.spi_port]
+    bus = f"SPI{cfg.adc.spi_port}"
+    for role, p in zip(("clock", "MOSI", "MISO"), spi[:3], strict=True):
+        yield PinUse(("adc", "spi_port"), p, f"{cfg.adc.chip} {bus} {role}")
+    if cfg.adc.spi_device + 3 < len(spi):
+        select = spi[3 + cfg.adc.spi_device]
+        yield PinUse(("adc", "spi_device"), select, f"{cfg.adc.chip} {bus} CE{cfg.adc.spi_device}")
 
 
 def _find(board: Any, pin: int | str) -> Any:
@@ -273,6 +274,8 @@ def refuse_bad_pins(cfg: GpioBackendConfig, robot: RobotConfig, context: RunCont
     from subsume.schema.loader import read_document
 
     doc = read_document(context.robot_file)
+    # In the file's order, as a reader fixes them.
+    problems.sort(key=lambda p: doc.where((*at, *p[0])))
     raise ConfigError([doc.problem((*at, *loc), message) for loc, message in problems])
 
 
@@ -283,13 +286,18 @@ def pin_rows(cfg: GpioBackendConfig, robot: RobotConfig) -> list[PinRow]:
     seen: set[str] = set()
     for use in uses(cfg):
         info = _find(board, use.pin)
-        ok = _pin_problem(cfg, board, use, info) is None
+        offered = _offered(info)
+        ok = info is not None and "gpio" in info.interfaces
+        if ok and use.pwm and cfg.pwm == "hardware" and "pwm" not in info.interfaces:
+            ok, offered = False, f"{offered}; no hardware PWM"
+        if ok and use.floating and info.pull == "up":
+            ok = False
         name = str(use.pin) if info is None else info.name
         if ok and name in seen:
-            ok = False
+            ok, offered = False, f"{offered}; used twice"
         seen.add(name)
         shown = name if info is None else f"{name} (pin {info.number})"
-        rows.append(PinRow(shown, use.wanted, _offered(info), ok))
+        rows.append(PinRow(shown, use.wanted, offered, ok))
     chip = cfg.adc
     used: set[int] = set()
     for name, s in cfg.sensors.items():
@@ -299,6 +307,8 @@ def pin_rows(cfg: GpioBackendConfig, robot: RobotConfig) -> list[PinRow]:
             there = ch < chip.channels
             offered = f"analog in, {chip.bits}-bit" if there else "absent"
             ok = there and ch not in used
+            if there and not ok:
+                offered += "; used twice"
             used.add(ch)
             rows.append(PinRow(f"{chip.chip} CH{ch}", f"{name}[{i}] analog", offered, ok))
     return rows
