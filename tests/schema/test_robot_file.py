@@ -310,7 +310,15 @@ def test_an_arena_file_given_as_the_robot_is_one_line_that_says_so(
     assert f"--arena {arena}" in err
 
 
-BACKENDS_LIST = "\nbackends:\n  - {type: serial, port: /dev/ttyUSB7, baud: 57600}\n"
+SERIAL = "{type: serial, port: /dev/ttyUSB7, baud: 57600}"
+
+
+def with_backends(*entries: str) -> str:
+    """robot4's text with ``entries`` first in its ``backends:`` list (made when it has none)."""
+    items = "".join(f"  - {e}\n" for e in entries)
+    if "\nbackends:\n" in ROBOT4:
+        return ROBOT4.replace("\nbackends:\n", "\nbackends:\n" + items, 1)
+    return ROBOT4 + "\nbackends:\n" + items
 
 
 def test_run_backend_takes_another_backends_settings_from_the_backends_list(
@@ -319,7 +327,7 @@ def test_run_backend_takes_another_backends_settings_from_the_backends_list(
     from subsume.backends.serial.config import SerialBackendConfig
     from subsume.core.session import backend_config
 
-    robot = load_robot(write(tmp_path, ROBOT4 + BACKENDS_LIST))
+    robot = load_robot(write(tmp_path, with_backends(SERIAL)))
     assert robot.backend.type == "sim"
     serial = backend_config(robot, "serial")
     assert isinstance(serial, SerialBackendConfig)
@@ -334,11 +342,11 @@ def test_run_backend_takes_another_backends_settings_from_the_backends_list(
 
 
 def test_a_backend_set_twice_is_a_located_error(tmp_path: Path) -> None:
-    text = ROBOT4 + BACKENDS_LIST + "  - {type: sim}\n"
+    text = with_backends(SERIAL, "{type: sim}")
     path = write(tmp_path, text)
     assert_one_error(
         path,
-        len(text.splitlines()),
+        line_of(text, "- {type: sim}"),
         "backends.1.type",
         "backend 'sim' is already set in backend.type",
     )
