@@ -460,10 +460,19 @@ class MockPinsBackend(SteppedBackend):
 
     def stop_motors(self) -> None:
         self.last_motors = (0.0, 0.0)
-        if self.world is not None:
-            self.world.set_wheels(0.0, 0.0)
         if self.devices is not None:
             self.devices.stop_motors()
+        world, wheels = self.world, self._wheel_pins
+        if world is None:
+            return
+        # The wheels do what the pins say, as on the robot: stopped only if the pins are.
+        try:
+            if wheels is not None and self.devices is not None:
+                world.set_wheels(wheels[0](), wheels[1]())
+                return
+        except Exception:  # pins gone with their factory: nothing drives the wheels
+            pass
+        world.set_wheels(0.0, 0.0)
 
     async def close(self) -> None:
         self.stop_motors()

@@ -204,3 +204,40 @@ def test_the_pins_vanishing_mid_run_stop_the_robot_and_end_the_run_with_the_reas
 def test_the_mock_pins_backend_conforms(check: str) -> None:
     robot = load_robot(ROBOT4)
     run_check(check, lambda: mock_pins(robot, ROBOT4, seed=3), robot)
+
+
+def test_a_stop_request_as_a_signal_sends_it_stops_the_motor_pins() -> None:
+    robot = load_robot(ROBOT4)
+    backend = mock_pins(robot, ROBOT4, seed=3)
+    before: list[tuple[float, float]] = []
+    session: Session
+
+    class Interrupt:
+        def iteration(self, now: float, state: Any) -> None:
+            if now >= 3.0 and not before:
+                assert backend.world is not None
+                before.append(backend.world.wheels)
+                session.request_stop("sigint")  # what SIGINT and SIGTERM do (run_sync)
+
+    session = Session(robot, backend=backend, seed=3, duration_s=30.0, observers=[Interrupt()])
+    result = session.run_sync()
+    assert result.stopped_by == "sigint"
+    assert before[0] != (0.0, 0.0), "the motors were driven before the stop"
+    # The simulated wheels turn as the motor pins say: both pins of each motor at zero duty.
+    assert backend.world is not None and backend.world.wheels == (0.0, 0.0)
+
+
+def test_an_error_during_the_run_still_stops_the_motors() -> None:
+    robot = load_robot(ROBOT4)
+    backend = mock_pins(robot, ROBOT4, seed=3)
+
+    class Breaks:
+        def iteration(self, now: float, state: Any) -> None:
+            if now >= 2.0:
+                raise RuntimeError("an observer broke")
+
+    with pytest.raises(RuntimeError, match="an observer broke"):
+        Session(robot, backend=backend, seed=3, duration_s=30.0, observers=[Breaks()]).run_sync()
+    assert backend.world is not None and backend.world.wheels == (0.0, 0.0)
+    assert backend.last_motors == (0.0, 0.0)
+    assert backend.devices is None, "every gpiozero device is closed"
