@@ -82,6 +82,12 @@ class RobotDevices:
         self.readers: dict[str, Reader] = {}
         self.motors: tuple[Any, Any] | None = None
         self._signs = (1.0, 1.0)
+        from gpiozero import Device
+
+        previous = Device.pin_factory
+        # gpiozero's software SPI bus is a Device built without the factory it is given (it
+        # asks for the global default): name this one, for the build only.
+        Device.pin_factory = factory
         try:
             with quiet():
                 if motor_pin_class is not None:
@@ -94,6 +100,8 @@ class RobotDevices:
         except BaseException:
             self.close()
             raise
+        finally:
+            Device.pin_factory = previous
 
     # Motors ---------------------------------------------------------------------------
 

@@ -25,7 +25,6 @@ import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from gpiozero import Device  # type: ignore[import-untyped]
 from gpiozero.pins.mock import (  # type: ignore[import-untyped]
     MockFactory,
     MockPin,
@@ -241,10 +240,6 @@ class MockPinsBackend(SteppedBackend):
         self._snapshot = world.snapshot()
         self.factory = factory = SimPinFactory(BOARDS[self.settings.board], loop.time)
         self._t0 = loop.time()
-        previous = Device.pin_factory
-        # gpiozero's software SPI bus is a Device built without the factory it is given (it
-        # asks for the global default); name ours, for the build only.
-        Device.pin_factory = factory
         try:
             self._far_side_before(factory)
             self.devices = RobotDevices(
@@ -275,8 +270,6 @@ class MockPinsBackend(SteppedBackend):
         except BaseException:
             self._release()
             raise
-        finally:
-            Device.pin_factory = previous
         self._converters = [cfg.converter(self.config.body) for cfg in self.config.sensors.values()]
         self._due = [self._t0] * len(self._channels)
         self._counts = [0] * len(self._channels)

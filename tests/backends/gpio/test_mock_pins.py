@@ -241,3 +241,33 @@ def test_an_error_during_the_run_still_stops_the_motors() -> None:
     assert backend.world is not None and backend.world.wheels == (0.0, 0.0)
     assert backend.last_motors == (0.0, 0.0)
     assert backend.devices is None, "every gpiozero device is closed"
+
+
+def test_run_backend_gpio_mock_pins_from_the_command_line_reaches_a_bulb(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from subsume.cli import main
+
+    argv = ["run", str(ROBOT4), "--backend", "gpio", "--mock-pins", "--seed", "3"]
+    assert main([*argv, "--duration", "20", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["metrics"]["bulbs_reached"] >= 1
+    assert out["pins"] == "mock" and out["adc_reads"] == 6 * (20 * 20 + 1)
+
+
+@pytest.mark.parametrize("check", ["set_motors_is_applied", "readings_have_the_declared_shape"])
+def test_the_real_time_gpio_backend_conforms_on_gpiozeros_mock_factory(check: str) -> None:
+    # On the wall clock (a real-time backend): short, and only the checks that do not count
+    # readings against the clock. No far side: the ADC reads 0, the encoder stays put.
+    from gpiozero.pins.mock import MockFactory, MockPWMPin
+
+    from subsume.backends.gpio.backend import GpioBackend
+    from subsume.core.session import backend_config
+
+    robot = load_robot(ROBOT4)
+    settings = backend_config(robot, "gpio")
+
+    def make() -> GpioBackend:
+        return GpioBackend(robot, settings, factory=MockFactory(pin_class=MockPWMPin))
+
+    run_check(check, make, robot, seconds=0.3)

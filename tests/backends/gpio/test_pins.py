@@ -207,3 +207,12 @@ def test_loading_a_robot_with_a_gpio_section_does_not_import_gpiozero() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO
     )
     assert out.stdout.strip() == "False"
+
+
+def test_check_pins_of_a_robot_without_a_board_says_so(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    linefollower = REPO / "robots" / "linefollower.yaml"
+    assert main(["check", str(linefollower), "--pins"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "subsume: backend 'sim' has no pins to show (check --pins)"
