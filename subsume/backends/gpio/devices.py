@@ -42,7 +42,7 @@ def device_errors() -> tuple[type[BaseException], ...]:
     """What a device that went away raises: gpiozero's errors and the OS's."""
     from gpiozero import GPIOZeroError  # type: ignore[import-untyped]
 
-    return (GPIOZeroError, OSError, ValueError, AttributeError, TypeError)
+    return (GPIOZeroError, OSError)
 
 
 @contextmanager
