@@ -249,14 +249,27 @@ def _adc_problems(cfg: GpioBackendConfig) -> list[tuple[Loc, str]]:
     return problems
 
 
-def section_loc(cfg: GpioBackendConfig, robot: RobotConfig) -> Loc:
-    """Where the section sits in the robot file: ``backend`` or ``backends.K``."""
+def section_loc(cfg: GpioBackendConfig, robot: RobotConfig) -> Loc | None:
+    """Where the section sits in the robot file: ``backend`` or ``backends.K`` (None: the
+    file has none, and these are the defaults)."""
     if robot.backend is cfg:
         return ("backend",)
     for k, other in enumerate(robot.backends):
         if other is cfg:
             return ("backends", k)
-    return ("backend",)
+    return None
+
+
+def _in_the_file(cfg: GpioBackendConfig, robot: RobotConfig) -> Loc:
+    at = section_loc(cfg, robot)
+    if at is None:
+        from subsume.errors import UsageError
+
+        raise UsageError(
+            f"robot '{robot.robot}' has no gpio settings: add a `- {{type: gpio, motors: ...,"
+            " sensors: ...}` entry to its backends: list (docs/hardware.md, Raspberry Pi GPIO)"
+        )
+    return at
 
 
 def refuse_bad_pins(cfg: GpioBackendConfig, robot: RobotConfig, context: RunContext) -> None:
@@ -266,7 +279,7 @@ def refuse_bad_pins(cfg: GpioBackendConfig, robot: RobotConfig, context: RunCont
         return
     from subsume.errors import ConfigError
 
-    at = section_loc(cfg, robot)
+    at = _in_the_file(cfg, robot)
     if context.robot_file is None:
         raise ConfigError(
             [f"{'.'.join(map(str, (*at, *loc)))}: {message}" for loc, message in problems]
@@ -281,6 +294,7 @@ def refuse_bad_pins(cfg: GpioBackendConfig, robot: RobotConfig, context: RunCont
 
 def pin_rows(cfg: GpioBackendConfig, robot: RobotConfig) -> list[PinRow]:
     """``check --pins``: every pin and ADC channel asked for, against the board's offer."""
+    _in_the_file(cfg, robot)
     board = board_info(cfg)
     rows: list[PinRow] = []
     seen: set[str] = set()

@@ -216,3 +216,14 @@ def test_check_pins_of_a_robot_without_a_board_says_so(
     assert main(["check", str(linefollower), "--pins"]) == 2
     err = capsys.readouterr().err.strip()
     assert err == "subsume: backend 'sim' has no pins to show (check --pins)"
+
+
+@pytest.mark.parametrize("command", ["run", "check"])
+def test_a_robot_file_without_gpio_settings_is_told_where_to_add_them(
+    command: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    linefollower = REPO / "robots" / "linefollower.yaml"
+    argv = ["--mock-pins"] if command == "run" else ["--pins"]
+    assert main([command, str(linefollower), "--backend", "gpio", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("subsume: robot 'linefollower' has no gpio settings: add a `- {type:")
