@@ -271,3 +271,19 @@ def test_the_real_time_gpio_backend_conforms_on_gpiozeros_mock_factory(check: st
         return GpioBackend(robot, settings, factory=MockFactory(pin_class=MockPWMPin))
 
     run_check(check, make, robot, seconds=0.3)
+
+
+def test_the_same_seed_on_mock_pins_gives_the_same_trace_byte_for_byte(tmp_path: Path) -> None:
+    path = linefollower_file(tmp_path)
+    robot = load_robot(path)
+    traces = []
+    for k in range(2):
+        trace = tmp_path / f"run{k}.jsonl"
+        backend = mock_pins(robot, path, seed=7)
+        Session(
+            robot, backend=backend, robot_file=path, seed=7, duration_s=6.0, trace=trace
+        ).run_sync()
+        traces.append(trace.read_bytes())
+    assert traces[0] == traces[1]
+    header = json.loads(traces[0].splitlines()[0])
+    assert header["backend"]["pins"] == "mock"
