@@ -8,13 +8,15 @@ enclosed by buckets).
 
 * ``open``: today's rooms, 3-5 m, 0-2 short interior walls.
 * ``rooms``: two or three rooms side by side, joined by one doorway in each dividing wall;
-  the start in the first room, a lamp in the last.
-* ``corridor_l``, ``corridor_u``: an L- or U-shaped corridor 0.7-1.2 m wide; the start at
-  one end, the lamps along it and at the far end.
+  the start in the first room, a lamp in the last; half of them with walls as low as an open
+  room's (a bulb shines over them), half with walls 0.5 m tall.
+* ``corridor_l``, ``corridor_u``: an L- or U-shaped corridor 0.7-1.2 m wide with walls
+  0.5 m tall; the start at one end, the lamps along it and at the far end.
 * ``large``: 5-8 m sides, 1-3 lamps far from the start, some of them dim.
 * ``dim``: 3.5-5 m, lamps of 0.35-0.7 the reference bulb's power in a brighter room.
 * ``crowded``: about 5 x 3.5 m with three to five interior walls and more obstacles.
-* ``ring``: the lamp inside a ring of buckets with one gap, 0.5-0.9 m wide.
+* ``ring``: a lamp inside a ring of buckets with one gap, 0.5-0.9 m wide, lit first; one or
+  two more outside.
 * ``grid``: buckets on a square grid, 0.95-1.2 m apart, lamps between them.
 * ``pockets``: three-sided wall pockets (dead ends) along the walls, besides the lamps.
 
@@ -72,6 +74,9 @@ class _Layout:
     lamp_power: tuple[float, float] = (1.0, 1.0)
     #: Where buckets and rocks may stand (None: anywhere in the room).
     obstacle_regions: list[Region] | None = None
+    #: The outer walls' height (and the interior walls', which stand as tall): the default
+    #: 0.15 m is under robot4's rangefinders and its bulbs, 0.5 m is seen and casts shadows.
+    wall_height_m: float = 0.15
     fixed_buckets: list[Bucket] | None = None
 
 
@@ -101,6 +106,8 @@ def _rooms(rng: np.random.Generator, radius_m: float) -> _Layout:
         buckets=int(rng.integers(1, 2 + k)),
         rocks=int(rng.integers(1, 2 + k)),
         ambient=_r3(rng.uniform(0.08, 0.22)),
+        # Half the houses have low walls that a bulb shines over, half tall ones.
+        wall_height_m=0.5 if rng.random() < 0.5 else 0.15,
     )
 
 
@@ -130,6 +137,7 @@ def _corridor(rng: np.random.Generator, turns: int) -> _Layout:
         rocks=int(rng.integers(0, 3)),
         ambient=_r3(rng.uniform(0.08, 0.22)),
         obstacle_regions=bands,
+        wall_height_m=0.5,
     )
 
 
@@ -195,11 +203,13 @@ def _ring(rng: np.random.Generator, radius_m: float) -> _Layout:
         xy = (_r3(cx + ring * math.cos(a)), _r3(cy + ring * math.sin(a)))
         buckets.append(Bucket(position_m=xy, radius_m=_r3(rb)))
     lamp: Region = (cx - 0.001, cy - 0.001, cx + 0.001, cy + 0.001)
+    # The lamp in the ring is lit first; one or two more stand outside it.
+    whole: Region = (0.0, 0.0, width, height)
     return _Layout(
         (width, height),
         [],
-        (0.0, 0.0, width, height),
-        [lamp],
+        whole,
+        [lamp] + [whole] * int(rng.integers(1, 3)),
         rocks=int(rng.integers(1, 4)),
         ambient=_r3(rng.uniform(0.08, 0.22)),
         fixed_buckets=buckets,
@@ -382,6 +392,7 @@ def _place(rng: np.random.Generator, layout: _Layout, radius_m: float) -> ArenaC
     return ArenaConfig(
         name="x",
         size_m=layout.size_m,
+        wall_height_m=layout.wall_height_m,
         ambient=layout.ambient,
         lamps=[Lamp(position_m=xy, power=_r3(rng.uniform(lo, hi))) for xy in lamp_xy],
         buckets=buckets,

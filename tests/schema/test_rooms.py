@@ -107,11 +107,11 @@ def test_a_ring_of_buckets_has_one_gap_the_body_fits_through_and_the_rest_closed
     seed: int,
 ) -> None:
     arena = generate_room("ring", seed)
-    (lamp,) = arena.lamps
+    lamp, *others = arena.lamps
+    assert 1 <= len(others) <= 2
     lx, ly = lamp.position_m
-    ring = sorted(
-        arena.buckets, key=lambda b: math.atan2(b.position_m[1] - ly, b.position_m[0] - lx)
-    )
+    ring = [b for b in arena.buckets if math.dist(b.position_m, lamp.position_m) < 1.0]
+    ring.sort(key=lambda b: math.atan2(b.position_m[1] - ly, b.position_m[0] - lx))
     gaps = [
         (math.dist(a.position_m, b.position_m) - a.radius_m - b.radius_m, a, b)
         for a, b in zip(ring, ring[1:] + ring[:1], strict=True)

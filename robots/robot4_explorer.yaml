@@ -1,0 +1,88 @@
+# robot4_explorer: robot4 and the Brooks layers that rooms beyond the open ones call for
+# (docs/robot4.md, "The explorer"). robot4's four layers are as they are in robot4.yaml; a
+# search layer below goal seeking follows walls when no light is in view, with three more
+# rangefinders to follow them by.
+robot: robot4_explorer
+description: robot4, and a wall-following search through corridors, doorways and large rooms.
+
+body:
+  radius_m: 0.12          # round chassis
+  wheel_base_m: 0.20      # distance between the two powered wheels
+  mass_kg: 1.5
+  max_speed_m_s: 0.25     # wheel surface speed at full power
+  max_force_n: 12.0       # the drive stalls against anything it cannot push
+
+sensors:
+  # Four light sensors on the front of the robot (+ angles are to the left).
+  light: {kind: light, count: 4, angles_deg: [-50, -15, 15, 50], rate_hz: 20}
+  # Two optical rangefinders mounted high on the front: they see buckets, not rocks. With no
+  # mount given, each sits on the front edge, looking out along its angle; 30 degrees out,
+  # so that together they cover the body's width a little ahead (narrower beams that see a
+  # bucket dead ahead at the threshold miss the ones beside the shoulders: docs/robot4.md).
+  range: {kind: rangefinder, count: 2, angles_deg: [30, -30], mount_height_m: 0.30, rate_hz: 20}
+  # Encoder on the passive wheel: it turns only when the robot really moves.
+  encoder: {kind: wheel_encoder, ticks_per_m: 400, rate_hz: 10}
+  # Three more rangefinders, as high as robot4's: to the left, ahead and to the right, for
+  # the search layer to follow walls by (and see a bucket dead ahead).
+  walls: {kind: rangefinder, count: 3, angles_deg: [80, 0, -80], mount_height_m: 0.30, rate_hz: 20}
+
+motor:
+  rate_hz: 20
+  moves:
+    forward:       [0.8, 0.8]    # both motors forward at the same power
+    arc_left:      [0.35, 0.8]   # differential powers: an arc
+    arc_right:     [0.8, 0.35]
+    spin_left:     [-0.6, 0.6]   # one forward, one backward: spin in place
+    spin_right:    [0.6, -0.6]
+    back_arc_left: [0.0, -0.8]   # one motor off, the other in reverse: arc backwards
+    back_arc_right: [-0.8, 0.0]
+  duty:
+    # While goal seeking dominates, both motors are off on every third iteration,
+    # so that the robot does not overshoot the target.
+    - {behaviour: goal_seeking, off_every: 3}
+
+behaviours:
+  - name: bucket_avoidance
+    type: proximity_avoid
+    priority: 40
+    inputs: {range: range}
+    params: {threshold_m: 0.40, clear_m: 0.50, turn_past_s: 0.3, left_sensors: [0], right_sensors: [1]}
+  - name: slip_recovery
+    type: slip_recovery
+    priority: 30
+    # The range input tells it on which side a bucket was last seen (see docs/robot4.md).
+    inputs: {encoder: encoder, drive: motor, range: range}
+    params:
+      poll_interval_s: 0.5
+      min_ticks: 4
+      spin_s: 1.0
+      back_arc_s: 1.0
+      recent_s: 6.0
+      # Away from an obstacle on the left: spin right, or arc back pivoting on the left wheel
+      # (its nose swings right); and the mirror image for one on the right.
+      spin_away: {left: spin_right, right: spin_left}
+      back_arc_away: {left: back_arc_left, right: back_arc_right}
+      # Stuck again and again in one place: after the (short, blind) back arc, spin away
+      # 1.5 s. A round body spinning in place sweeps nothing new; a back arc's rear sweeps
+      # floor no beam has looked at (docs/robot4.md, B).
+      cycle_spin_s: 1.5
+  - name: goal_seeking
+    type: light_seek
+    priority: 20
+    inputs: {light: light}
+    # Ambient light is estimated from the readings as the robot moves (docs/robot4.md, E):
+    # light 0.03 above it, with the sensors 0.02 apart, is a bulb in view, in any room.
+    params: {ambient: estimate, above_ambient: 0.03, contrast: 0.02, moves: [arc_right, forward, forward, arc_left]}
+  # Search: with no light in view, follow a wall (either side) for a while, then leave it to
+  # the random walk; through corridors and doorways a wall leads on to the next room.
+  - name: search
+    type: wall_follow
+    priority: 15
+    inputs: {range: walls}
+    params: {side: either, target_m: 0.35, acquire_m: 0.5, lose_m: 0.8, front_m: 0.45, cruise_power: 0.7, follow_s: [20, 40], ignore_s: 6.0}
+  - name: random_walk
+    type: random_walk
+    priority: 10
+    params: {forward_s: [1.0, 4.0], spin_s: [0.3, 1.5]}
+
+backend: {type: sim, arena: ../sims/arena.yaml}
