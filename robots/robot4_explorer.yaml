@@ -42,6 +42,15 @@ motor:
     - {behaviour: goal_seeking, off_every: 3}
 
 behaviours:
+  # Passage: in a corridor or a doorway both of robot4's beams see a wall, and bucket
+  # avoidance would spin there for good; with nothing dead ahead, drive on through. It
+  # inhibits bucket avoidance while it drives (wires: below), and goal seeking, above it,
+  # steers when a bulb is in view.
+  - name: passage
+    type: passage
+    priority: 18
+    inputs: {range: range, ahead: walls}
+    params: {left_sensor: 0, right_sensor: 1, ahead_sensor: 1, narrow_m: 0.9, too_close_m: 0.4, ahead_clear_m: 0.55}
   - name: bucket_avoidance
     type: proximity_avoid
     priority: 40
@@ -86,3 +95,8 @@ behaviours:
     params: {forward_s: [1.0, 4.0], spin_s: [0.3, 1.5]}
 
 backend: {type: sim, arena: ../sims/arena.yaml}
+
+wires:
+  # While the passage layer drives, bucket avoidance's spin is silenced; the passage layer
+  # itself lets go as soon as a side beam is under bucket avoidance's threshold.
+  - inhibit: {by: passage, of: bucket_avoidance}

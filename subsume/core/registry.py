@@ -33,6 +33,7 @@ BEHAVIOURS: Registry[type[Behaviour]] = Registry(
         "proximity_avoid": "subsume.behaviours.proximity_avoid:ProximityAvoid",
         "bump_escape": "subsume.behaviours.bump_escape:BumpEscape",
         "wall_follow": "subsume.behaviours.wall_follow:WallFollow",
+        "passage": "subsume.behaviours.passage:Passage",
         "line_follow": "subsume.behaviours.line_follow:LineFollow",
         "obstacle_detour": "subsume.behaviours.obstacle_detour:ObstacleDetour",
     },

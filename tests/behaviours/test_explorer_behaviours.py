@@ -1,0 +1,100 @@
+"""The explorer's layers one by one: each takes over when it should and lets go when it should
+(robots/robot4_explorer.yaml on the fake backend, sensor readings scripted over time)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from conftest import REPO, run_fake
+
+from subsume.core.files import load_robot
+from subsume.core.motor import MotorState
+from subsume.schema.robot import RobotConfig
+
+EXPLORER = load_robot(REPO / "robots" / "robot4_explorer.yaml")
+FAR = 2.0
+DARK = (0.15, 0.15, 0.15, 0.15)
+RATE_HZ = EXPLORER.motor.rate_hz
+
+
+def explorer() -> RobotConfig:
+    from subsume.backends.fake import FakeBackendConfig
+
+    return EXPLORER.model_copy(update={"backend": FakeBackendConfig(type="fake")})
+
+
+def winners(script: dict[str, Callable[[float], Any]], duration: float = 3.0) -> list[MotorState]:
+    states: list[MotorState] = []
+    run_fake(
+        explorer(),
+        duration,
+        # The passive wheel turns (slip recovery sees the robot move), the room is dark.
+        script={"light": lambda t: DARK, "encoder": lambda t: int(400 * 0.2 * t), **script},
+        on_iteration=lambda run, s: states.append(s),
+    )
+    return states
+
+
+def at(states: list[MotorState], t: float) -> MotorState:
+    return states[round(t * RATE_HZ) - 1]
+
+
+def test_in_a_passage_the_explorer_drives_on_where_bucket_avoidance_would_spin() -> None:
+    # Both of robot4's beams see a wall 0.45 m off (under bucket avoidance's clear_m, 0.5
+    # m), nothing is ahead: drive on. Then the left wall comes nearer than bucket
+    # avoidance's threshold: the passage layer lets go and bucket avoidance spins away.
+    def sides(t: float) -> tuple[float, float]:
+        return (0.45, 0.45) if t < 1.5 else (0.3, 0.45)
+
+    states = winners({"range": sides, "walls": lambda t: (FAR, FAR, FAR)})
+    assert (at(states, 1.0).winner, at(states, 1.0).move) == ("passage", "forward")
+    assert (at(states, 2.5).winner, at(states, 2.5).move) == ("bucket_avoidance", "spin_right")
+
+
+def test_the_passage_layer_arcs_toward_the_more_open_side() -> None:
+    states = winners(
+        {"range": lambda t: (0.8, 0.5), "walls": lambda t: (FAR, FAR, FAR)}, duration=1.0
+    )
+    assert (at(states, 0.5).winner, at(states, 0.5).move) == ("passage", "arc_left")
+
+
+def test_the_passage_layer_lets_go_when_something_is_ahead() -> None:
+    # Both sides see a wall 0.45 m off, but the beam ahead sees something at 0.4 m: that is
+    # no passage (a bucket dead ahead, between robot4's beams): the layers below decide.
+    states = winners(
+        {"range": lambda t: (0.45, 0.45), "walls": lambda t: (FAR, 0.4, FAR)}, duration=1.0
+    )
+    assert all(s.winner != "passage" for s in states)
+
+
+def test_out_in_the_open_the_passage_layer_stays_out_of_the_way() -> None:
+    # One side open (beyond narrow_m): no passage; the search layer and random walk drive.
+    states = winners(
+        {"range": lambda t: (1.5, 0.45), "walls": lambda t: (FAR, FAR, FAR)}, duration=1.0
+    )
+    assert all(s.winner != "passage" for s in states)
+
+
+def test_with_no_light_in_view_the_search_layer_follows_a_wall_and_goal_seeking_overrides_it() -> (
+    None
+):
+    # A wall 0.4 m to the left (the search layer's left sensor): it takes the wall up.
+    # From 2 s a bulb is in view, brightest on the front right: goal seeking takes over.
+    def light(t: float) -> tuple[float, ...]:
+        return DARK if t < 2.0 else (0.2, 0.35, 0.6, 0.3)
+
+    states = winners(
+        {"light": light, "range": lambda t: (FAR, FAR), "walls": lambda t: (0.4, FAR, FAR)},
+        duration=3.0,
+    )
+    assert at(states, 1.0).winner == "search"
+    assert at(states, 2.9).winner == "goal_seeking"
+
+
+def test_robot4s_four_layers_are_in_the_explorer_as_they_are_in_robot4() -> None:
+    robot4 = load_robot(REPO / "robots" / "robot4.yaml")
+    layers = {b.name: b for b in EXPLORER.behaviours}
+    for b in robot4.behaviours:
+        assert layers[b.name] == b
+    assert EXPLORER.motor == robot4.motor and EXPLORER.body == robot4.body
