@@ -6,6 +6,7 @@ from subsume.behaviours.bump_escape import BumpEscape
 from subsume.behaviours.light_seek import LightSeek
 from subsume.behaviours.line_follow import LineFollow
 from subsume.behaviours.obstacle_detour import ObstacleDetour
+from subsume.behaviours.policy import Policy
 from subsume.behaviours.proximity_avoid import ProximityAvoid
 from subsume.behaviours.random_walk import RandomWalk
 from subsume.behaviours.slip_recovery import SlipRecovery
@@ -16,6 +17,7 @@ __all__ = [
     "LightSeek",
     "LineFollow",
     "ObstacleDetour",
+    "Policy",
     "ProximityAvoid",
     "RandomWalk",
     "SlipRecovery",

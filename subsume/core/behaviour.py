@@ -197,6 +197,9 @@ class Behaviour(Generic[P]):
     #: Names of ``Params`` fields that hold move names (a name, or a list/dict of names);
     #: the configuration checks each against the robot's moves.
     MOVE_FIELDS: ClassVar[tuple[str, ...]] = ()
+    #: Names of ``Params`` fields that hold a path relative to the robot file (a policy's
+    #: file); loading the file makes each absolute, so the run finds it from any folder.
+    FILE_PARAMS: ClassVar[tuple[str, ...]] = ()
     #: True for types that want control all the time (a random walk): the linter warns when
     #: such a layer sits above others, since nothing below it could ever win.
     ALWAYS_ACTIVE: ClassVar[bool] = False

@@ -11,7 +11,14 @@ from subsume.errors import ConfigError
 from subsume.schema.loader import Document, read_document, validate_document
 from subsume.schema.robot import RobotConfig
 
-__all__ = ["check_named_files", "file_kind", "load_arena", "load_robot", "named_file_problems"]
+__all__ = [
+    "check_named_files",
+    "file_kind",
+    "load_arena",
+    "load_robot",
+    "named_file_problems",
+    "resolve_file_params",
+]
 
 
 def load_robot(path: str | Path) -> RobotConfig:
@@ -38,7 +45,30 @@ def validate_robot(doc: Document) -> RobotConfig:
             ]
         )
     import_file_plugins(doc)
+    resolve_file_params(doc)
     return validate_document(doc, RobotConfig, stack_problems)
+
+
+def resolve_file_params(doc: Document) -> None:
+    """Make each behaviour param that names a file (its type's ``FILE_PARAMS``) absolute,
+    taken relative to the robot file, in place."""
+    from subsume.core.registry import BEHAVIOURS
+    from subsume.errors import PluginError
+
+    data = doc.data
+    layers = data.get("behaviours") if isinstance(data, dict) else None
+    for layer in layers if isinstance(layers, list) else ():
+        params = layer.get("params") if isinstance(layer, dict) else None
+        if not isinstance(params, dict) or not isinstance(layer.get("type"), str):
+            continue
+        try:
+            fields = BEHAVIOURS.resolve(layer["type"]).FILE_PARAMS
+        except PluginError:
+            continue  # reported where the type is named
+        for name in fields:
+            ref = params.get(name)
+            if isinstance(ref, str) and ref:
+                params[name] = str(resolve_relative(doc.path, ref))
 
 
 def import_file_plugins(doc: Document) -> None:

@@ -35,6 +35,7 @@ BEHAVIOURS: Registry[type[Behaviour]] = Registry(
         "wall_follow": "subsume.behaviours.wall_follow:WallFollow",
         "line_follow": "subsume.behaviours.line_follow:LineFollow",
         "obstacle_detour": "subsume.behaviours.obstacle_detour:ObstacleDetour",
+        "policy": "subsume.behaviours.policy:Policy",
     },
     _behaviour_type,
     "a subsume Behaviour subclass",
