@@ -8,8 +8,8 @@ agent's action goes through the same arbitration as any layer's proposal.
 
 One step is one control period. The session's loop stops at each control iteration's
 instant, after the sensors' readings for it and every layer's reaction to them, and before
-the iteration picks (an observer's timer; the loop is stepped with ``run_until_complete``
-between steps and stands still in between). The step's action is then the agent's proposal
+the iteration picks (a timer that stops the loop: ``run_forever`` runs it to the next
+instant, and it stands still in between). The step's action is then the agent's proposal
 for that iteration; the physics runs to the next instant under whatever won it.
 
 >>> import gymnasium, subsume.gym
@@ -252,8 +252,8 @@ class LightSeekEnv(gym.Env[np.ndarray, Any]):
         self._task: asyncio.Task[Any] | None = None
         self._session: Session | None = None
         self._pacer: _Pacer | None = None
-        self._pause: asyncio.Future[None] | None = None
         self._agent: Behaviour | None = None
+        self._stop_at: asyncio.TimerHandle | None = None
         self._reader: ObservationReader | None = None
         self._backend: SimBackend | None = None
         self._k = 0
@@ -281,21 +281,18 @@ class LightSeekEnv(gym.Env[np.ndarray, Any]):
         self._pause_at(1)
 
     def _pause_at(self, k: int) -> None:
-        assert self._loop is not None and self._pacer is not None
+        loop, pacer = self._loop, self._pacer
+        assert loop is not None and pacer is not None
         # The same sum as the control loop's own instants, so the two fall together.
-        self._loop.call_at(self._pacer.t0 + k * self.period_s, self._paused)
-
-    def _paused(self) -> None:
-        pause = self._pause
-        if pause is not None and not pause.done():
-            pause.set_result(None)
+        # loop.stop: the loop ends its pass (the other callbacks due now run) and returns
+        # from run_forever; a future and run_until_complete cost a third more per step.
+        self._stop_at = loop.call_at(pacer.t0 + k * self.period_s, loop.stop)
 
     def _advance(self) -> bool:
         """Run the loop to the next pause; False when the run ended instead."""
         loop, task = self._loop, self._task
         assert loop is not None and task is not None
-        self._pause = loop.create_future()
-        loop.run_until_complete(self._pause)
+        loop.run_forever()
         if task.done():
             task.result()  # a run that failed raises here
             return False
@@ -303,7 +300,10 @@ class LightSeekEnv(gym.Env[np.ndarray, Any]):
 
     def _end(self) -> None:
         loop, task, session = self._loop, self._task, self._session
-        self._loop = self._task = self._session = self._pause = None
+        self._loop = self._task = self._session = None
+        if self._stop_at is not None:
+            self._stop_at.cancel()  # else it would stop the loop as the run winds up
+            self._stop_at = None
         self._agent = self._reader = self._backend = None
         if loop is None:
             return
@@ -367,9 +367,9 @@ class LightSeekEnv(gym.Env[np.ndarray, Any]):
             # which a watchdog on the wall clock cannot tell from a hung behaviour.
             hang_after_s=math.inf,
         )
-        self._loop = new_loop(virtual=True)
+        self._loop = loop = new_loop(virtual=True)
         self._task = self._loop.create_task(self._session.run(), name="episode")
-        self._task.add_done_callback(lambda _: self._paused())
+        self._task.add_done_callback(lambda _: loop.stop())
         self._k = 0
         if not self._advance():
             raise RuntimeError("the episode's run ended before its first step")
