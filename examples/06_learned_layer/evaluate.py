@@ -1,0 +1,94 @@
+"""Held-out rooms: robot4 as written, the learned layer under the shield, and without it.
+
+Each robot file runs one episode in each of ``--rooms`` generated rooms never trained on
+(seeds 10000, 10001, ...: ``subsume arena generate``), episode k with robot seed k, for
+``--duration`` simulated seconds, through the same ``Session`` as ``subsume run``. For
+each it prints the share of episodes that reach a bulb and the share that touch a bucket,
+with 95% Wilson intervals, and the bucket contacts in all.
+
+    python examples/06_learned_layer/evaluate.py [--rooms 200] [--duration 120] [--workers 1]
+
+Ends with a one-line JSON summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from multiprocessing import Pool
+from pathlib import Path
+
+from subsume.backends.sim.backend import SimBackend
+from subsume.batch.summary import wilson_interval
+from subsume.core.files import load_robot
+from subsume.core.session import Session
+from subsume.schema.generate import HOLDOUT_FIRST_SEED, generate_arena
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent.parent
+ROBOTS = {
+    "robot4 (hand-written)": REPO / "robots" / "robot4.yaml",
+    "learned, with shield": HERE / "robot.yaml",
+    "learned, no shield": HERE / "robot_bare.yaml",
+}
+
+
+def episode(job: tuple[str, int, float]) -> tuple[str, int, bool, int]:
+    """One episode: (robot, room, reached a bulb, bucket contacts)."""
+    label, k, duration = job
+    config = load_robot(ROBOTS[label])
+    arena = generate_arena(HOLDOUT_FIRST_SEED + k)
+    backend = SimBackend(config, arena, seed=k)
+    result = Session(config, backend=backend, seed=k, duration_s=duration).run_sync()
+    m = result.metrics
+    return label, k, bool(m["reached_bulb"]), int(m["bucket_contacts"])  # type: ignore[arg-type]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    ap.add_argument("--rooms", type=int, default=200)
+    ap.add_argument("--duration", type=float, default=120.0, help="simulated seconds")
+    ap.add_argument("--workers", type=int, default=1)
+    args = ap.parse_args(argv)
+    jobs = [(label, k, args.duration) for label in ROBOTS for k in range(args.rooms)]
+    started = time.perf_counter()
+    if args.workers > 1:
+        with Pool(args.workers) as pool:
+            rows = pool.map(episode, jobs, chunksize=4)
+    else:
+        rows = [episode(j) for j in jobs]
+    n = args.rooms
+    print(
+        f"{n} held-out generated rooms (seeds {HOLDOUT_FIRST_SEED}..{HOLDOUT_FIRST_SEED + n - 1}),"
+        f" {args.duration:g} s episodes, robot seed = room index"
+    )
+    print(f"  {'robot':<24} {'reach rate (95% CI)':<26} {'touched a bucket (95% CI)':<28} contacts")
+    summary: dict[str, object] = {"rooms": n, "duration_s": args.duration}
+    for label in ROBOTS:
+        mine = [r for r in rows if r[0] == label]
+        reached = sum(r[2] for r in mine)
+        touched = sum(r[3] > 0 for r in mine)
+        contacts = sum(r[3] for r in mine)
+        lo, hi = wilson_interval(reached, n)
+        clo, chi = wilson_interval(touched, n)
+        print(
+            f"  {label:<24} {reached / n:6.3f} [{lo:.3f}, {hi:.3f}]"
+            f"       {touched / n:6.3f} [{clo:.3f}, {chi:.3f}]         {contacts}"
+        )
+        key = label.split(" (")[0].replace(", ", "_").replace(" ", "_")
+        summary[key] = {
+            "reach_rate": round(reached / n, 4),
+            "reach_ci95": [round(lo, 4), round(hi, 4)],
+            "contact_rate": round(touched / n, 4),
+            "contact_ci95": [round(clo, 4), round(chi, 4)],
+            "bucket_contacts": contacts,
+        }
+    summary["wall_s"] = round(time.perf_counter() - started, 1)
+    print(json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

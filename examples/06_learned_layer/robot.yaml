@@ -1,0 +1,69 @@
+# robot4 with a learned layer in place of its goal seeking and random walk, under its
+# hand-written shield: bucket avoidance and slip recovery win whenever they want control.
+# Trained by train.py (docs/learning.md); run it: subsume run examples/06_learned_layer/robot.yaml
+robot: robot4_learned
+description: robot4's shield over a policy trained with CMA-ES in subsume/LightSeek-v0.
+
+body:
+  radius_m: 0.12          # round chassis
+  wheel_base_m: 0.20      # distance between the two powered wheels
+  mass_kg: 1.5
+  max_speed_m_s: 0.25     # wheel surface speed at full power
+  max_force_n: 12.0       # the drive stalls against anything it cannot push
+
+sensors:
+  # Four light sensors on the front of the robot (+ angles are to the left).
+  light: {kind: light, count: 4, angles_deg: [-50, -15, 15, 50], rate_hz: 20}
+  # Two optical rangefinders mounted high on the front: they see buckets, not rocks. With no
+  # mount given, each sits on the front edge, looking out along its angle; 30 degrees out,
+  # so that together they cover the body's width a little ahead (narrower beams that see a
+  # bucket dead ahead at the threshold miss the ones beside the shoulders: docs/robot4.md).
+  range: {kind: rangefinder, count: 2, angles_deg: [30, -30], mount_height_m: 0.30, rate_hz: 20}
+  # Encoder on the passive wheel: it turns only when the robot really moves.
+  encoder: {kind: wheel_encoder, ticks_per_m: 400, rate_hz: 10}
+
+motor:
+  rate_hz: 20
+  moves:
+    forward:       [0.8, 0.8]    # both motors forward at the same power
+    arc_left:      [0.35, 0.8]   # differential powers: an arc
+    arc_right:     [0.8, 0.35]
+    spin_left:     [-0.6, 0.6]   # one forward, one backward: spin in place
+    spin_right:    [0.6, -0.6]
+    back_arc_left: [0.0, -0.8]   # one motor off, the other in reverse: arc backwards
+    back_arc_right: [-0.8, 0.0]
+
+behaviours:
+  - name: bucket_avoidance
+    type: proximity_avoid
+    priority: 40
+    inputs: {range: range}
+    params: {threshold_m: 0.40, clear_m: 0.50, turn_past_s: 0.3, left_sensors: [0], right_sensors: [1]}
+  - name: slip_recovery
+    type: slip_recovery
+    priority: 30
+    # The range input tells it on which side a bucket was last seen (see docs/robot4.md).
+    inputs: {encoder: encoder, drive: motor, range: range}
+    params:
+      poll_interval_s: 0.5
+      min_ticks: 4
+      spin_s: 1.0
+      back_arc_s: 1.0
+      recent_s: 6.0
+      # Away from an obstacle on the left: spin right, or arc back pivoting on the left wheel
+      # (its nose swings right); and the mirror image for one on the right.
+      spin_away: {left: spin_right, right: spin_left}
+      back_arc_away: {left: back_arc_left, right: back_arc_right}
+      # Stuck again and again in one place: after the (short, blind) back arc, spin away
+      # 1.5 s. A round body spinning in place sweeps nothing new; a back arc's rear sweeps
+      # floor no beam has looked at (docs/robot4.md, B).
+      cycle_spin_s: 1.5
+  # The learned layer: the policy trained by train.py in subsume/LightSeek-v0, under the
+  # same two layers it was trained under. It observes every sensor, in the file's order.
+  - name: learned
+    type: policy
+    priority: 20
+    inputs: {light: light, range: range, encoder: encoder}
+    params: {file: policy.npz}
+
+backend: {type: sim, arena: ../../sims/arena.yaml}

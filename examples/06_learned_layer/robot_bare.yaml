@@ -1,0 +1,44 @@
+# The learned layer alone, with no shield: what the policy does when nothing above it can
+# take over (the comparison in docs/learning.md). Not a robot to run near buckets.
+robot: robot4_learned_bare
+description: the policy trained in subsume/LightSeek-v0, with no layer above it.
+
+body:
+  radius_m: 0.12          # round chassis
+  wheel_base_m: 0.20      # distance between the two powered wheels
+  mass_kg: 1.5
+  max_speed_m_s: 0.25     # wheel surface speed at full power
+  max_force_n: 12.0       # the drive stalls against anything it cannot push
+
+sensors:
+  # Four light sensors on the front of the robot (+ angles are to the left).
+  light: {kind: light, count: 4, angles_deg: [-50, -15, 15, 50], rate_hz: 20}
+  # Two optical rangefinders mounted high on the front: they see buckets, not rocks. With no
+  # mount given, each sits on the front edge, looking out along its angle; 30 degrees out,
+  # so that together they cover the body's width a little ahead (narrower beams that see a
+  # bucket dead ahead at the threshold miss the ones beside the shoulders: docs/robot4.md).
+  range: {kind: rangefinder, count: 2, angles_deg: [30, -30], mount_height_m: 0.30, rate_hz: 20}
+  # Encoder on the passive wheel: it turns only when the robot really moves.
+  encoder: {kind: wheel_encoder, ticks_per_m: 400, rate_hz: 10}
+
+motor:
+  rate_hz: 20
+  moves:
+    forward:       [0.8, 0.8]    # both motors forward at the same power
+    arc_left:      [0.35, 0.8]   # differential powers: an arc
+    arc_right:     [0.8, 0.35]
+    spin_left:     [-0.6, 0.6]   # one forward, one backward: spin in place
+    spin_right:    [0.6, -0.6]
+    back_arc_left: [0.0, -0.8]   # one motor off, the other in reverse: arc backwards
+    back_arc_right: [-0.8, 0.0]
+
+behaviours:
+  # The learned layer: the policy trained by train.py in subsume/LightSeek-v0, under the
+  # same two layers it was trained under. It observes every sensor, in the file's order.
+  - name: learned
+    type: policy
+    priority: 20
+    inputs: {light: light, range: range, encoder: encoder}
+    params: {file: policy.npz}
+
+backend: {type: sim, arena: ../../sims/arena.yaml}
