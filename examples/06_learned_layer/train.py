@@ -113,6 +113,8 @@ def main(argv: list[str] | None = None) -> int:
             jobs = [(np.asarray(x), rooms, seed) for x in xs]
             scores = pool.map(fitness, jobs) if pool is not None else [fitness(j) for j in jobs]
             es.tell(xs, scores)
+            # Saved every generation: an interrupted run keeps what it found so far.
+            save_mlp(unpack(np.asarray(es.result.xfavorite), env), args.out)
             print(
                 f"generation {gen + 1:3d}: best {-min(scores):7.2f}, mean {-np.mean(scores):7.2f}"
                 f" reward per room ({time.perf_counter() - started:.0f} s)",
@@ -121,7 +123,6 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if pool is not None:
             pool.close()
-    save_mlp(unpack(np.asarray(es.result.xfavorite), env), args.out)
     wall = time.perf_counter() - started
     print(
         json.dumps(

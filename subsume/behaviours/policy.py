@@ -122,6 +122,7 @@ class ObservationReader:
         self.high = np.array([p.high for p in parts for _ in range(p.size)], dtype=np.float32)
         self._counters = [p.counter for p in parts]
         self._last: list[list[float]] = [[] for _ in parts]
+        self._np = np
 
     def _values(self, k: int) -> list[float]:
         value = self._signals[k].value
@@ -135,18 +136,24 @@ class ObservationReader:
 
     def read(self) -> np.ndarray:
         """The observation now (a new array each time)."""
-        import numpy as np
-
+        # Once per step or control period: plain list work, then two ufuncs in place
+        # (np.clip's Python wrapper costs as much again).
         out: list[float] = []
-        for k, counter in enumerate(self._counters):
-            values = self._values(k)
+        extend, append = out.extend, out.append
+        last = self._last
+        for k, (signal, counter) in enumerate(zip(self._signals, self._counters, strict=True)):
+            value = signal.value
             if counter:
-                last, self._last[k] = self._last[k], values
-                out.extend(v - w for v, w in zip(values, last, strict=True))
+                values = self._values(k)
+                extend([v - w for v, w in zip(values, last[k], strict=True)])
+                last[k] = values
+            elif type(value) is tuple:
+                extend(value)
             else:
-                out.extend(values)
-        obs = np.array(out, dtype=np.float32)
-        np.clip(obs, self.low, self.high, out=obs)
+                append(value)
+        obs = self._np.array(out, dtype=self._np.float32)
+        self._np.minimum(obs, self.high, out=obs)
+        self._np.maximum(obs, self.low, out=obs)
         return obs
 
 

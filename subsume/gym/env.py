@@ -388,12 +388,19 @@ class LightSeekEnv(gym.Env[np.ndarray, Any]):
     def _powers_of(self, action: Any) -> tuple[float, float]:
         if self._discrete:
             return self._move_powers[self.moves[int(action)]]
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (2,):
-            raise ValueError(f"an action is two wheel powers, not {a.shape[0]} values")
-        left = float(a[0]) if math.isfinite(a[0]) else 0.0
-        right = float(a[1]) if math.isfinite(a[1]) else 0.0
-        return (min(1.0, max(-1.0, left)), min(1.0, max(-1.0, right)))
+        values = (
+            action.tolist() if isinstance(action, np.ndarray) and action.shape == (2,) else None
+        )
+        if values is None:
+            a = np.asarray(action, dtype=np.float64).reshape(-1)
+            if a.shape != (2,):
+                raise ValueError(f"an action is two wheel powers, not {a.shape[0]} values")
+            values = a.tolist()
+        left, right = values
+        # NaN fails both comparisons: it becomes 0.0, as the drive would take it.
+        left = (left if left <= 1.0 else 1.0) if left >= -1.0 else -1.0 if left < -1.0 else 0.0
+        right = (right if right <= 1.0 else 1.0) if right >= -1.0 else -1.0 if right < -1.0 else 0.0
+        return (float(left), float(right))
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         agent, pacer, reader = self._agent, self._pacer, self._reader
