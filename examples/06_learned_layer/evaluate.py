@@ -7,6 +7,7 @@ each it prints the share of episodes that reach a bulb and the share that touch 
 with 95% Wilson intervals, and the bucket contacts in all.
 
     python examples/06_learned_layer/evaluate.py [--rooms 200] [--duration 120] [--workers 1]
+        [--only robot4,shielded,bare]
 
 Ends with a one-line JSON summary.
 """
@@ -33,6 +34,12 @@ ROBOTS = {
     "learned, with shield": HERE / "robot.yaml",
     "learned, no shield": HERE / "robot_bare.yaml",
 }
+#: ``--only`` names.
+KEYS = {
+    "robot4": "robot4 (hand-written)",
+    "shielded": "learned, with shield",
+    "bare": "learned, no shield",
+}
 
 
 def episode(job: tuple[str, int, float]) -> tuple[str, int, bool, int]:
@@ -51,8 +58,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rooms", type=int, default=200)
     ap.add_argument("--duration", type=float, default=120.0, help="simulated seconds")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--only", default="robot4,shielded,bare", help="which robots, by key")
     args = ap.parse_args(argv)
-    jobs = [(label, k, args.duration) for label in ROBOTS for k in range(args.rooms)]
+    labels = [KEYS[key] for key in args.only.split(",")]
+    jobs = [(label, k, args.duration) for label in labels for k in range(args.rooms)]
     started = time.perf_counter()
     if args.workers > 1:
         with Pool(args.workers) as pool:
@@ -66,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"  {'robot':<24} {'reach rate (95% CI)':<26} {'touched a bucket (95% CI)':<28} contacts")
     summary: dict[str, object] = {"rooms": n, "duration_s": args.duration}
-    for label in ROBOTS:
+    for label in labels:
         mine = [r for r in rows if r[0] == label]
         reached = sum(r[2] for r in mine)
         touched = sum(r[3] > 0 for r in mine)
