@@ -6,7 +6,7 @@ it. Each generation scores every candidate on the same few generated training ro
 below 10000; the held-out rooms are never seen) by its summed reward: +10 a bulb, -10 a
 bucket contact, +1 a metre nearer the lit bulb; an episode ends at the first bulb.
 
-    python examples/06_learned_layer/train.py [--generations 30] [--rooms 4] [--workers 1]
+    python examples/06_learned_layer/train.py [--generations 25] [--rooms 4] [--workers 1]
         [--out examples/06_learned_layer/policy.npz]
 
 No deep-learning framework: numpy and ``cma`` (in the dev extra).
@@ -79,9 +79,9 @@ def fitness(args: tuple[np.ndarray, list[int], int]) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
-    ap.add_argument("--generations", type=int, default=30)
+    ap.add_argument("--generations", type=int, default=25)
     ap.add_argument("--rooms", type=int, default=4, help="training rooms per generation")
-    ap.add_argument("--popsize", type=int, default=12)
+    ap.add_argument("--popsize", type=int, default=10)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", type=Path, default=HERE / "policy.npz")

@@ -95,13 +95,20 @@ def test_the_shield_overrides_an_agent_that_drives_at_a_bucket() -> None:
     shielded = LightSeekEnv(terminate_on=("bucket",))
     shielded.reset(seed=3)
     winners = []
+    sent = set()
     for _ in range(200):
         _, _, terminated, _, info = shielded.step(FORWARD)
         winners.append((info["winner"], info["shielded"]))
         assert not terminated and info["bucket_contacts"] == 0
+        assert shielded._backend is not None
+        sent.add((info["winner"], shielded._backend.last_motors))
     shielded.close()
     assert ("bucket_avoidance", True) in winners
     assert winners[0] == ("agent", False)
+    # What reached the motors was the shield's spin, not the agent's drive forward.
+    overridden = {powers for winner, powers in sent if winner == "bucket_avoidance"}
+    assert overridden and overridden <= {(-0.6, 0.6), (0.6, -0.6)}
+    assert {powers for winner, powers in sent if winner == "agent"} == {(float(FORWARD[0]),) * 2}
 
     bare = LightSeekEnv(shield=False, terminate_on=("bucket",))
     bare.reset(seed=3)
