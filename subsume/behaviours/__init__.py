@@ -7,6 +7,7 @@ from subsume.behaviours.light_seek import LightSeek
 from subsume.behaviours.line_follow import LineFollow
 from subsume.behaviours.obstacle_detour import ObstacleDetour
 from subsume.behaviours.passage import Passage
+from subsume.behaviours.policy import Policy
 from subsume.behaviours.proximity_avoid import ProximityAvoid
 from subsume.behaviours.random_walk import RandomWalk
 from subsume.behaviours.slip_recovery import SlipRecovery
@@ -18,6 +19,7 @@ __all__ = [
     "LineFollow",
     "ObstacleDetour",
     "Passage",
+    "Policy",
     "ProximityAvoid",
     "RandomWalk",
     "SlipRecovery",

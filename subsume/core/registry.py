@@ -36,6 +36,7 @@ BEHAVIOURS: Registry[type[Behaviour]] = Registry(
         "passage": "subsume.behaviours.passage:Passage",
         "line_follow": "subsume.behaviours.line_follow:LineFollow",
         "obstacle_detour": "subsume.behaviours.obstacle_detour:ObstacleDetour",
+        "policy": "subsume.behaviours.policy:Policy",
     },
     _behaviour_type,
     "a subsume Behaviour subclass",
