@@ -132,7 +132,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_schema)
 
     p = sub.add_parser("run", help="run a robot (simulated by default)")
-    p.add_argument("config", type=Path, help="robot file")
+    p.add_argument(
+        "config",
+        type=Path,
+        nargs="?",
+        help="robot file (none: run the robots the --arena file places, docs/multi-robot.md)",
+    )
     p.add_argument(
         "--backend",
         metavar="NAME",

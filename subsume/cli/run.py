@@ -61,6 +61,10 @@ def _sigterm_ends_the_start() -> Iterator[None]:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    if args.config is None:
+        from subsume.cli.team import cmd_run_team
+
+        return cmd_run_team(args)
     if args.plot is not None and not args.trace:
         raise UsageError("--plot needs --trace FILE: the plot is drawn from the trace")
     outputs = _check_run_outputs(args)  # before any work, so a mistake costs nothing

@@ -15,6 +15,7 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from subsume.schema.base import StrictModel, plugin_model
 from subsume.schema.mission import MissionConfig
+from subsume.schema.team import Placement, RobotEntry
 
 #: A length in an arena: positive and at most 100 m (an arena, not a county).
 Positive = Annotated[float, Field(gt=0, le=100)]
@@ -221,6 +222,13 @@ class ArenaConfig(StrictModel):
         le=1_000_000_000,
         description="the episode may end once this many bulbs have been reached",
     )
+    robots: list[RobotEntry] = Field(
+        default_factory=list,
+        description="the robots this arena places, for a team run (subsume run --arena FILE)",
+    )
+    placement: Placement = Field(
+        default_factory=Placement, description="how robots without a pose are placed"
+    )
 
     @model_validator(mode="after")
     def _geometry_is_consistent(self) -> ArenaConfig:
@@ -282,6 +290,14 @@ class ArenaConfig(StrictModel):
                     lamp.base_radius_m,
                     f"the base ({lamp.base_radius_m:g} m) is as wide as reach_radius_m"
                     f" ({self.reach_radius_m:g} m), so the bulb could never be reached",
+                )
+        for i, entry in enumerate(self.robots):
+            if entry.pose is not None and entry.count != 1:
+                problem(
+                    ("robots", i, "pose"),
+                    entry.count,
+                    f"a pose places one robot, but count is {entry.count}: drop the pose"
+                    " (the placement finds room) or make count 1",
                 )
         if problems:
             raise ValidationError.from_exception_data(type(self).__name__, problems)
