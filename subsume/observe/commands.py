@@ -7,7 +7,9 @@ runs, so ``subsume --help`` and the other commands never load it.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +33,11 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument("-o", "--output", type=output_path, help="image file (default: TRACE with .png)")
     p.add_argument("--dpi", type=_dpi, default=100, help="resolution (default 100)")
     add_force_option(p)
+    p.add_argument(
+        "--robot",
+        metavar="NAME",
+        help="the robot of a team trace (needed for one) (subsume run --arena)",
+    )
     p.set_defaults(func=cmd_plot)
 
     p = subparsers.add_parser("animate", help="animate a run from its trace (GIF, or MP4)")
@@ -49,6 +56,11 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument("--fps", type=_positive, default=10.0, help="frames per second (default 10)")
     p.add_argument("--dpi", type=_dpi, default=80, help="resolution (default 80)")
     add_force_option(p)
+    p.add_argument(
+        "--robot",
+        metavar="NAME",
+        help="the robot of a team trace (needed for one) (subsume run --arena)",
+    )
     p.set_defaults(func=cmd_animate)
 
     p = subparsers.add_parser(
@@ -57,6 +69,11 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
     p.add_argument("--at", type=_seconds, default=None, metavar="SECONDS", help="this instant")
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
+    p.add_argument(
+        "--robot",
+        metavar="NAME",
+        help="the robot of a team trace (subsume run --arena)",
+    )
     p.set_defaults(func=cmd_explain)
 
     p = subparsers.add_parser(
@@ -73,6 +90,11 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument("--end", type=_seconds, default=None, help="to this time, seconds")
     p.add_argument("--dpi", type=_dpi, default=100, help="resolution (default 100)")
     add_force_option(p)
+    p.add_argument(
+        "--robot",
+        metavar="NAME",
+        help="the robot of a team trace (needed for one) (subsume run --arena)",
+    )
     p.set_defaults(func=cmd_timeline)
 
     p = subparsers.add_parser(
@@ -87,7 +109,40 @@ def add_parsers(subparsers: Any) -> None:
     p.set_defaults(func=cmd_graph)
 
 
+@contextlib.contextmanager
+def _one_robot(args: argparse.Namespace, suffix: str) -> Iterator[None]:
+    """For a team trace, the view of robot ``--robot``: its own trace, and by default an
+    output named ``TRACE.NAME`` + ``suffix``."""
+    from subsume.observe.team_trace import is_team_trace, robot_traces, team_robots
+
+    if not is_team_trace(args.trace):
+        with robot_traces(args.trace, args.robot):  # refuses --robot here
+            yield
+        return
+    if args.robot is None:
+        from subsume.errors import UsageError
+
+        raise UsageError(
+            f"{args.trace}: a team trace: name the robot to draw with --robot NAME (robots:"
+            f" {', '.join(team_robots(args.trace))})"
+        )
+    original = args.trace
+    if args.output is None:
+        args.output = original.with_name(f"{original.stem}.{args.robot}{suffix}")
+    with robot_traces(original, args.robot) as [(_, trace)]:
+        args.trace = trace
+        try:
+            yield
+        finally:
+            args.trace = original
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
+    with _one_robot(args, ".png"):
+        return _cmd_plot(args)
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
     out = FileOutput.check(
         args.output or args.trace.with_suffix(".png"),
         what="the picture",
@@ -104,6 +159,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_timeline(args: argparse.Namespace) -> int:
+    with _one_robot(args, ".timeline.png"):
+        return _cmd_timeline(args)
+
+
+def _cmd_timeline(args: argparse.Namespace) -> int:
     # Not TRACE.png: that is plot's picture (and run --plot's, often), not to be replaced.
     out = FileOutput.check(
         args.output or args.trace.with_name(f"{args.trace.stem}.timeline.png"),
@@ -139,6 +199,11 @@ def cmd_graph(args: argparse.Namespace) -> int:
 
 
 def cmd_animate(args: argparse.Namespace) -> int:
+    with _one_robot(args, ".gif"):
+        return _cmd_animate(args)
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
     from subsume.observe.animate import animate_trace, check_output
     from subsume.progress import ProgressBar
 
@@ -186,16 +251,31 @@ def cmd_explain(args: argparse.Namespace) -> int:
         format_summary,
         summarize,
     )
+    from subsume.observe.team_trace import robot_traces
     from subsume.observe.trace_stats import load_stats
 
-    # Each in one pass, in memory that does not grow with the run's length.
-    if args.at is not None:
-        explanation = explain_trace_at(args.trace, args.at)
-        text = format_explanation(explanation)
-        payload = explanation.to_json()
+    texts: list[str] = []
+    payloads: dict[str, Any] = {}
+    with robot_traces(args.trace, args.robot) as traces:
+        for name, trace in traces:
+            # Each in one pass, in memory that does not grow with the run's length.
+            if args.at is not None:
+                explanation = explain_trace_at(trace, args.at)
+                text = format_explanation(explanation)
+                payload = explanation.to_json()
+            else:
+                summary = summarize(load_stats(trace))
+                text = format_summary(summary)
+                payload = summary.to_json()
+            if name is None:
+                print(json.dumps(payload, sort_keys=True) if args.json else printable(text))
+                return 0
+            texts.append(f"robot {name}:\n{text}")
+            payloads[name] = {"robot": name, **payload}
+    if args.json:
+        # One robot: its explanation as a one-robot trace's, with its name; a team: by name.
+        one = next(iter(payloads.values())) if args.robot is not None else payloads
+        print(json.dumps(one, sort_keys=True))
     else:
-        summary = summarize(load_stats(args.trace))
-        text = format_summary(summary)
-        payload = summary.to_json()
-    print(json.dumps(payload, sort_keys=True) if args.json else printable(text))
+        print(printable("\n\n".join(texts)))
     return 0

@@ -1,6 +1,7 @@
 """The team trace: one file holding every robot's trace, each record tagged with its robot.
 
-The first line is the team's header (``"type": "team"``, format ``subsume-team-trace/1``:
+The writer's side (the reader's is :mod:`subsume.observe.team_trace`). The first line is
+the team's header (``"type": "team"``, format ``subsume-team-trace/1``:
 the seed, the arena file, the robots in placement order). Then come each robot's records
 in turn, in placement order: the very lines of a one-robot trace (``subsume-trace/1``:
 header, ``it``, ``event``, ``end``), each with one key more in front, ``"@robot"``, its
@@ -15,12 +16,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from subsume.errors import TraceError, UsageError
+from subsume.observe.team_trace import TAG, TEAM_TRACE_FORMAT, is_team_trace
 from subsume.outputs import FileOutput
 
 if TYPE_CHECKING:
@@ -29,37 +29,24 @@ if TYPE_CHECKING:
 __all__ = [
     "TEAM_TRACE_FORMAT",
     "check_team_trace_target",
-    "is_team_trace",
-    "robot_trace",
     "tag_line",
     "team_header",
     "write_team_trace",
 ]
 
-TEAM_TRACE_FORMAT = "subsume-team-trace/1"
-#: The key every robot record carries in a team trace: ``@`` sorts before every letter, so
-#: the line keeps its keys sorted.
-TAG = "@robot"
-
 
 def tag_line(line: bytes, name: str) -> bytes:
     """A line of one robot's trace as the team trace holds it."""
-    return b'{"' + TAG.encode() + b'":' + json.dumps(name).encode("ascii") + b"," + line[1:]
+    return _prefix(name) + line[1:]
 
 
-def _starts_team(path: Path) -> bool:
-    try:
-        with path.open("rb") as f:
-            first = f.readline(1 << 20)
-        rec = json.loads(first)
-    except (OSError, ValueError):
-        return False
-    return isinstance(rec, dict) and rec.get("format") == TEAM_TRACE_FORMAT
+def _prefix(name: str) -> bytes:
+    return b'{"' + TAG.encode() + b'":' + json.dumps(name).encode("ascii") + b","
 
 
 def _replaceable(path: Path) -> bool:
     try:
-        return path.stat().st_size == 0 or _starts_team(path)
+        return path.stat().st_size == 0 or is_team_trace(path)
     except OSError:
         return False
 
@@ -100,9 +87,10 @@ def write_team_trace(target: Path, run: TeamRun, parts: list[Path], *, force: bo
         digest.update(head)
         for member, part in zip(run.members, parts, strict=True):
             chunk: list[bytes] = []
+            prefix = _prefix(member.name)
             with part.open("rb") as f:
                 for line in f:
-                    chunk.append(tag_line(line, member.name))
+                    chunk.append(prefix + line[1:])
                     if len(chunk) >= 1000:
                         data = b"".join(chunk)
                         staged.write(data)
@@ -116,45 +104,3 @@ def write_team_trace(target: Path, run: TeamRun, parts: list[Path], *, force: bo
         staged.discard()
         raise
     return digest.hexdigest()
-
-
-def is_team_trace(path: str | Path) -> bool:
-    """True when ``path`` is a team trace (its first line is a team header)."""
-    return _starts_team(Path(path))
-
-
-def team_robots(path: str | Path) -> list[str]:
-    """The robots of a team trace, in placement order."""
-    with Path(path).open("rb") as f:
-        header = json.loads(f.readline())
-    return [str(n) for n in header.get("robots", [])]
-
-
-def robot_lines(path: str | Path, name: str) -> Iterator[bytes]:
-    """Robot ``name``'s own trace, line by line, as a one-robot run writes it."""
-    prefix = b'{"' + TAG.encode() + b'":' + json.dumps(name).encode("ascii") + b","
-    with Path(path).open("rb") as f:
-        f.readline()
-        for line in f:
-            if line.startswith(prefix):
-                yield b"{" + line[len(prefix) :]
-
-
-def robot_trace(path: str | Path, name: str | None, folder: str | Path | None = None) -> Path:
-    """A one-robot trace file of robot ``name`` of team trace ``path`` (in ``folder``, or a
-    temporary one); the team's first robot when ``name`` is None."""
-    robots = team_robots(path)
-    if name is None:
-        name = robots[0]
-    if name not in robots:
-        raise UsageError(
-            f"{path}: no robot named {name} in this team (robots: {', '.join(robots)})"
-        )
-    where = Path(folder) if folder is not None else Path(tempfile.mkdtemp(prefix="subsume-robot-"))
-    out = where / f"{name}.jsonl"
-    with out.open("wb") as f:
-        for line in robot_lines(path, name):
-            f.write(line)
-    if out.stat().st_size == 0:
-        raise TraceError(f"{path}: robot {name} has no records in this team trace")
-    return out
