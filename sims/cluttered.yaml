@@ -52,3 +52,7 @@ randomise: {positions_m: 0.0, start_heading: false}
 # (subsume.missions.lamps).
 mission: {type: lamps, trapped_radius_m: 0.35, trapped_after_s: 60.0}
 end_after_bulbs: null
+# The robots a team run places here (none: run a robot file in it with --arena), and how
+# the placement finds room for those without a pose (docs/multi-robot.md).
+robots: []
+placement: {clearance_m: 0.05, attempts: 200, robot_height_m: 0.4}

@@ -44,3 +44,7 @@ rocks:
 randomise: {positions_m: 0.04}
 start: {x_m: 1.8, y_m: 0.8, heading_deg: 0.0}
 mission: {type: course, tape: 0, on_line_m: 0.05, track_m: 0.5}
+# The robots a team run places here (none: run a robot file in it with --arena), and how
+# the placement finds room for those without a pose (docs/multi-robot.md).
+robots: []
+placement: {clearance_m: 0.05, attempts: 200, robot_height_m: 0.4}

@@ -67,3 +67,7 @@ mission:
   stall_radius_m: 0.15
   stall_after_s: 10.0
 end_after_bulbs: null
+# The robots a team run places here (none: run a robot file in it with --arena), and how
+# the placement finds room for those without a pose (docs/multi-robot.md).
+robots: []
+placement: {clearance_m: 0.05, attempts: 200, robot_height_m: 0.4}
