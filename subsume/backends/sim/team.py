@@ -94,6 +94,39 @@ class _MemberContacts(Contacts):
         self.bucket_touches = 0
 
 
+class _MemberSensing(SensorServices):
+    """One robot's sensor services, and the neighbours a plug-in sensor may ask for."""
+
+    def __init__(self, robot: RobotBody, view: ArenaSpace, clock: Callable[[], float]) -> None:
+        self.robot = robot  # first: a model may ask for neighbours as it is built
+        super().__init__(
+            view, robot.state, robot.config.sensors, robot.seed, clock, robot.contacts.angles
+        )
+
+    def neighbours(self, range_m: float) -> list[tuple[float, float]]:
+        """``(distance_m, bearing_rad)`` of every other robot whose centre is within
+        ``range_m`` of this one's, nearest first (bearing from the heading, + = left).
+
+        A query of chipmunk's spatial index for the robot category, not a loop over robots.
+        """
+        robot = self.robot
+        s = self.state
+        x, y = s.x_m, s.y_m
+        by_shape = robot.team._by_shape
+        found: list[tuple[float, int, float]] = []
+        for hit in robot.team.built.space.point_query((x, y), range_m, robot.query_filter):
+            other = by_shape.get(hit.shape)
+            if other is None:
+                continue
+            ox, oy = other.state.x_m, other.state.y_m
+            d = math.hypot(ox - x, oy - y)
+            if d <= range_m:
+                bearing = math.remainder(math.atan2(oy - y, ox - x) - s.heading_rad, math.tau)
+                found.append((d, other.index, bearing))
+        found.sort()
+        return [(d, b) for d, _, b in found]
+
+
 class RobotBody:
     """One robot in the shared world: its body, drive, contacts, sensors and events."""
 
@@ -151,9 +184,9 @@ class RobotBody:
         view.robot, view.robot_shape = body, shape
         view.tall_filter = self._filter  # type: ignore[method-assign]
         self._team_filter = built.tall_filter
-        self.sensing = SensorServices(
-            view, state, config.sensors, seed, lambda: team.time_s, contacts.angles
-        )
+        #: What asks the spatial index for the other robots (never this one).
+        self.query_filter = pymunk.ShapeFilter(group=index + 1, mask=_ROBOT_CATEGORY)
+        self.sensing = _MemberSensing(self, view, lambda: team.time_s)
         self.readers = self.sensing.readers
         self._rule = team.arena.mission.world_rule(team.arena, self)
 
