@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from subsume.schema.arena import ArenaConfig, Bucket, Lamp, Rock
+from subsume.schema.arena import ArenaConfig, Bucket, Lamp, Pose, Rock
 from subsume.team import TeamRun
 
 REPO = Path(__file__).resolve().parent.parent
@@ -72,6 +72,32 @@ def framework(count: int, duration_s: float, seed: int) -> tuple[float, int]:
     result = run.run_sync()
     wall = time.perf_counter() - t
     return wall, result.team["iterations"]
+
+
+def solo(duration_s: float, seed: int) -> tuple[float, int]:
+    """One robot4 alone (its own one-robot SimBackend) in the same arena: the reference for
+    what one robot's stack costs without a team around it."""
+    from subsume.backends.sim.backend import SimBackend
+    from subsume.core.files import load_robot
+    from subsume.core.session import Session
+
+    config = load_robot(ROBOT4)
+    # Where the team's first robot starts: a place the placement found clear.
+    x, y, heading = (
+        TeamRun(
+            REPO / "bench" / "generated.yaml", arena=generated_arena(1), seed=seed, duration_s=1.0
+        )
+        .world.robots[0]
+        .pose
+    )
+    start = Pose(x_m=x, y_m=y, heading_deg=math.degrees(heading))
+    arena = generated_arena(1).model_copy(update={"start": start})
+    backend = SimBackend(config, arena, seed=seed)
+    session = Session(config, backend=backend, seed=seed, duration_s=duration_s)
+    gc.collect()
+    t = time.perf_counter()
+    result = session.run_sync()
+    return time.perf_counter() - t, result.iterations
 
 
 def bare(count: int, duration_s: float, seed: int) -> tuple[float, int]:
@@ -125,6 +151,9 @@ def main() -> None:
     cost_us: dict[str, float] = {}
     cost_bare_us: dict[str, float] = {}
     ratio: dict[str, float] = {}
+    solo_wall, solo_it = min(solo(args.duration, args.seed) for _ in range(args.repeats))
+    solo_us = round(solo_wall / solo_it * 1e6, 2)
+    print(f"   1 robot alone (one-robot session): {solo_us:7.2f} us per iteration", flush=True)
     for n in sizes:
         best_f = best_b = math.inf
         it_f = it_b = 0
@@ -154,6 +183,7 @@ def main() -> None:
         "us_per_robot_iteration": cost_us,
         "us_per_robot_iteration_bare": cost_bare_us,
         "ratio_bare": ratio,
+        "us_per_iteration_alone": solo_us,
     }
     print(json.dumps(out, sort_keys=True))
 
