@@ -41,7 +41,12 @@ from subsume.schema.sensor import SensorConfig, SimSensor
 __all__ = ["EventKind", "SensorConfigs", "World", "WorldEvent", "derive_rng"]
 
 EventKind = Literal[
-    "bulb_reached", "bucket_contact", "wall_contact", "rock_contact", "lamp_contact"
+    "bulb_reached",
+    "bucket_contact",
+    "wall_contact",
+    "rock_contact",
+    "lamp_contact",
+    "robot_contact",
 ]
 SensorConfigs = Mapping[str, SensorConfig]
 
