@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 from subsume.argtypes import add_set_option, number
 from subsume.batch.episodes import DEFAULT_EPISODE_TIMEOUT_S
-from subsume.errors import ConfigError
+from subsume.errors import ConfigError, UsageError
 from subsume.text import plural
 
 if TYPE_CHECKING:  # the command line imports this module for every command: keep it light
@@ -52,7 +52,12 @@ def add_parsers(subparsers: Any) -> None:
             " as a rate with a 95% Wilson interval, numbers as a mean and percentiles."
         ),
     )
-    p.add_argument("config", type=Path, help="robot file")
+    p.add_argument(
+        "config",
+        type=Path,
+        nargs="?",
+        help="robot file (none: the robots the one --arena file places, as team episodes)",
+    )
     p.add_argument(
         "--episodes",
         type=number(int, ge=1),
@@ -401,16 +406,32 @@ def cmd_batch(args: argparse.Namespace) -> int:
     cluster = DaskExecutor(args.cluster) if args.cluster is not None else None
     if cluster is not None:
         importlib.import_module("distributed")
-    plan = build_plan(
-        args.config,
-        episodes=args.episodes,
-        seed=args.seed,
-        duration_s=args.duration,
-        arenas=args.arena,
-        sets=args.sets,
-        sweeps=args.sweeps,
-        episode_timeout_s=args.episode_timeout,
-    )
+    if args.config is None:
+        from subsume.batch.team import build_team_plan
+
+        if len(args.arena) != 1 or args.sets or args.sweeps:
+            raise UsageError(
+                "batch without a robot file runs the robots one --arena file places;"
+                " give one --arena and no --set or --sweep"
+            )
+        plan = build_team_plan(
+            args.arena[0],
+            episodes=args.episodes,
+            seed=args.seed,
+            duration_s=args.duration,
+            episode_timeout_s=args.episode_timeout,
+        )
+    else:
+        plan = build_plan(
+            args.config,
+            episodes=args.episodes,
+            seed=args.seed,
+            duration_s=args.duration,
+            arenas=args.arena,
+            sets=args.sets,
+            sweeps=args.sweeps,
+            episode_timeout_s=args.episode_timeout,
+        )
     workers = args.workers or min(default_workers(), len(plan.specs))
     executor: DaskExecutor | LocalPool = cluster if cluster is not None else LocalPool(workers)
     stop = threading.Event()

@@ -51,6 +51,9 @@ class EpisodeSpec:
     #: Wall-clock seconds the episode may take before it is stopped and failed (None: no
     #: limit); ``subsume batch --episode-timeout``.
     timeout_s: float | None = DEFAULT_EPISODE_TIMEOUT_S
+    #: A team episode's robots (``name``, ``file``, ``config`` data, ``pose``): the robots
+    #: the arena places, run together (subsume.batch.team); None: one robot, ``config``.
+    team: list[dict[str, Any]] | None = None
 
 
 @dataclass
@@ -111,6 +114,10 @@ def run_episodes(specs: list[EpisodeSpec]) -> list[EpisodeResult]:
 
 
 def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
+    if spec.team is not None:
+        from subsume.batch.team import run_team_episode
+
+        return run_team_episode(spec, wall0)
     from subsume.backends.sim.backend import SimBackend
     from subsume.backends.sim.config import sim_settings
     from subsume.core.session import Session

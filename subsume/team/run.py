@@ -13,6 +13,7 @@ traces, byte for byte. A robot whose run fails stops alone: the others run on.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import hashlib
 import math
 import tempfile
@@ -221,6 +222,7 @@ class TeamRun:
             self._tmp = tempfile.TemporaryDirectory(prefix=".team-trace-")
         self.figures: dict[str, _Figures] = {}
         self.sessions: dict[str, Session] = {}
+        self._loop: asyncio.AbstractEventLoop | None = None
         size = len(self.members)
         for i, (m, robot) in enumerate(zip(self.members, world.robots, strict=True)):
             backend = stepper.member(robot)
@@ -248,6 +250,15 @@ class TeamRun:
             session.runtime.watchdog.start = _not_armed  # type: ignore[method-assign]
             self.sessions[m.name] = session
 
+    def request_stop_threadsafe(self, reason: str = "stopped") -> None:
+        """End every robot's run at the next opportunity; callable from any thread."""
+        loop = self._loop
+        if loop is None or loop.is_closed():
+            return
+        for session in self.sessions.values():
+            with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
+                loop.call_soon_threadsafe(session.request_stop, reason)
+
     def _stopper(self, name: str) -> Any:
         def stop() -> None:
             self.sessions[name].request_stop("behaviour_failed")
@@ -263,7 +274,7 @@ class TeamRun:
     def run_sync(self) -> TeamResult:
         from subsume.backends.sim.team import TeamLoop
 
-        loop = TeamLoop(self.stepper)
+        loop = self._loop = TeamLoop(self.stepper)
         wall0 = time.perf_counter()
         try:
             outcomes = loop.run_until_complete(self._run_all())
