@@ -199,12 +199,17 @@ def cmd_graph(args: argparse.Namespace) -> int:
 
 
 def cmd_animate(args: argparse.Namespace) -> int:
+    from subsume.observe.team_trace import is_team_trace
+
+    if args.robot is None and is_team_trace(args.trace):
+        return _cmd_animate(args, team=True)  # every robot in one animation
     with _one_robot(args, ".gif"):
         return _cmd_animate(args)
 
 
-def _cmd_animate(args: argparse.Namespace) -> int:
+def _cmd_animate(args: argparse.Namespace, *, team: bool = False) -> int:
     from subsume.observe.animate import animate_trace, check_output
+    from subsume.observe.team_animate import animate_team
     from subsume.progress import ProgressBar
 
     if args.start is not None and args.end is not None and args.end <= args.start:
@@ -224,7 +229,7 @@ def _cmd_animate(args: argparse.Namespace) -> int:
         bar.update(done)
 
     try:
-        info = animate_trace(
+        info = (animate_team if team else animate_trace)(
             args.trace,
             target,
             start=args.start,

@@ -244,3 +244,17 @@ def test_an_arena_without_robots_asks_for_them(
 ) -> None:
     assert main(["run", "--arena", str(REPO / "sims" / "arena.yaml"), "--duration", "1"]) == 2
     assert "places no robots" in capsys.readouterr().err
+
+
+def test_animate_draws_every_robot_of_a_team_trace_and_one_with_robot(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    arena = _arena(tmp_path, FACING)
+    trace = tmp_path / "t.jsonl"
+    TeamRun(arena, seed=0, duration_s=2.0, trace=trace).run_sync()
+    gif = tmp_path / "team.gif"
+    assert main(["animate", str(trace), "-o", str(gif), "--speed", "2", "--fps", "2"]) == 0
+    assert "2 frames" in capsys.readouterr().out
+    assert gif.read_bytes()[:6] == b"GIF89a"
+    assert main(["animate", str(trace), "--robot", "east", "--speed", "2", "--fps", "2"]) == 0
+    assert (tmp_path / "t.east.gif").is_file()
