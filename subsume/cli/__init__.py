@@ -237,7 +237,14 @@ def cmd_check(args: argparse.Namespace) -> int:
             else:
                 arena = validate_arena(doc)
                 _check_arena_fits_default_body(doc, arena)
-                print(printable(f"{path}: ok: {_arena_summary(arena)}"))
+                team = ""
+                if arena.robots:
+                    from subsume.team import TeamRun
+
+                    # Every robot file loads, and seed 0's placement finds room for all.
+                    placed = TeamRun(path, arena=arena, seed=0, duration_s=1.0).members
+                    team = f"; places {len(placed)} robots"
+                print(printable(f"{path}: ok: {_arena_summary(arena)}{team}"))
         except ConfigError as exc:
             print(printable(str(exc)), file=sys.stderr)
             status = 2

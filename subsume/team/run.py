@@ -53,21 +53,32 @@ class Member:
     pose: tuple[float, float, float] | None
 
 
-def team_members(arena: ArenaConfig, arena_file: Path) -> list[Member]:
-    """The robots ``arena`` places, named and loaded (a bad robot file is a ConfigError)."""
+def _where(doc: Any, arena_file: Path, loc: tuple[str | int, ...], message: str) -> str:
+    if doc is not None:
+        return str(doc.problem(loc, message))
+    return f"{arena_file}: {'.'.join(str(p) for p in loc)}: {message}"
+
+
+def team_members(arena: ArenaConfig, arena_file: Path, doc: Any = None) -> list[Member]:
+    """The robots ``arena`` places, named and loaded (a bad robot file is a ConfigError;
+    ``doc``, the arena file's document, locates the problem in it)."""
     from subsume.core.files import load_robot, resolve_relative
 
     members: list[Member] = []
     loaded: dict[Path, RobotConfig] = {}
     seen: set[str] = set()
-    for entry in arena.robots:
+    for i, entry in enumerate(arena.robots):
         path = resolve_relative(arena_file, entry.file)
         if path not in loaded:
             if not path.is_file():
                 raise ConfigError(
                     [
-                        f"{arena_file}: robots: no robot file {path}"
-                        " (paths are relative to the arena file)"
+                        _where(
+                            doc,
+                            arena_file,
+                            ("robots", i, "file"),
+                            f"no robot file {path} (paths are relative to the arena file)",
+                        )
                     ]
                 )
             loaded[path] = load_robot(path)
@@ -77,7 +88,14 @@ def team_members(arena: ArenaConfig, arena_file: Path) -> list[Member]:
         for name in names:
             if name in seen:
                 raise ConfigError(
-                    [f"{arena_file}: robots: two robots are named {name}; give one a name:"]
+                    [
+                        _where(
+                            doc,
+                            arena_file,
+                            ("robots", i),
+                            f"two robots are named {name}; give one another name:",
+                        )
+                    ]
                 )
             seen.add(name)
             pose = None
@@ -87,7 +105,7 @@ def team_members(arena: ArenaConfig, arena_file: Path) -> list[Member]:
             members.append(Member(name, path, config, pose))
     if not members:
         raise ConfigError(
-            [f"{arena_file}: this arena places no robots (add robots: [{{file: ...}}])"]
+            [_where(doc, arena_file, (), "this arena places no robots (add robots: [{file: ...}])")]
         )
     return members
 
@@ -163,16 +181,21 @@ class TeamRun:
         from subsume.team.placement import PlacementError, place_discs
 
         self.arena_file = Path(arena_file)
-        if arena is None:
-            from subsume.core.files import load_arena
+        from subsume.core.files import validate_arena
+        from subsume.schema.loader import read_document
 
-            arena = load_arena(self.arena_file)
-        assert arena is not None
+        # The arena file's document, to point at the line of a robot that does not load or fit.
+        doc: Any = None
+        if arena is None:
+            doc = read_document(self.arena_file)
+            arena = validate_arena(doc)
+        elif members is None and self.arena_file.is_file():
+            doc = read_document(self.arena_file)
         self.arena = arena
         self.seed = seed
         self.duration_s = duration_s
         self.members = (
-            list(members) if members is not None else team_members(arena, self.arena_file)
+            list(members) if members is not None else team_members(arena, self.arena_file, doc)
         )
         physics_dt_s = getattr(self.members[0].config.backend, "physics_dt_s", 0.01)
         self.world = world = TeamWorld(
@@ -207,7 +230,7 @@ class TeamRun:
                 [m.name for m in self.members],
             )
         except PlacementError as exc:
-            raise ConfigError([f"{self.arena_file}: robots: {exc}"]) from None
+            raise ConfigError([_where(doc, self.arena_file, ("robots",), str(exc))]) from None
         for m, pose in zip(self.members, poses, strict=True):
             world.add_robot(m.name, m.config, pose, member_seed(seed, m.name))
         self.stepper = stepper = TeamStepper(world)

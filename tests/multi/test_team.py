@@ -258,3 +258,13 @@ def test_animate_draws_every_robot_of_a_team_trace_and_one_with_robot(
     assert gif.read_bytes()[:6] == b"GIF89a"
     assert main(["animate", str(trace), "--robot", "east", "--speed", "2", "--fps", "2"]) == 0
     assert (tmp_path / "t.east.gif").is_file()
+
+
+def test_check_loads_an_arena_s_robots_and_tries_its_placement(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["check", str(_arena(tmp_path, FACING))]) == 0
+    assert "places 2 robots" in capsys.readouterr().out
+    missing = _arena(tmp_path, FACING.replace(str(ROBOT4), "nowhere.yaml"), "bad.yaml")
+    assert main(["check", str(missing)]) == 2
+    assert "no robot file" in capsys.readouterr().err
