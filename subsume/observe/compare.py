@@ -10,6 +10,7 @@ imported only when a command that needs them runs.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import tempfile
 from pathlib import Path
@@ -39,6 +40,11 @@ def add_parsers(subparsers: Any) -> None:
     )
     p.add_argument("a", type=Path, help="a trace written by 'subsume run --trace'")
     p.add_argument("b", type=Path, help="the trace to compare it with")
+    p.add_argument(
+        "--robot",
+        metavar="NAME",
+        help="of a team trace, this robot's own trace (subsume run --arena)",
+    )
     _add_output(p)
     p.set_defaults(func=cmd_diff)
 
@@ -80,6 +86,11 @@ def add_parsers(subparsers: Any) -> None:
         type=output_path,
         required=True,
         help="run.mcap or run.rrd: what to write",
+    )
+    p.add_argument(
+        "--robot",
+        metavar="NAME",
+        help="of a team trace, this robot's own trace (subsume run --arena)",
     )
     add_force_option(p)
     p.set_defaults(func=cmd_export)
@@ -135,11 +146,29 @@ def _report(
     return 0 if diff.identical else 1
 
 
+def _one_robot(stack: contextlib.ExitStack, path: Path, robot: str | None) -> Path:
+    """``path``, or robot ``robot``'s own trace when ``path`` is a team trace."""
+    from subsume.observe.team_trace import is_team_trace, robot_traces, team_robots
+
+    if not is_team_trace(path):
+        return path
+    if robot is None:
+        raise UsageError(
+            f"{path}: a team trace: name the robot with --robot NAME (robots:"
+            f" {', '.join(team_robots(path))})"
+        )
+    [(_, own)] = stack.enter_context(robot_traces(path, robot))
+    return own
+
+
 def cmd_diff(args: argparse.Namespace) -> int:
     from subsume.observe.trace_data import load_trace
 
     picture = _picture(args, args.a, args.b)
-    return _report(load_trace(args.a), load_trace(args.b), args, ("A", "B"), picture)
+    with contextlib.ExitStack() as stack:
+        a = load_trace(_one_robot(stack, args.a, args.robot))
+        b = load_trace(_one_robot(stack, args.b, args.robot))
+        return _report(a, b, args, ("A", "B"), picture)  # they read the files as they go
 
 
 def cmd_whatif(args: argparse.Namespace) -> int:
@@ -151,6 +180,13 @@ def cmd_whatif(args: argparse.Namespace) -> int:
     picture = _picture(args, args.trace, args.out_trace)
     if args.out_trace is not None:
         check_trace_target(args.out_trace, force=args.force, inputs=[args.trace])
+    from subsume.observe.team_trace import is_team_trace
+
+    if is_team_trace(args.trace):
+        raise UsageError(
+            f"{args.trace}: a team trace: whatif runs one robot again alone, which cannot"
+            " reproduce a team's run; run the team again with 'subsume run --arena'"
+        )
     original = load_trace(args.trace)
     with tempfile.TemporaryDirectory(prefix="subsume-whatif-") as tmp:
         out = args.out_trace or Path(tmp) / "whatif.jsonl"
@@ -173,17 +209,18 @@ def cmd_export(args: argparse.Namespace) -> int:
         known = ", ".join(f"{k} ({v})" for k, v in EXPORTS.items())
         raise UsageError(f"{args.output}: export writes {known}; name the output so")
     out = FileOutput.check(args.output, what=EXPORTS[suffix], inputs=[args.trace], force=args.force)
-    data = load_trace(args.trace)
-    if suffix == ".mcap":
-        from subsume.observe.export_mcap import export_mcap
+    with contextlib.ExitStack() as stack:
+        data = load_trace(_one_robot(stack, args.trace, args.robot))
+        if suffix == ".mcap":
+            from subsume.observe.export_mcap import export_mcap
 
-        counts = export_mcap(data, out)
-    else:
-        from subsume.observe.export_rerun import export_rrd
+            counts = export_mcap(data, out)
+        else:
+            from subsume.observe.export_rerun import export_rrd
 
-        counts = export_rrd(data, out)
-    print(
-        f"{args.output}: {EXPORTS[suffix]}, {plural(data.n, 'control iteration')},"
-        f" {plural(counts.events, 'event')}"
-    )
+            counts = export_rrd(data, out)
+        print(
+            f"{args.output}: {EXPORTS[suffix]}, {plural(data.n, 'control iteration')},"
+            f" {plural(counts.events, 'event')}"
+        )
     return 0

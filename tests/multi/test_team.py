@@ -268,3 +268,21 @@ def test_check_loads_an_arena_s_robots_and_tries_its_placement(
     missing = _arena(tmp_path, FACING.replace(str(ROBOT4), "nowhere.yaml"), "bad.yaml")
     assert main(["check", str(missing)]) == 2
     assert "no robot file" in capsys.readouterr().err
+
+
+def test_diff_robot_compares_one_robot_of_two_team_traces(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    arena = _arena(tmp_path, FACING)
+    traces = {}
+    for name, seed in (("a", 1), ("b", 1), ("c", 2)):
+        traces[name] = tmp_path / f"{name}.jsonl"
+        TeamRun(arena, seed=seed, duration_s=2.0, trace=traces[name]).run_sync()
+    a, b, c = (str(traces[n]) for n in "abc")
+    assert main(["diff", a, b, "--robot", "west"]) == 0
+    assert main(["diff", a, c, "--robot", "west"]) == 1
+    capsys.readouterr()
+    assert main(["diff", a, b]) == 2
+    assert "name the robot with --robot" in capsys.readouterr().err
+    assert main(["whatif", a]) == 2
+    assert "a team trace" in capsys.readouterr().err
