@@ -409,10 +409,10 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if args.config is None:
         from subsume.batch.team import build_team_plan
 
-        if len(args.arena) != 1 or args.sets or args.sweeps:
+        if len(args.arena) != 1:
             raise UsageError(
                 "batch without a robot file runs the robots one --arena file places;"
-                " give one --arena and no --set or --sweep"
+                " give one --arena"
             )
         plan = build_team_plan(
             args.arena[0],
@@ -420,6 +420,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
             seed=args.seed,
             duration_s=args.duration,
             episode_timeout_s=args.episode_timeout,
+            sets=args.sets,
+            sweeps=args.sweeps,
         )
     else:
         plan = build_plan(

@@ -1,10 +1,12 @@
 """Batches of team episodes: ``subsume batch --arena TEAM_ARENA --episodes N`` runs the
-robots an arena places once per seed, on the same executors as one-robot episodes, and
-summarises the team's figures as a batch summarises a mission's metrics."""
+robots an arena places once per seed and per combination of ``--set`` and ``--sweep``
+values (applied to every robot file the arena names), on the same executors as one-robot
+episodes, and summarises the team's figures as a batch summarises a mission's metrics."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -32,53 +34,79 @@ def build_team_plan(
     seed: int,
     duration_s: float,
     episode_timeout_s: float | None,
+    sets: Sequence[str] = (),
+    sweeps: Sequence[str] = (),
 ) -> Any:
-    """One combination (the arena as written), one episode per seed."""
-    from subsume.batch.commands import BatchPlan, _label
+    """One combination per sweep value (``--set`` and ``--sweep`` change every robot file
+    the arena names), one episode per seed."""
+    from subsume.batch.commands import BatchPlan, _as_dict, _label
     from subsume.batch.summary import Combination, Scoring
-    from subsume.core.files import validate_arena
+    from subsume.core.files import validate_arena, validate_robot
+    from subsume.errors import ConfigError
     from subsume.schema.loader import read_document
+    from subsume.schema.overrides import apply_overrides, combinations, parse_set, parse_sweep
     from subsume.team.run import team_members
 
+    set_overrides = [parse_set(s) for s in sets]
+    sweep_list = [parse_sweep(s) for s in sweeps]
     doc = read_document(arena_path)
     arena = validate_arena(doc)
-    members = team_members(arena, arena_path)
-    team = [
-        {
-            "name": m.name,
-            "file": str(m.file),
-            "config": m.config.model_dump(mode="json"),
-            "pose": None if m.pose is None else list(m.pose),
-        }
-        for m in members
-    ]
-    behaviours: dict[str, None] = {}
-    for m in members:
-        behaviours.update((b.name, None) for b in m.config.behaviours if b.enabled)
+    members = team_members(arena, arena_path, doc)
+    robot_docs = {m.file: read_document(m.file) for m in members}
     seeds = range(seed, seed + episodes)
-    combo = Combination(
-        id=0,
-        overrides={},
-        swept={},
-        arena=_label(arena_path),
-        scoring=Scoring(
-            metrics={k: m.kind for k, m in TEAM_METRICS.items()}, success="all_bulbs_reached"
-        ),
+    scoring = Scoring(
+        metrics={k: m.kind for k, m in TEAM_METRICS.items()}, success="all_bulbs_reached"
     )
-    specs = [
-        EpisodeSpec(
-            combination=0,
-            seed=s,
-            config={},
+    problems: list[str] = []
+    combos: list[Combination] = []
+    specs: list[EpisodeSpec] = []
+    behaviours: dict[str, None] = {}
+    for overrides in combinations(set_overrides, sweep_list):
+        configs: dict[Path, dict[str, Any]] = {}
+        for path, rdoc in robot_docs.items():
+            try:
+                cfg = validate_robot(apply_overrides(rdoc, overrides))
+            except ConfigError as exc:
+                problems.extend(p for p in exc.problems if p not in problems)
+                continue
+            configs[path] = cfg.model_dump(mode="json")
+            behaviours.update((b.name, None) for b in cfg.behaviours if b.enabled)
+        if len(configs) < len(robot_docs):
+            continue
+        team = [
+            {
+                "name": m.name,
+                "file": str(m.file),
+                "config": configs[m.file],
+                "pose": None if m.pose is None else list(m.pose),
+            }
+            for m in members
+        ]
+        combo = Combination(
+            id=len(combos),
+            overrides=_as_dict(overrides),
+            swept=_as_dict([o for o in overrides if o.option == "--sweep"]),
             arena=_label(arena_path),
-            arena_data=doc.data,
-            duration_s=duration_s,
-            timeout_s=episode_timeout_s,
-            team=team,
+            scoring=scoring,
         )
-        for s in seeds
-    ]
-    return BatchPlan(arena_path, [combo], specs, list(behaviours), seeds, duration_s, TEAM_METRICS)
+        combos.append(combo)
+        specs.extend(
+            EpisodeSpec(
+                combination=combo.id,
+                seed=s,
+                config={},
+                arena=_label(arena_path),
+                arena_data=doc.data,
+                duration_s=duration_s,
+                overrides=combo.overrides,
+                timeout_s=episode_timeout_s,
+                team=team,
+            )
+            for s in seeds
+        )
+    if problems:
+        raise ConfigError(problems)
+    return BatchPlan(arena_path, combos, specs, list(behaviours), seeds, duration_s, TEAM_METRICS)
 
 
 def run_team_episode(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
@@ -143,7 +171,7 @@ def run_team_episode(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
         combination=spec.combination,
         seed=spec.seed,
         arena=spec.arena,
-        overrides={},
+        overrides=dict(spec.overrides),
         metrics={
             **{k: team[k] for k in TEAM_METRICS if k in team},
             "robots_stopped": len(team["stopped"]) + len(team["crashed"]),

@@ -36,9 +36,24 @@ def test_a_batch_of_team_episodes_summarises_the_team_figures(
     assert all(row["error"] == "" for row in rows)
 
 
-def test_a_team_batch_takes_one_arena_and_no_sweeps(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_a_team_batch_takes_one_arena(capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["batch", "--arena", "a.yaml", "--arena", "b.yaml", "--episodes", "1"]
     assert main(argv) == 2
     assert "one --arena" in capsys.readouterr().err
+
+
+def test_a_team_sweep_changes_every_robot_file_and_runs_each_value(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    arena = tmp_path / "team.yaml"
+    arena.write_text(
+        "name: team\nsize_m: [2.0, 2.0]\nlamps: [{position_m: [1.0, 1.0]}]\n"
+        f"robots: [{{file: {ROBOT4}, count: 2}}]\n"
+    )
+    field = "behaviours.random_walk.params.forward_s"
+    argv = ["batch", "--arena", str(arena), "--episodes", "1", "--duration", "2"]
+    assert main([*argv, "--workers", "1", "--json", "--sweep", f"{field}=[1,2],[3,4]"]) == 0
+    combos = json.loads(capsys.readouterr().out)["combinations"]
+    assert [c["overrides"][field] for c in combos] == [[1, 2], [3, 4]]
+    assert main([*argv, "--set", "behaviours.nobody.params.x=1"]) == 2
+    assert "nobody" in capsys.readouterr().err

@@ -159,13 +159,13 @@ class RobotBody:
         shape.filter = pymunk.ShapeFilter(group=index + 1, categories=_ROBOT_CATEGORY)
         built.space.add(body, shape)
         radius = cfg.radius_m
-        built.gap_to[shape] = lambda px, py: (
-            math.hypot(px - body.position.x, py - body.position.y) - radius
-        )
         #: The events not yet drained (the backend reads it every iteration).
         self.pending: list[WorldEvent] = []
         self.event_counts: Counter[str] = Counter()
         self.state = state = BodyState(x, y, heading)
+        # How far a point is from this body's surface, for the others' touches to end: from
+        # the state each step leaves (pymunk's position makes a vector per call).
+        built.gap_to[shape] = lambda px, py: math.hypot(px - state.x_m, py - state.y_m) - radius
         state.lit_lamp = team.arena.first_lamp
         access = BodyAccess(body)
         self._handle: Any = access.handle
