@@ -286,3 +286,38 @@ def test_diff_robot_compares_one_robot_of_two_team_traces(
     assert "name the robot with --robot" in capsys.readouterr().err
     assert main(["whatif", a]) == 2
     assert "a team trace" in capsys.readouterr().err
+
+
+SENSING = f"""
+robot: prober
+sensors:
+  sonar: {{kind: sonar, count: 1, angles_deg: [0], mount_height_m: 0.10, rate_hz: 10}}
+  bumper: {{kind: bump, rate_hz: 20}}
+motor:
+  moves: {{forward: [0.5, 0.5]}}
+behaviours:
+  - name: cruise
+    type: t_scripted
+    priority: 1
+    params: {{script: [[0.0, forward]]}}
+backend: {{type: sim, arena: {REPO / "sims" / "arena.yaml"}}}
+"""
+
+
+def test_sonar_and_bumpers_sense_another_robot(tmp_path: Path) -> None:
+    (tmp_path / "prober.yaml").write_text(SENSING)
+    arena = _arena(
+        tmp_path,
+        "name: probe\nsize_m: [3.0, 3.0]\nlamps: [{position_m: [2.8, 0.2]}]\nrobots:\n"
+        "  - {file: prober.yaml, name: a, pose: {x_m: 1.0, y_m: 1.5, heading_deg: 0}}\n"
+        "  - {file: prober.yaml, name: b, pose: {x_m: 2.0, y_m: 1.5, heading_deg: 180}}\n",
+    )
+    trace = tmp_path / "t.jsonl"
+    result = TeamRun(arena, seed=0, duration_s=4.0, trace=trace).run_sync()
+    assert result.team["robot_contacts"] == 1
+    its = [r for r in _lines(trace, "a") if r["type"] == "it"]
+    echoes = [r["sensors"]["sonar"][0] for r in its]  # type: ignore[index]
+    assert echoes[0] == pytest.approx(1.0 - 2 * 0.12, abs=0.05)  # b's front, 0.76 m ahead
+    assert min(echoes) < 0.1
+    assert any(any(r["sensors"]["bumper"]) for r in its)  # type: ignore[arg-type]
+    assert not any(its[0]["sensors"]["bumper"])  # type: ignore[arg-type]
