@@ -40,7 +40,7 @@ def cmd_run_team(args: argparse.Namespace) -> int:
     run = TeamRun(
         args.arena, seed=args.seed, duration_s=duration, trace=args.trace, force=args.force
     )
-    result = run.run_sync()
+    result = run.run_sync(handle_signals=True)
     out = result.to_json()
     if args.json:
         from subsume.outputs import print_result

@@ -16,6 +16,7 @@ import asyncio
 import contextlib
 import hashlib
 import math
+import signal
 import tempfile
 import time
 from collections.abc import Sequence
@@ -282,6 +283,10 @@ class TeamRun:
             with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
                 loop.call_soon_threadsafe(session.request_stop, reason)
 
+    def _stop_all(self, reason: str) -> None:
+        for session in self.sessions.values():
+            session.request_stop(reason)
+
     def _stopper(self, name: str) -> Any:
         def stop() -> None:
             self.sessions[name].request_stop("behaviour_failed")
@@ -294,14 +299,23 @@ class TeamRun:
             *(s.run() for s in self.sessions.values()), return_exceptions=True
         )
 
-    def run_sync(self) -> TeamResult:
+    def run_sync(self, *, handle_signals: bool = False) -> TeamResult:
+        """Run every robot on a loop of its own. ``handle_signals``: SIGHUP, SIGINT, SIGQUIT
+        and SIGTERM stop every robot's run (each trace gets its end), as for one robot."""
         from subsume.backends.sim.team import TeamLoop
 
         loop = self._loop = TeamLoop(self.stepper)
+        if handle_signals:
+            asyncio.set_event_loop(loop)
+            for sig in (signal.SIGHUP, signal.SIGINT, signal.SIGQUIT, signal.SIGTERM):
+                with contextlib.suppress(NotImplementedError, RuntimeError):
+                    loop.add_signal_handler(sig, self._stop_all, sig.name.lower())
         wall0 = time.perf_counter()
         try:
             outcomes = loop.run_until_complete(self._run_all())
         finally:
+            if handle_signals:
+                asyncio.set_event_loop(None)
             loop.close()
         wall_s = time.perf_counter() - wall0
         robots: dict[str, RunResult] = {}
