@@ -138,6 +138,22 @@ def _one_robot(args: argparse.Namespace, suffix: str) -> Iterator[None]:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    from subsume.observe.team_trace import is_team_trace
+
+    if args.robot is None and is_team_trace(args.trace):
+        out = FileOutput.check(
+            args.output or args.trace.with_suffix(".png"),
+            what="the picture",
+            formats=PICTURES,
+            kind="image",
+            inputs=[args.trace],
+            force=args.force,
+        )
+        from subsume.observe.team_plot import plot_team
+
+        drawn = plot_team(args.trace, out, dpi=args.dpi)
+        print(f"{out.path}: {plural(drawn, 'robot')} drawn")
+        return 0
     with _one_robot(args, ".png"):
         return _cmd_plot(args)
 

@@ -321,3 +321,16 @@ def test_sonar_and_bumpers_sense_another_robot(tmp_path: Path) -> None:
     assert min(echoes) < 0.1
     assert any(any(r["sensors"]["bumper"]) for r in its)  # type: ignore[arg-type]
     assert not any(its[0]["sensors"]["bumper"])  # type: ignore[arg-type]
+
+
+def test_plot_draws_every_robot_s_path_of_a_team_trace(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    arena = _arena(tmp_path, FACING)
+    trace = tmp_path / "t.jsonl"
+    TeamRun(arena, seed=0, duration_s=2.0, trace=trace).run_sync()
+    assert main(["plot", str(trace)]) == 0
+    assert "2 robots drawn" in capsys.readouterr().out
+    assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
+    assert main(["plot", str(trace), "--robot", "west"]) == 0
+    assert (tmp_path / "t.west.png").is_file()
