@@ -334,3 +334,33 @@ def test_plot_draws_every_robot_s_path_of_a_team_trace(
     assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
     assert main(["plot", str(trace), "--robot", "west"]) == 0
     assert (tmp_path / "t.west.png").is_file()
+
+
+def test_a_team_trace_is_the_same_in_another_process_with_another_hash_seed(
+    tmp_path: Path,
+) -> None:
+    import os
+    import subprocess
+    import sys
+
+    arena = _arena(
+        tmp_path,
+        f"name: five\nsize_m: [3.0, 3.0]\nlamps: [{{position_m: [1.5, 1.5]}}]\n"
+        f"robots: [{{file: {ROBOT4}, count: 5}}]\n",
+    )
+    digests = []
+    for hash_seed in ("1", "2"):
+        trace = tmp_path / f"h{hash_seed}.jsonl"
+        env = {**os.environ, "PYTHONHASHSEED": hash_seed}
+        cmd = [sys.executable, "-m", "subsume.cli", "run", "--arena", str(arena)]
+        done = subprocess.run(
+            [*cmd, "--duration", "3", "--seed", "5", "--trace", str(trace)],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+        assert done.returncode == 0, done.stderr
+        digests.append(trace.read_bytes())
+    assert digests[0] == digests[1]
