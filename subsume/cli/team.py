@@ -13,7 +13,7 @@ from subsume.text import printable
 __all__ = ["cmd_run_team"]
 
 #: Options of ``run`` that belong to one robot's run and mean nothing for a team.
-_ONE_ROBOT_ONLY = ("backend", "port", "elf", "live", "watch", "plot", "rerun", "realtime")
+_ONE_ROBOT_ONLY = ("backend", "port", "elf", "live", "watch", "plot", "rerun")
 
 
 def cmd_run_team(args: argparse.Namespace) -> int:
@@ -40,7 +40,7 @@ def cmd_run_team(args: argparse.Namespace) -> int:
     run = TeamRun(
         args.arena, seed=args.seed, duration_s=duration, trace=args.trace, force=args.force
     )
-    result = run.run_sync(handle_signals=True)
+    result = run.run_sync(handle_signals=True, realtime=args.realtime)
     out = result.to_json()
     if args.json:
         from subsume.outputs import print_result

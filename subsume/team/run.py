@@ -299,12 +299,13 @@ class TeamRun:
             *(s.run() for s in self.sessions.values()), return_exceptions=True
         )
 
-    def run_sync(self, *, handle_signals: bool = False) -> TeamResult:
+    def run_sync(self, *, handle_signals: bool = False, realtime: bool = False) -> TeamResult:
         """Run every robot on a loop of its own. ``handle_signals``: SIGHUP, SIGINT, SIGQUIT
-        and SIGTERM stop every robot's run (each trace gets its end), as for one robot."""
+        and SIGTERM stop every robot's run (each trace gets its end), as for one robot;
+        ``realtime``: paced to the wall clock."""
         from subsume.backends.sim.team import TeamLoop
 
-        loop = self._loop = TeamLoop(self.stepper)
+        loop = self._loop = TeamLoop(self.stepper, pace=1.0 if realtime else None)
         if handle_signals:
             asyncio.set_event_loop(loop)
             for sig in (signal.SIGHUP, signal.SIGINT, signal.SIGQUIT, signal.SIGTERM):
