@@ -29,7 +29,14 @@ import pymunk
 
 from subsume.backends.base import BackendEvent, LivePose, SteppedBackend
 from subsume.backends.sim._chipmunk import BodyAccess, fast_space_step
-from subsume.backends.sim.arena import COLLISION_ROBOT, ArenaSpace
+from subsume.backends.sim.arena import (
+    COLLISION_BUCKET,
+    COLLISION_LAMP,
+    COLLISION_ROBOT,
+    COLLISION_ROCK,
+    COLLISION_WALL,
+    ArenaSpace,
+)
 from subsume.backends.sim.backend import _Channel
 from subsume.backends.sim.contacts import CONTACT_RELEASE_M, Contacts
 from subsume.backends.sim.drive import Drive
@@ -39,7 +46,7 @@ from subsume.core.signals import SignalBus
 from subsume.core.vtime import Stepper, VirtualTimeLoop
 from subsume.missions.base import Mission
 from subsume.schema.arena import ArenaConfig
-from subsume.schema.robot import RobotConfig
+from subsume.schema.robot import BodyConfig, RobotConfig
 
 __all__ = [
     "ROBOT_CONTACT",
@@ -258,10 +265,8 @@ class TeamWorld:
         seed: int,
         *,
         physics_dt_s: float = 0.01,
-        first_body: Any = None,
+        first_body: BodyConfig | None = None,
     ) -> None:
-        from subsume.schema.robot import BodyConfig
-
         self.arena = arena
         self.physics_dt_s = physics_dt_s
         self.robot_height_m = arena.placement.robot_height_m
@@ -273,13 +278,7 @@ class TeamWorld:
         #: Touches between two robots that began, each pair counted once.
         self.robot_contacts = 0
         space = built.space
-        from subsume.backends.sim.arena import (
-            COLLISION_BUCKET,
-            COLLISION_LAMP,
-            COLLISION_ROCK,
-            COLLISION_WALL,
-        )
-
+        # One handler per pair of kinds for every robot: chipmunk keeps one per pair.
         for kind, method in (
             (COLLISION_BUCKET, Contacts._on_bucket),
             (COLLISION_WALL, Contacts._on_wall),
@@ -290,6 +289,7 @@ class TeamWorld:
         space.on_collision(COLLISION_ROBOT, COLLISION_ROBOT, begin=self._on_robots)
 
     def add_robot(self, name: str, config: RobotConfig, pose: Pose, seed: int) -> RobotBody:
+        """Put robot ``name`` at ``pose`` (the placement has checked it is clear)."""
         robot = RobotBody(self, len(self.robots), name, config, pose, seed)
         self.robots.append(robot)
         self._by_shape[robot.shape] = robot
