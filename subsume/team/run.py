@@ -143,7 +143,12 @@ class _Figures(Observer):
         self.lamps: set[int] = set()
         self.first_bulb_s: float | None = None
         self.failure: str | None = None
+        #: The run's result, however it ended (a run that raised returns none).
+        self.result: RunResult | None = None
         self._stop = stop_on_failure
+
+    def end(self, result: RunResult) -> None:
+        self.result = result
 
     def event(self, event: Any) -> None:
         kind = event.kind
@@ -326,7 +331,7 @@ class TeamRun:
                 robots[name] = outcome
             else:
                 crashed[name] = f"{type(outcome).__name__}: {outcome}"
-                partial = self.sessions[name].result
+                partial = self.figures[name].result
                 if partial is not None:
                     robots[name] = partial
         result = TeamResult(

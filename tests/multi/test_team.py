@@ -364,3 +364,23 @@ def test_a_team_trace_is_the_same_in_another_process_with_another_hash_seed(
         assert done.returncode == 0, done.stderr
         digests.append(trace.read_bytes())
     assert digests[0] == digests[1]
+
+
+def test_a_run_that_crashes_ends_alone_and_the_team_says_which(tmp_path: Path) -> None:
+    run = TeamRun(_arena(tmp_path, FACING), seed=0, duration_s=3.0)
+    west = run.stepper.members[0]
+    calls = 0
+
+    def broken(left: float, right: float) -> None:
+        nonlocal calls
+        calls += 1
+        if calls > 20:
+            raise RuntimeError("motor driver on fire")
+        west.robot.set_wheels(left, right)
+
+    west.set_motors = broken  # type: ignore[method-assign]
+    result = run.run_sync()
+    assert result.team["crashed"] == {"west": "RuntimeError: motor driver on fire"}
+    assert result.robots["west"].stopped_by == "error"
+    assert result.robots["east"].stopped_by == "duration"
+    assert result.robots["east"].iterations == 60
