@@ -20,7 +20,7 @@ from typing import Any, NoReturn
 
 from subsume.argtypes import add_set_option, number
 from subsume.cli.run import cmd_run
-from subsume.errors import SubsumeError
+from subsume.errors import SubsumeError, UsageError
 from subsume.text import printable
 from subsume.version import __version__
 
@@ -184,7 +184,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("emulate", help="emulated firmware of a robot file on a pseudo-terminal")
-    p.add_argument("--config", type=Path, help="robot file (default: robots/robot4.yaml)")
+    p.add_argument("robot", nargs="?", type=Path, help="robot file (default: robots/robot4.yaml)")
+    p.add_argument("--config", type=Path, help="robot file, as ROBOT")
+    p.add_argument(
+        "--firmata",
+        action="store_true",
+        help="a board running StandardFirmata, wired as the robot file's hardware: section",
+    )
     p.add_argument("--arena", type=Path, help="arena file (default: the robot file's own)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--corrupt-rate", type=_probability, default=0.0)
@@ -320,6 +326,14 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:
+    if args.robot is not None:
+        if args.config is not None and args.config != args.robot:
+            raise UsageError("give the robot file once: ROBOT or --config ROBOT")
+        args.config = args.robot
+    if args.firmata:
+        from subsume.backends.firmata.emulator import main as firmata_main
+
+        return firmata_main(args)
     from subsume.backends.serial.emulator import main as emulate_main
 
     return emulate_main(args)

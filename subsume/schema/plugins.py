@@ -8,8 +8,8 @@ module needs to import this one.
 
 >>> SENSOR_KINDS.resolve("light").__name__
 'LightSensorConfig'
->>> sorted(BACKENDS.available())[:4]
-['fake', 'firmware', 'serial', 'sim']
+>>> {"fake", "firmware", "serial", "sim"} <= set(BACKENDS.available())
+True
 """
 
 from __future__ import annotations
@@ -260,6 +260,7 @@ BACKENDS: Registry[type[BackendConfig]] = Registry(
         "serial": "subsume.backends.serial.config:SerialBackendConfig",
         "fake": "subsume.backends.fake:FakeBackendConfig",
         "firmware": "subsume.backends.firmware.config:FirmwareBackendConfig",
+        "firmata": "subsume.backends.firmata.config:FirmataBackendConfig",
     },
     _backend_type,
     "a subsume BackendConfig subclass",

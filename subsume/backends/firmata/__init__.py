@@ -1,0 +1,1 @@
+"""Any Arduino-class board running the stock StandardFirmata sketch, through pyfirmata2."""
