@@ -41,6 +41,7 @@ import sys
 import threading
 import time
 import tty
+from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
 from types import FrameType, TracebackType
@@ -61,6 +62,7 @@ FIRMWARE_VERSION = (2, 5)
 DEFAULT_SAMPLING_MS = 19
 MIN_SAMPLING_MS = 1
 _WAKE_STOP = b"s"
+_KEPT_VALUES = 2000
 _SYSEX_MAX = 4096
 #: Bytes each channel command takes after it (the protocol document's table).
 _DATA_BYTES = {
@@ -116,6 +118,8 @@ class FirmataEmulator:
             ),
             0,
         )
+        #: The latest values sent on each analog channel (for tests: what a client may read).
+        self.analog_sent: dict[int, deque[int]] = {}
         #: ``time.monotonic()`` and (left, right) power of every change of the wheels' command.
         self.received_motors: list[tuple[float, float, float]] = []
         self.unplugged = threading.Event()
@@ -353,6 +357,7 @@ class FirmataEmulator:
                     value = max(0, min(1023, readings[name][i]))
                 # Channels above 15 need EXTENDED_ANALOG; StandardFirmata's boards have <= 16.
                 out += bytes((fp.ANALOG_MESSAGE | (ch & 0x0F),)) + two_bytes(value)
+                self.analog_sent.setdefault(ch, deque(maxlen=_KEPT_VALUES)).append(value)
                 self.counters["analog_reports"] += 1
         if out:
             self._send(bytes(out))
