@@ -191,6 +191,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="a board running StandardFirmata, wired as the robot file's hardware: section",
     )
+    p.add_argument(
+        "--baud",
+        type=number(int, gt=0),
+        default=None,
+        help="--firmata: pace the board's output to this speed",
+    )
     p.add_argument("--arena", type=Path, help="arena file (default: the robot file's own)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--corrupt-rate", type=_probability, default=0.0)

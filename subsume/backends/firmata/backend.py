@@ -179,12 +179,13 @@ class FirmataBackend(Backend):
                 raise BackendError(self._gone_message())
             return
         try:
-            self._write(self.wiring.left, left)
-            self._write(self.wiring.right, right)
+            wrote = self._write(self.wiring.left, left) | self._write(self.wiring.right, right)
         except (OSError, ValueError, AttributeError) as exc:
             self._lost(f"write failed: {exc}")
             raise BackendError(self._gone_message()) from None
-        if self.instrument and self._arrival_ns:
+        # Only a write that changed something answers a sample: a periodic iteration that
+        # repeats the command writes nothing.
+        if wrote and self.instrument and self._arrival_ns:
             self.latencies_ns.append(time.perf_counter_ns() - self._arrival_ns)
             self._arrival_ns = 0
 
@@ -285,7 +286,7 @@ class FirmataBackend(Backend):
                 sensor.sources = tuple(int(channel_of[p] or 0) for p in plan.pins)
                 analog.update(sensor.sources)
         self._closing_channel = max(analog, default=-1)
-        # Channels nobody reads stop reporting (StandardFirmata reports every one from boot).
+        # Channels nobody reads stop reporting (a host before us may have left them on).
         for ch in range(len(board.analog)):
             if ch not in analog:
                 board.sp.write(bytes((0xC0 | ch, 0)))
@@ -403,17 +404,21 @@ class FirmataBackend(Backend):
             now = math.nextafter(self._last_stamp, math.inf)
         self._last_stamp = now
         half = 0.5 * self.sampling_ms / 1000.0
+        published = False
         for sensor in self._sensors:
             if initial or now + half >= sensor.due:
                 sensor.signal.publish(sensor.convert(self._raw(sensor)), now)
                 due = sensor.due + sensor.period_s
                 sensor.due = due if due > now else now + sensor.period_s
-        self._arrival_ns = arrival
+                published = True
+        if published:
+            self._arrival_ns = arrival
 
-    def _write(self, plan: MotorPlan, power: float) -> None:
+    def _write(self, plan: MotorPlan, power: float) -> bool:
+        """Write what changed of one motor's pins; False when nothing did."""
         duty, levels = plan.levels(power)
         if self._written.get(plan.pwm) == (duty, levels):
-            return
+            return False
         board = self.board
         pwm = board.digital[plan.pwm]
         ports = []
@@ -431,6 +436,7 @@ class FirmataBackend(Backend):
         if duty:
             _pwm_write(pwm, duty)
         self._written[plan.pwm] = (duty, levels)
+        return True
 
     async def _watch_link(self) -> None:
         """Ends the link when no sample came for ``stale_after_s`` (a hung board)."""

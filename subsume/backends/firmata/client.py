@@ -70,12 +70,51 @@ class BoardInfo:
         return f"{self.firmware}{version}{protocol}"
 
 
+class _BufferedPort:
+    """The serial port as pyfirmata2 reads it, a byte per ``read()``, served from whatever
+    the port had: one system call for a whole burst instead of one a byte.
+
+    The reader thread holds the interpreter lock while it parses; byte by byte, a burst of
+    reports (a sample and a run of encoder edges) kept the event loop's thread waiting for
+    the lock in steps of the 5 ms switch interval (p95 9 ms in bench_firmata_latency.py).
+    """
+
+    def __init__(self, sp: serial.Serial) -> None:
+        self.sp = sp
+        self._buf = b""
+        self._at = 0
+
+    def read(self, size: int = 1) -> bytes:
+        if self._at >= len(self._buf):
+            sp = self.sp
+            self._buf = sp.read(max(1, sp.in_waiting))
+            self._at = 0
+        out = self._buf[self._at : self._at + size]
+        self._at += len(out)
+        return out
+
+    def inWaiting(self) -> int:  # pyfirmata2 asks by this name
+        return len(self._buf) - self._at + int(self.sp.in_waiting)
+
+    def write(self, data: bytes) -> int | None:
+        n: int | None = self.sp.write(data)
+        return n
+
+    def close(self) -> None:
+        self.sp.close()
+
+    @property
+    def port(self) -> str | None:
+        name: str | None = self.sp.port
+        return name
+
+
 class _Board(pyfirmata2.Board):  # type: ignore[misc]
     """pyfirmata2's Board without its constructor's wait and guesswork (see the module)."""
 
     def __init__(self, sp: serial.Serial, name: str) -> None:
         # Not Board.__init__: it sleeps 5 s and guesses the layout (see the module docstring).
-        self.sp = sp
+        self.sp = _BufferedPort(sp)
         self.name = name
         self.samplerThread = None
         self._layout = None

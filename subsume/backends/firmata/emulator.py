@@ -18,14 +18,16 @@ mode the pin lacks is ignored); REPORT_ANALOG (each channel's value goes out at 
 every sampling interval); REPORT_DIGITAL (the port's inputs at once, then on every change);
 SAMPLING_INTERVAL (at least 1 ms; 19 ms at boot); DIGITAL_MESSAGE, SET_DIGITAL_PIN_VALUE,
 ANALOG_MESSAGE and EXTENDED_ANALOG writes; PIN_STATE_QUERY; SYSTEM_RESET. At boot every
-analogue pin is in analog mode and reporting, as StandardFirmata's ``systemResetCallback``
-leaves it. Digital inputs are checked on every pass of its loop: at each sampling instant and
-after every message received (the real sketch checks between every two messages it reads).
+analogue pin is in analog mode but none reports, and every other digital pin is an output at
+LOW, as StandardFirmata's ``systemResetCallback`` leaves them. Digital inputs are checked on
+every pass of its loop: at each sampling instant and after every message received (the real
+sketch checks between every two messages it reads).
 
-For tests: ``pins`` replaces the capability reply (a board without PWM on a pin), and
-``unplug_after`` closes the pty after that many seconds (the cable pulled). The emulator keeps
-the slave open itself, so one emulator serves host after host, like a board that is not reset
-when its port opens. ``subsume emulate ROBOT --firmata`` runs one and prints
+For tests: ``pins`` replaces the capability reply (a board without PWM on a pin),
+``unplug_after`` closes the pty after that many seconds (the cable pulled), and ``baud`` paces
+what the board sends as a UART at that speed would (a pty alone moves bytes at once). The
+emulator keeps the slave open itself, so one emulator serves host after host, like a board
+that is not reset when its port opens. ``subsume emulate ROBOT --firmata`` runs one and prints
 ``port: /dev/pts/N``.
 """
 
@@ -91,6 +93,7 @@ class FirmataEmulator:
         pins: Sequence[PinCaps] | None = None,
         unplug_after: float | None = None,
         firmware_name: str = FIRMWARE_NAME,
+        baud: int | None = None,
     ) -> None:
         from subsume.backends.sim.world import World  # pymunk: only when emulating
 
@@ -100,6 +103,8 @@ class FirmataEmulator:
             list(pins) if pins is not None else standard_firmata(self.wiring.board)
         )
         self.unplug_after = unplug_after
+        #: Pace what the board sends to this many baud (None: as fast as the pty takes it).
+        self.baud = baud
         self.firmware_name = firmware_name
         self.world = World(arena, config.body, config.sensors, seed=seed, physics_dt_s=physics_dt_s)
         #: Held while the thread steps or reads the world; hold it to read the world safely.
@@ -237,9 +242,9 @@ class FirmataEmulator:
         self.sampling_ms = DEFAULT_SAMPLING_MS
         for cap in self.caps:
             if cap.can("analog"):
+                # In analog mode, but not reporting: "by default, do not report any analog
+                # inputs" (the sketch clears analogInputsToReport after setting the modes).
                 self.modes[cap.pin] = "analog"
-                if cap.channel is not None:
-                    self.analog_reported.add(cap.channel)
             elif cap.can("output"):
                 self.modes[cap.pin] = "output"
                 self.levels[cap.pin] = False
@@ -286,10 +291,9 @@ class FirmataEmulator:
             self._drive_counters()
         self._check_digital_inputs()
         if now >= self._next_sample:
-            period = self.sampling_ms / 1000.0
-            self._next_sample += period
-            if now >= self._next_sample:  # after a stall start afresh rather than burst
-                self._next_sample = now + period
+            # As the sketch does (previousMillis += samplingInterval): a late pass is caught
+            # up by the passes after it, so the rate holds on average.
+            self._next_sample += self.sampling_ms / 1000.0
             self._send_analog(sorted(self.analog_reported))
 
     def _drive_counters(self) -> None:
@@ -463,6 +467,7 @@ class FirmataEmulator:
             self._send(fp.analog_mapping_reply(self.caps))
         elif command == fp.SAMPLING_INTERVAL and len(data) >= 2:
             self.sampling_ms = max(MIN_SAMPLING_MS, fp.from_two_bytes(data[0], data[1]))
+            self._next_sample = self._now() + self.sampling_ms / 1000.0
         elif command == fp.EXTENDED_ANALOG and len(data) >= 2:
             value = 0
             for i, b in enumerate(data[1:4]):
@@ -482,8 +487,11 @@ class FirmataEmulator:
         previous = self.modes.get(pin)
         self.modes[pin] = name
         if cap.channel is not None:
+            # reportAnalogCallback: analog mode turns the channel's reports on (its value goes
+            # out at once), any other mode off.
             if name == "analog":
                 self.analog_reported.add(cap.channel)
+                self._send_analog([cap.channel])
             else:
                 self.analog_reported.discard(cap.channel)
         if name == "output":
@@ -548,6 +556,10 @@ class FirmataEmulator:
         return head + name + bytes((fp.END_SYSEX,))
 
     def _send(self, data: bytes) -> None:
+        if self.baud:
+            # The last byte leaves the UART this much later (8N1: 10 bits a byte); the sketch
+            # waits for it, as Serial.write does once its 64-byte buffer is full.
+            time.sleep(len(data) * 10 / self.baud)
         view = memoryview(data)
         while view:
             try:
@@ -598,6 +610,7 @@ def main(args: argparse.Namespace) -> int:
             arena,
             seed=getattr(args, "seed", 0) or 0,
             unplug_after=getattr(args, "unplug_after", None),
+            baud=getattr(args, "baud", None),
         )
     except BackendError as exc:
         raise UsageError(str(exc)) from None

@@ -58,9 +58,9 @@ def test_pymata_express_reads_the_capabilities_and_an_analog_pin() -> None:
         await until(lambda: board.analog_pins[0].current_value > 0, what="an A0 report")
         found["a0"] = (await board.analog_read(0))[0]
         found["a0_sent"] = list(emu.analog_sent[0])
-        with contextlib.suppress(Exception):
-            await board.disable_analog_reporting(0)
-            await board.serial_port.close()
+        # The library's own way out: its reader stops before the port closes (closed under it,
+        # the reader would spin for ever).
+        await board.shutdown()
 
     with FirmataEmulator(robot, arena) as emu:
         asyncio.run(talk(emu.port, emu))

@@ -85,8 +85,9 @@ def test_the_host_sets_every_pin_mode_and_reads_at_100_hz_or_more(board: Firmata
     assert board.sampling_ms == 10  # robot4's fastest rate is 20 Hz: 10 ms, the longest allowed
     assert board.pin_mode(5) == "pwm" and board.pin_mode(7) == "output"
     assert board.pin_mode(2) == "input" and board.pin_mode(4) == "pullup"
-    # The host turns off the reports it reads when it closes.
-    assert board.analog_reported == set()
+    # The host turns off the reports it reads when it closes (the board reads on its own
+    # thread: wait for it).
+    wait_until(lambda: board.analog_reported == set(), what="the analog reports off")
     assert result.backend["link"]["samples"] >= 50
 
 
