@@ -74,9 +74,9 @@ behaviours:
     params: {forward_s: [1.0, 4.0], spin_s: [0.3, 1.5]}
 
 backend: {type: sim, arena: ../sims/arena.yaml}
-# Other backends it can run on (`subsume run ROBOT --backend TYPE`); the pins are hardware:'s.
+# Other backends it can run on (`subsume run ROBOT --backend TYPE`).
 backends:
-  # Any Uno running the stock StandardFirmata, wired as hardware: says (docs/hardware.md).
+  # Any Uno running the stock StandardFirmata, wired as below (docs/hardware.md).
   - {type: firmata, port: /dev/ttyACM0, baud: 57600}
 
 # The board and its wiring, for `subsume firmware robots/robot4.yaml -o DIR` (docs/hardware.md).

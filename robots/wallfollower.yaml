@@ -50,9 +50,9 @@ behaviours:
     params: {forward_s: [2.0, 6.0], spin_s: [0.3, 1.2]}
 
 backend: {type: sim, arena: ../sims/maze.yaml}
-# Other backends it can run on (`subsume run ROBOT --backend TYPE`); the pins are hardware:'s.
+# Other backends it can run on (`subsume run ROBOT --backend TYPE`).
 backends:
-  # Any Uno running the stock StandardFirmata, wired as hardware: says (docs/hardware.md).
+  # Any Uno running the stock StandardFirmata, wired as below (docs/hardware.md).
   - {type: firmata, port: /dev/ttyACM0, baud: 57600}
 
 # The board and its wiring, for `subsume firmware robots/wallfollower.yaml -o DIR`

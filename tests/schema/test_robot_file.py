@@ -311,6 +311,8 @@ def test_an_arena_file_given_as_the_robot_is_one_line_that_says_so(
 
 
 BACKENDS_LIST = "\nbackends:\n  - {type: serial, port: /dev/ttyUSB7, baud: 57600}\n"
+#: robot4 without a backends: list of its own, for the tests that give it one.
+ROBOT4_BARE = re.sub(r"\nbackends:\n(?:  .*\n)+", "\n", ROBOT4)
 
 
 def test_run_backend_takes_another_backends_settings_from_the_backends_list(
@@ -319,7 +321,7 @@ def test_run_backend_takes_another_backends_settings_from_the_backends_list(
     from subsume.backends.serial.config import SerialBackendConfig
     from subsume.core.session import backend_config
 
-    robot = load_robot(write(tmp_path, ROBOT4 + BACKENDS_LIST))
+    robot = load_robot(write(tmp_path, ROBOT4_BARE + BACKENDS_LIST))
     assert robot.backend.type == "sim"
     serial = backend_config(robot, "serial")
     assert isinstance(serial, SerialBackendConfig)
@@ -334,7 +336,7 @@ def test_run_backend_takes_another_backends_settings_from_the_backends_list(
 
 
 def test_a_backend_set_twice_is_a_located_error(tmp_path: Path) -> None:
-    text = ROBOT4 + BACKENDS_LIST + "  - {type: sim}\n"
+    text = ROBOT4_BARE + BACKENDS_LIST + "  - {type: sim}\n"
     path = write(tmp_path, text)
     assert_one_error(
         path,

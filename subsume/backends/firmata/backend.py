@@ -262,7 +262,7 @@ class FirmataBackend(Backend):
         self._reader.start()
 
     def _located(self, loc: tuple[str | int, ...], message: str) -> str:
-        message = f"{message} (the board on {self.port}: {self.info.describe()})"
+        message = f"on the board at {self.port} ({self.info.describe()}), {message}"
         if self.robot_file is not None and self.robot_file.is_file():
             from subsume.schema.loader import read_document
 

@@ -217,7 +217,7 @@ def _problems(needs: Sequence[PinNeed], caps: Sequence[PinCaps]) -> Iterator[tup
                 (
                     f"{need.name} (Firmata pin {need.number}: {pin.describe()}) cannot be"
                     f" {_MODE_WORDS[need.mode]} on this board; its {_MODE_WORDS[need.mode]} pins"
-                    f" are {_names(caps, need.mode)}"
+                    f" are {_names(caps, need.mode)}: wire it to one of those"
                 ),
             )
 

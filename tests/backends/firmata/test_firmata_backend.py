@@ -124,7 +124,9 @@ def test_a_pin_mode_the_board_lacks_is_refused_on_its_line_with_exit_2(
     assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
-    assert lines[0].startswith(f"{ROBOT4}:") and ": hardware.motor.left.pwm_pin: D5" in lines[0]
+    assert lines[0].startswith(f"{ROBOT4}:") and ": hardware.motor.left.pwm_pin: " in lines[0]
+    assert "D5 (Firmata pin 5: digital in/out) cannot be PWM" in lines[0]
+    assert lines[0].endswith("wire it to one of those")
     assert "Traceback" not in err
 
 
