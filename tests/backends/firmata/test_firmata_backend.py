@@ -212,3 +212,42 @@ def test_emulate_firmata_prints_its_port_first(tmp_path: Path) -> None:
         proc.terminate()
         _, err = proc.communicate(timeout=30)
     assert proc.returncode == 0 and "firmata emulator stopped" in err
+
+
+def test_the_wall_follower_reads_its_bumper_through_pull_up_inputs() -> None:
+    robot_file = REPO / "robots" / "wallfollower.yaml"
+    robot = load_robot(robot_file)
+    with FirmataEmulator(robot, load_arena(REPO / "sims" / "maze.yaml")) as emu:
+        session = Session(robot_file, backend="firmata", options={"port": emu.port}, duration_s=1.0)
+        result = session.run_sync()
+        assert result.stopped_by == "duration"
+        assert emu.pin_mode(3) == "pullup" and emu.pin_mode(4) == "pullup"
+        # An open switch reads HIGH through its pull-up: the bumper is not pressed.
+        bump = session.runtime.bus["bump"]
+        assert bump.updates >= 10 and bump.value == (0, 0)
+        assert emu.received_motors, "the wall follower drove"
+        wait_until(lambda: emu.wheels == (0.0, 0.0), what="the motors stopped after the run")
+
+
+def test_a_closed_switch_pulls_its_pin_low_and_reads_as_pressed() -> None:
+    robot_file = REPO / "robots" / "wallfollower.yaml"
+    robot = load_robot(robot_file)
+    with FirmataEmulator(robot, load_arena(REPO / "sims" / "maze.yaml")) as emu:
+        sensed = emu.world.read_raw
+
+        def left_switch_closed(name: str) -> tuple[int, ...]:
+            return (1, 0) if name == "bump" else sensed(name)
+
+        emu.world.read_raw = left_switch_closed  # type: ignore[method-assign]
+
+        async def run() -> tuple[int, ...]:
+            session = Session(robot_file, backend="firmata", options={"port": emu.port})
+            task = asyncio.ensure_future(session.run())
+            bump = session.runtime.bus["bump"]
+            await until(lambda: bump.updates >= 2, what="bumper readings")
+            value: tuple[int, ...] = bump.value
+            session.request_stop()
+            await task
+            return value
+
+        assert asyncio.run(run()) == (1, 0)
