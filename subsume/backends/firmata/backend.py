@@ -379,7 +379,7 @@ class FirmataBackend(Backend):
             self._first.set()
             return
         with contextlib.suppress(RuntimeError):
-            loop.call_soon_threadsafe(self._lost, f"port failed: {reason}")
+            loop.call_soon_threadsafe(self._lost, reason)
 
     # The loop's side -------------------------------------------------------------------------
 
@@ -456,7 +456,8 @@ class FirmataBackend(Backend):
         self.state = "down"
         self._publish_link("down")
         self._event("link_down", reason=reason)
-        log.warning("Firmata board on %s gone (%s)", self.port, reason)
+        # Info, not a warning: the run ends on it, with the reason in its one line.
+        log.info("Firmata board on %s gone (%s)", self.port, reason)
 
     def _gone_message(self) -> str:
         return (

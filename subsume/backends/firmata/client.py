@@ -240,7 +240,15 @@ class Reader(threading.Thread):
                 _iterate_once(self.board)
         except (serial.SerialException, OSError) as exc:
             if not self._stopping.is_set():
-                reason = str(exc) or type(exc).__name__
+                reason = _why(exc)
         except Exception as exc:  # a handler's bug must not pass silently either
             reason = f"{type(exc).__name__}: {exc}"
         self.on_end(reason)
+
+
+def _why(exc: BaseException) -> str:
+    """A port's failure in a few words: pyserial's texts for a vanished device are long."""
+    text = str(exc)
+    if "returned no data" in text or "Input/output error" in text or "Errno 5" in text:
+        return "the port closed"
+    return text or type(exc).__name__
