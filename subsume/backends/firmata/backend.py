@@ -191,8 +191,8 @@ class FirmataBackend(Backend):
 
     def stop_motors(self) -> None:
         self.last_motors = (0.0, 0.0)
-        if self.board is None or self.lost_reason is not None:
-            return
+        if self.board is None:
+            return  # a board gone stale may still hear it; a closed port fails, quietly
         try:
             self._written.clear()  # whatever was written before, write the stop in full
             self._write(self.wiring.left, 0.0)

@@ -24,11 +24,11 @@ every pass of its loop: at each sampling instant and after every message receive
 sketch checks between every two messages it reads).
 
 For tests: ``pins`` replaces the capability reply (a board without PWM on a pin),
-``unplug_after`` closes the pty after that many seconds (the cable pulled), and ``baud`` paces
-what the board sends as a UART at that speed would (a pty alone moves bytes at once). The
-emulator keeps the slave open itself, so one emulator serves host after host, like a board
-that is not reset when its port opens. ``subsume emulate ROBOT --firmata`` runs one and prints
-``port: /dev/pts/N``.
+``unplug_after`` closes the pty after that many seconds (the cable pulled), :meth:`freeze`
+hangs the board with its port open, and ``baud`` paces what the board sends as a UART at that
+speed would (a pty alone moves bytes at once). The emulator keeps the slave open itself, so
+one emulator serves host after host, like a board that is not reset when its port opens.
+``subsume emulate ROBOT --firmata`` runs one and prints ``port: /dev/pts/N``.
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import errno
+import math
 import os
 import select
 import signal
@@ -128,6 +129,7 @@ class FirmataEmulator:
         #: ``time.monotonic()`` and (left, right) power of every change of the wheels' command.
         self.received_motors: list[tuple[float, float, float]] = []
         self.unplugged = threading.Event()
+        self.frozen = threading.Event()
         self.error: BaseException | None = None
         self.port = ""
         self.started_at = 0.0
@@ -192,6 +194,11 @@ class FirmataEmulator:
         tb: TracebackType | None,
     ) -> None:
         self.stop()
+
+    def freeze(self) -> None:
+        """Hang: from now on read and drop what the host sends and send nothing, the port
+        still open (a board whose sketch locked up)."""
+        self.frozen.set()
 
     def unplug(self) -> None:
         """Close the pty now, as a pulled cable would (the thread ends)."""
@@ -262,7 +269,7 @@ class FirmataEmulator:
         try:
             while True:
                 now = self._now()
-                deadlines = [self._next_sample]
+                deadlines = [self._next_sample, now + 1.0]  # wakes now and then when frozen
                 if self.unplug_after is not None:
                     deadlines.append(self.unplug_after)
                 wait = max(0.0, min(deadlines) - now)
@@ -277,6 +284,10 @@ class FirmataEmulator:
                     return
                 if self._master in ready:
                     self._receive()
+                if self.frozen.is_set():
+                    self._inbox.clear()
+                    self._next_sample = math.inf
+                    continue
                 self._loop_once()
         except BaseException as exc:  # kept for the test or CLI that started us
             self.error = exc

@@ -251,3 +251,20 @@ def test_a_closed_switch_pulls_its_pin_low_and_reads_as_pressed() -> None:
             return value
 
         assert asyncio.run(run()) == (1, 0)
+
+
+def test_a_board_that_hangs_ends_the_run_after_stale_after_s(board: FirmataEmulator) -> None:
+    iterations = 0
+
+    def hang_after_a_while() -> None:
+        nonlocal iterations
+        iterations += 1
+        if iterations == 20:
+            board.freeze()
+
+    session = _session(board.port, duration_s=60.0, observers=[_Every(hang_after_a_while)])
+    with pytest.raises(BackendError) as caught:
+        session.run_sync()
+    assert "no analog report for" in str(caught.value)
+    assert session.runtime.event_counts.get("link_down") == 1
+    assert session.backend.last_motors == (0.0, 0.0)
