@@ -337,9 +337,18 @@ def cmd_emulate(args: argparse.Namespace) -> int:
             raise UsageError("give the robot file once: ROBOT or --config ROBOT")
         args.config = args.robot
     if args.firmata:
+        serial_only = [
+            f"--{name.replace('_', '-')}"
+            for name in ("corrupt_rate", "drop_rate", "freeze_after")
+            if getattr(args, name)
+        ]
+        if serial_only:
+            raise UsageError(f"{', '.join(serial_only)}: for the serial emulator, not --firmata")
         from subsume.backends.firmata.emulator import main as firmata_main
 
         return firmata_main(args)
+    if args.baud is not None:
+        raise UsageError("--baud paces the --firmata board's output; the serial emulator has none")
     from subsume.backends.serial.emulator import main as emulate_main
 
     return emulate_main(args)

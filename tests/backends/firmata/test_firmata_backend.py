@@ -268,3 +268,19 @@ def test_a_board_that_hangs_ends_the_run_after_stale_after_s(board: FirmataEmula
     assert "no analog report for" in str(caught.value)
     assert session.runtime.event_counts.get("link_down") == 1
     assert session.backend.last_motors == (0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        [str(ROBOT4), "--firmata", "--drop-rate", "0.1"],
+        [str(ROBOT4), "--baud", "9600"],
+        [str(ROBOT4), "--config", "robots/wallfollower.yaml", "--firmata"],
+    ],
+)
+def test_emulate_refuses_options_that_do_not_fit_in_one_line(
+    args: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["emulate", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("subsume: ")
