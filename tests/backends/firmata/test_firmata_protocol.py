@@ -68,3 +68,21 @@ def test_motor_levels_read_back_as_the_power_written() -> None:
         assert abs(l298.power(duty, levels) - power) <= 0.5 / 255
     assert l298.levels(-0.5) == (128, (False, True))
     assert MotorPlan(5, (7,), reversed=True).levels(0.5) == (128, (False,))
+
+
+def test_the_sampling_interval_follows_the_robots_fastest_rate_and_is_at_most_10_ms(
+    robot4: RobotConfig,
+) -> None:
+    from subsume.backends.firmata.config import FirmataBackendConfig
+
+    assert FirmataBackendConfig().sampling_ms(robot4) == 10  # 20 Hz at most: 100 Hz still
+    fast = robot4.model_copy(
+        update={
+            "sensors": {
+                **robot4.sensors,
+                "light": robot4.sensors["light"].model_copy(update={"rate_hz": 250.0}),
+            }
+        }
+    )
+    assert FirmataBackendConfig().sampling_ms(fast) == 4
+    assert FirmataBackendConfig(sampling_interval_ms=25).sampling_ms(robot4) == 25
