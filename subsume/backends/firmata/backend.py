@@ -149,6 +149,8 @@ class FirmataBackend(Backend):
         loop = asyncio.get_running_loop()
         self._loop = loop
         self.state = "starting"
+        self.samples = 0
+        self._first.clear()
         try:
             await loop.run_in_executor(None, self._start)
             # The first whole sample publishes every sensor once, before the run's clock starts.
@@ -241,6 +243,12 @@ class FirmataBackend(Backend):
             "sampling_interval_ms": self.sampling_ms,
             "firmware": None if info is None else info.describe(),
         }
+
+    def device_reports(self) -> tuple[int, float]:
+        """Samples acted on since :meth:`open`, and the seconds from the first to the last
+        (the conformance suite's reference). Firmata reports carry no time of the board's:
+        these are their arrival times."""
+        return self.samples, self._last_sample_at - self._first_sample_at
 
     def analog_rate_hz(self) -> float:
         """Whole samples per second since the first (the rate the board holds)."""
