@@ -74,9 +74,11 @@ behaviours:
     params: {forward_s: [1.0, 4.0], spin_s: [0.3, 1.5]}
 
 backend: {type: sim, arena: ../sims/arena.yaml}
-# Other backends it can run on (`subsume run ROBOT --backend TYPE`).
+# The other backends robot4 runs on (docs/configuration.md, backend): `subsume run
+# robots/robot4.yaml --backend TYPE` takes the settings of TYPE from here.
 backends:
-  # Any Uno running the stock StandardFirmata, wired as below (docs/hardware.md).
+  # An Uno running the stock StandardFirmata, wired as hardware says below (docs/hardware.md,
+  # "StandardFirmata"); `subsume emulate ROBOT --firmata` is one without a board.
   - {type: firmata, port: /dev/ttyACM0, baud: 57600}
 
 # The board and its wiring, for `subsume firmware robots/robot4.yaml -o DIR` (docs/hardware.md).

@@ -50,9 +50,10 @@ behaviours:
     params: {forward_s: [2.0, 6.0], spin_s: [0.3, 1.2]}
 
 backend: {type: sim, arena: ../sims/maze.yaml}
-# Other backends it can run on (`subsume run ROBOT --backend TYPE`).
+# The other backends it runs on (docs/configuration.md, backend): `--backend TYPE`.
 backends:
-  # Any Uno running the stock StandardFirmata, wired as below (docs/hardware.md).
+  # An Uno running the stock StandardFirmata, wired as hardware says below (docs/hardware.md,
+  # "StandardFirmata"); `subsume emulate ROBOT --firmata` is one without a board.
   - {type: firmata, port: /dev/ttyACM0, baud: 57600}
 
 # The board and its wiring, for `subsume firmware robots/wallfollower.yaml -o DIR`
