@@ -74,7 +74,6 @@ behaviours:
     params: {forward_s: [1.0, 4.0], spin_s: [0.3, 1.5]}
 
 backend: {type: sim, arena: ../sims/arena.yaml}
-
 # The other backends robot4 runs on (docs/configuration.md, backend): `subsume run
 # robots/robot4.yaml --backend TYPE` takes the settings of TYPE from here.
 backends:
@@ -90,6 +89,9 @@ backends:
       light: {device: adc, channels: [0, 1, 2, 3]}   # photo-sensor dividers
       range: {device: adc, channels: [4, 5]}         # Sharp GP2D12 outputs
       encoder: {device: rotary_encoder, pins: [[GPIO5, GPIO6]]}  # passive wheel, A and B
+  # An Uno running the stock StandardFirmata, wired as hardware says below (docs/hardware.md,
+  # "StandardFirmata"); `subsume emulate ROBOT --firmata` is one without a board.
+  - {type: firmata, port: /dev/ttyACM0, baud: 57600}
 
 # The board and its wiring, for `subsume firmware robots/robot4.yaml -o DIR` (docs/hardware.md).
 # An Arduino Uno with an L298N dual H-bridge; element order as in sensors: above.

@@ -50,7 +50,6 @@ behaviours:
     params: {forward_s: [2.0, 6.0], spin_s: [0.3, 1.2]}
 
 backend: {type: sim, arena: ../sims/maze.yaml}
-
 # The other backends it runs on (docs/configuration.md, backend): `--backend TYPE`.
 backends:
   # A Raspberry Pi with a DRV8835 in phase/enable mode and an MCP3008 (docs/hardware.md);
@@ -64,6 +63,9 @@ backends:
     sensors:
       range: {device: adc, channels: [0, 1, 2]}      # left-front, ahead, right-front GP2D12s
       bump: {device: button, pins: [GPIO26, GPIO16]} # left, right switch to ground
+  # An Uno running the stock StandardFirmata, wired as hardware says below (docs/hardware.md,
+  # "StandardFirmata"); `subsume emulate ROBOT --firmata` is one without a board.
+  - {type: firmata, port: /dev/ttyACM0, baud: 57600}
 
 # The board and its wiring, for `subsume firmware robots/wallfollower.yaml -o DIR`
 # (docs/hardware.md): an Arduino Uno with an L298N dual H-bridge.

@@ -20,7 +20,7 @@ from typing import Any, NoReturn
 
 from subsume.argtypes import add_set_option, number
 from subsume.cli.run import cmd_run
-from subsume.errors import SubsumeError
+from subsume.errors import SubsumeError, UsageError
 from subsume.text import printable
 from subsume.version import __version__
 
@@ -204,7 +204,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("emulate", help="emulated firmware of a robot file on a pseudo-terminal")
-    p.add_argument("--config", type=Path, help="robot file (default: robots/robot4.yaml)")
+    p.add_argument("robot", nargs="?", type=Path, help="robot file (default: robots/robot4.yaml)")
+    p.add_argument("--config", type=Path, help="robot file, as ROBOT")
+    p.add_argument(
+        "--firmata",
+        action="store_true",
+        help="a board running StandardFirmata, wired as the robot file's hardware: section",
+    )
+    p.add_argument(
+        "--baud",
+        type=number(int, gt=0),
+        default=None,
+        help="--firmata: pace the board's output to this speed",
+    )
     p.add_argument("--arena", type=Path, help="arena file (default: the robot file's own)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--corrupt-rate", type=_probability, default=0.0)
@@ -382,6 +394,23 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:
+    if args.robot is not None:
+        if args.config is not None and args.config != args.robot:
+            raise UsageError("give the robot file once: ROBOT or --config ROBOT")
+        args.config = args.robot
+    if args.firmata:
+        serial_only = [
+            f"--{name.replace('_', '-')}"
+            for name in ("corrupt_rate", "drop_rate", "freeze_after")
+            if getattr(args, name)
+        ]
+        if serial_only:
+            raise UsageError(f"{', '.join(serial_only)}: for the serial emulator, not --firmata")
+        from subsume.backends.firmata.emulator import main as firmata_main
+
+        return firmata_main(args)
+    if args.baud is not None:
+        raise UsageError("--baud paces the --firmata board's output; the serial emulator has none")
     from subsume.backends.serial.emulator import main as emulate_main
 
     return emulate_main(args)
