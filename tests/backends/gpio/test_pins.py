@@ -144,9 +144,10 @@ def test_the_pins_are_refused_before_anything_moves(tmp_path: Path) -> None:
 def test_check_pins_prints_what_the_file_asks_against_what_the_board_offers(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    assert main(["check", str(ROBOT4), "--pins"]) == 0
+    assert main(["check", str(ROBOT4), "--pins", "--backend", "gpio"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[1] == f"{ROBOT4}: pins of backend gpio:"
+    assert not [line for line in out if "pins of backend firmata" in line]
     assert out[2].split() == ["pin", "wanted", "offered", "ok"]
     rows = [line.split("  ") for line in out[3:]]
     cells = [[c.strip() for c in row if c.strip()] for row in rows]
@@ -164,6 +165,14 @@ def test_check_pins_prints_what_the_file_asks_against_what_the_board_offers(
     ] in cells
     assert ["MCP3008 CH5", "range[1] analog", "analog in, 10-bit", "ok"] in cells
     assert len(cells) == 4 + 6 + 2 + 6  # SPI bus, motors, encoder, ADC channels
+
+
+def test_check_pins_without_a_backend_shows_every_backend_with_pins(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["check", str(ROBOT4), "--pins"]) == 0
+    heads = [line for line in capsys.readouterr().out.splitlines() if "pins of backend" in line]
+    assert heads == [f"{ROBOT4}: pins of backend gpio:", f"{ROBOT4}: pins of backend firmata:"]
 
 
 def test_check_pins_marks_what_the_board_cannot_do_and_fails(
