@@ -35,6 +35,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "subsume.observe.compare",
     "subsume.schema.commands",
     "subsume.hardware.commands",
+    "subsume.serve.commands",
 )
 #: Optional dependencies by top-level module, and the extra that installs each.
 OPTIONAL_MODULES = {

@@ -40,6 +40,10 @@ class Clock(Protocol):
         """Advance ``stepper`` inline as virtual time jumps; on the wall clock a stepper is
         refused (RuntimeError) and None is a no-op."""
 
+    def set_pace(self, pace: float | None) -> None:
+        """On virtual time, run on at ``pace`` times the wall clock (None: as fast as it can),
+        counted from now; the wall clock keeps its own pace (anything but 1.0 is refused)."""
+
     @property
     def turns(self) -> int | None:
         """Passes the loop has made (the watchdog's stall check); None where not counted."""
@@ -53,6 +57,7 @@ class _VirtualClock:
         self.time = loop.time
         self.call_last_at = loop.call_last_at
         self.set_stepper = loop.set_stepper
+        self.set_pace = loop.set_pace
 
     @property
     def turns(self) -> int | None:
@@ -69,6 +74,10 @@ class _WallClock:
 
     def call_last_at(self, when: float, callback: Callable[[], None]) -> Callable[[], None]:
         return self._loop.call_at(when, callback).cancel
+
+    def set_pace(self, pace: float | None) -> None:
+        if pace != 1.0:
+            raise RuntimeError("the wall clock runs at its own pace: only virtual time has another")
 
     def set_stepper(self, stepper: Stepper | None) -> None:
         if stepper is not None:

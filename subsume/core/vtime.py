@@ -210,6 +210,12 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
             raise TypeError("delay must not be None")
         return self.call_at(self._clock.now + delay, callback, *args, context=context)
 
+    def set_pace(self, pace: float | None) -> None:
+        """Run on at ``pace`` (None: as fast as it can), the wall clock counted from now: a
+        pause or a change of pace is not caught up afterwards."""
+        clock = self._clock
+        clock.pace, clock.wall0 = pace, _monotonic() - clock.now / (pace or 1.0)
+
     def set_stepper(self, stepper: Stepper | None) -> None:
         """Let ``stepper`` advance its world inline whenever the clock moves."""
         self._clock.stepper, self._clock.stepped_to = stepper, -_INF

@@ -1,0 +1,380 @@
+"""The dashboard's web server, on aiohttp: the page, a JSON API and one websocket per viewer.
+
+aiohttp was chosen because one package gives all three things the dashboard needs: the
+HTTP server, websockets on the same port, and an asynchronous client (the tests and the
+bench open 30 viewers with it). An ASGI stack needs three (Starlette, uvicorn, websockets).
+
+Each viewer has one slot holding the latest frame, not a queue: a viewer that reads slowly
+gets fewer frames (thinned), one whose socket takes longer than :data:`SEND_TIMEOUT_S` to
+take a frame is dropped, and neither is ever waited on by the run, which only hands frames
+to the server's loop (see :class:`Hub`).
+
+Safe by default: on 127.0.0.1 a request must name this server as its host (a page from
+elsewhere cannot reach it by a DNS trick) and a write must come from the page's own origin;
+on any other address every request must carry the token the command printed as well.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import secrets
+import threading
+import time
+from collections.abc import Awaitable, Callable
+from importlib import resources
+from typing import TYPE_CHECKING, Any
+
+from aiohttp import WSMsgType, web
+
+if TYPE_CHECKING:
+    from subsume.serve.board import Board
+    from subsume.serve.editor import Editor
+
+__all__ = ["LOCAL_HOSTS", "SEND_TIMEOUT_S", "Hub", "Server", "make_app", "page_bytes"]
+
+#: Addresses that need no token: only this machine can reach them.
+LOCAL_HOSTS = frozenset({"127.0.0.1", "localhost", "::1"})
+#: A viewer whose socket has not taken a frame in this long is dropped (seconds, wall).
+SEND_TIMEOUT_S = 5.0
+#: The largest message a viewer may send (a control is a few dozen bytes).
+MAX_MESSAGE_BYTES = 4096
+#: The page and its assets, from the package (no network at run time).
+ASSETS = {
+    "/": ("page.html", "text/html"),
+    "/dashboard.js": ("dashboard.js", "text/javascript"),
+    "/dashboard.css": ("dashboard.css", "text/css"),
+}
+_CSP = (
+    "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:;"
+    " connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'"
+)
+_TOKEN = web.AppKey("token", str)
+_BOARD: web.AppKey[Board] = web.AppKey("board")
+_EDITOR: web.AppKey[Editor] = web.AppKey("editor")
+_HUB: web.AppKey[Hub] = web.AppKey("hub")
+_HOSTS: web.AppKey[set[str]] = web.AppKey("hosts")
+
+
+def page_bytes(name: str) -> bytes:
+    return resources.files("subsume.serve").joinpath(name).read_bytes()
+
+
+class _Viewer:
+    """One browser: the latest frame not sent yet, and what it got."""
+
+    def __init__(self, ws: web.WebSocketResponse) -> None:
+        self.ws = ws
+        self.latest: str | None = None
+        self.ready = asyncio.Event()
+        self.sent = 0
+        self.thinned = 0
+
+
+class Hub:
+    """Every viewer of one run, fed from the run's thread through :meth:`offer_threadsafe`."""
+
+    def __init__(self) -> None:
+        self.viewers: set[_Viewer] = set()
+        self.loop: asyncio.AbstractEventLoop | None = None
+        #: Messages from viewers that were not a control the board takes: ignored, counted.
+        self.bad_messages = 0
+        self.dropped = 0
+        self.frames = 0
+
+    def offer_threadsafe(self, frame: dict[str, Any]) -> None:
+        """Called by the run's thread: hand ``frame`` to the server's loop and return."""
+        loop = self.loop
+        if loop is None or loop.is_closed():
+            return
+        with contextlib.suppress(RuntimeError):  # the server is shutting down
+            loop.call_soon_threadsafe(self.offer, frame)
+
+    def offer(self, frame: dict[str, Any]) -> None:
+        self.frames += 1
+        frame["viewers"] = {
+            "count": len(self.viewers),
+            "bad_messages": self.bad_messages,
+            "dropped": self.dropped,
+        }
+        data = json.dumps(frame, separators=(",", ":"), allow_nan=False, default=str)
+        for v in self.viewers:
+            if v.latest is not None:
+                v.thinned += 1  # the viewer had not taken the last one yet: it gets this one
+            v.latest = data
+            v.ready.set()
+
+    async def feed(self, viewer: _Viewer) -> None:
+        """Send the viewer its latest frame whenever there is a new one, until it goes."""
+        ws = viewer.ws
+        while not ws.closed:
+            await viewer.ready.wait()
+            viewer.ready.clear()
+            data, viewer.latest = viewer.latest, None
+            if data is None:
+                continue
+            try:
+                await asyncio.wait_for(ws.send_str(data), SEND_TIMEOUT_S)
+            except (TimeoutError, ConnectionError, RuntimeError):
+                self.dropped += 1
+                await ws.close()
+                return
+            viewer.sent += 1
+
+
+def _safe_json(value: Any) -> Any:
+    """NaN and infinities as null: JSON has no word for them."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _safe_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_safe_json(v) for v in value]
+    return value
+
+
+def _json(value: Any, status: int = 200) -> web.Response:
+    return web.json_response(_safe_json(value), status=status, dumps=json.dumps)
+
+
+def _refuse(status: int, message: str) -> web.Response:
+    return web.json_response({"error": message}, status=status)
+
+
+@web.middleware
+async def _guard(
+    request: web.Request, handler: Callable[[web.Request], Awaitable[web.StreamResponse]]
+) -> web.StreamResponse:
+    app = request.app
+    hosts = app[_HOSTS]
+    if hosts and request.host not in hosts:
+        return _refuse(403, "this server answers only at the address it printed")
+    token = app[_TOKEN]
+    if token:
+        given = (
+            request.query.get("token")
+            or request.headers.get("X-Subsume-Token")
+            or request.cookies.get("subsume_token")
+            or ""
+        )
+        if not secrets.compare_digest(given.encode(), token.encode()):
+            return _refuse(401, "this dashboard needs the token the command printed (?token=...)")
+    origin = request.headers.get("Origin")
+    if origin is not None and origin not in {f"http://{request.host}"}:
+        return _refuse(403, "requests from another site are refused")
+    if request.method == "POST" and request.content_type != "application/json":
+        return _refuse(415, "send JSON (Content-Type: application/json)")
+    response = await handler(request)
+    response.headers.setdefault("Content-Security-Policy", _CSP)
+    response.headers.setdefault("X-Content-Type-Options", "nosniff")
+    response.headers.setdefault("Referrer-Policy", "no-referrer")
+    response.headers.setdefault("Cache-Control", "no-store")
+    if token and request.path == "/":
+        # The page's own requests (its script, its style) carry the token from here on.
+        response.set_cookie("subsume_token", token, httponly=True, samesite="Strict")
+    return response
+
+
+async def _asset(request: web.Request) -> web.StreamResponse:
+    name, kind = ASSETS[request.path]
+    return web.Response(body=page_bytes(name), content_type=kind, charset="utf-8")
+
+
+async def _setup(request: web.Request) -> web.StreamResponse:
+    board = request.app[_BOARD]
+    return _json({**board.setup, "files": request.app[_EDITOR].names, "status": board.status()})
+
+
+async def _history(request: web.Request) -> web.StreamResponse:
+    return _json(request.app[_BOARD].history())
+
+
+async def _latest(request: web.Request) -> web.StreamResponse:
+    return _json(request.app[_BOARD].latest)
+
+
+async def _at(request: web.Request) -> web.StreamResponse:
+    try:
+        t = float(request.query.get("t", ""))
+    except ValueError:
+        return _refuse(400, "t must be a number of seconds")
+    frame = request.app[_BOARD].frame_at(t)
+    if frame is None:
+        return _refuse(404, f"no control iteration kept at {t:g} s")
+    return _json(frame)
+
+
+def _file_of(request: web.Request, name: object) -> str | None:
+    editor = request.app[_EDITOR]
+    return name if isinstance(name, str) and editor.path_of(name) is not None else None
+
+
+_NOT_YOURS = "the editor reads and writes only the robot file it was started with"
+
+
+async def _read_file(request: web.Request) -> web.StreamResponse:
+    name = _file_of(request, request.query.get("path"))
+    if name is None:
+        return _refuse(403, _NOT_YOURS)
+    return _json({"path": name, "text": request.app[_EDITOR].read(name)})
+
+
+async def _body(request: web.Request) -> dict[str, Any] | None:
+    try:
+        body = await request.json()
+    except (ValueError, UnicodeDecodeError):
+        return None
+    return body if isinstance(body, dict) else None
+
+
+async def _edit(request: web.Request, *, write: bool) -> web.StreamResponse:
+    body = await _body(request)
+    if body is None or not isinstance(body.get("text"), str):
+        return _refuse(400, "send {path, text}")
+    name = _file_of(request, body.get("path"))
+    if name is None:
+        return _refuse(403, _NOT_YOURS)
+    editor = request.app[_EDITOR]
+    work = editor.apply if write else editor.check
+    checked = await asyncio.to_thread(work, name, body["text"])
+    return _json(checked.to_json())
+
+
+async def _check(request: web.Request) -> web.StreamResponse:
+    return await _edit(request, write=False)
+
+
+async def _apply(request: web.Request) -> web.StreamResponse:
+    return await _edit(request, write=True)
+
+
+async def _control(request: web.Request) -> web.StreamResponse:
+    body = await _body(request)
+    board = request.app[_BOARD]
+    try:
+        if body is None or not isinstance(body.get("op"), str):
+            raise ValueError("send {op, value}")
+        board.control(body["op"], body.get("value"))
+    except ValueError as exc:
+        return _refuse(400, str(exc))
+    return _json(board.status())
+
+
+async def _socket(request: web.Request) -> web.StreamResponse:
+    app = request.app
+    hub, board = app[_HUB], app[_BOARD]
+    ws = web.WebSocketResponse(max_msg_size=MAX_MESSAGE_BYTES, heartbeat=None)
+    await ws.prepare(request)
+    viewer = _Viewer(ws)
+    hub.viewers.add(viewer)
+    if board.latest is not None:
+        viewer.latest = json.dumps(board.latest, default=str)
+        viewer.ready.set()
+    feeder = asyncio.create_task(hub.feed(viewer))
+    try:
+        async for msg in ws:
+            if msg.type != WSMsgType.TEXT:
+                hub.bad_messages += 1
+                continue
+            try:
+                data = json.loads(msg.data)
+                if not isinstance(data, dict) or not isinstance(data.get("op"), str):
+                    raise ValueError("not a control")
+                if data["op"] == "ping":  # the bench's and tests' round trip
+                    viewer.latest = json.dumps({"type": "pong", "wall": time.time()})
+                    viewer.ready.set()
+                    continue
+                board.control(data["op"], data.get("value"))
+            except (ValueError, TypeError, RecursionError):
+                hub.bad_messages += 1
+    finally:
+        hub.viewers.discard(viewer)
+        feeder.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await feeder
+    return ws
+
+
+def make_app(
+    board: Board, editor: Editor, hub: Hub, *, token: str = "", hosts: set[str] | None = None
+) -> web.Application:
+    """The dashboard's application. ``token``: asked of every request when not empty;
+    ``hosts``: the ``Host`` headers answered (empty: any, as on a public address; the set may
+    be filled in once the port is bound)."""
+    app = web.Application(middlewares=[_guard], client_max_size=2 * 1024 * 1024)
+    app[_TOKEN], app[_BOARD], app[_EDITOR], app[_HUB], app[_HOSTS] = (
+        token,
+        board,
+        editor,
+        hub,
+        (set() if hosts is None else hosts),
+    )
+    for path in ASSETS:
+        app.router.add_get(path, _asset)
+    app.router.add_get("/api/setup", _setup)
+    app.router.add_get("/api/history", _history)
+    app.router.add_get("/api/latest", _latest)
+    app.router.add_get("/api/at", _at)
+    app.router.add_get("/api/file", _read_file)
+    app.router.add_post("/api/check", _check)
+    app.router.add_post("/api/apply", _apply)
+    app.router.add_post("/api/control", _control)
+    app.router.add_get("/ws", _socket)
+    return app
+
+
+class Server:
+    """The application served from a thread of its own, on an ordinary event loop: the run
+    keeps the main thread (and its virtual time), the viewers never wait on it."""
+
+    def __init__(self, app: web.Application, hub: Hub, host: str, port: int) -> None:
+        self.app, self.hub, self.host, self.port = app, hub, host, port
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._runner: web.AppRunner | None = None
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> int:
+        """Bind and serve; the port bound (``port`` 0 picks a free one). Raises OSError."""
+        self._thread = threading.Thread(target=self._serve, name="subsume-serve", daemon=True)
+        self._thread.start()
+        self._ready.wait()
+        if self._error is not None:
+            raise self._error
+        return self.port
+
+    def _serve(self) -> None:
+        loop = asyncio.new_event_loop()
+        self._loop = loop
+        try:
+            runner = web.AppRunner(self.app, access_log=None, handle_signals=False)
+            loop.run_until_complete(runner.setup())
+            site = web.TCPSite(runner, self.host, self.port, reuse_address=True)
+            loop.run_until_complete(site.start())
+            self._runner = runner
+            bound = runner.addresses[0]
+            self.port = int(bound[1])
+            self.hub.loop = loop
+        except BaseException as exc:  # reported by start() on the caller's thread
+            self._error = exc
+            self._ready.set()
+            loop.close()
+            return
+        self._ready.set()
+        try:
+            loop.run_forever()
+        finally:
+            self.hub.loop = None
+            loop.run_until_complete(runner.cleanup())
+            loop.close()
+
+    def stop(self) -> None:
+        loop = self._loop
+        if loop is not None and not loop.is_closed():
+            with contextlib.suppress(RuntimeError):
+                loop.call_soon_threadsafe(loop.stop)
+        if self._thread is not None:
+            self._thread.join(timeout=10.0)
