@@ -182,6 +182,10 @@ async def _asset(request: web.Request) -> web.StreamResponse:
     return web.Response(body=page_bytes(name), content_type=kind, charset="utf-8")
 
 
+async def _nothing(request: web.Request) -> web.StreamResponse:
+    return web.Response(status=204)  # the browser's favicon: the page has none
+
+
 async def _setup(request: web.Request) -> web.StreamResponse:
     board = request.app[_BOARD]
     return _json({**board.setup, "files": request.app[_EDITOR].names, "status": board.status()})
@@ -313,6 +317,7 @@ def make_app(
     )
     for path in ASSETS:
         app.router.add_get(path, _asset)
+    app.router.add_get("/favicon.ico", _nothing)
     app.router.add_get("/api/setup", _setup)
     app.router.add_get("/api/history", _history)
     app.router.add_get("/api/latest", _latest)

@@ -62,6 +62,8 @@ def _rounded(value: Any) -> Any:
         return round(value, _TRACE_DECIMALS) if math.isfinite(value) else None
     if isinstance(value, tuple | list):
         return [_rounded(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _rounded(v) for k, v in value.items()}
     if value is None or isinstance(value, bool | int | str):
         return value
     return str(value)
@@ -243,7 +245,7 @@ class Board(Observer):
             "backend": run.backend.kind,
             "seed": run.seed,
             "run": self.run_number,
-            "arena": _rounded_tree(arena),
+            "arena": _rounded(arena),
             "body_radius_m": radius,
             "sensor_meta": meta,
             "sensor_names": [n for n, _ in self._signals],
@@ -323,7 +325,7 @@ class Board(Observer):
                 del own[: len(own) - KEPT_EVENTS]
         with self.lock:
             self.events.append(
-                {"t": round(event.time_s, 3), "kind": kind, "data": _rounded_tree(data)}
+                {"t": round(event.time_s, 3), "kind": kind, "data": _rounded(data)}
             )
 
     def end(self, result: RunResult) -> None:
@@ -445,9 +447,3 @@ def _inputs(configs: Mapping[str, Any], b: Behaviour[Any]) -> Mapping[str, str]:
 
 def _wires(run: RunView) -> list[Any]:
     return [w.model_dump(mode="json") for w in getattr(run.config, "wires", []) or []]
-
-
-def _rounded_tree(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _rounded_tree(v) for k, v in value.items()}
-    return _rounded(value)

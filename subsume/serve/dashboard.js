@@ -39,6 +39,7 @@
     hist = await api("/api/history");
     colours = {};
     for (const k in sparks) delete sparks[k];
+    trailLayer = null;
     text($("robot"), setup.robot);
     text($("description"), setup.description || "");
     document.title = "subsume: " + setup.robot;
@@ -81,6 +82,10 @@
     if (!n || f.t > hist.t[n - 1]) {
       hist.t.push(f.t); hist.winner.push(f.winner);
       hist.pose.push(f.pose ? [f.pose[0], f.pose[1]] : null); hist.motor.push(f.motor);
+      if (hist.t.length > 20000) {  // an hour at 20 frames a second: keep every other one
+        for (const k of ["t", "winner", "pose", "motor"]) hist[k] = hist[k].filter((_, i) => i % 2 === 0 || i === hist[k].length - 1);
+        trailLayer = null;
+      }
     }
     for (const name in f.sensors) {
       const s = sparks[name] || (sparks[name] = []);
@@ -88,9 +93,23 @@
     }
     const m = sparks["\u0000motor"] || (sparks["\u0000motor"] = []);
     m.push(f.motor); if (m.length > SPARK_POINTS) m.shift();
-    showStatus(f);
-    if (live) show(f);
-    drawTimeline();
+    schedule();
+  }
+
+  // Frames come faster than a busy machine may draw them: draw the newest, once per
+  // animation frame at most, and the timeline twice a second.
+  let scheduled = false, timelineAt = 0;
+  function schedule() {
+    if (scheduled) return;
+    scheduled = true;
+    requestAnimationFrame(() => {
+      scheduled = false;
+      if (!latest) return;
+      showStatus(latest);
+      if (live) show(latest);
+      const now = performance.now();
+      if (now - timelineAt > 500) { timelineAt = now; drawTimeline(); }
+    });
   }
 
   function showStatus(f) {
@@ -303,12 +322,32 @@
     g.beginPath(); g.moveTo(px(x), py(y)); g.lineTo(px(x + r * 1.25 * Math.cos(h)), py(y + r * 1.25 * Math.sin(h))); g.stroke();
   }
 
+  // The live trail is drawn once, segment by segment, on a layer of its own; a frame
+  // scrubbed back to draws its trail afresh.
+  let trailLayer = null, trailDrawn = 0;
+  function liveTrail() {
+    if (!trailLayer) {
+      trailLayer = document.createElement("canvas");
+      trailLayer.width = canvas.width; trailLayer.height = canvas.height; trailDrawn = 0;
+    }
+    const g = trailLayer.getContext("2d");
+    const P = hist.pose, W = hist.winner;
+    g.lineWidth = 2 * view.dpr; g.lineCap = "round";
+    for (let j = Math.max(trailDrawn - 1, 0); j + 1 < P.length; j++) {
+      if (!P[j] || !P[j + 1]) continue;
+      g.strokeStyle = colourOf(W[j]); g.beginPath();
+      g.moveTo(px(P[j][0]), py(P[j][1])); g.lineTo(px(P[j + 1][0]), py(P[j + 1][1])); g.stroke();
+    }
+    trailDrawn = P.length;
+    return trailLayer;
+  }
+
   function drawStage(f) {
     if (!arenaLayer || !setup) return;
     ctx.setTransform(1, 0, 0, 1, 0, 0);
     ctx.drawImage(arenaLayer, 0, 0);
     if (setup.arena) drawLamps(ctx, setup.arena, f.lit);
-    drawTrail(ctx, f.t);
+    if (f === latest) ctx.drawImage(liveTrail(), 0, 0); else drawTrail(ctx, f.t);
     drawRobot(ctx, f);
   }
 
