@@ -324,9 +324,7 @@ class Board(Observer):
             if len(own) > KEPT_EVENTS:
                 del own[: len(own) - KEPT_EVENTS]
         with self.lock:
-            self.events.append(
-                {"t": round(event.time_s, 3), "kind": kind, "data": _rounded(data)}
-            )
+            self.events.append({"t": round(event.time_s, 3), "kind": kind, "data": _rounded(data)})
 
     def end(self, result: RunResult) -> None:
         with self.lock:

@@ -31,7 +31,9 @@ sys.path.insert(0, str(REPO / "tests" / "observe"))  # the replay page's browser
 #: the machine may be loaded; a wait ends as soon as its condition holds.
 WAIT_S = 60.0
 #: Where the browser tests leave their screenshots (printed by the tests).
-ARTIFACTS = Path(os.environ.get("SUBSUME_TEST_ARTIFACTS", REPO / "build" / "test-artifacts" / "serve"))
+ARTIFACTS = Path(
+    os.environ.get("SUBSUME_TEST_ARTIFACTS", REPO / "build" / "test-artifacts" / "serve")
+)
 
 
 def robot_folder(tmp: Path, *, description: str | None = None) -> Path:
@@ -41,7 +43,8 @@ def robot_folder(tmp: Path, *, description: str | None = None) -> Path:
     text = (REPO / "robots" / "robot4.yaml").read_text(encoding="utf-8")
     if description is not None:
         text = text.replace(
-            "description: Finds the lit bulb, goes to it, never touches a bucket, gets itself unstuck.",
+            "description: Finds the lit bulb, goes to it, never touches a bucket, gets itself"
+            " unstuck.",
             "description: " + json.dumps(description),
         )
     robot = tmp / "robots" / "robot4.yaml"
@@ -78,7 +81,12 @@ class Served:
         return self.url.split("token=", 1)[1] if "token=" in self.url else ""
 
     def request(
-        self, path: str, body: Any = None, *, token: bool = True, headers: dict[str, str] | None = None
+        self,
+        path: str,
+        body: Any = None,
+        *,
+        token: bool = True,
+        headers: dict[str, str] | None = None,
     ) -> tuple[int, Any]:
         """``GET`` (or ``POST`` a JSON ``body``) ``path``: the status and the JSON answer."""
         url = self.base + path

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from served import ARTIFACTS, WAIT_S, Served, robot_folder, serving, wait_for
+from served import ARTIFACTS, WAIT_S, Served, robot_folder, serving
 
 from subsume.core.trace import read_trace
 from subsume.observe.explain import explain_trace_at
@@ -50,7 +50,9 @@ def _shot(page: Any, name: str) -> Path:
 
 
 def _local_only(served: Served, requests: list[str]) -> None:
-    others = [u for u in requests if not u.startswith(served.base) and not u.startswith("ws://127.0.0.1")]
+    others = [
+        u for u in requests if not u.startswith(served.base) and not u.startswith("ws://127.0.0.1")
+    ]
     assert others == [], "the page asked the network for something"
 
 
@@ -61,7 +63,9 @@ def test_the_winner_shown_is_the_traces_at_the_same_instant(browser: Any, tmp_pa
     trace = tmp_path / "run.jsonl"
     errors: list[str] = []
     requests: list[str] = []
-    with serving(robot, "--seed", "1", "--duration", "30", "--speed", "max", "--trace", str(trace)) as served:
+    with serving(
+        robot, "--seed", "1", "--duration", "30", "--speed", "max", "--trace", str(trace)
+    ) as served:
         page = _open(browser, served, errors, requests)
         expect(page.locator("#runstate")).to_contain_text("ended (duration)", timeout=TIMEOUT_MS)
         expect(page.locator("#robot")).to_have_text("robot4")
@@ -100,7 +104,9 @@ def test_the_editor_locates_an_error_and_applies_a_good_edit(browser: Any, tmp_p
     requests: list[str] = []
     with serving(robot, "--seed", "2", "--speed", "10x") as served:
         page = _open(browser, served, errors, requests)
-        expect(page.locator('#stack tr[data-name="goal_seeking"] td.prio')).to_have_text("20", timeout=TIMEOUT_MS)
+        expect(page.locator('#stack tr[data-name="goal_seeking"] td.prio')).to_have_text(
+            "20", timeout=TIMEOUT_MS
+        )
         editor = page.locator("#editor")
         expect(editor).to_have_value(original, timeout=TIMEOUT_MS)
         lines = original.splitlines()
@@ -142,10 +148,19 @@ def test_hostile_names_are_shown_as_text(browser: Any, tmp_path: Path) -> None:
         page = _open(browser, served, errors, requests)
         expect(page.locator("#description")).to_have_text(HOSTILE, timeout=TIMEOUT_MS)
         # A behaviour named with markup: the check's message quotes it, as text.
-        text = robot.read_text(encoding="utf-8").replace("name: random_walk", "name: '" + HOSTILE.replace("'", "''") + "'")
+        text = robot.read_text(encoding="utf-8").replace(
+            "name: random_walk", "name: '" + HOSTILE.replace("'", "''") + "'"
+        )
         page.locator("#editor").fill(text)
-        expect(page.locator("#problems li").first).to_contain_text("behaviours.3.name", timeout=TIMEOUT_MS)
-        assert page.locator("#description img, #description script, #problems img, #problems script").count() == 0
+        expect(page.locator("#problems li").first).to_contain_text(
+            "behaviours.3.name", timeout=TIMEOUT_MS
+        )
+        assert (
+            page.locator(
+                "#description img, #description script, #problems img, #problems script"
+            ).count()
+            == 0
+        )
         assert page.evaluate("() => window.pwned === undefined")
         page.close()
     assert errors == []
