@@ -269,7 +269,8 @@ async def _control(request: web.Request) -> web.StreamResponse:
 async def _socket(request: web.Request) -> web.StreamResponse:
     app = request.app
     hub, board = app[_HUB], app[_BOARD]
-    ws = web.WebSocketResponse(max_msg_size=MAX_MESSAGE_BYTES, heartbeat=None)
+    # No per-message deflate: it would compress every frame once per viewer.
+    ws = web.WebSocketResponse(max_msg_size=MAX_MESSAGE_BYTES, heartbeat=None, compress=False)
     await ws.prepare(request)
     viewer = _Viewer(ws)
     hub.viewers.add(viewer)

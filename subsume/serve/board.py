@@ -274,7 +274,9 @@ class Board(Observer):
             self._obey(now, row)
         wall = time.monotonic()
         if wall >= self._next_frame_at:
-            self._next_frame_at = wall + self.frame_period_s
+            # Three quarters of a period: at real-time pace a 20 Hz robot iterates a hair
+            # less than 50 ms apart as often as not, and a full period skipped every other.
+            self._next_frame_at = wall + 0.75 * self.frame_period_s
             self._send(row)
 
     def _obey(self, now: float, row: Row) -> None:

@@ -1,0 +1,225 @@
+"""The dashboard's cost to the run: the simulator's real-time factor with 0, 1 and 30
+viewers, the frame latency at the viewers, and the page's weight.
+
+robot4 (``robots/robot4.yaml``, seed 1) runs ``--duration`` simulated seconds as fast as it
+can (the page's "max" pace) in a :class:`~subsume.core.session.Session` watched by the
+dashboard's :class:`~subsume.serve.board.Board`, served by its aiohttp server from its own
+thread, exactly as ``subsume serve`` runs it. The viewers are websocket clients (aiohttp's)
+in a child process, as browsers would be; each records how long after the run built a frame
+it arrived. Rounds alternate 0, 1 and 30 viewers, ``--repeats`` times; the real-time factor
+of each count is the best of its rounds (on a shared machine the other rounds measure the
+neighbours), the median is printed too, and a run without the dashboard (``plain``) is the
+reference of the same rounds.
+
+Goals: at most 10% slower with 30 viewers than with none (``rtf_30 / rtf_0 >= 0.90``); frame
+latency p95 at the viewers at most 100 ms, measured both in the fast runs and in a run at
+real-time pace (``--realtime-s`` seconds), where a class watches; every viewer gets at least
+10 frames a second.
+
+    python bench/bench_serve_viewers.py [--duration S] [--repeats R] [--realtime-s S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import gzip
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parent.parent
+ROBOT_FILE = REPO / "robots" / "robot4.yaml"
+GOAL_SLOWDOWN = 0.10
+GOAL_P95_S = 0.100
+GOAL_FRAMES_PER_S = 10.0
+
+
+# -- the viewers' process --------------------------------------------------------------------
+
+
+async def _viewer(url: str, lags: list[float], counts: list[int], i: int) -> None:
+    import aiohttp
+
+    async with aiohttp.ClientSession() as http, http.ws_connect(url, max_msg_size=0) as ws:
+        async for msg in ws:
+            if msg.type != aiohttp.WSMsgType.TEXT:
+                break
+            arrived = time.time()
+            frame = json.loads(msg.data)
+            if frame.get("type") == "frame":
+                lags.append(arrived - frame["wall"])
+                counts[i] += 1
+
+
+async def _viewers(url: str, n: int) -> None:
+    lags: list[float] = []
+    counts = [0] * n
+    tasks = [asyncio.create_task(_viewer(url, lags, counts, i)) for i in range(n)]
+    print("connected", flush=True)
+    # Until the parent closes our stdin (the run is over).
+    await asyncio.get_running_loop().run_in_executor(None, sys.stdin.read)
+    for t in tasks:
+        t.cancel()
+    await asyncio.gather(*tasks, return_exceptions=True)
+    print(json.dumps({"lags": lags, "counts": counts}), flush=True)
+
+
+def viewers_main(url: str, n: int) -> None:
+    asyncio.run(_viewers(url, n))
+
+
+# -- the run -------------------------------------------------------------------------------------
+
+
+def _wait(cond: Any, what: str, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > deadline:
+            raise SystemExit(f"bench_serve_viewers: {what} did not happen in {timeout:g} s")
+        time.sleep(0.01)
+
+
+def one_run(viewers: int | None, duration_s: float, pace: str) -> dict[str, Any]:
+    """One run of robot4; ``viewers`` None: no dashboard at all (the reference)."""
+    from subsume.core.session import Session
+
+    if viewers is None:
+        session = Session(ROBOT_FILE, seed=1, duration_s=duration_s)
+        t0 = time.perf_counter()
+        result = session.run_sync()
+        wall = time.perf_counter() - t0
+        return {"rtf": result.sim_time_s / wall, "wall_s": wall}
+    from subsume.serve.app import Hub, Server, make_app
+    from subsume.serve.board import Board
+    from subsume.serve.editor import Editor
+
+    hub = Hub()
+    board = Board(hub.offer_threadsafe)
+    board.control("pace", pace)
+    app = make_app(board, Editor([str(ROBOT_FILE)]), hub)
+    server = Server(app, hub, "127.0.0.1", 0)
+    port = server.start()
+    child = None
+    try:
+        if viewers:
+            child = subprocess.Popen(
+                [
+                    sys.executable,
+                    __file__,
+                    "--viewers-child",
+                    f"ws://127.0.0.1:{port}/ws",
+                    str(viewers),
+                ],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                text=True,
+                env={**os.environ, "PYTHONPATH": str(REPO)},
+            )
+            assert child.stdout is not None
+            child.stdout.readline()
+            _wait(lambda: len(hub.viewers) == viewers, f"{viewers} viewers connecting")
+        session = Session(
+            ROBOT_FILE, seed=1, duration_s=duration_s, observers=[board], realtime=True
+        )
+        board.keep_alive = lambda: None
+        t0 = time.perf_counter()
+        result = session.run_sync()
+        wall = time.perf_counter() - t0
+        out: dict[str, Any] = {"rtf": result.sim_time_s / wall, "wall_s": wall}
+        if child is not None:
+            assert child.stdin is not None and child.stdout is not None
+            child.stdin.close()
+            got = json.loads(child.stdout.readline())
+            child.wait(timeout=60)
+            out["lags"] = got["lags"]
+            out["frames_per_s"] = [c / wall for c in got["counts"]]
+        out["bad_messages"] = hub.bad_messages
+        out["dropped"] = hub.dropped
+        return out
+    finally:
+        if child is not None and child.poll() is None:
+            child.kill()
+            child.wait()
+        server.stop()
+
+
+def p95(values: list[float]) -> float:
+    values = sorted(values)
+    return values[int(0.95 * (len(values) - 1))] if values else float("nan")
+
+
+def page_weight() -> dict[str, int]:
+    from subsume.serve.app import ASSETS, page_bytes
+
+    raw = b"".join(page_bytes(name) for name, _ in ASSETS.values())
+    return {"page_bytes": len(raw), "page_gzip_bytes": len(gzip.compress(raw, 9))}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds a run")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--realtime-s", type=float, default=5.0, help="the real-time run's length")
+    parser.add_argument("--viewers-child", nargs=2, metavar=("URL", "N"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.viewers_child:
+        viewers_main(args.viewers_child[0], int(args.viewers_child[1]))
+        return
+    counts: list[int | None] = [None, 0, 1, 30]
+    rtf: dict[str, list[float]] = {str(c) if c is not None else "plain": [] for c in counts}
+    lags_fast: list[float] = []
+    one_run(0, 5.0, "max")  # warm up: imports, the arena built once
+    for _ in range(args.repeats):
+        for c in counts:
+            r = one_run(c, args.duration, "max")
+            rtf[str(c) if c is not None else "plain"].append(r["rtf"])
+            if c == 30:
+                lags_fast += r["lags"]
+            print(f"viewers {c}: real-time factor {r['rtf']:.1f}", file=sys.stderr, flush=True)
+    live = one_run(30, args.realtime_s, "1x")
+    best = {k: max(v) for k, v in rtf.items()}
+    med = {k: statistics.median(v) for k, v in rtf.items()}
+    slowdown = 1.0 - best["30"] / best["0"]
+    figures = {
+        "bench": "serve_viewers",
+        "duration_s": args.duration,
+        "repeats": args.repeats,
+        "rtf_plain": round(best["plain"], 1),
+        "rtf_0": round(best["0"], 1),
+        "rtf_1": round(best["1"], 1),
+        "rtf_30": round(best["30"], 1),
+        "rtf_0_over_plain": round(best["0"] / best["plain"], 3),
+        "rtf_1_over_0": round(best["1"] / best["0"], 3),
+        "rtf_30_over_0": round(best["30"] / best["0"], 3),
+        "rtf_30_over_0_median": round(med["30"] / med["0"], 3),
+        "slowdown_30": round(slowdown, 3),
+        "goal_slowdown_30": GOAL_SLOWDOWN,
+        "latency_p95_ms_fast": round(p95(lags_fast) * 1000, 1),
+        "latency_p50_ms_fast": round(statistics.median(lags_fast) * 1000, 1),
+        "latency_p95_ms_realtime": round(p95(live["lags"]) * 1000, 1),
+        "latency_p50_ms_realtime": round(statistics.median(live["lags"]) * 1000, 1),
+        "goal_latency_p95_ms": GOAL_P95_S * 1000,
+        "frames_per_s_min_realtime": round(min(live["frames_per_s"]), 1),
+        "goal_frames_per_s": GOAL_FRAMES_PER_S,
+        "dropped_viewers": live["dropped"],
+        **page_weight(),
+        "python": platform.python_version(),
+        "cpus": os.cpu_count(),
+    }
+    figures["goals_met"] = bool(
+        slowdown <= GOAL_SLOWDOWN
+        and figures["latency_p95_ms_realtime"] <= GOAL_P95_S * 1000
+        and figures["frames_per_s_min_realtime"] >= GOAL_FRAMES_PER_S
+    )
+    print(json.dumps(figures, sort_keys=True))
+
+
+if __name__ == "__main__":
+    main()
