@@ -52,9 +52,8 @@ def test_thirty_viewers_get_frames_at_once(tmp_path: Path) -> None:
     assert len(lags) == VIEWERS and all(len(v) == FRAMES for v in lags)
     flat = sorted(x for v in lags for x in v)
     p95 = flat[int(0.95 * (len(flat) - 1))]
-    print(
-        f"30 viewers: frame latency p50 {statistics.median(flat) * 1000:.1f} ms, p95 {p95 * 1000:.1f} ms"
-    )
+    p50 = statistics.median(flat)
+    print(f"30 viewers: frame latency p50 {p50 * 1000:.1f} ms, p95 {p95 * 1000:.1f} ms")
     # The goal (100 ms) is the bench's to measure on a quiet machine; here only that no
     # viewer fell seconds behind while 29 others were fed.
     assert p95 < 2.0
