@@ -1,0 +1,77 @@
+"""The dashboard's observer and the virtual clock's pace, in this process (no server)."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from subsume.core.session import Session
+from subsume.core.vtime import VirtualTimeLoop
+from subsume.serve.board import Board
+
+REPO = Path(__file__).resolve().parents[2]
+ROBOT4 = REPO / "robots" / "robot4.yaml"
+
+
+def test_a_pace_set_while_running_is_counted_from_then() -> None:
+    loop = VirtualTimeLoop(pace=1e-6)  # an hour of virtual time would take ages at this pace
+
+    async def main() -> float:
+        asyncio.get_running_loop().set_pace(None)  # type: ignore[attr-defined]
+        await asyncio.sleep(3600.0)
+        return asyncio.get_running_loop().time()
+
+    started = time.monotonic()
+    try:
+        assert loop.run_until_complete(main()) == 3600.0
+    finally:
+        loop.close()
+    assert time.monotonic() - started < 60.0  # as fast as it can, not paced
+
+
+@pytest.mark.parametrize(
+    ("op", "value"),
+    [
+        ("explode", None),
+        ("pace", "100x"),
+        ("pace", None),
+        ("restart", -1),
+        ("restart", "7"),
+        ("restart", True),
+    ],
+)
+def test_a_control_it_does_not_know_is_refused(op: str, value: Any) -> None:
+    board = Board()
+    with pytest.raises(ValueError):
+        board.control(op, value)
+    assert board.status()["paused"] is False
+
+
+def test_frames_show_the_stack_and_the_iteration_in_effect_at_any_instant() -> None:
+    frames: list[dict[str, Any]] = []
+    board = Board(frames.append, frame_hz=1e9)  # a frame every iteration
+    board.control("pace", "max")
+    result = Session(ROBOT4, seed=3, duration_s=5.0, observers=[board], realtime=True).run_sync()
+    assert result.iterations == len(board.rows) == 100
+    last = frames[-1]
+    assert last["t"] == pytest.approx(5.0) and board.status()["ended"] == "duration"
+    names = [layer["name"] for layer in last["layers"]]
+    assert names == ["bucket_avoidance", "slip_recovery", "goal_seeking", "random_walk"]
+    assert [layer["role"] for layer in last["layers"]].count("winner") == (
+        last["winner"] is not None
+    )
+    at = board.frame_at(2.52)
+    assert at is not None and at["t"] == pytest.approx(2.5)  # the iteration in effect
+    by_t = {f["t"]: f for f in frames}
+    assert at["winner"] == by_t[at["t"]]["winner"]
+    keys = ("name", "state", "role", "proposal", "reason")
+    assert [{k: a[k] for k in keys} for a in at["layers"]] == [
+        {k: b[k] for k in keys} for b in by_t[at["t"]]["layers"]
+    ]
+    assert board.frame_at(-1.0) is None
+    history = board.history(max_points=10)
+    assert len(history["t"]) <= 11 and history["t"][-1] == pytest.approx(5.0)
