@@ -56,6 +56,7 @@ _BOARD: web.AppKey[Board] = web.AppKey("board")
 _EDITOR: web.AppKey[Editor] = web.AppKey("editor")
 _HUB: web.AppKey[Hub] = web.AppKey("hub")
 _HOSTS: web.AppKey[set[str]] = web.AppKey("hosts")
+_RERUN: web.AppKey[dict[str, Any]] = web.AppKey("rerun")
 
 
 def page_bytes(name: str) -> bytes:
@@ -254,6 +255,35 @@ async def _apply(request: web.Request) -> web.StreamResponse:
     return await _edit(request, write=True)
 
 
+async def _whatif(request: web.Request) -> web.StreamResponse:
+    from subsume.serve.whatif import what_if
+
+    body = await _body(request)
+    if body is None or not isinstance(body.get("text"), str):
+        return _refuse(400, "send {path, text, seconds}")
+    name = _file_of(request, body.get("path"))
+    if name is None:
+        return _refuse(403, _NOT_YOURS)
+    seconds = body.get("seconds", 30)
+    if isinstance(seconds, bool) or not isinstance(seconds, int | float) or not seconds > 0:
+        return _refuse(400, "seconds must be a number above 0")
+    board, editor = request.app[_BOARD], request.app[_EDITOR]
+    checked = await asyncio.to_thread(editor.check, name, body["text"], against_running=False)
+    running = editor.running()
+    if not checked.ok or checked.config is None or running is None:
+        return _json({"ok": False, **checked.to_json(), "text": ""})
+    if not board.virtual:
+        return _refuse(409, "what-if reruns a simulation: this run is not simulated")
+    rerun = request.app[_RERUN]
+    span = min(float(seconds), max(board.now, 0.1))
+    result = await asyncio.to_thread(
+        what_if, running, checked.config, seed=board.seed, seconds=span, **rerun
+    )
+    if result is None:
+        return _refuse(429, "a what-if is running already; wait for it")
+    return _json({"ok": True, "problems": [], **result.to_json()})
+
+
 async def _control(request: web.Request) -> web.StreamResponse:
     body = await _body(request)
     board = request.app[_BOARD]
@@ -303,11 +333,18 @@ async def _socket(request: web.Request) -> web.StreamResponse:
 
 
 def make_app(
-    board: Board, editor: Editor, hub: Hub, *, token: str = "", hosts: set[str] | None = None
+    board: Board,
+    editor: Editor,
+    hub: Hub,
+    *,
+    token: str = "",
+    hosts: set[str] | None = None,
+    rerun: dict[str, Any] | None = None,
 ) -> web.Application:
     """The dashboard's application. ``token``: asked of every request when not empty;
     ``hosts``: the ``Host`` headers answered (empty: any, as on a public address; the set may
-    be filled in once the port is bound)."""
+    be filled in once the port is bound); ``rerun``: how a what-if builds its runs
+    (``options`` for the backend, ``backend`` by name)."""
     app = web.Application(middlewares=[_guard], client_max_size=2 * 1024 * 1024)
     app[_TOKEN], app[_BOARD], app[_EDITOR], app[_HUB], app[_HOSTS] = (
         token,
@@ -316,6 +353,7 @@ def make_app(
         hub,
         (set() if hosts is None else hosts),
     )
+    app[_RERUN] = dict(rerun or {})
     for path in ASSETS:
         app.router.add_get(path, _asset)
     app.router.add_get("/favicon.ico", _nothing)
@@ -327,6 +365,7 @@ def make_app(
     app.router.add_post("/api/check", _check)
     app.router.add_post("/api/apply", _apply)
     app.router.add_post("/api/control", _control)
+    app.router.add_post("/api/whatif", _whatif)
     app.router.add_get("/ws", _socket)
     return app
 

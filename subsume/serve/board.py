@@ -254,6 +254,12 @@ class Board(Observer):
             "robot_file": run.header.get("robot_file"),
         }
 
+    @property
+    def now(self) -> float:
+        """The time of the latest control iteration kept (0.0 before the first)."""
+        rows = self.rows
+        return float(rows[-1][0]) if rows else 0.0
+
     def iteration(self, now: float, state: MotorState) -> None:
         pose = self._pose()
         row = (

@@ -66,7 +66,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
         [str(args.config)], running=lambda: session_box[0].config if session_box else None
     )
     hosts: set[str] = set()
-    app = make_app(board, editor, hub, token=token, hosts=hosts)
+    rerun = {"options": {"arena": args.arena}, "backend": args.backend, "robot_file": args.config}
+    app = make_app(board, editor, hub, token=token, hosts=hosts, rerun=rerun)
     server = Server(app, hub, args.host, args.port)
     try:
         port = server.start()

@@ -448,6 +448,20 @@
     } catch (e) { text(st, e.message); }
   }
 
+  async function whatIf() {
+    checkSeq++;
+    const st = $("edit-status"), out = $("whatif-out");
+    text(st, "what if: running the robot twice…"); st.className = "muted";
+    try {
+      const seconds = Math.max(1, Number($("whatif-s").value) || 60);
+      const r = await api("/api/whatif", { path: editPath, text: editor.value, seconds: seconds });
+      showProblems(r.problems || []);
+      if (!r.ok) { text(st, "what if: fix the file first"); text(out, ""); return; }
+      text(st, `what if: the first ${fmt(r.seconds, 1)} s, as it runs and as edited`);
+      text(out, r.text);
+    } catch (e) { text(st, "what if: " + e.message); }
+  }
+
   // ---- wiring up ---------------------------------------------------------------------------
   $("pause").onclick = () => send(latest && latest.status.paused ? "resume" : "pause");
   $("step").onclick = () => send("step");
@@ -459,6 +473,7 @@
   editor.oninput = () => { drawGutter(new Set()); clearTimeout(checkTimer); checkTimer = setTimeout(check, 250); };
   editor.onscroll = () => { gutter.scrollTop = editor.scrollTop; };
   $("apply").onclick = apply;
+  $("whatif").onclick = whatIf;
   window.subsumeDashboard = { frames: () => frames, latest: () => latest, shown: () => shown, check: check, scrubTo: scrubTo, goLive: goLive };
   $("live").classList.add("on");
   loadSetup().then(connect).catch((e) => text($("conn"), "cannot reach the run: " + e.message));

@@ -86,8 +86,9 @@ class Editor:
         path = self._real[name]
         return path.read_bytes()[:MAX_EDIT_BYTES].decode("utf-8", errors="replace")
 
-    def check(self, name: str, text: str) -> Checked:
-        """``text`` as the file ``name``: every problem, located."""
+    def check(self, name: str, text: str, *, against_running: bool = True) -> Checked:
+        """``text`` as the file ``name``: every problem, located (``against_running``: and
+        every change the running robot cannot take without a restart)."""
         from subsume.core.files import validate_robot
         from subsume.core.reload import reload_problems
         from subsume.schema.loader import parse_document
@@ -100,7 +101,7 @@ class Editor:
         try:
             doc = parse_document(text, path)
             config = validate_robot(doc)
-            running = self.running()
+            running = self.running() if against_running else None
             if running is not None:
                 problems = reload_problems(running, config)
                 if problems:

@@ -133,6 +133,17 @@ def test_the_editor_locates_an_error_and_applies_a_good_edit(browser: Any, tmp_p
         assert names.index("goal_seeking") < names.index("slip_recovery")
         assert "priority: 35" in robot.read_text(encoding="utf-8")
         _shot(page, "dashboard.png")
+        # What if random walk went forward in shorter bursts? Both runs, and the diff.
+        shorter = robot.read_text(encoding="utf-8").replace(
+            "forward_s: [1.0, 4.0]", "forward_s: [0.2, 0.5]"
+        )
+        editor.fill(shorter)
+        page.locator("#whatif-s").fill("30")
+        page.locator("#whatif").click()
+        out = page.locator("#whatif-out")
+        expect(out).to_contain_text("first divergence at", timeout=TIMEOUT_MS)
+        expect(out).to_contain_text("random_walk")
+        _shot(page, "dashboard-whatif.png")
         page.close()
     assert errors == []
     _local_only(served, requests)

@@ -174,3 +174,29 @@ def test_pause_and_step_hold_virtual_time_and_leave_the_trace_the_seed_gives(
     _, b = read_trace(plain_trace)
     assert [r for r in a if r.get("type") == "it"] == [r for r in b if r.get("type") == "it"]
     assert len(a) == len(b)
+
+
+def test_an_edit_the_running_robot_cannot_take_is_refused_and_not_written(tmp_path: Path) -> None:
+    robot = robot_folder(tmp_path)
+    original = robot.read_text(encoding="utf-8")
+    with serving(robot, "--speed", "10x") as served:
+        wait_for(served.latest, "the first frame")
+        bigger = original.replace("radius_m: 0.12", "radius_m: 0.15", 1)
+        status, answer = served.request("/api/apply", {"path": str(robot), "text": bigger})
+        assert status == 200 and not answer["written"]
+        (problem,) = answer["problems"]
+        assert problem["text"].startswith(f"{robot}:{problem['line']}:")
+        assert "body: changing body needs a restart of the run" in problem["text"]
+        assert robot.read_text(encoding="utf-8") == original
+        # What-if takes it (both runs start afresh); the file as it is compares identical.
+        status, same = served.request(
+            "/api/whatif", {"path": str(robot), "text": original, "seconds": 5}
+        )
+        assert status == 200 and same["ok"] and same["identical"], same
+        status, _ = served.request("/api/whatif", {"path": "/etc/passwd", "text": original})
+        assert status == 403
+        status, wider = served.request(
+            "/api/whatif", {"path": str(robot), "text": bigger, "seconds": 5}
+        )
+        assert status == 200 and wider["ok"] and not wider["identical"]
+        assert robot.read_text(encoding="utf-8") == original
