@@ -54,7 +54,7 @@ _TRACE_DECIMALS = 5
 _PAUSED_BEAT_S = 0.1
 
 Row = tuple[Any, ...]
-# A row: (t, winner, move, left, right, gated, pose, proposals, readings, stack)
+# A row: (t, winner, move, left, right, gated, pose, proposals, readings, stack, arb note)
 
 
 def _rounded(value: Any) -> Any:
@@ -127,6 +127,7 @@ class Board(Observer):
         #: Asked to end the run when a restart is asked for (the session's request_stop).
         self.stop_run: Callable[[str], None] = lambda reason: None
         self._run: RunView | None = None
+        self._arbiter: Any = None
         self._stack: tuple[_Layer, ...] = ()
         self._signals: tuple[tuple[str, Any], ...] = ()
         self._pose: Callable[[], tuple[float, float, float] | None] = lambda: None
@@ -222,6 +223,8 @@ class Board(Observer):
         self._next_frame_at = 0.0
 
     def _restack(self, run: RunView) -> None:
+        # Wired arbitration says how each pick was made (the trace's ``arb``); priority not.
+        self._arbiter = run.arbiter if run.arbiter.notes else None
         configs = {bc.name: bc for bc in run.config.behaviours}
         self._stack = tuple(
             _Layer(b, configs[b.name].type if b.name in configs else "?", _inputs(configs, b))
@@ -273,6 +276,7 @@ class Board(Observer):
             tuple([layer.behaviour.proposal for layer in self._stack]),
             tuple([sig.value for _, sig in self._signals]),
             self._stack,
+            self._arbiter.note if self._arbiter is not None else None,
         )
         with self.lock:
             self.rows.append(row)
@@ -346,11 +350,13 @@ class Board(Observer):
         self.latest = frame = self.frame(row)
         self.publish(frame)
 
-    def frame(self, row: Row) -> dict[str, Any]:
-        """The frame of one history row: what the page shows of that control iteration."""
-        t, winner, move, left, right, gated, pose, proposals, readings, stack = row
+    def frame(self, row: Row, wins: Mapping[str, int] | None = None) -> dict[str, Any]:
+        """The frame of one history row: what the page shows of that control iteration
+        (``wins``: each layer's wins up to it; default: so far)."""
+        t, winner, move, left, right, gated, pose, proposals, readings, stack, arb = row
         run = self._run
-        wins = run.wins if run is not None else {}
+        if wins is None:
+            wins = run.wins if run is not None else {}
         values = {name: _rounded(v) for (name, _), v in zip(self._signals, readings, strict=False)}
         layers = []
         above = True
@@ -394,7 +400,8 @@ class Board(Observer):
             "lit": self._lit,
             "sensors": values,
             "layers": layers,
-            "events": list(self.events)[-8:],
+            "arb": _rounded(arb),
+            "events": [e for e in list(self.events) if e["t"] <= t + 1e-9][-8:],
             "status": self.status(),
         }
 
@@ -424,7 +431,10 @@ class Board(Observer):
                 lo = mid
             else:
                 hi = mid - 1
-        return self.frame(rows[lo])
+        wins: dict[str, int] = {}
+        for r in rows[: lo + 1]:  # who had won how often by then (a few ms for 36,000)
+            wins[r[1]] = wins.get(r[1], 0) + 1
+        return self.frame(rows[lo], wins)
 
     def history(self, max_points: int = 4000) -> dict[str, Any]:
         """The run so far, thinned to ``max_points``: times, winners, poses, motors."""

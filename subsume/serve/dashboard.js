@@ -48,6 +48,17 @@
     setupCanvas();
   }
 
+  // How the pick was made on a wired robot, in the words of `subsume explain`.
+  function wiringText(arb, winner) {
+    if (!arb) return "";
+    const parts = [];
+    if (winner && arb.at && arb.at !== winner) parts.push(`${winner}'s command enters at ${arb.at}'s place, ${arb.held ? "held by" : "through"} its suppress wire`);
+    else if (arb.held) parts.push(`${winner}'s command is held by a suppress wire`);
+    if (arb.committed) parts.push(`${winner} keeps control by commitment (min_hold_s)`);
+    if (arb.inhibited && arb.inhibited.length) parts.push("inhibited by a wire: " + arb.inhibited.join(", "));
+    return parts.join("; ");
+  }
+
   function wireText(w) {
     const kind = w.suppress ? "suppress" : "inhibit";
     const s = w[kind];
@@ -152,6 +163,7 @@
         const td = make("td", "reason", why); td.colSpan = 6; r.appendChild(td); body.appendChild(r);
       }
     }
+    text($("wiring"), wiringText(f.arb, f.winner));
     showSensors(f);
     const ev = $("events"); ev.replaceChildren();
     for (const e of (f.events || []).slice().reverse()) {

@@ -75,3 +75,22 @@ def test_frames_show_the_stack_and_the_iteration_in_effect_at_any_instant() -> N
     assert board.frame_at(-1.0) is None
     history = board.history(max_points=10)
     assert len(history["t"]) <= 11 and history["t"][-1] == pytest.approx(5.0)
+
+
+def test_a_wired_robots_frames_say_how_each_pick_was_made() -> None:
+    frames: list[dict[str, Any]] = []
+    board = Board(frames.append, frame_hz=1e9)
+    board.control("pace", "max")
+    wired = REPO / "docs" / "arbitration" / "robot4-wired.yaml"
+    Session(wired, seed=1, duration_s=30.0, observers=[board], realtime=True).run_sync()
+    assert board.setup["wires"], "the setup lists the wires"
+    notes = [f["arb"] for f in frames if f["arb"]]
+    assert notes, "no iteration said how its pick was made"
+    assert any(n.get("inhibited") or n.get("held") or n.get("committed") for n in notes)
+    # A scrubbed frame carries the wins up to its instant, not the run's.
+    at = board.frame_at(10.0)
+    assert at is not None
+    upto = [r for r in board.rows if r[0] <= 10.0 + 1e-9]
+    won = {layer["name"]: layer["wins"] for layer in at["layers"]}
+    assert won == {name: sum(r[1] == name for r in upto) for name in won}
+    assert sum(won.values()) < len(board.rows)
