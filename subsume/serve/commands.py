@@ -129,6 +129,8 @@ def _serve_runs(args: argparse.Namespace, board: Any, session_box: list[Any]) ->
         board.keep_alive = beat
         board.stop_run = session.request_stop
         result = session.run_sync(handle_signals=True)
+        # The run's loop put the default back as it closed: between runs SIGTERM stops us.
+        signal.signal(signal.SIGTERM, _stop_on_sigterm)
         again = board.take_restart()
         if result.stopped_by == "restart" and again is not None:
             seed = again

@@ -200,3 +200,36 @@ def test_an_edit_the_running_robot_cannot_take_is_refused_and_not_written(tmp_pa
         )
         assert status == 200 and wider["ok"] and not wider["identical"]
         assert robot.read_text(encoding="utf-8") == original
+
+
+def test_a_broken_robot_file_is_one_located_line_before_any_server(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from subsume.cli import main
+
+    robot = robot_folder(tmp_path)
+    robot.write_text(
+        robot.read_text(encoding="utf-8").replace("priority: 40", "priority: high"), "utf-8"
+    )
+    assert main(["serve", str(robot), "--port", "0"]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert f"{robot}:" in err and "behaviours.0.priority" in err and "Traceback" not in err
+
+
+def test_a_port_in_use_is_refused_with_a_remedy(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import socket
+
+    from subsume.cli import main
+
+    robot = robot_folder(tmp_path)
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert main(["serve", str(robot), "--port", str(port)]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert f"cannot listen on 127.0.0.1:{port}" in err and "--port" in err
