@@ -52,9 +52,13 @@ async def _viewer(url: str, lags: list[float], counts: list[int], i: int) -> Non
             if msg.type != aiohttp.WSMsgType.TEXT:
                 break
             arrived = time.time()
-            frame = json.loads(msg.data)
-            if frame.get("type") == "frame":
-                lags.append(arrived - frame["wall"])
+            # Only the stamp: the viewers stand in for browsers on other machines, so their
+            # parsing of the whole frame is not charged to the machine that runs the robot.
+            data = msg.data
+            at = data.find('"wall":')
+            if data.startswith('{"type":"frame"') and at >= 0:
+                end = data.find(",", at)
+                lags.append(arrived - float(data[at + 7 : end]))
                 counts[i] += 1
 
 

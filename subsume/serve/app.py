@@ -305,7 +305,7 @@ async def _socket(request: web.Request) -> web.StreamResponse:
     viewer = _Viewer(ws)
     hub.viewers.add(viewer)
     if board.latest is not None:
-        viewer.latest = json.dumps(board.latest, default=str)
+        viewer.latest = json.dumps(board.latest, separators=(",", ":"), default=str)
         viewer.ready.set()
     feeder = asyncio.create_task(hub.feed(viewer))
     try:
