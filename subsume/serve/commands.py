@@ -42,6 +42,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
     check_named_files(config, args.config, given={"arena"} if args.arena else set())
     from subsume.core.session import backend_config
 
+    if args.trace is not None:
+        from subsume.core.trace import check_trace_target
+
+        # Before any work (docs/outputs.md): a file there that is not a trace is kept.
+        check_trace_target(args.trace, force=False, inputs=[args.config, args.arena])
     virtual = backend_config(config, args.backend).virtual_time
     if args.speed != "1x" and not virtual:
         raise UsageError(f"--speed {args.speed} needs the simulator: hardware runs in real time")
@@ -108,7 +113,7 @@ def _serve_runs(args: argparse.Namespace, board: Any, session_box: list[Any]) ->
         if args.trace is not None:
             from subsume.core.trace import TraceWriter
 
-            trace = TraceWriter(args.trace, force=True)  # the latest run's trace
+            trace = TraceWriter(args.trace)  # the latest run's: it replaces the one before
         session = Session(
             args.config,
             backend=args.backend,

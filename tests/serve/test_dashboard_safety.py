@@ -233,3 +233,17 @@ def test_a_port_in_use_is_refused_with_a_remedy(
     out, err = capsys.readouterr()
     assert out == ""
     assert f"cannot listen on 127.0.0.1:{port}" in err and "--port" in err
+
+
+def test_a_trace_path_holding_another_file_is_refused_and_kept(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from subsume.cli import main
+
+    robot = robot_folder(tmp_path)
+    notes = tmp_path / "notes.jsonl"
+    notes.write_text("my own notes\n", encoding="utf-8")
+    assert main(["serve", str(robot), "--port", "0", "--trace", str(notes)]) == 2
+    assert notes.read_text(encoding="utf-8") == "my own notes\n"
+    _, err = capsys.readouterr()
+    assert str(notes) in err
