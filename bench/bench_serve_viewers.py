@@ -9,9 +9,13 @@ in a child process, as browsers would be; each records how long after the run bu
 it arrived. Rounds alternate 0, 1 and 30 viewers, ``--repeats`` times; the real-time factor
 of each count is the best of its rounds (on a shared machine the other rounds measure the
 neighbours), the median is printed too, and a run without the dashboard (``plain``) is the
-reference of the same rounds.
+reference of the same rounds. As the wall clock of a shared machine measures its load more
+than the run, each round also gives its real-time factor per CPU second of the process
+that runs the robot and serves the page (every thread of it: the server's too; not the
+viewers', who stand for browsers on other machines); the goal is judged on the median of
+that (``rtf_cpu_30_over_0``).
 
-Goals: at most 10% slower with 30 viewers than with none (``rtf_30 / rtf_0 >= 0.90``); frame
+Goals: at most 10% slower with 30 viewers than with none (``rtf_cpu_30_over_0 >= 0.90``); frame
 latency p95 at the viewers at most 100 ms, measured both in the fast runs and in a run at
 real-time pace (``--realtime-s`` seconds), where a class watches; every viewer gets at least
 10 frames a second.
@@ -96,10 +100,10 @@ def one_run(viewers: int | None, duration_s: float, pace: str) -> dict[str, Any]
 
     if viewers is None:
         session = Session(ROBOT_FILE, seed=1, duration_s=duration_s)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = session.run_sync()
-        wall = time.perf_counter() - t0
-        return {"rtf": result.sim_time_s / wall, "wall_s": wall}
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        return {"rtf": result.sim_time_s / wall, "rtf_cpu": result.sim_time_s / cpu, "wall_s": wall}
     from subsume.serve.app import Hub, Server, make_app
     from subsume.serve.board import Board
     from subsume.serve.editor import Editor
@@ -133,10 +137,14 @@ def one_run(viewers: int | None, duration_s: float, pace: str) -> dict[str, Any]
             ROBOT_FILE, seed=1, duration_s=duration_s, observers=[board], realtime=True
         )
         board.keep_alive = lambda: None
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = session.run_sync()
-        wall = time.perf_counter() - t0
-        out: dict[str, Any] = {"rtf": result.sim_time_s / wall, "wall_s": wall}
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        out: dict[str, Any] = {
+            "rtf": result.sim_time_s / wall,
+            "rtf_cpu": result.sim_time_s / cpu,
+            "wall_s": wall,
+        }
         if child is not None:
             assert child.stdin is not None and child.stdout is not None
             child.stdin.close()
@@ -178,19 +186,26 @@ def main() -> None:
         return
     counts: list[int | None] = [None, 0, 1, 30]
     rtf: dict[str, list[float]] = {str(c) if c is not None else "plain": [] for c in counts}
+    rtf_cpu: dict[str, list[float]] = {k: [] for k in rtf}
     lags_fast: list[float] = []
     one_run(0, 5.0, "max")  # warm up: imports, the arena built once
     for _ in range(args.repeats):
         for c in counts:
             r = one_run(c, args.duration, "max")
             rtf[str(c) if c is not None else "plain"].append(r["rtf"])
+            rtf_cpu[str(c) if c is not None else "plain"].append(r["rtf_cpu"])
             if c == 30:
                 lags_fast += r["lags"]
-            print(f"viewers {c}: real-time factor {r['rtf']:.1f}", file=sys.stderr, flush=True)
+            print(
+                f"viewers {c}: real-time factor {r['rtf']:.1f} (per CPU second {r['rtf_cpu']:.1f})",
+                file=sys.stderr,
+                flush=True,
+            )
     live = one_run(30, args.realtime_s, "1x")
     best = {k: max(v) for k, v in rtf.items()}
     med = {k: statistics.median(v) for k, v in rtf.items()}
-    slowdown = 1.0 - best["30"] / best["0"]
+    cpu = {k: statistics.median(v) for k, v in rtf_cpu.items()}
+    slowdown = 1.0 - cpu["30"] / cpu["0"]
     figures = {
         "bench": "serve_viewers",
         "duration_s": args.duration,
@@ -203,6 +218,12 @@ def main() -> None:
         "rtf_1_over_0": round(best["1"] / best["0"], 3),
         "rtf_30_over_0": round(best["30"] / best["0"], 3),
         "rtf_30_over_0_median": round(med["30"] / med["0"], 3),
+        "rtf_cpu_plain": round(cpu["plain"], 1),
+        "rtf_cpu_0": round(cpu["0"], 1),
+        "rtf_cpu_1": round(cpu["1"], 1),
+        "rtf_cpu_30": round(cpu["30"], 1),
+        "rtf_cpu_30_over_0": round(cpu["30"] / cpu["0"], 3),
+        "rtf_cpu_0_over_plain": round(cpu["0"] / cpu["plain"], 3),
         "slowdown_30": round(slowdown, 3),
         "goal_slowdown_30": GOAL_SLOWDOWN,
         "latency_p95_ms_fast": round(p95(lags_fast) * 1000, 1),
