@@ -117,7 +117,9 @@ class Hub:
             if data is None:
                 continue
             try:
-                await asyncio.wait_for(ws.send_str(data), SEND_TIMEOUT_S)
+                # A timeout scope, not wait_for: that wraps every send in a task of its own.
+                async with asyncio.timeout(SEND_TIMEOUT_S):
+                    await ws.send_str(data)
             except (TimeoutError, ConnectionError, RuntimeError):
                 self.dropped += 1
                 await ws.close()
