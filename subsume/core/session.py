@@ -164,6 +164,11 @@ class Session:
         """The run's clock, seconds (virtual time in simulation; 0.0 before it started)."""
         return self.runtime.time()
 
+    def keep_alive(self) -> None:
+        """Tell the watchdog the run is alive while it makes no control iteration on
+        purpose (a dashboard's pause holds it inside one); any thread may call it."""
+        self.runtime.watchdog.beats += 1
+
     def request_stop(self, reason: str = "stopped") -> None:
         """End the run at the next opportunity; the motors stop as on every way out."""
         self.runtime.request_stop(reason)

@@ -126,12 +126,7 @@ def _serve_runs(args: argparse.Namespace, board: Any, session_box: list[Any]) ->
             watch=True,
         )
         session_box[:] = [session]
-        watchdog = session.runtime.watchdog  # a pause beats it: a paused run is not hung
-
-        def beat(dog: Any = watchdog) -> None:
-            dog.beats += 1
-
-        board.keep_alive = beat
+        board.keep_alive = session.keep_alive  # a paused run is not a hung one
         board.stop_run = session.request_stop
         result = session.run_sync(handle_signals=True)
         # The run's loop put the default back as it closed: between runs SIGTERM stops us.

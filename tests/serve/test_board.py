@@ -94,3 +94,13 @@ def test_a_wired_robots_frames_say_how_each_pick_was_made() -> None:
     won = {layer["name"]: layer["wins"] for layer in at["layers"]}
     assert won == {name: sum(r[1] == name for r in upto) for name in won}
     assert sum(won.values()) < len(board.rows)
+
+
+def test_a_backend_without_a_world_is_shown_without_a_pose() -> None:
+    frames: list[dict[str, Any]] = []
+    board = Board(frames.append, frame_hz=1e9)
+    board.control("pace", "max")
+    Session(ROBOT4, backend="fake", duration_s=2.0, observers=[board], realtime=True).run_sync()
+    assert board.setup["arena"] is None and board.setup["backend"] == "fake"
+    assert frames and all(f["pose"] is None for f in frames)
+    assert {layer["name"] for layer in frames[-1]["layers"]} >= {"random_walk"}
