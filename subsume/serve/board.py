@@ -54,7 +54,8 @@ _TRACE_DECIMALS = 5
 _PAUSED_BEAT_S = 0.1
 
 Row = tuple[Any, ...]
-# A row: (t, winner, move, left, right, gated, pose, proposals, readings, stack, arb note)
+# A row: (t, winner, move, left, right, gated, pose, proposals, readings, stack, arb note,
+# the arbiter's next deadline)
 
 
 def _rounded(value: Any) -> Any:
@@ -277,6 +278,8 @@ class Board(Observer):
             tuple([sig.value for _, sig in self._signals]),
             self._stack,
             self._arbiter.note if self._arbiter is not None else None,
+            # When the pick next changes by itself: a hold, a commitment or a cooldown ends.
+            self._arbiter.next_deadline(now) if self._arbiter is not None else math.inf,
         )
         with self.lock:
             self.rows.append(row)
@@ -353,7 +356,7 @@ class Board(Observer):
     def frame(self, row: Row, wins: Mapping[str, int] | None = None) -> dict[str, Any]:
         """The frame of one history row: what the page shows of that control iteration
         (``wins``: each layer's wins up to it; default: so far)."""
-        t, winner, move, left, right, gated, pose, proposals, readings, stack, arb = row
+        t, winner, move, left, right, gated, pose, proposals, readings, stack, arb, due = row
         run = self._run
         if wins is None:
             wins = run.wins if run is not None else {}
@@ -401,6 +404,7 @@ class Board(Observer):
             "sensors": values,
             "layers": layers,
             "arb": _rounded(arb),
+            "arb_timer_s": round(due - t, 3) if math.isfinite(due) else None,
             "events": [e for e in list(self.events) if e["t"] <= t + 1e-9][-8:],
             "status": self.status(),
         }

@@ -163,7 +163,8 @@
         const td = make("td", "reason", why); td.colSpan = 6; r.appendChild(td); body.appendChild(r);
       }
     }
-    text($("wiring"), wiringText(f.arb, f.winner));
+    const timer = typeof f.arb_timer_s === "number" ? `a hold or commitment ends in ${fmt(f.arb_timer_s, 2)} s` : "";
+    text($("wiring"), [wiringText(f.arb, f.winner), timer].filter(Boolean).join("; "));
     showSensors(f);
     const ev = $("events"); ev.replaceChildren();
     for (const e of (f.events || []).slice().reverse()) {

@@ -87,6 +87,8 @@ def test_a_wired_robots_frames_say_how_each_pick_was_made() -> None:
     notes = [f["arb"] for f in frames if f["arb"]]
     assert notes, "no iteration said how its pick was made"
     assert any(n.get("inhibited") or n.get("held") or n.get("committed") for n in notes)
+    timers = [f["arb_timer_s"] for f in frames if f["arb_timer_s"] is not None]
+    assert timers and all(s > 0 for s in timers), "the wires' timers are shown"
     # A scrubbed frame carries the wins up to its instant, not the run's.
     at = board.frame_at(10.0)
     assert at is not None
