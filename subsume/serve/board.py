@@ -21,6 +21,8 @@ True
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import math
 import threading
 import time
@@ -107,7 +109,8 @@ class Board(Observer):
         self.frame_period_s = 1.0 / frame_hz
         self.rows: deque[Row] = deque(maxlen=history_rows)
         self.events: deque[dict[str, Any]] = deque(maxlen=KEPT_EVENTS)
-        self.lock = threading.Lock()
+        # Reentrant: a signal's handler (:meth:`halt`) may run while the run's thread holds it.
+        self.lock = threading.RLock()
         self._wake = threading.Condition(self.lock)
         #: Which run this is (1, 2, ... as restarts make new ones), and its seed.
         self.run_number = 0
@@ -122,7 +125,10 @@ class Board(Observer):
         self.pace: float | None = 1.0
         self._pace_changed = False
         self.restart_seed: int | None = None
+        #: Why the dashboard is stopping (a signal's name), once it is.
+        self.halted: str | None = None
         self.pending = False
+        self._loop: asyncio.AbstractEventLoop | None = None
         #: Called while paused, so that the run's watchdog sees a pause, not a hang.
         self.keep_alive: Callable[[], None] = lambda: None
         #: Asked to end the run when a restart is asked for (the session's request_stop).
@@ -163,10 +169,25 @@ class Board(Observer):
             self.pending = True
             self._wake.notify_all()
 
-    def wait_for_restart(self, timeout_s: float | None = None) -> int | None:
-        """After a run ended: block until a restart is asked for; its seed (None: timed out)."""
+    def halt(self, reason: str) -> None:
+        """Stop for good (a signal arrived; safe to call from its handler): a paused run
+        is let go and asked to stop, a wait for a restart ends."""
         with self._wake:
-            self._wake.wait_for(lambda: self.restart_seed is not None, timeout_s)
+            self.halted, self.paused, self.pending = reason, False, True
+            self._wake.notify_all()
+        loop = self._loop
+        if loop is not None and not loop.is_closed():
+            # The run's loop calls it as it would a signal handler of its own.
+            with contextlib.suppress(RuntimeError):
+                loop.call_soon_threadsafe(self.stop_run, reason)
+
+    def wait_for_restart(self, timeout_s: float | None = None) -> int | None:
+        """After a run ended: block until a restart is asked for; its seed (None: timed out
+        or halted)."""
+        with self._wake:
+            self._wake.wait_for(
+                lambda: self.restart_seed is not None or self.halted is not None, timeout_s
+            )
             seed, self.restart_seed = self.restart_seed, None
             self.pending = self.paused or self._pace_changed
             return seed
@@ -195,6 +216,7 @@ class Board(Observer):
         from subsume.core.clock import clock_of
 
         self._run = run
+        self._loop = asyncio.get_running_loop()
         self.virtual = run.backend.virtual_time
         clock = clock_of() if self.virtual else None
         self._set_pace = getattr(clock, "set_pace", None)
@@ -296,6 +318,10 @@ class Board(Observer):
         """Apply the controls asked for; hold the run here while it is paused."""
         resumed = False
         with self._wake:
+            if self.halted is not None:
+                self.pending = False
+                self.stop_run(self.halted)
+                return
             if self.restart_seed is not None:
                 self.paused, self.steps = False, 0
                 self.pending = False
@@ -305,7 +331,7 @@ class Board(Observer):
                 self.steps -= 1
                 if self.steps:
                     return  # more steps to go: this iteration runs on
-            while self.paused and self.virtual and self.restart_seed is None:
+            while self.paused and self.virtual and self.restart_seed is None and not self.halted:
                 if not resumed:
                     self._send(row)  # the page shows the instant the run stands at
                 resumed = True

@@ -31,10 +31,6 @@ def dashboard_url(host: str, port: int, token: str = "") -> str:
     return f"http://{shown}:{port}/" + (f"?token={token}" if token else "")
 
 
-def _stop_on_sigterm(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def cmd_serve(args: argparse.Namespace) -> int:
     from subsume.core.files import check_named_files, load_robot
 
@@ -92,13 +88,19 @@ def cmd_serve(args: argparse.Namespace) -> int:
             file=sys.stderr,
             flush=True,
         )
-    previous = signal.signal(signal.SIGTERM, _stop_on_sigterm)
+    # Our own handlers, not the run loop's: a paused run holds its loop inside an
+    # iteration, where a loop's handler would never run.
+    stops = (signal.SIGHUP, signal.SIGINT, signal.SIGQUIT, signal.SIGTERM)
+    previous = {sig: signal.getsignal(sig) for sig in stops}
+    for sig in stops:
+        signal.signal(sig, lambda signum, frame: board.halt(signal.Signals(signum).name.lower()))
     try:
         return _serve_runs(args, board, session_box)
     except KeyboardInterrupt:
         return 0
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         server.stop()
 
 
@@ -128,9 +130,9 @@ def _serve_runs(args: argparse.Namespace, board: Any, session_box: list[Any]) ->
         session_box[:] = [session]
         board.keep_alive = session.keep_alive  # a paused run is not a hung one
         board.stop_run = session.request_stop
-        result = session.run_sync(handle_signals=True)
-        # The run's loop put the default back as it closed: between runs SIGTERM stops us.
-        signal.signal(signal.SIGTERM, _stop_on_sigterm)
+        result = session.run_sync()
+        if board.halted is not None:
+            return 0
         again = board.take_restart()
         if result.stopped_by == "restart" and again is not None:
             seed = again
@@ -141,7 +143,8 @@ def _serve_runs(args: argparse.Namespace, board: Any, session_box: list[Any]) ->
             print("subsume: the run failed (see the log above)", file=sys.stderr, flush=True)
         # The page stays up on the run as it ended, until a restart or Ctrl-C.
         while (again := board.wait_for_restart(1.0)) is None:
-            pass
+            if board.halted is not None:
+                return 0
         seed = again
 
 

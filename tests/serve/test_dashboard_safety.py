@@ -247,3 +247,20 @@ def test_a_trace_path_holding_another_file_is_refused_and_kept(
     assert notes.read_text(encoding="utf-8") == "my own notes\n"
     _, err = capsys.readouterr()
     assert str(notes) in err
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_a_signal_stops_a_paused_run_and_the_server(tmp_path: Path, sig: str) -> None:
+    import signal
+
+    from subsume.core.trace import read_trace
+
+    robot = robot_folder(tmp_path)
+    trace = tmp_path / "run.jsonl"
+    with serving(robot, "--paused", "--trace", str(trace)) as served:
+        first = wait_for(served.latest, "the first frame")
+        assert first["status"]["paused"]
+        served.proc.send_signal(getattr(signal, sig))
+        assert served.proc.wait(timeout=WAIT_S) == 0
+    _, records = read_trace(trace)
+    assert records[-1]["type"] == "end" and records[-1]["stopped_by"] == sig.lower()
