@@ -40,6 +40,10 @@ class Clock(Protocol):
         """Advance ``stepper`` inline as virtual time jumps; on the wall clock a stepper is
         refused (RuntimeError) and None is a no-op."""
 
+    def set_pace(self, pace: float | None) -> None:
+        """On virtual time, run on at ``pace`` times the wall clock (None: as fast as it can),
+        counted from now; the wall clock keeps its own pace (anything but 1.0 is refused)."""
+
     @property
     def turns(self) -> int | None:
         """Passes the loop has made (the watchdog's stall check); None where not counted."""
@@ -63,7 +67,11 @@ class _VirtualClock:
         self.time = loop.time
         self.call_last_at = loop.call_last_at
         self.set_stepper = loop.set_stepper
-        self.follows_wall = loop.pace is not None
+        self.set_pace = loop.set_pace
+
+    @property
+    def follows_wall(self) -> bool:
+        return self._loop.pace is not None  # set_pace may change it while running
 
     def lag(self) -> float:
         return self._loop.lag()
@@ -87,6 +95,10 @@ class _WallClock:
 
     def lag(self) -> float:
         return 0.0
+
+    def set_pace(self, pace: float | None) -> None:
+        if pace != 1.0:
+            raise RuntimeError("the wall clock runs at its own pace: only virtual time has another")
 
     def set_stepper(self, stepper: Stepper | None) -> None:
         if stepper is not None:
