@@ -378,7 +378,7 @@ class Server:
 
     def __init__(self, app: web.Application, hub: Hub, host: str, port: int) -> None:
         self.app, self.hub, self.host, self.port = app, hub, host, port
-        self._ready = threading.Event()
+        self._listening = threading.Event()
         self._error: BaseException | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._runner: web.AppRunner | None = None
@@ -388,7 +388,7 @@ class Server:
         """Bind and serve; the port bound (``port`` 0 picks a free one). Raises OSError."""
         self._thread = threading.Thread(target=self._serve, name="subsume-serve", daemon=True)
         self._thread.start()
-        self._ready.wait()
+        self._listening.wait()
         if self._error is not None:
             raise self._error
         return self.port
@@ -407,10 +407,10 @@ class Server:
             self.hub.loop = loop
         except BaseException as exc:  # reported by start() on the caller's thread
             self._error = exc
-            self._ready.set()
+            self._listening.set()
             loop.close()
             return
-        self._ready.set()
+        self._listening.set()
         try:
             loop.run_forever()
         finally:

@@ -243,13 +243,29 @@ def test_on_change_runs_at_most_one_iteration_per_instant_and_is_deterministic()
 # -- strict priority is unchanged --------------------------------------------------------------
 
 
-@pytest.mark.parametrize("robot", sorted(p.stem for p in (REPO / "robots").glob("*.yaml")))
+#: The shipped robots that are wired on purpose (the explorer's passage layer inhibits
+#: bucket avoidance: docs/robot4.md).
+WIRED_ROBOTS = {"robot4_explorer"}
+
+
+@pytest.mark.parametrize(
+    "robot",
+    sorted(p.stem for p in (REPO / "robots").glob("*.yaml") if p.stem not in WIRED_ROBOTS),
+)
 def test_every_shipped_robot_runs_the_plain_priority_pick_and_dumps_as_before(robot: str) -> None:
     cfg = load_robot(REPO / "robots" / f"{robot}.yaml")
     assert cfg.strict_priority
     dumped = cfg.model_dump(mode="json")
     assert "wires" not in dumped and "trigger" not in dumped["motor"]
     assert not any({"min_hold_s", "cooldown_s", "preempts"} & set(b) for b in dumped["behaviours"])
+
+
+def test_the_explorer_is_wired_and_dumps_its_wire() -> None:
+    cfg = load_robot(REPO / "robots" / "robot4_explorer.yaml")
+    assert not cfg.strict_priority
+    assert cfg.model_dump(mode="json")["wires"] == [
+        {"inhibit": {"by": "passage", "of": "bucket_avoidance", "hold_s": 0.0}}
+    ]
 
 
 def _iterations(path: Path) -> list[dict[str, Any]]:
