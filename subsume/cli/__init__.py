@@ -35,6 +35,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "subsume.observe.compare",
     "subsume.schema.commands",
     "subsume.hardware.commands",
+    "subsume.backends.ros2.commands",
 )
 #: Optional dependencies by top-level module, and the extra that installs each.
 OPTIONAL_MODULES = {
@@ -181,6 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", help="serial port (serial backend)")
     p.add_argument("--baud", type=int, help="serial baud rate (serial backend)")
     p.add_argument("--elf", type=Path, help="compiled firmware to run (firmware backend)")
+    p.add_argument(
+        "--namespace", metavar="NS", help="ROS 2 namespace (ros2 backend; default: robot's name)"
+    )
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("emulate", help="emulated firmware of a robot file on a pseudo-terminal")

@@ -93,6 +93,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if trace is not None:
         _starting_trace.append(trace)
     options = {"arena": args.arena, "port": args.port, "baud": args.baud, "elf": args.elf}
+    options["namespace"] = args.namespace
     from subsume.core.session import Session
 
     observers: list[Any] = []

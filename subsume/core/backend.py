@@ -17,7 +17,11 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 from subsume.core.signals import SignalBus
 
 if TYPE_CHECKING:
+    import asyncio
+    from collections.abc import Sequence
+
     from subsume.core.mission import Mission
+    from subsume.core.observer import Observer
 
 __all__ = ["Backend", "BackendEvent", "LivePose", "SteppedBackend"]
 
@@ -100,6 +104,15 @@ class Backend(abc.ABC):
     def header(self) -> dict[str, Any]:
         """What the trace header should record about this backend (e.g. arena geometry)."""
         return {"type": self.kind}
+
+    def observers(self) -> Sequence[Observer]:
+        """Observers the backend adds to its run (ROS 2 publishes the winner through one)."""
+        return ()
+
+    def new_loop(self) -> asyncio.AbstractEventLoop | None:
+        """A loop of the backend's own for ``Session.run_sync`` (ROS 2 on ``/clock``), or
+        None for the usual one."""
+        return None
 
     async def __aenter__(self) -> Backend:
         await self.open()

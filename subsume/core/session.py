@@ -137,7 +137,7 @@ class Session:
                 on_iteration=on_iteration,
                 hang_after_s=hang_after_s,
                 mission=mission,
-                observers=observers,
+                observers=[*observers, *backend.observers()],
             )
             if watch:
                 if robot_file is None:
@@ -180,7 +180,7 @@ class Session:
         SIGQUIT, SIGTERM) stops the run instead (the motors stop, the trace gets its end).
         """
         pace = 1.0 if self.realtime else None
-        loop = new_loop(virtual=self.backend.virtual_time, pace=pace)
+        loop = self.backend.new_loop() or new_loop(virtual=self.backend.virtual_time, pace=pace)
         if handle_signals:
             asyncio.set_event_loop(loop)
             for sig in (signal.SIGHUP, signal.SIGINT, signal.SIGQUIT, signal.SIGTERM):

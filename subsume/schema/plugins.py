@@ -260,6 +260,7 @@ BACKENDS: Registry[type[BackendConfig]] = Registry(
         "serial": "subsume.backends.serial.config:SerialBackendConfig",
         "fake": "subsume.backends.fake:FakeBackendConfig",
         "firmware": "subsume.backends.firmware.config:FirmwareBackendConfig",
+        "ros2": "subsume.backends.ros2.config:Ros2BackendConfig",
     },
     _backend_type,
     "a subsume BackendConfig subclass",

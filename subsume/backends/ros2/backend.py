@@ -1,0 +1,330 @@
+"""The ROS 2 backend: a robot's sensors from ROS 2 topics, its motor commands to one.
+
+Each sensor is subscribed to with the sensor-data QoS (best effort, the latest few) and its
+messages become the sensor's signal, stamped with the run's clock on arrival; commands are
+published reliably at every control iteration. Safety, as on the serial link:
+
+* a sensor silent for longer than its staleness limit (``stale_after_periods`` of its
+  period) stops the robot: every command is a zero command until it speaks again, and the
+  run's events say ``stale`` (and ``fresh`` when it is back);
+* on every way out (the end of the run, Ctrl-C, SIGTERM, an error) :meth:`close` publishes a
+  zero command and waits, up to half a second, for the subscribers to acknowledge it before
+  the node goes down.
+
+With ``use_sim_time`` the run's loop is a :class:`~subsume.backends.ros2.clock.RosTimeLoop`
+on ``/clock``. What subsume tells ROS (the winner, ``/diagnostics``) is the observer of
+:mod:`subsume.backends.ros2.report`, which this backend gives its session.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import threading
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any, ClassVar
+
+from subsume.backends.base import Backend, BackendEvent
+from subsume.backends.ros2.mapping import message_class, twist_from_powers
+from subsume.backends.ros2.node import NodeThread, qos
+from subsume.errors import BackendError
+
+if TYPE_CHECKING:
+    from subsume.backends.ros2.topics import RobotTopics, SensorTopic
+    from subsume.core.observer import Observer
+    from subsume.core.signals import Signal, SignalBus
+    from subsume.schema.robot import RobotConfig
+
+__all__ = ["Ros2Backend"]
+
+log = logging.getLogger("subsume.ros2")
+
+#: How long close() waits for the zero command to be acknowledged, wall seconds.
+ACK_WAIT_S = 0.5
+_NO_EVENTS: list[BackendEvent] = []
+
+
+class _Sensor:
+    """One sensor's subscription: assembles a reading and hands it to the loop."""
+
+    __slots__ = ("deliver", "parts", "read", "signal", "topic")
+
+    def __init__(self, topic: SensorTopic, signal: Signal[Any]) -> None:
+        self.topic = topic
+        self.signal = signal
+        self.read = topic.mapping.read
+        self.parts: list[Any] = list(signal.value) if topic.mapping.per_element else []
+        self.deliver: Callable[[Any], None] = _dropped
+
+    def on_message(self, msg: Any) -> None:
+        topic = self.topic
+        try:
+            if not topic.mapping.per_element:
+                self.deliver(self.read(msg, topic.cfg))
+                return
+            index = _element_index(msg.header.frame_id, topic.elements)
+            self.parts[index] = self.read(msg, topic.cfg)
+            if index == topic.elements - 1:  # the last element closes a reading
+                self.deliver(tuple(self.parts))
+        except Exception as exc:  # a malformed message is dropped, never the node
+            log.debug("dropped a message on %s: %s", topic.topic, exc)
+
+
+def _dropped(value: Any) -> None:
+    pass
+
+
+def _element_index(frame_id: str, elements: int) -> int:
+    """``range_1`` -> 1; a frame without an index is element 0."""
+    _, _, tail = frame_id.rpartition("_")
+    index = int(tail) if tail.isdigit() else 0
+    if not 0 <= index < elements:
+        raise ValueError(f"frame '{frame_id}' names no element of {elements}")
+    return index
+
+
+class Ros2Backend(Backend):
+    """A robot on ROS 2 (see the module docstring)."""
+
+    kind: ClassVar[str] = "ros2"
+    virtual_time: ClassVar[bool] = False
+
+    def __init__(self, config: RobotConfig, settings: Any, topics: RobotTopics) -> None:
+        super().__init__()
+        self.config = config
+        self.settings = settings
+        self.topics = topics
+        self.namespace = topics.namespace
+        self.node: NodeThread | None = None
+        self.messages = 0
+        self.stale_events = 0
+        self._sensors: list[_Sensor] = []
+        self._stale: set[str] = set()
+        self._events: list[BackendEvent] = []
+        self._publish: Callable[[float, float], None] = _no_command
+        self._command_pubs: list[Any] = []
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._ros_loop: Any = None
+        self._closed = False
+        body = config.body
+        self._base_m, self._top_m_s = body.wheel_base_m, body.max_speed_m_s
+
+    # What the session asks besides the backend interface -------------------------------------
+
+    def new_loop(self) -> asyncio.AbstractEventLoop | None:
+        """The loop a run needs: on ``/clock`` with ``use_sim_time``, else an ordinary one."""
+        if not self.settings.use_sim_time:
+            return None
+        from subsume.backends.ros2.clock import RosTimeLoop
+
+        loop = RosTimeLoop()
+        self._ros_loop = loop
+        return loop
+
+    def observers(self) -> Sequence[Observer]:
+        """The winner topic and ``/diagnostics``, published as the run goes."""
+        from subsume.backends.ros2.report import Ros2Report
+
+        return (Ros2Report(self),)
+
+    # Backend interface -----------------------------------------------------------------------
+
+    def attach(self, bus: SignalBus) -> None:
+        super().attach(bus)
+        self._sensors = [_Sensor(t, bus[t.name]) for t in self.topics.sensors]
+
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        self._loop = loop
+        sim_time = self.settings.use_sim_time
+        if sim_time and not hasattr(loop, "advance"):
+            raise BackendError(
+                "use_sim_time needs the run's loop on /clock: run it through a Session"
+                " (subsume run), which makes that loop"
+            )
+        self.node = nt = NodeThread(self.settings.node_name, self.namespace, use_sim_time=sim_time)
+        node = nt.node
+        first: dict[str, threading.Event] = {}
+        for sensor in self._sensors:
+            seen = first[sensor.topic.name] = threading.Event()
+            sensor.deliver = self._deliverer(sensor, seen)
+            node.create_subscription(
+                message_class(sensor.topic.mapping.message),
+                sensor.topic.topic,
+                sensor.on_message,
+                qos("sensor"),
+            )
+        clock_seen = threading.Event()
+        if sim_time:
+            from rosgraph_msgs.msg import Clock
+
+            advance = loop.advance  # type: ignore[attr-defined]
+
+            def on_clock(msg: Any) -> None:
+                advance(msg.clock.sec + msg.clock.nanosec * 1e-9)
+                clock_seen.set()
+
+            node.create_subscription(Clock, "/clock", on_clock, qos("sensor"))
+        self._make_command(node)
+        nt.start()
+        waits = [("/clock", clock_seen)] if sim_time else []
+        waits += [(self._full(s.topic.topic), first[s.topic.name]) for s in self._sensors]
+        try:
+            await self._wait_first(waits)
+        except BaseException:
+            await self.close()
+            raise
+
+    async def _wait_first(self, waits: list[tuple[str, threading.Event]]) -> None:
+        # On the wall clock (a thread waits), not the run's: on /clock nothing moves yet.
+        timeout = self.settings.start_timeout_s
+
+        def wait_all() -> str | None:
+            for topic, event in waits:
+                if not event.wait(timeout):
+                    return topic
+            return None
+
+        missing = await asyncio.get_running_loop().run_in_executor(None, wait_all)
+        if missing is not None:
+            raise BackendError(
+                f"nothing on {missing} within {timeout:g} s: is the robot (or 'subsume"
+                f" ros2-sim') running in namespace {self.namespace}?"
+            )
+
+    def _deliverer(self, sensor: _Sensor, seen: threading.Event) -> Callable[[Any], None]:
+        loop = self._loop
+        assert loop is not None
+        publish = sensor.signal.publish
+        call = loop.call_soon_threadsafe
+        now = loop.time
+
+        def on_loop(value: Any) -> None:
+            self.messages += 1
+            publish(value, now())
+
+        def deliver(value: Any) -> None:
+            seen.set()
+            with contextlib.suppress(RuntimeError):  # the loop closed: the run is over
+                call(on_loop, value)
+
+        return deliver
+
+    def _full(self, topic: str) -> str:
+        return topic if topic.startswith("/") else f"{self.namespace}/{topic}"
+
+    def _make_command(self, node: Any) -> None:
+        command = self.settings.command
+        reliable = qos("command")
+        if command == "wheels":
+            from std_msgs.msg import Float64
+
+            pubs = [node.create_publisher(Float64, t, reliable) for t in self.settings.wheel_topics]
+            left_msg, right_msg = Float64(), Float64()
+
+            def publish(left: float, right: float) -> None:
+                left_msg.data, right_msg.data = float(left), float(right)
+                pubs[0].publish(left_msg)
+                pubs[1].publish(right_msg)
+
+            self._command_pubs = pubs
+        else:
+            from geometry_msgs.msg import Twist, TwistStamped
+
+            stamped = command == "twist_stamped"
+            pub = node.create_publisher(
+                TwistStamped if stamped else Twist, self.settings.command_topic, reliable
+            )
+            msg = TwistStamped() if stamped else Twist()
+            twist = msg.twist if stamped else msg
+            base, top = self._base_m, self._top_m_s
+            clock = node.get_clock()
+
+            def publish(left: float, right: float) -> None:
+                twist.linear.x, twist.angular.z = twist_from_powers(
+                    left, right, wheel_base_m=base, max_speed_m_s=top
+                )
+                if stamped:
+                    msg.header.stamp = clock.now().to_msg()
+                pub.publish(msg)
+
+            self._command_pubs = [pub]
+        self._publish = publish
+
+    def set_motors(self, left: float, right: float) -> None:
+        if self._sensors:
+            self._watch_staleness()
+        if self._stale:
+            left = right = 0.0
+        self.last_motors = (left, right)
+        if not self._closed:
+            self._publish(left, right)
+
+    def _watch_staleness(self) -> None:
+        assert self._loop is not None
+        now = self._loop.time()
+        for sensor in self._sensors:
+            name = sensor.topic.name
+            if sensor.signal.is_stale(now):
+                if name not in self._stale:
+                    self._stale.add(name)
+                    self.stale_events += 1
+                    topic = self._full(sensor.topic.topic)
+                    self._events.append(
+                        BackendEvent(now, "topic_stale", {"sensor": name, "topic": topic})
+                    )
+                    log.warning("%s is silent: the robot stops", self._full(sensor.topic.topic))
+            elif name in self._stale:
+                self._stale.discard(name)
+                topic = self._full(sensor.topic.topic)
+                self._events.append(
+                    BackendEvent(now, "topic_fresh", {"sensor": name, "topic": topic})
+                )
+
+    @property
+    def stale(self) -> frozenset[str]:
+        """The sensors now stale (the robot is stopped while there is one)."""
+        return frozenset(self._stale)
+
+    def stop_motors(self) -> None:
+        with contextlib.suppress(Exception):  # never raises: it runs on every way out
+            self.last_motors = (0.0, 0.0)
+            if not self._closed:
+                self._publish(0.0, 0.0)
+
+    async def close(self) -> None:
+        if self._closed or self.node is None:
+            self._closed = True
+            return
+        self.stop_motors()
+        self._closed = True
+        node = self.node
+
+        def finish() -> None:
+            from rclpy.duration import Duration
+
+            for pub in self._command_pubs:
+                with contextlib.suppress(Exception):
+                    pub.wait_for_all_acked(Duration(seconds=ACK_WAIT_S))
+            node.close()
+
+        # In a thread: acknowledgements take wall time, which a loop on /clock has not.
+        await asyncio.get_running_loop().run_in_executor(None, finish)
+        self._publish = _no_command
+
+    def drain_events(self) -> list[BackendEvent]:
+        if not self._events:
+            return _NO_EVENTS
+        out, self._events = self._events, []
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        return {"namespace": self.namespace, "messages": self.messages, "stale": self.stale_events}
+
+    def header(self) -> dict[str, Any]:
+        return {"type": self.kind, "namespace": self.namespace}
+
+
+def _no_command(left: float, right: float) -> None:
+    pass
