@@ -133,7 +133,9 @@ def _fill_range(msg: Any, value: Any, cfg: SensorConfig) -> None:
 
 
 def _read_range(msg: Any, cfg: SensorConfig) -> float:
-    return float(msg.range)
+    # Range is float32: 0.8 arrives as 0.80000001, outside the sensor's own bounds.
+    lo, hi = _bounds(cfg)
+    return min(max(float(msg.range), lo), hi)
 
 
 def _fill_illuminance(msg: Any, value: Any, cfg: SensorConfig) -> None:

@@ -31,7 +31,7 @@ if TYPE_CHECKING:
     from subsume.core.backend import SteppedBackend
     from subsume.schema.robot import RobotConfig
 
-__all__ = ["SimulatedRobot"]
+__all__ = ["SimulatedRobot", "sensor_messages"]
 
 #: Seconds of simulated time between two /clock messages: the robot's timers land on this grid.
 CLOCK_EVERY_S = 0.01
@@ -40,6 +40,29 @@ CLOCK_EVERY_S = 0.01
 def _stamp(msg: Any, t: float) -> None:
     sec = math.floor(t)
     msg.sec, msg.nanosec = int(sec), min(round((t - sec) * 1e9), 999_999_999)
+
+
+def sensor_messages(sensor: SensorTopic, value: Any, t: float) -> list[Any]:
+    """One reading of ``sensor`` as the messages that carry it, stamped ``t`` seconds: one
+    per element (frame ``NAME_i``, the last element last) or one for the whole reading."""
+    mapping = sensor.mapping
+    cls = message_class(mapping.message)
+    fill, cfg = mapping.fill, sensor.cfg
+    if mapping.per_element:
+        out = []
+        for i, element in enumerate(value):
+            msg = cls()
+            fill(msg, element, cfg)
+            _stamp(msg.header.stamp, t)
+            msg.header.frame_id = f"{sensor.name}_{i}"
+            out.append(msg)
+        return out
+    msg = cls()
+    fill(msg, value, cfg)
+    if hasattr(msg, "header"):
+        _stamp(msg.header.stamp, t)
+        msg.header.frame_id = sensor.name
+    return [msg]
 
 
 class SimulatedRobot:
@@ -131,28 +154,12 @@ class SimulatedRobot:
             self._print({"kind": "end", "time_s": round(loop.time(), 4), "commands": self.commands})
 
     async def _publish_sensor(self, sensor: SensorTopic, sig: Signal[Any], pub: Any) -> None:
-        cls = message_class(sensor.mapping.message)
-        fill, cfg = sensor.mapping.fill, sensor.cfg
-        per_element = sensor.mapping.per_element
-        frames = [f"{sensor.name}_{i}" for i in range(sensor.elements)]
         loop = asyncio.get_running_loop()
+        publish = pub.publish
         while True:
             value = await sig.next()
-            now = loop.time()
-            if per_element:
-                for frame, element in zip(frames, value, strict=True):
-                    msg = cls()
-                    fill(msg, element, cfg)
-                    _stamp(msg.header.stamp, now)
-                    msg.header.frame_id = frame
-                    pub.publish(msg)
-            else:
-                msg = cls()
-                fill(msg, value, cfg)
-                if hasattr(msg, "header"):
-                    _stamp(msg.header.stamp, now)
-                    msg.header.frame_id = sensor.name
-                pub.publish(msg)
+            for msg in sensor_messages(sensor, value, loop.time()):
+                publish(msg)
 
     def _subscribe_commands(
         self, node: Any, loop: asyncio.AbstractEventLoop, settings: Any
