@@ -81,6 +81,11 @@ def add_parsers(subparsers: Any) -> None:
         required=True,
         help="run.mcap or run.rrd: what to write",
     )
+    p.add_argument(
+        "--ros2",
+        action="store_true",
+        help="the .mcap as a ROS 2 bag (CDR, ros2msg schemas; needs the 'ros2' extra)",
+    )
     add_force_option(p)
     p.set_defaults(func=cmd_export)
 
@@ -173,11 +178,13 @@ def cmd_export(args: argparse.Namespace) -> int:
         known = ", ".join(f"{k} ({v})" for k, v in EXPORTS.items())
         raise UsageError(f"{args.output}: export writes {known}; name the output so")
     out = FileOutput.check(args.output, what=EXPORTS[suffix], inputs=[args.trace], force=args.force)
+    if args.ros2 and suffix != ".mcap":
+        raise UsageError(f"{args.output}: --ros2 writes a ROS 2 bag as MCAP: name it .mcap")
     data = load_trace(args.trace)
     if suffix == ".mcap":
         from subsume.observe.export_mcap import export_mcap
 
-        counts = export_mcap(data, out)
+        counts = export_mcap(data, out, ros2=args.ros2)
     else:
         from subsume.observe.export_rerun import export_rrd
 

@@ -17,6 +17,11 @@ well-known schemas, so the 3D, Log, Plot and Raw Messages panels need no plug-in
 
 Message times are the trace's (simulated seconds, as nanoseconds).
 
+``subsume export TRACE -o run.mcap --ros2`` writes the same run as a ROS 2 bag instead
+(profile ``ros2``, CDR messages with ``ros2msg`` schemas, the ``ros2`` extra): the robot's
+``cmd_vel``, its sensors as the ROS 2 backend maps them, ``winner``, ``pose`` and ``events``
+in its namespace (docs/ros2.md).
+
 >>> export_mcap(load_trace("/tmp/t.jsonl"), "/tmp/t.mcap").iterations  # doctest: +SKIP
 2400
 """
@@ -166,12 +171,18 @@ def _arena_entities(data: TraceData, t_ns: int) -> list[SceneEntity]:
     return entities
 
 
-def export_mcap(data: TraceData, out_path: str | Path | FileOutput) -> ExportCounts:
-    """Write ``data`` to ``out_path`` as MCAP (whole, or not at all); return what was written."""
+def export_mcap(
+    data: TraceData, out_path: str | Path | FileOutput, *, ros2: bool = False
+) -> ExportCounts:
+    """Write ``data`` to ``out_path`` as MCAP (whole, or not at all); return what was written.
+
+    ``ros2=True``: as a ROS 2 bag instead (CDR messages with ``ros2msg`` schemas, needs the
+    ``ros2`` extra; see :func:`_write_ros2`).
+    """
     target = FileOutput.of(out_path, what="the MCAP file", inputs=[data.path])
     with target.writing() as tmp:
         try:
-            return _write_mcap(data, tmp)
+            return _write_ros2(data, tmp) if ros2 else _write_mcap(data, tmp)
         except RuntimeError as exc:  # the SDK's writer reports a failed write (a full disk)
             if "I/O error" not in str(exc):
                 raise
@@ -374,6 +385,102 @@ def _write_mcap(data: TraceData, out_path: Path) -> ExportCounts:
         while next_event < len(events):
             log_event(next_event)
             next_event += 1
+    finally:
+        writer.close()
+    return ExportCounts(iterations=data.n, events=len(events), takeovers=takeovers)
+
+
+def _write_ros2(data: TraceData, out_path: Path) -> ExportCounts:
+    """The trace as a ROS 2 bag, in the robot's namespace (docs/ros2.md): ``cmd_vel``
+    (``geometry_msgs/Twist``, every iteration), each sensor as its mapping says (every
+    iteration), ``winner`` (``std_msgs/String``, JSON, when control changes hands), ``pose``
+    (``geometry_msgs/PoseStamped`` in frame ``arena``, the true pose) and ``events``
+    (``std_msgs/String``, JSON). Message times are the trace's."""
+    import foxglove
+    from geometry_msgs.msg import PoseStamped, Twist
+    from std_msgs.msg import String
+
+    from subsume.backends.ros2.bag import message_definition, serialize
+    from subsume.backends.ros2.mapping import (
+        quaternion_from_yaw,
+        sensor_mappings,
+        twist_from_powers,
+    )
+    from subsume.backends.ros2.report import takeover_reason as live_reason
+    from subsume.backends.ros2.sim import sensor_messages
+    from subsume.backends.ros2.topics import SensorTopic
+    from subsume.schema.robot import RobotConfig
+
+    robot = RobotConfig.model_validate(data.header["config"])
+    ns = "/" + robot.robot
+    from foxglove.mcap import MCAPWriteOptions
+
+    ctx = foxglove.Context()
+    # The "ros2" profile: what ROS 2 bag readers (rosbag2, rosbags) look for.
+    options = MCAPWriteOptions(profile="ros2")
+    writer = foxglove.open_mcap(out_path, allow_overwrite=True, context=ctx, writer_options=options)
+    channels: dict[str, Any] = {}
+
+    def log(topic: str, type_name: str, msg: Any, ns_time: int) -> None:
+        ch = channels.get(topic)
+        if ch is None:
+            schema = foxglove.Schema(
+                name=type_name, encoding="ros2msg", data=message_definition(type_name).encode()
+            )
+            ch = channels[topic] = foxglove.Channel(
+                topic, schema=schema, message_encoding="cdr", context=ctx
+            )
+        ch.log(serialize(msg), log_time=ns_time)
+
+    sensors = []
+    for name, cfg in robot.sensors.items():
+        offered = sensor_mappings(cfg)
+        if offered:
+            sensors.append(SensorTopic(name, name, offered[0], cfg, cfg.elements()))
+    base, top = robot.body.wheel_base_m, robot.body.max_speed_m_s
+    priorities = {b.name: b.priority for b in data.behaviours}
+    events = list(data.events)
+    takeovers = 0
+    try:
+        for i in range(data.n):
+            t = float(data.t[i])
+            t_ns = _ns(t)
+            left, right = float(data.motor[i, 0]), float(data.motor[i, 1])
+            twist = Twist()
+            twist.linear.x, twist.angular.z = twist_from_powers(
+                left, right, wheel_base_m=base, max_speed_m_s=top
+            )
+            log(f"{ns}/cmd_vel", "geometry_msgs/msg/Twist", twist, t_ns)
+            winner = data.winners[i]
+            if i == 0 or winner != data.winners[i - 1]:
+                takeovers += i > 0
+                previous = data.winners[i - 1] if i else None
+                text = {
+                    "time_s": t,
+                    "winner": winner,
+                    "move": data.moves[i],
+                    "reason": live_reason(previous, winner, data.moves[i], priorities),
+                }
+                log(f"{ns}/winner", "std_msgs/msg/String", String(data=json.dumps(text)), t_ns)
+            readings = data.records[i].get("sensors") or {}
+            for sensor in sensors:
+                value = readings.get(sensor.name)
+                if value is None:
+                    continue
+                value = tuple(value) if isinstance(value, list) else value
+                for msg in sensor_messages(sensor, value, t):
+                    log(f"{ns}/{sensor.name}", sensor.mapping.message, msg, t_ns)
+            if data.pose is not None and math.isfinite(float(data.pose[i, 0])):
+                x, y, heading = (float(v) for v in data.pose[i])
+                pose = PoseStamped()
+                pose.header.frame_id = _FRAME
+                pose.header.stamp.sec, pose.header.stamp.nanosec = divmod(t_ns, 10**9)
+                pose.pose.position.x, pose.pose.position.y = x, y
+                quaternion_from_yaw(pose.pose.orientation, heading)
+                log(f"{ns}/pose", "geometry_msgs/msg/PoseStamped", pose, t_ns)
+        for e in events:
+            line = json.dumps({"t": e.t, "kind": e.kind, **e.data}, default=str)
+            log(f"{ns}/events", "std_msgs/msg/String", String(data=line), _ns(e.t))
     finally:
         writer.close()
     return ExportCounts(iterations=data.n, events=len(events), takeovers=takeovers)
