@@ -15,6 +15,8 @@ import pytest
 from ros2_peer import Capture, Peer, robot
 
 from subsume.backends.ros2.mapping import SensorMapping
+from subsume.core.behaviour import Behaviour
+from subsume.core.registry import register
 from subsume.core.session import Session
 from subsume.schema.plugins import SENSOR_KINDS
 from subsume.schema.sensor import SensorConfig
@@ -240,3 +242,35 @@ def test_the_winner_topic_says_who_took_control_and_why() -> None:
     assert first["winner"] == "mover"
     assert first["reason"] == "mover (1) proposes forward: nobody was in control"
     assert time.monotonic() > 0
+
+
+@register("t_ros2_crash")
+class CrashAfterReadings(Behaviour):
+    """Drives forward for 25 readings of its sensor, then raises."""
+
+    INPUTS = ("range",)
+
+    async def run(self) -> None:
+        for _ in range(25):
+            await self.inputs.range.next()
+            self.propose("forward")
+        raise RuntimeError("crashed on purpose")
+
+
+def test_a_crashing_behaviour_leaves_a_zero_command_when_no_layer_is_left() -> None:
+    config = robot("crashbot", {"range": EVERY_KIND["range"]})
+    data = config.model_dump(mode="json")
+    data["behaviours"] = [
+        {"name": "mover", "type": "t_ros2_crash", "priority": 1, "inputs": {"range": "range"}}
+    ]
+    from subsume.schema.robot import RobotConfig
+
+    config = RobotConfig.model_validate(data)
+    with Peer(config, VALUES) as peer:
+        result = Session(config, backend="ros2", duration_s=2.0).run_sync()
+        peer.wait_for(lambda: bool(peer.commands), "a command")
+    assert "mover" in result.failures
+    failed = next(e.time_s for e in result.events if e.kind == "behaviour_failed")
+    assert peer.moving() > 0
+    after = {(v, w) for t, v, w in peer.commands if t > failed + 0.2}
+    assert after == {(0.0, 0.0)}
