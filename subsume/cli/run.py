@@ -73,7 +73,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise UsageError("--watch reloads the file as it is, without the --set changes: use one")
     from subsume.api import backend_config
 
-    hardware = not backend_config(config, args.backend).virtual_time
+    backend_settings = backend_config(config, args.backend)
+    hardware = not backend_settings.virtual_time
+    if args.namespace is not None and backend_settings.type != "ros2":
+        raise UsageError("--namespace is a ROS 2 namespace: for --backend ros2")
     if args.watch and not (args.realtime or args.live or hardware):
         raise UsageError(
             "--watch follows edits while the robot runs: add --realtime (a simulation runs"
