@@ -10,10 +10,17 @@ node's thread; whoever subscribes hands values to its asyncio loop with
 from __future__ import annotations
 
 import contextlib
+import sys
 import threading
 from typing import Any
 
-__all__ = ["NodeThread", "qos"]
+__all__ = ["SWITCH_INTERVAL_S", "NodeThread", "qos"]
+
+#: The interpreter's thread switch interval while a node spins (Python's default is 5 ms).
+#: Each message crosses from the executor's thread to the run's loop; with the default, the
+#: loop's thread waited for the interpreter lock up to 5 ms a message: bench_ros2_latency's
+#: Range -> Twist p50 went from 8.0 ms to 3.5 ms with 0.2 ms (a bare rclpy node: 3.4 ms).
+SWITCH_INTERVAL_S = 0.0002
 
 
 def qos(kind: str, depth: int = 10) -> Any:
@@ -40,6 +47,12 @@ def qos(kind: str, depth: int = 10) -> Any:
     )
 
 
+#: The nodes spinning now (the switch interval is lowered while there is one).
+_spinning: set[int] = set()
+_spinning_lock = threading.Lock()
+_saved_switch: list[float] = []
+
+
 class NodeThread:
     """One node in one context, spun by a single-threaded executor on a daemon thread."""
 
@@ -62,6 +75,11 @@ class NodeThread:
         self._closed = False
 
     def start(self) -> None:
+        with _spinning_lock:
+            if not _spinning:
+                _saved_switch[:] = [sys.getswitchinterval()]
+                sys.setswitchinterval(min(_saved_switch[0], SWITCH_INTERVAL_S))
+            _spinning.add(id(self))
         self._thread.start()
 
     def _spin(self) -> None:
@@ -75,6 +93,10 @@ class NodeThread:
         if self._closed:
             return
         self._closed = True
+        with _spinning_lock:
+            _spinning.discard(id(self))
+            if not _spinning and _saved_switch:
+                sys.setswitchinterval(_saved_switch.pop())  # the last node: as it was
         with contextlib.suppress(Exception):
             self.executor.shutdown(timeout_sec=1.0)
         if self._thread.is_alive():
