@@ -31,6 +31,7 @@ from subsume.backends.ros2.node import NodeThread, qos
 from subsume.errors import BackendError
 
 if TYPE_CHECKING:
+    from subsume.backends.ros2.config import Ros2BackendConfig
     from subsume.backends.ros2.topics import RobotTopics, SensorTopic
     from subsume.core.observer import Observer
     from subsume.core.signals import Signal, SignalBus
@@ -90,7 +91,9 @@ class Ros2Backend(Backend):
     kind: ClassVar[str] = "ros2"
     virtual_time: ClassVar[bool] = False
 
-    def __init__(self, config: RobotConfig, settings: Any, topics: RobotTopics) -> None:
+    def __init__(
+        self, config: RobotConfig, settings: Ros2BackendConfig, topics: RobotTopics
+    ) -> None:
         super().__init__()
         self.config = config
         self.settings = settings

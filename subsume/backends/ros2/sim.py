@@ -27,6 +27,7 @@ from subsume.backends.ros2.node import NodeThread, qos
 from subsume.core.signals import Signal, SignalBus
 
 if TYPE_CHECKING:
+    from subsume.backends.ros2.config import Ros2BackendConfig
     from subsume.backends.ros2.topics import RobotTopics, SensorTopic
     from subsume.core.backend import SteppedBackend
     from subsume.schema.robot import RobotConfig
@@ -162,7 +163,7 @@ class SimulatedRobot:
                 publish(msg)
 
     def _subscribe_commands(
-        self, node: Any, loop: asyncio.AbstractEventLoop, settings: Any
+        self, node: Any, loop: asyncio.AbstractEventLoop, settings: Ros2BackendConfig
     ) -> None:
         body = self.robot.body
         base, top = body.wheel_base_m, body.max_speed_m_s
