@@ -32,14 +32,19 @@ def robot_on_ros2(request: pytest.FixtureRequest) -> Iterator[tuple[str, RobotCo
     sim = subprocess.Popen(
         [sys.executable, "-m", "subsume.cli", "ros2-sim", str(path), "--namespace", namespace],
         cwd=REPO,
-        stdout=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
+        text=True,
     )
+    assert sim.stdout is not None
     try:
+        # Its first line says its topics are up: a loaded machine takes seconds to get there.
+        first = sim.stdout.readline()
+        assert '"kind": "ready"' in first, f"ros2-sim did not start: {first!r}"
         yield namespace, load_robot(path)
     finally:
         sim.terminate()
-        sim.wait(timeout=30)
+        sim.communicate(timeout=30)
 
 
 @pytest.mark.parametrize("check", sorted(CHECKS))
