@@ -10,11 +10,14 @@ node's thread; whoever subscribes hands values to its asyncio loop with
 from __future__ import annotations
 
 import contextlib
+import logging
 import sys
 import threading
 from typing import Any
 
 __all__ = ["SWITCH_INTERVAL_S", "NodeThread", "qos"]
+
+log = logging.getLogger("subsume.ros2")
 
 #: The interpreter's thread switch interval while a node spins (Python's default is 5 ms).
 #: Each message crosses from the executor's thread to the run's loop; with the default, the
@@ -83,10 +86,13 @@ class NodeThread:
         self._thread.start()
 
     def _spin(self) -> None:
-        from rclpy.executors import ExternalShutdownException
-
-        with contextlib.suppress(ExternalShutdownException, RuntimeError):
+        try:
             self.executor.spin()
+        except Exception:
+            # Closing pulls the node from under a spin that has not noticed the shutdown yet
+            # (a loaded machine): whatever rclpy raises then is the end of the spin, not news.
+            if not self._closed:
+                log.exception("the ROS 2 node's executor stopped")
 
     def close(self) -> None:
         """Stop spinning and destroy the node and its context; safe to call twice."""
@@ -98,9 +104,9 @@ class NodeThread:
             if not _spinning and _saved_switch:
                 sys.setswitchinterval(_saved_switch.pop())  # the last node: as it was
         with contextlib.suppress(Exception):
-            self.executor.shutdown(timeout_sec=1.0)
+            self.executor.shutdown(timeout_sec=5.0)
         if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
+            self._thread.join(timeout=5.0)
         with contextlib.suppress(Exception):
             self.node.destroy_node()
         with contextlib.suppress(Exception):
