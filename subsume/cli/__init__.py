@@ -36,6 +36,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "subsume.schema.commands",
     "subsume.hardware.commands",
     "subsume.serve.commands",
+    "subsume.backends.ros2.commands",
 )
 #: Optional dependencies by top-level module, and the extra that installs each.
 OPTIONAL_MODULES = {
@@ -201,6 +202,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--mock-pins",
         action="store_true",
         help="gpio backend: on gpiozero's mock pins, driven by the simulator in virtual time",
+    )
+    p.add_argument(
+        "--namespace", metavar="NS", help="ROS 2 namespace (ros2 backend; default: robot's name)"
     )
     p.set_defaults(func=cmd_run)
 

@@ -95,6 +95,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             " none: add --backend gpio"
         )
     hardware = not (chosen.virtual_time or args.mock_pins)
+    if args.namespace is not None and chosen.type != "ros2":
+        raise UsageError("--namespace is a ROS 2 namespace: for --backend ros2")
     if args.watch and not (args.realtime or args.live or hardware):
         raise UsageError(
             "--watch follows edits while the robot runs: add --realtime (a simulation runs"
@@ -116,6 +118,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     options = {"arena": args.arena, "port": args.port, "baud": args.baud, "elf": args.elf}
     if args.mock_pins:
         options["mock_pins"] = True
+    options["namespace"] = args.namespace
     from subsume.core.session import Session
 
     observers: list[Any] = []

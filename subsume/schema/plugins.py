@@ -423,6 +423,7 @@ BACKENDS: Registry[type[BackendConfig]] = Registry(
         "firmware": "subsume.backends.firmware.config:FirmwareBackendConfig",
         "gpio": "subsume.backends.gpio.config:GpioBackendConfig",
         "firmata": "subsume.backends.firmata.config:FirmataBackendConfig",
+        "ros2": "subsume.backends.ros2.config:Ros2BackendConfig",
     },
     _backend_type,
     "a subsume BackendConfig subclass",
