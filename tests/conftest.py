@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import asyncio
+import os
+import socket
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -19,6 +21,26 @@ from subsume.core.session import Session
 from subsume.core.vtime import run_virtual
 from subsume.schema.base import StrictModel
 from subsume.schema.robot import RobotConfig
+
+#: Set by tests/ros2/test_ros2_isolated.py in the loopback-only namespace it makes.
+ROS2_ISOLATED_ENV = "SUBSUME_ROS2_ISOLATED"
+
+
+def ros2_isolated() -> bool:
+    """True inside a network namespace made for the ROS 2 node tests: the variable set and
+    only ``lo`` (asked of the kernel for this process's own namespace: /sys/class/net shows
+    the namespace sysfs was mounted in)."""
+    try:
+        devices = sorted(name for _, name in socket.if_nameindex())
+    except OSError:
+        return False
+    return os.environ.get(ROS2_ISOLATED_ENV) == "1" and devices == ["lo"]
+
+
+# The tests that start ROS 2 nodes (DDS discovery multicasts) are collected only inside such
+# a namespace, never in the machine's own. (Here and not in a tests/ros2/conftest.py: a
+# second conftest module outside a package would take the name every test imports.)
+collect_ignore = [] if ros2_isolated() else ["ros2/inner"]
 
 REPO = Path(__file__).resolve().parent.parent
 #: The longest a test waits for another thread or process (an emulated board, a child
