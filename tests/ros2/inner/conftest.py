@@ -1,4 +1,4 @@
-"""Inside the loopback-only namespace only (see tests/conftest.py, ros2_isolated): refuse to run anywhere else."""
+"""Inside the loopback-only namespace only (tests/conftest.py, ros2_isolated): refuse elsewhere."""
 
 from __future__ import annotations
 
