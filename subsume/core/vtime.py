@@ -1,10 +1,9 @@
 """Virtual time: an asyncio event loop whose clock jumps instead of waiting.
 
-When every task waits, the clock moves to the next instant something is due: a timer, a
-:meth:`~VirtualTimeLoop.call_last_at` callback, or the next event of a *stepper* (the
-simulator), which it advances inline to that instant. Like trio's ``MockClock`` and
-``looptime`` it uses only what a loop subclass may do in public: its ``time()`` is a number
-it sets, and the selector it is given moves that number instead of sleeping.
+When every task waits, the clock moves to the next instant something is due (a timer, a
+:meth:`~VirtualTimeLoop.call_last_at` callback, or a *stepper*'s next event, advanced inline).
+Like trio's ``MockClock`` it uses only what a loop subclass may do in public: ``time()`` is a
+number it sets, and its selector moves that number instead of sleeping.
 
 >>> loop = VirtualTimeLoop()
 >>> loop.run_until_complete(asyncio.sleep(3600.0))
@@ -35,10 +34,9 @@ _push, _pop, _monotonic, _INF = heapq.heappush, heapq.heappop, time.monotonic, m
 _base_call_soon, _base_call_at = asyncio.SelectorEventLoop.call_soon, asyncio.BaseEventLoop.call_at
 _Events = list[tuple[selectors.SelectorKey, int]]
 _NO_EVENTS: _Events = []  # one list for every pass: asyncio only iterates it
-#: Real descriptors (signals, pipes) are polled at most this often in wall time (a system
-#: call per pass costs more than a control iteration), and this often while virtual time
-#: stands still since the last two polls: a poll releases the interpreter lock, and polled
-#: every millisecond a spinning loop starved the watchdog's thread of it for seconds.
+#: Real descriptors are polled at most this often in wall time (a system call per pass costs
+#: more than a control iteration), and this often while virtual time stands still: a poll
+#: releases the interpreter lock, and every 1 ms a spinning loop starved the watchdog of it.
 _POLL_EVERY_S, _SPIN_POLL_EVERY_S = 0.001, 0.02
 #: How long to wait on real descriptors, when nothing virtual is pending, before giving up.
 _DEADLOCK_WAIT_S = 1.0
@@ -78,8 +76,7 @@ class _Clock(selectors.DefaultSelector):
         self.now, self.stepped_to, self.polled, self.polled_at = 0.0, -_INF, -_INF, -_INF
         self.poll_every, self.turns, self.seq, self.made = _POLL_EVERY_S, 0, 0, 0
         #: ``[when, seq, callback or None]`` of the last callbacks; ``(when, seq, timer)`` of
-        #: every timer handed out, so that a jump lands on a timer's own deadline, not on
-        #: ``now + timeout`` (which rounding can leave a hair short of it).
+        #: every timer, so a jump lands on its deadline, not ``now + timeout`` (rounding).
         self.last: list[list[Any]] = []
         self.timers: list[tuple[float, int, asyncio.TimerHandle]] = []
         self.sweep_at = 128  # past this many, the timers are swept of cancelled ones
@@ -106,8 +103,7 @@ class _Clock(selectors.DefaultSelector):
             self.sweep_at = max(128, 2 * len(timers))
         if last and last[0][0] < end:
             # While they run, call_soon counts what they schedule: if nothing, and no timer
-            # is set for now, time moves on in this same pass (a pass costs more than a
-            # control iteration's own work).
+            # is set for now, time moves on in this same pass (a pass costs more).
             self.made, loop = 0, self.loop
             loop.call_soon = self.counting_call_soon  # type: ignore[method-assign]
             try:
@@ -122,11 +118,8 @@ class _Clock(selectors.DefaultSelector):
         if (stepper := self.stepper) is not None:
             target = stepper.next_event_time()
             if target <= self.stepped_to:
-                raise StepperError(
-                    f"{type(stepper).__name__}.advance_to({self.stepped_to}) left its next"
-                    " event due at or before that time; a stepper must move its schedule"
-                    " forward"
-                )
+                msg = f"{type(stepper).__name__} left its next event due: it must move its schedule"
+                raise StepperError(f"{msg} forward (advance_to({self.stepped_to}))")
         while last and last[0][2] is None:
             _pop(last)  # cancelled
         if last and last[0][0] < target:
@@ -182,15 +175,12 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     @property
     def pace(self) -> float | None:
-        """How many virtual seconds pass per wall second (None: as fast as it can)."""
-        return self._clock.pace
+        return self._clock.pace  # virtual seconds per wall second (None: flat out)
 
     def lag(self) -> float:
         """Seconds this loop's time is behind the wall clock's pace (0 when unpaced)."""
-        clock = self._clock
-        if clock.pace is None:
-            return 0.0
-        return max(0.0, _monotonic() - clock.wall0 - clock.now / clock.pace)
+        c = self._clock
+        return 0.0 if c.pace is None else max(0.0, _monotonic() - c.wall0 - c.now / c.pace)
 
     @property
     def turns(self) -> int:
@@ -218,13 +208,11 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         *args: *_Ts,
         context: Context | None = None,
     ) -> asyncio.TimerHandle:
-        if delay is None:
-            raise TypeError("delay must not be None")
-        return self.call_at(self._clock.now + delay, callback, *args, context=context)
+        when = self._clock.now + delay  # a None delay raises TypeError, as asyncio's does
+        return self.call_at(when, callback, *args, context=context)
 
     def set_pace(self, pace: float | None) -> None:
-        """Run on at ``pace`` (None: as fast as it can), the wall clock counted from now: a
-        pause or a change of pace is not caught up afterwards."""
+        """Run on at ``pace`` (None: flat out) from now on: a pause is not caught up."""
         clock = self._clock
         clock.pace, clock.wall0 = pace, _monotonic() - clock.now / (pace or 1.0)
 

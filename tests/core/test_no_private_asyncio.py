@@ -106,3 +106,10 @@ def test_not_even_by_name_the_loop_internals_the_clock_once_read() -> None:
     ]
     assert hits == []
     assert not (REPO / "subsume" / "asyncio_internals.py").exists()
+
+
+def test_the_virtual_clock_stays_one_module_of_at_most_250_lines() -> None:
+    # The redesign's bound (docs/architecture.md): virtual time on public asyncio, small
+    # enough to read in one sitting, as trio's MockClock is.
+    lines = (REPO / "subsume" / "core" / "vtime.py").read_text(encoding="utf-8").splitlines()
+    assert len(lines) <= 250
