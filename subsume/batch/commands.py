@@ -114,7 +114,13 @@ def add_parsers(subparsers: Any) -> None:
         "--out",
         type=Path,
         metavar="FILE",
-        help="per-episode results, .csv or .parquet (Parquet needs pyarrow)",
+        help="per-episode results, .csv or .parquet (Parquet needs pyarrow); an earlier"
+        " batch's results file there is replaced, any other file only with --force",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="let --out replace a file that is not a batch's results (docs/outputs.md)",
     )
     p.add_argument(
         "--episode-timeout",
@@ -416,6 +422,18 @@ def cmd_batch(args: argparse.Namespace) -> int:
     from subsume.batch.executors import DaskExecutor, LocalPool, default_workers
     from subsume.batch.summary import format_table, output_format
 
+    if args.out is not None:
+        from subsume.batch.summary import is_results_file
+        from subsume.outputs import FileOutput
+
+        output_format(args.out)  # an unknown extension is its own error
+        FileOutput.check(
+            args.out,
+            what="the results",
+            force=getattr(args, "force", False),
+            replaceable=is_results_file,
+            refusal="exists and is not a subsume batch results file; refusing to overwrite it",
+        )
     if args.out is not None and output_format(args.out) == "parquet":
         importlib.import_module("pyarrow.parquet")  # say it is missing before anything runs
     cluster = DaskExecutor(args.cluster) if args.cluster is not None else None

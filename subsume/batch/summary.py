@@ -516,6 +516,25 @@ def write_results(
         raise
 
 
+#: The first columns of every results file (``columns``), how a file is known as one.
+_FIRST_COLUMNS = ("combination", "overrides", "seed", "arena")
+
+
+def is_results_file(path: Path) -> bool:
+    """True when ``path`` holds the results of an earlier ``subsume batch`` (which a new
+    batch may replace without ``--force``)."""
+    try:
+        if output_format(path) == "csv":
+            with path.open(newline="", encoding="utf-8") as f:
+                head = next(csv.reader(f), [])
+        else:
+            _, pq = _pyarrow()
+            head = list(pq.read_schema(path).names)
+    except Exception:  # unreadable, not text, not Parquet (pyarrow's own errors), no pyarrow
+        return False
+    return tuple(head[: len(_FIRST_COLUMNS)]) == _FIRST_COLUMNS
+
+
 def read_results(path: str | Path) -> list[EpisodeResult]:
     """Read a result file written by ``subsume batch`` (CSV or Parquet)."""
     p = Path(path)
@@ -546,11 +565,16 @@ class ResultWriter:
         self.format = output_format(path)
         self._file: TextIO | None = None
         self._csv: Any = None
+        self._growing = path
 
     def __enter__(self) -> ResultWriter:
         if self.format == "csv":
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = self.path.open("w", newline="", encoding="utf-8")
+            # A new file grows in place; one that replaces earlier results grows beside them
+            # until the batch ends (a batch killed outright leaves both: docs/outputs.md).
+            if os.path.lexists(self.path):
+                self._growing = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix}")
+            self._file = self._growing.open("w", newline="", encoding="utf-8")
             self._csv = csv.writer(self._file)
             self._csv.writerow(self.cols)
             self._file.flush()
@@ -568,6 +592,8 @@ class ResultWriter:
         """Replace the file with ``results`` in (combination, seed) order."""
         self._close()
         write_results(self.path, sorted(results, key=lambda r: r.key), self.cols, self.metrics)
+        if self._growing != self.path:
+            self._growing.unlink(missing_ok=True)
 
     def _close(self) -> None:
         if self._file is not None:
