@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -37,8 +39,14 @@ _TAG_START = b'{"' + TAG.encode() + b'":"'
 
 
 def is_team_trace(path: str | Path) -> bool:
-    """True when ``path`` is a team trace (its first line is a team header)."""
+    """True when ``path`` is a team trace (its first line is a team header).
+
+    Only a regular file is opened: a FIFO or a device would block here, before the trace
+    reader could refuse it.
+    """
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return False
         with Path(path).open("rb") as f:
             first = f.readline(1 << 20)
         rec = json.loads(first)
