@@ -418,12 +418,34 @@ def run_batch(
     )
 
 
+#: The first columns of every results file (``columns``), how a file is known as one.
+_FIRST_COLUMNS = ("combination", "overrides", "seed", "arena")
+
+
+def is_results_file(path: Path) -> bool:
+    """True when ``path`` holds the results of an earlier ``subsume batch`` (which a new
+    batch may replace without ``--force``)."""
+    import csv
+
+    from subsume.batch.summary import _pyarrow, output_format
+
+    try:
+        if output_format(path) == "csv":
+            with path.open(newline="", encoding="utf-8") as f:
+                head = next(csv.reader(f), [])
+        else:
+            _, pq = _pyarrow()
+            head = list(pq.read_schema(path).names)
+    except Exception:  # unreadable, not text, not Parquet (pyarrow's own errors), no pyarrow
+        return False
+    return tuple(head[: len(_FIRST_COLUMNS)]) == _FIRST_COLUMNS
+
+
 def cmd_batch(args: argparse.Namespace) -> int:
     from subsume.batch.executors import DaskExecutor, LocalPool, default_workers
     from subsume.batch.summary import format_table, output_format
 
     if args.out is not None:
-        from subsume.batch.summary import is_results_file
         from subsume.outputs import FileOutput
 
         output_format(args.out)  # an unknown extension is its own error

@@ -516,25 +516,6 @@ def write_results(
         raise
 
 
-#: The first columns of every results file (``columns``), how a file is known as one.
-_FIRST_COLUMNS = ("combination", "overrides", "seed", "arena")
-
-
-def is_results_file(path: Path) -> bool:
-    """True when ``path`` holds the results of an earlier ``subsume batch`` (which a new
-    batch may replace without ``--force``)."""
-    try:
-        if output_format(path) == "csv":
-            with path.open(newline="", encoding="utf-8") as f:
-                head = next(csv.reader(f), [])
-        else:
-            _, pq = _pyarrow()
-            head = list(pq.read_schema(path).names)
-    except Exception:  # unreadable, not text, not Parquet (pyarrow's own errors), no pyarrow
-        return False
-    return tuple(head[: len(_FIRST_COLUMNS)]) == _FIRST_COLUMNS
-
-
 def read_results(path: str | Path) -> list[EpisodeResult]:
     """Read a result file written by ``subsume batch`` (CSV or Parquet)."""
     p = Path(path)

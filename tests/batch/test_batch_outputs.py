@@ -9,8 +9,9 @@ from pathlib import Path
 import pytest
 from conftest import REPO
 
+from subsume.batch.commands import is_results_file
 from subsume.batch.episodes import EpisodeResult
-from subsume.batch.summary import ResultWriter, is_results_file, read_results
+from subsume.batch.summary import ResultWriter, read_results
 from subsume.cli import main
 
 ROBOT4 = str(REPO / "robots" / "robot4.yaml")
