@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import asyncio
 import subprocess
 import sys
+from typing import Any
 
 from conftest import REPO
+
+from subsume.core import cancel
+from subsume.core.clock import new_loop
 
 _DEAF = """
 import asyncio
@@ -40,3 +45,72 @@ def test_an_abandoned_task_is_not_reported_as_destroyed_at_exit() -> None:
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["abandoned", "1"]
     assert done.stderr == ""
+
+
+# The same, in this process: what the bound returns, and the exit hook's two halves.
+
+
+async def deaf(log: list[str]) -> None:
+    try:
+        while True:
+            try:
+                await asyncio.sleep(1.0)
+            except asyncio.CancelledError:
+                log.append("ignored")
+    finally:
+        log.append("closed")
+
+
+def test_the_bound_returns_the_tasks_that_ignore_cancellation_and_only_them() -> None:
+    loop = new_loop(virtual=True)
+    log: list[str] = []
+
+    async def main() -> tuple[set[Any], set[Any], float]:
+        quick = asyncio.create_task(asyncio.sleep(0.1))
+        stubborn = asyncio.create_task(deaf(log))
+        await asyncio.sleep(0)
+        stubborn.cancel()
+        t0 = loop.time()
+        left = await cancel.wait_bounded([quick, stubborn], 0.5)
+        assert quick.done()
+        none_left = await cancel.wait_bounded([quick], 0.5)
+        waited = loop.time() - t0
+        stubborn.cancel()
+        await cancel.wait_bounded([stubborn], 0.1)
+        return left, none_left, waited
+
+    try:
+        left, none_left, waited = loop.run_until_complete(main())
+    finally:
+        loop.set_exception_handler(lambda _loop, _context: None)  # the stubborn one, left
+        for task in asyncio.all_tasks(loop):
+            task.get_coro().close()  # type: ignore[union-attr]
+        loop.close()
+    assert len(left) == 1 and not next(iter(left)).done()
+    assert none_left == set()
+    assert waited == 0.5  # the loop's own bound: virtual time stops at 0.5 s
+    assert log[:2] == ["ignored", "ignored"]
+
+
+def test_at_exit_an_abandoned_task_is_closed_and_its_report_hushed() -> None:
+    loop = new_loop(virtual=True)
+    log: list[str] = []
+    reports: list[str] = []
+    loop.set_exception_handler(lambda _loop, context: reports.append(context["message"]))
+    task = loop.create_task(deaf(log))
+    loop.run_until_complete(asyncio.sleep(0))
+    before = cancel.abandoned()
+    cancel.abandon(task)
+    assert cancel.abandoned() == before + 1
+    cancel._close_abandoned()
+    assert cancel.abandoned() == 0
+    assert log == ["closed"]  # its finally ran, while the interpreter is whole
+    handler = loop.get_exception_handler()
+    assert getattr(handler, "func", None) is cancel._hush
+    assert handler is not None
+    handler(loop, {"message": "Task was destroyed but it is pending!", "task": task})
+    assert reports == []
+    handler(loop, {"message": "Task was destroyed but it is pending!", "task": object()})
+    handler(loop, {"message": "something else", "task": task})
+    assert reports == ["Task was destroyed but it is pending!", "something else"]
+    loop.close()
