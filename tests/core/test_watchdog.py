@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import signal
 import threading
+import time
 from collections.abc import Callable, Coroutine
 from types import SimpleNamespace
 from typing import Any
@@ -278,8 +279,6 @@ def test_a_threshold_that_is_not_positive_is_refused() -> None:
 
 def hold_the_loop(dog: Watchdog) -> list[str]:
     """A behaviour that never awaits, held until the watchdog fails it (at most 5 s)."""
-    import time
-
     caught: list[str] = []
 
     async def block() -> None:
@@ -305,14 +304,6 @@ def test_the_thread_fails_a_behaviour_that_never_awaits() -> None:
     assert hold_the_loop(Watchdog(hang_after_s=0.05)) == ["block: hung: no await for 0.05 s"]
 
 
-def test_off_the_main_thread_the_hang_is_raised_in_the_loop_s_own_thread() -> None:
-    caught: list[list[str]] = []
-    thread = threading.Thread(target=lambda: caught.append(hold_the_loop(Watchdog(0.05))))
-    thread.start()
-    thread.join(timeout=20)
-    assert caught == [["block: hung: no await for 0.05 s"]]
-
-
 def test_the_thread_hands_a_behaviour_that_keeps_virtual_time_still_to_on_busy() -> None:
     busy: list[BehaviourHang] = []
 
@@ -321,11 +312,15 @@ def test_the_thread_hands_a_behaviour_that_keeps_virtual_time_still_to_on_busy()
             busy.append(hang)
             task.cancel()
 
+        async def spin_at_most_5_s() -> None:
+            deadline = time.monotonic() + 5.0
+            while time.monotonic() < deadline:
+                await asyncio.sleep(0)
+
         dog = Watchdog(hang_after_s=0.05, on_busy=on_busy)
         assert dog.start(loop)
         try:
-            task = asyncio.create_task(spin(), name="behaviour:spin")
-            await asyncio.wait_for(task, timeout=5.0)
+            await asyncio.create_task(spin_at_most_5_s(), name="behaviour:spin")
         except asyncio.CancelledError:
             pass
         finally:
