@@ -71,7 +71,8 @@ def doorways(arena: ArenaConfig) -> list[tuple[float, float, float]]:
 def test_rooms_are_joined_by_one_doorway_in_each_wall_that_the_body_fits_through(seed: int) -> None:
     arena = generate_room("rooms", seed)
     doors = doorways(arena)
-    assert 1 <= len(doors) == len(arena.walls) // 2
+    assert doors, "a house of rooms has a doorway in each dividing wall"
+    assert len(doors) == len(arena.walls) // 2
     for x, y, width in doors:
         assert width >= PASSABLE
         assert fits(arena, (x, y))
@@ -108,7 +109,7 @@ def test_a_ring_of_buckets_has_one_gap_the_body_fits_through_and_the_rest_closed
 ) -> None:
     arena = generate_room("ring", seed)
     lamp, *others = arena.lamps
-    assert 1 <= len(others) <= 2
+    assert len(others) in (1, 2)
     lx, ly = lamp.position_m
     ring = [b for b in arena.buckets if math.dist(b.position_m, lamp.position_m) < 1.0]
     ring.sort(key=lambda b: math.atan2(b.position_m[1] - ly, b.position_m[0] - lx))
