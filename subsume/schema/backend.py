@@ -67,6 +67,11 @@ class BackendConfig(StrictModel):
         """
         raise NotImplementedError(f"backend '{self.type}' cannot be created")
 
+    def problems(self, robot: RobotConfig) -> list[tuple[tuple[str | int, ...], str]]:
+        """What in these settings does not fit ``robot`` (a sensor it lacks, say), each with
+        its field path from the robot file's top; ``check`` reports them on their lines."""
+        return []
+
     def pin_report(self, robot: RobotConfig, context: RunContext) -> list[PinRow]:
         """The pins ``robot`` asks of this backend's board, against what the board offers
         (``check --pins``); a backend without pins of its own says so."""

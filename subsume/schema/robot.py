@@ -245,6 +245,8 @@ class RobotConfig(StrictModel):
                 message = f"backend '{settings.type}' is already set in {where}"
                 problems.append((("backends", k, "type"), message))
             seen_types.setdefault(settings.type, ("backends", k, "type"))
+        for settings in (self.backend, *self.backends):
+            problems.extend(settings.problems(self))
         problems.extend(hardware_problems(self))
         return problems
 

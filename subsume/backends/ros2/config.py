@@ -63,6 +63,11 @@ class Ros2BackendConfig(BackendConfig):
 
         return Ros2Backend(robot, self, topics)
 
+    def problems(self, robot: RobotConfig) -> list[tuple[tuple[str | int, ...], str]]:
+        from subsume.backends.ros2.topics import settings_problems
+
+        return settings_problems(robot, self)[0]
+
     def settings_path(self, robot: RobotConfig) -> tuple[str | int, ...]:
         """Where these settings are in the robot file: ``backend`` or ``backends.K``."""
         if robot.backend is self:

@@ -55,13 +55,10 @@ def check_namespace(namespace: str) -> str:
     return ns
 
 
-def robot_topics(
-    robot: RobotConfig, settings: Ros2BackendConfig, context: RunContext | None = None
-) -> RobotTopics:
-    """The robot's topics; ConfigError (located in the robot file) for a sensor the robot
-    does not have or a message type its kind cannot travel as."""
-    import rclpy  # noqa: F401  # a missing 'ros2' extra says so here, before anything runs
-
+def settings_problems(
+    robot: RobotConfig, settings: Ros2BackendConfig
+) -> tuple[list[tuple[tuple[str | int, ...], str]], list[SensorTopic]]:
+    """The ros2 settings' mistakes (field path, sentence) and the sensors' topics."""
     base = settings.settings_path(robot)
     problems: list[tuple[tuple[str | int, ...], str]] = []
     for name in settings.sensors:
@@ -105,6 +102,17 @@ def robot_topics(
             mapping = found
         topic = override.topic if override is not None and override.topic else name
         sensors.append(SensorTopic(name, topic, mapping, cfg, cfg.elements()))
+    return problems, sensors
+
+
+def robot_topics(
+    robot: RobotConfig, settings: Ros2BackendConfig, context: RunContext | None = None
+) -> RobotTopics:
+    """The robot's topics; ConfigError (located in the robot file) for a sensor the robot
+    does not have or a message type its kind cannot travel as."""
+    import rclpy  # noqa: F401  # a missing 'ros2' extra says so here, before anything runs
+
+    problems, sensors = settings_problems(robot, settings)
     if problems:
         raise _located(context, problems)
     namespace = (context.option("namespace") if context else None) or settings.namespace
