@@ -283,16 +283,17 @@ def hold_the_loop(dog: Watchdog) -> list[str]:
 
     async def block() -> None:
         deadline = time.monotonic() + 5.0
-        try:
-            while time.monotonic() < deadline:
-                pass
-        except BehaviourHang as exc:
-            caught.append(f"{exc.behaviour}: {exc}")
+        while time.monotonic() < deadline:
+            pass
 
     async def main(loop: asyncio.AbstractEventLoop) -> None:
         assert dog.start(loop)
         try:
+            # The hang is raised in the behaviour's task wherever its signal lands (even
+            # before the loop starts), and ends the task with it.
             await asyncio.create_task(block(), name="behaviour:block")
+        except BehaviourHang as exc:
+            caught.append(f"{exc.behaviour}: {exc}")
         finally:
             dog.stop()
 
