@@ -33,22 +33,20 @@ one emulator serves host after host, like a board that is not reset when its por
 
 from __future__ import annotations
 
-import contextlib
 import errno
 import math
 import os
 import select
 import threading
 import time
-import tty
 from collections import deque
 from collections.abc import Sequence
-from types import TracebackType
 from typing import Any
 
 from subsume.backends.firmata import protocol as fp
 from subsume.backends.firmata.pins import MotorPlan, Wiring, standard_firmata
 from subsume.backends.firmata.protocol import PinCaps, two_bytes
+from subsume.backends.pty import WAKE_STOP, PtyDevice
 from subsume.schema.arena import ArenaConfig
 from subsume.schema.robot import RobotConfig
 
@@ -59,7 +57,6 @@ FIRMWARE_VERSION = (2, 5)
 #: StandardFirmata's sampling interval until the host sets one, and its least.
 DEFAULT_SAMPLING_MS = 19
 MIN_SAMPLING_MS = 1
-_WAKE_STOP = b"s"
 _KEPT_VALUES = 2000
 _SYSEX_MAX = 4096
 #: Bytes each channel command takes after it (the protocol document's table).
@@ -72,7 +69,7 @@ _DATA_BYTES = {
 _SYSTEM_BYTES = {fp.SET_PIN_MODE: 2, fp.SET_DIGITAL_PIN_VALUE: 2, fp.REPORT_VERSION: 0}
 
 
-class FirmataEmulator:
+class FirmataEmulator(PtyDevice):
     """A robot's board running StandardFirmata, serving a pty in a background thread.
 
     >>> with FirmataEmulator(config, arena) as emu:  # doctest: +SKIP
@@ -93,6 +90,7 @@ class FirmataEmulator:
     ) -> None:
         from subsume.backends.sim.world import World  # pymunk: only when emulating
 
+        super().__init__()
         self.config = config
         self.wiring = Wiring.of(config)
         self.caps: list[PinCaps] = (
@@ -126,13 +124,6 @@ class FirmataEmulator:
         self.unplugged = threading.Event()
         self.frozen = threading.Event()
         self.error: BaseException | None = None
-        self.port = ""
-        self.started_at = 0.0
-        self._master = -1
-        self._slave = -1
-        self._wake_r = -1
-        self._wake_w = -1
-        self._thread: threading.Thread | None = None
         self._inbox = bytearray()
         # Channel -> (sensor, element) for analogue sensors; the pins of the others.
         by_pin = {c.pin: c for c in self.caps}
@@ -146,49 +137,12 @@ class FirmataEmulator:
         self._last_ticks: dict[str, tuple[int, ...]] = {}
         self._reset_state()
 
-    # Lifecycle -------------------------------------------------------------------------------
+    # Lifecycle (start, stop and the pty: PtyDevice) ----------------------------------------
 
-    def start(self) -> FirmataEmulator:
-        """Open the pty and start serving it; :attr:`port` is the path for the host."""
-        if self._thread is not None:
-            raise RuntimeError("the emulator is already started")
-        master, slave = os.openpty()
-        tty.setraw(slave)
-        os.set_blocking(master, False)
-        self._master, self._slave = master, slave
-        self.port = os.ttyname(slave)
-        self._wake_r, self._wake_w = os.pipe()
-        self.started_at = time.monotonic()
+    THREAD_NAME = "firmata emulator"
+
+    def _before_serving(self) -> None:
         self._boot()
-        self._thread = threading.Thread(target=self._serve, name=f"firmata emulator {self.port}")
-        self._thread.daemon = True
-        self._thread.start()
-        return self
-
-    def stop(self, timeout_s: float = 2.0) -> None:
-        """Stop serving and close the pty (the port vanishes); safe to call twice."""
-        thread = self._thread
-        if thread is not None and thread.is_alive():
-            with contextlib.suppress(OSError):
-                os.write(self._wake_w, _WAKE_STOP)
-            thread.join(timeout_s)
-        self._close_pty()
-        for fd in (self._wake_r, self._wake_w):
-            if fd >= 0:
-                with contextlib.suppress(OSError):
-                    os.close(fd)
-        self._wake_r = self._wake_w = -1
-
-    def __enter__(self) -> FirmataEmulator:
-        return self.start() if self._thread is None else self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.stop()
 
     def freeze(self) -> None:
         """Hang: from now on read and drop what the host sends and send nothing, the port
@@ -270,7 +224,7 @@ class FirmataEmulator:
                 wait = max(0.0, min(deadlines) - now)
                 ready, _, _ = select.select([self._master, self._wake_r], [], [], wait)
                 if self._wake_r in ready:
-                    if _WAKE_STOP in os.read(self._wake_r, 64):
+                    if WAKE_STOP in os.read(self._wake_r, 64):
                         return
                     self._unplug()
                     return
@@ -584,10 +538,3 @@ class FirmataEmulator:
         self._wheels = (0.0, 0.0)
         self._close_pty()
         self.unplugged.set()
-
-    def _close_pty(self) -> None:
-        for fd in (self._master, self._slave):
-            if fd >= 0:
-                with contextlib.suppress(OSError):
-                    os.close(fd)
-        self._master = self._slave = -1

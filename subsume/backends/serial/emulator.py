@@ -32,7 +32,6 @@ serial chip does not reset it.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import errno
 import math
 import os
@@ -42,11 +41,11 @@ import signal
 import sys
 import threading
 import time
-import tty
 from pathlib import Path
-from types import FrameType, TracebackType
+from types import FrameType
 from typing import Any
 
+from subsume.backends.pty import WAKE_STOP, PtyDevice
 from subsume.backends.serial.manifest import Manifest, ReadingsLayout, manifest_for
 from subsume.backends.serial.protocol import (
     CAP_CONFIG,
@@ -81,7 +80,6 @@ FIRMWARE_VERSION = (PROTOCOL_VERSION, 0)
 """The firmware version the emulator's manifest reports unless told another."""
 CAPABILITIES = CAP_MOTOR_TIMEOUT | CAP_CONFIG
 """The manifest capabilities the emulator reports unless told others."""
-_WAKE_STOP = b"s"
 _WAKE_RESET = b"r"
 #: Past a deadline by this much before acting, so ``millis()`` has surely reached it.
 _WAKE_SLACK_S = 0.0002
@@ -97,7 +95,7 @@ def duty_power(value: int) -> float:
     return math.copysign(duty / 255.0, value) if value else 0.0
 
 
-class Emulator:
+class Emulator(PtyDevice):
     """A robot's firmware serving a pty in a background thread, in real time.
 
     ``config`` is the robot the *device* is (its manifest, its simulated sensors): give it a
@@ -128,6 +126,7 @@ class Emulator:
                 raise ValueError(f"{name} must be within [0, 1], not {rate}")
         from subsume.backends.sim.world import World  # pymunk: only when emulating
 
+        super().__init__()
         self.config = config
         self.arena = arena
         self.corrupt_rate = corrupt_rate
@@ -189,57 +188,9 @@ class Emulator:
         self.unplugged = threading.Event()
         self.frozen_at: float | None = None
         self.unplugged_at: float | None = None
-        self.started_at = 0.0
         self.error: BaseException | None = None
-        self.port = ""
-        self._master = -1
-        self._slave = -1
-        self._wake_r = -1
-        self._wake_w = -1
-        self._thread: threading.Thread | None = None
 
     # Lifecycle -------------------------------------------------------------------------------
-
-    def start(self) -> Emulator:
-        """Open the pty and start serving it; :attr:`port` is the path for the host."""
-        if self._thread is not None:
-            raise RuntimeError("the emulator is already started")
-        master, slave = os.openpty()
-        tty.setraw(slave)
-        os.set_blocking(master, False)
-        self._master, self._slave = master, slave
-        self.port = os.ttyname(slave)
-        self._wake_r, self._wake_w = os.pipe()
-        self.started_at = time.monotonic()
-        self._thread = threading.Thread(target=self._serve, name=f"emulator {self.port}")
-        self._thread.daemon = True
-        self._thread.start()
-        return self
-
-    def stop(self, timeout_s: float = 2.0) -> None:
-        """Stop serving and close the pty (the port vanishes); safe to call twice."""
-        thread = self._thread
-        if thread is not None and thread.is_alive():
-            with contextlib.suppress(OSError):
-                os.write(self._wake_w, _WAKE_STOP)
-            thread.join(timeout_s)
-        self._close_pty()
-        for fd in (self._wake_r, self._wake_w):
-            if fd >= 0:
-                with contextlib.suppress(OSError):
-                    os.close(fd)
-        self._wake_r = self._wake_w = -1
-
-    def __enter__(self) -> Emulator:
-        return self.start() if self._thread is None else self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.stop()
 
     def reset(self) -> None:
         """Reboot the emulated board (as its reset button would): CONFIG is forgotten, ``seq``
@@ -290,7 +241,7 @@ class Emulator:
                 wait = None if deadline == math.inf else max(0.0, deadline - time.monotonic())
                 ready, _, _ = select.select([self._master, self._wake_r], [], [], wait)
                 if self._wake_r in ready:
-                    if _WAKE_STOP in os.read(self._wake_r, 64):
+                    if WAKE_STOP in os.read(self._wake_r, 64):
                         return
                     self._reboot()
                 if self._master in ready:
@@ -456,13 +407,6 @@ class Emulator:
         self.unplugged_at = time.monotonic()
         self._close_pty()
         self.unplugged.set()
-
-    def _close_pty(self) -> None:
-        for fd in (self._master, self._slave):
-            if fd >= 0:
-                with contextlib.suppress(OSError):
-                    os.close(fd)
-        self._master = self._slave = -1
 
 
 def emulator_arena(config: RobotConfig, robot_file: Path, given: Path | None) -> Path:
