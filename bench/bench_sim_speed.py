@@ -4,8 +4,8 @@ robot4 as first tuned (``bench/robot4_fixed.yaml``) in ``sims/arena.yaml`` for `
 simulated seconds,
 on the 100 Hz pymunk world (``World.step()`` every 0.01 s), two ways:
 
-* **framework**: ``Runtime`` + ``SimBackend`` on the ``VirtualTimeLoop``
-  (``run_virtual(runtime.run(duration))``): four behaviour tasks, signals, arbitration,
+* **framework**: a ``Session`` on ``SimBackend`` and the virtual clock
+  (``Session(...).run_sync()``): four behaviour tasks, signals, arbitration,
   motor control with the duty rule, the backend stepping the world inline as virtual time
   advances and publishing each sensor at its own rate.
 * **flat**: one plain ``for`` loop over the physics steps of the same ``World`` (same arena,
@@ -54,8 +54,7 @@ from subsume.calibration import make_calibrator
 from subsume.core.behaviour import derive_rng
 from subsume.core.files import load_arena, load_robot
 from subsume.core.result import RunResult
-from subsume.core.runtime import Runtime
-from subsume.core.vtime import run_virtual
+from subsume.core.session import Session
 from subsume.schema.arena import ArenaConfig
 from subsume.schema.robot import (
     LightSensorConfig,
@@ -131,13 +130,15 @@ def steps_per(period_s: float, dt: float, what: str) -> int:
 
 
 # --------------------------------------------------------------------------------------
-# framework: Runtime + SimBackend on the VirtualTimeLoop
+# framework: a Session on SimBackend and the virtual clock
 # --------------------------------------------------------------------------------------
 
 
-def build_framework(config: RobotConfig, arena: ArenaConfig, seed: int) -> Runtime:
+def build_framework(
+    config: RobotConfig, arena: ArenaConfig, seed: int, duration_s: float
+) -> Session:
     backend = SimBackend(config, arena, seed=seed, physics_dt_s=PHYSICS_DT_S)
-    return Runtime(config, backend, seed=seed)
+    return Session(config, backend=backend, seed=seed, duration_s=duration_s)
 
 
 def run_framework(
@@ -145,10 +146,10 @@ def run_framework(
 ) -> tuple[float, Outcome]:
     gc.collect()
     t0 = time.perf_counter()
-    runtime = build_framework(config, arena, seed)
-    result: RunResult = run_virtual(runtime.run(duration_s))
+    session = build_framework(config, arena, seed, duration_s)
+    result: RunResult = session.run_sync()
     wall = time.perf_counter() - t0
-    backend = runtime.backend
+    backend = session.backend
     assert isinstance(backend, SimBackend) and backend.world is not None
     world = backend.world
     return wall, Outcome(
@@ -378,10 +379,10 @@ def maxrss_mib() -> float:
 def profile_framework(
     config: RobotConfig, arena: ArenaConfig, duration_s: float, seed: int, top: int
 ) -> str:
-    runtime = build_framework(config, arena, seed)
+    session = build_framework(config, arena, seed, duration_s)
     prof = cProfile.Profile()
     prof.enable()
-    run_virtual(runtime.run(duration_s))
+    session.run_sync()
     prof.disable()
     buf = io.StringIO()
     stats = pstats.Stats(prof, stream=buf)
@@ -453,7 +454,7 @@ def main(argv: list[str] | None = None) -> int:
     print()
     rtf = {k: duration / min(v) for k, v in times.items()}
     for key, label in (
-        ("framework", "framework (Runtime, SimBackend, run_virtual)"),
+        ("framework", "framework (Session, SimBackend, virtual time)"),
         ("flat", "flat loop (same World, sensors, control law)"),
     ):
         runs = " ".join(f"{t:.3f}" for t in times[key])

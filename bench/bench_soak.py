@@ -1,7 +1,7 @@
 """Soak: robot4 for 24 simulated hours in virtual time, with the trace written to disk.
 
-robot4 (``robots/robot4.yaml``) in its arena (``sims/arena.yaml``), ``Runtime`` +
-``SimBackend`` on the ``VirtualTimeLoop``, for ``--hours`` simulated hours (about 1.7 million
+robot4 (``robots/robot4.yaml``) in its arena (``sims/arena.yaml``), a ``Session`` on
+``SimBackend`` in virtual time, for ``--hours`` simulated hours (about 1.7 million
 control iterations for 24 h), every iteration traced to a temporary file. Two goals:
 
 * **memory**: the resident set size, read from ``/proc/self/statm`` (``resource`` 's peak
@@ -41,9 +41,8 @@ from subsume.backends.sim.backend import SimBackend
 from subsume.core.files import load_arena, load_robot
 from subsume.core.motor import MotorState
 from subsume.core.result import RunResult
-from subsume.core.runtime import Runtime
+from subsume.core.session import Session
 from subsume.core.trace import TraceWriter
-from subsume.core.vtime import run_virtual
 from subsume.schema.arena import ArenaConfig
 from subsume.schema.robot import RobotConfig, SimBackendConfig
 
@@ -86,7 +85,7 @@ class Sampler:
     cpu0: float = field(default_factory=time.process_time)
     samples: list[Sample] = field(default_factory=list)
 
-    def __call__(self, runtime: Runtime, state: MotorState) -> None:
+    def __call__(self, run: object, state: MotorState) -> None:
         k = state.iteration
         if k % self.per_hour:
             return
@@ -109,23 +108,35 @@ class Sampler:
             )
 
 
-def make_runtime(
-    config: RobotConfig, arena: ArenaConfig, seed: int, trace: TraceWriter | None
-) -> Runtime:
+def make_session(
+    config: RobotConfig,
+    arena: ArenaConfig,
+    seed: int,
+    trace: TraceWriter | None,
+    hours: float,
+    sampler: Sampler,
+) -> Session:
     settings = config.backend
     dt = settings.physics_dt_s if isinstance(settings, SimBackendConfig) else 0.01
     backend = SimBackend(config, arena, seed=seed, physics_dt_s=dt)
-    return Runtime(config, backend, seed=seed, trace=trace, header={"arena_file": str(ARENA_FILE)})
+    header = {"arena_file": str(ARENA_FILE)}
+    return Session(
+        config,
+        backend=backend,
+        seed=seed,
+        trace=trace,
+        header=header,
+        duration_s=hours * HOUR_S,
+        on_iteration=sampler,
+    )
 
 
 def run(
     config: RobotConfig, arena: ArenaConfig, seed: int, hours: float, trace: TraceWriter | None
 ) -> tuple[RunResult, Sampler]:
     per_hour = round(HOUR_S * config.motor.rate_hz)
-    runtime = make_runtime(config, arena, seed, trace)
     sampler = Sampler(per_hour, trace)
-    runtime.on_iteration = sampler
-    result = run_virtual(runtime.run(hours * HOUR_S))
+    result = make_session(config, arena, seed, trace, hours, sampler).run_sync()
     return result, sampler
 
 

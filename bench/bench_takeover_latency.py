@@ -1,6 +1,6 @@
 """Takeover latency on the emulated serial link: ``motor.trigger`` periodic against on_change.
 
-Runs the real :class:`~subsume.core.runtime.Runtime` on the serial backend against the emulated
+Runs a real :class:`~subsume.core.session.Session` on the serial backend against the emulated
 firmware (50 Hz SENSORS, 20 Hz control). Two layers: ``cruise`` always drives forward;
 ``flip``, above it, reads the light signal and takes over on every sixth SENSORS frame,
 releasing three frames later. For each takeover it measures the host time from the arrival
@@ -31,7 +31,7 @@ from subsume.backends.serial.backend import SerialBackend
 from subsume.core.behaviour import Behaviour
 from subsume.core.files import load_robot
 from subsume.core.registry import register
-from subsume.core.runtime import Runtime
+from subsume.core.session import Session
 from subsume.schema.robot import RobotConfig, SerialBackendConfig
 
 REPO = Path(__file__).resolve().parent.parent
@@ -109,8 +109,7 @@ def measure(port: str, trigger: str, seconds: float) -> tuple[list[int], dict[st
     backend.set_motors = set_motors  # type: ignore[method-assign]
     Probe.backend, Probe.pending_ns = backend, 0
     Probe.latencies_ns.clear()
-    runtime = Runtime(config, backend, seed=0)
-    result = asyncio.run(runtime.run(seconds))
+    result = asyncio.run(Session(config, backend=backend, duration_s=seconds).run())
     return list(Probe.latencies_ns), result.to_json().get("link", {})
 
 

@@ -1,7 +1,7 @@
 """Tracing overhead: the same robot4 run traced and untraced, in one process.
 
 robot4 (``robots/robot4.yaml``) in ``sims/arena.yaml`` for ``--duration`` simulated seconds
-on ``SimBackend`` (``run_virtual(runtime.run(duration))``), once with a ``TraceWriter``
+on ``SimBackend`` (``Session(...).run_sync()``), once with a ``TraceWriter``
 (what ``subsume run --trace`` does) and once without, interleaved, after a warm-up. Each is
 timed ``--repeats`` times, in wall time and in this process's CPU time (``process_time``:
 user and system, the file writes included); the goal is judged on the CPU time, which other
@@ -31,9 +31,8 @@ from pathlib import Path
 
 from subsume.backends.sim.backend import SimBackend
 from subsume.core.files import load_arena, load_robot
-from subsume.core.runtime import Runtime
+from subsume.core.session import Session
 from subsume.core.trace import TRACE_FORMAT, TraceWriter
-from subsume.core.vtime import run_virtual
 from subsume.schema.arena import ArenaConfig
 from subsume.schema.robot import RobotConfig
 
@@ -52,8 +51,10 @@ def run(
     gc.collect()
     t0, c0 = time.perf_counter(), time.process_time()
     writer = TraceWriter(trace) if trace is not None else None
-    runtime = Runtime(config, SimBackend(config, arena, seed=seed), seed=seed, trace=writer)
-    result = run_virtual(runtime.run(duration_s))
+    backend = SimBackend(config, arena, seed=seed)
+    result = Session(
+        config, backend=backend, seed=seed, trace=writer, duration_s=duration_s
+    ).run_sync()
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     if abs(result.sim_time_s - duration_s) > 1e-6:
         raise RuntimeError(f"the run simulated {result.sim_time_s} s, not {duration_s} s")
