@@ -11,10 +11,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from subsume.core.behaviour import Behaviour
 from subsume.core.motor import Drive
+
+if TYPE_CHECKING:
+    from subsume.core.wires import WireTimer
 
 __all__ = ["Arbiter", "PriorityArbiter"]
 
@@ -50,6 +53,10 @@ class Arbiter(Protocol):
 
     def next_deadline(self, now: float) -> float:
         """The next instant after ``now`` when the pick changes by itself (``inf``: never)."""
+        ...
+
+    def wire_timers(self, now: float) -> tuple[WireTimer, ...]:
+        """Each wire at ``now``: acting or not, and its hold's time left (none: no wires)."""
         ...
 
 
@@ -98,3 +105,7 @@ class PriorityArbiter:
     def next_deadline(self, now: float) -> float:
         """Never: a strict-priority pick changes only when a proposal does."""
         return math.inf
+
+    def wire_timers(self, now: float) -> tuple[WireTimer, ...]:
+        """None: strict priority has no wires."""
+        return ()

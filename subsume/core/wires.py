@@ -35,7 +35,7 @@ from subsume.core.behaviour import Behaviour, Command
 from subsume.core.motor import Drive
 from subsume.schema.robot import RobotConfig
 
-__all__ = ["Output", "WiredArbiter"]
+__all__ = ["Output", "WireTimer", "WiredArbiter"]
 
 #: Times are sums of float periods: allow this much rounding when a hold or commitment ends.
 EPS_S = 1e-9
@@ -73,6 +73,21 @@ class _Node:
     hold_s: float
 
 
+@dataclass(frozen=True, slots=True)
+class WireTimer:
+    """One wire at an instant, as :meth:`WiredArbiter.wire_timers` reads it."""
+
+    kind: str  # "suppress" or "inhibit"
+    by: str
+    of: str
+    hold_s: float
+    #: True while the wire acts: ``by`` proposes, or its hold after a release lasts.
+    active: bool
+    #: Seconds of the hold still to run after ``by`` released (None: ``by`` proposes, or
+    #: the wire is idle).
+    left_s: float | None
+
+
 @dataclass(frozen=True)
 class _Pick:
     slot: Behaviour
@@ -94,13 +109,17 @@ class WiredArbiter:
         by_name = {b.name: b for b in ordered}
         self._suppressors: dict[str, list[_Node]] = {}
         self._inhibitors: dict[str, list[_Node]] = {}
+        # Every wire that acts on something, in the file's order: for wire_timers().
+        self._wires: list[tuple[str, str, _Node]] = []
         for wire in config.wires:
             spec = wire.spec
             by, of = by_name.get(spec.by), by_name.get(spec.of)
             if by is None or of is None:
                 continue  # a wire on a disabled layer acts on nothing (the linter says so)
             table = self._suppressors if wire.kind == "suppress" else self._inhibitors
-            table.setdefault(of.name, []).append(_Node(by, spec.hold_s))
+            node = _Node(by, spec.hold_s)
+            table.setdefault(of.name, []).append(node)
+            self._wires.append((wire.kind, of.name, node))
         for nodes in self._suppressors.values():
             nodes.sort(key=lambda n: n.by.priority, reverse=True)
         cfg = {bc.name: bc for bc in config.behaviours}
@@ -160,6 +179,19 @@ class WiredArbiter:
             ends.append(self._holder_since + self._min_hold.get(self._holder.name, 0.0))
         ends.extend(self._cool_until.values())
         return min((t for t in ends if t > now + EPS_S), default=math.inf)
+
+    def wire_timers(self, now: float) -> tuple[WireTimer, ...]:
+        """Each wire at ``now``, in the robot file's order: acting or not, and the time its
+        hold has left after a release (a read of the state :meth:`pick` uses; nothing
+        changes)."""
+        timers = []
+        for kind, of, node in self._wires:
+            active = self._speaking(node, now)
+            left = None
+            if active and node.by.proposal is None:
+                left = self._released_at[node.by.name] + node.hold_s - now
+            timers.append(WireTimer(kind, node.by.name, of, node.hold_s, active, left))
+        return tuple(timers)
 
     def _speaking(self, node: _Node, now: float) -> bool:
         by = node.by

@@ -38,6 +38,7 @@ if TYPE_CHECKING:
     from subsume.core.behaviour import Behaviour
     from subsume.core.motor import MotorState
     from subsume.core.result import RunResult
+    from subsume.schema.robot import RobotConfig
 
 __all__ = ["FRAME_HZ", "HISTORY_ROWS", "PACES", "Board"]
 
@@ -57,7 +58,10 @@ _PAUSED_BEAT_S = 0.1
 
 Row = tuple[Any, ...]
 # A row: (t, winner, move, left, right, gated, pose, proposals, readings, stack, arb note,
-# the arbiter's next deadline)
+# wires: the wiring and each wire's state then, see _wire_states)
+
+#: A wire as the page names it: kind, by, of, hold_s (the wiring changes only on a reload).
+Wire = tuple[str, str, str, float]
 
 
 def _rounded(value: Any) -> Any:
@@ -135,6 +139,7 @@ class Board(Observer):
         self.stop_run: Callable[[str], None] = lambda reason: None
         self._run: RunView | None = None
         self._arbiter: Any = None
+        self._wiring: tuple[Wire, ...] = ()
         self._stack: tuple[_Layer, ...] = ()
         self._signals: tuple[tuple[str, Any], ...] = ()
         self._pose: Callable[[], tuple[float, float, float] | None] = lambda: None
@@ -142,6 +147,10 @@ class Board(Observer):
         self._next_frame_at = 0.0
         self._own_events: dict[str, list[tuple[float, str, Mapping[str, Any]]]] = {}
         self._failed: dict[str, float] = {}
+        #: The config the run started with, and each hot reload it took since (its time
+        #: and the config it handed over to): what a what-if replays.
+        self.first_config: RobotConfig | None = None
+        self.reloads: list[tuple[float, RobotConfig]] = []
 
     # -- controls (any thread) -----------------------------------------------------------
 
@@ -198,6 +207,11 @@ class Board(Observer):
             seed, self.restart_seed = self.restart_seed, None
             return seed
 
+    def replay(self) -> tuple[RobotConfig | None, list[tuple[float, RobotConfig]]]:
+        """The config the run started with and its reloads so far (see :attr:`reloads`)."""
+        with self.lock:
+            return self.first_config, list(self.reloads)
+
     def status(self) -> dict[str, Any]:
         pace = self.pace
         name = next((k for k, v in PACES.items() if v == pace), str(pace))
@@ -228,6 +242,7 @@ class Board(Observer):
             self.ended = None
             self._pace_changed = self.virtual  # the run starts at the board's pace
             self.pending = True
+            self.first_config, self.reloads = run.config, []
         self._own_events.clear()
         self._failed.clear()
         self._restack(run)
@@ -248,6 +263,7 @@ class Board(Observer):
     def _restack(self, run: RunView) -> None:
         # Wired arbitration says how each pick was made (the trace's ``arb``); priority not.
         self._arbiter = run.arbiter if run.arbiter.notes else None
+        self._wiring = tuple((w.kind, w.by, w.of, w.hold_s) for w in run.arbiter.wire_timers(0.0))
         configs = {bc.name: bc for bc in run.config.behaviours}
         self._stack = tuple(
             _Layer(b, configs[b.name].type if b.name in configs else "?", _inputs(configs, b))
@@ -300,8 +316,7 @@ class Board(Observer):
             tuple([sig.value for _, sig in self._signals]),
             self._stack,
             self._arbiter.note if self._arbiter is not None else None,
-            # When the pick next changes by itself: a hold, a commitment or a cooldown ends.
-            self._arbiter.next_deadline(now) if self._arbiter is not None else math.inf,
+            (self._wiring, self._wire_states(now)) if self._wiring else None,
         )
         with self.lock:
             self.rows.append(row)
@@ -313,6 +328,13 @@ class Board(Observer):
             # less than 50 ms apart as often as not, and a full period skipped every other.
             self._next_frame_at = wall + 0.75 * self.frame_period_s
             self._send(row)
+
+    def _wire_states(self, now: float) -> tuple[float | bool, ...]:
+        """Each wire's state at ``now``, small enough to keep for every iteration: the
+        seconds its hold has left after a release, else whether it acts (``by`` proposes)."""
+        return tuple(
+            w.active if w.left_s is None else w.left_s for w in self._arbiter.wire_timers(now)
+        )
 
     def _obey(self, now: float, row: Row) -> None:
         """Apply the controls asked for; hold the run here while it is paused."""
@@ -358,6 +380,8 @@ class Board(Observer):
         elif kind == "reload" and self._run is not None:
             self._restack(self._run)
             self.setup = {**self.setup, "wires": _wires(self._run)}
+            with self.lock:
+                self.reloads.append((event.time_s, self._run.config))
         name = data.get("behaviour")
         if isinstance(name, str):
             own = self._own_events.setdefault(name, [])
@@ -382,7 +406,7 @@ class Board(Observer):
     def frame(self, row: Row, wins: Mapping[str, int] | None = None) -> dict[str, Any]:
         """The frame of one history row: what the page shows of that control iteration
         (``wins``: each layer's wins up to it; default: so far)."""
-        t, winner, move, left, right, gated, pose, proposals, readings, stack, arb, due = row
+        t, winner, move, left, right, gated, pose, proposals, readings, stack, arb, wired = row
         run = self._run
         if wins is None:
             wins = run.wins if run is not None else {}
@@ -430,7 +454,7 @@ class Board(Observer):
             "sensors": values,
             "layers": layers,
             "arb": _rounded(arb),
-            "arb_timer_s": round(due - t, 3) if math.isfinite(due) else None,
+            "wires": _wire_frame(wired),
             "events": [e for e in list(self.events) if e["t"] <= t + 1e-9][-8:],
             "status": self.status(),
         }
@@ -484,6 +508,27 @@ class Board(Observer):
             ],
             "motor": [[round(r[3], 3), round(r[4], 3)] for r in picked],
         }
+
+
+def _wire_frame(wired: tuple[tuple[Wire, ...], tuple[float | bool, ...]] | None) -> list[Any]:
+    """Each wire as the page draws it: which, its state (``on``: ``by`` proposes;
+    ``holding``: released, ``left_s`` of the hold to go; ``off``) and its own countdown."""
+    if wired is None:
+        return []
+    out = []
+    for (kind, by, of, hold_s), state in zip(*wired, strict=True):
+        holding = type(state) is float
+        out.append(
+            {
+                "kind": kind,
+                "by": by,
+                "of": of,
+                "hold_s": hold_s,
+                "state": "holding" if holding else "on" if state else "off",
+                "left_s": round(state, 3) if holding else None,
+            }
+        )
+    return out
 
 
 def _inputs(configs: Mapping[str, Any], b: Behaviour[Any]) -> Mapping[str, str]:

@@ -43,7 +43,6 @@
     text($("robot"), setup.robot);
     text($("description"), setup.description || "");
     document.title = "subsume: " + setup.robot;
-    text($("wires"), (setup.wires || []).map(wireText).join("; "));
     if (!editorLoaded && setup.files && setup.files.length) loadEditor(setup.files[0]);
     setupCanvas();
   }
@@ -59,10 +58,28 @@
     return parts.join("; ");
   }
 
-  function wireText(w) {
-    const kind = w.suppress ? "suppress" : "inhibit";
-    const s = w[kind];
-    return `${kind}: ${s.by} \u2192 ${s.of}` + (s.hold_s ? ` (holds ${s.hold_s} s)` : "");
+  // Each wire of the wiring with its own state and countdown: on while its `by` layer
+  // proposes, then holding for hold_s (the bar and the seconds run down), then off.
+  function wireTimer(w) {
+    if (w.state === "on") return `on: ${w.by} proposes` + (w.hold_s ? `; holds ${fmt(w.hold_s, 2)} s after` : "");
+    if (w.state === "holding") return `holding: ${fmt(w.left_s, 2)} s left of ${fmt(w.hold_s, 2)} s`;
+    return "off" + (w.hold_s ? ` (holds ${fmt(w.hold_s, 2)} s)` : "");
+  }
+
+  function showWires(f) {
+    const box = $("wires");
+    box.replaceChildren();
+    for (const w of f.wires || []) {
+      const li = make("li", "wire " + w.state);
+      li.dataset.kind = w.kind; li.dataset.by = w.by; li.dataset.of = w.of;
+      li.appendChild(make("span", "what", `${w.kind}: ${w.by} \u2192 ${w.of}`));
+      const bar = make("span", "bar"), fill = make("span", "fill");
+      const share = w.state === "on" ? 1 : w.state === "holding" && w.hold_s > 0 ? w.left_s / w.hold_s : 0;
+      fill.style.width = `${Math.round(Math.max(0, Math.min(1, share)) * 100)}%`;
+      bar.appendChild(fill); li.appendChild(bar);
+      li.appendChild(make("span", "timer", wireTimer(w)));
+      box.appendChild(li);
+    }
   }
 
   // ---- the socket --------------------------------------------------------------------------
@@ -163,8 +180,8 @@
         const td = make("td", "reason", why); td.colSpan = 6; r.appendChild(td); body.appendChild(r);
       }
     }
-    const timer = typeof f.arb_timer_s === "number" ? `a hold or commitment ends in ${fmt(f.arb_timer_s, 2)} s` : "";
-    text($("wiring"), [wiringText(f.arb, f.winner), timer].filter(Boolean).join("; "));
+    showWires(f);
+    text($("wiring"), wiringText(f.arb, f.winner));
     showSensors(f);
     const ev = $("events"); ev.replaceChildren();
     for (const e of (f.events || []).slice().reverse()) {
@@ -487,7 +504,7 @@
   editor.onscroll = () => { gutter.scrollTop = editor.scrollTop; };
   $("apply").onclick = apply;
   $("whatif").onclick = whatIf;
-  window.subsumeDashboard = { frames: () => frames, latest: () => latest, shown: () => shown, check: check, scrubTo: scrubTo, goLive: goLive };
+  window.subsumeDashboard = { frames: () => frames, latest: () => latest, shown: () => shown, hist: () => hist, check: check, scrubTo: scrubTo, goLive: goLive };
   $("live").classList.add("on");
   loadSetup().then(connect).catch((e) => text($("conn"), "cannot reach the run: " + e.message));
 })();

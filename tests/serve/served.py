@@ -52,6 +52,16 @@ def robot_folder(tmp: Path, *, description: str | None = None) -> Path:
     return robot
 
 
+def wired_robot_folder(tmp: Path) -> Path:
+    """A copy of docs/arbitration/robot4-wired.yaml (robot4 with two wires) and the arena
+    it names, in ``tmp``; the robot file."""
+    shutil.copytree(REPO / "sims", tmp / "sims", dirs_exist_ok=True)
+    (tmp / "docs" / "arbitration").mkdir(parents=True, exist_ok=True)
+    robot = tmp / "docs" / "arbitration" / "robot4-wired.yaml"
+    shutil.copyfile(REPO / "docs" / "arbitration" / "robot4-wired.yaml", robot)
+    return robot
+
+
 def wait_for(cond: Callable[[], Any], what: str, timeout: float = WAIT_S) -> Any:
     """``cond()``'s first true value, polled until ``timeout`` seconds; else fail."""
     deadline = time.monotonic() + timeout

@@ -87,8 +87,8 @@ def test_a_wired_robots_frames_say_how_each_pick_was_made() -> None:
     notes = [f["arb"] for f in frames if f["arb"]]
     assert notes, "no iteration said how its pick was made"
     assert any(n.get("inhibited") or n.get("held") or n.get("committed") for n in notes)
-    timers = [f["arb_timer_s"] for f in frames if f["arb_timer_s"] is not None]
-    assert timers and all(s > 0 for s in timers), "the wires' timers are shown"
+    timers = [w["left_s"] for f in frames for w in f["wires"] if w["state"] == "holding"]
+    assert timers and all(0 < s <= 2.0 for s in timers), "the wires' timers are shown"
     # A scrubbed frame carries the wins up to its instant, not the run's.
     at = board.frame_at(10.0)
     assert at is not None
@@ -106,3 +106,55 @@ def test_a_backend_without_a_world_is_shown_without_a_pose() -> None:
     assert board.setup["arena"] is None and board.setup["backend"] == "fake"
     assert frames and all(f["pose"] is None for f in frames)
     assert {layer["name"] for layer in frames[-1]["layers"]} >= {"random_walk"}
+
+
+def _released_at(data: Any, name: str, t: float) -> float:
+    """When ``name`` last stopped proposing at or before ``t``, as the trace shows it."""
+    i = data.index_at(t)
+    column = data.proposals[name]
+    assert column[i] is None, f"{name} proposes at {t}"
+    while i > 0 and column[i - 1] is None:
+        i -= 1
+    return float(data.t[i])
+
+
+def test_each_wire_is_shown_with_its_own_timer(tmp_path: Path) -> None:
+    from subsume.observe.trace_data import load_trace
+
+    board = Board(frame_hz=1e9)
+    board.control("pace", "max")
+    wired = REPO / "docs" / "arbitration" / "robot4-wired.yaml"
+    trace = tmp_path / "wired.jsonl"
+    # Seed 2 backs off a rock and turns from a bucket at once near 34 s: both wires hold.
+    Session(
+        wired, seed=2, duration_s=35.0, trace=trace, observers=[board], realtime=True
+    ).run_sync()
+    data = load_trace(trace)
+    at = board.frame_at(34.2)
+    assert at is not None
+    inhibit, suppress = at["wires"]  # in the robot file's order
+    assert (inhibit["kind"], inhibit["by"], inhibit["of"]) == (
+        "inhibit",
+        "slip_recovery",
+        "goal_seeking",
+    )
+    assert (suppress["kind"], suppress["by"], suppress["of"]) == (
+        "suppress",
+        "bucket_avoidance",
+        "goal_seeking",
+    )
+    for wire in (inhibit, suppress):
+        assert wire["state"] == "holding"
+        released = _released_at(data, wire["by"], 34.2)
+        # Its own hold, counted from its own layer's release: not the soonest of all.
+        assert wire["left_s"] == pytest.approx(wire["hold_s"] - (34.2 - released), abs=1e-3)
+    assert inhibit["left_s"] != suppress["left_s"]
+    # While a layer proposes its wire is on, with no countdown; the wires of a robot
+    # without any are none.
+    on = next(f for r in board.rows if (f := board.frame(r))["wires"][1]["state"] == "on")
+    assert on["wires"][1]["left_s"] is None
+    assert any(layer["proposal"] for layer in on["layers"] if layer["name"] == "bucket_avoidance")
+    plain = Board(frame_hz=1e9)
+    plain.control("pace", "max")
+    Session(ROBOT4, seed=1, duration_s=1.0, observers=[plain], realtime=True).run_sync()
+    assert plain.latest is not None and plain.latest["wires"] == []

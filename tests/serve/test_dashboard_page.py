@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from served import ARTIFACTS, WAIT_S, Served, robot_folder, serving
+from served import ARTIFACTS, WAIT_S, Served, robot_folder, serving, wired_robot_folder
 
 from subsume.core.trace import read_trace
 from subsume.observe.explain import explain_trace_at
@@ -144,6 +144,44 @@ def test_the_editor_locates_an_error_and_applies_a_good_edit(browser: Any, tmp_p
         expect(out).to_contain_text("first divergence at", timeout=TIMEOUT_MS)
         expect(out).to_contain_text("random_walk")
         _shot(page, "dashboard-whatif.png")
+        page.close()
+    assert errors == []
+    _local_only(served, requests)
+
+
+def test_each_wire_is_drawn_with_its_own_timer(browser: Any, tmp_path: Path) -> None:
+    from playwright.sync_api import expect
+
+    robot = wired_robot_folder(tmp_path)
+    errors: list[str] = []
+    requests: list[str] = []
+    # Seed 2: near 34 s both wires hold at once, each with its own time left.
+    with serving(robot, "--seed", "2", "--duration", "35", "--speed", "max") as served:
+        page = _open(browser, served, errors, requests)
+        expect(page.locator("#runstate")).to_contain_text("ended (duration)", timeout=TIMEOUT_MS)
+        t0, t1 = page.evaluate(
+            "() => [window.subsumeDashboard.hist().t[0], window.subsumeDashboard.hist().t.at(-1)]"
+        )
+        page.evaluate(f"() => window.subsumeDashboard.scrubTo({(34.2 - t0) / (t1 - t0)})")
+        expect(page.locator("#t")).to_contain_text("scrubbed back", timeout=TIMEOUT_MS)
+        shown_t = float(re.findall(r"t = ([0-9.]+) s", page.locator("#t").inner_text())[0])
+        status, frame = served.request(f"/api/at?t={shown_t}")
+        assert status == 200
+        wires = page.locator("#wires li")
+        expect(wires).to_have_count(2)
+        assert [w["state"] for w in frame["wires"]] == ["holding", "holding"]
+        for i, wire in enumerate(frame["wires"]):
+            li = wires.nth(i)
+            expect(li.locator(".what")).to_have_text(
+                f"{wire['kind']}: {wire['by']} \u2192 {wire['of']}"
+            )
+            expect(li.locator(".timer")).to_have_text(
+                f"holding: {wire['left_s']:.2f} s left of {wire['hold_s']:.2f} s"
+            )
+            assert "holding" in (li.get_attribute("class") or "")
+        left = page.locator("#wires li .timer").all_inner_texts()
+        assert left[0] != left[1], "each wire has its own countdown"
+        _shot(page, "dashboard-wires.png")
         page.close()
     assert errors == []
     _local_only(served, requests)
