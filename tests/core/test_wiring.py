@@ -90,6 +90,39 @@ def test_a_suppressor_replaces_the_output_it_suppresses_and_holds_for_exactly_ho
     assert result.wins["avoid"] == round((2.5 - 1.0) * 20)
 
 
+def test_each_wire_reads_its_own_hold_left_from_its_own_release() -> None:
+    cfg = wired(
+        [
+            scripted("base", 10, [(0.0, "forward")]),
+            scripted("cruise", 20, [(0.0, "arc_left")]),
+            scripted("avoid", 5, [(1.0, "spin_left"), (2.0, None)]),
+            scripted("halt", 3, [(1.2, "spin_right"), (1.8, None)]),
+        ],
+        [
+            {"suppress": {"by": "avoid", "of": "cruise", "hold_s": 0.5}},
+            {"inhibit": {"by": "halt", "of": "base", "hold_s": 1.0}},
+        ],
+    )
+    seen: dict[float, Any] = {}
+    run_fake(
+        cfg,
+        3.0,
+        on_iteration=lambda run, s: seen.setdefault(
+            round(run.time(), 2), run.arbiter.wire_timers(run.time())
+        ),
+    )
+    wire = [(w.kind, w.by, w.of, w.hold_s) for w in seen[0.5]]
+    assert wire == [("suppress", "avoid", "cruise", 0.5), ("inhibit", "halt", "base", 1.0)]
+    state = {t: [(w.active, w.left_s) for w in seen[t]] for t in (0.5, 1.5, 2.2, 2.6, 2.9)}
+    assert state[0.5] == [(False, None), (False, None)]
+    assert state[1.5] == [(True, None), (True, None)]  # both layers propose: no countdown
+    (a, left_a), (b, left_b) = state[2.2]
+    assert a and b and left_a == pytest.approx(0.3) and left_b == pytest.approx(0.6)
+    assert state[2.6] == [(False, None), (True, pytest.approx(0.2))]
+    assert state[2.9] == [(False, None), (False, None)]
+    assert PriorityArbiter([]).wire_timers(1.0) == ()
+
+
 def test_a_held_command_ends_at_exactly_hold_s_between_ticks_with_on_change() -> None:
     cfg = wired(
         [
