@@ -118,6 +118,8 @@ class Runtime:
         #: The sha256 of the file's bytes as this run's config was read: the watcher's start.
         self.watch_digest: str | None = None
         self._staged: RobotConfig | None = None
+        # Reloads to apply at given times of the run's clock (schedule_reload), soonest first.
+        self._timed_reloads: deque[tuple[float, RobotConfig]] = deque()
         self.motor = MotorControl(config.motor, on_bad_powers=self._bad_powers)
         self._stop = asyncio.Event()
         self._stop_reason = "duration"
@@ -213,6 +215,19 @@ class Runtime:
         (see :func:`subsume.core.reload.apply_reload`)."""
         self._staged = config
 
+    def schedule_reload(self, at_s: float, config: RobotConfig) -> None:
+        """Apply ``config`` at the first control iteration at or after ``at_s`` (the run's
+        clock), as a staged reload is applied; call before :meth:`run`, in time order.
+        Raises ValueError for a config a running robot cannot take."""
+        from subsume.core.reload import reload_problems
+
+        problems = reload_problems(self.config, config)
+        if problems:
+            raise ValueError(problems[0][1])
+        if self._timed_reloads and at_s < self._timed_reloads[-1][0]:
+            raise ValueError("reloads must be scheduled in time order")
+        self._timed_reloads.append((at_s, config))
+
     def record_reload_failure(self, file_sha256: str | None, error: str) -> None:
         """A reload rejected (invalid file, or a change that needs a restart); no sha256 when
         the path is no longer a regular file of a robot file's size."""
@@ -235,13 +250,19 @@ class Runtime:
         self._arbitrate()
 
     def _reloading(self) -> Iterate:
-        """The control iteration, applying a staged reload at its start."""
+        """The control iteration, applying a staged reload (and those due by their time)
+        at its start."""
         from subsume.core.reload import apply_reload
 
         inner = self._iteration_step()
+        timed = self._timed_reloads
 
         def step(now: float) -> bool:
             nonlocal inner
+            # Times are sums of float periods: an iteration a hair early is the one asked for.
+            while timed and now >= timed[0][0] - 1e-9:
+                apply_reload(self, timed.popleft()[1], now)
+                inner = self._iteration_step()
             staged = self._staged
             if staged is not None:
                 self._staged = None
@@ -295,7 +316,8 @@ class Runtime:
     async def _control(self, t0: float, duration_s: float | None) -> None:
         period = 1.0 / self.config.motor.rate_hz
         last = math.inf if duration_s is None else round(duration_s / period)
-        iterate = self._iteration_step() if self.watch is None else self._reloading()
+        reloads = self.watch is not None or self._timed_reloads
+        iterate = self._reloading() if reloads else self._iteration_step()
         assert self._control_loop is not None
         await self._control_loop.run(iterate, t0, last)
 

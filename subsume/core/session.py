@@ -83,6 +83,9 @@ class Session:
     :class:`~subsume.core.trace.TraceWriter`. ``observers`` watch the run after the trace and
     the mission (see :class:`~subsume.core.observer.Observer`); ``on_iteration(run,
     state)`` is called after them. ``watch``: reload the robot file as it changes.
+    ``reloads``: ``(time, config)`` pairs in time order, each applied at the first control
+    iteration at or after its time by the same hand-over as ``watch``'s (a run that was
+    reloaded, run again; a what-if's edit taken over from the middle of a run).
     """
 
     def __init__(
@@ -103,6 +106,7 @@ class Session:
         watch: bool = False,
         hang_after_s: float | None = None,
         mission: Mission | None = None,
+        reloads: Sequence[tuple[float, RobotConfig]] = (),
     ) -> None:
         writer = _writer(trace)
         try:
@@ -139,6 +143,8 @@ class Session:
                 mission=mission,
                 observers=[*observers, *backend.observers()],
             )
+            for at_s, later in reloads:
+                self.runtime.schedule_reload(at_s, later)
             if watch:
                 if robot_file is None:
                     raise ValueError("watch=True needs the robot file (robot_file=...)")

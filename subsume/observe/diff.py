@@ -149,6 +149,11 @@ class TraceDiff:
     events: list[Change] = field(default_factory=list)
     #: Header facts that differ (seed, robot, arena, backend): what the runs were.
     setup: list[tuple[str, Any, Any]] = field(default_factory=list)
+    #: ``(from_s, to_s)`` when only that stretch of the runs was compared (the traces were
+    #: loaded with a ``window``); iterations before it are not counted.
+    window: tuple[float, float] | None = None
+    #: Iterations before the window, to number the compared ones as the traces do.
+    skipped: int = 0
 
     @property
     def identical(self) -> bool:
@@ -171,6 +176,7 @@ class TraceDiff:
             "metrics": {c.name: c.to_json() for c in self.metrics},
             "events": {c.name: c.to_json() for c in self.events},
             "setup": {name: {"a": va, "b": vb} for name, va, vb in self.setup},
+            "window": None if self.window is None else list(self.window),
         }
 
 
@@ -296,7 +302,11 @@ def _setup(a: TraceData, b: TraceData) -> list[tuple[str, Any, Any]]:
 
 
 def diff_traces(a: TraceData, b: TraceData) -> TraceDiff:
-    """Compare run ``a`` with run ``b`` (B's numbers minus A's in every change)."""
+    """Compare run ``a`` with run ``b`` (B's numbers minus A's in every change).
+
+    Traces loaded with a ``window`` (:func:`~subsume.observe.trace_data.load_trace`) are
+    compared over that stretch only: its iterations, events and control shares (the
+    ``end`` records are the runs' as they ended)."""
     names = [*a.names, *(n for n in b.names if n not in a.names), NONE]
     share_a, share_b = a.control_share(), b.control_share()
     counts_a, counts_b = a.event_counts(), b.event_counts()
@@ -316,6 +326,8 @@ def diff_traces(a: TraceData, b: TraceData) -> TraceDiff:
             kinds,
         ),
         setup=_setup(a, b),
+        window=a.window or b.window,
+        skipped=int(a.k[0]) - 1 if a.window is not None and a.n else 0,
     )
 
 
@@ -350,6 +362,9 @@ def format_diff(diff: TraceDiff, *, labels: tuple[str, str] = ("A", "B")) -> str
     lines.append(f"{lb}: {diff.b} ({plural(diff.iterations[1], 'iteration')})")
     for name, va, vb in diff.setup:
         lines.append(f"note: {name} differs: {va} in {la}, {vb} in {lb}")
+    if diff.window is not None:
+        w0, w1 = diff.window
+        lines.append(f"compared: {w0:.2f}-{w1:.2f} s only")
     if diff.identical:
         lines.append("identical: the same iterations, events and results")
         return "\n".join(lines)
@@ -358,7 +373,8 @@ def format_diff(diff: TraceDiff, *, labels: tuple[str, str] = ("A", "B")) -> str
         lines.append("same winners and motor powers at every iteration")
         if diff.first_record_difference is not None:
             lines.append(
-                f"but the records first differ at iteration {diff.first_record_difference + 1}"
+                "but the records first differ at iteration"
+                f" {diff.first_record_difference + diff.skipped + 1}"
                 " (poses, sensors or events)"
             )
     else:

@@ -233,6 +233,9 @@ class TraceData(TraceHead, _EventQueries):
     #: Where the run's clock stood at its start; :attr:`t` and the events' times are
     #: seconds from then (0 for a simulated run; the monotonic clock on serial).
     origin_s: float = 0.0
+    #: ``(from_s, to_s)`` when only that stretch of the run was loaded (``load_trace``'s
+    #: ``window``); None: the whole run.
+    window: tuple[float, float] | None = None
 
     # -- the stack -------------------------------------------------------------------------
 
@@ -355,8 +358,12 @@ class TraceData(TraceHead, _EventQueries):
 # -- loading ---------------------------------------------------------------------------------
 
 
-def load_trace(path: str | Path) -> TraceData:
+def load_trace(path: str | Path, *, window: tuple[float, float] | None = None) -> TraceData:
     """Read a trace into a :class:`TraceData` (one pass of :class:`TraceArrays`).
+
+    ``window``: ``(from_s, to_s)``, only the iterations and events from ``from_s`` to
+    ``to_s`` (both included), as if the run had been those seconds; the header and the
+    ``end`` record are the whole run's.
 
     Raises :class:`~subsume.errors.TraceError` (one line) for a missing, empty, truncated or
     non-trace file, and for a record that does not read as ``docs/trace.md`` defines it.
@@ -366,12 +373,20 @@ def load_trace(path: str | Path) -> TraceData:
     in memory once loaded (robot4), and the raw records are read again from the file when
     asked for (:attr:`TraceData.records`).
     """
-    return read(path, TraceArrays())
+    return read(path, TraceArrays(window))
 
 
 class TraceArrays:
     """The fold that loads a trace into a :class:`TraceData`: every iteration as a row of
-    arrays, every event, the ``end`` record."""
+    arrays, every event, the ``end`` record (``window``: only those of that stretch)."""
+
+    def __init__(self, window: tuple[float, float] | None = None) -> None:
+        self.window = window
+
+    def _outside(self, t: float) -> bool:
+        # The trace's times are rounded (docs/trace.md): allow for it at both ends.
+        w = self.window
+        return w is not None and not (w[0] - 1e-6 <= t <= w[1] + 1e-6)
 
     def start(self, head: Head) -> None:
         self._head = head
@@ -379,13 +394,18 @@ class TraceArrays:
         self._sensor_cfg: dict[str, Any] = sensor_cfg
         self._columns = Columns(head.names, head.position, sensor_names=list(sensor_cfg))
         self._events: list[Event] = []
+        self._lamps: list[Event] = []
         self._end: End | None = None
 
     def add(self, record: Record) -> None:
         if isinstance(record, Iteration):
-            self._columns.add(record)
+            if not self._outside(record.t):
+                self._columns.add(record)
         elif isinstance(record, Event):
-            self._events.append(record)
+            if not self._outside(record.t):
+                self._events.append(record)
+            elif record.kind == "bulb_reached":
+                self._lamps.append(record)  # before a window: which lamp is lit in it
         else:
             self._end = record
 
@@ -415,10 +435,14 @@ class TraceArrays:
         lit = np.full(n, -1, dtype=np.int64)
         if arena is not None and arena.lit_lamp is not None:
             lit[:] = arena.lit_lamp
-            for e in events:
-                if e.kind == "bulb_reached":
-                    nxt = e.data.get("next")
-                    lit[e.index :] = -1 if nxt is None else int(nxt)
+            # Those before the window first (those after it light nothing in it).
+            reached: list[tuple[int, Mapping[str, Any]]] = [
+                (int(np.searchsorted(t, e.t - 1e-9, side="left")), e.data) for e in self._lamps
+            ]
+            reached += [(e.index, e.data) for e in events if e.kind == "bulb_reached"]
+            for i, data in reached:
+                nxt = data.get("next")
+                lit[i:] = -1 if nxt is None else int(nxt)
         body = (head.header.get("config") or {}).get("body") or {}
         radius = body.get("radius_m")
         return TraceData(
@@ -449,4 +473,5 @@ class TraceArrays:
             events=events,
             records=IterationRecords(head.path, columns.offsets),
             origin_s=head.origin_s,
+            window=self.window,
         )

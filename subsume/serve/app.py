@@ -270,17 +270,31 @@ async def _whatif(request: web.Request) -> web.StreamResponse:
     if isinstance(seconds, bool) or not isinstance(seconds, int | float) or not seconds > 0:
         return _refuse(400, "seconds must be a number above 0")
     board, editor = request.app[_BOARD], request.app[_EDITOR]
-    checked = await asyncio.to_thread(editor.check, name, body["text"], against_running=False)
-    running = editor.running()
-    if not checked.ok or checked.config is None or running is None:
+    # Checked as Apply checks it: the edited run takes it over by a hot reload.
+    checked = await asyncio.to_thread(editor.check, name, body["text"])
+    if not checked.ok or checked.config is None:
         return _json({"ok": False, **checked.to_json(), "text": ""})
     if not board.virtual:
         return _refuse(409, "what-if reruns a simulation: this run is not simulated")
+    now_s = board.now
+    start, reloads = board.replay()
+    if start is None or now_s <= 0:
+        return _refuse(409, "the run has not made a control iteration yet: nothing to rerun")
     rerun = request.app[_RERUN]
-    span = min(float(seconds), max(board.now, 0.1))
-    result = await asyncio.to_thread(
-        what_if, running, checked.config, seed=board.seed, seconds=span, **rerun
-    )
+    try:
+        result = await asyncio.to_thread(
+            what_if,
+            start,
+            checked.config,
+            seed=board.seed,
+            now_s=now_s,
+            seconds=float(seconds),
+            reloads=reloads,
+            seen=board.winners(now_s - float(seconds), now_s),
+            **rerun,
+        )
+    except ValueError as exc:  # the run restarted meanwhile, as another robot
+        return _refuse(409, f"what-if cannot hand this file over: {exc}")
     if result is None:
         return _refuse(429, "a what-if is running already; wait for it")
     return _json({"ok": True, "problems": [], **result.to_json()})

@@ -212,6 +212,13 @@ class Board(Observer):
         with self.lock:
             return self.first_config, list(self.reloads)
 
+    def winners(self, from_s: float, to_s: float) -> list[tuple[float, str | None, Any]]:
+        """``(time, winner, arb note)`` of each control iteration kept from ``from_s`` to
+        ``to_s``: what the page showed (the note as the trace has it)."""
+        with self.lock:
+            rows = list(self.rows)
+        return [(r[0], r[1], _rounded(r[10])) for r in rows if from_s - 1e-6 <= r[0] <= to_s + 1e-6]
+
     def status(self) -> dict[str, Any]:
         pace = self.pace
         name = next((k for k, v in PACES.items() if v == pace), str(pace))

@@ -481,14 +481,16 @@
   async function whatIf() {
     checkSeq++;
     const st = $("edit-status"), out = $("whatif-out");
-    text(st, "what if: running the robot twice…"); st.className = "muted";
+    text(st, "what if: running the robot twice up to now\u2026"); st.className = "muted";
     try {
       const seconds = Math.max(1, Number($("whatif-s").value) || 60);
       const r = await api("/api/whatif", { path: editPath, text: editor.value, seconds: seconds });
       showProblems(r.problems || []);
       if (!r.ok) { text(st, "what if: fix the file first"); text(out, ""); return; }
-      text(st, `what if: the first ${fmt(r.seconds, 1)} s, as it runs and as edited`);
-      text(out, r.text);
+      const replayed = r.replayed && r.replayed.length ? `; the run's own hot reload${r.replayed.length > 1 ? "s" : ""} replayed at ${r.replayed.map((t) => fmt(t, 2) + " s").join(", ")}` : "";
+      const what = `what if: ${r.window}, as it ran and with the edited file from ${fmt(r.from_s, 1)} s${replayed}`;
+      text(st, what);
+      text(out, what + "\n\n" + r.text);
     } catch (e) { text(st, "what if: " + e.message); }
   }
 

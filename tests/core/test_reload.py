@@ -150,3 +150,31 @@ def test_watch_without_realtime_is_a_usage_error(
     path.write_text(BASE)
     assert main(["run", str(path), "--watch", "--duration", "1"]) == 2
     assert "--watch follows edits while the robot runs" in capsys.readouterr().err
+
+
+def test_a_session_hands_over_to_a_scheduled_config_at_the_first_iteration_from_its_time() -> None:
+    from conftest import run_fake
+
+    start = make_config([layer("low", 10, "forward"), layer("high", 20, "spin_left")])
+    later = make_config([layer("low", 10, "forward"), layer("high", 20, "spin_right")])
+    states: list[MotorState] = []
+    result, _, runtime = run_fake(
+        start, 2.0, reloads=[(1.02, later)], on_iteration=lambda run, s: states.append(s)
+    )
+    at = moves_by_time(states)
+    # Due at 1.02 s: the iteration at 1.05 s takes it, as a watched file's edit is taken
+    # (it still drives the old command, the next one the new params).
+    assert at(1.05) == MOVES["spin_left"] and at(1.1) == MOVES["spin_right"]
+    [reload] = [e for e in result.events if e.kind == "reload"]
+    assert reload.time_s == pytest.approx(1.05)
+    assert reload.data["restarted"] == ["high"]
+    assert runtime.config is later
+
+
+def test_a_session_refuses_a_scheduled_config_a_running_robot_cannot_take() -> None:
+    from subsume.core.session import Session
+
+    start = make_config([layer("low", 10, "forward")])
+    faster = make_config([layer("low", 10, "forward")], rate_hz=40.0)
+    with pytest.raises(ValueError, match=r"changing motor\.rate_hz needs a restart"):
+        Session(start, backend=FakeBackend(), reloads=[(1.0, faster)])

@@ -91,6 +91,33 @@ def test_a_one_parameter_change_diverges_at_the_first_differing_iteration(
     assert not report["identical"]
 
 
+def test_a_window_compares_only_that_stretch_and_numbers_iterations_as_the_traces_do(
+    traces: dict[str, Path],
+) -> None:
+    a, b = iterations(traces["a"]), iterations(traces["changed"])
+    i = first_divergence(a, b)
+    t = a[i]["t"]
+    before = (0.0, a[i - 1]["t"])  # up to the iteration before the runs part
+    early = diff_traces(
+        load_trace(traces["a"], window=before), load_trace(traces["changed"], window=before)
+    )
+    assert early.divergence is None and early.window == before
+    assert early.iterations == (i, i) and not early.control_share
+    late = (t, 30.0)
+    da, db = load_trace(traces["a"], window=late), load_trace(traces["changed"], window=late)
+    assert da.n == len([r for r in a if r["t"] >= t]) and da.window == late
+    diff = diff_traces(da, db)
+    assert diff.divergence is not None and diff.divergence.index == 0
+    assert diff.divergence.k == a[i]["k"] and diff.skipped == a[i]["k"] - 1
+    whole = load_trace(traces["a"])
+    assert (da.lit_lamp == whole.lit_lamp[i:]).all()
+    # A bulb reached before a window lights the next lamp in it (seed 3: at 14.05 s).
+    w = load_trace(traces["a"], window=(20.0, 30.0))
+    assert whole.lit_lamp[0] != whole.lit_lamp[-1]
+    assert set(w.lit_lamp.tolist()) == {int(whole.lit_lamp[-1])}
+    assert da.control_share() != whole.control_share()
+
+
 def test_the_diff_reports_control_share_metrics_and_event_counts_that_changed(
     traces: dict[str, Path],
 ) -> None:

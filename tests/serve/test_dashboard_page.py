@@ -143,6 +143,15 @@ def test_the_editor_locates_an_error_and_applies_a_good_edit(browser: Any, tmp_p
         out = page.locator("#whatif-out")
         expect(out).to_contain_text("first divergence at", timeout=TIMEOUT_MS)
         expect(out).to_contain_text("random_walk")
+        # It says which stretch it compared: the last 30 s, up to the instant it was asked.
+        window = re.search(r"the last ([0-9.]+) s: ([0-9.]+)\u2013([0-9.]+) s", out.inner_text())
+        assert window is not None, out.inner_text()
+        span, t0, t1 = (float(g) for g in window.groups())
+        assert span == pytest.approx(t1 - t0, abs=0.11) and span == pytest.approx(
+            min(30.0, t1), abs=0.11
+        )
+        first = re.search(r"first divergence at ([0-9.]+) s", out.inner_text())
+        assert first is not None and float(first.group(1)) >= t0 - 1e-6
         _shot(page, "dashboard-whatif.png")
         page.close()
     assert errors == []

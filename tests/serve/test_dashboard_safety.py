@@ -188,17 +188,21 @@ def test_an_edit_the_running_robot_cannot_take_is_refused_and_not_written(tmp_pa
         assert problem["text"].startswith(f"{robot}:{problem['line']}:")
         assert "body: changing body needs a restart of the run" in problem["text"]
         assert robot.read_text(encoding="utf-8") == original
-        # What-if takes it (both runs start afresh); the file as it is compares identical.
+        # The file as it is compares identical over the last seconds of the run.
         status, same = served.request(
             "/api/whatif", {"path": str(robot), "text": original, "seconds": 5}
         )
         assert status == 200 and same["ok"] and same["identical"], same
+        assert same["to_s"] - same["from_s"] == pytest.approx(min(5.0, same["to_s"]))
+        assert same["window"].startswith("the last ")
         status, _ = served.request("/api/whatif", {"path": "/etc/passwd", "text": original})
         assert status == 403
+        # What-if hands the edit over as Apply would: what Apply refuses, it refuses too.
         status, wider = served.request(
             "/api/whatif", {"path": str(robot), "text": bigger, "seconds": 5}
         )
-        assert status == 200 and wider["ok"] and not wider["identical"]
+        assert status == 200 and not wider["ok"]
+        assert "body: changing body needs a restart of the run" in wider["problems"][0]["text"]
         assert robot.read_text(encoding="utf-8") == original
 
 
