@@ -43,7 +43,6 @@
     text($("robot"), setup.robot);
     text($("description"), setup.description || "");
     document.title = "subsume: " + setup.robot;
-    text($("wires"), (setup.wires || []).map(wireText).join("; "));
     if (!editorLoaded && setup.files && setup.files.length) loadEditor(setup.files[0]);
     setupCanvas();
   }
@@ -59,10 +58,28 @@
     return parts.join("; ");
   }
 
-  function wireText(w) {
-    const kind = w.suppress ? "suppress" : "inhibit";
-    const s = w[kind];
-    return `${kind}: ${s.by} \u2192 ${s.of}` + (s.hold_s ? ` (holds ${s.hold_s} s)` : "");
+  // Each wire of the wiring with its own state and countdown: on while its `by` layer
+  // proposes, then holding for hold_s (the bar and the seconds run down), then off.
+  function wireTimer(w) {
+    if (w.state === "on") return `on: ${w.by} proposes` + (w.hold_s ? `; holds ${fmt(w.hold_s, 2)} s after` : "");
+    if (w.state === "holding") return `holding: ${fmt(w.left_s, 2)} s left of ${fmt(w.hold_s, 2)} s`;
+    return "off" + (w.hold_s ? ` (holds ${fmt(w.hold_s, 2)} s)` : "");
+  }
+
+  function showWires(f) {
+    const box = $("wires");
+    box.replaceChildren();
+    for (const w of f.wires || []) {
+      const li = make("li", "wire " + w.state);
+      li.dataset.kind = w.kind; li.dataset.by = w.by; li.dataset.of = w.of;
+      li.appendChild(make("span", "what", `${w.kind}: ${w.by} \u2192 ${w.of}`));
+      const bar = make("span", "bar"), fill = make("span", "fill");
+      const share = w.state === "on" ? 1 : w.state === "holding" && w.hold_s > 0 ? w.left_s / w.hold_s : 0;
+      fill.style.width = `${Math.round(Math.max(0, Math.min(1, share)) * 100)}%`;
+      bar.appendChild(fill); li.appendChild(bar);
+      li.appendChild(make("span", "timer", wireTimer(w)));
+      box.appendChild(li);
+    }
   }
 
   // ---- the socket --------------------------------------------------------------------------
@@ -163,8 +180,8 @@
         const td = make("td", "reason", why); td.colSpan = 6; r.appendChild(td); body.appendChild(r);
       }
     }
-    const timer = typeof f.arb_timer_s === "number" ? `a hold or commitment ends in ${fmt(f.arb_timer_s, 2)} s` : "";
-    text($("wiring"), [wiringText(f.arb, f.winner), timer].filter(Boolean).join("; "));
+    showWires(f);
+    text($("wiring"), wiringText(f.arb, f.winner));
     showSensors(f);
     const ev = $("events"); ev.replaceChildren();
     for (const e of (f.events || []).slice().reverse()) {
@@ -464,14 +481,16 @@
   async function whatIf() {
     checkSeq++;
     const st = $("edit-status"), out = $("whatif-out");
-    text(st, "what if: running the robot twice…"); st.className = "muted";
+    text(st, "what if: running the robot twice up to now\u2026"); st.className = "muted";
     try {
       const seconds = Math.max(1, Number($("whatif-s").value) || 60);
       const r = await api("/api/whatif", { path: editPath, text: editor.value, seconds: seconds });
       showProblems(r.problems || []);
       if (!r.ok) { text(st, "what if: fix the file first"); text(out, ""); return; }
-      text(st, `what if: the first ${fmt(r.seconds, 1)} s, as it runs and as edited`);
-      text(out, r.text);
+      const replayed = r.replayed && r.replayed.length ? `; the run's own hot reload${r.replayed.length > 1 ? "s" : ""} replayed at ${r.replayed.map((t) => fmt(t, 2) + " s").join(", ")}` : "";
+      const what = `what if: ${r.window}, as it ran and with the edited file from ${fmt(r.from_s, 1)} s${replayed}`;
+      text(st, what);
+      text(out, what + "\n\n" + r.text);
     } catch (e) { text(st, "what if: " + e.message); }
   }
 
@@ -487,7 +506,7 @@
   editor.onscroll = () => { gutter.scrollTop = editor.scrollTop; };
   $("apply").onclick = apply;
   $("whatif").onclick = whatIf;
-  window.subsumeDashboard = { frames: () => frames, latest: () => latest, shown: () => shown, check: check, scrubTo: scrubTo, goLive: goLive };
+  window.subsumeDashboard = { frames: () => frames, latest: () => latest, shown: () => shown, hist: () => hist, check: check, scrubTo: scrubTo, goLive: goLive };
   $("live").classList.add("on");
   loadSetup().then(connect).catch((e) => text($("conn"), "cannot reach the run: " + e.message));
 })();
