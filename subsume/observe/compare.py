@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,7 @@ from subsume.text import plural
 __all__ = ["add_parsers", "cmd_diff", "cmd_export", "cmd_whatif"]
 
 _dpi = number(int, ge=10, le=1000)
+_seconds = number(float, ge=0.0)
 #: What ``export`` writes, by the output's suffix.
 EXPORTS = {".mcap": "MCAP for Foxglove", ".rrd": "a Rerun recording"}
 
@@ -40,6 +42,20 @@ def add_parsers(subparsers: Any) -> None:
     )
     p.add_argument("a", type=Path, help="a trace written by 'subsume run --trace'")
     p.add_argument("b", type=Path, help="the trace to compare it with")
+    p.add_argument(
+        "--from",
+        dest="from_s",
+        type=_seconds,
+        metavar="S",
+        help="compare from this instant of the runs' clock on (seconds; default: the start)",
+    )
+    p.add_argument(
+        "--to",
+        dest="to_s",
+        type=_seconds,
+        metavar="S",
+        help="compare up to this instant (seconds, included; default: the end)",
+    )
     p.add_argument(
         "--robot",
         metavar="NAME",
@@ -170,9 +186,14 @@ def cmd_diff(args: argparse.Namespace) -> int:
     from subsume.observe.trace_data import load_trace
 
     picture = _picture(args, args.a, args.b)
+    window = None
+    if args.from_s is not None or args.to_s is not None:
+        window = (args.from_s or 0.0, math.inf if args.to_s is None else args.to_s)
+        if window[1] < window[0]:
+            raise UsageError(f"--to {args.to_s:g} is before --from {args.from_s:g}")
     with contextlib.ExitStack() as stack:
-        a = load_trace(_one_robot(stack, args.a, args.robot))
-        b = load_trace(_one_robot(stack, args.b, args.robot))
+        a = load_trace(_one_robot(stack, args.a, args.robot), window=window)
+        b = load_trace(_one_robot(stack, args.b, args.robot), window=window)
         return _report(a, b, args, ("A", "B"), picture)  # they read the files as they go
 
 

@@ -16,6 +16,7 @@ Only numpy is needed to compare; :func:`plot_diff` imports matplotlib when it dr
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -176,7 +177,10 @@ class TraceDiff:
             "metrics": {c.name: c.to_json() for c in self.metrics},
             "events": {c.name: c.to_json() for c in self.events},
             "setup": {name: {"a": va, "b": vb} for name, va, vb in self.setup},
-            "window": None if self.window is None else list(self.window),
+            "window": None
+            if self.window is None
+            # An open end is null: JSON has no infinity.
+            else [self.window[0], None if math.isinf(self.window[1]) else self.window[1]],
         }
 
 
@@ -364,7 +368,8 @@ def format_diff(diff: TraceDiff, *, labels: tuple[str, str] = ("A", "B")) -> str
         lines.append(f"note: {name} differs: {va} in {la}, {vb} in {lb}")
     if diff.window is not None:
         w0, w1 = diff.window
-        lines.append(f"compared: {w0:.2f}-{w1:.2f} s only")
+        span = f"{w0:.2f} s on" if math.isinf(w1) else f"{w0:.2f}-{w1:.2f} s"
+        lines.append(f"compared: {span} only")
     if diff.identical:
         lines.append("identical: the same iterations, events and results")
         return "\n".join(lines)

@@ -325,3 +325,29 @@ def test_the_diff_excerpt_of_observing_md_is_what_it_prints(
     code, out, _ = _diff(capsys, trace, changed)
     assert code == 1
     assert out.replace(str(trace), "/tmp/t.jsonl").replace(str(changed), "/tmp/w.jsonl") == shown
+
+
+def test_diff_from_and_to_compare_only_that_stretch_on_the_command_line(
+    traces: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    a, b = iterations(traces["a"]), iterations(traces["changed"])
+    i = first_divergence(a, b)
+    code, out, err = _diff(capsys, traces["a"], traces["changed"], "--to", a[i - 1]["t"])
+    assert err == "" and f"compared: 0.00-{a[i - 1]['t']:.2f} s only" in out
+    code, out, _ = _diff(capsys, traces["a"], traces["changed"], "--to", a[i - 1]["t"], "--json")
+    assert json.loads(out)["divergence"] is None  # the runs part only after the window
+    assert json.loads(out)["window"] == [0.0, a[i - 1]["t"]]
+    code, out, _ = _diff(capsys, traces["a"], traces["changed"], "--from", a[i]["t"], "--json")
+    report = json.loads(out)
+    assert code == 1 and report["divergence"]["k"] == a[i]["k"]
+    assert report["divergence"]["index"] == 0  # the window's first iteration
+    assert report["window"] == [a[i]["t"], None]  # an open end
+    code, out, _ = _diff(capsys, traces["a"], traces["changed"], "--from", a[i]["t"])
+    assert f"compared: {a[i]['t']:.2f} s on only" in out
+
+
+def test_diff_refuses_a_to_before_its_from(
+    traces: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, _, err = _diff(capsys, traces["a"], traces["again"], "--from", "20", "--to", "10")
+    assert code == 2 and err.count("\n") == 1 and "--to 10 is before --from 20" in err
