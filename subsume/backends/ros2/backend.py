@@ -152,7 +152,7 @@ class Ros2Backend(Backend):
         for sensor in self._sensors:
             seen = first[sensor.topic.name] = threading.Event()
             sensor.deliver = self._deliverer(sensor, seen)
-            node.create_subscription(
+            nt.subscribe_direct(
                 message_class(sensor.topic.mapping.message),
                 sensor.topic.topic,
                 sensor.on_message,
@@ -168,7 +168,7 @@ class Ros2Backend(Backend):
                 advance(msg.clock.sec + msg.clock.nanosec * 1e-9)
                 clock_seen.set()
 
-            node.create_subscription(Clock, "/clock", on_clock, qos("sensor"))
+            nt.subscribe_direct(Clock, "/clock", on_clock, qos("sensor"))
         self._make_command(node)
         nt.start()
         waits = [("/clock", clock_seen)] if sim_time else []

@@ -5,6 +5,13 @@ Each :class:`NodeThread` has its own rclpy context, so two in one process (two r
 robot and its simulator in a test) are as separate as two processes. Callbacks run on the
 node's thread; whoever subscribes hands values to its asyncio loop with
 ``call_soon_threadsafe``.
+
+Subscriptions made with :meth:`NodeThread.subscribe_direct` are not the executor's: a reader
+thread of their own waits on them alone, takes each message as it comes and calls back. The
+executor is written in Python and, after every callback, rebuilds its wait set twice (its
+own guard condition wakes it again), holding the interpreter lock for about as long as the
+run's loop needs to answer the message: on a sensor message's way to the command it caused,
+the loop waited for that lock. The reader holds it only to take the message.
 """
 
 from __future__ import annotations
@@ -13,6 +20,7 @@ import contextlib
 import logging
 import sys
 import threading
+from collections.abc import Callable
 from typing import Any
 
 __all__ = ["SWITCH_INTERVAL_S", "NodeThread", "qos"]
@@ -75,7 +83,25 @@ class NodeThread:
         self.executor = _executor(self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name=f"ros2 {namespace}", daemon=True)
+        self._direct: list[Any] = []
+        self._group: Any = None
+        self._wake: Any = None
+        self._reader: threading.Thread | None = None
         self._closed = False
+
+    def subscribe_direct(
+        self, msg_type: Any, topic: str, callback: Callable[[Any], None], qos_profile: Any
+    ) -> Any:
+        """A subscription the reader thread takes, not the executor (before :meth:`start`);
+        ``callback`` runs on the reader thread, for every message in the order they came."""
+        assert self._reader is None, "subscribe_direct() comes before start()"
+        if self._group is None:
+            self._group = _direct_group()
+        sub = self.node.create_subscription(
+            msg_type, topic, callback, qos_profile, callback_group=self._group
+        )
+        self._direct.append(sub)
+        return sub
 
     def start(self) -> None:
         with _spinning_lock:
@@ -83,7 +109,65 @@ class NodeThread:
                 _saved_switch[:] = [sys.getswitchinterval()]
                 sys.setswitchinterval(min(_saved_switch[0], SWITCH_INTERVAL_S))
             _spinning.add(id(self))
+        if self._direct:
+            from rclpy.guard_condition import GuardCondition
+
+            self._wake = GuardCondition(callback=None, callback_group=None, context=self.context)
+            name = f"ros2 {self.node.get_namespace()} reader"
+            self._reader = threading.Thread(target=self._read, name=name, daemon=True)
+            self._reader.start()
         self._thread.start()
+
+    def _read(self) -> None:
+        try:
+            self._take_direct()
+        except Exception:
+            if not self._closed:  # as in _spin: a node closed under the reader is its end
+                log.exception("the ROS 2 node's reader stopped")
+
+    def _take_direct(self) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        context, wake = self.context, self._wake
+        ctx_handle = context.handle
+        if ctx_handle is None:  # shut down before the reader started
+            return
+        with contextlib.ExitStack() as held:  # the handles live while the reader waits on them
+            entries = []
+            events = []
+            for sub in self._direct:
+                held.enter_context(sub.handle)
+                entries.append((sub.handle, sub.msg_type, sub.raw, sub.callback))
+                for handler in sub.event_handlers:
+                    held.enter_context(handler)
+                    events.append(handler)
+            held.enter_context(wake.handle)
+            held.enter_context(ctx_handle)
+            waits = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, len(events), ctx_handle)
+            held.callback(waits.destroy_when_not_in_use)
+            handles = [e[0] for e in entries]
+            while not self._closed:
+                waits.clear_entities()
+                for handle in handles:
+                    waits.add_subscription(handle)
+                for handler in events:
+                    handler.add_to_wait_set(waits)
+                waits.add_guard_condition(wake.handle)
+                waits.wait(-1)  # without the interpreter lock, until a message or close()
+                if self._closed or not context.ok():
+                    return
+                ready = waits.get_ready_entities("subscription")
+                for handle, msg_type, raw, callback in entries:
+                    if handle.pointer in ready:
+                        taken = handle.take_message(msg_type, raw)
+                        while taken is not None:
+                            callback(taken[0])
+                            taken = handle.take_message(msg_type, raw)
+                for handler in events:
+                    if handler.is_ready(waits):
+                        event = handler.take_data()
+                        if event:
+                            handler.callback(event)
 
     def _spin(self) -> None:
         try:
@@ -103,12 +187,19 @@ class NodeThread:
             _spinning.discard(id(self))
             if not _spinning and _saved_switch:
                 sys.setswitchinterval(_saved_switch.pop())  # the last node: as it was
+        if self._reader is not None:
+            with contextlib.suppress(Exception):
+                self._wake.trigger()
+            self._reader.join(timeout=5.0)
         with contextlib.suppress(Exception):
             self.executor.shutdown(timeout_sec=5.0)
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
         with contextlib.suppress(Exception):
             self.node.destroy_node()
+        if self._wake is not None:
+            with contextlib.suppress(Exception):
+                self._wake.destroy()
         with contextlib.suppress(Exception):
             self.context.try_shutdown()
 
@@ -119,6 +210,21 @@ def _executor(context: Any) -> Any:
     from rclpy.executors import SingleThreadedExecutor
 
     return SingleThreadedExecutor(context=context)
+
+
+def _direct_group() -> Any:
+    """A callback group the executor leaves alone: the reader waits on its subscriptions and
+    on their QoS events (rclpy's warnings of an incompatible publisher) both. rmw keeps one
+    waiter per subscription: with its events in the executor's wait set, the reader missed
+    its wake-ups (bench_ros2_latency: a Range's way to the reader, p50 4.7 ms against 2.4 ms
+    with the events the reader's too, on a loaded machine)."""
+    from rclpy.callback_groups import ReentrantCallbackGroup
+
+    class DirectGroup(ReentrantCallbackGroup):
+        def can_execute(self, entity: Any) -> bool:  # type: ignore[override]
+            return False
+
+    return DirectGroup()
 
 
 def _no_signals() -> Any:
