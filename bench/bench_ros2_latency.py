@@ -13,6 +13,12 @@ message's), over ``--messages`` messages after a warm-up:
   the run's loop, a behaviour that awaits every reading proposes a move that depends on it,
   ``motor.trigger: on_change`` applies it at once, and the backend publishes the Twist.
 
+Both nodes run at once, each in its own namespace with a pinger of its own, and are
+measured in turns: one message to the echo node, one to subsume, the order swapped every
+round. Each latency is still one message's through one node; the turns only make both see
+the same load (measured one after the other, as this bench first did, the load of a shared
+machine moved between the two and the ratio with it: 0.23 and 1.78 in the same hour).
+
 The range alternates between two values and the answer depends on it, so an answer is never
 mistaken for a repeat. The sensor's declared rate is low (its staleness limit then never
 trips while the bench pauses between phases); the control loop's own iterations run at 1 Hz.
@@ -210,42 +216,70 @@ def percentile(sorted_ns: list[int], q: float) -> float:
     return sorted_ns[k] / 1e6
 
 
-def measure(
-    name: str, child: list[str], namespace: str, messages: int, answers: tuple[float, float]
-) -> dict[str, Any]:
-    proc = subprocess.Popen(child, cwd=REPO, stderr=subprocess.PIPE, text=True)
-    pinger = Pinger(namespace)
-    try:
-        if not pinger.ready(answers):
-            raise SystemExit(f"bench_ros2_latency: the {name} node never answered")
-        for i in range(WARMUP):
-            pinger.ping(i, answers)
-        got: list[int] = []
-        lost = 0
-        for i in range(messages):
-            dt = pinger.ping(i, answers)
-            if dt is None:
-                lost += 1
-            else:
-                got.append(dt)
-    finally:
-        pinger.close()
-        proc.terminate()
+class Target:
+    """One node under test: its process and the pinger that talks to it."""
+
+    def __init__(
+        self, name: str, child: list[str], namespace: str, answers: tuple[float, float]
+    ) -> None:
+        self.name, self.answers = name, answers
+        self.proc = subprocess.Popen(child, cwd=REPO, stderr=subprocess.PIPE, text=True)
+        self.pinger = Pinger(namespace)
+        self.got: list[int] = []
+        self.lost = 0
+
+    def ping(self, i: int) -> None:
+        dt = self.pinger.ping(i, self.answers)
+        if dt is None:
+            self.lost += 1
+        else:
+            self.got.append(dt)
+
+    def close(self) -> None:
+        self.pinger.close()
+        self.proc.terminate()
         try:
-            proc.communicate(timeout=20)
+            self.proc.communicate(timeout=20)
         except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.communicate()
-    got.sort()
-    return {
-        "messages": len(got),
-        "lost": lost,
-        "p50_ms": round(percentile(got, 50), 4),
-        "p95_ms": round(percentile(got, 95), 4),
-        "p99_ms": round(percentile(got, 99), 4),
-        "max_ms": round(got[-1] / 1e6, 4),
-        "mean_ms": round(statistics.fmean(got) / 1e6, 4),
-    }
+            self.proc.kill()
+            self.proc.communicate()
+
+    def figures(self) -> dict[str, Any]:
+        got = sorted(self.got)
+        return {
+            "messages": len(got),
+            "lost": self.lost,
+            "p50_ms": round(percentile(got, 50), 4),
+            "p95_ms": round(percentile(got, 95), 4),
+            "p99_ms": round(percentile(got, 99), 4),
+            "max_ms": round(got[-1] / 1e6, 4),
+            "mean_ms": round(statistics.fmean(got) / 1e6, 4),
+        }
+
+
+def measure(specs: list[tuple[str, list[str], str, tuple[float, float]]], messages: int) -> Any:
+    """Every node's latencies, measured in turns: one message to each node, then the next
+    (the order swapped every round), so that all of them see the same load of the machine.
+    Measured one node after the other, a shared machine's load changed between the two."""
+    targets: list[Target] = []
+    try:
+        for spec in specs:
+            targets.append(Target(*spec))
+        for t in targets:
+            if not t.pinger.ready(t.answers):
+                raise SystemExit(f"bench_ros2_latency: the {t.name} node never answered")
+        for i in range(WARMUP):
+            for t in targets:
+                t.pinger.ping(i, t.answers)
+        load_before = os.getloadavg()[0]
+        for i in range(messages):
+            for t in targets if i % 2 == 0 else reversed(targets):
+                t.ping(i)
+        load_after = os.getloadavg()[0]
+    finally:
+        for t in targets:
+            t.close()
+    return [t.figures() for t in targets], (load_before, load_after)
 
 
 def robot4_rate(seconds: float) -> dict[str, Any]:
@@ -318,13 +352,16 @@ def main(argv: list[str] | None = None) -> int:
     from subsume.backends.ros2.mapping import twist_from_powers
 
     me = [sys.executable, str(HERE)]
-    echo = measure("echo", [*me, "--echo-node", "/echo"], "/echo", args.messages, (0.05, 0.15))
     sub_answers = tuple(
         twist_from_powers(p, p, wheel_base_m=0.2, max_speed_m_s=0.25)[0] for p in (0.2, 0.6)
     )
-    subsume = measure(
-        "subsume", [*me, "--robot-node", "/latbot"], "/latbot", args.messages, sub_answers
-    )  # type: ignore[arg-type]
+    (echo, subsume), load = measure(
+        [
+            ("echo", [*me, "--echo-node", "/echo"], "/echo", (0.05, 0.15)),
+            ("subsume", [*me, "--robot-node", "/latbot"], "/latbot", sub_answers),  # type: ignore[list-item]
+        ],
+        args.messages,
+    )
     ratio = subsume["p95_ms"] / echo["p95_ms"]
     rate = robot4_rate(args.robot4_s)
     met = subsume["p95_ms"] <= GOAL_P95_MS and ratio <= GOAL_RATIO
@@ -334,6 +371,10 @@ def main(argv: list[str] | None = None) -> int:
             f" p50 {r['p50_ms']} ms, p95 {r['p95_ms']} ms, p99 {r['p99_ms']} ms,"
             f" max {r['max_ms']} ms"
         )
+    print(
+        f"measured in turns, one message to each node in turn; load average"
+        f" {load[0]:.2f} before, {load[1]:.2f} after"
+    )
     print(
         f"subsume p95 / echo p95: {ratio:.2f} (goal <= {GOAL_RATIO:g});"
         f" subsume p95 {subsume['p95_ms']} ms (goal <= {GOAL_P95_MS:g} ms):"
@@ -352,6 +393,7 @@ def main(argv: list[str] | None = None) -> int:
                 "subsume": subsume,
                 "p95_ratio": round(ratio, 3),
                 "goal_met": met,
+                "load_average": [round(load[0], 2), round(load[1], 2)],
                 "robot4": rate,
             },
             sort_keys=True,
