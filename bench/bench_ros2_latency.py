@@ -14,10 +14,11 @@ message's), over ``--messages`` messages after a warm-up:
   ``motor.trigger: on_change`` applies it at once, and the backend publishes the Twist.
 
 Both nodes run at once, each in its own namespace with a pinger of its own, and are
-measured in turns: one message to the echo node, one to subsume, the order swapped every
-round. Each latency is still one message's through one node; the turns only make both see
-the same load (measured one after the other, as this bench first did, the load of a shared
-machine moved between the two and the ratio with it: 0.23 and 1.78 in the same hour).
+measured in turns of ``--turn`` messages (50), the order swapped every round. Each latency
+is still one message's through one node, and within a turn the messages follow each other
+as before; the turns only make both see the same load (measured one after the other, as
+this bench first did, the load of a shared machine moved between the two and the ratio
+with it: 0.23 and 1.78 in the same hour).
 
 The range alternates between two values and the answer depends on it, so an answer is never
 mistaken for a repeat. The sensor's declared rate is low (its staleness limit then never
@@ -26,7 +27,7 @@ trips while the bench pauses between phases); the control loop's own iterations 
 Then robot4 (``robots/robot4.yaml``, 20 Hz control) runs ``--robot4-s`` seconds in real time
 against ``subsume ros2-sim``: the iterations it held per second of its clock.
 
-    .venv/bin/python bench/bench_ros2_latency.py [--messages 5000] [--robot4-s 20]
+    .venv/bin/python bench/bench_ros2_latency.py [--messages 5000] [--turn 50] [--robot4-s 20]
 
 It prints a report and ends with a one-line JSON summary. Goal: subsume's p95 at most 2 ms
 and at most twice the echo node's.
@@ -257,10 +258,12 @@ class Target:
         }
 
 
-def measure(specs: list[tuple[str, list[str], str, tuple[float, float]]], messages: int) -> Any:
-    """Every node's latencies, measured in turns: one message to each node, then the next
-    (the order swapped every round), so that all of them see the same load of the machine.
-    Measured one node after the other, a shared machine's load changed between the two."""
+def measure(
+    specs: list[tuple[str, list[str], str, tuple[float, float]]], messages: int, turn: int
+) -> Any:
+    """Every node's latencies, measured in turns of ``turn`` messages (the order swapped
+    every round), so that all of them see the same load of the machine; within a turn the
+    messages follow each other as they did when each node was measured in one piece."""
     targets: list[Target] = []
     try:
         for spec in specs:
@@ -272,9 +275,10 @@ def measure(specs: list[tuple[str, list[str], str, tuple[float, float]]], messag
             for t in targets:
                 t.pinger.ping(i, t.answers)
         load_before = os.getloadavg()[0]
-        for i in range(messages):
-            for t in targets if i % 2 == 0 else reversed(targets):
-                t.ping(i)
+        for k, start in enumerate(range(0, messages, turn)):
+            for t in targets if k % 2 == 0 else reversed(targets):
+                for i in range(start, min(start + turn, messages)):
+                    t.ping(i)
         load_after = os.getloadavg()[0]
     finally:
         for t in targets:
@@ -339,6 +343,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--messages", type=int, default=5000)
     parser.add_argument("--robot4-s", type=float, default=20.0)
+    parser.add_argument(
+        "--turn", type=int, default=50, help="messages to one node before the other's turn"
+    )
     parser.add_argument("--robot-node", metavar="NS", help=argparse.SUPPRESS)
     parser.add_argument("--echo-node", metavar="NS", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -361,6 +368,7 @@ def main(argv: list[str] | None = None) -> int:
             ("subsume", [*me, "--robot-node", "/latbot"], "/latbot", sub_answers),  # type: ignore[list-item]
         ],
         args.messages,
+        max(1, args.turn),
     )
     ratio = subsume["p95_ms"] / echo["p95_ms"]
     rate = robot4_rate(args.robot4_s)
@@ -372,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
             f" max {r['max_ms']} ms"
         )
     print(
-        f"measured in turns, one message to each node in turn; load average"
+        f"measured in turns of {max(1, args.turn)} messages; load average"
         f" {load[0]:.2f} before, {load[1]:.2f} after"
     )
     print(
