@@ -7,8 +7,10 @@ each it prints the share of episodes that reach a bulb and the share that touch 
 with 95% Wilson intervals, and the bucket contacts in all.
 
     python examples/06_learned_layer/evaluate.py [--rooms 200] [--duration 120] [--workers 1]
-        [--only robot4,shielded,bare]
+        [--only robot4,shielded,bare] [--contacts]
 
+``--contacts`` also prints each bucket contact: the layer that drove the iteration it began
+in, the wheel powers, the robot's forward speed, and the bucket's bearing from the heading.
 Ends with a one-line JSON summary.
 """
 
@@ -16,14 +18,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from multiprocessing import Pool
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from subsume.backends.sim.backend import SimBackend
 from subsume.batch.summary import wilson_interval
 from subsume.core.files import load_robot
+from subsume.core.observer import Observer
 from subsume.core.session import Session
 from subsume.schema.generate import HOLDOUT_FIRST_SEED, generate_arena
 
@@ -42,15 +47,53 @@ KEYS = {
 }
 
 
-def episode(job: tuple[str, int, float]) -> tuple[str, int, bool, int]:
-    """One episode: (robot, room, reached a bulb, bucket contacts)."""
-    label, k, duration = job
+if TYPE_CHECKING:
+    from subsume.core.backend import BackendEvent
+    from subsume.core.motor import MotorState
+
+
+class Contacts(Observer):
+    """Each bucket contact: who drove, the powers, forward speed and the bucket's bearing."""
+
+    def __init__(self, backend: SimBackend) -> None:
+        self.backend = backend
+        self.last: MotorState | None = None
+        self.rows: list[str] = []
+
+    def iteration(self, now: float, state: MotorState) -> None:
+        self.last = state
+
+    def event(self, event: BackendEvent) -> None:
+        world = self.backend.world
+        if event.kind != "bucket_contact" or world is None or self.last is None:
+            return
+        s = world.state
+        bx, by = world.placed().buckets[event.data["bucket"]].position_m
+        bearing = math.degrees(math.atan2(by - s.y_m, bx - s.x_m) - s.heading_rad)
+        bearing = (bearing + 180.0) % 360.0 - 180.0
+        forward, _ = world.velocity
+        m = self.last
+        self.rows.append(
+            f"t {event.time_s:7.2f} s  {m.winner or 'none':<17}"
+            f" powers ({m.left:5.2f}, {m.right:5.2f})  forward {forward:6.3f} m/s"
+            f"  bucket at {bearing:5.0f} deg"
+        )
+
+
+def episode(job: tuple[str, int, float, bool]) -> tuple[str, int, bool, int, list[str]]:
+    """One episode: (robot, room, reached a bulb, bucket contacts, the contacts described)."""
+    label, k, duration, describe = job
     config = load_robot(ROBOTS[label])
     arena = generate_arena(HOLDOUT_FIRST_SEED + k)
     backend = SimBackend(config, arena, seed=k)
-    result = Session(config, backend=backend, seed=k, duration_s=duration).run_sync()
+    contacts = Contacts(backend)
+    observers = [contacts] if describe else []
+    result = Session(
+        config, backend=backend, seed=k, duration_s=duration, observers=observers
+    ).run_sync()
     m = result.metrics
-    return label, k, bool(m["reached_bulb"]), int(m["bucket_contacts"])  # type: ignore[arg-type]
+    reached, touches = bool(m["reached_bulb"]), int(m["bucket_contacts"])  # type: ignore[arg-type]
+    return label, k, reached, touches, contacts.rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,9 +102,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=120.0, help="simulated seconds")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--only", default="robot4,shielded,bare", help="which robots, by key")
+    ap.add_argument("--contacts", action="store_true", help="describe each bucket contact")
     args = ap.parse_args(argv)
     labels = [KEYS[key] for key in args.only.split(",")]
-    jobs = [(label, k, args.duration) for label in labels for k in range(args.rooms)]
+    jobs = [(label, k, args.duration, args.contacts) for label in labels for k in range(args.rooms)]
     started = time.perf_counter()
     if args.workers > 1:
         with Pool(args.workers) as pool:
@@ -69,6 +113,9 @@ def main(argv: list[str] | None = None) -> int:
     else:
         rows = [episode(j) for j in jobs]
     n = args.rooms
+    for label, k, _, _, described in rows:
+        for line in described:
+            print(f"contact: {label:<22} room {HOLDOUT_FIRST_SEED + k}  {line}")
     print(
         f"{n} held-out generated rooms (seeds {HOLDOUT_FIRST_SEED}..{HOLDOUT_FIRST_SEED + n - 1}),"
         f" {args.duration:g} s episodes, robot seed = room index"

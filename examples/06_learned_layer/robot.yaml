@@ -14,13 +14,17 @@ body:
 sensors:
   # Four light sensors on the front of the robot (+ angles are to the left).
   light: {kind: light, count: 4, angles_deg: [-50, -15, 15, 50], rate_hz: 20}
-  # Two optical rangefinders mounted high on the front: they see buckets, not rocks. With no
-  # mount given, each sits on the front edge, looking out along its angle; 30 degrees out,
-  # so that together they cover the body's width a little ahead (narrower beams that see a
-  # bucket dead ahead at the threshold miss the ones beside the shoulders: docs/robot4.md).
-  range: {kind: rangefinder, count: 2, angles_deg: [30, -30], mount_height_m: 0.30, rate_hz: 20}
+  # robot4's two optical rangefinders, 30 degrees out, and a third straight ahead: the two
+  # alone see a bucket dead ahead only a centimetre before the body touches it (their beams
+  # pass either side of it), and a shield cannot keep clear of what no beam sees
+  # (docs/learning.md, "What it does on held-out rooms").
+  range: {kind: rangefinder, count: 3, angles_deg: [30, 0, -30], mount_height_m: 0.30, rate_hz: 20}
   # Encoder on the passive wheel: it turns only when the robot really moves.
   encoder: {kind: wheel_encoder, ticks_per_m: 400, rate_hz: 10}
+  # An IMU's yaw (from the start heading): how far the body really turned, which keep
+  # clear's memory needs (the drive's powers say how far it meant to turn; wedged against a
+  # rock, it does not). The learned layer does not look at it.
+  imu: {kind: heading, reference: start, rate_hz: 20}
 
 motor:
   rate_hz: 20
@@ -34,17 +38,26 @@ motor:
     back_arc_right: [-0.8, 0.0]
 
 behaviours:
+  # The shield's memory: what the rangefinders saw stays out of reach, whatever the layers
+  # below ask for (robot4's beams see nothing beside its shoulders; docs/learning.md).
+  - name: keep_clear
+    type: keep_clear
+    priority: 50
+    inputs: {range: range, drive: motor, encoder: encoder, heading: imu}
+    params: {body_radius_m: 0.12, wheel_base_m: 0.20, max_speed_m_s: 0.25, angles_deg: [30, 0, -30], ticks_per_m: 400}
   - name: bucket_avoidance
     type: proximity_avoid
     priority: 40
     inputs: {range: range}
-    params: {threshold_m: 0.40, clear_m: 0.50, turn_past_s: 0.3, left_sensors: [0], right_sensors: [1]}
+    params: {threshold_m: 0.40, clear_m: 0.50, turn_past_s: 0.3, left_sensors: [0], right_sensors: [2]}
   - name: slip_recovery
     type: slip_recovery
     priority: 30
     # The range input tells it on which side a bucket was last seen (see docs/robot4.md).
     inputs: {encoder: encoder, drive: motor, range: range}
     params:
+      left_sensors: [0]      # the left beam (30 degrees); the middle one is on neither side
+      right_sensors: [2]
       poll_interval_s: 0.5
       min_ticks: 4
       spin_s: 1.0
@@ -63,7 +76,7 @@ behaviours:
   - name: learned
     type: policy
     priority: 20
-    inputs: {light: light, range: range, encoder: encoder}
+    inputs: {light: light, range: range, encoder: encoder, heading: imu}
     params: {file: policy.npz}
 
 backend: {type: sim, arena: ../../sims/arena.yaml}

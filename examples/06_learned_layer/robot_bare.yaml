@@ -13,13 +13,15 @@ body:
 sensors:
   # Four light sensors on the front of the robot (+ angles are to the left).
   light: {kind: light, count: 4, angles_deg: [-50, -15, 15, 50], rate_hz: 20}
-  # Two optical rangefinders mounted high on the front: they see buckets, not rocks. With no
-  # mount given, each sits on the front edge, looking out along its angle; 30 degrees out,
-  # so that together they cover the body's width a little ahead (narrower beams that see a
-  # bucket dead ahead at the threshold miss the ones beside the shoulders: docs/robot4.md).
-  range: {kind: rangefinder, count: 2, angles_deg: [30, -30], mount_height_m: 0.30, rate_hz: 20}
+  # robot4's two optical rangefinders, 30 degrees out, and a third straight ahead: the two
+  # alone see a bucket dead ahead only a centimetre before the body touches it (their beams
+  # pass either side of it), and a shield cannot keep clear of what no beam sees
+  # (docs/learning.md, "What it does on held-out rooms").
+  range: {kind: rangefinder, count: 3, angles_deg: [30, 0, -30], mount_height_m: 0.30, rate_hz: 20}
   # Encoder on the passive wheel: it turns only when the robot really moves.
   encoder: {kind: wheel_encoder, ticks_per_m: 400, rate_hz: 10}
+  # The shielded robot's IMU, for the same observation (the policy scales it by 0).
+  imu: {kind: heading, reference: start, rate_hz: 20}
 
 motor:
   rate_hz: 20
@@ -38,7 +40,7 @@ behaviours:
   - name: learned
     type: policy
     priority: 20
-    inputs: {light: light, range: range, encoder: encoder}
+    inputs: {light: light, range: range, encoder: encoder, heading: imu}
     params: {file: policy.npz}
 
 backend: {type: sim, arena: ../../sims/arena.yaml}

@@ -1,8 +1,10 @@
 """Train a small policy for robot4's goal seeking with CMA-ES, under the shield, and save it.
 
-The policy is a numpy MLP (7 sensor values -> 4 tanh units -> 2 wheel powers, 42 weights),
-trained in ``subsume/LightSeek-v0`` with robot4's bucket avoidance and slip recovery above
-it. Each generation scores every candidate on the same few generated training rooms (seeds
+The policy is a numpy MLP (9 sensor values, the IMU's scaled by 0 -> 4 tanh units -> 2 wheel
+powers, 50 weights),
+trained in ``subsume/LightSeek-v0`` on ``shield.yaml``: robot4's body with a third
+rangefinder, and keep clear, bucket avoidance and slip recovery above the agent. Each
+generation scores every candidate on the same few generated training rooms (seeds
 below 10000; the held-out rooms are never seen) by its summed reward: +10 a bulb, -10 a
 bucket contact, +1 a metre nearer the lit bulb; an episode ends at the first bulb.
 
@@ -29,11 +31,24 @@ from subsume.gym.env import LightSeekEnv
 
 HERE = Path(__file__).resolve().parent
 HIDDEN = 4
-#: Where the observation is centred and how it is scaled (light in calibrated units, range
-#: in metres, encoder ticks per period): each input then spans about [-1, 1].
-OBS_OFFSET = np.array([0.3, 0.3, 0.3, 0.3, 0.4, 0.4, 0.0])
-OBS_SCALE = np.array([3.0, 3.0, 3.0, 3.0, 2.5, 2.5, 0.2])
+#: The robot the agent trains in: robot4's body, three rangefinders, and the shield's layers
+#: (keep clear, bucket avoidance, slip recovery); the agent goes under them.
+SHIELD = HERE / "shield.yaml"
+#: Where each sensor's values are centred and how they are scaled (light in calibrated
+#: units, range in metres, encoder ticks per period): each input then spans about [-1, 1].
+#: The IMU's yaw is scaled by 0: the policy does not see it (it is there for the shield).
+OBS_CENTRE_SCALE = {
+    "light": (0.3, 3.0),
+    "range": (0.4, 2.5),
+    "encoder": (0.0, 0.2),
+    "imu": (0.0, 0.0),
+}
 EPISODE_S = 40.0
+
+
+def _obs_norm(env: LightSeekEnv) -> tuple[np.ndarray, np.ndarray]:
+    pairs = [OBS_CENTRE_SCALE[p.signal] for p in env.parts for _ in range(p.size)]
+    return np.array([c for c, _ in pairs]), np.array([s for _, s in pairs])
 
 
 def shapes(inputs: int, hidden: int = HIDDEN) -> list[tuple[int, int]]:
@@ -48,7 +63,8 @@ def unpack(x: np.ndarray, env: LightSeekEnv) -> MlpPolicy:
         at += rows * cols
         biases.append(x[at : at + rows])
         at += rows
-    return MlpPolicy(weights, biases, obs_offset=OBS_OFFSET, obs_scale=OBS_SCALE, **env.layout())
+    offset, scale = _obs_norm(env)
+    return MlpPolicy(weights, biases, obs_offset=offset, obs_scale=scale, **env.layout())
 
 
 _ENV: LightSeekEnv | None = None
@@ -57,7 +73,7 @@ _ENV: LightSeekEnv | None = None
 def _env() -> LightSeekEnv:
     global _ENV
     if _ENV is None:  # a worker process: the parent's episode length is not passed on
-        _ENV = LightSeekEnv(arena="generated", duration_s=EPISODE_S)
+        _ENV = LightSeekEnv(SHIELD, arena="generated", duration_s=EPISODE_S)
     return _ENV
 
 
@@ -90,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episode", type=float, default=EPISODE_S, help="seconds per episode")
     args = ap.parse_args(argv)
     global _ENV
-    env = _ENV = LightSeekEnv(arena="generated", duration_s=args.episode)
+    env = _ENV = LightSeekEnv(SHIELD, arena="generated", duration_s=args.episode)
     size = sum(r * c + r for r, c in shapes(env.observation_space.shape[0]))
     x0 = np.zeros(size)
     if args.init is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from subsume.behaviours.bump_escape import BumpEscape
+from subsume.behaviours.keep_clear import KeepClear
 from subsume.behaviours.light_seek import LightSeek
 from subsume.behaviours.line_follow import LineFollow
 from subsume.behaviours.obstacle_detour import ObstacleDetour
@@ -15,6 +16,7 @@ from subsume.behaviours.wall_follow import WallFollow
 
 __all__ = [
     "BumpEscape",
+    "KeepClear",
     "LightSeek",
     "LineFollow",
     "ObstacleDetour",

@@ -122,6 +122,11 @@ class ObservationReader:
         self.high = np.array([p.high for p in parts for _ in range(p.size)], dtype=np.float32)
         self._counters = [p.counter for p in parts]
         self._last: list[list[float]] = [[] for _ in parts]
+        # Each signal with its bounds as Python floats (float32 values, exactly).
+        self._plan = [
+            (k, signal, part.counter, float(np.float32(part.low)), float(np.float32(part.high)))
+            for k, (signal, part) in enumerate(zip(self._signals, self.parts, strict=False))
+        ]
         self._np = np
 
     def _values(self, k: int) -> list[float]:
@@ -136,25 +141,27 @@ class ObservationReader:
 
     def read(self) -> np.ndarray:
         """The observation now (a new array each time)."""
-        # Once per step or control period: plain list work, then two ufuncs in place
-        # (np.clip's Python wrapper costs as much again).
+        # Once per step or control period, so plain list work clipped in Python, then one
+        # array: two ufuncs in place cost more than the whole loop (np.clip more again).
+        # Clipping the float64 values to the float32 bounds before rounding gives the same
+        # float32 as rounding first: the rounding is monotonic and the bounds are float32.
         out: list[float] = []
-        extend, append = out.extend, out.append
+        append = out.append
         last = self._last
-        for k, (signal, counter) in enumerate(zip(self._signals, self._counters, strict=True)):
+        for k, signal, counter, lo, hi in self._plan:
             value = signal.value
             if counter:
                 values = self._values(k)
-                extend([v - w for v, w in zip(values, last[k], strict=True)])
+                for v, w in zip(values, last[k], strict=True):
+                    d = v - w
+                    append(lo if d < lo else hi if d > hi else d)
                 last[k] = values
             elif type(value) is tuple:
-                extend(value)
+                for v in value:
+                    append(lo if v < lo else hi if v > hi else v)
             else:
-                append(value)
-        obs = self._np.array(out, dtype=self._np.float32)
-        self._np.minimum(obs, self.high, out=obs)
-        self._np.maximum(obs, self.low, out=obs)
-        return obs
+                append(lo if value < lo else hi if value > hi else value)
+        return self._np.array(out, dtype=self._np.float32)
 
 
 class PolicyModel(Protocol):

@@ -21,6 +21,15 @@ AGENT_TYPE = "subsume.gym.agent:Agent"
 class Agent(Behaviour[NoParams]):
     """The trainer's layer; :class:`subsume.gym.LightSeekEnv` proposes its actions."""
 
+    def drive(self, powers: tuple[float, float]) -> None:
+        """Propose ``powers``, which the environment has already made two floats in [-1, 1]:
+        the same as :meth:`propose`, without its checks (this runs every step)."""
+        if self._changed is not None:
+            self.propose(powers)
+            return
+        self.proposal = powers
+        self._powers = powers
+
     async def run(self) -> None:
         # A behaviour whose run returns leaves arbitration: wait until the run ends.
         await asyncio.get_running_loop().create_future()

@@ -43,12 +43,12 @@ from subsume.core.files import load_arena, load_robot
 from subsume.core.observer import Observer
 from subsume.core.session import Session
 from subsume.errors import UsageError
-from subsume.gym.agent import AGENT_TYPE
+from subsume.gym.agent import AGENT_TYPE, Agent
 from subsume.schema.backend import RunContext
 from subsume.schema.robot import BehaviourConfig, RobotConfig
 
 if TYPE_CHECKING:
-    from subsume.core.behaviour import Behaviour
+    from subsume.backends.sim.world import World
     from subsume.core.motor import MotorState
     from subsume.core.observer import RunView
     from subsume.schema.arena import ArenaConfig
@@ -96,20 +96,16 @@ def default_reward(outcome: StepOutcome) -> float:
 def shield_layers(config: RobotConfig, shield: bool | Sequence[str] | None) -> list[str]:
     """The names of the layers that stay above the agent.
 
-    ``True``: every layer ranked above the robot's highest ``light_seek`` layer (robot4:
-    bucket avoidance and slip recovery); ``False`` or None: none; a list: those layers.
+    ``True``: every layer ranked above the robot's highest ``light_seek`` or ``policy``
+    layer (robot4: bucket avoidance and slip recovery), or every layer of a robot file that
+    has neither (a file that is only a shield); ``False`` or None: none; a list: those layers.
     """
     enabled = [b for b in config.behaviours if b.enabled]
     if shield is None or shield is False:
         return []
     if shield is True:
-        seekers = [b.priority for b in enabled if b.type == "light_seek"]
-        if not seekers:
-            raise UsageError(
-                f"robot '{config.robot}' has no light_seek layer to put the agent in place of:"
-                " name the shield's layers (shield=['bucket_avoidance', ...])"
-            )
-        top = max(seekers)
+        seekers = [b.priority for b in enabled if b.type in ("light_seek", "policy")]
+        top = max(seekers, default=-math.inf)
         return [b.name for b in enabled if b.priority > top]
     if isinstance(shield, str):
         shield = [shield]
@@ -228,6 +224,9 @@ class LightSeekEnv(gym.Env[np.ndarray, Any]):
         if unknown:
             raise UsageError(f"terminate_on takes 'bulb' and 'bucket', not {sorted(unknown)}")
         self.terminate_on = frozenset(terminate_on)
+        self._ends_at_bulb = "bulb" in self.terminate_on
+        self._ends_at_bucket = "bucket" in self.terminate_on
+        self._shield_names = frozenset(self.shield)
         self.reward_fn = reward or default_reward
         if not 0 < duration_s <= 86_400:
             raise UsageError(f"duration_s must be in (0, 86400], not {duration_s}")
@@ -252,12 +251,14 @@ class LightSeekEnv(gym.Env[np.ndarray, Any]):
         self._task: asyncio.Task[Any] | None = None
         self._session: Session | None = None
         self._pacer: _Pacer | None = None
-        self._agent: Behaviour | None = None
+        self._agent: Agent | None = None
         self._stop_at: asyncio.TimerHandle | None = None
         self._reader: ObservationReader | None = None
         self._backend: SimBackend | None = None
         self._k = 0
         self._arena_seed = -1
+        #: (bulbs reached, bucket contacts) at the end of the last step (or of the reset).
+        self._counts_then = (0, 0)
 
     def layout(self) -> dict[str, np.ndarray]:
         """The observation's layout, for a policy file (:class:`MlpPolicy`'s keywords):
@@ -270,6 +271,13 @@ class LightSeekEnv(gym.Env[np.ndarray, Any]):
             "obs_high": self._high.copy(),
         }
 
+    @property
+    def world(self) -> World | None:
+        """The running episode's simulated world (the truth: poses, buckets), None between
+        episodes. For scripted agents and tests; an agent that is to run on a robot must
+        see only the observation."""
+        return self._backend.world if self._backend is not None else None
+
     # The run of an episode.
 
     def _started(self, run: RunView) -> None:
@@ -277,7 +285,9 @@ class LightSeekEnv(gym.Env[np.ndarray, Any]):
         names = [p.signal for p in self.parts]
         self._reader = ObservationReader(self.parts, [run.bus[n] for n in names])
         self._reader.start()
-        self._agent = next(b for b in run.behaviours if b.name == AGENT)
+        agent = next(b for b in run.behaviours if b.name == AGENT)
+        assert isinstance(agent, Agent)
+        self._agent = agent
         self._pause_at(1)
 
     def _pause_at(self, k: int) -> None:
@@ -320,14 +330,6 @@ class LightSeekEnv(gym.Env[np.ndarray, Any]):
             return 0, 0
         counts = world.event_counts
         return counts["bulb_reached"], counts["bucket_contact"]
-
-    def _distance_to(self, lamp: int | None) -> float:
-        world = self._backend.world if self._backend is not None else None
-        if world is None or lamp is None:
-            return 0.0
-        lx, ly = world.lamp_positions_m[lamp]
-        s = world.state
-        return math.hypot(lx - s.x_m, ly - s.y_m)
 
     def _arena_for(self, options: dict[str, Any] | None) -> ArenaConfig:
         if not self._generated:
@@ -374,6 +376,7 @@ class LightSeekEnv(gym.Env[np.ndarray, Any]):
         if not self._advance():
             raise RuntimeError("the episode's run ended before its first step")
         assert self._reader is not None
+        self._counts_then = self._world_counts()
         return self._reader.read(), {
             "bucket_contacts": 0,
             "bulbs_reached": 0,
@@ -403,34 +406,36 @@ class LightSeekEnv(gym.Env[np.ndarray, Any]):
         return (float(left), float(right))
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        agent, pacer, reader = self._agent, self._pacer, self._reader
-        if agent is None or pacer is None or reader is None:
+        agent, pacer, reader, world = self._agent, self._pacer, self._reader, self.world
+        if agent is None or pacer is None or reader is None or world is None:
             raise gym.error.ResetNeeded("call reset() before step(), and again after an end")
-        world = self._backend.world if self._backend is not None else None
-        lamp = world.lit_lamp if world is not None else None
-        before = self._distance_to(lamp)
-        bulbs0, contacts0 = self._world_counts()
-        agent.propose(self._powers_of(action))
+        # The loop stands still between two steps: the counts and the pose at this step's
+        # start are those at the previous step's end.
+        state, counts = world.state, world.event_counts
+        bulbs0, contacts0 = self._counts_then
+        lamp = state.lit_lamp
+        lamps = world.lamp_positions_m
+        if lamp is None:
+            before = 0.0
+        else:
+            lx, ly = lamps[lamp]
+            before = math.hypot(lx - state.x_m, ly - state.y_m)
+        agent.drive(self._powers_of(action))
         self._k += 1
         self._pause_at(self._k + 1)
         running = self._advance()
-        bulbs, contacts = self._world_counts()
+        bulbs, contacts = counts["bulb_reached"], counts["bucket_contact"]
+        self._counts_then = (bulbs, contacts)
+        progress = 0.0 if lamp is None else before - math.hypot(lx - state.x_m, ly - state.y_m)
         winner = pacer.winner
-        outcome = StepOutcome(
-            bulbs=bulbs - bulbs0,
-            bucket_contacts=contacts - contacts0,
-            progress_m=before - self._distance_to(lamp),
-            winner=winner,
-            shielded=winner in self.shield,
-        )
+        shielded = winner in self._shield_names
+        outcome = StepOutcome(bulbs - bulbs0, contacts - contacts0, progress, winner, shielded)
         obs = reader.read()
-        terminated = ("bulb" in self.terminate_on and bulbs > 0) or (
-            "bucket" in self.terminate_on and contacts > 0
-        )
+        terminated = (self._ends_at_bulb and bulbs > 0) or (self._ends_at_bucket and contacts > 0)
         truncated = not terminated and (self._k >= self.max_steps or not running)
         info = {
             "winner": winner,
-            "shielded": outcome.shielded,
+            "shielded": shielded,
             "bucket_contacts": contacts,
             "bulbs_reached": bulbs,
             "t_s": round(self._time(), 9),

@@ -1,0 +1,226 @@
+"""Keep clear: a guard that remembers what the rangefinders saw and keeps the body off it.
+
+A shield made of reflexes on the current readings (bucket avoidance) guards only what the
+beams see now. Two narrow beams on the front see nothing beside the shoulders, and a Sharp
+rangefinder reads an object a few centimetres from it as far away (its curve folds back):
+spin away from a bucket and it ends up beside the robot, close and unseen, and a layer
+below that then drives forward touches it. This layer is the shield's memory:
+
+- every reading nearer than ``seen_m`` puts the point it hit in a short-term map in the
+  robot's own frame (from the beam's mount and angle), which each control period moves
+  with the robot's motion: the turn from a ``heading`` input (an IMU) when bound, the
+  distance from the passive-wheel ``encoder`` when bound, and otherwise the drive's last
+  powers through the body's wheel base and top speed (which a robot wedged against a rock
+  does not follow: without an IMU the map turns when the body does not);
+- the *keep-out* distance is the body's radius plus the *braking distance*: what the
+  robot covers at top speed in ``periods`` control periods (the layers below may ask for
+  full power at any period, and it takes one period to notice), plus ``margin_m``;
+- while a remembered point is within it, this layer takes control: a point ahead of the
+  robot's lateral axis (bearing within ``behind_deg``) makes it spin in place away from
+  it (a round body spinning sweeps nothing new, so the distance stays); with every such
+  point behind it drives straight forward, out of the keep-out distance; then it gives
+  control back.
+
+Whatever a layer below asks for, the body never comes nearer than the braking distance to
+anything the beams have seen in the last ``memory_s``, and it takes at most one period's
+travel at top speed to be overruled.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Mapping
+
+from pydantic import BaseModel, Field
+
+from subsume.core.behaviour import (
+    DISTANCES,
+    Behaviour,
+    Moment,
+    SignalInfo,
+    expect_kind,
+    expect_unit,
+)
+from subsume.core.motor import MotorState
+from subsume.core.registry import register
+from subsume.schema.base import StrictModel
+from subsume.text import plural
+
+
+class KeepClearParams(StrictModel):
+    body_radius_m: float = Field(gt=0, description="the round body's radius, metres")
+    wheel_base_m: float = Field(gt=0, description="distance between the powered wheels, metres")
+    max_speed_m_s: float = Field(gt=0, description="wheel surface speed at full power, m/s")
+    angles_deg: list[float] = Field(
+        min_length=1,
+        description="each rangefinder's angle, degrees (+ = left), mounted on the front edge",
+    )
+    seen_m: float = Field(0.7, gt=0, description="readings nearer than this are remembered")
+    periods: float = Field(
+        3.0, gt=0, description="braking distance: top speed over this many control periods"
+    )
+    margin_m: float = Field(0.05, ge=0, description="added to the braking distance, metres")
+    behind_deg: float = Field(
+        100.0, ge=90, le=180, description="a point at a bearing beyond this is behind"
+    )
+    memory_s: float = Field(60.0, gt=0, description="how long a point is remembered, seconds")
+    forget_m: float = Field(
+        1.2, gt=0, description="a point farther than this from the body is forgotten, metres"
+    )
+    spacing_m: float = Field(
+        0.02, gt=0, description="a new point this near a remembered one adds nothing, metres"
+    )
+    ticks_per_m: float | None = Field(
+        None, gt=0, description="the encoder's ticks per metre of travel (with an encoder input)"
+    )
+    spin_power: float = Field(0.6, gt=0, le=1, description="wheel power of the spin away")
+    drive_power: float = Field(0.4, gt=0, le=1, description="wheel power of the drive out")
+
+
+@register("keep_clear")
+class KeepClear(Behaviour[KeepClearParams]):
+    """A guard over the layers below: nothing the beams saw comes within braking distance."""
+
+    Params = KeepClearParams
+    INPUTS = ("range", "drive")
+    OPTIONAL_INPUTS = ("encoder", "heading")
+
+    @classmethod
+    def check_inputs(
+        cls, params: BaseModel, inputs: Mapping[str, SignalInfo]
+    ) -> list[tuple[tuple[str | int, ...], str]]:
+        problems = expect_unit("range", inputs, "m", DISTANCES)
+        problems += expect_kind("drive", inputs, "motor")
+        if "heading" in inputs:
+            problems += expect_kind("heading", inputs, "heading")
+        if problems:
+            return problems
+        angles = getattr(params, "angles_deg", [])
+        count = inputs["range"].count
+        if len(angles) != count:
+            problems.append(
+                (
+                    ("params", "angles_deg"),
+                    f"{plural(len(angles), 'angle')} for {plural(count, 'rangefinder')};"
+                    " give one for each",
+                )
+            )
+        if "encoder" in inputs and getattr(params, "ticks_per_m", None) is None:
+            problems.append((("params", "ticks_per_m"), "an encoder input needs ticks_per_m"))
+        return problems
+
+    @classmethod
+    def explain(cls, params: KeepClearParams, moment: Moment) -> str:
+        if moment.proposal is None:
+            return "nothing remembered within the keep-out distance"
+        if moment.proposal == "forward" or (
+            isinstance(moment.proposal, tuple) and moment.proposal[0] > 0 < moment.proposal[1]
+        ):
+            return "a remembered point behind, within the keep-out distance: driving out"
+        return "a remembered point ahead, within the keep-out distance: spinning away"
+
+    def setup(self) -> None:
+        p = self.params
+        r = p.body_radius_m
+        self._beams = [
+            (r * math.cos(a), r * math.sin(a), math.cos(a), math.sin(a))
+            for a in (math.radians(d) for d in p.angles_deg)
+        ]
+        #: Remembered points (time seen, x, y) in the robot's frame, metres, +x ahead.
+        self.points: list[tuple[float, float, float]] = []
+        self.keep_out_m = 0.0
+
+    def _move(self, forward_m: float, turn_rad: float, now: float) -> None:
+        """Move every remembered point by the robot's own motion (the inverse transform),
+        and forget those too old or too far to matter."""
+        p = self.params
+        oldest, far2 = now - p.memory_s, p.forget_m * p.forget_m
+        # The body first turns half, goes forward, turns the other half: an arc's chord.
+        c, s = math.cos(turn_rad), math.sin(turn_rad)
+        h = turn_rad / 2
+        dx, dy = forward_m * math.cos(h), forward_m * math.sin(h)
+        kept: list[tuple[float, float, float]] = []
+        for t, x, y in self.points:
+            x, y = x - dx, y - dy
+            x, y = c * x + s * y, -s * x + c * y
+            if t >= oldest and x * x + y * y <= far2:
+                kept.append((t, x, y))
+        self.points = kept
+
+    def _remember(self, now: float, x: float, y: float) -> None:
+        """Add a point, unless one already remembered stands within ``spacing_m`` of it (a
+        beam that sees a still bucket hits the same place again and again)."""
+        near2 = self.params.spacing_m**2
+        for _, px, py in self.points:
+            if (px - x) ** 2 + (py - y) ** 2 < near2:
+                return
+        self.points.append((now, x, y))
+
+    def _danger(self) -> tuple[float, float] | None:
+        """The nearest remembered point within the keep-out distance, if any."""
+        limit = self.keep_out_m
+        best: tuple[float, float] | None = None
+        best_d = limit
+        for _, x, y in self.points:
+            d = math.hypot(x, y)
+            if d < best_d:
+                best, best_d = (x, y), d
+        return best
+
+    async def run(self) -> None:
+        p = self.params
+        rng, drive = self.inputs.range, self.inputs.drive
+        encoder = self.inputs.get("encoder")
+        heading = self.inputs.get("heading")
+        last_heading = float(heading.value) if heading is not None else 0.0
+        loop = asyncio.get_running_loop()
+        period = rng.period_s if math.isfinite(rng.period_s) and rng.period_s > 0 else 0.05
+        self.keep_out_m = p.body_radius_m + p.max_speed_m_s * period * p.periods + p.margin_m
+        cutoff = math.cos(math.radians(p.behind_deg))
+        last_t = loop.time()
+        last_ticks = float(encoder.value) if encoder is not None else 0.0
+        spin_sign = 0.0
+        while True:
+            readings = await rng.next()
+            now = loop.time()
+            dt, last_t = now - last_t, now
+            state: MotorState = drive.value
+            left, right = float(state.left), float(state.right)
+            if heading is not None:
+                yaw = float(heading.value)
+                turn = math.radians((yaw - last_heading + 180.0) % 360.0 - 180.0)
+                last_heading = yaw
+            else:
+                turn = (right - left) * p.max_speed_m_s / p.wheel_base_m * dt
+            if encoder is not None and p.ticks_per_m is not None:
+                ticks = float(encoder.value)
+                forward = (ticks - last_ticks) / p.ticks_per_m
+                last_ticks = ticks
+            else:
+                forward = (left + right) / 2 * p.max_speed_m_s * dt
+            if self.points:
+                self._move(forward, turn, now)
+            for (mx, my, cx, cy), d in zip(self._beams, readings, strict=False):
+                d = float(d)
+                if d < p.seen_m:
+                    self._remember(now, mx + d * cx, my + d * cy)
+            near = self._danger()
+            if near is None:
+                spin_sign = 0.0
+                if self.proposal is not None:
+                    self.release()
+                continue
+            limit = self.keep_out_m
+            inside = [(px, py) for _, px, py in self.points if math.hypot(px, py) < limit]
+            if any(px > cutoff * math.hypot(px, py) for px, py in inside):
+                if spin_sign == 0.0:
+                    # Away from the nearest: a point on the left (y > 0) turns the robot right.
+                    spin_sign = -1.0 if near[1] > 0 else 1.0
+                power = spin_sign * p.spin_power
+                command = (-power, power)
+            else:
+                spin_sign = 0.0
+                command = (p.drive_power, p.drive_power)
+            if command != self.proposal:
+                self.propose(command)
