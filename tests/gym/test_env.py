@@ -57,6 +57,7 @@ def test_make_gives_robot4_in_its_default_arena_with_the_shield_on() -> None:
         {},
         {"actions": "moves", "shield": False},
         {"arena": "generated", "shield": ["slip_recovery"]},
+        {"robot": str(REPO / "examples" / "06_learned_layer" / "shield.yaml")},
     ],
 )
 def test_the_env_checker_finds_nothing_to_warn_about(kwargs: dict[str, object]) -> None:
@@ -67,8 +68,9 @@ def test_the_env_checker_finds_nothing_to_warn_about(kwargs: dict[str, object]) 
     env.close()
 
 
-def test_the_same_seed_gives_bit_identical_episodes() -> None:
-    env = LightSeekEnv()
+@pytest.mark.parametrize("robot", [None, REPO / "examples" / "06_learned_layer" / "shield.yaml"])
+def test_the_same_seed_gives_bit_identical_episodes(robot: Path | None) -> None:
+    env = LightSeekEnv(robot)
     first = episode(env, 7, 300)
     again = episode(env, 7, 300)
     other = episode(env, 8, 300)
