@@ -39,12 +39,14 @@ motor:
 
 behaviours:
   # The shield's memory: what the rangefinders saw stays out of reach, whatever the layers
-  # below ask for (robot4's beams see nothing beside its shoulders; docs/learning.md).
+  # below ask for (robot4's beams see nothing beside its shoulders; docs/learning.md). No
+  # beam looks behind, so the layers below (slip recovery's back arc too) may not reverse:
+  # after one period backwards it drives forward as far again (max_reverse_m: 0).
   - name: keep_clear
     type: keep_clear
     priority: 50
     inputs: {range: range, drive: motor, encoder: encoder, heading: imu}
-    params: {body_radius_m: 0.12, wheel_base_m: 0.20, max_speed_m_s: 0.25, angles_deg: [30, 0, -30], ticks_per_m: 400}
+    params: {body_radius_m: 0.12, wheel_base_m: 0.20, max_speed_m_s: 0.25, angles_deg: [30, 0, -30], ticks_per_m: 400, max_reverse_m: 0.0}
   - name: bucket_avoidance
     type: proximity_avoid
     priority: 40

@@ -23,7 +23,9 @@ below that then drives forward touches it. This layer is the shield's memory:
 
 Whatever a layer below asks for, the body never comes nearer than the braking distance to
 anything the beams have seen in the last ``memory_s``, and it takes at most one period's
-travel at top speed to be overruled.
+travel at top speed to be overruled. Nothing is seen behind: with ``max_reverse_m`` the
+layers below may drive backwards only that far in a row (0: one period's travel), after
+which this layer drives forward as far again.
 """
 
 from __future__ import annotations
@@ -73,6 +75,12 @@ class KeepClearParams(StrictModel):
     )
     ticks_per_m: float | None = Field(
         None, gt=0, description="the encoder's ticks per metre of travel (with an encoder input)"
+    )
+    max_reverse_m: float | None = Field(
+        None,
+        ge=0,
+        description="the layers below may drive backwards this far in a row (no beam looks"
+        " behind); then this layer drives forward as far again. None: no limit",
     )
     spin_power: float = Field(0.6, gt=0, le=1, description="wheel power of the spin away")
     drive_power: float = Field(0.4, gt=0, le=1, description="wheel power of the drive out")
@@ -181,6 +189,7 @@ class KeepClear(Behaviour[KeepClearParams]):
         last_t = loop.time()
         last_ticks = float(encoder.value) if encoder is not None else 0.0
         spin_sign = 0.0
+        backed = undo = 0.0
         while True:
             readings = await rng.next()
             now = loop.time()
@@ -205,10 +214,25 @@ class KeepClear(Behaviour[KeepClearParams]):
                 d = float(d)
                 if d < p.seen_m:
                     self._remember(now, mx + d * cx, my + d * cy)
+            # Backwards, by the drive's powers (the encoder reports more slowly): what the
+            # layers below reversed in a row, and what this layer has driven back since.
+            commanded = (left + right) / 2 * p.max_speed_m_s * dt
+            if state.winner == self.name:
+                if undo > 0.0:
+                    undo = max(0.0, undo - commanded)
+            elif commanded < 0.0:
+                backed -= commanded
+            elif commanded > 0.0:
+                backed = 0.0
+            if p.max_reverse_m is not None and backed > p.max_reverse_m + 1e-12:
+                undo, backed = undo + backed, 0.0
             near = self._danger()
             if near is None:
                 spin_sign = 0.0
-                if self.proposal is not None:
+                if undo > 0.0:
+                    if self.proposal != (p.drive_power, p.drive_power):
+                        self.propose((p.drive_power, p.drive_power))
+                elif self.proposal is not None:
                     self.release()
                 continue
             limit = self.keep_out_m

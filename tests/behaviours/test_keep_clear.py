@@ -41,6 +41,6 @@ def test_one_angle_is_needed_for_each_rangefinder(
 def test_an_encoder_input_needs_its_ticks_per_metre(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    robot = shield_with(tmp_path, ", ticks_per_m: 400}", "}")
+    robot = shield_with(tmp_path, ", ticks_per_m: 400,", ",")
     assert main(["check", str(robot)]) == 2
     assert "params.ticks_per_m: an encoder input needs ticks_per_m" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""The example's shield holds for any agent that drives forward, not only for the trained one.
+"""The example's shield holds for agents that drive into buckets, not only for the trained one.
 
 The agents here cheat: they read the true bucket positions from the simulator and drive at
 the nearest bucket at full power, every step of the episode, in generated training rooms.
@@ -47,6 +47,13 @@ def arc(env: LightSeekEnv) -> tuple[float, float]:
     return (inner, 1.0) if bearing >= 0 else (1.0, inner)
 
 
+def reverse(env: LightSeekEnv) -> tuple[float, float]:
+    """Turn the tail to the nearest bucket, then full power backwards (no beam looks behind)."""
+    tail = nearest_bucket_bearing(env) % (2 * math.pi) - math.pi
+    turn = max(-1.0, min(1.0, 2.0 * tail))
+    return (-1.0, -1.0 + 2 * turn) if turn >= 0 else (-1.0 - 2 * turn, -1.0)
+
+
 def touched(env: LightSeekEnv, agent: Agent) -> list[int]:
     """The rooms in which ``agent`` touched a bucket, 20 s an episode."""
     rooms = []
@@ -61,8 +68,8 @@ def touched(env: LightSeekEnv, agent: Agent) -> list[int]:
     return rooms
 
 
-@pytest.mark.parametrize("agent", [pursue, arc], ids=["pursue", "arc"])
-def test_an_agent_driving_at_buckets_touches_none_under_the_example_shield(agent: Agent) -> None:
+@pytest.mark.parametrize("agent", [pursue, arc, reverse], ids=["pursue", "arc", "reverse"])
+def test_an_agent_driving_into_buckets_touches_none_under_the_example_shield(agent: Agent) -> None:
     env = LightSeekEnv(SHIELD, arena="generated", duration_s=20.0, terminate_on=("bucket",))
     assert env.shield == ["keep_clear", "bucket_avoidance", "slip_recovery"]
     assert touched(env, agent) == []
@@ -70,8 +77,10 @@ def test_an_agent_driving_at_buckets_touches_none_under_the_example_shield(agent
 
 def test_the_same_agents_touch_buckets_with_no_shield_and_under_robot4s() -> None:
     # What the example's shield adds: robot4's two layers let the arcing agent through
-    # (its beams pass either side of a bucket close ahead), and nothing stops either agent.
+    # (its beams pass either side of a bucket close ahead) and the reversing one (nothing
+    # looks behind), and with no shield nothing stops any of them.
     bare = LightSeekEnv(SHIELD, arena="generated", shield=False, duration_s=20.0)
     assert len(touched(bare, pursue)) >= 6
     robot4 = LightSeekEnv(arena="generated", duration_s=20.0, terminate_on=("bucket",))
     assert len(touched(robot4, arc)) >= 4
+    assert len(touched(robot4, reverse)) >= 6
