@@ -64,6 +64,11 @@ log = logging.getLogger("subsume.serial")
 HOLD_S = 1.0
 #: How long close() waits for the port to flush and close before abandoning it.
 CLOSE_WAIT_S = 1.0
+#: Half the device clock's millisecond (SENSORS times are whole milliseconds): a sensor due
+#: exactly half a report period after a report is due at that report. A 20 Hz sensor from
+#: 50 Hz reports is such a tie every other time; float rounding decided it (late, at most
+#: device times), and the control step at the due instant then saw the reading before.
+TIE_S = 0.0005
 
 _STOP = Motor.stop()
 
@@ -523,8 +528,9 @@ class SerialBackend(Backend):
             self._report_span_s += device_s - self._device_s
         self._device_s = device_s
         self._reports += 1
-        # Publish each sensor at its own rate: due within half a report period means now.
-        half = 0.5 * self.report_period_s
+        # Publish each sensor at its own rate: due within half a report period means now
+        # (a tie too: TIE_S).
+        half = 0.5 * self.report_period_s + TIE_S
         for ch in self._channels:
             raw = raws[ch.index]
             if ch.counter:

@@ -9,6 +9,7 @@ here is virtual. Skips only when the AVR toolchain, a C compiler or simavr is mi
 from __future__ import annotations
 
 import asyncio
+import itertools
 import json
 import shutil
 import subprocess
@@ -128,6 +129,23 @@ def test_the_same_seed_gives_the_same_trace_twice(robot4_elf: Path, tmp_path: Pa
     assert (tmp_path / "a.jsonl").read_bytes() == (tmp_path / "b.jsonl").read_bytes()
     other, _ = _run(ROBOT4, ROBOT4_FILE, robot4_elf, 4, 8.0, trace=tmp_path / "c.jsonl")
     assert other.trace_sha256 != first.trace_sha256  # the seed does reach the run
+
+
+def test_every_control_step_through_the_firmware_sees_a_new_light_reading(
+    robot4_elf: Path,
+) -> None:
+    # robot4's light (20 Hz) comes from 50 Hz reports, each due time's reading published at
+    # the nearest report, the first of two at a tie; the control loop (20 Hz) starts at the
+    # first report, so every step has a reading no step before it had, as in simulation.
+    # Ties once went by float rounding: 30 to 37% of the steps saw the reading before.
+    seen: list[tuple[float, ...]] = []
+
+    def watch(runtime: Runtime, _state: MotorState) -> None:
+        seen.append(tuple(runtime.bus["light"].value))
+
+    _run(ROBOT4, ROBOT4_FILE, robot4_elf, 1, 10.0, on_iteration=watch)
+    repeated = sum(a == b for a, b in itertools.pairwise(seen))
+    assert len(seen) == 200 and repeated == 0, f"{repeated} of {len(seen)} steps"
 
 
 def test_the_wall_follower_explores_through_its_own_firmware(wallfollower_elf: Path) -> None:

@@ -496,8 +496,12 @@ class ScriptedBoard:
         ranges: tuple[int, int],
         ticks: int,
         flags: int = FLAG_CONFIGURED,
+        device_ms: int | None = None,
     ) -> None:
-        """Light values go to the light sensors in file order, range and ticks to the rest."""
+        """Light values go to the light sensors in file order, range and ticks to the rest.
+
+        The frame's device time is ``device_ms``, else a report period per frame sent.
+        """
         values = iter(light)
         raws: list[tuple[int, ...]] = []
         for ch in self.manifest.sensors:
@@ -508,7 +512,8 @@ class ScriptedBoard:
             else:
                 raws.append((ticks,))
         # The device clock moves a report period per frame, as the firmware's millis() would.
-        self.send(Sensors(1000 + 20 * self.seq, flags, self.layout.pack(raws)))
+        when = 1000 + 20 * self.seq if device_ms is None else device_ms
+        self.send(Sensors(when, flags, self.layout.pack(raws)))
 
     def close(self) -> None:
         asyncio.get_running_loop().remove_reader(self.master)
@@ -523,6 +528,37 @@ async def feeding(board: ScriptedBoard, job: Awaitable[None]) -> None:
         board.sensors((0, 0, 0, 0), (0, 0), 0)
         await asyncio.wait({task}, timeout=PERIOD_S)
     await task
+
+
+@pytest.mark.asyncio
+async def test_a_sensor_due_between_two_reports_is_published_at_the_first() -> None:
+    # robot4's light is a 20 Hz sensor read from 50 Hz reports: every other due time falls
+    # exactly between two reports. The first of the two is published, so that the control
+    # step at the due time has it. Float rounding once sent every tie of a board up for 10 s
+    # to the second, and then every other control step saw the light reading before.
+    config = serial_robot()
+    board = ScriptedBoard(config)
+    backend = open_backend(config, board.port)
+    bus = backend.bus
+    assert bus is not None
+    published: list[int] = []
+    try:
+        await feeding(board, backend.open())
+        start = 10_000  # device milliseconds: 10 s after the board's reset
+        for j in range(16):
+            reports = backend.device_reports()[0]
+            updates = bus["light"].updates
+            await asyncio.sleep(PERIOD_S)
+            board.sensors((j, j, j, j), (0, 0), 0, device_ms=start + 20 * j)
+            await until(lambda r=reports: backend.device_reports()[0] > r)  # type: ignore[misc]
+            if bus["light"].updates > updates:
+                published.append(20 * j)
+    finally:
+        await backend.close()
+        board.close()
+    # Every 50 ms of the device's clock, 40 and 60 ms apart: 0 and 100 on time, 40 and 140
+    # half a report period early (a tie), never 60 and 160.
+    assert published == [0, 40, 100, 140, 200, 240, 300]
 
 
 @pytest.mark.asyncio
