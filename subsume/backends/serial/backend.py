@@ -66,8 +66,8 @@ HOLD_S = 1.0
 CLOSE_WAIT_S = 1.0
 #: Half the device clock's millisecond (SENSORS times are whole milliseconds): a sensor due
 #: exactly half a report period after a report is due at that report. A 20 Hz sensor from
-#: 50 Hz reports is such a tie every other time; float rounding decided it (late, at most
-#: device times), and the control step at the due instant then saw the reading before.
+#: 50 Hz reports is such a tie every other time. Float rounding used to decide it, and when
+#: it went to the later report the control step at the due instant saw the reading before.
 TIE_S = 0.0005
 
 _STOP = Motor.stop()
