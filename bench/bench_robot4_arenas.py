@@ -23,7 +23,10 @@ Episode k runs with robot seed k in the set's k-th arena. For each set it prints
 * the **stuck-event rate** (slip recovery's ``stuck`` events per simulated minute) and the
   share of them that are repeats (stuck again within ``recent_s`` of the last recovery);
 * two diagnostics: first-time spins that turn less than 10 degrees in ``spin_s``, and
-  recoveries (spin or back arc) that touch an obstacle while they run.
+  recoveries (spin or back arc) that touch an obstacle while they run;
+* which layer was in control at each bucket contact (and which one was before it).
+
+With more than one set, an ``all`` line sums them (the room classes' overall figure).
 
     python bench/bench_robot4_arenas.py [--arenas N] [--duration S] [--sets tune,holdout]
         [--tune-first SEED] [--holdout-first SEED]
@@ -87,6 +90,8 @@ class Episode:
     recoveries: int
     recoveries_touching: int
     sim_s: float
+    #: The layer in control at each bucket contact (and, after a slash, the one before it).
+    contact_layers: list[str]
 
 
 class Watcher:
@@ -105,8 +110,11 @@ class Watcher:
         self.small_first_spins = 0
         self.recoveries = 0
         self.recoveries_touching = 0
+        self.contact_layers: list[str] = []
+        self.winner: str | None = None
+        self.previous_winner: str | None = None
 
-    def __call__(self, runtime: Runtime, _state: MotorState) -> None:
+    def __call__(self, runtime: Runtime, state: MotorState) -> None:
         pose = runtime.backend.pose()
         if pose is None:
             return
@@ -115,8 +123,12 @@ class Watcher:
         if self.anchor is None or math.dist(self.anchor, (x, y)) > TRAP_RADIUS_M:
             self.anchor, self.anchor_t = (x, y), now
         self.longest_trap_s = max(self.longest_trap_s, now - self.anchor_t)
+        if state.winner != self.winner:
+            self.previous_winner, self.winner = self.winner, state.winner
         events = runtime.events
         for ev in events[self.seen :]:
+            if ev.kind == "bucket_contact":
+                self.contact_layers.append(f"{self.winner}/{self.previous_winner}")
             if ev.kind == "stuck":
                 repeat = bool(ev.data.get("repeat"))
                 length = self.back_arc_s if repeat else self.spin_s
@@ -166,6 +178,7 @@ def run_one(job: tuple[str, str, dict[str, Any], dict[str, Any], int, float]) ->
         recoveries=watcher.recoveries,
         recoveries_touching=watcher.recoveries_touching,
         sim_s=result.sim_time_s,
+        contact_layers=watcher.contact_layers,
     )
 
 
@@ -205,6 +218,10 @@ def summarise(episodes: list[Episode]) -> dict[str, Any]:
     stuck = sum(e.stuck for e in episodes)
     first = sum(e.first_spins for e in episodes)
     recov = sum(e.recoveries for e in episodes)
+    layers: dict[str, int] = {}
+    for e in episodes:
+        for layer in e.contact_layers:
+            layers[layer] = layers.get(layer, 0) + 1
     return {
         "episodes": n,
         "reach": rate(sum(e.bulbs >= 1 for e in episodes), n),
@@ -221,6 +238,7 @@ def summarise(episodes: list[Episode]) -> dict[str, Any]:
         "recoveries_touching_share": round(sum(e.recoveries_touching for e in episodes) / recov, 3)
         if recov
         else None,
+        "contact_layers": dict(sorted(layers.items(), key=lambda kv: -kv[1])),
     }
 
 
@@ -265,6 +283,8 @@ def main(argv: list[str] | None = None) -> int:
         episodes = pool.map(run_one, jobs, chunksize=1)
     wall = time.perf_counter() - wall0
     summary = {s: summarise([e for e in episodes if e.set == s]) for s in sets}
+    if len(sets) > 1:
+        summary["all"] = summarise(episodes)
     if args.episodes_out is not None:
         with args.episodes_out.open("w") as f:
             for e in episodes:
@@ -284,7 +304,10 @@ def main(argv: list[str] | None = None) -> int:
                 f" first spins < {SMALL_SPIN_DEG:g} deg {m['small_first_spin_share']},"
                 f" recoveries touching {m['recoveries_touching_share']}"
             )
-        for s in sets:
+            if m["contact_layers"]:
+                layers = ", ".join(f"{k} {v}" for k, v in m["contact_layers"].items())
+                print(f"  bucket contacts by layer in control/the one before: {layers}")
+        for s in summary:
             if s == "default":
                 continue
             m = summary[s]
