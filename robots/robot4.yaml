@@ -41,7 +41,7 @@ behaviours:
     type: proximity_avoid
     priority: 40
     inputs: {range: range}
-    params: {threshold_m: 0.40, clear_m: 0.50, turn_past_s: 0.3, left_sensors: [0], right_sensors: [1]}
+    params: {threshold_m: 0.40, clear_m: 0.50, turn_past_s: 0.4, left_sensors: [0], right_sensors: [1]}
   - name: slip_recovery
     type: slip_recovery
     priority: 30
@@ -66,12 +66,13 @@ behaviours:
     priority: 20
     inputs: {light: light}
     # Ambient light is estimated from the readings as the robot moves (docs/robot4.md, E):
-    # light 0.03 above it, with the sensors 0.02 apart, is a bulb in view, in any room.
-    params: {ambient: estimate, above_ambient: 0.03, contrast: 0.02, moves: [arc_right, forward, forward, arc_left]}
+    # light 0.02 above it, with the sensors 0.015 apart, is a bulb in view, in any room (a
+    # bulb of power 1 within about 2.2 m; the smoothed readings' noise is about 0.002).
+    params: {ambient: estimate, above_ambient: 0.02, contrast: 0.015, moves: [arc_right, forward, forward, arc_left]}
   - name: random_walk
     type: random_walk
     priority: 10
-    params: {forward_s: [1.0, 4.0], spin_s: [0.3, 1.5]}
+    params: {forward_s: [2.0, 6.0], spin_s: [0.3, 1.5]}
 
 backend: {type: sim, arena: ../sims/arena.yaml}
 # The other backends robot4 runs on (docs/configuration.md, backend): `subsume run

@@ -50,12 +50,14 @@ behaviours:
     type: passage
     priority: 18
     inputs: {range: range, ahead: walls}
-    params: {left_sensor: 0, right_sensor: 1, ahead_sensor: 1, narrow_m: 0.9, too_close_m: 0.4, ahead_clear_m: 0.55}
+    # narrow_m is beyond the beams' 0.8 m range: it drives on in the open too, wherever
+    # nothing is near. It lets go with something beside a shoulder (the 80-degree beams).
+    params: {left_sensor: 0, right_sensor: 1, ahead_sensor: 1, side_sensors: [0, 2], side_clear_m: 0.15, narrow_m: 0.9, too_close_m: 0.4, ahead_clear_m: 0.55}
   - name: bucket_avoidance
     type: proximity_avoid
     priority: 40
     inputs: {range: range}
-    params: {threshold_m: 0.40, clear_m: 0.50, turn_past_s: 0.3, left_sensors: [0], right_sensors: [1]}
+    params: {threshold_m: 0.40, clear_m: 0.50, turn_past_s: 0.4, left_sensors: [0], right_sensors: [1]}
   - name: slip_recovery
     type: slip_recovery
     priority: 30
@@ -80,8 +82,17 @@ behaviours:
     priority: 20
     inputs: {light: light}
     # Ambient light is estimated from the readings as the robot moves (docs/robot4.md, E):
-    # light 0.03 above it, with the sensors 0.02 apart, is a bulb in view, in any room.
-    params: {ambient: estimate, above_ambient: 0.03, contrast: 0.02, moves: [arc_right, forward, forward, arc_left]}
+    # light 0.02 above it, with the sensors 0.015 apart, is a bulb in view, in any room (a
+    # bulb of power 1 within about 2.2 m; the smoothed readings' noise is about 0.002).
+    params: {ambient: estimate, above_ambient: 0.02, contrast: 0.015, moves: [arc_right, forward, forward, arc_left]}
+  # Ahead: a bucket dead ahead passes between robot4's beams at 30 degrees until it is at the
+  # body; the beam straight ahead sees it. Spin away (right) when it reads under 0.25 m, above
+  # goal seeking, which would drive on into it, and below slip recovery.
+  - name: ahead_avoidance
+    type: proximity_avoid
+    priority: 25
+    inputs: {range: walls}
+    params: {threshold_m: 0.25, clear_m: 0.35, turn_past_s: 0.3, left_sensors: [1], right_sensors: [1]}
   # Search: with no light in view, follow a wall (either side) for a while, then leave it to
   # the random walk; through corridors and doorways a wall leads on to the next room.
   - name: search
@@ -92,7 +103,7 @@ behaviours:
   - name: random_walk
     type: random_walk
     priority: 10
-    params: {forward_s: [1.0, 4.0], spin_s: [0.3, 1.5]}
+    params: {forward_s: [2.0, 6.0], spin_s: [0.3, 1.5]}
 
 backend: {type: sim, arena: ../sims/arena.yaml}
 

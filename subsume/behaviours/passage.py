@@ -6,11 +6,15 @@ until they clear, and turning a little past points the robot at the other wall. 
 takes over while the robot is in a passage (both side beams nearer than ``narrow_m``) with
 nothing dead ahead (the ``ahead`` beam beyond ``ahead_clear_m``), and drives on, arcing
 toward the more open side. It lets go when either side is nearer than ``too_close_m`` or
-something is ahead: then the layer below spins as before.
+something is ahead: then the layer below spins as before. It also lets go while any of
+``side_sensors`` (beams of the ``ahead`` input looking out to the sides) reads nearer than
+``side_clear_m``: something beside the robot's shoulder, which beams ahead and out at 30
+degrees pass by, and which driving on would graze.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 from pydantic import BaseModel, Field, model_validator
@@ -37,6 +41,12 @@ class PassageParams(StrictModel):
     )
     ahead_clear_m: float = Field(
         0.55, gt=0, description="the beam ahead beyond this: nothing in the way"
+    )
+    side_sensors: list[int] = Field(
+        default_factory=list, description="indices of beams looking out to the sides (ahead)"
+    )
+    side_clear_m: float = Field(
+        0.2, gt=0, description="any of side_sensors nearer than this: let go"
     )
     balance_m: float = Field(
         0.05, ge=0, description="arc toward the more open side when the sides differ by more"
@@ -72,7 +82,13 @@ class Passage(Behaviour[PassageParams]):
             (("params", field), getattr(params, field, 0))
             for field in ("left_sensor", "right_sensor")
         ]
-        ahead = [(("params", "ahead_sensor"), getattr(params, "ahead_sensor", 0))]
+        ahead: list[tuple[tuple[str | int, ...], int]] = [
+            (("params", "ahead_sensor"), getattr(params, "ahead_sensor", 0))
+        ]
+        ahead += [
+            (("params", "side_sensors", j), index)
+            for j, index in enumerate(getattr(params, "side_sensors", []))
+        ]
         return expect_indices("range", inputs, sides, "rangefinders") + expect_indices(
             "ahead", inputs, ahead, "rangefinders"
         )
@@ -84,6 +100,7 @@ class Passage(Behaviour[PassageParams]):
             return ""
         left, right = float(sides[params.left_sensor]), float(sides[params.right_sensor])
         front = float(ahead[params.ahead_sensor])
+        beside = min((float(ahead[j]) for j in params.side_sensors), default=math.inf)
         seen = f"left {left:.3f} m, right {right:.3f} m, ahead {front:.3f} m"
         if moment.proposal is not None:
             return (
@@ -93,6 +110,8 @@ class Passage(Behaviour[PassageParams]):
             return f"{seen}: something ahead (within ahead_clear_m {params.ahead_clear_m:g} m)"
         if min(left, right) < params.too_close_m:
             return f"{seen}: a side under too_close_m {params.too_close_m:g} m, letting go"
+        if beside < params.side_clear_m:
+            return f"{seen}, beside {beside:.3f} m: under side_clear_m {params.side_clear_m:g} m"
         return f"{seen}: not a passage"
 
     def decide(self, sides: tuple[float, ...], ahead: tuple[float, ...]) -> str | None:
@@ -102,6 +121,8 @@ class Passage(Behaviour[PassageParams]):
         if ahead[p.ahead_sensor] <= p.ahead_clear_m:
             return None
         if min(left, right) < p.too_close_m or max(left, right) >= p.narrow_m:
+            return None
+        if any(ahead[j] < p.side_clear_m for j in p.side_sensors):
             return None
         if left - right > p.balance_m:
             return p.arc_left_move

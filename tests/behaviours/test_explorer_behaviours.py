@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import pytest
 from conftest import REPO, run_fake
 
 from subsume.core.files import load_robot
@@ -98,3 +99,44 @@ def test_robot4s_four_layers_are_in_the_explorer_as_they_are_in_robot4() -> None
     for b in robot4.behaviours:
         assert layers[b.name] == b
     assert EXPLORER.motor == robot4.motor and EXPLORER.body == robot4.body
+
+
+def test_the_passage_layer_lets_go_with_something_beside_the_robots_shoulder() -> None:
+    # Both of robot4's beams see a wall 0.45 m off, nothing is ahead, but the beam looking
+    # out to the left sees something 0.1 m off, which the beams at 30 degrees pass by: the
+    # passage layer lets the search layer, which keeps its distance from it, drive.
+    states = winners(
+        {"range": lambda t: (0.45, 0.45), "walls": lambda t: (0.1, FAR, FAR)}, duration=1.0
+    )
+    assert all(s.winner != "passage" for s in states)
+    assert at(states, 0.5).winner == "search"
+
+
+def test_a_bucket_dead_ahead_between_robot4s_beams_turns_the_explorer_from_a_bulb_behind_it() -> (
+    None
+):
+    # A bulb in view, brightest ahead; from 1.0 s to 2.0 s something dead ahead, 0.2 m off,
+    # that robot4's beams at 30 degrees pass by: the ahead layer spins away over goal seeking,
+    # and lets it drive again once the beam ahead reads clear.
+    def walls(t: float) -> tuple[float, float, float]:
+        return (FAR, 0.2 if 1.0 <= t < 2.0 else FAR, FAR)
+
+    states = winners(
+        {"light": lambda t: (0.2, 0.6, 0.6, 0.2), "range": lambda t: (FAR, FAR), "walls": walls}
+    )
+    assert at(states, 0.8).winner == "goal_seeking"
+    assert (at(states, 1.5).winner, at(states, 1.5).move) == ("ahead_avoidance", "spin_right")
+    assert at(states, 2.9).winner == "goal_seeking"
+
+
+def test_a_passage_side_sensor_the_ahead_input_lacks_is_a_located_config_error(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from subsume.cli import main
+
+    robot = str(REPO / "robots" / "robot4_explorer.yaml")
+    side = "behaviours.passage.params.side_sensors=[0,3]"
+    code = main(["run", robot, "--duration", "1", "--set", side])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "robot4_explorer.yaml:" in err and "params.side_sensors.1: sensor index 3" in err

@@ -135,7 +135,7 @@ def test_the_editor_locates_an_error_and_applies_a_good_edit(browser: Any, tmp_p
         _shot(page, "dashboard.png")
         # What if random walk went forward in shorter bursts? Both runs, and the diff.
         shorter = robot.read_text(encoding="utf-8").replace(
-            "forward_s: [1.0, 4.0]", "forward_s: [0.2, 0.5]"
+            "forward_s: [2.0, 6.0]", "forward_s: [0.2, 0.5]"
         )
         editor.fill(shorter)
         page.locator("#whatif-s").fill("30")
