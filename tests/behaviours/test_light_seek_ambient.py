@@ -7,12 +7,15 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import make_config, run_fake
+from conftest import REPO, make_config, run_fake
 
 from subsume.behaviours.light_seek import AmbientEstimate, LightSeek
+from subsume.core.files import load_robot
 
 NOISE = 0.005  # the light sensors' default noise
-ESTIMATE = {"ambient": "estimate", "above_ambient": 0.03, "contrast": 0.02}
+#: robot4's own goal seeking thresholds, as robots/robot4.yaml has them.
+_GOAL = {b.name: b for b in load_robot(REPO / "robots" / "robot4.yaml").behaviours}["goal_seeking"]
+ESTIMATE = {key: _GOAL.params[key] for key in ("ambient", "above_ambient", "contrast")}
 
 
 def noisy(level: Callable[[float], tuple[float, ...]]) -> Callable[[float], tuple[float, ...]]:
