@@ -90,7 +90,7 @@ def test_an_edit_that_changes_nothing_compares_identical(robot: Path, seed: int)
 
 def test_the_runs_own_reloads_are_replayed_at_their_times(tmp_path: Path) -> None:
     start = load_robot(ROBOT4)
-    first_edit = edited(ROBOT4, "forward_s: [1.0, 4.0]", "forward_s: [0.5, 1.0]")
+    first_edit = edited(ROBOT4, "forward_s: [2.0, 6.0]", "forward_s: [0.5, 1.0]")
     board = Board(frame_hz=1e9)
     board.control("pace", "max")
     live = tmp_path / "live.jsonl"
