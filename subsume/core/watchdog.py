@@ -40,7 +40,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import FrameType
-from typing import Any
+from typing import Any, Literal
 
 from subsume.core.clock import clock_of
 from subsume.errors import SubsumeError
@@ -167,6 +167,53 @@ def _idle(frame: FrameType | None) -> bool:
     return frame is not None and frame.f_code.co_filename.endswith("selectors.py")
 
 
+class StallTimer:
+    """When the watchdog thread fires, from what it reads at each wake-up (every
+    :attr:`poll_s`): kept apart from the thread, so that its timing can be checked on
+    times a test makes up."""
+
+    def __init__(self, hang_s: float, counted: bool, beats: int, now: float, turns: int) -> None:
+        self.hang_s = hang_s
+        self.poll_s = min(max(hang_s / 10.0, 0.005), 0.1)  # ten looks per threshold
+        #: The loop's turns are counted (virtual time): a stall in which the loop kept
+        #: turning is a busy behaviour, not a hung one.
+        self.counted = counted
+        #: How long the loop had been held at the last verdict, seconds.
+        self.stalled_s = 0.0
+        self._seen, self._since = beats, now
+        #: The loop's turns at the previous wake-up. A thread that wakes late (the loop's
+        #: thread kept the interpreter lock: seen for a second on a quiet machine) would
+        #: sample the halfway mark and fire in one wake-up, and see the loop standing
+        #: still; it counts from its previous wake-up instead.
+        self._previous = turns
+        self._arm(now)
+
+    def _arm(self, now: float) -> None:
+        self._fire_at, self._sample_at = now + self.hang_s, now + self.hang_s / 2
+        #: The loop's turns when the stall was half over (None: not yet, or not counted).
+        self._halfway: int | None = None
+
+    def step(self, now: float, beats: int, turns: int) -> Literal["hung", "busy"] | None:
+        """ "hung": no beat for the threshold; "busy": the same, but the loop kept turning
+        in the stall's second half; None: neither (yet)."""
+        late = now >= self._fire_at
+        if beats != self._seen:
+            self._seen, self._since, self._previous = beats, now, turns
+            self._arm(now)
+            return None
+        if self.counted and self._halfway is None and now >= self._sample_at:
+            self._halfway = self._previous if late else turns
+        self._previous = turns
+        if not late:
+            return None
+        # Re-armed: if the loop is still stuck (the behaviour swallowed the exception, or
+        # it is not a behaviour), say so again after another period.
+        turned = self._halfway is not None and turns != self._halfway
+        self._arm(now)
+        self.stalled_s = now - self._since
+        return "busy" if turned else "hung"
+
+
 @dataclass
 class Watchdog:
     """Fails a behaviour that holds the event loop for ``hang_after_s`` of wall time.
@@ -225,7 +272,7 @@ class Watchdog:
             self._async_hang = self._hang_type()
         self._thread = threading.Thread(
             target=self._watch,
-            args=(threading.get_ident(),),
+            args=(threading.get_ident(), loop),
             name="subsume-watchdog",
             daemon=True,
         )
@@ -315,55 +362,30 @@ class Watchdog:
             if self.beats != suspect or asyncio.current_task(loop) is not task:
                 _set_async_exc(ident, None)
 
-    def _watch(self, loop_ident: int | None) -> None:
-        hang = self.hang_after_s
-        poll = min(max(hang / 10.0, 0.005), 0.1)
-        loop = self._loop
-        clock = None if loop is None else clock_of(loop)
-        counted = clock is not None and clock.turns is not None  # (in virtual time)
-        seen = self.beats
-        since = fire_at = time.monotonic()
-        fire_at += hang
-        #: The loop's turns when the stall was half over (None: not yet, or not counted).
-        halfway: int | None = None
-        sample_at = since + hang / 2
-        #: The loop's turns at this thread's previous wake-up. A thread that wakes late
-        #: (the loop's thread kept the interpreter lock: seen for a second on a quiet
-        #: machine) would sample the halfway mark and fire in one wake-up, and see the loop
-        #: standing still; it counts from its previous wake-up instead.
-        previous = (clock.turns or 0) if clock is not None else 0
-        while not self._halt.wait(poll):
+    def _watch(self, loop_ident: int, loop: asyncio.AbstractEventLoop) -> None:
+        clock = clock_of(loop)
+        counted = clock.turns is not None  # (in virtual time)
+        timer = StallTimer(
+            self.hang_after_s, counted, self.beats, time.monotonic(), clock.turns or 0
+        )
+        while not self._halt.wait(timer.poll_s):
             beats = self.beats
-            now = time.monotonic()
-            turns = (clock.turns or 0) if clock is not None else 0
-            late = now >= fire_at
-            if beats != seen:
-                seen, since, fire_at, halfway = beats, now, now + hang, None
-                sample_at = now + hang / 2
-                previous = turns
+            verdict = timer.step(time.monotonic(), beats, clock.turns or 0)
+            if verdict is None:
                 continue
-            if counted and halfway is None and now >= sample_at:
-                halfway = previous if late else turns
-            previous = turns
-            if now >= fire_at and loop_ident is not None:
-                # Re-armed: if the loop is still stuck (the behaviour swallowed the
-                # exception, or it is not a behaviour), say so again after another period.
-                fire_at, sample_at = now + hang, now + hang / 2
-                turned = halfway is not None and counted and turns != halfway
-                halfway = None
-                if turned and loop is not None:
-                    # The loop turns, so a signal would land in its selector, not in the
-                    # task that keeps it busy: look for that task from the loop itself.
-                    with contextlib.suppress(RuntimeError):  # the loop is closed
-                        loop.call_soon_threadsafe(self._blame_busy, beats, now - since)
-                    continue
-                self._stalled_s = now - since
-                self._suspect = beats
-                if self._async_ident is not None:
-                    self._raise_off_main(loop_ident)
-                    continue
-                with contextlib.suppress(OSError):  # the process is exiting
-                    signal.pthread_kill(loop_ident, signal.SIGUSR1)
+            if verdict == "busy":
+                # The loop turns, so a signal would land in its selector, not in the task
+                # that keeps it busy: look for that task from the loop itself.
+                with contextlib.suppress(RuntimeError):  # the loop is closed
+                    loop.call_soon_threadsafe(self._blame_busy, beats, timer.stalled_s)
+                continue
+            self._stalled_s = timer.stalled_s
+            self._suspect = beats
+            if self._async_ident is not None:
+                self._raise_off_main(loop_ident)
+                continue
+            with contextlib.suppress(OSError):  # the process is exiting
+                signal.pthread_kill(loop_ident, signal.SIGUSR1)
 
     def _blame_busy(self, beats: int, stalled_s: float) -> None:
         """On the loop: fail each behaviour task that keeps virtual time from moving."""

@@ -21,6 +21,7 @@ from subsume.core.watchdog import (
     REAL_TIME_HANG_PERIODS,
     VIRTUAL_TIME_HANG_AFTER_S,
     BehaviourHang,
+    StallTimer,
     Watchdog,
     _idle,
     _ready_at_once,
@@ -273,7 +274,92 @@ def test_a_threshold_that_is_not_positive_is_refused() -> None:
         loop.close()
 
 
-# The thread itself: these few take wall time (a stall of 0.05 s each, bounded at 5 s), as
+# When the thread fires: its timer, on wall times made up here (t0 = 100 s, threshold 1 s).
+
+
+def timer(*, counted: bool = False, turns: int = 0) -> StallTimer:
+    return StallTimer(1.0, counted, 0, 100.0, turns)
+
+
+def test_the_thread_looks_ten_times_per_threshold_between_5_ms_and_a_tenth_of_a_second() -> None:
+    assert [StallTimer(h, False, 0, 0.0, 0).poll_s for h in (0.5, 1.0, 5.0, 0.02)] == [
+        pytest.approx(0.05),
+        0.1,
+        0.1,
+        0.005,
+    ]
+
+
+def test_a_loop_without_a_beat_is_hung_at_the_threshold_and_not_before() -> None:
+    t = timer()
+    assert [t.step(now, 0, 0) for now in (100.1, 100.5, 100.99)] == [None, None, None]
+    assert t.step(101.0, 0, 0) == "hung"
+    assert t.stalled_s == pytest.approx(1.0)
+
+
+def test_a_loop_still_held_is_reported_again_one_threshold_later() -> None:
+    t = timer()
+    assert t.step(101.05, 0, 0) == "hung"
+    assert [t.step(now, 0, 0) for now in (101.1, 101.5, 102.0)] == [None, None, None]
+    assert t.step(102.05, 0, 0) == "hung"
+    assert t.stalled_s == pytest.approx(2.05)  # counted from the last beat, not the report
+
+
+def test_each_beat_starts_the_threshold_again() -> None:
+    t = timer()
+    assert t.step(100.9, 1, 0) is None
+    assert [t.step(now, 1, 0) for now in (101.0, 101.5, 101.85)] == [None, None, None]
+    assert t.step(101.9, 1, 0) == "hung"
+    assert t.stalled_s == pytest.approx(1.0)
+
+
+def test_a_loop_that_kept_turning_in_the_stall_s_second_half_is_busy() -> None:
+    t = timer(counted=True, turns=3)
+    assert [t.step(now, 0, turns) for now, turns in ((100.2, 4), (100.5, 10), (100.8, 15))] == [
+        None,
+        None,
+        None,
+    ]
+    assert t.step(101.0, 0, 20) == "busy"
+    assert t.stalled_s == pytest.approx(1.0)
+
+
+def test_a_loop_that_stopped_turning_before_the_halfway_mark_is_hung() -> None:
+    # It turned up to 0.5 s, then something held it without awaiting.
+    t = timer(counted=True)
+    assert t.step(100.4, 0, 50) is None
+    assert t.step(100.5, 0, 60) is None
+    assert t.step(101.0, 0, 60) == "hung"
+
+
+def test_a_thread_that_wakes_late_counts_the_turns_from_its_previous_wake_up() -> None:
+    # Asleep from 0.1 s to 1.2 s: the halfway mark and the threshold pass in one wake-up.
+    t = timer(counted=True)
+    assert t.step(100.1, 0, 10) is None
+    assert t.step(101.2, 0, 5000) == "busy"
+    t = timer(counted=True)
+    assert t.step(100.1, 0, 10) is None
+    assert t.step(101.2, 0, 10) == "hung"
+
+
+def test_on_the_wall_clock_every_stall_is_a_hang() -> None:
+    t = timer(counted=False)
+    assert [t.step(now, 0, turns) for now, turns in ((100.5, 1), (100.8, 2))] == [None, None]
+    assert t.step(101.0, 0, 3) == "hung"
+
+
+def test_a_beat_or_a_report_starts_the_halfway_count_again() -> None:
+    t = timer(counted=True)
+    assert t.step(100.5, 0, 10) is None  # halfway at 10 turns
+    assert t.step(100.6, 1, 20) is None  # a beat: a new stall from 100.6 s
+    assert t.step(101.0, 1, 20) is None  # not yet half over
+    assert t.step(101.1, 1, 20) is None  # half over: 20 turns
+    assert t.step(101.6, 1, 20) == "hung"  # and none since
+    assert t.step(102.1, 1, 20) is None  # re-armed: half over again, 20 turns
+    assert t.step(102.6, 1, 30) == "busy"
+
+
+# The thread itself: these few take wall time (a stall of 0.05 s or 0.3 s, bounded at 5 s), as
 # the watchdog measures wall time by design.
 
 
@@ -294,6 +380,7 @@ def hold_the_loop(dog: Watchdog) -> list[str]:
             await asyncio.create_task(block(), name="behaviour:block")
         except BehaviourHang as exc:
             caught.append(f"{exc.behaviour}: {exc}")
+            assert exc.stalled_s >= dog.hang_after_s
         finally:
             dog.stop()
 
@@ -318,7 +405,9 @@ def test_the_thread_hands_a_behaviour_that_keeps_virtual_time_still_to_on_busy()
             while time.monotonic() < deadline:
                 await asyncio.sleep(0)
 
-        dog = Watchdog(hang_after_s=0.05, on_busy=on_busy)
+        # 0.3 s, not 0.05: the loop must turn in the stall's second half, and on a loaded
+        # machine this process can be off the cores for tens of milliseconds.
+        dog = Watchdog(hang_after_s=0.3, on_busy=on_busy)
         assert dog.start(loop)
         try:
             await asyncio.create_task(spin_at_most_5_s(), name="behaviour:spin")
