@@ -143,6 +143,21 @@ def test_a_change_that_needs_a_restart_is_refused_where_it_is(
     assert [e.kind for e in result.events] == ["reload_failed"]
 
 
+def test_a_refused_reload_names_its_first_problem_and_counts_the_others(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "bot.yaml"
+    path.write_text(BASE)
+    faster = BASE.replace("rate_hz: 20.0\n  moves", "rate_hz: 40.0\n  moves")
+    three = faster.replace("robot: testbot", "robot: otherbot").replace(
+        "radius_m: 0.12", "radius_m: 0.2"
+    )
+    assert three.count("\n") == BASE.count("\n") and three != faster
+    run_watched(path, {10: three}, duration=1.0)
+    [line] = [ln for ln in capsys.readouterr().err.splitlines() if "reload" in ln]
+    assert line.endswith("needs a restart of the run (and 2 more); the old stack runs on")
+
+
 def test_watch_without_realtime_is_a_usage_error(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -11,9 +11,11 @@ from conftest import REPO, make_config
 from subsume import Observer, Session
 from subsume.backends.base import BackendEvent
 from subsume.backends.fake import FakeBackend
+from subsume.core.files import load_robot
 from subsume.core.motor import MotorState
 from subsume.core.observer import RunView, hooks
 from subsume.core.result import RunResult
+from subsume.core.session import backend_config
 
 
 def scripted(name: str, priority: int, script: list[tuple[float, str | None]]) -> dict[str, object]:
@@ -101,3 +103,15 @@ def test_a_session_from_a_robot_file_names_it_in_the_trace_header(tmp_path: Path
     header = json.loads(path.read_text().splitlines()[0])
     assert header["robot_file"] == str(robot) and header["seed"] == 2
     assert result.trace == str(path) and result.trace_sha256 is not None
+
+
+def test_another_backend_by_type_takes_its_settings_from_the_file_or_its_defaults() -> None:
+    robot = load_robot(REPO / "robots" / "robot4.yaml")
+    assert backend_config(robot) is robot.backend
+    assert backend_config(robot, "sim") is robot.backend
+    firmata = backend_config(robot, "firmata")
+    assert firmata is robot.backends[1]
+    assert (firmata.type, firmata.port) == ("firmata", "/dev/ttyACM0")  # type: ignore[attr-defined]
+    assert backend_config(robot, "gpio") is robot.backends[0]
+    serial = backend_config(robot, "serial")  # not in the file: its defaults
+    assert serial.type == "serial" and serial not in (robot.backend, *robot.backends)

@@ -235,3 +235,33 @@ def test_a_trace_may_replace_an_empty_file_or_a_trace_and_nothing_else(tmp_path:
         with pytest.raises(OutputError, match="is not a subsume trace; refusing to overwrite"):
             check_trace_target(path)
         check_trace_target(path, force=True)
+
+
+def test_a_long_header_line_is_read_whole_up_to_16_mib_and_no_further(tmp_path: Path) -> None:
+    def header_of(size: int) -> bytes:
+        first = line({**HEADER, "note": ""})
+        return line({**HEADER, "note": "x" * (size - len(first))})
+
+    long = write_lines(tmp_path / "long.jsonl", header_of(1024 * 1024))
+    check_trace_target(long)
+    # Over the probe, the line is cut short: it reads as junk, and the file is kept.
+    huge = write_lines(tmp_path / "huge.jsonl", header_of(trace.HEADER_PROBE_BYTES + 1024))
+    with pytest.raises(OutputError, match="is not a subsume trace; refusing to overwrite"):
+        check_trace_target(huge)
+
+
+def test_a_first_record_must_be_this_format_s_header_whatever_sorts_before_or_after(
+    tmp_path: Path,
+) -> None:
+    for first in (
+        {"type": "event", "format": TRACE_FORMAT, "t": 0.0},  # sorts before "header"
+        {"type": "it", "format": TRACE_FORMAT, "t": 0.0},  # after it
+        {**HEADER, "format": "subsume-trace/0"},
+        {**HEADER, "format": "subsume-trace/2"},
+    ):
+        path = write_lines(tmp_path / "h.jsonl", line(first))
+        assert refusal(path) == f"{path}:1: not a subsume trace (no '{TRACE_FORMAT}' header)"
+        replaceable = first["type"] != "header"  # a headerless trace's records may be replaced
+        if not replaceable:
+            with pytest.raises(OutputError, match="is not a subsume trace"):
+                check_trace_target(path)
