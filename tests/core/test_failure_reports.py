@@ -3,11 +3,13 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 from conftest import REPO
@@ -106,3 +108,50 @@ def test_the_place_shown_is_the_behaviours_own_line_not_the_frameworks() -> None
         'Bad.propose(object.__new__(Bad), "no_such_move")  # type: ignore[arg-type]'
     )
     assert "test_failure_reports.py" in report.where
+
+
+HELPER = """\
+def ratio(a: float, b: float) -> float:
+    return a / b
+"""
+
+
+def load_helper(tmp_path: Path) -> ModuleType:
+    path = tmp_path / "helper_mod.py"
+    path.write_text(HELPER)
+    spec = importlib.util.spec_from_file_location("helper_mod", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_failure_in_a_helper_is_shown_where_the_behaviour_called_it(tmp_path: Path) -> None:
+    helper = load_helper(tmp_path)
+
+    class Steer:
+        def turn(self) -> float:
+            return helper.ratio(1.0, 0.0)  # the behaviour's line
+
+    try:
+        Steer().turn()
+    except ZeroDivisionError as exc:
+        own, unknown = describe_failure(exc, Steer), describe_failure(exc)
+    else:
+        pytest.fail("no ZeroDivisionError")
+    assert own.where is not None and own.where.endswith(
+        "return helper.ratio(1.0, 0.0)  # the behaviour's line"
+    )
+    # Without the behaviour's type: the deepest line outside subsume and the standard library.
+    assert unknown.where is not None and unknown.where.endswith("helper_mod.py:2: return a / b")
+    assert unknown.summary == "ZeroDivisionError: float division by zero"
+
+
+def test_a_failure_inside_the_standard_library_is_shown_at_the_user_s_call() -> None:
+    try:
+        json.loads("{")  # the user's line
+    except ValueError as exc:
+        report = describe_failure(exc)
+    assert report.where is not None and report.where.endswith('json.loads("{")  # the user\'s line')
+    assert report.message() == f"{report.summary}\n  at {report.where}"
+    assert report.message(verbose=True).startswith(f"{report.summary}\nTraceback (most recent")

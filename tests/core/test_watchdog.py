@@ -359,6 +359,12 @@ def test_a_beat_or_a_report_starts_the_halfway_count_again() -> None:
     assert t.step(102.6, 1, 30) == "busy"
 
 
+def test_after_a_beat_a_late_wake_up_counts_the_turns_from_the_beat() -> None:
+    t = timer(counted=True)
+    assert t.step(100.6, 1, 20) is None  # a beat at 20 turns
+    assert t.step(101.7, 1, 20) == "hung"  # asleep since: no turn since the beat
+
+
 # The thread itself: these few take wall time (a stall of 0.05 s or 0.3 s, bounded at 5 s), as
 # the watchdog measures wall time by design.
 
