@@ -424,3 +424,57 @@ def test_the_thread_hands_a_behaviour_that_keeps_virtual_time_still_to_on_busy()
 
     on_loop(main)
     assert [(h.behaviour, h.busy) for h in busy] == [("spin", True)]
+
+
+def raise_off_main(dog: Watchdog, *, task_name: str | None, suspect: int) -> list[object]:
+    """What the watchdog thread does for a loop off the main thread, asked from the loop's
+    own thread (so the exception it sends lands here, at once)."""
+    seen: list[object] = []
+    dog._async_hang = dog._hang_type()
+
+    async def main(loop: asyncio.AbstractEventLoop) -> list[object]:
+        dog._loop = loop
+        dog._suspect = suspect
+        dog._stalled_s = 0.9
+
+        def send() -> None:
+            try:
+                dog._raise_off_main(threading.get_ident())
+                for _ in range(1000):  # delivered at the first backward jump
+                    pass
+                seen.append("returned")
+            except BehaviourHang as exc:
+                seen.append(exc)
+
+        async def held() -> None:
+            send()
+
+        if task_name is None:
+            loop.call_soon(send)
+        else:
+            await asyncio.create_task(held(), name=task_name)
+        await asyncio.sleep(0)
+        await asyncio.sleep(0)
+        return seen
+
+    return on_loop(main)  # type: ignore[no-any-return]
+
+
+def test_off_the_main_thread_the_hang_is_raised_in_the_behaviour_that_holds_the_loop() -> None:
+    dog = Watchdog(hang_after_s=0.25)
+    dog.beats = 4
+    [hang] = raise_off_main(dog, task_name="behaviour:spin", suspect=4)
+    assert isinstance(hang, BehaviourHang) and type(hang).__name__ == "BehaviourHang"
+    assert (hang.behaviour, hang.hang_after_s, hang.stalled_s) == ("spin", 0.25, 0.9)
+    assert dog._suspect == -1
+
+
+def test_off_the_main_thread_a_loop_held_elsewhere_is_reported_and_one_moved_on_is_not() -> None:
+    stalls: list[tuple[str | None, float]] = []
+    dog = Watchdog(hang_after_s=0.25, on_stall=lambda name, s: stalls.append((name, s)))
+    dog.beats = 2
+    assert raise_off_main(dog, task_name="stepper", suspect=2) == ["returned"]
+    assert stalls == [("stepper", 0.9)]
+    assert raise_off_main(dog, task_name=None, suspect=2) == ["returned"]  # a plain callback
+    assert raise_off_main(dog, task_name="behaviour:spin", suspect=1) == ["returned"]
+    assert stalls == [("stepper", 0.9)]
