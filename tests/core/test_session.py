@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import asyncio
 import json
+import signal
 from pathlib import Path
 
+import pytest
 from conftest import REPO, make_config
 
 from subsume import Observer, Session
@@ -115,3 +117,45 @@ def test_another_backend_by_type_takes_its_settings_from_the_file_or_its_default
     assert backend_config(robot, "gpio") is robot.backends[0]
     serial = backend_config(robot, "serial")  # not in the file: its defaults
     assert serial.type == "serial" and serial not in (robot.backend, *robot.backends)
+
+
+def test_with_signals_handled_a_sigterm_stops_the_run_and_the_motors() -> None:
+    class Terminate(Observer):
+        def iteration(self, now: float, state: MotorState) -> None:
+            if state.iteration == 5:
+                signal.raise_signal(signal.SIGTERM)
+
+    backend = FakeBackend()
+    cfg = make_config([scripted("low", 10, [(0.0, "forward")])])
+    session = Session(cfg, backend=backend, duration_s=1e6, observers=[Terminate()])
+    result = session.run_sync(handle_signals=True)
+    assert result.stopped_by == "sigterm"
+    assert backend.last_motors == (0.0, 0.0) and backend.closed
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the loop's handler is gone
+
+
+def test_an_interrupt_outside_every_behaviour_still_winds_the_run_up(tmp_path: Path) -> None:
+    def interrupt() -> None:
+        raise KeyboardInterrupt
+
+    class Interrupt(Observer):
+        def iteration(self, now: float, state: MotorState) -> None:
+            if state.iteration == 5:
+                asyncio.get_running_loop().call_soon(interrupt)
+
+    backend = FakeBackend()
+    path = tmp_path / "run.jsonl"
+    cfg = make_config([scripted("low", 10, [(0.0, "forward")])])
+    session = Session(cfg, backend=backend, duration_s=10.0, trace=path, observers=[Interrupt()])
+    with pytest.raises(KeyboardInterrupt):
+        session.run_sync()
+    assert backend.last_motors == (0.0, 0.0) and backend.closed
+    assert json.loads(path.read_text().splitlines()[-1])["type"] == "end"
+
+
+def test_following_the_robot_file_needs_the_robot_file(tmp_path: Path) -> None:
+    path = tmp_path / "run.jsonl"
+    cfg = make_config([scripted("low", 10, [(0.0, "forward")])])
+    with pytest.raises(ValueError, match="watch=True needs the robot file"):
+        Session(cfg, backend=FakeBackend(), trace=path, watch=True)
+    assert list(tmp_path.iterdir()) == []  # the trace never started
