@@ -4,15 +4,19 @@ that ignores cancellation is let go rather than waited for."""
 from __future__ import annotations
 
 import asyncio
+from typing import Any, ClassVar
 
+import pytest
 from conftest import make_config
 
 from subsume.backends.fake import FakeBackend
 from subsume.core.behaviour import Behaviour
 from subsume.core.cancel import abandoned
 from subsume.core.registry import register
+from subsume.core.result import RunResult
 from subsume.core.session import Session
-from subsume.core.vtime import VirtualTimeLoop
+from subsume.core.supervisor import Supervisor
+from subsume.core.vtime import VirtualTimeLoop, run_virtual
 
 ENDED: list[str] = []
 
@@ -60,3 +64,89 @@ def test_tasks_a_behaviour_starts_are_cancelled_at_the_end_and_a_deaf_one_is_let
     assert sorted(ENDED) == ["deaf: ignored", "helper", "helper.child"]
     assert len(left) == 1 and abandoned() == before + 1
     assert loop.get_task_factory() is None  # the run put back the loop's own
+
+
+@register("t_core_fault")
+class Fault(Behaviour):
+    """Drives forward, then at 0.5 s does what its name (``self.name``) says."""
+
+    TORN_DOWN: ClassVar[list[str]] = []
+
+    async def run(self) -> None:
+        self.propose("forward")
+        await asyncio.sleep(0.5)
+        if self.name == "cancels_itself":
+            raise asyncio.CancelledError
+        if self.name == "interrupted":
+            raise KeyboardInterrupt
+        if self.name == "returns":
+            return
+        if self.name == "spins":
+            while True:
+                await asyncio.sleep(0)  # virtual time stands still
+        await asyncio.sleep(1e6)
+
+    def teardown(self) -> None:
+        Fault.TORN_DOWN.append(self.name)
+        if self.name == "bad_teardown":
+            raise RuntimeError("teardown broke")
+
+
+def run_fault(name: str, **session: Any) -> RunResult:
+    Fault.TORN_DOWN.clear()
+    config = make_config([{"name": name, "type": "t_core_fault", "priority": 20}])
+    return run_virtual(Session(config, backend=FakeBackend(), duration_s=2.0, **session).run())
+
+
+def test_a_behaviour_that_raises_cancelled_error_itself_fails_and_the_run_goes_on() -> None:
+    result = run_fault("cancels_itself")
+    assert result.failures == {
+        "cancels_itself": "CancelledError (raised by the behaviour, not a stop)"
+    }
+    assert result.stopped_by == "duration" and Fault.TORN_DOWN == ["cancels_itself"]
+
+
+def test_ctrl_c_inside_a_behaviour_stops_the_run_without_failing_it() -> None:
+    result = run_fault("interrupted")
+    assert result.stopped_by == "interrupted" and result.failures == {}
+    assert result.sim_time_s == pytest.approx(0.5, abs=0.06)
+
+
+def test_a_behaviour_whose_run_returns_is_done_for_good_and_says_so() -> None:
+    result = run_fault("returns")
+    assert result.failures == {} and result.stopped_by == "duration"
+    assert [e.data for e in result.events if e.kind == "done"] == [{"behaviour": "returns"}]
+
+
+def test_a_teardown_that_raises_is_logged_and_the_run_ends_as_it_would(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    result = run_fault("bad_teardown")
+    assert result.failures == {} and result.stopped_by == "duration"
+    assert "behaviour 'bad_teardown' teardown failed: RuntimeError: teardown broke" in caplog.text
+
+
+def test_a_behaviour_that_keeps_virtual_time_still_is_failed_by_the_watchdog() -> None:
+    # The watchdog measures wall time: this takes hang_after_s (0.3 s) of it.
+    result = run_fault("spins", hang_after_s=0.3)
+    [(name, failure)] = result.failures.items()
+    assert name == "spins" and failure.startswith("BehaviourHang: ")
+    assert result.stopped_by == "duration" and result.sim_time_s == pytest.approx(2.0)
+
+
+def test_a_stall_outside_every_behaviour_is_logged_and_recorded(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    events: list[tuple[str, dict[str, Any]]] = []
+    supervisor = Supervisor(
+        1.0, emit=lambda kind, data: events.append((kind, data)), leave=print, stop_run=print
+    )
+    assert supervisor.watchdog.on_stall is not None
+    supervisor.watchdog.on_stall("stepper", 1.25)
+    supervisor.watchdog.on_stall(None, 2.5)
+    assert events == [
+        ("watchdog", {"task": "stepper", "stalled_s": 1.25}),
+        ("watchdog", {"task": None, "stalled_s": 2.5}),
+    ]
+    assert "the event loop was held for 1.25 s by stepper, not by a behaviour" in caplog.text
+    assert "held for 2.50 s by a callback" in caplog.text
