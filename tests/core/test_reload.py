@@ -3,6 +3,7 @@ an invalid file (or one that needs a restart) keeping the old stack."""
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 from collections.abc import Callable
 from pathlib import Path
@@ -16,10 +17,13 @@ from subsume.backends.fake import FakeBackend
 from subsume.cli import main
 from subsume.core.files import load_robot
 from subsume.core.motor import MotorState
+from subsume.core.reload import watch_robot_file
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime
 from subsume.core.trace import TraceWriter, config_digest, read_trace
 from subsume.core.vtime import run_virtual
+from subsume.schema.loader import MAX_FILE_BYTES
+from subsume.schema.robot import RobotConfig
 
 
 def layer(name: str, priority: int, move: str) -> dict[str, Any]:
@@ -165,3 +169,78 @@ def test_watch_without_realtime_is_a_usage_error(
     path.write_text(BASE)
     assert main(["run", str(path), "--watch", "--duration", "1"]) == 2
     assert "--watch follows edits while the robot runs" in capsys.readouterr().err
+
+
+class Followed:
+    """What the watcher stages reloads on: the run's config, the reloads, the failures."""
+
+    def __init__(self, config: RobotConfig) -> None:
+        self.config = config
+        self.watch_digest: str | None = None
+        self.reloads: list[RobotConfig] = []
+        self.failures: list[tuple[str | None, str]] = []
+
+    def request_reload(self, config: RobotConfig) -> None:
+        self.reloads.append(config)
+
+    def record_reload_failure(self, file_sha256: str | None, error: str) -> None:
+        self.failures.append((file_sha256, error))
+
+
+def follow(path: Path, edits: list[Callable[[], None]]) -> tuple[Followed, list[str]]:
+    """Watch ``path`` polling every 0.5 s of virtual time; make one edit between polls."""
+    followed, lines = Followed(load_robot(path)), []
+
+    async def main() -> None:
+        watcher = asyncio.create_task(
+            watch_robot_file(followed, path, poll_s=0.5, report=lines.append)
+        )
+        for edit in edits:
+            await asyncio.sleep(0.25)
+            edit()
+            await asyncio.sleep(0.5)
+        watcher.cancel()
+
+    run_virtual(main())
+    return followed, lines
+
+
+def test_the_watcher_refuses_what_is_not_a_regular_robot_file_and_goes_on(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "bot.yaml"
+    path.write_text(BASE)
+    edited = robot_text(layer("low", 10, "forward"), layer("high", 20, "arc_right"))
+
+    def to_folder() -> None:
+        path.unlink()
+        path.mkdir()
+
+    def back_to_a_file() -> None:
+        path.rmdir()
+        path.write_text(BASE)
+
+    def too_big() -> None:
+        path.write_bytes(b"#" * (MAX_FILE_BYTES + 1))
+
+    followed, lines = follow(
+        path,
+        [
+            lambda: path.write_text(BASE),  # the same bytes: nothing to do
+            to_folder,
+            back_to_a_file,
+            too_big,
+            lambda: path.write_text(edited),
+            path.unlink,  # gone (an editor replacing it): nothing to do
+        ],
+    )
+    assert [e.split(f"{path}:1:1: <root>: ")[1] for _, e in followed.failures] == [
+        "is now a folder, not a regular file; only a file is reloaded",
+        "is larger than 8 MiB; not a robot file",
+    ]
+    assert all(sha is None for sha, _ in followed.failures)
+    assert len(lines) == 2 and lines[0].endswith("; the old stack runs on")
+    # The same bytes again after the folder count as an edit (the reload is a no-op);
+    # the edited file is taken.
+    assert len(followed.reloads) == 2
+    assert followed.reloads[1].behaviours[1].params["script"] == [[0.0, "arc_right"]]
