@@ -18,6 +18,7 @@ from subsume.core.motor import MotorState
 from subsume.core.observer import RunView, hooks
 from subsume.core.result import RunResult
 from subsume.core.session import backend_config
+from subsume.core.vtime import run_virtual
 
 
 def scripted(name: str, priority: int, script: list[tuple[float, str | None]]) -> dict[str, object]:
@@ -159,3 +160,36 @@ def test_following_the_robot_file_needs_the_robot_file(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="watch=True needs the robot file"):
         Session(cfg, backend=FakeBackend(), trace=path, watch=True)
     assert list(tmp_path.iterdir()) == []  # the trace never started
+
+
+def test_an_observer_reads_the_wins_and_the_events_so_far_from_the_run() -> None:
+    seen: dict[str, object] = {}
+
+    class Reader(Observer):
+        def start(self, run: RunView) -> None:
+            self.run = run
+
+        def iteration(self, now: float, state: MotorState) -> None:
+            if state.iteration == 10:
+                self.run.record_event(BackendEvent(now, "mark", {"n": 1}))
+            if state.iteration == 20:
+                seen.update(
+                    wins=dict(self.run.wins),
+                    events=[e.kind for e in self.run.events],
+                    counts=dict(self.run.event_counts),
+                    recent=[e.kind for e in self.run.recent_events],
+                    time=round(self.run.time(), 9),
+                )
+
+    cfg = make_config([scripted("low", 10, [(0.0, "forward")])])
+    session = Session(cfg, backend=FakeBackend(), duration_s=2.0, observers=[Reader()])
+    assert session.time() == 0.0  # before it started
+    run_virtual(session.run())
+    assert seen == {
+        "wins": {"low": 20, "none": 0},
+        "events": ["mark"],
+        "counts": {"mark": 1},
+        "recent": ["mark"],
+        "time": 1.0,
+    }
+    assert session.time() == pytest.approx(2.0)

@@ -5,7 +5,9 @@ from __future__ import annotations
 import asyncio
 import math
 
-from subsume.core.signals import Signal
+import pytest
+
+from subsume.core.signals import Signal, SignalBus
 from subsume.core.vtime import run_virtual
 
 
@@ -64,3 +66,32 @@ def test_a_signal_counts_its_updates_and_allows_three_periods_by_default() -> No
     sig.publish(1, 1.0)
     sig.publish(2, 1.5)
     assert sig.updates == 2 and sig.value == 2 and sig.stamp == 1.5
+
+
+def test_every_waiter_gets_the_next_reading_and_one_that_gave_up_is_skipped() -> None:
+    async def main() -> tuple[list[float], bool]:
+        sig: Signal[float] = Signal("light", 0.0, period_s=0.1)
+        first, second = sig.next(), sig.next()
+        assert first is second  # one future shared by every waiter
+        loop = asyncio.get_running_loop()
+        loop.call_later(0.1, sig.publish, 0.5, 0.1)
+        got = [await first]
+        late = sig.next()
+        late.cancel()  # a waiter that timed out
+        sig.publish(0.7, 0.2)  # does not raise
+        fresh = sig.next()
+        loop.call_later(0.1, sig.publish, 0.9, 0.3)
+        got.append(await fresh)
+        return got, fresh is not late
+
+    assert run_virtual(main()) == ([0.5, 0.9], True)
+
+
+def test_a_bus_holds_each_signal_once_by_name() -> None:
+    bus = SignalBus()
+    light = bus.add(Signal("light", 0.0, period_s=0.1))
+    bus.add(Signal("range", 1.0, period_s=0.1))
+    with pytest.raises(ValueError, match="signal 'light' is declared twice"):
+        bus.add(Signal("light", 0.0, period_s=0.2))
+    assert bus["light"] is light and list(bus) == ["light", "range"] and len(bus) == 2
+    assert repr(light) == "Signal('light', value=0.0, stamp=-inf)"
