@@ -265,3 +265,39 @@ def test_a_first_record_must_be_this_format_s_header_whatever_sorts_before_or_af
         if not replaceable:
             with pytest.raises(OutputError, match="is not a subsume trace"):
                 check_trace_target(path)
+
+
+class Reading(float):
+    """A float of a type of its own (what a sensor library may hand a behaviour)."""
+
+
+class Opaque:
+    pass
+
+
+def test_a_float_of_another_type_is_rounded_too_and_other_values_pass_as_they_are(
+    tmp_path: Path,
+) -> None:
+    writer = TraceWriter(tmp_path / "t.jsonl")
+    writer.write({"type": "event", "r": Reading(0.123456789), "bad": Reading("nan")})
+    writer.write({"type": "event", "nested": ({"r": [Reading(2 / 3)]},)})
+    writer.close()
+    assert (tmp_path / "t.jsonl").read_bytes().splitlines() == [
+        b'{"bad":null,"r":0.12346,"type":"event"}',
+        b'{"nested":[{"r":[0.66667]}],"type":"event"}',
+    ]
+    assert trace._round({"o": (o := Opaque())}) == {"o": o}
+
+
+def test_nothing_is_written_once_the_trace_is_closed(tmp_path: Path) -> None:
+    path = tmp_path / "t.jsonl"
+    writer = TraceWriter(path)
+    writer.write(HEADER, exact=True)
+    writer.close()
+    digest = writer.sha256()
+    writer.write({"type": "event", "t": 1.0})
+    writer.write_iteration(1, 1.0, None, [], [], None, "stop", (0.0, 0.0), False)
+    writer.publish()
+    writer.close()
+    assert read_trace(path) == (HEADER, [])
+    assert writer.sha256() == digest and writer.published
