@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 import random
 
@@ -9,6 +10,7 @@ import pytest
 from pydantic import BaseModel
 
 from subsume.core.behaviour import (
+    DISTANCES,
     Behaviour,
     Inputs,
     Moment,
@@ -16,7 +18,9 @@ from subsume.core.behaviour import (
     SignalInfo,
     expect_indices,
     expect_kind,
+    expect_unit,
 )
+from subsume.core.signals import Signal
 
 
 class SeekParams(BaseModel):
@@ -117,3 +121,32 @@ def test_an_event_names_its_behaviour_and_may_not_overwrite_the_record_s_keys() 
     assert not seek.active
     seek.propose("forward")
     assert seek.active and seek.powers == (1.0, 1.0)
+
+
+def test_inputs_are_the_bound_signals_by_slot_also_as_attributes() -> None:
+    light = Signal("eyes", 0.0, period_s=0.1)
+    inputs = Inputs({"light": light})
+    assert inputs.light is light and inputs["light"] is light
+    assert list(inputs) == ["light"] and len(inputs) == 1
+    with pytest.raises(AttributeError, match="no input bound to slot 'range'"):
+        _ = inputs.range
+    with pytest.raises(KeyError):
+        _ = inputs["range"]
+
+
+def test_a_slot_that_needs_distances_takes_any_signal_read_in_metres() -> None:
+    inputs = {"range": SignalInfo("sonar", "sonar", unit="m"), "light": LIGHT}
+    assert expect_unit("range", inputs, "m", DISTANCES) == []
+    assert expect_unit("other", inputs, "m", DISTANCES) == []
+    assert expect_unit("light", inputs, "m", DISTANCES) == [
+        (("inputs", "light"), f"'eyes' is a light signal; this slot needs {DISTANCES}")
+    ]
+
+
+def test_the_base_behaviour_has_no_run_of_its_own() -> None:
+    seek = Seek("seek", SeekParams(), Inputs({}), random.Random(1), {})
+    with pytest.raises(NotImplementedError):
+        asyncio.run(seek.run())
+    seek.setup()
+    seek.teardown()
+    assert seek.priority == 0 and seek.failure is None

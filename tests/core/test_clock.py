@@ -102,3 +102,30 @@ def test_a_cancelled_call_never_runs(virtual: bool) -> None:
     finally:
         loop.close()
     assert ran == []
+
+
+def test_the_wall_clock_keeps_its_own_pace_and_is_never_behind() -> None:
+    loop = new_loop(virtual=False)
+    try:
+        clock = clock_of(loop)
+        assert clock.follows_wall and clock.lag() == 0.0
+        clock.set_pace(1.0)  # its own: nothing to do
+        for pace in (2.0, None):
+            with pytest.raises(RuntimeError, match="the wall clock runs at its own pace"):
+                clock.set_pace(pace)
+    finally:
+        loop.close()
+
+
+def test_virtual_time_follows_the_wall_only_while_paced() -> None:
+    loop = new_loop(virtual=True)
+    try:
+        clock = clock_of(loop)
+        assert clock.virtual and not clock.follows_wall and clock.lag() == 0.0
+        assert clock.turns == 0
+        clock.set_pace(1.0)
+        assert clock.follows_wall
+        clock.set_pace(None)
+        assert not clock.follows_wall
+    finally:
+        loop.close()

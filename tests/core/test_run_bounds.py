@@ -10,6 +10,8 @@ import pytest
 from conftest import make_config
 
 from subsume.backends.fake import FakeBackend
+from subsume.core.clock import new_loop
+from subsume.core.mission import MetricValue, Mission
 from subsume.core.motor import MotorState
 from subsume.core.observer import Observer
 from subsume.core.result import MAX_DURATION_S
@@ -91,3 +93,48 @@ def test_an_iteration_is_late_only_past_late_after_periods_control_periods() -> 
     late = [e.data for e in result.events if e.kind == "late_iteration"]
     # The first late one is 8 (and the run catches up in a burst after it), not 3.
     assert late[0]["iteration"] == 8 and late[0]["late_s"] >= 0.55 - 1e-6
+
+
+def test_a_world_that_needs_virtual_time_is_refused_on_the_wall_clock() -> None:
+    loop = new_loop(virtual=False)
+    session = Session(make_config(FORWARD), backend=FakeBackend(), duration_s=1.0)
+    try:
+        with pytest.raises(RuntimeError, match="the fake backend needs virtual time"):
+            loop.run_until_complete(session.run())
+    finally:
+        loop.close()
+
+
+class EndsAt(FakeBackend):
+    """A world whose episode is over at ``end_s``."""
+
+    end_s = 0.5
+
+    def finished(self) -> bool:
+        return self.loop_time() >= self.end_s - 1e-9
+
+    def loop_time(self) -> float:
+        return asyncio.get_running_loop().time()
+
+
+class Goal(Mission):
+    def __init__(self, end_s: float, *, can_finish: bool = True) -> None:
+        self.end_s, self.can_finish = end_s, can_finish
+
+    def finished(self) -> bool:
+        return asyncio.get_running_loop().time() >= self.end_s - 1e-9
+
+    def metrics(self) -> dict[str, MetricValue]:
+        return {}
+
+
+def test_the_run_ends_as_finished_when_the_world_or_the_mission_says_so() -> None:
+    def run(backend: FakeBackend, mission: Mission | None = None) -> tuple[str, float]:
+        session = Session(make_config(FORWARD), backend=backend, duration_s=2.0, mission=mission)
+        result = run_virtual(session.run())
+        return result.stopped_by, round(result.sim_time_s, 6)
+
+    assert run(EndsAt()) == ("finished", 0.5)
+    assert run(FakeBackend(), Goal(0.75)) == ("finished", 0.75)
+    # A mission that cannot finish in this run is not asked.
+    assert run(FakeBackend(), Goal(0.75, can_finish=False)) == ("duration", 2.0)

@@ -133,3 +133,20 @@ def test_a_wire_on_a_disabled_layer_acts_on_nothing_and_the_next_wire_still_does
     out = arb.pick(0.0)
     assert out is not None and out.name == "avoid" and arb.note is not None
     assert arb.note["at"] == "cruise"
+
+
+def test_a_removed_layer_leaves_arbitration_and_its_hold_ends_with_it() -> None:
+    arb, b = arbiter(
+        [layer("cruise", 20), layer("avoid", 5)],
+        [{"suppress": {"by": "avoid", "of": "cruise", "hold_s": 5.0}}],
+    )
+    say(arb, b["cruise"], "forward", 0.0)
+    say(arb, b["avoid"], "spin_left", 0.0)
+    out = arb.pick(0.0)
+    assert out is not None and arb.source_of(out) is b["avoid"]
+    say(arb, b["avoid"], None, 0.5)  # held until 5.5 s
+    arb.remove(b["avoid"])
+    arb.remove(b["avoid"])  # twice: nothing more happens
+    assert [x.name for x in arb.layers] == ["cruise"]
+    out = arb.pick(1.0)
+    assert out is not None and arb.source_of(out) is b["cruise"]
