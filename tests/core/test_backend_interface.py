@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 from typing import Any
 
@@ -82,3 +83,27 @@ def test_a_backend_stops_its_motors_by_setting_them_to_zero_and_says_its_kind() 
         None,
         False,
     )
+
+
+def test_a_backend_opens_and_closes_as_an_async_context_manager() -> None:
+    calls: list[str] = []
+
+    class Logged(World):
+        async def open(self) -> None:
+            calls.append("open")
+
+        async def close(self) -> None:
+            calls.append("close")
+
+    async def main() -> None:
+        async with Logged() as backend:
+            assert isinstance(backend, Logged)
+            calls.append("body")
+        with pytest.raises(ZeroDivisionError):
+            async with Logged():
+                raise ZeroDivisionError
+
+    asyncio.run(main())
+    assert calls == ["open", "body", "close", "open", "close"]
+    assert World().new_loop() is None and World().bus is None
+    assert World().last_motors == (0.0, 0.0)
