@@ -244,3 +244,20 @@ def test_the_watcher_refuses_what_is_not_a_regular_robot_file_and_goes_on(
     # the edited file is taken.
     assert len(followed.reloads) == 2
     assert followed.reloads[1].behaviours[1].params["script"] == [[0.0, "arc_right"]]
+
+
+def test_a_reload_that_changes_the_duty_rules_applies_them_and_the_count_goes_on(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "bot.yaml"
+    path.write_text(BASE)
+    data = yaml.safe_load(BASE)
+    data["motor"]["duty"] = [{"behaviour": "high", "off_every": 2}]
+    result, states, _ = run_watched(path, {20: yaml.safe_dump(data, sort_keys=False)}, 3.0)
+    assert [e.kind for e in result.events] == ["reload"]
+    assert [s.iteration for s in states] == list(range(1, 61))  # one count, start to end
+    before = [s.gated for s in states if s.iteration <= 30]
+    after = [s.gated for s in states if s.iteration > 30]
+    assert not any(before)
+    assert after[:4] in ([False, True, False, True], [True, False, True, False])
+    assert sum(after) == len(after) // 2
