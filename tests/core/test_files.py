@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import ClassVar
 
 import pytest
-from conftest import REPO
+import yaml
+from conftest import REPO, make_config
+from pydantic import BaseModel
 
+from subsume.core.behaviour import Behaviour
 from subsume.core.files import (
     check_named_files,
     file_kind,
@@ -15,6 +19,7 @@ from subsume.core.files import (
     named_file_problems,
     resolve_relative,
 )
+from subsume.core.registry import register
 from subsume.errors import ConfigError
 from subsume.schema.loader import Document, read_document
 
@@ -101,3 +106,33 @@ def test_each_plugin_that_cannot_be_imported_is_a_problem_at_its_entry(tmp_path:
     with pytest.raises(ConfigError) as err:
         import_file_plugins(doc_of(tmp_path, text))
     assert [p.split(": ")[1] for p in err.value.problems] == ["plugins.0", "plugins.2"]
+
+
+class FileParams(BaseModel):
+    file: str = ""
+    other: str = ""
+
+
+@register("t_core_reads_a_file")
+class ReadsAFile(Behaviour[FileParams]):
+    FILE_PARAMS: ClassVar[tuple[str, ...]] = ("file",)
+
+    async def run(self) -> None:
+        pass
+
+
+def test_a_param_that_names_a_file_is_taken_relative_to_the_robot_file(tmp_path: Path) -> None:
+    def robot_with(params: dict[str, str]) -> Path:
+        data = make_config([{"name": "a", "type": "t_core_reads_a_file", "priority": 1}])
+        dumped = data.model_dump(mode="json")
+        dumped["behaviours"][0]["params"] = params
+        path = tmp_path / "robots" / "r.yaml"
+        path.parent.mkdir(exist_ok=True)
+        path.write_text(yaml.safe_dump(dumped))
+        return path
+
+    config = load_robot(robot_with({"file": "policy.onnx", "other": "x.onnx"}))
+    params = config.behaviours[0].params
+    assert params == {"file": str(tmp_path / "robots" / "policy.onnx"), "other": "x.onnx"}
+    config = load_robot(robot_with({"file": "", "other": "x.onnx"}))
+    assert config.behaviours[0].params["file"] == ""  # none named: nothing to resolve
