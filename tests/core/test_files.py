@@ -136,3 +136,18 @@ def test_a_param_that_names_a_file_is_taken_relative_to_the_robot_file(tmp_path:
     assert params == {"file": str(tmp_path / "robots" / "policy.onnx"), "other": "x.onnx"}
     config = load_robot(robot_with({"file": "", "other": "x.onnx"}))
     assert config.behaviours[0].params["file"] == ""  # none named: nothing to resolve
+
+
+def test_an_arena_file_given_as_a_robot_file_is_one_sentence_that_says_so(tmp_path: Path) -> None:
+    arena = tmp_path / "arena.yaml"
+    arena.write_text((REPO / "sims" / "arena.yaml").read_text())
+    with pytest.raises(ConfigError) as err:
+        load_robot(arena)
+    [problem] = err.value.problems
+    assert "this is an arena file, not a robot file; run a robot in it with --arena" in problem
+    # One with a robot key is a robot file, whatever else it has.
+    mixed = tmp_path / "mixed.yaml"
+    mixed.write_text("robot: r\nlamps: []\n")
+    with pytest.raises(ConfigError) as err:
+        load_robot(mixed)
+    assert not any("this is an arena file" in p for p in err.value.problems)

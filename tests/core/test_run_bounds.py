@@ -14,7 +14,6 @@ from subsume.core.clock import new_loop
 from subsume.core.mission import MetricValue, Mission
 from subsume.core.motor import MotorState
 from subsume.core.observer import Observer
-from subsume.core.result import MAX_DURATION_S
 from subsume.core.runtime import make_bus
 from subsume.core.session import Session
 from subsume.core.trace import TraceWriter
@@ -32,7 +31,7 @@ def test_the_motor_signal_is_due_once_a_control_period_and_each_sensor_at_its_ra
     assert bus["light"].period_s == pytest.approx(1 / 20)  # the sensors' default rate
 
 
-@pytest.mark.parametrize("duration_s", [-1.0, MAX_DURATION_S * 2])
+@pytest.mark.parametrize("duration_s", [-1.0, 1e9 + 1e3])
 def test_a_duration_out_of_bounds_is_refused_and_leaves_the_trace_path_alone(
     tmp_path: Path, duration_s: float
 ) -> None:
@@ -45,7 +44,7 @@ def test_a_duration_out_of_bounds_is_refused_and_leaves_the_trace_path_alone(
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("duration_s", [0.0, MAX_DURATION_S])
+@pytest.mark.parametrize("duration_s", [0.0, 1e9])  # 1e9 s: MAX_DURATION_S, about 32 years
 def test_a_duration_at_either_bound_is_taken(duration_s: float) -> None:
     class StopAtOnce(Observer):
         def iteration(self, now: float, state: MotorState) -> None:

@@ -301,3 +301,10 @@ def test_nothing_is_written_once_the_trace_is_closed(tmp_path: Path) -> None:
     writer.close()
     assert read_trace(path) == (HEADER, [])
     assert writer.sha256() == digest and writer.published
+
+
+def test_motor_powers_of_a_float_type_of_their_own_are_rounded_as_floats(tmp_path: Path) -> None:
+    writer = TraceWriter(tmp_path / "t.jsonl")
+    writer.write_iteration(1, 0.05, None, [], [], "a", "m", (Reading(0.123456), 1), False)
+    writer.close()
+    assert json.loads((tmp_path / "t.jsonl").read_bytes())["motor"] == [0.12346, 1]

@@ -101,6 +101,7 @@ def test_a_committed_holder_s_note_says_so() -> None:
     out = arb.pick(0.5)
     assert out is not None and out.name == "low"
     assert arb.note == {"at": "low", "held": False, "committed": True}
+    assert arb.next_deadline(0.5) == 1.0  # when the commitment ends
     out = arb.pick(1.0)
     assert out is not None and out.name == "high"
     assert arb.note == {"at": "high", "held": False, "committed": False}
