@@ -489,3 +489,36 @@ def test_off_the_main_thread_a_loop_held_elsewhere_is_reported_and_one_moved_on_
     assert raise_off_main(dog, task_name=None, suspect=2) == ["returned"]  # a plain callback
     assert raise_off_main(dog, task_name="behaviour:spin", suspect=1) == ["returned"]
     assert stalls == [("stepper", 0.9)]
+
+
+def test_a_watchdog_is_made_and_shown_by_its_settings_and_heartbeat_only() -> None:
+    dog = Watchdog(hang_after_s=0.5)
+    assert repr(dog) == "Watchdog(hang_after_s=0.5, on_stall=None, on_busy=None, beats=0)"
+    assert Watchdog().hang_after_s == VIRTUAL_TIME_HANG_AFTER_S and not dog.armed
+    for internal in ("beats", "_loop", "_thread", "_suspect", "_stalled_s", "_hang_args"):
+        with pytest.raises(TypeError):
+            Watchdog(0.5, **{internal: 1})  # type: ignore[arg-type]
+
+
+def test_an_interrupt_in_the_loop_s_selector_outside_any_task_is_nothing() -> None:
+    selector = SimpleNamespace(f_code=SimpleNamespace(co_filename="/usr/lib/selectors.py"))
+    stalls: list[tuple[str | None, float]] = []
+    dog = Watchdog(hang_after_s=0.25, on_stall=lambda name, s: stalls.append((name, s)))
+
+    async def main(loop: asyncio.AbstractEventLoop) -> None:
+        dog._loop, dog._stalled_s = loop, 0.9
+
+        def handler() -> None:
+            dog._suspect = dog.beats
+            dog._interrupted(signal.SIGUSR1, selector)  # type: ignore[arg-type]
+
+        async def stepper() -> None:
+            handler()
+
+        loop.call_soon(handler)  # the loop waiting on its selector: idle, not held
+        await asyncio.sleep(0)
+        await asyncio.create_task(stepper(), name="stepper")  # a task there is reported
+        await asyncio.sleep(0)
+
+    on_loop(main)
+    assert stalls == [("stepper", 0.9)]
