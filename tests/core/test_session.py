@@ -17,7 +17,7 @@ from subsume.core.files import load_robot
 from subsume.core.motor import MotorState
 from subsume.core.observer import RunView, hooks
 from subsume.core.result import RunResult
-from subsume.core.session import backend_config
+from subsume.core.session import backend_config, build_backend
 from subsume.core.vtime import run_virtual
 
 
@@ -193,3 +193,24 @@ def test_an_observer_reads_the_wins_and_the_events_so_far_from_the_run() -> None
         "time": 1.0,
     }
     assert session.time() == pytest.approx(2.0)
+
+
+def test_a_session_s_and_a_backend_s_options_are_named_never_positional() -> None:
+    cfg = make_config([scripted("low", 10, [(0.0, "forward")])])
+    with pytest.raises(TypeError):
+        Session(cfg, None)  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        build_backend(cfg, "fake")  # type: ignore[misc]
+    assert build_backend(cfg, backend="fake").kind == "fake"
+
+
+def test_a_run_of_its_own_leaves_the_caller_s_event_loop_as_it_was() -> None:
+    mine = asyncio.new_event_loop()
+    asyncio.set_event_loop(mine)
+    try:
+        cfg = make_config([scripted("low", 10, [(0.0, "forward")])])
+        Session(cfg, backend=FakeBackend(), duration_s=0.5).run_sync()
+        assert asyncio.get_event_loop_policy().get_event_loop() is mine
+    finally:
+        asyncio.set_event_loop(None)
+        mine.close()
