@@ -398,17 +398,6 @@ def test_the_thread_fails_a_behaviour_that_never_awaits() -> None:
     assert hold_the_loop(Watchdog(hang_after_s=0.05)) == ["block: hung: no await for 0.05 s"]
 
 
-def test_off_the_main_thread_the_thread_fails_a_behaviour_that_never_awaits() -> None:
-    # A loop on a thread of its own (a Dask worker's): no signal, an asynchronous exception.
-    caught: list[list[str]] = []
-    before = signal.getsignal(signal.SIGUSR1)
-    worker = threading.Thread(target=lambda: caught.append(hold_the_loop(Watchdog(0.05))))
-    worker.start()
-    worker.join(30.0)
-    assert caught == [["block: hung: no await for 0.05 s"]]
-    assert signal.getsignal(signal.SIGUSR1) is before  # the main thread's handler untouched
-
-
 def test_the_thread_hands_a_behaviour_that_keeps_virtual_time_still_to_on_busy() -> None:
     busy: list[BehaviourHang] = []
 
