@@ -116,6 +116,8 @@ def test_another_backend_by_type_takes_its_settings_from_the_file_or_its_default
     assert firmata is robot.backends[1]
     assert (firmata.type, firmata.port) == ("firmata", "/dev/ttyACM0")  # type: ignore[attr-defined]
     assert backend_config(robot, "gpio") is robot.backends[0]
+    # A name read from the command line is another string object than the file's.
+    assert backend_config(robot, "".join(["fir", "mata"])) is robot.backends[1]
     serial = backend_config(robot, "serial")  # not in the file: its defaults
     assert serial.type == "serial" and serial not in (robot.backend, *robot.backends)
 
@@ -193,6 +195,7 @@ def test_an_observer_reads_the_wins_and_the_events_so_far_from_the_run() -> None
         "time": 1.0,
     }
     assert session.time() == pytest.approx(2.0)
+    assert 0.0 <= session.result.wall_time_s < 60.0  # type: ignore[union-attr]
 
 
 def test_a_session_s_and_a_backend_s_options_are_named_never_positional() -> None:

@@ -359,6 +359,13 @@ def test_a_beat_or_a_report_starts_the_halfway_count_again() -> None:
     assert t.step(102.6, 1, 30) == "busy"
 
 
+def test_a_loop_that_turned_after_the_halfway_mark_and_then_stopped_is_busy() -> None:
+    t = timer(counted=True)
+    assert t.step(100.5, 0, 10) is None  # half over: 10 turns
+    assert t.step(100.9, 0, 20) is None  # it turned since
+    assert t.step(101.0, 0, 20) == "busy"
+
+
 def test_after_a_beat_a_late_wake_up_counts_the_turns_from_the_beat() -> None:
     t = timer(counted=True)
     assert t.step(100.6, 1, 20) is None  # a beat at 20 turns
@@ -484,7 +491,8 @@ def test_a_watchdog_is_made_and_shown_by_its_settings_and_heartbeat_only() -> No
     dog = Watchdog(hang_after_s=0.5)
     assert repr(dog) == "Watchdog(hang_after_s=0.5, on_stall=None, on_busy=None, beats=0)"
     assert Watchdog().hang_after_s == VIRTUAL_TIME_HANG_AFTER_S and not dog.armed
-    for internal in ("beats", "_loop", "_thread", "_suspect", "_stalled_s", "_hang_args"):
+    internals = ("beats", "_loop", "_thread", "_halt", "_previous", "_suspect", "_stalled_s")
+    for internal in (*internals, "_async_ident", "_async_hang", "_hang_args", "_lock"):
         with pytest.raises(TypeError):
             Watchdog(0.5, **{internal: 1})  # type: ignore[arg-type]
 

@@ -102,6 +102,7 @@ def test_a_committed_holder_s_note_says_so() -> None:
     assert out is not None and out.name == "low"
     assert arb.note == {"at": "low", "held": False, "committed": True}
     assert arb.next_deadline(0.5) == 1.0  # when the commitment ends
+    assert arb.next_deadline(1.0) == float("inf")  # ending now: not a deadline to come
     out = arb.pick(1.0)
     assert out is not None and out.name == "high"
     assert arb.note == {"at": "high", "held": False, "committed": False}
