@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import hashlib
+import itertools
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -261,3 +262,22 @@ def test_a_reload_that_changes_the_duty_rules_applies_them_and_the_count_goes_on
     assert not any(before)
     assert after[:4] in ([False, True, False, True], [True, False, True, False])
     assert sum(after) == len(after) // 2
+
+
+def test_a_reload_that_leaves_the_duty_rules_alone_keeps_the_duty_streak(
+    tmp_path: Path,
+) -> None:
+    data = yaml.safe_load(BASE)
+    data["motor"]["duty"] = [{"behaviour": "high", "off_every": 2}]
+    path = tmp_path / "bot.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    edited = yaml.safe_load(BASE)
+    edited["motor"]["duty"] = data["motor"]["duty"]
+    edited["behaviours"][0]["params"]["script"] = [[0.0, "arc_left"]]  # only low's params
+    for at in (20, 21):  # the reload lands on an even and on an odd streak
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+        result, states, _ = run_watched(path, {at: yaml.safe_dump(edited, sort_keys=False)}, 3.0)
+        assert [e.kind for e in result.events] == ["reload"]
+        gated = [s.gated for s in states]
+        # Off every second iteration of high's win, right through the reload.
+        assert all(a != b for a, b in itertools.pairwise(gated)), gated
