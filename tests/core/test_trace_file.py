@@ -235,3 +235,76 @@ def test_a_trace_may_replace_an_empty_file_or_a_trace_and_nothing_else(tmp_path:
         with pytest.raises(OutputError, match="is not a subsume trace; refusing to overwrite"):
             check_trace_target(path)
         check_trace_target(path, force=True)
+
+
+def test_a_long_header_line_is_read_whole_up_to_16_mib_and_no_further(tmp_path: Path) -> None:
+    def header_of(size: int) -> bytes:
+        first = line({**HEADER, "note": ""})
+        return line({**HEADER, "note": "x" * (size - len(first))})
+
+    long = write_lines(tmp_path / "long.jsonl", header_of(1024 * 1024))
+    check_trace_target(long)
+    # Over the probe, the line is cut short: it reads as junk, and the file is kept.
+    huge = write_lines(tmp_path / "huge.jsonl", header_of(trace.HEADER_PROBE_BYTES + 1024))
+    with pytest.raises(OutputError, match="is not a subsume trace; refusing to overwrite"):
+        check_trace_target(huge)
+
+
+def test_a_first_record_must_be_this_format_s_header_whatever_sorts_before_or_after(
+    tmp_path: Path,
+) -> None:
+    for first in (
+        {"type": "event", "format": TRACE_FORMAT, "t": 0.0},  # sorts before "header"
+        {"type": "it", "format": TRACE_FORMAT, "t": 0.0},  # after it
+        {**HEADER, "format": "subsume-trace/0"},
+        {**HEADER, "format": "subsume-trace/2"},
+    ):
+        path = write_lines(tmp_path / "h.jsonl", line(first))
+        assert refusal(path) == f"{path}:1: not a subsume trace (no '{TRACE_FORMAT}' header)"
+        replaceable = first["type"] != "header"  # a headerless trace's records may be replaced
+        if not replaceable:
+            with pytest.raises(OutputError, match="is not a subsume trace"):
+                check_trace_target(path)
+
+
+class Reading(float):
+    """A float of a type of its own (what a sensor library may hand a behaviour)."""
+
+
+class Opaque:
+    pass
+
+
+def test_a_float_of_another_type_is_rounded_too_and_other_values_pass_as_they_are(
+    tmp_path: Path,
+) -> None:
+    writer = TraceWriter(tmp_path / "t.jsonl")
+    writer.write({"type": "event", "r": Reading(0.123456789), "bad": Reading("nan")})
+    writer.write({"type": "event", "nested": ({"r": [Reading(2 / 3)]},)})
+    writer.close()
+    assert (tmp_path / "t.jsonl").read_bytes().splitlines() == [
+        b'{"bad":null,"r":0.12346,"type":"event"}',
+        b'{"nested":[{"r":[0.66667]}],"type":"event"}',
+    ]
+    assert trace._round({"o": (o := Opaque())}) == {"o": o}
+
+
+def test_nothing_is_written_once_the_trace_is_closed(tmp_path: Path) -> None:
+    path = tmp_path / "t.jsonl"
+    writer = TraceWriter(path)
+    writer.write(HEADER, exact=True)
+    writer.close()
+    digest = writer.sha256()
+    writer.write({"type": "event", "t": 1.0})
+    writer.write_iteration(1, 1.0, None, [], [], None, "stop", (0.0, 0.0), False)
+    writer.publish()
+    writer.close()
+    assert read_trace(path) == (HEADER, [])
+    assert writer.sha256() == digest and writer.published
+
+
+def test_motor_powers_of_a_float_type_of_their_own_are_rounded_as_floats(tmp_path: Path) -> None:
+    writer = TraceWriter(tmp_path / "t.jsonl")
+    writer.write_iteration(1, 0.05, None, [], [], "a", "m", (Reading(0.123456), 1), False)
+    writer.close()
+    assert json.loads((tmp_path / "t.jsonl").read_bytes())["motor"] == [0.12346, 1]
