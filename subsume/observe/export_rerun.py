@@ -30,6 +30,7 @@ from __future__ import annotations
 import errno
 import hashlib
 import math
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -71,6 +72,9 @@ APPLICATION_ID = "subsume"
 #: The trail is logged whole every this many iterations (and at the end): a growing line
 #: logged every iteration would cost the square of the run's length.
 TRAIL_EVERY = 10
+#: How long the end of a stream may take to reach its file or viewer. Rerun's default is
+#: to wait for ever, and a writer that stopped on a full disk was once seen never to answer.
+FLUSH_TIMEOUT_S = 60.0
 #: ``--rerun`` modes and whether each takes an argument.
 MODES = {"spawn": False, "save": True, "connect": None}
 
@@ -323,7 +327,7 @@ def export_rrd(data: TraceData, out_path: str | Path | FileOutput) -> ExportCoun
     with target.writing() as tmp:
         try:
             counts = _write_rrd(data, tmp)
-        except RuntimeError as exc:  # Rerun's file writer stopped (a full disk)
+        except RuntimeError as exc:  # Rerun's file writer stopped (a full disk), or timed out
             raise target.failure(OSError(errno.EIO, str(exc))) from None
         check_recording_whole(tmp, target)
     return counts
@@ -387,7 +391,7 @@ def _write_rrd(data: TraceData, out_path: Path) -> ExportCounts:
         for event in events[e:]:
             out.log_event(event.t, event.kind, event.data)
         out.log_trail()
-        rec.flush()
+        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
         return out.counts()
     finally:
         rec.disconnect()
@@ -522,10 +526,15 @@ class LiveRerun(Observer):
             self.log.log_trail()
         saving = self.saving
         try:
-            self.rec.flush()
-        except RuntimeError as exc:  # Rerun's file writer stopped (a full disk)
+            self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        except RuntimeError as exc:  # Rerun's file writer stopped (a full disk), or timed out
             if saving is None:
-                raise
+                # A live view only: the run and its trace are whole; say so and go on.
+                print(
+                    f"subsume: the Rerun viewer did not take the stream's end: {exc}",
+                    file=sys.stderr,
+                )
+                return
             saving.discard()
             raise saving.output.failure(OSError(errno.EIO, str(exc))) from None
         finally:

@@ -335,3 +335,31 @@ def test_tape_on_the_floor_is_part_of_the_scene() -> None:
     )
     [tape] = arena_tape(arena)
     assert (tape.name, tape.points_m, tape.width_m) == ("tape/0", ((0.2, 0.2), (1.8, 0.2)), 0.02)
+
+
+class _StuckStream:
+    """A Rerun stream whose viewer never takes the end: flush times out, as Rerun's does."""
+
+    def __init__(self) -> None:
+        self.flush_timeouts: list[float] = []
+        self.disconnected = False
+
+    def flush(self, *, timeout_sec: float = 1e38) -> None:
+        self.flush_timeouts.append(timeout_sec)
+        raise RuntimeError("flush timed out")
+
+    def disconnect(self) -> None:
+        self.disconnected = True
+
+
+def test_a_live_rerun_view_that_never_takes_the_end_is_one_line_not_a_hang(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from subsume.observe.export_rerun import FLUSH_TIMEOUT_S, LiveRerun
+
+    stream = _StuckStream()
+    LiveRerun(stream, saving=None).close()  # type: ignore[arg-type]
+    assert stream.flush_timeouts == [FLUSH_TIMEOUT_S] and FLUSH_TIMEOUT_S < 600
+    assert stream.disconnected
+    err = capsys.readouterr().err
+    assert err == "subsume: the Rerun viewer did not take the stream's end: flush timed out\n"
