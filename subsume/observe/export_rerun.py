@@ -61,7 +61,6 @@ __all__ = [
     "APPLICATION_ID",
     "LiveRerun",
     "RerunLog",
-    "check_recording_whole",
     "export_rrd",
     "open_recording",
     "recording_target",
@@ -73,8 +72,9 @@ APPLICATION_ID = "subsume"
 #: logged every iteration would cost the square of the run's length.
 TRAIL_EVERY = 10
 #: How long the end of a stream may take to reach its file or viewer. Rerun's default is
-#: to wait for ever, and a writer that stopped on a full disk was once seen never to answer.
-FLUSH_TIMEOUT_S = 60.0
+#: to wait for ever: when its file writer's thread stops on a full disk, the flush (and
+#: then a disconnect) can wait for ever (about one export in ten, on a tiny trace).
+FLUSH_TIMEOUT_S = 10.0
 #: ``--rerun`` modes and whether each takes an argument.
 MODES = {"spawn": False, "save": True, "connect": None}
 
@@ -324,36 +324,40 @@ def export_rrd(data: TraceData, out_path: str | Path | FileOutput) -> ExportCoun
     """Write the trace ``data`` to ``out_path`` as a Rerun recording (whole, or not at all);
     return what was written."""
     target = FileOutput.of(out_path, what="the Rerun recording", inputs=[data.path])
-    with target.writing() as tmp:
+    with target.open().committing() as staged:
         try:
-            counts = _write_rrd(data, tmp)
-        except RuntimeError as exc:  # Rerun's file writer stopped (a full disk), or timed out
+            return _write_rrd(data, staged)
+        except RuntimeError as exc:  # Rerun did not hand over the stream's end in time
             raise target.failure(OSError(errno.EIO, str(exc))) from None
-        check_recording_whole(tmp, target)
-    return counts
 
 
-#: How an .rrd file ends: Rerun writes its footer last.
-_RRD_END = b"RRF2FOOT"
+class _RrdSink:
+    """A recording kept in memory by Rerun and written to ``staged`` by our own write at
+    the end.
 
-
-def check_recording_whole(path: Path, target: FileOutput) -> None:
-    """Raise :class:`~subsume.outputs.OutputError` unless ``path`` ends with Rerun's footer.
-
-    Rerun's file writer runs in a thread of its own and only logs a failed write (a full
-    disk), so that a recording cut short would otherwise pass for a whole one.
+    Rerun's file sink writes from a thread of its own; when a full disk stops that thread,
+    the stream's flush, its disconnect and even its ``__del__`` can wait for ever (seen in
+    about one export in ten of a tiny trace). Here Rerun only writes to memory, and a failed
+    write is our ``OSError``, reported at once by the output policy. The cost: the recording
+    is held in memory until the end (one read: Rerun's stream cannot be read in pieces into
+    one file).
     """
-    try:
-        with path.open("rb") as f:
-            f.seek(max(path.stat().st_size - 64, 0))
-            tail = f.read()
-    except OSError as exc:
-        raise target.failure(exc) from None
-    if _RRD_END not in tail:
-        raise target.failure(OSError(errno.EIO, "Rerun stopped short: is the disk full?"))
+
+    def __init__(self, rec: rr.RecordingStream, staged: Staged) -> None:
+        import rerun as rr
+
+        self._stream = rr.binary_stream(recording=rec)
+        self._staged = staged
+
+    def finish(self) -> None:
+        """Write the whole recording (RuntimeError: Rerun took too long to hand it over;
+        :class:`~subsume.outputs.OutputError`: the write failed)."""
+        data = self._stream.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT_S)
+        if data:
+            self._staged.write(data)
 
 
-def _write_rrd(data: TraceData, out_path: Path) -> ExportCounts:
+def _write_rrd(data: TraceData, staged: Staged) -> ExportCounts:
     import rerun as rr
 
     # The viewer merges recordings with the same id: the same trace gets the same id, and
@@ -366,35 +370,35 @@ def _write_rrd(data: TraceData, out_path: Path) -> ExportCounts:
     rec = rr.RecordingStream(
         APPLICATION_ID, recording_id=f"{robot}-seed{seed}-{digest.hexdigest()[:12]}"
     )
-    rec.save(out_path)
+    sink = _RrdSink(rec, staged)
+    out = RerunLog(rec, data.header)
+    out.log_static()
+    events = data.events
+    e = 0
+    for i, record in enumerate(data.records):
+        while e < len(events) and events[e].index <= i:
+            out.log_event(events[e].t, events[e].kind, events[e].data)
+            e += 1
+        left, right = (float(v) for v in data.motor[i])
+        out.log_iteration(
+            int(data.k[i]),
+            float(data.t[i]),
+            None if data.pose is None else [float(v) for v in data.pose[i]],
+            record.get("sensors") or {},
+            record.get("proposals") or {},
+            data.winners[i],
+            data.moves[i],
+            (left, right),
+            bool(data.gated[i]),
+        )
+    for event in events[e:]:
+        out.log_event(event.t, event.kind, event.data)
+    out.log_trail()
     try:
-        out = RerunLog(rec, data.header)
-        out.log_static()
-        events = data.events
-        e = 0
-        for i, record in enumerate(data.records):
-            while e < len(events) and events[e].index <= i:
-                out.log_event(events[e].t, events[e].kind, events[e].data)
-                e += 1
-            left, right = (float(v) for v in data.motor[i])
-            out.log_iteration(
-                int(data.k[i]),
-                float(data.t[i]),
-                None if data.pose is None else [float(v) for v in data.pose[i]],
-                record.get("sensors") or {},
-                record.get("proposals") or {},
-                data.winners[i],
-                data.moves[i],
-                (left, right),
-                bool(data.gated[i]),
-            )
-        for event in events[e:]:
-            out.log_event(event.t, event.kind, event.data)
-        out.log_trail()
-        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
-        return out.counts()
+        sink.finish()
     finally:
-        rec.disconnect()
+        rec.disconnect()  # a stream to memory: nothing to wait on
+    return out.counts()
 
 
 def rerun_mode(mode: Sequence[str]) -> tuple[str, str | None]:
@@ -448,9 +452,7 @@ def open_recording(
     elif kind == "save":
         target = save_to or recording_target(mode, force=True)
         assert target is not None
-        staged = target.open()
-        staged.close_file()
-        rec.save(staged.tmp)
+        staged = target.open()  # written by LiveRerun at the end (see _RrdSink)
     else:
         rec.connect_grpc(arg)
     return rec, staged
@@ -467,6 +469,7 @@ class LiveRerun(Observer):
     def __init__(self, rec: rr.RecordingStream, *, saving: Staged | None = None) -> None:
         self.rec = rec
         self.saving = saving
+        self._sink = None if saving is None else _RrdSink(rec, saving)
         self.log: RerunLog | None = None
         self._runtime: RunView | None = None
         self._run: RunView | None = None
@@ -524,25 +527,25 @@ class LiveRerun(Observer):
         if self.log is not None and self._runtime is not None:
             self._log_new_events(self._runtime, self.log)
             self.log.log_trail()
-        saving = self.saving
-        try:
-            self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
-        except RuntimeError as exc:  # Rerun's file writer stopped (a full disk), or timed out
-            if saving is None:
-                # A live view only: the run and its trace are whole; say so and go on.
+        saving, sink = self.saving, self._sink
+        if saving is None or sink is None:
+            try:
+                self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+            except RuntimeError as exc:  # the viewer did not take the stream's end in time
+                # No disconnect: it would wait on the same stream. A live view only: the
+                # run and its trace are whole; say so and go on.
                 print(
                     f"subsume: the Rerun viewer did not take the stream's end: {exc}",
                     file=sys.stderr,
                 )
                 return
+            self.rec.disconnect()
+            return
+        try:
+            sink.finish()
+        except RuntimeError as exc:  # Rerun did not hand over the stream's end in time
             saving.discard()
             raise saving.output.failure(OSError(errno.EIO, str(exc))) from None
         finally:
-            self.rec.disconnect()
-        if saving is not None:
-            try:
-                check_recording_whole(saving.tmp, saving.output)
-            except BaseException:
-                saving.discard()
-                raise
-            saving.commit()
+            self.rec.disconnect()  # a stream to memory: nothing to wait on
+        saving.commit()

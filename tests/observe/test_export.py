@@ -360,6 +360,6 @@ def test_a_live_rerun_view_that_never_takes_the_end_is_one_line_not_a_hang(
     stream = _StuckStream()
     LiveRerun(stream, saving=None).close()  # type: ignore[arg-type]
     assert stream.flush_timeouts == [FLUSH_TIMEOUT_S] and FLUSH_TIMEOUT_S < 600
-    assert stream.disconnected
+    assert not stream.disconnected  # it would wait on the same stopped writer
     err = capsys.readouterr().err
     assert err == "subsume: the Rerun viewer did not take the stream's end: flush timed out\n"
