@@ -173,8 +173,11 @@ def test_a_loop_that_moved_on_or_has_no_busy_behaviour_blames_nobody() -> None:
     assert busy == [] and stalls == [(None, 1.5)]
 
 
-def interrupt(dog: Watchdog, *, task_name: str | None, suspect: int) -> list[object]:
-    """Call the SIGUSR1 handler from inside a task (or a plain callback) on a loop."""
+def hold_loop(
+    dog: Watchdog, act: Callable[[], None], *, task_name: str | None, suspect: int
+) -> list[object]:
+    """Run ``act`` (what the watchdog does to a hung loop) from inside a task named
+    ``task_name`` (None: a plain callback) on a loop: "returned", or the hang it raised."""
     seen: list[object] = []
 
     async def main(loop: asyncio.AbstractEventLoop) -> list[object]:
@@ -182,25 +185,32 @@ def interrupt(dog: Watchdog, *, task_name: str | None, suspect: int) -> list[obj
         dog._suspect = suspect
         dog._stalled_s = 0.9
 
-        def handler() -> None:
+        def held() -> None:
             try:
-                dog._interrupted(signal.SIGUSR1, None)
+                act()
                 seen.append("returned")
             except BehaviourHang as exc:
                 seen.append(exc)
 
-        async def held() -> None:
-            handler()
+        async def in_task() -> None:
+            held()
 
         if task_name is None:
-            loop.call_soon(handler)
+            loop.call_soon(held)
         else:
-            await asyncio.create_task(held(), name=task_name)
+            await asyncio.create_task(in_task(), name=task_name)
         await asyncio.sleep(0)
         await asyncio.sleep(0)
         return seen
 
     return on_loop(main)  # type: ignore[no-any-return]
+
+
+def interrupt(dog: Watchdog, *, task_name: str | None, suspect: int) -> list[object]:
+    """Call the SIGUSR1 handler from inside a task (or a plain callback) on a loop."""
+    return hold_loop(
+        dog, lambda: dog._interrupted(signal.SIGUSR1, None), task_name=task_name, suspect=suspect
+    )
 
 
 def test_the_interrupt_raises_the_hang_inside_the_behaviour_that_holds_the_loop() -> None:
@@ -436,35 +446,14 @@ def test_the_thread_hands_a_behaviour_that_keeps_virtual_time_still_to_on_busy()
 def raise_off_main(dog: Watchdog, *, task_name: str | None, suspect: int) -> list[object]:
     """What the watchdog thread does for a loop off the main thread, asked from the loop's
     own thread (so the exception it sends lands here, at once)."""
-    seen: list[object] = []
     dog._async_hang = dog._hang_type()
 
-    async def main(loop: asyncio.AbstractEventLoop) -> list[object]:
-        dog._loop = loop
-        dog._suspect = suspect
-        dog._stalled_s = 0.9
+    def send() -> None:
+        dog._raise_off_main(threading.get_ident())
+        for _ in range(1000):  # delivered at the first backward jump
+            pass
 
-        def send() -> None:
-            try:
-                dog._raise_off_main(threading.get_ident())
-                for _ in range(1000):  # delivered at the first backward jump
-                    pass
-                seen.append("returned")
-            except BehaviourHang as exc:
-                seen.append(exc)
-
-        async def held() -> None:
-            send()
-
-        if task_name is None:
-            loop.call_soon(send)
-        else:
-            await asyncio.create_task(held(), name=task_name)
-        await asyncio.sleep(0)
-        await asyncio.sleep(0)
-        return seen
-
-    return on_loop(main)  # type: ignore[no-any-return]
+    return hold_loop(dog, send, task_name=task_name, suspect=suspect)
 
 
 def test_off_the_main_thread_the_hang_is_raised_in_the_behaviour_that_holds_the_loop() -> None:
