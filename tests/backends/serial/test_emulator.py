@@ -127,6 +127,25 @@ class RawHost(asyncio.Protocol):
 
         return await asyncio.wait_for(scan(), timeout)
 
+    async def whole_manifest(self) -> list[ManifestPart]:
+        """The parts of the first manifest received whole.
+
+        The boot manifest may arrive cut: pyserial flushes the port's input as it opens it,
+        which can fall between the emulator's writes of two parts, leaving only the tail.
+        """
+        after = 0
+        while True:
+            i, _, _ = await self.wait_for(is_hello, after=after)
+            parts: list[ManifestPart] = []
+            for _, frame in reversed(self.frames[: i + 1]):
+                msg = frame.message
+                if not isinstance(msg, ManifestPart) or msg.index != msg.total - 1 - len(parts):
+                    break
+                parts.insert(0, msg)
+                if msg.index == 0:
+                    return parts
+            after = i + 1
+
     def sensors(self, after: int = 0) -> list[Sensors]:
         return [f.message for _, f in self.frames[after:] if isinstance(f.message, Sensors)]
 
@@ -152,10 +171,9 @@ async def test_hello_config_ack_then_sensors_at_the_configured_period(
     host = await RawHost.connect(emu.port)
     try:
         host.send(HelloRequest())
-        await host.wait_for(is_hello)
         # The manifest, in order and whole, is robot4's robot file's.
         assembler = ManifestAssembler()
-        parts = [f.message for _, f in host.frames if isinstance(f.message, ManifestPart)]
+        parts = await host.whole_manifest()
         assert len(parts) >= 2  # robot4's manifest spans two frames
         assert [assembler.add(p) for p in parts][-1] == MANIFEST
         host.send(Config(report_period_ms=10, motor_timeout_ms=300))
