@@ -4,10 +4,11 @@ aiohttp was chosen because one package gives all three things the dashboard need
 HTTP server, websockets on the same port, and an asynchronous client (the tests and the
 bench open 30 viewers with it). An ASGI stack needs three (Starlette, uvicorn, websockets).
 
-Each viewer has one slot holding the latest frame, not a queue: a viewer that reads slowly
-gets fewer frames (thinned), one whose socket takes longer than :data:`SEND_TIMEOUT_S` to
-take a frame is dropped, and neither is ever waited on by the run, which only hands frames
-to the server's loop (see :class:`Hub`).
+Each frame is encoded and framed once and the same bytes written to every viewer. Each
+viewer has one slot holding the latest frame, not a queue: a viewer that reads slowly gets
+fewer frames (thinned), one whose socket takes longer than :data:`SEND_TIMEOUT_S` to take a
+frame is dropped, and neither is ever waited on by the run, which only hands frames to the
+server's loop (see :class:`Hub`).
 
 Safe by default: on 127.0.0.1 a request must name this server as its host (a page from
 elsewhere cannot reach it by a DNS trick) and a write must come from the page's own origin;
@@ -21,24 +22,29 @@ import contextlib
 import json
 import math
 import secrets
+import struct
 import threading
 import time
 from collections.abc import Awaitable, Callable
 from importlib import resources
 from typing import TYPE_CHECKING, Any
 
+import orjson
 from aiohttp import WSMsgType, web
 
 if TYPE_CHECKING:
     from subsume.serve.board import Board
     from subsume.serve.editor import Editor
 
-__all__ = ["LOCAL_HOSTS", "SEND_TIMEOUT_S", "Hub", "Server", "make_app", "page_bytes"]
+__all__ = ["LOCAL_HOSTS", "SEND_TIMEOUT_S", "Hub", "Server", "make_app", "page_bytes", "text_frame"]
 
 #: Addresses that need no token: only this machine can reach them.
 LOCAL_HOSTS = frozenset({"127.0.0.1", "localhost", "::1"})
 #: A viewer whose socket has not taken a frame in this long is dropped (seconds, wall).
 SEND_TIMEOUT_S = 5.0
+#: How soon a frame a socket could not take is tried again (seconds, wall; only while one
+#: waits): well inside the 100 ms a frame may be late.
+SWEEP_S = 0.025
 #: The largest message a viewer may send (a control is a few dozen bytes).
 MAX_MESSAGE_BYTES = 4096
 #: The page and its assets, from the package (no network at run time).
@@ -57,25 +63,58 @@ _EDITOR: web.AppKey[Editor] = web.AppKey("editor")
 _HUB: web.AppKey[Hub] = web.AppKey("hub")
 _HOSTS: web.AppKey[set[str]] = web.AppKey("hosts")
 _RERUN: web.AppKey[dict[str, Any]] = web.AppKey("rerun")
+# A websocket frame's header: FIN and opcode, then a 7-bit length, or 126 and 16 bits, or
+# 127 and 64 bits (RFC 6455 5.2).
+_LEN1, _LEN2, _LEN3 = struct.Struct("!BB"), struct.Struct("!BBH"), struct.Struct("!BBQ")
 
 
 def page_bytes(name: str) -> bytes:
     return resources.files("subsume.serve").joinpath(name).read_bytes()
 
 
-class _Viewer:
-    """One browser: the latest frame not sent yet, and what it got."""
+def _encode(value: Any) -> bytes:
+    """``value`` as compact JSON, UTF-8: a NaN or an infinity as null (JSON has no word for
+    them), a key that is not a string as its text, anything else as ``str``."""
+    try:
+        return orjson.dumps(value, default=str, option=orjson.OPT_NON_STR_KEYS)
+    except TypeError:  # what orjson refuses (an integer over 64 bits, say): the stdlib
+        return json.dumps(_safe_json(value), separators=(",", ":"), default=str).encode()
 
-    def __init__(self, ws: web.WebSocketResponse) -> None:
-        self.ws = ws
-        self.latest: str | None = None
-        self.ready = asyncio.Event()
+
+def text_frame(payload: bytes) -> bytes:
+    """``payload`` as one whole websocket text frame from a server (RFC 6455 5.2: FIN, no
+    mask, no compression): the same bytes for every viewer, so each frame is framed once."""
+    n = len(payload)
+    if n < 126:
+        return _LEN1.pack(0x81, n) + payload
+    if n < 65536:
+        return _LEN2.pack(0x81, 126, n) + payload
+    return _LEN3.pack(0x81, 127, n) + payload
+
+
+class _Viewer:
+    """One browser: its socket, the newest frame its socket could not take yet, and what it
+    got."""
+
+    __slots__ = ("sent", "stuck_since", "thinned", "transport", "waiting", "ws")
+
+    def __init__(self, ws: web.WebSocketResponse, transport: asyncio.Transport) -> None:
+        self.ws, self.transport = ws, transport
+        self.waiting: bytes | None = None
+        #: When a frame first had to wait for this socket (monotonic seconds), or None.
+        self.stuck_since: float | None = None
         self.sent = 0
         self.thinned = 0
 
 
 class Hub:
-    """Every viewer of one run, fed from the run's thread through :meth:`offer_threadsafe`."""
+    """Every viewer of one run, fed from the run's thread through :meth:`offer_threadsafe`.
+
+    Each frame is encoded and framed once and the same bytes written to every socket that
+    has taken the last frame whole (its transport holds nothing back); the others keep the
+    newest frame for later (thinned). No task per viewer, no timeout per send: one sweep,
+    armed only while a socket is backed up, retries them and drops those stuck for
+    :data:`SEND_TIMEOUT_S`."""
 
     def __init__(self) -> None:
         self.viewers: set[_Viewer] = set()
@@ -84,6 +123,9 @@ class Hub:
         self.bad_messages = 0
         self.dropped = 0
         self.frames = 0
+        #: The wall clock a stuck socket is timed by (monotonic seconds).
+        self.clock: Callable[[], float] = time.monotonic
+        self._sweep_at: asyncio.TimerHandle | None = None
 
     def offer_threadsafe(self, frame: dict[str, Any]) -> None:
         """Called by the run's thread: hand ``frame`` to the server's loop and return."""
@@ -94,37 +136,78 @@ class Hub:
             loop.call_soon_threadsafe(self.offer, frame)
 
     def offer(self, frame: dict[str, Any]) -> None:
+        """Send ``frame`` to every viewer (on the server's loop)."""
         self.frames += 1
         frame["viewers"] = {
             "count": len(self.viewers),
             "bad_messages": self.bad_messages,
             "dropped": self.dropped,
         }
-        data = json.dumps(frame, separators=(",", ":"), allow_nan=False, default=str)
-        for v in self.viewers:
-            if v.latest is not None:
-                v.thinned += 1  # the viewer had not taken the last one yet: it gets this one
-            v.latest = data
-            v.ready.set()
+        if self.viewers:
+            self.send_all(text_frame(_encode(frame)))
 
-    async def feed(self, viewer: _Viewer) -> None:
-        """Send the viewer its latest frame whenever there is a new one, until it goes."""
-        ws = viewer.ws
-        while not ws.closed:
-            await viewer.ready.wait()
-            viewer.ready.clear()
-            data, viewer.latest = viewer.latest, None
-            if data is None:
-                continue
-            try:
-                # A timeout scope, not wait_for: that wraps every send in a task of its own.
-                async with asyncio.timeout(SEND_TIMEOUT_S):
-                    await ws.send_str(data)
-            except (TimeoutError, ConnectionError, RuntimeError):
-                self.dropped += 1
-                await ws.close()
-                return
-            viewer.sent += 1
+    def send_all(self, wire: bytes) -> None:
+        """Write one framed message to every viewer that can take it now; the others keep
+        it as their newest (it replaces one still waiting: that one is thinned out)."""
+        now = self.clock()
+        backed_up = False
+        for viewer in tuple(self.viewers):
+            if viewer.waiting is not None:
+                viewer.thinned += 1
+            viewer.waiting = wire
+            backed_up = self._flush(viewer, now) or backed_up
+        if backed_up:
+            self._arm()
+
+    def send_to(self, viewer: _Viewer, wire: bytes) -> None:
+        """Write one framed message to one viewer, as :meth:`send_all` would."""
+        if viewer.waiting is not None:
+            viewer.thinned += 1
+        viewer.waiting = wire
+        if self._flush(viewer, self.clock()):
+            self._arm()
+
+    def sweep(self) -> None:
+        """Try again each frame a socket could not take; drop the viewers stuck too long."""
+        self._sweep_at = None
+        now = self.clock()
+        backed_up = False
+        for viewer in tuple(self.viewers):
+            if viewer.waiting is not None:
+                backed_up = self._flush(viewer, now) or backed_up
+        if backed_up:
+            self._arm()
+
+    def _flush(self, viewer: _Viewer, now: float) -> bool:
+        """Write the viewer's waiting frame if its socket took the last one whole; whether
+        one still waits."""
+        transport = viewer.transport
+        if viewer.ws.closed or transport.is_closing():
+            # Going (nothing may follow a closing frame): its handler's end forgets it too.
+            self.viewers.discard(viewer)
+            viewer.waiting = None
+            return False
+        if not transport.get_write_buffer_size():
+            wire, viewer.waiting, viewer.stuck_since = viewer.waiting, None, None
+            if wire is not None:
+                transport.write(wire)
+                viewer.sent += 1
+            return False
+        if viewer.stuck_since is None:
+            viewer.stuck_since = now
+        elif now - viewer.stuck_since >= SEND_TIMEOUT_S:
+            self.dropped += 1
+            self.viewers.discard(viewer)
+            viewer.waiting = None
+            # It takes nothing, a closing handshake included: the connection is cut, and
+            # the viewer's handler ends with its socket.
+            transport.abort()
+            return False
+        return True
+
+    def _arm(self) -> None:
+        if self._sweep_at is None:
+            self._sweep_at = asyncio.get_running_loop().call_later(SWEEP_S, self.sweep)
 
 
 def _safe_json(value: Any) -> Any:
@@ -316,14 +399,16 @@ async def _socket(request: web.Request) -> web.StreamResponse:
     app = request.app
     hub, board = app[_HUB], app[_BOARD]
     # No per-message deflate: it would compress every frame once per viewer.
+    # (The hub writes frames it framed itself: uncompressed, as this socket's are.)
     ws = web.WebSocketResponse(max_msg_size=MAX_MESSAGE_BYTES, heartbeat=None, compress=False)
     await ws.prepare(request)
-    viewer = _Viewer(ws)
+    transport = request.transport
+    if transport is None:  # the browser went already
+        return ws
+    viewer = _Viewer(ws, transport)
     hub.viewers.add(viewer)
     if board.latest is not None:
-        viewer.latest = json.dumps(board.latest, separators=(",", ":"), default=str)
-        viewer.ready.set()
-    feeder = asyncio.create_task(hub.feed(viewer))
+        hub.send_to(viewer, text_frame(_encode(board.latest)))
     try:
         async for msg in ws:
             if msg.type != WSMsgType.TEXT:
@@ -333,18 +418,14 @@ async def _socket(request: web.Request) -> web.StreamResponse:
                 data = json.loads(msg.data)
                 if not isinstance(data, dict) or not isinstance(data.get("op"), str):
                     raise ValueError("not a control")
-                if data["op"] == "ping":  # the bench's and tests' round trip
-                    viewer.latest = json.dumps({"type": "pong", "wall": time.time()})
-                    viewer.ready.set()
+                if data["op"] == "ping":  # a round trip, for a client to time
+                    hub.send_to(viewer, text_frame(_encode({"type": "pong", "wall": time.time()})))
                     continue
                 board.control(data["op"], data.get("value"))
             except (ValueError, TypeError, RecursionError):
                 hub.bad_messages += 1
     finally:
         hub.viewers.discard(viewer)
-        feeder.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await feeder
     return ws
 
 

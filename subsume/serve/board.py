@@ -331,9 +331,12 @@ class Board(Observer):
             self._obey(now, row)
         wall = time.monotonic()
         if wall >= self._next_frame_at:
-            # Three quarters of a period: at real-time pace a 20 Hz robot iterates a hair
-            # less than 50 ms apart as often as not, and a full period skipped every other.
-            self._next_frame_at = wall + 0.75 * self.frame_period_s
+            # On the period's beat, so a run as fast as it can goes gets frame_hz frames a
+            # second, not more; never closer than three quarters of a period, so that a
+            # stall is not caught up in a burst, and at real-time pace a 20 Hz robot (it
+            # iterates a hair less than 50 ms apart as often as not) still gets each one.
+            period = self.frame_period_s
+            self._next_frame_at = max(self._next_frame_at + period, wall + 0.75 * period)
             self._send(row)
 
     def _wire_states(self, now: float) -> tuple[float | bool, ...]:
