@@ -6,14 +6,22 @@ can (the page's "max" pace) in a :class:`~subsume.core.session.Session` watched 
 dashboard's :class:`~subsume.serve.board.Board`, served by its aiohttp server from its own
 thread, exactly as ``subsume serve`` runs it. The viewers are websocket clients (aiohttp's)
 in a child process, as browsers would be; each records how long after the run built a frame
-it arrived. Rounds alternate 0, 1 and 30 viewers, ``--repeats`` times; the real-time factor
-of each count is the best of its rounds (on a shared machine the other rounds measure the
+it arrived. Rounds alternate 0, 1 and 30 viewers, ``--repeats`` times, every other repeat in
+the reverse order (so that no count always runs first or last); the real-time factor of each
+count is the best of its rounds (on a shared machine the other rounds measure the
 neighbours), the median is printed too, and a run without the dashboard (``plain``) is the
 reference of the same rounds. As the wall clock of a shared machine measures its load more
 than the run, each round also gives its real-time factor per CPU second of the process
 that runs the robot and serves the page (every thread of it: the server's too; not the
 viewers', who stand for browsers on other machines); the goal is judged on the median of
-that (``rtf_cpu_30_over_0``).
+that (``rtf_cpu_30_over_0``). Within each round the server thread's own CPU time is taken
+too: its share of the process's (``serve_cpu_share_0`` and ``_30``, medians) is what the
+viewers cost, measured in the same round, so it does not move with the machine's load from
+one round to the next as the ratio of two rounds does.
+
+A round is 300 simulated seconds: as fast as it can go a robot4 run takes about 0.1 s of
+CPU time for 60 simulated seconds, and a round that short, of half a dozen frames, measured
+the machine's swings more than the viewers.
 
 Goals: at most 10% slower with 30 viewers than with none (``rtf_cpu_30_over_0 >= 0.90``); frame
 latency p95 at the viewers at most 100 ms, measured both in the fast runs and in a run at
@@ -137,13 +145,15 @@ def one_run(viewers: int | None, duration_s: float, pace: str) -> dict[str, Any]
             ROBOT_FILE, seed=1, duration_s=duration_s, observers=[board], realtime=True
         )
         board.keep_alive = lambda: None
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0, s0 = time.perf_counter(), time.process_time(), server.cpu_s()
         result = session.run_sync()
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         out: dict[str, Any] = {
             "rtf": result.sim_time_s / wall,
             "rtf_cpu": result.sim_time_s / cpu,
             "wall_s": wall,
+            "serve_cpu_share": (server.cpu_s() - s0) / cpu,
+            "frames": hub.frames,
         }
         if child is not None:
             assert child.stdin is not None and child.stdout is not None
@@ -176,7 +186,7 @@ def page_weight() -> dict[str, int]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds a run")
+    parser.add_argument("--duration", type=float, default=300.0, help="simulated seconds a run")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--realtime-s", type=float, default=5.0, help="the real-time run's length")
     parser.add_argument("--viewers-child", nargs=2, metavar=("URL", "N"), help=argparse.SUPPRESS)
@@ -187,17 +197,27 @@ def main() -> None:
     counts: list[int | None] = [None, 0, 1, 30]
     rtf: dict[str, list[float]] = {str(c) if c is not None else "plain": [] for c in counts}
     rtf_cpu: dict[str, list[float]] = {k: [] for k in rtf}
+    share: dict[str, list[float]] = {"0": [], "30": []}
     lags_fast: list[float] = []
     one_run(0, 5.0, "max")  # warm up: imports, the arena built once
-    for _ in range(args.repeats):
-        for c in counts:
+    for repeat in range(args.repeats):
+        for c in counts if repeat % 2 == 0 else counts[::-1]:
             r = one_run(c, args.duration, "max")
-            rtf[str(c) if c is not None else "plain"].append(r["rtf"])
-            rtf_cpu[str(c) if c is not None else "plain"].append(r["rtf_cpu"])
+            key = str(c) if c is not None else "plain"
+            rtf[key].append(r["rtf"])
+            rtf_cpu[key].append(r["rtf_cpu"])
+            if key in share:
+                share[key].append(r["serve_cpu_share"])
             if c == 30:
                 lags_fast += r["lags"]
+            served = (
+                f", server thread {100 * r['serve_cpu_share']:.1f}% of it, {r['frames']} frames"
+                if c is not None
+                else ""
+            )
             print(
-                f"viewers {c}: real-time factor {r['rtf']:.1f} (per CPU second {r['rtf_cpu']:.1f})",
+                f"viewers {c}: real-time factor {r['rtf']:.1f}"
+                f" (per CPU second {r['rtf_cpu']:.1f}{served})",
                 file=sys.stderr,
                 flush=True,
             )
@@ -224,6 +244,8 @@ def main() -> None:
         "rtf_cpu_30": round(cpu["30"], 1),
         "rtf_cpu_30_over_0": round(cpu["30"] / cpu["0"], 3),
         "rtf_cpu_0_over_plain": round(cpu["0"] / cpu["plain"], 3),
+        "serve_cpu_share_0": round(statistics.median(share["0"]), 4),
+        "serve_cpu_share_30": round(statistics.median(share["30"]), 4),
         "slowdown_30": round(slowdown, 3),
         "goal_slowdown_30": GOAL_SLOWDOWN,
         "latency_p95_ms_fast": round(p95(lags_fast) * 1000, 1),

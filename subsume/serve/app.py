@@ -513,6 +513,13 @@ class Server:
             loop.run_until_complete(runner.cleanup())
             loop.close()
 
+    def cpu_s(self) -> float:
+        """CPU seconds the server's thread has used so far (0.0 before it starts)."""
+        thread = self._thread
+        if thread is None or thread.ident is None or not thread.is_alive():
+            return 0.0
+        return time.clock_gettime(time.pthread_getcpuclockid(thread.ident))
+
     def stop(self) -> None:
         loop = self._loop
         if loop is not None and not loop.is_closed():
