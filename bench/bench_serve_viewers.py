@@ -19,6 +19,13 @@ too: its share of the process's (``serve_cpu_share_0`` and ``_30``, medians) is 
 viewers cost, measured in the same round, so it does not move with the machine's load from
 one round to the next as the ratio of two rounds does.
 
+Last, the viewers' cost measured inside one run: 30 viewers stay connected while the hub's
+set of viewers is swapped for an empty one and back every 2000 control iterations (100
+simulated seconds), and the process's CPU time is added up for each state; the run is made
+twice, its turns the other way round the second time, so that the same simulated seconds
+are measured both ways (``rtf_cpu_30_over_0_interleaved``). The turns are a fifth of a
+second of wall time apart, so the machine's load falls on both states alike.
+
 A round is 300 simulated seconds: as fast as it can go a robot4 run takes about 0.1 s of
 CPU time for 60 simulated seconds, and a round that short, of half a dozen frames, measured
 the machine's swings more than the viewers.
@@ -29,12 +36,14 @@ real-time pace (``--realtime-s`` seconds), where a class watches; every viewer g
 10 frames a second.
 
     python bench/bench_serve_viewers.py [--duration S] [--repeats R] [--realtime-s S]
+        [--interleaved-s S]
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import gzip
 import json
 import os
@@ -108,6 +117,7 @@ def one_run(viewers: int | None, duration_s: float, pace: str) -> dict[str, Any]
 
     if viewers is None:
         session = Session(ROBOT_FILE, seed=1, duration_s=duration_s)
+        gc.collect()
         t0, c0 = time.perf_counter(), time.process_time()
         result = session.run_sync()
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -145,6 +155,7 @@ def one_run(viewers: int | None, duration_s: float, pace: str) -> dict[str, Any]
             ROBOT_FILE, seed=1, duration_s=duration_s, observers=[board], realtime=True
         )
         board.keep_alive = lambda: None
+        gc.collect()  # what earlier rounds left is not collected in this one
         t0, c0, s0 = time.perf_counter(), time.process_time(), server.cpu_s()
         result = session.run_sync()
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -172,6 +183,93 @@ def one_run(viewers: int | None, duration_s: float, pace: str) -> dict[str, Any]
         server.stop()
 
 
+class _Halves:
+    """An observer that turns the 30 viewers off and on every ``every`` control iterations
+    (the hub's set of viewers swapped for an empty one: the hub with no viewer) and adds up
+    the process's CPU seconds and the simulated seconds in each state (an observer by its
+    hooks' names, as the session takes one)."""
+
+    def __init__(self, hub: Any, every: int, first_on: bool) -> None:
+        self.hub, self.every, self.on = hub, every, first_on
+        self.viewers = hub.viewers
+        self.cpu = {True: 0.0, False: 0.0}
+        self.sim = {True: 0.0, False: 0.0}
+        self._n, self._cpu0, self._sim0 = 0, 0.0, 0.0
+
+    def _switch(self, now: float, flip: bool) -> None:
+        cpu = time.process_time()
+        self.cpu[self.on] += cpu - self._cpu0
+        self.sim[self.on] += now - self._sim0
+        self._cpu0, self._sim0 = cpu, now
+        if flip:
+            self.on = not self.on
+            self.hub.viewers = self.viewers if self.on else set()
+
+    def start(self, run: Any) -> None:
+        self.hub.viewers = self.viewers if self.on else set()
+        self._cpu0, self._sim0 = time.process_time(), 0.0
+
+    def iteration(self, now: float, state: Any) -> None:
+        self._n += 1
+        if self._n % self.every == 0:
+            self._switch(now, flip=True)
+
+    def end(self, result: Any) -> None:
+        self._switch(result.sim_time_s, flip=False)
+        self.hub.viewers = self.viewers
+
+
+def interleaved(duration_s: float, every: int) -> dict[str, float]:
+    """30 viewers on and off by turns in one run, then the run again with the turns the other
+    way round (the same seed: the same simulated seconds are measured both ways)."""
+    from subsume.core.session import Session
+    from subsume.serve.app import Hub, Server, make_app
+    from subsume.serve.board import Board
+    from subsume.serve.editor import Editor
+
+    cpu = {True: 0.0, False: 0.0}
+    sim = {True: 0.0, False: 0.0}
+    for first_on in (True, False):
+        hub = Hub()
+        board = Board(hub.offer_threadsafe)
+        board.control("pace", "max")
+        server = Server(make_app(board, Editor([str(ROBOT_FILE)]), hub), hub, "127.0.0.1", 0)
+        port = server.start()
+        child = subprocess.Popen(
+            [sys.executable, __file__, "--viewers-child", f"ws://127.0.0.1:{port}/ws", "30"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "PYTHONPATH": str(REPO)},
+        )
+        try:
+            assert child.stdout is not None and child.stdin is not None
+            child.stdout.readline()
+            _wait(lambda hub=hub: len(hub.viewers) == 30, "30 viewers connecting")
+            halves = _Halves(hub, every, first_on)
+            session = Session(
+                ROBOT_FILE,
+                seed=1,
+                duration_s=duration_s,
+                observers=[board, halves],
+                realtime=True,
+            )
+            gc.collect()
+            session.run_sync()
+            for on in (True, False):
+                cpu[on] += halves.cpu[on]
+                sim[on] += halves.sim[on]
+            child.stdin.close()
+            child.stdout.readline()
+            child.wait(timeout=60)
+        finally:
+            if child.poll() is None:
+                child.kill()
+                child.wait()
+            server.stop()
+    return {"rtf_cpu_on": sim[True] / cpu[True], "rtf_cpu_off": sim[False] / cpu[False]}
+
+
 def p95(values: list[float]) -> float:
     values = sorted(values)
     return values[int(0.95 * (len(values) - 1))] if values else float("nan")
@@ -189,6 +287,12 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=300.0, help="simulated seconds a run")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--realtime-s", type=float, default=5.0, help="the real-time run's length")
+    parser.add_argument(
+        "--interleaved-s",
+        type=float,
+        default=3000.0,
+        help="simulated seconds of each run with the viewers on and off by turns",
+    )
     parser.add_argument("--viewers-child", nargs=2, metavar=("URL", "N"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.viewers_child:
@@ -221,6 +325,13 @@ def main() -> None:
                 file=sys.stderr,
                 flush=True,
             )
+    halves = interleaved(args.interleaved_s, every=2000)
+    print(
+        f"30 viewers on and off by turns: per CPU second {halves['rtf_cpu_on']:.1f} on,"
+        f" {halves['rtf_cpu_off']:.1f} off",
+        file=sys.stderr,
+        flush=True,
+    )
     live = one_run(30, args.realtime_s, "1x")
     best = {k: max(v) for k, v in rtf.items()}
     med = {k: statistics.median(v) for k, v in rtf.items()}
@@ -243,6 +354,7 @@ def main() -> None:
         "rtf_cpu_1": round(cpu["1"], 1),
         "rtf_cpu_30": round(cpu["30"], 1),
         "rtf_cpu_30_over_0": round(cpu["30"] / cpu["0"], 3),
+        "rtf_cpu_30_over_0_interleaved": round(halves["rtf_cpu_on"] / halves["rtf_cpu_off"], 3),
         "rtf_cpu_0_over_plain": round(cpu["0"] / cpu["plain"], 3),
         "serve_cpu_share_0": round(statistics.median(share["0"]), 4),
         "serve_cpu_share_30": round(statistics.median(share["30"]), 4),
