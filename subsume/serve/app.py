@@ -514,7 +514,8 @@ class Server:
             loop.close()
 
     def cpu_s(self) -> float:
-        """CPU seconds the server's thread has used so far (0.0 before it starts)."""
+        """CPU seconds the server's thread has used so far (0.0 before it starts), from the
+        thread's own CPU clock (where the system has one: Linux has)."""
         thread = self._thread
         if thread is None or thread.ident is None or not thread.is_alive():
             return 0.0
