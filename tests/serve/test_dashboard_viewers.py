@@ -160,6 +160,31 @@ def test_a_viewer_that_catches_up_gets_the_newest_frame_and_is_kept() -> None:
     assert viewer.thinned == 1 and viewer in hub.viewers and hub.dropped == 0
 
 
+def test_a_viewer_whose_socket_is_closing_gets_nothing_more_and_is_forgotten() -> None:
+    async def go() -> tuple[Hub, _Viewer, _Socket, _Socket]:
+        going, staying = _Socket(), _Socket()
+        hub, (gone, _), _ = _hub(going, staying)
+        going.closed = True  # it sent its closing frame: nothing may follow it
+        hub.offer({"type": "frame", "t": 0})
+        return hub, gone, going, staying
+
+    hub, gone, going, staying = asyncio.run(go())
+    assert going.written == [] and gone not in hub.viewers and hub.dropped == 0
+    assert [_frame_t(d) for d in staying.written] == [0]
+
+
+def test_a_frame_orjson_refuses_is_sent_all_the_same() -> None:
+    async def go() -> _Socket:
+        socket = _Socket()
+        hub, _, _ = _hub(socket)
+        hub.offer({"type": "frame", "t": 1, "status": {"seed": 2**70, "x": float("nan")}})
+        return socket
+
+    (data,) = asyncio.run(go()).written
+    frame = json.loads(data[2:] if data[1] < 126 else data[4:])
+    assert frame["status"] == {"seed": 2**70, "x": None}
+
+
 @pytest.mark.parametrize("size", [5, 125, 126, 3000, 65535, 65536, 200_000])
 def test_a_frame_framed_by_the_hub_reads_back_whole_at_a_websocket_client(size: int) -> None:
     text = ("é→" * size)[:size]  # the length counted in bytes of UTF-8, not characters
