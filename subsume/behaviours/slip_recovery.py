@@ -30,7 +30,7 @@ from __future__ import annotations
 import asyncio
 import math
 from collections.abc import Mapping
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
@@ -45,6 +45,7 @@ from subsume.core.behaviour import (
 )
 from subsume.core.motor import MotorState
 from subsume.core.registry import register
+from subsume.core.signals import Signal
 from subsume.schema.base import StrictModel
 from subsume.text import plural
 
@@ -191,8 +192,12 @@ class SlipRecovery(Behaviour):
         loop = asyncio.get_running_loop()
         end = loop.time() + seconds
         while (left := end - loop.time()) > 1e-9:
-            done, _ = await asyncio.wait((rng.next(),), timeout=left)
-            if done:
+            watch = _Watch(self, rng, loop, end, left)
+            try:
+                await watch.woke
+            finally:
+                seen = watch.close()
+            if seen:
                 self.look(loop.time())
 
     async def run(self) -> None:
@@ -261,3 +266,72 @@ class SlipRecovery(Behaviour):
             counted = plural(at, "tick") if isinstance(at, int) else f"{at} ticks"
             return f"{prefix}stuck at {t:g} s ({counted}): {how}"
         return f"{prefix}last stuck at {t:g} s; that recovery is over"
+
+
+def _timed_out(watch: _Watch) -> None:
+    watch.timed_out()
+
+
+class _Watch:
+    """One stretch of :meth:`SlipRecovery._pause`: its timer, and every range reading
+    looked at in callbacks while it runs, not by waking the behaviour's task for each.
+
+    What the task used to do, ``asyncio.wait((rng.next(),), timeout=left)`` in a loop, is
+    kept step for step in the loop's own terms, so that runs stay the same to the byte: a
+    reading's callback cancels the timer (as ``asyncio.wait``'s did), and one callback later,
+    where the woken task used to run, the reading is looked at, a timer is set for what is
+    left and the next reading is awaited; a reading within 1e-9 s of the end, or the timer,
+    wakes the task, as before.
+    """
+
+    __slots__ = ("_end", "_fut", "_loop", "_owner", "_rearming", "_rng", "_timer", "woke")
+
+    def __init__(
+        self,
+        owner: SlipRecovery,
+        rng: Signal[Any],
+        loop: asyncio.AbstractEventLoop,
+        end: float,
+        left: float,
+    ) -> None:
+        self._owner, self._rng, self._loop, self._end = owner, rng, loop, end
+        self._rearming = False
+        #: Done when the stretch is over: True when a reading ended it.
+        self.woke: asyncio.Future[bool] = loop.create_future()
+        self._timer = loop.call_later(left, _timed_out, self)
+        self._fut = rng.next()
+        self._fut.add_done_callback(self._on_reading)
+
+    def _on_reading(self, _fut: asyncio.Future[Any]) -> None:
+        woke = self.woke
+        if woke.done():
+            return
+        self._timer.cancel()
+        if self._end - self._loop.time() > 1e-9:
+            self._rearming = True
+            self._loop.call_soon(self._rearm)
+        else:
+            woke.set_result(True)
+
+    def _rearm(self) -> None:
+        self._rearming = False
+        if self.woke.done():
+            return
+        loop = self._loop
+        now = loop.time()
+        self._owner.look(now)
+        self._timer = loop.call_later(self._end - now, _timed_out, self)
+        self._fut = self._rng.next()
+        self._fut.add_done_callback(self._on_reading)
+
+    def timed_out(self) -> None:
+        if not self._rearming and not self.woke.done():
+            self.woke.set_result(False)
+
+    def close(self) -> bool:
+        """Stop watching; True when the last reading awaited has arrived."""
+        self._timer.cancel()
+        self._fut.remove_done_callback(self._on_reading)
+        if not self.woke.done():
+            self.woke.cancel()  # a rearm still queued does nothing
+        return self._fut.done()
