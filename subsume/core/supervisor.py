@@ -31,9 +31,6 @@ __all__ = ["Heartbeat", "Supervisor", "describe"]
 
 log = logging.getLogger("subsume")
 
-#: No task factory was replaced (the run ended before it began).
-_UNSET: Any = object()
-
 
 def describe(exc: BaseException) -> str:
     """``Type: message`` (``Type`` alone when there is no message, as for ``sys.exit()``)."""
@@ -49,6 +46,45 @@ class Heartbeat(Observer):
 
     def iteration(self, now: float, state: MotorState) -> None:
         self.watchdog.beats += 1
+
+
+class _Lineage:
+    """The task factory of a loop that runs behaviours: it notes every task that a
+    behaviour's task starts (and theirs) with that run's tasks, so that none outlives the
+    run: they are cancelled with the behaviours at its end. One per loop, shared by every
+    run on it (a team's); the loop's own factory comes back when the last of them ends."""
+
+    __slots__ = ("previous", "runs")
+
+    def __init__(self, previous: Any) -> None:
+        self.previous = previous
+        #: Each run's behaviour tasks and their descendants, in the order the runs began.
+        self.runs: list[set[asyncio.Task[Any]]] = []
+
+    def __call__(self, loop: asyncio.AbstractEventLoop, coro: Any, **kwargs: Any) -> Any:
+        previous = self.previous
+        if previous is None:
+            task = asyncio.Task(coro, loop=loop, **kwargs)
+        else:
+            task = previous(loop, coro, **kwargs)
+        # The behaviours' own tasks are noted by Supervisor.start (asyncio does not pass
+        # a task's name to the factory).
+        if (parent := asyncio.current_task(loop)) is not None:
+            for descendants in self.runs:
+                if parent in descendants:
+                    descendants.add(task)
+                    task.add_done_callback(descendants.discard)
+        return task
+
+    def leave(self, descendants: set[asyncio.Task[Any]], loop: asyncio.AbstractEventLoop) -> None:
+        """A run ended: stop noting tasks for it; the last one puts back the loop's factory."""
+        runs = self.runs
+        for i, run in enumerate(runs):
+            if run is descendants:
+                del runs[i]
+                break
+        if not runs and loop.get_task_factory() is self:
+            loop.set_task_factory(self.previous)
 
 
 class Supervisor:
@@ -72,7 +108,7 @@ class Supervisor:
         #: Fails a behaviour that holds the loop without awaiting (see subsume.core.watchdog).
         self.watchdog = Watchdog(hang_after_s, on_stall=self._stalled, on_busy=self._busy)
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._previous_factory: Any = _UNSET
+        self._lineage: _Lineage | None = None
         #: The latest task of each layer, and every task started (layers and helpers).
         self._by_name: dict[str, asyncio.Task[None]] = {}
         self._tasks: list[asyncio.Task[None]] = []
@@ -83,10 +119,16 @@ class Supervisor:
         self._behaviours: dict[str, Behaviour] = {}
 
     def begin(self, loop: asyncio.AbstractEventLoop) -> None:
-        """Note every task the behaviours start from now on (see :meth:`_task_factory`)."""
+        """Note every task the behaviours start from now on (see :class:`_Lineage`)."""
         self._loop = loop
-        self._previous_factory = loop.get_task_factory()
-        loop.set_task_factory(self._task_factory(self._previous_factory))
+        lineage = loop.get_task_factory()
+        if not isinstance(lineage, _Lineage):
+            # The first run on this loop: the runs of a team share one factory (one each,
+            # chained, would cost every task made a call per run on the loop).
+            lineage = _Lineage(lineage)
+            loop.set_task_factory(lineage)
+        lineage.runs.append(self._descendants)
+        self._lineage = lineage
 
     def start(self, b: Behaviour) -> None:
         """Run ``b`` in a task of its own (after its previous task ended, on a restart)."""
@@ -140,8 +182,8 @@ class Supervisor:
                         )
         finally:
             self.watchdog.stop()
-            if self._previous_factory is not _UNSET and self._loop is not None:
-                self._loop.set_task_factory(self._previous_factory)
+            if self._lineage is not None and self._loop is not None:
+                self._lineage.leave(self._descendants, self._loop)
 
     def failed(self, b: Behaviour, failure: str, report: FailureReport | None = None) -> None:
         """Mark ``b`` failed: logged, recorded as a ``behaviour_failed`` event.
@@ -158,26 +200,6 @@ class Supervisor:
             shown = report.message(verbose=log.isEnabledFor(logging.DEBUG))
         log.error("behaviour '%s' failed: %s", b.name, shown)
         self._event("behaviour_failed", data)
-
-    def _task_factory(self, previous: Any) -> Any:
-        """A task factory that notes every task a behaviour's task starts (and theirs), so
-        that none outlives the run: they are cancelled with the behaviours at the end."""
-        descendants = self._descendants
-
-        def factory(loop: asyncio.AbstractEventLoop, coro: Any, **kwargs: Any) -> Any:
-            if previous is None:
-                task = asyncio.Task(coro, loop=loop, **kwargs)
-            else:
-                task = previous(loop, coro, **kwargs)
-            # A behaviour's own task (those a hot reload starts too), or one it started.
-            name = kwargs.get("name")
-            root = isinstance(name, str) and name.startswith(BEHAVIOUR_TASK_PREFIX)
-            if root or asyncio.current_task(loop) in descendants:
-                descendants.add(task)
-                task.add_done_callback(descendants.discard)
-            return task
-
-        return factory
 
     async def _supervise_after(self, previous: asyncio.Task[None], b: Behaviour) -> None:
         # A restarted layer runs again once its old task has torn down: never two at once.

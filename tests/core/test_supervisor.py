@@ -150,3 +150,57 @@ def test_a_stall_outside_every_behaviour_is_logged_and_recorded(
     ]
     assert "the event loop was held for 1.25 s by stepper, not by a behaviour" in caplog.text
     assert "held for 2.50 s by a callback" in caplog.text
+
+
+class _Sleeper(Behaviour):
+    """Starts a helper and sleeps; says when each of them ends."""
+
+    ENDED: ClassVar[list[str]] = []
+
+    async def run(self) -> None:
+        async def helper() -> None:
+            try:
+                await asyncio.sleep(1e6)
+            finally:
+                self.ENDED.append(f"{self.name}.helper")
+
+        self.helper = asyncio.ensure_future(helper())
+        try:
+            await asyncio.sleep(1e6)
+        finally:
+            self.ENDED.append(self.name)
+
+
+def test_runs_sharing_a_loop_each_end_only_their_own_tasks() -> None:
+    # A team: several runs on one loop. The first one ending cancels its behaviour and the
+    # helper it started, and nothing of the others', which end later with theirs.
+    _Sleeper.ENDED.clear()
+
+    def supervisor() -> Supervisor:
+        return Supervisor(
+            float("inf"), emit=lambda kind, data: None, leave=lambda b: None, stop_run=print
+        )
+
+    async def main() -> tuple[list[str], list[str]]:
+        loop = asyncio.get_running_loop()
+        first, second = supervisor(), supervisor()
+        first.begin(loop)
+        second.begin(loop)
+        for sup, name in ((first, "a"), (second, "b")):
+            sup.start(_Sleeper(name, None, {}, None, {}))  # type: ignore[arg-type]
+        await asyncio.sleep(1.0)
+        await first.finish()
+        after_first = list(_Sleeper.ENDED)
+        await asyncio.sleep(1.0)
+        await second.finish()
+        return after_first, list(_Sleeper.ENDED)
+
+    loop = VirtualTimeLoop()
+    try:
+        after_first, after_both = loop.run_until_complete(main())
+        factory = loop.get_task_factory()
+    finally:
+        loop.close()
+    assert sorted(after_first) == ["a", "a.helper"]
+    assert sorted(after_both) == ["a", "a.helper", "b", "b.helper"]
+    assert factory is None  # the last run to end put back the loop's own
