@@ -11,8 +11,11 @@ import asyncio
 import atexit
 import contextlib
 import functools
+import heapq
+import os
 import threading
-from collections.abc import Iterable
+import time
+from collections.abc import Callable, Iterable
 from typing import Any
 
 __all__ = ["CANCEL_GRACE_S", "abandon", "abandoned", "wait_bounded"]
@@ -39,18 +42,76 @@ async def wait_bounded(tasks: Iterable[asyncio.Future[Any]], timeout_s: float) -
         with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
             loop.call_soon_threadsafe(expire)
 
-    timer = threading.Timer(timeout_s, from_thread)
-    timer.daemon = True
-    timer.start()
+    cancel_alarm = _alarms.after(timeout_s, from_thread)
     handle = loop.call_later(timeout_s, expire)
     try:
         while pending and not expired.done():
             await asyncio.wait({*pending, expired}, return_when=asyncio.FIRST_COMPLETED)
             pending = {t for t in pending if not t.done()}
     finally:
-        timer.cancel()
+        cancel_alarm()
         handle.cancel()
     return pending
+
+
+class _WallAlarms:
+    """One thread for the wall-clock bounds of every :func:`wait_bounded` under way.
+
+    A ``threading.Timer`` each cost a thread started, and waited for, at the end of every
+    run: a team of 300 robots ends 300 runs at once, an environment one per episode. The
+    thread leaves when nothing is due, and the next bound starts another.
+    """
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        #: ``(due, seq, [callback or None])``: a cancelled bound stays until it is due.
+        self._due: list[tuple[float, int, list[Callable[[], None] | None]]] = []
+        self._seq = 0
+        self._running = False
+
+    def after(self, delay_s: float, callback: Callable[[], None]) -> Callable[[], None]:
+        """Call ``callback`` from the thread ``delay_s`` wall seconds from now; returns a
+        function that cancels it."""
+        entry: list[Callable[[], None] | None] = [callback]
+        with self._cond:
+            self._seq += 1
+            heapq.heappush(self._due, (time.monotonic() + delay_s, self._seq, entry))
+            if self._running:
+                self._cond.notify()
+            else:
+                self._running = True
+                threading.Thread(target=self._run, name="subsume-wall-bound", daemon=True).start()
+        return functools.partial(entry.__setitem__, 0, None)
+
+    def _run(self) -> None:
+        due = self._due
+        with self._cond:
+            try:
+                while due:
+                    wait = due[0][0] - time.monotonic()
+                    if wait > 0:
+                        self._cond.wait(wait)
+                        continue
+                    callback = heapq.heappop(due)[2][0]
+                    if callback is not None:
+                        self._cond.release()
+                        try:
+                            callback()
+                        finally:
+                            self._cond.acquire()
+            finally:
+                self._running = False  # (a callback that raised: the next bound starts anew)
+
+
+_alarms = _WallAlarms()
+
+
+def _after_fork_in_child() -> None:
+    global _alarms
+    _alarms = _WallAlarms()  # the parent's thread is not in the child, its lock may be held
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 #: Tasks given up on, kept alive: were one collected, Python would close its coroutine and

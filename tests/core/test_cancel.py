@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import subprocess
 import sys
+import time
 from typing import Any
 
 from conftest import REPO
@@ -114,3 +116,42 @@ def test_at_exit_an_abandoned_task_is_closed_and_its_report_hushed() -> None:
     handler(loop, {"message": "something else", "task": task})
     assert reports == ["Task was destroyed but it is pending!", "something else"]
     loop.close()
+
+
+async def _spinning_deaf() -> None:
+    # Ignores cancellation and keeps virtual time still: only the wall-clock bound ends it.
+    while True:
+        with contextlib.suppress(asyncio.CancelledError):
+            await asyncio.sleep(0)
+
+
+def test_bounds_under_way_together_each_end_on_the_wall_clock() -> None:
+    # Two runs ending at once on one loop, each waiting for a task that spins: each bound
+    # lets go of its own after its wall-clock time, the shorter one first.
+    loop = new_loop(virtual=True)
+    ended: list[str] = []
+
+    async def wait(name: str, task: asyncio.Task[None], bound_s: float) -> None:
+        task.cancel()
+        left = await cancel.wait_bounded([task], bound_s)
+        assert left == {task}
+        ended.append(name)
+
+    async def main() -> float:
+        spinners = [asyncio.create_task(_spinning_deaf()) for _ in range(2)]
+        await asyncio.sleep(0)
+        t0 = loop.time()
+        await asyncio.gather(wait("long", spinners[0], 0.3), wait("short", spinners[1], 0.1))
+        return loop.time() - t0
+
+    wall0 = time.monotonic()
+    try:
+        waited = loop.run_until_complete(main())
+    finally:
+        loop.set_exception_handler(lambda _loop, _context: None)
+        for task in asyncio.all_tasks(loop):
+            task.get_coro().close()  # type: ignore[union-attr]
+        loop.close()
+    assert ended == ["short", "long"]
+    assert waited == 0.0  # virtual time stood still: the wall clock ended both
+    assert time.monotonic() - wall0 < 5.0  # 0.3 s, with room for a loaded machine
