@@ -29,7 +29,8 @@ from __future__ import annotations
 
 import asyncio
 import math
-from collections.abc import Mapping
+import operator
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Literal
 
 from pydantic import BaseModel, Field, model_validator
@@ -145,6 +146,10 @@ class SlipRecovery(Behaviour):
         self._seen: tuple[Side, float] | None = None
         #: The side the last recovery turned away from.
         self._last_side: Side = "right" if p.spin_away is None else "left"
+        # Looked at for every range reading: the input and each side's nearest, made once.
+        self._range = self.inputs.get("range")
+        self._nearest_left = _nearest(p.left_sensors)
+        self._nearest_right = _nearest(p.right_sensors)
 
     def stalled_side(self, state: MotorState) -> Side | None:
         """The side the stalled move was turning to, or None for straight (or gated)."""
@@ -156,14 +161,13 @@ class SlipRecovery(Behaviour):
 
     def look(self, now: float) -> None:
         """Remember on which side the rangefinders see something near."""
-        rng = self.inputs.get("range")
-        if rng is None or rng.is_stale(now):
+        rng = self._range
+        if rng is None or now - rng.stamp > rng.stale_after_s:  # rng.is_stale(now), inline
             return
         readings = rng.value
-        p = self._p
-        left = min(readings[i] for i in p.left_sensors)
-        right = min(readings[i] for i in p.right_sensors)
-        if min(left, right) < p.seen_m:
+        left = self._nearest_left(readings)
+        right = self._nearest_right(readings)
+        if min(left, right) < self._p.seen_m:
             self._seen = ("left" if left <= right else "right", now)
 
     def side(self, state: MotorState, now: float, flip: bool) -> Side:
@@ -266,6 +270,16 @@ class SlipRecovery(Behaviour):
             counted = plural(at, "tick") if isinstance(at, int) else f"{at} ticks"
             return f"{prefix}stuck at {t:g} s ({counted}): {how}"
         return f"{prefix}last stuck at {t:g} s; that recovery is over"
+
+
+def _nearest(indices: list[int]) -> Callable[[Sequence[float]], float]:
+    """The least of the readings at ``indices``."""
+    if len(indices) == 1:
+        return operator.itemgetter(indices[0])
+    if not indices:
+        return lambda readings: min(readings[i] for i in indices)  # raises, as it did
+    get = operator.itemgetter(*indices)
+    return lambda readings: min(get(readings))
 
 
 def _timed_out(watch: _Watch) -> None:

@@ -80,3 +80,19 @@ def test_a_cancelled_pause_stops_looking_and_leaves_no_waiter() -> None:
     assert slip.looked == [0.25, 0.5]
     waiter = rng._next
     assert waiter is None or not waiter._callbacks  # type: ignore[attr-defined]
+
+
+def test_each_side_counts_the_nearest_of_its_rangefinders() -> None:
+    rng: Signal[tuple[float, ...]] = Signal("range", (0.8,) * 4, period_s=0.25)
+    inputs = Inputs({"encoder": Signal("encoder", 0), "drive": Signal("motor", None), "range": rng})
+    params = SlipRecoveryParams(left_sensors=[0, 2], right_sensors=[1, 3])
+    slip = SlipRecovery("slip", params, inputs, random.Random(0), {})
+    slip.setup()
+    rng.publish((0.8, 0.7, 0.3, 0.8), 1.0)
+    slip.look(1.0)
+    assert slip._seen == ("left", 1.0)
+    rng.publish((0.8, 0.7, 0.8, 0.2), 2.0)
+    slip.look(2.0)
+    assert slip._seen == ("right", 2.0)
+    slip.look(2.0 + rng.stale_after_s + 0.1)  # a stale reading says nothing
+    assert slip._seen == ("right", 2.0)
