@@ -54,12 +54,15 @@ class _Lineage:
     run: they are cancelled with the behaviours at its end. One per loop, shared by every
     run on it (a team's); the loop's own factory comes back when the last of them ends."""
 
-    __slots__ = ("previous", "runs")
+    __slots__ = ("owner", "previous", "runs")
 
     def __init__(self, previous: Any) -> None:
         self.previous = previous
-        #: Each run's behaviour tasks and their descendants, in the order the runs began.
-        self.runs: list[set[asyncio.Task[Any]]] = []
+        #: How many runs on the loop have begun and not ended.
+        self.runs = 0
+        #: The run whose tasks each task is among (a behaviour's, or one they started), for
+        #: a lookup per task made however many runs share the loop.
+        self.owner: dict[asyncio.Task[Any], set[asyncio.Task[Any]]] = {}
 
     def __call__(self, loop: asyncio.AbstractEventLoop, coro: Any, **kwargs: Any) -> Any:
         previous = self.previous
@@ -69,21 +72,34 @@ class _Lineage:
             task = previous(loop, coro, **kwargs)
         # The behaviours' own tasks are noted by Supervisor.start (asyncio does not pass
         # a task's name to the factory).
-        if (parent := asyncio.current_task(loop)) is not None:
-            for descendants in self.runs:
-                if parent in descendants:
-                    descendants.add(task)
-                    task.add_done_callback(descendants.discard)
+        parent = asyncio.current_task(loop)
+        descendants = self.owner.get(parent) if parent is not None else None
+        if descendants is not None:
+            self.note(task, descendants)
+            task.add_done_callback(self._forget)
         return task
+
+    def note(self, task: asyncio.Task[Any], descendants: set[asyncio.Task[Any]]) -> None:
+        descendants.add(task)
+        self.owner[task] = descendants
+
+    def _forget(self, task: asyncio.Task[Any]) -> None:
+        descendants = self.owner.pop(task, None)
+        if descendants is not None:
+            descendants.discard(task)
+
+    def forget(self, descendants: set[asyncio.Task[Any]]) -> None:
+        """A run lets go of its tasks (it clears ``descendants`` next)."""
+        owner = self.owner
+        for task in descendants:
+            if owner.get(task) is descendants:
+                del owner[task]
 
     def leave(self, descendants: set[asyncio.Task[Any]], loop: asyncio.AbstractEventLoop) -> None:
         """A run ended: stop noting tasks for it; the last one puts back the loop's factory."""
-        runs = self.runs
-        for i, run in enumerate(runs):
-            if run is descendants:
-                del runs[i]
-                break
-        if not runs and loop.get_task_factory() is self:
+        self.forget(descendants)
+        self.runs -= 1
+        if self.runs <= 0 and loop.get_task_factory() is self:
             loop.set_task_factory(self.previous)
 
 
@@ -127,7 +143,7 @@ class Supervisor:
             # chained, would cost every task made a call per run on the loop).
             lineage = _Lineage(lineage)
             loop.set_task_factory(lineage)
-        lineage.runs.append(self._descendants)
+        lineage.runs += 1
         self._lineage = lineage
 
     def start(self, b: Behaviour) -> None:
@@ -138,7 +154,8 @@ class Supervisor:
         # the behaviour is resumed at every step (two steps per control iteration in robot4).
         coro = self._supervise(b) if previous is None else self._supervise_after(previous, b)
         task = self._loop.create_task(coro, name=f"{BEHAVIOUR_TASK_PREFIX}{b.name}")
-        self._descendants.add(task)
+        assert self._lineage is not None
+        self._lineage.note(task, self._descendants)
         self._by_name[b.name] = task
         self._tasks.append(task)
         self._behaviours[task.get_name()] = b
@@ -168,6 +185,8 @@ class Supervisor:
             for child in children:
                 if child in pending:
                     abandon(child)  # a task a behaviour started that ignores cancellation too
+            if self._lineage is not None:
+                self._lineage.forget(self._descendants)
             self._descendants.clear()
             for task in tasks:
                 if task in pending:
