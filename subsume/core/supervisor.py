@@ -31,9 +31,6 @@ __all__ = ["Heartbeat", "Supervisor", "describe"]
 
 log = logging.getLogger("subsume")
 
-#: No task factory was replaced (the run ended before it began).
-_UNSET: Any = object()
-
 
 def describe(exc: BaseException) -> str:
     """``Type: message`` (``Type`` alone when there is no message, as for ``sys.exit()``)."""
@@ -49,6 +46,61 @@ class Heartbeat(Observer):
 
     def iteration(self, now: float, state: MotorState) -> None:
         self.watchdog.beats += 1
+
+
+class _Lineage:
+    """The task factory of a loop that runs behaviours: it notes every task that a
+    behaviour's task starts (and theirs) with that run's tasks, so that none outlives the
+    run: they are cancelled with the behaviours at its end. One per loop, shared by every
+    run on it (a team's); the loop's own factory comes back when the last of them ends."""
+
+    __slots__ = ("owner", "previous", "runs")
+
+    def __init__(self, previous: Any) -> None:
+        self.previous = previous
+        #: How many runs on the loop have begun and not ended.
+        self.runs = 0
+        #: The run whose tasks each task is among (a behaviour's, or one they started), for
+        #: a lookup per task made however many runs share the loop.
+        self.owner: dict[asyncio.Task[Any], set[asyncio.Task[Any]]] = {}
+
+    def __call__(self, loop: asyncio.AbstractEventLoop, coro: Any, **kwargs: Any) -> Any:
+        previous = self.previous
+        if previous is None:
+            task = asyncio.Task(coro, loop=loop, **kwargs)
+        else:
+            task = previous(loop, coro, **kwargs)
+        # The behaviours' own tasks are noted by Supervisor.start (asyncio does not pass
+        # a task's name to the factory).
+        parent = asyncio.current_task(loop)
+        descendants = self.owner.get(parent) if parent is not None else None
+        if descendants is not None:
+            self.note(task, descendants)
+            task.add_done_callback(self._forget)
+        return task
+
+    def note(self, task: asyncio.Task[Any], descendants: set[asyncio.Task[Any]]) -> None:
+        descendants.add(task)
+        self.owner[task] = descendants
+
+    def _forget(self, task: asyncio.Task[Any]) -> None:
+        descendants = self.owner.pop(task, None)
+        if descendants is not None:
+            descendants.discard(task)
+
+    def forget(self, descendants: set[asyncio.Task[Any]]) -> None:
+        """A run lets go of its tasks (it clears ``descendants`` next)."""
+        owner = self.owner
+        for task in descendants:
+            if owner.get(task) is descendants:
+                del owner[task]
+
+    def leave(self, descendants: set[asyncio.Task[Any]], loop: asyncio.AbstractEventLoop) -> None:
+        """A run ended: stop noting tasks for it; the last one puts back the loop's factory."""
+        self.forget(descendants)
+        self.runs -= 1
+        if self.runs <= 0 and loop.get_task_factory() is self:
+            loop.set_task_factory(self.previous)
 
 
 class Supervisor:
@@ -72,7 +124,7 @@ class Supervisor:
         #: Fails a behaviour that holds the loop without awaiting (see subsume.core.watchdog).
         self.watchdog = Watchdog(hang_after_s, on_stall=self._stalled, on_busy=self._busy)
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._previous_factory: Any = _UNSET
+        self._lineage: _Lineage | None = None
         #: The latest task of each layer, and every task started (layers and helpers).
         self._by_name: dict[str, asyncio.Task[None]] = {}
         self._tasks: list[asyncio.Task[None]] = []
@@ -83,10 +135,16 @@ class Supervisor:
         self._behaviours: dict[str, Behaviour] = {}
 
     def begin(self, loop: asyncio.AbstractEventLoop) -> None:
-        """Note every task the behaviours start from now on (see :meth:`_task_factory`)."""
+        """Note every task the behaviours start from now on (see :class:`_Lineage`)."""
         self._loop = loop
-        self._previous_factory = loop.get_task_factory()
-        loop.set_task_factory(self._task_factory(self._previous_factory))
+        lineage = loop.get_task_factory()
+        if not isinstance(lineage, _Lineage):
+            # The first run on this loop: the runs of a team share one factory (one each,
+            # chained, would cost every task made a call per run on the loop).
+            lineage = _Lineage(lineage)
+            loop.set_task_factory(lineage)
+        lineage.runs += 1
+        self._lineage = lineage
 
     def start(self, b: Behaviour) -> None:
         """Run ``b`` in a task of its own (after its previous task ended, on a restart)."""
@@ -96,7 +154,8 @@ class Supervisor:
         # the behaviour is resumed at every step (two steps per control iteration in robot4).
         coro = self._supervise(b) if previous is None else self._supervise_after(previous, b)
         task = self._loop.create_task(coro, name=f"{BEHAVIOUR_TASK_PREFIX}{b.name}")
-        self._descendants.add(task)
+        assert self._lineage is not None
+        self._lineage.note(task, self._descendants)
         self._by_name[b.name] = task
         self._tasks.append(task)
         self._behaviours[task.get_name()] = b
@@ -126,6 +185,8 @@ class Supervisor:
             for child in children:
                 if child in pending:
                     abandon(child)  # a task a behaviour started that ignores cancellation too
+            if self._lineage is not None:
+                self._lineage.forget(self._descendants)
             self._descendants.clear()
             for task in tasks:
                 if task in pending:
@@ -140,8 +201,8 @@ class Supervisor:
                         )
         finally:
             self.watchdog.stop()
-            if self._previous_factory is not _UNSET and self._loop is not None:
-                self._loop.set_task_factory(self._previous_factory)
+            if self._lineage is not None and self._loop is not None:
+                self._lineage.leave(self._descendants, self._loop)
 
     def failed(self, b: Behaviour, failure: str, report: FailureReport | None = None) -> None:
         """Mark ``b`` failed: logged, recorded as a ``behaviour_failed`` event.
@@ -158,26 +219,6 @@ class Supervisor:
             shown = report.message(verbose=log.isEnabledFor(logging.DEBUG))
         log.error("behaviour '%s' failed: %s", b.name, shown)
         self._event("behaviour_failed", data)
-
-    def _task_factory(self, previous: Any) -> Any:
-        """A task factory that notes every task a behaviour's task starts (and theirs), so
-        that none outlives the run: they are cancelled with the behaviours at the end."""
-        descendants = self._descendants
-
-        def factory(loop: asyncio.AbstractEventLoop, coro: Any, **kwargs: Any) -> Any:
-            if previous is None:
-                task = asyncio.Task(coro, loop=loop, **kwargs)
-            else:
-                task = previous(loop, coro, **kwargs)
-            # A behaviour's own task (those a hot reload starts too), or one it started.
-            name = kwargs.get("name")
-            root = isinstance(name, str) and name.startswith(BEHAVIOUR_TASK_PREFIX)
-            if root or asyncio.current_task(loop) in descendants:
-                descendants.add(task)
-                task.add_done_callback(descendants.discard)
-            return task
-
-        return factory
 
     async def _supervise_after(self, previous: asyncio.Task[None], b: Behaviour) -> None:
         # A restarted layer runs again once its old task has torn down: never two at once.
