@@ -7,7 +7,11 @@ each it prints the share of episodes that reach a bulb and the share that touch 
 with 95% Wilson intervals, and the bucket contacts in all.
 
     python examples/06_learned_layer/evaluate.py [--rooms 200] [--duration 120] [--workers 1]
-        [--only robot4,shielded,bare] [--contacts]
+        [--only robot4,shielded,bare] [--robot FILE ...] [--first-seed 10000] [--contacts]
+
+``--first-seed`` runs other rooms: a tuning set from the tuning family (seeds below 10000,
+as ``--first-seed 0``), to change a robot file against without looking at the held-out
+rooms. ``--robot FILE`` adds a robot file of your own to those run.
 
 ``--contacts`` also prints each bucket contact: the layer that drove the iteration it began
 in, the wheel powers, the robot's forward speed, and the bucket's bearing from the heading.
@@ -80,11 +84,13 @@ class Contacts(Observer):
         )
 
 
-def episode(job: tuple[str, int, float, bool]) -> tuple[str, int, bool, int, list[str]]:
+def episode(
+    job: tuple[str, str, int, int, float, bool],
+) -> tuple[str, int, bool, int, list[str]]:
     """One episode: (robot, room, reached a bulb, bucket contacts, the contacts described)."""
-    label, k, duration, describe = job
-    config = load_robot(ROBOTS[label])
-    arena = generate_arena(HOLDOUT_FIRST_SEED + k)
+    label, path, first, k, duration, describe = job
+    config = load_robot(Path(path))
+    arena = generate_arena(first + k)
     backend = SimBackend(config, arena, seed=k)
     contacts = Contacts(backend)
     observers = [contacts] if describe else []
@@ -103,9 +109,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--only", default="robot4,shielded,bare", help="which robots, by key")
     ap.add_argument("--contacts", action="store_true", help="describe each bucket contact")
+    ap.add_argument("--robot", type=Path, action="append", default=[], help="also this file")
+    ap.add_argument(
+        "--first-seed",
+        type=int,
+        default=HOLDOUT_FIRST_SEED,
+        help="the first room's seed (below 10000: a tuning set, not the held-out rooms)",
+    )
     args = ap.parse_args(argv)
-    labels = [KEYS[key] for key in args.only.split(",")]
-    jobs = [(label, k, args.duration, args.contacts) for label in labels for k in range(args.rooms)]
+    paths = {KEYS[key]: ROBOTS[KEYS[key]] for key in args.only.split(",") if key}
+    paths.update({path.name: path for path in args.robot})
+    labels = list(paths)
+    first = args.first_seed
+    jobs = [
+        (label, str(paths[label]), first, k, args.duration, args.contacts)
+        for label in labels
+        for k in range(args.rooms)
+    ]
     started = time.perf_counter()
     if args.workers > 1:
         with Pool(args.workers) as pool:
@@ -115,13 +135,14 @@ def main(argv: list[str] | None = None) -> int:
     n = args.rooms
     for label, k, _, _, described in rows:
         for line in described:
-            print(f"contact: {label:<22} room {HOLDOUT_FIRST_SEED + k}  {line}")
+            print(f"contact: {label:<22} room {first + k}  {line}")
+    family = "held-out" if first >= HOLDOUT_FIRST_SEED else "tuning"
     print(
-        f"{n} held-out generated rooms (seeds {HOLDOUT_FIRST_SEED}..{HOLDOUT_FIRST_SEED + n - 1}),"
+        f"{n} {family} generated rooms (seeds {first}..{first + n - 1}),"
         f" {args.duration:g} s episodes, robot seed = room index"
     )
     print(f"  {'robot':<24} {'reach rate (95% CI)':<26} {'touched a bucket (95% CI)':<28} contacts")
-    summary: dict[str, object] = {"rooms": n, "duration_s": args.duration}
+    summary: dict[str, object] = {"rooms": n, "first_seed": first, "duration_s": args.duration}
     for label in labels:
         mine = [r for r in rows if r[0] == label]
         reached = sum(r[2] for r in mine)
