@@ -8,6 +8,7 @@ with 95% Wilson intervals, and the bucket contacts in all.
 
     python examples/06_learned_layer/evaluate.py [--rooms 200] [--duration 120] [--workers 1]
         [--only robot4,shielded,bare] [--robot FILE ...] [--first-seed 10000] [--contacts]
+        [--per-room]
 
 ``--first-seed`` runs other rooms: a tuning set from the tuning family (seeds below 10000,
 as ``--first-seed 0``), to change a robot file against without looking at the held-out
@@ -110,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", default="robot4,shielded,bare", help="which robots, by key")
     ap.add_argument("--contacts", action="store_true", help="describe each bucket contact")
     ap.add_argument("--robot", type=Path, action="append", default=[], help="also this file")
+    ap.add_argument("--per-room", action="store_true", help="print each episode's outcome")
     ap.add_argument(
         "--first-seed",
         type=int,
@@ -133,7 +135,9 @@ def main(argv: list[str] | None = None) -> int:
     else:
         rows = [episode(j) for j in jobs]
     n = args.rooms
-    for label, k, _, _, described in rows:
+    for label, k, reached, touches, described in rows:
+        if args.per_room:
+            print(f"room {first + k} {label}: reached {int(reached)} contacts {touches}")
         for line in described:
             print(f"contact: {label:<22} room {first + k}  {line}")
     family = "held-out" if first >= HOLDOUT_FIRST_SEED else "tuning"
