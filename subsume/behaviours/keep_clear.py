@@ -19,10 +19,25 @@ below that then drives forward touches it. This layer is the shield's memory:
   robot's lateral axis (bearing within ``behind_deg``) makes it spin in place away from
   it (a round body spinning sweeps nothing new, so the distance stays); with every such
   point behind it drives straight forward, out of the keep-out distance; then it gives
-  control back.
+  control back. A drive out that the encoder says is going nowhere (the nose against a
+  wall, for ``unstick_s``) spins in place a quarter turn or so, to put the point straight
+  behind (or, already so, along the wall), and drives again.
+- a Sharp rangefinder reads an object nearer than its fold-back distance as far away. With
+  ``fold_back_m``, a beam whose reading jumps from nearer than twice that to ``seen_m`` or
+  more in one period, after falling, is taken to have come that near: a point is
+  remembered half of it along the beam (a body passing a bucket close beside stops
+  seeing it just as it is nearest).
+- a body pushing against something (a wall, a rock) can slide sideways, which neither the
+  passive-wheel encoder nor the IMU sees, and the map would go with it. With
+  ``slide_max_m``, the forward travel the layers below asked for that the encoder did not see is
+  taken as a slide toward every remembered point (up to ``slide_max_m``): each is then
+  that much nearer than the map says, until it is seen again.
+- a point is forgotten after ``memory_s`` (None: never, by time), after the body has
+  travelled ``memory_m`` since it was seen (dead reckoning drifts with motion, not time:
+  a robot wedged beside a bucket must not forget it by waiting), or beyond ``forget_m``.
 
 Whatever a layer below asks for, the body never comes nearer than the braking distance to
-anything the beams have seen in the last ``memory_s``, and it takes at most one period's
+anything the beams have seen while it remembers it, and it takes at most one period's
 travel at top speed to be overruled. Nothing is seen behind: with ``max_reverse_m`` the
 layers below may drive backwards only that far in a row (0: one period's travel), after
 which this layer drives forward as far again.
@@ -66,7 +81,33 @@ class KeepClearParams(StrictModel):
     behind_deg: float = Field(
         100.0, ge=90, le=180, description="a point at a bearing beyond this is behind"
     )
-    memory_s: float = Field(60.0, gt=0, description="how long a point is remembered, seconds")
+    memory_s: float | None = Field(
+        60.0, gt=0, description="how long a point is remembered, seconds (None: no limit)"
+    )
+    memory_m: float | None = Field(
+        None,
+        gt=0,
+        description="a point is forgotten once the body has travelled this far since it was"
+        " seen (turns counted at the body's radius), metres; None: no limit",
+    )
+    fold_back_m: float = Field(
+        0.0,
+        ge=0,
+        description="the rangefinders' fold-back distance: a reading that jumps from nearer"
+        " than twice this to far keeps a point half of it along the beam, metres (0: off)",
+    )
+    slide_max_m: float = Field(
+        0.0,
+        ge=0,
+        description="forward travel asked of the drive that the encoder did not see is taken"
+        " as a slide toward every remembered point, up to this far, metres (needs an encoder)",
+    )
+    unstick_s: float | None = Field(
+        None,
+        gt=0,
+        description="a drive out the encoder sees make no headway this long turns in place"
+        " and drives again (needs an encoder), seconds; None: never",
+    )
     forget_m: float = Field(
         1.2, gt=0, description="a point farther than this from the body is forgotten, metres"
     )
@@ -137,41 +178,56 @@ class KeepClear(Behaviour[KeepClearParams]):
         ]
         #: Remembered points (time seen, x, y) in the robot's frame, metres, +x ahead.
         self.points: list[tuple[float, float, float]] = []
+        #: The body's travel when each point was seen (``memory_m``), in the same order.
+        self.seen_at: list[float] = []
+        #: How far the body may have slid toward each point unseen since (``slide_max_m``).
+        self.slid: list[float] = []
+        self.travel_m = 0.0
         self.keep_out_m = 0.0
 
-    def _move(self, forward_m: float, turn_rad: float, now: float) -> None:
+    def _move(self, forward_m: float, turn_rad: float, now: float, slid_m: float = 0.0) -> None:
         """Move every remembered point by the robot's own motion (the inverse transform),
         and forget those too old or too far to matter."""
         p = self.params
-        oldest, far2 = now - p.memory_s, p.forget_m * p.forget_m
+        far2 = p.forget_m * p.forget_m
+        oldest = -math.inf if p.memory_s is None else now - p.memory_s
+        first = -math.inf if p.memory_m is None else self.travel_m - p.memory_m
         # The body first turns half, goes forward, turns the other half: an arc's chord.
         c, s = math.cos(turn_rad), math.sin(turn_rad)
         h = turn_rad / 2
         dx, dy = forward_m * math.cos(h), forward_m * math.sin(h)
+        cap = p.slide_max_m
         kept: list[tuple[float, float, float]] = []
-        for t, x, y in self.points:
+        seen_at: list[float] = []
+        slid: list[float] = []
+        for (t, x, y), at, u in zip(self.points, self.seen_at, self.slid, strict=True):
             x, y = x - dx, y - dy
             x, y = c * x + s * y, -s * x + c * y
-            if t >= oldest and x * x + y * y <= far2:
+            if t >= oldest and at >= first and x * x + y * y <= far2:
                 kept.append((t, x, y))
-        self.points = kept
+                seen_at.append(at)
+                slid.append(min(cap, u + slid_m))
+        self.points, self.seen_at, self.slid = kept, seen_at, slid
 
     def _remember(self, now: float, x: float, y: float) -> None:
         """Add a point, unless one already remembered stands within ``spacing_m`` of it (a
         beam that sees a still bucket hits the same place again and again)."""
         near2 = self.params.spacing_m**2
-        for _, px, py in self.points:
+        for k, (_, px, py) in enumerate(self.points):
             if (px - x) ** 2 + (py - y) ** 2 < near2:
+                self.slid[k] = 0.0  # seen again where the map has it
                 return
         self.points.append((now, x, y))
+        self.seen_at.append(self.travel_m)
+        self.slid.append(0.0)
 
     def _danger(self) -> tuple[float, float] | None:
         """The nearest remembered point within the keep-out distance, if any."""
         limit = self.keep_out_m
         best: tuple[float, float] | None = None
         best_d = limit
-        for _, x, y in self.points:
-            d = math.hypot(x, y)
+        for (_, x, y), u in zip(self.points, self.slid, strict=True):
+            d = math.hypot(x, y) - u
             if d < best_d:
                 best, best_d = (x, y), d
         return best
@@ -190,6 +246,19 @@ class KeepClear(Behaviour[KeepClearParams]):
         last_ticks = float(encoder.value) if encoder is not None else 0.0
         spin_sign = 0.0
         backed = undo = 0.0
+        # The drive out's headway (unstick_s): since when it has driven, how far it got;
+        # and the turn still to make in place before it drives again.
+        driving_since, headway = math.inf, 0.0
+        # Forward travel asked of the drive and seen by the encoder since the encoder's last
+        # reading (slide_max_m): it reads at its own rate, often slower than the beams.
+        asked = seen = 0.0
+        enc_period = encoder.period_s if encoder is not None else math.inf
+        if not math.isfinite(enc_period) or enc_period <= 0:
+            enc_period = period
+        settled_at = last_t
+        last_readings = [math.inf] * len(self._beams)
+        earlier = [math.inf] * len(self._beams)
+        unstick_rad, unstick_sign, flip = 0.0, 0.0, 1.0
         while True:
             readings = await rng.next()
             now = loop.time()
@@ -208,10 +277,25 @@ class KeepClear(Behaviour[KeepClearParams]):
                 last_ticks = ticks
             else:
                 forward = (left + right) / 2 * p.max_speed_m_s * dt
+            self.travel_m += abs(forward) + abs(turn) * p.body_radius_m
+            slid = 0.0
+            if p.slide_max_m > 0.0 and encoder is not None:
+                # Its own drive out counts for nothing: that pushes away from the points.
+                if state.winner != self.name:
+                    asked += abs(left + right) / 2 * p.max_speed_m_s * dt
+                seen += abs(forward)
+                if now - settled_at >= enc_period - 1e-9:
+                    slid, asked, seen, settled_at = max(0.0, asked - seen), 0.0, 0.0, now
             if self.points:
-                self._move(forward, turn, now)
-            for (mx, my, cx, cy), d in zip(self._beams, readings, strict=False):
+                self._move(forward, turn, now, slid)
+            for k, ((mx, my, cx, cy), d) in enumerate(zip(self._beams, readings, strict=False)):
                 d = float(d)
+                before, was = earlier[k], last_readings[k]
+                earlier[k], last_readings[k] = was, d
+                if d >= p.seen_m and was < 2 * p.fold_back_m and was < before < p.seen_m:
+                    # Coming nearer, then gone: nearer than the sensor reads (its curve
+                    # folds back), not gone. A beam swept off an edge reads no nearer first.
+                    d = p.fold_back_m / 2
                 if d < p.seen_m:
                     self._remember(now, mx + d * cx, my + d * cy)
             # Backwards, by the drive's powers (the encoder reports more slowly): what the
@@ -228,7 +312,8 @@ class KeepClear(Behaviour[KeepClearParams]):
                 undo, backed = undo + backed, 0.0
             near = self._danger()
             if near is None:
-                spin_sign = 0.0
+                spin_sign = unstick_rad = 0.0
+                driving_since = math.inf
                 if undo > 0.0:
                     if self.proposal != (p.drive_power, p.drive_power):
                         self.propose((p.drive_power, p.drive_power))
@@ -236,15 +321,53 @@ class KeepClear(Behaviour[KeepClearParams]):
                     self.release()
                 continue
             limit = self.keep_out_m
-            inside = [(px, py) for _, px, py in self.points if math.hypot(px, py) < limit]
+            inside = [
+                (px, py)
+                for (_, px, py), u in zip(self.points, self.slid, strict=True)
+                if math.hypot(px, py) - u < limit
+            ]
             if any(px > cutoff * math.hypot(px, py) for px, py in inside):
                 if spin_sign == 0.0:
                     # Away from the nearest: a point on the left (y > 0) turns the robot right.
                     spin_sign = -1.0 if near[1] > 0 else 1.0
                 power = spin_sign * p.spin_power
                 command = (-power, power)
+                unstick_rad = 0.0
+                driving_since = math.inf
+            elif unstick_rad > 0.0:
+                # Turning in place before driving out again (a round body spinning sweeps
+                # nothing new); the turn is the map's, from the IMU when bound.
+                unstick_rad -= abs(turn)
+                power = unstick_sign * p.spin_power
+                command = (-power, power)
+                if unstick_rad <= 0.0:
+                    unstick_rad, driving_since = 0.0, math.inf
             else:
                 spin_sign = 0.0
                 command = (p.drive_power, p.drive_power)
+                if driving_since == math.inf:
+                    driving_since, headway = now, 0.0
+                else:
+                    headway += max(0.0, forward)
+                if (
+                    p.unstick_s is not None
+                    and encoder is not None
+                    and now - driving_since >= p.unstick_s
+                ):
+                    # A quarter of what the drive out would cover in the time: no headway.
+                    if headway < 0.25 * p.drive_power * p.max_speed_m_s * (now - driving_since):
+                        bearing = math.atan2(near[1], near[0])
+                        if abs(bearing) < math.radians(165.0):
+                            # Put the point straight behind: one on the left turns it right.
+                            unstick_sign = -1.0 if bearing > 0 else 1.0
+                            unstick_rad = math.pi - abs(bearing)
+                        else:
+                            # Already behind, the nose against something: along it, one
+                            # way then the other.
+                            unstick_sign, flip = flip, -flip
+                            unstick_rad = math.radians(60.0)
+                        power = unstick_sign * p.spin_power
+                        command = (-power, power)
+                    driving_since, headway = now, 0.0
             if command != self.proposal:
                 self.propose(command)

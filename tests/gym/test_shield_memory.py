@@ -1,0 +1,123 @@
+"""The example shield's memory holds in the three ways a learned layer got past it.
+
+Each test replays, on the fake backend in virtual time, what the sensors said before one
+kind of contact the learned layer made under the example shield (docs/learning.md, "What
+it does on held-out rooms"), and checks the example's ``keep_clear`` against it, and that
+the settings it had before the fix let it through (so each test can fail).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from conftest import run_fake
+
+from subsume.core.files import load_robot
+from subsume.core.motor import MotorState
+from subsume.schema.robot import BehaviourConfig, RobotConfig
+
+SHIELD = Path(__file__).resolve().parents[2] / "examples" / "06_learned_layer" / "shield.yaml"
+#: What each fix added to the example's keep_clear; without them it is the earlier one.
+FIXES = ("fold_back_m", "slide_max_m", "memory_s", "memory_m", "unstick_s")
+FAR = 0.8  # a rangefinder's reading with nothing in its beam (or a bucket too near it)
+TICKS_PER_M = 400.0
+
+
+def shield(*, fixed: bool = True, below: bool = False) -> RobotConfig:
+    """The example shield's keep_clear alone, as shipped or without the fixes; ``below``
+    puts a layer under it that drives forward all the time."""
+    config = load_robot(SHIELD)
+    keep = next(b for b in config.behaviours if b.name == "keep_clear")
+    if not fixed:
+        params = {k: v for k, v in keep.params.items() if k not in FIXES}
+        keep = keep.model_copy(update={"params": params})
+    layers = [keep]
+    if below:
+        drive = {"forward_s": [100.0, 100.0]}
+        layers.append(BehaviourConfig(name="drive", type="random_walk", priority=10, params=drive))
+    return config.model_copy(update={"behaviours": layers, "wires": []})
+
+
+def winners(
+    config: RobotConfig, duration: float, script: dict[str, Callable[[float], Any]]
+) -> list[MotorState]:
+    states: list[MotorState] = []
+    run_fake(config, duration, script=script, on_iteration=lambda rt, s: states.append(s))
+    return states
+
+
+def spinning(state: MotorState) -> bool:
+    return state.winner == "keep_clear" and state.left == -state.right != 0.0
+
+
+def test_a_body_wedged_beside_a_bucket_remembers_it_however_long_it_waits() -> None:
+    # Room 10094: a bucket seen ahead at 5 cm, then no beam on it (too near a sensor, it
+    # reads far) while the body, wedged, neither turns nor moves. The shield kept it out of
+    # reach for 60 s, forgot it (memory by time), and the learned layer pivoted into it.
+    script = {
+        "range": lambda t: (FAR, 0.05, FAR) if t < 0.2 else (FAR, FAR, FAR),
+        "encoder": lambda t: 0,
+        "imu": lambda t: 0.0,
+    }
+    fixed = winners(shield(), 90.0, script)
+    assert all(s.winner == "keep_clear" for s in fixed[5:])
+    before = winners(shield(fixed=False), 90.0, script)
+    assert [s.winner for s in before[-10:]] == [None] * 10
+
+
+def test_a_body_sliding_along_a_wall_keeps_off_what_it_slides_toward() -> None:
+    # Tuning room 91 (and held-out 10101): the nose pushed into a wall at an angle, the drive
+    # forward, the body slid along the wall; the passive wheel hardly turned, so the map
+    # stood still while the body slid into a bucket seen ahead on its left. Here a layer
+    # below drives forward, the left beam sees a bucket 0.15 m off at the start, and the
+    # encoder and the IMU never move.
+    script = {
+        "range": lambda t: (0.15, FAR, FAR) if t < 0.1 else (FAR, FAR, FAR),
+        "encoder": lambda t: 0,
+        "imu": lambda t: 0.0,
+    }
+    fixed = winners(shield(below=True), 3.0, script)
+    first = next(s for s in fixed if s.winner == "keep_clear")
+    # The point is 0.27 m off, 0.0625 m beyond the keep-out distance: at 0.2 m/s asked
+    # and none seen, the slide could have covered that in about 0.3 s.
+    assert 0.3 <= first.iteration / 20 <= 0.6
+    before = winners(shield(fixed=False, below=True), 3.0, script)
+    assert all(s.winner == "drive" for s in before)
+
+
+def test_a_bucket_nearer_than_the_rangefinder_reads_is_not_taken_for_gone() -> None:
+    # Room 10094: a Sharp rangefinder reads an object nearer than 0.10 m as far away. Here
+    # the middle beam reads a bucket coming nearer (0.30 to 0.12 m) as the body drives at
+    # it, then far as the body stops against it; the body then turns in place.
+    def reading(t: float) -> tuple[float, ...]:
+        return (FAR, 0.30 - 0.2 * t if t < 0.9 else FAR, FAR)
+
+    script = {
+        "range": reading,
+        "encoder": lambda t: round(TICKS_PER_M * 0.2 * min(t, 0.9)),
+        "imu": lambda t: 0.0 if t < 1.0 else 20.0 * (t - 1.0),
+    }
+    fixed = winners(shield(), 4.0, script)
+    assert all(s.winner == "keep_clear" for s in fixed[25:])
+    before = winners(shield(fixed=False), 4.0, script)
+    assert all(s.winner is None for s in before[25:])
+
+
+def test_a_drive_out_that_gets_nowhere_turns_first() -> None:
+    # Room 10094 again: the body spun until the bucket it had seen was behind it, then
+    # drove out straight into a wall and pushed there for 55 s. Here the bucket is seen
+    # dead ahead, the IMU says the body turned half round in the first second, and then the
+    # encoder never moves.
+    script = {
+        "range": lambda t: (FAR, 0.05, FAR) if t < 0.1 else (FAR, FAR, FAR),
+        "encoder": lambda t: 0,
+        "imu": lambda t: 170.0 * min(t, 1.0),
+    }
+    fixed = winners(shield(), 6.0, script)
+    late = fixed[60:]  # 3 s on: 1 s of spinning, 1 s of driving out, then turning again
+    assert any(spinning(s) for s in late)
+    assert all(s.winner == "keep_clear" for s in late)
+    before = winners(shield(fixed=False), 6.0, script)
+    assert all(s.winner == "keep_clear" and s.left == s.right > 0 for s in before[60:])
