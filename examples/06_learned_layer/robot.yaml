@@ -1,8 +1,9 @@
-# robot4 with a learned layer in place of its goal seeking and random walk, under its
-# hand-written shield: bucket avoidance and slip recovery win whenever they want control.
+# robot4 with a learned layer in place of its random walk, under robot4's goal seeking and
+# the example's shield (shield.yaml): keep clear, bucket avoidance and slip recovery win
+# whenever they want control, and goal seeking whenever a bulb is in view.
 # Trained by train.py (docs/learning.md); run it: subsume run examples/06_learned_layer/robot.yaml
 robot: robot4_learned
-description: robot4's shield over a policy trained with CMA-ES in subsume/LightSeek-v0.
+description: the example's shield and robot4's goal seeking over a policy trained with CMA-ES in subsume/LightSeek-v0.
 
 body:
   radius_m: 0.12          # round chassis
@@ -51,9 +52,11 @@ behaviours:
     # pushed along a wall slides where neither the passive wheel nor the IMU sees
     # (slide_max_m); a body wedged beside a bucket for a minute forgot it (points are now
     # forgotten by travel, memory_m, not by time); a drive out against a wall went nowhere
-    # for a minute (unstick_s: after 1 s without headway it turns first).
+    # for a minute (unstick_s: after 1 s without headway it turns first), and one with a
+    # bucket just behind the lateral axis slid along the wall into it (behind_deg: 135).
     params: {body_radius_m: 0.12, wheel_base_m: 0.20, max_speed_m_s: 0.25, angles_deg: [30, 0, -30], ticks_per_m: 400, max_reverse_m: 0.0,
-             fold_back_m: 0.10, slide_max_m: 0.15, memory_s: null, memory_m: 6.0, unstick_s: 1.0}
+             fold_back_m: 0.10, slide_max_m: 0.15, memory_s: null, memory_m: 6.0, unstick_s: 1.0,
+             behind_deg: 135.0}
   - name: bucket_avoidance
     type: proximity_avoid
     priority: 40
@@ -80,11 +83,19 @@ behaviours:
       # 1.5 s. A round body spinning in place sweeps nothing new; a back arc's rear sweeps
       # floor no beam has looked at (docs/robot4.md, B).
       cycle_spin_s: 1.5
+  # robot4's hand-written goal seeking stays: it steers to a bulb once one is in view
+  # (estimating the room's ambient light as it goes, which a memoryless policy cannot), and
+  # the learned layer below it does the rest: finding one (robot4's random walk's place).
+  - name: goal_seeking
+    type: light_seek
+    priority: 20
+    inputs: {light: light}
+    params: {ambient: estimate, above_ambient: 0.02, contrast: 0.015, moves: [arc_right, forward, forward, arc_left]}
   # The learned layer: the policy trained by train.py in subsume/LightSeek-v0, under the
-  # same two layers it was trained under. It observes every sensor, in the file's order.
+  # same layers it was trained under. It observes every sensor, in the file's order.
   - name: learned
     type: policy
-    priority: 20
+    priority: 10
     inputs: {light: light, range: range, encoder: encoder, heading: imu}
     params: {file: policy.npz}
 

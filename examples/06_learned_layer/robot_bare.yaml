@@ -1,7 +1,8 @@
-# The learned layer alone, with no shield: what the policy does when nothing above it can
-# take over (the comparison in docs/learning.md). Not a robot to run near buckets.
+# The learned layer with robot4's goal seeking and no shield: what the two do when no
+# safety layer above them can take over (the comparison in docs/learning.md). Not a robot
+# to run near buckets.
 robot: robot4_learned_bare
-description: the policy trained in subsume/LightSeek-v0, with no layer above it.
+description: the policy trained in subsume/LightSeek-v0 under robot4's goal seeking, with no shield.
 
 body:
   radius_m: 0.12          # round chassis
@@ -35,11 +36,19 @@ motor:
     back_arc_right: [-0.8, 0.0]
 
 behaviours:
+  # robot4's hand-written goal seeking stays: it steers to a bulb once one is in view
+  # (estimating the room's ambient light as it goes, which a memoryless policy cannot), and
+  # the learned layer below it does the rest: finding one (robot4's random walk's place).
+  - name: goal_seeking
+    type: light_seek
+    priority: 20
+    inputs: {light: light}
+    params: {ambient: estimate, above_ambient: 0.02, contrast: 0.015, moves: [arc_right, forward, forward, arc_left]}
   # The learned layer: the policy trained by train.py in subsume/LightSeek-v0, under the
-  # same two layers it was trained under. It observes every sensor, in the file's order.
+  # same layers it was trained under. It observes every sensor, in the file's order.
   - name: learned
     type: policy
-    priority: 20
+    priority: 10
     inputs: {light: light, range: range, encoder: encoder, heading: imu}
     params: {file: policy.npz}
 

@@ -51,9 +51,11 @@ behaviours:
     # pushed along a wall slides where neither the passive wheel nor the IMU sees
     # (slide_max_m); a body wedged beside a bucket for a minute forgot it (points are now
     # forgotten by travel, memory_m, not by time); a drive out against a wall went nowhere
-    # for a minute (unstick_s: after 1 s without headway it turns first).
+    # for a minute (unstick_s: after 1 s without headway it turns first), and one with a
+    # bucket just behind the lateral axis slid along the wall into it (behind_deg: 135).
     params: {body_radius_m: 0.12, wheel_base_m: 0.20, max_speed_m_s: 0.25, angles_deg: [30, 0, -30], ticks_per_m: 400, max_reverse_m: 0.0,
-             fold_back_m: 0.10, slide_max_m: 0.15, memory_s: null, memory_m: 6.0, unstick_s: 1.0}
+             fold_back_m: 0.10, slide_max_m: 0.15, memory_s: null, memory_m: 6.0, unstick_s: 1.0,
+             behind_deg: 135.0}
   - name: bucket_avoidance
     type: proximity_avoid
     priority: 40

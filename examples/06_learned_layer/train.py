@@ -1,12 +1,13 @@
-"""Train a small policy for robot4's goal seeking with CMA-ES, under the shield, and save it.
+"""Train a small policy to find bulbs with CMA-ES, under the shield and robot4's goal seeking.
 
 The policy is a numpy MLP (9 sensor values, the IMU's scaled by 0 -> 4 tanh units -> 2 wheel
-powers, 50 weights),
-trained in ``subsume/LightSeek-v0`` on ``shield.yaml``: robot4's body with a third
-rangefinder, and keep clear, bucket avoidance and slip recovery above the agent. Each
-generation scores every candidate on the same few generated training rooms (seeds
-below 10000; the held-out rooms are never seen) by its summed reward: +10 a bulb, -10 a
-bucket contact, +1 a metre nearer the lit bulb; an episode ends at the first bulb.
+powers, 50 weights), trained in ``subsume/LightSeek-v0`` on ``robot.yaml`` with the agent
+in the learned layer's place: under keep clear, bucket avoidance and slip recovery (the
+shield) and robot4's goal seeking, which steers to a bulb once one is in view; the agent
+drives the rest of the time (robot4's random walk's place). Each generation scores every
+candidate on the same few generated training rooms (seeds below 10000; the held-out rooms
+are never seen) by its summed reward: +10 a bulb, -10 a bucket contact, +1 a metre nearer
+the lit bulb; an episode ends at the first bulb.
 
     python examples/06_learned_layer/train.py [--generations 25] [--rooms 4] [--workers 1]
         [--out examples/06_learned_layer/policy.npz]
@@ -31,9 +32,10 @@ from subsume.gym.env import LightSeekEnv
 
 HERE = Path(__file__).resolve().parent
 HIDDEN = 4
-#: The robot the agent trains in: robot4's body, three rangefinders, and the shield's layers
-#: (keep clear, bucket avoidance, slip recovery); the agent goes under them.
-SHIELD = HERE / "shield.yaml"
+#: The robot the agent trains in: the robot file that runs the result. Every layer but the
+#: learned one stays (the shield, then goal seeking), and the agent goes under them all.
+ROBOT = HERE / "robot.yaml"
+ABOVE = ["keep_clear", "bucket_avoidance", "slip_recovery", "goal_seeking"]
 #: Where each sensor's values are centred and how they are scaled (light in calibrated
 #: units, range in metres, encoder ticks per period): each input then spans about [-1, 1].
 #: The IMU's yaw is scaled by 0: the policy does not see it (it is there for the shield).
@@ -73,7 +75,7 @@ _ENV: LightSeekEnv | None = None
 def _env() -> LightSeekEnv:
     global _ENV
     if _ENV is None:  # a worker process: the parent's episode length is not passed on
-        _ENV = LightSeekEnv(SHIELD, arena="generated", duration_s=EPISODE_S)
+        _ENV = LightSeekEnv(ROBOT, arena="generated", shield=ABOVE, duration_s=EPISODE_S)
     return _ENV
 
 
@@ -106,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episode", type=float, default=EPISODE_S, help="seconds per episode")
     args = ap.parse_args(argv)
     global _ENV
-    env = _ENV = LightSeekEnv(SHIELD, arena="generated", duration_s=args.episode)
+    env = _ENV = LightSeekEnv(ROBOT, arena="generated", shield=ABOVE, duration_s=args.episode)
     size = sum(r * c + r for r, c in shapes(env.observation_space.shape[0]))
     x0 = np.zeros(size)
     if args.init is not None:

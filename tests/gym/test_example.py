@@ -11,6 +11,8 @@ from subsume.cli import main
 from subsume.core.session import Session
 from subsume.gym.env import LightSeekEnv
 
+ABOVE = ["keep_clear", "bucket_avoidance", "slip_recovery", "goal_seeking"]
+
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "06_learned_layer"
 
 
@@ -32,9 +34,15 @@ def test_the_trained_policy_observes_what_the_environment_gives() -> None:
 
 
 def test_the_trained_policy_in_yaml_reaches_a_bulb_in_the_default_arena() -> None:
-    # Seed 4: the policy reaches a bulb in 120 s in 2 of seeds 1..6 of the default arena
-    # (its ring of buckets round the start is harder than most generated rooms).
-    result = Session(EXAMPLE / "robot.yaml", seed=4, duration_s=120.0).run_sync()
+    # With robot4's goal seeking above it, the learned layer searches and goal seeking
+    # steers in once a bulb is in view: a bulb in 120 s in 5 of seeds 1..6 of the default
+    # arena (its ring of buckets round the start is harder than most generated rooms).
+    result = Session(EXAMPLE / "robot.yaml", seed=2, duration_s=120.0).run_sync()
     assert result.metrics["bulbs_reached"] >= 1
     assert result.metrics["bucket_contacts"] == 0
-    assert result.wins["learned"] > result.wins["keep_clear"] + result.wins["bucket_avoidance"]
+    assert result.wins["learned"] > 0 and result.wins["goal_seeking"] > 0
+
+
+def test_the_trained_policy_trains_under_every_layer_of_the_robot_file_but_its_own() -> None:
+    env = LightSeekEnv(EXAMPLE / "robot.yaml", shield=ABOVE)
+    assert [b.name for b in env.config.behaviours] == [*ABOVE, "agent"]
