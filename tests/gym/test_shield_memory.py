@@ -20,7 +20,7 @@ from subsume.schema.robot import BehaviourConfig, RobotConfig
 
 SHIELD = Path(__file__).resolve().parents[2] / "examples" / "06_learned_layer" / "shield.yaml"
 #: What each fix added to the example's keep_clear; without them it is the earlier one.
-FIXES = ("fold_back_m", "slide_max_m", "memory_s", "memory_m", "unstick_s")
+FIXES = ("fold_back_m", "slide_max_m", "memory_s", "memory_m", "unstick_s", "behind_deg")
 FAR = 0.8  # a rangefinder's reading with nothing in its beam (or a bucket too near it)
 TICKS_PER_M = 400.0
 
@@ -121,3 +121,18 @@ def test_a_drive_out_that_gets_nowhere_turns_first() -> None:
     assert all(s.winner == "keep_clear" for s in late)
     before = winners(shield(fixed=False), 6.0, script)
     assert all(s.winner == "keep_clear" and s.left == s.right > 0 for s in before[60:])
+
+
+def test_a_bucket_just_behind_the_lateral_axis_is_turned_from_not_driven_past() -> None:
+    # Tuning room 45: the shield drove out with a bucket 100 degrees off the nose, the nose
+    # against a wall; the body slid along the wall into it. Here a bucket is seen dead ahead
+    # and the IMU says the body turned 115 degrees in half a second, then no further.
+    script = {
+        "range": lambda t: (FAR, 0.05, FAR) if t < 0.1 else (FAR, FAR, FAR),
+        "encoder": lambda t: 0,
+        "imu": lambda t: 230.0 * min(t, 0.5),
+    }
+    fixed = winners(shield(), 1.5, script)
+    assert all(spinning(s) for s in fixed[12:20])  # 0.6 to 1.0 s
+    before = winners(shield(fixed=False), 1.5, script)
+    assert all(s.winner == "keep_clear" and s.left == s.right > 0 for s in before[12:20])
