@@ -52,7 +52,7 @@ behaviours:
     inputs: {range: range, ahead: walls}
     # narrow_m is beyond the beams' 0.8 m range: it drives on in the open too, wherever
     # nothing is near. It lets go with something beside a shoulder (the 80-degree beams).
-    params: {left_sensor: 0, right_sensor: 1, ahead_sensor: 1, side_sensors: [0, 2], side_clear_m: 0.15, narrow_m: 0.9, too_close_m: 0.4, ahead_clear_m: 0.55}
+    params: {left_sensor: 0, right_sensor: 1, ahead_sensor: 1, side_sensors: [0, 2], side_clear_m: 0.15, side_near_m: 0.3, narrow_m: 0.9, too_close_m: 0.4, ahead_clear_m: 0.55}
   - name: bucket_avoidance
     type: proximity_avoid
     priority: 40

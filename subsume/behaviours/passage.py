@@ -9,7 +9,10 @@ toward the more open side. It lets go when either side is nearer than ``too_clos
 something is ahead: then the layer below spins as before. It also lets go while any of
 ``side_sensors`` (beams of the ``ahead`` input looking out to the sides) reads nearer than
 ``side_clear_m``: something beside the robot's shoulder, which beams ahead and out at 30
-degrees pass by, and which driving on would graze.
+degrees pass by, and which driving on would graze. With any of them nearer than
+``side_near_m`` it drives straight on, without arcing: an arc swings the rear out to the side
+it turns from and the front to the side it turns to, and either side may be where that thing
+stands (straight on, a round body passes it at the distance it is now).
 """
 
 from __future__ import annotations
@@ -47,6 +50,9 @@ class PassageParams(StrictModel):
     )
     side_clear_m: float = Field(
         0.2, gt=0, description="any of side_sensors nearer than this: let go"
+    )
+    side_near_m: float | None = Field(
+        None, gt=0, description="any of side_sensors nearer than this: straight on, no arcs"
     )
     balance_m: float = Field(
         0.05, ge=0, description="arc toward the more open side when the sides differ by more"
@@ -103,6 +109,11 @@ class Passage(Behaviour[PassageParams]):
         beside = min((float(ahead[j]) for j in params.side_sensors), default=math.inf)
         seen = f"left {left:.3f} m, right {right:.3f} m, ahead {front:.3f} m"
         if moment.proposal is not None:
+            if params.side_near_m is not None and beside < params.side_near_m:
+                return (
+                    f"{seen}, beside {beside:.3f} m: under side_near_m {params.side_near_m:g} m,"
+                    " straight on"
+                )
             return (
                 f"{seen}: a passage (both sides under narrow_m {params.narrow_m:g} m), driving on"
             )
@@ -124,6 +135,8 @@ class Passage(Behaviour[PassageParams]):
             return None
         if any(ahead[j] < p.side_clear_m for j in p.side_sensors):
             return None
+        if p.side_near_m is not None and any(ahead[j] < p.side_near_m for j in p.side_sensors):
+            return p.forward_move
         if left - right > p.balance_m:
             return p.arc_left_move
         if right - left > p.balance_m:

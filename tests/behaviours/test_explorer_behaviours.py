@@ -60,6 +60,16 @@ def test_the_passage_layer_arcs_toward_the_more_open_side() -> None:
     assert (at(states, 0.5).winner, at(states, 0.5).move) == ("passage", "arc_left")
 
 
+def test_with_something_beside_a_shoulder_the_passage_layer_drives_straight_on() -> None:
+    # The sides differ (it would arc left), but the beam looking out to the right sees
+    # something 0.25 m off (under side_near_m, over side_clear_m): an arc would swing the
+    # rear or the front toward it, so it drives straight on.
+    states = winners(
+        {"range": lambda t: (0.8, 0.5), "walls": lambda t: (FAR, FAR, 0.25)}, duration=1.0
+    )
+    assert (at(states, 0.5).winner, at(states, 0.5).move) == ("passage", "forward")
+
+
 def test_the_passage_layer_lets_go_when_something_is_ahead() -> None:
     # Both sides see a wall 0.45 m off, but the beam ahead sees something at 0.4 m: that is
     # no passage (a bucket dead ahead, between robot4's beams): the layers below decide.
