@@ -82,9 +82,9 @@ behaviours:
     priority: 20
     inputs: {light: light}
     # Ambient light is estimated from the readings as the robot moves (docs/robot4.md, E):
-    # light 0.02 above it, with the sensors 0.015 apart, is a bulb in view, in any room (a
-    # bulb of power 1 within about 2.2 m; the smoothed readings' noise is about 0.002).
-    params: {ambient: estimate, above_ambient: 0.02, contrast: 0.015, moves: [arc_right, forward, forward, arc_left]}
+    # light 0.015 above it, with the sensors 0.012 apart, is a bulb in view, in any room (a
+    # bulb of power 1 within about 2.5 m; the smoothed readings' noise is about 0.002).
+    params: {ambient: estimate, above_ambient: 0.015, contrast: 0.012, moves: [arc_right, forward, forward, arc_left]}
   # Ahead: a bucket dead ahead passes between robot4's beams at 30 degrees until it is at the
   # body; the beam straight ahead sees it. Spin away (right) when it reads under 0.25 m, above
   # goal seeking, which would drive on into it, and below slip recovery.
