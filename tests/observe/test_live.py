@@ -31,7 +31,7 @@ def _text(snap: LiveSnapshot) -> str:
 #: (goal seeking wins, the motors are off), a spin each way (the two powers of opposite sign,
 #: so a view that swapped the wheels or dropped a sign would show it), and random walk
 #: winning while goal seeking is silent.
-SHOWN = (3, 47, 125, 306)
+SHOWN = (3, 47, 125, 307)
 
 
 def _motor_row(text: str, side: str) -> tuple[str, str]:
