@@ -42,6 +42,14 @@ motor:
     - {behaviour: goal_seeking, off_every: 3}
 
 behaviours:
+  # Rear guard: a back arc (robot4's slip recovery) swings the blind rear out to one side;
+  # toward a side whose 80-degree beam saw something near in the last 3 s, spin away in
+  # place instead (a round body spinning sweeps nothing new).
+  - name: rear_guard
+    type: rear_guard
+    priority: 35
+    inputs: {range: walls, drive: motor}
+    params: {left_sensor: 0, right_sensor: 2, near_m: 0.25, memory_s: 3.0, hold_s: 1.0}
   # Passage: in a corridor or a doorway both of robot4's beams see a wall, and bucket
   # avoidance would spin there for good; with nothing dead ahead, drive on through. It
   # inhibits bucket avoidance while it drives (wires: below), and goal seeking, above it,

@@ -11,6 +11,7 @@ from subsume.behaviours.passage import Passage
 from subsume.behaviours.policy import Policy
 from subsume.behaviours.proximity_avoid import ProximityAvoid
 from subsume.behaviours.random_walk import RandomWalk
+from subsume.behaviours.rear_guard import RearGuard
 from subsume.behaviours.slip_recovery import SlipRecovery
 from subsume.behaviours.wall_follow import WallFollow
 
@@ -24,6 +25,7 @@ __all__ = [
     "Policy",
     "ProximityAvoid",
     "RandomWalk",
+    "RearGuard",
     "SlipRecovery",
     "WallFollow",
 ]

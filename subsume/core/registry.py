@@ -34,6 +34,7 @@ BEHAVIOURS: Registry[type[Behaviour]] = Registry(
         "bump_escape": "subsume.behaviours.bump_escape:BumpEscape",
         "wall_follow": "subsume.behaviours.wall_follow:WallFollow",
         "passage": "subsume.behaviours.passage:Passage",
+        "rear_guard": "subsume.behaviours.rear_guard:RearGuard",
         "line_follow": "subsume.behaviours.line_follow:LineFollow",
         "obstacle_detour": "subsume.behaviours.obstacle_detour:ObstacleDetour",
         "policy": "subsume.behaviours.policy:Policy",
