@@ -42,6 +42,14 @@ motor:
     - {behaviour: goal_seeking, off_every: 3}
 
 behaviours:
+  # Rear guard: a back arc (robot4's slip recovery) swings the blind rear out to one side;
+  # toward a side whose 80-degree beam saw something near in the last 3 s, spin away in
+  # place instead (a round body spinning sweeps nothing new).
+  - name: rear_guard
+    type: rear_guard
+    priority: 35
+    inputs: {range: walls, drive: motor}
+    params: {left_sensor: 0, right_sensor: 2, near_m: 0.25, memory_s: 3.0, hold_s: 1.0}
   # Passage: in a corridor or a doorway both of robot4's beams see a wall, and bucket
   # avoidance would spin there for good; with nothing dead ahead, drive on through. It
   # inhibits bucket avoidance while it drives (wires: below), and goal seeking, above it,
@@ -52,7 +60,7 @@ behaviours:
     inputs: {range: range, ahead: walls}
     # narrow_m is beyond the beams' 0.8 m range: it drives on in the open too, wherever
     # nothing is near. It lets go with something beside a shoulder (the 80-degree beams).
-    params: {left_sensor: 0, right_sensor: 1, ahead_sensor: 1, side_sensors: [0, 2], side_clear_m: 0.15, narrow_m: 0.9, too_close_m: 0.4, ahead_clear_m: 0.55}
+    params: {left_sensor: 0, right_sensor: 1, ahead_sensor: 1, side_sensors: [0, 2], side_clear_m: 0.15, side_near_m: 0.3, narrow_m: 0.9, too_close_m: 0.4, ahead_clear_m: 0.55}
   - name: bucket_avoidance
     type: proximity_avoid
     priority: 40
@@ -82,9 +90,9 @@ behaviours:
     priority: 20
     inputs: {light: light}
     # Ambient light is estimated from the readings as the robot moves (docs/robot4.md, E):
-    # light 0.02 above it, with the sensors 0.015 apart, is a bulb in view, in any room (a
-    # bulb of power 1 within about 2.2 m; the smoothed readings' noise is about 0.002).
-    params: {ambient: estimate, above_ambient: 0.02, contrast: 0.015, moves: [arc_right, forward, forward, arc_left]}
+    # light 0.015 above it, with the sensors 0.012 apart, is a bulb in view, in any room (a
+    # bulb of power 1 within about 2.5 m; the smoothed readings' noise is about 0.002).
+    params: {ambient: estimate, above_ambient: 0.015, contrast: 0.012, moves: [arc_right, forward, forward, arc_left]}
   # Ahead: a bucket dead ahead passes between robot4's beams at 30 degrees until it is at the
   # body; the beam straight ahead sees it. Spin away (right) when it reads under 0.25 m, above
   # goal seeking, which would drive on into it, and below slip recovery.
