@@ -13,8 +13,7 @@ neighbours), the median is printed too, and a run without the dashboard (``plain
 reference of the same rounds. As the wall clock of a shared machine measures its load more
 than the run, each round also gives its real-time factor per CPU second of the process
 that runs the robot and serves the page (every thread of it: the server's too; not the
-viewers', who stand for browsers on other machines); the goal is judged on the median of
-that (``rtf_cpu_30_over_0``). Within each round the server thread's own CPU time is taken
+viewers', who stand for browsers on other machines), medians (``rtf_cpu_30_over_0``). Within each round the server thread's own CPU time is taken
 too: its share of the process's (``serve_cpu_share_0`` and ``_30``, medians) is what the
 viewers cost, measured in the same round, so it does not move with the machine's load from
 one round to the next as the ratio of two rounds does.
@@ -24,13 +23,17 @@ set of viewers is swapped for an empty one and back every 2000 control iteration
 simulated seconds), and the process's CPU time is added up for each state; the run is made
 twice, its turns the other way round the second time, so that the same simulated seconds
 are measured both ways (``rtf_cpu_30_over_0_interleaved``). The turns are a fifth of a
-second of wall time apart, so the machine's load falls on both states alike.
+second of wall time apart, so the machine's load falls on both states alike, and the goal
+is judged on it: on a shared machine the CPU time per simulated second moves by a tenth and
+more from one round to the next, so the ratio of two rounds' medians moves by several
+hundredths from one run of the bench to the next, where the viewers cost a few hundredths.
 
 A round is 300 simulated seconds: as fast as it can go a robot4 run takes about 0.1 s of
 CPU time for 60 simulated seconds, and a round that short, of half a dozen frames, measured
 the machine's swings more than the viewers.
 
-Goals: at most 10% slower with 30 viewers than with none (``rtf_cpu_30_over_0 >= 0.90``); frame
+Goals: at most 10% slower with 30 viewers than with none (``rtf_cpu_30_over_0_interleaved >=
+0.90``, printed as ``slowdown_30``); frame
 latency p95 at the viewers at most 100 ms, measured both in the fast runs and in a run at
 real-time pace (``--realtime-s`` seconds), where a class watches; every viewer gets at least
 10 frames a second.
@@ -336,7 +339,7 @@ def main() -> None:
     best = {k: max(v) for k, v in rtf.items()}
     med = {k: statistics.median(v) for k, v in rtf.items()}
     cpu = {k: statistics.median(v) for k, v in rtf_cpu.items()}
-    slowdown = 1.0 - cpu["30"] / cpu["0"]
+    slowdown = 1.0 - halves["rtf_cpu_on"] / halves["rtf_cpu_off"]
     figures = {
         "bench": "serve_viewers",
         "duration_s": args.duration,
