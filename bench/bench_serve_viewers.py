@@ -13,10 +13,11 @@ neighbours), the median is printed too, and a run without the dashboard (``plain
 reference of the same rounds. As the wall clock of a shared machine measures its load more
 than the run, each round also gives its real-time factor per CPU second of the process
 that runs the robot and serves the page (every thread of it: the server's too; not the
-viewers', who stand for browsers on other machines), medians (``rtf_cpu_30_over_0``). Within each round the server thread's own CPU time is taken
-too: its share of the process's (``serve_cpu_share_0`` and ``_30``, medians) is what the
-viewers cost, measured in the same round, so it does not move with the machine's load from
-one round to the next as the ratio of two rounds does.
+viewers', who stand for browsers on other machines), medians (``rtf_cpu_30_over_0``). Within
+each round the server thread's own CPU time is taken too: its share of the process's
+(``serve_cpu_share_0`` and ``_30``, medians) is what the viewers cost, measured in the same
+round, so it does not move with the machine's load from one round to the next as the ratio of
+two rounds does.
 
 Last, the viewers' cost measured inside one run: 30 viewers stay connected while the hub's
 set of viewers is swapped for an empty one and back every 2000 control iterations (100
@@ -32,11 +33,11 @@ A round is 300 simulated seconds: as fast as it can go a robot4 run takes about 
 CPU time for 60 simulated seconds, and a round that short, of half a dozen frames, measured
 the machine's swings more than the viewers.
 
-Goals: at most 10% slower with 30 viewers than with none (``rtf_cpu_30_over_0_interleaved >=
-0.90``, printed as ``slowdown_30``); frame
-latency p95 at the viewers at most 100 ms, measured both in the fast runs and in a run at
-real-time pace (``--realtime-s`` seconds), where a class watches; every viewer gets at least
-10 frames a second.
+Goals: at most 10% slower with 30 viewers than with none
+(``rtf_cpu_30_over_0_interleaved >= 0.90``, printed as ``slowdown_30``); frame latency p95 at
+the viewers at most 100 ms, measured both in the fast runs and in a run at real-time pace
+(``--realtime-s`` seconds), where a class watches; every viewer gets at least 10 frames a
+second.
 
     python bench/bench_serve_viewers.py [--duration S] [--repeats R] [--realtime-s S]
         [--interleaved-s S]
