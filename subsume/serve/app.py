@@ -152,20 +152,22 @@ class Hub:
         now = self.clock()
         backed_up = False
         for viewer in tuple(self.viewers):
-            if viewer.waiting is not None:
-                viewer.thinned += 1
-            viewer.waiting = wire
-            backed_up = self._flush(viewer, now) or backed_up
+            backed_up = self._give(viewer, wire, now) or backed_up
         if backed_up:
             self._arm()
 
     def send_to(self, viewer: _Viewer, wire: bytes) -> None:
         """Write one framed message to one viewer, as :meth:`send_all` would."""
+        if self._give(viewer, wire, self.clock()):
+            self._arm()
+
+    def _give(self, viewer: _Viewer, wire: bytes, now: float) -> bool:
+        """Make ``wire`` the viewer's newest frame and write it if its socket can take it;
+        whether one still waits."""
         if viewer.waiting is not None:
             viewer.thinned += 1
         viewer.waiting = wire
-        if self._flush(viewer, self.clock()):
-            self._arm()
+        return self._flush(viewer, now)
 
     def sweep(self) -> None:
         """Try again each frame a socket could not take; drop the viewers stuck too long."""
