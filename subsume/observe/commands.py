@@ -24,43 +24,51 @@ _dpi = number(int, ge=10, le=1000)
 _seconds = number(float, ge=0)
 
 
-def add_parsers(subparsers: Any) -> None:
-    """Register ``plot``, ``animate`` and ``explain`` on the ``subsume`` command line."""
-    p = subparsers.add_parser(
-        "plot", help="draw a run from its trace: the path by behaviour, and a timeline"
-    )
-    p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
-    p.add_argument("-o", "--output", type=output_path, help="image file (default: TRACE with .png)")
-    p.add_argument("--dpi", type=_dpi, default=100, help="resolution (default 100)")
-    add_force_option(p)
-    p.add_argument(
+def _trace_parent(dpi: int) -> argparse.ArgumentParser:
+    """What the drawings of a trace share: the trace, ``--dpi``, ``--force`` and ``--robot``."""
+    trace = argparse.ArgumentParser(add_help=False)
+    trace.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
+    trace.add_argument("--dpi", type=_dpi, default=dpi, help=f"resolution (default {dpi})")
+    add_force_option(trace)
+    trace.add_argument(
         "--robot",
         metavar="NAME",
         help="the robot of a team trace (needed for one) (subsume run --arena)",
     )
+    return trace
+
+
+def _window_parent() -> argparse.ArgumentParser:
+    window = argparse.ArgumentParser(add_help=False)
+    window.add_argument("--start", type=_seconds, default=None, help="from this time, seconds")
+    window.add_argument("--end", type=_seconds, default=None, help="to this time, seconds")
+    return window
+
+
+def _output(parser: argparse.ArgumentParser, help_text: str) -> None:
+    parser.add_argument("-o", "--output", type=output_path, help=help_text)
+
+
+def add_parsers(subparsers: Any) -> None:
+    """Register ``plot``, ``animate``, ``explain``, ``timeline`` and ``graph``."""
+    p = subparsers.add_parser(
+        "plot",
+        parents=[_trace_parent(dpi=100)],
+        help="draw a run from its trace: the path by behaviour, and a timeline",
+    )
+    _output(p, "image file (default: TRACE with .png)")
     p.set_defaults(func=cmd_plot)
 
-    p = subparsers.add_parser("animate", help="animate a run from its trace (GIF, or MP4)")
-    p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
-    p.add_argument(
-        "-o",
-        "--output",
-        type=output_path,
-        help=".gif, or .mp4 with ffmpeg (default: TRACE with .gif)",
+    p = subparsers.add_parser(
+        "animate",
+        parents=[_trace_parent(dpi=80), _window_parent()],
+        help="animate a run from its trace (GIF, or MP4)",
     )
-    p.add_argument("--start", type=_seconds, default=None, help="from this time, seconds")
-    p.add_argument("--end", type=_seconds, default=None, help="to this time, seconds")
+    _output(p, ".gif, or .mp4 with ffmpeg (default: TRACE with .gif)")
     p.add_argument(
         "--speed", type=_positive, default=10.0, help="run seconds per second (default 10)"
     )
     p.add_argument("--fps", type=_positive, default=10.0, help="frames per second (default 10)")
-    p.add_argument("--dpi", type=_dpi, default=80, help="resolution (default 80)")
-    add_force_option(p)
-    p.add_argument(
-        "--robot",
-        metavar="NAME",
-        help="the robot of a team trace (needed for one) (subsume run --arena)",
-    )
     p.set_defaults(func=cmd_animate)
 
     p = subparsers.add_parser(
@@ -70,40 +78,23 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument("--at", type=_seconds, default=None, metavar="SECONDS", help="this instant")
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
     p.add_argument(
-        "--robot",
-        metavar="NAME",
-        help="the robot of a team trace (subsume run --arena)",
+        "--robot", metavar="NAME", help="the robot of a team trace (subsume run --arena)"
     )
     p.set_defaults(func=cmd_explain)
 
     p = subparsers.add_parser(
-        "timeline", help="draw who proposed and who won, layer by layer (PNG or SVG)"
+        "timeline",
+        parents=[_trace_parent(dpi=100), _window_parent()],
+        help="draw who proposed and who won, layer by layer (PNG or SVG)",
     )
-    p.add_argument("trace", type=Path, help="a trace written by 'subsume run --trace'")
-    p.add_argument(
-        "-o",
-        "--output",
-        type=output_path,
-        help=".png or .svg (default: TRACE with .timeline.png)",
-    )
-    p.add_argument("--start", type=_seconds, default=None, help="from this time, seconds")
-    p.add_argument("--end", type=_seconds, default=None, help="to this time, seconds")
-    p.add_argument("--dpi", type=_dpi, default=100, help="resolution (default 100)")
-    add_force_option(p)
-    p.add_argument(
-        "--robot",
-        metavar="NAME",
-        help="the robot of a team trace (needed for one) (subsume run --arena)",
-    )
+    _output(p, ".png or .svg (default: TRACE with .timeline.png)")
     p.set_defaults(func=cmd_timeline)
 
     p = subparsers.add_parser(
         "graph", help="draw a robot file's network: layers, wires, commitment (PNG or SVG)"
     )
     p.add_argument("config", type=Path, help="robot file")
-    p.add_argument(
-        "-o", "--output", type=output_path, help=".png or .svg (default: ROBOT with .svg)"
-    )
+    _output(p, ".png or .svg (default: ROBOT with .svg)")
     p.add_argument("--dpi", type=_dpi, default=100, help="resolution of a PNG (default 100)")
     add_force_option(p)
     p.set_defaults(func=cmd_graph)
