@@ -33,15 +33,12 @@ one emulator serves host after host, like a board that is not reset when its por
 
 from __future__ import annotations
 
-import errno
 import math
 import os
 import select
-import threading
 import time
 from collections import deque
 from collections.abc import Sequence
-from typing import Any
 
 from subsume.backends.firmata import protocol as fp
 from subsume.backends.firmata.pins import MotorPlan, Wiring, standard_firmata
@@ -88,21 +85,16 @@ class FirmataEmulator(PtyDevice):
         firmware_name: str = FIRMWARE_NAME,
         baud: int | None = None,
     ) -> None:
-        from subsume.backends.sim.world import World  # pymunk: only when emulating
-
-        super().__init__()
-        self.config = config
+        super().__init__(
+            config, arena, seed=seed, physics_dt_s=physics_dt_s, unplug_after=unplug_after
+        )
         self.wiring = Wiring.of(config)
         self.caps: list[PinCaps] = (
             list(pins) if pins is not None else standard_firmata(self.wiring.board)
         )
-        self.unplug_after = unplug_after
         #: Pace what the board sends to this many baud (None: as fast as the pty takes it).
         self.baud = baud
         self.firmware_name = firmware_name
-        self.world = World(arena, config.body, config.sensors, seed=seed, physics_dt_s=physics_dt_s)
-        #: Held while the thread steps or reads the world; hold it to read the world safely.
-        self.lock = threading.Lock()
         self.counters: dict[str, int] = dict.fromkeys(
             (
                 "bytes_received",
@@ -121,9 +113,6 @@ class FirmataEmulator(PtyDevice):
         self.analog_sent: dict[int, deque[int]] = {}
         #: ``time.monotonic()`` and (left, right) power of every change of the wheels' command.
         self.received_motors: list[tuple[float, float, float]] = []
-        self.unplugged = threading.Event()
-        self.frozen = threading.Event()
-        self.error: BaseException | None = None
         self._inbox = bytearray()
         # Channel -> (sensor, element) for analogue sensors; the pins of the others.
         by_pin = {c.pin: c for c in self.caps}
@@ -154,21 +143,7 @@ class FirmataEmulator(PtyDevice):
         if self._wake_w >= 0:
             os.write(self._wake_w, b"u")
 
-    @property
-    def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
-
     # What tests look at ----------------------------------------------------------------------
-
-    @property
-    def pose(self) -> tuple[float, float, float]:
-        with self.lock:
-            return self.world.pose
-
-    @property
-    def lamps_reached(self) -> int:
-        with self.lock:
-            return self.world.lamps_reached
 
     @property
     def wheels(self) -> tuple[float, float]:
@@ -177,9 +152,6 @@ class FirmataEmulator(PtyDevice):
 
     def pin_mode(self, pin: int) -> str | None:
         return self.modes.get(pin)
-
-    def summary(self) -> dict[str, Any]:
-        return {**self.counters, "lamps_reached": self.lamps_reached}
 
     # The sketch ------------------------------------------------------------------------------
 
@@ -215,32 +187,28 @@ class FirmataEmulator(PtyDevice):
         self._next_sample = self._now() + self.sampling_ms / 1000.0
 
     def _serve(self) -> None:
-        try:
-            while True:
-                now = self._now()
-                deadlines = [self._next_sample, now + 1.0]  # wakes now and then when frozen
-                if self.unplug_after is not None:
-                    deadlines.append(self.unplug_after)
-                wait = max(0.0, min(deadlines) - now)
-                ready, _, _ = select.select([self._master, self._wake_r], [], [], wait)
-                if self._wake_r in ready:
-                    if WAKE_STOP in os.read(self._wake_r, 64):
-                        return
-                    self._unplug()
+        while True:
+            now = self._now()
+            deadlines = [self._next_sample, now + 1.0]  # wakes now and then when frozen
+            if self.unplug_after is not None:
+                deadlines.append(self.unplug_after)
+            wait = max(0.0, min(deadlines) - now)
+            ready, _, _ = select.select([self._master, self._wake_r], [], [], wait)
+            if self._wake_r in ready:
+                if WAKE_STOP in os.read(self._wake_r, 64):
                     return
-                if self.unplug_after is not None and self._now() >= self.unplug_after:
-                    self._unplug()
-                    return
-                if self._master in ready:
-                    self._receive()
-                if self.frozen.is_set():
-                    self._inbox.clear()
-                    self._next_sample = math.inf
-                    continue
-                self._loop_once()
-        except BaseException as exc:  # kept for the test or CLI that started us
-            self.error = exc
-            raise
+                self._unplug()
+                return
+            if self.unplug_after is not None and self._now() >= self.unplug_after:
+                self._unplug()
+                return
+            if self._master in ready:
+                self._receive()
+            if self.frozen.is_set():
+                self._inbox.clear()
+                self._next_sample = math.inf
+                continue
+            self._loop_once()
 
     def _loop_once(self) -> None:
         """One pass of the sketch's ``loop()``: digital inputs, then the analogue sample when
@@ -335,14 +303,9 @@ class FirmataEmulator(PtyDevice):
     # Messages from the host --------------------------------------------------------------------
 
     def _receive(self) -> None:
-        try:
-            data = os.read(self._master, 4096)
-        except BlockingIOError:
+        data = self._read(4096)
+        if not data:
             return
-        except OSError as exc:
-            if exc.errno == errno.EIO:  # no slave open: nothing to read
-                return
-            raise
         self.counters["bytes_received"] += len(data)
         self._inbox += data
         self._parse()
@@ -520,17 +483,7 @@ class FirmataEmulator(PtyDevice):
             # The last byte leaves the UART this much later (8N1: 10 bits a byte); the sketch
             # waits for it, as Serial.write does once its 64-byte buffer is full.
             time.sleep(len(data) * 10 / self.baud)
-        view = memoryview(data)
-        while view:
-            try:
-                n = os.write(self._master, view)
-            except BlockingIOError:
-                # Nobody is reading: the bytes are lost, as on a UART with nothing listening.
-                self.counters["tx_overflow"] += 1
-                return
-            except OSError:
-                return
-            view = view[n:]
+        self._write(data)
 
     def _unplug(self) -> None:
         with self.lock:

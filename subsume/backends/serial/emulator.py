@@ -32,17 +32,12 @@ serial chip does not reset it.
 from __future__ import annotations
 
 import argparse
-import errno
 import math
 import os
 import random
 import select
-import signal
-import sys
-import threading
 import time
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 from subsume.backends.pty import WAKE_STOP, PtyDevice
@@ -124,20 +119,14 @@ class Emulator(PtyDevice):
         for name, rate in (("corrupt_rate", corrupt_rate), ("drop_rate", drop_rate)):
             if not 0.0 <= rate <= 1.0:
                 raise ValueError(f"{name} must be within [0, 1], not {rate}")
-        from subsume.backends.sim.world import World  # pymunk: only when emulating
-
-        super().__init__()
-        self.config = config
-        self.arena = arena
+        super().__init__(
+            config, arena, seed=seed, physics_dt_s=physics_dt_s, unplug_after=unplug_after
+        )
         self.corrupt_rate = corrupt_rate
         self.drop_rate = drop_rate
         self.freeze_after = freeze_after
-        self.unplug_after = unplug_after
         self.firmware = firmware
         self.capabilities = capabilities
-        self.world = World(arena, config.body, config.sensors, seed=seed, physics_dt_s=physics_dt_s)
-        #: Held while the thread steps or reads the world; hold it to read the world safely.
-        self.lock = threading.Lock()
         self.decoder = FrameDecoder()
         #: The manifest the emulator reports, and how its SENSORS are packed.
         own = manifest_for(config, motor_timeout_ms=DEFAULT_MOTOR_TIMEOUT_MS)
@@ -183,12 +172,8 @@ class Emulator(PtyDevice):
         self.motor_timeout_at_ms: int | None = None
         self._tx_seq = 0
         self.resets = 0
-
-        self.frozen = threading.Event()
-        self.unplugged = threading.Event()
         self.frozen_at: float | None = None
         self.unplugged_at: float | None = None
-        self.error: BaseException | None = None
 
     # Lifecycle -------------------------------------------------------------------------------
 
@@ -198,25 +183,11 @@ class Emulator(PtyDevice):
         if self._wake_w >= 0:
             os.write(self._wake_w, _WAKE_RESET)
 
-    @property
-    def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
-
     # What tests look at ----------------------------------------------------------------------
 
     def motors(self) -> list[MotorRecord]:
         """A snapshot of :attr:`received_motors`."""
         return list(self.received_motors)
-
-    @property
-    def pose(self) -> tuple[float, float, float]:
-        with self.lock:
-            return self.world.pose
-
-    @property
-    def lamps_reached(self) -> int:
-        with self.lock:
-            return self.world.lamps_reached
 
     def millis(self) -> int:
         """The emulated board's ``millis()``: whole milliseconds since start."""
@@ -224,34 +195,30 @@ class Emulator(PtyDevice):
 
     def summary(self) -> dict[str, Any]:
         rx = {f"rx_{k}": v for k, v in self.decoder.counters().items()}
-        return {**self.counters, **rx, "lamps_reached": self.lamps_reached}
+        return {**super().summary(), **rx}
 
     # The firmware ----------------------------------------------------------------------------
 
     def _serve(self) -> None:
-        try:
-            if self.freeze_after is not None and self.freeze_after <= 0:
-                # Frozen from power-on: not even the boot HELLO (a board without firmware).
-                self.frozen_at = time.monotonic()
-                self.frozen.set()
-            else:
-                self._boot()
-            while True:
-                deadline = self._next_deadline()
-                wait = None if deadline == math.inf else max(0.0, deadline - time.monotonic())
-                ready, _, _ = select.select([self._master, self._wake_r], [], [], wait)
-                if self._wake_r in ready:
-                    if WAKE_STOP in os.read(self._wake_r, 64):
-                        return
-                    self._reboot()
-                if self._master in ready:
-                    self._receive()
-                self._loop_once()
-                if self.unplugged.is_set():
+        if self.freeze_after is not None and self.freeze_after <= 0:
+            # Frozen from power-on: not even the boot HELLO (a board without firmware).
+            self.frozen_at = time.monotonic()
+            self.frozen.set()
+        else:
+            self._boot()
+        while True:
+            deadline = self._next_deadline()
+            wait = None if deadline == math.inf else max(0.0, deadline - time.monotonic())
+            ready, _, _ = select.select([self._master, self._wake_r], [], [], wait)
+            if self._wake_r in ready:
+                if WAKE_STOP in os.read(self._wake_r, 64):
                     return
-        except BaseException as exc:  # kept for the test or CLI that started us
-            self.error = exc
-            raise
+                self._reboot()
+            if self._master in ready:
+                self._receive()
+            self._loop_once()
+            if self.unplugged.is_set():
+                return
 
     def _boot(self) -> None:
         # setup(): motors off, HELLO unprompted, both clocks start now.
@@ -310,15 +277,7 @@ class Emulator(PtyDevice):
             self._send(self._sensors(now))
 
     def _receive(self) -> None:
-        try:
-            data = os.read(self._master, 1024)
-        except BlockingIOError:
-            return
-        except OSError as exc:
-            if exc.errno == errno.EIO:  # no slave open: nothing to read
-                return
-            raise
-        for frame in self.decoder.feed(data):
+        for frame in self.decoder.feed(self._read(1024)):
             msg = frame.message
             if isinstance(msg, Motor):
                 self.received_motors.append((time.monotonic(), *msg.powers()))
@@ -392,16 +351,7 @@ class Emulator(PtyDevice):
         if self.corrupt_rate and faults.random() < self.corrupt_rate:
             frame[faults.randrange(len(frame))] ^= faults.randrange(1, 256)
             counters["frames_corrupted"] += 1
-        view = memoryview(frame)
-        while view:
-            try:
-                n = os.write(self._master, view)
-            except BlockingIOError:
-                # Nobody is reading (no host, or a stalled one): the bytes are lost, as on a
-                # UART with nothing listening.
-                counters["tx_overflow"] += 1
-                return
-            view = view[n:]
+        self._write(frame)
 
     def _unplug(self) -> None:
         self.unplugged_at = time.monotonic()
@@ -427,17 +377,22 @@ def emulator_arena(config: RobotConfig, robot_file: Path, given: Path | None) ->
     )
 
 
-def main(args: argparse.Namespace) -> int:
-    """``subsume emulate``: serve one emulator until SIGINT or SIGTERM (or the unplug)."""
-    from subsume.core.files import load_arena, load_robot
+def emulated_robot(args: argparse.Namespace) -> tuple[Path, RobotConfig]:
+    """``subsume emulate``'s robot file, ROBOT (by default ``robots/robot4.yaml``), loaded."""
+    from subsume.core.files import load_robot
 
     given = getattr(args, "config", None)
-    config_path = Path(given or "robots/robot4.yaml")
-    if given is None and not config_path.exists():
-        raise UsageError(
-            f"no robot file given and there is no {config_path} here: give --config ROBOT"
-        )
-    config = load_robot(config_path)
+    path = Path(given or "robots/robot4.yaml")
+    if given is None and not path.exists():
+        raise UsageError(f"no robot file given and there is no {path} here: give ROBOT")
+    return path, load_robot(path)
+
+
+def main(args: argparse.Namespace) -> int:
+    """``subsume emulate``: serve one emulator until SIGINT or SIGTERM (or the unplug)."""
+    from subsume.core.files import load_arena
+
+    config_path, config = emulated_robot(args)
     arena = load_arena(emulator_arena(config, config_path, getattr(args, "arena", None)))
     emulator = Emulator(
         config,
@@ -448,32 +403,12 @@ def main(args: argparse.Namespace) -> int:
         freeze_after=getattr(args, "freeze_after", None),
         unplug_after=getattr(args, "unplug_after", None),
     )
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop.set()
-
-    previous = {n: signal.signal(n, on_signal) for n in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        emulator.start()
-        print(f"port: {emulator.port}", flush=True)
-        while not stop.is_set() and emulator.running:
-            stop.wait(0.2)
-    finally:
-        emulator.stop()
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-    s = emulator.summary()
-    how = "unplugged" if emulator.unplugged.is_set() else "stopped"
-    print(
-        f"emulator {how}: sent {plural(s['frames_sent'], 'frame')} ({s['sensors_sent']} SENSORS,"
-        f" {s['frames_dropped']} dropped, {s['frames_corrupted']} corrupted), received"
-        f" {plural(s['rx_frames_ok'], 'good frame')} ({s['motor_frames']} MOTOR,"
-        f" {s['rx_crc_errors'] + s['rx_cobs_errors'] + s['rx_length_errors']} bad),"
-        f" motor timeouts {s['motor_timeouts']}, lamps reached {s['lamps_reached']}",
-        file=sys.stderr,
+    return emulator.serve_in_foreground(
+        lambda s: (
+            f"sent {plural(s['frames_sent'], 'frame')} ({s['sensors_sent']} SENSORS,"
+            f" {s['frames_dropped']} dropped, {s['frames_corrupted']} corrupted), received"
+            f" {plural(s['rx_frames_ok'], 'good frame')} ({s['motor_frames']} MOTOR,"
+            f" {s['rx_crc_errors'] + s['rx_cobs_errors'] + s['rx_length_errors']} bad),"
+            f" motor timeouts {s['motor_timeouts']}, lamps reached {s['lamps_reached']}"
+        )
     )
-    if emulator.error is not None:
-        print(f"subsume: emulator failed: {emulator.error}", file=sys.stderr)
-        return 1
-    return 0

@@ -192,7 +192,7 @@ def test_subsume_emulate_without_a_robot_file_elsewhere_says_what_to_give(
 ) -> None:
     monkeypatch.chdir(tmp_path)
     assert main(["emulate"]) == 2
-    assert "give --config ROBOT" in capsys.readouterr().err
+    assert "give ROBOT" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("robot", ["wallfollower", "linefollower"])
