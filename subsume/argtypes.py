@@ -13,7 +13,7 @@ import math
 from collections.abc import Callable
 from typing import TypeVar
 
-__all__ = ["add_set_option", "number"]
+__all__ = ["add_set_option", "number", "run_duration", "run_seconds"]
 
 N = TypeVar("N", int, float)
 
@@ -46,6 +46,18 @@ def number(
         return value
 
     return parse
+
+
+#: Seconds of a run; the bound is subsume.core.result.MAX_DURATION_S (not imported: it pulls
+#: the runtime in).
+run_seconds = number(float, gt=0, le=1e9)
+
+
+def run_duration(text: str) -> float:
+    """``--duration`` of a run that may go on until stopped: seconds, or ``inf``."""
+    if text.strip().lower() in ("inf", "infinity"):
+        return math.inf
+    return run_seconds(text)
 
 
 def add_set_option(parser: argparse.ArgumentParser, help_text: str) -> None:

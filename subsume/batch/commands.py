@@ -22,9 +22,10 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
-from subsume.argtypes import add_set_option, number
+from subsume.argtypes import add_set_option, number, run_seconds
 from subsume.batch.episodes import DEFAULT_EPISODE_TIMEOUT_S
 from subsume.errors import ConfigError, UsageError
+from subsume.outputs import add_force_option
 from subsume.text import plural
 
 if TYPE_CHECKING:  # the command line imports this module for every command: keep it light
@@ -68,7 +69,7 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="S", help="first seed (default 0)")
     p.add_argument(
         "--duration",
-        type=number(float, gt=0, le=1e9),  # subsume.core.result.MAX_DURATION_S
+        type=run_seconds,
         default=DEFAULT_DURATION_S,
         metavar="SECONDS",
         help=f"simulated seconds per episode (default {DEFAULT_DURATION_S:g})",
@@ -117,11 +118,7 @@ def add_parsers(subparsers: Any) -> None:
         help="per-episode results, .csv or .parquet (Parquet needs pyarrow); an earlier"
         " batch's results file there is replaced, any other file only with --force",
     )
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="let --out replace a file that is not a batch's results (docs/outputs.md)",
-    )
+    add_force_option(p, "let --out replace a file that is not a batch's results (docs/outputs.md)")
     p.add_argument(
         "--episode-timeout",
         type=number(float, gt=0),

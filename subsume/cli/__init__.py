@@ -11,16 +11,16 @@ import contextlib
 import importlib
 import json
 import logging
-import math
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from subsume.argtypes import add_set_option, number
+from subsume.argtypes import add_set_option, number, run_duration
 from subsume.cli.run import cmd_run
 from subsume.errors import SubsumeError, UsageError
+from subsume.outputs import add_force_option
 from subsume.text import printable
 from subsume.version import __version__
 
@@ -95,17 +95,6 @@ EPILOG = (
 )
 
 _positive = number(float, gt=0)
-#: Seconds; the bound is subsume.core.result.MAX_DURATION_S (not imported: it pulls the runtime in).
-_duration = number(float, gt=0, le=1e9)
-
-
-def _run_duration(text: str) -> float:
-    """``--duration`` of ``run``: seconds, or ``inf`` to run until stopped."""
-    if text.strip().lower() in ("inf", "infinity"):
-        return math.inf
-    return _duration(text)
-
-
 _probability = number(float, ge=0, le=1)
 
 
@@ -160,7 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--duration",
-        type=_run_duration,
+        type=run_duration,
         default=None,
         metavar="SECONDS",
         help="seconds (default 300), or inf: until Ctrl-C or SIGTERM (hardware, --realtime)",
@@ -172,10 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--realtime", action="store_true", help="pace the simulation to the clock")
     p.add_argument("--trace", type=Path, help="write a JSON Lines trace here")
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="let --trace replace a file that is not a trace, and --plot and --rerun save an"
+    add_force_option(
+        p,
+        "let --trace replace a file that is not a trace, and --plot and --rerun save an"
         " existing file (docs/outputs.md)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")

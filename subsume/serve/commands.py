@@ -149,7 +149,7 @@ def _serve_runs(args: argparse.Namespace, board: Any, session_box: list[Any]) ->
 
 
 def add_parsers(sub: Any) -> None:
-    from subsume.argtypes import number
+    from subsume.argtypes import number, run_duration
 
     p = sub.add_parser(
         "serve",
@@ -161,7 +161,7 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--duration",
-        type=_duration,
+        type=run_duration,
         default=math.inf,
         metavar="SECONDS",
         help="seconds of the run's clock (default: until Ctrl-C)",
@@ -191,12 +191,3 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--baud", type=int, help="serial baud rate (serial backend)")
     p.add_argument("--trace", type=Path, help="write the latest run's trace here")
     p.set_defaults(func=cmd_serve)
-
-
-def _duration(text: str) -> float:
-    if text.strip().lower() in ("inf", "infinity"):
-        return math.inf
-    from subsume.argtypes import number
-
-    value: float = number(float, gt=0, le=1e9)(text)
-    return value
