@@ -43,7 +43,6 @@ __all__ = [
     "LocalPool",
     "chunk_size",
     "default_workers",
-    "make_executor",
 ]
 
 #: How often a waiting executor looks at ``stop``, seconds.
@@ -531,9 +530,3 @@ def _sigint_ignored() -> Iterator[None]:
     finally:
         signal.signal(signal.SIGINT, previous)
 
-
-def make_executor(workers: int | None, cluster: str | None) -> LocalPool | DaskExecutor:
-    """The executor the command line asks for (a local pool of all cores by default)."""
-    if cluster is not None:
-        return DaskExecutor(cluster)
-    return LocalPool(workers if workers is not None else default_workers())

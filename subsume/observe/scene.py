@@ -39,7 +39,6 @@ __all__ = [
     "takeover_reason",
 ]
 
-WALL_COLOUR = "#555555"
 BUCKET_COLOUR = "#9ecae1"
 ROCK_COLOUR = "#a68a64"
 LAMP_COLOUR = "#d9d9d9"

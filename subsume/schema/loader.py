@@ -400,16 +400,6 @@ def _is_tag(data: Any, part: str | int) -> bool:
     return isinstance(data, dict) and any(data.get(k) == part for k in ("kind", "type"))
 
 
-def load_model(
-    path: str | Path,
-    model: type[M],
-    extra_checks: Callable[[M], list[tuple[Loc, str]]] | None = None,
-) -> tuple[M, Document]:
-    """Load ``path`` and validate it as ``model``; every problem becomes a :class:`ConfigError`."""
-    doc = read_document(path)
-    return validate_document(doc, model, extra_checks), doc
-
-
 def validate_document(
     doc: Document,
     model: type[M],
