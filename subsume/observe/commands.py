@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -100,6 +100,20 @@ def add_parsers(subparsers: Any) -> None:
     p.set_defaults(func=cmd_graph)
 
 
+def _image(
+    args: argparse.Namespace, default: Path, what: str, formats: Sequence[str], source: Path
+) -> FileOutput:
+    """``-o``, else ``default``: an image in one of ``formats``, checked before it is drawn."""
+    return FileOutput.check(
+        args.output or default,
+        what=what,
+        formats=formats,
+        kind="image",
+        inputs=[source],
+        force=args.force,
+    )
+
+
 @contextlib.contextmanager
 def _one_robot(args: argparse.Namespace, suffix: str) -> Iterator[None]:
     """For a team trace, the view of robot ``--robot``: its own trace, and by default an
@@ -132,14 +146,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from subsume.observe.team_trace import is_team_trace
 
     if args.robot is None and is_team_trace(args.trace):
-        out = FileOutput.check(
-            args.output or args.trace.with_suffix(".png"),
-            what="the picture",
-            formats=PICTURES,
-            kind="image",
-            inputs=[args.trace],
-            force=args.force,
-        )
+        out = _image(args, args.trace.with_suffix(".png"), "the picture", PICTURES, args.trace)
         from subsume.observe.team_plot import plot_team
 
         drawn = plot_team(args.trace, out, dpi=args.dpi)
@@ -150,14 +157,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    out = FileOutput.check(
-        args.output or args.trace.with_suffix(".png"),
-        what="the picture",
-        formats=PICTURES,
-        kind="image",
-        inputs=[args.trace],
-        force=args.force,
-    )
+    out = _image(args, args.trace.with_suffix(".png"), "the picture", PICTURES, args.trace)
     from subsume.observe.plot import plot_trace
 
     data = plot_trace(args.trace, out, dpi=args.dpi)
@@ -172,13 +172,12 @@ def cmd_timeline(args: argparse.Namespace) -> int:
 
 def _cmd_timeline(args: argparse.Namespace) -> int:
     # Not TRACE.png: that is plot's picture (and run --plot's, often), not to be replaced.
-    out = FileOutput.check(
-        args.output or args.trace.with_name(f"{args.trace.stem}.timeline.png"),
-        what="the timeline",
-        formats=PNG_OR_SVG,
-        kind="image",
-        inputs=[args.trace],
-        force=args.force,
+    out = _image(
+        args,
+        args.trace.with_name(f"{args.trace.stem}.timeline.png"),
+        "the timeline",
+        PNG_OR_SVG,
+        args.trace,
     )
     from subsume.observe.timeline import timeline_trace
 
@@ -188,14 +187,7 @@ def _cmd_timeline(args: argparse.Namespace) -> int:
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
-    out = FileOutput.check(
-        args.output or args.config.with_suffix(".svg"),
-        what="the drawing",
-        formats=PNG_OR_SVG,
-        kind="image",
-        inputs=[args.config],
-        force=args.force,
-    )
+    out = _image(args, args.config.with_suffix(".svg"), "the drawing", PNG_OR_SVG, args.config)
     from subsume.core.files import load_robot
     from subsume.observe.graph import draw_network
 
