@@ -38,6 +38,7 @@ from subsume.observe.scene import (
     EVENT_ERRORS,
     EVENT_WARNINGS,
     TAPE_COLOUR,
+    WALL_COLOUR,
     ExportCounts,
     arena_solids,
     arena_tape,
@@ -101,73 +102,48 @@ def _arena_entities(data: TraceData, t_ns: int) -> list[SceneEntity]:
         return []
     walls, cylinders, boxes = arena_solids(data.arena)
     stamp = Timestamp(t_ns // 10**9, t_ns % 10**9)
+
+    def entity(name: str, **primitives: Any) -> SceneEntity:
+        return SceneEntity(timestamp=stamp, frame_id=_FRAME, id=name, **primitives)
+
+    wall_points = [Point3(x=p[0], y=p[1], z=w.height_m) for w in walls for p in (w.start, w.end)]
     entities = [
-        SceneEntity(
-            timestamp=stamp,
-            frame_id=_FRAME,
-            id="walls",
+        entity(
+            "walls",
             lines=[
                 LinePrimitive(
                     type=LinePrimitiveLineType.LineList,
                     thickness=0.02,
-                    points=[
-                        Point3(x=p[0], y=p[1], z=w.height_m)
-                        for w in walls
-                        for p in (w.start, w.end)
-                    ],
-                    color=_colour("#555555"),
+                    points=wall_points,
+                    color=_colour(WALL_COLOUR),
                 )
             ],
         )
     ]
     for tape in arena_tape(data.arena):
-        entities.append(
-            SceneEntity(
-                timestamp=stamp,
-                frame_id=_FRAME,
-                id=tape.name,
-                lines=[
-                    LinePrimitive(
-                        type=LinePrimitiveLineType.LineStrip,
-                        thickness=tape.width_m,
-                        points=[Point3(x=x, y=y, z=0.001) for x, y in tape.points_m],
-                        color=_colour(TAPE_COLOUR),
-                    )
-                ],
-            )
+        line = LinePrimitive(
+            type=LinePrimitiveLineType.LineStrip,
+            thickness=tape.width_m,
+            points=[Point3(x=x, y=y, z=0.001) for x, y in tape.points_m],
+            color=_colour(TAPE_COLOUR),
         )
+        entities.append(entity(tape.name, lines=[line]))
     for c in cylinders:
-        entities.append(
-            SceneEntity(
-                timestamp=stamp,
-                frame_id=_FRAME,
-                id=c.name,
-                cylinders=[
-                    CylinderPrimitive(
-                        pose=_pose(c.centre[0], c.centre[1], c.height_m / 2, 0.0),
-                        size=Vector3(x=2 * c.radius_m, y=2 * c.radius_m, z=c.height_m),
-                        bottom_scale=1.0,
-                        top_scale=1.0,
-                        color=_colour(c.colour),
-                    )
-                ],
-            )
+        cylinder = CylinderPrimitive(
+            pose=_pose(c.centre[0], c.centre[1], c.height_m / 2, 0.0),
+            size=Vector3(x=2 * c.radius_m, y=2 * c.radius_m, z=c.height_m),
+            bottom_scale=1.0,
+            top_scale=1.0,
+            color=_colour(c.colour),
         )
+        entities.append(entity(c.name, cylinders=[cylinder]))
     for b in boxes:
-        entities.append(
-            SceneEntity(
-                timestamp=stamp,
-                frame_id=_FRAME,
-                id=b.name,
-                cubes=[
-                    CubePrimitive(
-                        pose=_pose(b.centre[0], b.centre[1], b.height_m / 2, b.angle_rad),
-                        size=Vector3(x=b.size_m[0], y=b.size_m[1], z=b.height_m),
-                        color=_colour(b.colour),
-                    )
-                ],
-            )
+        cube = CubePrimitive(
+            pose=_pose(b.centre[0], b.centre[1], b.height_m / 2, b.angle_rad),
+            size=Vector3(x=b.size_m[0], y=b.size_m[1], z=b.height_m),
+            color=_colour(b.colour),
         )
+        entities.append(entity(b.name, cubes=[cube]))
     return entities
 
 

@@ -41,6 +41,7 @@ from subsume.observe.scene import (
     EVENT_ERRORS,
     EVENT_WARNINGS,
     TAPE_COLOUR,
+    WALL_COLOUR,
     ExportCounts,
     arena_solids,
     arena_tape,
@@ -125,7 +126,7 @@ class RerunLog:
                 "world/arena/walls",
                 rr.LineStrips3D(
                     [[(*w.start, w.height_m), (*w.end, w.height_m)] for w in walls],
-                    colors=[_rgb("#555555")],
+                    colors=[_rgb(WALL_COLOUR)],
                     radii=[0.01],
                 ),
                 static=True,

@@ -39,6 +39,7 @@ __all__ = [
     "takeover_reason",
 ]
 
+WALL_COLOUR = "#555555"
 BUCKET_COLOUR = "#9ecae1"
 ROCK_COLOUR = "#a68a64"
 LAMP_COLOUR = "#d9d9d9"
