@@ -125,11 +125,11 @@ class Registry(Generic[T]):
         if name in self._loaded:
             return self._loaded[name]
         if path is not None:
-            obj = self._accept(name, import_path(path, self.what))
+            obj = self._accept(name, import_path(path))
             self._loaded[name] = obj
             return obj
         if ":" in name:
-            return self._accept(name, import_path(name, self.what))
+            return self._accept(name, import_path(name))
         claims = self._entry_points(name)
         if len(claims) > 1:
             both = " and ".join(f"'{_dist_name(ep)}' ({ep.value})" for ep in claims)
@@ -210,7 +210,7 @@ def _path_of(obj: object) -> str:
     return f"{getattr(obj, '__module__', '?')}:{qualname}"
 
 
-def import_path(path: str, what: str = "plug-in") -> object:
+def import_path(path: str) -> object:
     """The object at ``pkg.mod:Attr.Sub``, with one clear sentence when it is not there."""
     module_name, _, attr = path.partition(":")
     if not module_name or not attr or module_name.startswith("."):

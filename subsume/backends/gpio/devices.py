@@ -96,7 +96,7 @@ class RobotDevices:
                 if input_pin_class is not None:
                     factory.pin_class = input_pin_class
                 for name, sensor in robot.sensors.items():
-                    self.readers[name] = self._reader(name, sensor, cfg.sensors[name])
+                    self.readers[name] = self._reader(sensor, cfg.sensors[name])
         except BaseException:
             self.close()
             raise
@@ -148,7 +148,7 @@ class RobotDevices:
 
     # Sensors ---------------------------------------------------------------------------
 
-    def _reader(self, name: str, sensor: SensorConfig, wired: Any) -> Reader:
+    def _reader(self, sensor: SensorConfig, wired: Any) -> Reader:
         f = self.factory
         if isinstance(wired, AdcInput):
             return self._adc_reader(wired)

@@ -256,7 +256,7 @@ class MockPinsBackend(SteppedBackend):
             )
             self._channels = []
             for name, cfg in self.config.sensors.items():
-                drive = self._far_side(name, self.settings.sensors[name], factory)
+                drive = self._far_side(self.settings.sensors[name], factory)
                 self._channels.append(
                     (
                         name,
@@ -300,9 +300,7 @@ class MockPinsBackend(SteppedBackend):
                         echo_pin=factory.pin(echo, pin_class=SimPin),
                     )
 
-    def _far_side(
-        self, name: str, wired: Any, factory: SimPinFactory
-    ) -> Callable[[tuple[int, ...]], None]:
+    def _far_side(self, wired: Any, factory: SimPinFactory) -> Callable[[tuple[int, ...]], None]:
         if isinstance(wired, AdcInput):
             adc = self.adc
             assert adc is not None
