@@ -399,7 +399,7 @@ def cmd_emulate(args: argparse.Namespace) -> int:
         ]
         if serial_only:
             raise UsageError(f"{', '.join(serial_only)}: for the serial emulator, not --firmata")
-        from subsume.backends.firmata.emulate import main as firmata_main
+        from subsume.backends.firmata.emulator import main as firmata_main
 
         return firmata_main(args)
     if args.baud is not None:

@@ -33,6 +33,7 @@ one emulator serves host after host, like a board that is not reset when its por
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import select
@@ -44,10 +45,11 @@ from subsume.backends.firmata import protocol as fp
 from subsume.backends.firmata.pins import MotorPlan, Wiring, standard_firmata
 from subsume.backends.firmata.protocol import PinCaps, two_bytes
 from subsume.backends.pty import WAKE_STOP, PtyDevice
+from subsume.errors import UsageError
 from subsume.schema.arena import ArenaConfig
 from subsume.schema.robot import RobotConfig
 
-__all__ = ["FIRMWARE_NAME", "FirmataEmulator"]
+__all__ = ["FIRMWARE_NAME", "FirmataEmulator", "main"]
 
 FIRMWARE_NAME = "StandardFirmata.ino"
 FIRMWARE_VERSION = (2, 5)
@@ -491,3 +493,35 @@ class FirmataEmulator(PtyDevice):
         self._wheels = (0.0, 0.0)
         self._close_pty()
         self.unplugged.set()
+
+
+def main(args: argparse.Namespace) -> int:
+    """``subsume emulate ROBOT --firmata``: serve one board until SIGINT or SIGTERM."""
+    from subsume.backends.serial.emulator import emulated_robot, emulator_arena
+    from subsume.core.files import load_arena
+    from subsume.errors import BackendError
+
+    config_path, config = emulated_robot(args)
+    if config.hardware is None:
+        raise UsageError(
+            f"{config_path} has no hardware: section, so there is no board to emulate:"
+            " add one (docs/hardware.md)"
+        )
+    arena = load_arena(emulator_arena(config, config_path, getattr(args, "arena", None)))
+    try:
+        emulator = FirmataEmulator(
+            config,
+            arena,
+            seed=getattr(args, "seed", 0) or 0,
+            unplug_after=getattr(args, "unplug_after", None),
+            baud=getattr(args, "baud", None),
+        )
+    except BackendError as exc:
+        raise UsageError(str(exc)) from None
+    return emulator.serve_in_foreground(
+        lambda s: (
+            f"sent {s['analog_reports']} analog and {s['digital_reports']} digital"
+            f" reports, received {s['pwm_writes']} PWM and {s['digital_writes']} digital writes,"
+            f" lamps reached {s['lamps_reached']}"
+        )
+    )
