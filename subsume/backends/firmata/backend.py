@@ -223,11 +223,10 @@ class FirmataBackend(Backend):
         return out
 
     def summary(self) -> dict[str, Any]:
-        span = self._last_sample_at - self._first_sample_at
         link: dict[str, Any] = {
             "state": "down" if self.lost_reason is not None else self.state,
             "samples": self.samples,
-            "analog_rate_hz": round((self.samples - 1) / span, 1) if span > 0 else 0.0,
+            "analog_rate_hz": round(self.analog_rate_hz(), 1),
             "encoder_edges": self.edges,
         }
         if self.lost_reason is not None:
