@@ -11,6 +11,7 @@ import contextlib
 import signal
 import threading
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -25,6 +26,8 @@ __all__ = [
     "failed_result",
     "run_episode",
     "run_episodes",
+    "timed_out",
+    "wall_limit",
     "worker_init",
 ]
 
@@ -55,6 +58,16 @@ class EpisodeSpec:
     #: the arena places, run together (subsume.batch.team); None: one robot, ``config``.
     team: list[dict[str, Any]] | None = None
 
+    def result(self, **fields: Any) -> EpisodeResult:
+        """This episode's result: where it belongs in the batch, and ``fields``."""
+        return EpisodeResult(
+            combination=self.combination,
+            seed=self.seed,
+            arena=self.arena,
+            overrides=dict(self.overrides),
+            **fields,
+        )
+
 
 @dataclass
 class EpisodeResult:
@@ -83,14 +96,29 @@ class EpisodeResult:
 
 def failed_result(spec: EpisodeSpec, error: str, wall_time_s: float = 0.0) -> EpisodeResult:
     """The result of an episode that did not run to its end."""
-    return EpisodeResult(
-        combination=spec.combination,
-        seed=spec.seed,
-        arena=spec.arena,
-        overrides=dict(spec.overrides),
-        wall_time_s=wall_time_s,
-        error=error,
-    )
+    return spec.result(wall_time_s=wall_time_s, error=error)
+
+
+def timed_out(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
+    """The result of an episode stopped by ``--episode-timeout``."""
+    error = f"timed out: still running after {spec.timeout_s:g} s of wall time (--episode-timeout)"
+    return failed_result(spec, error, time.perf_counter() - wall0)
+
+
+@contextlib.contextmanager
+def wall_limit(seconds: float | None, expire: Callable[[], None]) -> Iterator[None]:
+    """Call ``expire`` from a thread once ``seconds`` of wall time have passed, unless the
+    block has ended (None: no limit)."""
+    if seconds is None:
+        yield
+        return
+    timer = threading.Timer(seconds, expire)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
 
 
 def run_episode(spec: EpisodeSpec) -> EpisodeResult:
@@ -132,17 +160,9 @@ def _run(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
     session = Session(config, backend=backend, seed=spec.seed, duration_s=spec.duration_s)
     result = run_virtual(_limited(session, spec))
     if result.stopped_by == TIMED_OUT:
-        return failed_result(
-            spec,
-            f"timed out: still running after {spec.timeout_s:g} s of wall time (--episode-timeout)",
-            time.perf_counter() - wall0,
-        )
+        return timed_out(spec, wall0)
     out = result.to_json()
-    return EpisodeResult(
-        combination=spec.combination,
-        seed=spec.seed,
-        arena=spec.arena,
-        overrides=dict(spec.overrides),
+    return spec.result(
         metrics=dict(result.metrics),
         metric_kinds=dict(result.metric_kinds),
         sim_time_s=round(result.sim_time_s, 6),
@@ -165,21 +185,14 @@ async def _limited(session: Any, spec: EpisodeSpec) -> Any:
     """
     import asyncio  # here: the command line imports this module for every command
 
-    if spec.timeout_s is None:
-        return await session.run()
     loop = asyncio.get_running_loop()
 
     def expire() -> None:
         with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
             loop.call_soon_threadsafe(session.request_stop, TIMED_OUT)
 
-    timer = threading.Timer(spec.timeout_s, expire)
-    timer.daemon = True
-    timer.start()
-    try:
+    with wall_limit(spec.timeout_s, expire):
         return await session.run()
-    finally:
-        timer.cancel()
 
 
 def worker_init() -> None:

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from subsume.batch.episodes import EpisodeResult, EpisodeSpec, failed_result
+from subsume.batch.episodes import EpisodeResult, EpisodeSpec, timed_out, wall_limit
 from subsume.core.mission import Metric
 
 __all__ = ["TEAM_METRICS", "build_team_plan", "run_team_episode"]
@@ -134,28 +134,16 @@ def run_team_episode(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
         seed=spec.seed,
         duration_s=spec.duration_s,
     )
-    timer = None
     expired = threading.Event()
-    if spec.timeout_s is not None:
 
-        def expire() -> None:
-            expired.set()
-            run.request_stop_threadsafe("episode_timeout")
+    def expire() -> None:
+        expired.set()
+        run.request_stop_threadsafe("episode_timeout")
 
-        timer = threading.Timer(spec.timeout_s, expire)
-        timer.daemon = True
-        timer.start()
-    try:
+    with wall_limit(spec.timeout_s, expire):
         result = run.run_sync()
-    finally:
-        if timer is not None:
-            timer.cancel()
     if expired.is_set():
-        return failed_result(
-            spec,
-            f"timed out: still running after {spec.timeout_s:g} s of wall time (--episode-timeout)",
-            time.perf_counter() - wall0,
-        )
+        return timed_out(spec, wall0)
     team = result.team
     wins: dict[str, int] = {}
     for r in result.robots.values():
@@ -167,11 +155,7 @@ def run_team_episode(spec: EpisodeSpec, wall0: float) -> EpisodeResult:
         for robot, layers in team["failures"].items()
         for layer, error in layers.items()
     }
-    return EpisodeResult(
-        combination=spec.combination,
-        seed=spec.seed,
-        arena=spec.arena,
-        overrides=dict(spec.overrides),
+    return spec.result(
         metrics={
             **{k: team[k] for k in TEAM_METRICS if k in team},
             "robots_stopped": len(team["stopped"]) + len(team["crashed"]),
