@@ -46,12 +46,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     virtual = backend_config(config, args.backend).virtual_time
     if args.speed != "1x" and not virtual:
         raise UsageError(f"--speed {args.speed} needs the simulator: hardware runs in real time")
-    try:
-        from subsume.serve.app import LOCAL_HOSTS, Hub, Server, make_app
-    except ImportError as exc:
-        raise UsageError(
-            "subsume serve needs aiohttp: pip install 'subsume-robotics[serve]'"
-        ) from exc
+    # Without aiohttp, the command line names the extra that installs it (OPTIONAL_MODULES).
+    from subsume.serve.app import LOCAL_HOSTS, Hub, Server, make_app
     from subsume.serve.board import Board
     from subsume.serve.editor import Editor
 
