@@ -382,7 +382,6 @@ def _write_ros2(data: TraceData, out_path: Path) -> ExportCounts:
         sensor_mappings,
         twist_from_powers,
     )
-    from subsume.backends.ros2.report import takeover_reason as live_reason
     from subsume.backends.ros2.sim import sensor_messages
     from subsume.backends.ros2.topics import SensorTopic
     from subsume.schema.robot import RobotConfig
@@ -435,7 +434,7 @@ def _write_ros2(data: TraceData, out_path: Path) -> ExportCounts:
                     "time_s": t,
                     "winner": winner,
                     "move": data.moves[i],
-                    "reason": live_reason(previous, winner, data.moves[i], priorities),
+                    "reason": takeover_reason(previous, winner, data.moves[i], priorities),
                 }
                 log(f"{ns}/winner", "std_msgs/msg/String", String(data=json.dumps(text)), t_ns)
             readings = data.records[i].get("sensors") or {}
