@@ -26,7 +26,7 @@ from subsume.backends.sim.backend import SimBackend
 from subsume.cli import main
 from subsume.core.files import load_arena, load_robot
 from subsume.core.registry import ENTRY_POINT_GROUP, available, resolve
-from subsume.core.runtime import Runtime
+from subsume.core.session import Session
 from subsume.core.vtime import run_virtual
 from subsume.schema.plugins import BACKENDS, SENSOR_KINDS
 
@@ -143,9 +143,9 @@ def test_03_robot_runs_with_the_third_party_type_by_short_name_and_by_path(
     ]
     robot = robot.model_copy(update={"behaviours": layers})
     arena = load_arena(REPO / "sims" / "arena.yaml")
-    runtime = Runtime(robot, SimBackend(robot, arena, seed=2), seed=2)
-    result = run_virtual(runtime.run(60.0))
-    assert type(runtime.behaviours[-1]).__qualname__ == "Wiggle"
+    session = Session(robot, backend=SimBackend(robot, arena, seed=2), seed=2, duration_s=60.0)
+    result = run_virtual(session.run())
+    assert type(session.runtime.behaviours[-1]).__qualname__ == "Wiggle"
     assert result.wins["weave"] > 0.5 * result.iterations
     assert result.failures == {}
 
@@ -264,8 +264,8 @@ def test_05_robot_file_checks_clean_and_runs_wired(capsys: pytest.CaptureFixture
     assert "runaway(30) > avoid(20) > wander(10) > collide(5)" in capsys.readouterr().out
     robot = load_robot(BROOKS / "brooks.yaml")
     arena = load_arena(REPO / "sims" / "open.yaml")
-    runtime = Runtime(robot, SimBackend(robot, arena, seed=1), seed=1)
-    result = run_virtual(runtime.run(120.0))
+    backend = SimBackend(robot, arena, seed=1)
+    result = run_virtual(Session(robot, backend=backend, seed=1, duration_s=120.0).run())
     assert result.wins["avoid"] > 0 and result.wins["wander"] > result.wins["avoid"]
     assert result.count("bucket_contact") == 0
 

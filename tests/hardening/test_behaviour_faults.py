@@ -23,11 +23,11 @@ from conftest import MOVES, make_config
 
 from subsume.backends.fake import FakeBackend
 from subsume.core.behaviour import Behaviour, BehaviourState
-from subsume.core.files import load_robot
 from subsume.core.motor import MotorState
 from subsume.core.registry import register
 from subsume.core.result import RunResult
 from subsume.core.runtime import Runtime
+from subsume.core.session import Session
 from subsume.core.trace import TraceWriter, read_trace
 from subsume.core.vtime import VirtualTimeLoop, run_virtual
 from subsume.core.watchdog import BehaviourHang, Watchdog
@@ -213,8 +213,11 @@ def run_traced(
     cfg: RobotConfig, duration: float, tmp_path: Path, **kwargs: Any
 ) -> tuple[RunResult, FakeBackend, Runtime, list[dict[str, Any]]]:
     backend = FakeBackend()
-    runtime = Runtime(cfg, backend, trace=TraceWriter(tmp_path / "run.jsonl"), **kwargs)
-    result = run_virtual(runtime.run(duration))
+    session = Session(
+        cfg, backend=backend, trace=tmp_path / "run.jsonl", duration_s=duration, **kwargs
+    )
+    runtime = session.runtime
+    result = run_virtual(session.run())
     _, records = read_trace(tmp_path / "run.jsonl")
     assert records[-1]["type"] == "end"
     return result, backend, runtime, records
@@ -222,8 +225,7 @@ def run_traced(
 
 def run_real_time(cfg: RobotConfig, duration: float) -> tuple[RunResult, FakeBackend]:
     backend = RealTimeFake()
-    runtime = Runtime(cfg, backend)
-    result = asyncio.run(runtime.run(duration))
+    result = asyncio.run(Session(cfg, backend=backend, duration_s=duration).run())
     return result, backend
 
 
@@ -452,10 +454,15 @@ def test_the_previous_sigusr1_handler_is_back_after_a_run() -> None:
     before = signal.signal(signal.SIGUSR1, mine)
     try:
         cfg = stack()
-        runtime = Runtime(cfg, FakeBackend())
         armed = []
-        runtime.on_iteration = lambda rt, s: armed.append(rt.watchdog.armed)
-        run_virtual(runtime.run(1.0))
+        session = Session(
+            cfg,
+            backend=FakeBackend(),
+            duration_s=1.0,
+            on_iteration=lambda rt, s: armed.append(rt.watchdog.armed),
+        )
+        runtime = session.runtime
+        run_virtual(session.run())
         assert armed and all(armed)
         assert not runtime.watchdog.armed
         assert signal.getsignal(signal.SIGUSR1) is mine
@@ -488,8 +495,8 @@ def test_off_the_main_thread_the_watchdog_leaves_sigusr1_alone() -> None:
             dog.stop()
         finally:
             loop.close()
-        runtime = Runtime(stack(), FakeBackend())
-        return started, run_virtual(runtime.run(1.0)).iterations
+        session = Session(stack(), backend=FakeBackend(), duration_s=1.0)
+        return started, run_virtual(session.run()).iterations
 
     before = signal.getsignal(signal.SIGUSR1)
     assert _in_a_thread(work) == (True, 20)
@@ -502,8 +509,8 @@ def test_a_behaviour_that_hangs_off_the_main_thread_is_failed_too() -> None:
     cfg = stack(layer("bad", "t_fault_hangs", 20, at_s=1.0))
 
     def work() -> object:
-        runtime = Runtime(cfg, FakeBackend())
-        return run_virtual(runtime.run(3.0)), runtime
+        session = Session(cfg, backend=FakeBackend(), duration_s=3.0)
+        return run_virtual(session.run()), session.runtime
 
     result, runtime = _in_a_thread(work)  # type: ignore[misc]
     assert result.failures == {"bad": "BehaviourHang: hung: no await for 1 s"}
@@ -666,10 +673,10 @@ def test_a_behaviour_that_ignores_cancellation_is_abandoned_and_the_run_ends(
 def test_a_behaviour_that_ignores_cancellation_does_not_hang_a_real_time_run() -> None:
     cfg = stack(layer("deaf", "t_fault_ignores_cancel", 20))
     backend = RealTimeFake()
-    runtime = Runtime(cfg, backend)
+    session = Session(cfg, backend=backend, duration_s=0.3)
     loop = asyncio.new_event_loop()
     try:
-        result = loop.run_until_complete(runtime.run(0.3))
+        result = loop.run_until_complete(session.run())
     finally:
         loop.close()
     assert result.failures == {"deaf": "ignored cancellation: still running 0.5 s later"}
@@ -714,9 +721,9 @@ def test_powers_set_by_hand_still_fail_the_behaviour_after_a_reload_of_the_duty_
             path.write_text(yaml.safe_dump(edited, sort_keys=False))
 
     backend = FakeBackend()
-    runtime = Runtime(load_robot(path), backend, on_iteration=edit)
-    runtime.follow(path)
-    result = run_virtual(runtime.run(3.0))
+    session = Session(path, backend=backend, on_iteration=edit, watch=True, duration_s=3.0)
+    runtime = session.runtime
+    result = run_virtual(session.run())
     assert [e.kind for e in runtime.events].count("reload") == 1
     assert runtime.config.motor.duty[0].off_every == 5
     assert result.failures == {
@@ -765,11 +772,12 @@ def test_tasks_a_behaviour_starts_end_with_it(
 ) -> None:
     cfg = stack(layer("parent", "t_fault_starts_children", 20))
     backend = FakeBackend()
-    runtime = Runtime(cfg, backend)
+    session = Session(cfg, backend=backend, duration_s=2.0)
+    runtime = session.runtime
     caplog.set_level(logging.ERROR, logger="asyncio")
     loop = VirtualTimeLoop()
     try:
-        result = loop.run_until_complete(runtime.run(2.0))
+        result = loop.run_until_complete(session.run())
         left = [t for t in asyncio.all_tasks(loop) if not t.done()]
     finally:
         loop.close()

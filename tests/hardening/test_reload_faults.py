@@ -25,7 +25,7 @@ from subsume.core.files import load_robot
 from subsume.core.motor import MotorState
 from subsume.core.reload import file_digest, watch_robot_file
 from subsume.core.result import RunResult
-from subsume.core.runtime import Runtime
+from subsume.core.session import Session
 from subsume.core.vtime import run_virtual
 from subsume.schema.loader import MAX_FILE_BYTES
 from subsume.schema.robot import RobotConfig
@@ -56,14 +56,15 @@ def run_watched(
     """Run ``path`` followed for reloads, in virtual time; at iteration k, call ``edits[k]``."""
     states: list[MotorState] = []
 
-    def on_iteration(rt: Runtime, state: MotorState) -> None:
+    def on_iteration(rt: object, state: MotorState) -> None:
         states.append(state)
         if state.iteration in edits:
             edits[state.iteration]()
 
-    runtime = Runtime(load_robot(path), FakeBackend(), on_iteration=on_iteration)
-    runtime.follow(path)
-    return run_virtual(runtime.run(duration)), states
+    session = Session(
+        path, backend=FakeBackend(), on_iteration=on_iteration, watch=True, duration_s=duration
+    )
+    return run_virtual(session.run()), states
 
 
 def replace_with(path: Path, make: Callable[[Path], None]) -> Callable[[], None]:

@@ -20,8 +20,7 @@ from subsume.backends.sim.backend import SimBackend
 from subsume.cli import main
 from subsume.core.files import load_arena, load_robot
 from subsume.core.result import RunResult
-from subsume.core.runtime import Runtime
-from subsume.core.trace import TraceWriter
+from subsume.core.session import Session
 from subsume.core.vtime import run_virtual
 from subsume.schema.robot import RobotConfig
 
@@ -32,8 +31,8 @@ DURATION_S = 150.0
 
 
 def episode(seed: int, robot: RobotConfig = ROBOT, duration: float = DURATION_S) -> RunResult:
-    runtime = Runtime(robot, SimBackend(robot, COURSE, seed=seed), seed=seed)
-    return run_virtual(runtime.run(duration))
+    backend = SimBackend(robot, COURSE, seed=seed)
+    return run_virtual(Session(robot, backend=backend, seed=seed, duration_s=duration).run())
 
 
 @pytest.fixture(scope="module")
@@ -83,10 +82,8 @@ def test_without_the_detour_layer_it_drives_into_the_bucket() -> None:
 
 def run_traced(tmp_path: Path, seed: int, name: str) -> bytes:
     path = tmp_path / name
-    runtime = Runtime(
-        ROBOT, SimBackend(ROBOT, COURSE, seed=seed), seed=seed, trace=TraceWriter(path)
-    )
-    run_virtual(runtime.run(30.0))
+    backend = SimBackend(ROBOT, COURSE, seed=seed)
+    run_virtual(Session(ROBOT, backend=backend, seed=seed, duration_s=30.0, trace=path).run())
     return path.read_bytes()
 
 

@@ -13,7 +13,7 @@ from conftest import REPO
 from subsume.backends.sim.backend import SimBackend
 from subsume.core.files import load_robot
 from subsume.core.result import RunResult
-from subsume.core.runtime import Runtime
+from subsume.core.session import Session
 from subsume.core.vtime import run_virtual
 from subsume.schema.generate import HOLDOUT_FIRST_SEED, generate_arena
 
@@ -26,8 +26,8 @@ def episodes() -> list[RunResult]:
     out = []
     for k, seed in enumerate(ROOMS):
         arena = generate_arena(seed)
-        runtime = Runtime(ROBOT4, SimBackend(ROBOT4, arena, seed=k), seed=k)
-        out.append(run_virtual(runtime.run(300.0)))
+        backend = SimBackend(ROBOT4, arena, seed=k)
+        out.append(run_virtual(Session(ROBOT4, backend=backend, seed=k, duration_s=300.0).run()))
     return out
 
 

@@ -13,8 +13,8 @@ from subsume.backends.sim.backend import SimBackend
 from subsume.cli import main
 from subsume.core.files import load_arena, load_robot
 from subsume.core.result import RunResult
-from subsume.core.runtime import Runtime
-from subsume.core.trace import TraceWriter, read_trace
+from subsume.core.session import Session
+from subsume.core.trace import read_trace
 from subsume.core.vtime import run_virtual
 
 ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")
@@ -23,8 +23,8 @@ SEEDS = range(20)
 
 
 def episode(seed: int, duration: float = 300.0) -> RunResult:
-    runtime = Runtime(ROBOT4, SimBackend(ROBOT4, ARENA, seed=seed), seed=seed)
-    return run_virtual(runtime.run(duration))
+    backend = SimBackend(ROBOT4, ARENA, seed=seed)
+    return run_virtual(Session(ROBOT4, backend=backend, seed=seed, duration_s=duration).run())
 
 
 @pytest.fixture(scope="module")
@@ -51,10 +51,8 @@ def test_every_layer_takes_control_at_some_point(episodes: list[RunResult]) -> N
 
 def run_traced(tmp_path: Path, seed: int, name: str) -> Path:
     path = tmp_path / name
-    runtime = Runtime(
-        ROBOT4, SimBackend(ROBOT4, ARENA, seed=seed), seed=seed, trace=TraceWriter(path)
-    )
-    run_virtual(runtime.run(30.0))
+    backend = SimBackend(ROBOT4, ARENA, seed=seed)
+    run_virtual(Session(ROBOT4, backend=backend, seed=seed, duration_s=30.0, trace=path).run())
     return path
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 from conftest import REPO
@@ -20,8 +21,7 @@ from subsume.backends.sim.backend import SimBackend
 from subsume.core.files import load_arena, load_robot
 from subsume.core.motor import MotorState
 from subsume.core.result import RunResult
-from subsume.core.runtime import Runtime
-from subsume.core.trace import TraceWriter
+from subsume.core.session import Session
 from subsume.core.vtime import run_virtual
 from subsume.schema.robot import RobotConfig
 
@@ -72,7 +72,7 @@ def episode(config: RobotConfig, seed: int) -> Episode:
     rooms: set[str] = set()
     poses: list[tuple[float, float]] = []
 
-    def visit(runtime: Runtime, state: MotorState) -> None:
+    def visit(runtime: Any, state: MotorState) -> None:
         pose = runtime.backend.pose()
         assert pose is not None
         x, y, _ = pose
@@ -81,8 +81,9 @@ def episode(config: RobotConfig, seed: int) -> Episode:
         if state.iteration % SAMPLE_EVERY == 0:
             poses.append((x, y))
 
-    runtime = Runtime(config, SimBackend(config, MAZE, seed=seed), seed=seed, on_iteration=visit)
-    result = run_virtual(runtime.run(DURATION_S))
+    backend = SimBackend(config, MAZE, seed=seed)
+    session = Session(config, backend=backend, seed=seed, duration_s=DURATION_S, on_iteration=visit)
+    result = run_virtual(session.run())
     return Episode(result, cells, rooms, count_stalls(poses))
 
 
@@ -155,8 +156,7 @@ def test_the_same_seed_gives_a_byte_identical_wall_follower_trace(tmp_path: Path
     def traced(name: str) -> bytes:
         path = tmp_path / name
         backend = SimBackend(ROBOT, MAZE, seed=3)
-        runtime = Runtime(ROBOT, backend, seed=3, trace=TraceWriter(path))
-        run_virtual(runtime.run(30.0))
+        run_virtual(Session(ROBOT, backend=backend, seed=3, duration_s=30.0, trace=path).run())
         return path.read_bytes()
 
     first = traced("a.jsonl")

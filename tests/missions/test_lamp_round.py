@@ -12,7 +12,7 @@ from subsume.backends.base import BackendEvent
 from subsume.backends.sim.backend import SimBackend
 from subsume.backends.sim.world import World, derive_rng
 from subsume.core.files import load_robot
-from subsume.core.runtime import Runtime
+from subsume.core.session import Session
 from subsume.core.vtime import run_virtual
 from subsume.missions.explore import ExploreMissionConfig
 from subsume.missions.lamps import LampSchedule, LampsMissionConfig
@@ -83,8 +83,8 @@ def test_the_world_s_bulbs_end_the_run_through_the_mission_once_it_has_its_goal(
 
 def test_a_simulated_run_stops_as_finished_at_the_iteration_that_reaches_the_goal() -> None:
     cfg = arena(lamps=[Lamp(position_m=(2.0, 1.5))], end_after_bulbs=1)
-    runtime = Runtime(ROBOT4, SimBackend(ROBOT4, cfg, seed=2), seed=2)
-    result = run_virtual(runtime.run(120.0))
+    backend = SimBackend(ROBOT4, cfg, seed=2)
+    result = run_virtual(Session(ROBOT4, backend=backend, seed=2, duration_s=120.0).run())
     reached = [e for e in result.events if e.kind == "bulb_reached"]
     assert result.stopped_by == "finished" and len(reached) == 1
     assert 0.0 <= result.sim_time_s - reached[0].time_s <= 0.05 + 1e-9

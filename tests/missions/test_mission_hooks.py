@@ -13,7 +13,7 @@ from subsume.backends.base import BackendEvent
 from subsume.backends.sim.backend import SimBackend
 from subsume.core.files import load_arena, load_robot
 from subsume.core.result import RunResult
-from subsume.core.runtime import Runtime
+from subsume.core.session import Session
 from subsume.core.vtime import run_virtual
 from subsume.missions.base import MetricValue, Mission, StayDetector
 from subsume.missions.lamps import LampsMission, LampsMissionConfig
@@ -25,7 +25,7 @@ ROBOT4 = load_robot(REPO / "robots" / "robot4.yaml")
 def run(mission: Mission | None, duration_s: float, backend: SimBackend | None = None) -> RunResult:
     backend = backend or SimBackend(ROBOT4, ARENA, seed=3)
     result: RunResult = run_virtual(
-        Runtime(ROBOT4, backend, seed=3, mission=mission).run(duration_s)
+        Session(ROBOT4, backend=backend, seed=3, mission=mission, duration_s=duration_s).run()
     )
     return result
 

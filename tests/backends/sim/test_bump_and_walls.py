@@ -9,7 +9,8 @@ from pydantic import ValidationError
 
 from subsume.backends.sim.backend import SimBackend
 from subsume.backends.sim.world import SensorConfigs, World
-from subsume.core.runtime import Runtime, make_bus
+from subsume.core.runtime import make_bus
+from subsume.core.session import Session
 from subsume.core.vtime import run_virtual
 from subsume.schema.arena import ArenaConfig, Lamp, Pose, Rock, Wall
 from subsume.schema.robot import BodyConfig, BumpSensorConfig, RangefinderConfig, RobotConfig
@@ -163,9 +164,14 @@ def test_the_sim_backend_publishes_the_bumper_as_two_booleans() -> None:
     )
     assert make_bus(config)["bump"].value == (False, False)
     seen: list[tuple[float, Any]] = []
-    runtime = Runtime(config, SimBackend(config, arena(), seed=1), seed=1)
-    runtime.on_iteration = lambda rt, state: seen.append((rt.time(), rt.bus["bump"].value))
-    run_virtual(runtime.run(4.0))
+    session = Session(
+        config,
+        backend=SimBackend(config, arena(), seed=1),
+        seed=1,
+        duration_s=4.0,
+        on_iteration=lambda rt, state: seen.append((rt.time(), rt.bus["bump"].value)),
+    )
+    run_virtual(session.run())
     assert {value for _, value in seen} == {(False, False), (True, True)}
     first_press = next(t for t, value in seen if value == (True, True))
     # The body's edge meets the wall's face after (1.5 - 0.025 - R - 1.0) m at 0.25 m/s,
