@@ -7,6 +7,7 @@ produced by the commands shown next to them, so regenerate them by running those
 from __future__ import annotations
 
 import importlib
+import io
 import json
 import re
 import shlex
@@ -432,3 +433,26 @@ def test_robot4_md_maps_every_seed_sentence_to_keys_that_exist() -> None:
             top = re.match(r"\w+", token)
             if top and top.group(0) in data and re.fullmatch(r"[\w.\[\]*]+", token):
                 assert resolve_key(data, token), f"sentence {row[0]}: no key {token} in robot4"
+
+
+def test_observing_md_shows_the_live_view_that_robot4_seed_1_draws_at_one_minute() -> None:
+    # The page's excerpt is the view of a real run: it goes stale when robot4 or the view
+    # changes, and this says so (regenerate it with the code below).
+    from rich.console import Console
+
+    from subsume import Session
+    from subsume.observe.live import render_live, snapshot
+
+    taken: list[Any] = []
+
+    def at(run: Any, state: Any) -> None:
+        if state.iteration == 1200:
+            taken.append(snapshot(run, state, duration_s=120.0))
+
+    Session(ROBOT4, seed=1, duration_s=60.0, on_iteration=at).run_sync()
+    text = io.StringIO()
+    Console(file=text, width=100, color_system=None).print(render_live(taken[0]))
+    drawn = "\n".join(line.rstrip() for line in text.getvalue().splitlines()).strip()
+    marker = "output: render_live at iteration 1200 of robot4, seed 1, on a 100-column console"
+    [shown] = [b for b in fenced_blocks("observing.md") if b.marker == marker]
+    assert shown.body.strip() == drawn
