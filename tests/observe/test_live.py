@@ -14,8 +14,8 @@ from rich.console import Console
 from subsume.backends.sim.backend import SimBackend
 from subsume.core.files import load_robot, validate_arena
 from subsume.core.motor import MotorState
-from subsume.core.runtime import Runtime
-from subsume.core.trace import TraceWriter
+from subsume.core.observer import RunView
+from subsume.core.session import Session
 from subsume.core.vtime import run_virtual
 from subsume.observe.live import LiveSnapshot, LiveView, render_live, snapshot
 from subsume.schema.loader import read_document
@@ -46,16 +46,16 @@ def test_the_view_shows_the_winner_and_the_motor_powers(tmp_path: Path) -> None:
     arena = validate_arena(read_document(REPO / "sims" / "arena.yaml"))
     taken: dict[int, LiveSnapshot] = {}
 
-    def take(runtime: Runtime, state: MotorState) -> None:
+    def take(runtime: RunView, state: MotorState) -> None:
         if state.iteration in SHOWN:
             taken[state.iteration] = snapshot(runtime, state, duration_s=16.0)
 
     trace = tmp_path / "live.jsonl"
-    runtime = Runtime(
-        config, SimBackend(config, arena, seed=3), seed=3, trace=TraceWriter(trace),
-        on_iteration=take,
-    )  # fmt: skip
-    run_virtual(runtime.run(16.0))
+    backend = SimBackend(config, arena, seed=3)
+    session = Session(
+        config, backend=backend, seed=3, trace=trace, on_iteration=take, duration_s=16.0
+    )
+    run_virtual(session.run())
     records = {r["k"]: r for r in iterations(trace)}
     assert set(taken) == set(SHOWN)
     # The iterations shown do differ in all that the view shows (or the checks below prove
@@ -135,7 +135,7 @@ def test_live_view_redraws_about_five_times_a_second() -> None:
         clock=clock,
     )
 
-    def update(runtime: Runtime, state: MotorState) -> None:
+    def update(runtime: RunView, state: MotorState) -> None:
         clock.now += 0.05  # iterations 20 times a second of wall time, as with --realtime
         view.update(runtime, state)
 
@@ -200,7 +200,7 @@ def test_a_view_that_fails_is_dropped_once_and_the_run_goes_on(
 
     view = LiveView(console=Console(file=io.StringIO(), width=100), clock=clock)
 
-    def update(runtime: Runtime, state: MotorState) -> None:
+    def update(runtime: RunView, state: MotorState) -> None:
         clock.now += 0.25  # a redraw due at every iteration
         view.update(runtime, state)
 

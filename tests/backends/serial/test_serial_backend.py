@@ -38,7 +38,8 @@ from subsume.calibration import calibrate
 from subsume.core.behaviour import Behaviour
 from subsume.core.files import load_arena, load_robot
 from subsume.core.registry import register
-from subsume.core.runtime import Runtime, make_bus
+from subsume.core.runtime import make_bus
+from subsume.core.session import Session
 from subsume.errors import BackendError, UsageError
 from subsume.schema.robot import RangefinderConfig, RobotConfig
 
@@ -173,9 +174,9 @@ async def test_sensor_frames_reach_the_behaviours_of_a_runtime(
     assert config.reference_problems() == []
     LinkWatch.seen = []
     backend = SerialBackend.from_config(config, port=emu.port, baud=None)
-    runtime = Runtime(config, backend, seed=1)
-    result = await runtime.run(1.0)
-    bus = runtime.bus
+    session = Session(config, backend=backend, seed=1, duration_s=1.0)
+    result = await session.run()
+    bus = session.runtime.bus
     # Each sensor at its own rate (light and range 20 Hz, encoder 10 Hz) from 50 Hz SENSORS;
     # the lower bounds leave room for stalls of a busy machine (frames read together count once).
     assert 12 <= bus["light"].updates <= 23
@@ -395,9 +396,9 @@ async def test_a_board_that_never_says_hello_is_one_clear_error_and_no_motion(
     emu = make_emulator(freeze_after=0.0)  # silent from power-on
     config = serial_robot(hello_timeout_s=0.5)
     backend = SerialBackend.from_config(config, port=emu.port, baud=None)
-    runtime = Runtime(config, backend, seed=1)
+    session = Session(config, backend=backend, seed=1, duration_s=5.0)
     with pytest.raises(BackendError) as info:
-        await runtime.run(5.0)
+        await session.run()
     message = str(info.value)
     assert message == (
         f"no HELLO from {emu.port} within 0.5 s: is the firmware flashed and the baud rate right?"
