@@ -57,10 +57,15 @@ behaviours:
   - name: passage
     type: passage
     priority: 18
-    inputs: {range: range, ahead: walls}
+    inputs: {range: range, ahead: walls, drive: motor}
     # narrow_m is beyond the beams' 0.8 m range: it drives on in the open too, wherever
     # nothing is near. It lets go with something beside a shoulder (the 80-degree beams).
-    params: {left_sensor: 0, right_sensor: 1, ahead_sensor: 1, side_sensors: [0, 2], side_clear_m: 0.15, side_near_m: 0.3, narrow_m: 0.9, too_close_m: 0.4, ahead_clear_m: 0.55}
+    # A turn bucket avoidance has begun is its own to finish (the wire would cut it short),
+    # unless it lasts over 1.5 s (robot4 turns away from a bucket in 0.6 s, median; 93-98%
+    # of its turns end within 1.5 s: a longer one is the spin in a passage), or a wall runs
+    # alongside: a 30-degree beam and the 80-degree beam on its side both under 0.65 m (a
+    # bucket is too small for both; beams that see nothing read 0.7-0.8 m).
+    params: {left_sensor: 0, right_sensor: 1, ahead_sensor: 1, side_sensors: [0, 2], side_clear_m: 0.15, side_near_m: 0.3, narrow_m: 0.9, too_close_m: 0.4, ahead_clear_m: 0.55, yield_to: [bucket_avoidance], yield_s: 1.5, wall_m: 0.65}
   - name: bucket_avoidance
     type: proximity_avoid
     priority: 40
@@ -117,5 +122,6 @@ backend: {type: sim, arena: ../sims/arena.yaml}
 
 wires:
   # While the passage layer drives, bucket avoidance's spin is silenced; the passage layer
-  # itself lets go as soon as a side beam is under bucket avoidance's threshold.
+  # itself lets go as soon as a side beam is under bucket avoidance's threshold, and stays
+  # out while bucket avoidance turns (up to its yield_s).
   - inhibit: {by: passage, of: bucket_avoidance}

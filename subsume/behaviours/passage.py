@@ -13,10 +13,18 @@ degrees pass by, and which driving on would graze. With any of them nearer than
 ``side_near_m`` it drives straight on, without arcing: an arc swings the rear out to the side
 it turns from and the front to the side it turns to, and either side may be where that thing
 stands (straight on, a round body passes it at the distance it is now).
+
+A wire that silences the avoidance while this layer proposes would cut short a turn the
+avoidance has begun: the beams clear before the body does, and the robot drives on beside
+the bucket (or a layer above, let through by the wire, arcs into it). With ``yield_to`` (the
+names of such layers) and the ``drive`` input (the ``motor`` signal), this layer stays out
+while one of them is in control, until it has been for ``yield_s``: a turn away from one
+bucket ends sooner, and one that lasts longer is the spin in a passage this layer exists for.
 """
 
 from __future__ import annotations
 
+import asyncio
 import math
 from collections.abc import Mapping
 
@@ -28,8 +36,10 @@ from subsume.core.behaviour import (
     Moment,
     SignalInfo,
     expect_indices,
+    expect_kind,
     expect_unit,
 )
+from subsume.core.motor import MotorState
 from subsume.core.registry import register
 from subsume.schema.base import StrictModel
 
@@ -54,6 +64,18 @@ class PassageParams(StrictModel):
     side_near_m: float | None = Field(
         None, gt=0, description="any of side_sensors nearer than this: straight on, no arcs"
     )
+    yield_to: list[str] = Field(
+        default_factory=list,
+        description="layers whose turn this one lets finish while they are in control (drive)",
+    )
+    yield_s: float = Field(
+        1.5, gt=0, description="how long a yield_to layer in control keeps this one out, seconds"
+    )
+    wall_m: float | None = Field(
+        None,
+        gt=0,
+        description="a side beam and side_sensors' beam on that side both nearer: a wall, no yield",
+    )
     balance_m: float = Field(
         0.05, ge=0, description="arc toward the more open side when the sides differ by more"
     )
@@ -65,6 +87,8 @@ class PassageParams(StrictModel):
     def _order(self) -> PassageParams:
         if self.too_close_m >= self.narrow_m:
             raise ValueError("too_close_m must be less than narrow_m")
+        if self.wall_m is not None and len(self.side_sensors) != 2:
+            raise ValueError("wall_m needs side_sensors [left, right]")
         return self
 
 
@@ -74,6 +98,7 @@ class Passage(Behaviour[PassageParams]):
 
     Params = PassageParams
     INPUTS = ("range", "ahead")
+    OPTIONAL_INPUTS = ("drive",)
     MOVE_FIELDS = ("forward_move", "arc_left_move", "arc_right_move")
 
     @classmethod
@@ -82,6 +107,10 @@ class Passage(Behaviour[PassageParams]):
     ) -> list[tuple[tuple[str | int, ...], str]]:
         problems = expect_unit("range", inputs, "m", DISTANCES)
         problems += expect_unit("ahead", inputs, "m", DISTANCES)
+        if "drive" in inputs:
+            problems += expect_kind("drive", inputs, "motor")
+        elif getattr(params, "yield_to", []):
+            problems.append((("params", "yield_to"), "yield_to needs the drive input (motor)"))
         if problems:
             return problems
         sides = [
@@ -123,6 +152,10 @@ class Passage(Behaviour[PassageParams]):
             return f"{seen}: a side under too_close_m {params.too_close_m:g} m, letting go"
         if beside < params.side_clear_m:
             return f"{seen}, beside {beside:.3f} m: under side_clear_m {params.side_clear_m:g} m"
+        if max(left, right) < params.narrow_m and params.yield_to:
+            # The drive signal is not recorded: a passage not taken is a yield_to layer's turn.
+            layers = " or ".join(params.yield_to)
+            return f"{seen}: a passage, but {layers} is turning: up to yield_s {params.yield_s:g} s"
         return f"{seen}: not a passage"
 
     def decide(self, sides: tuple[float, ...], ahead: tuple[float, ...]) -> str | None:
@@ -143,11 +176,38 @@ class Passage(Behaviour[PassageParams]):
             return p.arc_right_move
         return p.forward_move
 
+    def wall_alongside(self, sides: tuple[float, ...], ahead: tuple[float, ...]) -> bool:
+        """True when, on one side, the side beam and the beam looking out to that side both
+        read nearer than ``wall_m``: something long beside the robot (a wall), which a turn
+        away from it would only point at the next one. A bucket is too small for both."""
+        p = self.params
+        if p.wall_m is None:
+            return False
+        (out_left, out_right), w = p.side_sensors, p.wall_m
+        return (sides[p.left_sensor] < w and ahead[out_left] < w) or (
+            sides[p.right_sensor] < w and ahead[out_right] < w
+        )
+
     async def run(self) -> None:
+        p = self.params
         sides, ahead = self.inputs.range, self.inputs.ahead
+        drive = self.inputs.get("drive") if p.yield_to else None
+        loop = asyncio.get_running_loop()
+        # Since when a yield_to layer has been in control without a break (inf: it is not).
+        since = math.inf
         while True:
             await sides.next()
             move = self.decide(sides.value, ahead.value)
+            if drive is not None:
+                state: MotorState = drive.value
+                if state.winner is not None and state.winner in p.yield_to:
+                    now = loop.time()
+                    since = min(since, now)
+                    wall = self.wall_alongside(sides.value, ahead.value)
+                    if now - since < p.yield_s - 1e-9 and not wall:
+                        move = None
+                else:
+                    since = math.inf
             if move is None:
                 if self.proposal is not None:
                     self.release()

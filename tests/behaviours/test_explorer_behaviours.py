@@ -150,3 +150,75 @@ def test_a_passage_side_sensor_the_ahead_input_lacks_is_a_located_config_error(
     err = capsys.readouterr().err
     assert code == 2
     assert "robot4_explorer.yaml:" in err and "params.side_sensors.1: sensor index 3" in err
+
+
+def test_the_passage_layer_lets_bucket_avoidance_finish_the_turn_it_has_begun() -> None:
+    # A bucket on the left under bucket avoidance's threshold (0.4 m) at 1.0 s; from 1.1 s
+    # the beam reads 0.45 m: over the passage layer's too_close_m, under avoidance's clear_m
+    # (0.5 m), and from 1.6 s clear. The passage layer, whose wire would silence avoidance,
+    # stays out until the turn is done (clear and 0.4 s past), then drives on.
+    def sides(t: float) -> tuple[float, float]:
+        if t < 1.0:
+            return (FAR, FAR)
+        return (0.3, 0.7) if t < 1.1 else (0.45, 0.7) if t < 1.6 else (0.7, 0.7)
+
+    states = winners({"range": sides, "walls": lambda t: (FAR, FAR, FAR)})
+    assert (at(states, 1.3).winner, at(states, 1.3).move) == ("bucket_avoidance", "spin_right")
+    assert at(states, 1.8).winner == "bucket_avoidance"
+    assert (at(states, 2.5).winner, at(states, 2.5).move) == ("passage", "forward")
+
+
+def test_a_turn_that_outlasts_yield_s_is_a_spin_in_a_passage_and_the_passage_layer_cuts_it() -> (
+    None
+):
+    # Both of robot4's beams see a wall 0.45 m off, under avoidance's clear_m: once it has
+    # begun to turn (the left wall under 0.4 m at 1.0 s), it would spin for good. After
+    # yield_s (1.5 s) of it the passage layer takes over and drives on.
+    def sides(t: float) -> tuple[float, float]:
+        return (0.3, 0.45) if 1.0 <= t < 1.1 else (0.45, 0.45)
+
+    states = winners({"range": sides, "walls": lambda t: (FAR, FAR, FAR)}, duration=4.0)
+    assert at(states, 0.5).winner == "passage"
+    assert at(states, 2.3).winner == "bucket_avoidance"
+    assert (at(states, 3.0).winner, at(states, 3.0).move) == ("passage", "forward")
+
+
+def test_a_passage_layer_yielding_without_the_drive_input_is_a_located_config_error(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from subsume.cli import main
+
+    robot = str(REPO / "robots" / "robot4_explorer.yaml")
+    inputs = "behaviours.passage.inputs={range: range, ahead: walls}"
+    code = main(["run", robot, "--duration", "1", "--set", inputs])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "robot4_explorer.yaml:" in err and "params.yield_to: yield_to needs the drive" in err
+
+
+def test_along_a_wall_the_passage_layer_cuts_bucket_avoidances_turn_at_once() -> None:
+    # The same turn as above, but on the left both robot4's beam and the beam looking out
+    # to the left see something under wall_m (0.65 m): a wall alongside (a bucket is too
+    # small for both), where turning on would only point the robot at the next wall. The
+    # passage layer takes over as soon as robot4's beams read over its too_close_m.
+    def sides(t: float) -> tuple[float, float]:
+        if t < 1.0:
+            return (FAR, FAR)
+        return (0.3, 0.7) if t < 1.1 else (0.45, 0.7)
+
+    states = winners({"range": sides, "walls": lambda t: (0.4, FAR, FAR)})
+    assert at(states, 1.05).winner == "bucket_avoidance"
+    assert at(states, 1.3).winner == "passage"
+
+
+def test_a_bucket_beside_the_shoulder_that_only_the_side_beam_sees_is_no_wall() -> None:
+    # The beam looking out to the left sees something 0.4 m off, but robot4's left beam
+    # reads clear once the turn has begun: something small (a bucket), not a wall. Bucket
+    # avoidance finishes its turn.
+    def sides(t: float) -> tuple[float, float]:
+        if t < 1.0:
+            return (FAR, FAR)
+        return (0.3, 0.7) if t < 1.1 else (0.7, 0.7)
+
+    states = winners({"range": sides, "walls": lambda t: (0.4, FAR, FAR)})
+    assert at(states, 1.3).winner == "bucket_avoidance"
