@@ -222,3 +222,17 @@ def test_a_bucket_beside_the_shoulder_that_only_the_side_beam_sees_is_no_wall() 
 
     states = winners({"range": sides, "walls": lambda t: (0.4, FAR, FAR)})
     assert at(states, 1.3).winner == "bucket_avoidance"
+
+
+def test_wall_m_with_one_side_sensor_is_a_located_config_error(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from subsume.cli import main
+
+    robot = str(REPO / "robots" / "robot4_explorer.yaml")
+    code = main(
+        ["run", robot, "--duration", "1", "--set", "behaviours.passage.params.side_sensors=[0]"]
+    )
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "robot4_explorer.yaml:" in err and "wall_m needs side_sensors [left, right]" in err
