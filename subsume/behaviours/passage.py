@@ -20,6 +20,9 @@ the bucket (or a layer above, let through by the wire, arcs into it). With ``yie
 names of such layers) and the ``drive`` input (the ``motor`` signal), this layer stays out
 while one of them is in control, until it has been for ``yield_s``: a turn away from one
 bucket ends sooner, and one that lasts longer is the spin in a passage this layer exists for.
+With ``wall_m`` it does not wait beside a wall (a side beam and the beam looking out to that
+side both nearer than ``wall_m``; a bucket is too small for both), where a turn away only
+points the robot at the next wall.
 """
 
 from __future__ import annotations
