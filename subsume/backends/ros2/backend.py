@@ -37,12 +37,18 @@ if TYPE_CHECKING:
     from subsume.core.signals import Signal, SignalBus
     from subsume.schema.robot import RobotConfig
 
-__all__ = ["Ros2Backend"]
+__all__ = ["READINGS_KEPT", "Ros2Backend", "sensor_qos"]
 
 log = logging.getLogger("subsume.ros2")
 
 #: How long close() waits for the zero command to be acknowledged, wall seconds.
 ACK_WAIT_S = 0.5
+#: Readings a sensor's subscription keeps while the reader is late. The sensor-data profile
+#: keeps 5 messages, and a 4-element light sensor sends 4 a reading: a reader late by two
+#: readings (25 ms at ros2-sim --speed 3) lost whole readings and closed others with stale
+#: elements. robot4 against ros2-sim --speed 3 on a loaded machine (load average 11), 100 s
+#: of its time: 96% of its readings arrived with 5 kept, all of them with room for ten.
+READINGS_KEPT = 10
 _NO_EVENTS: list[BackendEvent] = []
 
 
@@ -156,7 +162,7 @@ class Ros2Backend(Backend):
                 message_class(sensor.topic.mapping.message),
                 sensor.topic.topic,
                 sensor.on_message,
-                qos("sensor"),
+                sensor_qos(sensor.topic.elements if sensor.topic.mapping.per_element else 1),
             )
         clock_seen = threading.Event()
         if sim_time:
@@ -327,6 +333,12 @@ class Ros2Backend(Backend):
 
     def header(self) -> dict[str, Any]:
         return {"type": self.kind, "namespace": self.namespace}
+
+
+def sensor_qos(messages_per_reading: int) -> Any:
+    """A sensor subscription's QoS: the sensor-data profile (best effort, volatile), with
+    room for :data:`READINGS_KEPT` readings of ``messages_per_reading`` messages each."""
+    return qos("sensor", depth=max(5, READINGS_KEPT * messages_per_reading))
 
 
 def _no_command(left: float, right: float) -> None:

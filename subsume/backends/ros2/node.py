@@ -34,9 +34,10 @@ log = logging.getLogger("subsume.ros2")
 SWITCH_INTERVAL_S = 0.0002
 
 
-def qos(kind: str, depth: int = 10) -> Any:
-    """The QoS of a topic: ``sensor`` (best effort, ROS 2's sensor-data profile), ``command``
-    (reliable, volatile), ``latched`` (reliable, the last message kept for late joiners)."""
+def qos(kind: str, depth: int | None = None) -> Any:
+    """The QoS of a topic: ``sensor`` (best effort, ROS 2's sensor-data profile; its history
+    ``depth`` messages, 5 by default), ``command`` (reliable, volatile, 10 by default),
+    ``latched`` (reliable, the last message kept for late joiners)."""
     from rclpy.qos import (
         DurabilityPolicy,
         HistoryPolicy,
@@ -46,13 +47,20 @@ def qos(kind: str, depth: int = 10) -> Any:
     )
 
     if kind == "sensor":
-        return qos_profile_sensor_data
+        if depth is None or depth == qos_profile_sensor_data.depth:
+            return qos_profile_sensor_data
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=depth,
+            reliability=qos_profile_sensor_data.reliability,
+            durability=qos_profile_sensor_data.durability,
+        )
     durability = (
         DurabilityPolicy.TRANSIENT_LOCAL if kind == "latched" else DurabilityPolicy.VOLATILE
     )
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=1 if kind == "latched" else depth,
+        depth=1 if kind == "latched" else depth or 10,
         reliability=ReliabilityPolicy.RELIABLE,
         durability=durability,
     )

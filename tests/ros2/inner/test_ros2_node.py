@@ -91,3 +91,45 @@ def _wait(cond: Any) -> bool:
             return True
         done.wait(0.01)
     return False
+
+
+def test_a_sensor_subscription_keeps_ten_readings_while_its_reader_is_held_up() -> None:
+    # A 4-element light sensor: 4 messages a reading. The reader is held up in its first
+    # callback while ten readings come; the sensor-data profile's 5 would lose most of them.
+    from sensor_msgs.msg import Illuminance
+
+    from subsume.backends.ros2.backend import READINGS_KEPT, sensor_qos
+
+    sent = 4 * READINGS_KEPT
+    heard: list[float] = []
+    held, all_sent, all_heard = threading.Event(), threading.Event(), threading.Event()
+
+    def on_message(msg: Any) -> None:
+        if not held.is_set():
+            held.set()
+            all_sent.wait(WAIT_S)
+            threading.Event().wait(0.5)  # the messages' way into the history
+        heard.append(msg.illuminance)
+        if msg.illuminance == sent - 1:
+            all_heard.set()
+
+    robot = NodeThread("robot", "/held")
+    robot.subscribe_direct(Illuminance, "light", on_message, sensor_qos(4))
+    peer = NodeThread("peer", "/held")
+    pub = peer.node.create_publisher(Illuminance, "light", qos("sensor"))
+    robot.start()
+    peer.start()
+    try:
+        assert _wait(lambda: pub.get_subscription_count() == 1), "the nodes never matched"
+        # Best effort: the first may be lost on the way, so it goes until one is heard.
+        assert _wait(lambda: held.is_set() or pub.publish(Illuminance(illuminance=-1.0))), (
+            "the reader never took a message"
+        )
+        for i in range(sent):
+            pub.publish(Illuminance(illuminance=float(i)))
+        all_sent.set()
+        assert all_heard.wait(WAIT_S), f"heard {heard}"
+    finally:
+        peer.close()
+        robot.close()
+    assert heard[-sent:] == [float(i) for i in range(sent)]
