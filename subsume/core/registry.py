@@ -38,6 +38,7 @@ BEHAVIOURS: Registry[type[Behaviour]] = Registry(
         "line_follow": "subsume.behaviours.line_follow:LineFollow",
         "obstacle_detour": "subsume.behaviours.obstacle_detour:ObstacleDetour",
         "policy": "subsume.behaviours.policy:Policy",
+        "follow_velocity": "subsume.backends.ros2.nav:FollowVelocity",
     },
     _behaviour_type,
     "a subsume Behaviour subclass",

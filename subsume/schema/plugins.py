@@ -408,6 +408,7 @@ SENSOR_KINDS: Registry[type[SensorConfig]] = Registry(
         "line": "subsume.sensors.line:LineSensorConfig",
         "heading": "subsume.sensors.heading:HeadingConfig",
         "odometry": "subsume.sensors.odometry:OdometryConfig",
+        "velocity_command": "subsume.backends.ros2.nav:VelocityCommandConfig",
     },
     _sensor_type,
     "a subsume SensorConfig subclass",
