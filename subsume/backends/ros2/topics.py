@@ -115,8 +115,36 @@ def robot_topics(
     problems, sensors = settings_problems(robot, settings)
     if problems:
         raise _located(context, problems)
+    _import_messages(sensors, settings)
     namespace = (context.option("namespace") if context else None) or settings.namespace
     return RobotTopics(check_namespace(namespace or robot.robot), tuple(sensors), settings)
+
+
+#: The message packages of the ``ros2`` extra (and rclpy's own rosgraph_msgs): a missing one
+#: is the extra's to install (subsume.cli.OPTIONAL_MODULES says so in one line).
+EXTRA_PACKAGES = frozenset(
+    {"std_msgs", "sensor_msgs", "geometry_msgs", "nav_msgs", "diagnostic_msgs", "rosgraph_msgs"}
+)
+
+
+def _import_messages(sensors: list[SensorTopic], settings: Ros2BackendConfig) -> None:
+    """Every message type a run uses, imported before anything starts: a package missing is
+    one line, not a traceback from a node half made."""
+    wanted = [s.mapping.message for s in sensors]
+    wanted += ["std_msgs/msg/String", "diagnostic_msgs/msg/DiagnosticArray"]
+    wanted += ["rosgraph_msgs/msg/Clock"]
+    wanted += ["std_msgs/msg/Float64"] if settings.command == "wheels" else []
+    wanted += ["geometry_msgs/msg/Twist", "geometry_msgs/msg/TwistStamped"]
+    for name in wanted:
+        try:
+            message_class(name)
+        except ImportError as exc:
+            if (exc.name or "").split(".")[0] in EXTRA_PACKAGES:
+                raise
+            raise UsageError(
+                f"message type '{name}' is not installed (no module '{exc.name}'): install"
+                " the ROS 2 package that provides it"
+            ) from None
 
 
 def _located(

@@ -274,3 +274,27 @@ def test_a_crashing_behaviour_leaves_a_zero_command_when_no_layer_is_left() -> N
     assert peer.moving() > 0
     after = {(v, w) for t, v, w in peer.commands if t > failed + 0.2}
     assert after == {(0.0, 0.0)}
+
+
+class ParticleConfig(SensorConfig):
+    """A plug-in kind whose message package is not installed."""
+
+    kind: Literal["t_particle"]
+
+    def ros2_mapping(self) -> SensorMapping:
+        return SensorMapping("t_particle_msgs/msg/Count", fill=setattr, read=getattr)
+
+
+SENSOR_KINDS.register("t_particle")(ParticleConfig)
+
+
+def test_a_plug_in_kind_whose_message_is_not_installed_is_one_line_before_any_node() -> None:
+    from subsume.errors import UsageError
+
+    config = robot("particlebot", {"count": {"kind": "t_particle"}})
+    with pytest.raises(UsageError) as info:
+        Session(config, backend="ros2", duration_s=0.5).run_sync()
+    assert str(info.value) == (
+        "message type 't_particle_msgs/msg/Count' is not installed (no module"
+        " 't_particle_msgs'): install the ROS 2 package that provides it"
+    )

@@ -78,3 +78,29 @@ def test_ros2_sim_refuses_a_namespace_ros_2_would_not_take(
     code = main(["ros2-sim", str(robot4), "--namespace", "9lives"])
     assert code == 2
     assert "'9lives' is not a ROS 2 namespace" in capsys.readouterr().err
+
+
+def test_a_missing_message_package_of_the_extra_says_how_to_install_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(sys.modules, "sensor_msgs", None)  # rclpy there, sensor_msgs not
+    code, err = run(tmp_path, "      range: {topic: front}\n", capsys)
+    assert code == 2
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "needs the optional dependency 'sensor_msgs'" in err and "[ros2]" in err
+
+
+def test_ros2_sim_without_the_extra_says_how_to_install_it() -> None:
+    import subprocess
+
+    robot4 = Path(__file__).resolve().parents[3] / "robots" / "robot4.yaml"
+    hide = "import sys; sys.modules['rclpy'] = None; from subsume.cli import main;"
+    done = subprocess.run(
+        [sys.executable, "-c", f"{hide} sys.exit(main(['ros2-sim', {str(robot4)!r}]))"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count("\n") == 1 and "[ros2]" in done.stderr
+    assert done.stdout == ""
