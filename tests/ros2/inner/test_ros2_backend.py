@@ -161,7 +161,10 @@ backend: {type: ros2}
 """
 
 
-def test_sigterm_publishes_a_zero_command_before_the_node_goes_down(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_or_ctrl_c_publishes_a_zero_command_before_the_node_goes_down(
+    tmp_path: Path, sig: signal.Signals
+) -> None:
     path = tmp_path / "termbot.yaml"
     path.write_text(ROBOT_FILE, encoding="utf-8")
     from subsume.core.files import load_robot
@@ -177,14 +180,14 @@ def test_sigterm_publishes_a_zero_command_before_the_node_goes_down(tmp_path: Pa
         )
         try:
             peer.wait_for(lambda: peer.moving() >= 5, "driving")
-            proc.send_signal(signal.SIGTERM)
+            proc.send_signal(sig)
             out, err = proc.communicate(timeout=20)
         finally:
             if proc.poll() is None:
                 proc.kill()
         peer.wait_for(lambda: peer.commands[-1][1:] == (0.0, 0.0), "a zero command")
     assert proc.returncode == 0, err
-    assert "stopped by sigterm" in out
+    assert f"stopped by {sig.name.lower()}" in out
     assert peer.commands[-1][1:] == (0.0, 0.0)
 
 
@@ -298,3 +301,50 @@ def test_a_plug_in_kind_whose_message_is_not_installed_is_one_line_before_any_no
         "message type 't_particle_msgs/msg/Count' is not installed (no module"
         " 't_particle_msgs'): install the ROS 2 package that provides it"
     )
+
+
+@pytest.mark.parametrize("command", ["twist_stamped", "wheels"])
+def test_the_command_goes_out_stamped_or_as_one_float64_per_wheel(command: str) -> None:
+    from geometry_msgs.msg import TwistStamped
+    from std_msgs.msg import Float64
+
+    from subsume.backends.ros2.node import NodeThread, qos
+
+    config = robot("modebot", {"range": EVERY_KIND["range"]}, command=command)
+    config = config.model_copy(
+        update={"backend": config.backend.model_copy(update={"command_topic": "base/cmd_vel"})}
+    )
+    heard: list[tuple[Any, ...]] = []
+    base = NodeThread("base", "/modebot")
+    if command == "twist_stamped":
+
+        def on_stamped(m: Any) -> None:
+            stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+            heard.append((stamp, m.twist.linear.x, m.twist.angular.z))
+
+        base.node.create_subscription(TwistStamped, "base/cmd_vel", on_stamped, qos("command"))
+    else:
+        for wheel in ("left", "right"):
+            base.node.create_subscription(
+                Float64,
+                f"{wheel}_wheel",
+                lambda m, wheel=wheel: heard.append((wheel, m.data)),
+                qos("command"),
+            )
+    base.start()
+    try:
+        with Peer(config, VALUES) as peer:
+            Session(config, backend="ros2", duration_s=0.5).run_sync()
+            peer.wait_for(lambda: len(heard) > 2 and heard[-1][-1] == 0.0, "a zero command")
+    finally:
+        base.close()
+    top = config.body.max_speed_m_s
+    if command == "twist_stamped":
+        moving = [h for h in heard if h[1] != 0.0]
+        assert moving and all((v, w) == pytest.approx((0.8 * top, 0.0)) for _, v, w in moving)
+        assert all(stamp > 0 for stamp, _, _ in heard)  # stamped on the node's clock
+        assert heard[-1][1:] == (0.0, 0.0)
+    else:
+        for wheel in ("left", "right"):
+            powers = [p for w, p in heard if w == wheel]
+            assert pytest.approx(0.8) in powers and powers[-1] == 0.0, (wheel, powers)
