@@ -30,9 +30,11 @@ def add_parsers(subparsers: Any) -> None:
             " happens in the world (a bulb reached) as JSON lines."
         ),
     )
-    p.add_argument("robot", type=Path, help="robot file")
-    p.add_argument("--arena", type=Path, help="arena file (default: the robot file's own)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("robot", type=Path, metavar="ROBOT", help="robot file")
+    p.add_argument(
+        "--arena", type=Path, metavar="ARENA", help="arena file (default: the robot file's own)"
+    )
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="the world's seed (default 0)")
     p.add_argument("--namespace", metavar="NS", help="ROS 2 namespace (default: the robot's name)")
     p.add_argument(
         "--speed",
