@@ -83,7 +83,9 @@ def test_ros2_sim_refuses_a_namespace_ros_2_would_not_take(
 def test_a_missing_message_package_of_the_extra_says_how_to_install_it(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setitem(sys.modules, "sensor_msgs", None)  # rclpy there, sensor_msgs not
+    # rclpy there, sensor_msgs not (both names: an earlier test may have imported its .msg).
+    monkeypatch.setitem(sys.modules, "sensor_msgs", None)
+    monkeypatch.setitem(sys.modules, "sensor_msgs.msg", None)
     code, err = run(tmp_path, "      range: {topic: front}\n", capsys)
     assert code == 2
     assert err.count("\n") == 1 and "Traceback" not in err
