@@ -155,26 +155,35 @@ class Ros2Backend(Backend):
         self.node = nt = NodeThread(self.settings.node_name, self.namespace, use_sim_time=sim_time)
         node = nt.node
         first: dict[str, threading.Event] = {}
+        # What the reader took in one round of its wait, handed to the loop in one call at
+        # the round's end (NodeThread.after_each_round): the latest /clock first, then the
+        # readings, stamped with that time. Handed over one by one, a burst from a
+        # simulator catching up (on a loaded machine) moved the clock on the reader's
+        # thread while the readings that came with it still waited for the loop: the next
+        # iteration found them older than their staleness limit and stopped the robot.
+        pending: list[tuple[Callable[[Any, float], None], Any]] = []
+        clock: list[float] = []
+        clock_seen = threading.Event()
+        if sim_time:
+            from rosgraph_msgs.msg import Clock
+
+            def on_clock(msg: Any) -> None:
+                clock[:] = [msg.clock.sec + msg.clock.nanosec * 1e-9]
+                clock_seen.set()
+
+            # Before the sensors: the reader takes each subscription's messages in this
+            # order, so a round's clock is never ahead of the readings that came before it.
+            nt.subscribe_direct(Clock, "/clock", on_clock, qos("sensor"))
         for sensor in self._sensors:
             seen = first[sensor.topic.name] = threading.Event()
-            sensor.deliver = self._deliverer(sensor, seen)
+            sensor.deliver = _collector(sensor.signal.publish, seen, pending)
             nt.subscribe_direct(
                 message_class(sensor.topic.mapping.message),
                 sensor.topic.topic,
                 sensor.on_message,
                 sensor_qos(sensor.topic.elements if sensor.topic.mapping.per_element else 1),
             )
-        clock_seen = threading.Event()
-        if sim_time:
-            from rosgraph_msgs.msg import Clock
-
-            advance = loop.advance  # type: ignore[attr-defined]
-
-            def on_clock(msg: Any) -> None:
-                advance(msg.clock.sec + msg.clock.nanosec * 1e-9)
-                clock_seen.set()
-
-            nt.subscribe_direct(Clock, "/clock", on_clock, qos("sensor"))
+        nt.after_each_round(self._hand_over(loop, pending, clock))
         self._make_command(node)
         nt.start()
         waits = [("/clock", clock_seen)] if sim_time else []
@@ -202,23 +211,35 @@ class Ros2Backend(Backend):
                 f" ros2-sim') running in namespace {self.namespace}?"
             )
 
-    def _deliverer(self, sensor: _Sensor, seen: threading.Event) -> Callable[[Any], None]:
-        loop = self._loop
-        assert loop is not None
-        publish = sensor.signal.publish
+    def _hand_over(
+        self,
+        loop: asyncio.AbstractEventLoop,
+        pending: list[tuple[Callable[[Any, float], None], Any]],
+        clock: list[float],
+    ) -> Callable[[], None]:
+        """The reader's end of a round: one call to the loop with all it took."""
         call = loop.call_soon_threadsafe
         now = loop.time
+        move_to = getattr(loop, "move_to", None)
 
-        def on_loop(value: Any) -> None:
-            self.messages += 1
-            publish(value, now())
+        def on_loop(batch: list[tuple[Callable[[Any, float], None], Any]], t: float | None) -> None:
+            if t is not None and move_to is not None:
+                move_to(t)
+            stamp = now()
+            self.messages += len(batch)
+            for publish, value in batch:
+                publish(value, stamp)
 
-        def deliver(value: Any) -> None:
-            seen.set()
+        def round_done() -> None:
+            if not pending and not clock:
+                return
+            batch = pending[:]
+            t = clock.pop() if clock else None
+            pending.clear()
             with contextlib.suppress(RuntimeError):  # the loop closed: the run is over
-                call(on_loop, value)
+                call(on_loop, batch, t)
 
-        return deliver
+        return round_done
 
     def _full(self, topic: str) -> str:
         return topic if topic.startswith("/") else f"{self.namespace}/{topic}"
@@ -333,6 +354,21 @@ class Ros2Backend(Backend):
 
     def header(self) -> dict[str, Any]:
         return {"type": self.kind, "namespace": self.namespace}
+
+
+def _collector(
+    publish: Callable[[Any, float], None],
+    seen: threading.Event,
+    pending: list[tuple[Callable[[Any, float], None], Any]],
+) -> Callable[[Any], None]:
+    """A sensor's reading on the reader's thread: kept for the round's hand-over."""
+
+    def deliver(value: Any) -> None:
+        if not seen.is_set():
+            seen.set()
+        pending.append((publish, value))
+
+    return deliver
 
 
 def sensor_qos(messages_per_reading: int) -> Any:

@@ -3,8 +3,10 @@
 Behaviours sleep with ``asyncio.sleep`` and the control loop runs at its rate, all in the
 loop's time; on this loop that time is what the simulator publishes on ``/clock``, so a
 simulator that runs five times faster than real time runs the robot five times faster too,
-and one that pauses pauses it. The ROS thread calls :meth:`RosTimeLoop.advance` for every
-``/clock`` message; the loop then wakes and runs whatever came due. Time never goes back.
+and one that pauses pauses it. The backend moves it (:meth:`RosTimeLoop.move_to`, on the
+loop's thread) to the latest ``/clock`` together with the readings that came with it; from
+another thread :meth:`RosTimeLoop.advance` moves it and wakes the loop, which then runs
+whatever came due. Time never goes back.
 
 >>> loop = RosTimeLoop()
 >>> loop.advance(2.5); loop.time()
@@ -33,6 +35,11 @@ class RosTimeLoop(asyncio.SelectorEventLoop):
 
     def time(self) -> float:
         return self._ros_now
+
+    def move_to(self, now: float) -> None:
+        """Move the clock to ``now`` (seconds), on the loop's own thread: no wake-up needed."""
+        if now > self._ros_now:
+            self._ros_now = now
 
     def advance(self, now: float) -> None:
         """Move the clock to ``now`` (seconds) and wake the loop; from any thread."""

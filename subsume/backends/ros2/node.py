@@ -95,6 +95,7 @@ class NodeThread:
         self._group: Any = None
         self._wake: Any = None
         self._reader: threading.Thread | None = None
+        self._round_done: Callable[[], None] = _nothing
         self._closed = False
 
     def subscribe_direct(
@@ -110,6 +111,11 @@ class NodeThread:
         )
         self._direct.append(sub)
         return sub
+
+    def after_each_round(self, callback: Callable[[], None]) -> None:
+        """``callback`` runs on the reader thread once the messages that one wake-up found
+        have all been taken and called back (before :meth:`start`)."""
+        self._round_done = callback
 
     def start(self) -> None:
         with _spinning_lock:
@@ -136,7 +142,7 @@ class NodeThread:
     def _take_direct(self) -> None:
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-        context, wake = self.context, self._wake
+        context, wake, round_done = self.context, self._wake, self._round_done
         ctx_handle = context.handle
         if ctx_handle is None:  # shut down before the reader started
             return
@@ -176,6 +182,7 @@ class NodeThread:
                         event = handler.take_data()
                         if event:
                             handler.callback(event)
+                round_done()
 
     def _spin(self) -> None:
         try:
@@ -210,6 +217,10 @@ class NodeThread:
                 self._wake.destroy()
         with contextlib.suppress(Exception):
             self.context.try_shutdown()
+
+
+def _nothing() -> None:
+    pass
 
 
 def _executor(context: Any) -> Any:
