@@ -224,7 +224,9 @@ class Target:
         self, name: str, child: list[str], namespace: str, answers: tuple[float, float]
     ) -> None:
         self.name, self.answers = name, answers
-        self.proc = subprocess.Popen(child, cwd=REPO, stderr=subprocess.PIPE, text=True)
+        # Its stdout is not ours (the report and its JSON line last are all there is on it);
+        # its stderr is, unread by a pipe that a chatty node could fill and block on.
+        self.proc = subprocess.Popen(child, cwd=REPO, stdout=subprocess.DEVNULL)
         self.pinger = Pinger(namespace)
         self.got: list[int] = []
         self.lost = 0
@@ -373,6 +375,10 @@ def main(argv: list[str] | None = None) -> int:
     ratio = subsume["p95_ms"] / echo["p95_ms"]
     rate = robot4_rate(args.robot4_s)
     met = subsume["p95_ms"] <= GOAL_P95_MS and ratio <= GOAL_RATIO
+    # Whether the floor itself is within the 2 ms: on a machine whose cores are busy with
+    # other work, the bare node's p95 was 8 to 24 ms, each wake-up of either node and of the
+    # pinger waiting for a core, and no node of its priority can meet the goal there.
+    floor_met = echo["p95_ms"] <= GOAL_P95_MS
     for name, r in (("echo (bare rclpy)", echo), ("subsume", subsume)):
         print(
             f"{name}: Range -> Twist over {r['messages']} messages ({r['lost']} lost):"
@@ -388,6 +394,11 @@ def main(argv: list[str] | None = None) -> int:
         f" subsume p95 {subsume['p95_ms']} ms (goal <= {GOAL_P95_MS:g} ms):"
         f" {'met' if met else 'not met'}"
     )
+    if not floor_met:
+        print(
+            f"the bare rclpy node's own p95 is {echo['p95_ms']} ms, above the {GOAL_P95_MS:g} ms"
+            " goal too: the wake-ups wait for a core (see the load average)"
+        )
     print(
         f"robot4 over ROS 2 (real time, against ros2-sim): {rate['iterations']} iterations"
         f" in {rate['span_s']} s = {rate['held_hz']} Hz of its configured 20 Hz"
@@ -401,6 +412,7 @@ def main(argv: list[str] | None = None) -> int:
                 "subsume": subsume,
                 "p95_ratio": round(ratio, 3),
                 "goal_met": met,
+                "echo_p95_within_goal": floor_met,
                 "load_average": [round(load[0], 2), round(load[1], 2)],
                 "robot4": rate,
             },
