@@ -127,6 +127,18 @@ def test_a_silent_sensor_topic_stops_the_robot_and_is_an_event_of_the_run() -> N
 
         threading.Thread(target=silence_range_once_it_drives, daemon=True).start()
         result = Session(config, backend="ros2", duration_s=2.0).run_sync()
+        from diagnostic_msgs.msg import DiagnosticStatus
+
+        def stale_in_diagnostics() -> bool:
+            return any(
+                s.name == "subsume/stalebot/sensors"
+                and s.level == DiagnosticStatus.WARN
+                and s.message == "stale: range; the robot is stopped"
+                for array in peer.diagnostics
+                for s in array.status
+            )
+
+        peer.wait_for(stale_in_diagnostics, "/diagnostics naming the stale sensor")
     stale = [e for e in result.events if e.kind == "topic_stale" and e.data["sensor"] == "range"]
     assert stale, [e.kind for e in result.events]
     assert stale[0].data["topic"] == "/stalebot/range"
