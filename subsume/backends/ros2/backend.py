@@ -161,7 +161,7 @@ class Ros2Backend(Backend):
         # simulator catching up (on a loaded machine) moved the clock on the reader's
         # thread while the readings that came with it still waited for the loop: the next
         # iteration found them older than their staleness limit and stopped the robot.
-        pending: list[tuple[Callable[[Any, float], None], Any]] = []
+        pending: list[_Reading] = []
         clock: list[float] = []
         clock_seen = threading.Event()
         if sim_time:
@@ -169,7 +169,6 @@ class Ros2Backend(Backend):
 
             def on_clock(msg: Any) -> None:
                 clock[:] = [msg.clock.sec + msg.clock.nanosec * 1e-9]
-                clock_seen.set()
 
             # Before the sensors: the reader takes each subscription's messages in this
             # order, so a round's clock is never ahead of the readings that came before it.
@@ -183,7 +182,7 @@ class Ros2Backend(Backend):
                 sensor.on_message,
                 sensor_qos(sensor.topic.elements if sensor.topic.mapping.per_element else 1),
             )
-        nt.after_each_round(self._hand_over(loop, pending, clock))
+        nt.after_each_round(self._hand_over(loop, pending, clock, clock_seen))
         self._make_command(node)
         nt.start()
         waits = [("/clock", clock_seen)] if sim_time else []
@@ -214,21 +213,28 @@ class Ros2Backend(Backend):
     def _hand_over(
         self,
         loop: asyncio.AbstractEventLoop,
-        pending: list[tuple[Callable[[Any, float], None], Any]],
+        pending: list[_Reading],
         clock: list[float],
+        clock_seen: threading.Event,
     ) -> Callable[[], None]:
-        """The reader's end of a round: one call to the loop with all it took."""
+        """The reader's end of a round: one call to the loop with all it took. What waits
+        for a first reading (or /clock) is told once it is on the loop, not before: open()
+        then returns with every signal holding a value."""
         call = loop.call_soon_threadsafe
         now = loop.time
         move_to = getattr(loop, "move_to", None)
 
-        def on_loop(batch: list[tuple[Callable[[Any, float], None], Any]], t: float | None) -> None:
+        def on_loop(batch: list[_Reading], t: float | None) -> None:
             if t is not None and move_to is not None:
                 move_to(t)
+                if not clock_seen.is_set():
+                    clock_seen.set()
             stamp = now()
             self.messages += len(batch)
-            for publish, value in batch:
+            for publish, value, seen in batch:
                 publish(value, stamp)
+                if not seen.is_set():
+                    seen.set()
 
         def round_done() -> None:
             if not pending and not clock:
@@ -356,17 +362,17 @@ class Ros2Backend(Backend):
         return {"type": self.kind, "namespace": self.namespace}
 
 
+#: A reading on its way to the loop: the signal's publish, the value, its first-seen event.
+_Reading = tuple[Callable[[Any, float], None], Any, threading.Event]
+
+
 def _collector(
-    publish: Callable[[Any, float], None],
-    seen: threading.Event,
-    pending: list[tuple[Callable[[Any, float], None], Any]],
+    publish: Callable[[Any, float], None], seen: threading.Event, pending: list[_Reading]
 ) -> Callable[[Any], None]:
     """A sensor's reading on the reader's thread: kept for the round's hand-over."""
 
     def deliver(value: Any) -> None:
-        if not seen.is_set():
-            seen.set()
-        pending.append((publish, value))
+        pending.append((publish, value, seen))
 
     return deliver
 

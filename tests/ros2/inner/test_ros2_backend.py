@@ -360,3 +360,33 @@ def test_the_command_goes_out_stamped_or_as_one_float64_per_wheel(command: str) 
         for wheel in ("left", "right"):
             powers = [p for w, p in heard if w == wheel]
             assert pytest.approx(0.8) in powers and powers[-1] == 0.0, (wheel, powers)
+
+
+def test_open_returns_with_every_sensor_holding_its_first_reading() -> None:
+    # What waited for the first readings was told before they were on the run's loop: the
+    # conformance suite's first command after open() found a sensor stale and was zero.
+    import asyncio
+
+    from subsume.core.session import build_backend
+    from subsume.core.signals import Signal, SignalBus
+
+    config = robot("firstbot", EVERY_KIND)
+
+    async def open_and_drive() -> tuple[set[str], tuple[float, float]]:
+        backend = build_backend(config, backend="ros2")
+        bus = SignalBus()
+        for name, cfg in config.sensors.items():
+            bus.add(Signal(name, cfg.initial_value(), period_s=1.0 / cfg.rate_hz))
+        bus.bind(asyncio.get_running_loop())
+        backend.attach(bus)
+        await backend.open()
+        try:
+            unread = {name for name, sig in bus.items() if not math.isfinite(sig.stamp)}
+            backend.set_motors(0.5, -0.25)
+            return unread, backend.last_motors
+        finally:
+            await backend.close()
+
+    with Peer(config, VALUES):
+        for _ in range(5):
+            assert asyncio.run(open_and_drive()) == (set(), (0.5, -0.25))

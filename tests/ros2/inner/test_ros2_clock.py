@@ -28,12 +28,13 @@ def test_readings_taken_with_a_clock_jump_are_stamped_with_the_clock_they_came_w
     signal.bind(loop)
     pending: list[Any] = []
     clock: list[float] = []
-    round_done = backend._hand_over(loop, pending, clock)
+    first = threading.Event()
+    round_done = backend._hand_over(loop, pending, clock, threading.Event())
     seen: list[tuple[float, bool]] = []
 
     def reader() -> None:  # what the reader thread does in one round of its wait
         clock[:] = [1.2]
-        pending.extend([(signal.publish, (0.5, 0.5)), (signal.publish, (0.4, 0.4))])
+        pending.extend([(signal.publish, (0.5, 0.5), first), (signal.publish, (0.4, 0.4), first)])
         round_done()
 
     async def run() -> None:
@@ -51,3 +52,4 @@ def test_readings_taken_with_a_clock_jump_are_stamped_with_the_clock_they_came_w
         loop.close()
     assert seen == [(1.2, False)]
     assert signal.value == (0.4, 0.4) and backend.messages == 2
+    assert first.is_set()  # what waits for the first reading hears of it once it is on the loop
