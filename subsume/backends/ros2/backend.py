@@ -172,7 +172,7 @@ class Ros2Backend(Backend):
 
             # Before the sensors: the reader takes each subscription's messages in this
             # order, so a round's clock is never ahead of the readings that came before it.
-            nt.subscribe_direct(Clock, "/clock", on_clock, qos("sensor"))
+            nt.subscribe_direct(Clock, self.settings.clock_topic, on_clock, qos("sensor"))
         for sensor in self._sensors:
             seen = first[sensor.topic.name] = threading.Event()
             sensor.deliver = _collector(sensor.signal.publish, seen, pending)
@@ -185,7 +185,7 @@ class Ros2Backend(Backend):
         nt.after_each_round(self._hand_over(loop, pending, clock, clock_seen))
         self._make_command(node)
         nt.start()
-        waits = [("/clock", clock_seen)] if sim_time else []
+        waits = [(self._full(self.settings.clock_topic), clock_seen)] if sim_time else []
         waits += [(self._full(s.topic.topic), first[s.topic.name]) for s in self._sensors]
         try:
             await self._wait_first(waits)

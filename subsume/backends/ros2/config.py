@@ -37,6 +37,11 @@ class Ros2BackendConfig(BackendConfig):
     use_sim_time: bool = Field(
         False, description="run on /clock (a simulator's time) instead of the wall clock"
     )
+    clock_topic: str = Field(
+        "/clock",
+        description="the topic of the time with use_sim_time (ros2-sim publishes its time"
+        " there too); relative, as 'clock', it is the namespace's own",
+    )
     command: Literal["twist", "twist_stamped", "wheels"] = Field(
         "twist",
         description="twist: geometry_msgs/Twist on command_topic; twist_stamped: TwistStamped;"

@@ -135,7 +135,7 @@ class SimulatedRobot:
                 tasks.append(loop.create_task(self._publish_sensor(sensor, bus[sensor.name], pub)))
             from rosgraph_msgs.msg import Clock
 
-            clock_pub = node.create_publisher(Clock, "/clock", qos("sensor"))
+            clock_pub = node.create_publisher(Clock, settings.clock_topic, qos("sensor"))
             self._subscribe_commands(node, loop, settings)
             nt.start()
             self._print({"kind": "ready", "namespace": self.topics.namespace, "speed": self.speed})

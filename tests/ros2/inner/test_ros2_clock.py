@@ -1,4 +1,5 @@
-"""A run on /clock: what the sensors' reader takes in one round reaches the loop as one."""
+"""A run on /clock: what the sensors' reader takes in one round reaches the loop as one; a
+namespace's own clock."""
 
 from __future__ import annotations
 
@@ -6,11 +7,14 @@ import asyncio
 import threading
 from typing import Any
 
-from ros2_peer import robot
+from ros2_peer import Peer, robot
 
 from subsume.backends.ros2.backend import Ros2Backend
 from subsume.backends.ros2.clock import RosTimeLoop
+from subsume.backends.ros2.node import NodeThread, qos
 from subsume.backends.ros2.topics import robot_topics
+from subsume.core.observer import Observer
+from subsume.core.session import Session
 from subsume.core.signals import Signal
 from subsume.schema.backend import RunContext
 
@@ -53,3 +57,46 @@ def test_readings_taken_with_a_clock_jump_are_stamped_with_the_clock_they_came_w
     assert seen == [(1.2, False)]
     assert signal.value == (0.4, 0.4) and backend.messages == 2
     assert first.is_set()  # what waits for the first reading hears of it once it is on the loop
+
+
+class _StartTime(Observer):
+    def __init__(self) -> None:
+        self.at: float | None = None
+
+    def start(self, run: Any) -> None:
+        self.at = run.time()
+
+
+def test_a_robot_on_its_namespaces_clock_never_follows_another_simulators() -> None:
+    # Two simulators in one ROS graph: /clock is one topic for all. With clock_topic
+    # "clock", each pair's time is its namespace's own (ros2-sim publishes it there too).
+    from rosgraph_msgs.msg import Clock
+
+    sensors = {"range": {"kind": "rangefinder", "count": 2}}
+    config = robot("ownclock", sensors, use_sim_time=True, clock_topic="clock")
+    clocks = NodeThread("clocks", "/ownclock")
+    own = clocks.node.create_publisher(Clock, "clock", qos("sensor"))
+    foreign = clocks.node.create_publisher(Clock, "/clock", qos("sensor"))
+    stop = threading.Event()
+
+    def tick() -> None:
+        t, msg = 0.0, Clock()
+        while not stop.wait(0.01):
+            t += 0.01
+            for pub, now in ((own, t), (foreign, 1000.0 + t)):
+                msg.clock.sec, msg.clock.nanosec = int(now), round((now - int(now)) * 1e9)
+                pub.publish(msg)
+
+    clocks.start()
+    ticker = threading.Thread(target=tick, daemon=True)
+    ticker.start()
+    started = _StartTime()
+    try:
+        with Peer(config, {"range": (0.5, 0.5)}, settings=config.backend):  # type: ignore[arg-type]
+            result = Session(config, backend="ros2", duration_s=1.0, observers=[started]).run_sync()
+    finally:
+        stop.set()
+        ticker.join(timeout=5)
+        clocks.close()
+    assert started.at is not None and started.at < 100.0  # its own clock, not the other's
+    assert result.sim_time_s >= 1.0 and result.wall_time_s > 0.5
