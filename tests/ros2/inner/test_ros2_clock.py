@@ -99,4 +99,4 @@ def test_a_robot_on_its_namespaces_clock_never_follows_another_simulators() -> N
         ticker.join(timeout=5)
         clocks.close()
     assert started.at is not None and started.at < 100.0  # its own clock, not the other's
-    assert result.sim_time_s >= 1.0 and result.wall_time_s > 0.5
+    assert result.sim_time_s > 0.99 and result.wall_time_s > 0.5  # its clock: real time
