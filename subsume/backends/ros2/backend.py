@@ -37,12 +37,18 @@ if TYPE_CHECKING:
     from subsume.core.signals import Signal, SignalBus
     from subsume.schema.robot import RobotConfig
 
-__all__ = ["Ros2Backend"]
+__all__ = ["READINGS_KEPT", "Ros2Backend", "sensor_qos"]
 
 log = logging.getLogger("subsume.ros2")
 
 #: How long close() waits for the zero command to be acknowledged, wall seconds.
 ACK_WAIT_S = 0.5
+#: Readings a sensor's subscription keeps while the reader is late. The sensor-data profile
+#: keeps 5 messages, and a 4-element light sensor sends 4 a reading: a reader late by two
+#: readings (25 ms at ros2-sim --speed 3) lost whole readings and closed others with stale
+#: elements. robot4 against ros2-sim --speed 3 on a loaded machine (load average 11), 100 s
+#: of its time: 96% of its readings arrived with 5 kept, all of them with room for ten.
+READINGS_KEPT = 10
 _NO_EVENTS: list[BackendEvent] = []
 
 
@@ -149,29 +155,37 @@ class Ros2Backend(Backend):
         self.node = nt = NodeThread(self.settings.node_name, self.namespace, use_sim_time=sim_time)
         node = nt.node
         first: dict[str, threading.Event] = {}
-        for sensor in self._sensors:
-            seen = first[sensor.topic.name] = threading.Event()
-            sensor.deliver = self._deliverer(sensor, seen)
-            nt.subscribe_direct(
-                message_class(sensor.topic.mapping.message),
-                sensor.topic.topic,
-                sensor.on_message,
-                qos("sensor"),
-            )
+        # What the reader took in one round of its wait, handed to the loop in one call at
+        # the round's end (NodeThread.after_each_round): the latest /clock first, then the
+        # readings, stamped with that time. Handed over one by one, a burst from a
+        # simulator catching up (on a loaded machine) moved the clock on the reader's
+        # thread while the readings that came with it still waited for the loop: the next
+        # iteration found them older than their staleness limit and stopped the robot.
+        pending: list[_Reading] = []
+        clock: list[float] = []
         clock_seen = threading.Event()
         if sim_time:
             from rosgraph_msgs.msg import Clock
 
-            advance = loop.advance  # type: ignore[attr-defined]
-
             def on_clock(msg: Any) -> None:
-                advance(msg.clock.sec + msg.clock.nanosec * 1e-9)
-                clock_seen.set()
+                clock[:] = [msg.clock.sec + msg.clock.nanosec * 1e-9]
 
-            nt.subscribe_direct(Clock, "/clock", on_clock, qos("sensor"))
+            # Before the sensors: the reader takes each subscription's messages in this
+            # order, so a round's clock is never ahead of the readings that came before it.
+            nt.subscribe_direct(Clock, self.settings.clock_topic, on_clock, qos("sensor"))
+        for sensor in self._sensors:
+            seen = first[sensor.topic.name] = threading.Event()
+            sensor.deliver = _collector(sensor.signal.publish, seen, pending)
+            nt.subscribe_direct(
+                message_class(sensor.topic.mapping.message),
+                sensor.topic.topic,
+                sensor.on_message,
+                sensor_qos(sensor.topic.elements if sensor.topic.mapping.per_element else 1),
+            )
+        nt.after_each_round(self._hand_over(loop, pending, clock, clock_seen))
         self._make_command(node)
         nt.start()
-        waits = [("/clock", clock_seen)] if sim_time else []
+        waits = [(self._full(self.settings.clock_topic), clock_seen)] if sim_time else []
         waits += [(self._full(s.topic.topic), first[s.topic.name]) for s in self._sensors]
         try:
             await self._wait_first(waits)
@@ -196,23 +210,42 @@ class Ros2Backend(Backend):
                 f" ros2-sim') running in namespace {self.namespace}?"
             )
 
-    def _deliverer(self, sensor: _Sensor, seen: threading.Event) -> Callable[[Any], None]:
-        loop = self._loop
-        assert loop is not None
-        publish = sensor.signal.publish
+    def _hand_over(
+        self,
+        loop: asyncio.AbstractEventLoop,
+        pending: list[_Reading],
+        clock: list[float],
+        clock_seen: threading.Event,
+    ) -> Callable[[], None]:
+        """The reader's end of a round: one call to the loop with all it took. What waits
+        for a first reading (or /clock) is told once it is on the loop, not before: open()
+        then returns with every signal holding a value."""
         call = loop.call_soon_threadsafe
         now = loop.time
+        move_to = getattr(loop, "move_to", None)
 
-        def on_loop(value: Any) -> None:
-            self.messages += 1
-            publish(value, now())
+        def on_loop(batch: list[_Reading], t: float | None) -> None:
+            if t is not None and move_to is not None:
+                move_to(t)
+                if not clock_seen.is_set():
+                    clock_seen.set()
+            stamp = now()
+            self.messages += len(batch)
+            for publish, value, seen in batch:
+                publish(value, stamp)
+                if not seen.is_set():
+                    seen.set()
 
-        def deliver(value: Any) -> None:
-            seen.set()
+        def round_done() -> None:
+            if not pending and not clock:
+                return
+            batch = pending[:]
+            t = clock.pop() if clock else None
+            pending.clear()
             with contextlib.suppress(RuntimeError):  # the loop closed: the run is over
-                call(on_loop, value)
+                call(on_loop, batch, t)
 
-        return deliver
+        return round_done
 
     def _full(self, topic: str) -> str:
         return topic if topic.startswith("/") else f"{self.namespace}/{topic}"
@@ -327,6 +360,27 @@ class Ros2Backend(Backend):
 
     def header(self) -> dict[str, Any]:
         return {"type": self.kind, "namespace": self.namespace}
+
+
+#: A reading on its way to the loop: the signal's publish, the value, its first-seen event.
+_Reading = tuple[Callable[[Any, float], None], Any, threading.Event]
+
+
+def _collector(
+    publish: Callable[[Any, float], None], seen: threading.Event, pending: list[_Reading]
+) -> Callable[[Any], None]:
+    """A sensor's reading on the reader's thread: kept for the round's hand-over."""
+
+    def deliver(value: Any) -> None:
+        pending.append((publish, value, seen))
+
+    return deliver
+
+
+def sensor_qos(messages_per_reading: int) -> Any:
+    """A sensor subscription's QoS: the sensor-data profile (best effort, volatile), with
+    room for :data:`READINGS_KEPT` readings of ``messages_per_reading`` messages each."""
+    return qos("sensor", depth=max(5, READINGS_KEPT * messages_per_reading))
 
 
 def _no_command(left: float, right: float) -> None:

@@ -34,9 +34,10 @@ log = logging.getLogger("subsume.ros2")
 SWITCH_INTERVAL_S = 0.0002
 
 
-def qos(kind: str, depth: int = 10) -> Any:
-    """The QoS of a topic: ``sensor`` (best effort, ROS 2's sensor-data profile), ``command``
-    (reliable, volatile), ``latched`` (reliable, the last message kept for late joiners)."""
+def qos(kind: str, depth: int | None = None) -> Any:
+    """The QoS of a topic: ``sensor`` (best effort, ROS 2's sensor-data profile; its history
+    ``depth`` messages, 5 by default), ``command`` (reliable, volatile, 10 by default),
+    ``latched`` (reliable, the last message kept for late joiners)."""
     from rclpy.qos import (
         DurabilityPolicy,
         HistoryPolicy,
@@ -46,13 +47,20 @@ def qos(kind: str, depth: int = 10) -> Any:
     )
 
     if kind == "sensor":
-        return qos_profile_sensor_data
+        if depth is None or depth == qos_profile_sensor_data.depth:
+            return qos_profile_sensor_data
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=depth,
+            reliability=qos_profile_sensor_data.reliability,
+            durability=qos_profile_sensor_data.durability,
+        )
     durability = (
         DurabilityPolicy.TRANSIENT_LOCAL if kind == "latched" else DurabilityPolicy.VOLATILE
     )
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=1 if kind == "latched" else depth,
+        depth=1 if kind == "latched" else depth or 10,
         reliability=ReliabilityPolicy.RELIABLE,
         durability=durability,
     )
@@ -87,6 +95,7 @@ class NodeThread:
         self._group: Any = None
         self._wake: Any = None
         self._reader: threading.Thread | None = None
+        self._round_done: Callable[[], None] = _nothing
         self._closed = False
 
     def subscribe_direct(
@@ -102,6 +111,11 @@ class NodeThread:
         )
         self._direct.append(sub)
         return sub
+
+    def after_each_round(self, callback: Callable[[], None]) -> None:
+        """``callback`` runs on the reader thread once the messages that one wake-up found
+        have all been taken and called back (before :meth:`start`)."""
+        self._round_done = callback
 
     def start(self) -> None:
         with _spinning_lock:
@@ -128,7 +142,7 @@ class NodeThread:
     def _take_direct(self) -> None:
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-        context, wake = self.context, self._wake
+        context, wake, round_done = self.context, self._wake, self._round_done
         ctx_handle = context.handle
         if ctx_handle is None:  # shut down before the reader started
             return
@@ -168,6 +182,7 @@ class NodeThread:
                         event = handler.take_data()
                         if event:
                             handler.callback(event)
+                round_done()
 
     def _spin(self) -> None:
         try:
@@ -202,6 +217,10 @@ class NodeThread:
                 self._wake.destroy()
         with contextlib.suppress(Exception):
             self.context.try_shutdown()
+
+
+def _nothing() -> None:
+    pass
 
 
 def _executor(context: Any) -> Any:

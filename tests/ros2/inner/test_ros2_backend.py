@@ -127,6 +127,18 @@ def test_a_silent_sensor_topic_stops_the_robot_and_is_an_event_of_the_run() -> N
 
         threading.Thread(target=silence_range_once_it_drives, daemon=True).start()
         result = Session(config, backend="ros2", duration_s=2.0).run_sync()
+        from diagnostic_msgs.msg import DiagnosticStatus
+
+        def stale_in_diagnostics() -> bool:
+            return any(
+                s.name == "subsume/stalebot/sensors"
+                and s.level == DiagnosticStatus.WARN
+                and s.message == "stale: range; the robot is stopped"
+                for array in peer.diagnostics
+                for s in array.status
+            )
+
+        peer.wait_for(stale_in_diagnostics, "/diagnostics naming the stale sensor")
     stale = [e for e in result.events if e.kind == "topic_stale" and e.data["sensor"] == "range"]
     assert stale, [e.kind for e in result.events]
     assert stale[0].data["topic"] == "/stalebot/range"
@@ -161,7 +173,10 @@ backend: {type: ros2}
 """
 
 
-def test_sigterm_publishes_a_zero_command_before_the_node_goes_down(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_or_ctrl_c_publishes_a_zero_command_before_the_node_goes_down(
+    tmp_path: Path, sig: signal.Signals
+) -> None:
     path = tmp_path / "termbot.yaml"
     path.write_text(ROBOT_FILE, encoding="utf-8")
     from subsume.core.files import load_robot
@@ -177,14 +192,14 @@ def test_sigterm_publishes_a_zero_command_before_the_node_goes_down(tmp_path: Pa
         )
         try:
             peer.wait_for(lambda: peer.moving() >= 5, "driving")
-            proc.send_signal(signal.SIGTERM)
+            proc.send_signal(sig)
             out, err = proc.communicate(timeout=20)
         finally:
             if proc.poll() is None:
                 proc.kill()
         peer.wait_for(lambda: peer.commands[-1][1:] == (0.0, 0.0), "a zero command")
     assert proc.returncode == 0, err
-    assert "stopped by sigterm" in out
+    assert f"stopped by {sig.name.lower()}" in out
     assert peer.commands[-1][1:] == (0.0, 0.0)
 
 
@@ -274,3 +289,104 @@ def test_a_crashing_behaviour_leaves_a_zero_command_when_no_layer_is_left() -> N
     assert peer.moving() > 0
     after = {(v, w) for t, v, w in peer.commands if t > failed + 0.2}
     assert after == {(0.0, 0.0)}
+
+
+class ParticleConfig(SensorConfig):
+    """A plug-in kind whose message package is not installed."""
+
+    kind: Literal["t_particle"]
+
+    def ros2_mapping(self) -> SensorMapping:
+        return SensorMapping("t_particle_msgs/msg/Count", fill=setattr, read=getattr)
+
+
+SENSOR_KINDS.register("t_particle")(ParticleConfig)
+
+
+def test_a_plug_in_kind_whose_message_is_not_installed_is_one_line_before_any_node() -> None:
+    from subsume.errors import UsageError
+
+    config = robot("particlebot", {"count": {"kind": "t_particle"}})
+    with pytest.raises(UsageError) as info:
+        Session(config, backend="ros2", duration_s=0.5).run_sync()
+    assert str(info.value) == (
+        "message type 't_particle_msgs/msg/Count' is not installed (no module"
+        " 't_particle_msgs'): install the ROS 2 package that provides it"
+    )
+
+
+@pytest.mark.parametrize("command", ["twist_stamped", "wheels"])
+def test_the_command_goes_out_stamped_or_as_one_float64_per_wheel(command: str) -> None:
+    from geometry_msgs.msg import TwistStamped
+    from std_msgs.msg import Float64
+
+    from subsume.backends.ros2.node import NodeThread, qos
+
+    config = robot("modebot", {"range": EVERY_KIND["range"]}, command=command)
+    config = config.model_copy(
+        update={"backend": config.backend.model_copy(update={"command_topic": "base/cmd_vel"})}
+    )
+    heard: list[tuple[Any, ...]] = []
+    base = NodeThread("base", "/modebot")
+    if command == "twist_stamped":
+
+        def on_stamped(m: Any) -> None:
+            stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+            heard.append((stamp, m.twist.linear.x, m.twist.angular.z))
+
+        base.node.create_subscription(TwistStamped, "base/cmd_vel", on_stamped, qos("command"))
+    else:
+        for wheel in ("left", "right"):
+            base.node.create_subscription(
+                Float64,
+                f"{wheel}_wheel",
+                lambda m, wheel=wheel: heard.append((wheel, m.data)),
+                qos("command"),
+            )
+    base.start()
+    try:
+        with Peer(config, VALUES) as peer:
+            Session(config, backend="ros2", duration_s=0.5).run_sync()
+            peer.wait_for(lambda: len(heard) > 2 and heard[-1][-1] == 0.0, "a zero command")
+    finally:
+        base.close()
+    top = config.body.max_speed_m_s
+    if command == "twist_stamped":
+        moving = [h for h in heard if h[1] != 0.0]
+        assert moving and all((v, w) == pytest.approx((0.8 * top, 0.0)) for _, v, w in moving)
+        assert all(stamp > 0 for stamp, _, _ in heard)  # stamped on the node's clock
+        assert heard[-1][1:] == (0.0, 0.0)
+    else:
+        for wheel in ("left", "right"):
+            powers = [p for w, p in heard if w == wheel]
+            assert pytest.approx(0.8) in powers and powers[-1] == 0.0, (wheel, powers)
+
+
+def test_open_returns_with_every_sensor_holding_its_first_reading() -> None:
+    # What waited for the first readings was told before they were on the run's loop: the
+    # conformance suite's first command after open() found a sensor stale and was zero.
+    import asyncio
+
+    from subsume.core.session import build_backend
+    from subsume.core.signals import Signal, SignalBus
+
+    config = robot("firstbot", EVERY_KIND)
+
+    async def open_and_drive() -> tuple[set[str], tuple[float, float]]:
+        backend = build_backend(config, backend="ros2")
+        bus = SignalBus()
+        for name, cfg in config.sensors.items():
+            bus.add(Signal(name, cfg.initial_value(), period_s=1.0 / cfg.rate_hz))
+        bus.bind(asyncio.get_running_loop())
+        backend.attach(bus)
+        await backend.open()
+        try:
+            unread = {name for name, sig in bus.items() if not math.isfinite(sig.stamp)}
+            backend.set_motors(0.5, -0.25)
+            return unread, backend.last_motors
+        finally:
+            await backend.close()
+
+    with Peer(config, VALUES):
+        for _ in range(5):
+            assert asyncio.run(open_and_drive()) == (set(), (0.5, -0.25))
