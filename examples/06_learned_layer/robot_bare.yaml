@@ -43,7 +43,7 @@ behaviours:
     type: light_seek
     priority: 20
     inputs: {light: light}
-    params: {ambient: estimate, above_ambient: 0.02, contrast: 0.015, moves: [arc_right, forward, forward, arc_left]}
+    params: {ambient: estimate, above_ambient: 0.015, contrast: 0.012, moves: [arc_right, forward, forward, arc_left]}
   # The learned layer: the policy trained by train.py in subsume/LightSeek-v0, under the
   # same layers it was trained under. It observes every sensor, in the file's order.
   - name: learned

@@ -53,7 +53,11 @@ behaviours:
     # forgotten by travel, memory_m, not by time); a drive out against a wall went nowhere
     # for a minute (unstick_s: after 1 s without headway it turns first), and one with a
     # bucket just behind the lateral axis slid along the wall into it (behind_deg: 135).
+    # Only readings nearer than 0.6 m are remembered (seen_m): with nothing in view a
+    # reading's 0.02 V of noise puts it under 0.7 m once in 140 readings (a point where
+    # nothing is, which the body then turns from), under 0.6 m about never (5.7 sigma).
     params: {body_radius_m: 0.12, wheel_base_m: 0.20, max_speed_m_s: 0.25, angles_deg: [30, 0, -30], ticks_per_m: 400, max_reverse_m: 0.0,
+             seen_m: 0.6,
              fold_back_m: 0.10, slide_max_m: 0.15, memory_s: null, memory_m: 6.0, unstick_s: 1.0,
              behind_deg: 135.0}
   - name: bucket_avoidance
