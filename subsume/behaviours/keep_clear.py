@@ -32,6 +32,12 @@ below that then drives forward touches it. This layer is the shield's memory:
   ``slide_max_m``, the forward travel the layers below asked for that the encoder did not see is
   taken as a slide toward every remembered point (up to ``slide_max_m``): each is then
   that much nearer than the map says, until it is seen again.
+- a body held by something no beam sees (a rock under the beams, a wall too near a sensor to
+  read) can be pushed along it into a bucket no beam has seen either. With ``held_s``,
+  when the layers below have asked the wheels for travel that the encoder and the IMU
+  together saw under a quarter of, for that long, a point is remembered at the body's
+  edge where it pushed (ahead, or behind when it reversed): the body turns from it and
+  drives out as from a bucket, rather than scrape along it.
 - a point is forgotten after ``memory_s`` (None: never, by time), after the body has
   travelled ``memory_m`` since it was seen (dead reckoning drifts with motion, not time:
   a robot wedged beside a bucket must not forget it by waiting), or beyond ``forget_m``.
@@ -107,6 +113,13 @@ class KeepClearParams(StrictModel):
         gt=0,
         description="a drive out the encoder sees make no headway this long turns in place"
         " and drives again (needs an encoder), seconds; None: never",
+    )
+    held_s: float | None = Field(
+        None,
+        gt=0,
+        description="the layers below asked the wheels to move this long and the encoder and"
+        " the IMU saw under a quarter of it: the body is held by something no beam sees, and"
+        " a point is remembered at its edge, where it pushed (needs both), seconds; None: off",
     )
     forget_m: float = Field(
         1.2, gt=0, description="a point farther than this from the body is forgotten, metres"
@@ -259,6 +272,10 @@ class KeepClear(Behaviour[KeepClearParams]):
         last_readings = [math.inf] * len(self._beams)
         earlier = [math.inf] * len(self._beams)
         unstick_rad, unstick_sign, flip = 0.0, 0.0, 1.0
+        # Wheel travel the layers below asked for and the body's seen motion (held_s).
+        held_s = p.held_s if encoder is not None and heading is not None else None
+        push_asked = push_seen = push_forward = 0.0
+        push_since = last_t
         while True:
             readings = await rng.next()
             now = loop.time()
@@ -288,6 +305,22 @@ class KeepClear(Behaviour[KeepClearParams]):
                     slid, asked, seen, settled_at = max(0.0, asked - seen), 0.0, 0.0, now
             if self.points:
                 self._move(forward, turn, now, slid)
+            if held_s is not None:
+                if state.winner is not None and state.winner != self.name:
+                    # Each wheel's surface travel; a body that follows its wheels shows at
+                    # least as much as encoder travel plus the turn at the wheels.
+                    push_asked += (abs(left) + abs(right)) / 2 * p.max_speed_m_s * dt
+                    push_forward += (left + right) * dt
+                push_seen += abs(forward) + abs(turn) * p.wheel_base_m / 2
+                if now - push_since >= held_s - 1e-9:
+                    # Asked for at least a tenth of full power's travel, and saw under a
+                    # quarter of it (a start from rest, the encoder's ticks, lag far less).
+                    asked_enough = push_asked >= 0.1 * p.max_speed_m_s * held_s
+                    if asked_enough and push_seen < 0.25 * push_asked:
+                        edge = p.body_radius_m if push_forward >= 0.0 else -p.body_radius_m
+                        self._remember(now, edge, 0.0)
+                    push_asked = push_seen = push_forward = 0.0
+                    push_since = now
             for k, ((mx, my, cx, cy), d) in enumerate(zip(self._beams, readings, strict=False)):
                 d = float(d)
                 before, was = earlier[k], last_readings[k]

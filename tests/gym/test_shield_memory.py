@@ -1,9 +1,10 @@
-"""The example shield's memory holds in the three ways a learned layer got past it.
+"""The example shield's memory holds in the ways a learned layer got past it.
 
 Each test replays, on the fake backend in virtual time, what the sensors said before one
-kind of contact the learned layer made under the example shield (docs/learning.md, "What
-it does on held-out rooms"), and checks the example's ``keep_clear`` against it, and that
-the settings it had before the fix let it through (so each test can fail).
+kind of contact the learned layer made under the example shield, or before it turned from
+nothing (docs/learning.md, "What it does on held-out rooms"), and checks the example's
+``keep_clear`` against it, and that the settings it had before the fix fail it (so each
+test can fail).
 """
 
 from __future__ import annotations
@@ -20,24 +21,40 @@ from subsume.schema.robot import BehaviourConfig, RobotConfig
 
 SHIELD = Path(__file__).resolve().parents[2] / "examples" / "06_learned_layer" / "shield.yaml"
 #: What each fix added to the example's keep_clear; without them it is the earlier one.
-FIXES = ("fold_back_m", "slide_max_m", "memory_s", "memory_m", "unstick_s", "behind_deg")
+FIXES = (
+    "fold_back_m",
+    "slide_max_m",
+    "memory_s",
+    "memory_m",
+    "unstick_s",
+    "behind_deg",
+    "held_s",
+    "seen_m",
+)
 FAR = 0.8  # a rangefinder's reading with nothing in its beam (or a bucket too near it)
 TICKS_PER_M = 400.0
 
 
-def shield(*, fixed: bool = True, below: bool = False) -> RobotConfig:
-    """The example shield's keep_clear alone, as shipped or without the fixes; ``below``
-    puts a layer under it that drives forward all the time."""
+def shield(
+    *, fixed: bool = True, below: bool = False, without: tuple[str, ...] = (), move: str = ""
+) -> RobotConfig:
+    """The example shield's keep_clear alone, as shipped, without the fixes, or without the
+    params ``without``; ``below`` puts a layer under it that drives forward all the time
+    (or the powers ``move`` names: ``pivot``, (0.41, -0.19))."""
     config = load_robot(SHIELD)
     keep = next(b for b in config.behaviours if b.name == "keep_clear")
-    if not fixed:
-        params = {k: v for k, v in keep.params.items() if k not in FIXES}
-        keep = keep.model_copy(update={"params": params})
+    dropped = FIXES if not fixed else without
+    params = {k: v for k, v in keep.params.items() if k not in dropped}
+    keep = keep.model_copy(update={"params": params})
     layers = [keep]
     if below:
-        drive = {"forward_s": [100.0, 100.0]}
+        drive: dict[str, Any] = {"forward_s": [100.0, 100.0]}
+        if move:
+            drive["forward_move"] = move
         layers.append(BehaviourConfig(name="drive", type="random_walk", priority=10, params=drive))
-    return config.model_copy(update={"behaviours": layers, "wires": []})
+    moves = {**config.motor.moves, "pivot": (0.41, -0.19)}
+    motor = config.motor.model_copy(update={"moves": moves})
+    return config.model_copy(update={"behaviours": layers, "wires": [], "motor": motor})
 
 
 def winners(
@@ -136,3 +153,49 @@ def test_a_bucket_just_behind_the_lateral_axis_is_turned_from_not_driven_past() 
     assert all(spinning(s) for s in fixed[12:20])  # 0.6 to 1.0 s
     before = winners(shield(fixed=False), 1.5, script)
     assert all(s.winner == "keep_clear" and s.left == s.right > 0 for s in before[12:20])
+
+
+def test_a_body_held_by_what_no_beam_sees_turns_from_it_rather_than_scrape_along_it() -> None:
+    # Held-out room 10047: the nose against a wall, the layer below asking for a pivot
+    # (0.41, -0.19), the body slid along the wall at a centimetre a second into a bucket no
+    # beam ever saw; the beams read far, the passive wheel and the IMU hardly moved, and
+    # with no point remembered there was nothing to keep clear of.
+    script = {"range": lambda t: (FAR, FAR, FAR), "encoder": lambda t: 0, "imu": lambda t: 0.0}
+    fixed = winners(shield(below=True, move="pivot"), 3.0, script)
+    assert all(s.winner == "drive" for s in fixed[:18])  # under a second: not yet held
+    assert all(spinning(s) for s in fixed[21:])  # then turning from where it pushed
+    before = winners(shield(below=True, move="pivot", without=("held_s",)), 3.0, script)
+    assert all(s.winner == "drive" for s in before)
+
+
+def test_a_body_that_follows_its_wheels_is_not_taken_for_held() -> None:
+    # The same pivot, with the IMU turning as the wheels ask (0.75 rad/s); and forward at
+    # 0.8 power with the passive wheel counting 0.2 m/s: nothing is remembered.
+    turning = {
+        "range": lambda t: (FAR, FAR, FAR),
+        "encoder": lambda t: round(TICKS_PER_M * 0.0275 * t),
+        "imu": lambda t: -43.0 * t,
+    }
+    assert all(s.winner == "drive" for s in winners(shield(below=True, move="pivot"), 5.0, turning))
+    rolling = {
+        "range": lambda t: (FAR, FAR, FAR),
+        "encoder": lambda t: round(TICKS_PER_M * 0.2 * t),
+        "imu": lambda t: 0.0,
+    }
+    assert all(s.winner == "drive" for s in winners(shield(below=True), 5.0, rolling))
+
+
+def test_a_single_noisy_reading_of_nothing_is_not_remembered_as_a_bucket() -> None:
+    # Tuning rooms: with nothing in view a rangefinder's 0.02 V of noise reads under 0.7 m
+    # once in about 140 readings (three beams at 20 Hz: a point every few seconds), and the
+    # body later turned from points where nothing was. Here the middle beam reads 0.66 m
+    # once while the body rolls straight on at 0.2 m/s.
+    script = {
+        "range": lambda t: (FAR, 0.66, FAR) if 0.45 < t < 0.55 else (FAR, FAR, FAR),
+        "encoder": lambda t: round(TICKS_PER_M * 0.2 * t),
+        "imu": lambda t: 0.0,
+    }
+    fixed = winners(shield(below=True), 6.0, script)
+    assert all(s.winner == "drive" for s in fixed)
+    before = winners(shield(below=True, without=("seen_m",)), 6.0, script)
+    assert any(s.winner == "keep_clear" for s in before)
