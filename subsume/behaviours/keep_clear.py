@@ -38,6 +38,10 @@ below that then drives forward touches it. This layer is the shield's memory:
   together saw under a quarter of, for that long, a point is remembered at the body's
   edge where it pushed (ahead, or behind when it reversed): the body turns from it and
   drives out as from a bucket, rather than scrape along it.
+- a beam sees one point of a bucket's face, and a body that passes it close beside meets
+  another. With ``bucket_radius_m``, each point is taken for the near face of a bucket
+  that wide, seen head on: its centre is kept that much farther off than the keep-out
+  distance.
 - a point is forgotten after ``memory_s`` (None: never, by time), after the body has
   travelled ``memory_m`` since it was seen (dead reckoning drifts with motion, not time:
   a robot wedged beside a bucket must not forget it by waiting), or beyond ``forget_m``.
@@ -121,6 +125,12 @@ class KeepClearParams(StrictModel):
         " the IMU saw under a quarter of it: the body is held by something no beam sees, and"
         " a point is remembered at its edge, where it pushed (needs both), seconds; None: off",
     )
+    bucket_radius_m: float = Field(
+        0.0,
+        ge=0,
+        description="each point is taken for the near face of a bucket this wide, seen along"
+        " its beam: the disc behind it is kept clear of, not the point alone, metres (0: off)",
+    )
     forget_m: float = Field(
         1.2, gt=0, description="a point farther than this from the body is forgotten, metres"
     )
@@ -202,7 +212,7 @@ class KeepClear(Behaviour[KeepClearParams]):
         """Move every remembered point by the robot's own motion (the inverse transform),
         and forget those too old or too far to matter."""
         p = self.params
-        far2 = p.forget_m * p.forget_m
+        far2 = (p.forget_m + p.bucket_radius_m) ** 2
         oldest = -math.inf if p.memory_s is None else now - p.memory_s
         first = -math.inf if p.memory_m is None else self.travel_m - p.memory_m
         # The body first turns half, goes forward, turns the other half: an arc's chord.
@@ -222,9 +232,13 @@ class KeepClear(Behaviour[KeepClearParams]):
                 slid.append(min(cap, u + slid_m))
         self.points, self.seen_at, self.slid = kept, seen_at, slid
 
-    def _remember(self, now: float, x: float, y: float) -> None:
-        """Add a point, unless one already remembered stands within ``spacing_m`` of it (a
-        beam that sees a still bucket hits the same place again and again)."""
+    def _remember(self, now: float, x: float, y: float, ux: float = 1.0, uy: float = 0.0) -> None:
+        """Add a point seen along the unit direction ``(ux, uy)``, unless one already
+        remembered stands within ``spacing_m`` of it (a beam that sees a still bucket hits
+        the same place again and again). What is kept is the centre of the bucket whose near
+        face it is (``bucket_radius_m``; the point itself when 0)."""
+        r = self.params.bucket_radius_m
+        x, y = x + r * ux, y + r * uy
         near2 = self.params.spacing_m**2
         for k, (_, px, py) in enumerate(self.points):
             if (px - x) ** 2 + (py - y) ** 2 < near2:
@@ -240,7 +254,7 @@ class KeepClear(Behaviour[KeepClearParams]):
         best: tuple[float, float] | None = None
         best_d = limit
         for (_, x, y), u in zip(self.points, self.slid, strict=True):
-            d = math.hypot(x, y) - u
+            d = math.hypot(x, y) - u - self.params.bucket_radius_m
             if d < best_d:
                 best, best_d = (x, y), d
         return best
@@ -318,7 +332,7 @@ class KeepClear(Behaviour[KeepClearParams]):
                     asked_enough = push_asked >= 0.1 * p.max_speed_m_s * held_s
                     if asked_enough and push_seen < 0.25 * push_asked:
                         edge = p.body_radius_m if push_forward >= 0.0 else -p.body_radius_m
-                        self._remember(now, edge, 0.0)
+                        self._remember(now, edge, 0.0, 1.0 if edge > 0 else -1.0)
                     push_asked = push_seen = push_forward = 0.0
                     push_since = now
             for k, ((mx, my, cx, cy), d) in enumerate(zip(self._beams, readings, strict=False)):
@@ -330,7 +344,7 @@ class KeepClear(Behaviour[KeepClearParams]):
                     # folds back), not gone. A beam swept off an edge reads no nearer first.
                     d = p.fold_back_m / 2
                 if d < p.seen_m:
-                    self._remember(now, mx + d * cx, my + d * cy)
+                    self._remember(now, mx + d * cx, my + d * cy, cx, cy)
             # Backwards, by the drive's powers (the encoder reports more slowly): what the
             # layers below reversed in a row, and what this layer has driven back since.
             commanded = (left + right) / 2 * p.max_speed_m_s * dt
@@ -353,7 +367,7 @@ class KeepClear(Behaviour[KeepClearParams]):
                 elif self.proposal is not None:
                     self.release()
                 continue
-            limit = self.keep_out_m
+            limit = self.keep_out_m + p.bucket_radius_m
             inside = [
                 (px, py)
                 for (_, px, py), u in zip(self.points, self.slid, strict=True)

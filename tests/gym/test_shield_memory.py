@@ -30,6 +30,7 @@ FIXES = (
     "behind_deg",
     "held_s",
     "seen_m",
+    "bucket_radius_m",
 )
 FAR = 0.8  # a rangefinder's reading with nothing in its beam (or a bucket too near it)
 TICKS_PER_M = 400.0
@@ -199,3 +200,20 @@ def test_a_single_noisy_reading_of_nothing_is_not_remembered_as_a_bucket() -> No
     assert all(s.winner == "drive" for s in fixed)
     before = winners(shield(below=True, without=("seen_m",)), 6.0, script)
     assert any(s.winner == "keep_clear" for s in before)
+
+
+def test_a_bucket_passed_close_beside_is_kept_clear_of_not_only_the_face_a_beam_saw() -> None:
+    # Tuning room 38: the learned layer arced round a bucket on its right at full speed,
+    # the beams having seen only the face it came toward (those points stayed outside the
+    # keep-out distance), and touched it beside the shoulder. Here the left beam sees a
+    # face 0.32 m off once, and the body rolls straight on past it at 0.2 m/s: the face
+    # point comes no nearer than 0.22 m, the bucket behind it to 0.15 m.
+    script = {
+        "range": lambda t: (0.32, FAR, FAR) if t < 0.1 else (FAR, FAR, FAR),
+        "encoder": lambda t: round(TICKS_PER_M * 0.2 * t),
+        "imu": lambda t: 0.0,
+    }
+    fixed = winners(shield(below=True), 4.0, script)
+    assert any(s.winner == "keep_clear" for s in fixed)
+    before = winners(shield(below=True, without=("bucket_radius_m",)), 4.0, script)
+    assert all(s.winner == "drive" for s in before)
