@@ -207,7 +207,7 @@ def test_a_bucket_passed_close_beside_is_kept_clear_of_not_only_the_face_a_beam_
     # the beams having seen only the face it came toward (those points stayed outside the
     # keep-out distance), and touched it beside the shoulder. Here the left beam sees a
     # face 0.32 m off once, and the body rolls straight on past it at 0.2 m/s: the face
-    # point comes no nearer than 0.22 m, the bucket behind it to 0.15 m.
+    # point comes no nearer than 0.22 m, the bucket behind it to 0.18 m.
     script = {
         "range": lambda t: (0.32, FAR, FAR) if t < 0.1 else (FAR, FAR, FAR),
         "encoder": lambda t: round(TICKS_PER_M * 0.2 * t),
