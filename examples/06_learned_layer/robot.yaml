@@ -60,6 +60,8 @@ behaviours:
     # A body whose wheels the layers below turn for a second while the encoder and the IMU
     # see under a quarter of it is held by what no beam sees, and may be pushed along it:
     # a point goes where it pushed (held_s), and it turns from it as from a bucket.
+    # Each point is taken for the near face of a bucket 0.08 m in radius (bucket_radius_m):
+    # a body arcing past a bucket meets it on a side no beam saw.
     params: {body_radius_m: 0.12, wheel_base_m: 0.20, max_speed_m_s: 0.25, angles_deg: [30, 0, -30], ticks_per_m: 400, max_reverse_m: 0.0,
              seen_m: 0.6, held_s: 1.0, bucket_radius_m: 0.08,
              fold_back_m: 0.10, slide_max_m: 0.15, memory_s: null, memory_m: 6.0, unstick_s: 1.0,
