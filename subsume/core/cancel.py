@@ -18,7 +18,7 @@ import time
 from collections.abc import Callable, Iterable
 from typing import Any
 
-__all__ = ["CANCEL_GRACE_S", "abandon", "abandoned", "wait_bounded"]
+__all__ = ["CANCEL_GRACE_S", "abandon", "abandoned", "close_loop", "wait_bounded"]
 
 #: How long cancelled tasks get to finish, in wall seconds and in the loop's own seconds
 #: (whichever runs out first), before one that ignores cancellation is abandoned.
@@ -128,6 +128,22 @@ def abandon(task: asyncio.Future[Any]) -> None:
 def abandoned() -> int:
     """How many tasks this process has given up on (see :func:`abandon`)."""
     return len(_abandoned)
+
+
+def close_loop(loop: asyncio.AbstractEventLoop) -> None:
+    """Cancel the tasks still on ``loop`` (not running), give up on those still there after
+    :data:`CANCEL_GRACE_S`, close its async generators, unset it as the current loop and
+    close it."""
+    try:
+        if tasks := [t for t in asyncio.all_tasks(loop) if not t.done()]:
+            for t in tasks:
+                t.cancel()
+            for t in loop.run_until_complete(wait_bounded(tasks, CANCEL_GRACE_S)):
+                abandon(t)
+        loop.run_until_complete(loop.shutdown_asyncgens())
+    finally:
+        asyncio.set_event_loop(None)
+        loop.close()
 
 
 def _hush(previous: Any, loop: asyncio.AbstractEventLoop, context: dict[str, Any]) -> None:

@@ -3,12 +3,9 @@
 When every task waits, the clock moves to the next instant something is due (a timer, a
 :meth:`~VirtualTimeLoop.call_last_at` callback, or a *stepper*'s next event, advanced inline).
 Like trio's ``MockClock`` it uses only what a loop subclass may do in public: ``time()`` is a
-number it sets, and its selector moves that number instead of sleeping.
-
->>> loop = VirtualTimeLoop()
->>> loop.run_until_complete(asyncio.sleep(3600.0))
->>> loop.time(), loop.close()
-(3600.0, None)
+number it sets, and its selector moves that number instead of sleeping. It keeps its timers
+itself (asyncio's heap compares them in Python, log N times each); a due one's callback goes
+to the ready queue through ``call_soon``, where asyncio would put it.
 """
 
 from __future__ import annotations
@@ -21,25 +18,25 @@ import math
 import selectors
 import time
 from collections.abc import Callable
-from contextvars import Context
+from contextvars import Context, copy_context
 from typing import Any, Protocol, TypeVarTuple
 
-from subsume.core.cancel import CANCEL_GRACE_S, abandon, abandoned, wait_bounded
+from subsume.core.cancel import CANCEL_GRACE_S, abandon, abandoned, close_loop, wait_bounded
 
 __all__ = ["CANCEL_GRACE_S", "DeadlockError", "Stepper", "StepperError", "VirtualTimeLoop"]
 __all__ += ["abandon", "abandoned", "run_virtual", "wait_bounded"]
 
 _Ts = TypeVarTuple("_Ts")
 _push, _pop, _monotonic, _INF = heapq.heappush, heapq.heappop, time.monotonic, math.inf
-_base_call_soon, _base_call_at = asyncio.SelectorEventLoop.call_soon, asyncio.BaseEventLoop.call_at
+_base_call_soon = asyncio.SelectorEventLoop.call_soon
 _Events = list[tuple[selectors.SelectorKey, int]]
+_Ctx = Context | None
 _NO_EVENTS: _Events = []  # one list for every pass: asyncio only iterates it
 #: Real descriptors are polled at most this often in wall time (a system call per pass costs
 #: more than a control iteration), and this often while virtual time stands still: a poll
 #: releases the interpreter lock, and every 1 ms a spinning loop starved the watchdog of it.
 _POLL_EVERY_S, _SPIN_POLL_EVERY_S = 0.001, 0.02
-#: How long to wait on real descriptors, when nothing virtual is pending, before giving up.
-_DEADLOCK_WAIT_S = 1.0
+_DEADLOCK_WAIT_S = 1.0  # waited on real descriptors with nothing virtual due, then a deadlock
 
 
 class Stepper(Protocol):
@@ -60,13 +57,24 @@ class StepperError(RuntimeError):
     """A stepper did not move its own schedule forward, which would stall virtual time."""
 
 
+class _Timer(asyncio.TimerHandle):
+    """A timer of the clock's own; once due, cancelling it cancels its ready callback too."""
+
+    __slots__ = ("ready",)
+    ready: asyncio.Handle | None
+
+    def cancel(self) -> None:
+        super().cancel()
+        if self.ready is not None:
+            self.ready.cancel()
+
+
 class _Clock(selectors.DefaultSelector):
     """The loop's selector (an ordinary one for real descriptors) and its clock.
 
-    asyncio's pass calls ``select(timeout)`` before it collects due timers, with ``0`` when a
-    callback is ready, the loop stops or a timer is due, else the delay to its next timer (or
-    None): any other timeout means the instant is *quiet*, and time may move. (The state
-    lives here, as CPython finds a loop's attributes fastest while it has at most 30.)
+    asyncio's pass calls ``select(timeout)`` before it runs what is ready: ``0`` when a callback
+    is ready or the loop stops, else None (it holds no timer), and the instant is *quiet*
+    unless a timer is due. (The state is here: CPython finds a loop's first 30 fastest.)
     """
 
     def __init__(self, loop: VirtualTimeLoop, pace: float | None) -> None:
@@ -75,10 +83,9 @@ class _Clock(selectors.DefaultSelector):
         self.stepper: Stepper | None = None
         self.now, self.stepped_to, self.polled, self.polled_at = 0.0, -_INF, -_INF, -_INF
         self.poll_every, self.turns, self.seq, self.made = _POLL_EVERY_S, 0, 0, 0
-        #: ``[when, seq, callback or None]`` of the last callbacks; ``(when, seq, timer)`` of
-        #: every timer, so a jump lands on its deadline, not ``now + timeout`` (rounding).
+        #: ``[when, seq, callback or None]`` of the last callbacks, soonest first.
         self.last: list[list[Any]] = []
-        self.timers: list[tuple[float, int, asyncio.TimerHandle]] = []
+        self.timers: list[tuple[Any, ...]] = []  # (when, seq, timer, callback, args, context)
         self.sweep_at = 128  # past this many, the timers are swept of cancelled ones
         self.resolution = time.get_clock_info("monotonic").resolution  # asyncio's "due now"
 
@@ -91,12 +98,11 @@ class _Clock(selectors.DefaultSelector):
             self.polled_at = self.now
             if events := super().select(0):
                 return events
-        if timeout is not None and timeout < self.resolution:
-            return _NO_EVENTS  # something is ready or due: not quiet
         now, timers, last = self.now, self.timers, self.last
         end = now + self.resolution
-        while timers and timers[0][0] < end:
-            _pop(timers)  # run or cancelled: when quiet, asyncio has no timer due
+        fired = timers and timers[0][0] < end and self.fire(end)
+        if fired or (timeout is not None and timeout < self.resolution):
+            return _NO_EVENTS  # something is ready or due: not quiet
         if len(timers) > self.sweep_at:
             timers[:] = [t for t in timers if not t[2].cancelled()]
             heapq.heapify(timers)
@@ -110,7 +116,7 @@ class _Clock(selectors.DefaultSelector):
                 while last and last[0][0] < end:
                     if (callback := _pop(last)[2]) is not None:
                         callback()
-                        if self.made or (timers and timers[0][0] < end):
+                        if self.made or (timers and timers[0][0] < end and self.fire(end)):
                             return _NO_EVENTS
             finally:
                 del loop.call_soon
@@ -136,25 +142,35 @@ class _Clock(selectors.DefaultSelector):
         if stepper is not None:
             self.stepped_to = target  # its guard is checked at the next jump
             stepper.advance_to(target)
+        if timers and timers[0][0] < self.now + self.resolution:
+            self.fire(self.now + self.resolution)  # after the readings' wake-ups, as asyncio
         return _NO_EVENTS
 
+    def fire(self, end: float) -> bool:
+        """Hand every timer due before ``end`` to the ready queue; True if one was."""
+        timers, fired = self.timers, False
+        while timers and timers[0][0] < end:
+            _, _, timer, callback, args, context = _pop(timers)
+            if not timer.cancelled():
+                timer.ready = _base_call_soon(self.loop, callback, *args, context=context)
+                fired = True
+        return fired
+
     def counting_call_soon(
-        self, callback: Callable[[*_Ts], object], *args: *_Ts, context: Context | None = None
+        self, callback: Callable[[*_Ts], object], *args: *_Ts, context: _Ctx = None
     ) -> asyncio.Handle:
         self.made += 1
         return _base_call_soon(self.loop, callback, *args, context=context)
 
     def wait(self, target: float) -> _Events:
-        """Wait on real I/O until the wall clock reaches ``target`` (paced), or a while
-        when nothing virtual is pending: a signal still wakes the loop."""
+        """Wait on real I/O until the wall clock reaches ``target`` (paced), or a while (inf)."""
         if target < _INF:
             delay = self.wall0 + target / (self.pace or 1.0) - _monotonic()
             return super().select(delay) if delay > 0 else _NO_EVENTS
         if events := super().select(_DEADLOCK_WAIT_S):
             return events
-        raise DeadlockError(
-            "virtual time cannot advance: every task waits and nothing is scheduled"
-        )
+        msg = "virtual time cannot advance: every task waits and nothing is scheduled"
+        raise DeadlockError(msg)
 
 
 class VirtualTimeLoop(asyncio.SelectorEventLoop):
@@ -184,29 +200,23 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     @property
     def turns(self) -> int:
-        """Passes of the loop, counted at most once per poll of the real descriptors (the
-        watchdog reads it from its thread)."""
+        """Passes of the loop, counted once per poll of real descriptors (for the watchdog)."""
         return self._clock.turns
 
     def call_at(
-        self,
-        when: float,
-        callback: Callable[[*_Ts], object],
-        *args: *_Ts,
-        context: Context | None = None,
+        self, when: float, callback: Callable[[*_Ts], object], *args: *_Ts, context: _Ctx = None
     ) -> asyncio.TimerHandle:
-        timer = _base_call_at(self, when, callback, *args, context=context)
+        if context is None:
+            context = copy_context()  # as asyncio's Handle does; kept to run it in
+        timer = _Timer(when, callback, args, self, context)
+        timer.ready = None
         clock = self._clock
         clock.seq += 1
-        _push(clock.timers, (timer.when(), clock.seq, timer))
+        _push(clock.timers, (when, clock.seq, timer, callback, args, context))
         return timer
 
     def call_later(
-        self,
-        delay: float,
-        callback: Callable[[*_Ts], object],
-        *args: *_Ts,
-        context: Context | None = None,
+        self, delay: float, callback: Callable[[*_Ts], object], *args: *_Ts, context: _Ctx = None
     ) -> asyncio.TimerHandle:
         when = self._clock.now + delay  # a None delay raises TypeError, as asyncio's does
         return self.call_at(when, callback, *args, context=context)
@@ -221,9 +231,8 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         self._clock.stepper, self._clock.stepped_to = stepper, -_INF
 
     def call_last_at(self, when: float, callback: Callable[[], None]) -> Callable[[], None]:
-        """Run ``callback`` at ``when`` once the instant is quiet: after every timer due
-        then, the stepper's readings for it and every task they wake, transitively.
-        Returns a function that cancels it."""
+        """Run ``callback`` at ``when`` once the instant is quiet (after every timer due then,
+        the stepper's readings for it and every task they wake); returns its cancel."""
         clock = self._clock
         clock.seq += 1
         entry = [when, clock.seq, callback]
@@ -238,13 +247,4 @@ def run_virtual(coro: Any, *, pace: float | None = None) -> Any:
         asyncio.set_event_loop(loop)
         return loop.run_until_complete(coro)
     finally:
-        try:
-            if tasks := [t for t in asyncio.all_tasks(loop) if not t.done()]:
-                for t in tasks:
-                    t.cancel()
-                for t in loop.run_until_complete(wait_bounded(tasks, CANCEL_GRACE_S)):
-                    abandon(t)
-            loop.run_until_complete(loop.shutdown_asyncgens())
-        finally:
-            asyncio.set_event_loop(None)
-            loop.close()
+        close_loop(loop)

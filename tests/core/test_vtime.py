@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import math
 import selectors
 import time
 import tomllib
@@ -262,20 +261,16 @@ def _first_timeout(setup: Any) -> float | None:
 def test_asyncio_calls_the_selector_as_the_virtual_clock_relies_on() -> None:
     """Fails loudly on a Python whose event loop asks its selector differently.
 
-    The clock reads ``select(0)`` as "callbacks are ready or a timer is due" and a positive
-    or no timeout as "the instant is quiet; the next timer is ``timeout`` away (None: there
-    is none)", and it moves time inside ``select``, before the loop collects due timers.
+    The clock keeps its timers itself and reads ``select(0)`` as "callbacks are ready" and
+    None as "nothing is ready: the instant is quiet unless one of the clock's timers is
+    due"; it moves time inside ``select``, before the loop runs what is ready.
     """
     noop = lambda: None  # noqa: E731
     assert _first_timeout(lambda loop: loop.call_soon(noop)) == 0
-    assert _first_timeout(lambda loop: (loop.call_soon(noop), loop.call_later(30, noop))) == 0
-    assert _first_timeout(lambda loop: loop.call_at(loop.time() - 1.0, noop)) == 0
-    later = _first_timeout(lambda loop: loop.call_later(30.0, noop))
-    assert later is not None and 29.0 < later <= 30.0
     assert _first_timeout(lambda loop: None) is None
 
-    # On the clock itself: it is asked to wait on quiet instants, and a timer that its
-    # jump makes due runs at exactly its deadline.
+    # On the clock itself: asyncio holds none of its timers (it never asks to wait a
+    # while), and a timer that a jump makes due runs at exactly its deadline.
     vloop = VirtualTimeLoop()
     waits: list[float | None] = []
     selector = vloop._clock  # the clock's own selector, not asyncio's attribute
@@ -296,8 +291,7 @@ def test_asyncio_calls_the_selector_as_the_virtual_clock_relies_on() -> None:
         vloop.run_until_complete(main())
     finally:
         vloop.close()
-    quiet = [t for t in waits if t is not None and t > 0]
-    assert len(quiet) == 2 and math.isclose(quiet[0], 7.0) and math.isclose(quiet[1], 3.0)
+    assert set(waits) == {0, None}
     assert fired == [7.0]
 
 
@@ -403,3 +397,23 @@ def test_a_paced_loop_waits_for_the_wall_clock_and_lands_on_the_instants() -> No
         loop.close()
     assert seen == [0.25, 0.5, 0.75]
     assert wall >= 0.75 / 100.0 * 0.9
+
+
+def test_a_timer_cancelled_once_due_but_before_it_runs_never_runs() -> None:
+    loop = VirtualTimeLoop()
+    ran: list[str] = []
+
+    async def main() -> None:
+        # Both are due at 1.0 and handed to the ready queue together; the first runs first
+        # (the order they were set in) and cancels the second, as asyncio honours.
+        loop.call_at(1.0, lambda: (ran.append("first"), second.cancel()))
+        second = loop.call_at(1.0, lambda: ran.append("second"))
+        third = loop.call_at(1.0, lambda: ran.append("third"))
+        await asyncio.sleep(2.0)
+        assert second.cancelled() and not third.cancelled()
+
+    try:
+        loop.run_until_complete(main())
+    finally:
+        loop.close()
+    assert ran == ["first", "third"]
