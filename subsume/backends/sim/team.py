@@ -381,8 +381,9 @@ class MemberBackend(SteppedBackend):
         self.publish_due(self.stepper.now)
         self.stepper.schedule(self)
 
-    def publish_due(self, t: float) -> None:
-        """Publish every reading due by ``t`` (the world is already stepped to ``t``)."""
+    def publish_due(self, t: float) -> float:
+        """Publish every reading due by ``t`` (the world is already stepped to ``t``); the
+        time the next one is due."""
         limit = t + 1e-9
         soonest = math.inf
         t0 = self.stepper.t0
@@ -395,6 +396,7 @@ class MemberBackend(SteppedBackend):
             if due < soonest:
                 soonest = due
         self._soonest = soonest
+        return soonest
 
     @property
     def is_open(self) -> bool:
@@ -456,7 +458,10 @@ class MemberBackend(SteppedBackend):
 
 class TeamStepper(Stepper):
     """The loop's one stepper for a team: the world once per jump, then the readings of the
-    robots that have some due (a heap of ``(due, index)``, so ties go in placement order)."""
+    robots that have some due, soonest first and, at one time, in placement order.
+
+    The robots due at one time are one list (a team of one robot file is due all at once):
+    a jump costs a step along it per robot, not a heap's ``log N``."""
 
     def __init__(self, world: TeamWorld) -> None:
         self.world = world
@@ -464,7 +469,9 @@ class TeamStepper(Stepper):
         self.now = 0.0
         self.members: list[MemberBackend] = []
         self.start_poses: list[Pose] = [r.pose for r in world.robots]
-        self._heap: list[tuple[float, int]] = []
+        #: Each due time's robots (their indices), and the due times, soonest first.
+        self._due: dict[float, list[int]] = {}
+        self._times: list[float] = []
 
     def member(self, robot: RobotBody) -> MemberBackend:
         backend = MemberBackend(self, robot)
@@ -472,26 +479,35 @@ class TeamStepper(Stepper):
         return backend
 
     def schedule(self, member: MemberBackend) -> None:
-        heapq.heappush(self._heap, (member.next_event_time(), member.robot.index))
+        self._add(member.next_event_time(), member.robot.index)
+
+    def _add(self, due: float, index: int) -> None:
+        robots = self._due.get(due)
+        if robots is None:
+            self._due[due] = [index]
+            heapq.heappush(self._times, due)
+        else:
+            robots.append(index)
 
     def next_event_time(self) -> float:
-        heap = self._heap
-        return heap[0][0] if heap else math.inf
+        times = self._times
+        return times[0] if times else math.inf
 
     def advance_to(self, t: float) -> None:
         self.world.step_until(t - self.t0)
         self.now = t
-        heap = self._heap
+        times, due, add = self._times, self._due, self._add
         limit = t + 1e-9
         members = self.members
-        pop, push = heapq.heappop, heapq.heappush
-        while heap and heap[0][0] <= limit:
-            _, index = pop(heap)
-            member = members[index]
-            if not member.is_open:
-                continue  # its run ended: its body stays, an obstacle with its motors off
-            member.publish_due(t)
-            push(heap, (member.next_event_time(), index))
+        pop = heapq.heappop
+        while times and times[0] <= limit:
+            robots = due.pop(pop(times))
+            robots.sort()  # in placement order (added in it, but for robots from two times)
+            for index in robots:
+                member = members[index]
+                if not member.is_open:
+                    continue  # its run ended: its body stays, an obstacle with its motors off
+                add(member.publish_due(t), index)
 
 
 class TeamLoop(VirtualTimeLoop):
