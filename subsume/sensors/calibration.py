@@ -23,27 +23,13 @@ class LinearCalibration(StrictModel):
     scale: float = Field(1.0 / 1023.0, ge=-1e6, le=1e6, description="units per raw count")
     offset: float = Field(0.0, ge=-1e6, le=1e6, description="units at raw 0")
 
-    def converter(self, count: int = 0) -> Callable[[tuple[int, ...]], tuple[float, ...]]:
-        """Raw counts to values; ``count``: how many a reading has, when known."""
+    def converter(self) -> Callable[[tuple[int, ...]], tuple[float, ...]]:
         scale, offset = self.scale, self.offset
 
         def linear(raws: tuple[int, ...]) -> tuple[float, ...]:
             return tuple([raw * scale + offset for raw in raws])
 
-        if count != 4:
-            return linear
-
-        def linear4(raws: tuple[int, ...]) -> tuple[float, ...]:
-            # Four light sensors (robot4's) written out: a comprehension is a call of its own
-            # on Python 3.11, half of a reading's conversion. The same arithmetic, so the same
-            # values to the bit; another length goes the general way.
-            try:
-                a, b, c, d = raws
-            except ValueError:
-                return linear(raws)
-            return (a * scale + offset, b * scale + offset, c * scale + offset, d * scale + offset)
-
-        return linear4
+        return linear
 
 
 class SharpIrCalibration(StrictModel):
@@ -69,8 +55,7 @@ class SharpIrCalibration(StrictModel):
             raise ValueError(f"min_m ({self.min_m:g}) must be below max_m ({self.max_m:g})")
         return self
 
-    def converter(self, count: int = 0) -> Callable[[tuple[int, ...]], tuple[float, ...]]:
-        """Raw counts to metres; ``count``: how many a reading has, when known."""
+    def converter(self) -> Callable[[tuple[int, ...]], tuple[float, ...]]:
         per_count, k, v0, b = self.volts_per_count, self.k_vm, self.v0_v, self.b_m
         lo, hi = self.min_m, self.max_m
 
@@ -85,29 +70,7 @@ class SharpIrCalibration(StrictModel):
                 out.append(lo if d < lo else hi if d > hi else d)
             return tuple(out)
 
-        if count != 2:
-            return sharp_ir
-
-        def sharp_ir2(raws: tuple[int, ...]) -> tuple[float, ...]:
-            # Two rangefinders (robot4's) written out, as sharp_ir computes each: no list,
-            # no loop; another length goes the general way.
-            try:
-                r0, r1 = raws
-            except ValueError:
-                return sharp_ir(raws)
-            volts = r0 * per_count
-            if volts <= v0:
-                d0 = hi
-            else:
-                d0 = k / (volts - v0) - b
-                d0 = lo if d0 < lo else hi if d0 > hi else d0
-            volts = r1 * per_count
-            if volts <= v0:
-                return (d0, hi)
-            d1 = k / (volts - v0) - b
-            return (d0, lo if d1 < lo else hi if d1 > hi else d1)
-
-        return sharp_ir2
+        return sharp_ir
 
 
 Calibration = Annotated[LinearCalibration | SharpIrCalibration, Field(discriminator="kind")]

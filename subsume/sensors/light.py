@@ -61,7 +61,7 @@ class LightSensorConfig(RowSensorConfig):
         return (0.0,) * self.count
 
     def converter(self, body: BodyConfig) -> Converter:
-        return self.calibration.converter(self.count)
+        return self.calibration.converter()
 
     def check_value(self, value: Any) -> str | None:
         return floats_check(value, self.count)

@@ -52,7 +52,7 @@ class RangefinderConfig(RowSensorConfig):
         return (self.calibration.max_m,) * self.count
 
     def converter(self, body: BodyConfig) -> Converter:
-        return self.calibration.converter(self.count)
+        return self.calibration.converter()
 
     def check_value(self, value: Any) -> str | None:
         cal = self.calibration
