@@ -72,7 +72,10 @@ behaviours:
   - name: random_walk
     type: random_walk
     priority: 10
-    params: {forward_s: [2.0, 6.0], spin_s: [0.3, 1.5]}
+    # Spins of 0.3-0.8 s (turns of about 25-65 degrees; up to 1.5 s turned up to 125): the
+    # straighter walk crosses a 5-8 m room, whose far bulb is seen only within 2-3 m
+    # (docs/robot4.md, "robot4 in large rooms").
+    params: {forward_s: [2.0, 6.0], spin_s: [0.3, 0.8]}
 
 backend: {type: sim, arena: ../sims/arena.yaml}
 # The other backends robot4 runs on (docs/configuration.md, backend): `subsume run

@@ -116,7 +116,8 @@ behaviours:
   - name: random_walk
     type: random_walk
     priority: 10
-    params: {forward_s: [2.0, 6.0], spin_s: [0.3, 1.5]}
+    # robot4's random walk, as in robots/robot4.yaml (spins of 0.3-0.8 s).
+    params: {forward_s: [2.0, 6.0], spin_s: [0.3, 0.8]}
 
 backend: {type: sim, arena: ../sims/arena.yaml}
 

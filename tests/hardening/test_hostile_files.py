@@ -119,7 +119,7 @@ def test_nesting_within_the_limit_is_judged_by_the_schema(
 
 def test_merge_keys_are_supported_and_the_nodes_own_keys_win(tmp_path: Path) -> None:
     text = ROBOT4.read_text().replace(
-        "    params: {forward_s: [2.0, 6.0], spin_s: [0.3, 1.5]}",
+        "    params: {forward_s: [2.0, 6.0], spin_s: [0.3, 0.8]}",
         "    params:\n      <<: *walk\n      spin_s: [0.5, 1.0]",
     )
     anchor = "x_walk: &walk {forward_s: [1.0, 4.0], spin_s: [0.3, 1.5]}\n"

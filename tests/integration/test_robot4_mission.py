@@ -97,10 +97,10 @@ def test_run_json_reports_the_summary_and_the_trace_digest(
     _, records = read_trace(trace)
     events = [r for r in records if r["type"] == "event"]
     # Seed 1, 20 s: one bulb at 11.98 s, and slip recovery finds the robot stuck at 14.5 s
-    # and, the first recovery not enough, again at 16.0 s.
+    # and, the first recovery not enough, again at 16.0 s and 18.0 s.
     stuck = [e for e in events if e["kind"] == "stuck"]
     bulbs = [e for e in events if e["kind"] == "bulb_reached"]
-    assert [e["t"] for e in stuck] == [14.5, 16.0] and [e["t"] for e in bulbs] == [11.98]
+    assert [e["t"] for e in stuck] == [14.5, 16.0, 18.0] and [e["t"] for e in bulbs] == [11.98]
     assert out["stuck_events"] == len(stuck) == out["metrics"]["stuck_events"]
     assert out["bulbs_reached"] == len(bulbs) and out["first_bulb_s"] == bulbs[0]["t"]
     assert out["control_share"]["slip_recovery"] > 0  # it drove, once stuck
