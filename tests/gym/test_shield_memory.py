@@ -169,6 +169,16 @@ def test_a_body_held_by_what_no_beam_sees_turns_from_it_rather_than_scrape_along
     assert all(s.winner == "drive" for s in before)
 
 
+def straight_on(ranges: Callable[[float], tuple[float, float, float]]) -> dict[str, Any]:
+    """A body rolling straight on at 0.2 m/s (the passive wheel counting it, the IMU still),
+    its three beams reading ``ranges(t)``."""
+    return {
+        "range": ranges,
+        "encoder": lambda t: round(TICKS_PER_M * 0.2 * t),
+        "imu": lambda t: 0.0,
+    }
+
+
 def test_a_body_that_follows_its_wheels_is_not_taken_for_held() -> None:
     # The same pivot, with the IMU turning as the wheels ask (0.75 rad/s); and forward at
     # 0.8 power with the passive wheel counting 0.2 m/s: nothing is remembered.
@@ -178,11 +188,7 @@ def test_a_body_that_follows_its_wheels_is_not_taken_for_held() -> None:
         "imu": lambda t: -43.0 * t,
     }
     assert all(s.winner == "drive" for s in winners(shield(below=True, move="pivot"), 5.0, turning))
-    rolling = {
-        "range": lambda t: (FAR, FAR, FAR),
-        "encoder": lambda t: round(TICKS_PER_M * 0.2 * t),
-        "imu": lambda t: 0.0,
-    }
+    rolling = straight_on(lambda t: (FAR, FAR, FAR))
     assert all(s.winner == "drive" for s in winners(shield(below=True), 5.0, rolling))
 
 
@@ -191,11 +197,7 @@ def test_a_single_noisy_reading_of_nothing_is_not_remembered_as_a_bucket() -> No
     # once in about 140 readings (three beams at 20 Hz: a point every few seconds), and the
     # body later turned from points where nothing was. Here the middle beam reads 0.66 m
     # once while the body rolls straight on at 0.2 m/s.
-    script = {
-        "range": lambda t: (FAR, 0.66, FAR) if 0.45 < t < 0.55 else (FAR, FAR, FAR),
-        "encoder": lambda t: round(TICKS_PER_M * 0.2 * t),
-        "imu": lambda t: 0.0,
-    }
+    script = straight_on(lambda t: (FAR, 0.66, FAR) if 0.45 < t < 0.55 else (FAR, FAR, FAR))
     fixed = winners(shield(below=True), 6.0, script)
     assert all(s.winner == "drive" for s in fixed)
     before = winners(shield(below=True, without=("seen_m",)), 6.0, script)
@@ -208,11 +210,7 @@ def test_a_bucket_passed_close_beside_is_kept_clear_of_not_only_the_face_a_beam_
     # keep-out distance), and touched it beside the shoulder. Here the left beam sees a
     # face 0.32 m off once, and the body rolls straight on past it at 0.2 m/s: the face
     # point comes no nearer than 0.22 m, the bucket behind it to 0.18 m.
-    script = {
-        "range": lambda t: (0.32, FAR, FAR) if t < 0.1 else (FAR, FAR, FAR),
-        "encoder": lambda t: round(TICKS_PER_M * 0.2 * t),
-        "imu": lambda t: 0.0,
-    }
+    script = straight_on(lambda t: (0.32, FAR, FAR) if t < 0.1 else (FAR, FAR, FAR))
     fixed = winners(shield(below=True), 4.0, script)
     assert any(s.winner == "keep_clear" for s in fixed)
     before = winners(shield(below=True, without=("bucket_radius_m",)), 4.0, script)
