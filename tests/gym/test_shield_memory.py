@@ -123,16 +123,22 @@ def test_a_bucket_nearer_than_the_rangefinder_reads_is_not_taken_for_gone() -> N
     assert all(s.winner is None for s in before[25:])
 
 
+def turned_in_place(deg_per_s: float, for_s: float) -> dict[str, Any]:
+    """A bucket seen dead ahead in the first 0.1 s; the IMU turning ``deg_per_s`` for
+    ``for_s`` seconds and then no further; the encoder never moving."""
+    return {
+        "range": lambda t: (FAR, 0.05, FAR) if t < 0.1 else (FAR, FAR, FAR),
+        "encoder": lambda t: 0,
+        "imu": lambda t: deg_per_s * min(t, for_s),
+    }
+
+
 def test_a_drive_out_that_gets_nowhere_turns_first() -> None:
     # Room 10094 again: the body spun until the bucket it had seen was behind it, then
     # drove out straight into a wall and pushed there for 55 s. Here the bucket is seen
     # dead ahead, the IMU says the body turned half round in the first second, and then the
     # encoder never moves.
-    script = {
-        "range": lambda t: (FAR, 0.05, FAR) if t < 0.1 else (FAR, FAR, FAR),
-        "encoder": lambda t: 0,
-        "imu": lambda t: 170.0 * min(t, 1.0),
-    }
+    script = turned_in_place(170.0, 1.0)
     fixed = winners(shield(), 6.0, script)
     late = fixed[60:]  # 3 s on: 1 s of spinning, 1 s of driving out, then turning again
     assert any(spinning(s) for s in late)
@@ -145,11 +151,7 @@ def test_a_bucket_just_behind_the_lateral_axis_is_turned_from_not_driven_past() 
     # Tuning room 45: the shield drove out with a bucket 100 degrees off the nose, the nose
     # against a wall; the body slid along the wall into it. Here a bucket is seen dead ahead
     # and the IMU says the body turned 115 degrees in half a second, then no further.
-    script = {
-        "range": lambda t: (FAR, 0.05, FAR) if t < 0.1 else (FAR, FAR, FAR),
-        "encoder": lambda t: 0,
-        "imu": lambda t: 230.0 * min(t, 0.5),
-    }
+    script = turned_in_place(230.0, 0.5)
     fixed = winners(shield(), 1.5, script)
     assert all(spinning(s) for s in fixed[12:20])  # 0.6 to 1.0 s
     before = winners(shield(fixed=False), 1.5, script)
